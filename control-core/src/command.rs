@@ -1,0 +1,250 @@
+//! Command value creation (seed 000, eq. 10–13; SPEC §3.5).
+//!
+//! - passive: `x_cmd = p_cmd(t)`, the target itself (eq. 10);
+//! - active-assistive: the cross component follows the target, the movement component is
+//!   `∫ v_cmd dt` along the movement direction (eq. 11);
+//! - active: `x_cmd = ∫ v_cmd dt` in both directions (eq. 13);
+//! - resistive: the cross component follows the target, the movement component follows the tip
+//!   (so the only load along the path is the therapist-set resistance, see `controller`).
+//!
+//! `v_cmd` comes from the patient's force at the handle. The seed's law (eq. 12) is
+//! `v_cmd = v_max F/|F|`, which jumps to `v_max` for any force however small; Tonus adds a dead
+//! band (below it `v_cmd = 0`) and offers a proportional variant `v = F/B_virtual`, capped at
+//! `v_max`.
+
+use crate::math::Vec2;
+use crate::stage::Stage;
+use crate::trajectory::TargetState;
+use serde::{Deserialize, Serialize};
+
+/// How the patient's force becomes a commanded velocity.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum VelocityLaw {
+    /// Seed eq. 12: `v = v_max F/|F|` outside the dead band.
+    UnitVector,
+    /// `v = (F − dead band) / B_virtual`, capped at `v_max`.
+    Proportional {
+        /// Virtual damping B, N·s/m.
+        virtual_damping_ns_per_m: f64,
+    },
+}
+
+/// Parameters of command value creation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CommandParams {
+    /// Largest commanded speed, m/s.
+    pub v_max_m_per_s: f64,
+    /// Forces below this magnitude command no motion, N.
+    pub dead_band_n: f64,
+    /// Force-to-velocity law.
+    pub law: VelocityLaw,
+    /// Cut-off of the low-pass filter on the handle force before the law, Hz.
+    pub force_filter_hz: f64,
+}
+
+impl CommandParams {
+    /// `v_cmd` for the patient force `force_n` (eq. 12 with the dead band, or the proportional
+    /// variant).
+    #[must_use]
+    pub fn velocity(&self, force_n: Vec2) -> Vec2 {
+        let f = force_n.norm();
+        // NaN forces command nothing, like forces inside the dead band.
+        if f.is_nan() || f <= self.dead_band_n {
+            return Vec2::ZERO;
+        }
+        let dir = force_n * (1.0 / f);
+        match self.law {
+            VelocityLaw::UnitVector => dir * self.v_max_m_per_s,
+            VelocityLaw::Proportional {
+                virtual_damping_ns_per_m,
+            } => {
+                let speed =
+                    ((f - self.dead_band_n) / virtual_damping_ns_per_m).min(self.v_max_m_per_s);
+                dir * speed
+            }
+        }
+    }
+}
+
+/// The created command: position and velocity, in the robot frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Command {
+    /// Commanded tip position `x_cmd`, m.
+    pub position_m: Vec2,
+    /// Commanded tip velocity `ẋ_cmd`, m/s.
+    pub velocity_m_per_s: Vec2,
+}
+
+/// What command creation sees each tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CommandInputs {
+    /// The target.
+    pub target: TargetState,
+    /// Patient force at the handle (filtered), N.
+    pub force_n: Vec2,
+    /// Measured tip position, m.
+    pub tip_m: Vec2,
+    /// Measured tip velocity, m/s.
+    pub tip_velocity_m_per_s: Vec2,
+    /// Unit vector of the movement direction.
+    pub movement_dir: Vec2,
+}
+
+/// The state of command value creation for one stage: the integrator of eq. 11/13.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CommandGenerator {
+    stage: Stage,
+    integrated_m: Vec2,
+}
+
+impl CommandGenerator {
+    /// Starts command creation for `stage` from the command `start_m` (bumpless start).
+    #[must_use]
+    pub const fn new(stage: Stage, start_m: Vec2) -> Self {
+        Self {
+            stage,
+            integrated_m: start_m,
+        }
+    }
+
+    /// The stage this generator creates commands for.
+    #[must_use]
+    pub const fn stage(&self) -> Stage {
+        self.stage
+    }
+
+    /// One step: creates the command from the target, the patient force and the tip state.
+    pub fn update(
+        &mut self,
+        params: &CommandParams,
+        inputs: &CommandInputs,
+        dt_secs: f64,
+    ) -> Command {
+        let CommandInputs {
+            target,
+            force_n,
+            tip_m,
+            tip_velocity_m_per_s,
+            movement_dir: u,
+        } = *inputs;
+        let n = u.perp();
+        match self.stage {
+            Stage::Passive => {
+                self.integrated_m = target.position_m;
+                Command {
+                    position_m: target.position_m,
+                    velocity_m_per_s: target.velocity_m_per_s,
+                }
+            }
+            Stage::ActiveAssistive => {
+                let v = params.velocity(force_n);
+                let v_move = v.dot(u);
+                let s = self.integrated_m.dot(u) + v_move * dt_secs;
+                let cross = target.position_m.dot(n);
+                self.integrated_m = u * s + n * cross;
+                Command {
+                    position_m: self.integrated_m,
+                    velocity_m_per_s: u * v_move + n * target.velocity_m_per_s.dot(n),
+                }
+            }
+            Stage::Active => {
+                let v = params.velocity(force_n);
+                self.integrated_m += v * dt_secs;
+                Command {
+                    position_m: self.integrated_m,
+                    velocity_m_per_s: v,
+                }
+            }
+            Stage::Resistive => {
+                let s = tip_m.dot(u);
+                let cross = target.position_m.dot(n);
+                self.integrated_m = u * s + n * cross;
+                Command {
+                    position_m: self.integrated_m,
+                    velocity_m_per_s: u * tip_velocity_m_per_s.dot(u)
+                        + n * target.velocity_m_per_s.dot(n),
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const UNIT: CommandParams = CommandParams {
+        v_max_m_per_s: 0.02,
+        dead_band_n: 0.5,
+        law: VelocityLaw::UnitVector,
+        force_filter_hz: 1000.0,
+    };
+
+    #[test]
+    fn unit_vector_law_with_dead_band() {
+        assert_eq!(UNIT.velocity(Vec2::new(0.3, 0.3)), Vec2::ZERO); // |F| = 0.42 N < 0.5 N
+        let v = UNIT.velocity(Vec2::new(3.0, 4.0)); // |F| = 5 N → 0.02 · (0.6, 0.8)
+        assert!((v.x - 0.012).abs() < 1e-12 && (v.y - 0.016).abs() < 1e-12);
+        assert_eq!(UNIT.velocity(Vec2::new(f64::NAN, 0.0)), Vec2::ZERO);
+    }
+
+    #[test]
+    fn proportional_law_is_capped() {
+        let p = CommandParams {
+            law: VelocityLaw::Proportional {
+                virtual_damping_ns_per_m: 100.0,
+            },
+            ..UNIT
+        };
+        // (2.5 − 0.5) N / 100 N·s/m = 0.02 m/s along x.
+        assert!((p.velocity(Vec2::new(1.5, 0.0)).x - 0.01).abs() < 1e-12);
+        assert!((p.velocity(Vec2::new(50.0, 0.0)).x - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn active_assistive_moves_only_along_the_path() {
+        let u = Vec2::new(0.0, 1.0);
+        let mut g = CommandGenerator::new(Stage::ActiveAssistive, Vec2::new(0.35, 0.16));
+        let target = TargetState {
+            position_m: Vec2::new(0.35, 0.17),
+            velocity_m_per_s: Vec2::ZERO,
+        };
+        // A push of 5 N diagonally: the unit-vector velocity is 0.02·(0.6, 0.8); only its y part
+        // (0.016 m/s) integrates, for 0.1 s → 1.6 mm. The cross part stays on the target.
+        let mut c = Command::default();
+        for _ in 0..100 {
+            c = g.update(
+                &UNIT,
+                &CommandInputs {
+                    target,
+                    force_n: Vec2::new(3.0, 4.0),
+                    movement_dir: u,
+                    ..CommandInputs::default()
+                },
+                0.001,
+            );
+        }
+        assert!((c.position_m.x - 0.35).abs() < 1e-12);
+        assert!((c.position_m.y - 0.1616).abs() < 1e-9);
+    }
+
+    #[test]
+    fn active_integrates_both_directions() {
+        let mut g = CommandGenerator::new(Stage::Active, Vec2::ZERO);
+        let t = TargetState::default();
+        let mut c = Command::default();
+        for _ in 0..1000 {
+            c = g.update(
+                &UNIT,
+                &CommandInputs {
+                    target: t,
+                    force_n: Vec2::new(-1.0, 0.0),
+                    movement_dir: Vec2::new(0.0, 1.0),
+                    ..CommandInputs::default()
+                },
+                0.001,
+            );
+        }
+        assert!((c.position_m.x + 0.02).abs() < 1e-9 && c.position_m.y.abs() < 1e-12);
+    }
+}

@@ -1,0 +1,614 @@
+//! Robot, patient and protocol configuration: RON documents, parsed and validated.
+//!
+//! control-core does no file IO: callers read the text and hand it to `from_ron`. The shipped
+//! defaults from `assets/` are compiled in (`RobotConfig::simulator_default` and friends) so the
+//! library and the binary work from any directory.
+
+use crate::command::CommandParams;
+use crate::kinematics::{ArmGeometry, ElbowBranch};
+use crate::math::Vec2;
+use crate::stage::StageStiffnessTable;
+use crate::stiffness::StiffnessRange;
+use crate::trajectory::Trajectory;
+use serde::{Deserialize, Serialize};
+
+/// A configuration that could not be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The text is not valid RON for this document type.
+    #[error("cannot parse {what}: {message}")]
+    Parse {
+        /// Which document (robot config, patient, protocol).
+        what: &'static str,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+    /// A value is out of its allowed range.
+    #[error("invalid {what}: `{field}` {reason}")]
+    Invalid {
+        /// Which document.
+        what: &'static str,
+        /// The offending field.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+}
+
+/// The shipped simulator robot config (`assets/robot/simulator.ron`).
+pub const SIMULATOR_ROBOT_RON: &str = include_str!("../../assets/robot/simulator.ron");
+/// The shipped seed-000 tracking protocol (`assets/protocols/seed000_tracking.ron`).
+pub const SEED000_PROTOCOL_RON: &str = include_str!("../../assets/protocols/seed000_tracking.ron");
+/// The shipped virtual patient `none` (`assets/patients/none.ron`).
+pub const PATIENT_NONE_RON: &str = include_str!("../../assets/patients/none.ron");
+/// The shipped virtual patient `healthy` (`assets/patients/healthy.ron`).
+pub const PATIENT_HEALTHY_RON: &str = include_str!("../../assets/patients/healthy.ron");
+/// The shipped virtual patient `impaired` (`assets/patients/impaired.ron`).
+pub const PATIENT_IMPAIRED_RON: &str = include_str!("../../assets/patients/impaired.ron");
+
+fn check(
+    what: &'static str,
+    field: &'static str,
+    ok: bool,
+    reason: impl FnOnce() -> String,
+) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid {
+            what,
+            field,
+            reason: reason(),
+        })
+    }
+}
+
+fn positive(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
+    check(what, field, v.is_finite() && v > 0.0, || {
+        format!("must be a positive number, got {v}")
+    })
+}
+
+fn non_negative(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
+    check(what, field, v.is_finite() && v >= 0.0, || {
+        format!("must be zero or positive, got {v}")
+    })
+}
+
+fn parse<T: serde::de::DeserializeOwned>(what: &'static str, text: &str) -> Result<T, ConfigError> {
+    ron::from_str(text).map_err(|e| ConfigError::Parse {
+        what,
+        message: e.to_string(),
+    })
+}
+
+/// Rigid-body parameters of the two links and the handle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinkDynamics {
+    /// Upper-arm link mass, kg.
+    pub m1_kg: f64,
+    /// Forearm link mass, kg.
+    pub m2_kg: f64,
+    /// Distance of the upper-arm centre of mass from the shoulder, m.
+    pub lc1_m: f64,
+    /// Distance of the forearm centre of mass from the elbow, m.
+    pub lc2_m: f64,
+    /// Upper-arm inertia about its centre of mass, kg·m².
+    pub i1_kg_m2: f64,
+    /// Forearm inertia about its centre of mass, kg·m².
+    pub i2_kg_m2: f64,
+    /// Handle and force-sensor mass at the tip, kg.
+    pub handle_mass_kg: f64,
+    /// Viscous joint friction (bearings and muscle sheaths), N·m·s/rad.
+    pub viscous_nms_per_rad: f64,
+    /// Coulomb joint friction, N·m.
+    pub coulomb_nm: f64,
+}
+
+/// McKibben muscles, pulleys and valves.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MuscleConfig {
+    /// Force at zero contraction and full pressure, N (seed Table II: 400 N).
+    pub max_force_n: f64,
+    /// Contraction at which the force vanishes (seed Table II: 34 %).
+    pub max_shortening: f64,
+    /// Supply pressure limit, Pa.
+    pub max_pressure_pa: f64,
+    /// Rest length of each muscle, m.
+    pub rest_length_m: f64,
+    /// Contraction of every muscle at the rest posture.
+    pub rest_contraction: f64,
+    /// Proportional-valve time constant, s (seed Table II: 20 ms reaction time).
+    pub valve_time_constant_secs: f64,
+    /// Pulley radius of each pair (shoulder, elbow, bi-articular), m.
+    pub pulley_radius_m: [f64; 3],
+    /// Dry friction of the braid on the bladder, as a fraction of the muscle's rated force at
+    /// its present pressure (McKibben hysteresis grows with pressure).
+    pub hysteresis_ratio: f64,
+}
+
+/// Pressure map of eq. 9 for one pair: `P+ = a k² + b k + c`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PressureMapCoeffs {
+    /// Pa per (N·m/rad)².
+    pub a: f64,
+    /// Pa per (N·m/rad).
+    pub b: f64,
+    /// Pa.
+    pub c: f64,
+}
+
+/// Sensor models (seed Table II).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensorConfig {
+    /// Force sensor range per axis, N (DynPick: 200 N).
+    pub force_range_n: f64,
+    /// Force sensor noise, standard deviation per axis, N.
+    pub force_noise_n: f64,
+    /// Force sensor quantization step, N.
+    pub force_resolution_n: f64,
+    /// Encoder resolution expressed at the tip, m (MSK5000: 0.005 mm).
+    pub tip_resolution_m: f64,
+}
+
+/// Feedback controller settings of the robot (Fig. 4 lower loops).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FeedbackConfig {
+    /// Damping ratio used to derive control damping from stiffness.
+    pub damping_ratio: f64,
+    /// Nominal endpoint mass for that derivation, kg.
+    pub nominal_mass_kg: f64,
+    /// Cut-off of the tip-velocity filter, Hz.
+    pub velocity_filter_hz: f64,
+}
+
+/// Everything about one robot: geometry, plant, pressure map, limits, feedback gains.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RobotConfig {
+    /// Name shown in the GUI and stored in sessions.
+    pub name: String,
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Link lengths.
+    pub arm: ArmGeometry,
+    /// Elbow branch for inverse kinematics.
+    pub elbow: ElbowBranch,
+    /// Refuse postures with |sin θ2| below this.
+    pub singularity_margin: f64,
+    /// Tip position at which every muscle sits at its rest contraction, m.
+    pub rest_tip_m: Vec2,
+    /// Rigid-body parameters.
+    pub links: LinkDynamics,
+    /// Muscle parameters.
+    pub muscles: MuscleConfig,
+    /// Eq. 9 coefficients per pair (shoulder, elbow, bi-articular).
+    pub pressure_map: [PressureMapCoeffs; 3],
+    /// Pressure difference per N·m of pair torque (`k_w`), Pa/(N·m), per pair.
+    pub torque_gain_pa_per_nm: [f64; 3],
+    /// Stiffness each pair can realise, N·m/rad.
+    pub stiffness_range: [StiffnessRange; 3],
+    /// Sensors.
+    pub sensors: SensorConfig,
+    /// Feedback gains.
+    pub feedback: FeedbackConfig,
+}
+
+impl RobotConfig {
+    /// Parses and validates a robot config.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the field that is wrong.
+    pub fn from_ron(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = parse("robot config", text)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The shipped simulator robot.
+    ///
+    /// # Panics
+    /// Never in a released build: the shipped file is checked by a unit test.
+    #[must_use]
+    #[allow(clippy::missing_panics_doc, clippy::expect_used)]
+    pub fn simulator_default() -> Self {
+        Self::from_ron(SIMULATOR_ROBOT_RON).expect("the shipped simulator config is valid")
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] for the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        const W: &str = "robot config";
+        positive(W, "rate_hz", self.rate_hz)?;
+        positive(W, "arm.l1_m", self.arm.l1_m)?;
+        positive(W, "arm.l2_m", self.arm.l2_m)?;
+        check(
+            W,
+            "singularity_margin",
+            (0.0..1.0).contains(&self.singularity_margin),
+            || format!("must be in [0, 1), got {}", self.singularity_margin),
+        )?;
+        let l = &self.links;
+        for (f, v) in [
+            ("links.m1_kg", l.m1_kg),
+            ("links.m2_kg", l.m2_kg),
+            ("links.lc1_m", l.lc1_m),
+            ("links.lc2_m", l.lc2_m),
+        ] {
+            positive(W, f, v)?;
+        }
+        for (f, v) in [
+            ("links.i1_kg_m2", l.i1_kg_m2),
+            ("links.i2_kg_m2", l.i2_kg_m2),
+            ("links.handle_mass_kg", l.handle_mass_kg),
+            ("links.viscous_nms_per_rad", l.viscous_nms_per_rad),
+            ("links.coulomb_nm", l.coulomb_nm),
+        ] {
+            non_negative(W, f, v)?;
+        }
+        let m = &self.muscles;
+        positive(W, "muscles.max_force_n", m.max_force_n)?;
+        check(
+            W,
+            "muscles.max_shortening",
+            m.max_shortening > 0.0 && m.max_shortening < 1.0,
+            || format!("must be in (0, 1), got {}", m.max_shortening),
+        )?;
+        positive(W, "muscles.max_pressure_pa", m.max_pressure_pa)?;
+        positive(W, "muscles.rest_length_m", m.rest_length_m)?;
+        check(
+            W,
+            "muscles.rest_contraction",
+            m.rest_contraction >= 0.0 && m.rest_contraction < m.max_shortening,
+            || format!("must be in [0, max_shortening), got {}", m.rest_contraction),
+        )?;
+        positive(
+            W,
+            "muscles.valve_time_constant_secs",
+            m.valve_time_constant_secs,
+        )?;
+        check(
+            W,
+            "muscles.hysteresis_ratio",
+            (0.0..0.5).contains(&m.hysteresis_ratio),
+            || format!("must be in [0, 0.5), got {}", m.hysteresis_ratio),
+        )?;
+        for r in m.pulley_radius_m {
+            positive(W, "muscles.pulley_radius_m", r)?;
+        }
+        for kw in self.torque_gain_pa_per_nm {
+            positive(W, "torque_gain_pa_per_nm", kw)?;
+        }
+        for c in &self.pressure_map {
+            check(
+                W,
+                "pressure_map",
+                c.a.is_finite() && c.b.is_finite() && c.c.is_finite(),
+                || "has a non-finite coefficient".into(),
+            )?;
+        }
+        for r in &self.stiffness_range {
+            check(
+                W,
+                "stiffness_range",
+                r.min_nm_per_rad >= 0.0
+                    && r.max_nm_per_rad > r.min_nm_per_rad
+                    && r.max_nm_per_rad.is_finite(),
+                || {
+                    format!(
+                        "needs 0 ≤ min < max, got {}..{}",
+                        r.min_nm_per_rad, r.max_nm_per_rad
+                    )
+                },
+            )?;
+        }
+        let s = &self.sensors;
+        positive(W, "sensors.force_range_n", s.force_range_n)?;
+        non_negative(W, "sensors.force_noise_n", s.force_noise_n)?;
+        non_negative(W, "sensors.force_resolution_n", s.force_resolution_n)?;
+        non_negative(W, "sensors.tip_resolution_m", s.tip_resolution_m)?;
+        positive(W, "feedback.damping_ratio", self.feedback.damping_ratio)?;
+        positive(W, "feedback.nominal_mass_kg", self.feedback.nominal_mass_kg)?;
+        positive(
+            W,
+            "feedback.velocity_filter_hz",
+            self.feedback.velocity_filter_hz,
+        )?;
+        self.arm
+            .inverse(self.rest_tip_m, self.elbow, self.singularity_margin)
+            .map_err(|e| ConfigError::Invalid {
+                what: W,
+                field: "rest_tip_m",
+                reason: e.to_string(),
+            })?;
+        Ok(())
+    }
+}
+
+/// Load along the path in the resistive stage.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResistiveLoad {
+    /// Viscous resistance along the path, N·s/m.
+    pub viscous_ns_per_m: f64,
+    /// Elastic resistance along the path, pulling back to the path centre, N/m.
+    pub elastic_n_per_m: f64,
+}
+
+/// What the therapist sets for an exercise: target, stage stiffness, command creation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Protocol {
+    /// Name shown and stored.
+    pub name: String,
+    /// The moving target.
+    pub trajectory: Trajectory,
+    /// Default session duration, s.
+    pub duration_secs: f64,
+    /// Mechanical (open-loop, muscle co-contraction) stiffness, isotropic, N/m.
+    pub mech_stiffness_n_per_m: f64,
+    /// Control stiffness per stage, N/m.
+    pub stage_stiffness: StageStiffnessTable,
+    /// Command value creation.
+    pub command: CommandParams,
+    /// Duration of a bumpless stage change, s.
+    pub stage_ramp_secs: f64,
+    /// Load of the resistive stage.
+    pub resistive: ResistiveLoad,
+}
+
+impl Protocol {
+    /// Parses and validates a protocol.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the field that is wrong.
+    pub fn from_ron(text: &str) -> Result<Self, ConfigError> {
+        let p: Self = parse("protocol", text)?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The shipped seed-000 tracking protocol.
+    ///
+    /// # Panics
+    /// Never in a released build: the shipped file is checked by a unit test.
+    #[must_use]
+    #[allow(clippy::missing_panics_doc, clippy::expect_used)]
+    pub fn seed000() -> Self {
+        Self::from_ron(SEED000_PROTOCOL_RON).expect("the shipped protocol is valid")
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] for the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        const W: &str = "protocol";
+        let t = &self.trajectory;
+        check(W, "trajectory.centre_m", t.centre_m.is_finite(), || {
+            "must be finite".into()
+        })?;
+        non_negative(W, "trajectory.amplitude_m", t.amplitude_m)?;
+        non_negative(W, "trajectory.omega_rad_per_s", t.omega_rad_per_s)?;
+        check(
+            W,
+            "trajectory.direction_rad",
+            t.direction_rad.is_finite(),
+            || "must be finite".into(),
+        )?;
+        positive(W, "duration_secs", self.duration_secs)?;
+        non_negative(W, "mech_stiffness_n_per_m", self.mech_stiffness_n_per_m)?;
+        for st in crate::stage::Stage::ALL {
+            let s = self.stage_stiffness.get(st);
+            non_negative(W, "stage_stiffness.movement_n_per_m", s.movement_n_per_m)?;
+            non_negative(W, "stage_stiffness.cross_n_per_m", s.cross_n_per_m)?;
+        }
+        positive(W, "command.v_max_m_per_s", self.command.v_max_m_per_s)?;
+        non_negative(W, "command.dead_band_n", self.command.dead_band_n)?;
+        positive(W, "command.force_filter_hz", self.command.force_filter_hz)?;
+        if let crate::command::VelocityLaw::Proportional {
+            virtual_damping_ns_per_m,
+        } = self.command.law
+        {
+            positive(
+                W,
+                "command.law.virtual_damping_ns_per_m",
+                virtual_damping_ns_per_m,
+            )?;
+        }
+        non_negative(W, "stage_ramp_secs", self.stage_ramp_secs)?;
+        non_negative(
+            W,
+            "resistive.viscous_ns_per_m",
+            self.resistive.viscous_ns_per_m,
+        )?;
+        non_negative(
+            W,
+            "resistive.elastic_n_per_m",
+            self.resistive.elastic_n_per_m,
+        )?;
+        Ok(())
+    }
+}
+
+/// A virtual patient: limb impedance, voluntary tracking, noise and pathology.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PatientConfig {
+    /// `none`, `healthy`, `impaired` or a custom name.
+    pub name: String,
+    /// Effective endpoint mass of the limb at the handle, kg.
+    pub limb_mass_kg: f64,
+    /// Passive endpoint damping of the limb, N·s/m.
+    pub passive_damping_ns_per_m: f64,
+    /// Does the patient track the target at all?
+    pub voluntary: bool,
+    /// Endpoint stiffness of the arm around the intended position, acting on the felt
+    /// (proprioceptive, reflex-delayed) hand position, N/m.
+    pub arm_stiffness_n_per_m: f64,
+    /// Endpoint damping of the voluntary arm controller, N·s/m.
+    pub arm_damping_ns_per_m: f64,
+    /// Visuomotor delay range, s: each seed draws one value from it.
+    pub visual_delay_secs: [f64; 2],
+    /// Proprioceptive (reflex) delay, s.
+    pub proprio_delay_secs: f64,
+    /// Gain of the slow visual correction that removes residual error, 1/s.
+    pub visual_correction_per_s: f64,
+    /// Largest voluntary force, N.
+    pub max_force_n: f64,
+    /// Motor noise: constant part, N (standard deviation).
+    pub noise_base_n: f64,
+    /// Motor noise: part proportional to the voluntary force (signal-dependent).
+    pub noise_signal_ratio: f64,
+    /// Bandwidth of the motor noise, Hz.
+    pub noise_bandwidth_hz: f64,
+    /// Tremor force amplitude, N.
+    pub tremor_amplitude_n: f64,
+    /// Tremor frequency, Hz.
+    pub tremor_frequency_hz: f64,
+    /// Spastic velocity-dependent resistance, N·s/m, above `spastic_threshold_m_per_s`.
+    pub spastic_damping_ns_per_m: f64,
+    /// Speed above which the spastic resistance acts, m/s.
+    pub spastic_threshold_m_per_s: f64,
+    /// How the patient spreads their effort over the movement and cross directions in each
+    /// stage, as they were instructed by the therapist (see `sim::patient`).
+    pub focus: PatientFocus,
+}
+
+/// Effort of a voluntary patient along and across the path, as a multiple of their arm
+/// stiffness, damping and visual correction.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EffortSplit {
+    /// Along the movement direction.
+    pub movement: f64,
+    /// Across it.
+    pub cross: f64,
+}
+
+/// Per-stage effort split of a voluntary patient.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PatientFocus {
+    /// Passive: the robot leads, the patient goes along with it.
+    pub passive: EffortSplit,
+    /// Active-assistive: the robot holds the path, the patient concentrates on moving along it.
+    pub active_assistive: EffortSplit,
+    /// Active: the patient controls both directions.
+    pub active: EffortSplit,
+    /// Resistive: the robot holds the path, the patient works against the load along it.
+    pub resistive: EffortSplit,
+}
+
+impl PatientFocus {
+    /// The split for one stage.
+    #[must_use]
+    pub const fn get(&self, stage: crate::stage::Stage) -> EffortSplit {
+        match stage {
+            crate::stage::Stage::Passive => self.passive,
+            crate::stage::Stage::ActiveAssistive => self.active_assistive,
+            crate::stage::Stage::Active => self.active,
+            crate::stage::Stage::Resistive => self.resistive,
+        }
+    }
+}
+
+impl PatientConfig {
+    /// Parses and validates a patient.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the field that is wrong.
+    pub fn from_ron(text: &str) -> Result<Self, ConfigError> {
+        let p: Self = parse("patient", text)?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// One of the shipped patients by name (`none`, `healthy`, `impaired`).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] for an unknown name.
+    pub fn builtin(name: &str) -> Result<Self, ConfigError> {
+        let text = match name {
+            "none" => PATIENT_NONE_RON,
+            "healthy" => PATIENT_HEALTHY_RON,
+            "impaired" => PATIENT_IMPAIRED_RON,
+            other => {
+                return Err(ConfigError::Invalid {
+                    what: "patient",
+                    field: "name",
+                    reason: format!(
+                        "'{other}' is not a virtual patient (expected one of: none, healthy, impaired)"
+                    ),
+                });
+            }
+        };
+        Self::from_ron(text)
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] for the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        const W: &str = "patient";
+        for (f, v) in [
+            ("limb_mass_kg", self.limb_mass_kg),
+            ("passive_damping_ns_per_m", self.passive_damping_ns_per_m),
+            ("arm_stiffness_n_per_m", self.arm_stiffness_n_per_m),
+            ("arm_damping_ns_per_m", self.arm_damping_ns_per_m),
+            ("proprio_delay_secs", self.proprio_delay_secs),
+            ("visual_correction_per_s", self.visual_correction_per_s),
+            ("max_force_n", self.max_force_n),
+            ("noise_base_n", self.noise_base_n),
+            ("noise_signal_ratio", self.noise_signal_ratio),
+            ("tremor_amplitude_n", self.tremor_amplitude_n),
+            ("tremor_frequency_hz", self.tremor_frequency_hz),
+            ("spastic_damping_ns_per_m", self.spastic_damping_ns_per_m),
+            ("spastic_threshold_m_per_s", self.spastic_threshold_m_per_s),
+        ] {
+            non_negative(W, f, v)?;
+        }
+        positive(W, "noise_bandwidth_hz", self.noise_bandwidth_hz)?;
+        for st in crate::stage::Stage::ALL {
+            let f = self.focus.get(st);
+            non_negative(W, "focus.movement", f.movement)?;
+            non_negative(W, "focus.cross", f.cross)?;
+        }
+        let [lo, hi] = self.visual_delay_secs;
+        check(
+            W,
+            "visual_delay_secs",
+            lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 1.0,
+            || format!("needs 0 ≤ low ≤ high ≤ 1 s, got [{lo}, {hi}]"),
+        )?;
+        check(
+            W,
+            "proprio_delay_secs",
+            self.proprio_delay_secs <= 1.0,
+            || "must be at most 1 s".into(),
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_configs_are_valid() {
+        RobotConfig::from_ron(SIMULATOR_ROBOT_RON).expect("robot");
+        Protocol::from_ron(SEED000_PROTOCOL_RON).expect("protocol");
+        for name in ["none", "healthy", "impaired"] {
+            PatientConfig::builtin(name).expect(name);
+        }
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let text = SIMULATOR_ROBOT_RON.replace("l1_m: 0.30", "l1_m: -0.30");
+        let err = RobotConfig::from_ron(&text).expect_err("negative length");
+        assert!(err.to_string().contains("arm.l1_m"), "{err}");
+        let err = RobotConfig::from_ron("RobotConfig(").expect_err("garbage");
+        assert!(matches!(err, ConfigError::Parse { .. }));
+        let err = PatientConfig::builtin("zombie").expect_err("unknown");
+        assert!(err.to_string().contains("zombie"));
+    }
+}

@@ -1,0 +1,338 @@
+//! The stage controller: command creation, stage stiffness with bumpless changes, Cartesian
+//! feedback and the pressure controller, stepped once per tick.
+//!
+//! `update` takes the measured joint angles and handle force and returns the six muscle
+//! pressures together with every intermediate term (target, command, stiffness, feedback
+//! force), so the GUI can plot them and tests can check them. It allocates nothing.
+
+use crate::command::{Command, CommandGenerator, CommandInputs, CommandParams};
+use crate::config::{FeedbackConfig, Protocol, ResistiveLoad, RobotConfig};
+use crate::kinematics::{ArmGeometry, ElbowBranch, JointAngles};
+use crate::math::{Mat2, Vec2};
+use crate::pressure::{PressureCommand, PressureController};
+use crate::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
+use crate::trajectory::{TargetState, Trajectory};
+
+/// Measurements handed to the controller each tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ControlInput {
+    /// Time of the measurement, s.
+    pub t_secs: f64,
+    /// Measured joint angles (encoders).
+    pub joints: JointAngles,
+    /// Measured handle force (the patient's force on the robot), N.
+    pub force_n: Vec2,
+}
+
+/// Everything the controller computed in one tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ControlOutput {
+    /// The stage being moved to (or held).
+    pub stage: Stage,
+    /// Blend weight of the current stage change, 1 when none is in progress.
+    pub stage_blend: f64,
+    /// Target.
+    pub target: TargetState,
+    /// Command `x_cmd`, `ẋ_cmd`.
+    pub command: Command,
+    /// Measured tip position, m.
+    pub tip_m: Vec2,
+    /// Filtered tip velocity, m/s.
+    pub tip_velocity_m_per_s: Vec2,
+    /// Control stiffness, N/m.
+    pub control_stiffness_n_per_m: Mat2,
+    /// Control damping, N·s/m.
+    pub control_damping_ns_per_m: Mat2,
+    /// Load of the resistive stage, N.
+    pub resistive_force_n: Vec2,
+    /// Total Cartesian feedback force, N.
+    pub feedback_force_n: Vec2,
+    /// Pressure controller output.
+    pub pressure: PressureCommand,
+    /// False when the command lay outside the reachable workspace (no feed-forward then).
+    pub command_reachable: bool,
+}
+
+/// The per-stage terms of the feedback, blended linearly during a stage change.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct StageTerms {
+    movement_n_per_m: f64,
+    cross_n_per_m: f64,
+    /// Weight of the resistive load.
+    load: f64,
+}
+
+impl StageTerms {
+    fn lerp(self, other: Self, w: f64) -> Self {
+        let l = |a: f64, b: f64| a * (1.0 - w) + b * w;
+        Self {
+            movement_n_per_m: l(self.movement_n_per_m, other.movement_n_per_m),
+            cross_n_per_m: l(self.cross_n_per_m, other.cross_n_per_m),
+            load: l(self.load, other.load),
+        }
+    }
+}
+
+/// A stage change in progress: the generator of the stage being left keeps running.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Transition {
+    from: CommandGenerator,
+    ramp: StageRamp,
+}
+
+/// The controller.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    arm: ArmGeometry,
+    elbow: ElbowBranch,
+    singularity_margin: f64,
+    feedback: FeedbackConfig,
+    pressure: PressureController,
+    trajectory: Trajectory,
+    stage_stiffness: StageStiffnessTable,
+    command_params: CommandParams,
+    mech_stiffness_n_per_m: f64,
+    ramp_secs: f64,
+    resistive: ResistiveLoad,
+    current: CommandGenerator,
+    transition: Option<Transition>,
+    last_tip_m: Option<Vec2>,
+    tip_velocity_m_per_s: Vec2,
+    last_command_m: Vec2,
+    filtered_force_n: Vec2,
+}
+
+impl Controller {
+    /// A controller for `robot` running `protocol`, starting in `stage` with the command on
+    /// the target at t = 0.
+    #[must_use]
+    pub fn new(robot: &RobotConfig, protocol: &Protocol, stage: Stage) -> Self {
+        let start = protocol.trajectory.at(0.0).position_m;
+        Self {
+            arm: robot.arm,
+            elbow: robot.elbow,
+            singularity_margin: robot.singularity_margin,
+            feedback: robot.feedback,
+            pressure: PressureController::new(robot),
+            trajectory: protocol.trajectory,
+            stage_stiffness: protocol.stage_stiffness,
+            command_params: protocol.command,
+            mech_stiffness_n_per_m: protocol.mech_stiffness_n_per_m,
+            ramp_secs: protocol.stage_ramp_secs,
+            resistive: protocol.resistive,
+            current: CommandGenerator::new(stage, start),
+            transition: None,
+            last_tip_m: None,
+            tip_velocity_m_per_s: Vec2::ZERO,
+            last_command_m: start,
+            filtered_force_n: Vec2::ZERO,
+        }
+    }
+
+    /// The stage held or being moved to.
+    #[must_use]
+    pub const fn stage(&self) -> Stage {
+        self.current.stage()
+    }
+
+    /// Starts a bumpless change to `stage`: both the new command and the stiffness ramp in
+    /// over the protocol's ramp time; the new command starts where the old one is.
+    pub fn set_stage(&mut self, stage: Stage) {
+        if stage == self.current.stage() && self.transition.is_none() {
+            return;
+        }
+        let from = self.current;
+        self.current = CommandGenerator::new(stage, self.last_command_m);
+        self.transition = Some(Transition {
+            from,
+            ramp: StageRamp::start(self.ramp_secs),
+        });
+    }
+
+    /// Sets the mechanical stiffness (open-loop co-contraction), N/m.
+    pub const fn set_mech_stiffness(&mut self, n_per_m: f64) {
+        self.mech_stiffness_n_per_m = n_per_m;
+    }
+
+    /// Sets one stage's control stiffness.
+    pub const fn set_stage_stiffness(&mut self, stage: Stage, s: DirectionalStiffness) {
+        *self.stage_stiffness.get_mut(stage) = s;
+    }
+
+    /// Sets command creation parameters (`v_max`, dead band, law).
+    pub const fn set_command_params(&mut self, p: CommandParams) {
+        self.command_params = p;
+    }
+
+    /// The target trajectory.
+    #[must_use]
+    pub const fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+
+    /// What a stage asks of the feedback: its stiffness along and across the path and the
+    /// weight of the resistive load.
+    fn stage_terms(&self, stage: Stage) -> StageTerms {
+        let k = self.stage_stiffness.get(stage);
+        let load = if stage == Stage::Resistive { 1.0 } else { 0.0 };
+        StageTerms {
+            movement_n_per_m: k.movement_n_per_m,
+            cross_n_per_m: k.cross_n_per_m,
+            load,
+        }
+    }
+
+    /// One control step.
+    pub fn update(&mut self, input: &ControlInput, dt_secs: f64) -> ControlOutput {
+        let tip = self.arm.forward(input.joints);
+        let alpha =
+            dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * self.feedback.velocity_filter_hz));
+        if let Some(last) = self.last_tip_m {
+            let raw = (tip - last) * (1.0 / dt_secs);
+            self.tip_velocity_m_per_s += (raw - self.tip_velocity_m_per_s) * alpha;
+        }
+        self.last_tip_m = Some(tip);
+        let vel = self.tip_velocity_m_per_s;
+        let target = self.trajectory.at(input.t_secs);
+        let u = self.trajectory.movement_dir();
+        let params = self.command_params;
+
+        let force_alpha =
+            dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * params.force_filter_hz));
+        self.filtered_force_n += (input.force_n - self.filtered_force_n) * force_alpha;
+        let force = self.filtered_force_n;
+        let cmd_in = CommandInputs {
+            target,
+            force_n: force,
+            tip_m: tip,
+            tip_velocity_m_per_s: vel,
+            movement_dir: u,
+        };
+        let new_cmd = self.current.update(&params, &cmd_in, dt_secs);
+        let new_terms = self.stage_terms(self.current.stage());
+        let (command, terms, blend) = match self.transition {
+            None => (new_cmd, new_terms, 1.0),
+            Some(mut tr) => {
+                let w = tr.ramp.advance(dt_secs);
+                let old_cmd = tr.from.update(&params, &cmd_in, dt_secs);
+                let old_terms = self.stage_terms(tr.from.stage());
+                self.transition = Some(tr);
+                let cmd = Command {
+                    position_m: old_cmd.position_m * (1.0 - w) + new_cmd.position_m * w,
+                    velocity_m_per_s: old_cmd.velocity_m_per_s * (1.0 - w)
+                        + new_cmd.velocity_m_per_s * w,
+                };
+                (cmd, old_terms.lerp(new_terms, w), w)
+            }
+        };
+        if self.transition.is_some_and(|t| t.ramp.is_done()) {
+            self.transition = None;
+            // The finished stage now owns the command: carry on from the blended value.
+            self.current = CommandGenerator::new(self.current.stage(), command.position_m);
+        }
+        self.last_command_m = command.position_m;
+
+        let phi = self.trajectory.direction_rad;
+        let k_mech = self.mech_stiffness_n_per_m;
+        let zeta2 = 2.0 * self.feedback.damping_ratio;
+        let m = self.feedback.nominal_mass_kg;
+        let d_move = zeta2 * (m * (terms.movement_n_per_m + k_mech)).sqrt();
+        let d_cross = zeta2 * (m * (terms.cross_n_per_m + k_mech)).sqrt();
+        let k_ctrl = Mat2::oriented(phi, terms.movement_n_per_m, terms.cross_n_per_m);
+        let d_ctrl = Mat2::oriented(phi, d_move, d_cross);
+        let along = (tip - self.trajectory.centre_m).dot(u);
+        let resistive_force = u
+            * (-terms.load
+                * (self.resistive.viscous_ns_per_m * vel.dot(u)
+                    + self.resistive.elastic_n_per_m * along));
+        let feedback = k_ctrl * (command.position_m - tip)
+            + d_ctrl * (command.velocity_m_per_s - vel)
+            + resistive_force;
+
+        // The equilibrium feed-forward centres the muscles' own spring on the command.
+        let equilibrium_m = command.position_m;
+        let q_cmd = self
+            .arm
+            .inverse(equilibrium_m, self.elbow, self.singularity_margin)
+            .ok();
+        let pressure =
+            self.pressure
+                .update(Mat2::diag(k_mech, k_mech), input.joints, q_cmd, feedback);
+        ControlOutput {
+            stage: self.current.stage(),
+            stage_blend: blend,
+            target,
+            command,
+            tip_m: tip,
+            tip_velocity_m_per_s: vel,
+            control_stiffness_n_per_m: k_ctrl,
+            control_damping_ns_per_m: d_ctrl,
+            resistive_force_n: resistive_force,
+            feedback_force_n: feedback,
+            pressure,
+            command_reachable: q_cmd.is_some(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup(stage: Stage) -> (RobotConfig, Controller, JointAngles) {
+        let robot = RobotConfig::simulator_default();
+        let protocol = Protocol::seed000();
+        let c = Controller::new(&robot, &protocol, stage);
+        let q = robot
+            .arm
+            .inverse(protocol.trajectory.at(0.0).position_m, robot.elbow, 0.1)
+            .expect("reachable");
+        (robot, c, q)
+    }
+
+    #[test]
+    fn passive_pulls_toward_the_target() {
+        let (robot, mut c, q) = setup(Stage::Passive);
+        // Tip held 10 mm short of the target in x: the feedback pushes +x with 400 N/m · 0.01 m.
+        let tip = robot.arm.forward(q) - Vec2::new(0.01, 0.0);
+        let q_off = robot.arm.inverse(tip, robot.elbow, 0.1).expect("reachable");
+        let mut out = ControlOutput::default();
+        for i in 0..3 {
+            out = c.update(
+                &ControlInput {
+                    t_secs: 0.0,
+                    joints: q_off,
+                    force_n: Vec2::ZERO,
+                },
+                0.001,
+            );
+            let _ = i;
+        }
+        assert!(
+            (out.feedback_force_n.x - 4.0).abs() < 0.05,
+            "{:?}",
+            out.feedback_force_n
+        );
+        assert!(out.pressure.pressures_pa.iter().all(|p| p.is_finite()));
+    }
+
+    #[test]
+    fn stage_change_ramps_stiffness() {
+        let (_, mut c, q) = setup(Stage::Passive);
+        let input = ControlInput {
+            t_secs: 0.0,
+            joints: q,
+            force_n: Vec2::ZERO,
+        };
+        c.update(&input, 0.001);
+        c.set_stage(Stage::Active);
+        let mut last = c.update(&input, 0.001).control_stiffness_n_per_m.a;
+        assert!(last > 399.0, "starts at passive stiffness, got {last}");
+        for _ in 0..1100 {
+            let k = c.update(&input, 0.001).control_stiffness_n_per_m.a;
+            assert!(k <= last + 1e-9 && last - k < 1.0, "no step: {last} → {k}");
+            last = k;
+        }
+        assert!((last - 50.0).abs() < 1e-9);
+    }
+}

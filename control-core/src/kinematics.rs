@@ -1,0 +1,256 @@
+//! Planar two-link kinematics (seed 000, eq. 3).
+//!
+//! Shoulder at the origin, x forward, y to the side; θ1 is the shoulder angle from the x axis,
+//! θ2 the elbow angle relative to the upper arm and θ3 = θ1 + θ2.
+
+use crate::math::{Mat2, Vec2};
+use serde::{Deserialize, Serialize};
+
+/// Joint angles of the two-link arm, radians.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointAngles {
+    /// Shoulder angle θ1 from the x axis.
+    pub theta1_rad: f64,
+    /// Elbow angle θ2 relative to the upper arm.
+    pub theta2_rad: f64,
+}
+
+impl JointAngles {
+    /// Builds joint angles.
+    #[must_use]
+    pub const fn new(theta1_rad: f64, theta2_rad: f64) -> Self {
+        Self {
+            theta1_rad,
+            theta2_rad,
+        }
+    }
+
+    /// As a vector `(θ1, θ2)`.
+    #[must_use]
+    pub const fn as_vec(self) -> Vec2 {
+        Vec2::new(self.theta1_rad, self.theta2_rad)
+    }
+}
+
+/// Which of the two inverse-kinematics solutions to take.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum ElbowBranch {
+    /// θ2 > 0: the elbow bends counter-clockwise.
+    #[default]
+    Positive,
+    /// θ2 < 0: the elbow bends clockwise.
+    Negative,
+}
+
+/// Why an inverse-kinematics query was refused.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum IkError {
+    /// The point lies outside the annulus the arm can reach.
+    #[error(
+        "target ({x_m:.4}, {y_m:.4}) m is out of reach: distance {distance_m:.4} m, reachable {min_m:.4}..{max_m:.4} m"
+    )]
+    Unreachable {
+        /// Target x, m.
+        x_m: f64,
+        /// Target y, m.
+        y_m: f64,
+        /// Distance of the target from the shoulder, m.
+        distance_m: f64,
+        /// Closest reachable distance, m.
+        min_m: f64,
+        /// Farthest reachable distance, m.
+        max_m: f64,
+    },
+    /// The posture would be within the singularity margin (sin θ2 ≈ 0).
+    #[error(
+        "target ({x_m:.4}, {y_m:.4}) m needs |sin θ2| = {sin_theta2:.4}, inside the singularity margin {margin:.4}"
+    )]
+    NearSingular {
+        /// Target x, m.
+        x_m: f64,
+        /// Target y, m.
+        y_m: f64,
+        /// |sin θ2| the posture would have.
+        sin_theta2: f64,
+        /// The configured margin.
+        margin: f64,
+    },
+    /// A coordinate was NaN or infinite.
+    #[error("target coordinates are not finite")]
+    NotFinite,
+}
+
+/// Link lengths of the planar arm.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArmGeometry {
+    /// Upper-arm length l1, m.
+    pub l1_m: f64,
+    /// Forearm length l2, m.
+    pub l2_m: f64,
+}
+
+impl ArmGeometry {
+    /// Tip position `p = (l1 cos θ1 + l2 cos θ3, l1 sin θ1 + l2 sin θ3)`.
+    #[must_use]
+    pub fn forward(&self, q: JointAngles) -> Vec2 {
+        let t3 = q.theta1_rad + q.theta2_rad;
+        Vec2::new(
+            self.l1_m * q.theta1_rad.cos() + self.l2_m * t3.cos(),
+            self.l1_m * q.theta1_rad.sin() + self.l2_m * t3.sin(),
+        )
+    }
+
+    /// Elbow position `(l1 cos θ1, l1 sin θ1)`.
+    #[must_use]
+    pub fn elbow(&self, q: JointAngles) -> Vec2 {
+        Vec2::new(
+            self.l1_m * q.theta1_rad.cos(),
+            self.l1_m * q.theta1_rad.sin(),
+        )
+    }
+
+    /// The Jacobian of eq. 3,
+    /// `J = [[−l1 sin θ1 − l2 sin θ3, −l2 sin θ3], [l1 cos θ1 + l2 cos θ3, l2 cos θ3]]`.
+    #[must_use]
+    pub fn jacobian(&self, q: JointAngles) -> Mat2 {
+        let (s1, c1) = q.theta1_rad.sin_cos();
+        let (s3, c3) = (q.theta1_rad + q.theta2_rad).sin_cos();
+        Mat2::new(
+            -self.l1_m * s1 - self.l2_m * s3,
+            -self.l2_m * s3,
+            self.l1_m * c1 + self.l2_m * c3,
+            self.l2_m * c3,
+        )
+    }
+
+    /// Time derivative of the Jacobian for joint velocities `dq` (rad/s).
+    #[must_use]
+    pub fn jacobian_dot(&self, q: JointAngles, dq: Vec2) -> Mat2 {
+        let (s1, c1) = q.theta1_rad.sin_cos();
+        let (s3, c3) = (q.theta1_rad + q.theta2_rad).sin_cos();
+        let w1 = dq.x;
+        let w3 = dq.x + dq.y;
+        Mat2::new(
+            -self.l1_m * c1 * w1 - self.l2_m * c3 * w3,
+            -self.l2_m * c3 * w3,
+            -self.l1_m * s1 * w1 - self.l2_m * s3 * w3,
+            -self.l2_m * s3 * w3,
+        )
+    }
+
+    /// Inverse kinematics on the chosen elbow branch.
+    ///
+    /// Refuses targets out of reach and postures with `|sin θ2| < singularity_margin`
+    /// (where `det J = l1 l2 sin θ2` vanishes and stiffness maps blow up).
+    ///
+    /// # Errors
+    /// [`IkError`] names why the target was refused.
+    pub fn inverse(
+        &self,
+        p: Vec2,
+        branch: ElbowBranch,
+        singularity_margin: f64,
+    ) -> Result<JointAngles, IkError> {
+        if !p.is_finite() {
+            return Err(IkError::NotFinite);
+        }
+        let (l1, l2) = (self.l1_m, self.l2_m);
+        let d2 = p.dot(p);
+        let distance_m = d2.sqrt();
+        let (min_m, max_m) = ((l1 - l2).abs(), l1 + l2);
+        let cos2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
+        if !(-1.0..=1.0).contains(&cos2) {
+            return Err(IkError::Unreachable {
+                x_m: p.x,
+                y_m: p.y,
+                distance_m,
+                min_m,
+                max_m,
+            });
+        }
+        let sin_abs = (1.0 - cos2 * cos2).max(0.0).sqrt();
+        if sin_abs < singularity_margin {
+            return Err(IkError::NearSingular {
+                x_m: p.x,
+                y_m: p.y,
+                sin_theta2: sin_abs,
+                margin: singularity_margin,
+            });
+        }
+        let sin2 = match branch {
+            ElbowBranch::Positive => sin_abs,
+            ElbowBranch::Negative => -sin_abs,
+        };
+        let theta2 = sin2.atan2(cos2);
+        let theta1 = p.y.atan2(p.x) - (l2 * sin2).atan2(l1 + l2 * cos2);
+        Ok(JointAngles::new(theta1, theta2))
+    }
+
+    /// `|sin θ2|`, the distance from the singular (fully stretched or folded) posture.
+    #[must_use]
+    pub fn singularity_measure(q: JointAngles) -> f64 {
+        q.theta2_rad.sin().abs()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const ARM: ArmGeometry = ArmGeometry {
+        l1_m: 0.3,
+        l2_m: 0.25,
+    };
+
+    #[test]
+    fn forward_of_right_angle_posture() {
+        // θ1 = 0, θ2 = π/2: elbow at (0.3, 0), tip straight up from it at (0.3, 0.25).
+        let p = ARM.forward(JointAngles::new(0.0, std::f64::consts::FRAC_PI_2));
+        assert!((p.x - 0.3).abs() < 1e-12 && (p.y - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn jacobian_determinant_is_l1_l2_sin_theta2() {
+        let q = JointAngles::new(0.4, 1.1);
+        let det = ARM.jacobian(q).det();
+        assert!((det - 0.3 * 0.25 * 1.1_f64.sin()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let q = JointAngles::new(0.2, 1.3);
+        let j = ARM.jacobian(q);
+        let h = 1e-7;
+        let dp1 = (ARM.forward(JointAngles::new(q.theta1_rad + h, q.theta2_rad)) - ARM.forward(q))
+            * (1.0 / h);
+        let dp2 = (ARM.forward(JointAngles::new(q.theta1_rad, q.theta2_rad + h)) - ARM.forward(q))
+            * (1.0 / h);
+        assert!((j.a - dp1.x).abs() < 1e-6 && (j.c - dp1.y).abs() < 1e-6);
+        assert!((j.b - dp2.x).abs() < 1e-6 && (j.d - dp2.y).abs() < 1e-6);
+    }
+
+    #[test]
+    fn refuses_unreachable_and_singular_targets() {
+        let far = ARM.inverse(Vec2::new(0.6, 0.0), ElbowBranch::Positive, 0.05);
+        assert!(matches!(far, Err(IkError::Unreachable { .. })));
+        let stretched = ARM.inverse(Vec2::new(0.5499, 0.0), ElbowBranch::Positive, 0.05);
+        assert!(matches!(stretched, Err(IkError::NearSingular { .. })));
+        assert!(matches!(
+            ARM.inverse(Vec2::new(f64::NAN, 0.0), ElbowBranch::Positive, 0.05),
+            Err(IkError::NotFinite)
+        ));
+    }
+
+    proptest! {
+        #[test]
+        fn inverse_then_forward_round_trips(t1 in -1.5f64..1.5, t2 in 0.2f64..2.8, neg in any::<bool>()) {
+            let (t2, branch) = if neg { (-t2, ElbowBranch::Negative) } else { (t2, ElbowBranch::Positive) };
+            let p = ARM.forward(JointAngles::new(t1, t2));
+            let q = ARM.inverse(p, branch, 0.05).expect("reachable");
+            prop_assert!((q.theta2_rad - t2).abs() < 1e-9);
+            let back = ARM.forward(q);
+            prop_assert!((back - p).norm() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,141 @@
+//! Session metrics per stage segment (seed 000, Fig. 10-11).
+//!
+//! For each contiguous run of one stage: the mean distance between tip and target, the mean
+//! absolute error along the movement direction and across it, and the mean absolute patient
+//! force along each direction.
+
+use crate::math::Vec2;
+use crate::session::Sample;
+use crate::stage::Stage;
+use serde::{Deserialize, Serialize};
+
+/// Metrics of one stage segment.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SegmentMetrics {
+    /// Stage of the segment.
+    pub stage: Stage,
+    /// Start time, s.
+    pub start_secs: f64,
+    /// Duration, s.
+    pub duration_secs: f64,
+    /// Mean |tip − target|, m.
+    pub mean_distance_m: f64,
+    /// Mean |error · movement direction|, m.
+    pub mean_abs_error_movement_m: f64,
+    /// Mean |error · cross direction|, m.
+    pub mean_abs_error_cross_m: f64,
+    /// Mean |force · movement direction|, N.
+    pub mean_abs_force_movement_n: f64,
+    /// Mean |force · cross direction|, N.
+    pub mean_abs_force_cross_n: f64,
+    /// Number of samples.
+    pub samples: usize,
+}
+
+#[derive(Default)]
+struct Acc {
+    n: usize,
+    dist: f64,
+    em: f64,
+    ec: f64,
+    fm: f64,
+    fc: f64,
+}
+
+impl Acc {
+    fn add(&mut self, s: &Sample, u: Vec2, n: Vec2) {
+        let e = s.tip_m - s.target_m;
+        self.n += 1;
+        self.dist += e.norm();
+        self.em += e.dot(u).abs();
+        self.ec += e.dot(n).abs();
+        self.fm += s.force_n.dot(u).abs();
+        self.fc += s.force_n.dot(n).abs();
+    }
+
+    fn finish(&self, stage: Stage, start_secs: f64, duration_secs: f64) -> SegmentMetrics {
+        let k = 1.0 / self.n.max(1) as f64;
+        SegmentMetrics {
+            stage,
+            start_secs,
+            duration_secs,
+            mean_distance_m: self.dist * k,
+            mean_abs_error_movement_m: self.em * k,
+            mean_abs_error_cross_m: self.ec * k,
+            mean_abs_force_movement_n: self.fm * k,
+            mean_abs_force_cross_n: self.fc * k,
+            samples: self.n,
+        }
+    }
+}
+
+/// Metrics for each contiguous stage segment of `samples`; `movement_dir` is the unit vector
+/// of the movement direction, `dt_secs` the sample period.
+#[must_use]
+pub fn segment_metrics(
+    samples: &[Sample],
+    movement_dir: Vec2,
+    dt_secs: f64,
+) -> Vec<SegmentMetrics> {
+    let u = movement_dir;
+    let n = u.perp();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < samples.len() {
+        let stage = samples[i].stage;
+        let start = samples[i].t_secs;
+        let mut acc = Acc::default();
+        let mut j = i;
+        while j < samples.len() && samples[j].stage == stage {
+            acc.add(&samples[j], u, n);
+            j += 1;
+        }
+        let duration = samples[j - 1].t_secs - start + dt_secs;
+        out.push(acc.finish(stage, start, duration));
+        i = j;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn worked_segment() {
+        // Two passive samples with errors (3, 4) mm and (0, −2) mm, forces (1, −2) and (−3, 0) N,
+        // then one active sample. Movement along y.
+        let mk = |t: f64, stage, e: Vec2, f: Vec2| Sample {
+            t_secs: t,
+            stage,
+            tip_m: e,
+            force_n: f,
+            ..Sample::default()
+        };
+        let s = [
+            mk(
+                0.0,
+                Stage::Passive,
+                Vec2::new(0.003, 0.004),
+                Vec2::new(1.0, -2.0),
+            ),
+            mk(
+                0.001,
+                Stage::Passive,
+                Vec2::new(0.0, -0.002),
+                Vec2::new(-3.0, 0.0),
+            ),
+            mk(0.002, Stage::Active, Vec2::ZERO, Vec2::ZERO),
+        ];
+        let m = segment_metrics(&s, Vec2::new(0.0, 1.0), 0.001);
+        assert_eq!(m.len(), 2);
+        let p = m[0];
+        assert!((p.mean_distance_m - 0.0035).abs() < 1e-12); // (5 + 2) / 2 mm
+        assert!((p.mean_abs_error_movement_m - 0.003).abs() < 1e-12); // (4 + 2) / 2
+        assert!((p.mean_abs_error_cross_m - 0.0015).abs() < 1e-12); // (3 + 0) / 2
+        assert!((p.mean_abs_force_movement_n - 1.0).abs() < 1e-12); // (2 + 0) / 2
+        assert!((p.mean_abs_force_cross_n - 2.0).abs() < 1e-12); // (1 + 3) / 2
+        assert!((p.duration_secs - 0.002).abs() < 1e-12);
+        assert_eq!(m[1].stage, Stage::Active);
+    }
+}

@@ -1,0 +1,380 @@
+//! Sessions: what a run records, and the interim session file.
+//!
+//! The interim file (format version 1) is a simple block container, written append-only:
+//! the 8-byte magic `TONUSv1\n`, then blocks of `[tag: u8][length: u32 LE][payload]`:
+//! tag 1 the header (RON), tag 2 a batch of fixed-size little-endian sample records, tag 3 the
+//! events (RON), tag 4 the end marker (RON summary). A later format (MCAP) replaces it.
+//!
+//! Sample record, 86 bytes: `t_secs: f64`, `stage: u8`, `safety: u8`, then 19 × `f32`:
+//! target x, y; command x, y; tip x, y; tip velocity x, y; θ1, θ2; force x, y;
+//! six pressures (Pa); α.
+
+use crate::config::{PatientConfig, Protocol, RobotConfig};
+use crate::kinematics::JointAngles;
+use crate::math::Vec2;
+use crate::stage::Stage;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+
+/// Version of the interim session format.
+pub const FORMAT_VERSION: u32 = 1;
+/// Magic bytes at the start of every interim session file.
+pub const MAGIC: &[u8; 8] = b"TONUSv1\n";
+const TAG_HEADER: u8 = 1;
+const TAG_SAMPLES: u8 = 2;
+const TAG_EVENTS: u8 = 3;
+const TAG_END: u8 = 4;
+/// Bytes per stored sample.
+pub const SAMPLE_BYTES: usize = 8 + 2 + 19 * 4;
+/// Samples per block.
+const SAMPLES_PER_BLOCK: usize = 1000;
+
+/// Everything that describes a session except its samples and events.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SessionHeader {
+    /// Format version of the file.
+    pub format_version: u32,
+    /// Version of the software that wrote it.
+    pub software_version: String,
+    /// Patient pseudonym (never a name).
+    pub patient_pseudonym: String,
+    /// Device the session ran on (`simulator`, `udp://…`).
+    pub device: String,
+    /// Robot config in force.
+    pub robot: RobotConfig,
+    /// Protocol in force.
+    pub protocol: Protocol,
+    /// Virtual patient (simulator only).
+    pub patient: Option<PatientConfig>,
+    /// Random seed (simulator only).
+    pub seed: u64,
+    /// Stage at the start.
+    pub initial_stage: Stage,
+    /// Planned duration, s.
+    pub duration_secs: f64,
+    /// Control period, s.
+    pub dt_secs: f64,
+}
+
+/// Safety state recorded with each sample.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SafetyState {
+    /// Running normally.
+    #[default]
+    Ok,
+    /// Tripped into the safe state.
+    Tripped,
+}
+
+/// One tick of a session.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sample {
+    /// Time, s.
+    pub t_secs: f64,
+    /// Stage in force (the stage being moved to during a ramp).
+    pub stage: Stage,
+    /// Safety state.
+    pub safety: SafetyState,
+    /// Target position, m.
+    pub target_m: Vec2,
+    /// Command position, m.
+    pub command_m: Vec2,
+    /// Measured tip position, m.
+    pub tip_m: Vec2,
+    /// Tip velocity, m/s.
+    pub tip_velocity_m_per_s: Vec2,
+    /// Joint angles.
+    pub joints: JointAngles,
+    /// Measured handle force, N.
+    pub force_n: Vec2,
+    /// Muscle pressures, Pa.
+    pub pressures_pa: [f64; 6],
+    /// Hybrid-mode weight α (0 where unused).
+    pub alpha: f64,
+}
+
+/// What happened during a session besides the samples.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum EventKind {
+    /// Session started.
+    Started,
+    /// Stage change, with the parameters of the new stage.
+    StageChange {
+        /// Stage left.
+        from: Stage,
+        /// Stage entered.
+        to: Stage,
+        /// Control stiffness along the path, N/m.
+        movement_n_per_m: f64,
+        /// Control stiffness across the path, N/m.
+        cross_n_per_m: f64,
+        /// Ramp duration, s.
+        ramp_secs: f64,
+    },
+    /// A parameter was edited.
+    ParameterEdit {
+        /// Which parameter.
+        name: String,
+        /// New value (SI units).
+        value: f64,
+    },
+    /// A safety trip.
+    Trip {
+        /// Trip cause (`snake_case` name).
+        cause: String,
+        /// Details.
+        detail: String,
+    },
+    /// A therapist note.
+    Note {
+        /// Its text.
+        text: String,
+    },
+    /// Session ended.
+    Ended {
+        /// Why it ended.
+        reason: String,
+    },
+}
+
+/// An event with its time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Event {
+    /// Time, s.
+    pub t_secs: f64,
+    /// What happened.
+    pub kind: EventKind,
+}
+
+/// A whole session in memory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Session {
+    /// Header.
+    pub header: SessionHeader,
+    /// Samples, one per tick.
+    pub samples: Vec<Sample>,
+    /// Events in time order.
+    pub events: Vec<Event>,
+}
+
+/// A session file that could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// Not a Tonus session file.
+    #[error("not a Tonus session file (bad magic bytes)")]
+    BadMagic,
+    /// The file is empty.
+    #[error("the file is empty")]
+    Empty,
+    /// A newer or unknown format version.
+    #[error(
+        "unsupported session format version {found} (this Tonus reads version {FORMAT_VERSION})"
+    )]
+    WrongVersion {
+        /// Version found in the file.
+        found: u32,
+    },
+    /// The file ends inside a block or misses its header.
+    #[error("the file is truncated: {0}")]
+    Truncated(String),
+    /// A block is malformed.
+    #[error("the file is corrupt: {0}")]
+    Corrupt(String),
+    /// Writing failed.
+    #[error("write failed: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+fn put_block(w: &mut impl Write, tag: u8, payload: &[u8]) -> std::io::Result<()> {
+    let len = u32::try_from(payload.len()).map_err(|_| std::io::Error::other("block too large"))?;
+    w.write_all(&[tag])?;
+    w.write_all(&len.to_le_bytes())?;
+    w.write_all(payload)
+}
+
+fn encode_sample(s: &Sample, out: &mut Vec<u8>) {
+    out.extend_from_slice(&s.t_secs.to_le_bytes());
+    out.push(s.stage.code());
+    out.push(match s.safety {
+        SafetyState::Ok => 0,
+        SafetyState::Tripped => 1,
+    });
+    let p = s.pressures_pa;
+    let values = [
+        s.target_m.x,
+        s.target_m.y,
+        s.command_m.x,
+        s.command_m.y,
+        s.tip_m.x,
+        s.tip_m.y,
+        s.tip_velocity_m_per_s.x,
+        s.tip_velocity_m_per_s.y,
+        s.joints.theta1_rad,
+        s.joints.theta2_rad,
+        s.force_n.x,
+        s.force_n.y,
+        p[0],
+        p[1],
+        p[2],
+        p[3],
+        p[4],
+        p[5],
+        s.alpha,
+    ];
+    for v in values {
+        out.extend_from_slice(&(v as f32).to_le_bytes());
+    }
+}
+
+fn decode_sample(b: &[u8]) -> Result<Sample, SessionError> {
+    let f = |i: usize| -> f64 {
+        let o = 10 + 4 * i;
+        f64::from(f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]))
+    };
+    let mut t = [0u8; 8];
+    t.copy_from_slice(&b[..8]);
+    let stage = Stage::from_code(b[8])
+        .ok_or_else(|| SessionError::Corrupt(format!("unknown stage code {}", b[8])))?;
+    let safety = match b[9] {
+        0 => SafetyState::Ok,
+        1 => SafetyState::Tripped,
+        other => {
+            return Err(SessionError::Corrupt(format!(
+                "unknown safety code {other}"
+            )));
+        }
+    };
+    Ok(Sample {
+        t_secs: f64::from_le_bytes(t),
+        stage,
+        safety,
+        target_m: Vec2::new(f(0), f(1)),
+        command_m: Vec2::new(f(2), f(3)),
+        tip_m: Vec2::new(f(4), f(5)),
+        tip_velocity_m_per_s: Vec2::new(f(6), f(7)),
+        joints: JointAngles::new(f(8), f(9)),
+        force_n: Vec2::new(f(10), f(11)),
+        pressures_pa: [f(12), f(13), f(14), f(15), f(16), f(17)],
+        alpha: f(18),
+    })
+}
+
+/// Writes `session` to `w` in the interim format.
+///
+/// # Errors
+/// [`SessionError::Io`] when writing fails.
+pub fn write_session(w: &mut impl Write, session: &Session) -> Result<(), SessionError> {
+    w.write_all(MAGIC)?;
+    let header =
+        ron::to_string(&session.header).map_err(|e| SessionError::Corrupt(e.to_string()))?;
+    put_block(w, TAG_HEADER, header.as_bytes())?;
+    let mut buf = Vec::with_capacity(SAMPLES_PER_BLOCK * SAMPLE_BYTES);
+    for chunk in session.samples.chunks(SAMPLES_PER_BLOCK) {
+        buf.clear();
+        for s in chunk {
+            encode_sample(s, &mut buf);
+        }
+        put_block(w, TAG_SAMPLES, &buf)?;
+    }
+    let events =
+        ron::to_string(&session.events).map_err(|e| SessionError::Corrupt(e.to_string()))?;
+    put_block(w, TAG_EVENTS, events.as_bytes())?;
+    let end = format!("(samples: {})", session.samples.len());
+    put_block(w, TAG_END, end.as_bytes())?;
+    w.flush()?;
+    Ok(())
+}
+
+/// Reads a session from the bytes of an interim file.
+///
+/// # Errors
+/// [`SessionError`] saying what is wrong with the file.
+pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
+    if bytes.is_empty() {
+        return Err(SessionError::Empty);
+    }
+    if bytes.len() < MAGIC.len() || &bytes[..6] != b"TONUSv" {
+        return Err(SessionError::BadMagic);
+    }
+    if &bytes[..MAGIC.len()] != MAGIC {
+        let found = bytes[6].checked_sub(b'0').map_or(0, u32::from);
+        return Err(SessionError::WrongVersion { found });
+    }
+    let mut pos = MAGIC.len();
+    let mut header: Option<SessionHeader> = None;
+    let mut samples = Vec::new();
+    let mut events = Vec::new();
+    let mut ended = false;
+    while pos < bytes.len() {
+        if bytes.len() - pos < 5 {
+            return Err(SessionError::Truncated(format!(
+                "{} stray bytes at offset {pos}",
+                bytes.len() - pos
+            )));
+        }
+        let tag = bytes[pos];
+        let len = u32::from_le_bytes([
+            bytes[pos + 1],
+            bytes[pos + 2],
+            bytes[pos + 3],
+            bytes[pos + 4],
+        ]) as usize;
+        pos += 5;
+        if bytes.len() - pos < len {
+            return Err(SessionError::Truncated(format!(
+                "block at offset {} wants {len} bytes, {} left",
+                pos - 5,
+                bytes.len() - pos
+            )));
+        }
+        let payload = &bytes[pos..pos + len];
+        pos += len;
+        let text = || {
+            std::str::from_utf8(payload)
+                .map_err(|_| SessionError::Corrupt(format!("block {tag} is not UTF-8")))
+        };
+        match tag {
+            TAG_HEADER => {
+                let h: SessionHeader = ron::from_str(text()?)
+                    .map_err(|e| SessionError::Corrupt(format!("header: {e}")))?;
+                if h.format_version != FORMAT_VERSION {
+                    return Err(SessionError::WrongVersion {
+                        found: h.format_version,
+                    });
+                }
+                header = Some(h);
+            }
+            TAG_SAMPLES => {
+                if !len.is_multiple_of(SAMPLE_BYTES) {
+                    return Err(SessionError::Corrupt(format!(
+                        "sample block of {len} bytes is not a whole number of records"
+                    )));
+                }
+                for rec in payload.chunks_exact(SAMPLE_BYTES) {
+                    samples.push(decode_sample(rec)?);
+                }
+            }
+            TAG_EVENTS => {
+                let mut e: Vec<Event> = ron::from_str(text()?)
+                    .map_err(|e| SessionError::Corrupt(format!("events: {e}")))?;
+                events.append(&mut e);
+            }
+            TAG_END => ended = true,
+            other => {
+                return Err(SessionError::Corrupt(format!(
+                    "unknown block tag {other} at offset {}",
+                    pos - len - 5
+                )));
+            }
+        }
+    }
+    let header = header.ok_or_else(|| SessionError::Truncated("no header block".into()))?;
+    if !ended {
+        return Err(SessionError::Truncated("no end block".into()));
+    }
+    Ok(Session {
+        header,
+        samples,
+        events,
+    })
+}

@@ -1,0 +1,157 @@
+//! Rigid-body dynamics of the planar two-link arm (no gravity: the arm moves in a horizontal
+//! plane), with joint friction, the handle mass and the patient's limb mass at the tip.
+//!
+//! `M(q) q̈ + c(q, q̇) = τ_muscle + τ_friction + Jᵀ F_patient`, with
+//! `M = M_links + Jᵀ m_tip J` and `c = c_links + Jᵀ m_tip J̇ q̇`. Integrated by semi-implicit
+//! Euler at the control rate.
+
+use crate::config::{LinkDynamics, RobotConfig};
+use crate::kinematics::{ArmGeometry, JointAngles};
+use crate::math::{Mat2, Vec2};
+
+/// Joint range of the exoskeleton (mechanical stops), rad.
+const THETA1_RANGE: (f64, f64) = (-1.2, 2.2);
+/// Elbow range, rad.
+const THETA2_RANGE: (f64, f64) = (0.05, 2.9);
+/// Velocity scale of the smoothed Coulomb friction, rad/s.
+const COULOMB_SMOOTHING_RAD_PER_S: f64 = 0.01;
+
+/// State of the arm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmState {
+    /// Joint angles.
+    pub q: JointAngles,
+    /// Joint velocities, rad/s.
+    pub dq: Vec2,
+    /// Tip acceleration of the last step, m/s².
+    pub tip_accel_m_per_s2: Vec2,
+}
+
+/// The arm plant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmPlant {
+    geometry: ArmGeometry,
+    links: LinkDynamics,
+    tip_mass_kg: f64,
+    state: ArmState,
+}
+
+impl ArmPlant {
+    /// An arm at rest at `q`, carrying `limb_mass_kg` at the tip besides the handle.
+    #[must_use]
+    pub fn new(robot: &RobotConfig, q: JointAngles, limb_mass_kg: f64) -> Self {
+        Self {
+            geometry: robot.arm,
+            links: robot.links,
+            tip_mass_kg: robot.links.handle_mass_kg + limb_mass_kg,
+            state: ArmState {
+                q,
+                dq: Vec2::ZERO,
+                tip_accel_m_per_s2: Vec2::ZERO,
+            },
+        }
+    }
+
+    /// Present state.
+    #[must_use]
+    pub const fn state(&self) -> ArmState {
+        self.state
+    }
+
+    /// Tip position, m.
+    #[must_use]
+    pub fn tip_m(&self) -> Vec2 {
+        self.geometry.forward(self.state.q)
+    }
+
+    /// Tip velocity, m/s.
+    #[must_use]
+    pub fn tip_velocity_m_per_s(&self) -> Vec2 {
+        self.geometry.jacobian(self.state.q) * self.state.dq
+    }
+
+    /// Joint-space inertia of the links alone (the standard two-link form).
+    fn link_inertia(&self, q: JointAngles) -> Mat2 {
+        let l = &self.links;
+        let l1 = self.geometry.l1_m;
+        let c2 = q.theta2_rad.cos();
+        let m22 = l.i2_kg_m2 + l.m2_kg * l.lc2_m * l.lc2_m;
+        let m12 = m22 + l.m2_kg * l1 * l.lc2_m * c2;
+        let m11 = l.i1_kg_m2
+            + l.m1_kg * l.lc1_m * l.lc1_m
+            + l.i2_kg_m2
+            + l.m2_kg * (l1 * l1 + l.lc2_m * l.lc2_m + 2.0 * l1 * l.lc2_m * c2);
+        Mat2::symmetric(m11, m12, m22)
+    }
+
+    /// Advances by `dt_secs` under muscle torque `tau_muscle_nm` and patient force `force_n`.
+    pub fn step(&mut self, tau_muscle_nm: Vec2, force_n: Vec2, dt_secs: f64) {
+        let ArmState { q, dq, .. } = self.state;
+        let j = self.geometry.jacobian(q);
+        let jd = self.geometry.jacobian_dot(q, dq);
+        let m = self.link_inertia(q) + j.transpose() * j * self.tip_mass_kg;
+        let h = self.links.m2_kg * self.geometry.l1_m * self.links.lc2_m * q.theta2_rad.sin();
+        let coriolis = Vec2::new(-h * (2.0 * dq.x * dq.y + dq.y * dq.y), h * dq.x * dq.x);
+        let tip_bias = j.transpose() * (jd * dq) * self.tip_mass_kg;
+        let fr = self.links.coulomb_nm;
+        let friction = Vec2::new(
+            -self.links.viscous_nms_per_rad * dq.x
+                - fr * (dq.x / COULOMB_SMOOTHING_RAD_PER_S).tanh(),
+            -self.links.viscous_nms_per_rad * dq.y
+                - fr * (dq.y / COULOMB_SMOOTHING_RAD_PER_S).tanh(),
+        );
+        let tau = tau_muscle_nm + friction + j.transpose() * force_n - coriolis - tip_bias;
+        let ddq = m.inverse().map_or(Vec2::ZERO, |mi| mi * tau);
+        let mut dq_new = dq + ddq * dt_secs;
+        let mut q_new = JointAngles::new(
+            q.theta1_rad + dq_new.x * dt_secs,
+            q.theta2_rad + dq_new.y * dt_secs,
+        );
+        // Mechanical stops: the joint stops dead at its limit.
+        if q_new.theta1_rad < THETA1_RANGE.0 || q_new.theta1_rad > THETA1_RANGE.1 {
+            q_new.theta1_rad = q_new.theta1_rad.clamp(THETA1_RANGE.0, THETA1_RANGE.1);
+            dq_new.x = 0.0;
+        }
+        if q_new.theta2_rad < THETA2_RANGE.0 || q_new.theta2_rad > THETA2_RANGE.1 {
+            q_new.theta2_rad = q_new.theta2_rad.clamp(THETA2_RANGE.0, THETA2_RANGE.1);
+            dq_new.y = 0.0;
+        }
+        let accel = j * ddq + jd * dq;
+        self.state = ArmState {
+            q: q_new,
+            dq: dq_new,
+            tip_accel_m_per_s2: accel,
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tip_force_accelerates_a_straight_arm_by_f_over_m() {
+        // Free arm (no friction), at rest; a tip force perpendicular to a folded posture.
+        // Check against the kinetic-energy balance: work done = ½ q̇ᵀ M q̇ after a short push.
+        let mut robot = RobotConfig::simulator_default();
+        robot.links.viscous_nms_per_rad = 0.0;
+        robot.links.coulomb_nm = 0.0;
+        let q0 = JointAngles::new(0.2, 1.5);
+        let mut arm = ArmPlant::new(&robot, q0, 1.0);
+        let f = Vec2::new(0.0, 2.0);
+        let mut work = 0.0;
+        for _ in 0..100 {
+            let v_before = arm.tip_velocity_m_per_s();
+            arm.step(Vec2::ZERO, f, 1e-4);
+            let v_after = arm.tip_velocity_m_per_s();
+            work += f.dot((v_before + v_after) * 0.5) * 1e-4;
+        }
+        let s = arm.state();
+        let m = arm.link_inertia(s.q) + {
+            let j = robot.arm.jacobian(s.q);
+            j.transpose() * j * (robot.links.handle_mass_kg + 1.0)
+        };
+        let ke = 0.5 * s.dq.dot(m * s.dq);
+        assert!((ke - work).abs() / work < 0.02, "KE {ke} vs work {work}");
+    }
+}

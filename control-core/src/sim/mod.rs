@@ -1,0 +1,193 @@
+//! The built-in simulator (SPEC §4): the pneumatic-muscle arm, its sensors and a virtual
+//! patient, deterministic from a seed and stepped on a simulated clock.
+//!
+//! Use it like a device: [`Simulator::read`] the sensors, [`Simulator::write`] the valve
+//! commands, [`Simulator::step`] the physics by one period.
+
+pub mod arm;
+pub mod muscle;
+pub mod patient;
+pub mod rng;
+
+use crate::config::{PatientConfig, RobotConfig};
+use crate::kinematics::{IkError, JointAngles};
+use crate::math::Vec2;
+use crate::trajectory::Trajectory;
+use arm::ArmPlant;
+use muscle::MuscleBank;
+use patient::{Patient, PatientForce};
+use rng::Rng;
+
+/// One sample of the simulated sensors (sample-and-hold at the loop rate).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SensorFrame {
+    /// Time of the sample, s.
+    pub t_secs: f64,
+    /// Encoder joint angles, quantized.
+    pub joints: JointAngles,
+    /// Handle force (patient on robot), noisy, quantized and limited to the sensor range, N.
+    pub force_n: Vec2,
+    /// Muscle pressures `[1+, 1−, 2+, 2−, 3+, 3−]`, Pa.
+    pub pressures_pa: [f64; 6],
+}
+
+/// The plant's true state, for recording and tests (a real robot has no such thing).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PlantTruth {
+    /// True tip position, m.
+    pub tip_m: Vec2,
+    /// True tip velocity, m/s.
+    pub tip_velocity_m_per_s: Vec2,
+    /// The patient's force of the last step.
+    pub patient: PatientForce,
+}
+
+/// The simulator.
+#[derive(Clone, Debug)]
+pub struct Simulator {
+    robot: RobotConfig,
+    arm: ArmPlant,
+    muscles: MuscleBank,
+    patient: Patient,
+    trajectory: Trajectory,
+    sensor_rng: Rng,
+    dt_secs: f64,
+    tick: u64,
+    last_patient: PatientForce,
+    encoder_step_rad: f64,
+}
+
+fn quantize(v: f64, step: f64) -> f64 {
+    if step > 0.0 {
+        (v / step).round() * step
+    } else {
+        v
+    }
+}
+
+impl Simulator {
+    /// A simulator with the arm at rest on the start of `trajectory`, muscles empty.
+    ///
+    /// # Errors
+    /// [`IkError`] when the start of the trajectory is out of reach.
+    pub fn new(
+        robot: &RobotConfig,
+        patient: PatientConfig,
+        trajectory: Trajectory,
+        seed: u64,
+    ) -> Result<Self, IkError> {
+        let dt_secs = 1.0 / robot.rate_hz;
+        let q0 = robot.arm.inverse(
+            trajectory.at(0.0).position_m,
+            robot.elbow,
+            robot.singularity_margin,
+        )?;
+        let rest = robot
+            .arm
+            .inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin)?;
+        let limb = patient.limb_mass_kg;
+        Ok(Self {
+            robot: robot.clone(),
+            arm: ArmPlant::new(robot, q0, limb),
+            muscles: MuscleBank::new(robot.muscles, rest, [0.0; 6]),
+            patient: Patient::new(patient, seed, dt_secs),
+            trajectory,
+            sensor_rng: Rng::new(seed, 0x5345_4E53),
+            dt_secs,
+            tick: 0,
+            last_patient: PatientForce::default(),
+            encoder_step_rad: robot.sensors.tip_resolution_m / (robot.arm.l1_m + robot.arm.l2_m),
+        })
+    }
+
+    /// The simulation period, s.
+    #[must_use]
+    pub const fn dt_secs(&self) -> f64 {
+        self.dt_secs
+    }
+
+    /// Simulated time, s.
+    #[must_use]
+    pub fn t_secs(&self) -> f64 {
+        self.tick as f64 * self.dt_secs
+    }
+
+    /// The virtual patient.
+    #[must_use]
+    pub const fn patient(&self) -> &Patient {
+        &self.patient
+    }
+
+    /// Tells the virtual patient the stage (what the therapist says to the patient).
+    pub fn instruct_patient(&mut self, stage: crate::stage::Stage) {
+        self.patient.instruct(stage, self.trajectory.direction_rad);
+    }
+
+    /// Fills the muscles to `pressures_pa` at once (pre-charging before a session starts).
+    pub fn precharge(&mut self, pressures_pa: [f64; 6]) {
+        self.muscles = MuscleBank::new(
+            self.robot.muscles,
+            self.robot
+                .arm
+                .inverse(
+                    self.robot.rest_tip_m,
+                    self.robot.elbow,
+                    self.robot.singularity_margin,
+                )
+                .unwrap_or_default(),
+            pressures_pa,
+        );
+    }
+
+    /// Reads the sensors.
+    pub fn read(&mut self) -> SensorFrame {
+        let s = self.arm.state();
+        let joints = JointAngles::new(
+            quantize(s.q.theta1_rad, self.encoder_step_rad),
+            quantize(s.q.theta2_rad, self.encoder_step_rad),
+        );
+        let limb = self.patient.config().limb_mass_kg;
+        let true_force = self.last_patient.total_n - s.tip_accel_m_per_s2 * limb;
+        let sc = &self.robot.sensors;
+        let mut axis = |f: f64| {
+            let noisy = f + sc.force_noise_n * self.sensor_rng.gaussian();
+            quantize(noisy, sc.force_resolution_n).clamp(-sc.force_range_n, sc.force_range_n)
+        };
+        let force_n = Vec2::new(axis(true_force.x), axis(true_force.y));
+        SensorFrame {
+            t_secs: self.t_secs(),
+            joints,
+            force_n,
+            pressures_pa: self.muscles.pressures_pa(),
+        }
+    }
+
+    /// Commands the valves, Pa.
+    pub fn write(&mut self, pressures_pa: [f64; 6]) {
+        self.muscles.command(pressures_pa);
+    }
+
+    /// Advances the physics by one period.
+    pub fn step(&mut self) {
+        let t = self.t_secs();
+        let tip = self.arm.tip_m();
+        let vel = self.arm.tip_velocity_m_per_s();
+        let target = self.trajectory.at(t);
+        self.last_patient = self.patient.step(t, target, tip, vel, self.dt_secs);
+        let state = self.arm.state();
+        let tau = self.muscles.joint_torque(state.q, state.dq);
+        self.arm.step(tau, self.last_patient.total_n, self.dt_secs);
+        self.muscles.step(self.dt_secs);
+        self.tick += 1;
+    }
+
+    /// The plant's true state.
+    #[must_use]
+    pub fn truth(&self) -> PlantTruth {
+        PlantTruth {
+            tip_m: self.arm.tip_m(),
+            tip_velocity_m_per_s: self.arm.tip_velocity_m_per_s(),
+            patient: self.last_patient,
+        }
+    }
+}

@@ -1,0 +1,248 @@
+//! Virtual patients (SPEC §4): `none` (limb mass only), `healthy` and `impaired`.
+//!
+//! A voluntary patient tracks the target on the screen like a human operator:
+//! - vision is delayed by the visuomotor delay `d_v` (drawn per seed from the configured
+//!   range); the patient extrapolates the slow, predictable target over that delay;
+//! - a slow visual correction integrates the seen error `p(t−d_v) − x(t−d_v)`, so residual
+//!   offsets caused by the robot are worked away;
+//! - the arm is an impedance around the intended position `x_des` (the extrapolated target
+//!   plus the correction), acting on the felt hand position delayed by the reflex delay `d_p`:
+//!   `F = K_h (x_des − x(t−d_p)) + B_h (ẋ_des − ẋ(t−d_p))`, limited to the maximum force;
+//! - motor noise is band-limited and grows with the force (signal-dependent noise), tremor is a
+//!   sinusoid in a fixed direction, spasticity a velocity-dependent resistance above a
+//!   threshold speed, and the limb has passive damping. The limb mass rides on the handle;
+//! - effort is split over the directions as the therapist instructed for the stage
+//!   (`PatientConfig::focus`): where the robot holds the path the patient relaxes across it and
+//!   concentrates on moving along it, as seed 000 reads its own force data ("the subjects
+//!   concentrated on the operation on movement direction"); in passive they go along with the
+//!   robot (the "slacking" of assisted subjects, Emken et al. 2007, seed 000 ref. 8). The split
+//!   scales the arm stiffness, damping and visual correction along each direction.
+
+use crate::config::{EffortSplit, PatientConfig};
+use crate::math::{Mat2, Vec2};
+use crate::sim::rng::Rng;
+use crate::stage::Stage;
+use crate::trajectory::TargetState;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Seen {
+    target: TargetState,
+    tip_m: Vec2,
+    tip_velocity_m_per_s: Vec2,
+}
+
+/// The force the patient exerts, with its parts.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PatientForce {
+    /// Total force the patient exerts on the handle (the limb's inertia excluded), N.
+    pub total_n: Vec2,
+    /// The voluntary part (tracking), N.
+    pub voluntary_n: Vec2,
+}
+
+/// A virtual patient.
+#[derive(Clone, Debug)]
+pub struct Patient {
+    cfg: PatientConfig,
+    rng: Rng,
+    visual_delay_ticks: usize,
+    proprio_delay_ticks: usize,
+    visual_delay_secs: f64,
+    history: Vec<Seen>,
+    head: usize,
+    filled: usize,
+    correction_m: Vec2,
+    noise_n: Vec2,
+    tremor_dir: Vec2,
+    tremor_phase_rad: f64,
+    effort: Mat2,
+}
+
+/// Largest visual correction the patient builds up, m.
+const MAX_CORRECTION_M: f64 = 0.05;
+
+impl Patient {
+    /// A patient from `cfg`, with its random draws from `seed`, stepped every `dt_secs`.
+    #[must_use]
+    pub fn new(cfg: PatientConfig, seed: u64, dt_secs: f64) -> Self {
+        let mut rng = Rng::new(seed, 0x5041_5449);
+        let [lo, hi] = cfg.visual_delay_secs;
+        let visual_delay_secs = if hi > lo { rng.range(lo, hi) } else { lo };
+        let visual_delay_ticks = (visual_delay_secs / dt_secs).round() as usize;
+        let proprio_delay_ticks = (cfg.proprio_delay_secs / dt_secs).round() as usize;
+        let tremor_dir = Vec2::from_angle(rng.range(0.0, std::f64::consts::PI));
+        let tremor_phase_rad = rng.range(0.0, std::f64::consts::TAU);
+        let len = visual_delay_ticks.max(proprio_delay_ticks) + 1;
+        Self {
+            cfg,
+            rng,
+            visual_delay_ticks,
+            proprio_delay_ticks,
+            visual_delay_secs,
+            history: vec![Seen::default(); len],
+            head: 0,
+            filled: 0,
+            correction_m: Vec2::ZERO,
+            noise_n: Vec2::ZERO,
+            tremor_dir,
+            tremor_phase_rad,
+            effort: Mat2::IDENTITY,
+        }
+    }
+
+    /// Tells the patient which stage they are in and which way the target moves: they spread
+    /// their effort accordingly.
+    pub fn instruct(&mut self, stage: Stage, movement_angle_rad: f64) {
+        let EffortSplit { movement, cross } = self.cfg.focus.get(stage);
+        self.effort = Mat2::oriented(movement_angle_rad, movement, cross);
+    }
+
+    /// The visuomotor delay this patient drew, s.
+    #[must_use]
+    pub const fn visual_delay_secs(&self) -> f64 {
+        self.visual_delay_secs
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub const fn config(&self) -> &PatientConfig {
+        &self.cfg
+    }
+
+    fn delayed(&self, ticks: usize) -> Seen {
+        let back = ticks.min(self.filled.saturating_sub(1));
+        let len = self.history.len();
+        self.history[(self.head + len - back) % len]
+    }
+
+    /// One step: the patient sees the target and their tip at time `t_secs` and pushes.
+    pub fn step(
+        &mut self,
+        t_secs: f64,
+        target: TargetState,
+        tip_m: Vec2,
+        tip_velocity_m_per_s: Vec2,
+        dt_secs: f64,
+    ) -> PatientForce {
+        let len = self.history.len();
+        self.head = (self.head + 1) % len;
+        self.history[self.head] = Seen {
+            target,
+            tip_m,
+            tip_velocity_m_per_s,
+        };
+        self.filled = (self.filled + 1).min(len);
+        let c = &self.cfg;
+        let v = tip_velocity_m_per_s;
+        let mut total = v * (-c.passive_damping_ns_per_m);
+        let speed = v.norm();
+        if c.spastic_damping_ns_per_m > 0.0 && speed > c.spastic_threshold_m_per_s {
+            total -=
+                v * (c.spastic_damping_ns_per_m * (speed - c.spastic_threshold_m_per_s) / speed);
+        }
+        if !c.voluntary {
+            return PatientForce {
+                total_n: total,
+                voluntary_n: Vec2::ZERO,
+            };
+        }
+        let seen = self.delayed(self.visual_delay_ticks);
+        let felt = self.delayed(self.proprio_delay_ticks);
+        let d = self.visual_delay_secs;
+        let predicted = seen.target.position_m + seen.target.velocity_m_per_s * d;
+        let error = seen.target.position_m - seen.tip_m;
+        let g = self.effort;
+        self.correction_m = (self.correction_m + g * error * (c.visual_correction_per_s * dt_secs))
+            .clamp_norm(MAX_CORRECTION_M);
+        let desired = predicted + self.correction_m;
+        let voluntary = (g
+            * ((desired - felt.tip_m) * c.arm_stiffness_n_per_m
+                + (seen.target.velocity_m_per_s - felt.tip_velocity_m_per_s)
+                    * c.arm_damping_ns_per_m))
+            .clamp_norm(c.max_force_n);
+        // Band-limited, signal-dependent motor noise (Ornstein–Uhlenbeck per axis).
+        let sigma = c.noise_base_n + c.noise_signal_ratio * voluntary.norm();
+        let tau = 1.0 / (std::f64::consts::TAU * c.noise_bandwidth_hz);
+        let a = dt_secs / tau;
+        let kick = sigma * (2.0 * a).sqrt();
+        self.noise_n =
+            self.noise_n * (1.0 - a) + Vec2::new(self.rng.gaussian(), self.rng.gaussian()) * kick;
+        let tremor = self.tremor_dir
+            * (c.tremor_amplitude_n
+                * (std::f64::consts::TAU * c.tremor_frequency_hz * t_secs + self.tremor_phase_rad)
+                    .sin());
+        total += voluntary + self.noise_n + tremor;
+        PatientForce {
+            total_n: total,
+            voluntary_n: voluntary,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn delay_is_drawn_from_the_configured_range_and_is_reproducible() {
+        let cfg = PatientConfig::builtin("healthy").expect("healthy");
+        for seed in 0..20 {
+            let a = Patient::new(cfg.clone(), seed, 0.001);
+            let b = Patient::new(cfg.clone(), seed, 0.001);
+            assert!((0.15..=0.20).contains(&a.visual_delay_secs()));
+            assert!((a.visual_delay_secs() - b.visual_delay_secs()).abs() < f64::EPSILON);
+        }
+    }
+
+    #[test]
+    fn none_only_damps() {
+        let cfg = PatientConfig::builtin("none").expect("none");
+        let mut p = Patient::new(cfg, 1, 0.001);
+        let t = TargetState::default();
+        let f = p.step(0.0, t, Vec2::ZERO, Vec2::new(0.1, 0.0), 0.001);
+        assert!((f.total_n.x + 0.2).abs() < 1e-12 && f.total_n.y.abs() < 1e-12);
+    }
+
+    #[test]
+    fn healthy_pushes_toward_a_target_it_has_seen() {
+        let cfg = PatientConfig::builtin("healthy").expect("healthy");
+        let mut p = Patient::new(
+            PatientConfig {
+                noise_base_n: 0.0,
+                noise_signal_ratio: 0.0,
+                tremor_amplitude_n: 0.0,
+                ..cfg
+            },
+            1,
+            0.001,
+        );
+        let t = TargetState {
+            position_m: Vec2::new(0.0, 0.01),
+            velocity_m_per_s: Vec2::ZERO,
+        };
+        let mut f = PatientForce::default();
+        for i in 0..300 {
+            f = p.step(f64::from(i) * 0.001, t, Vec2::ZERO, Vec2::ZERO, 0.001);
+        }
+        // 10 mm short, K_h = 300 N/m: at least 3 N toward +y.
+        assert!(
+            f.voluntary_n.y >= 3.0 && f.voluntary_n.x.abs() < 1e-9,
+            "{f:?}"
+        );
+    }
+
+    #[test]
+    fn impaired_is_weak() {
+        let cfg = PatientConfig::builtin("impaired").expect("impaired");
+        let max = cfg.max_force_n;
+        let mut p = Patient::new(cfg, 3, 0.001);
+        let t = TargetState {
+            position_m: Vec2::new(0.0, 0.5),
+            velocity_m_per_s: Vec2::ZERO,
+        };
+        for i in 0..500 {
+            let f = p.step(f64::from(i) * 0.001, t, Vec2::ZERO, Vec2::ZERO, 0.001);
+            assert!(f.voluntary_n.norm() <= max + 1e-9);
+        }
+    }
+}

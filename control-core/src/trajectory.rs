@@ -1,0 +1,89 @@
+//! Target trajectories the patient follows (seed 000, eq. 14–15).
+
+use crate::math::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// A target oscillating along a straight line: `p(t) = c + A sin(ω t) u`, `u = (cos φ, sin φ)`.
+///
+/// The seed-000 experiment is `c = (0.350, 0.160)` m, `A = 0.040` m, `ω = 0.1` rad/s, φ = π/2
+/// (movement along y, cross direction along x).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    /// Centre of the path, m.
+    pub centre_m: Vec2,
+    /// Amplitude along the path, m.
+    pub amplitude_m: f64,
+    /// Angular frequency, rad/s.
+    pub omega_rad_per_s: f64,
+    /// Movement direction φ from the x axis, rad.
+    pub direction_rad: f64,
+}
+
+/// Target position and velocity at one instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TargetState {
+    /// Position, m.
+    pub position_m: Vec2,
+    /// Velocity, m/s.
+    pub velocity_m_per_s: Vec2,
+}
+
+impl Trajectory {
+    /// The seed-000 tracking target.
+    #[must_use]
+    pub const fn seed000() -> Self {
+        Self {
+            centre_m: Vec2::new(0.350, 0.160),
+            amplitude_m: 0.040,
+            omega_rad_per_s: 0.1,
+            direction_rad: std::f64::consts::FRAC_PI_2,
+        }
+    }
+
+    /// Unit vector of the movement direction.
+    #[must_use]
+    pub fn movement_dir(&self) -> Vec2 {
+        Vec2::from_angle(self.direction_rad)
+    }
+
+    /// Unit vector of the cross direction (movement turned by +90°).
+    #[must_use]
+    pub fn cross_dir(&self) -> Vec2 {
+        self.movement_dir().perp()
+    }
+
+    /// Target at time `t_secs`.
+    #[must_use]
+    pub fn at(&self, t_secs: f64) -> TargetState {
+        let u = self.movement_dir();
+        let (s, c) = (self.omega_rad_per_s * t_secs).sin_cos();
+        TargetState {
+            position_m: self.centre_m + u * (self.amplitude_m * s),
+            velocity_m_per_s: u * (self.amplitude_m * self.omega_rad_per_s * c),
+        }
+    }
+
+    /// The two ends of the path, m.
+    #[must_use]
+    pub fn endpoints(&self) -> [Vec2; 2] {
+        let u = self.movement_dir() * self.amplitude_m;
+        [self.centre_m - u, self.centre_m + u]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed000_target_values() {
+        let tr = Trajectory::seed000();
+        // t = 5π s: sin(0.5π) = 1 → p = (350, 200) mm, velocity 0.
+        let s = tr.at(5.0 * std::f64::consts::PI);
+        assert!((s.position_m.x - 0.350).abs() < 1e-12 && (s.position_m.y - 0.200).abs() < 1e-12);
+        assert!(s.velocity_m_per_s.norm() < 1e-12);
+        // t = 0: p = (350, 160) mm moving at 4 mm/s along +y.
+        let s = tr.at(0.0);
+        assert!((s.velocity_m_per_s.y - 0.004).abs() < 1e-12);
+    }
+}
