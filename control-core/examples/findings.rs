@@ -16,11 +16,8 @@ fn main() {
     let duration: f64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(100.0);
     let read = |p: &str| std::fs::read_to_string(p).expect(p);
     let robot = RobotConfig::from_ron(&read("assets/robot/simulator.ron")).expect("robot");
-    let base =
-        Protocol::from_ron(&read("assets/protocols/seed000_tracking.ron")).expect("protocol");
-    let patient = |n: &str| {
-        PatientConfig::from_ron(&read(&format!("assets/patients/{n}.ron"))).expect("patient")
-    };
+    let base = Protocol::from_ron(&read("assets/protocols/seed000_tracking.ron")).expect("protocol");
+    let patient = |n: &str| PatientConfig::from_ron(&read(&format!("assets/patients/{n}.ron"))).expect("patient");
     let run = |p: &str, stage: Stage, mech: f64, seed: u64| -> SegmentMetrics {
         let mut protocol = base.clone();
         protocol.mech_stiffness_n_per_m = mech;
@@ -34,11 +31,7 @@ fn main() {
             patient_pseudonym: "P-000".into(),
         };
         let session = HeadlessRunner::new(setup).expect("setup").run(|_, _| {});
-        let m = segment_metrics(
-            &session.samples,
-            protocol.trajectory.movement_dir(),
-            session.header.dt_secs,
-        )[0];
+        let m = segment_metrics(&session.samples, protocol.trajectory.movement_dir(), session.header.dt_secs)[0];
         println!(
             "| {p} | {stage} | {mech} | {seed} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
             m.mean_distance_m * 1e3,
@@ -56,18 +49,10 @@ fn main() {
     let mechs = [40.0, 83.0, 160.0];
     let mut ok = [true; 4];
     for seed in 1..=seeds {
-        let none: Vec<_> = mechs
-            .iter()
-            .map(|&k| run("none", Stage::Passive, k, seed))
-            .collect();
-        ok[0] &= none[0].mean_distance_m > none[1].mean_distance_m
-            && none[1].mean_distance_m > none[2].mean_distance_m;
-        let act: Vec<_> = mechs
-            .iter()
-            .map(|&k| run("healthy", Stage::Active, k, seed))
-            .collect();
-        ok[1] &= act[0].mean_distance_m < act[1].mean_distance_m
-            && act[1].mean_distance_m < act[2].mean_distance_m;
+        let none: Vec<_> = mechs.iter().map(|&k| run("none", Stage::Passive, k, seed)).collect();
+        ok[0] &= none[0].mean_distance_m > none[1].mean_distance_m && none[1].mean_distance_m > none[2].mean_distance_m;
+        let act: Vec<_> = mechs.iter().map(|&k| run("healthy", Stage::Active, k, seed)).collect();
+        ok[1] &= act[0].mean_distance_m < act[1].mean_distance_m && act[1].mean_distance_m < act[2].mean_distance_m;
         let p = run("healthy", Stage::Passive, 83.0, seed);
         let aa = run("healthy", Stage::ActiveAssistive, 83.0, seed);
         let a = act[1];

@@ -55,11 +55,8 @@ impl CommandParams {
         let dir = force_n * (1.0 / f);
         match self.law {
             VelocityLaw::UnitVector => dir * self.v_max_m_per_s,
-            VelocityLaw::Proportional {
-                virtual_damping_ns_per_m,
-            } => {
-                let speed =
-                    ((f - self.dead_band_n) / virtual_damping_ns_per_m).min(self.v_max_m_per_s);
+            VelocityLaw::Proportional { virtual_damping_ns_per_m } => {
+                let speed = ((f - self.dead_band_n) / virtual_damping_ns_per_m).min(self.v_max_m_per_s);
                 dir * speed
             }
         }
@@ -101,10 +98,7 @@ impl CommandGenerator {
     /// Starts command creation for `stage` from the command `start_m` (bumpless start).
     #[must_use]
     pub const fn new(stage: Stage, start_m: Vec2) -> Self {
-        Self {
-            stage,
-            integrated_m: start_m,
-        }
+        Self { stage, integrated_m: start_m }
     }
 
     /// The stage this generator creates commands for.
@@ -114,27 +108,13 @@ impl CommandGenerator {
     }
 
     /// One step: creates the command from the target, the patient force and the tip state.
-    pub fn update(
-        &mut self,
-        params: &CommandParams,
-        inputs: &CommandInputs,
-        dt_secs: f64,
-    ) -> Command {
-        let CommandInputs {
-            target,
-            force_n,
-            tip_m,
-            tip_velocity_m_per_s,
-            movement_dir: u,
-        } = *inputs;
+    pub fn update(&mut self, params: &CommandParams, inputs: &CommandInputs, dt_secs: f64) -> Command {
+        let CommandInputs { target, force_n, tip_m, tip_velocity_m_per_s, movement_dir: u } = *inputs;
         let n = u.perp();
         match self.stage {
             Stage::Passive => {
                 self.integrated_m = target.position_m;
-                Command {
-                    position_m: target.position_m,
-                    velocity_m_per_s: target.velocity_m_per_s,
-                }
+                Command { position_m: target.position_m, velocity_m_per_s: target.velocity_m_per_s }
             }
             Stage::ActiveAssistive => {
                 let v = params.velocity(force_n);
@@ -150,10 +130,7 @@ impl CommandGenerator {
             Stage::Active => {
                 let v = params.velocity(force_n);
                 self.integrated_m += v * dt_secs;
-                Command {
-                    position_m: self.integrated_m,
-                    velocity_m_per_s: v,
-                }
+                Command { position_m: self.integrated_m, velocity_m_per_s: v }
             }
             Stage::Resistive => {
                 let s = tip_m.dot(u);
@@ -161,8 +138,7 @@ impl CommandGenerator {
                 self.integrated_m = u * s + n * cross;
                 Command {
                     position_m: self.integrated_m,
-                    velocity_m_per_s: u * tip_velocity_m_per_s.dot(u)
-                        + n * target.velocity_m_per_s.dot(n),
+                    velocity_m_per_s: u * tip_velocity_m_per_s.dot(u) + n * target.velocity_m_per_s.dot(n),
                 }
             }
         }
@@ -173,12 +149,8 @@ impl CommandGenerator {
 mod tests {
     use super::*;
 
-    const UNIT: CommandParams = CommandParams {
-        v_max_m_per_s: 0.02,
-        dead_band_n: 0.5,
-        law: VelocityLaw::UnitVector,
-        force_filter_hz: 1000.0,
-    };
+    const UNIT: CommandParams =
+        CommandParams { v_max_m_per_s: 0.02, dead_band_n: 0.5, law: VelocityLaw::UnitVector, force_filter_hz: 1000.0 };
 
     #[test]
     fn unit_vector_law_with_dead_band() {
@@ -190,12 +162,7 @@ mod tests {
 
     #[test]
     fn proportional_law_is_capped() {
-        let p = CommandParams {
-            law: VelocityLaw::Proportional {
-                virtual_damping_ns_per_m: 100.0,
-            },
-            ..UNIT
-        };
+        let p = CommandParams { law: VelocityLaw::Proportional { virtual_damping_ns_per_m: 100.0 }, ..UNIT };
         // (2.5 − 0.5) N / 100 N·s/m = 0.02 m/s along x.
         assert!((p.velocity(Vec2::new(1.5, 0.0)).x - 0.01).abs() < 1e-12);
         assert!((p.velocity(Vec2::new(50.0, 0.0)).x - 0.02).abs() < 1e-12);
@@ -205,22 +172,14 @@ mod tests {
     fn active_assistive_moves_only_along_the_path() {
         let u = Vec2::new(0.0, 1.0);
         let mut g = CommandGenerator::new(Stage::ActiveAssistive, Vec2::new(0.35, 0.16));
-        let target = TargetState {
-            position_m: Vec2::new(0.35, 0.17),
-            velocity_m_per_s: Vec2::ZERO,
-        };
+        let target = TargetState { position_m: Vec2::new(0.35, 0.17), velocity_m_per_s: Vec2::ZERO };
         // A push of 5 N diagonally: the unit-vector velocity is 0.02·(0.6, 0.8); only its y part
         // (0.016 m/s) integrates, for 0.1 s → 1.6 mm. The cross part stays on the target.
         let mut c = Command::default();
         for _ in 0..100 {
             c = g.update(
                 &UNIT,
-                &CommandInputs {
-                    target,
-                    force_n: Vec2::new(3.0, 4.0),
-                    movement_dir: u,
-                    ..CommandInputs::default()
-                },
+                &CommandInputs { target, force_n: Vec2::new(3.0, 4.0), movement_dir: u, ..CommandInputs::default() },
                 0.001,
             );
         }

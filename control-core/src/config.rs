@@ -52,34 +52,19 @@ fn check(
     ok: bool,
     reason: impl FnOnce() -> String,
 ) -> Result<(), ConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ConfigError::Invalid {
-            what,
-            field,
-            reason: reason(),
-        })
-    }
+    if ok { Ok(()) } else { Err(ConfigError::Invalid { what, field, reason: reason() }) }
 }
 
 fn positive(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
-    check(what, field, v.is_finite() && v > 0.0, || {
-        format!("must be a positive number, got {v}")
-    })
+    check(what, field, v.is_finite() && v > 0.0, || format!("must be a positive number, got {v}"))
 }
 
 fn non_negative(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
-    check(what, field, v.is_finite() && v >= 0.0, || {
-        format!("must be zero or positive, got {v}")
-    })
+    check(what, field, v.is_finite() && v >= 0.0, || format!("must be zero or positive, got {v}"))
 }
 
 fn parse<T: serde::de::DeserializeOwned>(what: &'static str, text: &str) -> Result<T, ConfigError> {
-    ron::from_str(text).map_err(|e| ConfigError::Parse {
-        what,
-        message: e.to_string(),
-    })
+    ron::from_str(text).map_err(|e| ConfigError::Parse { what, message: e.to_string() })
 }
 
 /// Rigid-body parameters of the two links and the handle.
@@ -223,19 +208,13 @@ impl RobotConfig {
         positive(W, "rate_hz", self.rate_hz)?;
         positive(W, "arm.l1_m", self.arm.l1_m)?;
         positive(W, "arm.l2_m", self.arm.l2_m)?;
-        check(
-            W,
-            "singularity_margin",
-            (0.0..1.0).contains(&self.singularity_margin),
-            || format!("must be in [0, 1), got {}", self.singularity_margin),
-        )?;
+        check(W, "singularity_margin", (0.0..1.0).contains(&self.singularity_margin), || {
+            format!("must be in [0, 1), got {}", self.singularity_margin)
+        })?;
         let l = &self.links;
-        for (f, v) in [
-            ("links.m1_kg", l.m1_kg),
-            ("links.m2_kg", l.m2_kg),
-            ("links.lc1_m", l.lc1_m),
-            ("links.lc2_m", l.lc2_m),
-        ] {
+        for (f, v) in
+            [("links.m1_kg", l.m1_kg), ("links.m2_kg", l.m2_kg), ("links.lc1_m", l.lc1_m), ("links.lc2_m", l.lc2_m)]
+        {
             positive(W, f, v)?;
         }
         for (f, v) in [
@@ -249,12 +228,9 @@ impl RobotConfig {
         }
         let m = &self.muscles;
         positive(W, "muscles.max_force_n", m.max_force_n)?;
-        check(
-            W,
-            "muscles.max_shortening",
-            m.max_shortening > 0.0 && m.max_shortening < 1.0,
-            || format!("must be in (0, 1), got {}", m.max_shortening),
-        )?;
+        check(W, "muscles.max_shortening", m.max_shortening > 0.0 && m.max_shortening < 1.0, || {
+            format!("must be in (0, 1), got {}", m.max_shortening)
+        })?;
         positive(W, "muscles.max_pressure_pa", m.max_pressure_pa)?;
         positive(W, "muscles.rest_length_m", m.rest_length_m)?;
         check(
@@ -263,17 +239,10 @@ impl RobotConfig {
             m.rest_contraction >= 0.0 && m.rest_contraction < m.max_shortening,
             || format!("must be in [0, max_shortening), got {}", m.rest_contraction),
         )?;
-        positive(
-            W,
-            "muscles.valve_time_constant_secs",
-            m.valve_time_constant_secs,
-        )?;
-        check(
-            W,
-            "muscles.hysteresis_ratio",
-            (0.0..0.5).contains(&m.hysteresis_ratio),
-            || format!("must be in [0, 0.5), got {}", m.hysteresis_ratio),
-        )?;
+        positive(W, "muscles.valve_time_constant_secs", m.valve_time_constant_secs)?;
+        check(W, "muscles.hysteresis_ratio", (0.0..0.5).contains(&m.hysteresis_ratio), || {
+            format!("must be in [0, 0.5), got {}", m.hysteresis_ratio)
+        })?;
         for r in m.pulley_radius_m {
             positive(W, "muscles.pulley_radius_m", r)?;
         }
@@ -281,26 +250,16 @@ impl RobotConfig {
             positive(W, "torque_gain_pa_per_nm", kw)?;
         }
         for c in &self.pressure_map {
-            check(
-                W,
-                "pressure_map",
-                c.a.is_finite() && c.b.is_finite() && c.c.is_finite(),
-                || "has a non-finite coefficient".into(),
-            )?;
+            check(W, "pressure_map", c.a.is_finite() && c.b.is_finite() && c.c.is_finite(), || {
+                "has a non-finite coefficient".into()
+            })?;
         }
         for r in &self.stiffness_range {
             check(
                 W,
                 "stiffness_range",
-                r.min_nm_per_rad >= 0.0
-                    && r.max_nm_per_rad > r.min_nm_per_rad
-                    && r.max_nm_per_rad.is_finite(),
-                || {
-                    format!(
-                        "needs 0 ≤ min < max, got {}..{}",
-                        r.min_nm_per_rad, r.max_nm_per_rad
-                    )
-                },
+                r.min_nm_per_rad >= 0.0 && r.max_nm_per_rad > r.min_nm_per_rad && r.max_nm_per_rad.is_finite(),
+                || format!("needs 0 ≤ min < max, got {}..{}", r.min_nm_per_rad, r.max_nm_per_rad),
             )?;
         }
         let s = &self.sensors;
@@ -310,18 +269,12 @@ impl RobotConfig {
         non_negative(W, "sensors.tip_resolution_m", s.tip_resolution_m)?;
         positive(W, "feedback.damping_ratio", self.feedback.damping_ratio)?;
         positive(W, "feedback.nominal_mass_kg", self.feedback.nominal_mass_kg)?;
-        positive(
-            W,
-            "feedback.velocity_filter_hz",
-            self.feedback.velocity_filter_hz,
-        )?;
-        self.arm
-            .inverse(self.rest_tip_m, self.elbow, self.singularity_margin)
-            .map_err(|e| ConfigError::Invalid {
-                what: W,
-                field: "rest_tip_m",
-                reason: e.to_string(),
-            })?;
+        positive(W, "feedback.velocity_filter_hz", self.feedback.velocity_filter_hz)?;
+        self.arm.inverse(self.rest_tip_m, self.elbow, self.singularity_margin).map_err(|e| ConfigError::Invalid {
+            what: W,
+            field: "rest_tip_m",
+            reason: e.to_string(),
+        })?;
         Ok(())
     }
 }
@@ -384,17 +337,10 @@ impl Protocol {
     pub fn validate(&self) -> Result<(), ConfigError> {
         const W: &str = "protocol";
         let t = &self.trajectory;
-        check(W, "trajectory.centre_m", t.centre_m.is_finite(), || {
-            "must be finite".into()
-        })?;
+        check(W, "trajectory.centre_m", t.centre_m.is_finite(), || "must be finite".into())?;
         non_negative(W, "trajectory.amplitude_m", t.amplitude_m)?;
         non_negative(W, "trajectory.omega_rad_per_s", t.omega_rad_per_s)?;
-        check(
-            W,
-            "trajectory.direction_rad",
-            t.direction_rad.is_finite(),
-            || "must be finite".into(),
-        )?;
+        check(W, "trajectory.direction_rad", t.direction_rad.is_finite(), || "must be finite".into())?;
         positive(W, "duration_secs", self.duration_secs)?;
         non_negative(W, "mech_stiffness_n_per_m", self.mech_stiffness_n_per_m)?;
         for st in crate::stage::Stage::ALL {
@@ -405,27 +351,12 @@ impl Protocol {
         positive(W, "command.v_max_m_per_s", self.command.v_max_m_per_s)?;
         non_negative(W, "command.dead_band_n", self.command.dead_band_n)?;
         positive(W, "command.force_filter_hz", self.command.force_filter_hz)?;
-        if let crate::command::VelocityLaw::Proportional {
-            virtual_damping_ns_per_m,
-        } = self.command.law
-        {
-            positive(
-                W,
-                "command.law.virtual_damping_ns_per_m",
-                virtual_damping_ns_per_m,
-            )?;
+        if let crate::command::VelocityLaw::Proportional { virtual_damping_ns_per_m } = self.command.law {
+            positive(W, "command.law.virtual_damping_ns_per_m", virtual_damping_ns_per_m)?;
         }
         non_negative(W, "stage_ramp_secs", self.stage_ramp_secs)?;
-        non_negative(
-            W,
-            "resistive.viscous_ns_per_m",
-            self.resistive.viscous_ns_per_m,
-        )?;
-        non_negative(
-            W,
-            "resistive.elastic_n_per_m",
-            self.resistive.elastic_n_per_m,
-        )?;
+        non_negative(W, "resistive.viscous_ns_per_m", self.resistive.viscous_ns_per_m)?;
+        non_negative(W, "resistive.elastic_n_per_m", self.resistive.elastic_n_per_m)?;
         Ok(())
     }
 }
@@ -533,9 +464,7 @@ impl PatientConfig {
                 return Err(ConfigError::Invalid {
                     what: "patient",
                     field: "name",
-                    reason: format!(
-                        "'{other}' is not a virtual patient (expected one of: none, healthy, impaired)"
-                    ),
+                    reason: format!("'{other}' is not a virtual patient (expected one of: none, healthy, impaired)"),
                 });
             }
         };
@@ -572,18 +501,10 @@ impl PatientConfig {
             non_negative(W, "focus.cross", f.cross)?;
         }
         let [lo, hi] = self.visual_delay_secs;
-        check(
-            W,
-            "visual_delay_secs",
-            lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 1.0,
-            || format!("needs 0 ≤ low ≤ high ≤ 1 s, got [{lo}, {hi}]"),
-        )?;
-        check(
-            W,
-            "proprio_delay_secs",
-            self.proprio_delay_secs <= 1.0,
-            || "must be at most 1 s".into(),
-        )?;
+        check(W, "visual_delay_secs", lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 1.0, || {
+            format!("needs 0 ≤ low ≤ high ≤ 1 s, got [{lo}, {hi}]")
+        })?;
+        check(W, "proprio_delay_secs", self.proprio_delay_secs <= 1.0, || "must be at most 1 s".into())?;
         Ok(())
     }
 }

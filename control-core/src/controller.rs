@@ -100,6 +100,9 @@ pub struct Controller {
     tip_velocity_m_per_s: Vec2,
     last_command_m: Vec2,
     filtered_force_n: Vec2,
+    movement_dir: Vec2,
+    /// Rotation from (movement, cross) coordinates to the robot frame.
+    path_frame: Mat2,
 }
 
 impl Controller {
@@ -126,6 +129,8 @@ impl Controller {
             tip_velocity_m_per_s: Vec2::ZERO,
             last_command_m: start,
             filtered_force_n: Vec2::ZERO,
+            movement_dir: protocol.trajectory.movement_dir(),
+            path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
         }
     }
 
@@ -143,10 +148,7 @@ impl Controller {
         }
         let from = self.current;
         self.current = CommandGenerator::new(stage, self.last_command_m);
-        self.transition = Some(Transition {
-            from,
-            ramp: StageRamp::start(self.ramp_secs),
-        });
+        self.transition = Some(Transition { from, ramp: StageRamp::start(self.ramp_secs) });
     }
 
     /// Sets the mechanical stiffness (open-loop co-contraction), N/m.
@@ -175,39 +177,28 @@ impl Controller {
     fn stage_terms(&self, stage: Stage) -> StageTerms {
         let k = self.stage_stiffness.get(stage);
         let load = if stage == Stage::Resistive { 1.0 } else { 0.0 };
-        StageTerms {
-            movement_n_per_m: k.movement_n_per_m,
-            cross_n_per_m: k.cross_n_per_m,
-            load,
-        }
+        StageTerms { movement_n_per_m: k.movement_n_per_m, cross_n_per_m: k.cross_n_per_m, load }
     }
 
     /// One control step.
     pub fn update(&mut self, input: &ControlInput, dt_secs: f64) -> ControlOutput {
-        let tip = self.arm.forward(input.joints);
-        let alpha =
-            dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * self.feedback.velocity_filter_hz));
+        let pose = self.arm.pose(input.joints);
+        let tip = pose.tip_m;
+        let alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * self.feedback.velocity_filter_hz));
         if let Some(last) = self.last_tip_m {
             let raw = (tip - last) * (1.0 / dt_secs);
             self.tip_velocity_m_per_s += (raw - self.tip_velocity_m_per_s) * alpha;
         }
         self.last_tip_m = Some(tip);
         let vel = self.tip_velocity_m_per_s;
-        let target = self.trajectory.at(input.t_secs);
-        let u = self.trajectory.movement_dir();
+        let u = self.movement_dir;
+        let target = self.trajectory.at_along(input.t_secs, u);
         let params = self.command_params;
 
-        let force_alpha =
-            dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * params.force_filter_hz));
+        let force_alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * params.force_filter_hz));
         self.filtered_force_n += (input.force_n - self.filtered_force_n) * force_alpha;
         let force = self.filtered_force_n;
-        let cmd_in = CommandInputs {
-            target,
-            force_n: force,
-            tip_m: tip,
-            tip_velocity_m_per_s: vel,
-            movement_dir: u,
-        };
+        let cmd_in = CommandInputs { target, force_n: force, tip_m: tip, tip_velocity_m_per_s: vel, movement_dir: u };
         let new_cmd = self.current.update(&params, &cmd_in, dt_secs);
         let new_terms = self.stage_terms(self.current.stage());
         let (command, terms, blend) = match self.transition {
@@ -219,8 +210,7 @@ impl Controller {
                 self.transition = Some(tr);
                 let cmd = Command {
                     position_m: old_cmd.position_m * (1.0 - w) + new_cmd.position_m * w,
-                    velocity_m_per_s: old_cmd.velocity_m_per_s * (1.0 - w)
-                        + new_cmd.velocity_m_per_s * w,
+                    velocity_m_per_s: old_cmd.velocity_m_per_s * (1.0 - w) + new_cmd.velocity_m_per_s * w,
                 };
                 (cmd, old_terms.lerp(new_terms, w), w)
             }
@@ -232,32 +222,24 @@ impl Controller {
         }
         self.last_command_m = command.position_m;
 
-        let phi = self.trajectory.direction_rad;
         let k_mech = self.mech_stiffness_n_per_m;
         let zeta2 = 2.0 * self.feedback.damping_ratio;
         let m = self.feedback.nominal_mass_kg;
         let d_move = zeta2 * (m * (terms.movement_n_per_m + k_mech)).sqrt();
         let d_cross = zeta2 * (m * (terms.cross_n_per_m + k_mech)).sqrt();
-        let k_ctrl = Mat2::oriented(phi, terms.movement_n_per_m, terms.cross_n_per_m);
-        let d_ctrl = Mat2::oriented(phi, d_move, d_cross);
+        let frame = self.path_frame;
+        let k_ctrl = frame * Mat2::diag(terms.movement_n_per_m, terms.cross_n_per_m) * frame.transpose();
+        let d_ctrl = frame * Mat2::diag(d_move, d_cross) * frame.transpose();
         let along = (tip - self.trajectory.centre_m).dot(u);
-        let resistive_force = u
-            * (-terms.load
-                * (self.resistive.viscous_ns_per_m * vel.dot(u)
-                    + self.resistive.elastic_n_per_m * along));
-        let feedback = k_ctrl * (command.position_m - tip)
-            + d_ctrl * (command.velocity_m_per_s - vel)
-            + resistive_force;
+        let resistive_force =
+            u * (-terms.load * (self.resistive.viscous_ns_per_m * vel.dot(u) + self.resistive.elastic_n_per_m * along));
+        let feedback =
+            k_ctrl * (command.position_m - tip) + d_ctrl * (command.velocity_m_per_s - vel) + resistive_force;
 
         // The equilibrium feed-forward centres the muscles' own spring on the command.
         let equilibrium_m = command.position_m;
-        let q_cmd = self
-            .arm
-            .inverse(equilibrium_m, self.elbow, self.singularity_margin)
-            .ok();
-        let pressure =
-            self.pressure
-                .update(Mat2::diag(k_mech, k_mech), input.joints, q_cmd, feedback);
+        let q_cmd = self.arm.inverse(equilibrium_m, self.elbow, self.singularity_margin).ok();
+        let pressure = self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, feedback);
         ControlOutput {
             stage: self.current.stage(),
             stage_blend: blend,
@@ -283,10 +265,7 @@ mod tests {
         let robot = RobotConfig::simulator_default();
         let protocol = Protocol::seed000();
         let c = Controller::new(&robot, &protocol, stage);
-        let q = robot
-            .arm
-            .inverse(protocol.trajectory.at(0.0).position_m, robot.elbow, 0.1)
-            .expect("reachable");
+        let q = robot.arm.inverse(protocol.trajectory.at(0.0).position_m, robot.elbow, 0.1).expect("reachable");
         (robot, c, q)
     }
 
@@ -298,32 +277,17 @@ mod tests {
         let q_off = robot.arm.inverse(tip, robot.elbow, 0.1).expect("reachable");
         let mut out = ControlOutput::default();
         for i in 0..3 {
-            out = c.update(
-                &ControlInput {
-                    t_secs: 0.0,
-                    joints: q_off,
-                    force_n: Vec2::ZERO,
-                },
-                0.001,
-            );
+            out = c.update(&ControlInput { t_secs: 0.0, joints: q_off, force_n: Vec2::ZERO }, 0.001);
             let _ = i;
         }
-        assert!(
-            (out.feedback_force_n.x - 4.0).abs() < 0.05,
-            "{:?}",
-            out.feedback_force_n
-        );
+        assert!((out.feedback_force_n.x - 4.0).abs() < 0.05, "{:?}", out.feedback_force_n);
         assert!(out.pressure.pressures_pa.iter().all(|p| p.is_finite()));
     }
 
     #[test]
     fn stage_change_ramps_stiffness() {
         let (_, mut c, q) = setup(Stage::Passive);
-        let input = ControlInput {
-            t_secs: 0.0,
-            joints: q,
-            force_n: Vec2::ZERO,
-        };
+        let input = ControlInput { t_secs: 0.0, joints: q, force_n: Vec2::ZERO };
         c.update(&input, 0.001);
         c.set_stage(Stage::Active);
         let mut last = c.update(&input, 0.001).control_stiffness_n_per_m.a;

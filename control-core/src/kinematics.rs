@@ -19,10 +19,7 @@ impl JointAngles {
     /// Builds joint angles.
     #[must_use]
     pub const fn new(theta1_rad: f64, theta2_rad: f64) -> Self {
-        Self {
-            theta1_rad,
-            theta2_rad,
-        }
+        Self { theta1_rad, theta2_rad }
     }
 
     /// As a vector `(θ1, θ2)`.
@@ -89,7 +86,29 @@ pub struct ArmGeometry {
     pub l2_m: f64,
 }
 
+/// Tip, elbow and Jacobian at one posture, from one evaluation of the trigonometry.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ArmPose {
+    /// Tip position, m.
+    pub tip_m: Vec2,
+    /// Elbow position, m.
+    pub elbow_m: Vec2,
+    /// Jacobian of eq. 3.
+    pub jacobian: Mat2,
+}
+
 impl ArmGeometry {
+    /// Tip, elbow and Jacobian at `q` (cheaper than calling each on its own).
+    #[must_use]
+    pub fn pose(&self, q: JointAngles) -> ArmPose {
+        let (s1, c1) = q.theta1_rad.sin_cos();
+        let (s3, c3) = (q.theta1_rad + q.theta2_rad).sin_cos();
+        let elbow_m = Vec2::new(self.l1_m * c1, self.l1_m * s1);
+        let tip_m = elbow_m + Vec2::new(self.l2_m * c3, self.l2_m * s3);
+        let jacobian = Mat2::new(-tip_m.y, -self.l2_m * s3, tip_m.x, self.l2_m * c3);
+        ArmPose { tip_m, elbow_m, jacobian }
+    }
+
     /// Tip position `p = (l1 cos θ1 + l2 cos θ3, l1 sin θ1 + l2 sin θ3)`.
     #[must_use]
     pub fn forward(&self, q: JointAngles) -> Vec2 {
@@ -103,10 +122,7 @@ impl ArmGeometry {
     /// Elbow position `(l1 cos θ1, l1 sin θ1)`.
     #[must_use]
     pub fn elbow(&self, q: JointAngles) -> Vec2 {
-        Vec2::new(
-            self.l1_m * q.theta1_rad.cos(),
-            self.l1_m * q.theta1_rad.sin(),
-        )
+        Vec2::new(self.l1_m * q.theta1_rad.cos(), self.l1_m * q.theta1_rad.sin())
     }
 
     /// The Jacobian of eq. 3,
@@ -115,12 +131,17 @@ impl ArmGeometry {
     pub fn jacobian(&self, q: JointAngles) -> Mat2 {
         let (s1, c1) = q.theta1_rad.sin_cos();
         let (s3, c3) = (q.theta1_rad + q.theta2_rad).sin_cos();
-        Mat2::new(
-            -self.l1_m * s1 - self.l2_m * s3,
-            -self.l2_m * s3,
-            self.l1_m * c1 + self.l2_m * c3,
-            self.l2_m * c3,
-        )
+        Mat2::new(-self.l1_m * s1 - self.l2_m * s3, -self.l2_m * s3, self.l1_m * c1 + self.l2_m * c3, self.l2_m * c3)
+    }
+
+    /// Time derivative of the Jacobian at `pose` for joint velocities `dq` (rad/s).
+    #[must_use]
+    pub fn jacobian_dot_at(pose: &ArmPose, dq: Vec2) -> Mat2 {
+        let e = pose.elbow_m;
+        let f = pose.tip_m - pose.elbow_m;
+        let w1 = dq.x;
+        let w3 = dq.x + dq.y;
+        Mat2::new(-(e.x * w1 + f.x * w3), -f.x * w3, -(e.y * w1 + f.y * w3), -f.y * w3)
     }
 
     /// Time derivative of the Jacobian for joint velocities `dq` (rad/s).
@@ -145,12 +166,7 @@ impl ArmGeometry {
     ///
     /// # Errors
     /// [`IkError`] names why the target was refused.
-    pub fn inverse(
-        &self,
-        p: Vec2,
-        branch: ElbowBranch,
-        singularity_margin: f64,
-    ) -> Result<JointAngles, IkError> {
+    pub fn inverse(&self, p: Vec2, branch: ElbowBranch, singularity_margin: f64) -> Result<JointAngles, IkError> {
         if !p.is_finite() {
             return Err(IkError::NotFinite);
         }
@@ -160,22 +176,11 @@ impl ArmGeometry {
         let (min_m, max_m) = ((l1 - l2).abs(), l1 + l2);
         let cos2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
         if !(-1.0..=1.0).contains(&cos2) {
-            return Err(IkError::Unreachable {
-                x_m: p.x,
-                y_m: p.y,
-                distance_m,
-                min_m,
-                max_m,
-            });
+            return Err(IkError::Unreachable { x_m: p.x, y_m: p.y, distance_m, min_m, max_m });
         }
         let sin_abs = (1.0 - cos2 * cos2).max(0.0).sqrt();
         if sin_abs < singularity_margin {
-            return Err(IkError::NearSingular {
-                x_m: p.x,
-                y_m: p.y,
-                sin_theta2: sin_abs,
-                margin: singularity_margin,
-            });
+            return Err(IkError::NearSingular { x_m: p.x, y_m: p.y, sin_theta2: sin_abs, margin: singularity_margin });
         }
         let sin2 = match branch {
             ElbowBranch::Positive => sin_abs,
@@ -198,16 +203,32 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    const ARM: ArmGeometry = ArmGeometry {
-        l1_m: 0.3,
-        l2_m: 0.25,
-    };
+    const ARM: ArmGeometry = ArmGeometry { l1_m: 0.3, l2_m: 0.25 };
 
     #[test]
     fn forward_of_right_angle_posture() {
         // θ1 = 0, θ2 = π/2: elbow at (0.3, 0), tip straight up from it at (0.3, 0.25).
         let p = ARM.forward(JointAngles::new(0.0, std::f64::consts::FRAC_PI_2));
         assert!((p.x - 0.3).abs() < 1e-12 && (p.y - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pose_agrees_with_the_separate_functions() {
+        let q = JointAngles::new(0.3, 1.2);
+        let p = ARM.pose(q);
+        assert!((p.tip_m - ARM.forward(q)).norm() < 1e-15);
+        assert!((p.elbow_m - ARM.elbow(q)).norm() < 1e-15);
+        let (j, k) = (p.jacobian, ARM.jacobian(q));
+        assert!((j.a - k.a).abs() + (j.b - k.b).abs() + (j.c - k.c).abs() + (j.d - k.d).abs() < 1e-15);
+    }
+
+    #[test]
+    fn jacobian_dot_forms_agree() {
+        let q = JointAngles::new(0.3, 1.2);
+        let dq = Vec2::new(0.7, -1.1);
+        let a = ARM.jacobian_dot(q, dq);
+        let b = ArmGeometry::jacobian_dot_at(&ARM.pose(q), dq);
+        assert!((a.a - b.a).abs() + (a.b - b.b).abs() + (a.c - b.c).abs() + (a.d - b.d).abs() < 1e-14);
     }
 
     #[test]
@@ -222,10 +243,8 @@ mod tests {
         let q = JointAngles::new(0.2, 1.3);
         let j = ARM.jacobian(q);
         let h = 1e-7;
-        let dp1 = (ARM.forward(JointAngles::new(q.theta1_rad + h, q.theta2_rad)) - ARM.forward(q))
-            * (1.0 / h);
-        let dp2 = (ARM.forward(JointAngles::new(q.theta1_rad, q.theta2_rad + h)) - ARM.forward(q))
-            * (1.0 / h);
+        let dp1 = (ARM.forward(JointAngles::new(q.theta1_rad + h, q.theta2_rad)) - ARM.forward(q)) * (1.0 / h);
+        let dp2 = (ARM.forward(JointAngles::new(q.theta1_rad, q.theta2_rad + h)) - ARM.forward(q)) * (1.0 / h);
         assert!((j.a - dp1.x).abs() < 1e-6 && (j.c - dp1.y).abs() < 1e-6);
         assert!((j.b - dp2.x).abs() < 1e-6 && (j.d - dp2.y).abs() < 1e-6);
     }
@@ -236,10 +255,7 @@ mod tests {
         assert!(matches!(far, Err(IkError::Unreachable { .. })));
         let stretched = ARM.inverse(Vec2::new(0.5499, 0.0), ElbowBranch::Positive, 0.05);
         assert!(matches!(stretched, Err(IkError::NearSingular { .. })));
-        assert!(matches!(
-            ARM.inverse(Vec2::new(f64::NAN, 0.0), ElbowBranch::Positive, 0.05),
-            Err(IkError::NotFinite)
-        ));
+        assert!(matches!(ARM.inverse(Vec2::new(f64::NAN, 0.0), ElbowBranch::Positive, 0.05), Err(IkError::NotFinite)));
     }
 
     proptest! {

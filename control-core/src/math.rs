@@ -39,7 +39,8 @@ impl Vec2 {
     /// Euclidean length.
     #[must_use]
     pub fn norm(self) -> f64 {
-        self.x.hypot(self.y)
+        // Plain square root rather than `hypot`: the magnitudes here never overflow.
+        self.x.mul_add(self.x, self.y * self.y).sqrt()
     }
 
     /// The vector turned by +90° (counter-clockwise).
@@ -58,11 +59,7 @@ impl Vec2 {
     #[must_use]
     pub fn clamp_norm(self, max_len: f64) -> Self {
         let n = self.norm();
-        if n > max_len && n > 0.0 {
-            self * (max_len / n)
-        } else {
-            self
-        }
+        if n > max_len && n > 0.0 { self * (max_len / n) } else { self }
     }
 }
 
@@ -129,19 +126,9 @@ pub struct SymEigen {
 
 impl Mat2 {
     /// The zero matrix.
-    pub const ZERO: Self = Self {
-        a: 0.0,
-        b: 0.0,
-        c: 0.0,
-        d: 0.0,
-    };
+    pub const ZERO: Self = Self { a: 0.0, b: 0.0, c: 0.0, d: 0.0 };
     /// The identity.
-    pub const IDENTITY: Self = Self {
-        a: 1.0,
-        b: 0.0,
-        c: 0.0,
-        d: 1.0,
-    };
+    pub const IDENTITY: Self = Self { a: 1.0, b: 0.0, c: 0.0, d: 1.0 };
 
     /// Builds a matrix from its rows.
     #[must_use]
@@ -196,12 +183,7 @@ impl Mat2 {
         if !det.is_finite() || det.abs() <= 1e-15 * scale * scale {
             return None;
         }
-        Some(Self::new(
-            self.d / det,
-            -self.b / det,
-            -self.c / det,
-            self.a / det,
-        ))
+        Some(Self::new(self.d / det, -self.b / det, -self.c / det, self.a / det))
     }
 
     /// Element-wise linear blend `(1 − s)·self + s·other`.
@@ -229,16 +211,8 @@ impl Mat2 {
         let mean = 0.5 * (self.a + self.d);
         let half_diff = 0.5 * (self.a - self.d);
         let radius = half_diff.hypot(off);
-        let major_angle_rad = if radius == 0.0 {
-            0.0
-        } else {
-            0.5 * (2.0 * off).atan2(self.a - self.d)
-        };
-        SymEigen {
-            max: mean + radius,
-            min: mean - radius,
-            major_angle_rad,
-        }
+        let major_angle_rad = if radius == 0.0 { 0.0 } else { 0.5 * (2.0 * off).atan2(self.a - self.d) };
+        SymEigen { max: mean + radius, min: mean - radius, major_angle_rad }
     }
 }
 

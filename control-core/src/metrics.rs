@@ -72,11 +72,7 @@ impl Acc {
 /// Metrics for each contiguous stage segment of `samples`; `movement_dir` is the unit vector
 /// of the movement direction, `dt_secs` the sample period.
 #[must_use]
-pub fn segment_metrics(
-    samples: &[Sample],
-    movement_dir: Vec2,
-    dt_secs: f64,
-) -> Vec<SegmentMetrics> {
+pub fn segment_metrics(samples: &[Sample], movement_dir: Vec2, dt_secs: f64) -> Vec<SegmentMetrics> {
     let u = movement_dir;
     let n = u.perp();
     let mut out = Vec::new();
@@ -105,26 +101,11 @@ mod tests {
     fn worked_segment() {
         // Two passive samples with errors (3, 4) mm and (0, −2) mm, forces (1, −2) and (−3, 0) N,
         // then one active sample. Movement along y.
-        let mk = |t: f64, stage, e: Vec2, f: Vec2| Sample {
-            t_secs: t,
-            stage,
-            tip_m: e,
-            force_n: f,
-            ..Sample::default()
-        };
+        let mk =
+            |t: f64, stage, e: Vec2, f: Vec2| Sample { t_secs: t, stage, tip_m: e, force_n: f, ..Sample::default() };
         let s = [
-            mk(
-                0.0,
-                Stage::Passive,
-                Vec2::new(0.003, 0.004),
-                Vec2::new(1.0, -2.0),
-            ),
-            mk(
-                0.001,
-                Stage::Passive,
-                Vec2::new(0.0, -0.002),
-                Vec2::new(-3.0, 0.0),
-            ),
+            mk(0.0, Stage::Passive, Vec2::new(0.003, 0.004), Vec2::new(1.0, -2.0)),
+            mk(0.001, Stage::Passive, Vec2::new(0.0, -0.002), Vec2::new(-3.0, 0.0)),
             mk(0.002, Stage::Active, Vec2::ZERO, Vec2::ZERO),
         ];
         let m = segment_metrics(&s, Vec2::new(0.0, 1.0), 0.001);

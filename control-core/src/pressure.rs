@@ -31,11 +31,7 @@ pub fn pair_angles(q: JointAngles) -> [f64; 3] {
 #[must_use]
 pub fn split_torque(tau_nm: Vec2) -> [f64; 3] {
     let (t1, t2) = (tau_nm.x, tau_nm.y);
-    [
-        (2.0 * t1 - t2) / 3.0,
-        (2.0 * t2 - t1) / 3.0,
-        (t1 + t2) / 3.0,
-    ]
+    [(2.0 * t1 - t2) / 3.0, (2.0 * t2 - t1) / 3.0, (t1 + t2) / 3.0]
 }
 
 /// What the pressure controller produced, with its breakdown.
@@ -70,10 +66,7 @@ impl PressureController {
     /// Builds the controller from a (validated) robot config.
     #[must_use]
     pub fn new(robot: &RobotConfig) -> Self {
-        let rest = robot
-            .arm
-            .inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin)
-            .unwrap_or_default();
+        let rest = robot.arm.inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin).unwrap_or_default();
         Self {
             arm: robot.arm,
             map: robot.pressure_map,
@@ -88,14 +81,20 @@ impl PressureController {
     /// measured posture, `q_cmd` the posture of the command (if reachable), `force_n` the
     /// Cartesian feedback force.
     #[must_use]
-    pub fn update(
+    pub fn update(&self, k_mech: Mat2, q: JointAngles, q_cmd: Option<JointAngles>, force_n: Vec2) -> PressureCommand {
+        self.update_with_jacobian(k_mech, self.arm.jacobian(q), q_cmd, force_n)
+    }
+
+    /// [`PressureController::update`] with the Jacobian at the measured posture at hand.
+    #[must_use]
+    pub fn update_with_jacobian(
         &self,
         k_mech: Mat2,
-        q: JointAngles,
+        j: Mat2,
         q_cmd: Option<JointAngles>,
         force_n: Vec2,
     ) -> PressureCommand {
-        let required = MuscleStiffness::from_endpoint(k_mech, &self.arm, q).to_array();
+        let required = MuscleStiffness::from_endpoint_with_jacobian(k_mech, j).to_array();
         let mut k = [0.0; 3];
         let mut stiffness_limited = false;
         for i in 0..3 {
@@ -103,7 +102,7 @@ impl PressureController {
             k[i] = required[i].clamp(r.min_nm_per_rad, r.max_nm_per_rad);
             stiffness_limited |= !r.contains(required[i]);
         }
-        let tau = self.arm.jacobian(q).transpose() * force_n;
+        let tau = j.transpose() * force_n;
         let u_fb = split_torque(tau);
         let phi_cmd = q_cmd.map(pair_angles);
         let mut out = PressureCommand {
@@ -133,11 +132,7 @@ mod tests {
 
     #[test]
     fn eq9_quadratic() {
-        let c = PressureMapCoeffs {
-            a: 2.0,
-            b: 3.0,
-            c: 5.0,
-        };
+        let c = PressureMapCoeffs { a: 2.0, b: 3.0, c: 5.0 };
         assert!((mean_pressure(&c, 4.0) - (32.0 + 12.0 + 5.0)).abs() < 1e-12);
     }
 
@@ -153,10 +148,7 @@ mod tests {
     fn pressures_stay_within_limits_and_push_the_right_way() {
         let robot = RobotConfig::simulator_default();
         let pc = PressureController::new(&robot);
-        let q = robot
-            .arm
-            .inverse(robot.rest_tip_m, robot.elbow, 0.1)
-            .expect("rest reachable");
+        let q = robot.arm.inverse(robot.rest_tip_m, robot.elbow, 0.1).expect("rest reachable");
         // No feedback, command at rest: equal pressures on both sides of every pair.
         let out = pc.update(Mat2::diag(83.0, 83.0), q, Some(q), Vec2::ZERO);
         for i in 0..3 {
@@ -166,10 +158,6 @@ mod tests {
         // A huge force saturates but stays in [0, P_max].
         let out = pc.update(Mat2::diag(83.0, 83.0), q, Some(q), Vec2::new(0.0, 500.0));
         assert!(out.pressure_limited);
-        assert!(
-            out.pressures_pa
-                .iter()
-                .all(|&p| (0.0..=robot.muscles.max_pressure_pa).contains(&p))
-        );
+        assert!(out.pressures_pa.iter().all(|&p| (0.0..=robot.muscles.max_pressure_pa).contains(&p)));
     }
 }

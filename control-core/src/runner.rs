@@ -4,9 +4,7 @@
 use crate::config::{PatientConfig, Protocol, RobotConfig};
 use crate::controller::{ControlInput, ControlOutput, Controller};
 use crate::kinematics::IkError;
-use crate::session::{
-    Event, EventKind, FORMAT_VERSION, SafetyState, Sample, Session, SessionHeader,
-};
+use crate::session::{Event, EventKind, FORMAT_VERSION, SafetyState, Sample, Session, SessionHeader};
 use crate::sim::Simulator;
 use crate::stage::Stage;
 
@@ -69,37 +67,19 @@ impl HeadlessRunner {
         for i in 0..=PATH_CHECK_POINTS {
             let phase = f64::from(i) / f64::from(PATH_CHECK_POINTS) * std::f64::consts::TAU;
             let p = tr.centre_m + tr.movement_dir() * (tr.amplitude_m * phase.sin());
-            robot
-                .arm
-                .inverse(p, robot.elbow, robot.singularity_margin)?;
+            robot.arm.inverse(p, robot.elbow, robot.singularity_margin)?;
         }
         let mut sim = Simulator::new(robot, setup.patient.clone(), tr, setup.seed)?;
         let mut controller = Controller::new(robot, &setup.protocol, setup.stage);
         let frame = sim.read();
-        let first = Controller::new(robot, &setup.protocol, setup.stage).update(
-            &ControlInput {
-                t_secs: 0.0,
-                joints: frame.joints,
-                force_n: frame.force_n,
-            },
-            sim.dt_secs(),
-        );
+        let first = Controller::new(robot, &setup.protocol, setup.stage)
+            .update(&ControlInput { t_secs: 0.0, joints: frame.joints, force_n: frame.force_n }, sim.dt_secs());
         sim.precharge(first.pressure.pressures_pa);
         sim.instruct_patient(setup.stage);
         let _ = &mut controller;
         let total_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
-        let events = vec![Event {
-            t_secs: 0.0,
-            kind: EventKind::Started,
-        }];
-        Ok(Self {
-            setup,
-            sim,
-            controller,
-            tick: 0,
-            total_ticks,
-            events,
-        })
+        let events = vec![Event { t_secs: 0.0, kind: EventKind::Started }];
+        Ok(Self { setup, sim, controller, tick: 0, total_ticks, events })
     }
 
     /// Number of ticks the session will run.
@@ -138,11 +118,7 @@ impl HeadlessRunner {
             return None;
         }
         let frame = self.sim.read();
-        let input = ControlInput {
-            t_secs: frame.t_secs,
-            joints: frame.joints,
-            force_n: frame.force_n,
-        };
+        let input = ControlInput { t_secs: frame.t_secs, joints: frame.joints, force_n: frame.force_n };
         let out = self.controller.update(&input, self.sim.dt_secs());
         self.sim.write(out.pressure.pressures_pa);
         self.sim.step();
@@ -163,7 +139,8 @@ impl HeadlessRunner {
         Some((sample, out))
     }
 
-    /// Runs to the end, calling `progress(done, total)` every 1000 ticks.
+    /// Runs to the end, calling `progress(done, total)` every 1000 ticks, and returns the
+    /// whole session in memory.
     pub fn run(mut self, mut progress: impl FnMut(u64, u64)) -> Session {
         let mut samples = Vec::with_capacity(usize::try_from(self.total_ticks).unwrap_or(0));
         while let Some((s, _)) = self.step() {
@@ -172,35 +149,34 @@ impl HeadlessRunner {
                 progress(self.tick, self.total_ticks);
             }
         }
-        self.finish(samples)
+        let header = self.header();
+        Session { header, samples, events: self.finish() }
     }
 
-    /// Closes the session with the samples collected so far.
+    /// The session header (known before the first tick).
     #[must_use]
-    pub fn finish(mut self, samples: Vec<Sample>) -> Session {
-        self.events.push(Event {
-            t_secs: self.sim.t_secs(),
-            kind: EventKind::Ended {
-                reason: "duration reached".into(),
-            },
-        });
+    pub fn header(&self) -> SessionHeader {
         let s = &self.setup;
-        Session {
-            header: SessionHeader {
-                format_version: FORMAT_VERSION,
-                software_version: env!("CARGO_PKG_VERSION").to_owned(),
-                patient_pseudonym: s.patient_pseudonym.clone(),
-                device: "simulator".into(),
-                robot: s.robot.clone(),
-                protocol: s.protocol.clone(),
-                patient: Some(s.patient.clone()),
-                seed: s.seed,
-                initial_stage: s.stage,
-                duration_secs: s.duration_secs,
-                dt_secs: self.sim.dt_secs(),
-            },
-            samples,
-            events: self.events,
+        SessionHeader {
+            format_version: FORMAT_VERSION,
+            software_version: env!("CARGO_PKG_VERSION").to_owned(),
+            patient_pseudonym: s.patient_pseudonym.clone(),
+            device: "simulator".into(),
+            robot: s.robot.clone(),
+            protocol: s.protocol.clone(),
+            patient: Some(s.patient.clone()),
+            seed: s.seed,
+            initial_stage: s.stage,
+            duration_secs: s.duration_secs,
+            dt_secs: self.sim.dt_secs(),
         }
+    }
+
+    /// Ends the session and returns its events (the last one says why it ended).
+    #[must_use]
+    pub fn finish(mut self) -> Vec<Event> {
+        let reason = if self.tick >= self.total_ticks { "duration reached" } else { "stopped" };
+        self.events.push(Event { t_secs: self.sim.t_secs(), kind: EventKind::Ended { reason: reason.into() } });
+        self.events
     }
 }

@@ -167,9 +167,7 @@ pub enum SessionError {
     #[error("the file is empty")]
     Empty,
     /// A newer or unknown format version.
-    #[error(
-        "unsupported session format version {found} (this Tonus reads version {FORMAT_VERSION})"
-    )]
+    #[error("unsupported session format version {found} (this Tonus reads version {FORMAT_VERSION})")]
     WrongVersion {
         /// Version found in the file.
         found: u32,
@@ -193,12 +191,13 @@ fn put_block(w: &mut impl Write, tag: u8, payload: &[u8]) -> std::io::Result<()>
 }
 
 fn encode_sample(s: &Sample, out: &mut Vec<u8>) {
-    out.extend_from_slice(&s.t_secs.to_le_bytes());
-    out.push(s.stage.code());
-    out.push(match s.safety {
+    let mut rec = [0u8; SAMPLE_BYTES];
+    rec[..8].copy_from_slice(&s.t_secs.to_le_bytes());
+    rec[8] = s.stage.code();
+    rec[9] = match s.safety {
         SafetyState::Ok => 0,
         SafetyState::Tripped => 1,
-    });
+    };
     let p = s.pressures_pa;
     let values = [
         s.target_m.x,
@@ -221,9 +220,10 @@ fn encode_sample(s: &Sample, out: &mut Vec<u8>) {
         p[5],
         s.alpha,
     ];
-    for v in values {
-        out.extend_from_slice(&(v as f32).to_le_bytes());
+    for (chunk, v) in rec[10..].chunks_exact_mut(4).zip(values) {
+        chunk.copy_from_slice(&(v as f32).to_le_bytes());
     }
+    out.extend_from_slice(&rec);
 }
 
 fn decode_sample(b: &[u8]) -> Result<Sample, SessionError> {
@@ -233,15 +233,12 @@ fn decode_sample(b: &[u8]) -> Result<Sample, SessionError> {
     };
     let mut t = [0u8; 8];
     t.copy_from_slice(&b[..8]);
-    let stage = Stage::from_code(b[8])
-        .ok_or_else(|| SessionError::Corrupt(format!("unknown stage code {}", b[8])))?;
+    let stage = Stage::from_code(b[8]).ok_or_else(|| SessionError::Corrupt(format!("unknown stage code {}", b[8])))?;
     let safety = match b[9] {
         0 => SafetyState::Ok,
         1 => SafetyState::Tripped,
         other => {
-            return Err(SessionError::Corrupt(format!(
-                "unknown safety code {other}"
-            )));
+            return Err(SessionError::Corrupt(format!("unknown safety code {other}")));
         }
     };
     Ok(Sample {
@@ -259,29 +256,79 @@ fn decode_sample(b: &[u8]) -> Result<Sample, SessionError> {
     })
 }
 
-/// Writes `session` to `w` in the interim format.
+/// Streams a session into `W` in the interim format: the header first, samples in blocks as
+/// they come, events and the end marker last. Nothing written is ever rewritten.
+#[derive(Debug)]
+pub struct SessionWriter<W: Write> {
+    w: W,
+    block: Vec<u8>,
+    samples: u64,
+}
+
+impl<W: Write> SessionWriter<W> {
+    /// Writes the magic and the header.
+    ///
+    /// # Errors
+    /// [`SessionError::Io`] when writing fails.
+    pub fn begin(mut w: W, header: &SessionHeader) -> Result<Self, SessionError> {
+        w.write_all(MAGIC)?;
+        let text = ron::to_string(header).map_err(|e| SessionError::Corrupt(e.to_string()))?;
+        put_block(&mut w, TAG_HEADER, text.as_bytes())?;
+        Ok(Self { w, block: Vec::with_capacity(SAMPLES_PER_BLOCK * SAMPLE_BYTES), samples: 0 })
+    }
+
+    /// Appends one sample (written out a block at a time).
+    ///
+    /// # Errors
+    /// [`SessionError::Io`] when writing fails.
+    pub fn push(&mut self, sample: &Sample) -> Result<(), SessionError> {
+        encode_sample(sample, &mut self.block);
+        self.samples += 1;
+        if self.block.len() >= SAMPLES_PER_BLOCK * SAMPLE_BYTES {
+            self.flush_block()?;
+        }
+        Ok(())
+    }
+
+    fn flush_block(&mut self) -> Result<(), SessionError> {
+        if !self.block.is_empty() {
+            put_block(&mut self.w, TAG_SAMPLES, &self.block)?;
+            self.block.clear();
+        }
+        Ok(())
+    }
+
+    /// Samples pushed so far.
+    #[must_use]
+    pub const fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// Writes the last samples, the events and the end marker; returns the inner writer.
+    ///
+    /// # Errors
+    /// [`SessionError::Io`] when writing fails.
+    pub fn finish(mut self, events: &[Event]) -> Result<W, SessionError> {
+        self.flush_block()?;
+        let text = ron::to_string(events).map_err(|e| SessionError::Corrupt(e.to_string()))?;
+        put_block(&mut self.w, TAG_EVENTS, text.as_bytes())?;
+        let end = format!("(samples: {})", self.samples);
+        put_block(&mut self.w, TAG_END, end.as_bytes())?;
+        self.w.flush()?;
+        Ok(self.w)
+    }
+}
+
+/// Writes a whole in-memory `session` to `w` in the interim format.
 ///
 /// # Errors
 /// [`SessionError::Io`] when writing fails.
 pub fn write_session(w: &mut impl Write, session: &Session) -> Result<(), SessionError> {
-    w.write_all(MAGIC)?;
-    let header =
-        ron::to_string(&session.header).map_err(|e| SessionError::Corrupt(e.to_string()))?;
-    put_block(w, TAG_HEADER, header.as_bytes())?;
-    let mut buf = Vec::with_capacity(SAMPLES_PER_BLOCK * SAMPLE_BYTES);
-    for chunk in session.samples.chunks(SAMPLES_PER_BLOCK) {
-        buf.clear();
-        for s in chunk {
-            encode_sample(s, &mut buf);
-        }
-        put_block(w, TAG_SAMPLES, &buf)?;
+    let mut writer = SessionWriter::begin(w, &session.header)?;
+    for s in &session.samples {
+        writer.push(s)?;
     }
-    let events =
-        ron::to_string(&session.events).map_err(|e| SessionError::Corrupt(e.to_string()))?;
-    put_block(w, TAG_EVENTS, events.as_bytes())?;
-    let end = format!("(samples: {})", session.samples.len());
-    put_block(w, TAG_END, end.as_bytes())?;
-    w.flush()?;
+    writer.finish(&session.events)?;
     Ok(())
 }
 
@@ -307,18 +354,10 @@ pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
     let mut ended = false;
     while pos < bytes.len() {
         if bytes.len() - pos < 5 {
-            return Err(SessionError::Truncated(format!(
-                "{} stray bytes at offset {pos}",
-                bytes.len() - pos
-            )));
+            return Err(SessionError::Truncated(format!("{} stray bytes at offset {pos}", bytes.len() - pos)));
         }
         let tag = bytes[pos];
-        let len = u32::from_le_bytes([
-            bytes[pos + 1],
-            bytes[pos + 2],
-            bytes[pos + 3],
-            bytes[pos + 4],
-        ]) as usize;
+        let len = u32::from_le_bytes([bytes[pos + 1], bytes[pos + 2], bytes[pos + 3], bytes[pos + 4]]) as usize;
         pos += 5;
         if bytes.len() - pos < len {
             return Err(SessionError::Truncated(format!(
@@ -329,18 +368,14 @@ pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
         }
         let payload = &bytes[pos..pos + len];
         pos += len;
-        let text = || {
-            std::str::from_utf8(payload)
-                .map_err(|_| SessionError::Corrupt(format!("block {tag} is not UTF-8")))
-        };
+        let text =
+            || std::str::from_utf8(payload).map_err(|_| SessionError::Corrupt(format!("block {tag} is not UTF-8")));
         match tag {
             TAG_HEADER => {
-                let h: SessionHeader = ron::from_str(text()?)
-                    .map_err(|e| SessionError::Corrupt(format!("header: {e}")))?;
+                let h: SessionHeader =
+                    ron::from_str(text()?).map_err(|e| SessionError::Corrupt(format!("header: {e}")))?;
                 if h.format_version != FORMAT_VERSION {
-                    return Err(SessionError::WrongVersion {
-                        found: h.format_version,
-                    });
+                    return Err(SessionError::WrongVersion { found: h.format_version });
                 }
                 header = Some(h);
             }
@@ -355,16 +390,13 @@ pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
                 }
             }
             TAG_EVENTS => {
-                let mut e: Vec<Event> = ron::from_str(text()?)
-                    .map_err(|e| SessionError::Corrupt(format!("events: {e}")))?;
+                let mut e: Vec<Event> =
+                    ron::from_str(text()?).map_err(|e| SessionError::Corrupt(format!("events: {e}")))?;
                 events.append(&mut e);
             }
             TAG_END => ended = true,
             other => {
-                return Err(SessionError::Corrupt(format!(
-                    "unknown block tag {other} at offset {}",
-                    pos - len - 5
-                )));
+                return Err(SessionError::Corrupt(format!("unknown block tag {other} at offset {}", pos - len - 5)));
             }
         }
     }
@@ -372,9 +404,5 @@ pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
     if !ended {
         return Err(SessionError::Truncated("no end block".into()));
     }
-    Ok(Session {
-        header,
-        samples,
-        events,
-    })
+    Ok(Session { header, samples, events })
 }

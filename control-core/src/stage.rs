@@ -16,9 +16,7 @@ use std::fmt;
 use std::str::FromStr;
 
 /// An exercise stage.
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 pub enum Stage {
     /// The robot moves the arm along the path; stiff in every direction.
     #[default]
@@ -33,12 +31,7 @@ pub enum Stage {
 
 impl Stage {
     /// All stages, in the order of the stage selector (keys 1–4).
-    pub const ALL: [Self; 4] = [
-        Self::Passive,
-        Self::ActiveAssistive,
-        Self::Active,
-        Self::Resistive,
-    ];
+    pub const ALL: [Self; 4] = [Self::Passive, Self::ActiveAssistive, Self::Active, Self::Resistive];
 
     /// The stage's name as used on the command line and in files (`active-assistive`).
     #[must_use]
@@ -89,10 +82,7 @@ pub struct UnknownStage(pub String);
 impl FromStr for Stage {
     type Err = UnknownStage;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Self::ALL
-            .into_iter()
-            .find(|st| st.name() == s)
-            .ok_or_else(|| UnknownStage(s.to_owned()))
+        Self::ALL.into_iter().find(|st| st.name() == s).ok_or_else(|| UnknownStage(s.to_owned()))
     }
 }
 
@@ -161,19 +151,13 @@ impl StageRamp {
     /// A ramp that is already finished (weight 1).
     #[must_use]
     pub const fn finished() -> Self {
-        Self {
-            elapsed_secs: 1.0,
-            ramp_secs: 0.0,
-        }
+        Self { elapsed_secs: 1.0, ramp_secs: 0.0 }
     }
 
     /// Starts a new ramp lasting `ramp_secs` (≤ 0 means an immediate switch).
     #[must_use]
     pub const fn start(ramp_secs: f64) -> Self {
-        Self {
-            elapsed_secs: 0.0,
-            ramp_secs,
-        }
+        Self { elapsed_secs: 0.0, ramp_secs }
     }
 
     /// Advances the ramp by `dt_secs` and returns the new weight.
@@ -216,10 +200,7 @@ mod tests {
     fn movement_along_y_puts_low_stiffness_on_y() {
         // Target moving along y (φ = π/2), active-assistive: low 50 along y, high 400 along x.
         let k = stage_stiffness_matrix(
-            DirectionalStiffness {
-                movement_n_per_m: 50.0,
-                cross_n_per_m: 400.0,
-            },
+            DirectionalStiffness { movement_n_per_m: 50.0, cross_n_per_m: 400.0 },
             std::f64::consts::FRAC_PI_2,
         );
         assert!((k.a - 400.0).abs() < 1e-9 && (k.d - 50.0).abs() < 1e-9 && k.b.abs() < 1e-9);

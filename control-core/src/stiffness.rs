@@ -26,11 +26,7 @@ impl MuscleStiffness {
     /// Builds the triple `(k1, k2, k3)`.
     #[must_use]
     pub const fn new(k1: f64, k2: f64, k3: f64) -> Self {
-        Self {
-            k1_nm_per_rad: k1,
-            k2_nm_per_rad: k2,
-            k3_nm_per_rad: k3,
-        }
+        Self { k1_nm_per_rad: k1, k2_nm_per_rad: k2, k3_nm_per_rad: k3 }
     }
 
     /// As an array `[k1, k2, k3]`.
@@ -63,7 +59,12 @@ impl MuscleStiffness {
     /// `k3 = A12`, `k1 = A11 − k3`, `k2 = A22 − k3`. Uses the symmetric part of `K_cmd`.
     #[must_use]
     pub fn from_endpoint(k_cmd: Mat2, arm: &ArmGeometry, q: JointAngles) -> Self {
-        let j = arm.jacobian(q);
+        Self::from_endpoint_with_jacobian(k_cmd, arm.jacobian(q))
+    }
+
+    /// [`MuscleStiffness::from_endpoint`] with the Jacobian already at hand.
+    #[must_use]
+    pub fn from_endpoint_with_jacobian(k_cmd: Mat2, j: Mat2) -> Self {
         let k_sym = Mat2::symmetric(k_cmd.a, 0.5 * (k_cmd.b + k_cmd.c), k_cmd.d);
         let a = j.transpose() * k_sym * j;
         let k3 = 0.5 * (a.b + a.c);
@@ -103,16 +104,8 @@ impl StiffnessEllipse {
     /// Eigen-decomposition of the symmetric part of `k`.
     #[must_use]
     pub fn of(k: Mat2) -> Self {
-        let SymEigen {
-            max,
-            min,
-            major_angle_rad,
-        } = k.sym_eigen();
-        Self {
-            major_n_per_m: max,
-            minor_n_per_m: min,
-            major_axis_angle_rad: major_angle_rad,
-        }
+        let SymEigen { max, min, major_angle_rad } = k.sym_eigen();
+        Self { major_n_per_m: max, minor_n_per_m: min, major_axis_angle_rad: major_angle_rad }
     }
 }
 
@@ -159,21 +152,9 @@ pub fn feasibility(
     let j_inv = arm.jacobian(q).inverse()?;
     let required = MuscleStiffness::from_endpoint(k_cmd, arm, q);
     let req = required.to_array();
-    let pair_feasible = [
-        ranges[0].contains(req[0]),
-        ranges[1].contains(req[1]),
-        ranges[2].contains(req[2]),
-    ];
-    let nearest = if pair_feasible.iter().all(|&f| f) {
-        None
-    } else {
-        Some(nearest_feasible(k_cmd, j_inv, ranges))
-    };
-    Some(Feasibility {
-        required,
-        pair_feasible,
-        nearest,
-    })
+    let pair_feasible = [ranges[0].contains(req[0]), ranges[1].contains(req[1]), ranges[2].contains(req[2])];
+    let nearest = if pair_feasible.iter().all(|&f| f) { None } else { Some(nearest_feasible(k_cmd, j_inv, ranges)) };
+    Some(Feasibility { required, pair_feasible, nearest })
 }
 
 /// Symmetric matrix as a vector whose Euclidean norm is the Frobenius norm.
@@ -186,18 +167,11 @@ fn sym_vec(m: Mat2) -> [f64; 3] {
 /// KKT conditions for one of the 27 patterns of (lower, upper, free) per variable; each pattern
 /// is solved exactly and the best admissible candidate is the global optimum.
 fn nearest_feasible(k_cmd: Mat2, j_inv: Mat2, ranges: &[StiffnessRange; 3]) -> NearestFeasible {
-    let basis = [
-        Mat2::diag(1.0, 0.0),
-        Mat2::diag(0.0, 1.0),
-        Mat2::symmetric(1.0, 1.0, 1.0),
-    ]
-    .map(|kj| sym_vec(j_inv.transpose() * kj * j_inv));
+    let basis = [Mat2::diag(1.0, 0.0), Mat2::diag(0.0, 1.0), Mat2::symmetric(1.0, 1.0, 1.0)]
+        .map(|kj| sym_vec(j_inv.transpose() * kj * j_inv));
     let target = sym_vec(k_cmd);
     let residual = |k: [f64; 3]| -> f64 {
-        (0..3)
-            .map(|r| (target[r] - (0..3).map(|i| k[i] * basis[i][r]).sum::<f64>()).powi(2))
-            .sum::<f64>()
-            .sqrt()
+        (0..3).map(|r| (target[r] - (0..3).map(|i| k[i] * basis[i][r]).sum::<f64>()).powi(2)).sum::<f64>().sqrt()
     };
     let mut best: Option<([f64; 3], f64)> = None;
     for pattern in 0..27_u32 {
@@ -214,9 +188,7 @@ fn nearest_feasible(k_cmd: Mat2, j_inv: Mat2, ranges: &[StiffnessRange; 3]) -> N
         if !solve_free(&basis, &target, &mut k, free) {
             continue;
         }
-        if !(0..3).all(|i| {
-            k[i] >= ranges[i].min_nm_per_rad - 1e-9 && k[i] <= ranges[i].max_nm_per_rad + 1e-9
-        }) {
+        if !(0..3).all(|i| k[i] >= ranges[i].min_nm_per_rad - 1e-9 && k[i] <= ranges[i].max_nm_per_rad + 1e-9) {
             continue;
         }
         let r = residual(k);
@@ -231,11 +203,7 @@ fn nearest_feasible(k_cmd: Mat2, j_inv: Mat2, ranges: &[StiffnessRange; 3]) -> N
     });
     let muscle = MuscleStiffness::from_array(k);
     let endpoint = j_inv.transpose() * muscle.joint_stiffness() * j_inv;
-    NearestFeasible {
-        muscle,
-        endpoint_n_per_m: endpoint,
-        distance_n_per_m: distance,
-    }
+    NearestFeasible { muscle, endpoint_n_per_m: endpoint, distance_n_per_m: distance }
 }
 
 /// Solves the normal equations for the free variables with the others fixed. Returns false
@@ -308,13 +276,9 @@ mod tests {
         let (s3, c3) = (q.theta1_rad + q.theta2_rad).sin_cos();
         let [k1, k2, k3] = k.to_array();
         let det = l1 * l2 * q.theta2_rad.sin();
-        let k11 =
-            k1 * (l2 * c3).powi(2) + k2 * (l1 * c1 + l2 * c3).powi(2) + k3 * (l1 * c1).powi(2);
-        let k12 = k1 * l2 * l2 * s3 * c3
-            + k2 * (l1 * c1 + l2 * c3) * (l1 * s1 + l2 * s3)
-            + k3 * l1 * l1 * s1 * c1;
-        let k22 =
-            k1 * (l2 * s3).powi(2) + k2 * (l1 * s1 + l2 * s3).powi(2) + k3 * (l1 * s1).powi(2);
+        let k11 = k1 * (l2 * c3).powi(2) + k2 * (l1 * c1 + l2 * c3).powi(2) + k3 * (l1 * c1).powi(2);
+        let k12 = k1 * l2 * l2 * s3 * c3 + k2 * (l1 * c1 + l2 * c3) * (l1 * s1 + l2 * s3) + k3 * l1 * l1 * s1 * c1;
+        let k22 = k1 * (l2 * s3).powi(2) + k2 * (l1 * s1 + l2 * s3).powi(2) + k3 * (l1 * s1).powi(2);
         [k11 / det.powi(2), k12 / det.powi(2), k22 / det.powi(2)]
     }
 
@@ -323,14 +287,9 @@ mod tests {
         // l1 = 1, l2 = 2, θ1 = 0, θ2 = π/2, (k1, k2, k3) = (1, 2, 3):
         // J = [[−2, −2], [1, 0]], det J = 2, J⁻¹ = [[0, 1], [−½, −1]], Kj = [[4, 3], [3, 5]],
         // K = J⁻ᵀ Kj J⁻¹ = [[1.25, 1], [1, 3]] (multiplied out by hand).
-        let arm = ArmGeometry {
-            l1_m: 1.0,
-            l2_m: 2.0,
-        };
+        let arm = ArmGeometry { l1_m: 1.0, l2_m: 2.0 };
         let q = JointAngles::new(0.0, std::f64::consts::FRAC_PI_2);
-        let k = MuscleStiffness::new(1.0, 2.0, 3.0)
-            .endpoint_stiffness(&arm, q)
-            .expect("regular");
+        let k = MuscleStiffness::new(1.0, 2.0, 3.0).endpoint_stiffness(&arm, q).expect("regular");
         for (got, want) in [(k.a, 1.25), (k.b, 1.0), (k.c, 1.0), (k.d, 3.0)] {
             assert!((got - want).abs() < 1e-12, "{got} vs {want}");
         }
@@ -340,19 +299,11 @@ mod tests {
     fn printed_eq4_is_wrong_and_the_corrected_one_matches() {
         // Same case: the printed k11 uses k2 (l1 sin θ1 + l2 sin θ3)² = 2·4 = 8 instead of
         // k2 (l1 cos θ1 + l2 cos θ3)² = 2·1 = 2, giving 11/4 = 2.75 rather than 5/4.
-        let arm = ArmGeometry {
-            l1_m: 1.0,
-            l2_m: 2.0,
-        };
+        let arm = ArmGeometry { l1_m: 1.0, l2_m: 2.0 };
         let q = JointAngles::new(0.0, std::f64::consts::FRAC_PI_2);
-        let k = MuscleStiffness::new(1.0, 2.0, 3.0)
-            .endpoint_stiffness(&arm, q)
-            .expect("regular");
+        let k = MuscleStiffness::new(1.0, 2.0, 3.0).endpoint_stiffness(&arm, q).expect("regular");
         assert!((k.a - 2.75).abs() > 1.0);
-        let arm = ArmGeometry {
-            l1_m: 0.3,
-            l2_m: 0.28,
-        };
+        let arm = ArmGeometry { l1_m: 0.3, l2_m: 0.28 };
         let q = JointAngles::new(0.35, 1.4);
         let m = MuscleStiffness::new(6.0, 2.5, 4.0);
         let k = m.endpoint_stiffness(&arm, q).expect("regular");
@@ -364,10 +315,7 @@ mod tests {
     fn inverse_of_isotropic_command() {
         // K = k·I gives A = k·JᵀJ. For θ1 = 0, θ2 = π/2, l1 = l2 = 1: J = [[−1, −1], [1, 0]],
         // JᵀJ = [[2, 1], [1, 1]], so k3 = k, k1 = k, k2 = 0.
-        let arm = ArmGeometry {
-            l1_m: 1.0,
-            l2_m: 1.0,
-        };
+        let arm = ArmGeometry { l1_m: 1.0, l2_m: 1.0 };
         let q = JointAngles::new(0.0, std::f64::consts::FRAC_PI_2);
         let m = MuscleStiffness::from_endpoint(Mat2::diag(100.0, 100.0), &arm, q);
         assert!((m.k1_nm_per_rad - 100.0).abs() < 1e-9);
@@ -377,41 +325,24 @@ mod tests {
 
     #[test]
     fn infeasible_command_gets_a_nearest_feasible_ellipse() {
-        let arm = ArmGeometry {
-            l1_m: 0.3,
-            l2_m: 0.3,
-        };
+        let arm = ArmGeometry { l1_m: 0.3, l2_m: 0.3 };
         let q = JointAngles::new(0.1, 1.6);
-        let r = StiffnessRange {
-            min_nm_per_rad: 1.0,
-            max_nm_per_rad: 20.0,
-        };
+        let r = StiffnessRange { min_nm_per_rad: 1.0, max_nm_per_rad: 20.0 };
         let ranges = [r; 3];
         // A feasible one: realised by (5, 4, 3).
-        let k_ok = MuscleStiffness::new(5.0, 4.0, 3.0)
-            .endpoint_stiffness(&arm, q)
-            .expect("regular");
+        let k_ok = MuscleStiffness::new(5.0, 4.0, 3.0).endpoint_stiffness(&arm, q).expect("regular");
         let f = feasibility(k_ok, &arm, q, &ranges).expect("regular");
         assert!(f.feasible() && f.nearest.is_none());
         // Needs k3 < 0: infeasible; the nearest lies inside the box and is no farther than
         // any corner of the box or the plain clamp.
-        let k_bad = MuscleStiffness::new(5.0, 4.0, -3.0)
-            .endpoint_stiffness(&arm, q)
-            .expect("regular");
+        let k_bad = MuscleStiffness::new(5.0, 4.0, -3.0).endpoint_stiffness(&arm, q).expect("regular");
         let f = feasibility(k_bad, &arm, q, &ranges).expect("regular");
         assert!(!f.feasible());
         assert_eq!(f.pair_feasible, [true, true, false]);
         let n = f.nearest.expect("nearest");
-        assert!(
-            n.muscle
-                .to_array()
-                .iter()
-                .all(|&k| (1.0 - 1e-9..=20.0 + 1e-9).contains(&k))
-        );
+        assert!(n.muscle.to_array().iter().all(|&k| (1.0 - 1e-9..=20.0 + 1e-9).contains(&k)));
         let frob = |m: Mat2| sym_vec(m).iter().map(|v| v * v).sum::<f64>().sqrt();
-        let clamp = MuscleStiffness::new(5.0, 4.0, 1.0)
-            .endpoint_stiffness(&arm, q)
-            .expect("regular");
+        let clamp = MuscleStiffness::new(5.0, 4.0, 1.0).endpoint_stiffness(&arm, q).expect("regular");
         assert!(n.distance_n_per_m <= frob(clamp - k_bad) + 1e-9);
         assert!((n.distance_n_per_m - frob(n.endpoint_n_per_m - k_bad)).abs() < 1e-9);
     }

@@ -55,7 +55,12 @@ impl Trajectory {
     /// Target at time `t_secs`.
     #[must_use]
     pub fn at(&self, t_secs: f64) -> TargetState {
-        let u = self.movement_dir();
+        self.at_along(t_secs, self.movement_dir())
+    }
+
+    /// Target at time `t_secs`, with the movement direction `u` already computed.
+    #[must_use]
+    pub fn at_along(&self, t_secs: f64, u: Vec2) -> TargetState {
         let (s, c) = (self.omega_rad_per_s * t_secs).sin_cos();
         TargetState {
             position_m: self.centre_m + u * (self.amplitude_m * s),

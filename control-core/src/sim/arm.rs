@@ -6,7 +6,7 @@
 //! Euler at the control rate.
 
 use crate::config::{LinkDynamics, RobotConfig};
-use crate::kinematics::{ArmGeometry, JointAngles};
+use crate::kinematics::{ArmGeometry, ArmPose, JointAngles};
 use crate::math::{Mat2, Vec2};
 
 /// Joint range of the exoskeleton (mechanical stops), rad.
@@ -15,6 +15,13 @@ const THETA1_RANGE: (f64, f64) = (-1.2, 2.2);
 const THETA2_RANGE: (f64, f64) = (0.05, 2.9);
 /// Velocity scale of the smoothed Coulomb friction, rad/s.
 const COULOMB_SMOOTHING_RAD_PER_S: f64 = 0.01;
+
+/// A smooth sign function, `x / √(1 + x²)`: the Coulomb friction law without the
+/// discontinuity at zero velocity (cheaper than `tanh`, same limits).
+#[must_use]
+pub fn smooth_sign(x: f64) -> f64 {
+    x / x.mul_add(x, 1.0).sqrt()
+}
 
 /// State of the arm.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -34,6 +41,7 @@ pub struct ArmPlant {
     links: LinkDynamics,
     tip_mass_kg: f64,
     state: ArmState,
+    pose: ArmPose,
 }
 
 impl ArmPlant {
@@ -44,11 +52,8 @@ impl ArmPlant {
             geometry: robot.arm,
             links: robot.links,
             tip_mass_kg: robot.links.handle_mass_kg + limb_mass_kg,
-            state: ArmState {
-                q,
-                dq: Vec2::ZERO,
-                tip_accel_m_per_s2: Vec2::ZERO,
-            },
+            state: ArmState { q, dq: Vec2::ZERO, tip_accel_m_per_s2: Vec2::ZERO },
+            pose: robot.arm.pose(q),
         }
     }
 
@@ -60,21 +65,20 @@ impl ArmPlant {
 
     /// Tip position, m.
     #[must_use]
-    pub fn tip_m(&self) -> Vec2 {
-        self.geometry.forward(self.state.q)
+    pub const fn tip_m(&self) -> Vec2 {
+        self.pose.tip_m
     }
 
     /// Tip velocity, m/s.
     #[must_use]
     pub fn tip_velocity_m_per_s(&self) -> Vec2 {
-        self.geometry.jacobian(self.state.q) * self.state.dq
+        self.pose.jacobian * self.state.dq
     }
 
     /// Joint-space inertia of the links alone (the standard two-link form).
-    fn link_inertia(&self, q: JointAngles) -> Mat2 {
+    fn link_inertia(&self, c2: f64) -> Mat2 {
         let l = &self.links;
         let l1 = self.geometry.l1_m;
-        let c2 = q.theta2_rad.cos();
         let m22 = l.i2_kg_m2 + l.m2_kg * l.lc2_m * l.lc2_m;
         let m12 = m22 + l.m2_kg * l1 * l.lc2_m * c2;
         let m11 = l.i1_kg_m2
@@ -87,26 +91,25 @@ impl ArmPlant {
     /// Advances by `dt_secs` under muscle torque `tau_muscle_nm` and patient force `force_n`.
     pub fn step(&mut self, tau_muscle_nm: Vec2, force_n: Vec2, dt_secs: f64) {
         let ArmState { q, dq, .. } = self.state;
-        let j = self.geometry.jacobian(q);
-        let jd = self.geometry.jacobian_dot(q, dq);
-        let m = self.link_inertia(q) + j.transpose() * j * self.tip_mass_kg;
-        let h = self.links.m2_kg * self.geometry.l1_m * self.links.lc2_m * q.theta2_rad.sin();
+        let j = self.pose.jacobian;
+        let jd = ArmGeometry::jacobian_dot_at(&self.pose, dq);
+        // θ2 = θ3 − θ1: its sine and cosine from the pose's unit vectors, no more trigonometry.
+        let e = self.pose.elbow_m * (1.0 / self.geometry.l1_m);
+        let f = (self.pose.tip_m - self.pose.elbow_m) * (1.0 / self.geometry.l2_m);
+        let (s2, c2) = (f.y * e.x - f.x * e.y, f.x * e.x + f.y * e.y);
+        let m = self.link_inertia(c2) + j.transpose() * j * self.tip_mass_kg;
+        let h = self.links.m2_kg * self.geometry.l1_m * self.links.lc2_m * s2;
         let coriolis = Vec2::new(-h * (2.0 * dq.x * dq.y + dq.y * dq.y), h * dq.x * dq.x);
         let tip_bias = j.transpose() * (jd * dq) * self.tip_mass_kg;
         let fr = self.links.coulomb_nm;
         let friction = Vec2::new(
-            -self.links.viscous_nms_per_rad * dq.x
-                - fr * (dq.x / COULOMB_SMOOTHING_RAD_PER_S).tanh(),
-            -self.links.viscous_nms_per_rad * dq.y
-                - fr * (dq.y / COULOMB_SMOOTHING_RAD_PER_S).tanh(),
+            -self.links.viscous_nms_per_rad * dq.x - fr * smooth_sign(dq.x / COULOMB_SMOOTHING_RAD_PER_S),
+            -self.links.viscous_nms_per_rad * dq.y - fr * smooth_sign(dq.y / COULOMB_SMOOTHING_RAD_PER_S),
         );
         let tau = tau_muscle_nm + friction + j.transpose() * force_n - coriolis - tip_bias;
         let ddq = m.inverse().map_or(Vec2::ZERO, |mi| mi * tau);
         let mut dq_new = dq + ddq * dt_secs;
-        let mut q_new = JointAngles::new(
-            q.theta1_rad + dq_new.x * dt_secs,
-            q.theta2_rad + dq_new.y * dt_secs,
-        );
+        let mut q_new = JointAngles::new(q.theta1_rad + dq_new.x * dt_secs, q.theta2_rad + dq_new.y * dt_secs);
         // Mechanical stops: the joint stops dead at its limit.
         if q_new.theta1_rad < THETA1_RANGE.0 || q_new.theta1_rad > THETA1_RANGE.1 {
             q_new.theta1_rad = q_new.theta1_rad.clamp(THETA1_RANGE.0, THETA1_RANGE.1);
@@ -117,11 +120,8 @@ impl ArmPlant {
             dq_new.y = 0.0;
         }
         let accel = j * ddq + jd * dq;
-        self.state = ArmState {
-            q: q_new,
-            dq: dq_new,
-            tip_accel_m_per_s2: accel,
-        };
+        self.state = ArmState { q: q_new, dq: dq_new, tip_accel_m_per_s2: accel };
+        self.pose = self.geometry.pose(q_new);
     }
 }
 
@@ -147,7 +147,7 @@ mod tests {
             work += f.dot((v_before + v_after) * 0.5) * 1e-4;
         }
         let s = arm.state();
-        let m = arm.link_inertia(s.q) + {
+        let m = arm.link_inertia(s.q.theta2_rad.cos()) + {
             let j = robot.arm.jacobian(s.q);
             j.transpose() * j * (robot.links.handle_mass_kg + 1.0)
         };

@@ -55,14 +55,11 @@ pub struct Simulator {
     tick: u64,
     last_patient: PatientForce,
     encoder_step_rad: f64,
+    movement_dir: Vec2,
 }
 
 fn quantize(v: f64, step: f64) -> f64 {
-    if step > 0.0 {
-        (v / step).round() * step
-    } else {
-        v
-    }
+    if step > 0.0 { (v / step).round() * step } else { v }
 }
 
 impl Simulator {
@@ -77,14 +74,8 @@ impl Simulator {
         seed: u64,
     ) -> Result<Self, IkError> {
         let dt_secs = 1.0 / robot.rate_hz;
-        let q0 = robot.arm.inverse(
-            trajectory.at(0.0).position_m,
-            robot.elbow,
-            robot.singularity_margin,
-        )?;
-        let rest = robot
-            .arm
-            .inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin)?;
+        let q0 = robot.arm.inverse(trajectory.at(0.0).position_m, robot.elbow, robot.singularity_margin)?;
+        let rest = robot.arm.inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin)?;
         let limb = patient.limb_mass_kg;
         Ok(Self {
             robot: robot.clone(),
@@ -97,6 +88,7 @@ impl Simulator {
             tick: 0,
             last_patient: PatientForce::default(),
             encoder_step_rad: robot.sensors.tip_resolution_m / (robot.arm.l1_m + robot.arm.l2_m),
+            movement_dir: trajectory.movement_dir(),
         })
     }
 
@@ -129,11 +121,7 @@ impl Simulator {
             self.robot.muscles,
             self.robot
                 .arm
-                .inverse(
-                    self.robot.rest_tip_m,
-                    self.robot.elbow,
-                    self.robot.singularity_margin,
-                )
+                .inverse(self.robot.rest_tip_m, self.robot.elbow, self.robot.singularity_margin)
                 .unwrap_or_default(),
             pressures_pa,
         );
@@ -154,12 +142,7 @@ impl Simulator {
             quantize(noisy, sc.force_resolution_n).clamp(-sc.force_range_n, sc.force_range_n)
         };
         let force_n = Vec2::new(axis(true_force.x), axis(true_force.y));
-        SensorFrame {
-            t_secs: self.t_secs(),
-            joints,
-            force_n,
-            pressures_pa: self.muscles.pressures_pa(),
-        }
+        SensorFrame { t_secs: self.t_secs(), joints, force_n, pressures_pa: self.muscles.pressures_pa() }
     }
 
     /// Commands the valves, Pa.
@@ -172,8 +155,8 @@ impl Simulator {
         let t = self.t_secs();
         let tip = self.arm.tip_m();
         let vel = self.arm.tip_velocity_m_per_s();
-        let target = self.trajectory.at(t);
-        self.last_patient = self.patient.step(t, target, tip, vel, self.dt_secs);
+        let target = self.trajectory.at_along(t, self.movement_dir);
+        self.last_patient = self.patient.step(target, tip, vel, self.dt_secs);
         let state = self.arm.state();
         let tau = self.muscles.joint_torque(state.q, state.dq);
         self.arm.step(tau, self.last_patient.total_n, self.dt_secs);

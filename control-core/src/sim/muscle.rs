@@ -90,12 +90,14 @@ impl MuscleBank {
             let eps0 = self.cfg.rest_contraction;
             let f_flex = muscle_force(&self.cfg, self.pressures_pa[2 * i], eps0 + d);
             let f_ext = muscle_force(&self.cfg, self.pressures_pa[2 * i + 1], eps0 - d);
-            let rated = self.cfg.max_force_n / self.cfg.max_pressure_pa;
-            let friction = self.cfg.hysteresis_ratio
-                * rated
-                * (self.pressures_pa[2 * i] + self.pressures_pa[2 * i + 1]);
-            pair[i] =
-                r * (f_flex - f_ext - friction * (dphi[i] / HYSTERESIS_SMOOTHING_RAD_PER_S).tanh());
+            let friction = if self.cfg.hysteresis_ratio > 0.0 {
+                let rated = self.cfg.max_force_n / self.cfg.max_pressure_pa;
+                let f = self.cfg.hysteresis_ratio * rated * (self.pressures_pa[2 * i] + self.pressures_pa[2 * i + 1]);
+                f * crate::sim::arm::smooth_sign(dphi[i] / HYSTERESIS_SMOOTHING_RAD_PER_S)
+            } else {
+                0.0
+            };
+            pair[i] = r * (f_flex - f_ext - friction);
         }
         Vec2::new(pair[0] + pair[2], pair[1] + pair[2])
     }
@@ -119,37 +121,22 @@ mod tests {
         // The pressure map in assets says P+ = b k with b = 1/β. Measure k = −dτ/dφ of the
         // modelled shoulder pair at 200 kPa by finite differences and compare.
         let robot = RobotConfig::simulator_default();
-        let rest = robot
-            .arm
-            .inverse(robot.rest_tip_m, robot.elbow, 0.1)
-            .expect("rest");
+        let rest = robot.arm.inverse(robot.rest_tip_m, robot.elbow, 0.1).expect("rest");
         let p = 200_000.0;
         let bank = MuscleBank::new(robot.muscles, rest, [p; 6]);
         let h = 1e-5;
-        let plus = bank.joint_torque(
-            JointAngles::new(rest.theta1_rad + h, rest.theta2_rad),
-            Vec2::ZERO,
-        );
-        let minus = bank.joint_torque(
-            JointAngles::new(rest.theta1_rad - h, rest.theta2_rad),
-            Vec2::ZERO,
-        );
+        let plus = bank.joint_torque(JointAngles::new(rest.theta1_rad + h, rest.theta2_rad), Vec2::ZERO);
+        let minus = bank.joint_torque(JointAngles::new(rest.theta1_rad - h, rest.theta2_rad), Vec2::ZERO);
         // Moving θ1 stretches pairs 1 and 3: τ1 stiffness is k1 + k3 = 2 p / b.
         let k_measured = -(plus.x - minus.x) / (2.0 * h);
         let k_expected = 2.0 * p / robot.pressure_map[0].b;
-        assert!(
-            (k_measured - k_expected).abs() / k_expected < 1e-3,
-            "{k_measured} vs {k_expected}"
-        );
+        assert!((k_measured - k_expected).abs() / k_expected < 1e-3, "{k_measured} vs {k_expected}");
     }
 
     #[test]
     fn valves_lag_with_their_time_constant() {
         let robot = RobotConfig::simulator_default();
-        let rest = robot
-            .arm
-            .inverse(robot.rest_tip_m, robot.elbow, 0.1)
-            .expect("rest");
+        let rest = robot.arm.inverse(robot.rest_tip_m, robot.elbow, 0.1).expect("rest");
         let mut bank = MuscleBank::new(robot.muscles, rest, [0.0; 6]);
         bank.command([100_000.0; 6]);
         for _ in 0..20 {
@@ -157,9 +144,6 @@ mod tests {
         }
         // After one time constant (20 ms), a discrete first-order lag reaches 1 − (1 − 0.05)^20 ≈ 64 %.
         let p = bank.pressures_pa()[0];
-        assert!(
-            (p - 100_000.0 * (1.0 - 0.95_f64.powi(20))).abs() < 1.0,
-            "{p}"
-        );
+        assert!((p - 100_000.0 * (1.0 - 0.95_f64.powi(20))).abs() < 1.0, "{p}");
     }
 }

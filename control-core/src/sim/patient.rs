@@ -54,7 +54,9 @@ pub struct Patient {
     correction_m: Vec2,
     noise_n: Vec2,
     tremor_dir: Vec2,
-    tremor_phase_rad: f64,
+    /// Tremor phase as a unit phasor (cos, sin), turned by `tremor_step` every tick.
+    tremor_phasor: Vec2,
+    tremor_step: Vec2,
     effort: Mat2,
 }
 
@@ -73,6 +75,7 @@ impl Patient {
         let tremor_dir = Vec2::from_angle(rng.range(0.0, std::f64::consts::PI));
         let tremor_phase_rad = rng.range(0.0, std::f64::consts::TAU);
         let len = visual_delay_ticks.max(proprio_delay_ticks) + 1;
+        let cfg_tremor_hz = cfg.tremor_frequency_hz;
         Self {
             cfg,
             rng,
@@ -85,7 +88,8 @@ impl Patient {
             correction_m: Vec2::ZERO,
             noise_n: Vec2::ZERO,
             tremor_dir,
-            tremor_phase_rad,
+            tremor_phasor: Vec2::from_angle(tremor_phase_rad),
+            tremor_step: Vec2::from_angle(std::f64::consts::TAU * cfg_tremor_hz * dt_secs),
             effort: Mat2::IDENTITY,
         }
     }
@@ -115,36 +119,21 @@ impl Patient {
         self.history[(self.head + len - back) % len]
     }
 
-    /// One step: the patient sees the target and their tip at time `t_secs` and pushes.
-    pub fn step(
-        &mut self,
-        t_secs: f64,
-        target: TargetState,
-        tip_m: Vec2,
-        tip_velocity_m_per_s: Vec2,
-        dt_secs: f64,
-    ) -> PatientForce {
+    /// One step: the patient sees the target and their tip and pushes.
+    pub fn step(&mut self, target: TargetState, tip_m: Vec2, tip_velocity_m_per_s: Vec2, dt_secs: f64) -> PatientForce {
         let len = self.history.len();
         self.head = (self.head + 1) % len;
-        self.history[self.head] = Seen {
-            target,
-            tip_m,
-            tip_velocity_m_per_s,
-        };
+        self.history[self.head] = Seen { target, tip_m, tip_velocity_m_per_s };
         self.filled = (self.filled + 1).min(len);
         let c = &self.cfg;
         let v = tip_velocity_m_per_s;
         let mut total = v * (-c.passive_damping_ns_per_m);
         let speed = v.norm();
         if c.spastic_damping_ns_per_m > 0.0 && speed > c.spastic_threshold_m_per_s {
-            total -=
-                v * (c.spastic_damping_ns_per_m * (speed - c.spastic_threshold_m_per_s) / speed);
+            total -= v * (c.spastic_damping_ns_per_m * (speed - c.spastic_threshold_m_per_s) / speed);
         }
         if !c.voluntary {
-            return PatientForce {
-                total_n: total,
-                voluntary_n: Vec2::ZERO,
-            };
+            return PatientForce { total_n: total, voluntary_n: Vec2::ZERO };
         }
         let seen = self.delayed(self.visual_delay_ticks);
         let felt = self.delayed(self.proprio_delay_ticks);
@@ -152,30 +141,26 @@ impl Patient {
         let predicted = seen.target.position_m + seen.target.velocity_m_per_s * d;
         let error = seen.target.position_m - seen.tip_m;
         let g = self.effort;
-        self.correction_m = (self.correction_m + g * error * (c.visual_correction_per_s * dt_secs))
-            .clamp_norm(MAX_CORRECTION_M);
+        self.correction_m =
+            (self.correction_m + g * error * (c.visual_correction_per_s * dt_secs)).clamp_norm(MAX_CORRECTION_M);
         let desired = predicted + self.correction_m;
         let voluntary = (g
             * ((desired - felt.tip_m) * c.arm_stiffness_n_per_m
-                + (seen.target.velocity_m_per_s - felt.tip_velocity_m_per_s)
-                    * c.arm_damping_ns_per_m))
+                + (seen.target.velocity_m_per_s - felt.tip_velocity_m_per_s) * c.arm_damping_ns_per_m))
             .clamp_norm(c.max_force_n);
         // Band-limited, signal-dependent motor noise (Ornstein–Uhlenbeck per axis).
         let sigma = c.noise_base_n + c.noise_signal_ratio * voluntary.norm();
         let tau = 1.0 / (std::f64::consts::TAU * c.noise_bandwidth_hz);
         let a = dt_secs / tau;
         let kick = sigma * (2.0 * a).sqrt();
-        self.noise_n =
-            self.noise_n * (1.0 - a) + Vec2::new(self.rng.gaussian(), self.rng.gaussian()) * kick;
-        let tremor = self.tremor_dir
-            * (c.tremor_amplitude_n
-                * (std::f64::consts::TAU * c.tremor_frequency_hz * t_secs + self.tremor_phase_rad)
-                    .sin());
+        self.noise_n = self.noise_n * (1.0 - a) + Vec2::new(self.rng.gaussian(), self.rng.gaussian()) * kick;
+        // Turn the phasor by one tick (complex multiplication) and pull it back to unit length.
+        let (z, w) = (self.tremor_phasor, self.tremor_step);
+        let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
+        self.tremor_phasor = turned * (1.5 - 0.5 * turned.dot(turned));
+        let tremor = self.tremor_dir * (c.tremor_amplitude_n * self.tremor_phasor.y);
         total += voluntary + self.noise_n + tremor;
-        PatientForce {
-            total_n: total,
-            voluntary_n: voluntary,
-        }
+        PatientForce { total_n: total, voluntary_n: voluntary }
     }
 }
 
@@ -199,7 +184,7 @@ mod tests {
         let cfg = PatientConfig::builtin("none").expect("none");
         let mut p = Patient::new(cfg, 1, 0.001);
         let t = TargetState::default();
-        let f = p.step(0.0, t, Vec2::ZERO, Vec2::new(0.1, 0.0), 0.001);
+        let f = p.step(t, Vec2::ZERO, Vec2::new(0.1, 0.0), 0.001);
         assert!((f.total_n.x + 0.2).abs() < 1e-12 && f.total_n.y.abs() < 1e-12);
     }
 
@@ -207,28 +192,17 @@ mod tests {
     fn healthy_pushes_toward_a_target_it_has_seen() {
         let cfg = PatientConfig::builtin("healthy").expect("healthy");
         let mut p = Patient::new(
-            PatientConfig {
-                noise_base_n: 0.0,
-                noise_signal_ratio: 0.0,
-                tremor_amplitude_n: 0.0,
-                ..cfg
-            },
+            PatientConfig { noise_base_n: 0.0, noise_signal_ratio: 0.0, tremor_amplitude_n: 0.0, ..cfg },
             1,
             0.001,
         );
-        let t = TargetState {
-            position_m: Vec2::new(0.0, 0.01),
-            velocity_m_per_s: Vec2::ZERO,
-        };
+        let t = TargetState { position_m: Vec2::new(0.0, 0.01), velocity_m_per_s: Vec2::ZERO };
         let mut f = PatientForce::default();
-        for i in 0..300 {
-            f = p.step(f64::from(i) * 0.001, t, Vec2::ZERO, Vec2::ZERO, 0.001);
+        for _ in 0..300 {
+            f = p.step(t, Vec2::ZERO, Vec2::ZERO, 0.001);
         }
         // 10 mm short, K_h = 300 N/m: at least 3 N toward +y.
-        assert!(
-            f.voluntary_n.y >= 3.0 && f.voluntary_n.x.abs() < 1e-9,
-            "{f:?}"
-        );
+        assert!(f.voluntary_n.y >= 3.0 && f.voluntary_n.x.abs() < 1e-9, "{f:?}");
     }
 
     #[test]
@@ -236,12 +210,9 @@ mod tests {
         let cfg = PatientConfig::builtin("impaired").expect("impaired");
         let max = cfg.max_force_n;
         let mut p = Patient::new(cfg, 3, 0.001);
-        let t = TargetState {
-            position_m: Vec2::new(0.0, 0.5),
-            velocity_m_per_s: Vec2::ZERO,
-        };
-        for i in 0..500 {
-            let f = p.step(f64::from(i) * 0.001, t, Vec2::ZERO, Vec2::ZERO, 0.001);
+        let t = TargetState { position_m: Vec2::new(0.0, 0.5), velocity_m_per_s: Vec2::ZERO };
+        for _ in 0..500 {
+            let f = p.step(t, Vec2::ZERO, Vec2::ZERO, 0.001);
             assert!(f.voluntary_n.norm() <= max + 1e-9);
         }
     }

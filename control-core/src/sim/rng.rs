@@ -24,12 +24,7 @@ impl Rng {
     pub fn new(seed: u64, stream: u64) -> Self {
         let mut x = seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03);
         Self {
-            s: [
-                splitmix64(&mut x),
-                splitmix64(&mut x),
-                splitmix64(&mut x),
-                splitmix64(&mut x),
-            ],
+            s: [splitmix64(&mut x), splitmix64(&mut x), splitmix64(&mut x), splitmix64(&mut x)],
             spare_gaussian_bits: None,
         }
     }
@@ -57,17 +52,21 @@ impl Rng {
         lo + (hi - lo) * self.uniform()
     }
 
-    /// Standard normal (Box–Muller; the second value is kept for the next call).
+    /// Standard normal (Marsaglia's polar method; the second value is kept for the next call).
     pub fn gaussian(&mut self) -> f64 {
         if let Some(bits) = self.spare_gaussian_bits.take() {
             return f64::from_bits(bits);
         }
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-        self.spare_gaussian_bits = Some((r * s).to_bits());
-        r * c
+        loop {
+            let u = 2.0 * self.uniform() - 1.0;
+            let v = 2.0 * self.uniform() - 1.0;
+            let s = u * u + v * v;
+            if s > 0.0 && s < 1.0 {
+                let k = (-2.0 * s.ln() / s).sqrt();
+                self.spare_gaussian_bits = Some((v * k).to_bits());
+                return u * k;
+            }
+        }
     }
 }
 
@@ -94,9 +93,6 @@ mod tests {
         let xs: Vec<f64> = (0..n).map(|_| r.gaussian()).collect();
         let mean = xs.iter().sum::<f64>() / f64::from(n);
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / f64::from(n);
-        assert!(
-            mean.abs() < 0.01 && (var - 1.0).abs() < 0.02,
-            "mean {mean} var {var}"
-        );
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.02, "mean {mean} var {var}");
     }
 }

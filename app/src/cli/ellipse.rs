@@ -1,0 +1,150 @@
+//! `tonus ellipse`: the stiffness maps of seed 000 (eq. 1, 2, 8) at one posture.
+
+use super::{finite, parse_list, positive, print_json};
+use crate::files;
+use anyhow::{Result, bail};
+use clap::{ArgGroup, Args};
+use control_core::kinematics::{ArmGeometry, JointAngles};
+use control_core::math::Mat2;
+use control_core::stiffness::{MuscleStiffness, StiffnessEllipse, feasibility};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `tonus ellipse`.
+#[derive(Debug, Args)]
+#[command(group(ArgGroup::new("given").required(true).args(["muscle", "endpoint"])))]
+pub struct EllipseArgs {
+    /// Upper-arm length l1, m.
+    #[arg(long, value_parser = positive)]
+    pub l1: f64,
+    /// Forearm length l2, m.
+    #[arg(long, value_parser = positive)]
+    pub l2: f64,
+    /// Shoulder angle θ1, rad.
+    #[arg(long, value_parser = finite, allow_hyphen_values = true)]
+    pub theta1: f64,
+    /// Elbow angle θ2 relative to the upper arm, rad.
+    #[arg(long, value_parser = finite, allow_hyphen_values = true)]
+    pub theta2: f64,
+    /// Muscle stiffness K1,K2,K3 (shoulder, elbow, bi-articular), N·m/rad.
+    #[arg(long, value_parser = parse_list::<3>, allow_hyphen_values = true)]
+    pub muscle: Option<[f64; 3]>,
+    /// Endpoint stiffness KXX,KXY,KYY, N/m.
+    #[arg(long, value_parser = parse_list::<3>, allow_hyphen_values = true)]
+    pub endpoint: Option<[f64; 3]>,
+    /// Robot config whose muscle ranges and singularity margin apply. Default: the simulator's.
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn rows(m: Mat2) -> serde_json::Value {
+    serde_json::json!(m.to_rows())
+}
+
+fn ellipse_json(k: Mat2) -> (serde_json::Value, serde_json::Value) {
+    let e = StiffnessEllipse::of(k);
+    (serde_json::json!([e.major_n_per_m, e.minor_n_per_m]), serde_json::json!(e.major_axis_angle_rad))
+}
+
+/// Runs `tonus ellipse`.
+///
+/// # Errors
+/// A singular posture or an unreadable robot config.
+pub fn run(a: &EllipseArgs) -> Result<ExitCode> {
+    let robot = files::robot_config(a.robot.as_deref())?;
+    let arm = ArmGeometry { l1_m: a.l1, l2_m: a.l2 };
+    let q = JointAngles::new(a.theta1, a.theta2);
+    let sin2 = a.theta2.sin().abs();
+    if sin2 < robot.singularity_margin {
+        bail!(
+            "posture θ2 = {} rad is within the singularity margin (|sin θ2| = {sin2:.4} < {}): \
+             the arm is (nearly) stretched or folded and the endpoint stiffness is unbounded",
+            a.theta2,
+            robot.singularity_margin
+        );
+    }
+    if let Some([k1, k2, k3]) = a.muscle {
+        let m = MuscleStiffness::new(k1, k2, k3);
+        let Some(k) = m.endpoint_stiffness(&arm, q) else { bail!("singular posture: det J = 0") };
+        let (principal, angle) = ellipse_json(k);
+        if a.json {
+            print_json(&serde_json::json!({
+                "endpoint_stiffness_n_per_m": rows(k),
+                "principal_stiffness_n_per_m": principal,
+                "major_axis_angle_rad": angle,
+                "joint_stiffness_nm_per_rad": rows(m.joint_stiffness()),
+            }));
+        } else {
+            let e = StiffnessEllipse::of(k);
+            println!("endpoint stiffness K = J⁻ᵀ Kj J⁻¹ (N/m):");
+            println!("  [{:10.3} {:10.3}]", k.a, k.b);
+            println!("  [{:10.3} {:10.3}]", k.c, k.d);
+            println!(
+                "principal stiffness {:.3} / {:.3} N/m, major axis at {:.4} rad ({:.1}°)",
+                e.major_n_per_m,
+                e.minor_n_per_m,
+                e.major_axis_angle_rad,
+                e.major_axis_angle_rad.to_degrees()
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let Some([kxx, kxy, kyy]) = a.endpoint else { bail!("give --muscle or --endpoint") };
+    let k_cmd = Mat2::symmetric(kxx, kxy, kyy);
+    let ranges = robot.stiffness_range;
+    let Some(f) = feasibility(k_cmd, &arm, q, &ranges) else { bail!("singular posture: det J = 0") };
+    let req = f.required.to_array();
+    if a.json {
+        let (principal, angle) = ellipse_json(k_cmd);
+        let mut out = serde_json::json!({
+            "muscle_stiffness_nm_per_rad": req,
+            "feasible": f.feasible(),
+            "pair_feasible": f.pair_feasible,
+            "ranges_nm_per_rad": ranges.map(|r| [r.min_nm_per_rad, r.max_nm_per_rad]),
+            "principal_stiffness_n_per_m": principal,
+            "major_axis_angle_rad": angle,
+        });
+        if let Some(n) = f.nearest {
+            let (p, ang) = ellipse_json(n.endpoint_n_per_m);
+            out["nearest_feasible"] = serde_json::json!({
+                "muscle_stiffness_nm_per_rad": n.muscle.to_array(),
+                "endpoint_stiffness_n_per_m": rows(n.endpoint_n_per_m),
+                "principal_stiffness_n_per_m": p,
+                "major_axis_angle_rad": ang,
+                "distance_n_per_m": n.distance_n_per_m,
+                "metric": "frobenius norm of the endpoint stiffness difference, over the pairs' ranges",
+            });
+        }
+        print_json(&out);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("muscle stiffness (eq. 8): k1 = {:.4}, k2 = {:.4}, k3 = {:.4} N·m/rad", req[0], req[1], req[2]);
+    for (i, name) in ["shoulder", "elbow", "bi-articular"].iter().enumerate() {
+        println!(
+            "  {name:<13} {:>9.4}  range {:.3}..{:.3}  {}",
+            req[i],
+            ranges[i].min_nm_per_rad,
+            ranges[i].max_nm_per_rad,
+            if f.pair_feasible[i] { "ok" } else { "OUT OF RANGE" }
+        );
+    }
+    match f.nearest {
+        None => println!("feasible"),
+        Some(n) => {
+            let e = StiffnessEllipse::of(n.endpoint_n_per_m);
+            println!("infeasible; nearest feasible ellipse (least Frobenius distance, {:.3} N/m):", n.distance_n_per_m);
+            let [m1, m2, m3] = n.muscle.to_array();
+            println!("  muscles {m1:.4}, {m2:.4}, {m3:.4} N·m/rad");
+            let k = n.endpoint_n_per_m;
+            println!("  endpoint [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m", k.a, k.b, k.c, k.d);
+            println!(
+                "  principal {:.3} / {:.3} N/m at {:.4} rad",
+                e.major_n_per_m, e.minor_n_per_m, e.major_axis_angle_rad
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

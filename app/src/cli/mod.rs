@@ -1,0 +1,134 @@
+//! The `tonus` command line. Every subcommand has `--help`, exits 2 with a message naming the
+//! problem on bad input, and prints machine-readable results with `--json`.
+
+mod ellipse;
+mod progress;
+mod report;
+mod simulate;
+
+use clap::{Parser, Subcommand};
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+/// Exit code for bad input (arguments, files).
+pub const EXIT_BAD_INPUT: u8 = 2;
+
+/// Tonus: therapist console and control core for robot-assisted upper-limb exercise therapy.
+#[derive(Debug, Parser)]
+#[command(name = "tonus", version, about, allow_negative_numbers = true)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a session on the simulator (pneumatic arm + virtual patient) and save it.
+    Simulate(simulate::SimulateArgs),
+    /// Metrics of a saved session, per stage segment.
+    Report(report::ReportArgs),
+    /// Endpoint stiffness from muscle stiffness, or muscle stiffness (and feasibility) from an
+    /// endpoint stiffness.
+    Ellipse(ellipse::EllipseArgs),
+}
+
+/// Parses `args` (the first is the program name), runs the command and returns the exit code.
+pub fn main_with_args<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap prints help/version to stdout (exit 0) and errors to stderr (exit 2).
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(EXIT_BAD_INPUT));
+        }
+    };
+    let result = match cli.command {
+        None => {
+            print_overview();
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Simulate(a)) => simulate::run(&a),
+        Some(Command::Report(a)) => report::run(&a),
+        Some(Command::Ellipse(a)) => ellipse::run(&a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("tonus: error: {e:#}");
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
+    }
+}
+
+fn print_overview() {
+    println!("Tonus {}: therapist console and control core for robot-assisted arm therapy.", env!("CARGO_PKG_VERSION"));
+    println!();
+    println!("The therapist console (GUI) is not built yet; the simulator and the tools are:");
+    println!(
+        "  tonus simulate --stage active-assistive --patient healthy --duration 100 --fast --out sessions/demo.tonus"
+    );
+    println!("  tonus report sessions/demo.tonus");
+    println!("  tonus ellipse --l1 0.3 --l2 0.3 --theta1 0.2 --theta2 1.6 --muscle 6,1.3,6");
+    println!();
+    println!("Run `tonus --help` or `tonus <command> --help` for every option.");
+}
+
+/// Parses a comma-separated list of exactly `N` numbers (`6,1.3,6`).
+fn parse_list<const N: usize>(s: &str) -> Result<[f64; N], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        return Err(format!("expected {N} comma-separated numbers, got {} in '{s}'", parts.len()));
+    }
+    let mut out = [0.0; N];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        let v: f64 = p.parse().map_err(|_| format!("'{p}' is not a number"))?;
+        if !v.is_finite() {
+            return Err(format!("'{p}' is not a finite number"));
+        }
+        *o = v;
+    }
+    Ok(out)
+}
+
+/// Parses a finite number.
+fn finite(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() { Ok(v) } else { Err(format!("'{s}' is not a finite number")) }
+}
+
+/// Parses a finite number greater than zero.
+fn positive(s: &str) -> Result<f64, String> {
+    let v = finite(s)?;
+    if v > 0.0 { Ok(v) } else { Err(format!("must be greater than zero, got {s}")) }
+}
+
+/// Parses a finite number not below zero.
+fn non_negative(s: &str) -> Result<f64, String> {
+    let v = finite(s)?;
+    if v >= 0.0 { Ok(v) } else { Err(format!("must not be negative, got {s}")) }
+}
+
+/// Prints a JSON value on one line.
+fn print_json(v: &serde_json::Value) {
+    println!("{v}");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn list_parsing() {
+        assert_eq!(parse_list::<3>("1, 2.5,-3"), Ok([1.0, 2.5, -3.0]));
+        assert!(parse_list::<3>("1,2").is_err());
+        assert!(parse_list::<2>("1,x").is_err());
+        assert!(parse_list::<1>("inf").is_err());
+        assert!(positive("0").is_err() && positive("-1").is_err() && positive("2").is_ok());
+    }
+}

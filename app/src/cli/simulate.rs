@@ -1,0 +1,165 @@
+//! `tonus simulate`: a session on the simulator, saved to a file.
+
+use super::progress::Progress;
+use super::{finite, non_negative, positive, print_json};
+use crate::files;
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::stage::Stage;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Arguments of `tonus simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Stage: passive, active-assistive, active or resistive.
+    #[arg(long, value_parser = parse_stage)]
+    pub stage: Stage,
+    /// Virtual patient: none, healthy, impaired (or a patient RON file).
+    #[arg(long, default_value = "healthy")]
+    pub patient: String,
+    /// Session length, seconds.
+    #[arg(long, value_parser = positive)]
+    pub duration: f64,
+    /// Mechanical (muscle co-contraction) stiffness, N/m. Default: the protocol's (83 N/m).
+    #[arg(long, value_parser = non_negative)]
+    pub mech_stiffness: Option<f64>,
+    /// Random seed of the virtual patient and the sensors.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run as fast as possible instead of in real time.
+    #[arg(long)]
+    pub fast: bool,
+    /// Session file to write (taken as given; no extension is added).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Robot config (RON). Default: the shipped simulator.
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+    /// Protocol (RON). Default: the seed-000 tracking protocol.
+    #[arg(long)]
+    pub protocol: Option<PathBuf>,
+    /// Centre of the target path, x, m (default 0.350).
+    #[arg(long, value_parser = finite)]
+    pub target_x: Option<f64>,
+    /// Centre of the target path, y, m (default 0.160).
+    #[arg(long, value_parser = finite)]
+    pub target_y: Option<f64>,
+    /// Amplitude of the target motion, m (default 0.040).
+    #[arg(long, value_parser = non_negative)]
+    pub amplitude: Option<f64>,
+    /// Angular frequency of the target motion, rad/s (default 0.1).
+    #[arg(long, value_parser = non_negative)]
+    pub omega: Option<f64>,
+    /// Direction of the target motion from the x axis, rad (default π/2: along y).
+    #[arg(long, value_parser = finite)]
+    pub direction: Option<f64>,
+    /// Change stage during the session, e.g. `--switch active@50` (repeatable).
+    #[arg(long = "switch", value_parser = parse_switch)]
+    pub switches: Vec<(Stage, f64)>,
+    /// Patient pseudonym stored in the session.
+    #[arg(long, default_value = "P-000")]
+    pub pseudonym: String,
+    /// Print a JSON summary instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_stage(s: &str) -> Result<Stage, String> {
+    s.parse::<Stage>().map_err(|e| e.to_string())
+}
+
+fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
+    let (stage, at) = s.split_once('@').ok_or_else(|| format!("expected STAGE@SECONDS, got '{s}'"))?;
+    Ok((parse_stage(stage)?, non_negative(at)?))
+}
+
+/// Runs `tonus simulate`.
+///
+/// # Errors
+/// Bad configuration files, an unreachable target, or a file that cannot be written.
+pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
+    let robot = files::robot_config(a.robot.as_deref())?;
+    let mut protocol = files::protocol(a.protocol.as_deref())?;
+    let patient = files::patient(&a.patient)?;
+    if let Some(k) = a.mech_stiffness {
+        protocol.mech_stiffness_n_per_m = k;
+    }
+    let tr = &mut protocol.trajectory;
+    tr.centre_m.x = a.target_x.unwrap_or(tr.centre_m.x);
+    tr.centre_m.y = a.target_y.unwrap_or(tr.centre_m.y);
+    tr.amplitude_m = a.amplitude.unwrap_or(tr.amplitude_m);
+    tr.omega_rad_per_s = a.omega.unwrap_or(tr.omega_rad_per_s);
+    tr.direction_rad = a.direction.unwrap_or(tr.direction_rad);
+    protocol.validate()?;
+    let mut switches = a.switches.clone();
+    switches.sort_by(|x, y| x.1.total_cmp(&y.1));
+    if let Some((_, at)) = switches.iter().find(|(_, at)| *at >= a.duration) {
+        bail!("--switch at {at} s is not before the end of the session ({} s)", a.duration);
+    }
+    let setup = SessionSetup {
+        robot,
+        protocol,
+        patient,
+        stage: a.stage,
+        duration_secs: a.duration,
+        seed: a.seed,
+        patient_pseudonym: a.pseudonym.clone(),
+    };
+    let dt = 1.0 / setup.robot.rate_hz;
+    let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
+    let mut writer = files::SessionFile::create(&a.out, &runner.header())?;
+    let total = runner.total_ticks();
+    let progress = Progress::new(total, "simulating", a.json);
+    let started = Instant::now();
+    let mut next_switch = switches.into_iter().peekable();
+    loop {
+        let t = runner.ticks_done() as f64 * dt;
+        while let Some(&(stage, _)) = next_switch.peek().filter(|(_, at)| *at <= t) {
+            runner.set_stage(stage);
+            next_switch.next();
+        }
+        let Some((sample, _)) = runner.step() else { break };
+        writer.push(&sample)?;
+        let done = runner.ticks_done();
+        if done.is_multiple_of(10) && !a.fast {
+            let due = Duration::from_secs_f64(done as f64 * dt);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        if done.is_multiple_of(1000) {
+            progress.set(done);
+        }
+    }
+    progress.finish();
+    let ticks = writer.samples();
+    let header = runner.header();
+    writer.finish(&runner.finish())?;
+    let wall = started.elapsed().as_secs_f64();
+    let sim_secs = ticks as f64 * dt;
+    if a.json {
+        print_json(&serde_json::json!({
+            "out": a.out.display().to_string(),
+            "ticks": ticks,
+            "duration_secs": sim_secs,
+            "stage": a.stage.name(),
+            "patient": header.patient.as_ref().map(|p| p.name.clone()),
+            "seed": a.seed,
+            "mech_stiffness_n_per_m": header.protocol.mech_stiffness_n_per_m,
+            "wall_secs": wall,
+            "real_time_factor": sim_secs / wall.max(1e-9),
+        }));
+    } else {
+        println!(
+            "saved {} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
+            ticks,
+            a.stage,
+            a.out.display(),
+            sim_secs / wall.max(1e-9)
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
