@@ -297,6 +297,7 @@ mod tests {
             assert!(k <= last + 1e-9 && last - k < 1.0, "no step: {last} → {k}");
             last = k;
         }
-        assert!((last - 50.0).abs() < 1e-9);
+        // Along x lies the cross direction of the seed-000 path.
+        assert!((last - Protocol::seed000().stage_stiffness.active.cross_n_per_m).abs() < 1e-9);
     }
 }

@@ -7,6 +7,7 @@
 pub mod command;
 pub mod config;
 pub mod controller;
+pub mod experiment;
 pub mod kinematics;
 pub mod math;
 pub mod metrics;

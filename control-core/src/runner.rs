@@ -180,3 +180,89 @@ impl HeadlessRunner {
         self.events
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup(stage: Stage, seed: u64, patient: &str) -> SessionSetup {
+        SessionSetup {
+            robot: RobotConfig::simulator_default(),
+            protocol: Protocol::seed000(),
+            patient: PatientConfig::builtin(patient).expect("patient"),
+            stage,
+            duration_secs: 5.0,
+            seed,
+            patient_pseudonym: "P-test".into(),
+        }
+    }
+
+    #[test]
+    fn same_seed_gives_identical_samples_and_another_seed_does_not() {
+        let a = HeadlessRunner::new(setup(Stage::ActiveAssistive, 11, "healthy")).expect("a").run(|_, _| {});
+        let b = HeadlessRunner::new(setup(Stage::ActiveAssistive, 11, "healthy")).expect("b").run(|_, _| {});
+        let c = HeadlessRunner::new(setup(Stage::ActiveAssistive, 12, "healthy")).expect("c").run(|_, _| {});
+        assert_eq!(a.samples.len(), 5000);
+        assert!(a.samples == b.samples, "same seed, different samples");
+        assert!(a.samples != c.samples, "different seeds, same samples");
+    }
+
+    #[test]
+    fn a_stage_change_never_steps_the_force() {
+        // Active → passive after 5 s: the command moves from the patient-created point to the
+        // target and the stiffness rises from 50 to 400 N/m. Ramped over 1 s, the feedback
+        // force changes by less than 0.1 N per tick (measured ≈ 0.05 N, mostly the relay of
+        // eq. 12 before the change); switched at once, it steps by more than 2 N.
+        let max_step = |ramp_secs: f64| -> f64 {
+            let mut s = setup(Stage::Active, 3, "healthy");
+            s.duration_secs = 8.0;
+            s.protocol.stage_ramp_secs = ramp_secs;
+            let mut r = HeadlessRunner::new(s).expect("runner");
+            let mut last: Option<crate::math::Vec2> = None;
+            let mut worst: f64 = 0.0;
+            while let Some((sample, out)) = r.step() {
+                if r.ticks_done() == 5000 {
+                    r.set_stage(Stage::Passive);
+                }
+                if sample.t_secs > 4.9 && sample.t_secs < 6.5 {
+                    if let Some(l) = last {
+                        worst = worst.max((out.feedback_force_n - l).norm());
+                    }
+                    last = Some(out.feedback_force_n);
+                }
+            }
+            worst
+        };
+        let ramped = max_step(1.0);
+        let instant = max_step(0.0);
+        assert!(ramped < 0.1, "ramped stage change stepped the force by {ramped} N in one tick");
+        assert!(
+            instant > 10.0 * ramped,
+            "an instant change ({instant} N) should step much more than a ramp ({ramped} N)"
+        );
+    }
+
+    #[test]
+    fn unreachable_path_and_bad_duration_are_refused() {
+        let mut s = setup(Stage::Passive, 1, "none");
+        s.protocol.trajectory.centre_m = crate::math::Vec2::new(0.7, 0.0);
+        assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::Unreachable(_))));
+        let mut s = setup(Stage::Passive, 1, "none");
+        s.duration_secs = -1.0;
+        assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::BadDuration(_))));
+    }
+
+    #[test]
+    fn events_record_start_stage_changes_and_end() {
+        let mut r = HeadlessRunner::new(setup(Stage::Passive, 1, "none")).expect("runner");
+        for _ in 0..100 {
+            r.step();
+        }
+        r.set_stage(Stage::Resistive);
+        let events = r.finish();
+        assert!(matches!(events[0].kind, EventKind::Started));
+        assert!(matches!(events[1].kind, EventKind::StageChange { from: Stage::Passive, to: Stage::Resistive, .. }));
+        assert!((events[1].t_secs - 0.1).abs() < 1e-9);
+        assert!(matches!(events[2].kind, EventKind::Ended { .. }));
+    }
+}

@@ -406,3 +406,78 @@ pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
     }
     Ok(Session { header, samples, events })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::runner::{HeadlessRunner, SessionSetup};
+
+    fn small_session() -> Session {
+        let setup = SessionSetup {
+            robot: RobotConfig::simulator_default(),
+            protocol: Protocol::seed000(),
+            patient: PatientConfig::builtin("healthy").expect("patient"),
+            stage: Stage::Active,
+            duration_secs: 2.5,
+            seed: 5,
+            patient_pseudonym: "P-014".into(),
+        };
+        let mut s = HeadlessRunner::new(setup).expect("runner").run(|_, _| {});
+        s.events.push(Event { t_secs: 1.0, kind: EventKind::Note { text: "patient tired, «ß» ok".into() } });
+        s
+    }
+
+    fn f32_round(v: f64) -> f64 {
+        f64::from(v as f32)
+    }
+
+    #[test]
+    fn round_trip_keeps_every_field() {
+        let s = small_session();
+        let mut bytes = Vec::new();
+        write_session(&mut bytes, &s).expect("write");
+        assert!(bytes.len() > s.samples.len() * SAMPLE_BYTES);
+        let back = read_session(&bytes).expect("read");
+        assert_eq!(back.header, s.header);
+        assert_eq!(back.events, s.events);
+        assert_eq!(back.samples.len(), s.samples.len());
+        for (a, b) in s.samples.iter().zip(&back.samples) {
+            assert_eq!(a.t_secs.to_bits(), b.t_secs.to_bits());
+            assert_eq!((a.stage, a.safety), (b.stage, b.safety));
+            let pairs = [
+                (a.target_m.x, b.target_m.x),
+                (a.command_m.y, b.command_m.y),
+                (a.tip_m.x, b.tip_m.x),
+                (a.tip_velocity_m_per_s.y, b.tip_velocity_m_per_s.y),
+                (a.joints.theta2_rad, b.joints.theta2_rad),
+                (a.force_n.x, b.force_n.x),
+                (a.pressures_pa[5], b.pressures_pa[5]),
+                (a.alpha, b.alpha),
+            ];
+            for (x, y) in pairs {
+                assert_eq!(f32_round(x).to_bits(), y.to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn damaged_files_are_named_errors_not_panics() {
+        let s = small_session();
+        let mut bytes = Vec::new();
+        write_session(&mut bytes, &s).expect("write");
+        assert!(matches!(read_session(&[]), Err(SessionError::Empty)));
+        assert!(matches!(read_session(b"hello world, not a session"), Err(SessionError::BadMagic)));
+        let mut v2 = bytes.clone();
+        v2[6] = b'9';
+        assert!(matches!(read_session(&v2), Err(SessionError::WrongVersion { found: 9 })));
+        for cut in [7, 8, 20, bytes.len() / 2, bytes.len() - 1] {
+            assert!(read_session(&bytes[..cut]).is_err(), "truncated at {cut} should not read as whole");
+        }
+        // Flip bits all over the file: never a panic.
+        for i in (0..bytes.len()).step_by(997) {
+            let mut b = bytes.clone();
+            b[i] ^= 0x5A;
+            let _ = read_session(&b);
+        }
+    }
+}

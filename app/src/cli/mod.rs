@@ -2,6 +2,7 @@
 //! problem on bad input, and prints machine-readable results with `--json`.
 
 mod ellipse;
+mod experiment;
 mod progress;
 mod report;
 mod simulate;
@@ -32,6 +33,8 @@ pub enum Command {
     /// Endpoint stiffness from muscle stiffness, or muscle stiffness (and feasibility) from an
     /// endpoint stiffness.
     Ellipse(ellipse::EllipseArgs),
+    /// Re-run a published experiment on the simulator and check its findings.
+    Experiment(experiment::ExperimentArgs),
 }
 
 /// Parses `args` (the first is the program name), runs the command and returns the exit code.
@@ -56,6 +59,7 @@ where
         Some(Command::Simulate(a)) => simulate::run(&a),
         Some(Command::Report(a)) => report::run(&a),
         Some(Command::Ellipse(a)) => ellipse::run(&a),
+        Some(Command::Experiment(a)) => experiment::run(&a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,123 @@
+//! `tonus experiment seed000`: the tracking experiment of seed 000 on the simulator, over
+//! several seeds, with the check of its four findings.
+
+use super::progress::Progress;
+use super::{positive, print_json};
+use anyhow::{Result, bail};
+use clap::{Args, ValueEnum};
+use control_core::experiment::{ExperimentConfig, GridRun, MECH_STIFFNESS_GRID_N_PER_M, NOT_WORSE_RATIO};
+use std::process::ExitCode;
+
+/// Which experiment.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Which {
+    /// Seed 000: staged stiffness control, the 100 s tracking task (SPEC §3.6).
+    Seed000,
+}
+
+/// Arguments of `tonus experiment`.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// The experiment to run.
+    #[arg(value_enum)]
+    pub which: Which,
+    /// Number of seeds (virtual subjects), 1..=N.
+    #[arg(long, default_value_t = 5)]
+    pub seeds: u64,
+    /// Length of each run, s.
+    #[arg(long, default_value_t = 100.0, value_parser = positive)]
+    pub duration: f64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+const FINDINGS: [&str; 4] = [
+    "no subject, passive: error falls as mechanical stiffness rises",
+    "active subject, active: error rises with mechanical stiffness",
+    "passive ≈ active-assistive < active; active-assistive not worse than passive by more than 1.5× in either direction",
+    "force along the movement direction is largest in active-assistive",
+];
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (mean, var.sqrt())
+}
+
+/// Runs `tonus experiment`.
+///
+/// # Errors
+/// When the seed count is zero or a run cannot start.
+pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
+    let Which::Seed000 = a.which;
+    if a.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    let mut cfg = ExperimentConfig::shipped()?;
+    cfg.duration_secs = a.duration;
+    let progress = Progress::new(a.seeds, "running seeds", a.json);
+    let mut results = Vec::new();
+    for seed in 1..=a.seeds {
+        results.push(cfg.run_seed(seed)?);
+        progress.set(seed);
+    }
+    progress.finish();
+    let holds: Vec<u64> = (0..4).map(|i| results.iter().filter(|r| r.findings[i]).count() as u64).collect();
+    if a.json {
+        print_json(&serde_json::json!({
+            "experiment": "seed000",
+            "seeds": a.seeds,
+            "duration_secs": a.duration,
+            "not_worse_ratio": NOT_WORSE_RATIO,
+            "findings": FINDINGS.iter().zip(&holds).enumerate().map(|(i, (d, h))| serde_json::json!({
+                "finding": i + 1, "description": d, "seeds_holding": h, "holds": *h == a.seeds,
+            })).collect::<Vec<_>>(),
+            "runs": results.iter().flat_map(|r| r.runs.iter()).collect::<Vec<&GridRun>>(),
+        }));
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("seed 000 tracking experiment, {} seeds × {} s, mean ± s.d. over seeds (mm, N)\n", a.seeds, a.duration);
+    println!(
+        "| patient | stage | mech N/m | distance mm | error movement mm | error cross mm | force movement N | force cross N |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    let cells: Vec<(&str, &str, f64)> = {
+        let mut c = Vec::new();
+        for k in MECH_STIFFNESS_GRID_N_PER_M {
+            c.push(("none", "passive", k));
+        }
+        for k in MECH_STIFFNESS_GRID_N_PER_M {
+            c.push(("healthy", "active", k));
+        }
+        c.push(("healthy", "passive", MECH_STIFFNESS_GRID_N_PER_M[1]));
+        c.push(("healthy", "active-assistive", MECH_STIFFNESS_GRID_N_PER_M[1]));
+        c
+    };
+    for (patient, stage, k) in cells {
+        let runs: Vec<&GridRun> = results
+            .iter()
+            .flat_map(|r| r.runs.iter())
+            .filter(|g| g.patient == patient && g.stage.name() == stage && (g.mech_stiffness_n_per_m - k).abs() < 1e-9)
+            .collect();
+        let col = |f: &dyn Fn(&GridRun) -> f64| {
+            let v: Vec<f64> = runs.iter().map(|g| f(g)).collect();
+            let (m, s) = mean_sd(&v);
+            format!("{m:.2} ± {s:.2}")
+        };
+        println!(
+            "| {patient} | {stage} | {k} | {} | {} | {} | {} | {} |",
+            col(&|g| g.metrics.mean_distance_m * 1e3),
+            col(&|g| g.metrics.mean_abs_error_movement_m * 1e3),
+            col(&|g| g.metrics.mean_abs_error_cross_m * 1e3),
+            col(&|g| g.metrics.mean_abs_force_movement_n),
+            col(&|g| g.metrics.mean_abs_force_cross_n),
+        );
+    }
+    println!();
+    for (i, (d, h)) in FINDINGS.iter().zip(&holds).enumerate() {
+        println!("finding {}: {} — holds for {h}/{} seeds", i + 1, d, a.seeds);
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,175 @@
+//! `tonus simulate` and `tonus report` end to end: the JSON contract, determinism, real time,
+//! and bad input.
+
+use std::time::Instant;
+use tonus_tests::{json, stderr, stdout, temp_dir, tonus};
+
+const SEGMENT_KEYS: [&str; 8] = [
+    "stage",
+    "start_secs",
+    "duration_secs",
+    "mean_distance_m",
+    "mean_abs_error_movement_m",
+    "mean_abs_error_cross_m",
+    "mean_abs_force_movement_n",
+    "mean_abs_force_cross_n",
+];
+
+#[test]
+fn simulate_then_report_json_contract() {
+    let dir = temp_dir("contract");
+    let out = dir.join("run.session");
+    let out_s = out.to_str().expect("path");
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "active-assistive",
+        "--patient",
+        "healthy",
+        "--duration",
+        "6",
+        "--seed",
+        "4",
+        "--fast",
+        "--out",
+        out_s,
+        "--switch",
+        "active@3",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // With --json and no terminal: one JSON line on stdout, nothing on stderr.
+    assert!(stderr(&o).is_empty(), "stderr: {}", stderr(&o));
+    assert_eq!(stdout(&o).lines().count(), 1);
+    assert_eq!(json(&o)["ticks"], serde_json::json!(6000));
+
+    let r = tonus(&["report", out_s, "--json"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let v = json(&r);
+    assert_eq!(v["trips"], serde_json::json!([]));
+    let segs = v["segments"].as_array().expect("segments");
+    assert_eq!(segs.len(), 2);
+    for s in segs {
+        for k in SEGMENT_KEYS {
+            assert!(s.get(k).is_some(), "segment lacks {k}: {s}");
+        }
+    }
+    assert_eq!(segs[0]["stage"], "active-assistive");
+    assert_eq!(segs[1]["stage"], "active");
+    assert!((segs[0]["duration_secs"].as_f64().expect("d") - 3.0).abs() < 1e-6);
+    assert!((segs[1]["start_secs"].as_f64().expect("s") - 3.0).abs() < 1e-6);
+    let dist = segs[0]["mean_distance_m"].as_f64().expect("distance");
+    assert!(dist > 0.0 && dist < 0.01, "a healthy patient tracks within millimetres, got {dist} m");
+
+    // The readable table names the stages too.
+    let t = tonus(&["report", out_s]);
+    assert!(t.status.success());
+    assert!(stdout(&t).contains("active-assistive") && stdout(&t).contains("no safety trips"));
+}
+
+#[test]
+fn same_seed_same_file_bytes() {
+    let dir = temp_dir("determinism");
+    let run = |name: &str, seed: &str| {
+        let p = dir.join(name);
+        let o = tonus(&[
+            "simulate",
+            "--stage",
+            "active",
+            "--patient",
+            "impaired",
+            "--duration",
+            "3",
+            "--seed",
+            seed,
+            "--fast",
+            "--out",
+            p.to_str().expect("p"),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read(p).expect("read")
+    };
+    let a = run("a", "9");
+    let b = run("b", "9");
+    let c = run("c", "10");
+    assert!(a == b, "same seed gave different files");
+    assert!(a != c, "different seeds gave the same file");
+}
+
+#[test]
+fn without_fast_it_runs_in_real_time() {
+    let dir = temp_dir("realtime");
+    let p = dir.join("rt");
+    let started = Instant::now();
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "passive",
+        "--patient",
+        "none",
+        "--duration",
+        "0.5",
+        "--out",
+        p.to_str().expect("p"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Only a lower bound: a slow machine may take longer, never shorter than real time.
+    assert!(started.elapsed().as_secs_f64() >= 0.45, "0.5 s of simulation finished in {:?}", started.elapsed());
+}
+
+#[test]
+fn bad_input_exits_2_naming_the_problem() {
+    let dir = temp_dir("bad");
+    let out = dir.join("x");
+    let out_s = out.to_str().expect("p");
+    let cases: [(&[&str], &str); 5] = [
+        (&["simulate", "--stage", "sideways", "--duration", "1", "--out", out_s], "sideways"),
+        (&["simulate", "--stage", "passive", "--duration", "-5", "--out", out_s], "--duration"),
+        (&["simulate", "--stage", "passive", "--patient", "zombie", "--duration", "1", "--out", out_s], "zombie"),
+        (&["simulate", "--stage", "passive", "--duration", "1", "--target-x", "0.9", "--out", out_s], "out of reach"),
+        (&["report", "/nonexistent/session.file"], "/nonexistent/session.file"),
+    ];
+    for (args, needle) in cases {
+        let o = tonus(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: stderr does not name '{needle}': {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{args:?} panicked");
+    }
+    assert!(!out.exists(), "no file is written when the input is bad");
+}
+
+#[test]
+fn garbage_and_empty_files_are_refused_by_name() {
+    let dir = temp_dir("garbage");
+    let garbage = dir.join("garbage.bin");
+    std::fs::write(&garbage, b"\x00\x01 this is not a session at all").expect("write");
+    let empty = dir.join("empty");
+    std::fs::write(&empty, b"").expect("write");
+    for (p, needle) in [(&garbage, "not a Tonus session"), (&empty, "empty")] {
+        let o = tonus(&["report", p.to_str().expect("p"), "--json"]);
+        assert_eq!(o.status.code(), Some(2));
+        assert!(stderr(&o).contains(p.to_str().expect("p")) && stderr(&o).contains(needle), "{}", stderr(&o));
+        assert!(stdout(&o).is_empty());
+    }
+}
+
+#[test]
+fn a_bad_robot_config_is_named() {
+    let dir = temp_dir("robot");
+    let robot = dir.join("robot.ron");
+    let text = control_core::config::SIMULATOR_ROBOT_RON.replace("max_force_n: 400.0", "max_force_n: -1.0");
+    std::fs::write(&robot, text).expect("write");
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "passive",
+        "--duration",
+        "1",
+        "--robot",
+        robot.to_str().expect("p"),
+        "--out",
+        dir.join("o").to_str().expect("p"),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("muscles.max_force_n") && stderr(&o).contains("robot.ron"), "{}", stderr(&o));
+}
