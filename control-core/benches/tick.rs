@@ -1,1 +1,83 @@
-fn main() {}
+//! Benchmarks of the control tick and the simulator (SPEC §9):
+//! - `controller_tick`: one `Controller::update` (target ≤ 2 µs median, no allocation — the
+//!   allocation part is proven by `tests/no_alloc.rs`);
+//! - `closed_loop_tick`: read → control → write → physics, one tick of the simulator;
+//! - `session_100s`: a whole 100 s, 1 kHz simulated session streamed into the session format
+//!   in memory (target ≥ 1000× real time, i.e. ≤ 100 ms).
+
+use control_core::config::{PatientConfig, Protocol, RobotConfig};
+use control_core::controller::{ControlInput, Controller};
+use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::session::SessionWriter;
+use control_core::sim::Simulator;
+use control_core::stage::Stage;
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+fn warmed_up() -> (Simulator, Controller) {
+    let robot = RobotConfig::simulator_default();
+    let protocol = Protocol::seed000();
+    let mut sim = Simulator::new(&robot, PatientConfig::builtin("healthy").expect("patient"), protocol.trajectory, 1)
+        .expect("sim");
+    let mut controller = Controller::new(&robot, &protocol, Stage::ActiveAssistive);
+    for _ in 0..2000 {
+        let f = sim.read();
+        let out = controller.update(&ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n }, 0.001);
+        sim.write(out.pressure.pressures_pa);
+        sim.step();
+    }
+    (sim, controller)
+}
+
+fn controller_tick(c: &mut Criterion) {
+    let (mut sim, mut controller) = warmed_up();
+    let f = sim.read();
+    let mut input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
+    c.bench_function("controller_tick", |b| {
+        b.iter(|| {
+            input.t_secs += 0.001;
+            black_box(controller.update(black_box(&input), 0.001))
+        });
+    });
+}
+
+fn closed_loop_tick(c: &mut Criterion) {
+    let (mut sim, mut controller) = warmed_up();
+    c.bench_function("closed_loop_tick", |b| {
+        b.iter(|| {
+            let f = sim.read();
+            let out = controller.update(&ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n }, 0.001);
+            sim.write(out.pressure.pressures_pa);
+            sim.step();
+            black_box(out.feedback_force_n)
+        });
+    });
+}
+
+fn session_100s(c: &mut Criterion) {
+    let setup = SessionSetup {
+        robot: RobotConfig::simulator_default(),
+        protocol: Protocol::seed000(),
+        patient: PatientConfig::builtin("healthy").expect("patient"),
+        stage: Stage::ActiveAssistive,
+        duration_secs: 100.0,
+        seed: 1,
+        patient_pseudonym: "bench".into(),
+    };
+    let mut group = c.benchmark_group("session");
+    group.sample_size(10);
+    group.bench_function("session_100s", |b| {
+        b.iter(|| {
+            let mut runner = HeadlessRunner::new(setup.clone()).expect("runner");
+            let mut w = SessionWriter::begin(Vec::with_capacity(9 << 20), &runner.header()).expect("writer");
+            while let Some((s, _)) = runner.step() {
+                w.push(&s).expect("push");
+            }
+            black_box(w.finish(&runner.finish()).expect("finish").len())
+        });
+    });
+    group.finish();
+}
+
+criterion_group!(benches, controller_tick, closed_loop_tick, session_100s);
+criterion_main!(benches);

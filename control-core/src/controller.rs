@@ -53,6 +53,10 @@ pub struct ControlOutput {
     pub command_reachable: bool,
 }
 
+/// Largest command move per tick solved by a Newton step rather than the closed-form
+/// inverse kinematics, m.
+const NEWTON_MAX_STEP_M: f64 = 5e-4;
+
 /// The per-stage terms of the feedback, blended linearly during a stage change.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct StageTerms {
@@ -101,6 +105,8 @@ pub struct Controller {
     last_command_m: Vec2,
     filtered_force_n: Vec2,
     movement_dir: Vec2,
+    /// Posture of the last command, the start of the next tick's Newton step.
+    last_q_cmd: Option<JointAngles>,
     /// Rotation from (movement, cross) coordinates to the robot frame.
     path_frame: Mat2,
 }
@@ -130,6 +136,7 @@ impl Controller {
             last_command_m: start,
             filtered_force_n: Vec2::ZERO,
             movement_dir: protocol.trajectory.movement_dir(),
+            last_q_cmd: None,
             path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
         }
     }
@@ -238,7 +245,9 @@ impl Controller {
 
         // The equilibrium feed-forward centres the muscles' own spring on the command.
         let equilibrium_m = command.position_m;
-        let q_cmd = self.arm.inverse(equilibrium_m, self.elbow, self.singularity_margin).ok();
+        let near = self.last_q_cmd.unwrap_or(input.joints);
+        let q_cmd = self.arm.inverse_near(equilibrium_m, near, NEWTON_MAX_STEP_M, self.elbow, self.singularity_margin).ok();
+        self.last_q_cmd = q_cmd;
         let pressure = self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, feedback);
         ControlOutput {
             stage: self.current.stage(),

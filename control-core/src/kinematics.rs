@@ -187,8 +187,45 @@ impl ArmGeometry {
             ElbowBranch::Negative => -sin_abs,
         };
         let theta2 = sin2.atan2(cos2);
-        let theta1 = p.y.atan2(p.x) - (l2 * sin2).atan2(l1 + l2 * cos2);
+        // θ1 = atan2(y, x) − atan2(l2 sin θ2, l1 + l2 cos θ2), as one atan2 of the difference.
+        let (a, b) = (l1 + l2 * cos2, l2 * sin2);
+        let theta1 = (p.y * a - p.x * b).atan2(p.x * a + p.y * b);
         Ok(JointAngles::new(theta1, theta2))
+    }
+
+    /// Inverse kinematics by one Newton step from `near`, a posture whose tip is close to `p`
+    /// (within `max_step_m`); otherwise, or when the step lands inside the singularity margin,
+    /// the closed form of [`ArmGeometry::inverse`]. Used every tick for a command that moves
+    /// a few micrometres per tick: the step's error is second order in the distance (under
+    /// 10 nm at the tip for 20 µm) and does not accumulate, because each step starts from the
+    /// exact forward kinematics of `near`.
+    ///
+    /// # Errors
+    /// As [`ArmGeometry::inverse`].
+    pub fn inverse_near(
+        &self,
+        p: Vec2,
+        near: JointAngles,
+        max_step_m: f64,
+        branch: ElbowBranch,
+        singularity_margin: f64,
+    ) -> Result<JointAngles, IkError> {
+        let pose = self.pose(near);
+        let delta = p - pose.tip_m;
+        if delta.norm() <= max_step_m
+            && let Some(j_inv) = pose.jacobian.inverse()
+        {
+            let dq = j_inv * delta;
+            let q = JointAngles::new(near.theta1_rad + dq.x, near.theta2_rad + dq.y);
+            let on_branch = match branch {
+                ElbowBranch::Positive => q.theta2_rad.sin() > 0.0,
+                ElbowBranch::Negative => q.theta2_rad.sin() < 0.0,
+            };
+            if on_branch && Self::singularity_measure(q) >= singularity_margin {
+                return Ok(q);
+            }
+        }
+        self.inverse(p, branch, singularity_margin)
     }
 
     /// `|sin θ2|`, the distance from the singular (fully stretched or folded) posture.
@@ -259,6 +296,18 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn newton_step_matches_the_closed_form(t1 in -1.0f64..1.4, t2 in 0.4f64..2.6, dx in -2e-5f64..2e-5, dy in -2e-5f64..2e-5) {
+            let q = JointAngles::new(t1, t2);
+            let p = ARM.forward(q) + Vec2::new(dx, dy);
+            let exact = ARM.inverse(p, ElbowBranch::Positive, 0.05).expect("reachable");
+            let near = ARM.inverse_near(p, q, 5e-4, ElbowBranch::Positive, 0.05).expect("reachable");
+            // Second-order error: below 10 nm at the tip and 1 µrad in angle for steps of 20 µm,
+            // far under the 5 µm encoder resolution.
+            prop_assert!((ARM.forward(near) - p).norm() < 1e-8);
+            prop_assert!((near.theta1_rad - exact.theta1_rad).abs() < 1e-6 && (near.theta2_rad - exact.theta2_rad).abs() < 1e-6, "{near:?} vs {exact:?}");
+        }
+
         #[test]
         fn inverse_then_forward_round_trips(t1 in -1.5f64..1.5, t2 in 0.2f64..2.8, neg in any::<bool>()) {
             let (t2, branch) = if neg { (-t2, ElbowBranch::Negative) } else { (t2, ElbowBranch::Positive) };
