@@ -46,7 +46,8 @@ fn closed_loop_tick(c: &mut Criterion) {
     c.bench_function("closed_loop_tick", |b| {
         b.iter(|| {
             let f = sim.read();
-            let out = controller.update(&ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n }, 0.001);
+            let out =
+                controller.update(&ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n }, 0.001);
             sim.write(out.pressure.pressures_pa);
             sim.step();
             black_box(out.feedback_force_n)

@@ -246,7 +246,8 @@ impl Controller {
         // The equilibrium feed-forward centres the muscles' own spring on the command.
         let equilibrium_m = command.position_m;
         let near = self.last_q_cmd.unwrap_or(input.joints);
-        let q_cmd = self.arm.inverse_near(equilibrium_m, near, NEWTON_MAX_STEP_M, self.elbow, self.singularity_margin).ok();
+        let q_cmd =
+            self.arm.inverse_near(equilibrium_m, near, NEWTON_MAX_STEP_M, self.elbow, self.singularity_margin).ok();
         self.last_q_cmd = q_cmd;
         let pressure = self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, feedback);
         ControlOutput {
