@@ -302,10 +302,17 @@ mod tests {
             let p = ARM.forward(q) + Vec2::new(dx, dy);
             let exact = ARM.inverse(p, ElbowBranch::Positive, 0.05).expect("reachable");
             let near = ARM.inverse_near(p, q, 5e-4, ElbowBranch::Positive, 0.05).expect("reachable");
-            // Second-order error: below 10 nm at the tip and 1 µrad in angle for steps of 20 µm,
-            // far under the 5 µm encoder resolution.
-            prop_assert!((ARM.forward(near) - p).norm() < 1e-8);
-            prop_assert!((near.theta1_rad - exact.theta1_rad).abs() < 1e-6 && (near.theta2_rad - exact.theta2_rad).abs() < 1e-6, "{near:?} vs {exact:?}");
+            // One Newton step leaves an error of second order in the step: about
+            // |Δ|² / (l sin²θ2) at the tip. A first-order mistake would leave ~|Δ| = 20 µm.
+            let step = dx.hypot(dy);
+            let sin2 = t2.sin();
+            let tip_tol = 4.0 * step * step / (0.25 * sin2 * sin2) + 1e-12;
+            let angle_tol = 4.0 * tip_tol / (0.25 * sin2);
+            prop_assert!((ARM.forward(near) - p).norm() < tip_tol);
+            prop_assert!(
+                (near.theta1_rad - exact.theta1_rad).abs() < angle_tol && (near.theta2_rad - exact.theta2_rad).abs() < angle_tol,
+                "{near:?} vs {exact:?}"
+            );
         }
 
         #[test]
