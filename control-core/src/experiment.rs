@@ -104,35 +104,24 @@ impl ExperimentConfig {
     /// [`RunError`] when the configs do not allow a run.
     pub fn run_seed(&self, seed: u64) -> Result<SeedResult, RunError> {
         let mut runs = Vec::new();
-        let none: Vec<SegmentMetrics> = MECH_STIFFNESS_GRID_N_PER_M
-            .iter()
-            .map(|&k| self.run(&self.none, Stage::Passive, k, seed))
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter()
-            .map(|r| {
-                let m = r.metrics;
+        let mut sweep = |patient: &PatientConfig, stage: Stage| -> Result<[SegmentMetrics; 3], RunError> {
+            let mut out = [None; 3];
+            for (o, &k) in out.iter_mut().zip(&MECH_STIFFNESS_GRID_N_PER_M) {
+                let r = self.run(patient, stage, k, seed)?;
+                *o = Some(r.metrics);
                 runs.push(r);
-                m
-            })
-            .collect();
-        let active: Vec<SegmentMetrics> = MECH_STIFFNESS_GRID_N_PER_M
-            .iter()
-            .map(|&k| self.run(&self.healthy, Stage::Active, k, seed))
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter()
-            .map(|r| {
-                let m = r.metrics;
-                runs.push(r);
-                m
-            })
-            .collect();
+            }
+            Ok(out.map(Option::unwrap_or_default))
+        };
+        let none = sweep(&self.none, Stage::Passive)?;
+        let active = sweep(&self.healthy, Stage::Active)?;
         let seed_mech = MECH_STIFFNESS_GRID_N_PER_M[1];
         let passive = self.run(&self.healthy, Stage::Passive, seed_mech, seed)?;
         let assisted = self.run(&self.healthy, Stage::ActiveAssistive, seed_mech, seed)?;
         let (p, aa) = (passive.metrics, assisted.metrics);
         runs.push(passive);
         runs.push(assisted);
-        let findings = check_findings(&[none[0], none[1], none[2]], &[active[0], active[1], active[2]], &p, &aa);
+        let findings = check_findings(&none, &active, &p, &aa);
         Ok(SeedResult { seed, runs, findings })
     }
 }

@@ -10,7 +10,7 @@ use crate::stage::Stage;
 use serde::{Deserialize, Serialize};
 
 /// Metrics of one stage segment.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SegmentMetrics {
     /// Stage of the segment.
     pub stage: Stage,
