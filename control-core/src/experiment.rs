@@ -43,8 +43,7 @@ pub struct GridRun {
 pub struct SeedResult {
     /// The seed.
     pub seed: u64,
-    /// Runs: none/passive and healthy/active at each mechanical stiffness, healthy/passive
-    /// and healthy/active-assistive at 83 N/m.
+    /// Runs: each patient × stage × mechanical stiffness.
     pub runs: Vec<GridRun>,
     /// Whether findings 1–4 hold for this seed.
     pub findings: [bool; 4],
@@ -98,30 +97,35 @@ impl ExperimentConfig {
         Ok(GridRun { patient: patient.name.clone(), stage, mech_stiffness_n_per_m: mech, seed, metrics })
     }
 
-    /// Runs the grid for one seed and checks the findings.
+    /// Runs the grid for one seed — both patients, the three stages of Table I, the three
+    /// mechanical stiffnesses — and checks the findings.
     ///
     /// # Errors
     /// [`RunError`] when the configs do not allow a run.
     pub fn run_seed(&self, seed: u64) -> Result<SeedResult, RunError> {
-        let mut runs = Vec::new();
-        let mut sweep = |patient: &PatientConfig, stage: Stage| -> Result<[SegmentMetrics; 3], RunError> {
-            let mut out = [None; 3];
-            for (o, &k) in out.iter_mut().zip(&MECH_STIFFNESS_GRID_N_PER_M) {
-                let r = self.run(patient, stage, k, seed)?;
-                *o = Some(r.metrics);
-                runs.push(r);
+        let mut runs = Vec::with_capacity(18);
+        for patient in [&self.none, &self.healthy] {
+            for stage in [Stage::Passive, Stage::ActiveAssistive, Stage::Active] {
+                for k in MECH_STIFFNESS_GRID_N_PER_M {
+                    runs.push(self.run(patient, stage, k, seed)?);
+                }
             }
-            Ok(out.map(Option::unwrap_or_default))
+        }
+        let cell = |patient: &PatientConfig, stage: Stage, i: usize| {
+            runs.iter()
+                .find(|r| {
+                    r.patient == patient.name
+                        && r.stage == stage
+                        && r.mech_stiffness_n_per_m.total_cmp(&MECH_STIFFNESS_GRID_N_PER_M[i]).is_eq()
+                })
+                .map(|r| r.metrics)
+                .unwrap_or_default()
         };
-        let none = sweep(&self.none, Stage::Passive)?;
-        let active = sweep(&self.healthy, Stage::Active)?;
-        let seed_mech = MECH_STIFFNESS_GRID_N_PER_M[1];
-        let passive = self.run(&self.healthy, Stage::Passive, seed_mech, seed)?;
-        let assisted = self.run(&self.healthy, Stage::ActiveAssistive, seed_mech, seed)?;
-        let (p, aa) = (passive.metrics, assisted.metrics);
-        runs.push(passive);
-        runs.push(assisted);
-        let findings = check_findings(&none, &active, &p, &aa);
+        let none = [0, 1, 2].map(|i| cell(&self.none, Stage::Passive, i));
+        let active = [0, 1, 2].map(|i| cell(&self.healthy, Stage::Active, i));
+        let passive = cell(&self.healthy, Stage::Passive, 1);
+        let assisted = cell(&self.healthy, Stage::ActiveAssistive, 1);
+        let findings = check_findings(&none, &active, &passive, &assisted);
         Ok(SeedResult { seed, runs, findings })
     }
 }
@@ -193,7 +197,7 @@ mod tests {
         let mut cfg = ExperimentConfig::shipped().expect("configs");
         cfg.duration_secs = 2.0;
         let r = cfg.run_seed(1).expect("runs");
-        assert_eq!(r.runs.len(), 8);
+        assert_eq!(r.runs.len(), 18);
         assert!(r.runs.iter().all(|g| g.metrics.samples == 2000));
     }
 }

@@ -83,18 +83,14 @@ pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
         "| patient | stage | mech N/m | distance mm | error movement mm | error cross mm | force movement N | force cross N |"
     );
     println!("|---|---|---|---|---|---|---|---|");
-    let cells: Vec<(&str, &str, f64)> = {
-        let mut c = Vec::new();
-        for k in MECH_STIFFNESS_GRID_N_PER_M {
-            c.push(("none", "passive", k));
+    let mut cells: Vec<(&str, &str, f64)> = Vec::new();
+    for patient in ["none", "healthy"] {
+        for stage in ["passive", "active-assistive", "active"] {
+            for k in MECH_STIFFNESS_GRID_N_PER_M {
+                cells.push((patient, stage, k));
+            }
         }
-        for k in MECH_STIFFNESS_GRID_N_PER_M {
-            c.push(("healthy", "active", k));
-        }
-        c.push(("healthy", "passive", MECH_STIFFNESS_GRID_N_PER_M[1]));
-        c.push(("healthy", "active-assistive", MECH_STIFFNESS_GRID_N_PER_M[1]));
-        c
-    };
+    }
     for (patient, stage, k) in cells {
         let runs: Vec<&GridRun> = results
             .iter()
