@@ -64,6 +64,7 @@ fn session_100s(c: &mut Criterion) {
         duration_secs: 100.0,
         seed: 1,
         patient_pseudonym: "bench".into(),
+        faults: Vec::new(),
     };
     let mut group = c.benchmark_group("session");
     group.sample_size(10);

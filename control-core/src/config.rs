@@ -176,6 +176,70 @@ pub struct RobotConfig {
     pub sensors: SensorConfig,
     /// Feedback gains.
     pub feedback: FeedbackConfig,
+    /// Timing rules of the control loop and the device link.
+    pub timing: TimingConfig,
+    /// Limits the safety supervisor enforces every tick.
+    pub safety: SafetyConfig,
+}
+
+/// Timing rules (SPEC §5). Tight in the hardware template; tolerant in the simulator config,
+/// because the shared development machines stall for tens of milliseconds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TimingConfig {
+    /// No fresh frame from the device for this long → `device_link_lost`, s.
+    pub link_timeout_secs: f64,
+    /// A tick that starts this much after its deadline counts as overrun, s.
+    pub overrun_threshold_secs: f64,
+    /// This many overrun ticks in a row → `deadline_overrun`.
+    pub max_consecutive_overruns: u32,
+    /// One tick starting this much after its deadline → `deadline_overrun` at once, s.
+    pub overrun_bound_secs: f64,
+    /// No heartbeat from an attached GUI for this long → `heartbeat_lost`, s.
+    pub heartbeat_timeout_secs: f64,
+    /// The loop sleeps to this long before each deadline and spins the rest, s.
+    pub spin_secs: f64,
+}
+
+/// A rectangle of the robot's plane, m.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Workspace {
+    /// Smallest x, m.
+    pub x_min_m: f64,
+    /// Largest x, m.
+    pub x_max_m: f64,
+    /// Smallest y, m.
+    pub y_min_m: f64,
+    /// Largest y, m.
+    pub y_max_m: f64,
+}
+
+impl Workspace {
+    /// True when `p` lies inside (boundary included).
+    #[must_use]
+    pub fn contains(&self, p: Vec2) -> bool {
+        (self.x_min_m..=self.x_max_m).contains(&p.x) && (self.y_min_m..=self.y_max_m).contains(&p.y)
+    }
+}
+
+/// Limits of the safety supervisor (SPEC §5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SafetyConfig {
+    /// Largest handle force, N.
+    pub force_limit_n: f64,
+    /// Largest tip speed, m/s.
+    pub velocity_limit_m_per_s: f64,
+    /// Where the tip may be.
+    pub workspace: Workspace,
+    /// A measured muscle pressure further than this from what its valve should deliver (the
+    /// command through the valve's first-order lag) → `pressure_limit`, Pa.
+    pub pressure_tracking_tolerance_pa: f64,
+    /// Encoders that do not change at all for this long while the command moved by more than
+    /// `stuck_command_travel_m` → `sensor_invalid` (stuck), s.
+    pub stuck_encoder_secs: f64,
+    /// Command travel that must show up on the encoders within `stuck_encoder_secs`, m.
+    pub stuck_command_travel_m: f64,
+    /// Pressure of every muscle in the safe state (compliant, low), Pa.
+    pub safe_pressure_pa: f64,
 }
 
 impl RobotConfig {
@@ -270,6 +334,33 @@ impl RobotConfig {
         positive(W, "feedback.damping_ratio", self.feedback.damping_ratio)?;
         positive(W, "feedback.nominal_mass_kg", self.feedback.nominal_mass_kg)?;
         positive(W, "feedback.velocity_filter_hz", self.feedback.velocity_filter_hz)?;
+        let t = &self.timing;
+        positive(W, "timing.link_timeout_secs", t.link_timeout_secs)?;
+        positive(W, "timing.overrun_threshold_secs", t.overrun_threshold_secs)?;
+        check(W, "timing.max_consecutive_overruns", t.max_consecutive_overruns > 0, || "must be at least 1".into())?;
+        positive(W, "timing.overrun_bound_secs", t.overrun_bound_secs)?;
+        positive(W, "timing.heartbeat_timeout_secs", t.heartbeat_timeout_secs)?;
+        non_negative(W, "timing.spin_secs", t.spin_secs)?;
+        check(W, "timing.spin_secs", t.spin_secs < 1.0 / self.rate_hz, || "must be shorter than one period".into())?;
+        let s = &self.safety;
+        positive(W, "safety.force_limit_n", s.force_limit_n)?;
+        check(W, "safety.force_limit_n", s.force_limit_n < self.sensors.force_range_n, || {
+            format!("must be below the force sensor's range ({} N)", self.sensors.force_range_n)
+        })?;
+        positive(W, "safety.velocity_limit_m_per_s", s.velocity_limit_m_per_s)?;
+        let w = &s.workspace;
+        check(W, "safety.workspace", w.x_min_m < w.x_max_m && w.y_min_m < w.y_max_m, || {
+            "needs min < max on both axes".into()
+        })?;
+        positive(W, "safety.pressure_tracking_tolerance_pa", s.pressure_tracking_tolerance_pa)?;
+        positive(W, "safety.stuck_encoder_secs", s.stuck_encoder_secs)?;
+        positive(W, "safety.stuck_command_travel_m", s.stuck_command_travel_m)?;
+        check(
+            W,
+            "safety.safe_pressure_pa",
+            (0.0..=self.muscles.max_pressure_pa).contains(&s.safe_pressure_pa),
+            || format!("must be within 0..{} Pa", self.muscles.max_pressure_pa),
+        )?;
         self.arm.inverse(self.rest_tip_m, self.elbow, self.singularity_margin).map_err(|e| ConfigError::Invalid {
             what: W,
             field: "rest_tip_m",

@@ -91,8 +91,16 @@ impl ExperimentConfig {
             duration_secs: self.duration_secs,
             seed,
             patient_pseudonym: "experiment".into(),
+            faults: Vec::new(),
         };
-        let session = HeadlessRunner::new(setup)?.run(|_, _| {});
+        let runner = HeadlessRunner::new(setup)?;
+        let session = runner.run(|_, _| {});
+        if let Some(detail) = session.events.iter().find_map(|e| match &e.kind {
+            crate::session::EventKind::Trip { cause, detail } => Some(format!("{cause}: {detail}")),
+            _ => None,
+        }) {
+            return Err(RunError::Tripped(detail));
+        }
         let metrics = segment_metrics(&session.samples, dir, session.header.dt_secs)[0];
         Ok(GridRun { patient: patient.name.clone(), stage, mech_stiffness_n_per_m: mech, seed, metrics })
     }

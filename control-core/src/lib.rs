@@ -7,16 +7,19 @@
 pub mod command;
 pub mod config;
 pub mod controller;
+pub mod device;
 pub mod experiment;
 pub mod kinematics;
 pub mod math;
 pub mod metrics;
 pub mod pressure;
 pub mod runner;
+pub mod safety;
 pub mod session;
 pub mod sim;
 pub mod stage;
 pub mod stiffness;
+pub mod tick;
 pub mod trajectory;
 
 pub use math::{Mat2, Vec2};

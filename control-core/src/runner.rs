@@ -1,12 +1,16 @@
-//! The headless session runner: device (simulator) → controller → device at the control rate
-//! on a simulated clock, yielding samples and events.
+//! The headless session runner: the simulator as a device, the safety supervisor and the
+//! controller, stepped at the control rate on a simulated clock, yielding samples and events.
+//! A safety trip ends the session (the tick of the trip is its last sample).
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};
 use crate::controller::{ControlInput, ControlOutput, Controller};
+use crate::device::{Device, Fault, SimDevice};
 use crate::kinematics::IkError;
-use crate::session::{Event, EventKind, FORMAT_VERSION, SafetyState, Sample, Session, SessionHeader};
+use crate::safety::{SafetySupervisor, Trip};
+use crate::session::{Event, EventKind, FORMAT_VERSION, Sample, Session, SessionHeader};
 use crate::sim::Simulator;
 use crate::stage::Stage;
+use crate::tick::TickCore;
 
 /// Everything needed to run a simulated session.
 #[derive(Clone, Debug, PartialEq)]
@@ -25,6 +29,8 @@ pub struct SessionSetup {
     pub seed: u64,
     /// Patient pseudonym stored in the session.
     pub patient_pseudonym: String,
+    /// Faults to inject.
+    pub faults: Vec<Fault>,
 }
 
 /// A session that cannot start.
@@ -36,17 +42,21 @@ pub enum RunError {
     /// The duration is not a positive finite number.
     #[error("duration must be a positive number of seconds, got {0}")]
     BadDuration(f64),
+    /// The safety supervisor stopped a run that had to complete (experiments).
+    #[error("the run was stopped by a safety trip: {0}")]
+    Tripped(String),
 }
 
 /// Steps a simulated session tick by tick.
 #[derive(Debug)]
 pub struct HeadlessRunner {
     setup: SessionSetup,
-    sim: Simulator,
-    controller: Controller,
+    core: TickCore<SimDevice>,
+    dt_secs: f64,
     tick: u64,
     total_ticks: u64,
     events: Vec<Event>,
+    trip: Option<Trip>,
 }
 
 /// Points along the path checked for reachability before a session starts.
@@ -70,16 +80,20 @@ impl HeadlessRunner {
             robot.arm.inverse(p, robot.elbow, robot.singularity_margin)?;
         }
         let mut sim = Simulator::new(robot, setup.patient.clone(), tr, setup.seed)?;
-        let mut controller = Controller::new(robot, &setup.protocol, setup.stage);
+        let controller = Controller::new(robot, &setup.protocol, setup.stage);
         let frame = sim.read();
+        let dt_secs = sim.dt_secs();
         let first = Controller::new(robot, &setup.protocol, setup.stage)
-            .update(&ControlInput { t_secs: 0.0, joints: frame.joints, force_n: frame.force_n }, sim.dt_secs());
+            .update(&ControlInput { t_secs: 0.0, joints: frame.joints, force_n: frame.force_n }, dt_secs);
         sim.precharge(first.pressure.pressures_pa);
         sim.instruct_patient(setup.stage);
-        let _ = &mut controller;
+        let mut device = SimDevice::new(sim, robot, setup.faults.clone());
+        // The simulator's lifecycle cannot fail from a fresh device.
+        let _ = device.configure(robot).and_then(|()| device.activate());
+        let core = TickCore::new(device, controller, SafetySupervisor::new(robot, 0.0), dt_secs);
         let total_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
         let events = vec![Event { t_secs: 0.0, kind: EventKind::Started }];
-        Ok(Self { setup, sim, controller, tick: 0, total_ticks, events })
+        Ok(Self { setup, core, dt_secs, tick: 0, total_ticks, events, trip: None })
     }
 
     /// Number of ticks the session will run.
@@ -94,14 +108,24 @@ impl HeadlessRunner {
         self.tick
     }
 
+    /// The trip that ended the session, if one did.
+    #[must_use]
+    pub const fn trip(&self) -> Option<Trip> {
+        self.trip
+    }
+
+    fn now_secs(&self) -> f64 {
+        self.tick as f64 * self.dt_secs
+    }
+
     /// Changes stage (bumpless) and records the event.
     pub fn set_stage(&mut self, stage: Stage) {
-        let from = self.controller.stage();
-        self.controller.set_stage(stage);
-        self.sim.instruct_patient(stage);
+        let from = self.core.controller().stage();
+        self.core.set_stage(stage);
+        self.core.device_mut().simulator_mut().instruct_patient(stage);
         let s = self.setup.protocol.stage_stiffness.get(stage);
         self.events.push(Event {
-            t_secs: self.sim.t_secs(),
+            t_secs: self.now_secs(),
             kind: EventKind::StageChange {
                 from,
                 to: stage,
@@ -112,31 +136,23 @@ impl HeadlessRunner {
         });
     }
 
-    /// Runs one tick: read → control → write → physics. Returns `None` once the session is over.
+    /// Runs one tick: read → safety check → control → write → physics. Returns `None` once
+    /// the session is over (its duration reached, or a trip in the tick before).
     pub fn step(&mut self) -> Option<(Sample, ControlOutput)> {
-        if self.tick >= self.total_ticks {
+        if self.tick >= self.total_ticks || self.trip.is_some() {
             return None;
         }
-        let frame = self.sim.read();
-        let input = ControlInput { t_secs: frame.t_secs, joints: frame.joints, force_n: frame.force_n };
-        let out = self.controller.update(&input, self.sim.dt_secs());
-        self.sim.write(out.pressure.pressures_pa);
-        self.sim.step();
+        let now = self.now_secs();
+        let outcome = self.core.tick(now, 0.0);
         self.tick += 1;
-        let sample = Sample {
-            t_secs: frame.t_secs,
-            stage: out.stage,
-            safety: SafetyState::Ok,
-            target_m: out.target.position_m,
-            command_m: out.command.position_m,
-            tip_m: out.tip_m,
-            tip_velocity_m_per_s: out.tip_velocity_m_per_s,
-            joints: frame.joints,
-            force_n: frame.force_n,
-            pressures_pa: frame.pressures_pa,
-            alpha: 0.0,
-        };
-        Some((sample, out))
+        if let Some(trip) = outcome.new_trip {
+            self.trip = Some(trip);
+            self.events.push(Event {
+                t_secs: trip.at_secs,
+                kind: EventKind::Trip { cause: trip.cause.name().into(), detail: trip.detail() },
+            });
+        }
+        Some((outcome.sample, outcome.output))
     }
 
     /// Runs to the end, calling `progress(done, total)` every 1000 ticks, and returns the
@@ -168,15 +184,20 @@ impl HeadlessRunner {
             seed: s.seed,
             initial_stage: s.stage,
             duration_secs: s.duration_secs,
-            dt_secs: self.sim.dt_secs(),
+            dt_secs: self.dt_secs,
         }
     }
 
     /// Ends the session and returns its events (the last one says why it ended).
     #[must_use]
     pub fn finish(mut self) -> Vec<Event> {
-        let reason = if self.tick >= self.total_ticks { "duration reached" } else { "stopped" };
-        self.events.push(Event { t_secs: self.sim.t_secs(), kind: EventKind::Ended { reason: reason.into() } });
+        let reason = match self.trip {
+            Some(t) => format!("safety trip: {}", t.cause.name()),
+            None if self.tick >= self.total_ticks => "duration reached".into(),
+            None => "stopped".into(),
+        };
+        let t_secs = self.now_secs();
+        self.events.push(Event { t_secs, kind: EventKind::Ended { reason } });
         self.events
     }
 }
@@ -194,6 +215,7 @@ mod tests {
             duration_secs: 5.0,
             seed,
             patient_pseudonym: "P-test".into(),
+            faults: Vec::new(),
         }
     }
 

@@ -421,6 +421,7 @@ mod tests {
             duration_secs: 2.5,
             seed: 5,
             patient_pseudonym: "P-014".into(),
+            faults: Vec::new(),
         };
         let mut s = HeadlessRunner::new(setup).expect("runner").run(|_, _| {});
         s.events.push(Event { t_secs: 1.0, kind: EventKind::Note { text: "patient tired, «ß» ok".into() } });

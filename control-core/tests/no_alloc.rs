@@ -1,14 +1,18 @@
-//! The control tick allocates nothing: a counting global allocator watches 10 000 controller
-//! updates (and simulator steps) after warm-up.
+//! The control tick allocates nothing: a counting global allocator watches 10 000 ticks
+//! (device read, safety check, controller, device write, simulator physics) after warm-up,
+//! and a tick that trips.
 //!
 //! `unsafe` is allowed in this file only: implementing `GlobalAlloc` requires it. The
 //! implementation forwards to the system allocator and adds a counter.
 #![allow(unsafe_code)]
 
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
-use control_core::controller::{ControlInput, Controller};
+use control_core::controller::Controller;
+use control_core::device::{Device, Fault, FaultKind, SimDevice};
+use control_core::safety::SafetySupervisor;
 use control_core::sim::Simulator;
 use control_core::stage::Stage;
+use control_core::tick::TickCore;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -50,36 +54,58 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 #[test]
-fn controller_and_simulator_ticks_do_not_allocate() {
+fn the_control_tick_does_not_allocate() {
+    // The real tick: simulator as a device → safety supervisor → controller → device.
     let robot = RobotConfig::simulator_default();
     let protocol = Protocol::seed000();
     let patient = PatientConfig::builtin("impaired").expect("patient");
-    let mut sim = Simulator::new(&robot, patient, protocol.trajectory, 7).expect("sim");
-    let mut controller = Controller::new(&robot, &protocol, Stage::ActiveAssistive);
-    let dt = sim.dt_secs();
-    let tick = |sim: &mut Simulator, controller: &mut Controller| {
-        let frame = sim.read();
-        let input = ControlInput { t_secs: frame.t_secs, joints: frame.joints, force_n: frame.force_n };
-        let out = controller.update(&input, dt);
-        sim.write(out.pressure.pressures_pa);
-        sim.step();
-        out
-    };
-    for _ in 0..100 {
-        tick(&mut sim, &mut controller);
+    let sim = Simulator::new(&robot, patient, protocol.trajectory, 7).expect("sim");
+    let mut device = SimDevice::new(sim, &robot, Vec::new());
+    device.configure(&robot).expect("configure");
+    device.activate().expect("activate");
+    let controller = Controller::new(&robot, &protocol, Stage::ActiveAssistive);
+    let dt = 1.0 / robot.rate_hz;
+    let mut core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), dt);
+    for i in 0..100_u32 {
+        core.tick(f64::from(i) * dt, 0.0);
     }
     let before = allocations();
     let mut checksum = 0.0;
-    for i in 0..10_000 {
+    for i in 100..10_100_u32 {
         if i == 5_000 {
             // A stage change happens inside the tick loop too.
-            controller.set_stage(Stage::Active);
+            core.set_stage(Stage::Active);
         }
-        checksum += tick(&mut sim, &mut controller).feedback_force_n.x;
+        let out = core.tick(f64::from(i) * dt, 0.0);
+        assert!(out.new_trip.is_none(), "unexpected trip {:?}", out.new_trip);
+        checksum += out.output.feedback_force_n.x;
     }
     let after = allocations();
     assert!(checksum.is_finite());
     assert_eq!(after - before, 0, "the control tick allocated {} times", after - before);
+}
+
+#[test]
+fn tripping_does_not_allocate_either() {
+    let robot = RobotConfig::simulator_default();
+    let protocol = Protocol::seed000();
+    let sim =
+        Simulator::new(&robot, PatientConfig::builtin("none").expect("patient"), protocol.trajectory, 7).expect("sim");
+    let faults = vec![Fault { kind: FaultKind::SensorNan, at_secs: 0.05 }];
+    let mut device = SimDevice::new(sim, &robot, faults);
+    device.configure(&robot).expect("configure");
+    device.activate().expect("activate");
+    let dt = 1.0 / robot.rate_hz;
+    let controller = Controller::new(&robot, &protocol, Stage::Passive);
+    let mut core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), dt);
+    core.tick(0.0, 0.0);
+    let before = allocations();
+    let mut trips = 0;
+    for i in 1..200_u32 {
+        trips += usize::from(core.tick(f64::from(i) * dt, 0.0).new_trip.is_some());
+    }
+    assert_eq!(allocations() - before, 0);
+    assert_eq!(trips, 1);
 }
 
 #[test]

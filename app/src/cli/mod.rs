@@ -13,6 +13,8 @@ use std::process::ExitCode;
 
 /// Exit code for bad input (arguments, files).
 pub const EXIT_BAD_INPUT: u8 = 2;
+/// Exit code when a safety trip ended the session (the session is still saved).
+pub const EXIT_TRIPPED: u8 = 3;
 
 /// Tonus: therapist console and control core for robot-assisted upper-limb exercise therapy.
 #[derive(Debug, Parser)]

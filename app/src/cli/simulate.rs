@@ -5,6 +5,7 @@ use super::{finite, non_negative, positive, print_json};
 use crate::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use control_core::device::Fault;
 use control_core::runner::{HeadlessRunner, SessionSetup};
 use control_core::stage::Stage;
 use std::path::PathBuf;
@@ -62,6 +63,10 @@ pub struct SimulateArgs {
     /// Patient pseudonym stored in the session.
     #[arg(long, default_value = "P-000")]
     pub pseudonym: String,
+    /// Inject a fault, e.g. `--fault sensor-nan@2.5` (repeatable). Kinds: force-spike,
+    /// sensor-nan, encoder-stuck, valve-stuck, link-drop. A trip ends the session (exit 3).
+    #[arg(long = "fault")]
+    pub faults: Vec<Fault>,
     /// Print a JSON summary instead of text.
     #[arg(long)]
     pub json: bool,
@@ -107,6 +112,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
         duration_secs: a.duration,
         seed: a.seed,
         patient_pseudonym: a.pseudonym.clone(),
+        faults: a.faults.clone(),
     };
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
@@ -137,6 +143,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     progress.finish();
     let ticks = writer.samples();
     let header = runner.header();
+    let trip = runner.trip();
     writer.finish(&runner.finish())?;
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
@@ -151,15 +158,20 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             "mech_stiffness_n_per_m": header.protocol.mech_stiffness_n_per_m,
             "wall_secs": wall,
             "real_time_factor": sim_secs / wall.max(1e-9),
+            "trips": trip.iter().map(|t| serde_json::json!({
+                "cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail(),
+            })).collect::<Vec<_>>(),
         }));
     } else {
         println!(
-            "saved {} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
-            ticks,
+            "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
             a.stage,
             a.out.display(),
             sim_secs / wall.max(1e-9)
         );
+        if let Some(t) = trip {
+            println!("safety trip {} at {:.3} s: {} — the session ended there", t.cause, t.at_secs, t.detail());
+        }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
 }

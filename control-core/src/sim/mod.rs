@@ -145,6 +145,11 @@ impl Simulator {
         SensorFrame { t_secs: self.t_secs(), joints, force_n, pressures_pa: self.muscles.pressures_pa() }
     }
 
+    /// Jams valve `index` fully open (fault injection).
+    pub fn jam_valve_open(&mut self, index: usize) {
+        self.muscles.jam_valve_open(index);
+    }
+
     /// Commands the valves, Pa.
     pub fn write(&mut self, pressures_pa: [f64; 6]) {
         self.muscles.command(pressures_pa);

@@ -30,7 +30,7 @@ pub struct MuscleBank {
     rest_angles: [f64; 3],
     pressures_pa: [f64; 6],
     commanded_pa: [f64; 6],
-    stuck: [bool; 6],
+    jammed_open: [bool; 6],
 }
 
 impl MuscleBank {
@@ -42,7 +42,7 @@ impl MuscleBank {
             rest_angles: pair_angles(rest),
             pressures_pa: initial_pa,
             commanded_pa: initial_pa,
-            stuck: [false; 6],
+            jammed_open: [false; 6],
         }
     }
 
@@ -55,10 +55,11 @@ impl MuscleBank {
         }
     }
 
-    /// Freezes valve `index` at its present pressure (fault injection).
-    pub fn stick_valve(&mut self, index: usize) {
-        if let Some(s) = self.stuck.get_mut(index) {
-            *s = true;
+    /// Jams valve `index` fully open (fault injection): the muscle fills toward the supply
+    /// pressure whatever the command.
+    pub fn jam_valve_open(&mut self, index: usize) {
+        if let Some(j) = self.jammed_open.get_mut(index) {
+            *j = true;
         }
     }
 
@@ -66,9 +67,8 @@ impl MuscleBank {
     pub fn step(&mut self, dt_secs: f64) {
         let a = (dt_secs / self.cfg.valve_time_constant_secs).min(1.0);
         for i in 0..6 {
-            if !self.stuck[i] {
-                self.pressures_pa[i] += (self.commanded_pa[i] - self.pressures_pa[i]) * a;
-            }
+            let goal = if self.jammed_open[i] { self.cfg.max_pressure_pa } else { self.commanded_pa[i] };
+            self.pressures_pa[i] += (goal - self.pressures_pa[i]) * a;
         }
     }
 

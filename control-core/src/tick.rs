@@ -1,0 +1,140 @@
+//! One control tick, shared by the headless runner (simulated clock) and the real-time control
+//! thread: read the device → safety check → controller → write the device, and the sample of
+//! it. Nothing here allocates, locks or logs.
+
+use crate::controller::{ControlInput, ControlOutput, Controller};
+use crate::device::{Device, DeviceFrame};
+use crate::safety::{SafetySupervisor, Trip};
+use crate::session::{SafetyState, Sample};
+use crate::stage::Stage;
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickOutcome {
+    /// The sample of this tick.
+    pub sample: Sample,
+    /// The controller's output (held from the last tick when there was no fresh frame or the
+    /// supervisor is tripped).
+    pub output: ControlOutput,
+    /// A trip that happened in this tick (a latched one is not repeated).
+    pub new_trip: Option<Trip>,
+    /// Whether a fresh frame came from the device.
+    pub fresh: bool,
+}
+
+/// The device, the controller and the supervisor, stepped together.
+#[derive(Debug)]
+pub struct TickCore<D: Device> {
+    device: D,
+    controller: Controller,
+    safety: SafetySupervisor,
+    dt_secs: f64,
+    last_output: ControlOutput,
+    last_written_pa: Option<[f64; 6]>,
+    last_frame: DeviceFrame,
+    device_errors: u64,
+}
+
+impl<D: Device> TickCore<D> {
+    /// Steps `device` with `controller` under `safety`, every `dt_secs`.
+    pub fn new(device: D, controller: Controller, safety: SafetySupervisor, dt_secs: f64) -> Self {
+        Self {
+            device,
+            controller,
+            safety,
+            dt_secs,
+            last_output: ControlOutput::default(),
+            last_written_pa: None,
+            last_frame: DeviceFrame::default(),
+            device_errors: 0,
+        }
+    }
+
+    /// The device.
+    pub const fn device(&self) -> &D {
+        &self.device
+    }
+
+    /// The device, mutably (lifecycle calls outside the tick).
+    pub const fn device_mut(&mut self) -> &mut D {
+        &mut self.device
+    }
+
+    /// The controller, mutably (parameter edits between ticks).
+    pub const fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
+    /// The controller.
+    pub const fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// The supervisor.
+    pub const fn safety(&self) -> &SafetySupervisor {
+        &self.safety
+    }
+
+    /// The supervisor, mutably (emergency stop, reset, heartbeats).
+    pub const fn safety_mut(&mut self) -> &mut SafetySupervisor {
+        &mut self.safety
+    }
+
+    /// Device calls that returned an error.
+    pub const fn device_errors(&self) -> u64 {
+        self.device_errors
+    }
+
+    /// Changes stage (bumpless).
+    pub fn set_stage(&mut self, stage: Stage) {
+        self.controller.set_stage(stage);
+    }
+
+    /// One tick at loop time `now_secs`, `lateness_secs` after its deadline.
+    pub fn tick(&mut self, now_secs: f64, lateness_secs: f64) -> TickOutcome {
+        let was_tripped = self.safety.tripped().is_some();
+        let frame = self.device.read(now_secs).unwrap_or_else(|_| {
+            self.device_errors += 1;
+            None
+        });
+        let command_m = self.last_output.command.position_m;
+        let check = self
+            .safety
+            .check_timing(now_secs, lateness_secs)
+            .and_then(|()| self.safety.check_frame(now_secs, frame.as_ref(), self.last_written_pa.as_ref(), command_m));
+        if let Some(f) = frame {
+            self.last_frame = f;
+        }
+        let pressures = match (check, frame) {
+            (Ok(()), Some(f)) => {
+                let input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
+                self.last_output = self.controller.update(&input, self.dt_secs);
+                self.last_output.pressure.pressures_pa
+            }
+            // No fresh frame yet within the link timeout: hold the last command.
+            (Ok(()), None) => self.last_written_pa.unwrap_or_else(|| self.safety.safe_pressures_pa()),
+            (Err(_), _) => self.safety.safe_pressures_pa(),
+        };
+        if self.device.write(&pressures, now_secs).is_err() {
+            self.device_errors += 1;
+        }
+        self.last_written_pa = Some(pressures);
+        let out = self.last_output;
+        let f = self.last_frame;
+        let tripped = self.safety.tripped();
+        let sample = Sample {
+            t_secs: now_secs,
+            stage: out.stage,
+            safety: if tripped.is_some() { SafetyState::Tripped } else { SafetyState::Ok },
+            target_m: out.target.position_m,
+            command_m: out.command.position_m,
+            tip_m: out.tip_m,
+            tip_velocity_m_per_s: out.tip_velocity_m_per_s,
+            joints: f.joints,
+            force_n: f.force_n,
+            pressures_pa: f.pressures_pa,
+            alpha: 0.0,
+        };
+        TickOutcome { sample, output: out, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+    }
+}
