@@ -53,12 +53,15 @@ pub struct ControlOutput {
     pub command_reachable: bool,
 }
 
+/// Cut-off of the smoothing of the command velocity before the damping, Hz.
+const COMMAND_VELOCITY_FILTER_HZ: f64 = 10.0;
+
 /// Largest command move per tick solved by a Newton step rather than the closed-form
 /// inverse kinematics, m.
 const NEWTON_MAX_STEP_M: f64 = 5e-4;
 
 /// The per-stage terms of the feedback, blended linearly during a stage change.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct StageTerms {
     movement_n_per_m: f64,
     cross_n_per_m: f64,
@@ -80,7 +83,13 @@ impl StageTerms {
 /// A stage change in progress: the generator of the stage being left keeps running.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Transition {
+    /// Command creation of the stage being left, carrying on with its own law.
     from: CommandGenerator,
+    /// Added to `from`'s command so that, at the change, it equals the command of the
+    /// moment (which is a blend when the change began during a ramp); fades out with the ramp.
+    offset: Option<Command>,
+    /// Stage terms of the moment the change began (a blend, if it began during a ramp).
+    from_terms: StageTerms,
     ramp: StageRamp,
 }
 
@@ -102,7 +111,10 @@ pub struct Controller {
     transition: Option<Transition>,
     last_tip_m: Option<Vec2>,
     tip_velocity_m_per_s: Vec2,
-    last_command_m: Vec2,
+    last_command: Command,
+    /// Command velocity after the smoothing filter, m/s.
+    command_velocity_m_per_s: Vec2,
+    last_terms: StageTerms,
     filtered_force_n: Vec2,
     movement_dir: Vec2,
     /// Posture of the last command, the start of the next tick's Newton step.
@@ -117,7 +129,7 @@ impl Controller {
     #[must_use]
     pub fn new(robot: &RobotConfig, protocol: &Protocol, stage: Stage) -> Self {
         let start = protocol.trajectory.at(0.0).position_m;
-        Self {
+        let mut c = Self {
             arm: robot.arm,
             elbow: robot.elbow,
             singularity_margin: robot.singularity_margin,
@@ -133,12 +145,16 @@ impl Controller {
             transition: None,
             last_tip_m: None,
             tip_velocity_m_per_s: Vec2::ZERO,
-            last_command_m: start,
+            last_command: Command { position_m: start, velocity_m_per_s: Vec2::ZERO },
+            command_velocity_m_per_s: Vec2::ZERO,
+            last_terms: StageTerms::default(),
             filtered_force_n: Vec2::ZERO,
             movement_dir: protocol.trajectory.movement_dir(),
             last_q_cmd: None,
             path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
-        }
+        };
+        c.last_terms = c.stage_terms(stage);
+        c
     }
 
     /// The stage held or being moved to.
@@ -149,13 +165,21 @@ impl Controller {
 
     /// Starts a bumpless change to `stage`: both the new command and the stiffness ramp in
     /// over the protocol's ramp time; the new command starts where the old one is.
+    ///
+    /// A change during a ramp starts a new ramp from where the blend is: the command and the
+    /// stage terms of the last tick. Asking again for the stage being moved to changes nothing.
     pub fn set_stage(&mut self, stage: Stage) {
-        if stage == self.current.stage() && self.transition.is_none() {
+        if stage == self.current.stage() {
             return;
         }
         let from = self.current;
-        self.current = CommandGenerator::new(stage, self.last_command_m);
-        self.transition = Some(Transition { from, ramp: StageRamp::start(self.ramp_secs) });
+        self.current = CommandGenerator::new(stage, self.last_command.position_m);
+        self.transition = Some(Transition {
+            from,
+            offset: None,
+            from_terms: self.last_terms,
+            ramp: StageRamp::start(self.ramp_secs),
+        });
     }
 
     /// Sets the mechanical stiffness (open-loop co-contraction), N/m.
@@ -213,11 +237,17 @@ impl Controller {
             Some(mut tr) => {
                 let w = tr.ramp.advance(dt_secs);
                 let old_cmd = tr.from.update(&params, &cmd_in, dt_secs);
-                let old_terms = self.stage_terms(tr.from.stage());
+                let last = self.last_command;
+                let offset = *tr.offset.get_or_insert(Command {
+                    position_m: last.position_m - old_cmd.position_m,
+                    velocity_m_per_s: last.velocity_m_per_s - old_cmd.velocity_m_per_s,
+                });
+                let old_terms = tr.from_terms;
                 self.transition = Some(tr);
                 let cmd = Command {
-                    position_m: old_cmd.position_m * (1.0 - w) + new_cmd.position_m * w,
-                    velocity_m_per_s: old_cmd.velocity_m_per_s * (1.0 - w) + new_cmd.velocity_m_per_s * w,
+                    position_m: (old_cmd.position_m + offset.position_m) * (1.0 - w) + new_cmd.position_m * w,
+                    velocity_m_per_s: (old_cmd.velocity_m_per_s + offset.velocity_m_per_s) * (1.0 - w)
+                        + new_cmd.velocity_m_per_s * w,
                 };
                 (cmd, old_terms.lerp(new_terms, w), w)
             }
@@ -227,7 +257,12 @@ impl Controller {
             // The finished stage now owns the command: carry on from the blended value.
             self.current = CommandGenerator::new(self.current.stage(), command.position_m);
         }
-        self.last_command_m = command.position_m;
+        self.last_command = command;
+        self.last_terms = terms;
+        // The relay of eq. 12 makes the command velocity jump; smooth it before it meets the
+        // damping so the jumps do not become force steps.
+        let v_alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * COMMAND_VELOCITY_FILTER_HZ));
+        self.command_velocity_m_per_s += (command.velocity_m_per_s - self.command_velocity_m_per_s) * v_alpha;
 
         let k_mech = self.mech_stiffness_n_per_m;
         let zeta2 = 2.0 * self.feedback.damping_ratio;
@@ -241,7 +276,7 @@ impl Controller {
         let resistive_force =
             u * (-terms.load * (self.resistive.viscous_ns_per_m * vel.dot(u) + self.resistive.elastic_n_per_m * along));
         let feedback =
-            k_ctrl * (command.position_m - tip) + d_ctrl * (command.velocity_m_per_s - vel) + resistive_force;
+            k_ctrl * (command.position_m - tip) + d_ctrl * (self.command_velocity_m_per_s - vel) + resistive_force;
 
         // The equilibrium feed-forward centres the muscles' own spring on the command.
         let equilibrium_m = command.position_m;

@@ -265,6 +265,37 @@ mod tests {
     }
 
     #[test]
+    fn changes_during_a_ramp_do_not_step_the_force_or_the_command() {
+        // active → passive at 5 s, back to active at 5.5 s (mid-ramp), then active again at
+        // 5.7 s (already heading there) and resistive at 5.8 s.
+        let mut s = setup(Stage::Active, 3, "healthy");
+        s.duration_secs = 8.0;
+        let mut r = HeadlessRunner::new(s).expect("runner");
+        let mut last: Option<(crate::math::Vec2, crate::math::Vec2)> = None;
+        let (mut worst_force, mut worst_command): (f64, f64) = (0.0, 0.0);
+        while let Some((sample, out)) = r.step() {
+            match r.ticks_done() {
+                5000 => r.set_stage(Stage::Passive),
+                5500 | 5700 => r.set_stage(Stage::Active),
+                5800 => r.set_stage(Stage::Resistive),
+                _ => {}
+            }
+            if sample.t_secs > 4.9 {
+                if let Some((f, c)) = last {
+                    worst_force = worst_force.max((out.feedback_force_n - f).norm());
+                    worst_command = worst_command.max((out.command.position_m - c).norm());
+                }
+                last = Some((out.feedback_force_n, out.command.position_m));
+            }
+        }
+        assert!(worst_force < 0.1, "force stepped by {worst_force} N in one tick");
+        // Per tick the command moves by the relay of eq. 12 (v_max · dt = 20 µm) plus the
+        // ramp's share of the distance between the two stages' commands (≤ 1.5 dt/ramp ·
+        // a few mm); a step, as before this was fixed, is millimetres.
+        assert!(worst_command < 50e-6, "command stepped by {worst_command} m in one tick");
+    }
+
+    #[test]
     fn unreachable_path_and_bad_duration_are_refused() {
         let mut s = setup(Stage::Passive, 1, "none");
         s.protocol.trajectory.centre_m = crate::math::Vec2::new(0.7, 0.0);
