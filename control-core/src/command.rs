@@ -31,6 +31,7 @@ pub enum VelocityLaw {
 
 /// Parameters of command value creation.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CommandParams {
     /// Largest commanded speed, m/s.
     pub v_max_m_per_s: f64,

@@ -69,6 +69,7 @@ fn parse<T: serde::de::DeserializeOwned>(what: &'static str, text: &str) -> Resu
 
 /// Rigid-body parameters of the two links and the handle.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LinkDynamics {
     /// Upper-arm link mass, kg.
     pub m1_kg: f64,
@@ -92,6 +93,7 @@ pub struct LinkDynamics {
 
 /// McKibben muscles, pulleys and valves.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MuscleConfig {
     /// Force at zero contraction and full pressure, N (seed Table II: 400 N).
     pub max_force_n: f64,
@@ -114,6 +116,7 @@ pub struct MuscleConfig {
 
 /// Pressure map of eq. 9 for one pair: `P+ = a k² + b k + c`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PressureMapCoeffs {
     /// Pa per (N·m/rad)².
     pub a: f64,
@@ -125,6 +128,7 @@ pub struct PressureMapCoeffs {
 
 /// Sensor models (seed Table II).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SensorConfig {
     /// Force sensor range per axis, N (DynPick: 200 N).
     pub force_range_n: f64,
@@ -138,6 +142,7 @@ pub struct SensorConfig {
 
 /// Feedback controller settings of the robot (Fig. 4 lower loops).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FeedbackConfig {
     /// Damping ratio used to derive control damping from stiffness.
     pub damping_ratio: f64,
@@ -149,6 +154,7 @@ pub struct FeedbackConfig {
 
 /// Everything about one robot: geometry, plant, pressure map, limits, feedback gains.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RobotConfig {
     /// Name shown in the GUI and stored in sessions.
     pub name: String,
@@ -162,6 +168,8 @@ pub struct RobotConfig {
     pub singularity_margin: f64,
     /// Tip position at which every muscle sits at its rest contraction, m.
     pub rest_tip_m: Vec2,
+    /// Mechanical stops of the joints: `[(θ1 min, θ1 max), (θ2 min, θ2 max)]`, rad.
+    pub joint_limits_rad: [(f64, f64); 2],
     /// Rigid-body parameters.
     pub links: LinkDynamics,
     /// Muscle parameters.
@@ -185,6 +193,7 @@ pub struct RobotConfig {
 /// Timing rules (SPEC §5). Tight in the hardware template; tolerant in the simulator config,
 /// because the shared development machines stall for tens of milliseconds.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TimingConfig {
     /// No fresh frame from the device for this long → `device_link_lost`, s.
     pub link_timeout_secs: f64,
@@ -202,6 +211,7 @@ pub struct TimingConfig {
 
 /// A rectangle of the robot's plane, m.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Workspace {
     /// Smallest x, m.
     pub x_min_m: f64,
@@ -223,6 +233,7 @@ impl Workspace {
 
 /// Limits of the safety supervisor (SPEC §5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SafetyConfig {
     /// Largest handle force, N.
     pub force_limit_n: f64,
@@ -263,13 +274,27 @@ impl RobotConfig {
         Self::from_ron(SIMULATOR_ROBOT_RON).expect("the shipped simulator config is valid")
     }
 
+    /// True when `q` lies within the joints' mechanical stops.
+    #[must_use]
+    pub fn within_joint_limits(&self, q: crate::kinematics::JointAngles) -> bool {
+        let [(a0, a1), (b0, b1)] = self.joint_limits_rad;
+        (a0..=a1).contains(&q.theta1_rad) && (b0..=b1).contains(&q.theta2_rad)
+    }
+
     /// Checks every value.
     ///
     /// # Errors
     /// [`ConfigError::Invalid`] for the first bad field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         const W: &str = "robot config";
-        positive(W, "rate_hz", self.rate_hz)?;
+        check(W, "rate_hz", (100.0..=10_000.0).contains(&self.rate_hz), || {
+            format!("must be within 100..10000 Hz, got {}", self.rate_hz)
+        })?;
+        for (lo, hi) in self.joint_limits_rad {
+            check(W, "joint_limits_rad", lo.is_finite() && hi.is_finite() && lo < hi, || {
+                format!("needs finite min < max, got ({lo}, {hi})")
+            })?;
+        }
         positive(W, "arm.l1_m", self.arm.l1_m)?;
         positive(W, "arm.l2_m", self.arm.l2_m)?;
         check(W, "singularity_margin", (0.0..1.0).contains(&self.singularity_margin), || {
@@ -334,6 +359,17 @@ impl RobotConfig {
         positive(W, "feedback.damping_ratio", self.feedback.damping_ratio)?;
         positive(W, "feedback.nominal_mass_kg", self.feedback.nominal_mass_kg)?;
         positive(W, "feedback.velocity_filter_hz", self.feedback.velocity_filter_hz)?;
+        self.validate_timing_and_safety()?;
+        let rest = self
+            .arm
+            .inverse(self.rest_tip_m, self.elbow, self.singularity_margin)
+            .map_err(|e| ConfigError::Invalid { what: W, field: "rest_tip_m", reason: e.to_string() })?;
+        check(W, "rest_tip_m", self.within_joint_limits(rest), || "lies outside the joint limits".into())?;
+        Ok(())
+    }
+
+    fn validate_timing_and_safety(&self) -> Result<(), ConfigError> {
+        const W: &str = "robot config";
         let t = &self.timing;
         positive(W, "timing.link_timeout_secs", t.link_timeout_secs)?;
         positive(W, "timing.overrun_threshold_secs", t.overrun_threshold_secs)?;
@@ -361,17 +397,13 @@ impl RobotConfig {
             (0.0..=self.muscles.max_pressure_pa).contains(&s.safe_pressure_pa),
             || format!("must be within 0..{} Pa", self.muscles.max_pressure_pa),
         )?;
-        self.arm.inverse(self.rest_tip_m, self.elbow, self.singularity_margin).map_err(|e| ConfigError::Invalid {
-            what: W,
-            field: "rest_tip_m",
-            reason: e.to_string(),
-        })?;
         Ok(())
     }
 }
 
 /// Load along the path in the resistive stage.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ResistiveLoad {
     /// Viscous resistance along the path, N·s/m.
     pub viscous_ns_per_m: f64,
@@ -381,13 +413,12 @@ pub struct ResistiveLoad {
 
 /// What the therapist sets for an exercise: target, stage stiffness, command creation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Protocol {
     /// Name shown and stored.
     pub name: String,
     /// The moving target.
     pub trajectory: Trajectory,
-    /// Default session duration, s.
-    pub duration_secs: f64,
     /// Mechanical (open-loop, muscle co-contraction) stiffness, isotropic, N/m.
     pub mech_stiffness_n_per_m: f64,
     /// Control stiffness per stage, N/m.
@@ -432,7 +463,6 @@ impl Protocol {
         non_negative(W, "trajectory.amplitude_m", t.amplitude_m)?;
         non_negative(W, "trajectory.omega_rad_per_s", t.omega_rad_per_s)?;
         check(W, "trajectory.direction_rad", t.direction_rad.is_finite(), || "must be finite".into())?;
-        positive(W, "duration_secs", self.duration_secs)?;
         non_negative(W, "mech_stiffness_n_per_m", self.mech_stiffness_n_per_m)?;
         for st in crate::stage::Stage::ALL {
             let s = self.stage_stiffness.get(st);
@@ -454,6 +484,7 @@ impl Protocol {
 
 /// A virtual patient: limb impedance, voluntary tracking, noise and pathology.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PatientConfig {
     /// `none`, `healthy`, `impaired` or a custom name.
     pub name: String,
@@ -498,6 +529,7 @@ pub struct PatientConfig {
 /// Effort of a voluntary patient along and across the path, as a multiple of their arm
 /// stiffness, damping and visual correction.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EffortSplit {
     /// Along the movement direction.
     pub movement: f64,
@@ -507,6 +539,7 @@ pub struct EffortSplit {
 
 /// Per-stage effort split of a voluntary patient.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PatientFocus {
     /// Passive: the robot leads, the patient goes along with it.
     pub passive: EffortSplit,

@@ -114,6 +114,8 @@ pub struct Controller {
     last_command: Command,
     /// Command velocity after the smoothing filter, m/s.
     command_velocity_m_per_s: Vec2,
+    /// Tip velocity smoothed for the resistive load, m/s.
+    load_velocity_m_per_s: Vec2,
     last_terms: StageTerms,
     filtered_force_n: Vec2,
     movement_dir: Vec2,
@@ -147,6 +149,7 @@ impl Controller {
             tip_velocity_m_per_s: Vec2::ZERO,
             last_command: Command { position_m: start, velocity_m_per_s: Vec2::ZERO },
             command_velocity_m_per_s: Vec2::ZERO,
+            load_velocity_m_per_s: Vec2::ZERO,
             last_terms: StageTerms::default(),
             filtered_force_n: Vec2::ZERO,
             movement_dir: protocol.trajectory.movement_dir(),
@@ -273,8 +276,13 @@ impl Controller {
         let k_ctrl = frame * Mat2::diag(terms.movement_n_per_m, terms.cross_n_per_m) * frame.transpose();
         let d_ctrl = frame * Mat2::diag(d_move, d_cross) * frame.transpose();
         let along = (tip - self.trajectory.centre_m).dot(u);
-        let resistive_force =
-            u * (-terms.load * (self.resistive.viscous_ns_per_m * vel.dot(u) + self.resistive.elastic_n_per_m * along));
+        // The viscous load acts on a smoothed velocity: the encoders' quantization would
+        // otherwise turn into force noise.
+        self.load_velocity_m_per_s += (vel - self.load_velocity_m_per_s) * v_alpha;
+        let resistive_force = u
+            * (-terms.load
+                * (self.resistive.viscous_ns_per_m * self.load_velocity_m_per_s.dot(u)
+                    + self.resistive.elastic_n_per_m * along));
         let feedback =
             k_ctrl * (command.position_m - tip) + d_ctrl * (self.command_velocity_m_per_s - vel) + resistive_force;
 
@@ -283,6 +291,9 @@ impl Controller {
         let near = self.last_q_cmd.unwrap_or(input.joints);
         let q_cmd =
             self.arm.inverse_near(equilibrium_m, near, NEWTON_MAX_STEP_M, self.elbow, self.singularity_margin).ok();
+        let command_reachable = q_cmd.is_some();
+        // An unreachable command keeps the last reachable equilibrium (no torque step).
+        let q_cmd = q_cmd.or(self.last_q_cmd);
         self.last_q_cmd = q_cmd;
         let pressure = self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, feedback);
         ControlOutput {
@@ -297,7 +308,7 @@ impl Controller {
             resistive_force_n: resistive_force,
             feedback_force_n: feedback,
             pressure,
-            command_reachable: q_cmd.is_some(),
+            command_reachable,
         }
     }
 }

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 /// Joint angles of the two-link arm, radians.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct JointAngles {
     /// Shoulder angle θ1 from the x axis.
     pub theta1_rad: f64,
@@ -79,6 +80,7 @@ pub enum IkError {
 
 /// Link lengths of the planar arm.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ArmGeometry {
     /// Upper-arm length l1, m.
     pub l1_m: f64,

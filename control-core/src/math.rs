@@ -7,6 +7,7 @@ use std::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
 
 /// A 2-D vector (usually metres, newtons or metres per second in the robot's plane).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Vec2 {
     /// Forward component (x axis).
     pub x: f64,
@@ -102,6 +103,7 @@ impl Neg for Vec2 {
 
 /// A 2×2 matrix stored row-major: `[[a, b], [c, d]]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Mat2 {
     /// Row 0, column 0.
     pub a: f64,

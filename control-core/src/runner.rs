@@ -37,11 +37,63 @@ pub struct SessionSetup {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunError {
     /// Part of the target path is out of reach or too near a singular posture.
-    #[error("the target path cannot be followed: {0}")]
+    #[error("the target path cannot be followed")]
     Unreachable(#[from] IkError),
-    /// The duration is not a positive finite number.
-    #[error("duration must be a positive number of seconds, got {0}")]
+    /// The duration is shorter than one control period or longer than a day.
+    #[error("duration must be between one control period and {MAX_SESSION_SECS} s, got {0} s")]
     BadDuration(f64),
+    /// The path needs a posture beyond the joints' mechanical stops.
+    #[error(
+        "the target path needs joint angles ({theta1_rad:.3}, {theta2_rad:.3}) rad at ({x_m:.4}, {y_m:.4}) m, beyond the joint limits"
+    )]
+    OutsideJointLimits {
+        /// Point of the path, x, m.
+        x_m: f64,
+        /// Point of the path, y, m.
+        y_m: f64,
+        /// Shoulder angle needed, rad.
+        theta1_rad: f64,
+        /// Elbow angle needed, rad.
+        theta2_rad: f64,
+    },
+    /// Part of the path lies outside the safety workspace.
+    #[error(
+        "the target path leaves the workspace at ({x_m:.4}, {y_m:.4}) m (x {x_min_m}..{x_max_m} m, y {y_min_m}..{y_max_m} m)"
+    )]
+    OutsideWorkspace {
+        /// Point of the path, x, m.
+        x_m: f64,
+        /// Point of the path, y, m.
+        y_m: f64,
+        /// Workspace, m.
+        x_min_m: f64,
+        /// Workspace, m.
+        x_max_m: f64,
+        /// Workspace, m.
+        y_min_m: f64,
+        /// Workspace, m.
+        y_max_m: f64,
+    },
+    /// The mechanical stiffness cannot be realised by the muscles somewhere on the path.
+    #[error(
+        "mechanical stiffness {stiffness_n_per_m} N/m cannot be realised at ({x_m:.4}, {y_m:.4}) m on the path: the {pair} pair would need {required_nm_per_rad:.3} N·m/rad, its range is {min_nm_per_rad:.3}..{max_nm_per_rad:.3}"
+    )]
+    InfeasibleMechStiffness {
+        /// Asked for, N/m.
+        stiffness_n_per_m: f64,
+        /// Point of the path, x, m.
+        x_m: f64,
+        /// Point of the path, y, m.
+        y_m: f64,
+        /// Which pair.
+        pair: &'static str,
+        /// Stiffness it would need, N·m/rad.
+        required_nm_per_rad: f64,
+        /// Its range, N·m/rad.
+        min_nm_per_rad: f64,
+        /// Its range, N·m/rad.
+        max_nm_per_rad: f64,
+    },
     /// The safety supervisor stopped a run that had to complete (experiments).
     #[error("the run was stopped by a safety trip: {0}")]
     Tripped(String),
@@ -61,6 +113,57 @@ pub struct HeadlessRunner {
 
 /// Points along the path checked for reachability before a session starts.
 const PATH_CHECK_POINTS: u32 = 64;
+/// Longest session, s (a day).
+pub const MAX_SESSION_SECS: f64 = 86_400.0;
+
+/// Checks that every point of the path lies in the workspace, can be reached within the joint
+/// limits away from the singularity, and that the mechanical stiffness can be realised there.
+///
+/// # Errors
+/// [`RunError`] naming the first point that fails.
+pub fn check_path(robot: &RobotConfig, tr: &crate::trajectory::Trajectory, mech_n_per_m: f64) -> Result<(), RunError> {
+    const PAIRS: [&str; 3] = ["shoulder", "elbow", "bi-articular"];
+    let k_mech = crate::math::Mat2::diag(mech_n_per_m, mech_n_per_m);
+    for i in 0..=PATH_CHECK_POINTS {
+        let s = (f64::from(i) / f64::from(PATH_CHECK_POINTS)).mul_add(2.0, -1.0);
+        let p = tr.centre_m + tr.movement_dir() * (tr.amplitude_m * s);
+        let w = robot.safety.workspace;
+        if !w.contains(p) {
+            return Err(RunError::OutsideWorkspace {
+                x_m: p.x,
+                y_m: p.y,
+                x_min_m: w.x_min_m,
+                x_max_m: w.x_max_m,
+                y_min_m: w.y_min_m,
+                y_max_m: w.y_max_m,
+            });
+        }
+        let q = robot.arm.inverse(p, robot.elbow, robot.singularity_margin)?;
+        if !robot.within_joint_limits(q) {
+            return Err(RunError::OutsideJointLimits {
+                x_m: p.x,
+                y_m: p.y,
+                theta1_rad: q.theta1_rad,
+                theta2_rad: q.theta2_rad,
+            });
+        }
+        let k = crate::stiffness::MuscleStiffness::from_endpoint(k_mech, &robot.arm, q);
+        for (j, (&need, range)) in k.to_array().iter().zip(&robot.stiffness_range).enumerate() {
+            if !range.contains(need) {
+                return Err(RunError::InfeasibleMechStiffness {
+                    stiffness_n_per_m: mech_n_per_m,
+                    x_m: p.x,
+                    y_m: p.y,
+                    pair: PAIRS[j],
+                    required_nm_per_rad: need,
+                    min_nm_per_rad: range.min_nm_per_rad,
+                    max_nm_per_rad: range.max_nm_per_rad,
+                });
+            }
+        }
+    }
+    Ok(())
+}
 
 impl HeadlessRunner {
     /// Prepares a session: checks the path, places the arm on the start of the path and
@@ -69,21 +172,20 @@ impl HeadlessRunner {
     /// # Errors
     /// [`RunError`] when the path is out of reach or the duration is bad.
     pub fn new(setup: SessionSetup) -> Result<Self, RunError> {
-        if !(setup.duration_secs.is_finite() && setup.duration_secs > 0.0) {
-            return Err(RunError::BadDuration(setup.duration_secs));
+        let robot = &setup.robot;
+        let d = setup.duration_secs;
+        if !(d.is_finite() && d * robot.rate_hz >= 1.0 && d <= MAX_SESSION_SECS) {
+            return Err(RunError::BadDuration(d));
         }
         let tr = setup.protocol.trajectory;
-        let robot = &setup.robot;
-        for i in 0..=PATH_CHECK_POINTS {
-            let phase = f64::from(i) / f64::from(PATH_CHECK_POINTS) * std::f64::consts::TAU;
-            let p = tr.centre_m + tr.movement_dir() * (tr.amplitude_m * phase.sin());
-            robot.arm.inverse(p, robot.elbow, robot.singularity_margin)?;
-        }
+        check_path(robot, &tr, setup.protocol.mech_stiffness_n_per_m)?;
         let mut sim = Simulator::new(robot, setup.patient.clone(), tr, setup.seed)?;
         let controller = Controller::new(robot, &setup.protocol, setup.stage);
         let frame = sim.read();
         let dt_secs = sim.dt_secs();
-        let first = Controller::new(robot, &setup.protocol, setup.stage)
+        // Pre-charge with the first command of a throw-away copy of the controller.
+        let first = controller
+            .clone()
             .update(&ControlInput { t_secs: 0.0, joints: frame.joints, force_n: frame.force_n }, dt_secs);
         sim.precharge(first.pressure.pressures_pa);
         sim.instruct_patient(setup.stage);
@@ -118,9 +220,13 @@ impl HeadlessRunner {
         self.tick as f64 * self.dt_secs
     }
 
-    /// Changes stage (bumpless) and records the event.
+    /// Changes stage (bumpless) and records the event; the stage already held or being moved
+    /// to changes nothing.
     pub fn set_stage(&mut self, stage: Stage) {
         let from = self.core.controller().stage();
+        if from == stage {
+            return;
+        }
         self.core.set_stage(stage);
         self.core.device_mut().simulator_mut().instruct_patient(stage);
         let s = self.setup.protocol.stage_stiffness.get(stage);
@@ -299,10 +405,17 @@ mod tests {
     fn unreachable_path_and_bad_duration_are_refused() {
         let mut s = setup(Stage::Passive, 1, "none");
         s.protocol.trajectory.centre_m = crate::math::Vec2::new(0.7, 0.0);
-        assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::Unreachable(_))));
-        let mut s = setup(Stage::Passive, 1, "none");
-        s.duration_secs = -1.0;
-        assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::BadDuration(_))));
+        assert!(matches!(HeadlessRunner::new(s.clone()).map(|_| ()), Err(RunError::OutsideWorkspace { .. })));
+        s.robot.safety.workspace.x_max_m = 1.0;
+        assert!(matches!(HeadlessRunner::new(s.clone()).map(|_| ()), Err(RunError::Unreachable(_))));
+        s.protocol.trajectory.centre_m = crate::math::Vec2::new(0.35, 0.16);
+        s.protocol.mech_stiffness_n_per_m = 500.0;
+        assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::InfeasibleMechStiffness { .. })));
+        for d in [-1.0, 0.0, 0.0004, 1e30, f64::NAN] {
+            let mut s = setup(Stage::Passive, 1, "none");
+            s.duration_secs = d;
+            assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::BadDuration(_))), "{d}");
+        }
     }
 
     #[test]

@@ -174,6 +174,9 @@ impl Trip {
     }
 }
 
+/// Slack for comparing loop times that are sums of periods, s.
+const TIME_EPSILON_SECS: f64 = 1e-9;
+
 /// Name of muscle `i` in `[1+, 1−, 2+, 2−, 3+, 3−]` order.
 #[must_use]
 pub const fn muscle_name(i: usize) -> &'static str {
@@ -330,7 +333,8 @@ impl SafetySupervisor {
         let fresh = frame.filter(|f| self.last_frame.is_none_or(|l| f.seq > l.seq));
         let Some(f) = fresh.copied() else {
             let silent = now_secs - self.last_fresh_secs;
-            if silent > self.timing.link_timeout_secs {
+            // The epsilon keeps a silence of exactly the timeout (in floating point) within it.
+            if silent > self.timing.link_timeout_secs + TIME_EPSILON_SECS {
                 return Err(self.trip(Trip::new(
                     TripCause::DeviceLinkLost,
                     now_secs,
@@ -341,11 +345,12 @@ impl SafetySupervisor {
             return Ok(());
         };
         let dt_device = self.last_frame.map_or(0.0, |l| f.t_secs - l.t_secs);
+        let previous_fresh_secs = self.last_fresh_secs;
         self.last_fresh_secs = now_secs;
         let previous = self.last_frame.replace(f);
         // Sensor sanity first: nothing else means anything with a broken sensor.
         self.check_sensors(now_secs, &f)?;
-        self.check_stuck_encoder(now_secs, &f, previous.as_ref(), command_m)?;
+        self.check_stuck_encoder(now_secs, previous_fresh_secs, &f, previous.as_ref(), command_m)?;
         self.check_motion(now_secs, &f)?;
         self.check_pressures(now_secs, &f, commanded_pa, dt_device)
     }
@@ -384,6 +389,7 @@ impl SafetySupervisor {
     fn check_stuck_encoder(
         &mut self,
         now_secs: f64,
+        previous_secs: f64,
         f: &DeviceFrame,
         previous: Option<&DeviceFrame>,
         command_m: Vec2,
@@ -391,10 +397,13 @@ impl SafetySupervisor {
         let same = previous.is_some_and(|p| p.joints == f.joints);
         match (same, self.frozen) {
             (false, _) => self.frozen = None,
-            (true, None) => self.frozen = Some((now_secs, command_m)),
+            // Frozen since the previous frame, the last one that could have changed.
+            (true, None) => self.frozen = Some((previous_secs, command_m)),
             (true, Some((since, start))) => {
                 let travel = (command_m - start).norm();
-                if now_secs - since >= self.limits.stuck_encoder_secs && travel > self.limits.stuck_command_travel_m {
+                if now_secs - since + TIME_EPSILON_SECS >= self.limits.stuck_encoder_secs
+                    && travel > self.limits.stuck_command_travel_m
+                {
                     let mut t =
                         Trip::new(TripCause::SensorInvalid, now_secs, travel, self.limits.stuck_command_travel_m);
                     t.sensor = SensorFault::EncoderStuck;
@@ -557,7 +566,7 @@ mod tests {
             }
         }
         let at = tripped_at.expect("stuck encoder detected");
-        assert!((0.099..=0.102).contains(&at), "detected at {at} s");
+        assert!((0.0995..=0.1005).contains(&at), "detected at {at} s");
     }
 
     #[test]

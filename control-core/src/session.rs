@@ -179,7 +179,7 @@ pub enum SessionError {
     #[error("the file is corrupt: {0}")]
     Corrupt(String),
     /// Writing failed.
-    #[error("write failed: {0}")]
+    #[error("write failed")]
     Io(#[from] std::io::Error),
 }
 
@@ -332,6 +332,22 @@ pub fn write_session(w: &mut impl Write, session: &Session) -> Result<(), Sessio
     Ok(())
 }
 
+fn validate_header(h: &SessionHeader) -> Result<(), SessionError> {
+    let bad = |what: &str, e: &dyn std::fmt::Display| SessionError::Corrupt(format!("header: {what}: {e}"));
+    h.robot.validate().map_err(|e| bad("robot config", &e))?;
+    h.protocol.validate().map_err(|e| bad("protocol", &e))?;
+    if let Some(p) = &h.patient {
+        p.validate().map_err(|e| bad("patient", &e))?;
+    }
+    if !(h.dt_secs.is_finite() && h.dt_secs > 0.0 && h.duration_secs.is_finite() && h.duration_secs >= 0.0) {
+        return Err(SessionError::Corrupt(format!(
+            "header: bad timing (dt {} s, duration {} s)",
+            h.dt_secs, h.duration_secs
+        )));
+    }
+    Ok(())
+}
+
 /// Reads a session from the bytes of an interim file.
 ///
 /// # Errors
@@ -344,8 +360,10 @@ pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
         return Err(SessionError::BadMagic);
     }
     if &bytes[..MAGIC.len()] != MAGIC {
-        let found = bytes[6].checked_sub(b'0').map_or(0, u32::from);
-        return Err(SessionError::WrongVersion { found });
+        // "TONUSv<digits>\n": read the digits.
+        let digits: String =
+            bytes[6..].iter().take(9).take_while(|b| b.is_ascii_digit()).map(|&b| char::from(b)).collect();
+        return Err(digits.parse::<u32>().map_or(SessionError::BadMagic, |found| SessionError::WrongVersion { found }));
     }
     let mut pos = MAGIC.len();
     let mut header: Option<SessionHeader> = None;
@@ -377,6 +395,7 @@ pub fn read_session(bytes: &[u8]) -> Result<Session, SessionError> {
                 if h.format_version != FORMAT_VERSION {
                     return Err(SessionError::WrongVersion { found: h.format_version });
                 }
+                validate_header(&h)?;
                 header = Some(h);
             }
             TAG_SAMPLES => {

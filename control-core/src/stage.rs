@@ -88,6 +88,7 @@ impl FromStr for Stage {
 
 /// Control stiffness of one stage along and across the path, N/m.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DirectionalStiffness {
     /// Stiffness along the movement direction, N/m.
     pub movement_n_per_m: f64,
@@ -97,6 +98,7 @@ pub struct DirectionalStiffness {
 
 /// Therapist-set stiffness values per stage ("high" and "low" of Table I are per stage).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StageStiffnessTable {
     /// Passive: high / high.
     pub passive: DirectionalStiffness,

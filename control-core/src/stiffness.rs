@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 /// Angular stiffness of the three antagonistic muscle pairs, N·m/rad.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MuscleStiffness {
     /// Shoulder mono-articular pair k1.
     pub k1_nm_per_rad: f64,
@@ -74,6 +75,7 @@ impl MuscleStiffness {
 
 /// Range a muscle pair can realise, N·m/rad. Muscles only add stiffness: `min ≥ 0`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StiffnessRange {
     /// Lowest stiffness the pair holds (its minimum co-contraction), N·m/rad.
     pub min_nm_per_rad: f64,
@@ -91,6 +93,7 @@ impl StiffnessRange {
 
 /// Principal stiffnesses and direction of an endpoint stiffness matrix: the stiffness ellipse.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StiffnessEllipse {
     /// Larger principal stiffness, N/m (semi-major axis of the ellipse, drawn proportional).
     pub major_n_per_m: f64,

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 /// The seed-000 experiment is `c = (0.350, 0.160)` m, `A = 0.040` m, `ω = 0.1` rad/s, φ = π/2
 /// (movement along y, cross direction along x).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Trajectory {
     /// Centre of the path, m.
     pub centre_m: Vec2,

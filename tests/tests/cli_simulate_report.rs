@@ -118,15 +118,105 @@ fn without_fast_it_runs_in_real_time() {
 }
 
 #[test]
+#[allow(clippy::too_many_lines)] // a table of cases
 fn bad_input_exits_2_naming_the_problem() {
     let dir = temp_dir("bad");
     let out = dir.join("x");
     let out_s = out.to_str().expect("p");
-    let cases: [(&[&str], &str); 5] = [
-        (&["simulate", "--stage", "sideways", "--duration", "1", "--out", out_s], "sideways"),
-        (&["simulate", "--stage", "passive", "--duration", "-5", "--out", out_s], "--duration"),
+    let cases: [(&[&str], &str); 12] = [
+        (&["simulate", "--stage", "sideways", "--patient", "none", "--duration", "1", "--out", out_s], "sideways"),
+        (
+            &["simulate", "--stage", "passive", "--patient", "none", "--duration", "-5", "--out", out_s],
+            "greater than zero",
+        ),
+        (&["simulate", "--stage", "passive", "--patient", "none", "--duration", "1e30", "--out", out_s], "duration"),
+        (&["simulate", "--stage", "passive", "--patient", "none", "--duration", "0.0001", "--out", out_s], "duration"),
         (&["simulate", "--stage", "passive", "--patient", "zombie", "--duration", "1", "--out", out_s], "zombie"),
-        (&["simulate", "--stage", "passive", "--duration", "1", "--target-x", "0.9", "--out", out_s], "out of reach"),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "passive",
+                "--patient",
+                "none",
+                "--duration",
+                "1",
+                "--target-x",
+                "0.9",
+                "--out",
+                out_s,
+            ],
+            "workspace",
+        ),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "passive",
+                "--patient",
+                "none",
+                "--duration",
+                "1",
+                "--amplitude",
+                "0",
+                "--target-x",
+                "0.55",
+                "--target-y",
+                "0.38",
+                "--out",
+                out_s,
+            ],
+            "out of reach",
+        ),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "passive",
+                "--patient",
+                "none",
+                "--duration",
+                "1",
+                "--mech-stiffness",
+                "1e9",
+                "--out",
+                out_s,
+            ],
+            "cannot be realised",
+        ),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "passive",
+                "--patient",
+                "none",
+                "--duration",
+                "1",
+                "--switch",
+                "active@0",
+                "--out",
+                out_s,
+            ],
+            "--switch",
+        ),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "passive",
+                "--patient",
+                "none",
+                "--duration",
+                "1",
+                "--fault",
+                "melt@1",
+                "--out",
+                out_s,
+            ],
+            "melt",
+        ),
+        (&["simulate", "--stage", "passive", "--patient", "none", "--duration", "1", "--out", "/"], "folder"),
         (&["report", "/nonexistent/session.file"], "/nonexistent/session.file"),
     ];
     for (args, needle) in cases {
@@ -136,6 +226,23 @@ fn bad_input_exits_2_naming_the_problem() {
         assert!(!stderr(&o).contains("panicked"), "{args:?} panicked");
     }
     assert!(!out.exists(), "no file is written when the input is bad");
+}
+
+#[test]
+fn an_existing_file_is_not_replaced_without_overwrite() {
+    let dir = temp_dir("overwrite");
+    let p = dir.join("s");
+    let p_s = p.to_str().expect("p");
+    let args = ["simulate", "--stage", "passive", "--patient", "none", "--duration", "0.5", "--fast", "--out", p_s];
+    assert!(tonus(&args).status.success());
+    let before = std::fs::read(&p).expect("read");
+    let o = tonus(&args);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--overwrite"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&p).expect("read"), before, "the recorded session was touched");
+    let mut again = args.to_vec();
+    again.push("--overwrite");
+    assert!(tonus(&again).status.success());
 }
 
 #[test]
@@ -163,6 +270,8 @@ fn a_bad_robot_config_is_named() {
         "simulate",
         "--stage",
         "passive",
+        "--patient",
+        "none",
         "--duration",
         "1",
         "--robot",

@@ -12,7 +12,7 @@ use std::process::ExitCode;
 
 /// Arguments of `tonus ellipse`.
 #[derive(Debug, Args)]
-#[command(group(ArgGroup::new("given").required(true).args(["muscle", "endpoint"])))]
+#[command(group(ArgGroup::new("given").required(true).args(["muscle", "endpoint"])), allow_negative_numbers = true)]
 pub struct EllipseArgs {
     /// Upper-arm length l1, m.
     #[arg(long, value_parser = positive)]
@@ -66,36 +66,16 @@ pub fn run(a: &EllipseArgs) -> Result<ExitCode> {
             robot.singularity_margin
         );
     }
-    if let Some([k1, k2, k3]) = a.muscle {
-        let m = MuscleStiffness::new(k1, k2, k3);
-        let Some(k) = m.endpoint_stiffness(&arm, q) else { bail!("singular posture: det J = 0") };
-        let (principal, angle) = ellipse_json(k);
-        if a.json {
-            print_json(&serde_json::json!({
-                "endpoint_stiffness_n_per_m": rows(k),
-                "principal_stiffness_n_per_m": principal,
-                "major_axis_angle_rad": angle,
-                "joint_stiffness_nm_per_rad": rows(m.joint_stiffness()),
-            }));
-        } else {
-            let e = StiffnessEllipse::of(k);
-            println!("endpoint stiffness K = J⁻ᵀ Kj J⁻¹ (N/m):");
-            println!("  [{:10.3} {:10.3}]", k.a, k.b);
-            println!("  [{:10.3} {:10.3}]", k.c, k.d);
-            println!(
-                "principal stiffness {:.3} / {:.3} N/m, major axis at {:.4} rad ({:.1}°)",
-                e.major_n_per_m,
-                e.minor_n_per_m,
-                e.major_axis_angle_rad,
-                e.major_axis_angle_rad.to_degrees()
-            );
-        }
-        return Ok(ExitCode::SUCCESS);
+    if let Some(k) = a.muscle {
+        return muscle_to_endpoint(a, &arm, q, k);
     }
     let Some([kxx, kxy, kyy]) = a.endpoint else { bail!("give --muscle or --endpoint") };
     let k_cmd = Mat2::symmetric(kxx, kxy, kyy);
     let ranges = robot.stiffness_range;
-    let Some(f) = feasibility(k_cmd, &arm, q, &ranges) else { bail!("singular posture: det J = 0") };
+    let Some(f) = feasibility(k_cmd, &arm, q, &ranges).filter(|f| f.required.to_array().iter().all(|k| k.is_finite()))
+    else {
+        bail!("the muscle stiffness overflows (not a finite number): use smaller endpoint stiffnesses")
+    };
     let req = f.required.to_array();
     if a.json {
         let (principal, angle) = ellipse_json(k_cmd);
@@ -144,6 +124,47 @@ pub fn run(a: &EllipseArgs) -> Result<ExitCode> {
                 "  principal {:.3} / {:.3} N/m at {:.4} rad",
                 e.major_n_per_m, e.minor_n_per_m, e.major_axis_angle_rad
             );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--muscle`: endpoint stiffness and its ellipse.
+fn muscle_to_endpoint(a: &EllipseArgs, arm: &ArmGeometry, q: JointAngles, [k1, k2, k3]: [f64; 3]) -> Result<ExitCode> {
+    let m = MuscleStiffness::new(k1, k2, k3);
+    let Some(k) = m.endpoint_stiffness(arm, q).filter(|k| k.is_finite()) else {
+        bail!("the endpoint stiffness overflows (not a finite number): use smaller muscle stiffnesses")
+    };
+    let (principal, angle) = ellipse_json(k);
+    // Muscles only add stiffness: a negative k is not a muscle, and an indefinite K is no ellipse.
+    let muscles_physical = [k1, k2, k3].iter().all(|&v| v >= 0.0);
+    let positive_definite = StiffnessEllipse::of(k).minor_n_per_m > 0.0;
+    if a.json {
+        print_json(&serde_json::json!({
+            "endpoint_stiffness_n_per_m": rows(k),
+            "principal_stiffness_n_per_m": principal,
+            "major_axis_angle_rad": angle,
+            "joint_stiffness_nm_per_rad": rows(m.joint_stiffness()),
+            "muscles_physical": muscles_physical,
+            "positive_definite": positive_definite,
+        }));
+    } else {
+        let e = StiffnessEllipse::of(k);
+        println!("endpoint stiffness K = J⁻ᵀ Kj J⁻¹ (N/m):");
+        println!("  [{:10.3} {:10.3}]", k.a, k.b);
+        println!("  [{:10.3} {:10.3}]", k.c, k.d);
+        println!(
+            "principal stiffness {:.3} / {:.3} N/m, major axis at {:.4} rad ({:.1}°)",
+            e.major_n_per_m,
+            e.minor_n_per_m,
+            e.major_axis_angle_rad,
+            e.major_axis_angle_rad.to_degrees()
+        );
+        if !muscles_physical {
+            println!("note: a negative muscle stiffness is not physical (muscles only add stiffness)");
+        }
+        if !positive_definite {
+            println!("note: K is not positive definite, so it has no stiffness ellipse");
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -17,6 +17,7 @@ pub enum Which {
 
 /// Arguments of `tonus experiment`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct ExperimentArgs {
     /// The experiment to run.
     #[arg(value_enum)]
@@ -52,8 +53,8 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
 /// When the seed count is zero or a run cannot start.
 pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
     let Which::Seed000 = a.which;
-    if a.seeds == 0 {
-        bail!("--seeds must be at least 1");
+    if a.seeds == 0 || a.seeds > 1000 {
+        bail!("--seeds must be within 1..=1000, got {}", a.seeds);
     }
     let mut cfg = ExperimentConfig::shipped()?;
     cfg.duration_secs = a.duration;

@@ -14,12 +14,13 @@ use std::time::{Duration, Instant};
 
 /// Arguments of `tonus simulate`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct SimulateArgs {
     /// Stage: passive, active-assistive, active or resistive.
     #[arg(long, value_parser = parse_stage)]
     pub stage: Stage,
     /// Virtual patient: none, healthy, impaired (or a patient RON file).
-    #[arg(long, default_value = "healthy")]
+    #[arg(long)]
     pub patient: String,
     /// Session length, seconds.
     #[arg(long, value_parser = positive)]
@@ -33,9 +34,13 @@ pub struct SimulateArgs {
     /// Run as fast as possible instead of in real time.
     #[arg(long)]
     pub fast: bool,
-    /// Session file to write (taken as given; no extension is added).
+    /// Session file to write (taken as given; no extension is added). An existing file is
+    /// not replaced unless `--overwrite` is given.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace `--out` if it exists.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
     pub robot: Option<PathBuf>,
@@ -103,6 +108,15 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     switches.sort_by(|x, y| x.1.total_cmp(&y.1));
     if let Some((_, at)) = switches.iter().find(|(_, at)| *at >= a.duration) {
         bail!("--switch at {at} s is not before the end of the session ({} s)", a.duration);
+    }
+    if switches.iter().any(|(_, at)| *at <= 0.0) {
+        bail!("--switch at 0 s: give the first stage with --stage");
+    }
+    if a.out.is_dir() {
+        bail!("--out {} is a folder; give a file name", a.out.display());
+    }
+    if a.out.exists() && !a.overwrite {
+        bail!("{} exists; pass --overwrite to replace it", a.out.display());
     }
     let setup = SessionSetup {
         robot,

@@ -9,10 +9,6 @@ use crate::config::{LinkDynamics, RobotConfig};
 use crate::kinematics::{ArmGeometry, ArmPose, JointAngles};
 use crate::math::{Mat2, Vec2};
 
-/// Joint range of the exoskeleton (mechanical stops), rad.
-const THETA1_RANGE: (f64, f64) = (-1.2, 2.2);
-/// Elbow range, rad.
-const THETA2_RANGE: (f64, f64) = (0.05, 2.9);
 /// Velocity scale of the smoothed Coulomb friction, rad/s.
 const COULOMB_SMOOTHING_RAD_PER_S: f64 = 0.01;
 
@@ -40,6 +36,7 @@ pub struct ArmPlant {
     geometry: ArmGeometry,
     links: LinkDynamics,
     tip_mass_kg: f64,
+    limits: [(f64, f64); 2],
     state: ArmState,
     pose: ArmPose,
 }
@@ -52,6 +49,7 @@ impl ArmPlant {
             geometry: robot.arm,
             links: robot.links,
             tip_mass_kg: robot.links.handle_mass_kg + limb_mass_kg,
+            limits: robot.joint_limits_rad,
             state: ArmState { q, dq: Vec2::ZERO, tip_accel_m_per_s2: Vec2::ZERO },
             pose: robot.arm.pose(q),
         }
@@ -111,12 +109,13 @@ impl ArmPlant {
         let mut dq_new = dq + ddq * dt_secs;
         let mut q_new = JointAngles::new(q.theta1_rad + dq_new.x * dt_secs, q.theta2_rad + dq_new.y * dt_secs);
         // Mechanical stops: the joint stops dead at its limit.
-        if q_new.theta1_rad < THETA1_RANGE.0 || q_new.theta1_rad > THETA1_RANGE.1 {
-            q_new.theta1_rad = q_new.theta1_rad.clamp(THETA1_RANGE.0, THETA1_RANGE.1);
+        let [(a0, a1), (b0, b1)] = self.limits;
+        if q_new.theta1_rad < a0 || q_new.theta1_rad > a1 {
+            q_new.theta1_rad = q_new.theta1_rad.clamp(a0, a1);
             dq_new.x = 0.0;
         }
-        if q_new.theta2_rad < THETA2_RANGE.0 || q_new.theta2_rad > THETA2_RANGE.1 {
-            q_new.theta2_rad = q_new.theta2_rad.clamp(THETA2_RANGE.0, THETA2_RANGE.1);
+        if q_new.theta2_rad < b0 || q_new.theta2_rad > b1 {
+            q_new.theta2_rad = q_new.theta2_rad.clamp(b0, b1);
             dq_new.y = 0.0;
         }
         let accel = j * ddq + jd * dq;
@@ -130,7 +129,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_tip_force_accelerates_a_straight_arm_by_f_over_m() {
+    fn a_tip_force_does_work_equal_to_the_kinetic_energy_it_gives() {
         // Free arm (no friction), at rest; a tip force perpendicular to a folded posture.
         // Check against the kinetic-energy balance: work done = ½ q̇ᵀ M q̇ after a short push.
         let mut robot = RobotConfig::simulator_default();

@@ -19,6 +19,9 @@ const HYSTERESIS_SMOOTHING_RAD_PER_S: f64 = 0.01;
 #[must_use]
 pub fn muscle_force(cfg: &MuscleConfig, p_pa: f64, eps: f64) -> f64 {
     let b0 = (1.0 - cfg.max_shortening).powi(2);
+    // Contraction limited to 0..ε_max: no more than the rated force when stretched past its
+    // rest length, nothing once fully shortened.
+    let eps = eps.clamp(0.0, cfg.max_shortening);
     let shape = ((1.0 - eps).powi(2) - b0) / (1.0 - b0);
     (cfg.max_force_n * (p_pa / cfg.max_pressure_pa) * shape).max(0.0)
 }

@@ -58,6 +58,8 @@ pub struct Patient {
     tremor_phasor: Vec2,
     tremor_step: Vec2,
     effort: Mat2,
+    /// Per-tick decay of the motor-noise process, `exp(−dt/τ)`.
+    noise_decay: f64,
 }
 
 /// Largest visual correction the patient builds up, m.
@@ -76,6 +78,7 @@ impl Patient {
         let tremor_phase_rad = rng.range(0.0, std::f64::consts::TAU);
         let len = visual_delay_ticks.max(proprio_delay_ticks) + 1;
         let cfg_tremor_hz = cfg.tremor_frequency_hz;
+        let cfg_noise_hz = cfg.noise_bandwidth_hz;
         Self {
             cfg,
             rng,
@@ -91,6 +94,7 @@ impl Patient {
             tremor_phasor: Vec2::from_angle(tremor_phase_rad),
             tremor_step: Vec2::from_angle(std::f64::consts::TAU * cfg_tremor_hz * dt_secs),
             effort: Mat2::IDENTITY,
+            noise_decay: (-dt_secs * std::f64::consts::TAU * cfg_noise_hz).exp(),
         }
     }
 
@@ -150,10 +154,11 @@ impl Patient {
             .clamp_norm(c.max_force_n);
         // Band-limited, signal-dependent motor noise (Ornstein–Uhlenbeck per axis).
         let sigma = c.noise_base_n + c.noise_signal_ratio * voluntary.norm();
-        let tau = 1.0 / (std::f64::consts::TAU * c.noise_bandwidth_hz);
-        let a = dt_secs / tau;
-        let kick = sigma * (2.0 * a).sqrt();
-        self.noise_n = self.noise_n * (1.0 - a) + Vec2::new(self.rng.gaussian(), self.rng.gaussian()) * kick;
+        // Exact discretisation of the Ornstein–Uhlenbeck process: stable for any bandwidth,
+        // stationary standard deviation `sigma`.
+        let decay = self.noise_decay;
+        let kick = sigma * decay.mul_add(-decay, 1.0).sqrt();
+        self.noise_n = self.noise_n * decay + Vec2::new(self.rng.gaussian(), self.rng.gaussian()) * kick;
         // Turn the phasor by one tick (complex multiplication) and pull it back to unit length.
         let (z, w) = (self.tremor_phasor, self.tremor_step);
         let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
