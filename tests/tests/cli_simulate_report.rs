@@ -282,3 +282,39 @@ fn a_bad_robot_config_is_named() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("muscles.max_force_n") && stderr(&o).contains("robot.ron"), "{}", stderr(&o));
 }
+
+#[test]
+fn sigterm_during_a_real_time_run_saves_what_ran() {
+    let dir = temp_dir("sigterm");
+    let p = dir.join("s");
+    let mut child = std::process::Command::new(tonus_tests::tonus_bin())
+        .args([
+            "simulate",
+            "--stage",
+            "passive",
+            "--patient",
+            "healthy",
+            "--duration",
+            "60",
+            "--out",
+            p.to_str().expect("p"),
+        ])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn");
+    // Wait until the session file exists (the run has started), then a little more; how long
+    // does not matter, only that it is stopped mid-way.
+    let started = std::time::Instant::now();
+    while !p.exists() && started.elapsed() < std::time::Duration::from_secs(30) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let killed = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().expect("kill");
+    assert!(killed.success());
+    let status = child.wait().expect("wait");
+    assert!(status.success(), "{status:?}");
+    let r = tonus(&["report", p.to_str().expect("p"), "--json"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let samples = json(&r)["samples"].as_u64().expect("samples");
+    assert!(samples > 0 && samples < 60_000, "{samples} samples");
+}

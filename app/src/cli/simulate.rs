@@ -10,6 +10,8 @@ use control_core::runner::{HeadlessRunner, SessionSetup};
 use control_core::stage::Stage;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Arguments of `tonus simulate`.
@@ -91,6 +93,11 @@ fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
 /// # Errors
 /// Bad configuration files, an unreachable target, or a file that cannot be written.
 pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
+    // Ctrl-C or SIGTERM ends the session early; what ran so far is saved properly.
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&interrupted)).context("cannot install the signal handler")?;
+    }
     let robot = files::robot_config(a.robot.as_deref())?;
     let mut protocol = files::protocol(a.protocol.as_deref())?;
     let patient = files::patient(&a.patient)?;
@@ -136,6 +143,9 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let mut next_switch = switches.into_iter().peekable();
     loop {
+        if interrupted.load(Ordering::Relaxed) {
+            break;
+        }
         let t = runner.ticks_done() as f64 * dt;
         while let Some(&(stage, _)) = next_switch.peek().filter(|(_, at)| *at <= t) {
             runner.set_stage(stage);
@@ -172,6 +182,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             "mech_stiffness_n_per_m": header.protocol.mech_stiffness_n_per_m,
             "wall_secs": wall,
             "real_time_factor": sim_secs / wall.max(1e-9),
+            "interrupted": interrupted.load(Ordering::Relaxed),
             "trips": trip.iter().map(|t| serde_json::json!({
                 "cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail(),
             })).collect::<Vec<_>>(),
@@ -185,6 +196,9 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
         );
         if let Some(t) = trip {
             println!("safety trip {} at {:.3} s: {} — the session ended there", t.cause, t.at_secs, t.detail());
+        }
+        if interrupted.load(Ordering::Relaxed) {
+            println!("interrupted: the session was saved up to {sim_secs:.3} s");
         }
     }
     Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
