@@ -98,43 +98,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&interrupted)).context("cannot install the signal handler")?;
     }
-    let robot = files::robot_config(a.robot.as_deref())?;
-    let mut protocol = files::protocol(a.protocol.as_deref())?;
-    let patient = files::patient(&a.patient)?;
-    if let Some(k) = a.mech_stiffness {
-        protocol.mech_stiffness_n_per_m = k;
-    }
-    let tr = &mut protocol.trajectory;
-    tr.centre_m.x = a.target_x.unwrap_or(tr.centre_m.x);
-    tr.centre_m.y = a.target_y.unwrap_or(tr.centre_m.y);
-    tr.amplitude_m = a.amplitude.unwrap_or(tr.amplitude_m);
-    tr.omega_rad_per_s = a.omega.unwrap_or(tr.omega_rad_per_s);
-    tr.direction_rad = a.direction.unwrap_or(tr.direction_rad);
-    protocol.validate()?;
-    let mut switches = a.switches.clone();
-    switches.sort_by(|x, y| x.1.total_cmp(&y.1));
-    if let Some((_, at)) = switches.iter().find(|(_, at)| *at >= a.duration) {
-        bail!("--switch at {at} s is not before the end of the session ({} s)", a.duration);
-    }
-    if switches.iter().any(|(_, at)| *at <= 0.0) {
-        bail!("--switch at 0 s: give the first stage with --stage");
-    }
-    if a.out.is_dir() {
-        bail!("--out {} is a folder; give a file name", a.out.display());
-    }
-    if a.out.exists() && !a.overwrite {
-        bail!("{} exists; pass --overwrite to replace it", a.out.display());
-    }
-    let setup = SessionSetup {
-        robot,
-        protocol,
-        patient,
-        stage: a.stage,
-        duration_secs: a.duration,
-        seed: a.seed,
-        patient_pseudonym: a.pseudonym.clone(),
-        faults: a.faults.clone(),
-    };
+    let (setup, switches) = setup_from(a)?;
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
     let mut writer = files::SessionFile::create(&a.out, &runner.header())?;
@@ -202,4 +166,46 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
         }
     }
     Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+}
+
+/// The session setup and the sorted stage switches the arguments ask for.
+fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
+    let robot = files::robot_config(a.robot.as_deref())?;
+    let mut protocol = files::protocol(a.protocol.as_deref())?;
+    let patient = files::patient(&a.patient)?;
+    if let Some(k) = a.mech_stiffness {
+        protocol.mech_stiffness_n_per_m = k;
+    }
+    let tr = &mut protocol.trajectory;
+    tr.centre_m.x = a.target_x.unwrap_or(tr.centre_m.x);
+    tr.centre_m.y = a.target_y.unwrap_or(tr.centre_m.y);
+    tr.amplitude_m = a.amplitude.unwrap_or(tr.amplitude_m);
+    tr.omega_rad_per_s = a.omega.unwrap_or(tr.omega_rad_per_s);
+    tr.direction_rad = a.direction.unwrap_or(tr.direction_rad);
+    protocol.validate()?;
+    let mut switches = a.switches.clone();
+    switches.sort_by(|x, y| x.1.total_cmp(&y.1));
+    if let Some((_, at)) = switches.iter().find(|(_, at)| *at >= a.duration) {
+        bail!("--switch at {at} s is not before the end of the session ({} s)", a.duration);
+    }
+    if switches.iter().any(|(_, at)| *at <= 0.0) {
+        bail!("--switch at 0 s: give the first stage with --stage");
+    }
+    if a.out.is_dir() {
+        bail!("--out {} is a folder; give a file name", a.out.display());
+    }
+    if a.out.exists() && !a.overwrite {
+        bail!("{} exists; pass --overwrite to replace it", a.out.display());
+    }
+    let setup = SessionSetup {
+        robot,
+        protocol,
+        patient,
+        stage: a.stage,
+        duration_secs: a.duration,
+        seed: a.seed,
+        patient_pseudonym: a.pseudonym.clone(),
+        faults: a.faults.clone(),
+    };
+    Ok((setup, switches))
 }
