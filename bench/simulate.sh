@@ -11,7 +11,7 @@ best=""
 total=0
 for i in $(seq "$runs"); do
     start=$(date +%s%N)
-    "$bin" simulate --stage active-assistive --patient healthy --duration 100 --seed "$i" --fast --out "$out" > /dev/null
+    "$bin" simulate --stage active-assistive --patient healthy --duration 100 --seed "$i" --fast --overwrite --out "$out" > /dev/null
     end=$(date +%s%N)
     ns=$((end - start))
     total=$((total + ns))

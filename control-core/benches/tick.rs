@@ -72,7 +72,7 @@ fn session_100s(c: &mut Criterion) {
         b.iter(|| {
             let mut runner = HeadlessRunner::new(setup.clone()).expect("runner");
             let mut w = SessionWriter::begin(Vec::with_capacity(9 << 20), &runner.header()).expect("writer");
-            while let Some((s, _)) = runner.step() {
+            while let Some(s) = runner.step() {
                 w.push(&s).expect("push");
             }
             black_box(w.finish(&runner.finish()).expect("finish").len())

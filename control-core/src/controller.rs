@@ -7,7 +7,7 @@
 
 use crate::command::{Command, CommandGenerator, CommandInputs, CommandParams};
 use crate::config::{FeedbackConfig, Protocol, ResistiveLoad, RobotConfig};
-use crate::kinematics::{ArmGeometry, ElbowBranch, JointAngles};
+use crate::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
 use crate::math::{Mat2, Vec2};
 use crate::pressure::{PressureCommand, PressureController};
 use crate::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
@@ -116,6 +116,7 @@ pub struct Controller {
     command_velocity_m_per_s: Vec2,
     /// Tip velocity smoothed for the resistive load, m/s.
     load_velocity_m_per_s: Vec2,
+    output: ControlOutput,
     last_terms: StageTerms,
     filtered_force_n: Vec2,
     movement_dir: Vec2,
@@ -150,6 +151,7 @@ impl Controller {
             last_command: Command { position_m: start, velocity_m_per_s: Vec2::ZERO },
             command_velocity_m_per_s: Vec2::ZERO,
             load_velocity_m_per_s: Vec2::ZERO,
+            output: ControlOutput::default(),
             last_terms: StageTerms::default(),
             filtered_force_n: Vec2::ZERO,
             movement_dir: protocol.trajectory.movement_dir(),
@@ -217,6 +219,25 @@ impl Controller {
     /// One control step.
     pub fn update(&mut self, input: &ControlInput, dt_secs: f64) -> ControlOutput {
         let pose = self.arm.pose(input.joints);
+        self.step_with_pose(input, &pose, dt_secs);
+        self.output
+    }
+
+    /// The output of the last step.
+    #[must_use]
+    pub const fn output(&self) -> &ControlOutput {
+        &self.output
+    }
+
+    /// The arm geometry the controller works with.
+    #[must_use]
+    pub const fn arm(&self) -> &ArmGeometry {
+        &self.arm
+    }
+
+    /// One control step with the pose of `input.joints` already computed; the result is in
+    /// [`Controller::output`].
+    pub fn step_with_pose(&mut self, input: &ControlInput, pose: &ArmPose, dt_secs: f64) {
         let tip = pose.tip_m;
         let alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * self.feedback.velocity_filter_hz));
         if let Some(last) = self.last_tip_m {
@@ -296,7 +317,7 @@ impl Controller {
         let q_cmd = q_cmd.or(self.last_q_cmd);
         self.last_q_cmd = q_cmd;
         let pressure = self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, feedback);
-        ControlOutput {
+        self.output = ControlOutput {
             stage: self.current.stage(),
             stage_blend: blend,
             target,
@@ -309,7 +330,7 @@ impl Controller {
             feedback_force_n: feedback,
             pressure,
             command_reachable,
-        }
+        };
     }
 }
 

@@ -219,11 +219,17 @@ impl ArmGeometry {
         {
             let dq = j_inv * delta;
             let q = JointAngles::new(near.theta1_rad + dq.x, near.theta2_rad + dq.y);
+            // sin θ2 of the new posture to first order, from the pose's own trigonometry:
+            // sin θ2 = (e × f) / (l1 l2) for the elbow vector e and the forearm vector f.
+            let (e, f) = (pose.elbow_m, pose.tip_m - pose.elbow_m);
+            let scale = 1.0 / (self.l1_m * self.l2_m);
+            let (s2, c2) = ((e.x * f.y - e.y * f.x) * scale, e.dot(f) * scale);
+            let sin2 = c2.mul_add(dq.y, s2);
             let on_branch = match branch {
-                ElbowBranch::Positive => q.theta2_rad.sin() > 0.0,
-                ElbowBranch::Negative => q.theta2_rad.sin() < 0.0,
+                ElbowBranch::Positive => sin2 > 0.0,
+                ElbowBranch::Negative => sin2 < 0.0,
             };
-            if on_branch && Self::singularity_measure(q) >= singularity_margin {
+            if on_branch && sin2.abs() >= singularity_margin {
                 return Ok(q);
             }
         }

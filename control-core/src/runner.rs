@@ -210,6 +210,12 @@ impl HeadlessRunner {
         self.tick
     }
 
+    /// The controller's output of the last tick.
+    #[must_use]
+    pub const fn last_output(&self) -> &ControlOutput {
+        self.core.output()
+    }
+
     /// The trip that ended the session, if one did.
     #[must_use]
     pub const fn trip(&self) -> Option<Trip> {
@@ -244,7 +250,7 @@ impl HeadlessRunner {
 
     /// Runs one tick: read → safety check → control → write → physics. Returns `None` once
     /// the session is over (its duration reached, or a trip in the tick before).
-    pub fn step(&mut self) -> Option<(Sample, ControlOutput)> {
+    pub fn step(&mut self) -> Option<Sample> {
         if self.tick >= self.total_ticks || self.trip.is_some() {
             return None;
         }
@@ -258,14 +264,14 @@ impl HeadlessRunner {
                 kind: EventKind::Trip { cause: trip.cause.name().into(), detail: trip.detail() },
             });
         }
-        Some((outcome.sample, outcome.output))
+        Some(outcome.sample)
     }
 
     /// Runs to the end, calling `progress(done, total)` every 1000 ticks, and returns the
     /// whole session in memory.
     pub fn run(mut self, mut progress: impl FnMut(u64, u64)) -> Session {
         let mut samples = Vec::with_capacity(usize::try_from(self.total_ticks).unwrap_or(0));
-        while let Some((s, _)) = self.step() {
+        while let Some(s) = self.step() {
             samples.push(s);
             if self.tick.is_multiple_of(1000) {
                 progress(self.tick, self.total_ticks);
@@ -348,7 +354,8 @@ mod tests {
             let mut r = HeadlessRunner::new(s).expect("runner");
             let mut last: Option<crate::math::Vec2> = None;
             let mut worst: f64 = 0.0;
-            while let Some((sample, out)) = r.step() {
+            while let Some(sample) = r.step() {
+                let out = *r.last_output();
                 if r.ticks_done() == 5000 {
                     r.set_stage(Stage::Passive);
                 }
@@ -379,7 +386,8 @@ mod tests {
         let mut r = HeadlessRunner::new(s).expect("runner");
         let mut last: Option<(crate::math::Vec2, crate::math::Vec2)> = None;
         let (mut worst_force, mut worst_command): (f64, f64) = (0.0, 0.0);
-        while let Some((sample, out)) = r.step() {
+        while let Some(sample) = r.step() {
+            let out = *r.last_output();
             match r.ticks_done() {
                 5000 => r.set_stage(Stage::Passive),
                 5500 | 5700 => r.set_stage(Stage::Active),

@@ -7,7 +7,6 @@
 
 use crate::config::{RobotConfig, SafetyConfig, TimingConfig};
 use crate::device::DeviceFrame;
-use crate::kinematics::ArmGeometry;
 use crate::math::Vec2;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -195,7 +194,6 @@ pub const fn muscle_name(i: usize) -> &'static str {
 pub struct SafetySupervisor {
     limits: SafetyConfig,
     timing: TimingConfig,
-    arm: ArmGeometry,
     force_range_n: f64,
     max_pressure_pa: f64,
     valve_alpha_per_sec: f64,
@@ -217,7 +215,6 @@ impl SafetySupervisor {
         Self {
             limits: robot.safety,
             timing: robot.timing,
-            arm: robot.arm,
             force_range_n: robot.sensors.force_range_n,
             max_pressure_pa: robot.muscles.max_pressure_pa,
             valve_alpha_per_sec: 1.0 / robot.muscles.valve_time_constant_secs,
@@ -315,23 +312,24 @@ impl SafetySupervisor {
         Ok(())
     }
 
-    /// Checks one read: `frame` is `None` when no fresh frame came; `commanded_pa` the valve
-    /// commands of the last tick; `command_m` the last commanded tip position.
+    /// Checks one read: `frame` is `None` when no fresh frame came, with `tip_m` the tip
+    /// position of its joints; `commanded_pa` the valve commands of the last tick; `command_m`
+    /// the last commanded tip position.
     ///
     /// # Errors
     /// The trip, when a limit is broken (or one is latched).
     pub fn check_frame(
         &mut self,
         now_secs: f64,
-        frame: Option<&DeviceFrame>,
+        frame: Option<(&DeviceFrame, Vec2)>,
         commanded_pa: Option<&[f64; 6]>,
         command_m: Vec2,
     ) -> Result<(), Trip> {
         if let Some(t) = self.tripped {
             return Err(t);
         }
-        let fresh = frame.filter(|f| self.last_frame.is_none_or(|l| f.seq > l.seq));
-        let Some(f) = fresh.copied() else {
+        let fresh = frame.filter(|(f, _)| self.last_frame.is_none_or(|l| f.seq > l.seq));
+        let Some((&f, tip)) = fresh else {
             let silent = now_secs - self.last_fresh_secs;
             // The epsilon keeps a silence of exactly the timeout (in floating point) within it.
             if silent > self.timing.link_timeout_secs + TIME_EPSILON_SECS {
@@ -351,7 +349,7 @@ impl SafetySupervisor {
         // Sensor sanity first: nothing else means anything with a broken sensor.
         self.check_sensors(now_secs, &f)?;
         self.check_stuck_encoder(now_secs, previous_fresh_secs, &f, previous.as_ref(), command_m)?;
-        self.check_motion(now_secs, &f)?;
+        self.check_motion(now_secs, &f, tip)?;
         self.check_pressures(now_secs, &f, commanded_pa, dt_device)
     }
 
@@ -416,8 +414,7 @@ impl SafetySupervisor {
     }
 
     /// Workspace and tip speed.
-    fn check_motion(&mut self, now_secs: f64, f: &DeviceFrame) -> Result<(), Trip> {
-        let tip = self.arm.forward(f.joints);
+    fn check_motion(&mut self, now_secs: f64, f: &DeviceFrame, tip: Vec2) -> Result<(), Trip> {
         if !self.limits.workspace.contains(tip) {
             let w = &self.limits.workspace;
             let outside = (w.x_min_m - tip.x).max(tip.x - w.x_max_m).max(w.y_min_m - tip.y).max(tip.y - w.y_max_m);
@@ -458,12 +455,14 @@ impl SafetySupervisor {
         match (self.expected_pa.as_mut(), commanded_pa) {
             (Some(expected), Some(cmd)) => {
                 let a = (self.valve_alpha_per_sec * dt_device.max(0.0)).min(1.0);
+                let (mut worst, mut worst_off) = (0, 0.0);
                 for i in 0..6 {
                     expected[i] += (cmd[i] - expected[i]) * a;
+                    let off = (f.pressures_pa[i] - expected[i]).abs();
+                    if off > worst_off {
+                        (worst, worst_off) = (i, off);
+                    }
                 }
-                let off = |i: usize| (f.pressures_pa[i] - expected[i]).abs();
-                let worst = (0..6).max_by(|&i, &j| off(i).total_cmp(&off(j))).unwrap_or(0);
-                let worst_off = off(worst);
                 if worst_off > tol {
                     let mut t = Trip::new(TripCause::PressureLimit, now_secs, worst_off, tol);
                     t.index = Some(worst);
@@ -490,6 +489,15 @@ mod tests {
         DeviceFrame { seq, t_secs: t, joints, force_n: Vec2::ZERO, pressures_pa: [200_000.0; 6] }
     }
 
+    fn tip_of(f: &DeviceFrame) -> Vec2 {
+        robot().arm.forward(f.joints)
+    }
+
+    #[allow(clippy::unnecessary_wraps)] // shaped like the argument it stands for
+    fn with_tip(f: &DeviceFrame) -> Option<(&DeviceFrame, Vec2)> {
+        Some((f, tip_of(f)))
+    }
+
     fn home() -> JointAngles {
         let r = robot();
         r.arm.inverse(r.rest_tip_m, r.elbow, 0.1).expect("home")
@@ -500,33 +508,36 @@ mod tests {
         let r = robot();
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut f = frame(1, 0.0, home());
-        s.check_frame(0.0, Some(&f), None, Vec2::ZERO).expect("ok");
+        s.check_frame(0.0, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect("ok");
         f.seq = 2;
         f.t_secs = 0.001;
         f.force_n = Vec2::new(0.0, 61.0);
-        let t = s.check_frame(0.001, Some(&f), None, Vec2::ZERO).expect_err("trip");
+        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("trip");
         assert_eq!(t.cause, TripCause::ForceLimit);
         assert!(t.detail().contains("61.0 N"));
         // Latched: a good frame does not clear it.
         f.seq = 3;
         f.force_n = Vec2::ZERO;
-        assert_eq!(s.check_frame(0.002, Some(&f), None, Vec2::ZERO).expect_err("latched").cause, TripCause::ForceLimit);
+        assert_eq!(
+            s.check_frame(0.002, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("latched").cause,
+            TripCause::ForceLimit
+        );
         assert_eq!(s.check_timing(0.002, 0.0).expect_err("latched").cause, TripCause::ForceLimit);
         s.reset(0.003);
         f.seq = 4;
-        s.check_frame(0.003, Some(&f), None, Vec2::ZERO).expect("clear after reset");
+        s.check_frame(0.003, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect("clear after reset");
     }
 
     #[test]
     fn link_loss_after_the_timeout_and_not_before() {
         let r = robot();
         let mut s = SafetySupervisor::new(&r, 0.0);
-        s.check_frame(0.0, Some(&frame(1, 0.0, home())), None, Vec2::ZERO).expect("ok");
+        s.check_frame(0.0, with_tip(&frame(1, 0.0, home())), None, Vec2::ZERO).expect("ok");
         let timeout = r.timing.link_timeout_secs;
         s.check_frame(timeout - 0.001, None, None, Vec2::ZERO).expect("still within the timeout");
         // A repeated (stale) frame is no fresh frame.
-        s.check_frame(timeout, Some(&frame(1, 0.0, home())), None, Vec2::ZERO).expect("stale but within");
-        let t = s.check_frame(timeout + 0.001, Some(&frame(1, 0.0, home())), None, Vec2::ZERO).expect_err("lost");
+        s.check_frame(timeout, with_tip(&frame(1, 0.0, home())), None, Vec2::ZERO).expect("stale but within");
+        let t = s.check_frame(timeout + 0.001, with_tip(&frame(1, 0.0, home())), None, Vec2::ZERO).expect_err("lost");
         assert_eq!(t.cause, TripCause::DeviceLinkLost);
     }
 
@@ -536,11 +547,11 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut f = frame(1, 0.0, home());
         f.force_n = Vec2::new(f64::NAN, 0.0);
-        let t = s.check_frame(0.0, Some(&f), None, Vec2::ZERO).expect_err("nan");
+        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("nan");
         assert_eq!((t.cause, t.sensor), (TripCause::SensorInvalid, SensorFault::ForceNotFinite));
         let mut s = SafetySupervisor::new(&r, 0.0);
         f.force_n = Vec2::new(250.0, 0.0);
-        let t = s.check_frame(0.0, Some(&f), None, Vec2::ZERO).expect_err("range");
+        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("range");
         assert_eq!((t.cause, t.sensor), (TripCause::SensorInvalid, SensorFault::ForceOutOfRange));
     }
 
@@ -552,14 +563,16 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         for i in 0..500_u32 {
             let t = f64::from(i) * 0.001;
-            s.check_frame(t, Some(&frame(u64::from(i) + 1, t, q)), None, Vec2::ZERO).expect("still is fine");
+            s.check_frame(t, with_tip(&frame(u64::from(i) + 1, t, q)), None, Vec2::ZERO).expect("still is fine");
         }
         // Still encoders while the command moves 4 mm/s: trips once 100 ms have passed.
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut tripped_at = None;
         for i in 0..500_u32 {
             let t = f64::from(i) * 0.001;
-            if let Err(trip) = s.check_frame(t, Some(&frame(u64::from(i) + 1, t, q)), None, Vec2::new(0.0, 0.004 * t)) {
+            if let Err(trip) =
+                s.check_frame(t, with_tip(&frame(u64::from(i) + 1, t, q)), None, Vec2::new(0.0, 0.004 * t))
+            {
                 assert_eq!((trip.cause, trip.sensor), (TripCause::SensorInvalid, SensorFault::EncoderStuck));
                 tripped_at = Some(t);
                 break;
@@ -603,11 +616,11 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         let cmd = [200_000.0; 6];
         let mut f = frame(1, 0.0, home());
-        s.check_frame(0.0, Some(&f), Some(&cmd), Vec2::ZERO).expect("first");
+        s.check_frame(0.0, Some((&f, tip_of(&f))), Some(&cmd), Vec2::ZERO).expect("first");
         f.seq = 2;
         f.t_secs = 0.001;
         f.pressures_pa[0] = 240_000.0;
-        let t = s.check_frame(0.001, Some(&f), Some(&cmd), Vec2::ZERO).expect_err("valve");
+        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), Some(&cmd), Vec2::ZERO).expect_err("valve");
         assert_eq!((t.cause, t.index), (TripCause::PressureLimit, Some(0)));
         assert!(t.detail().contains("shoulder flexor"), "{}", t.detail());
     }

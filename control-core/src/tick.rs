@@ -13,9 +13,6 @@ use crate::stage::Stage;
 pub struct TickOutcome {
     /// The sample of this tick.
     pub sample: Sample,
-    /// The controller's output (held from the last tick when there was no fresh frame or the
-    /// supervisor is tripped).
-    pub output: ControlOutput,
     /// A trip that happened in this tick (a latched one is not repeated).
     pub new_trip: Option<Trip>,
     /// Whether a fresh frame came from the device.
@@ -29,7 +26,6 @@ pub struct TickCore<D: Device> {
     controller: Controller,
     safety: SafetySupervisor,
     dt_secs: f64,
-    last_output: ControlOutput,
     last_written_pa: Option<[f64; 6]>,
     last_frame: DeviceFrame,
     device_errors: u64,
@@ -43,7 +39,6 @@ impl<D: Device> TickCore<D> {
             controller,
             safety,
             dt_secs,
-            last_output: ControlOutput::default(),
             last_written_pa: None,
             last_frame: DeviceFrame::default(),
             device_errors: 0,
@@ -68,6 +63,12 @@ impl<D: Device> TickCore<D> {
     /// The controller.
     pub const fn controller(&self) -> &Controller {
         &self.controller
+    }
+
+    /// The controller's output of the last tick (held while there is no fresh frame or the
+    /// supervisor is tripped).
+    pub const fn output(&self) -> &ControlOutput {
+        self.controller.output()
     }
 
     /// The supervisor.
@@ -97,29 +98,31 @@ impl<D: Device> TickCore<D> {
             self.device_errors += 1;
             None
         });
-        let command_m = self.last_output.command.position_m;
+        let command_m = self.controller.output().command.position_m;
+        let pose = frame.map(|f| self.controller.arm().pose(f.joints));
+        let checked = frame.as_ref().zip(pose.map(|p| p.tip_m));
         let check = self
             .safety
             .check_timing(now_secs, lateness_secs)
-            .and_then(|()| self.safety.check_frame(now_secs, frame.as_ref(), self.last_written_pa.as_ref(), command_m));
+            .and_then(|()| self.safety.check_frame(now_secs, checked, self.last_written_pa.as_ref(), command_m));
         if let Some(f) = frame {
             self.last_frame = f;
         }
-        let pressures = match (check, frame) {
-            (Ok(()), Some(f)) => {
+        let pressures = match (check, frame, pose) {
+            (Ok(()), Some(f), Some(pose)) => {
                 let input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
-                self.last_output = self.controller.update(&input, self.dt_secs);
-                self.last_output.pressure.pressures_pa
+                self.controller.step_with_pose(&input, &pose, self.dt_secs);
+                self.controller.output().pressure.pressures_pa
             }
             // No fresh frame yet within the link timeout: hold the last command.
-            (Ok(()), None) => self.last_written_pa.unwrap_or_else(|| self.safety.safe_pressures_pa()),
-            (Err(_), _) => self.safety.safe_pressures_pa(),
+            (Ok(()), _, _) => self.last_written_pa.unwrap_or_else(|| self.safety.safe_pressures_pa()),
+            (Err(_), _, _) => self.safety.safe_pressures_pa(),
         };
         if self.device.write(&pressures, now_secs).is_err() {
             self.device_errors += 1;
         }
         self.last_written_pa = Some(pressures);
-        let out = self.last_output;
+        let out = self.controller.output();
         let f = self.last_frame;
         let tripped = self.safety.tripped();
         let sample = Sample {
@@ -135,6 +138,6 @@ impl<D: Device> TickCore<D> {
             pressures_pa: f.pressures_pa,
             alpha: 0.0,
         };
-        TickOutcome { sample, output: out, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+        TickOutcome { sample, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
     }
 }

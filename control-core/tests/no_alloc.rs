@@ -78,7 +78,7 @@ fn the_control_tick_does_not_allocate() {
         }
         let out = core.tick(f64::from(i) * dt, 0.0);
         assert!(out.new_trip.is_none(), "unexpected trip {:?}", out.new_trip);
-        checksum += out.output.feedback_force_n.x;
+        checksum += core.output().feedback_force_n.x;
     }
     let after = allocations();
     assert!(checksum.is_finite());

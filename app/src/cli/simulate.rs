@@ -115,7 +115,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             runner.set_stage(stage);
             next_switch.next();
         }
-        let Some((sample, _)) = runner.step() else { break };
+        let Some(sample) = runner.step() else { break };
         writer.push(&sample)?;
         let done = runner.ticks_done();
         if done.is_multiple_of(10) && !a.fast {

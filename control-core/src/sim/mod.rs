@@ -56,6 +56,10 @@ pub struct Simulator {
     last_patient: PatientForce,
     encoder_step_rad: f64,
     movement_dir: Vec2,
+    /// `(cos ωt, sin ωt)` of the target's phase at the present step.
+    phase: Vec2,
+    /// `(cos ωdt, sin ωdt)`.
+    phase_step: Vec2,
 }
 
 fn quantize(v: f64, step: f64) -> f64 {
@@ -89,6 +93,8 @@ impl Simulator {
             last_patient: PatientForce::default(),
             encoder_step_rad: robot.sensors.tip_resolution_m / (robot.arm.l1_m + robot.arm.l2_m),
             movement_dir: trajectory.movement_dir(),
+            phase: Vec2::new(1.0, 0.0),
+            phase_step: Vec2::from_angle(trajectory.omega_rad_per_s * dt_secs),
         })
     }
 
@@ -138,7 +144,7 @@ impl Simulator {
         let true_force = self.last_patient.total_n - s.tip_accel_m_per_s2 * limb;
         let sc = &self.robot.sensors;
         let mut axis = |f: f64| {
-            let noisy = f + sc.force_noise_n * self.sensor_rng.gaussian();
+            let noisy = f + sc.force_noise_n * self.sensor_rng.noise();
             quantize(noisy, sc.force_resolution_n).clamp(-sc.force_range_n, sc.force_range_n)
         };
         let force_n = Vec2::new(axis(true_force.x), axis(true_force.y));
@@ -157,10 +163,19 @@ impl Simulator {
 
     /// Advances the physics by one period.
     pub fn step(&mut self) {
-        let t = self.t_secs();
         let tip = self.arm.tip_m();
         let vel = self.arm.tip_velocity_m_per_s();
-        let target = self.trajectory.at_along(t, self.movement_dir);
+        // The target's phase ωt advances by a fixed angle per step: turn a phasor instead of
+        // calling sin and cos (renormalised each step so it stays on the unit circle).
+        let tr = &self.trajectory;
+        let (s, c) = (self.phase.y, self.phase.x);
+        let target = crate::trajectory::TargetState {
+            position_m: tr.centre_m + self.movement_dir * (tr.amplitude_m * s),
+            velocity_m_per_s: self.movement_dir * (tr.amplitude_m * tr.omega_rad_per_s * c),
+        };
+        let (z, w) = (self.phase, self.phase_step);
+        let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
+        self.phase = turned * (1.5 - 0.5 * turned.dot(turned));
         self.last_patient = self.patient.step(target, tip, vel, self.dt_secs);
         let state = self.arm.state();
         let tau = self.muscles.joint_torque(state.q, state.dq);

@@ -158,7 +158,7 @@ impl Patient {
         // stationary standard deviation `sigma`.
         let decay = self.noise_decay;
         let kick = sigma * decay.mul_add(-decay, 1.0).sqrt();
-        self.noise_n = self.noise_n * decay + Vec2::new(self.rng.gaussian(), self.rng.gaussian()) * kick;
+        self.noise_n = self.noise_n * decay + Vec2::new(self.rng.noise(), self.rng.noise()) * kick;
         // Turn the phasor by one tick (complex multiplication) and pull it back to unit length.
         let (z, w) = (self.tremor_phasor, self.tremor_step);
         let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);

@@ -52,6 +52,17 @@ impl Rng {
         lo + (hi - lo) * self.uniform()
     }
 
+    /// Approximately standard normal, cheaply: the Irwin–Hall sum of four uniforms, centred
+    /// and scaled to unit variance. Tails end at ±3.46; used for sensor and motor noise, where
+    /// the per-tick cost matters more than the far tails.
+    pub fn noise(&mut self) -> f64 {
+        // Four 16-bit uniforms from one draw: sum in 0..4·65535, variance 4/12 per unit.
+        let r = self.next_u64();
+        let sum = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
+        let u = (sum as f64 + 2.0) / 65_536.0; // in (0, 4)
+        (u - 2.0) * 3.0_f64.sqrt()
+    }
+
     /// Standard normal (Marsaglia's polar method; the second value is kept for the next call).
     pub fn gaussian(&mut self) -> f64 {
         if let Some(bits) = self.spare_gaussian_bits.take() {
@@ -84,6 +95,19 @@ mod tests {
         let vc: Vec<u64> = (0..8).map(|_| c.next_u64()).collect();
         assert_eq!(va, vb);
         assert_ne!(va, vc);
+    }
+
+    #[test]
+    fn noise_moments() {
+        let mut r = Rng::new(9, 0);
+        let n = 200_000;
+        let xs: Vec<f64> = (0..n).map(|_| r.noise()).collect();
+        let mean = xs.iter().sum::<f64>() / f64::from(n);
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / f64::from(n);
+        let kurt = xs.iter().map(|x| (x - mean).powi(4)).sum::<f64>() / f64::from(n) / (var * var);
+        // Irwin–Hall with 4 terms: mean 0, variance 1, kurtosis 3 − 6/20 = 2.7.
+        assert!(mean.abs() < 0.01 && (var - 1.0).abs() < 0.02 && (kurt - 2.7).abs() < 0.05, "{mean} {var} {kurt}");
+        assert!(xs.iter().all(|x| x.abs() <= 3.4642));
     }
 
     #[test]
