@@ -30,13 +30,31 @@ fn warmed_up() -> (Simulator, Controller) {
 }
 
 fn controller_tick(c: &mut Criterion) {
-    let (mut sim, mut controller) = warmed_up();
-    let f = sim.read();
-    let mut input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
+    // Replay 10 s of recorded sensor frames through a fresh controller, one per iteration, so
+    // the controller sees what it sees in a session (not a constant input).
+    let (mut sim, mut recording_controller) = warmed_up();
+    let inputs: Vec<ControlInput> = (0..10_000)
+        .map(|_| {
+            let f = sim.read();
+            let input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
+            let out = recording_controller.update(&input, 0.001);
+            sim.write(out.pressure.pressures_pa);
+            sim.step();
+            input
+        })
+        .collect();
+    let fresh = recording_controller.clone();
+    let mut controller = fresh.clone();
+    let mut i = 0;
     c.bench_function("controller_tick", |b| {
         b.iter(|| {
-            input.t_secs += 0.001;
-            black_box(controller.update(black_box(&input), 0.001))
+            if i == inputs.len() {
+                i = 0;
+                controller = fresh.clone();
+            }
+            let out = controller.update(black_box(&inputs[i]), 0.001);
+            i += 1;
+            black_box(out.feedback_force_n)
         });
     });
 }
