@@ -164,7 +164,7 @@ mod tests {
     #[test]
     fn proportional_law_is_capped() {
         let p = CommandParams { law: VelocityLaw::Proportional { virtual_damping_ns_per_m: 100.0 }, ..UNIT };
-        // (2.5 − 0.5) N / 100 N·s/m = 0.02 m/s along x.
+        // (1.5 − 0.5) N / 100 N·s/m = 0.01 m/s along x; a large force is capped at v_max.
         assert!((p.velocity(Vec2::new(1.5, 0.0)).x - 0.01).abs() < 1e-12);
         assert!((p.velocity(Vec2::new(50.0, 0.0)).x - 0.02).abs() < 1e-12);
     }

@@ -2,7 +2,8 @@
 //!
 //! For each contiguous run of one stage: the mean distance between tip and target, the mean
 //! absolute error along the movement direction and across it, and the mean absolute patient
-//! force along each direction.
+//! force along each direction. Samples are labelled with the stage being moved to, so the
+//! ramp of a stage change (1 s by default) counts in the new stage's segment.
 
 use crate::math::Vec2;
 use crate::session::Sample;
