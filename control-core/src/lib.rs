@@ -14,6 +14,7 @@ pub mod math;
 pub mod metrics;
 pub mod pressure;
 pub mod runner;
+pub mod runtime;
 pub mod safety;
 pub mod session;
 pub mod sim;

@@ -33,6 +33,56 @@ pub struct SessionSetup {
     pub faults: Vec<Fault>,
 }
 
+impl SessionSetup {
+    /// Checks the setup (duration, path, stiffness) and builds the tick of a simulated session:
+    /// the simulator as an active device with the arm on the start of the path and the muscles
+    /// pre-charged, the controller and the supervisor.
+    ///
+    /// # Errors
+    /// [`RunError`] naming what is wrong.
+    pub fn sim_core(&self) -> Result<TickCore<SimDevice>, RunError> {
+        let robot = &self.robot;
+        let d = self.duration_secs;
+        if !(d.is_finite() && d * robot.rate_hz >= 1.0 && d <= MAX_SESSION_SECS) {
+            return Err(RunError::BadDuration(d));
+        }
+        let tr = self.protocol.trajectory;
+        check_path(robot, &tr, self.protocol.mech_stiffness_n_per_m)?;
+        let mut sim = Simulator::new(robot, self.patient.clone(), tr, self.seed)?;
+        let controller = Controller::new(robot, &self.protocol, self.stage);
+        let frame = sim.read();
+        let dt_secs = sim.dt_secs();
+        // Pre-charge with the first command of a throw-away copy of the controller.
+        let first = controller
+            .clone()
+            .update(&ControlInput { t_secs: 0.0, joints: frame.joints, force_n: frame.force_n }, dt_secs);
+        sim.precharge(first.pressure.pressures_pa);
+        sim.instruct_patient(self.stage);
+        let mut device = SimDevice::new(sim, robot, self.faults.clone());
+        // The simulator's lifecycle cannot fail from a fresh device.
+        let _ = device.configure(robot).and_then(|()| device.activate());
+        Ok(TickCore::new(device, controller, SafetySupervisor::new(robot, 0.0), dt_secs))
+    }
+
+    /// The header of a session with this setup.
+    #[must_use]
+    pub fn header(&self) -> SessionHeader {
+        SessionHeader {
+            format_version: FORMAT_VERSION,
+            software_version: env!("CARGO_PKG_VERSION").to_owned(),
+            patient_pseudonym: self.patient_pseudonym.clone(),
+            device: "simulator".into(),
+            robot: self.robot.clone(),
+            protocol: self.protocol.clone(),
+            patient: Some(self.patient.clone()),
+            seed: self.seed,
+            initial_stage: self.stage,
+            duration_secs: self.duration_secs,
+            dt_secs: 1.0 / self.robot.rate_hz,
+        }
+    }
+}
+
 /// A session that cannot start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunError {
@@ -172,28 +222,9 @@ impl HeadlessRunner {
     /// # Errors
     /// [`RunError`] when the path is out of reach or the duration is bad.
     pub fn new(setup: SessionSetup) -> Result<Self, RunError> {
-        let robot = &setup.robot;
-        let d = setup.duration_secs;
-        if !(d.is_finite() && d * robot.rate_hz >= 1.0 && d <= MAX_SESSION_SECS) {
-            return Err(RunError::BadDuration(d));
-        }
-        let tr = setup.protocol.trajectory;
-        check_path(robot, &tr, setup.protocol.mech_stiffness_n_per_m)?;
-        let mut sim = Simulator::new(robot, setup.patient.clone(), tr, setup.seed)?;
-        let controller = Controller::new(robot, &setup.protocol, setup.stage);
-        let frame = sim.read();
-        let dt_secs = sim.dt_secs();
-        // Pre-charge with the first command of a throw-away copy of the controller.
-        let first = controller
-            .clone()
-            .update(&ControlInput { t_secs: 0.0, joints: frame.joints, force_n: frame.force_n }, dt_secs);
-        sim.precharge(first.pressure.pressures_pa);
-        sim.instruct_patient(setup.stage);
-        let mut device = SimDevice::new(sim, robot, setup.faults.clone());
-        // The simulator's lifecycle cannot fail from a fresh device.
-        let _ = device.configure(robot).and_then(|()| device.activate());
-        let core = TickCore::new(device, controller, SafetySupervisor::new(robot, 0.0), dt_secs);
-        let total_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
+        let core = setup.sim_core()?;
+        let dt_secs = 1.0 / setup.robot.rate_hz;
+        let total_ticks = (setup.duration_secs * setup.robot.rate_hz).round() as u64;
         let events = vec![Event { t_secs: 0.0, kind: EventKind::Started }];
         Ok(Self { setup, core, dt_secs, tick: 0, total_ticks, events, trip: None })
     }
@@ -284,20 +315,7 @@ impl HeadlessRunner {
     /// The session header (known before the first tick).
     #[must_use]
     pub fn header(&self) -> SessionHeader {
-        let s = &self.setup;
-        SessionHeader {
-            format_version: FORMAT_VERSION,
-            software_version: env!("CARGO_PKG_VERSION").to_owned(),
-            patient_pseudonym: s.patient_pseudonym.clone(),
-            device: "simulator".into(),
-            robot: s.robot.clone(),
-            protocol: s.protocol.clone(),
-            patient: Some(s.patient.clone()),
-            seed: s.seed,
-            initial_stage: s.stage,
-            duration_secs: s.duration_secs,
-            dt_secs: self.dt_secs,
-        }
+        self.setup.header()
     }
 
     /// Ends the session and returns its events (the last one says why it ended).

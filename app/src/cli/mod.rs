@@ -5,6 +5,7 @@ mod ellipse;
 mod experiment;
 mod progress;
 mod report;
+mod run;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -37,6 +38,8 @@ pub enum Command {
     Ellipse(ellipse::EllipseArgs),
     /// Re-run a published experiment on the simulator and check its findings.
     Experiment(experiment::ExperimentArgs),
+    /// A real-time session: the 1 kHz control thread over a device, recorded.
+    Run(run::RunArgs),
 }
 
 /// Parses `args` (the first is the program name), runs the command and returns the exit code.
@@ -62,6 +65,7 @@ where
         Some(Command::Report(a)) => report::run(&a),
         Some(Command::Ellipse(a)) => ellipse::run(&a),
         Some(Command::Experiment(a)) => experiment::run(&a),
+        Some(Command::Run(a)) => run::run(&a),
     };
     match result {
         Ok(code) => code,

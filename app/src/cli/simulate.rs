@@ -79,7 +79,7 @@ pub struct SimulateArgs {
     pub json: bool,
 }
 
-fn parse_stage(s: &str) -> Result<Stage, String> {
+pub(super) fn parse_stage(s: &str) -> Result<Stage, String> {
     s.parse::<Stage>().map_err(|e| e.to_string())
 }
 

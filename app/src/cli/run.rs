@@ -1,0 +1,252 @@
+//! `tonus run`: a real-time session — the control thread at 1 kHz over a device, the
+//! recorder on its own thread, the session saved at the end (also after a trip or Ctrl-C).
+
+use super::{EXIT_TRIPPED, non_negative, positive, print_json};
+use crate::files;
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use control_core::device::Fault;
+use control_core::runner::SessionSetup;
+use control_core::runtime::{
+    ControlLoop, LoopChannels, LoopEvent, MonotonicClock, Priority, RuntimeCommand, request_realtime_priority,
+};
+use control_core::session::{Event, EventKind, Sample};
+use control_core::stage::Stage;
+use crossbeam_channel::bounded;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// Arguments of `tonus run`.
+#[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct RunArgs {
+    /// Device: `sim` (the simulator in real time) or `udp://HOST:PORT` (the device link).
+    #[arg(long)]
+    pub device: String,
+    /// Stage: passive, active-assistive, active or resistive.
+    #[arg(long, value_parser = super::simulate::parse_stage)]
+    pub stage: Stage,
+    /// Session length, seconds.
+    #[arg(long, value_parser = positive)]
+    pub duration: f64,
+    /// Session file to write (taken as given). An existing file needs `--overwrite`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace `--out` if it exists.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Device-link timeout, ms (default: the robot config's).
+    #[arg(long, value_parser = positive)]
+    pub watchdog_ms: Option<f64>,
+    /// Virtual patient of the simulator: none, healthy, impaired.
+    #[arg(long, default_value = "healthy")]
+    pub patient: String,
+    /// Random seed of the simulator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Mechanical stiffness, N/m (default: the protocol's).
+    #[arg(long, value_parser = non_negative)]
+    pub mech_stiffness: Option<f64>,
+    /// Robot config (RON). Default: the shipped simulator.
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
+    /// Inject a fault into the simulator, e.g. `--fault link-drop@2` (repeatable).
+    #[arg(long = "fault")]
+    pub faults: Vec<Fault>,
+    /// Patient pseudonym stored in the session.
+    #[arg(long, default_value = "P-000")]
+    pub pseudonym: String,
+    /// Print a JSON summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `tonus run`.
+///
+/// # Errors
+/// Bad input, a device that cannot be used, or a file that cannot be written.
+pub fn run(a: &RunArgs) -> Result<ExitCode> {
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&interrupted)).context("cannot install the signal handler")?;
+    }
+    if a.device != "sim" {
+        if a.device.starts_with("udp://") {
+            bail!("--device {}: the UDP device link is not built yet; use --device sim", a.device);
+        }
+        bail!("--device {}: expected `sim` or `udp://HOST:PORT`", a.device);
+    }
+    if a.out.is_dir() {
+        bail!("--out {} is a folder; give a file name", a.out.display());
+    }
+    if a.out.exists() && !a.overwrite {
+        bail!("{} exists; pass --overwrite to replace it", a.out.display());
+    }
+    let mut robot = files::robot_config(a.robot.as_deref())?;
+    if let Some(ms) = a.watchdog_ms {
+        robot.timing.link_timeout_secs = ms / 1000.0;
+    }
+    let mut protocol = files::protocol(None)?;
+    if let Some(k) = a.mech_stiffness {
+        protocol.mech_stiffness_n_per_m = k;
+    }
+    let setup = SessionSetup {
+        robot: robot.clone(),
+        protocol,
+        patient: files::patient(&a.patient)?,
+        stage: a.stage,
+        duration_secs: a.duration,
+        seed: a.seed,
+        patient_pseudonym: a.pseudonym.clone(),
+        faults: a.faults.clone(),
+    };
+    let core = setup.sim_core().context("cannot start the session")?;
+    let mut file = files::SessionFile::create(&a.out, &setup.header())?;
+
+    let (cmd_tx, cmd_rx) = bounded::<RuntimeCommand>(64);
+    let (tel_tx, _tel_rx) = bounded(1);
+    let (sample_tx, sample_rx) = bounded::<Sample>(16_384);
+    let (event_tx, event_rx) = bounded::<LoopEvent>(1024);
+    let channels = LoopChannels { commands: cmd_rx, telemetry: tel_tx, samples: Some(sample_tx), events: event_tx };
+    let max_ticks = (a.duration * robot.rate_hz).round() as u64;
+    let control_loop =
+        ControlLoop::new(core, MonotonicClock::new(), &robot.timing, robot.rate_hz, Some(max_ticks), true, channels);
+    let control = std::thread::Builder::new()
+        .name("tonus-control".into())
+        .spawn(move || {
+            let priority = request_realtime_priority();
+            let (report, _core) = control_loop.run();
+            (report, priority)
+        })
+        .context("cannot start the control thread")?;
+    // The recorder: this thread writes every sample the control thread hands over.
+    let write_error = record(&sample_rx, &mut file, &interrupted, &cmd_tx);
+    let (report, priority) = control.join().map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
+    let events = session_events(&event_rx, &setup, &report, interrupted.load(Ordering::Relaxed));
+    if let Some(e) = write_error {
+        return Err(e);
+    }
+    file.finish(&events)?;
+    print_summary(a, &report, &priority);
+    Ok(if report.trip.is_some() { ExitCode::from(EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+}
+
+/// Writes every sample until the control thread hangs up; asks it to stop on a signal.
+fn record(
+    samples: &crossbeam_channel::Receiver<Sample>,
+    file: &mut files::SessionFile,
+    interrupted: &AtomicBool,
+    commands: &crossbeam_channel::Sender<RuntimeCommand>,
+) -> Option<anyhow::Error> {
+    let mut write_error = None;
+    loop {
+        if interrupted.load(Ordering::Relaxed) {
+            let _ = commands.try_send(RuntimeCommand::Stop);
+        }
+        match samples.recv_timeout(Duration::from_millis(20)) {
+            Ok(s) => {
+                if write_error.is_none()
+                    && let Err(e) = file.push(&s)
+                {
+                    write_error = Some(e);
+                }
+            }
+            Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
+            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return write_error,
+        }
+    }
+}
+
+/// The session's events from what the control thread reported.
+fn session_events(
+    event_rx: &crossbeam_channel::Receiver<LoopEvent>,
+    setup: &SessionSetup,
+    report: &control_core::runtime::LoopReport,
+    interrupted: bool,
+) -> Vec<Event> {
+    let mut events = vec![Event { t_secs: 0.0, kind: EventKind::Started }];
+    let mut from = setup.stage;
+    for e in event_rx.try_iter() {
+        events.push(match e {
+            LoopEvent::StageChanged { at_secs, stage } => {
+                let s = setup.protocol.stage_stiffness.get(stage);
+                let ev = EventKind::StageChange {
+                    from,
+                    to: stage,
+                    movement_n_per_m: s.movement_n_per_m,
+                    cross_n_per_m: s.cross_n_per_m,
+                    ramp_secs: setup.protocol.stage_ramp_secs,
+                };
+                from = stage;
+                Event { t_secs: at_secs, kind: ev }
+            }
+            LoopEvent::Tripped(t) => {
+                Event { t_secs: t.at_secs, kind: EventKind::Trip { cause: t.cause.name().into(), detail: t.detail() } }
+            }
+            LoopEvent::Reset { at_secs } => {
+                Event { t_secs: at_secs, kind: EventKind::Note { text: "trip reset".into() } }
+            }
+        });
+    }
+    let end_time = report.ticks as f64 / report.rate_hz;
+    let reason = match (report.trip, interrupted) {
+        (Some(t), _) => format!("safety trip: {}", t.cause.name()),
+        (None, true) => "interrupted".into(),
+        (None, false) => "duration reached".into(),
+    };
+    events.push(Event { t_secs: end_time, kind: EventKind::Ended { reason } });
+    events
+}
+
+/// Prints the run's summary (JSON with `--json`).
+fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priority: &Priority) {
+    let trips: Vec<_> = report
+        .trip
+        .iter()
+        .map(|t| serde_json::json!({"cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail()}))
+        .collect();
+    let priority_text = match priority {
+        Priority::RealTime => "SCHED_FIFO".to_owned(),
+        Priority::Normal(why) => format!("normal (real-time priority refused: {why})"),
+    };
+    if a.json {
+        print_json(&serde_json::json!({
+            "loop": {
+                "rate_hz": report.rate_hz,
+                "ticks": report.ticks,
+                "period_error_p50_us": report.period_error_p50_us,
+                "period_error_p99_us": report.period_error_p99_us,
+                "period_error_p9999_us": report.period_error_p9999_us,
+                "period_error_max_us": report.period_error_max_us,
+                "overruns": report.overruns,
+                "missed_periods": report.missed_periods,
+                "dropped_samples": report.dropped_samples,
+                "priority": priority_text,
+            },
+            "link": {"bad_packets": report.link.bad_packets, "lost_frames": report.link.lost_frames},
+            "trips": trips,
+            "out": a.out.display().to_string(),
+        }));
+    } else {
+        if let Priority::Normal(why) = priority {
+            eprintln!("tonus: warning: the control thread runs without real-time priority ({why})");
+        }
+        println!(
+            "ran {} ticks at {} Hz on the simulator; period error p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} overruns, {} missed periods; saved to {}",
+            report.ticks,
+            report.rate_hz,
+            report.period_error_p50_us,
+            report.period_error_p99_us,
+            report.period_error_max_us,
+            report.overruns,
+            report.missed_periods,
+            a.out.display()
+        );
+        if let Some(t) = report.trip {
+            println!("safety trip {} at {:.3} s: {}", t.cause, t.at_secs, t.detail());
+        }
+    }
+}

@@ -1,0 +1,550 @@
+//! The real-time control loop (SPEC §5): a named thread that runs [`TickCore`] at absolute
+//! deadlines — sleep to just before each deadline, spin the rest — measures its own period
+//! error, skips (and counts) the periods it missed after a stall instead of running a burst of
+//! late ticks, and talks to the rest of the program only through bounded channels: commands
+//! in, telemetry, samples and events out, always with `try_send` (a stalled consumer costs
+//! dropped messages, counted, never a late tick).
+//!
+//! Time comes from a [`Clock`]: [`MonotonicClock`] for real runs, [`SimClock`] for tests, with
+//! stalls injected on purpose.
+
+use crate::device::{Device, LinkStats};
+use crate::safety::Trip;
+use crate::session::Sample;
+use crate::stage::Stage;
+use crate::tick::TickCore;
+use crossbeam_channel::{Receiver, Sender, TrySendError};
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+/// A source of loop time.
+pub trait Clock {
+    /// Seconds since the clock's start.
+    fn now_secs(&self) -> f64;
+    /// Waits until `deadline_secs`: sleeps to `spin_secs` before it, then spins.
+    fn sleep_until(&mut self, deadline_secs: f64, spin_secs: f64);
+}
+
+/// The monotonic wall clock.
+#[derive(Clone, Copy, Debug)]
+pub struct MonotonicClock {
+    start: Instant,
+}
+
+impl MonotonicClock {
+    /// A clock starting now.
+    #[must_use]
+    pub fn new() -> Self {
+        Self { start: Instant::now() }
+    }
+}
+
+impl Default for MonotonicClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Clock for MonotonicClock {
+    fn now_secs(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    fn sleep_until(&mut self, deadline_secs: f64, spin_secs: f64) {
+        let coarse = deadline_secs - spin_secs - self.now_secs();
+        if coarse > 0.0 {
+            std::thread::sleep(Duration::from_secs_f64(coarse));
+        }
+        while self.now_secs() < deadline_secs {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// A simulated clock: waiting jumps to the deadline; stalls can be injected.
+#[derive(Clone, Debug, Default)]
+pub struct SimClock {
+    now_secs: f64,
+    stalls: Vec<(f64, f64)>,
+}
+
+impl SimClock {
+    /// A clock at 0 with `stalls` of `(at_secs, length_secs)`: the first wait that crosses
+    /// `at_secs` wakes up `length_secs` late.
+    #[must_use]
+    pub fn with_stalls(mut stalls: Vec<(f64, f64)>) -> Self {
+        stalls.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Self { now_secs: 0.0, stalls }
+    }
+}
+
+impl Clock for SimClock {
+    fn now_secs(&self) -> f64 {
+        self.now_secs
+    }
+
+    fn sleep_until(&mut self, deadline_secs: f64, _spin_secs: f64) {
+        let mut t = self.now_secs.max(deadline_secs);
+        if let Some(&(at, len)) = self.stalls.first()
+            && at <= t
+        {
+            t += len;
+            self.stalls.remove(0);
+        }
+        self.now_secs = t;
+    }
+}
+
+/// Commands to the control loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RuntimeCommand {
+    /// Change stage (bumpless).
+    SetStage(Stage),
+    /// Latch an emergency stop.
+    EmergencyStop,
+    /// Clear a latched trip.
+    Reset,
+    /// From now on a console must send heartbeats.
+    RequireHeartbeat,
+    /// A console heartbeat.
+    Heartbeat,
+    /// Set the mechanical stiffness, N/m.
+    SetMechStiffness(f64),
+    /// End the loop.
+    Stop,
+}
+
+/// What the loop reports besides samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LoopEvent {
+    /// A stage change was applied at this time.
+    StageChanged {
+        /// Loop time, s.
+        at_secs: f64,
+        /// Stage entered.
+        stage: Stage,
+    },
+    /// The supervisor tripped.
+    Tripped(Trip),
+    /// A trip was reset.
+    Reset {
+        /// Loop time, s.
+        at_secs: f64,
+    },
+}
+
+/// A telemetry message (one per tick, dropped when the consumer is behind).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Telemetry {
+    /// The tick's sample.
+    pub sample: Sample,
+    /// Lateness of the tick, s.
+    pub lateness_secs: f64,
+}
+
+/// Histogram of period errors: 1 µs bins up to 10 ms, then 1 ms bins up to 10 s.
+const FINE_BINS: usize = 10_000;
+const COARSE_BINS: usize = 10_000;
+
+/// Timing statistics of the loop. The histogram is allocated once, at construction.
+#[derive(Clone, Debug)]
+pub struct LoopStats {
+    bins: Box<[u32]>,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Periods skipped after stalls.
+    pub missed_periods: u64,
+    /// Ticks that started later than the overrun threshold.
+    pub overruns: u64,
+    /// Largest period error, s.
+    pub max_error_secs: f64,
+    /// The longest stall seen: `(started_at_secs, length_secs)`.
+    pub worst_stall: (f64, f64),
+}
+
+impl Default for LoopStats {
+    fn default() -> Self {
+        Self {
+            bins: vec![0; FINE_BINS + COARSE_BINS].into_boxed_slice(),
+            ticks: 0,
+            missed_periods: 0,
+            overruns: 0,
+            max_error_secs: 0.0,
+            worst_stall: (0.0, 0.0),
+        }
+    }
+}
+
+impl LoopStats {
+    /// Records one tick's period error (its start minus its deadline), s.
+    pub fn record(&mut self, error_secs: f64) {
+        let e = error_secs.max(0.0);
+        let us = e * 1e6;
+        let bin = if us < FINE_BINS as f64 {
+            us as usize
+        } else {
+            (FINE_BINS + ((us / 1000.0) as usize).saturating_sub(10)).min(FINE_BINS + COARSE_BINS - 1)
+        };
+        self.bins[bin] += 1;
+        self.ticks += 1;
+        self.max_error_secs = self.max_error_secs.max(e);
+    }
+
+    /// The period error below which `q` (0..=1) of the ticks fall, µs (bin upper edge).
+    #[must_use]
+    pub fn quantile_us(&self, q: f64) -> f64 {
+        if self.ticks == 0 {
+            return 0.0;
+        }
+        let rank = (q * self.ticks as f64).ceil().max(1.0) as u64;
+        let mut seen = 0_u64;
+        for (i, &n) in self.bins.iter().enumerate() {
+            seen += u64::from(n);
+            if seen >= rank {
+                return if i < FINE_BINS { (i + 1) as f64 } else { ((i - FINE_BINS + 11) * 1000) as f64 };
+            }
+        }
+        self.max_error_secs * 1e6
+    }
+}
+
+/// Summary of a run of the loop.
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopReport {
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Period error percentiles and maximum, µs.
+    pub period_error_p50_us: f64,
+    /// 99th percentile, µs.
+    pub period_error_p99_us: f64,
+    /// 99.99th percentile, µs.
+    pub period_error_p9999_us: f64,
+    /// Maximum, µs.
+    pub period_error_max_us: f64,
+    /// Ticks that started later than the overrun threshold.
+    pub overruns: u64,
+    /// Periods skipped after stalls.
+    pub missed_periods: u64,
+    /// Telemetry messages dropped because the consumer was behind.
+    pub dropped_telemetry: u64,
+    /// Samples dropped because the recorder was behind.
+    pub dropped_samples: u64,
+    /// Link accounting of the device.
+    #[serde(skip)]
+    pub link: LinkStats,
+    /// The trip that is latched at the end, if any.
+    #[serde(skip)]
+    pub trip: Option<Trip>,
+}
+
+/// The channels the loop talks over (all bounded).
+#[derive(Debug)]
+pub struct LoopChannels {
+    /// Commands in.
+    pub commands: Receiver<RuntimeCommand>,
+    /// Telemetry out.
+    pub telemetry: Sender<Telemetry>,
+    /// Every tick's sample out (to the recorder).
+    pub samples: Option<Sender<Sample>>,
+    /// Events out (to the recorder).
+    pub events: Sender<LoopEvent>,
+}
+
+/// The control loop.
+#[derive(Debug)]
+pub struct ControlLoop<D: Device, C: Clock> {
+    core: TickCore<D>,
+    clock: C,
+    period_secs: f64,
+    spin_secs: f64,
+    overrun_threshold_secs: f64,
+    stop_on_trip: bool,
+    max_ticks: Option<u64>,
+    channels: LoopChannels,
+    stats: LoopStats,
+    dropped_telemetry: u64,
+    dropped_samples: u64,
+}
+
+impl<D: Device, C: Clock> ControlLoop<D, C> {
+    /// A loop at `rate_hz` over `core`, timed by `clock`; ends after `max_ticks` ticks (if
+    /// given), on [`RuntimeCommand::Stop`], or — with `stop_on_trip` — after a trip.
+    pub fn new(
+        core: TickCore<D>,
+        clock: C,
+        timing: &crate::config::TimingConfig,
+        rate_hz: f64,
+        max_ticks: Option<u64>,
+        stop_on_trip: bool,
+        channels: LoopChannels,
+    ) -> Self {
+        Self {
+            core,
+            clock,
+            period_secs: 1.0 / rate_hz,
+            spin_secs: timing.spin_secs,
+            overrun_threshold_secs: timing.overrun_threshold_secs,
+            stop_on_trip,
+            max_ticks,
+            channels,
+            stats: LoopStats::default(),
+            dropped_telemetry: 0,
+            dropped_samples: 0,
+        }
+    }
+
+    /// The timing statistics so far.
+    pub const fn stats(&self) -> &LoopStats {
+        &self.stats
+    }
+
+    /// Applies the pending commands; returns false on `Stop`.
+    fn drain_commands(&mut self, now: f64) -> bool {
+        while let Ok(cmd) = self.channels.commands.try_recv() {
+            match cmd {
+                RuntimeCommand::SetStage(stage) => {
+                    if stage != self.core.controller().stage() {
+                        self.core.set_stage(stage);
+                        let _ = self.channels.events.try_send(LoopEvent::StageChanged { at_secs: now, stage });
+                    }
+                }
+                RuntimeCommand::EmergencyStop => {
+                    let already = self.core.safety().tripped().is_some();
+                    let trip = self.core.safety_mut().emergency_stop(now);
+                    if !already {
+                        let _ = self.channels.events.try_send(LoopEvent::Tripped(trip));
+                    }
+                }
+                RuntimeCommand::Reset => {
+                    if self.core.safety().tripped().is_some() {
+                        self.core.safety_mut().reset(now);
+                        let _ = self.channels.events.try_send(LoopEvent::Reset { at_secs: now });
+                    }
+                }
+                RuntimeCommand::RequireHeartbeat => self.core.safety_mut().require_heartbeat(now),
+                RuntimeCommand::Heartbeat => self.core.safety_mut().heartbeat(now),
+                RuntimeCommand::SetMechStiffness(k) => self.core.controller_mut().set_mech_stiffness(k),
+                RuntimeCommand::Stop => return false,
+            }
+        }
+        true
+    }
+
+    /// Runs until the end condition; returns the report. Nothing in a normal tick allocates.
+    pub fn run(mut self) -> (LoopReport, TickCore<D>) {
+        let start = self.clock.now_secs();
+        let mut deadline = start;
+        loop {
+            self.clock.sleep_until(deadline, self.spin_secs);
+            let now = self.clock.now_secs();
+            let lateness = now - deadline;
+            self.stats.record(lateness);
+            if lateness > self.overrun_threshold_secs {
+                self.stats.overruns += 1;
+            }
+            if lateness >= self.period_secs {
+                // Skip the periods the stall swallowed: never a burst of late ticks.
+                let missed = (lateness / self.period_secs).floor();
+                self.stats.missed_periods += missed as u64;
+                deadline += missed * self.period_secs;
+                if lateness > self.stats.worst_stall.1 {
+                    self.stats.worst_stall = (deadline - missed * self.period_secs, lateness);
+                }
+            }
+            let t = now - start;
+            if !self.drain_commands(t) {
+                break;
+            }
+            let outcome = self.core.tick(t, lateness);
+            if let Some(trip) = outcome.new_trip {
+                let _ = self.channels.events.try_send(LoopEvent::Tripped(trip));
+            }
+            if let Some(tx) = &self.channels.samples
+                && tx.try_send(outcome.sample).is_err()
+            {
+                self.dropped_samples += 1;
+            }
+            match self.channels.telemetry.try_send(Telemetry { sample: outcome.sample, lateness_secs: lateness }) {
+                Ok(()) | Err(TrySendError::Disconnected(_)) => {}
+                Err(TrySendError::Full(_)) => self.dropped_telemetry += 1,
+            }
+            deadline += self.period_secs;
+            if (self.stop_on_trip && self.core.safety().tripped().is_some())
+                || self.max_ticks.is_some_and(|m| self.stats.ticks >= m)
+            {
+                break;
+            }
+        }
+        let s = &self.stats;
+        let report = LoopReport {
+            rate_hz: 1.0 / self.period_secs,
+            ticks: s.ticks,
+            period_error_p50_us: s.quantile_us(0.5),
+            period_error_p99_us: s.quantile_us(0.99),
+            period_error_p9999_us: s.quantile_us(0.9999),
+            period_error_max_us: s.max_error_secs * 1e6,
+            overruns: s.overruns,
+            missed_periods: s.missed_periods,
+            dropped_telemetry: self.dropped_telemetry,
+            dropped_samples: self.dropped_samples,
+            link: self.core.device().link_stats(),
+            trip: self.core.safety().tripped(),
+        };
+        (report, self.core)
+    }
+}
+
+/// Whether the control thread got real-time priority.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Priority {
+    /// `SCHED_FIFO` granted.
+    RealTime,
+    /// Refused by the OS; the loop runs at normal priority.
+    Normal(String),
+}
+
+/// Asks the OS for real-time (FIFO) priority for the calling thread.
+#[must_use]
+pub fn request_realtime_priority() -> Priority {
+    use thread_priority::{
+        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy, set_thread_priority_and_policy,
+        thread_native_id,
+    };
+    let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
+    let prio = ThreadPriority::Crossplatform(80_u8.try_into().unwrap_or_default());
+    match set_thread_priority_and_policy(thread_native_id(), prio, policy) {
+        Ok(()) => Priority::RealTime,
+        Err(e) => Priority::Normal(format!("{e:?}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{PatientConfig, Protocol, RobotConfig};
+    use crate::device::SimDevice;
+    use crate::runner::SessionSetup;
+    use crate::safety::TripCause;
+    use crate::session::SafetyState;
+    use crossbeam_channel::bounded;
+
+    fn setup(robot: RobotConfig) -> SessionSetup {
+        SessionSetup {
+            robot,
+            protocol: Protocol::seed000(),
+            patient: PatientConfig::builtin("healthy").expect("patient"),
+            stage: Stage::ActiveAssistive,
+            duration_secs: 10.0,
+            seed: 2,
+            patient_pseudonym: "P-rt".into(),
+            faults: Vec::new(),
+        }
+    }
+
+    struct Ends {
+        commands: Sender<RuntimeCommand>,
+        telemetry: Receiver<Telemetry>,
+        samples: Receiver<Sample>,
+        events: Receiver<LoopEvent>,
+    }
+
+    fn make_loop(
+        robot: &RobotConfig,
+        core: TickCore<SimDevice>,
+        clock: SimClock,
+        max_ticks: u64,
+        stop_on_trip: bool,
+    ) -> (ControlLoop<SimDevice, SimClock>, Ends) {
+        let (ctx, crx) = bounded(16);
+        let (ttx, trx) = bounded(1);
+        let (stx, srx) = bounded(20_000);
+        let (etx, erx) = bounded(64);
+        let channels = LoopChannels { commands: crx, telemetry: ttx, samples: Some(stx), events: etx };
+        let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), stop_on_trip, channels);
+        (l, Ends { commands: ctx, telemetry: trx, samples: srx, events: erx })
+    }
+
+    #[test]
+    fn a_stall_skips_its_periods_and_never_bursts() {
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        // A 45 ms stall at 0.5 s, like the ones these machines have.
+        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.5, 0.045)]), 1000, true);
+        let (report, _) = l.run();
+        assert_eq!(report.ticks, 1000);
+        assert_eq!(report.missed_periods, 45);
+        assert!(report.trip.is_none(), "{:?}", report.trip.map(|t| t.detail()));
+        assert!((report.period_error_max_us - 45_000.0).abs() < 1.0, "{}", report.period_error_max_us);
+        // No burst: consecutive samples are at least one period apart.
+        let times: Vec<f64> = ends.samples.try_iter().map(|s| s.t_secs).collect();
+        assert_eq!(times.len(), 1000);
+        assert!(times.windows(2).all(|w| w[1] - w[0] > 0.000_999), "ticks ran closer than a period");
+        let gap = times.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+        assert!((gap - 0.046).abs() < 1e-6, "the stall shows as one gap of 46 ms, got {gap}");
+        // Telemetry nobody read: all but one dropped, and the loop did not care.
+        assert_eq!(report.dropped_telemetry, 999);
+        assert_eq!(ends.telemetry.len(), 1);
+    }
+
+    #[test]
+    fn a_stall_beyond_the_bound_trips_and_names_the_stall() {
+        let robot: RobotConfig = RobotConfig::from_ron(
+            crate::config::SIMULATOR_ROBOT_RON
+                .replace("overrun_bound_secs: 0.25,", "overrun_bound_secs: 0.002,")
+                .as_str(),
+        )
+        .expect("robot");
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.3, 0.005)]), 1000, true);
+        let (report, _) = l.run();
+        let trip = report.trip.expect("trip");
+        assert_eq!(trip.cause, TripCause::DeadlineOverrun);
+        assert!((trip.value - 0.005).abs() < 1e-9, "{}", trip.value);
+        assert!(trip.detail().contains("5.0 ms late"), "{}", trip.detail());
+        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause == TripCause::DeadlineOverrun));
+        assert!(report.ticks < 400, "the session ended at the trip");
+    }
+
+    #[test]
+    fn emergency_stop_acts_within_one_tick_and_latches_until_reset() {
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 100, false);
+        ends.commands.send(RuntimeCommand::EmergencyStop).expect("send");
+        let (_, core) = l.run();
+        let samples: Vec<Sample> = ends.samples.try_iter().collect();
+        assert!(samples.iter().all(|s| s.safety == SafetyState::Tripped), "tripped from the first tick on");
+        assert!(
+            matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause == TripCause::EmergencyStop && t.at_secs == 0.0)
+        );
+        // The valves were commanded to the safe pressure in that first tick and after.
+        let safe = robot.safety.safe_pressure_pa;
+        assert!(samples.last().expect("sample").pressures_pa.iter().all(|p| (p - safe).abs() < 5_000.0));
+        // Still latched in a new run until a reset comes.
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, false);
+        let (report, core) = l.run();
+        assert!(report.trip.is_some());
+        assert!(ends.samples.try_iter().all(|s| s.safety == SafetyState::Tripped));
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, false);
+        ends.commands.send(RuntimeCommand::Reset).expect("send");
+        let (report, _) = l.run();
+        assert!(report.trip.is_none());
+        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Reset { .. })));
+    }
+
+    #[test]
+    fn quantiles_of_a_known_histogram() {
+        let mut s = LoopStats::default();
+        for _ in 0..98 {
+            s.record(0.000_010_5); // 10.5 µs → bin 10 → upper edge 11 µs
+        }
+        s.record(0.000_500_2);
+        s.record(0.020);
+        assert!((s.quantile_us(0.5) - 11.0).abs() < 1e-9);
+        assert!((s.quantile_us(0.99) - 501.0).abs() < 1e-9);
+        assert!((s.quantile_us(1.0) - 21_000.0).abs() < 1e-9);
+        assert!((s.max_error_secs - 0.020).abs() < 1e-12);
+    }
+}
