@@ -10,6 +10,7 @@ pub mod controller;
 pub mod device;
 pub mod experiment;
 pub mod kinematics;
+pub mod link;
 pub mod math;
 pub mod metrics;
 pub mod pressure;

@@ -74,19 +74,15 @@ fn a_fault_in_a_real_time_run_exits_3_with_the_trip_recorded() {
 fn bad_devices_exit_2() {
     let dir = temp_dir("run-bad");
     let out = dir.join("x");
-    for dev in ["serial:/dev/ttyS0", "udp://127.0.0.1:9"] {
-        let o = tonus(&[
-            "run",
-            "--device",
-            dev,
-            "--stage",
-            "passive",
-            "--duration",
-            "1",
-            "--out",
-            out.to_str().expect("p"),
-        ]);
+    let out_s = out.to_str().expect("p");
+    // Not a device, not an address, and an address where nobody answers.
+    for (dev, needle) in [
+        ("serial:/dev/ttyS0", "--device"),
+        ("udp://nowhere", "--device"),
+        ("udp://127.0.0.1:9", "no answer from the device at 127.0.0.1:9"),
+    ] {
+        let o = tonus(&["run", "--device", dev, "--stage", "passive", "--duration", "1", "--out", out_s]);
         assert_eq!(o.status.code(), Some(2));
-        assert!(stderr(&o).contains("--device"), "{}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{dev}: {}", stderr(&o));
     }
 }

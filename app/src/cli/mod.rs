@@ -2,6 +2,7 @@
 //! problem on bad input, and prints machine-readable results with `--json`.
 
 mod ellipse;
+mod emulate;
 mod experiment;
 mod progress;
 mod report;
@@ -40,6 +41,8 @@ pub enum Command {
     Experiment(experiment::ExperimentArgs),
     /// A real-time session: the 1 kHz control thread over a device, recorded.
     Run(run::RunArgs),
+    /// The simulator behind the UDP device-link protocol, as its own process.
+    Emulate(emulate::EmulateArgs),
 }
 
 /// Parses `args` (the first is the program name), runs the command and returns the exit code.
@@ -66,6 +69,7 @@ where
         Some(Command::Ellipse(a)) => ellipse::run(&a),
         Some(Command::Experiment(a)) => experiment::run(&a),
         Some(Command::Run(a)) => run::run(&a),
+        Some(Command::Emulate(a)) => emulate::run(&a),
     };
     match result {
         Ok(code) => code,

@@ -5,13 +5,18 @@ use super::{EXIT_TRIPPED, non_negative, positive, print_json};
 use crate::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use control_core::device::Fault;
+use control_core::controller::Controller;
+use control_core::device::{Device, Fault};
+use control_core::link::UdpDevice;
 use control_core::runner::SessionSetup;
 use control_core::runtime::{
     ControlLoop, LoopChannels, LoopEvent, MonotonicClock, Priority, RuntimeCommand, request_realtime_priority,
 };
+use control_core::safety::SafetySupervisor;
+use control_core::session::SessionHeader;
 use control_core::session::{Event, EventKind, Sample};
 use control_core::stage::Stage;
+use control_core::tick::TickCore;
 use crossbeam_channel::bounded;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -73,12 +78,14 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&interrupted)).context("cannot install the signal handler")?;
     }
-    if a.device != "sim" {
-        if a.device.starts_with("udp://") {
-            bail!("--device {}: the UDP device link is not built yet; use --device sim", a.device);
-        }
-        bail!("--device {}: expected `sim` or `udp://HOST:PORT`", a.device);
-    }
+    let udp_peer = match a.device.as_str() {
+        "sim" => None,
+        d => match d.strip_prefix("udp://").map(str::parse::<std::net::SocketAddr>) {
+            Some(Ok(addr)) => Some(addr),
+            Some(Err(e)) => bail!("--device {d}: not a HOST:PORT address ({e})"),
+            None => bail!("--device {d}: expected `sim` or `udp://HOST:PORT`"),
+        },
+    };
     if a.out.is_dir() {
         bail!("--out {} is a folder; give a file name", a.out.display());
     }
@@ -103,9 +110,36 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         patient_pseudonym: a.pseudonym.clone(),
         faults: a.faults.clone(),
     };
-    let core = setup.sim_core().context("cannot start the session")?;
-    let mut file = files::SessionFile::create(&a.out, &setup.header())?;
+    control_core::runner::check_path(&robot, &setup.protocol.trajectory, setup.protocol.mech_stiffness_n_per_m)
+        .context("cannot start the session")?;
+    match udp_peer {
+        None => {
+            let core = setup.sim_core().context("cannot start the session")?;
+            drive(core, &setup, &setup.header(), a, &interrupted)
+        }
+        Some(peer) => {
+            let mut device = UdpDevice::connect(peer, Duration::from_secs(2)).context("cannot reach the device")?;
+            device.configure(&robot).and_then(|()| device.activate()).context("device lifecycle")?;
+            let controller = Controller::new(&robot, &setup.protocol, setup.stage);
+            let core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), 1.0 / robot.rate_hz);
+            let mut header = setup.header();
+            header.device.clone_from(&a.device);
+            header.patient = None;
+            drive(core, &setup, &header, a, &interrupted)
+        }
+    }
+}
 
+/// Runs the control thread over `core` and records the session.
+fn drive<D: Device + Send + 'static>(
+    core: TickCore<D>,
+    setup: &SessionSetup,
+    header: &SessionHeader,
+    a: &RunArgs,
+    interrupted: &Arc<AtomicBool>,
+) -> Result<ExitCode> {
+    let robot = &setup.robot;
+    let mut file = files::SessionFile::create(&a.out, header)?;
     let (cmd_tx, cmd_rx) = bounded::<RuntimeCommand>(64);
     let (tel_tx, _tel_rx) = bounded(1);
     let (sample_tx, sample_rx) = bounded::<Sample>(16_384);
@@ -123,9 +157,9 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         })
         .context("cannot start the control thread")?;
     // The recorder: this thread writes every sample the control thread hands over.
-    let write_error = record(&sample_rx, &mut file, &interrupted, &cmd_tx);
+    let write_error = record(&sample_rx, &mut file, interrupted, &cmd_tx);
     let (report, priority) = control.join().map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
-    let events = session_events(&event_rx, &setup, &report, interrupted.load(Ordering::Relaxed));
+    let events = session_events(&event_rx, setup, &report, interrupted.load(Ordering::Relaxed));
     if let Some(e) = write_error {
         return Err(e);
     }
