@@ -71,21 +71,42 @@ pub trait Device {
     fn name(&self) -> String;
     /// Present lifecycle state.
     fn state(&self) -> LifecycleState;
+    /// The lifecycle state, for the default transitions below.
+    fn state_mut(&mut self) -> &mut LifecycleState;
     /// Loads the robot config into the device (limits, watchdog) — no motion.
     ///
     /// # Errors
     /// When the device refuses the config or is not `Unconfigured`/`Inactive`.
-    fn configure(&mut self, robot: &RobotConfig) -> Result<(), DeviceError>;
+    fn configure(&mut self, _robot: &RobotConfig) -> Result<(), DeviceError> {
+        let s = self.state_mut();
+        *s = transition(*s, "configure")?;
+        Ok(())
+    }
     /// Opens the valves to the commands.
     ///
     /// # Errors
     /// When not configured.
-    fn activate(&mut self) -> Result<(), DeviceError>;
-    /// Closes the valves to the commands (safe pressures).
+    fn activate(&mut self) -> Result<(), DeviceError> {
+        let s = self.state_mut();
+        *s = transition(*s, "activate")?;
+        Ok(())
+    }
+    /// Closes the valves to the commands (safe pressures), then runs [`Device::on_deactivate`].
     ///
     /// # Errors
-    /// When not active.
-    fn deactivate(&mut self) -> Result<(), DeviceError>;
+    /// When not active, or what `on_deactivate` returns.
+    fn deactivate(&mut self) -> Result<(), DeviceError> {
+        let s = self.state_mut();
+        *s = transition(*s, "deactivate")?;
+        self.on_deactivate()
+    }
+    /// What the backend does when it is deactivated (nothing by default).
+    ///
+    /// # Errors
+    /// A device or link failure.
+    fn on_deactivate(&mut self) -> Result<(), DeviceError> {
+        Ok(())
+    }
     /// The freshest frame, or `None` when no new frame arrived since the last read.
     ///
     /// # Errors
@@ -251,18 +272,11 @@ impl Device for SimDevice {
         self.state
     }
 
-    fn configure(&mut self, _robot: &RobotConfig) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "configure")?;
-        Ok(())
+    fn state_mut(&mut self) -> &mut LifecycleState {
+        &mut self.state
     }
 
-    fn activate(&mut self) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "activate")?;
-        Ok(())
-    }
-
-    fn deactivate(&mut self) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "deactivate")?;
+    fn on_deactivate(&mut self) -> Result<(), DeviceError> {
         self.sim.write([self.safe_pressure_pa; 6]);
         Ok(())
     }
@@ -351,17 +365,8 @@ impl Device for MockDevice {
     fn state(&self) -> LifecycleState {
         self.state
     }
-    fn configure(&mut self, _robot: &RobotConfig) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "configure")?;
-        Ok(())
-    }
-    fn activate(&mut self) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "activate")?;
-        Ok(())
-    }
-    fn deactivate(&mut self) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "deactivate")?;
-        Ok(())
+    fn state_mut(&mut self) -> &mut LifecycleState {
+        &mut self.state
     }
     fn read(&mut self, now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {
         if !self.delivering {

@@ -24,8 +24,7 @@
 //! A datagram with a wrong length, magic, version, kind or CRC is dropped and counted; a gap
 //! in the frame sequence counts as lost frames.
 
-use crate::config::RobotConfig;
-use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, LinkStats, transition};
+use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, LinkStats};
 use crate::kinematics::JointAngles;
 use crate::math::Vec2;
 use std::net::{SocketAddr, UdpSocket};
@@ -285,16 +284,10 @@ impl Device for UdpDevice {
     fn state(&self) -> LifecycleState {
         self.state
     }
-    fn configure(&mut self, _robot: &RobotConfig) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "configure")?;
-        Ok(())
+    fn state_mut(&mut self) -> &mut LifecycleState {
+        &mut self.state
     }
-    fn activate(&mut self) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "activate")?;
-        Ok(())
-    }
-    fn deactivate(&mut self) -> Result<(), DeviceError> {
-        self.state = transition(self.state, "deactivate")?;
+    fn on_deactivate(&mut self) -> Result<(), DeviceError> {
         self.send(Message::Command { pressures_pa: [0.0; 6], active: false })
             .map_err(|e| DeviceError::Failure(e.to_string()))
     }

@@ -12,8 +12,7 @@ use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Arguments of `tonus emulate`.
@@ -48,10 +47,7 @@ fn event(v: &serde_json::Value) {
 /// A bad address, config or patient.
 #[allow(clippy::too_many_lines)] // one event loop, read top to bottom
 pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("cannot install the signal handler")?;
-    }
+    let stop = super::interrupt_flag()?;
     let robot = files::robot_config(a.robot.as_deref())?;
     let protocol = files::protocol(None)?;
     let patient = files::patient(&a.patient)?;

@@ -93,6 +93,33 @@ fn print_overview() {
     println!("Run `tonus --help` or `tonus <command> --help` for every option.");
 }
 
+/// A flag that SIGINT and SIGTERM set: long commands poll it and end cleanly.
+///
+/// # Errors
+/// When the handler cannot be installed.
+fn interrupt_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use anyhow::Context;
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, std::sync::Arc::clone(&flag)).context("cannot install the signal handler")?;
+    }
+    Ok(flag)
+}
+
+/// Refuses an `--out` that is a folder, or an existing file without `--overwrite`.
+///
+/// # Errors
+/// Naming the path and what to do.
+fn check_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
+    if out.is_dir() {
+        anyhow::bail!("--out {} is a folder; give a file name", out.display());
+    }
+    if out.exists() && !overwrite {
+        anyhow::bail!("{} exists; pass --overwrite to replace it", out.display());
+    }
+    Ok(())
+}
+
 /// Parses a comma-separated list of exactly `N` numbers (`6,1.3,6`).
 fn parse_list<const N: usize>(s: &str) -> Result<[f64; N], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();

@@ -74,10 +74,7 @@ pub struct RunArgs {
 /// # Errors
 /// Bad input, a device that cannot be used, or a file that cannot be written.
 pub fn run(a: &RunArgs) -> Result<ExitCode> {
-    let interrupted = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&interrupted)).context("cannot install the signal handler")?;
-    }
+    let interrupted = super::interrupt_flag()?;
     let udp_peer = match a.device.as_str() {
         "sim" => None,
         d => match d.strip_prefix("udp://").map(str::parse::<std::net::SocketAddr>) {
@@ -86,12 +83,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             None => bail!("--device {d}: expected `sim` or `udp://HOST:PORT`"),
         },
     };
-    if a.out.is_dir() {
-        bail!("--out {} is a folder; give a file name", a.out.display());
-    }
-    if a.out.exists() && !a.overwrite {
-        bail!("{} exists; pass --overwrite to replace it", a.out.display());
-    }
+    super::check_out(&a.out, a.overwrite)?;
     let mut robot = files::robot_config(a.robot.as_deref())?;
     if let Some(ms) = a.watchdog_ms {
         robot.timing.link_timeout_secs = ms / 1000.0;

@@ -10,8 +10,7 @@ use control_core::runner::{HeadlessRunner, SessionSetup};
 use control_core::stage::Stage;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Arguments of `tonus simulate`.
@@ -94,10 +93,7 @@ fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
 /// Bad configuration files, an unreachable target, or a file that cannot be written.
 pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the session early; what ran so far is saved properly.
-    let interrupted = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&interrupted)).context("cannot install the signal handler")?;
-    }
+    let interrupted = super::interrupt_flag()?;
     let (setup, switches) = setup_from(a)?;
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
@@ -191,12 +187,7 @@ fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
     if switches.iter().any(|(_, at)| *at <= 0.0) {
         bail!("--switch at 0 s: give the first stage with --stage");
     }
-    if a.out.is_dir() {
-        bail!("--out {} is a folder; give a file name", a.out.display());
-    }
-    if a.out.exists() && !a.overwrite {
-        bail!("{} exists; pass --overwrite to replace it", a.out.display());
-    }
+    super::check_out(&a.out, a.overwrite)?;
     let setup = SessionSetup {
         robot,
         protocol,
