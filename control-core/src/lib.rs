@@ -9,6 +9,7 @@ pub mod config;
 pub mod controller;
 pub mod device;
 pub mod experiment;
+pub mod identify;
 pub mod kinematics;
 pub mod link;
 pub mod math;

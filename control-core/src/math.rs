@@ -254,9 +254,49 @@ impl Mul<f64> for Mat2 {
     }
 }
 
+/// Solves the 3×3 system `m x = r` by Gaussian elimination with partial pivoting; `None`
+/// when `m` is singular (a pivot below `1e-300` or not finite).
+#[must_use]
+pub fn solve3(mut m: [[f64; 3]; 3], mut r: [f64; 3]) -> Option<[f64; 3]> {
+    for col in 0..3 {
+        let pivot = (col..3).max_by(|&i, &j| m[i][col].abs().total_cmp(&m[j][col].abs()))?;
+        let p = m[pivot][col].abs();
+        if p.is_nan() || p <= 1e-300 {
+            return None;
+        }
+        m.swap(col, pivot);
+        r.swap(col, pivot);
+        let (pivot_row, pivot_r) = (m[col], r[col]);
+        for (row, r_row) in m.iter_mut().zip(r.iter_mut()).skip(col + 1) {
+            let f = row[col] / pivot_row[col];
+            for (x, p) in row.iter_mut().zip(pivot_row).skip(col) {
+                *x -= f * p;
+            }
+            *r_row -= f * pivot_r;
+        }
+    }
+    let mut x = [0.0; 3];
+    for row in (0..3).rev() {
+        let tail: f64 = (row + 1..3).map(|k| m[row][k] * x[k]).sum();
+        x[row] = (r[row] - tail) / m[row][row];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn solve3_of_known_system() {
+        // x + y + z = 6, 2y + 5z = −4, 2x + 5y − z = 27 → (5, 3, −2), worked by hand; the zero
+        // in the first column of row 2 needs a pivot swap.
+        let x = solve3([[0.0, 2.0, 5.0], [1.0, 1.0, 1.0], [2.0, 5.0, -1.0]], [-4.0, 6.0, 27.0]).expect("regular");
+        for (got, want) in x.iter().zip([5.0, 3.0, -2.0]) {
+            assert!((got - want).abs() < 1e-12, "{x:?}");
+        }
+        assert!(solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0]).is_none());
+    }
 
     #[test]
     fn inverse_of_known_matrix() {

@@ -206,6 +206,100 @@ impl LoopStats {
         }
         self.max_error_secs * 1e6
     }
+
+    /// Adds another run's statistics to these.
+    pub fn merge(&mut self, other: &Self) {
+        for (a, b) in self.bins.iter_mut().zip(other.bins.iter()) {
+            *a += b;
+        }
+        self.ticks += other.ticks;
+        self.missed_periods += other.missed_periods;
+        self.overruns += other.overruns;
+        self.max_error_secs = self.max_error_secs.max(other.max_error_secs);
+        if other.worst_stall.1 > self.worst_stall.1 {
+            self.worst_stall = other.worst_stall;
+        }
+    }
+}
+
+/// The loop's timing: absolute deadlines one period apart, sleep to just before each and spin
+/// the rest, the period error of every wake-up recorded, and after a stall the swallowed
+/// periods skipped (counted) — never a burst of late ticks. Shared by the control loop and the
+/// bare reference loop of `tonus bench loop`, so both are timed by the same code.
+#[derive(Debug)]
+pub struct Pacer<C: Clock> {
+    clock: C,
+    period_secs: f64,
+    spin_secs: f64,
+    overrun_threshold_secs: f64,
+    start_secs: f64,
+    deadline_secs: f64,
+    stats: LoopStats,
+}
+
+impl<C: Clock> Pacer<C> {
+    /// A pacer at `period_secs` from now on `clock`; `spin_secs` before each deadline it stops
+    /// sleeping and spins; a wake-up later than `overrun_threshold_secs` is an overrun.
+    pub fn new(clock: C, period_secs: f64, spin_secs: f64, overrun_threshold_secs: f64) -> Self {
+        let start_secs = clock.now_secs();
+        Self {
+            clock,
+            period_secs,
+            spin_secs,
+            overrun_threshold_secs,
+            start_secs,
+            deadline_secs: start_secs,
+            stats: LoopStats::default(),
+        }
+    }
+
+    /// Starts the deadlines afresh from now (the loop's first tick is due at once).
+    pub fn restart(&mut self) {
+        self.start_secs = self.clock.now_secs();
+        self.deadline_secs = self.start_secs;
+    }
+
+    /// Waits for the next deadline; returns the time since the start and the lateness, s.
+    pub fn wait(&mut self) -> (f64, f64) {
+        self.clock.sleep_until(self.deadline_secs, self.spin_secs);
+        let now = self.clock.now_secs();
+        let lateness = now - self.deadline_secs;
+        self.stats.record(lateness);
+        if lateness > self.overrun_threshold_secs {
+            self.stats.overruns += 1;
+        }
+        if lateness >= self.period_secs {
+            // Skip the periods the stall swallowed: never a burst of late ticks.
+            let missed = (lateness / self.period_secs).floor();
+            self.stats.missed_periods += missed as u64;
+            if lateness > self.stats.worst_stall.1 {
+                self.stats.worst_stall = (self.deadline_secs - self.start_secs, lateness);
+            }
+            self.deadline_secs += missed * self.period_secs;
+        }
+        self.deadline_secs += self.period_secs;
+        (now - self.start_secs, lateness)
+    }
+
+    /// The timing statistics so far.
+    pub const fn stats(&self) -> &LoopStats {
+        &self.stats
+    }
+
+    /// The period, s.
+    pub const fn period_secs(&self) -> f64 {
+        self.period_secs
+    }
+}
+
+/// The bare reference loop: the same pacing as the control loop, doing nothing, for `ticks`
+/// ticks.
+pub fn run_bare<C: Clock>(clock: C, period_secs: f64, spin_secs: f64, ticks: u64) -> LoopStats {
+    let mut pacer = Pacer::new(clock, period_secs, spin_secs, f64::INFINITY);
+    for _ in 0..ticks {
+        std::hint::black_box(pacer.wait());
+    }
+    pacer.stats
 }
 
 /// Summary of a run of the loop.
@@ -256,14 +350,10 @@ pub struct LoopChannels {
 #[derive(Debug)]
 pub struct ControlLoop<D: Device, C: Clock> {
     core: TickCore<D>,
-    clock: C,
-    period_secs: f64,
-    spin_secs: f64,
-    overrun_threshold_secs: f64,
+    pacer: Pacer<C>,
     stop_on_trip: bool,
     max_ticks: Option<u64>,
     channels: LoopChannels,
-    stats: LoopStats,
     dropped_telemetry: u64,
     dropped_samples: u64,
 }
@@ -282,14 +372,10 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
     ) -> Self {
         Self {
             core,
-            clock,
-            period_secs: 1.0 / rate_hz,
-            spin_secs: timing.spin_secs,
-            overrun_threshold_secs: timing.overrun_threshold_secs,
+            pacer: Pacer::new(clock, 1.0 / rate_hz, timing.spin_secs, timing.overrun_threshold_secs),
             stop_on_trip,
             max_ticks,
             channels,
-            stats: LoopStats::default(),
             dropped_telemetry: 0,
             dropped_samples: 0,
         }
@@ -297,7 +383,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
 
     /// The timing statistics so far.
     pub const fn stats(&self) -> &LoopStats {
-        &self.stats
+        self.pacer.stats()
     }
 
     /// Applies the pending commands; returns false on `Stop`.
@@ -333,27 +419,17 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
     }
 
     /// Runs until the end condition; returns the report. Nothing in a normal tick allocates.
-    pub fn run(mut self) -> (LoopReport, TickCore<D>) {
-        let start = self.clock.now_secs();
-        let mut deadline = start;
+    pub fn run(self) -> (LoopReport, TickCore<D>) {
+        let (report, _, core) = self.run_with_stats();
+        (report, core)
+    }
+
+    /// [`ControlLoop::run`], also returning the full timing statistics.
+    pub fn run_with_stats(mut self) -> (LoopReport, LoopStats, TickCore<D>) {
+        // Deadlines count from the start of the run, not from construction.
+        self.pacer.restart();
         loop {
-            self.clock.sleep_until(deadline, self.spin_secs);
-            let now = self.clock.now_secs();
-            let lateness = now - deadline;
-            self.stats.record(lateness);
-            if lateness > self.overrun_threshold_secs {
-                self.stats.overruns += 1;
-            }
-            if lateness >= self.period_secs {
-                // Skip the periods the stall swallowed: never a burst of late ticks.
-                let missed = (lateness / self.period_secs).floor();
-                self.stats.missed_periods += missed as u64;
-                deadline += missed * self.period_secs;
-                if lateness > self.stats.worst_stall.1 {
-                    self.stats.worst_stall = (deadline - missed * self.period_secs, lateness);
-                }
-            }
-            let t = now - start;
+            let (t, lateness) = self.pacer.wait();
             if !self.drain_commands(t) {
                 break;
             }
@@ -370,16 +446,15 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                 Ok(()) | Err(TrySendError::Disconnected(_)) => {}
                 Err(TrySendError::Full(_)) => self.dropped_telemetry += 1,
             }
-            deadline += self.period_secs;
             if (self.stop_on_trip && self.core.safety().tripped().is_some())
-                || self.max_ticks.is_some_and(|m| self.stats.ticks >= m)
+                || self.max_ticks.is_some_and(|m| self.pacer.stats().ticks >= m)
             {
                 break;
             }
         }
-        let s = &self.stats;
+        let s = self.pacer.stats();
         let report = LoopReport {
-            rate_hz: 1.0 / self.period_secs,
+            rate_hz: 1.0 / self.pacer.period_secs(),
             ticks: s.ticks,
             period_error_p50_us: s.quantile_us(0.5),
             period_error_p99_us: s.quantile_us(0.99),
@@ -392,7 +467,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             link: self.core.device().link_stats(),
             trip: self.core.safety().tripped(),
         };
-        (report, self.core)
+        (report, self.pacer.stats, self.core)
     }
 }
 
@@ -489,6 +564,24 @@ mod tests {
     }
 
     #[test]
+    fn the_bare_loop_is_paced_like_the_control_loop() {
+        let stalls = vec![(0.2, 0.0035), (0.6, 0.045)];
+        let bare = run_bare(SimClock::with_stalls(stalls.clone()), 0.001, 0.0002, 1000);
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, _ends) = make_loop(&robot, core, SimClock::with_stalls(stalls), 1000, true);
+        let control = l.run().0;
+        assert_eq!(bare.ticks, 1000);
+        assert_eq!(bare.missed_periods, 3 + 45);
+        assert_eq!((control.ticks, control.missed_periods), (bare.ticks, bare.missed_periods));
+        assert!((bare.max_error_secs * 1e6 - control.period_error_max_us).abs() < 1e-6);
+        let mut merged = bare.clone();
+        merged.merge(&bare);
+        assert_eq!((merged.ticks, merged.missed_periods), (2000, 96));
+        assert!((merged.quantile_us(0.5) - bare.quantile_us(0.5)).abs() < 1e-9);
+    }
+
+    #[test]
     fn a_stall_beyond_the_bound_trips_and_names_the_stall() {
         let robot: RobotConfig = RobotConfig::from_ron(
             crate::config::SIMULATOR_ROBOT_RON
@@ -532,6 +625,23 @@ mod tests {
         let (report, _) = l.run();
         assert!(report.trip.is_none());
         assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Reset { .. })));
+    }
+
+    #[test]
+    fn a_console_that_stops_sending_heartbeats_trips_the_loop() {
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 3000, true);
+        // The console attaches and sends one heartbeat, then falls silent.
+        ends.commands.send(RuntimeCommand::RequireHeartbeat).expect("send");
+        ends.commands.send(RuntimeCommand::Heartbeat).expect("send");
+        let (report, _) = l.run();
+        let trip = report.trip.expect("trip");
+        assert_eq!(trip.cause, TripCause::HeartbeatLost);
+        // The first tick past the timeout (1 s in the simulator config), not later.
+        let timeout = robot.timing.heartbeat_timeout_secs;
+        assert!(trip.at_secs > timeout && trip.at_secs <= timeout + 0.0011, "{}", trip.at_secs);
+        assert!(trip.detail().contains("no heartbeat from the console"), "{}", trip.detail());
     }
 
     #[test]

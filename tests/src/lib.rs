@@ -1,7 +1,10 @@
 //! Helpers for the workspace integration tests: find and run the `tonus` binary.
 
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
 
 /// Path of the `tonus` binary built by this `cargo test` run (or `$TONUS_BIN`).
 ///
@@ -60,4 +63,82 @@ pub fn temp_dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     dir
+}
+
+/// `tonus emulate` in its own process, its JSON event lines read on a thread.
+pub struct Emulator {
+    /// The process.
+    pub child: Child,
+    lines: Receiver<serde_json::Value>,
+    /// The address it listens on.
+    pub addr: String,
+}
+
+impl Emulator {
+    /// Starts `tonus emulate --listen 127.0.0.1:0` with `args` and waits for its `listening` line.
+    ///
+    /// # Panics
+    /// When it does not start.
+    #[must_use]
+    pub fn start(args: &[&str]) -> Self {
+        let mut child = Command::new(tonus_bin())
+            .args(["emulate", "--listen", "127.0.0.1:0"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("spawn emulator");
+        let out = child.stdout.take().expect("stdout");
+        // A bounded channel would do; the test reads every line, and there are few.
+        let (tx, lines) = std::sync::mpsc::sync_channel(1024);
+        std::thread::Builder::new()
+            .name("emulator-stdout".into())
+            .spawn(move || {
+                for line in BufReader::new(out).lines().map_while(Result::ok) {
+                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) {
+                        let _ = tx.send(v);
+                    }
+                }
+            })
+            .expect("reader");
+        let first = lines.recv_timeout(Duration::from_secs(20)).expect("listening line");
+        assert_eq!(first["event"], "listening");
+        let addr = first["addr"].as_str().expect("addr").to_owned();
+        Self { child, lines, addr }
+    }
+
+    /// The next line with `event` within `within`, skipping others.
+    #[must_use]
+    pub fn wait_for(&self, event: &str, within: Duration) -> Option<serde_json::Value> {
+        let until = Instant::now() + within;
+        while let Some(left) = until.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok(v) if v["event"] == event => return Some(v),
+                Ok(_) => {}
+                Err(_) => return None,
+            }
+        }
+        None
+    }
+
+    /// Sends `sig` (e.g. `-STOP`) with `kill`.
+    ///
+    /// # Panics
+    /// When `kill` fails.
+    pub fn signal(&self, sig: &str) {
+        let ok = Command::new("kill").args([sig, &self.child.id().to_string()]).status().expect("kill");
+        assert!(ok.success());
+    }
+
+    /// SIGTERM, then its `stats` line; it must exit 0.
+    ///
+    /// # Panics
+    /// When it does not.
+    #[must_use]
+    pub fn stop(mut self) -> serde_json::Value {
+        self.signal("-TERM");
+        let stats = self.wait_for("stats", Duration::from_secs(20)).expect("stats line");
+        let status = self.child.wait().expect("wait");
+        assert!(status.success(), "{status:?}");
+        stats
+    }
 }

@@ -2,73 +2,13 @@
 //! the link, garbage datagrams dropped and counted without a trip, the emulator's watchdog, and
 //! each side noticing when the other freezes (SIGSTOP). Generous timeouts; behaviour only.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::Receiver;
-use std::time::{Duration, Instant};
-use tonus_tests::{json, stderr, temp_dir, tonus, tonus_bin};
-
-struct Emulator {
-    child: Child,
-    lines: Receiver<serde_json::Value>,
-    addr: String,
-}
-
-impl Emulator {
-    fn start() -> Self {
-        let mut child = Command::new(tonus_bin())
-            .args(["emulate", "--listen", "127.0.0.1:0", "--patient", "healthy"])
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("spawn emulator");
-        let out = child.stdout.take().expect("stdout");
-        // A bounded channel would do; the test reads every line, and there are few.
-        let (tx, lines) = std::sync::mpsc::sync_channel(1024);
-        std::thread::Builder::new()
-            .name("emulator-stdout".into())
-            .spawn(move || {
-                for line in BufReader::new(out).lines().map_while(Result::ok) {
-                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line) {
-                        let _ = tx.send(v);
-                    }
-                }
-            })
-            .expect("reader");
-        let first = lines.recv_timeout(Duration::from_secs(20)).expect("listening line");
-        assert_eq!(first["event"], "listening");
-        let addr = first["addr"].as_str().expect("addr").to_owned();
-        Self { child, lines, addr }
-    }
-
-    fn wait_for(&self, event: &str, within: Duration) -> Option<serde_json::Value> {
-        let until = Instant::now() + within;
-        while let Some(left) = until.checked_duration_since(Instant::now()) {
-            match self.lines.recv_timeout(left) {
-                Ok(v) if v["event"] == event => return Some(v),
-                Ok(_) => {}
-                Err(_) => return None,
-            }
-        }
-        None
-    }
-
-    fn signal(&self, sig: &str) {
-        let ok = Command::new("kill").args([sig, &self.child.id().to_string()]).status().expect("kill");
-        assert!(ok.success());
-    }
-
-    fn stop(mut self) -> serde_json::Value {
-        self.signal("-TERM");
-        let stats = self.wait_for("stats", Duration::from_secs(20)).expect("stats line");
-        let status = self.child.wait().expect("wait");
-        assert!(status.success(), "{status:?}");
-        stats
-    }
-}
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use tonus_tests::{Emulator, json, stderr, temp_dir, tonus, tonus_bin};
 
 #[test]
 fn a_session_over_the_link_with_garbage_dropped_and_the_watchdog_after() {
-    let emu = Emulator::start();
+    let emu = Emulator::start(&["--patient", "healthy"]);
     // Garbage first: counted and dropped, nothing breaks.
     let sock = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
     for i in 0..20_u8 {
@@ -105,7 +45,7 @@ fn a_session_over_the_link_with_garbage_dropped_and_the_watchdog_after() {
 
 #[test]
 fn a_frozen_emulator_trips_device_link_lost_on_the_pc() {
-    let emu = Emulator::start();
+    let emu = Emulator::start(&["--patient", "healthy"]);
     let dir = temp_dir("link-freeze");
     let out = dir.join("s");
     let device = format!("udp://{}", emu.addr);
@@ -135,12 +75,12 @@ fn a_frozen_emulator_trips_device_link_lost_on_the_pc() {
     assert_eq!(status.code(), Some(3), "{text}");
     let v: serde_json::Value = serde_json::from_str(&text).expect("json");
     assert_eq!(v["trips"][0]["cause"], "device_link_lost", "{v}");
-    emu.stop();
+    let _stats = emu.stop();
 }
 
 #[test]
 fn a_frozen_pc_sends_the_emulator_to_its_safe_state() {
-    let emu = Emulator::start();
+    let emu = Emulator::start(&["--patient", "healthy"]);
     let dir = temp_dir("pc-freeze");
     let out = dir.join("s");
     let device = format!("udp://{}", emu.addr);
@@ -158,5 +98,5 @@ fn a_frozen_pc_sends_the_emulator_to_its_safe_state() {
     assert!(Command::new("kill").args(["-TERM", &pid]).status().expect("kill").success());
     let _ = run.wait();
     assert!(wd.is_some(), "the emulator did not go to its safe state when the PC froze");
-    emu.stop();
+    let _stats = emu.stop();
 }

@@ -21,7 +21,8 @@ pub struct EmulateArgs {
     /// Address to listen on, e.g. `127.0.0.1:9870` (port 0: any free port, printed).
     #[arg(long)]
     pub listen: String,
-    /// Virtual patient: none, healthy, impaired.
+    /// Who holds the handle: a virtual patient (none, healthy, impaired, or a patient RON file),
+    /// or `probe`, the identification probe that `tonus identify` needs.
     #[arg(long, default_value = "healthy")]
     pub patient: String,
     /// Random seed.
@@ -50,11 +51,15 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let stop = super::interrupt_flag()?;
     let robot = files::robot_config(a.robot.as_deref())?;
     let protocol = files::protocol(None)?;
-    let patient = files::patient(&a.patient)?;
+    let probe = a.patient == "probe";
+    let patient = files::patient(if probe { "none" } else { &a.patient })?;
     let socket = UdpSocket::bind(&a.listen).with_context(|| format!("--listen {}: cannot bind", a.listen))?;
     socket.set_nonblocking(true).context("non-blocking socket")?;
     let local = socket.local_addr().context("local address")?;
     let mut sim = Simulator::new(&robot, patient, protocol.trajectory, a.seed).context("cannot start the simulator")?;
+    if probe {
+        sim.attach_probe(control_core::sim::probe::ProbeConfig::around(robot.rest_tip_m));
+    }
     let safe = [robot.safety.safe_pressure_pa; 6];
     sim.precharge(safe);
     sim.write(safe);

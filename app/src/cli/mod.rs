@@ -1,9 +1,11 @@
 //! The `tonus` command line. Every subcommand has `--help`, exits 2 with a message naming the
 //! problem on bad input, and prints machine-readable results with `--json`.
 
+mod bench;
 mod ellipse;
 mod emulate;
 mod experiment;
+mod identify;
 mod progress;
 mod report;
 mod run;
@@ -43,6 +45,10 @@ pub enum Command {
     Run(run::RunArgs),
     /// The simulator behind the UDP device-link protocol, as its own process.
     Emulate(emulate::EmulateArgs),
+    /// Identify the pressure map (eq. 9) of a robot and write a robot config with it.
+    Identify(identify::IdentifyArgs),
+    /// Benchmarks: `tonus bench loop` measures the control loop's jitter against a bare loop.
+    Bench(bench::BenchArgs),
 }
 
 /// Parses `args` (the first is the program name), runs the command and returns the exit code.
@@ -70,6 +76,8 @@ where
         Some(Command::Experiment(a)) => experiment::run(&a),
         Some(Command::Run(a)) => run::run(&a),
         Some(Command::Emulate(a)) => emulate::run(&a),
+        Some(Command::Identify(a)) => identify::run(&a),
+        Some(Command::Bench(a)) => bench::run(&a),
     };
     match result {
         Ok(code) => code,
@@ -118,6 +126,21 @@ fn check_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
         anyhow::bail!("{} exists; pass --overwrite to replace it", out.display());
     }
     Ok(())
+}
+
+/// Parses `--device`: `sim` (`None`) or `udp://HOST:PORT`.
+///
+/// # Errors
+/// Naming the value and the two forms it may take.
+fn parse_device(device: &str) -> anyhow::Result<Option<std::net::SocketAddr>> {
+    match device {
+        "sim" => Ok(None),
+        d => match d.strip_prefix("udp://").map(str::parse::<std::net::SocketAddr>) {
+            Some(Ok(addr)) => Ok(Some(addr)),
+            Some(Err(e)) => anyhow::bail!("--device {d}: not a HOST:PORT address ({e})"),
+            None => anyhow::bail!("--device {d}: expected `sim` or `udp://HOST:PORT`"),
+        },
+    }
 }
 
 /// Parses a comma-separated list of exactly `N` numbers (`6,1.3,6`).

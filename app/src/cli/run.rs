@@ -75,14 +75,10 @@ pub struct RunArgs {
 /// Bad input, a device that cannot be used, or a file that cannot be written.
 pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let interrupted = super::interrupt_flag()?;
-    let udp_peer = match a.device.as_str() {
-        "sim" => None,
-        d => match d.strip_prefix("udp://").map(str::parse::<std::net::SocketAddr>) {
-            Some(Ok(addr)) => Some(addr),
-            Some(Err(e)) => bail!("--device {d}: not a HOST:PORT address ({e})"),
-            None => bail!("--device {d}: expected `sim` or `udp://HOST:PORT`"),
-        },
-    };
+    let udp_peer = super::parse_device(&a.device)?;
+    if udp_peer.is_some() && !a.faults.is_empty() {
+        bail!("--fault injects faults into the built-in simulator: use it with --device sim");
+    }
     super::check_out(&a.out, a.overwrite)?;
     let mut robot = files::robot_config(a.robot.as_deref())?;
     if let Some(ms) = a.watchdog_ms {

@@ -7,6 +7,7 @@
 pub mod arm;
 pub mod muscle;
 pub mod patient;
+pub mod probe;
 pub mod rng;
 
 use crate::config::{PatientConfig, RobotConfig};
@@ -60,6 +61,8 @@ pub struct Simulator {
     phase: Vec2,
     /// `(cos ωdt, sin ωdt)`.
     phase_step: Vec2,
+    /// The identification probe, when attached: it holds the handle instead of the patient.
+    probe: Option<probe::ProbeConfig>,
 }
 
 fn quantize(v: f64, step: f64) -> f64 {
@@ -95,6 +98,7 @@ impl Simulator {
             movement_dir: trajectory.movement_dir(),
             phase: Vec2::new(1.0, 0.0),
             phase_step: Vec2::from_angle(trajectory.omega_rad_per_s * dt_secs),
+            probe: None,
         })
     }
 
@@ -114,6 +118,12 @@ impl Simulator {
     #[must_use]
     pub const fn patient(&self) -> &Patient {
         &self.patient
+    }
+
+    /// Hands the handle to the identification probe (`tonus identify`): from now on the probe's
+    /// force acts on the handle instead of the patient's.
+    pub const fn attach_probe(&mut self, probe: probe::ProbeConfig) {
+        self.probe = Some(probe);
     }
 
     /// Tells the virtual patient the stage (what the therapist says to the patient).
@@ -176,7 +186,13 @@ impl Simulator {
         let (z, w) = (self.phase, self.phase_step);
         let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
         self.phase = turned * (1.5 - 0.5 * turned.dot(turned));
-        self.last_patient = self.patient.step(target, tip, vel, self.dt_secs);
+        self.last_patient = match &self.probe {
+            Some(p) => {
+                let f = p.force_n(self.t_secs(), tip, vel);
+                PatientForce { total_n: f, voluntary_n: f }
+            }
+            None => self.patient.step(target, tip, vel, self.dt_secs),
+        };
         let state = self.arm.state();
         let tau = self.muscles.joint_torque(state.q, state.dq);
         self.arm.step(tau, self.last_patient.total_n, self.dt_secs);

@@ -120,8 +120,9 @@ mod tests {
     }
 
     #[test]
-    fn pair_stiffness_matches_the_shipped_pressure_map() {
-        // The pressure map in assets says P+ = b k with b = 1/β. Measure k = −dτ/dφ of the
+    fn pair_stiffness_matches_the_analytic_model_and_the_identified_map() {
+        // At rest the pair stiffness is k = β P+ with
+        // β = (r²/L0)·(F_max/P_max)·4(1−ε0)/(1−(1−ε_max)²). Measure k = −dτ/dφ of the
         // modelled shoulder pair at 200 kPa by finite differences and compare.
         let robot = RobotConfig::simulator_default();
         let rest = robot.arm.inverse(robot.rest_tip_m, robot.elbow, 0.1).expect("rest");
@@ -132,8 +133,17 @@ mod tests {
         let minus = bank.joint_torque(JointAngles::new(rest.theta1_rad - h, rest.theta2_rad), Vec2::ZERO);
         // Moving θ1 stretches pairs 1 and 3: τ1 stiffness is k1 + k3 = 2 p / b.
         let k_measured = -(plus.x - minus.x) / (2.0 * h);
-        let k_expected = 2.0 * p / robot.pressure_map[0].b;
+        let m = robot.muscles;
+        let r = m.pulley_radius_m[0];
+        let beta = r * r / m.rest_length_m * (m.max_force_n / m.max_pressure_pa) * 4.0 * (1.0 - m.rest_contraction)
+            / (1.0 - (1.0 - m.max_shortening).powi(2));
+        let k_expected = 2.0 * p * beta;
         assert!((k_measured - k_expected).abs() / k_expected < 1e-3, "{k_measured} vs {k_expected}");
+        // 2.6610e-5 N·m/rad per Pa, worked by hand in the shipped config's comment.
+        assert!((beta - 2.6610e-5).abs() < 1e-8, "{beta}");
+        // The identified map of the shipped config agrees within 2 % of the pair's range.
+        let k_identified = crate::identify::stiffness_at(&robot.pressure_map[0], p);
+        assert!((k_identified - p * beta).abs() < 0.02 * 540_000.0 * beta, "{k_identified} vs {}", p * beta);
     }
 
     #[test]

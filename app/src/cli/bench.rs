@@ -1,0 +1,219 @@
+//! `tonus bench loop`: the jitter benchmark. In one run it alternates, round by round, a bare
+//! reference loop (the control loop's own pacing — sleep to just before each deadline, spin the
+//! rest — doing nothing) and the real control loop over the simulator, first alone and then with
+//! a busy load on the other core, and prints both period-error distributions. Both run on the
+//! same named thread with the same priority, so the difference between them is the tick.
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use control_core::config::{PatientConfig, Protocol};
+use control_core::runner::SessionSetup;
+use control_core::runtime::{
+    ControlLoop, LoopChannels, LoopStats, MonotonicClock, Priority, request_realtime_priority, run_bare,
+};
+use control_core::stage::Stage;
+use crossbeam_channel::bounded;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Arguments of `tonus bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// What to measure.
+    #[command(subcommand)]
+    pub what: BenchWhat,
+}
+
+/// The benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum BenchWhat {
+    /// Loop jitter: bare reference loop vs the control loop, alone and with a busy core.
+    Loop(LoopBenchArgs),
+}
+
+/// Arguments of `tonus bench loop`.
+#[derive(Debug, Args)]
+pub struct LoopBenchArgs {
+    /// Rounds of each loop per phase (they alternate: bare, control, bare, control, …).
+    /// Short rounds, many of them: both loops see the same stalls of a shared machine.
+    #[arg(long, default_value_t = 20)]
+    pub rounds: u32,
+    /// Seconds per round.
+    #[arg(long, default_value_t = 0.5, value_parser = super::positive)]
+    pub round_secs: f64,
+    /// Robot config (RON) for the rate and spin time. Default: the shipped simulator.
+    #[arg(long)]
+    pub robot: Option<std::path::PathBuf>,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `tonus bench`.
+///
+/// # Errors
+/// Bad input or a thread that cannot be started.
+pub fn run(a: &BenchArgs) -> Result<ExitCode> {
+    match &a.what {
+        BenchWhat::Loop(l) => bench_loop(l),
+    }
+}
+
+/// One phase's distributions.
+struct Phase {
+    bare: LoopStats,
+    control: LoopStats,
+}
+
+fn summary(s: &LoopStats) -> serde_json::Value {
+    serde_json::json!({
+        "ticks": s.ticks,
+        "period_error_p50_us": s.quantile_us(0.5),
+        "period_error_p99_us": s.quantile_us(0.99),
+        "period_error_p9999_us": s.quantile_us(0.9999),
+        "period_error_max_us": s.max_error_secs * 1e6,
+        "missed_periods": s.missed_periods,
+    })
+}
+
+/// Ratio of the control loop's quantile to the bare loop's (both are bin upper edges, ≥ 1 µs).
+fn ratio(p: &Phase, q: f64) -> f64 {
+    p.control.quantile_us(q) / p.bare.quantile_us(q).max(1.0)
+}
+
+fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
+    let robot = crate::files::robot_config(a.robot.as_deref())?;
+    if a.rounds == 0 {
+        anyhow::bail!("--rounds must be at least 1");
+    }
+    let ticks = (a.round_secs * robot.rate_hz).round() as u64;
+    let setup = SessionSetup {
+        robot: robot.clone(),
+        protocol: Protocol::seed000(),
+        patient: PatientConfig::builtin("healthy")?,
+        stage: Stage::ActiveAssistive,
+        duration_secs: a.round_secs,
+        seed: 1,
+        patient_pseudonym: "bench".into(),
+        faults: Vec::new(),
+    };
+    // Check the setup once here, so the measuring thread cannot fail half-way.
+    setup.sim_core().context("cannot start the simulator")?;
+    let rounds = a.rounds;
+    let worker = std::thread::Builder::new()
+        .name("tonus-control".into())
+        .spawn(move || {
+            let priority = request_realtime_priority();
+            let period = 1.0 / setup.robot.rate_hz;
+            let spin = setup.robot.timing.spin_secs;
+            let mut phases = Vec::new();
+            for loaded in [false, true] {
+                let load = loaded.then(BusyLoad::start);
+                let mut phase = Phase { bare: LoopStats::default(), control: LoopStats::default() };
+                for _ in 0..rounds {
+                    phase.bare.merge(&run_bare(MonotonicClock::new(), period, spin, ticks));
+                    phase.control.merge(&control_round(&setup, ticks));
+                }
+                drop(load);
+                phases.push(phase);
+            }
+            (phases, priority)
+        })
+        .context("cannot start the benchmark thread")?;
+    let (phases, priority) = worker.join().map_err(|_| anyhow::anyhow!("the benchmark thread panicked"))?;
+    let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let priority_text = match &priority {
+        Priority::RealTime => "SCHED_FIFO".to_owned(),
+        Priority::Normal(why) => format!("normal ({why})"),
+    };
+    if a.json {
+        let phase_json = |p: &Phase| {
+            serde_json::json!({
+                "bare": summary(&p.bare),
+                "control": summary(&p.control),
+                "ratio_p50": ratio(p, 0.5),
+                "ratio_p99": ratio(p, 0.99),
+            })
+        };
+        super::print_json(&serde_json::json!({
+            "rate_hz": robot.rate_hz,
+            "rounds": rounds,
+            "round_secs": a.round_secs,
+            "cpus": cpus,
+            "priority": priority_text,
+            "alone": phase_json(&phases[0]),
+            "loaded": phase_json(&phases[1]),
+        }));
+    } else {
+        println!(
+            "loop jitter at {:.0} Hz, {rounds} alternating rounds of {:.1} s each, {cpus} CPUs, priority {priority_text}",
+            robot.rate_hz, a.round_secs
+        );
+        println!("phase    loop        ticks   p50 µs   p99 µs   p99.99 µs    max µs   missed");
+        for (name, p) in ["alone", "loaded"].iter().zip(&phases) {
+            for (kind, s) in [("bare", &p.bare), ("control", &p.control)] {
+                println!(
+                    "{name:<8} {kind:<8} {:>8} {:>8.0} {:>8.0} {:>11.0} {:>9.0} {:>8}",
+                    s.ticks,
+                    s.quantile_us(0.5),
+                    s.quantile_us(0.99),
+                    s.quantile_us(0.9999),
+                    s.max_error_secs * 1e6,
+                    s.missed_periods
+                );
+            }
+            println!("{name:<8} control/bare: p50 {:.2}×, p99 {:.2}× (target ≤ 1.2×)", ratio(p, 0.5), ratio(p, 0.99));
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One round of the real control loop over a fresh simulator; its timing statistics.
+fn control_round(setup: &SessionSetup, ticks: u64) -> LoopStats {
+    let Ok(core) = setup.sim_core() else { return LoopStats::default() };
+    let (_cmd_tx, commands) = bounded(16);
+    let (telemetry, _tel_rx) = bounded(1);
+    let (events, _ev_rx) = bounded(64);
+    let channels = LoopChannels { commands, telemetry, samples: None, events };
+    let robot = &setup.robot;
+    let l = ControlLoop::new(core, MonotonicClock::new(), &robot.timing, robot.rate_hz, Some(ticks), false, channels);
+    l.run_with_stats().1
+}
+
+/// A thread that keeps a core busy (arithmetic and memory traffic) until dropped.
+struct BusyLoad {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl BusyLoad {
+    fn start() -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("tonus-bench-load".into())
+            .spawn(move || {
+                let mut buf = vec![0_u64; 1 << 20];
+                let mut x = 1_u64;
+                while !flag.load(Ordering::Relaxed) {
+                    for (i, v) in buf.iter_mut().enumerate().step_by(7) {
+                        x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(i as u64);
+                        *v ^= x;
+                    }
+                }
+                std::hint::black_box(&buf);
+            })
+            .ok();
+        Self { stop, thread }
+    }
+}
+
+impl Drop for BusyLoad {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
