@@ -124,6 +124,10 @@ pub struct Controller {
     last_q_cmd: Option<JointAngles>,
     /// Rotation from (movement, cross) coordinates to the robot frame.
     path_frame: Mat2,
+    /// Paused: the target's clock stops and the command holds still.
+    held: bool,
+    /// Time spent paused, s: the target runs on `t − paused_secs`.
+    paused_secs: f64,
 }
 
 impl Controller {
@@ -157,6 +161,8 @@ impl Controller {
             movement_dir: protocol.trajectory.movement_dir(),
             last_q_cmd: None,
             path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
+            held: false,
+            paused_secs: 0.0,
         };
         c.last_terms = c.stage_terms(stage);
         c
@@ -202,6 +208,36 @@ impl Controller {
         self.command_params = p;
     }
 
+    /// Pauses (`true`) or resumes the exercise: while paused the target stops where it is and
+    /// the command holds still (with the stage's stiffness); on resume both carry on from there.
+    pub const fn set_paused(&mut self, paused: bool) {
+        self.held = paused;
+    }
+
+    /// Whether the exercise is paused.
+    #[must_use]
+    pub const fn paused(&self) -> bool {
+        self.held
+    }
+
+    /// The mechanical stiffness in force, N/m.
+    #[must_use]
+    pub const fn mech_stiffness_n_per_m(&self) -> f64 {
+        self.mech_stiffness_n_per_m
+    }
+
+    /// The stage stiffness table in force.
+    #[must_use]
+    pub const fn stage_stiffness(&self) -> &StageStiffnessTable {
+        &self.stage_stiffness
+    }
+
+    /// The command creation parameters in force.
+    #[must_use]
+    pub const fn command_params(&self) -> &CommandParams {
+        &self.command_params
+    }
+
     /// The target trajectory.
     #[must_use]
     pub const fn trajectory(&self) -> &Trajectory {
@@ -214,6 +250,44 @@ impl Controller {
         let k = self.stage_stiffness.get(stage);
         let load = if stage == Stage::Resistive { 1.0 } else { 0.0 };
         StageTerms { movement_n_per_m: k.movement_n_per_m, cross_n_per_m: k.cross_n_per_m, load }
+    }
+
+    /// The command, stage terms and blend of this tick when not paused: the stage's command
+    /// generator, blended with the previous stage's during a ramp.
+    fn next_command(
+        &mut self,
+        params: &CommandParams,
+        cmd_in: &CommandInputs,
+        dt_secs: f64,
+    ) -> (Command, StageTerms, f64) {
+        let new_cmd = self.current.update(params, cmd_in, dt_secs);
+        let new_terms = self.stage_terms(self.current.stage());
+        let (command, terms, blend) = match self.transition {
+            None => (new_cmd, new_terms, 1.0),
+            Some(mut tr) => {
+                let w = tr.ramp.advance(dt_secs);
+                let old_cmd = tr.from.update(params, cmd_in, dt_secs);
+                let last = self.last_command;
+                let offset = *tr.offset.get_or_insert(Command {
+                    position_m: last.position_m - old_cmd.position_m,
+                    velocity_m_per_s: last.velocity_m_per_s - old_cmd.velocity_m_per_s,
+                });
+                let old_terms = tr.from_terms;
+                self.transition = Some(tr);
+                let cmd = Command {
+                    position_m: (old_cmd.position_m + offset.position_m) * (1.0 - w) + new_cmd.position_m * w,
+                    velocity_m_per_s: (old_cmd.velocity_m_per_s + offset.velocity_m_per_s) * (1.0 - w)
+                        + new_cmd.velocity_m_per_s * w,
+                };
+                (cmd, old_terms.lerp(new_terms, w), w)
+            }
+        };
+        if self.transition.is_some_and(|t| t.ramp.is_done()) {
+            self.transition = None;
+            // The finished stage now owns the command: carry on from the blended value.
+            self.current = CommandGenerator::new(self.current.stage(), command.position_m);
+        }
+        (command, terms, blend)
     }
 
     /// One control step.
@@ -247,40 +321,23 @@ impl Controller {
         self.last_tip_m = Some(tip);
         let vel = self.tip_velocity_m_per_s;
         let u = self.movement_dir;
-        let target = self.trajectory.at_along(input.t_secs, u);
+        if self.held {
+            self.paused_secs += dt_secs;
+        }
+        let target = self.trajectory.at_along(input.t_secs - self.paused_secs, u);
         let params = self.command_params;
 
         let force_alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * params.force_filter_hz));
         self.filtered_force_n += (input.force_n - self.filtered_force_n) * force_alpha;
         let force = self.filtered_force_n;
         let cmd_in = CommandInputs { target, force_n: force, tip_m: tip, tip_velocity_m_per_s: vel, movement_dir: u };
-        let new_cmd = self.current.update(&params, &cmd_in, dt_secs);
-        let new_terms = self.stage_terms(self.current.stage());
-        let (command, terms, blend) = match self.transition {
-            None => (new_cmd, new_terms, 1.0),
-            Some(mut tr) => {
-                let w = tr.ramp.advance(dt_secs);
-                let old_cmd = tr.from.update(&params, &cmd_in, dt_secs);
-                let last = self.last_command;
-                let offset = *tr.offset.get_or_insert(Command {
-                    position_m: last.position_m - old_cmd.position_m,
-                    velocity_m_per_s: last.velocity_m_per_s - old_cmd.velocity_m_per_s,
-                });
-                let old_terms = tr.from_terms;
-                self.transition = Some(tr);
-                let cmd = Command {
-                    position_m: (old_cmd.position_m + offset.position_m) * (1.0 - w) + new_cmd.position_m * w,
-                    velocity_m_per_s: (old_cmd.velocity_m_per_s + offset.velocity_m_per_s) * (1.0 - w)
-                        + new_cmd.velocity_m_per_s * w,
-                };
-                (cmd, old_terms.lerp(new_terms, w), w)
-            }
+        let (command, terms, blend) = if self.held {
+            // Paused: hold the command where it is; a stage ramp waits too.
+            let hold = Command { position_m: self.last_command.position_m, velocity_m_per_s: Vec2::ZERO };
+            (hold, self.last_terms, self.output.stage_blend)
+        } else {
+            self.next_command(&params, &cmd_in, dt_secs)
         };
-        if self.transition.is_some_and(|t| t.ramp.is_done()) {
-            self.transition = None;
-            // The finished stage now owns the command: carry on from the blended value.
-            self.current = CommandGenerator::new(self.current.stage(), command.position_m);
-        }
         self.last_command = command;
         self.last_terms = terms;
         // The relay of eq. 12 makes the command velocity jump; smooth it before it meets the

@@ -117,6 +117,9 @@ pub trait Device {
     /// # Errors
     /// [`DeviceError::NotActive`] unless active; link failures.
     fn write(&mut self, pressures_pa: &[f64; 6], now_secs: f64) -> Result<(), DeviceError>;
+    /// The exercise was paused or resumed (the simulator stops its patient's target; a real
+    /// robot has nothing to do).
+    fn set_paused(&mut self, _paused: bool) {}
     /// Link accounting (zero for in-process devices).
     fn link_stats(&self) -> LinkStats {
         LinkStats::default()
@@ -279,6 +282,10 @@ impl Device for SimDevice {
     fn on_deactivate(&mut self) -> Result<(), DeviceError> {
         self.sim.write([self.safe_pressure_pa; 6]);
         Ok(())
+    }
+
+    fn set_paused(&mut self, paused: bool) {
+        self.sim.set_target_paused(paused);
     }
 
     fn read(&mut self, _now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {

@@ -33,7 +33,7 @@ pub struct SegmentMetrics {
     pub samples: usize,
 }
 
-#[derive(Default)]
+#[derive(Clone, Copy, Debug, Default)]
 struct Acc {
     n: usize,
     dist: f64,
@@ -74,24 +74,56 @@ impl Acc {
 /// of the movement direction, `dt_secs` the sample period.
 #[must_use]
 pub fn segment_metrics(samples: &[Sample], movement_dir: Vec2, dt_secs: f64) -> Vec<SegmentMetrics> {
-    let u = movement_dir;
-    let n = u.perp();
-    let mut out = Vec::new();
-    let mut i = 0;
-    while i < samples.len() {
-        let stage = samples[i].stage;
-        let start = samples[i].t_secs;
-        let mut acc = Acc::default();
-        let mut j = i;
-        while j < samples.len() && samples[j].stage == stage {
-            acc.add(&samples[j], u, n);
-            j += 1;
-        }
-        let duration = samples[j - 1].t_secs - start + dt_secs;
-        out.push(acc.finish(stage, start, duration));
-        i = j;
+    let mut t = SegmentTracker::new(movement_dir, dt_secs);
+    for s in samples {
+        t.push(s);
     }
-    out
+    t.segments()
+}
+
+/// The same metrics, kept up to date one sample at a time (the live console).
+#[derive(Clone, Debug, Default)]
+pub struct SegmentTracker {
+    u: Vec2,
+    dt_secs: f64,
+    done: Vec<SegmentMetrics>,
+    current: Option<(Stage, f64, f64, Acc)>,
+}
+
+impl SegmentTracker {
+    /// A tracker for a path along `movement_dir` sampled every `dt_secs`.
+    #[must_use]
+    pub fn new(movement_dir: Vec2, dt_secs: f64) -> Self {
+        Self { u: movement_dir, dt_secs, done: Vec::new(), current: None }
+    }
+
+    /// Adds a sample; a new stage starts a new segment.
+    pub fn push(&mut self, s: &Sample) {
+        match &mut self.current {
+            Some((stage, _, last, acc)) if *stage == s.stage => {
+                *last = s.t_secs;
+                acc.add(s, self.u, self.u.perp());
+            }
+            _ => {
+                if let Some((stage, start, last, acc)) = self.current.take() {
+                    self.done.push(acc.finish(stage, start, last - start + self.dt_secs));
+                }
+                let mut acc = Acc::default();
+                acc.add(s, self.u, self.u.perp());
+                self.current = Some((s.stage, s.t_secs, s.t_secs, acc));
+            }
+        }
+    }
+
+    /// Every segment so far, the running one last.
+    #[must_use]
+    pub fn segments(&self) -> Vec<SegmentMetrics> {
+        let mut out = self.done.clone();
+        if let Some((stage, start, last, acc)) = &self.current {
+            out.push(acc.finish(*stage, *start, last - start + self.dt_secs));
+        }
+        out
+    }
 }
 
 #[cfg(test)]

@@ -8,9 +8,12 @@
 //! Time comes from a [`Clock`]: [`MonotonicClock`] for real runs, [`SimClock`] for tests, with
 //! stalls injected on purpose.
 
+use crate::command::CommandParams;
 use crate::device::{Device, LinkStats};
+use crate::math::Mat2;
 use crate::safety::Trip;
 use crate::session::Sample;
+use crate::stage::DirectionalStiffness;
 use crate::stage::Stage;
 use crate::tick::TickCore;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
@@ -110,8 +113,46 @@ pub enum RuntimeCommand {
     Heartbeat,
     /// Set the mechanical stiffness, N/m.
     SetMechStiffness(f64),
+    /// Set one stage's control stiffness along and across the path.
+    SetStageStiffness(Stage, DirectionalStiffness),
+    /// Set the command creation parameters (`v_max`, dead band, law, force filter).
+    SetCommandParams(CommandParams),
+    /// Pause the exercise: the target stops, the command holds still.
+    Pause,
+    /// Resume a paused exercise.
+    Resume,
     /// End the loop.
     Stop,
+}
+
+/// A parameter that can be edited while the loop runs (for events and the session record).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Param {
+    /// Mechanical stiffness, N/m.
+    MechStiffness,
+    /// A stage's control stiffness along the path, N/m.
+    MovementStiffness(Stage),
+    /// A stage's control stiffness across the path, N/m.
+    CrossStiffness(Stage),
+    /// Largest command speed, m/s.
+    VMax,
+    /// Force dead band, N.
+    DeadBand,
+}
+
+impl Param {
+    /// The name recorded in the session (`mech_stiffness_n_per_m`,
+    /// `active_assistive.movement_n_per_m`, `v_max_m_per_s`, `dead_band_n`, …).
+    #[must_use]
+    pub fn name(self) -> String {
+        match self {
+            Self::MechStiffness => "mech_stiffness_n_per_m".into(),
+            Self::MovementStiffness(s) => format!("{}.movement_n_per_m", s.name().replace('-', "_")),
+            Self::CrossStiffness(s) => format!("{}.cross_n_per_m", s.name().replace('-', "_")),
+            Self::VMax => "v_max_m_per_s".into(),
+            Self::DeadBand => "dead_band_n".into(),
+        }
+    }
 }
 
 /// What the loop reports besides samples.
@@ -131,6 +172,25 @@ pub enum LoopEvent {
         /// Loop time, s.
         at_secs: f64,
     },
+    /// A parameter took a new value.
+    ParameterChanged {
+        /// Loop time, s.
+        at_secs: f64,
+        /// Which.
+        param: Param,
+        /// New value, SI units.
+        value: f64,
+    },
+    /// The exercise was paused.
+    Paused {
+        /// Loop time, s.
+        at_secs: f64,
+    },
+    /// The exercise was resumed.
+    Resumed {
+        /// Loop time, s.
+        at_secs: f64,
+    },
 }
 
 /// A telemetry message (one per tick, dropped when the consumer is behind).
@@ -140,6 +200,23 @@ pub struct Telemetry {
     pub sample: Sample,
     /// Lateness of the tick, s.
     pub lateness_secs: f64,
+    /// The loop clock's reading at the tick (`Clock::now_secs`), s: a consumer holding a copy
+    /// of the clock measures its lag from it.
+    pub clock_secs: f64,
+    /// Control stiffness in force, N/m.
+    pub control_stiffness_n_per_m: Mat2,
+    /// Mechanical stiffness in force, N/m.
+    pub mech_stiffness_n_per_m: f64,
+    /// Blend of a stage change in progress (1 when none).
+    pub stage_blend: f64,
+    /// Whether the exercise is paused.
+    pub paused: bool,
+    /// The latched trip, if any.
+    pub trip: Option<Trip>,
+    /// Periods skipped after stalls so far.
+    pub missed_periods: u64,
+    /// Overruns so far.
+    pub overruns: u64,
 }
 
 /// Histogram of period errors: 1 µs bins up to 10 ms, then 1 ms bins up to 10 s.
@@ -290,6 +367,11 @@ impl<C: Clock> Pacer<C> {
     pub const fn period_secs(&self) -> f64 {
         self.period_secs
     }
+
+    /// The clock's present reading, s.
+    pub fn clock_secs(&self) -> f64 {
+        self.clock.now_secs()
+    }
 }
 
 /// The bare reference loop: the same pacing as the control loop, doing nothing, for `ticks`
@@ -411,11 +493,45 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                 }
                 RuntimeCommand::RequireHeartbeat => self.core.safety_mut().require_heartbeat(now),
                 RuntimeCommand::Heartbeat => self.core.safety_mut().heartbeat(now),
-                RuntimeCommand::SetMechStiffness(k) => self.core.controller_mut().set_mech_stiffness(k),
+                RuntimeCommand::SetMechStiffness(k) => {
+                    self.core.controller_mut().set_mech_stiffness(k);
+                    self.changed(now, Param::MechStiffness, k);
+                }
+                RuntimeCommand::SetStageStiffness(stage, s) => {
+                    self.core.controller_mut().set_stage_stiffness(stage, s);
+                    self.changed(now, Param::MovementStiffness(stage), s.movement_n_per_m);
+                    self.changed(now, Param::CrossStiffness(stage), s.cross_n_per_m);
+                }
+                RuntimeCommand::SetCommandParams(p) => {
+                    let old = *self.core.controller().command_params();
+                    self.core.controller_mut().set_command_params(p);
+                    if (old.v_max_m_per_s - p.v_max_m_per_s).abs() > 0.0 {
+                        self.changed(now, Param::VMax, p.v_max_m_per_s);
+                    }
+                    if (old.dead_band_n - p.dead_band_n).abs() > 0.0 {
+                        self.changed(now, Param::DeadBand, p.dead_band_n);
+                    }
+                }
+                RuntimeCommand::Pause | RuntimeCommand::Resume => {
+                    let pause = cmd == RuntimeCommand::Pause;
+                    if pause != self.core.controller().paused() {
+                        self.core.set_paused(pause);
+                        let e = if pause {
+                            LoopEvent::Paused { at_secs: now }
+                        } else {
+                            LoopEvent::Resumed { at_secs: now }
+                        };
+                        let _ = self.channels.events.try_send(e);
+                    }
+                }
                 RuntimeCommand::Stop => return false,
             }
         }
         true
+    }
+
+    fn changed(&self, at_secs: f64, param: Param, value: f64) {
+        let _ = self.channels.events.try_send(LoopEvent::ParameterChanged { at_secs, param, value });
     }
 
     /// Runs until the end condition; returns the report. Nothing in a normal tick allocates.
@@ -442,7 +558,22 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             {
                 self.dropped_samples += 1;
             }
-            match self.channels.telemetry.try_send(Telemetry { sample: outcome.sample, lateness_secs: lateness }) {
+            let out = self.core.output();
+            let controller = self.core.controller();
+            let stats = self.pacer.stats();
+            let telemetry = Telemetry {
+                sample: outcome.sample,
+                lateness_secs: lateness,
+                clock_secs: self.pacer.clock_secs(),
+                control_stiffness_n_per_m: out.control_stiffness_n_per_m,
+                mech_stiffness_n_per_m: controller.mech_stiffness_n_per_m(),
+                stage_blend: out.stage_blend,
+                paused: controller.paused(),
+                trip: self.core.safety().tripped(),
+                missed_periods: stats.missed_periods,
+                overruns: stats.overruns,
+            };
+            match self.channels.telemetry.try_send(telemetry) {
                 Ok(()) | Err(TrySendError::Disconnected(_)) => {}
                 Err(TrySendError::Full(_)) => self.dropped_telemetry += 1,
             }

@@ -86,6 +86,13 @@ impl<D: Device> TickCore<D> {
         self.device_errors
     }
 
+    /// Pauses or resumes the exercise: the controller holds its command and the target stops
+    /// (also the simulator's, for its virtual patient). The supervisor keeps watching.
+    pub fn set_paused(&mut self, paused: bool) {
+        self.controller.set_paused(paused);
+        self.device.set_paused(paused);
+    }
+
     /// Changes stage (bumpless).
     pub fn set_stage(&mut self, stage: Stage) {
         self.controller.set_stage(stage);

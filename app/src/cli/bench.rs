@@ -30,6 +30,22 @@ pub struct BenchArgs {
 pub enum BenchWhat {
     /// Loop jitter: bare reference loop vs the control loop, alone and with a busy core.
     Loop(LoopBenchArgs),
+    /// Console frame time with 60 s of 1 kHz traces, and telemetry lag in a live session.
+    Gui(GuiBenchArgs),
+}
+
+/// Arguments of `tonus bench gui`.
+#[derive(Debug, Args)]
+pub struct GuiBenchArgs {
+    /// Seconds of the live simulated session.
+    #[arg(long, default_value_t = 10.0, value_parser = super::positive)]
+    pub live_secs: f64,
+    /// Frames drawn with the recorded minute on screen.
+    #[arg(long, default_value_t = 300)]
+    pub frames: u32,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `tonus bench loop`.
@@ -57,6 +73,29 @@ pub struct LoopBenchArgs {
 pub fn run(a: &BenchArgs) -> Result<ExitCode> {
     match &a.what {
         BenchWhat::Loop(l) => bench_loop(l),
+        BenchWhat::Gui(g) => {
+            let v = super::bench_gui::bench_gui(g.live_secs, g.frames)?;
+            if g.json {
+                super::print_json(&v);
+            } else {
+                let f = |k: &str, q: &str| v[k][q].as_f64().unwrap_or(f64::NAN);
+                println!(
+                    "frame CPU time, 60 s of 1 kHz traces on screen: p50 {:.2} ms, p95 {:.2} ms, max {:.2} ms (target p95 ≤ 4 ms)",
+                    f("static_60s_traces", "p50_ms"),
+                    f("static_60s_traces", "p95_ms"),
+                    f("static_60s_traces", "max_ms")
+                );
+                println!(
+                    "live session at 60 fps: frame p50 {:.2} ms, p95 {:.2} ms; telemetry lag p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms (target p99 ≤ 20 ms)",
+                    f("live", "p50_ms"),
+                    f("live", "p95_ms"),
+                    f("telemetry_lag", "p50_ms"),
+                    f("telemetry_lag", "p99_ms"),
+                    f("telemetry_lag", "max_ms")
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 

@@ -2,6 +2,7 @@
 //! problem on bad input, and prints machine-readable results with `--json`.
 
 mod bench;
+mod bench_gui;
 mod ellipse;
 mod emulate;
 mod experiment;
@@ -24,9 +25,55 @@ pub const EXIT_TRIPPED: u8 = 3;
 #[derive(Debug, Parser)]
 #[command(name = "tonus", version, about, allow_negative_numbers = true)]
 pub struct Cli {
-    /// What to do.
+    /// What to do. With none, the therapist console opens.
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// The console's options (used when no subcommand is given).
+    #[command(flatten)]
+    pub console: ConsoleArgs,
+}
+
+/// Options of the therapist console (`tonus` with no subcommand).
+#[derive(Debug, clap::Args)]
+pub struct ConsoleArgs {
+    /// Device: `sim` (the built-in simulator) or `udp://HOST:PORT`.
+    #[arg(long, default_value = "sim")]
+    pub device: String,
+    /// Virtual patient of the simulator: none, healthy, impaired.
+    #[arg(long, default_value = "healthy")]
+    pub patient: String,
+    /// Patient pseudonym for the recordings.
+    #[arg(long, default_value = "P-000")]
+    pub pseudonym: String,
+    /// Robot config (RON). Default: the shipped simulator.
+    #[arg(long)]
+    pub robot: Option<std::path::PathBuf>,
+    /// Folder the sessions are saved to.
+    #[arg(long, default_value = "sessions")]
+    pub sessions: std::path::PathBuf,
+    /// Simulator seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
+    use anyhow::Context;
+    let device = match parse_device(&a.device)? {
+        None => crate::gui::DeviceChoice::Simulator,
+        Some(addr) => crate::gui::DeviceChoice::Udp(addr),
+    };
+    control_core::config::PatientConfig::builtin(&a.patient).context("--patient")?;
+    let cfg = crate::gui::GuiConfig {
+        device,
+        robot: crate::files::robot_config(a.robot.as_deref())?,
+        protocol: control_core::config::Protocol::seed000(),
+        patient: a.patient.clone(),
+        seed: a.seed,
+        pseudonym: a.pseudonym.clone(),
+        sessions_dir: a.sessions.clone(),
+    };
+    crate::gui::run(cfg)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 /// The subcommands.
@@ -66,10 +113,7 @@ where
         }
     };
     let result = match cli.command {
-        None => {
-            print_overview();
-            Ok(ExitCode::SUCCESS)
-        }
+        None => console(&cli.console),
         Some(Command::Simulate(a)) => simulate::run(&a),
         Some(Command::Report(a)) => report::run(&a),
         Some(Command::Ellipse(a)) => ellipse::run(&a),
@@ -86,19 +130,6 @@ where
             ExitCode::from(EXIT_BAD_INPUT)
         }
     }
-}
-
-fn print_overview() {
-    println!("Tonus {}: therapist console and control core for robot-assisted arm therapy.", env!("CARGO_PKG_VERSION"));
-    println!();
-    println!("The therapist console (GUI) is not built yet; the simulator and the tools are:");
-    println!(
-        "  tonus simulate --stage active-assistive --patient healthy --duration 100 --fast --out sessions/demo.tonus"
-    );
-    println!("  tonus report sessions/demo.tonus");
-    println!("  tonus ellipse --l1 0.3 --l2 0.3 --theta1 0.2 --theta2 1.6 --muscle 6,1.3,6");
-    println!();
-    println!("Run `tonus --help` or `tonus <command> --help` for every option.");
 }
 
 /// A flag that SIGINT and SIGTERM set: long commands poll it and end cleanly.

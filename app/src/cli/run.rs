@@ -14,7 +14,7 @@ use control_core::runtime::{
 };
 use control_core::safety::SafetySupervisor;
 use control_core::session::SessionHeader;
-use control_core::session::{Event, EventKind, Sample};
+use control_core::session::{Event, Sample};
 use control_core::stage::Stage;
 use control_core::tick::TickCore;
 use crossbeam_channel::bounded;
@@ -189,29 +189,10 @@ fn session_events(
     report: &control_core::runtime::LoopReport,
     interrupted: bool,
 ) -> Vec<Event> {
-    let mut events = vec![Event { t_secs: 0.0, kind: EventKind::Started }];
-    let mut from = setup.stage;
+    let mut log =
+        crate::events::EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs);
     for e in event_rx.try_iter() {
-        events.push(match e {
-            LoopEvent::StageChanged { at_secs, stage } => {
-                let s = setup.protocol.stage_stiffness.get(stage);
-                let ev = EventKind::StageChange {
-                    from,
-                    to: stage,
-                    movement_n_per_m: s.movement_n_per_m,
-                    cross_n_per_m: s.cross_n_per_m,
-                    ramp_secs: setup.protocol.stage_ramp_secs,
-                };
-                from = stage;
-                Event { t_secs: at_secs, kind: ev }
-            }
-            LoopEvent::Tripped(t) => {
-                Event { t_secs: t.at_secs, kind: EventKind::Trip { cause: t.cause.name().into(), detail: t.detail() } }
-            }
-            LoopEvent::Reset { at_secs } => {
-                Event { t_secs: at_secs, kind: EventKind::Note { text: "trip reset".into() } }
-            }
-        });
+        log.push(&e);
     }
     let end_time = report.ticks as f64 / report.rate_hz;
     let reason = match (report.trip, interrupted) {
@@ -219,8 +200,7 @@ fn session_events(
         (None, true) => "interrupted".into(),
         (None, false) => "duration reached".into(),
     };
-    events.push(Event { t_secs: end_time, kind: EventKind::Ended { reason } });
-    events
+    log.finish(end_time, &reason)
 }
 
 /// Prints the run's summary (JSON with `--json`).

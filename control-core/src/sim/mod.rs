@@ -63,6 +63,8 @@ pub struct Simulator {
     phase_step: Vec2,
     /// The identification probe, when attached: it holds the handle instead of the patient.
     probe: Option<probe::ProbeConfig>,
+    /// The exercise is paused: the target the virtual patient sees stands still.
+    target_paused: bool,
 }
 
 fn quantize(v: f64, step: f64) -> f64 {
@@ -99,6 +101,7 @@ impl Simulator {
             phase: Vec2::new(1.0, 0.0),
             phase_step: Vec2::from_angle(trajectory.omega_rad_per_s * dt_secs),
             probe: None,
+            target_paused: false,
         })
     }
 
@@ -124,6 +127,11 @@ impl Simulator {
     /// force acts on the handle instead of the patient's.
     pub const fn attach_probe(&mut self, probe: probe::ProbeConfig) {
         self.probe = Some(probe);
+    }
+
+    /// Stops (`true`) or restarts the target the virtual patient follows (a paused exercise).
+    pub const fn set_target_paused(&mut self, paused: bool) {
+        self.target_paused = paused;
     }
 
     /// Tells the virtual patient the stage (what the therapist says to the patient).
@@ -184,8 +192,10 @@ impl Simulator {
             velocity_m_per_s: self.movement_dir * (tr.amplitude_m * tr.omega_rad_per_s * c),
         };
         let (z, w) = (self.phase, self.phase_step);
-        let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
-        self.phase = turned * (1.5 - 0.5 * turned.dot(turned));
+        if !self.target_paused {
+            let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
+            self.phase = turned * (1.5 - 0.5 * turned.dot(turned));
+        }
         self.last_patient = match &self.probe {
             Some(p) => {
                 let f = p.force_n(self.t_secs(), tip, vel);

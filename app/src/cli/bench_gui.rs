@@ -1,0 +1,109 @@
+//! `tonus bench gui`: the console's frame time with 60 s of 1 kHz traces on screen, and the
+//! telemetry lag from control tick to drawn frame in a live simulated session. Headless: egui
+//! runs and tessellates each frame on the CPU exactly as in the window, without a GPU.
+
+use crate::gui::{GuiConfig, TherapistApp, theme};
+use anyhow::{Context, Result};
+use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::runtime::LoopStats;
+use control_core::session::Sample;
+use control_core::stage::Stage;
+use std::time::{Duration, Instant};
+
+/// Runs one headless frame of `app` in `ctx` at `size` and returns its CPU time, s.
+fn frame(ctx: &egui::Context, app: &mut TherapistApp, size: egui::Vec2, t_secs: f64) -> f64 {
+    let start = Instant::now();
+    let input = egui::RawInput {
+        screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, size)),
+        time: Some(t_secs),
+        ..Default::default()
+    };
+    let out = ctx.run_ui(input, |ui| app.ui(ui));
+    let prims = ctx.tessellate(out.shapes, out.pixels_per_point);
+    std::hint::black_box(prims);
+    start.elapsed().as_secs_f64()
+}
+
+fn quantiles_ms(s: &LoopStats) -> serde_json::Value {
+    serde_json::json!({
+        "frames": s.ticks,
+        "p50_ms": s.quantile_us(0.5) / 1000.0,
+        "p95_ms": s.quantile_us(0.95) / 1000.0,
+        "p99_ms": s.quantile_us(0.99) / 1000.0,
+        "max_ms": s.max_error_secs * 1000.0,
+    })
+}
+
+/// 60 s of a simulated active-assistive session.
+fn recorded_minute() -> Result<Vec<Sample>> {
+    let cfg = GuiConfig::simulator();
+    let setup = SessionSetup {
+        robot: cfg.robot,
+        protocol: cfg.protocol,
+        patient: control_core::config::PatientConfig::builtin("healthy")?,
+        stage: Stage::ActiveAssistive,
+        duration_secs: 60.0,
+        seed: 1,
+        patient_pseudonym: "bench".into(),
+        faults: Vec::new(),
+    };
+    let mut runner = HeadlessRunner::new(setup).context("simulator")?;
+    let mut samples = Vec::with_capacity(60_000);
+    while let Some(s) = runner.step() {
+        samples.push(s);
+    }
+    Ok(samples)
+}
+
+/// Runs the benchmark; returns the JSON summary.
+///
+/// # Errors
+/// When the simulator or a live session cannot start.
+pub fn bench_gui(live_secs: f64, frames: u32) -> Result<serde_json::Value> {
+    let size = egui::vec2(1600.0, 960.0);
+    // 1. Frame time with a full minute of traces on screen (60 s window).
+    let ctx = egui::Context::default();
+    theme::apply(&ctx);
+    let mut app = TherapistApp::new(GuiConfig::simulator());
+    let samples = recorded_minute()?;
+    app.show_samples(&samples, control_core::Mat2::diag(20.0, 400.0));
+    app.set_window_secs(60.0);
+    let mut static_frames = LoopStats::default();
+    for i in 0..frames {
+        static_frames.record(frame(&ctx, &mut app, size, f64::from(i) / 60.0));
+    }
+    // 2. A live simulated session at 60 frames per second: frame time and telemetry lag.
+    let ctx = egui::Context::default();
+    theme::apply(&ctx);
+    let dir = std::env::temp_dir().join(format!("tonus-bench-gui-{}", std::process::id()));
+    let mut cfg = GuiConfig::simulator();
+    cfg.sessions_dir.clone_from(&dir);
+    let mut app = TherapistApp::new(cfg);
+    app.set_duration_secs(live_secs + 5.0);
+    app.set_window_secs(60.0);
+    app.start();
+    anyhow::ensure!(app.is_running(), "the live session did not start: {:?}", app.notice());
+    let start = Instant::now();
+    let mut live_frames = LoopStats::default();
+    let mut next = start;
+    while start.elapsed().as_secs_f64() < live_secs {
+        live_frames.record(frame(&ctx, &mut app, size, start.elapsed().as_secs_f64()));
+        next += Duration::from_micros(16_667);
+        if let Some(wait) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+    }
+    let lag = app.lag_stats().clone();
+    app.stop();
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(serde_json::json!({
+        "static_60s_traces": quantiles_ms(&static_frames),
+        "live": quantiles_ms(&live_frames),
+        "telemetry_lag": {
+            "frames": lag.ticks,
+            "p50_ms": lag.quantile_us(0.5) / 1000.0,
+            "p99_ms": lag.quantile_us(0.99) / 1000.0,
+            "max_ms": lag.max_error_secs * 1000.0,
+        },
+    }))
+}

@@ -1,0 +1,306 @@
+//! A live session behind the console: the control thread (`tonus-control`, the runtime's
+//! `ControlLoop` over the simulator or the UDP device link) and the recorder thread
+//! (`tonus-recorder`, writing every sample to the session file). The console talks to them only
+//! through bounded channels: commands in with `try_send`, telemetry and events out, drained with
+//! `try_recv` for a bounded time per frame. Nothing here blocks the control thread.
+
+use crate::events::EventLog;
+use crate::files::SessionFile;
+use anyhow::{Context, Result};
+use control_core::controller::Controller;
+use control_core::device::Device;
+use control_core::link::UdpDevice;
+use control_core::runner::SessionSetup;
+use control_core::runtime::{
+    Clock, ControlLoop, LoopChannels, LoopEvent, LoopReport, MonotonicClock, Priority, RuntimeCommand, Telemetry,
+    request_realtime_priority,
+};
+use control_core::safety::SafetySupervisor;
+use control_core::session::{Event, Sample};
+use control_core::tick::TickCore;
+use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Telemetry the console can fall behind by before messages are dropped (8 s at 1 kHz).
+pub const TELEMETRY_CAPACITY: usize = 8192;
+
+/// Where the robot is.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum DeviceChoice {
+    /// The built-in simulator, in real time.
+    Simulator,
+    /// A robot (or `tonus emulate`) over the UDP device link.
+    Udp(SocketAddr),
+}
+
+impl DeviceChoice {
+    /// How the status bar names it.
+    #[must_use]
+    pub fn label(&self) -> String {
+        match self {
+            Self::Simulator => "simulator".into(),
+            Self::Udp(a) => format!("udp://{a}"),
+        }
+    }
+}
+
+/// How a session ended.
+#[derive(Clone, Debug)]
+pub struct Ended {
+    /// The file it was saved to.
+    pub out: PathBuf,
+    /// The loop's report.
+    pub report: LoopReport,
+    /// The events recorded.
+    pub events: Vec<Event>,
+    /// Samples written.
+    pub samples: u64,
+}
+
+/// A running session.
+pub struct LiveSession {
+    commands: Sender<RuntimeCommand>,
+    telemetry: Receiver<Telemetry>,
+    events: Receiver<LoopEvent>,
+    control: Option<JoinHandle<(LoopReport, Priority)>>,
+    recorder: Option<JoinHandle<Result<SessionFile>>>,
+    log: EventLog,
+    clock: MonotonicClock,
+    out: PathBuf,
+    started: Instant,
+    disconnected: bool,
+    priority: Option<Priority>,
+}
+
+impl LiveSession {
+    /// Starts the control and recorder threads for `setup` on `device`, recording to `out`.
+    ///
+    /// # Errors
+    /// A setup the runner refuses (path, stiffness, duration), an unreachable device, or a file
+    /// that cannot be created.
+    pub fn start(setup: &SessionSetup, device: &DeviceChoice, out: &Path) -> Result<Self> {
+        let robot = &setup.robot;
+        let clock = MonotonicClock::new();
+        let (cmd_tx, cmd_rx) = bounded(256);
+        let (tel_tx, tel_rx) = bounded(TELEMETRY_CAPACITY);
+        let (sample_tx, sample_rx) = bounded::<Sample>(16_384);
+        let (event_tx, event_rx) = bounded(1024);
+        let channels = LoopChannels { commands: cmd_rx, telemetry: tel_tx, samples: Some(sample_tx), events: event_tx };
+        let max_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
+        let mut header = setup.header();
+        let control = match device {
+            DeviceChoice::Simulator => {
+                let core = setup.sim_core().context("cannot start the session")?;
+                let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), false, channels);
+                spawn_control(l)?
+            }
+            DeviceChoice::Udp(peer) => {
+                control_core::runner::check_path(
+                    robot,
+                    &setup.protocol.trajectory,
+                    setup.protocol.mech_stiffness_n_per_m,
+                )
+                .context("cannot start the session")?;
+                let mut dev = UdpDevice::connect(*peer, Duration::from_secs(2)).context("cannot reach the device")?;
+                dev.configure(robot).and_then(|()| dev.activate()).context("device lifecycle")?;
+                let controller = Controller::new(robot, &setup.protocol, setup.stage);
+                let core = TickCore::new(dev, controller, SafetySupervisor::new(robot, 0.0), 1.0 / robot.rate_hz);
+                header.device = device.label();
+                header.patient = None;
+                let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), false, channels);
+                spawn_control(l)?
+            }
+        };
+        let mut file = SessionFile::create(out, &header)?;
+        let recorder = std::thread::Builder::new()
+            .name("tonus-recorder".into())
+            .spawn(move || {
+                for s in &sample_rx {
+                    file.push(&s)?;
+                }
+                Ok(file)
+            })
+            .context("cannot start the recorder thread")?;
+        // The console is attached: from now on it must send heartbeats.
+        let _ = cmd_tx.try_send(RuntimeCommand::RequireHeartbeat);
+        Ok(Self {
+            commands: cmd_tx,
+            telemetry: tel_rx,
+            events: event_rx,
+            control: Some(control),
+            recorder: Some(recorder),
+            log: EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs),
+            clock,
+            out: out.to_owned(),
+            started: Instant::now(),
+            disconnected: false,
+            priority: None,
+        })
+    }
+
+    /// Sends a command without waiting; a command the loop cannot take (its queue is full or
+    /// it has ended) is dropped — the next heartbeat or edit will follow.
+    pub fn send(&self, cmd: RuntimeCommand) {
+        let _ = self.commands.try_send(cmd);
+    }
+
+    /// Receives telemetry for at most `budget` (or until none is waiting), handing each message
+    /// to `sink`; then the events, which go to the log and are returned.
+    pub fn drain(&mut self, budget: Duration, mut sink: impl FnMut(&Telemetry)) -> Vec<LoopEvent> {
+        let until = Instant::now() + budget;
+        loop {
+            match self.telemetry.try_recv() {
+                Ok(t) => sink(&t),
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => {
+                    self.disconnected = true;
+                    break;
+                }
+            }
+            if Instant::now() >= until {
+                break;
+            }
+        }
+        let new: Vec<LoopEvent> = self.events.try_iter().collect();
+        for e in &new {
+            self.log.push(e);
+        }
+        new
+    }
+
+    /// True once the control loop has ended by itself (duration reached).
+    #[must_use]
+    pub fn finished(&self) -> bool {
+        self.disconnected || self.control.as_ref().is_some_and(JoinHandle::is_finished)
+    }
+
+    /// The loop clock's reading now, s (compare with [`Telemetry::clock_secs`] for the lag).
+    #[must_use]
+    pub fn clock_secs(&self) -> f64 {
+        self.clock.now_secs()
+    }
+
+    /// The file being recorded.
+    #[must_use]
+    pub fn out(&self) -> &Path {
+        &self.out
+    }
+
+    /// Wall time since the start.
+    #[must_use]
+    pub fn elapsed(&self) -> Duration {
+        self.started.elapsed()
+    }
+
+    /// Whether the control thread got real-time priority (known once it ended).
+    #[must_use]
+    pub const fn priority(&self) -> Option<&Priority> {
+        self.priority.as_ref()
+    }
+
+    /// The events so far.
+    #[must_use]
+    pub fn events(&self) -> &[Event] {
+        self.log.events()
+    }
+
+    /// Adds a therapist note at loop time `at_secs`.
+    pub fn note(&mut self, at_secs: f64, text: &str) {
+        self.log.note(at_secs, text);
+    }
+
+    /// Stops the loop (if it still runs), waits for both threads and finishes the file.
+    ///
+    /// # Errors
+    /// When a thread panicked or the file could not be written.
+    pub fn stop(mut self, reason: &str) -> Result<Ended> {
+        let _ = self.commands.try_send(RuntimeCommand::Stop);
+        let (report, priority) = self
+            .control
+            .take()
+            .map(JoinHandle::join)
+            .transpose()
+            .map_err(|_| anyhow::anyhow!("the control thread panicked"))?
+            .context("the control thread is gone")?;
+        self.priority = Some(priority);
+        let file = self
+            .recorder
+            .take()
+            .map(JoinHandle::join)
+            .transpose()
+            .map_err(|_| anyhow::anyhow!("the recorder thread panicked"))?
+            .context("the recorder thread is gone")??;
+        for e in self.events.try_iter() {
+            self.log.push(&e);
+        }
+        let reason = match report.trip {
+            Some(t) if reason == "duration reached" => format!("safety trip: {}", t.cause.name()),
+            _ => reason.to_owned(),
+        };
+        let samples = file.samples();
+        let events = self.log.clone().finish(report.ticks as f64 / report.rate_hz, &reason);
+        file.finish(&events)?;
+        Ok(Ended { out: self.out.clone(), report, events, samples })
+    }
+}
+
+fn spawn_control<D: Device + Send + 'static>(
+    l: ControlLoop<D, MonotonicClock>,
+) -> Result<JoinHandle<(LoopReport, Priority)>> {
+    std::thread::Builder::new()
+        .name("tonus-control".into())
+        .spawn(move || {
+            let priority = request_realtime_priority();
+            let (report, _) = l.run();
+            (report, priority)
+        })
+        .context("cannot start the control thread")
+}
+
+/// A session file name in `dir`: `YYYY-MM-DD_HHMMSS_PSEUDONYM.session` (UTC).
+#[must_use]
+pub fn session_path(dir: &Path, pseudonym: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let (y, m, d) = civil_from_days(days.cast_signed());
+    let safe: String = pseudonym.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
+    dir.join(format!("{y:04}-{m:02}-{d:02}_{:02}{:02}{:02}_{safe}.session", rem / 3600, rem % 3600 / 60, rem % 60))
+}
+
+/// Days since 1970-01-01 to a civil date (H. Hinnant's algorithm).
+const fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (yoe + era * 400 + if m <= 2 { 1 } else { 0 }, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_dates_of_known_days() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        // 2026-12-13 is day 20 800 since the epoch (worked: 56 years incl. 14 leap days = 20 454
+        // days to 2026-01-01, plus 346 days to 13 December).
+        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
+        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
+    }
+
+    #[test]
+    fn session_file_names_are_safe() {
+        let p = session_path(Path::new("sessions"), "P 014/x");
+        let name = p.file_name().and_then(|n| n.to_str()).expect("name");
+        assert!(name.ends_with("_P_014_x.session"), "{name}");
+        assert!(p.starts_with("sessions"));
+    }
+}

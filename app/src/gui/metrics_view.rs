@@ -1,0 +1,58 @@
+//! Per-stage metrics of the session (SPEC §3.6): a table, and a bar chart comparing the stages
+//! run so far (mean distance and mean force along the movement direction, like seed 000
+//! Fig. 10 and 11).
+
+use super::panels::stage_title;
+use super::theme;
+use control_core::metrics::SegmentMetrics;
+use egui::RichText;
+use egui_plot::{Bar, BarChart, Legend, Plot};
+
+/// The table and the chart.
+pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {
+    ui.heading("This session, per stage");
+    if segments.is_empty() {
+        ui.label("No data yet.");
+        return;
+    }
+    egui::Grid::new("metrics").striped(true).num_columns(5).show(ui, |ui| {
+        for h in ["stage", "s", "error mm", "F move N", "F cross N"] {
+            ui.label(RichText::new(h).strong());
+        }
+        ui.end_row();
+        for s in segments {
+            ui.label(stage_title(s.stage));
+            ui.label(format!("{:.0}", s.duration_secs));
+            ui.label(format!("{:.1}", s.mean_distance_m * 1000.0));
+            ui.label(format!("{:.2}", s.mean_abs_force_movement_n));
+            ui.label(format!("{:.2}", s.mean_abs_force_cross_n));
+            ui.end_row();
+        }
+    });
+    let error: Vec<Bar> = segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| Bar::new(i as f64 - 0.2, s.mean_distance_m * 1000.0).width(0.35).name(stage_title(s.stage)))
+        .collect();
+    let force: Vec<Bar> = segments
+        .iter()
+        .enumerate()
+        .map(|(i, s)| Bar::new(i as f64 + 0.2, s.mean_abs_force_movement_n).width(0.35).name(stage_title(s.stage)))
+        .collect();
+    Plot::new("stage-bars")
+        .height(170.0)
+        .legend(Legend::default())
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .show_x(false)
+        .x_axis_formatter(|mark, _| {
+            let i = mark.value.round();
+            if (mark.value - i).abs() < 1e-6 && i >= 0.0 { format!("#{}", i as usize + 1) } else { String::new() }
+        })
+        .show(ui, |p| {
+            p.bar_chart(BarChart::new("error (mm)", error).color(theme::TARGET));
+            p.bar_chart(BarChart::new("force along (N)", force).color(theme::FORCE));
+        });
+    ui.label(RichText::new("bars: segment #1, #2, … in the order run").size(13.0));
+}

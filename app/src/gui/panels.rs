@@ -1,0 +1,403 @@
+//! The therapist window's layout: header, stage and parameter controls on the left, the
+//! workspace in the middle, the emergency stop, live numbers and per-stage metrics on the
+//! right, the plots and the status bar at the bottom, and the patient window.
+
+use super::app::{Notice, TherapistApp};
+use super::patient_view::{PatientScene, PatientState, patient_ui};
+use super::theme;
+use super::traces::Series;
+use super::workspace_view::{WorkspaceScene, workspace_ui};
+use control_core::runtime::RuntimeCommand;
+use control_core::stage::Stage;
+use egui::{Color32, Key, RichText};
+use egui_plot::{Line, Plot};
+use std::time::Instant;
+
+impl TherapistApp {
+    /// Draws the whole console (and runs [`TherapistApp::logic`] first).
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        let frame_start = Instant::now();
+        self.logic();
+        self.keys(ui.ctx());
+        egui::Panel::top("header").show(ui, |ui| self.header_ui(ui));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
+        egui::Panel::bottom("plots").resizable(false).exact_size(250.0).show(ui, |ui| self.plots_ui(ui));
+        egui::Panel::left("controls").resizable(false).exact_size(390.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.controls_ui(ui));
+        });
+        egui::Panel::right("side").resizable(false).exact_size(330.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui));
+        });
+        egui::CentralPanel::default().show(ui, |ui| self.workspace_panel_ui(ui));
+        self.reset_modal(ui.ctx());
+        if self.patient_window.open {
+            self.patient_viewport(ui.ctx());
+        }
+        if self.is_running() {
+            ui.ctx().request_repaint();
+        }
+        self.frame_times.record(frame_start.elapsed().as_secs_f64());
+    }
+
+    fn keys(&mut self, ctx: &egui::Context) {
+        let typing = ctx.egui_wants_keyboard_input();
+        let (escape, space, digits) = ctx.input(|i| {
+            let d = [Key::Num1, Key::Num2, Key::Num3, Key::Num4].map(|k| i.key_pressed(k));
+            (i.key_pressed(Key::Escape), i.key_pressed(Key::Space), d)
+        });
+        if escape || (space && !typing) {
+            self.emergency_stop();
+        }
+        if !typing {
+            for (pressed, stage) in digits.into_iter().zip(Stage::ALL) {
+                if pressed {
+                    self.select_stage(stage);
+                }
+            }
+        }
+    }
+
+    fn header_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.heading(RichText::new("Tonus").strong());
+            ui.separator();
+            ui.label(format!("patient {}", self.cfg.pseudonym));
+            ui.separator();
+            ui.label("protocol: tracking (seed 000)");
+            ui.separator();
+            let device = match self.cfg.device {
+                super::live::DeviceChoice::Simulator => format!("device: simulator, {}", self.patient),
+                ref d @ super::live::DeviceChoice::Udp(_) => format!("device: {}", d.label()),
+            };
+            ui.label(device);
+            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+                let mut open = self.patient_window.open;
+                if ui.checkbox(&mut open, "Show patient window").changed() {
+                    self.set_patient_window(open);
+                }
+                ui.separator();
+                if let Some(live) = &self.live {
+                    let secs = live.elapsed().as_secs();
+                    ui.label(
+                        RichText::new(format!("REC {:02}:{:02}", secs / 60, secs % 60)).color(theme::STOP_RED).strong(),
+                    );
+                }
+            });
+        });
+    }
+
+    fn controls_ui(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Stage");
+        for (i, stage) in Stage::ALL.into_iter().enumerate() {
+            let label = format!("{}  {}", i + 1, stage_title(stage));
+            let r = ui.add_sized(
+                [360.0, 34.0],
+                egui::Button::selectable(self.stage == stage, RichText::new(label).size(18.0)),
+            );
+            if r.clicked() {
+                self.select_stage(stage);
+            }
+        }
+        if let Some(t) = self.last.filter(|t| t.stage_blend < 1.0) {
+            ui.add(
+                egui::ProgressBar::new(t.stage_blend as f32).text(format!("ramping to {}", stage_title(self.stage))),
+            );
+        }
+        ui.add_space(8.0);
+        self.session_buttons_ui(ui);
+        ui.add_space(8.0);
+        super::params::parameters_ui(self, ui);
+    }
+
+    fn session_buttons_ui(&mut self, ui: &mut egui::Ui) {
+        ui.heading("Session");
+        ui.horizontal(|ui| {
+            let can_start = !self.is_running() && !self.is_latched();
+            if ui.add_enabled(can_start, egui::Button::new(RichText::new("Start").size(18.0))).clicked() {
+                self.start();
+            }
+            let paused = self.last.is_some_and(|t| t.paused);
+            let pause_label = if paused { "Resume" } else { "Pause" };
+            if ui.add_enabled(self.is_running(), egui::Button::new(RichText::new(pause_label).size(18.0))).clicked() {
+                self.toggle_pause();
+            }
+            if ui.add_enabled(self.is_running(), egui::Button::new(RichText::new("Stop").size(18.0))).clicked() {
+                self.stop();
+            }
+        });
+        if self.is_latched() && !self.is_running() {
+            ui.label(RichText::new("Start is locked until the safety trip is reset.").color(theme::STOP_RED));
+        }
+        match &self.notice {
+            Some(Notice::Info(s)) => {
+                ui.label(RichText::new(s).color(theme::OK_GREEN));
+            }
+            Some(Notice::Error(s)) => {
+                ui.label(RichText::new(s).color(theme::STOP_RED).strong());
+            }
+            None => {}
+        }
+    }
+
+    fn side_ui(&mut self, ui: &mut egui::Ui) {
+        let estop = egui::Button::new(RichText::new("EMERGENCY STOP").size(26.0).strong().color(Color32::WHITE))
+            .fill(theme::STOP_RED)
+            .min_size(egui::vec2(310.0, 84.0));
+        if ui.add(estop).clicked() {
+            self.emergency_stop();
+        }
+        ui.label(RichText::new("Space or Esc").size(14.0));
+        self.safety_ui(ui);
+        ui.separator();
+        self.live_numbers_ui(ui);
+        ui.separator();
+        super::metrics_view::metrics_ui(ui, &self.segments());
+    }
+
+    fn safety_ui(&mut self, ui: &mut egui::Ui) {
+        if let Some(t) = self.latched {
+            ui.label(
+                RichText::new(format!("STOPPED: {}", t.cause.plain_words())).size(18.0).strong().color(theme::STOP_RED),
+            );
+            ui.label(t.detail());
+        } else if self.estop_idle {
+            ui.label(RichText::new("STOPPED: emergency stop pressed").size(18.0).strong().color(theme::STOP_RED));
+        } else {
+            ui.label(RichText::new("Safety OK").size(18.0).color(theme::OK_GREEN));
+        }
+        if self.is_latched() && ui.button(RichText::new("Reset safety trip…").size(17.0)).clicked() {
+            self.request_reset();
+        }
+    }
+
+    fn live_numbers_ui(&self, ui: &mut egui::Ui) {
+        let (err, fm, fc) = self.last.map_or((f64::NAN, f64::NAN, f64::NAN), |t| {
+            let u = self.protocol.trajectory.movement_dir();
+            let s = t.sample;
+            ((s.tip_m - s.target_m).norm() * 1000.0, s.force_n.dot(u), s.force_n.dot(u.perp()))
+        });
+        let fmt = |v: f64, digits: usize| if v.is_finite() { format!("{v:.digits$}") } else { "—".into() };
+        theme::big_value(ui, "tracking error", &fmt(err, 1), "mm");
+        theme::big_value(ui, "force, movement", &fmt(fm, 1), "N");
+        theme::big_value(ui, "force, cross", &fmt(fc, 1), "N");
+    }
+
+    fn workspace_panel_ui(&self, ui: &mut egui::Ui) {
+        let rect = ui.available_rect_before_wrap();
+        let scene = match &self.last {
+            Some(t) => WorkspaceScene {
+                joints: t.sample.joints,
+                target_m: t.sample.target_m,
+                tip_m: t.sample.tip_m,
+                trail_m: self.trail.iter().copied().collect(),
+                commanded_n_per_m: t.control_stiffness_n_per_m,
+                mech_n_per_m: t.mech_stiffness_n_per_m,
+                force_n: t.sample.force_n,
+                live: true,
+            },
+            None => WorkspaceScene::default(),
+        };
+        workspace_ui(ui, rect, &self.cfg.robot, &self.protocol.trajectory, &scene);
+        ui.allocate_rect(rect, egui::Sense::hover());
+    }
+
+    fn plots_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            egui::ComboBox::new("window", "plot window").selected_text(format!("{:.0} s", self.window_secs)).show_ui(
+                ui,
+                |ui| {
+                    for w in [5.0, 10.0, 30.0, 60.0] {
+                        ui.selectable_value(&mut self.window_secs, w, format!("{w:.0} s"));
+                    }
+                },
+            );
+        });
+        let t1 = self.traces.last_t_secs().unwrap_or(0.0);
+        let t0 = t1 - self.window_secs;
+        let width = ui.available_width();
+        let each = (width - 24.0) / 3.0;
+        let columns = (each as usize).max(50);
+        let height = ui.available_height() - 8.0;
+        ui.horizontal(|ui| {
+            let plots: [PlotSpec<'_>; 3] = [
+                (
+                    "force",
+                    "force (N)",
+                    vec![
+                        (Series::ForceMovement, "movement", theme::FORCE),
+                        (Series::ForceCross, "cross", theme::CURSOR),
+                    ],
+                ),
+                (
+                    "error",
+                    "tracking error (mm)",
+                    vec![
+                        (Series::ErrorMovement, "movement", theme::TARGET),
+                        (Series::ErrorCross, "cross", theme::COMMANDED),
+                    ],
+                ),
+                (
+                    "pressure",
+                    "pressure (kPa)",
+                    (0..6).map(|i| (Series::Pressure(i), MUSCLE_NAMES[i], theme::MUSCLES[i])).collect(),
+                ),
+            ];
+            for (id, title, series) in plots {
+                ui.vertical(|ui| {
+                    ui.set_width(each);
+                    ui.horizontal(|ui| {
+                        ui.label(RichText::new(title).strong());
+                        for (_, name, color) in &series {
+                            ui.label(RichText::new(format!("— {name}")).color(*color).size(13.0));
+                        }
+                    });
+                    Plot::new(id)
+                        .height(height - 24.0)
+                        .include_x(-self.window_secs)
+                        .include_x(0.0)
+                        .allow_drag(false)
+                        .allow_zoom(false)
+                        .allow_scroll(false)
+                        .x_axis_label("s")
+                        .show(ui, |p| {
+                            for (s, name, color) in series {
+                                p.line(Line::new(name, self.traces.decimated(s, t0, t1, columns)).color(color));
+                            }
+                        });
+                });
+            }
+        });
+    }
+
+    fn status_ui(&self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.label(format!("device {}", self.cfg.device.label()));
+            ui.separator();
+            ui.label(format!("loop {:.0} Hz", self.rate.hz));
+            ui.separator();
+            ui.label(format!("p99 {:.0} µs", self.lateness.quantile_us(0.99)));
+            ui.separator();
+            let (overruns, missed) = self.last.map_or((0, 0), |t| (t.overruns, t.missed_periods));
+            ui.label(format!("overruns {overruns} · missed {missed}"));
+            ui.separator();
+            ui.label(format!("lag p99 {:.0} ms", self.lag.quantile_us(0.99) / 1000.0));
+            ui.separator();
+            let safety = if self.is_latched() { "safety: TRIPPED" } else { "safety: OK" };
+            ui.label(RichText::new(safety).strong().color(if self.is_latched() {
+                theme::STOP_RED
+            } else {
+                theme::OK_GREEN
+            }));
+            ui.separator();
+            match (&self.live, &self.ended) {
+                (Some(live), _) => {
+                    ui.label(format!("recording {} ({:.0} s)", live.out().display(), live.elapsed().as_secs_f64()));
+                }
+                (None, Some(e)) => {
+                    ui.label(format!("saved {}", e.out.display()));
+                }
+                (None, None) => {
+                    ui.label("not recording");
+                }
+            }
+        });
+    }
+
+    fn reset_modal(&mut self, ctx: &egui::Context) {
+        if !self.confirm_reset {
+            return;
+        }
+        let r = egui::Modal::new(egui::Id::unique("confirm-reset")).show(ctx, |ui| {
+            ui.heading("Reset the safety trip?");
+            ui.label("Check that the patient is safe and the cause is dealt with.");
+            ui.horizontal(|ui| {
+                if ui.button(RichText::new("Confirm reset").size(17.0)).clicked() {
+                    self.confirm_reset();
+                }
+                if ui.button(RichText::new("Cancel").size(17.0)).clicked() {
+                    self.confirm_reset = false;
+                }
+            });
+        });
+        if r.should_close() {
+            self.confirm_reset = false;
+        }
+    }
+
+    fn patient_viewport(&mut self, ctx: &egui::Context) {
+        let scene = self.patient_scene();
+        let mut builder =
+            egui::ViewportBuilder::default().with_title("Tonus — patient").with_inner_size([960.0, 720.0]);
+        if self.patient_window.fullscreen {
+            builder = builder.with_monitor(self.patient_window.monitor).with_fullscreen(true);
+        }
+        let closed = ctx.show_viewport_immediate(egui::ViewportId::from_hash_of("tonus-patient"), builder, |ui, _| {
+            egui::CentralPanel::no_frame().show(ui, |ui| {
+                ui.label(RichText::new("patient view").size(1.0).color(Color32::TRANSPARENT));
+                patient_ui(ui, &scene);
+            });
+            ui.input(|i| i.viewport().close_requested())
+        });
+        if closed {
+            self.patient_window.open = false;
+        }
+    }
+
+    /// What the patient window shows now.
+    #[must_use]
+    pub fn patient_scene(&self) -> PatientScene {
+        let tr = &self.protocol.trajectory;
+        let state = match (&self.live, &self.last) {
+            (Some(_), Some(t)) if t.paused => PatientState::Paused,
+            (Some(_), Some(t)) if t.trip.is_none() => PatientState::Running,
+            _ => PatientState::Stopped,
+        };
+        let (target, hand, force) = self.last.map_or((tr.centre_m, tr.centre_m, control_core::Vec2::ZERO), |t| {
+            (t.sample.target_m, t.sample.tip_m, t.sample.force_n)
+        });
+        PatientScene {
+            target_m: target,
+            hand_m: hand,
+            force_n: force,
+            centre_m: tr.centre_m,
+            half_span_m: tr.amplitude_m + 0.03,
+            show_force: self.patient_window.force_feedback,
+            state,
+        }
+    }
+
+    pub(super) fn send_stage_stiffness(&self, stage: Stage) {
+        self.send(RuntimeCommand::SetStageStiffness(stage, self.protocol.stage_stiffness.get(stage)));
+    }
+}
+
+/// A plot: id, title, and its series with their names and colours.
+type PlotSpec<'a> = (&'a str, &'a str, Vec<(Series, &'a str, Color32)>);
+
+/// Muscle names for the pressure plot legend.
+const MUSCLE_NAMES: [&str; 6] = ["1+ shoulder", "1- shoulder", "2+ elbow", "2- elbow", "3+ bi-art.", "3- bi-art."];
+
+/// The stage's name as the therapist reads it.
+#[must_use]
+pub const fn stage_title(s: Stage) -> &'static str {
+    match s {
+        Stage::Passive => "Passive",
+        Stage::ActiveAssistive => "Active-assistive",
+        Stage::Active => "Active",
+        Stage::Resistive => "Resistive",
+    }
+}
+
+impl eframe::App for TherapistApp {
+    fn logic(&mut self, _ctx: &egui::Context, _frame: &mut eframe::Frame) {
+        TherapistApp::logic(self);
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        TherapistApp::ui(self, ui);
+    }
+
+    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+        self.shutdown();
+    }
+}

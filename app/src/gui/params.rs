@@ -1,0 +1,175 @@
+//! The parameter controls, each with its unit and limits. Live ones (stiffness, mechanical
+//! stiffness, `v_max`, dead band) reach the control loop at once and are recorded as events;
+//! the path, the duration and the virtual patient apply to the next session.
+
+use super::app::{Notice, TherapistApp};
+use super::panels::stage_title;
+use control_core::runtime::RuntimeCommand;
+use control_core::stage::Stage;
+use egui::{RichText, Role, WidgetInfo};
+use std::ops::RangeInclusive;
+
+/// `-` button, drag value, `+` button for one number named `label` (its accessible name; the
+/// buttons are "decrease …" and "increase …"). `scale` converts the SI value to the unit shown
+/// (1000 for mm). Returns true when it changed.
+fn stepper(
+    ui: &mut egui::Ui,
+    label: &str,
+    value_si: &mut f64,
+    range: RangeInclusive<f64>,
+    step: f64,
+    scale: f64,
+) -> bool {
+    let mut shown = *value_si * scale;
+    let before = shown;
+    ui.horizontal(|ui| {
+        ui.spacing_mut().item_spacing.x = 3.0;
+        let minus = ui.small_button("-");
+        minus.widget_info(|| WidgetInfo::labeled(Role::Button, true, format!("decrease {label}")));
+        if minus.clicked() {
+            shown -= step;
+        }
+        let drag = egui::DragValue::new(&mut shown).range(range.clone()).speed(step / 4.0).max_decimals(2);
+        ui.add_sized([52.0, 22.0], drag).widget_info(|| WidgetInfo::labeled(Role::SpinButton, true, label));
+        let plus = ui.small_button("+");
+        plus.widget_info(|| WidgetInfo::labeled(Role::Button, true, format!("increase {label}")));
+        if plus.clicked() {
+            shown += step;
+        }
+    });
+    shown = shown.clamp(*range.start(), *range.end());
+    if (shown - before).abs() > 1e-12 {
+        *value_si = shown / scale;
+        true
+    } else {
+        false
+    }
+}
+
+/// A grid row: label, stepper, unit with its limits.
+fn param_row(
+    ui: &mut egui::Ui,
+    label: &str,
+    value_si: &mut f64,
+    range: RangeInclusive<f64>,
+    step: f64,
+    unit: &str,
+    scale: f64,
+) -> bool {
+    ui.label(label);
+    let changed = ui
+        .horizontal(|ui| {
+            let c = stepper(ui, label, value_si, range.clone(), step, scale);
+            ui.label(RichText::new(format!("{unit} ({}-{})", range.start(), range.end())).size(13.0));
+            c
+        })
+        .inner;
+    ui.end_row();
+    changed
+}
+
+/// All the parameters.
+pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    ui.heading("Stiffness, N/m (0-1000)");
+    egui::Grid::new("stiffness").num_columns(3).show(ui, |ui| {
+        ui.label("");
+        ui.label(RichText::new("along path").strong());
+        ui.label(RichText::new("across").strong());
+        ui.end_row();
+        for stage in Stage::ALL {
+            let mut s = app.protocol.stage_stiffness.get(stage);
+            let title = stage_title(stage);
+            ui.label(title);
+            let a = stepper(ui, &format!("{title}, along"), &mut s.movement_n_per_m, 0.0..=1000.0, 10.0, 1.0);
+            let b = stepper(ui, &format!("{title}, across"), &mut s.cross_n_per_m, 0.0..=1000.0, 10.0, 1.0);
+            ui.end_row();
+            if a || b {
+                *app.protocol.stage_stiffness.get_mut(stage) = s;
+                app.send_stage_stiffness(stage);
+            }
+        }
+    });
+    egui::Grid::new("mech").num_columns(2).show(ui, |ui| {
+        let mut k = app.protocol.mech_stiffness_n_per_m;
+        if param_row(ui, "Mechanical stiffness", &mut k, 20.0..=160.0, 5.0, "N/m", 1.0) {
+            set_mech_stiffness(app, k);
+        }
+    });
+    ui.heading("Assistance");
+    egui::Grid::new("assistance").num_columns(2).show(ui, |ui| {
+        let mut c = app.protocol.command;
+        let a = param_row(ui, "Speed limit v_max", &mut c.v_max_m_per_s, 1.0..=50.0, 1.0, "mm/s", 1000.0);
+        let b = param_row(ui, "Force dead band", &mut c.dead_band_n, 0.0..=10.0, 0.5, "N", 1.0);
+        if a || b {
+            app.protocol.command = c;
+            app.send(RuntimeCommand::SetCommandParams(c));
+        }
+    });
+    let running = app.is_running();
+    egui::CollapsingHeader::new(RichText::new("Path and session").heading()).default_open(false).show(ui, |ui| {
+        ui.add_enabled_ui(!running, |ui| next_session_ui(app, ui));
+        if running {
+            ui.label(RichText::new("Path, duration and patient apply to the next session.").size(13.0));
+        }
+    });
+    egui::CollapsingHeader::new(RichText::new("Patient window").heading()).default_open(false).show(ui, |ui| {
+        patient_window_ui(app, ui);
+    });
+    egui::CollapsingHeader::new(RichText::new("Note").heading()).default_open(false).show(ui, |ui| {
+        notes_ui(app, ui);
+    });
+}
+
+/// A mechanical stiffness the muscles cannot realise along the path is refused, not clamped.
+fn set_mech_stiffness(app: &mut TherapistApp, k: f64) {
+    let robot = &app.cfg.robot;
+    match control_core::runner::check_path(robot, &app.protocol.trajectory, k) {
+        Ok(()) => {
+            app.protocol.mech_stiffness_n_per_m = k;
+            app.send(RuntimeCommand::SetMechStiffness(k));
+        }
+        Err(e) => app.notice = Some(Notice::Error(format!("Mechanical stiffness {k:.0} N/m refused: {e}"))),
+    }
+}
+
+fn next_session_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    egui::Grid::new("path").num_columns(2).show(ui, |ui| {
+        let tr = &mut app.protocol.trajectory;
+        param_row(ui, "Centre x", &mut tr.centre_m.x, 200.0..=500.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Centre y", &mut tr.centre_m.y, 0.0..=350.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Amplitude", &mut tr.amplitude_m, 0.0..=100.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Angular speed ω", &mut tr.omega_rad_per_s, 0.01..=1.0, 0.01, "rad/s", 1.0);
+        param_row(ui, "Direction", &mut tr.direction_rad, -180.0..=180.0, 5.0, "°", 180.0 / std::f64::consts::PI);
+        let mut d = app.duration_secs;
+        if param_row(ui, "Duration", &mut d, 10.0..=3600.0, 10.0, "s", 1.0) {
+            app.duration_secs = d;
+        }
+    });
+    if app.cfg.device == super::live::DeviceChoice::Simulator {
+        egui::ComboBox::new("virtual-patient", "Virtual patient").selected_text(app.patient.clone()).show_ui(
+            ui,
+            |ui| {
+                for p in ["none", "healthy", "impaired"] {
+                    ui.selectable_value(&mut app.patient, p.to_owned(), p);
+                }
+            },
+        );
+    }
+}
+
+fn patient_window_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    ui.checkbox(&mut app.patient_window.force_feedback, "Force feedback circle");
+    ui.horizontal(|ui| {
+        ui.checkbox(&mut app.patient_window.fullscreen, "Full screen on monitor");
+        let l = ui.label("no.");
+        ui.add(egui::DragValue::new(&mut app.patient_window.monitor).range(0..=8)).labelled_by(l.id);
+    });
+}
+
+fn notes_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    ui.add(egui::TextEdit::singleline(&mut app.note_text).hint_text("a note for the record"));
+    if ui.add_enabled(app.is_running() && !app.note_text.trim().is_empty(), egui::Button::new("Add note")).clicked() {
+        let text = std::mem::take(&mut app.note_text);
+        app.add_note(text.trim());
+    }
+}

@@ -1,0 +1,296 @@
+//! The workspace view: the robot seen from above, in millimetres with a grid, the workspace
+//! boundary, the path with its movement and cross directions, both links and joints, the
+//! target, the arm cursor with its trail, the commanded (solid) and mechanical (dashed)
+//! stiffness ellipses at the tip and the measured handle force as an arrow.
+//!
+//! World coordinates are metres with x to the right and y away from the patient (up on the
+//! screen); the shoulder is at the origin.
+
+use super::theme;
+use control_core::Vec2;
+use control_core::config::{RobotConfig, Workspace};
+use control_core::kinematics::JointAngles;
+use control_core::math::Mat2;
+use control_core::trajectory::Trajectory;
+use egui::{Color32, Pos2, Rect, Shape, Stroke, pos2, vec2};
+
+/// Stiffness ellipse scale: this many metres of semi-axis per N/m.
+pub const ELLIPSE_M_PER_N_PER_M: f64 = 0.0002;
+/// Force arrow scale: metres of arrow per newton.
+pub const ARROW_M_PER_N: f64 = 0.005;
+
+/// What the view shows at one instant.
+#[derive(Clone, Debug, Default)]
+pub struct WorkspaceScene {
+    /// Joint angles of the arm.
+    pub joints: JointAngles,
+    /// Target position, m.
+    pub target_m: Vec2,
+    /// Tip (handle) position, m.
+    pub tip_m: Vec2,
+    /// Recent tip positions, oldest first, m.
+    pub trail_m: Vec<Vec2>,
+    /// Commanded control stiffness, N/m.
+    pub commanded_n_per_m: Mat2,
+    /// Mechanical stiffness, N/m (isotropic).
+    pub mech_n_per_m: f64,
+    /// Measured handle force, N.
+    pub force_n: Vec2,
+    /// Whether there is an arm to draw yet.
+    pub live: bool,
+}
+
+/// Maps world metres to screen points, y flipped.
+#[derive(Clone, Copy, Debug)]
+pub struct View {
+    origin: Pos2,
+    px_per_m: f32,
+    world_min: Vec2,
+}
+
+impl View {
+    /// The largest square-pixel view of `world` (min, max) centred in `rect`.
+    #[must_use]
+    pub fn fit(rect: Rect, world_min: Vec2, world_max: Vec2) -> Self {
+        let span = world_max - world_min;
+        let px_per_m = (f64::from(rect.width()) / span.x).min(f64::from(rect.height()) / span.y) as f32;
+        let used = vec2(span.x as f32 * px_per_m, span.y as f32 * px_per_m);
+        let origin = rect.center() - used / 2.0;
+        Self { origin: pos2(origin.x, origin.y + used.y), px_per_m, world_min }
+    }
+
+    /// Screen point of a world point.
+    #[must_use]
+    pub fn to_screen(&self, p: Vec2) -> Pos2 {
+        let d = p - self.world_min;
+        pos2(self.origin.x + d.x as f32 * self.px_per_m, self.origin.y - d.y as f32 * self.px_per_m)
+    }
+
+    /// Screen length of `m` metres.
+    #[must_use]
+    pub fn len(&self, m: f64) -> f32 {
+        m as f32 * self.px_per_m
+    }
+}
+
+/// The region shown: the workspace boundary, the shoulder and the elbow at rest, with a margin.
+#[must_use]
+pub fn world_bounds(robot: &RobotConfig) -> (Vec2, Vec2) {
+    let w: &Workspace = &robot.safety.workspace;
+    let margin = 0.03;
+    let elbow = robot
+        .arm
+        .inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin)
+        .map_or(Vec2::ZERO, |q| robot.arm.elbow(q));
+    (
+        Vec2::new(w.x_min_m.min(0.0).min(elbow.x) - margin, w.y_min_m.min(0.0).min(elbow.y) - margin),
+        Vec2::new(w.x_max_m.max(0.0).max(elbow.x) + margin, w.y_max_m.max(0.0).max(elbow.y) + margin),
+    )
+}
+
+/// Draws the scene into `rect`.
+pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &Trajectory, scene: &WorkspaceScene) {
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 4.0, Color32::WHITE);
+    let (lo, hi) = world_bounds(robot);
+    let view = View::fit(rect.shrink(8.0), lo, hi);
+    grid(&painter, &view, lo, hi);
+    boundary(&painter, &view, &robot.safety.workspace);
+    path_ui(&painter, &view, path);
+    legend(&painter, rect);
+    if !scene.live {
+        return;
+    }
+    arm(&painter, &view, robot, scene.joints);
+    let target = view.to_screen(scene.target_m);
+    painter.circle_stroke(target, 11.0, Stroke::new(3.0, theme::TARGET));
+    painter.line_segment([target - vec2(15.0, 0.0), target + vec2(15.0, 0.0)], Stroke::new(2.0, theme::TARGET));
+    painter.line_segment([target - vec2(0.0, 15.0), target + vec2(0.0, 15.0)], Stroke::new(2.0, theme::TARGET));
+    let trail: Vec<Pos2> = scene.trail_m.iter().map(|p| view.to_screen(*p)).collect();
+    painter.add(Shape::line(trail, Stroke::new(2.0, theme::CURSOR.gamma_multiply(0.45))));
+    let tip = view.to_screen(scene.tip_m);
+    ellipse(&painter, &view, scene.tip_m, scene.commanded_n_per_m, Stroke::new(2.5, theme::COMMANDED), false);
+    let mech = Mat2::diag(scene.mech_n_per_m, scene.mech_n_per_m);
+    ellipse(&painter, &view, scene.tip_m, mech, Stroke::new(2.0, theme::MECHANICAL), true);
+    painter.circle_filled(tip, 8.0, theme::CURSOR);
+    painter.circle_stroke(tip, 8.0, Stroke::new(2.0, Color32::WHITE));
+    let f = scene.force_n * ARROW_M_PER_N;
+    if f.norm() > 1e-4 {
+        painter.arrow(tip, vec2(view.len(f.x), -view.len(f.y)), Stroke::new(3.0, theme::FORCE));
+    }
+}
+
+fn grid(painter: &egui::Painter, view: &View, lo: Vec2, hi: Vec2) {
+    let font = egui::FontId::proportional(12.0);
+    let first = |v: f64| (v * 100.0).ceil() as i32;
+    for i in first(lo.x)..=((hi.x * 100.0).floor() as i32) {
+        let x = f64::from(i) / 100.0;
+        let major = i % 5 == 0;
+        let a = view.to_screen(Vec2::new(x, lo.y));
+        let b = view.to_screen(Vec2::new(x, hi.y));
+        painter.line_segment([a, b], Stroke::new(1.0, if major { theme::GRID_MAJOR } else { theme::GRID }));
+        if major {
+            painter.text(
+                a + vec2(2.0, -2.0),
+                egui::Align2::LEFT_BOTTOM,
+                format!("{}", i * 10),
+                font.clone(),
+                theme::LINK,
+            );
+        }
+    }
+    for i in first(lo.y)..=((hi.y * 100.0).floor() as i32) {
+        let y = f64::from(i) / 100.0;
+        let major = i % 5 == 0;
+        let a = view.to_screen(Vec2::new(lo.x, y));
+        let b = view.to_screen(Vec2::new(hi.x, y));
+        painter.line_segment([a, b], Stroke::new(1.0, if major { theme::GRID_MAJOR } else { theme::GRID }));
+        if major && i != 0 {
+            painter.text(
+                a + vec2(2.0, -2.0),
+                egui::Align2::LEFT_BOTTOM,
+                format!("{}", i * 10),
+                font.clone(),
+                theme::LINK,
+            );
+        }
+    }
+    painter.text(
+        view.to_screen(Vec2::new(hi.x, lo.y)) + vec2(-4.0, -4.0),
+        egui::Align2::RIGHT_BOTTOM,
+        "mm",
+        font,
+        theme::LINK,
+    );
+}
+
+fn boundary(painter: &egui::Painter, view: &View, w: &Workspace) {
+    let a = view.to_screen(Vec2::new(w.x_min_m, w.y_max_m));
+    let b = view.to_screen(Vec2::new(w.x_max_m, w.y_min_m));
+    painter.rect_stroke(Rect::from_two_pos(a, b), 0.0, Stroke::new(2.0, theme::INK), egui::StrokeKind::Middle);
+    painter.text(
+        a + vec2(4.0, 4.0),
+        egui::Align2::LEFT_TOP,
+        "workspace limit",
+        egui::FontId::proportional(13.0),
+        theme::INK,
+    );
+}
+
+fn path_ui(painter: &egui::Painter, view: &View, path: &Trajectory) {
+    let u = path.movement_dir();
+    let n = u.perp();
+    let c = path.centre_m;
+    let (a, b) = (c - u * path.amplitude_m, c + u * path.amplitude_m);
+    let dashes = Shape::dashed_line(&[view.to_screen(a), view.to_screen(b)], Stroke::new(1.5, theme::TARGET), 6.0, 4.0);
+    painter.extend(dashes);
+    // Movement (along the path) and cross directions, labelled, off to the side of the path.
+    let base = c + n * 0.06 - u * path.amplitude_m;
+    let font = egui::FontId::proportional(13.0);
+    let s = view.to_screen(base);
+    let mv = u * 0.03;
+    let cr = n * 0.02;
+    painter.arrow(s, vec2(view.len(mv.x), -view.len(mv.y)), Stroke::new(2.0, theme::LINK));
+    painter.arrow(s, vec2(view.len(cr.x), -view.len(cr.y)), Stroke::new(2.0, theme::LINK));
+    painter.text(view.to_screen(base + u * 0.034), egui::Align2::CENTER_BOTTOM, "movement", font.clone(), theme::LINK);
+    painter.text(view.to_screen(base + n * 0.032), egui::Align2::CENTER_CENTER, "cross", font, theme::LINK);
+}
+
+fn arm(painter: &egui::Painter, view: &View, robot: &RobotConfig, q: JointAngles) {
+    let shoulder = view.to_screen(Vec2::ZERO);
+    let elbow = view.to_screen(robot.arm.elbow(q));
+    let tip = view.to_screen(robot.arm.forward(q));
+    let stroke = Stroke::new(7.0, theme::LINK);
+    painter.line_segment([shoulder, elbow], stroke);
+    painter.line_segment([elbow, tip], stroke);
+    for j in [shoulder, elbow] {
+        painter.circle_filled(j, 7.0, Color32::WHITE);
+        painter.circle_stroke(j, 7.0, Stroke::new(2.5, theme::INK));
+    }
+}
+
+/// The stiffness ellipse of `k` at `centre`: semi-axes along the eigenvectors, proportional to
+/// the eigenvalues (`ELLIPSE_M_PER_N_PER_M`).
+fn ellipse(painter: &egui::Painter, view: &View, centre: Vec2, k: Mat2, stroke: Stroke, dashed: bool) {
+    let pts = ellipse_points(centre, k, 64).into_iter().map(|p| view.to_screen(p)).collect::<Vec<_>>();
+    if pts.is_empty() {
+        return;
+    }
+    if dashed {
+        painter.extend(Shape::dashed_line(&pts, stroke, 5.0, 4.0));
+    } else {
+        painter.add(Shape::closed_line(pts, stroke));
+    }
+}
+
+/// Points on the stiffness ellipse of `k` around `centre` (none for a non-positive `k`).
+#[must_use]
+pub fn ellipse_points(centre: Vec2, k: Mat2, n: usize) -> Vec<Vec2> {
+    let e = k.sym_eigen();
+    if !(e.min > 0.0 && e.max.is_finite()) {
+        return Vec::new();
+    }
+    let major = Vec2::from_angle(e.major_angle_rad);
+    let minor = major.perp();
+    let (a, b) = (e.max * ELLIPSE_M_PER_N_PER_M, e.min * ELLIPSE_M_PER_N_PER_M);
+    (0..=n)
+        .map(|i| {
+            let t = std::f64::consts::TAU * i as f64 / n as f64;
+            centre + major * (a * t.cos()) + minor * (b * t.sin())
+        })
+        .collect()
+}
+
+fn legend(painter: &egui::Painter, rect: Rect) {
+    let font = egui::FontId::proportional(13.0);
+    let box_rect = Rect::from_min_size(pos2(rect.right() - 330.0, rect.bottom() - 98.0), vec2(322.0, 90.0));
+    painter.rect_filled(box_rect, 4.0, Color32::from_white_alpha(235));
+    painter.rect_stroke(box_rect, 4.0, Stroke::new(1.0, theme::GRID_MAJOR), egui::StrokeKind::Inside);
+    let mut y = box_rect.top() + 12.0;
+    let x = box_rect.left() + 10.0;
+    let rows: [(&str, Color32, bool); 4] = [
+        ("target (ring)", theme::TARGET, false),
+        ("hand (disc), trail", theme::CURSOR, false),
+        ("commanded stiffness (solid), 100 N/m = 20 mm", theme::COMMANDED, false),
+        ("mechanical stiffness (dashed)", theme::MECHANICAL, true),
+    ];
+    for (text, color, dashed) in rows {
+        let a = pos2(x, y);
+        let b = pos2(x + 24.0, y);
+        if dashed {
+            painter.extend(Shape::dashed_line(&[a, b], Stroke::new(2.0, color), 5.0, 3.0));
+        } else {
+            painter.line_segment([a, b], Stroke::new(2.5, color));
+        }
+        painter.text(pos2(x + 30.0, y), egui::Align2::LEFT_CENTER, text, font.clone(), theme::INK);
+        y += 16.0;
+    }
+    painter.arrow(pos2(x, y), vec2(24.0, 0.0), Stroke::new(2.5, theme::FORCE));
+    painter.text(pos2(x + 30.0, y), egui::Align2::LEFT_CENTER, "handle force, 10 N = 50 mm", font, theme::INK);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_view_keeps_y_up_and_square_pixels() {
+        let v = View::fit(Rect::from_min_size(pos2(0.0, 0.0), vec2(200.0, 100.0)), Vec2::ZERO, Vec2::new(1.0, 1.0));
+        // 100 px per metre (the height limits), centred horizontally.
+        let o = v.to_screen(Vec2::ZERO);
+        let up = v.to_screen(Vec2::new(0.0, 1.0));
+        assert!((o.x - 50.0).abs() < 1e-4 && (o.y - 100.0).abs() < 1e-4, "{o:?}");
+        assert!((up.y - 0.0).abs() < 1e-4, "y grows upward on screen: {up:?}");
+        assert!((v.len(0.5) - 50.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn the_ellipse_points_along_the_stiff_direction() {
+        // 400 N/m along x, 100 N/m along y: semi-axes 80 mm and 20 mm.
+        let pts = ellipse_points(Vec2::ZERO, Mat2::diag(400.0, 100.0), 4);
+        assert_eq!(pts.len(), 5);
+        assert!((pts[0] - Vec2::new(0.08, 0.0)).norm() < 1e-12, "{:?}", pts[0]);
+        assert!((pts[1].y.abs() - 0.02).abs() < 1e-12 && pts[1].x.abs() < 1e-12, "{:?}", pts[1]);
+        assert!(ellipse_points(Vec2::ZERO, Mat2::diag(-1.0, 1.0), 8).is_empty());
+    }
+}

@@ -1,0 +1,233 @@
+//! `egui_kittest` tests that drive the real console (`TherapistApp::ui`), with live sessions on
+//! the simulator in real time (generous timeouts; behaviour is asserted, not timing), and image
+//! snapshots of the therapist and patient windows (rendered with wgpu; lavapipe in CI).
+
+use control_core::config::{PatientConfig, Protocol};
+use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::safety::TripCause;
+use control_core::stage::Stage;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tonus_app::gui::patient_view::{PatientScene, PatientState, patient_ui};
+use tonus_app::gui::{GuiConfig, TherapistApp, theme};
+
+const SIZE: [f32; 2] = [1600.0, 960.0];
+
+fn temp_sessions(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tonus-gui-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn console(name: &str) -> Harness<'static, TherapistApp> {
+    let mut cfg = GuiConfig::simulator();
+    cfg.sessions_dir = temp_sessions(name);
+    let app = TherapistApp::new(cfg);
+    Harness::builder()
+        .with_size(SIZE)
+        .with_context_setup(theme::apply)
+        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), app)
+}
+
+/// Steps the harness until `cond` holds, for at most 10 s of wall time.
+fn step_until(h: &mut Harness<'_, TherapistApp>, what: &str, cond: impl Fn(&TherapistApp) -> bool) {
+    let until = Instant::now() + Duration::from_secs(10);
+    while !cond(h.state()) {
+        assert!(Instant::now() < until, "timed out waiting for {what}");
+        h.step();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn start(h: &mut Harness<'_, TherapistApp>) {
+    h.get_by_label("Start").click();
+    h.step();
+    assert!(h.state().is_running(), "{:?}", h.state().notice());
+    step_until(h, "telemetry", |a| a.telemetry().is_some());
+}
+
+#[test]
+fn each_stage_by_click_and_by_key() {
+    let mut h = console("stages");
+    h.step();
+    for (label, stage) in [
+        ("2  Active-assistive", Stage::ActiveAssistive),
+        ("3  Active", Stage::Active),
+        ("4  Resistive", Stage::Resistive),
+        ("1  Passive", Stage::Passive),
+    ] {
+        h.get_by_label(label).click();
+        h.step();
+        assert_eq!(h.state().stage(), stage, "click {label}");
+    }
+    for (key, stage) in [
+        (egui::Key::Num3, Stage::Active),
+        (egui::Key::Num2, Stage::ActiveAssistive),
+        (egui::Key::Num4, Stage::Resistive),
+        (egui::Key::Num1, Stage::Passive),
+    ] {
+        h.key_press(key);
+        h.step();
+        assert_eq!(h.state().stage(), stage, "key {key:?}");
+    }
+    // In a running session the stage reaches the control loop (bumpless: the blend ramps).
+    start(&mut h);
+    h.key_press(egui::Key::Num2);
+    h.step();
+    step_until(&mut h, "the loop in active-assistive", |a| {
+        a.telemetry().is_some_and(|t| t.sample.stage == Stage::ActiveAssistive)
+    });
+    h.state_mut().stop();
+}
+
+#[test]
+fn start_and_stop_record_a_session() {
+    let mut h = console("start-stop");
+    start(&mut h);
+    step_until(&mut h, "half a second of samples", |a| a.telemetry().is_some_and(|t| t.sample.t_secs > 0.5));
+    h.get_by_label("Stop").click();
+    h.step();
+    assert!(!h.state().is_running());
+    let ended = h.state().ended().expect("ended").clone();
+    assert!(ended.samples > 400, "{}", ended.samples);
+    let session = tonus_app::files::load_session(&ended.out).expect("the recording opens");
+    assert_eq!(session.samples.len() as u64, ended.samples);
+    assert!(session.events.iter().any(|e| matches!(&e.kind,
+        control_core::session::EventKind::Ended { reason } if reason.contains("stopped"))));
+}
+
+#[test]
+fn the_emergency_stop_latches_and_start_is_refused_until_reset() {
+    let mut h = console("estop");
+    start(&mut h);
+    h.key_press(egui::Key::Space);
+    h.step();
+    step_until(&mut h, "the trip in the loop", |a| {
+        a.telemetry().is_some_and(|t| t.trip.is_some_and(|t| t.cause == TripCause::EmergencyStop))
+    });
+    assert!(h.state().is_latched());
+    h.get_by_label("Stop").click();
+    h.step();
+    // Start is refused while latched.
+    h.state_mut().start();
+    assert!(!h.state().is_running());
+    assert!(matches!(h.state().notice(), Some(tonus_app::gui::Notice::Error(s)) if s.contains("reset")));
+    // Reset asks for confirmation; cancel keeps the latch.
+    h.get_by_label("Reset safety trip…").click();
+    h.run_steps(2);
+    h.get_by_label("Cancel").click();
+    h.step();
+    assert!(h.state().is_latched());
+    h.get_by_label("Reset safety trip…").click();
+    h.run_steps(2);
+    h.get_by_label("Confirm reset").click();
+    h.step();
+    assert!(!h.state().is_latched());
+    start(&mut h);
+    h.state_mut().stop();
+    // Escape stops too, also with no session running.
+    h.key_press(egui::Key::Escape);
+    h.step();
+    assert!(h.state().is_latched());
+}
+
+#[test]
+fn parameter_edits_reach_the_controller() {
+    let mut h = console("params");
+    start(&mut h);
+    let before = h.state().telemetry().expect("telemetry").mech_stiffness_n_per_m;
+    h.get_by_label("increase Mechanical stiffness").click();
+    h.step();
+    step_until(&mut h, "the new mechanical stiffness in the loop", |a| {
+        a.telemetry().is_some_and(|t| (t.mech_stiffness_n_per_m - (before + 5.0)).abs() < 1e-9)
+    });
+    // The passive stage's stiffness along the path (y): the control stiffness in the loop.
+    let along = Protocol::seed000().stage_stiffness.get(Stage::Passive).movement_n_per_m;
+    h.get_by_label("increase Passive, along").click();
+    h.step();
+    step_until(&mut h, "the new control stiffness in the loop", |a| {
+        a.telemetry().is_some_and(|t| (t.control_stiffness_n_per_m.d - (along + 10.0)).abs() < 1e-6)
+    });
+    h.state_mut().stop();
+    let ended = h.state().ended().expect("ended");
+    let names: Vec<String> = ended
+        .events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            control_core::session::EventKind::ParameterEdit { name, .. } => Some(name.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(names.contains(&"mech_stiffness_n_per_m".to_owned()), "{names:?}");
+    assert!(names.contains(&"passive.movement_n_per_m".to_owned()), "{names:?}");
+}
+
+#[test]
+fn the_patient_window_opens_and_closes() {
+    let mut h = console("patient");
+    h.step();
+    assert!(h.query_by_label("patient view").is_none());
+    h.get_by_label("Show patient window").click();
+    h.step();
+    h.step();
+    assert!(h.state().patient_window_open());
+    assert!(h.query_by_label("patient view").is_some(), "the patient viewport is shown");
+    h.get_by_label("Show patient window").click();
+    h.step();
+    h.step();
+    assert!(!h.state().patient_window_open());
+    assert!(h.query_by_label("patient view").is_none());
+}
+
+/// A deterministic console: 20 s of a simulated session shown as recorded.
+fn snapshot_console() -> Harness<'static, TherapistApp> {
+    let cfg = GuiConfig::simulator();
+    let setup = SessionSetup {
+        robot: cfg.robot.clone(),
+        protocol: cfg.protocol.clone(),
+        patient: PatientConfig::builtin("healthy").expect("patient"),
+        stage: Stage::Passive,
+        duration_secs: 20.0,
+        seed: 3,
+        patient_pseudonym: "P-014".into(),
+        faults: Vec::new(),
+    };
+    let mut runner = HeadlessRunner::new(setup).expect("runner");
+    let mut samples = Vec::new();
+    while let Some(s) = runner.step() {
+        samples.push(s);
+    }
+    let k = runner.last_output().control_stiffness_n_per_m;
+    let mut app = TherapistApp::new(cfg);
+    app.show_samples(&samples, k);
+    Harness::builder()
+        .with_size(SIZE)
+        .with_context_setup(theme::apply)
+        .wgpu()
+        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), app)
+}
+
+#[test]
+fn snapshot_of_the_therapist_window() {
+    let mut h = snapshot_console();
+    h.run_steps(3);
+    h.snapshot("therapist_window");
+}
+
+#[test]
+fn snapshot_of_the_patient_window() {
+    let scene = PatientScene {
+        target_m: control_core::Vec2::new(0.35, 0.18),
+        hand_m: control_core::Vec2::new(0.352, 0.172),
+        force_n: control_core::Vec2::new(1.0, 3.0),
+        centre_m: control_core::Vec2::new(0.35, 0.16),
+        half_span_m: 0.07,
+        show_force: true,
+        state: PatientState::Running,
+    };
+    let mut h = Harness::builder().with_size([960.0, 720.0]).wgpu().build_ui(move |ui| patient_ui(ui, &scene));
+    h.run_steps(2);
+    h.snapshot("patient_window");
+}
