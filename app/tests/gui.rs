@@ -231,3 +231,34 @@ fn snapshot_of_the_patient_window() {
     h.run_steps(2);
     h.snapshot("patient_window");
 }
+
+#[test]
+fn a_session_over_the_device_link_against_the_emulator() {
+    use std::io::{BufRead, BufReader};
+    // `tonus emulate` in its own process; a generous watchdog (this machine stalls).
+    let mut emu = std::process::Command::new(env!("CARGO_BIN_EXE_tonus"))
+        .args(["emulate", "--listen", "127.0.0.1:0", "--watchdog-ms", "500"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn the emulator");
+    let mut first = String::new();
+    BufReader::new(emu.stdout.take().expect("stdout")).read_line(&mut first).expect("listening line");
+    let v: serde_json::Value = serde_json::from_str(&first).expect("json");
+    let addr: std::net::SocketAddr = v["addr"].as_str().expect("addr").parse().expect("address");
+    let mut cfg = GuiConfig::simulator();
+    cfg.device = tonus_app::gui::DeviceChoice::Udp(addr);
+    cfg.sessions_dir = temp_sessions("udp");
+    let mut h = Harness::builder()
+        .with_size(SIZE)
+        .with_context_setup(theme::apply)
+        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), TherapistApp::new(cfg));
+    start(&mut h);
+    step_until(&mut h, "frames over the link", |a| a.telemetry().is_some_and(|t| t.sample.t_secs > 0.3));
+    h.state_mut().stop();
+    let _ = emu.kill();
+    let _ = emu.wait();
+    let ended = h.state().ended().expect("ended").clone();
+    assert!(ended.samples > 200, "{}", ended.samples);
+    let session = tonus_app::files::load_session(&ended.out).expect("recording");
+    assert_eq!(session.header.device, format!("udp://{addr}"));
+}

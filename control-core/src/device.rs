@@ -120,6 +120,9 @@ pub trait Device {
     /// The exercise was paused or resumed (the simulator stops its patient's target; a real
     /// robot has nothing to do).
     fn set_paused(&mut self, _paused: bool) {}
+    /// The therapist changed the stage (the simulator tells its virtual patient, as a
+    /// therapist tells a real one; a real robot has nothing to do).
+    fn stage_changed(&mut self, _stage: crate::stage::Stage) {}
     /// Link accounting (zero for in-process devices).
     fn link_stats(&self) -> LinkStats {
         LinkStats::default()
@@ -286,6 +289,10 @@ impl Device for SimDevice {
 
     fn set_paused(&mut self, paused: bool) {
         self.sim.set_target_paused(paused);
+    }
+
+    fn stage_changed(&mut self, stage: crate::stage::Stage) {
+        self.sim.instruct_patient(stage);
     }
 
     fn read(&mut self, _now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {

@@ -264,8 +264,8 @@ impl HeadlessRunner {
         if from == stage {
             return;
         }
+        // The core tells the simulator's virtual patient too.
         self.core.set_stage(stage);
-        self.core.device_mut().simulator_mut().instruct_patient(stage);
         let s = self.setup.protocol.stage_stiffness.get(stage);
         self.events.push(Event {
             t_secs: self.now_secs(),

@@ -776,6 +776,45 @@ mod tests {
     }
 
     #[test]
+    fn a_stage_change_in_the_loop_instructs_the_virtual_patient() {
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot.clone());
+        s.stage = Stage::Passive;
+        let core = s.sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 10, true);
+        ends.commands.send(RuntimeCommand::SetStage(Stage::Active)).expect("send");
+        let (_, core) = l.run();
+        let focus = s.patient.focus.get(Stage::Active);
+        let expected = crate::math::Mat2::oriented(s.protocol.trajectory.direction_rad, focus.movement, focus.cross);
+        let got = core.device().simulator().patient().effort();
+        assert!((got - expected).to_rows().iter().flatten().all(|v| v.abs() < 1e-12), "{got:?} vs {expected:?}");
+    }
+
+    #[test]
+    fn pause_holds_the_command_and_resume_carries_on() {
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot.clone());
+        s.stage = Stage::Passive;
+        let core = s.sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 2000, true);
+        ends.commands.send(RuntimeCommand::Pause).expect("send");
+        let (_, core) = l.run();
+        let held: Vec<Sample> = ends.samples.try_iter().collect();
+        // Paused from the first tick: the target and the command stand still for 2 s.
+        let (first, last) = (held[1], held[held.len() - 1]);
+        assert!((last.target_m - first.target_m).norm() < 1e-12, "{:?} {:?}", first.target_m, last.target_m);
+        assert!((last.command_m - first.command_m).norm() < 1e-12);
+        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Paused { at_secs }) if at_secs == 0.0));
+        // Resumed: the target moves again from where it stopped (no jump).
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 500, true);
+        ends.commands.send(RuntimeCommand::Resume).expect("send");
+        let _ = l.run();
+        let resumed: Vec<Sample> = ends.samples.try_iter().collect();
+        assert!((resumed[0].target_m - last.target_m).norm() < 1e-5, "no jump on resume");
+        assert!((resumed[499].target_m - last.target_m).norm() > 1e-4, "moving again");
+    }
+
+    #[test]
     fn quantiles_of_a_known_histogram() {
         let mut s = LoopStats::default();
         for _ in 0..98 {

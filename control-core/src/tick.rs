@@ -96,6 +96,7 @@ impl<D: Device> TickCore<D> {
     /// Changes stage (bumpless).
     pub fn set_stage(&mut self, stage: Stage) {
         self.controller.set_stage(stage);
+        self.device.stage_changed(stage);
     }
 
     /// One tick at loop time `now_secs`, `lateness_secs` after its deadline.

@@ -8,6 +8,14 @@ use control_core::metrics::SegmentMetrics;
 use egui::RichText;
 use egui_plot::{Bar, BarChart, Legend, Plot};
 
+/// A stage's name short enough for the table.
+const fn short_title(s: control_core::stage::Stage) -> &'static str {
+    match s {
+        control_core::stage::Stage::ActiveAssistive => "Act.-assist.",
+        other => stage_title(other),
+    }
+}
+
 /// The table and the chart.
 pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {
     ui.heading("This session, per stage");
@@ -16,12 +24,12 @@ pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {
         return;
     }
     egui::Grid::new("metrics").striped(true).num_columns(5).show(ui, |ui| {
-        for h in ["stage", "s", "error mm", "F move N", "F cross N"] {
+        for h in ["stage", "s", "err mm", "F mov N", "F crs N"] {
             ui.label(RichText::new(h).strong());
         }
         ui.end_row();
         for s in segments {
-            ui.label(stage_title(s.stage));
+            ui.label(short_title(s.stage));
             ui.label(format!("{:.0}", s.duration_secs));
             ui.label(format!("{:.1}", s.mean_distance_m * 1000.0));
             ui.label(format!("{:.2}", s.mean_abs_force_movement_n));
@@ -41,7 +49,7 @@ pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {
         .collect();
     Plot::new("stage-bars")
         .height(170.0)
-        .legend(Legend::default())
+        .legend(Legend::default().position(egui_plot::Corner::LeftTop))
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)

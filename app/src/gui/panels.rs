@@ -25,7 +25,8 @@ impl TherapistApp {
         egui::Panel::left("controls").resizable(false).exact_size(390.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.controls_ui(ui));
         });
-        egui::Panel::right("side").resizable(false).exact_size(330.0).show(ui, |ui| {
+        egui::Panel::right("side").resizable(false).exact_size(340.0).show(ui, |ui| {
+            ui.set_max_width(318.0);
             egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui));
         });
         egui::CentralPanel::default().show(ui, |ui| self.workspace_panel_ui(ui));
@@ -142,7 +143,7 @@ impl TherapistApp {
     fn side_ui(&mut self, ui: &mut egui::Ui) {
         let estop = egui::Button::new(RichText::new("EMERGENCY STOP").size(26.0).strong().color(Color32::WHITE))
             .fill(theme::STOP_RED)
-            .min_size(egui::vec2(310.0, 84.0));
+            .min_size(egui::vec2(320.0, 84.0));
         if ui.add(estop).clicked() {
             self.emergency_stop();
         }
@@ -176,7 +177,7 @@ impl TherapistApp {
             let s = t.sample;
             ((s.tip_m - s.target_m).norm() * 1000.0, s.force_n.dot(u), s.force_n.dot(u.perp()))
         });
-        let fmt = |v: f64, digits: usize| if v.is_finite() { format!("{v:.digits$}") } else { "—".into() };
+        let fmt = |v: f64, digits: usize| if v.is_finite() { format!("{v:.digits$}") } else { "--".into() };
         theme::big_value(ui, "tracking error", &fmt(err, 1), "mm");
         theme::big_value(ui, "force, movement", &fmt(fm, 1), "N");
         theme::big_value(ui, "force, cross", &fmt(fc, 1), "N");
@@ -375,7 +376,7 @@ impl TherapistApp {
 type PlotSpec<'a> = (&'a str, &'a str, Vec<(Series, &'a str, Color32)>);
 
 /// Muscle names for the pressure plot legend.
-const MUSCLE_NAMES: [&str; 6] = ["1+ shoulder", "1- shoulder", "2+ elbow", "2- elbow", "3+ bi-art.", "3- bi-art."];
+const MUSCLE_NAMES: [&str; 6] = ["shoulder+", "shoulder-", "elbow+", "elbow-", "bi-art.+", "bi-art.-"];
 
 /// The stage's name as the therapist reads it.
 #[must_use]

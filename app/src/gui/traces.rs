@@ -34,6 +34,17 @@ impl Series {
 }
 
 const COLUMNS: usize = 10;
+/// Samples per block of the min/max cache.
+const BLOCK: usize = 16;
+
+/// Minimum and maximum of one block of storage slots, with their slots.
+#[derive(Clone, Copy, Debug, Default)]
+struct BlockMinMax {
+    lo: f64,
+    lo_at: usize,
+    hi: f64,
+    hi_at: usize,
+}
 
 /// Ring buffers of the plotted quantities.
 #[derive(Clone, Debug)]
@@ -41,6 +52,9 @@ pub struct Traces {
     capacity: usize,
     t_secs: Vec<f64>,
     values: Vec<Vec<f64>>,
+    /// Per column, the min/max of each block of `BLOCK` storage slots (all blocks but the one
+    /// being written hold their slots' latest values).
+    blocks: Vec<Vec<BlockMinMax>>,
     /// Index of the oldest sample.
     head: usize,
     len: usize,
@@ -56,6 +70,7 @@ impl Traces {
             capacity,
             t_secs: vec![0.0; capacity],
             values: vec![vec![0.0; capacity]; COLUMNS],
+            blocks: vec![vec![BlockMinMax::default(); capacity.div_ceil(BLOCK)]; COLUMNS],
             head: 0,
             len: 0,
             movement_dir,
@@ -105,12 +120,32 @@ impl Traces {
             at
         };
         self.t_secs[at] = s.t_secs;
-        let row = [s.force_n.dot(u), s.force_n.dot(n), e.dot(u) * 1000.0, e.dot(n) * 1000.0];
+        let p = s.pressures_pa.map(|p| p / 1000.0);
+        let row = [
+            s.force_n.dot(u),
+            s.force_n.dot(n),
+            e.dot(u) * 1000.0,
+            e.dot(n) * 1000.0,
+            p[0],
+            p[1],
+            p[2],
+            p[3],
+            p[4],
+            p[5],
+        ];
         for (c, v) in row.into_iter().enumerate() {
             self.values[c][at] = v;
-        }
-        for (i, p) in s.pressures_pa.iter().enumerate() {
-            self.values[4 + i][at] = p / 1000.0;
+            let b = &mut self.blocks[c][at / BLOCK];
+            if at % BLOCK == 0 {
+                *b = BlockMinMax { lo: v, lo_at: at, hi: v, hi_at: at };
+            } else {
+                if v < b.lo {
+                    (b.lo, b.lo_at) = (v, at);
+                }
+                if v > b.hi {
+                    (b.hi, b.hi_at) = (v, at);
+                }
+            }
         }
     }
 
@@ -150,22 +185,55 @@ impl Traces {
             if a >= b {
                 continue;
             }
-            let (mut lo, mut hi) = (a, a);
-            for i in a..b {
-                let k = self.slot(i);
-                if col[k] < col[self.slot(lo)] {
-                    lo = i;
-                }
-                if col[k] > col[self.slot(hi)] {
-                    hi = i;
-                }
-            }
-            for i in if lo <= hi { [lo, hi] } else { [hi, lo] } {
-                let k = self.slot(i);
+            let (lo, hi) = self.min_max(series.column(), a, b);
+            for k in if self.order(lo) <= self.order(hi) { [lo, hi] } else { [hi, lo] } {
                 out.push([self.t_secs[k] - t1, col[k]]);
             }
         }
         out
+    }
+
+    /// Position in time order (0 = oldest) of storage slot `k`.
+    const fn order(&self, k: usize) -> usize {
+        (k + self.capacity - self.head) % self.capacity
+    }
+
+    /// Storage slots of the minimum and maximum of column `c` over the samples `a..b` (time
+    /// order): one or two contiguous runs of storage; whole blocks come from the block cache
+    /// (except the one being written), the ends are scanned.
+    fn min_max(&self, c: usize, a: usize, b: usize) -> (usize, usize) {
+        let col = &self.values[c];
+        let blocks = &self.blocks[c];
+        let open = self.slot(self.len - 1) / BLOCK;
+        let (sa, sb) = (self.slot(a), self.slot(b - 1) + 1);
+        let runs: [(usize, usize); 2] = if sa < sb { [(sa, sb), (0, 0)] } else { [(sa, self.capacity), (0, sb)] };
+        let (mut lo, mut hi) = (sa, sa);
+        let (mut vlo, mut vhi) = (col[sa], col[sa]);
+        for (start, end) in runs {
+            let mut k = start;
+            while k < end {
+                if k % BLOCK == 0 && k + BLOCK <= end && k / BLOCK != open {
+                    let m = blocks[k / BLOCK];
+                    if m.lo < vlo {
+                        (vlo, lo) = (m.lo, m.lo_at);
+                    }
+                    if m.hi > vhi {
+                        (vhi, hi) = (m.hi, m.hi_at);
+                    }
+                    k += BLOCK;
+                } else {
+                    let v = col[k];
+                    if v < vlo {
+                        (vlo, lo) = (v, k);
+                    }
+                    if v > vhi {
+                        (vhi, hi) = (v, k);
+                    }
+                    k += 1;
+                }
+            }
+        }
+        (lo, hi)
     }
 }
 
@@ -187,6 +255,26 @@ mod tests {
         assert_eq!(tr.last_t_secs(), Some(5.0));
         let pts = tr.decimated(Series::ForceMovement, 0.0, 5.0, 100);
         assert_eq!(pts, vec![[-3.0, 2.0], [-2.0, 3.0], [-1.0, 4.0], [0.0, 5.0]]);
+    }
+
+    #[test]
+    fn the_block_cache_gives_the_brute_force_extremes_after_wrapping() {
+        // 1000 slots written 2.5 times over with a pseudo-random signal.
+        let mut tr = Traces::new(1000, Vec2::new(0.0, 1.0));
+        let mut x = 12_345_u64;
+        for i in 0..2_537 {
+            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            tr.push(&sample(f64::from(i) * 0.001, (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5));
+        }
+        let col = Series::ForceMovement.column();
+        for (a, b) in [(0, 1000), (3, 997), (17, 18), (500, 1000), (0, 31), (463, 600)] {
+            let (lo, hi) = tr.min_max(col, a, b);
+            let vals: Vec<f64> = (a..b).map(|i| tr.values[col][tr.slot(i)]).collect();
+            let min = vals.iter().copied().fold(f64::INFINITY, f64::min);
+            let max = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert!((tr.values[col][lo] - min).abs() < 1e-15 && (tr.values[col][hi] - max).abs() < 1e-15, "{a}..{b}");
+            assert!((a..b).any(|i| tr.slot(i) == lo) && (a..b).any(|i| tr.slot(i) == hi), "inside {a}..{b}");
+        }
     }
 
     #[test]

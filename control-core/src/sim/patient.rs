@@ -105,6 +105,12 @@ impl Patient {
         self.effort = Mat2::oriented(movement_angle_rad, movement, cross);
     }
 
+    /// How the patient spreads their effort now (movement/cross split in the robot frame).
+    #[must_use]
+    pub const fn effort(&self) -> Mat2 {
+        self.effort
+    }
+
     /// The visuomotor delay this patient drew, s.
     #[must_use]
     pub const fn visual_delay_secs(&self) -> f64 {
