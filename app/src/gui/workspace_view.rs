@@ -83,7 +83,8 @@ pub fn world_bounds(robot: &RobotConfig) -> (Vec2, Vec2) {
         .inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin)
         .map_or(Vec2::ZERO, |q| robot.arm.elbow(q));
     (
-        Vec2::new(w.x_min_m.min(0.0).min(elbow.x) - margin, w.y_min_m.min(0.0).min(elbow.y) - margin),
+        // The elbow swings below its rest position as the hand moves: twice the margin there.
+        Vec2::new(w.x_min_m.min(0.0).min(elbow.x) - margin, w.y_min_m.min(0.0).min(elbow.y) - 2.0 * margin),
         Vec2::new(w.x_max_m.max(0.0).max(elbow.x) + margin, w.y_max_m.max(0.0).max(elbow.y) + margin),
     )
 }
