@@ -10,6 +10,8 @@ use control_core::stage::{Stage, StageStiffnessTable};
 #[derive(Clone, Debug)]
 pub struct EventLog {
     events: Vec<Event>,
+    /// Events already handed to the recorder.
+    taken: usize,
     stage: Stage,
     stiffness: StageStiffnessTable,
     ramp_secs: f64,
@@ -19,7 +21,7 @@ impl EventLog {
     /// A log that starts with `Started` in `stage`, with the protocol's stage stiffness.
     #[must_use]
     pub fn new(stage: Stage, stiffness: StageStiffnessTable, ramp_secs: f64) -> Self {
-        Self { events: vec![Event { t_secs: 0.0, kind: EventKind::Started }], stage, stiffness, ramp_secs }
+        Self { events: vec![Event { t_secs: 0.0, kind: EventKind::Started }], taken: 0, stage, stiffness, ramp_secs }
     }
 
     /// Adds what the loop reported.
@@ -64,6 +66,18 @@ impl EventLog {
     #[must_use]
     pub fn events(&self) -> &[Event] {
         &self.events
+    }
+
+    /// The events not handed out yet (to be recorded now), oldest first.
+    pub fn take_new(&mut self) -> Vec<Event> {
+        let new = self.events[self.taken..].to_vec();
+        self.taken = self.events.len();
+        new
+    }
+
+    /// Adds `Ended` at `at_secs`.
+    pub fn end(&mut self, at_secs: f64, reason: &str) {
+        self.events.push(Event { t_secs: at_secs, kind: EventKind::Ended { reason: reason.into() } });
     }
 
     /// Ends the log with `Ended` at `at_secs` and returns the events.

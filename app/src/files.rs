@@ -4,9 +4,7 @@
 
 use anyhow::{Context, Result};
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
-use control_core::session::{Event, Sample, Session, SessionHeader, SessionWriter, read_session, write_session};
-use std::fs::File;
-use std::io::BufWriter;
+use control_core::session::{Event, Sample, Session, SessionHeader};
 use std::path::Path;
 
 /// Reads a text file, naming it in the error.
@@ -51,70 +49,63 @@ pub fn patient(name: &str) -> Result<PatientConfig> {
     Ok(PatientConfig::builtin(name)?)
 }
 
-/// Writes `session` to `path` (the path is taken as given, no extension is added).
-///
-/// # Errors
-/// When the file cannot be created or written.
-pub fn save_session(path: &Path, session: &Session) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
-    }
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut w = BufWriter::new(file);
-    write_session(&mut w, session).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
-}
-
-/// A session being written to a file, sample by sample.
+/// A session being recorded to a file, sample by sample (see `recording` for the format).
 pub struct SessionFile {
     path: std::path::PathBuf,
-    writer: SessionWriter<BufWriter<File>>,
+    recorder: crate::recording::Recorder<crate::recording::SyncingFile>,
 }
 
 impl SessionFile {
-    /// Creates the file (and its folder) and writes the header.
+    /// Creates the file (and its folder) and writes the manifest.
     ///
     /// # Errors
     /// When the file cannot be created or written.
     pub fn create(path: &Path, header: &SessionHeader) -> Result<Self> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
-        }
-        let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let writer = SessionWriter::begin(BufWriter::with_capacity(1 << 20, file), header)
-            .with_context(|| format!("cannot write {}", path.display()))?;
-        Ok(Self { path: path.to_owned(), writer })
+        Ok(Self { path: path.to_owned(), recorder: crate::recording::create(path, header)? })
     }
 
-    /// Appends a sample.
+    /// Appends a sample (on disk within 100 ms).
     ///
     /// # Errors
     /// When writing fails.
     pub fn push(&mut self, sample: &Sample) -> Result<()> {
-        self.writer.push(sample).with_context(|| format!("cannot write {}", self.path.display()))
+        self.recorder.push(sample).with_context(|| format!("cannot write {}", self.path.display()))
+    }
+
+    /// Records an event at once.
+    ///
+    /// # Errors
+    /// When writing fails.
+    pub fn event(&mut self, event: &Event) -> Result<()> {
+        self.recorder.event(event).with_context(|| format!("cannot write {}", self.path.display()))
     }
 
     /// Samples written so far.
     #[must_use]
     pub const fn samples(&self) -> u64 {
-        self.writer.samples()
+        self.recorder.samples()
     }
 
-    /// Writes the events and the end marker.
+    /// Writes the last samples, `events`, the dropped-sample count and closes the file.
     ///
     /// # Errors
     /// When writing fails.
-    pub fn finish(self, events: &[Event]) -> Result<()> {
-        self.writer.finish(events).with_context(|| format!("cannot write {}", self.path.display()))?;
-        Ok(())
+    pub fn finish(self, events: &[Event], dropped_samples: u64) -> Result<()> {
+        let path = self.path;
+        self.recorder.finish(events, dropped_samples).with_context(|| format!("cannot write {}", path.display()))
     }
 }
 
-/// Reads a session file, telling its kind from its content.
+/// Reads a session file; a truncated or damaged one is recovered up to its last good part, with
+/// a warning on stderr saying how much was kept.
 ///
 /// # Errors
-/// When the file cannot be read or is not a readable Tonus session.
+/// When the file cannot be read or is not a readable Tonus session (the error names the file).
 pub fn load_session(path: &Path) -> Result<Session> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    read_session(&bytes).with_context(|| format!("{} is not a readable Tonus session", path.display()))
+    let r = crate::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
+    if let Some(w) = &r.warning {
+        eprintln!("tonus: warning: {}: {w}", path.display());
+    }
+    Ok(r.session)
 }

@@ -27,6 +27,7 @@ fn console(name: &str) -> Harness<'static, TherapistApp> {
     let app = TherapistApp::new(cfg);
     Harness::builder()
         .with_size(SIZE)
+        .with_step_dt(1.0 / 60.0)
         .with_context_setup(theme::apply)
         .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), app)
 }
@@ -261,4 +262,44 @@ fn a_session_over_the_device_link_against_the_emulator() {
     assert!(ended.samples > 200, "{}", ended.samples);
     let session = tonus_app::files::load_session(&ended.out).expect("recording");
     assert_eq!(session.header.device, format!("udp://{addr}"));
+}
+
+#[test]
+fn a_saved_session_replays_with_play_pause_speed_and_scrubbing() {
+    let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../sessions/example-P-014.session");
+    let mut h = console("replay");
+    h.state_mut().open_replay(&example);
+    h.step();
+    let r = h.state().replay().expect("replay open");
+    assert_eq!(r.session.samples.len(), 6000);
+    assert!(r.markers.iter().any(|m| m.text.contains("active-assistive")), "{:?}", r.markers);
+    // Playing at 2x: the data on screen advances (a step is a sixtieth of a second).
+    h.state_mut().set_replay_speed(2.0);
+    h.run_steps(30);
+    let t_play = h.state().replay().expect("replay").t_secs;
+    assert!(t_play > 0.5 && t_play < 5.9, "{t_play}");
+    assert!(h.state().telemetry().is_some());
+    h.get_by_label("Pause replay").click();
+    h.run_steps(5);
+    let paused_at = h.state().replay().expect("replay").t_secs;
+    h.run_steps(10);
+    assert!((h.state().replay().expect("replay").t_secs - paused_at).abs() < 1e-12, "paused");
+    h.get_by_label("Play").click();
+    h.run_steps(10);
+    assert!(h.state().replay().expect("replay").t_secs > paused_at, "playing again");
+    h.state_mut().toggle_replay();
+    // Scrub back to 1 s: the views show the passive stage again.
+    h.state_mut().seek(1.0);
+    h.step();
+    let t = h.state().telemetry().expect("state");
+    assert!((t.sample.t_secs - 1.0).abs() < 0.002 && t.sample.stage == Stage::Passive, "{}", t.sample.t_secs);
+    assert_eq!(h.state().segments().len(), 1);
+    // Forward past the stage changes: three stages in the metrics.
+    h.state_mut().seek(5.5);
+    h.step();
+    assert_eq!(h.state().segments().len(), 3);
+    h.run_steps(2);
+    h.get_by_label("Close replay").click();
+    h.run_steps(2);
+    assert!(h.state().replay().is_none());
 }

@@ -8,7 +8,6 @@
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
 use control_core::controller::{ControlInput, Controller};
 use control_core::runner::{HeadlessRunner, SessionSetup};
-use control_core::session::SessionWriter;
 use control_core::sim::Simulator;
 use control_core::stage::Stage;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -89,11 +88,12 @@ fn session_100s(c: &mut Criterion) {
     group.bench_function("session_100s", |b| {
         b.iter(|| {
             let mut runner = HeadlessRunner::new(setup.clone()).expect("runner");
-            let mut w = SessionWriter::begin(Vec::with_capacity(9 << 20), &runner.header()).expect("writer");
+            // The samples in memory; writing the file is the app's (see `tonus bench record`).
+            let mut samples = Vec::with_capacity(100_000);
             while let Some(s) = runner.step() {
-                w.push(&s).expect("push");
+                samples.push(s);
             }
-            black_box(w.finish(&runner.finish()).expect("finish").len())
+            black_box((samples.len(), runner.finish().len()))
         });
     });
     group.finish();

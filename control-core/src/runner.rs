@@ -79,6 +79,8 @@ impl SessionSetup {
             initial_stage: self.stage,
             duration_secs: self.duration_secs,
             dt_secs: 1.0 / self.robot.rate_hz,
+            started_unix_secs: None,
+            faults: self.faults.clone(),
         }
     }
 }

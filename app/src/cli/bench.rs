@@ -32,6 +32,74 @@ pub enum BenchWhat {
     Loop(LoopBenchArgs),
     /// Console frame time with 60 s of 1 kHz traces, and telemetry lag in a live session.
     Gui(GuiBenchArgs),
+    /// Session file size per tick and `report` time on a long simulated session.
+    Record(RecordBenchArgs),
+}
+
+/// Arguments of `tonus bench record`.
+#[derive(Debug, Args)]
+pub struct RecordBenchArgs {
+    /// Length of the simulated session, minutes.
+    #[arg(long, default_value_t = 30.0, value_parser = super::positive)]
+    pub minutes: f64,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
+    use std::time::Instant;
+    let setup = SessionSetup {
+        robot: crate::files::robot_config(None)?,
+        protocol: Protocol::seed000(),
+        patient: PatientConfig::builtin("healthy")?,
+        stage: Stage::ActiveAssistive,
+        duration_secs: a.minutes * 60.0,
+        seed: 1,
+        patient_pseudonym: "bench".into(),
+        faults: Vec::new(),
+    };
+    let path = std::env::temp_dir().join(format!("tonus-bench-record-{}.session", std::process::id()));
+    let start = Instant::now();
+    let mut runner = control_core::runner::HeadlessRunner::new(setup).context("simulator")?;
+    let mut file = crate::files::SessionFile::create(&path, &runner.header())?;
+    while let Some(s) = runner.step() {
+        file.push(&s)?;
+    }
+    let ticks = file.samples();
+    file.finish(&runner.finish(), 0)?;
+    let write_secs = start.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&path).map(|m| m.len()).context("the file")?;
+    let start = Instant::now();
+    let session = crate::files::load_session(&path)?;
+    let h = &session.header;
+    let segs =
+        control_core::metrics::segment_metrics(&session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);
+    let report_secs = start.elapsed().as_secs_f64();
+    let _ = std::fs::remove_file(&path);
+    let v = serde_json::json!({
+        "minutes": a.minutes,
+        "ticks": ticks,
+        "bytes": bytes,
+        "bytes_per_tick": bytes as f64 / ticks.max(1) as f64,
+        "simulate_and_write_secs": write_secs,
+        "report_secs": report_secs,
+        "segments": segs.len(),
+    });
+    if a.json {
+        super::print_json(&v);
+    } else {
+        println!(
+            "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 60); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s)",
+            a.minutes,
+            ticks,
+            bytes as f64 / 1e6,
+            bytes as f64 / ticks.max(1) as f64,
+            write_secs,
+            report_secs
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Arguments of `tonus bench gui`.
@@ -73,6 +141,7 @@ pub struct LoopBenchArgs {
 pub fn run(a: &BenchArgs) -> Result<ExitCode> {
     match &a.what {
         BenchWhat::Loop(l) => bench_loop(l),
+        BenchWhat::Record(r) => bench_record(r),
         BenchWhat::Gui(g) => {
             let v = super::bench_gui::bench_gui(g.live_secs, g.frames)?;
             if g.json {

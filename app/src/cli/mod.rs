@@ -6,9 +6,12 @@ mod bench_gui;
 mod ellipse;
 mod emulate;
 mod experiment;
+mod export;
 mod identify;
 mod progress;
+mod progress_report;
 mod report;
+mod rerun;
 mod run;
 mod simulate;
 
@@ -56,6 +59,20 @@ pub struct ConsoleArgs {
     pub seed: u64,
 }
 
+/// Arguments of `tonus replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// The session file.
+    pub file: std::path::PathBuf,
+}
+
+fn replay(a: &ReplayArgs) -> anyhow::Result<ExitCode> {
+    // Refuse a bad file here, with exit 2, before a window opens.
+    crate::files::load_session(&a.file)?;
+    crate::gui::run_with(crate::gui::GuiConfig::simulator(), Some(a.file.clone()))?;
+    Ok(ExitCode::SUCCESS)
+}
+
 fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
     use anyhow::Context;
     let device = match parse_device(&a.device)? {
@@ -96,6 +113,12 @@ pub enum Command {
     Identify(identify::IdentifyArgs),
     /// Benchmarks: `tonus bench loop` measures the control loop's jitter against a bare loop.
     Bench(bench::BenchArgs),
+    /// Export a session for other tools (`--csv`).
+    Export(export::ExportArgs),
+    /// Re-run a simulated session from its recording (optionally with changes).
+    Rerun(rerun::RerunArgs),
+    /// Replay a saved session in the console.
+    Replay(ReplayArgs),
 }
 
 /// Parses `args` (the first is the program name), runs the command and returns the exit code.
@@ -122,6 +145,9 @@ where
         Some(Command::Emulate(a)) => emulate::run(&a),
         Some(Command::Identify(a)) => identify::run(&a),
         Some(Command::Bench(a)) => bench::run(&a),
+        Some(Command::Export(a)) => export::run(&a),
+        Some(Command::Rerun(a)) => rerun::run(&a),
+        Some(Command::Replay(a)) => replay(&a),
     };
     match result {
         Ok(code) => code,

@@ -12,7 +12,7 @@ use std::process::ExitCode;
 /// Arguments of `tonus report`.
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// Session file.
+    /// Session file, or a folder of them (a progress table, one row per session).
     pub file: PathBuf,
     /// Print JSON instead of a table.
     #[arg(long)]
@@ -24,6 +24,9 @@ pub struct ReportArgs {
 /// # Errors
 /// When the file cannot be read or is not a session.
 pub fn run(a: &ReportArgs) -> Result<ExitCode> {
+    if a.file.is_dir() {
+        return super::progress_report::run(&a.file, a.json);
+    }
     let session = files::load_session(&a.file)?;
     let h = &session.header;
     let segments = segment_metrics(&session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);

@@ -13,8 +13,8 @@ use control_core::runtime::{
     ControlLoop, LoopChannels, LoopEvent, MonotonicClock, Priority, RuntimeCommand, request_realtime_priority,
 };
 use control_core::safety::SafetySupervisor;
+use control_core::session::Sample;
 use control_core::session::SessionHeader;
-use control_core::session::{Event, Sample};
 use control_core::stage::Stage;
 use control_core::tick::TickCore;
 use crossbeam_channel::bounded;
@@ -103,7 +103,9 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     match udp_peer {
         None => {
             let core = setup.sim_core().context("cannot start the session")?;
-            drive(core, &setup, &setup.header(), a, &interrupted)
+            let mut header = setup.header();
+            header.started_unix_secs = crate::gui::live::unix_now();
+            drive(core, &setup, &header, a, &interrupted)
         }
         Some(peer) => {
             let mut device = UdpDevice::connect(peer, Duration::from_secs(2)).context("cannot reach the device")?;
@@ -111,6 +113,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             let controller = Controller::new(&robot, &setup.protocol, setup.stage);
             let core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), 1.0 / robot.rate_hz);
             let mut header = setup.header();
+            header.started_unix_secs = crate::gui::live::unix_now();
             header.device.clone_from(&a.device);
             header.patient = None;
             drive(core, &setup, &header, a, &interrupted)
@@ -144,14 +147,16 @@ fn drive<D: Device + Send + 'static>(
             (report, priority)
         })
         .context("cannot start the control thread")?;
-    // The recorder: this thread writes every sample the control thread hands over.
-    let write_error = record(&sample_rx, &mut file, interrupted, &cmd_tx);
+    // The recorder: this thread writes every sample and event the control thread hands over.
+    let mut log =
+        crate::events::EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs);
+    let write_error = record(&sample_rx, &event_rx, &mut log, &mut file, interrupted, &cmd_tx);
     let (report, priority) = control.join().map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
-    let events = session_events(&event_rx, setup, &report, interrupted.load(Ordering::Relaxed));
+    end_events(&event_rx, &mut log, &report, interrupted.load(Ordering::Relaxed));
     if let Some(e) = write_error {
         return Err(e);
     }
-    file.finish(&events)?;
+    file.finish(&log.take_new(), report.dropped_samples)?;
     print_summary(a, &report, &priority);
     Ok(if report.trip.is_some() { ExitCode::from(EXIT_TRIPPED) } else { ExitCode::SUCCESS })
 }
@@ -159,6 +164,8 @@ fn drive<D: Device + Send + 'static>(
 /// Writes every sample until the control thread hangs up; asks it to stop on a signal.
 fn record(
     samples: &crossbeam_channel::Receiver<Sample>,
+    events: &crossbeam_channel::Receiver<LoopEvent>,
+    log: &mut crate::events::EventLog,
     file: &mut files::SessionFile,
     interrupted: &AtomicBool,
     commands: &crossbeam_channel::Sender<RuntimeCommand>,
@@ -167,6 +174,16 @@ fn record(
     loop {
         if interrupted.load(Ordering::Relaxed) {
             let _ = commands.try_send(RuntimeCommand::Stop);
+        }
+        for e in events.try_iter() {
+            log.push(&e);
+        }
+        for e in log.take_new() {
+            if write_error.is_none()
+                && let Err(err) = file.event(&e)
+            {
+                write_error = Some(err);
+            }
         }
         match samples.recv_timeout(Duration::from_millis(20)) {
             Ok(s) => {
@@ -182,15 +199,13 @@ fn record(
     }
 }
 
-/// The session's events from what the control thread reported.
-fn session_events(
+/// The last events the control thread reported, and the end of the session.
+fn end_events(
     event_rx: &crossbeam_channel::Receiver<LoopEvent>,
-    setup: &SessionSetup,
+    log: &mut crate::events::EventLog,
     report: &control_core::runtime::LoopReport,
     interrupted: bool,
-) -> Vec<Event> {
-    let mut log =
-        crate::events::EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs);
+) {
     for e in event_rx.try_iter() {
         log.push(&e);
     }
@@ -200,7 +215,7 @@ fn session_events(
         (None, true) => "interrupted".into(),
         (None, false) => "duration reached".into(),
     };
-    log.finish(end_time, &reason)
+    log.end(end_time, &reason);
 }
 
 /// Prints the run's summary (JSON with `--json`).

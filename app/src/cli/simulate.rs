@@ -101,34 +101,12 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
     let started = Instant::now();
-    let mut next_switch = switches.into_iter().peekable();
-    loop {
-        if interrupted.load(Ordering::Relaxed) {
-            break;
-        }
-        let t = runner.ticks_done() as f64 * dt;
-        while let Some(&(stage, _)) = next_switch.peek().filter(|(_, at)| *at <= t) {
-            runner.set_stage(stage);
-            next_switch.next();
-        }
-        let Some(sample) = runner.step() else { break };
-        writer.push(&sample)?;
-        let done = runner.ticks_done();
-        if done.is_multiple_of(10) && !a.fast {
-            let due = Duration::from_secs_f64(done as f64 * dt);
-            if let Some(wait) = due.checked_sub(started.elapsed()) {
-                std::thread::sleep(wait);
-            }
-        }
-        if done.is_multiple_of(1000) {
-            progress.set(done);
-        }
-    }
+    drive(&mut runner, switches, &mut writer, a.fast, &interrupted, &progress)?;
     progress.finish();
     let ticks = writer.samples();
     let header = runner.header();
     let trip = runner.trip();
-    writer.finish(&runner.finish())?;
+    writer.finish(&runner.finish(), 0)?;
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
     if a.json {
@@ -162,6 +140,44 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
         }
     }
     Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+}
+
+/// Steps `runner` to its end (or until `interrupted`), changing stage at the `switches`
+/// (sorted by time) and recording every sample; in real time unless `fast`.
+///
+/// # Errors
+/// When the file cannot be written.
+pub(super) fn drive(
+    runner: &mut HeadlessRunner,
+    switches: Vec<(Stage, f64)>,
+    writer: &mut files::SessionFile,
+    fast: bool,
+    interrupted: &std::sync::atomic::AtomicBool,
+    progress: &Progress,
+) -> Result<()> {
+    let dt = runner.header().dt_secs;
+    let started = Instant::now();
+    let mut next_switch = switches.into_iter().peekable();
+    while !interrupted.load(Ordering::Relaxed) {
+        let t = runner.ticks_done() as f64 * dt;
+        while let Some(&(stage, _)) = next_switch.peek().filter(|(_, at)| *at <= t) {
+            runner.set_stage(stage);
+            next_switch.next();
+        }
+        let Some(sample) = runner.step() else { break };
+        writer.push(&sample)?;
+        let done = runner.ticks_done();
+        if done.is_multiple_of(10) && !fast {
+            let due = Duration::from_secs_f64(done as f64 * dt);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        if done.is_multiple_of(1000) {
+            progress.set(done);
+        }
+    }
+    Ok(())
 }
 
 /// The session setup and the sorted stage switches the arguments ask for.

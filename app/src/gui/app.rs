@@ -97,6 +97,10 @@ pub struct TherapistApp {
     pub(super) patient_window: PatientWindow,
     pub(super) rate: RateMeter,
     pub(super) note_text: String,
+    /// A saved session being replayed (instead of a live one).
+    pub(super) replay: Option<super::replay::Replay>,
+    /// The path typed into File → Open.
+    pub(super) open_path: String,
 }
 
 /// The patient window's settings.
@@ -163,6 +167,8 @@ impl TherapistApp {
             patient_window: PatientWindow::default(),
             rate: RateMeter::default(),
             note_text: String::new(),
+            replay: None,
+            open_path: String::new(),
             cfg,
         }
     }
@@ -247,6 +253,7 @@ impl TherapistApp {
     /// notice a session that ended by itself. Called every frame (and by eframe while hidden).
     pub fn logic(&mut self) {
         let Some(live) = self.live.as_mut() else { return };
+        // (A replay is fed from `ui`, which knows the frame time.)
         let mut newest = None;
         let mut n = 0_u64;
         let (traces, trail, metrics, lateness) =
@@ -313,6 +320,9 @@ impl TherapistApp {
     pub fn start(&mut self) {
         if self.live.is_some() {
             return;
+        }
+        if self.replay.is_some() {
+            self.close_replay();
         }
         if self.is_latched() {
             self.notice = Some(Notice::Error("Start refused: reset the safety trip first.".into()));
@@ -437,29 +447,139 @@ impl TherapistApp {
     /// traces, trail, metrics and the latest state, with the given stiffness.
     pub fn show_samples(&mut self, samples: &[control_core::session::Sample], control_stiffness: control_core::Mat2) {
         for (i, s) in samples.iter().enumerate() {
-            self.traces.push(s);
-            self.metrics.push(s);
-            if i.is_multiple_of(10) {
-                if self.trail.len() == TRAIL_LEN {
-                    self.trail.pop_front();
-                }
-                self.trail.push_back(s.tip_m);
-            }
+            self.push_recorded(s, i, true);
         }
         if let Some(s) = samples.last() {
-            self.last = Some(Telemetry {
-                sample: *s,
-                lateness_secs: 0.0,
-                clock_secs: 0.0,
-                control_stiffness_n_per_m: control_stiffness,
-                mech_stiffness_n_per_m: self.protocol.mech_stiffness_n_per_m,
-                stage_blend: 1.0,
-                paused: false,
-                trip: None,
-                missed_periods: 0,
-                overruns: 0,
-            });
+            self.set_last_recorded(s, control_stiffness, self.protocol.mech_stiffness_n_per_m);
         }
+    }
+
+    fn push_recorded(&mut self, s: &control_core::session::Sample, i: usize, to_metrics: bool) {
+        self.traces.push(s);
+        if to_metrics {
+            self.metrics.push(s);
+        }
+        if i.is_multiple_of(10) {
+            if self.trail.len() == TRAIL_LEN {
+                self.trail.pop_front();
+            }
+            self.trail.push_back(s.tip_m);
+        }
+    }
+
+    fn set_last_recorded(&mut self, s: &control_core::session::Sample, k: control_core::Mat2, mech: f64) {
+        self.last = Some(Telemetry {
+            sample: *s,
+            lateness_secs: 0.0,
+            clock_secs: 0.0,
+            control_stiffness_n_per_m: k,
+            mech_stiffness_n_per_m: mech,
+            stage_blend: 1.0,
+            paused: false,
+            trip: None,
+            missed_periods: 0,
+            overruns: 0,
+        });
+    }
+
+    /// Opens a saved session for replay (refused while a live session runs).
+    pub fn open_replay(&mut self, path: &std::path::Path) {
+        if self.live.is_some() {
+            self.notice = Some(Notice::Error("Stop the live session before opening a recording.".into()));
+            return;
+        }
+        match crate::files::load_session(path) {
+            Ok(session) => {
+                let dir = session.header.protocol.trajectory.movement_dir();
+                self.traces.clear(dir);
+                self.trail.clear();
+                self.metrics = SegmentTracker::new(dir, session.header.dt_secs);
+                self.last = None;
+                self.protocol = session.header.protocol.clone();
+                self.notice = Some(Notice::Info(format!("Replaying {}", path.display())));
+                self.replay = Some(super::replay::Replay::new(path.to_owned(), session));
+            }
+            Err(e) => self.notice = Some(Notice::Error(format!("Cannot open: {e:#}"))),
+        }
+    }
+
+    /// The replay, if one is open.
+    #[must_use]
+    pub const fn replay(&self) -> Option<&super::replay::Replay> {
+        self.replay.as_ref()
+    }
+
+    /// Closes the replay; the console is ready for a live session again.
+    pub fn close_replay(&mut self) {
+        self.replay = None;
+        self.last = None;
+        self.protocol = self.cfg.protocol.clone();
+        self.traces.clear(self.protocol.trajectory.movement_dir());
+        self.trail.clear();
+        self.metrics = SegmentTracker::new(self.protocol.trajectory.movement_dir(), 1.0 / self.cfg.robot.rate_hz);
+    }
+
+    /// Plays or pauses the replay.
+    pub fn toggle_replay(&mut self) {
+        if let Some(r) = self.replay.as_mut() {
+            r.playing = !r.playing;
+        }
+    }
+
+    /// Sets the replay speed (0.25–8).
+    pub fn set_replay_speed(&mut self, speed: f64) {
+        if let Some(r) = self.replay.as_mut() {
+            r.speed = speed.clamp(0.25, 8.0);
+        }
+    }
+
+    /// Moves the replay to `t_secs`; the views show the data up to there.
+    pub fn seek(&mut self, t_secs: f64) {
+        let Some(mut r) = self.replay.take() else { return };
+        let (t0, t1) = r.span_secs();
+        let t = t_secs.clamp(t0, t1);
+        if t < r.t_secs {
+            let dir = r.session.header.protocol.trajectory.movement_dir();
+            self.traces.clear(dir);
+            self.trail.clear();
+            self.metrics = SegmentTracker::new(dir, r.session.header.dt_secs);
+            let upto = r.index_after(t);
+            let from = r.index_after(t - super::app::TRACE_CAPACITY as f64 * r.session.header.dt_secs);
+            for s in &r.session.samples[..from] {
+                self.metrics.push(s);
+            }
+            for (i, s) in r.session.samples[from..upto].iter().enumerate() {
+                self.push_recorded(s, i, true);
+            }
+            r.next = upto;
+        }
+        r.t_secs = t;
+        self.replay = Some(r);
+        self.replay_logic(0.0);
+    }
+
+    /// Advances the replay by `dt_secs` of wall time and feeds the views.
+    pub(super) fn replay_logic(&mut self, dt_secs: f64) {
+        let Some(mut r) = self.replay.take() else { return };
+        let (_, end) = r.span_secs();
+        if r.playing {
+            r.t_secs = (r.t_secs + dt_secs * r.speed).min(end);
+            if r.t_secs >= end {
+                r.playing = false;
+            }
+        }
+        let upto = r.index_after(r.t_secs);
+        for i in r.next..upto {
+            let s = r.session.samples[i];
+            self.push_recorded(&s, i, true);
+        }
+        r.next = r.next.max(upto);
+        if upto > 0 {
+            let s = r.session.samples[upto - 1];
+            let k = r.control_stiffness(upto - 1);
+            self.set_last_recorded(&s, k, r.session.header.protocol.mech_stiffness_n_per_m);
+        }
+        self.replay = Some(r);
     }
 
     /// CPU time per frame so far.

@@ -66,6 +66,8 @@ pub struct LiveSession {
     telemetry: Receiver<Telemetry>,
     events: Receiver<LoopEvent>,
     control: Option<JoinHandle<(LoopReport, Priority)>>,
+    /// Events to the recorder, as they happen.
+    recorder_events: Sender<Event>,
     recorder: Option<JoinHandle<Result<SessionFile>>>,
     log: EventLog,
     clock: MonotonicClock,
@@ -73,6 +75,8 @@ pub struct LiveSession {
     started: Instant,
     disconnected: bool,
     priority: Option<Priority>,
+    /// Events the recorder could not take at once, written at the end.
+    unsent: Vec<Event>,
 }
 
 impl LiveSession {
@@ -91,6 +95,7 @@ impl LiveSession {
         let channels = LoopChannels { commands: cmd_rx, telemetry: tel_tx, samples: Some(sample_tx), events: event_tx };
         let max_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
         let mut header = setup.header();
+        header.started_unix_secs = unix_now();
         let control = match device {
             DeviceChoice::Simulator => {
                 let core = setup.sim_core().context("cannot start the session")?;
@@ -115,11 +120,26 @@ impl LiveSession {
             }
         };
         let mut file = SessionFile::create(out, &header)?;
+        let (rec_event_tx, rec_event_rx) = bounded::<Event>(1024);
         let recorder = std::thread::Builder::new()
             .name("tonus-recorder".into())
             .spawn(move || {
-                for s in &sample_rx {
-                    file.push(&s)?;
+                // Samples from the control thread and events from the console, as they come.
+                loop {
+                    crossbeam_channel::select! {
+                        recv(sample_rx) -> s => match s {
+                            Ok(s) => file.push(&s)?,
+                            Err(_) => break,
+                        },
+                        recv(rec_event_rx) -> e => {
+                            if let Ok(e) = e {
+                                file.event(&e)?;
+                            }
+                        }
+                    }
+                }
+                for e in rec_event_rx.try_iter() {
+                    file.event(&e)?;
                 }
                 Ok(file)
             })
@@ -131,6 +151,7 @@ impl LiveSession {
             telemetry: tel_rx,
             events: event_rx,
             control: Some(control),
+            recorder_events: rec_event_tx,
             recorder: Some(recorder),
             log: EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs),
             clock,
@@ -138,6 +159,7 @@ impl LiveSession {
             started: Instant::now(),
             disconnected: false,
             priority: None,
+            unsent: Vec::new(),
         })
     }
 
@@ -168,7 +190,17 @@ impl LiveSession {
         for e in &new {
             self.log.push(e);
         }
+        self.record_new_events();
         new
+    }
+
+    /// Hands the events not yet recorded to the recorder (kept for the end if it is full).
+    fn record_new_events(&mut self) {
+        for e in self.log.take_new() {
+            if self.recorder_events.try_send(e.clone()).is_err() {
+                self.unsent.push(e);
+            }
+        }
     }
 
     /// True once the control loop has ended by itself (duration reached).
@@ -210,6 +242,7 @@ impl LiveSession {
     /// Adds a therapist note at loop time `at_secs`.
     pub fn note(&mut self, at_secs: f64, text: &str) {
         self.log.note(at_secs, text);
+        self.record_new_events();
     }
 
     /// Stops the loop (if it still runs), waits for both threads and finishes the file.
@@ -241,8 +274,11 @@ impl LiveSession {
             _ => reason.to_owned(),
         };
         let samples = file.samples();
-        let events = self.log.clone().finish(report.ticks as f64 / report.rate_hz, &reason);
-        file.finish(&events)?;
+        self.log.end(report.ticks as f64 / report.rate_hz, &reason);
+        let mut tail = std::mem::take(&mut self.unsent);
+        tail.extend(self.log.take_new());
+        file.finish(&tail, report.dropped_samples)?;
+        let events = self.log.events().to_vec();
         Ok(Ended { out: self.out.clone(), report, events, samples })
     }
 }
@@ -260,6 +296,12 @@ fn spawn_control<D: Device + Send + 'static>(
         .context("cannot start the control thread")
 }
 
+/// Seconds since 1970 now.
+#[must_use]
+pub fn unix_now() -> Option<u64> {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).ok().map(|d| d.as_secs())
+}
+
 /// A session file name in `dir`: `YYYY-MM-DD_HHMMSS_PSEUDONYM.session` (UTC).
 #[must_use]
 pub fn session_path(dir: &Path, pseudonym: &str) -> PathBuf {
@@ -271,7 +313,8 @@ pub fn session_path(dir: &Path, pseudonym: &str) -> PathBuf {
 }
 
 /// Days since 1970-01-01 to a civil date (H. Hinnant's algorithm).
-const fn civil_from_days(z: i64) -> (i64, u32, u32) {
+#[must_use]
+pub const fn civil_from_days(z: i64) -> (i64, u32, u32) {
     let z = z + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z.rem_euclid(146_097);

@@ -13,6 +13,7 @@ pub mod metrics_view;
 pub mod panels;
 pub mod params;
 pub mod patient_view;
+pub mod replay;
 pub mod theme;
 pub mod traces;
 pub mod workspace_view;
@@ -25,6 +26,14 @@ pub use live::DeviceChoice;
 /// # Errors
 /// When no window can be opened (no display, no OpenGL).
 pub fn run(cfg: GuiConfig) -> anyhow::Result<()> {
+    run_with(cfg, None)
+}
+
+/// Opens the therapist window, replaying `replay` when given.
+///
+/// # Errors
+/// When no window can be opened (no display, no OpenGL).
+pub fn run_with(cfg: GuiConfig, replay: Option<std::path::PathBuf>) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("Tonus — therapist console")
@@ -38,7 +47,11 @@ pub fn run(cfg: GuiConfig) -> anyhow::Result<()> {
         options,
         Box::new(move |cc| {
             theme::apply(&cc.egui_ctx);
-            Ok(Box::new(TherapistApp::new(cfg)))
+            let mut app = TherapistApp::new(cfg);
+            if let Some(p) = &replay {
+                app.open_replay(p);
+            }
+            Ok(Box::new(app))
         }),
     )
     .map_err(|e| anyhow::anyhow!("cannot open the therapist window: {e}"))

@@ -18,10 +18,18 @@ impl TherapistApp {
     pub fn ui(&mut self, ui: &mut egui::Ui) {
         let frame_start = Instant::now();
         self.logic();
+        let (dt, dropped) = ui.ctx().input(|i| (f64::from(i.stable_dt.min(0.1)), i.raw.dropped_files.clone()));
+        if let Some(path) = dropped.iter().map(|f| f.path().to_path_buf()).find(|p| !p.as_os_str().is_empty()) {
+            self.open_replay(&path);
+        }
+        self.replay_logic(dt);
         self.keys(ui.ctx());
         egui::Panel::top("header").show(ui, |ui| self.header_ui(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
         egui::Panel::bottom("plots").resizable(false).exact_size(250.0).show(ui, |ui| self.plots_ui(ui));
+        if self.replay.is_some() {
+            egui::Panel::bottom("timeline").show(ui, |ui| self.timeline_ui(ui));
+        }
         egui::Panel::left("controls").resizable(false).exact_size(390.0).show(ui, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| self.controls_ui(ui));
         });
@@ -34,7 +42,7 @@ impl TherapistApp {
         if self.patient_window.open {
             self.patient_viewport(ui.ctx());
         }
-        if self.is_running() {
+        if self.is_running() || self.replay.as_ref().is_some_and(|r| r.playing) {
             ui.ctx().request_repaint();
         }
         self.frame_times.record(frame_start.elapsed().as_secs_f64());
@@ -71,6 +79,10 @@ impl TherapistApp {
                 ref d @ super::live::DeviceChoice::Udp(_) => format!("device: {}", d.label()),
             };
             ui.label(device);
+            if let Some(r) = &self.replay {
+                ui.separator();
+                ui.label(RichText::new(format!("REPLAY {}", r.file.display())).strong().color(theme::COMMANDED));
+            }
             ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
                 let mut open = self.patient_window.open;
                 if ui.checkbox(&mut open, "Show patient window").changed() {
@@ -108,12 +120,97 @@ impl TherapistApp {
         self.session_buttons_ui(ui);
         ui.add_space(8.0);
         super::params::parameters_ui(self, ui);
+        self.open_ui(ui);
+    }
+
+    /// File → Open: the sessions in the sessions folder, or any path; files can also be dropped
+    /// on the window.
+    fn open_ui(&mut self, ui: &mut egui::Ui) {
+        egui::CollapsingHeader::new(RichText::new("File: open a session").heading()).default_open(false).show(
+            ui,
+            |ui| {
+                let mut files: Vec<std::path::PathBuf> = std::fs::read_dir(&self.cfg.sessions_dir)
+                    .map(|d| {
+                        d.filter_map(Result::ok)
+                            .map(|e| e.path())
+                            .filter(|p| p.extension().is_some_and(|x| x == "session"))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                files.sort();
+                for f in files.iter().rev().take(12) {
+                    let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                    if ui.button(name).clicked() {
+                        self.open_replay(f);
+                    }
+                }
+                ui.horizontal(|ui| {
+                    let l = ui.label("path");
+                    ui.add(egui::TextEdit::singleline(&mut self.open_path).desired_width(220.0)).labelled_by(l.id);
+                    if ui.button("Open").clicked() {
+                        let p = std::path::PathBuf::from(self.open_path.trim());
+                        self.open_replay(&p);
+                    }
+                });
+                ui.label(RichText::new("or drop a .session file on the window").size(13.0));
+            },
+        );
+    }
+
+    fn timeline_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(r) = &self.replay else { return };
+        let (t0, t1) = r.span_secs();
+        let (playing, speed, mut t) = (r.playing, r.speed, r.t_secs);
+        let markers = r.markers.clone();
+        let shown: Vec<String> =
+            r.markers_so_far().iter().rev().take(3).map(|m| format!("{:.1} s  {}", m.t_secs, m.text)).collect();
+        ui.horizontal(|ui| {
+            if ui.button(RichText::new(if playing { "Pause replay" } else { "Play" }).size(17.0)).clicked() {
+                self.toggle_replay();
+            }
+            let mut s = speed;
+            egui::ComboBox::new("replay-speed", "speed").selected_text(format!("{s}x")).show_ui(ui, |ui| {
+                for v in super::replay::SPEEDS {
+                    ui.selectable_value(&mut s, v, format!("{v}x"));
+                }
+            });
+            if (s - speed).abs() > 0.0 {
+                self.set_replay_speed(s);
+            }
+            ui.label(format!("{t:.1} / {t1:.1} s"));
+            if ui.button("Close replay").clicked() {
+                self.close_replay();
+            }
+        });
+        if self.replay.is_none() {
+            return;
+        }
+        let width = ui.available_width() - 16.0;
+        ui.spacing_mut().slider_width = width;
+        let slider = egui::Slider::new(&mut t, t0..=t1.max(t0 + 1e-3)).show_value(false).text("timeline");
+        let resp = ui.add(slider);
+        if resp.changed() {
+            self.seek(t);
+        }
+        // Stage changes (violet) and trips (red) on a strip under the slider's track.
+        let (rect, _) = ui.allocate_exact_size(egui::vec2(width, 10.0), egui::Sense::hover());
+        let painter = ui.painter();
+        let span = (t1 - t0).max(1e-9);
+        for m in &markers {
+            let x = rect.left() + rect.width() * ((m.t_secs - t0) / span) as f32;
+            let color = if m.trip { theme::STOP_RED } else { theme::COMMANDED };
+            painter
+                .line_segment([egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())], egui::Stroke::new(3.0, color));
+        }
+        for line in shown {
+            ui.label(RichText::new(line).size(14.0));
+        }
     }
 
     fn session_buttons_ui(&mut self, ui: &mut egui::Ui) {
         ui.heading("Session");
         ui.horizontal(|ui| {
-            let can_start = !self.is_running() && !self.is_latched();
+            let can_start = !self.is_running() && !self.is_latched() && self.replay.is_none();
             if ui.add_enabled(can_start, egui::Button::new(RichText::new("Start").size(18.0))).clicked() {
                 self.start();
             }

@@ -1,0 +1,187 @@
+//! A minimal C3D writer (<https://www.c3d.org>) for biomechanics tools: the hand (tip), the
+//! target and the command as 3D points (mm, z = 0), the handle forces and the six muscle
+//! pressures as analog channels, one analog sample per frame, at the session's rate.
+//!
+//! Layout: block 1 the header; blocks 2.. the parameter section (groups POINT, ANALOG, TRIAL);
+//! then the data, floating point (POINT:SCALE < 0), Intel byte order (processor type 84).
+//! Sessions longer than 65 535 frames also get `TRIAL:ACTUAL_END_FIELD` (two 16-bit words).
+
+use control_core::session::Session;
+use std::io::Write;
+
+const BLOCK: usize = 512;
+
+/// A count as a 16-bit parameter (saturating; C3D counts here are small).
+fn int16(n: usize) -> i16 {
+    i16::try_from(n).unwrap_or(i16::MAX)
+}
+
+/// The low 16 bits of `n` as the signed word C3D stores (read back as unsigned).
+fn word(n: usize) -> i16 {
+    ((n & 0xFFFF) as u16).cast_signed()
+}
+
+/// One parameter value.
+enum Value {
+    Int(Vec<i16>),
+    Float(Vec<f32>),
+    Text(Vec<String>, usize),
+}
+
+struct Param {
+    group: i8,
+    name: &'static str,
+    value: Value,
+}
+
+fn push_param(out: &mut Vec<u8>, p: &Param) {
+    let name = p.name.as_bytes();
+    out.push(name.len() as u8);
+    out.push(p.group as u8);
+    out.extend_from_slice(name);
+    let mut body = Vec::new();
+    match &p.value {
+        Value::Int(v) => {
+            body.push(2_u8);
+            push_dims(&mut body, v.len(), None);
+            for x in v {
+                body.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        Value::Float(v) => {
+            body.push(4_u8);
+            push_dims(&mut body, v.len(), None);
+            for x in v {
+                body.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        Value::Text(v, width) => {
+            body.push(0xFF); // −1: characters
+            push_dims(&mut body, v.len(), Some(*width));
+            for s in v {
+                let mut b = s.as_bytes().to_vec();
+                b.resize(*width, b' ');
+                body.extend_from_slice(&b);
+            }
+        }
+    }
+    body.push(0); // no description
+    // Offset to the next item, counted from the start of this offset field.
+    let offset = int16(2 + body.len());
+    out.extend_from_slice(&offset.to_le_bytes());
+    out.extend_from_slice(&body);
+}
+
+fn push_dims(body: &mut Vec<u8>, n: usize, width: Option<usize>) {
+    match (width, n) {
+        (None, 1) => body.push(0), // a scalar
+        (None, n) => {
+            body.push(1);
+            body.push(n as u8);
+        }
+        (Some(w), n) => {
+            body.push(2);
+            body.push(w as u8);
+            body.push(n as u8);
+        }
+    }
+}
+
+fn push_group(out: &mut Vec<u8>, id: i8, name: &str) {
+    out.push(name.len() as u8);
+    out.push((-id) as u8);
+    out.extend_from_slice(name.as_bytes());
+    out.extend_from_slice(&3_i16.to_le_bytes()); // offset: itself (2) + description length (1)
+    out.push(0);
+}
+
+/// Writes `session` as C3D.
+///
+/// # Errors
+/// When writing fails.
+pub fn write(w: &mut impl Write, session: &Session) -> std::io::Result<()> {
+    let rate = (1.0 / session.header.dt_secs) as f32;
+    let frames = session.samples.len();
+    let points = ["hand", "target", "command"];
+    let analog =
+        ["force_x", "force_y", "p1_flexor", "p1_extensor", "p2_flexor", "p2_extensor", "p3_flexor", "p3_extensor"];
+    let units = ["N", "N", "Pa", "Pa", "Pa", "Pa", "Pa", "Pa"];
+    let frames16 = frames.min(65_535) as u16;
+    // Parameter section.
+    let mut params = vec![0_u8, 0, 0, 84]; // reserved, reserved, block count (patched), Intel
+    push_group(&mut params, 1, "POINT");
+    push_group(&mut params, 2, "ANALOG");
+    push_group(&mut params, 3, "TRIAL");
+    let ps = [
+        Param { group: 1, name: "USED", value: Value::Int(vec![int16(points.len())]) },
+        Param { group: 1, name: "SCALE", value: Value::Float(vec![-1.0]) },
+        Param { group: 1, name: "RATE", value: Value::Float(vec![rate]) },
+        Param { group: 1, name: "DATA_START", value: Value::Int(vec![0]) }, // patched below
+        Param { group: 1, name: "FRAMES", value: Value::Int(vec![frames16.cast_signed()]) },
+        Param { group: 1, name: "UNITS", value: Value::Text(vec!["mm".into()], 4) },
+        Param { group: 1, name: "LABELS", value: Value::Text(points.iter().map(|s| (*s).to_owned()).collect(), 8) },
+        Param { group: 2, name: "USED", value: Value::Int(vec![int16(analog.len())]) },
+        Param { group: 2, name: "RATE", value: Value::Float(vec![rate]) },
+        Param { group: 2, name: "GEN_SCALE", value: Value::Float(vec![1.0]) },
+        Param { group: 2, name: "SCALE", value: Value::Float(vec![1.0; analog.len()]) },
+        Param { group: 2, name: "OFFSET", value: Value::Int(vec![0; analog.len()]) },
+        Param { group: 2, name: "LABELS", value: Value::Text(analog.iter().map(|s| (*s).to_owned()).collect(), 12) },
+        Param { group: 2, name: "UNITS", value: Value::Text(units.iter().map(|s| (*s).to_owned()).collect(), 4) },
+        Param { group: 3, name: "ACTUAL_START_FIELD", value: Value::Int(vec![1, 0]) },
+        Param { group: 3, name: "ACTUAL_END_FIELD", value: Value::Int(vec![word(frames), word(frames >> 16)]) },
+    ];
+    let data_start_at = {
+        let mut at = 0;
+        for p in &ps {
+            if p.name == "DATA_START" && p.group == 1 {
+                // name length, group, name, offset (2), type, dims(0) → the value.
+                at = params.len() + 2 + p.name.len() + 2 + 1 + 1;
+            }
+            push_param(&mut params, p);
+        }
+        at
+    };
+    params.push(0); // end of parameters: a zero-length name…
+    params.push(0);
+    let param_blocks = params.len().div_ceil(BLOCK);
+    params.resize(param_blocks * BLOCK, 0);
+    params[2] = param_blocks as u8;
+    let data_start = (2 + param_blocks) as u16;
+    params[data_start_at..data_start_at + 2].copy_from_slice(&data_start.to_le_bytes());
+    // Header block.
+    let mut header = vec![0_u8; BLOCK];
+    header[0] = 2; // parameters start in block 2
+    header[1] = 0x50;
+    let words: [(usize, u16); 6] = [
+        (2, points.len() as u16),
+        (4, analog.len() as u16), // analog values per frame: channels × 1 sample
+        (6, 1),
+        (8, frames16),
+        (10, 0),
+        (16, data_start),
+    ];
+    for (at, v) in words {
+        header[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    }
+    header[12..16].copy_from_slice(&(-1.0_f32).to_le_bytes());
+    header[18..20].copy_from_slice(&1_u16.to_le_bytes()); // analog samples per frame
+    header[20..24].copy_from_slice(&rate.to_le_bytes());
+    w.write_all(&header)?;
+    w.write_all(&params)?;
+    // Data: per frame, each point X, Y, Z, residual; then the analog channels.
+    let mut data = Vec::with_capacity(frames * (points.len() * 16 + analog.len() * 4));
+    for s in &session.samples {
+        for p in [s.tip_m, s.target_m, s.command_m] {
+            for v in [p.x * 1000.0, p.y * 1000.0, 0.0, 0.0] {
+                data.extend_from_slice(&(v as f32).to_le_bytes());
+            }
+        }
+        let a = [s.force_n.x, s.force_n.y];
+        for v in a.iter().chain(s.pressures_pa.iter()) {
+            data.extend_from_slice(&(*v as f32).to_le_bytes());
+        }
+    }
+    let padded = data.len().div_ceil(BLOCK) * BLOCK;
+    data.resize(padded, 0);
+    w.write_all(&data)
+}

@@ -1,0 +1,97 @@
+//! `tonus rerun FILE --out NEW [--mech-stiffness N_PER_M] [--stage S]`: re-runs a simulated
+//! session from its recorded configuration, seed, faults and stage changes. With no change the
+//! new file's samples are bit for bit the recorded ones; with changes it is a session that
+//! `tonus report` can compare with the original.
+
+use super::progress::Progress;
+use super::simulate::{drive, parse_stage};
+use crate::files;
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::session::EventKind;
+use control_core::stage::Stage;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `tonus rerun`.
+#[derive(Debug, Args)]
+pub struct RerunArgs {
+    /// A session recorded on the simulator.
+    pub file: PathBuf,
+    /// Where to write the new session.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Another mechanical stiffness, N/m.
+    #[arg(long, value_parser = super::positive)]
+    pub mech_stiffness: Option<f64>,
+    /// Run the whole session in this stage (the recorded stage changes are dropped).
+    #[arg(long, value_parser = parse_stage)]
+    pub stage: Option<Stage>,
+    /// Replace `--out` if it exists.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Print a JSON summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs `tonus rerun`.
+///
+/// # Errors
+/// A file that is not a simulated session, or an output that cannot be written.
+pub fn run(a: &RerunArgs) -> Result<ExitCode> {
+    super::check_out(&a.out, a.overwrite)?;
+    let old = files::load_session(&a.file)?;
+    let h = &old.header;
+    let Some(patient) = h.patient.clone() else {
+        bail!("{}: recorded on {}, not on the simulator: there is nothing to re-run", a.file.display(), h.device);
+    };
+    let mut protocol = h.protocol.clone();
+    if let Some(k) = a.mech_stiffness {
+        protocol.mech_stiffness_n_per_m = k;
+    }
+    // As long as the recording: an interrupted session re-runs only what was recorded.
+    let recorded_secs = old.samples.len() as f64 * h.dt_secs;
+    let setup = SessionSetup {
+        robot: h.robot.clone(),
+        protocol,
+        patient,
+        stage: a.stage.unwrap_or(h.initial_stage),
+        duration_secs: recorded_secs.min(h.duration_secs).max(h.dt_secs),
+        seed: h.seed,
+        patient_pseudonym: h.patient_pseudonym.clone(),
+        faults: h.faults.clone(),
+    };
+    let switches: Vec<(Stage, f64)> = if a.stage.is_some() {
+        Vec::new()
+    } else {
+        old.events
+            .iter()
+            .filter_map(|e| match e.kind {
+                EventKind::StageChange { to, .. } => Some((to, e.t_secs)),
+                _ => None,
+            })
+            .collect()
+    };
+    let mut runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;
+    let mut writer = files::SessionFile::create(&a.out, &runner.header())?;
+    let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
+    let never = std::sync::atomic::AtomicBool::new(false);
+    drive(&mut runner, switches, &mut writer, true, &never, &progress)?;
+    progress.finish();
+    let ticks = writer.samples();
+    let trip = runner.trip();
+    writer.finish(&runner.finish(), 0)?;
+    if a.json {
+        super::print_json(&serde_json::json!({
+            "out": a.out.display().to_string(),
+            "from": a.file.display().to_string(),
+            "ticks": ticks,
+            "trips": trip.iter().map(|t| serde_json::json!({"cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail()})).collect::<Vec<_>>(),
+        }));
+    } else {
+        println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), a.out.display());
+    }
+    Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+}

@@ -1,0 +1,593 @@
+//! The Tonus session file, format version 2: an MCAP file (<https://mcap.dev>), so the `mcap`
+//! tools, the Python reader and Foxglove open it too.
+//!
+//! Layout (everything little-endian):
+//! - MCAP profile `tonus`, library `tonus <version>`.
+//! - First record after the header: metadata `tonus.manifest` with the keys `format_version`
+//!   (`"2"`), `software_version`, and `manifest_ron` (the session header in RON: pseudonym,
+//!   device, robot config, protocol, virtual patient, seed, initial stage, duration, period).
+//! - Channel `/tonus/samples`, schema `tonus.SampleBlock` (encoding `tonus-columns-v1`), one
+//!   message per block of up to 100 ticks (100 ms at 1 kHz), `log_time` = the block's first
+//!   sample time in ns. A block is `u32 n`, then column after column: `t_secs` as `n` f64, then
+//!   `stage` (`n` u8: 0 passive, 1 active-assistive, 2 active, 3 resistive), `safety` (`n` u8:
+//!   0 ok, 1 tripped), then 19 f32 columns: target x, y; command x, y; tip x, y; tip velocity
+//!   x, y; joint θ1, θ2; force x, y; pressures 1+, 1−, 2+, 2−, 3+, 3−; α. SI units. Each numeric
+//!   column is stored as the wrapping difference of consecutive raw bit patterns (u64 for time,
+//!   u32 for the f32s), byte-shuffled (all first bytes, then all second bytes, …): smooth
+//!   signals then compress well.
+//! - Channel `/tonus/events`, JSON (`{"t_secs": …, "kind": {…}}`), one message per event.
+//! - Chunks are zstd-compressed; every block ends its chunk, so a file cut anywhere keeps every
+//!   whole chunk before the cut. Nothing is ever rewritten: the writer does not seek.
+//! - At the end: metadata `tonus.summary` (`samples`, `dropped_samples`), then the MCAP summary
+//!   section (chunk and metadata indexes, statistics) and footer.
+
+use anyhow::{Context, Result};
+use control_core::kinematics::JointAngles;
+use control_core::math::Vec2;
+use control_core::session::{Event, SafetyState, Sample, Session, SessionHeader};
+use control_core::stage::Stage;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// The format version written and read.
+pub const FORMAT_VERSION: u32 = 2;
+/// Ticks per sample block (and chunk).
+pub const BLOCK_SAMPLES: usize = 100;
+/// A block is flushed at least this often (wall time), however few samples it holds.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
+/// The file is synced to disk at least this often.
+pub const SYNC_EVERY: Duration = Duration::from_secs(1);
+
+const SAMPLES_TOPIC: &str = "/tonus/samples";
+const EVENTS_TOPIC: &str = "/tonus/events";
+const SAMPLES_ENCODING: &str = "tonus-columns-v1";
+const MANIFEST: &str = "tonus.manifest";
+const SUMMARY: &str = "tonus.summary";
+const F32_COLUMNS: usize = 19;
+
+/// A file that syncs itself to disk when flushed, at most once per [`SYNC_EVERY`].
+pub struct SyncingFile {
+    inner: BufWriter<File>,
+    last_sync: Instant,
+}
+
+impl SyncingFile {
+    fn new(file: File) -> Self {
+        Self { inner: BufWriter::with_capacity(1 << 16, file), last_sync: Instant::now() }
+    }
+}
+
+impl Write for SyncingFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.inner.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()?;
+        if self.last_sync.elapsed() >= SYNC_EVERY {
+            self.inner.get_ref().sync_data()?;
+            self.last_sync = Instant::now();
+        }
+        Ok(())
+    }
+}
+
+impl Seek for SyncingFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        self.inner.seek(pos)
+    }
+}
+
+/// Writes one session.
+pub struct Recorder<W: Write + Seek> {
+    mcap: mcap::Writer<W>,
+    samples_channel: u16,
+    events_channel: u16,
+    block: Vec<Sample>,
+    bytes: Vec<u8>,
+    seq: u32,
+    samples: u64,
+    last_flush: Instant,
+}
+
+#[allow(clippy::needless_pass_by_value)] // the shape `map_err` wants
+fn mcap_err(e: mcap::McapError) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording into `w` with `header` as its manifest.
+    ///
+    /// # Errors
+    /// When writing fails.
+    pub fn new(w: W, header: &SessionHeader) -> Result<Self> {
+        let opts = mcap::WriteOptions::new()
+            .profile("tonus")
+            .library(format!("tonus {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(None)
+            .disable_seeking(true);
+        let mut mcap = opts.create(w).map_err(mcap_err)?;
+        let manifest_ron = ron::ser::to_string_pretty(header, ron::ser::PrettyConfig::default())
+            .context("cannot write the manifest")?;
+        let metadata = BTreeMap::from([
+            ("format_version".to_owned(), FORMAT_VERSION.to_string()),
+            ("software_version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
+            ("manifest_ron".to_owned(), manifest_ron),
+        ]);
+        mcap.write_metadata(&mcap::records::Metadata { name: MANIFEST.into(), metadata }).map_err(mcap_err)?;
+        let schema = mcap
+            .add_schema("tonus.SampleBlock", SAMPLES_ENCODING, b"see the module doc of app/src/recording.rs")
+            .map_err(mcap_err)?;
+        let samples_channel =
+            mcap.add_channel(schema, SAMPLES_TOPIC, SAMPLES_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
+        let events_channel = mcap.add_channel(0, EVENTS_TOPIC, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        mcap.flush().map_err(mcap_err)?;
+        Ok(Self {
+            mcap,
+            samples_channel,
+            events_channel,
+            block: Vec::with_capacity(BLOCK_SAMPLES),
+            bytes: Vec::with_capacity(BLOCK_SAMPLES * 200),
+            seq: 0,
+            samples: 0,
+            last_flush: Instant::now(),
+        })
+    }
+
+    /// Adds a sample; a full block (or one older than [`FLUSH_EVERY`]) goes to disk.
+    ///
+    /// # Errors
+    /// When writing fails.
+    pub fn push(&mut self, s: &Sample) -> Result<()> {
+        self.block.push(*s);
+        self.samples += 1;
+        if self.block.len() >= BLOCK_SAMPLES || self.last_flush.elapsed() >= FLUSH_EVERY {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Records an event now.
+    ///
+    /// # Errors
+    /// When writing fails.
+    pub fn event(&mut self, e: &Event) -> Result<()> {
+        let data = serde_json::to_vec(e).context("cannot encode an event")?;
+        let t = (e.t_secs.max(0.0) * 1e9) as u64;
+        self.seq += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: self.events_channel,
+            sequence: self.seq,
+            log_time: t,
+            publish_time: t,
+        };
+        self.mcap.write_to_known_channel(&header, &data).map_err(mcap_err)
+    }
+
+    /// Writes the pending samples as a block and ends the chunk (it is then on disk).
+    ///
+    /// # Errors
+    /// When writing fails.
+    pub fn flush(&mut self) -> Result<()> {
+        if !self.block.is_empty() {
+            self.bytes.clear();
+            encode_block(&self.block, &mut self.bytes);
+            let t = (self.block[0].t_secs.max(0.0) * 1e9) as u64;
+            self.seq += 1;
+            let header = mcap::records::MessageHeader {
+                channel_id: self.samples_channel,
+                sequence: self.seq,
+                log_time: t,
+                publish_time: t,
+            };
+            self.mcap.write_to_known_channel(&header, &self.bytes).map_err(mcap_err)?;
+            self.block.clear();
+        }
+        self.mcap.flush().map_err(mcap_err)?;
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+
+    /// Samples recorded so far.
+    #[must_use]
+    pub const fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// Writes the last samples, `events`, the summary (`dropped_samples`) and closes the file.
+    ///
+    /// # Errors
+    /// When writing fails.
+    pub fn finish(mut self, events: &[Event], dropped_samples: u64) -> Result<()> {
+        self.flush()?;
+        for e in events {
+            self.event(e)?;
+        }
+        let metadata = BTreeMap::from([
+            ("samples".to_owned(), self.samples.to_string()),
+            ("dropped_samples".to_owned(), dropped_samples.to_string()),
+        ]);
+        self.mcap.write_metadata(&mcap::records::Metadata { name: SUMMARY.into(), metadata }).map_err(mcap_err)?;
+        self.mcap.finish().map_err(mcap_err)?;
+        let mut w = self.mcap.into_inner();
+        w.flush()?;
+        Ok(())
+    }
+}
+
+/// Creates `path` (and its folder) and starts a recording in it.
+///
+/// # Errors
+/// When the file cannot be created or written.
+pub fn create(path: &Path, header: &SessionHeader) -> Result<Recorder<SyncingFile>> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
+    }
+    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    Recorder::new(SyncingFile::new(file), header).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn shuffle_into(raw: &[u8], width: usize, out: &mut Vec<u8>) {
+    let n = raw.len() / width;
+    for byte in 0..width {
+        out.extend((0..n).map(|i| raw[i * width + byte]));
+    }
+}
+
+fn unshuffle(data: &[u8], width: usize, n: usize) -> Vec<u8> {
+    let mut raw = vec![0_u8; n * width];
+    for byte in 0..width {
+        for i in 0..n {
+            raw[i * width + byte] = data[byte * n + i];
+        }
+    }
+    raw
+}
+
+fn f32_columns(s: &Sample) -> [f32; F32_COLUMNS] {
+    let p = s.pressures_pa;
+    [
+        s.target_m.x,
+        s.target_m.y,
+        s.command_m.x,
+        s.command_m.y,
+        s.tip_m.x,
+        s.tip_m.y,
+        s.tip_velocity_m_per_s.x,
+        s.tip_velocity_m_per_s.y,
+        s.joints.theta1_rad,
+        s.joints.theta2_rad,
+        s.force_n.x,
+        s.force_n.y,
+        p[0],
+        p[1],
+        p[2],
+        p[3],
+        p[4],
+        p[5],
+        s.alpha,
+    ]
+    .map(|v| v as f32)
+}
+
+/// Encodes samples as one block (see the module doc).
+pub fn encode_block(samples: &[Sample], out: &mut Vec<u8>) {
+    let n = samples.len();
+    out.extend_from_slice(&(n as u32).to_le_bytes());
+    let mut raw = Vec::with_capacity(n * 8);
+    let mut prev = 0_u64;
+    for s in samples {
+        let bits = s.t_secs.to_bits();
+        raw.extend_from_slice(&bits.wrapping_sub(prev).to_le_bytes());
+        prev = bits;
+    }
+    shuffle_into(&raw, 8, out);
+    out.extend(samples.iter().map(|s| s.stage.code()));
+    out.extend(samples.iter().map(|s| u8::from(s.safety == SafetyState::Tripped)));
+    let cols: Vec<[f32; F32_COLUMNS]> = samples.iter().map(f32_columns).collect();
+    for c in 0..F32_COLUMNS {
+        raw.clear();
+        let mut prev = 0_u32;
+        for row in &cols {
+            let bits = row[c].to_bits();
+            raw.extend_from_slice(&bits.wrapping_sub(prev).to_le_bytes());
+            prev = bits;
+        }
+        shuffle_into(&raw, 4, out);
+    }
+}
+
+/// Decodes a block.
+///
+/// # Errors
+/// A description of what is malformed.
+pub fn decode_block(b: &[u8]) -> Result<Vec<Sample>, String> {
+    let n = b
+        .get(..4)
+        .map(|h| u32::from_le_bytes([h[0], h[1], h[2], h[3]]) as usize)
+        .ok_or("block shorter than its header")?;
+    let want = 4 + n * (8 + 2 + 4 * F32_COLUMNS);
+    if b.len() != want {
+        return Err(format!("a block of {n} samples needs {want} bytes, has {}", b.len()));
+    }
+    let mut at = 4;
+    let t_raw = unshuffle(&b[at..at + 8 * n], 8, n);
+    at += 8 * n;
+    let (stages, safety) = (&b[at..at + n], &b[at + n..at + 2 * n]);
+    at += 2 * n;
+    let mut cols = vec![[0_f32; F32_COLUMNS]; n];
+    for c in 0..F32_COLUMNS {
+        let raw = unshuffle(&b[at..at + 4 * n], 4, n);
+        at += 4 * n;
+        let mut prev = 0_u32;
+        for (row, chunk) in cols.iter_mut().zip(raw.chunks_exact(4)) {
+            prev = prev.wrapping_add(u32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]));
+            row[c] = f32::from_bits(prev);
+        }
+    }
+    let mut prev = 0_u64;
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut t = [0_u8; 8];
+        t.copy_from_slice(&t_raw[i * 8..i * 8 + 8]);
+        prev = prev.wrapping_add(u64::from_le_bytes(t));
+        let stage = Stage::from_code(stages[i]).ok_or_else(|| format!("unknown stage code {}", stages[i]))?;
+        let safety = match safety[i] {
+            0 => SafetyState::Ok,
+            1 => SafetyState::Tripped,
+            x => return Err(format!("unknown safety code {x}")),
+        };
+        let v = cols[i].map(f64::from);
+        out.push(Sample {
+            t_secs: f64::from_bits(prev),
+            stage,
+            safety,
+            target_m: Vec2::new(v[0], v[1]),
+            command_m: Vec2::new(v[2], v[3]),
+            tip_m: Vec2::new(v[4], v[5]),
+            tip_velocity_m_per_s: Vec2::new(v[6], v[7]),
+            joints: JointAngles::new(v[8], v[9]),
+            force_n: Vec2::new(v[10], v[11]),
+            pressures_pa: [v[12], v[13], v[14], v[15], v[16], v[17]],
+            alpha: v[18],
+        });
+    }
+    Ok(out)
+}
+
+/// What is wrong with a file that is not a readable session.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    /// No bytes at all.
+    #[error("the file is empty")]
+    Empty,
+    /// Not an MCAP file.
+    #[error("not a Tonus session (not an MCAP file: {0})")]
+    NotMcap(String),
+    /// An MCAP file without a Tonus manifest.
+    #[error("an MCAP file, but not a Tonus session (no tonus.manifest before: {0})")]
+    NotTonus(String),
+    /// Another format version.
+    #[error("session format version {found}; this Tonus reads version {FORMAT_VERSION}")]
+    WrongVersion {
+        /// The version in the file.
+        found: String,
+    },
+    /// The manifest does not parse.
+    #[error("the manifest is damaged: {0}")]
+    BadManifest(String),
+}
+
+/// A session read back, with what had to be left out.
+#[derive(Debug)]
+pub struct Recovered {
+    /// What could be read.
+    pub session: Session,
+    /// Set when the file was cut short or damaged: how much was kept and why it stopped.
+    pub warning: Option<String>,
+    /// Samples the recorder dropped, from the summary (absent in a file not closed).
+    pub dropped_samples: Option<u64>,
+}
+
+/// Reads a session; a truncated or partly damaged file is recovered up to its last good chunk.
+///
+/// # Errors
+/// [`RecordingError`] for an empty, foreign, wrong-version or manifest-less file.
+pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
+    if bytes.is_empty() {
+        return Err(RecordingError::Empty);
+    }
+    let records = mcap::read::ChunkFlattener::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+        .map_err(|e| RecordingError::NotMcap(e.to_string()))?;
+    let mut header: Option<SessionHeader> = None;
+    let (mut samples, mut events) = (Vec::new(), Vec::new());
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut stop: Option<String> = None;
+    let mut dropped = None;
+    let (mut closed, mut data_end) = (false, false);
+    for r in records {
+        let record = match r {
+            Ok(r) => r,
+            Err(e) if header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
+            Err(e) => {
+                stop = Some(e.to_string());
+                break;
+            }
+        };
+        match record {
+            mcap::records::Record::Metadata(m) if m.name == MANIFEST => header = Some(manifest(&m.metadata)?),
+            mcap::records::Record::Metadata(m) if m.name == SUMMARY => {
+                dropped = m.metadata.get("dropped_samples").and_then(|v| v.parse().ok());
+            }
+            mcap::records::Record::Channel(c) => {
+                topics.insert(c.id, c.topic);
+            }
+            mcap::records::Record::Message { header: h, data } => {
+                if header.is_none() {
+                    return Err(RecordingError::NotTonus("a message".into()));
+                }
+                match topics.get(&h.channel_id).map(String::as_str) {
+                    Some(SAMPLES_TOPIC) => match decode_block(&data) {
+                        Ok(mut block) => samples.append(&mut block),
+                        Err(e) => {
+                            stop = Some(format!("damaged sample block: {e}"));
+                            break;
+                        }
+                    },
+                    Some(EVENTS_TOPIC) => match serde_json::from_slice::<Event>(&data) {
+                        Ok(e) => events.push(e),
+                        Err(e) => {
+                            stop = Some(format!("damaged event: {e}"));
+                            break;
+                        }
+                    },
+                    _ => {}
+                }
+            }
+            mcap::records::Record::DataEnd(_) => data_end = true,
+            mcap::records::Record::Footer(_) => closed = true,
+            _ => {}
+        }
+    }
+    let header = header.ok_or_else(|| RecordingError::NotTonus("the end of the file".into()))?;
+    let span = samples.last().map_or(0.0, |s| s.t_secs);
+    let n = samples.len();
+    let warning = match (stop, closed, data_end) {
+        (Some(why), _, false) => Some(format!("kept {n} samples ({span:.2} s); the rest is damaged or cut off: {why}")),
+        (Some(_), _, true) | (None, false, true) => {
+            Some(format!("all {n} samples ({span:.2} s) kept; the index at the end of the file is damaged or cut off"))
+        }
+        (None, false, false) => {
+            Some(format!("the recording was not closed (the program ended early); kept {n} samples ({span:.2} s)"))
+        }
+        (None, true, _) => None,
+    };
+    Ok(Recovered { session: Session { header, samples, events }, warning, dropped_samples: dropped })
+}
+
+fn manifest(m: &BTreeMap<String, String>) -> Result<SessionHeader, RecordingError> {
+    let version = m.get("format_version").cloned().unwrap_or_default();
+    if version != FORMAT_VERSION.to_string() {
+        return Err(RecordingError::WrongVersion { found: version });
+    }
+    let text = m.get("manifest_ron").ok_or_else(|| RecordingError::BadManifest("no manifest_ron".into()))?;
+    let h: SessionHeader = ron::from_str(text).map_err(|e| RecordingError::BadManifest(e.to_string()))?;
+    h.validate().map_err(RecordingError::BadManifest)?;
+    Ok(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(i: u32) -> Sample {
+        let t = f64::from(i) * 0.001;
+        Sample {
+            t_secs: t,
+            stage: Stage::ALL[(i / 7 % 4) as usize],
+            safety: if i.is_multiple_of(11) { SafetyState::Tripped } else { SafetyState::Ok },
+            target_m: Vec2::new(0.35, 0.16 + 0.04 * (0.1 * t).sin()),
+            command_m: Vec2::new(0.351, 0.161),
+            tip_m: Vec2::new(0.349 + 1e-6 * f64::from(i), 0.159),
+            tip_velocity_m_per_s: Vec2::new(-0.01, 0.02),
+            joints: JointAngles::new(0.3, 1.7),
+            force_n: Vec2::new(f64::from(i % 13) * 0.01, -1.5),
+            pressures_pa: [200_000.0, 210_000.0, 190_000.0, 180_000.0, 220_000.0, 230_000.5],
+            alpha: 0.25,
+        }
+    }
+
+    #[test]
+    fn a_block_round_trips_every_field() {
+        let s: Vec<Sample> = (0..137).map(sample).collect();
+        let mut b = Vec::new();
+        encode_block(&s, &mut b);
+        let back = decode_block(&b).expect("decode");
+        assert_eq!(back.len(), s.len());
+        for (a, b) in s.iter().zip(&back) {
+            // Time and the codes exactly; the rest as f32.
+            assert_eq!(a.t_secs.to_bits(), b.t_secs.to_bits());
+            assert_eq!((a.stage, a.safety), (b.stage, b.safety));
+            let fa = f32_columns(a);
+            let fb = f32_columns(b);
+            assert_eq!(fa.map(f32::to_bits), fb.map(f32::to_bits));
+        }
+        assert!(decode_block(&b[..b.len() - 1]).is_err());
+    }
+
+    fn header() -> SessionHeader {
+        control_core::runner::SessionSetup {
+            robot: control_core::config::RobotConfig::simulator_default(),
+            protocol: control_core::config::Protocol::seed000(),
+            patient: control_core::config::PatientConfig::builtin("none").expect("patient"),
+            stage: Stage::Active,
+            duration_secs: 1.0,
+            seed: 7,
+            patient_pseudonym: "P-rt".into(),
+            faults: Vec::new(),
+        }
+        .header()
+    }
+
+    /// A closed recording of `n` samples and one event, in memory.
+    fn closed(n: u32) -> Vec<u8> {
+        let mut buf = std::io::Cursor::new(Vec::new());
+        let mut r = Recorder::new(&mut buf, &header()).expect("recorder");
+        for i in 0..n {
+            r.push(&sample(i)).expect("push");
+        }
+        let e = Event { t_secs: 0.1, kind: control_core::session::EventKind::Note { text: "n".into() } };
+        r.finish(&[e], 3).expect("finish");
+        buf.into_inner()
+    }
+
+    fn cached() -> &'static [u8] {
+        static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+        BYTES.get_or_init(|| closed(1000))
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+        #[test]
+        fn a_cut_file_never_panics_and_keeps_a_prefix(cut in 0usize..20_000) {
+            let bytes = cached();
+            let cut = cut.min(bytes.len());
+            if let Ok(r) = read(&bytes[..cut]) {
+                let all: Vec<Sample> = (0..1000).map(sample).collect();
+                proptest::prop_assert!(r.session.samples.len() <= all.len());
+                for (a, b) in r.session.samples.iter().zip(&all) {
+                    proptest::prop_assert_eq!(a.t_secs.to_bits(), b.t_secs.to_bits());
+                }
+                if cut < bytes.len() {
+                    proptest::prop_assert!(r.warning.is_some());
+                }
+            }
+        }
+
+        #[test]
+        fn flipped_bits_never_panic(flips in proptest::collection::vec((0usize..20_000, 0u8..8), 1..8)) {
+            let mut bytes = cached().to_vec();
+            let n = bytes.len();
+            for (at, bit) in flips {
+                bytes[at % n] ^= 1 << bit;
+            }
+            let _ = read(&bytes);
+        }
+    }
+
+    #[test]
+    fn a_file_round_trips_header_samples_events_and_the_dropped_count() {
+        let bytes = closed(250);
+        let back = read(&bytes).expect("read");
+        assert!(back.warning.is_none(), "{:?}", back.warning);
+        assert_eq!(back.dropped_samples, Some(3));
+        assert_eq!(back.session.header, header());
+        assert_eq!(back.session.samples.len(), 250);
+        assert_eq!(back.session.samples[249].t_secs.to_bits(), sample(249).t_secs.to_bits());
+        assert_eq!(back.session.events.len(), 1);
+    }
+}

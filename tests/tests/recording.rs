@@ -1,0 +1,222 @@
+//! The session file end to end: a process killed with SIGKILL mid-recording leaves a file that
+//! opens with all but the last instants; a cut file is recovered with a warning (exit 0); a
+//! garbage or empty file is refused naming it (exit 2); CSV export has a row per tick; a folder
+//! report lists every session in time order.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use tonus_tests::{json, stderr, temp_dir, tonus, tonus_bin};
+
+fn simulate(out: &std::path::Path, secs: &str, seed: &str) {
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "active-assistive",
+        "--patient",
+        "healthy",
+        "--duration",
+        secs,
+        "--fast",
+        "--seed",
+        seed,
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn a_killed_recording_opens_with_all_but_the_last_instants() {
+    let dir = temp_dir("sigkill");
+    let out = dir.join("killed.session");
+    // Real time: the file grows as the session runs.
+    let mut child = Command::new(tonus_bin())
+        .args(["simulate", "--stage", "passive", "--patient", "healthy", "--duration", "60", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let until = Instant::now() + Duration::from_secs(20);
+    while std::fs::metadata(&out).map_or(0, |m| m.len()) == 0 {
+        assert!(Instant::now() < until, "the recording never started");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let started = Instant::now();
+    std::thread::sleep(Duration::from_secs(2));
+    child.kill().expect("SIGKILL");
+    let ran_secs = started.elapsed().as_secs_f64();
+    let _ = child.wait();
+    let o = tonus(&["report", out.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not closed") || stderr(&o).contains("cut off"), "{}", stderr(&o));
+    let v = json(&o);
+    let samples = v["samples"].as_u64().expect("samples") as f64;
+    // All but the last 0.2 s (1 kHz); the allowance covers a stall of this shared machine.
+    assert!(samples / 1000.0 >= ran_secs - 0.2 - 0.3, "{samples} samples after {ran_secs:.2} s");
+}
+
+#[test]
+fn a_cut_file_is_recovered_with_a_warning() {
+    let dir = temp_dir("cut");
+    let full = dir.join("full.session");
+    simulate(&full, "3", "2");
+    let bytes = std::fs::read(&full).expect("read");
+    let cut = dir.join("cut.session");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write");
+    let o = tonus(&["report", cut.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("warning") && stderr(&o).contains("cut.session"), "{}", stderr(&o));
+    let n = json(&o)["samples"].as_u64().expect("samples");
+    assert!(n > 1000 && n < 3000, "{n}");
+    // The whole file has no warning.
+    let o = tonus(&["report", full.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success() && stderr(&o).is_empty(), "{}", stderr(&o));
+    assert_eq!(json(&o)["samples"], 3000);
+}
+
+#[test]
+fn garbage_and_empty_files_are_refused_by_name() {
+    let dir = temp_dir("garbage");
+    let garbage = dir.join("garbage.session");
+    std::fs::write(&garbage, b"this is not a session at all, just text\n".repeat(20)).expect("write");
+    let empty = dir.join("empty.session");
+    std::fs::write(&empty, b"").expect("write");
+    for (f, what) in [(&garbage, "not a Tonus session"), (&empty, "empty")] {
+        let o = tonus(&["report", f.to_str().expect("utf-8")]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains(f.to_str().expect("utf-8")) && e.contains(what), "{e}");
+        assert!(!e.contains("panicked"), "{e}");
+    }
+}
+
+#[test]
+fn csv_export_has_a_row_per_tick_with_units_in_the_header() {
+    let dir = temp_dir("csv");
+    let s = dir.join("s.session");
+    simulate(&s, "2", "3");
+    let csv = dir.join("s.csv");
+    let o = tonus(&["export", s.to_str().expect("utf-8"), "--csv", csv.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).expect("csv");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2001);
+    assert!(lines[0].starts_with("t_s,stage,safety,target_x_m") && lines[0].contains("force_x_n"));
+    let cols = lines[0].split(',').count();
+    assert!(lines[1..].iter().all(|l| l.split(',').count() == cols));
+    assert!(lines[1].starts_with("0,active-assistive,ok,"), "{}", lines[1]);
+    // An existing output is not replaced without --overwrite.
+    let o = tonus(&["export", s.to_str().expect("utf-8"), "--csv", csv.to_str().expect("utf-8")]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn a_folder_report_lists_every_session_in_time_order() {
+    let dir = temp_dir("folder");
+    for (name, seed) in [("a.session", "4"), ("b.session", "5")] {
+        simulate(&dir.join(name), "1", seed);
+        std::thread::sleep(Duration::from_millis(1100));
+    }
+    std::fs::write(dir.join("junk.session"), b"junk").expect("write");
+    let o = tonus(&["report", dir.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("junk.session"), "a bad file is named: {}", stderr(&o));
+    let v = json(&o);
+    let rows = v["sessions"].as_array().expect("sessions");
+    assert_eq!(rows.len(), 2);
+    assert!(rows[0]["file"].as_str().is_some_and(|f| f.ends_with("a.session")));
+    assert!(rows[1]["file"].as_str().is_some_and(|f| f.ends_with("b.session")));
+    for r in rows {
+        assert_eq!(r["stages"][0], "active-assistive");
+        assert!(r["mean_distance_m"].as_f64().is_some_and(|d| d > 0.0 && d < 0.01));
+        assert!(r["date"].as_str().is_some_and(|d| d.len() == 16));
+    }
+}
+
+#[test]
+fn rerun_reproduces_the_samples_bit_for_bit_and_changes_on_request() {
+    let dir = temp_dir("rerun");
+    let original = dir.join("orig.session");
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "passive",
+        "--patient",
+        "healthy",
+        "--duration",
+        "4",
+        "--fast",
+        "--seed",
+        "9",
+        "--switch",
+        "active-assistive@1.5",
+        "--switch",
+        "active@3",
+        "--out",
+        original.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let same = dir.join("same.session");
+    let o = tonus(&["rerun", original.to_str().expect("utf-8"), "--out", same.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = |f: &std::path::Path, name: &str| {
+        let out = dir.join(name);
+        let o = tonus(&["export", f.to_str().expect("utf-8"), "--csv", out.to_str().expect("utf-8")]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read_to_string(out).expect("csv")
+    };
+    // The same samples, bit for bit (the CSV prints every value exactly), and the same file.
+    assert_eq!(csv(&original, "a.csv"), csv(&same, "b.csv"));
+    assert_eq!(std::fs::read(&original).expect("a"), std::fs::read(&same).expect("b"));
+    // With another mechanical stiffness: a different session that report compares.
+    let stiff = dir.join("stiff.session");
+    let o = tonus(&[
+        "rerun",
+        original.to_str().expect("utf-8"),
+        "--out",
+        stiff.to_str().expect("utf-8"),
+        "--mech-stiffness",
+        "150",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = json(&tonus(&["report", stiff.to_str().expect("utf-8"), "--json"]));
+    assert_eq!(r["mech_stiffness_n_per_m"], 150.0);
+    assert_eq!(r["segments"].as_array().map(Vec::len), Some(3));
+    assert_ne!(csv(&original, "c.csv"), csv(&stiff, "d.csv"));
+}
+
+#[test]
+fn the_c3d_export_opens_with_an_independent_reader() {
+    let dir = temp_dir("c3d");
+    let s = dir.join("s.session");
+    simulate(&s, "2", "6");
+    let out = dir.join("s.c3d");
+    let o = tonus(&["export", s.to_str().expect("utf-8"), "--c3d", out.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The Python `c3d` package (pip install c3d; .ci/run installs it) reads it back.
+    let script = r#"
+import sys, c3d
+r = c3d.Reader(open(sys.argv[1], 'rb'))
+labels = [l.strip() for l in r.point_labels]
+alabels = [l.strip() for l in r.analog_labels]
+n = 0
+first = None
+for i, points, analog in r.read_frames():
+    if first is None:
+        first = (points[0][0], points[0][1], analog[0][0], analog[2][0])
+    n += 1
+print(n, r.point_rate, ",".join(labels), ",".join(alabels), "%.3f %.3f %.4f %.1f" % first)
+"#;
+    let py = Command::new("python3").arg("-c").arg(script).arg(&out).output().expect("python3");
+    assert!(py.status.success(), "the c3d reader failed (pip install c3d): {}", String::from_utf8_lossy(&py.stderr));
+    let text = String::from_utf8_lossy(&py.stdout);
+    let f: Vec<&str> = text.split_whitespace().collect();
+    assert_eq!(f[0], "2000", "{text}");
+    assert!(f[1].starts_with("1000"), "{text}");
+    assert_eq!(f[2], "hand,target,command");
+    assert!(f[3].starts_with("force_x,force_y,p1_flexor"), "{text}");
+    // The hand starts at the centre of the path (350, 160) mm within a few mm.
+    let (x, y): (f64, f64) = (f[4].parse().expect("x"), f[5].parse().expect("y"));
+    assert!((x - 350.0).abs() < 5.0 && (y - 160.0).abs() < 5.0, "{text}");
+}
