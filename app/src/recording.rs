@@ -107,6 +107,10 @@ impl<W: Write + Seek> Recorder<W> {
             .profile("tonus")
             .library(format!("tonus {}", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
+            // Compress on the recorder's own thread: no helper threads next to the control
+            // thread on a small machine (and 100-tick chunks are too small to split anyway).
+            .compression_threads(0)
+            .compression_level(1)
             .chunk_size(None)
             .disable_seeking(true);
         let mut mcap = opts.create(w).map_err(mcap_err)?;
@@ -237,14 +241,9 @@ fn shuffle_into(raw: &[u8], width: usize, out: &mut Vec<u8>) {
     }
 }
 
-fn unshuffle(data: &[u8], width: usize, n: usize) -> Vec<u8> {
-    let mut raw = vec![0_u8; n * width];
-    for byte in 0..width {
-        for i in 0..n {
-            raw[i * width + byte] = data[byte * n + i];
-        }
-    }
-    raw
+/// Element `i` of a byte-shuffled column of `N`-byte values.
+fn unshuffled<const N: usize>(data: &[u8], n: usize, i: usize) -> [u8; N] {
+    std::array::from_fn(|byte| data[byte * n + i])
 }
 
 fn f32_columns(s: &Sample) -> [f32; F32_COLUMNS] {
@@ -313,27 +312,24 @@ pub fn decode_block(b: &[u8]) -> Result<Vec<Sample>, String> {
     if b.len() != want {
         return Err(format!("a block of {n} samples needs {want} bytes, has {}", b.len()));
     }
-    let mut at = 4;
-    let t_raw = unshuffle(&b[at..at + 8 * n], 8, n);
-    at += 8 * n;
+    let t_col = &b[4..4 + 8 * n];
+    let mut at = 4 + 8 * n;
     let (stages, safety) = (&b[at..at + n], &b[at + n..at + 2 * n]);
     at += 2 * n;
     let mut cols = vec![[0_f32; F32_COLUMNS]; n];
     for c in 0..F32_COLUMNS {
-        let raw = unshuffle(&b[at..at + 4 * n], 4, n);
+        let col = &b[at..at + 4 * n];
         at += 4 * n;
         let mut prev = 0_u32;
-        for (row, chunk) in cols.iter_mut().zip(raw.chunks_exact(4)) {
-            prev = prev.wrapping_add(u32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]));
+        for (i, row) in cols.iter_mut().enumerate() {
+            prev = prev.wrapping_add(u32::from_le_bytes(unshuffled::<4>(col, n, i)));
             row[c] = f32::from_bits(prev);
         }
     }
     let mut prev = 0_u64;
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
-        let mut t = [0_u8; 8];
-        t.copy_from_slice(&t_raw[i * 8..i * 8 + 8]);
-        prev = prev.wrapping_add(u64::from_le_bytes(t));
+        prev = prev.wrapping_add(u64::from_le_bytes(unshuffled::<8>(t_col, n, i)));
         let stage = Stage::from_code(stages[i]).ok_or_else(|| format!("unknown stage code {}", stages[i]))?;
         let safety = match safety[i] {
             0 => SafetyState::Ok,
@@ -403,7 +399,8 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
     let records = mcap::read::ChunkFlattener::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
         .map_err(|e| RecordingError::NotMcap(e.to_string()))?;
     let mut header: Option<SessionHeader> = None;
-    let (mut samples, mut events) = (Vec::new(), Vec::new());
+    // About 32 bytes a tick on disk: room for that many samples up front, no regrowth.
+    let (mut samples, mut events) = (Vec::with_capacity(bytes.len() / 24), Vec::new());
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let mut stop: Option<String> = None;
     let mut dropped = None;

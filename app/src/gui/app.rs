@@ -387,6 +387,9 @@ impl TherapistApp {
 
     /// Selects a stage: at once (bumpless) in a running session, or for the next one.
     pub fn select_stage(&mut self, stage: Stage) {
+        if self.replay.is_some() {
+            return; // a recording's stages are what they were
+        }
         self.stage = stage;
         if let Some(live) = &self.live {
             live.send(RuntimeCommand::SetStage(stage));

@@ -70,7 +70,8 @@ impl TherapistApp {
         ui.horizontal(|ui| {
             ui.heading(RichText::new("Tonus").strong());
             ui.separator();
-            ui.label(format!("patient {}", self.cfg.pseudonym));
+            let pseudonym = self.replay.as_ref().map_or(&self.cfg.pseudonym, |r| &r.session.header.patient_pseudonym);
+            ui.label(format!("patient {pseudonym}"));
             ui.separator();
             ui.label("protocol: tracking (seed 000)");
             ui.separator();
@@ -101,11 +102,16 @@ impl TherapistApp {
 
     fn controls_ui(&mut self, ui: &mut egui::Ui) {
         ui.heading("Stage");
+        // In a replay the selector shows the recorded stage.
+        let shown = match (&self.replay, &self.last) {
+            (Some(_), Some(t)) => t.sample.stage,
+            _ => self.stage,
+        };
         for (i, stage) in Stage::ALL.into_iter().enumerate() {
             let label = format!("{}  {}", i + 1, stage_title(stage));
             let r = ui.add_sized(
                 [360.0, 34.0],
-                egui::Button::selectable(self.stage == stage, RichText::new(label).size(18.0)),
+                egui::Button::selectable(shown == stage, RichText::new(label).size(18.0)),
             );
             if r.clicked() {
                 self.select_stage(stage);
@@ -185,7 +191,7 @@ impl TherapistApp {
         if self.replay.is_none() {
             return;
         }
-        let width = ui.available_width() - 16.0;
+        let width = ui.available_width() - 100.0;
         ui.spacing_mut().slider_width = width;
         let slider = egui::Slider::new(&mut t, t0..=t1.max(t0 + 1e-3)).show_value(false).text("timeline");
         let resp = ui.add(slider);
