@@ -109,10 +109,8 @@ impl TherapistApp {
         };
         for (i, stage) in Stage::ALL.into_iter().enumerate() {
             let label = format!("{}  {}", i + 1, stage_title(stage));
-            let r = ui.add_sized(
-                [360.0, 34.0],
-                egui::Button::selectable(shown == stage, RichText::new(label).size(18.0)),
-            );
+            let r =
+                ui.add_sized([360.0, 34.0], egui::Button::selectable(shown == stage, RichText::new(label).size(18.0)));
             if r.clicked() {
                 self.select_stage(stage);
             }
