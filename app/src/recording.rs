@@ -388,7 +388,8 @@ pub struct Recovered {
     pub dropped_samples: Option<u64>,
 }
 
-/// Reads a session; a truncated or partly damaged file is recovered up to its last good chunk.
+/// Reads a session: through its index (the summary section) when the file is whole; a
+/// truncated or partly damaged file is scanned instead and recovered up to its last good chunk.
 ///
 /// # Errors
 /// [`RecordingError`] for an empty, foreign, wrong-version or manifest-less file.
@@ -396,6 +397,53 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
     if bytes.is_empty() {
         return Err(RecordingError::Empty);
     }
+    if let Some(r) = read_indexed(bytes)? {
+        return Ok(r);
+    }
+    read_linear(bytes)
+}
+
+/// The index path: the manifest and summary from the metadata index, the samples and events
+/// chunk by chunk from the chunk index. `None` when the file has no usable index or any part
+/// of it fails (the linear scan then says what is wrong and keeps what it can).
+fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingError> {
+    let Ok(Some(summary)) = mcap::read::Summary::read(bytes) else { return Ok(None) };
+    let mut header = None;
+    let mut dropped = None;
+    for idx in &summary.metadata_indexes {
+        let Ok(m) = mcap::read::metadata(bytes, idx) else { return Ok(None) };
+        match m.name.as_str() {
+            MANIFEST => header = Some(manifest(&m.metadata)?),
+            SUMMARY => dropped = m.metadata.get("dropped_samples").and_then(|v| v.parse().ok()),
+            _ => {}
+        }
+    }
+    let Some(header) = header else { return Ok(None) };
+    let mut chunks = summary.chunk_indexes.clone();
+    chunks.sort_by_key(|c| c.chunk_start_offset);
+    let (mut samples, mut events) = (Vec::with_capacity(bytes.len() / 24), Vec::new());
+    for c in &chunks {
+        let Ok(messages) = summary.stream_chunk(bytes, c) else { return Ok(None) };
+        for m in messages {
+            let Ok(m) = m else { return Ok(None) };
+            match m.channel.topic.as_str() {
+                SAMPLES_TOPIC => match decode_block(&m.data) {
+                    Ok(mut block) => samples.append(&mut block),
+                    Err(_) => return Ok(None),
+                },
+                EVENTS_TOPIC => match serde_json::from_slice::<Event>(&m.data) {
+                    Ok(e) => events.push(e),
+                    Err(_) => return Ok(None),
+                },
+                _ => {}
+            }
+        }
+    }
+    Ok(Some(Recovered { session: Session { header, samples, events }, warning: None, dropped_samples: dropped }))
+}
+
+/// The linear scan, record by record, stopping at the first damaged one.
+fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
     let records = mcap::read::ChunkFlattener::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
         .map_err(|e| RecordingError::NotMcap(e.to_string()))?;
     let mut header: Option<SessionHeader> = None;
@@ -574,6 +622,31 @@ mod tests {
             }
             let _ = read(&bytes);
         }
+    }
+
+    #[test]
+    fn a_whole_file_is_read_through_its_index_and_both_paths_agree() {
+        let bytes = closed(777);
+        let indexed = read_indexed(&bytes).expect("ok").expect("an index");
+        let linear = read_linear(&bytes).expect("linear");
+        assert_eq!(indexed.session, linear.session);
+        assert_eq!(indexed.dropped_samples, Some(3));
+        assert!(indexed.warning.is_none() && linear.warning.is_none());
+        // A cut file has no usable index: the linear scan takes over.
+        assert!(read_indexed(&bytes[..bytes.len() - 10]).expect("ok").is_none());
+    }
+
+    #[test]
+    fn another_format_version_is_refused_by_number() {
+        let mut buf = std::io::Cursor::new(Vec::new());
+        let mut w = mcap::WriteOptions::new().profile("tonus").create(&mut buf).expect("writer");
+        let metadata = BTreeMap::from([("format_version".to_owned(), "9".to_owned())]);
+        w.write_metadata(&mcap::records::Metadata { name: MANIFEST.into(), metadata }).expect("metadata");
+        w.finish().expect("finish");
+        drop(w);
+        let e = read(&buf.into_inner()).expect_err("version 9");
+        assert!(matches!(&e, RecordingError::WrongVersion { found } if found == "9"), "{e}");
+        assert!(e.to_string().contains("version 9") && e.to_string().contains("reads version 2"), "{e}");
     }
 
     #[test]
