@@ -22,8 +22,6 @@
 //!   section (chunk and metadata indexes, statistics) and footer.
 
 use anyhow::{Context, Result};
-use control_core::kinematics::JointAngles;
-use control_core::math::Vec2;
 use control_core::session::{Event, SafetyState, Sample, Session, SessionHeader};
 use control_core::stage::Stage;
 use std::collections::BTreeMap;
@@ -46,7 +44,7 @@ const EVENTS_TOPIC: &str = "/tonus/events";
 const SAMPLES_ENCODING: &str = "tonus-columns-v1";
 const MANIFEST: &str = "tonus.manifest";
 const SUMMARY: &str = "tonus.summary";
-const F32_COLUMNS: usize = 19;
+const F32_COLUMNS: usize = control_core::session::SAMPLE_VALUES;
 
 /// A file that syncs itself to disk when flushed, at most once per [`SYNC_EVERY`].
 pub struct SyncingFile {
@@ -247,29 +245,7 @@ fn unshuffled<const N: usize>(data: &[u8], n: usize, i: usize) -> [u8; N] {
 }
 
 fn f32_columns(s: &Sample) -> [f32; F32_COLUMNS] {
-    let p = s.pressures_pa;
-    [
-        s.target_m.x,
-        s.target_m.y,
-        s.command_m.x,
-        s.command_m.y,
-        s.tip_m.x,
-        s.tip_m.y,
-        s.tip_velocity_m_per_s.x,
-        s.tip_velocity_m_per_s.y,
-        s.joints.theta1_rad,
-        s.joints.theta2_rad,
-        s.force_n.x,
-        s.force_n.y,
-        p[0],
-        p[1],
-        p[2],
-        p[3],
-        p[4],
-        p[5],
-        s.alpha,
-    ]
-    .map(|v| v as f32)
+    s.values().map(|v| v as f32)
 }
 
 /// Encodes samples as one block (see the module doc).
@@ -336,20 +312,7 @@ pub fn decode_block(b: &[u8]) -> Result<Vec<Sample>, String> {
             1 => SafetyState::Tripped,
             x => return Err(format!("unknown safety code {x}")),
         };
-        let v = cols[i].map(f64::from);
-        out.push(Sample {
-            t_secs: f64::from_bits(prev),
-            stage,
-            safety,
-            target_m: Vec2::new(v[0], v[1]),
-            command_m: Vec2::new(v[2], v[3]),
-            tip_m: Vec2::new(v[4], v[5]),
-            tip_velocity_m_per_s: Vec2::new(v[6], v[7]),
-            joints: JointAngles::new(v[8], v[9]),
-            force_n: Vec2::new(v[10], v[11]),
-            pressures_pa: [v[12], v[13], v[14], v[15], v[16], v[17]],
-            alpha: v[18],
-        });
+        out.push(Sample::from_values(f64::from_bits(prev), stage, safety, cols[i].map(f64::from)));
     }
     Ok(out)
 }
@@ -527,6 +490,8 @@ fn manifest(m: &BTreeMap<String, String>) -> Result<SessionHeader, RecordingErro
 #[cfg(test)]
 mod tests {
     use super::*;
+    use control_core::kinematics::JointAngles;
+    use control_core::math::Vec2;
 
     fn sample(i: u32) -> Sample {
         let t = f64::from(i) * 0.001;

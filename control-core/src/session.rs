@@ -82,6 +82,80 @@ pub struct Sample {
     pub alpha: f64,
 }
 
+/// How many numbers [`Sample::values`] has.
+pub const SAMPLE_VALUES: usize = 19;
+
+impl Sample {
+    /// The names, with units, of [`Sample::values`] in order (the CSV header uses them).
+    pub const VALUE_NAMES: [&'static str; SAMPLE_VALUES] = [
+        "target_x_m",
+        "target_y_m",
+        "command_x_m",
+        "command_y_m",
+        "tip_x_m",
+        "tip_y_m",
+        "tip_vx_m_per_s",
+        "tip_vy_m_per_s",
+        "theta1_rad",
+        "theta2_rad",
+        "force_x_n",
+        "force_y_n",
+        "p1_flexor_pa",
+        "p1_extensor_pa",
+        "p2_flexor_pa",
+        "p2_extensor_pa",
+        "p3_flexor_pa",
+        "p3_extensor_pa",
+        "alpha",
+    ];
+
+    /// Every number of the sample but time: target, command, tip, tip velocity (x, y each),
+    /// joint angles, force, the six pressures, α.
+    #[must_use]
+    pub const fn values(&self) -> [f64; SAMPLE_VALUES] {
+        let p = self.pressures_pa;
+        [
+            self.target_m.x,
+            self.target_m.y,
+            self.command_m.x,
+            self.command_m.y,
+            self.tip_m.x,
+            self.tip_m.y,
+            self.tip_velocity_m_per_s.x,
+            self.tip_velocity_m_per_s.y,
+            self.joints.theta1_rad,
+            self.joints.theta2_rad,
+            self.force_n.x,
+            self.force_n.y,
+            p[0],
+            p[1],
+            p[2],
+            p[3],
+            p[4],
+            p[5],
+            self.alpha,
+        ]
+    }
+
+    /// A sample from its time, stage, safety state and [`Sample::values`].
+    #[must_use]
+    pub const fn from_values(t_secs: f64, stage: Stage, safety: SafetyState, v: [f64; SAMPLE_VALUES]) -> Self {
+        Self {
+            t_secs,
+            stage,
+            safety,
+            target_m: Vec2::new(v[0], v[1]),
+            command_m: Vec2::new(v[2], v[3]),
+            tip_m: Vec2::new(v[4], v[5]),
+            tip_velocity_m_per_s: Vec2::new(v[6], v[7]),
+            joints: JointAngles::new(v[8], v[9]),
+            force_n: Vec2::new(v[10], v[11]),
+            pressures_pa: [v[12], v[13], v[14], v[15], v[16], v[17]],
+            alpha: v[18],
+        }
+    }
+}
+
 /// What happened during a session besides the samples.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum EventKind {

@@ -4,6 +4,7 @@
 use crate::files;
 use anyhow::{Context, Result};
 use clap::Args;
+use control_core::session::Sample;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -25,9 +26,15 @@ pub struct ExportArgs {
 }
 
 /// The CSV header: every column with its unit.
-pub const CSV_HEADER: &str = "t_s,stage,safety,target_x_m,target_y_m,command_x_m,command_y_m,tip_x_m,tip_y_m,\
-tip_vx_m_per_s,tip_vy_m_per_s,theta1_rad,theta2_rad,force_x_n,force_y_n,p1_flexor_pa,p1_extensor_pa,\
-p2_flexor_pa,p2_extensor_pa,p3_flexor_pa,p3_extensor_pa,alpha";
+#[must_use]
+pub fn csv_header() -> String {
+    let mut h = String::from("t_s,stage,safety");
+    for name in Sample::VALUE_NAMES {
+        h.push(',');
+        h.push_str(name);
+    }
+    h
+}
 
 /// Runs `tonus export`.
 ///
@@ -53,36 +60,17 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
     let file = std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut w = std::io::BufWriter::new(file);
     let err = || format!("cannot write {}", out.display());
-    writeln!(w, "{CSV_HEADER}").with_context(err)?;
+    writeln!(w, "{}", csv_header()).with_context(err)?;
+    let mut line = String::with_capacity(400);
     for s in &session.samples {
-        let p = s.pressures_pa;
-        writeln!(
-            w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.t_secs,
-            s.stage.name(),
-            if s.safety == control_core::session::SafetyState::Ok { "ok" } else { "tripped" },
-            s.target_m.x,
-            s.target_m.y,
-            s.command_m.x,
-            s.command_m.y,
-            s.tip_m.x,
-            s.tip_m.y,
-            s.tip_velocity_m_per_s.x,
-            s.tip_velocity_m_per_s.y,
-            s.joints.theta1_rad,
-            s.joints.theta2_rad,
-            s.force_n.x,
-            s.force_n.y,
-            p[0],
-            p[1],
-            p[2],
-            p[3],
-            p[4],
-            p[5],
-            s.alpha
-        )
-        .with_context(err)?;
+        use std::fmt::Write as _;
+        line.clear();
+        let safety = if s.safety == control_core::session::SafetyState::Ok { "ok" } else { "tripped" };
+        let _ = write!(line, "{},{},{safety}", s.t_secs, s.stage.name());
+        for v in s.values() {
+            let _ = write!(line, ",{v}");
+        }
+        writeln!(w, "{line}").with_context(err)?;
     }
     w.flush().with_context(err)?;
     println!("wrote {} rows to {}", session.samples.len(), out.display());
