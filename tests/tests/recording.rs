@@ -220,3 +220,25 @@ print(n, r.point_rate, ",".join(labels), ",".join(alabels), "%.3f %.3f %.4f %.1f
     let (x, y): (f64, f64) = (f[4].parse().expect("x"), f[5].parse().expect("y"));
     assert!((x - 350.0).abs() < 5.0 && (y - 160.0).abs() < 5.0, "{text}");
 }
+
+#[test]
+fn the_official_mcap_reader_opens_a_session() {
+    let dir = temp_dir("mcap-py");
+    let s = dir.join("s.session");
+    simulate(&s, "1.5", "7");
+    // The `mcap` Python package (pip install mcap; .ci/run installs it) reads it as MCAP.
+    let script = r#"
+import sys
+from mcap.reader import make_reader
+with open(sys.argv[1], 'rb') as f:
+    r = make_reader(f)
+    topics = sorted(c.topic for c in r.get_summary().channels.values())
+    blocks = sum(1 for _, ch, _ in r.iter_messages() if ch.topic == '/tonus/samples')
+    names = sorted(m.name for m in r.iter_metadata())
+    print(r.get_header().profile, ",".join(topics), blocks, ",".join(names))
+"#;
+    let py = Command::new("python3").arg("-c").arg(script).arg(&s).output().expect("python3");
+    assert!(py.status.success(), "the mcap reader failed (pip install mcap): {}", String::from_utf8_lossy(&py.stderr));
+    let out = String::from_utf8_lossy(&py.stdout);
+    assert_eq!(out.trim(), "tonus /tonus/events,/tonus/samples 15 tonus.manifest,tonus.summary", "{out}");
+}
