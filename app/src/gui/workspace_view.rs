@@ -123,37 +123,23 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
 
 fn grid(painter: &egui::Painter, view: &View, lo: Vec2, hi: Vec2) {
     let font = egui::FontId::proportional(12.0);
-    let first = |v: f64| (v * 100.0).ceil() as i32;
-    for i in first(lo.x)..=((hi.x * 100.0).floor() as i32) {
-        let x = f64::from(i) / 100.0;
-        let major = i % 5 == 0;
-        let a = view.to_screen(Vec2::new(x, lo.y));
-        let b = view.to_screen(Vec2::new(x, hi.y));
-        painter.line_segment([a, b], Stroke::new(1.0, if major { theme::GRID_MAJOR } else { theme::GRID }));
-        if major {
-            painter.text(
-                a + vec2(2.0, -2.0),
-                egui::Align2::LEFT_BOTTOM,
-                format!("{}", i * 10),
-                font.clone(),
-                theme::LINK,
-            );
-        }
-    }
-    for i in first(lo.y)..=((hi.y * 100.0).floor() as i32) {
-        let y = f64::from(i) / 100.0;
-        let major = i % 5 == 0;
-        let a = view.to_screen(Vec2::new(lo.x, y));
-        let b = view.to_screen(Vec2::new(hi.x, y));
-        painter.line_segment([a, b], Stroke::new(1.0, if major { theme::GRID_MAJOR } else { theme::GRID }));
-        if major && i != 0 {
-            painter.text(
-                a + vec2(2.0, -2.0),
-                egui::Align2::LEFT_BOTTOM,
-                format!("{}", i * 10),
-                font.clone(),
-                theme::LINK,
-            );
+    // Lines every 10 mm, stronger and labelled every 50 mm; x lines first, then y (whose 0
+    // label would sit on the x labels).
+    for vertical in [true, false] {
+        let (from, to) = if vertical { (lo.x, hi.x) } else { (lo.y, hi.y) };
+        for i in ((from * 100.0).ceil() as i32)..=((to * 100.0).floor() as i32) {
+            let v = f64::from(i) / 100.0;
+            let major = i % 5 == 0;
+            let (a, b) = if vertical {
+                (view.to_screen(Vec2::new(v, lo.y)), view.to_screen(Vec2::new(v, hi.y)))
+            } else {
+                (view.to_screen(Vec2::new(lo.x, v)), view.to_screen(Vec2::new(hi.x, v)))
+            };
+            painter.line_segment([a, b], Stroke::new(1.0, if major { theme::GRID_MAJOR } else { theme::GRID }));
+            if major && (vertical || i != 0) {
+                let label = format!("{}", i * 10);
+                painter.text(a + vec2(2.0, -2.0), egui::Align2::LEFT_BOTTOM, label, font.clone(), theme::LINK);
+            }
         }
     }
     painter.text(
