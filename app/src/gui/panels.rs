@@ -491,8 +491,14 @@ pub const fn stage_title(s: Stage) -> &'static str {
 }
 
 impl eframe::App for TherapistApp {
-    fn logic(&mut self, _ctx: &egui::Context, _frame: &mut eframe::Frame) {
+    fn logic(&mut self, ctx: &egui::Context, _frame: &mut eframe::Frame) {
         TherapistApp::logic(self);
+        // Keep draining telemetry and sending heartbeats while the window is hidden or
+        // minimised (eframe then calls only this): a session must not trip `heartbeat_lost`
+        // because the therapist switched windows.
+        if self.is_running() {
+            ctx.request_repaint_after(std::time::Duration::from_millis(20));
+        }
     }
 
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
