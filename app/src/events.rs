@@ -79,13 +79,6 @@ impl EventLog {
     pub fn end(&mut self, at_secs: f64, reason: &str) {
         self.events.push(Event { t_secs: at_secs, kind: EventKind::Ended { reason: reason.into() } });
     }
-
-    /// Ends the log with `Ended` at `at_secs` and returns the events.
-    #[must_use]
-    pub fn finish(mut self, at_secs: f64, reason: &str) -> Vec<Event> {
-        self.events.push(Event { t_secs: at_secs, kind: EventKind::Ended { reason: reason.into() } });
-        self.events
-    }
 }
 
 fn note(at_secs: f64, text: &str) -> Event {
@@ -107,7 +100,8 @@ mod tests {
             value: 123.0,
         });
         log.push(&LoopEvent::StageChanged { at_secs: 2.0, stage: Stage::Active });
-        let events = log.finish(3.0, "stopped");
+        log.end(3.0, "stopped");
+        let events = log.take_new();
         assert_eq!(events.len(), 4);
         assert!(matches!(&events[1].kind, EventKind::ParameterEdit { name, value }
             if name == "active.movement_n_per_m" && (*value - 123.0).abs() < 1e-12));

@@ -332,9 +332,7 @@ impl TherapistApp {
         match self.setup().and_then(|s| LiveSession::start(&s, &self.cfg.device, &out)) {
             Ok(live) => {
                 let dir = self.protocol.trajectory.movement_dir();
-                self.traces.clear(dir);
-                self.trail.clear();
-                self.metrics = SegmentTracker::new(dir, 1.0 / self.cfg.robot.rate_hz);
+                self.clear_views(dir, 1.0 / self.cfg.robot.rate_hz);
                 self.last = None;
                 self.lag = LoopStats::default();
                 self.lateness = LoopStats::default();
@@ -457,6 +455,14 @@ impl TherapistApp {
         }
     }
 
+    /// Empties the traces, the trail and the metrics for data along `movement_dir` sampled
+    /// every `dt_secs` (a new session, a replay, a seek backwards).
+    fn clear_views(&mut self, movement_dir: control_core::Vec2, dt_secs: f64) {
+        self.traces.clear(movement_dir);
+        self.trail.clear();
+        self.metrics = SegmentTracker::new(movement_dir, dt_secs);
+    }
+
     fn push_recorded(&mut self, s: &control_core::session::Sample, i: usize, to_metrics: bool) {
         self.traces.push(s);
         if to_metrics {
@@ -494,9 +500,7 @@ impl TherapistApp {
         match crate::files::load_session(path) {
             Ok(session) => {
                 let dir = session.header.protocol.trajectory.movement_dir();
-                self.traces.clear(dir);
-                self.trail.clear();
-                self.metrics = SegmentTracker::new(dir, session.header.dt_secs);
+                self.clear_views(dir, session.header.dt_secs);
                 self.last = None;
                 self.protocol = session.header.protocol.clone();
                 self.notice = Some(Notice::Info(format!("Replaying {}", path.display())));
@@ -517,9 +521,7 @@ impl TherapistApp {
         self.replay = None;
         self.last = None;
         self.protocol = self.cfg.protocol.clone();
-        self.traces.clear(self.protocol.trajectory.movement_dir());
-        self.trail.clear();
-        self.metrics = SegmentTracker::new(self.protocol.trajectory.movement_dir(), 1.0 / self.cfg.robot.rate_hz);
+        self.clear_views(self.protocol.trajectory.movement_dir(), 1.0 / self.cfg.robot.rate_hz);
     }
 
     /// Plays or pauses the replay.
@@ -543,9 +545,7 @@ impl TherapistApp {
         let t = t_secs.clamp(t0, t1);
         if t < r.t_secs {
             let dir = r.session.header.protocol.trajectory.movement_dir();
-            self.traces.clear(dir);
-            self.trail.clear();
-            self.metrics = SegmentTracker::new(dir, r.session.header.dt_secs);
+            self.clear_views(dir, r.session.header.dt_secs);
             let upto = r.index_after(t);
             let from = r.index_after(t - super::app::TRACE_CAPACITY as f64 * r.session.header.dt_secs);
             for s in &r.session.samples[..from] {
