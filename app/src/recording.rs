@@ -456,7 +456,9 @@ fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
                 }
             }
             mcap::records::Record::DataEnd(_) => data_end = true,
-            mcap::records::Record::Footer(_) => closed = true,
+            // Closed means the footer and the closing magic after it: a file missing its
+            // last bytes is cut, even when nothing recorded is lost.
+            mcap::records::Record::Footer(_) => closed = bytes.ends_with(mcap::MAGIC),
             _ => {}
         }
     }
@@ -587,6 +589,16 @@ mod tests {
             }
             let _ = read(&bytes);
         }
+    }
+
+    #[test]
+    fn a_file_missing_only_its_closing_magic_keeps_everything_and_says_it_was_cut() {
+        // Found by the cut proptest: the footer is intact, only the last 8 bytes are gone.
+        let bytes = cached();
+        let r = read(&bytes[..bytes.len() - mcap::MAGIC.len()]).expect("readable");
+        assert_eq!(r.session.samples.len(), 1000);
+        let warning = r.warning.expect("a warning");
+        assert!(warning.contains("all 1000 samples") && warning.contains("cut off"), "{warning}");
     }
 
     #[test]

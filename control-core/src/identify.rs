@@ -37,6 +37,9 @@ pub struct IdentifyPlan {
     pub base_mean_pa: f64,
     /// Time at each level, s.
     pub level_secs: f64,
+    /// Extra time a level may run when, after `level_secs`, the handle has not yet been held
+    /// still at enough points (a slow hand, or a loaded machine missing ticks), s.
+    pub max_extra_secs: f64,
     /// Time after a pressure change before samples count, s.
     pub settle_secs: f64,
     /// A sample counts when the tip moves slower than this, m/s.
@@ -56,13 +59,14 @@ impl IdentifyPlan {
             max_mean_pa: robot.muscles.max_pressure_pa - 60_000.0,
             base_mean_pa: 100_000.0,
             level_secs: 2.5,
+            max_extra_secs: 10.0,
             settle_secs: 0.3,
             still_speed_m_per_s: 0.0005,
             min_excitation_m: 0.002,
         }
     }
 
-    /// Total run time, s.
+    /// Total run time when every level is excited in time, s.
     #[must_use]
     pub fn duration_secs(&self) -> f64 {
         3.0 * self.levels as f64 * self.level_secs
@@ -93,6 +97,9 @@ impl IdentifyPlan {
         }
         if !(self.settle_secs >= 0.0 && self.level_secs > self.settle_secs && self.level_secs.is_finite()) {
             return bad("the time per level must be finite and longer than the settling time");
+        }
+        if !(self.max_extra_secs >= 0.0 && self.max_extra_secs.is_finite()) {
+            return bad("the extra time per level must be finite and not negative");
         }
         if !(self.still_speed_m_per_s > 0.0 && self.min_excitation_m > 0.0) {
             return bad("the stillness and excitation thresholds must be positive");
@@ -223,9 +230,14 @@ impl LevelSums {
         cov.sym_eigen().min.max(0.0).sqrt()
     }
 
+    /// Whether the still samples so far determine the stiffness.
+    fn excited(&self, plan: &IdentifyPlan) -> bool {
+        self.n >= MIN_STILL_SAMPLES && self.excitation_m() >= plan.min_excitation_m
+    }
+
     fn finish(&self, pair: usize, level_pa: f64, plan: &IdentifyPlan) -> Result<LevelResult, IdentifyError> {
         let excitation_m = self.excitation_m();
-        if excitation_m < plan.min_excitation_m || self.n < 50 {
+        if !self.excited(plan) {
             return Err(IdentifyError::NotExcited {
                 pair: pair + 1,
                 mean_kpa: level_pa / 1000.0,
@@ -301,8 +313,12 @@ pub fn stiffness_at(c: &PressureMapCoeffs, p_pa: f64) -> f64 {
     if 2.0 * c.a * r1 + c.b > 0.0 { r1 } else { r2 }
 }
 
-/// How long the arm must stay still after a sample for the sample to count, s.
+/// How long the arm must stay still after a sample for the sample to count, s (device time,
+/// so missed ticks do not stretch it).
 const STILL_WINDOW_SECS: f64 = 0.05;
+
+/// Fewest still samples a level needs.
+const MIN_STILL_SAMPLES: usize = 50;
 
 fn pressures(plan: &IdentifyPlan, pair: usize, level: usize) -> [f64; 6] {
     let mut p = [0.0; 6];
@@ -357,14 +373,16 @@ fn sweep<D: Device, C: Clock>(
     let mut deadline = start;
     let mut written: Option<[f64; 6]> = None;
     // The tip position low-passed at 30 Hz (the encoder steps are 5 µm: a raw difference
-    // per tick would read as mm/s) and its speed low-passed at 10 Hz.
+    // per tick would read as mm/s) and its speed low-passed at 10 Hz, both over the frames'
+    // own time steps (over a loaded link, frames arrive late and some ticks are missed).
     let mut filtered: Option<(Vec2, f64)> = None;
     let mut speed = f64::INFINITY;
-    let alpha_x = (std::f64::consts::TAU * 30.0 * dt).min(1.0);
-    let alpha_v = (std::f64::consts::TAU * 10.0 * dt).min(1.0);
     let mut out = Vec::with_capacity(3 * plan.levels);
-    let window = ((STILL_WINDOW_SECS / dt).ceil() as usize).max(1);
-    let mut pending: VecDeque<(Vec2, Vec2, Vec2, [f64; 6])> = VecDeque::with_capacity(window);
+    // Still samples wait here until the arm has stayed still `STILL_WINDOW_SECS` after them;
+    // half a tick of slack so that, at one frame a tick, exactly the window's ticks count.
+    let window_secs = STILL_WINDOW_SECS - 0.5 * dt;
+    let mut pending: VecDeque<(f64, Vec2, Vec2, Vec2, [f64; 6])> =
+        VecDeque::with_capacity(((STILL_WINDOW_SECS / dt).ceil() as usize + 1).max(2));
     let total = 3 * plan.levels;
     for pair in 0..3 {
         for level in 0..plan.levels {
@@ -372,7 +390,13 @@ fn sweep<D: Device, C: Clock>(
             let level_start = deadline;
             let mut sums = LevelSums::default();
             pending.clear();
-            while deadline - level_start < plan.level_secs {
+            loop {
+                let elapsed = deadline - level_start;
+                if elapsed >= plan.level_secs
+                    && (sums.excited(plan) || elapsed >= plan.level_secs + plan.max_extra_secs)
+                {
+                    break;
+                }
                 clock.sleep_until(deadline, spin);
                 let now = clock.now_secs();
                 let frame = device.read(now)?;
@@ -388,8 +412,10 @@ fn sweep<D: Device, C: Clock>(
                 if let (Some(f), Some(pose)) = (frame, pose) {
                     match filtered {
                         Some((x, t)) if f.t_secs > t => {
-                            let x_new = x + (pose.tip_m - x) * alpha_x;
-                            let v = (x_new - x).norm() / (f.t_secs - t);
+                            let step = f.t_secs - t;
+                            let x_new = x + (pose.tip_m - x) * (std::f64::consts::TAU * 30.0 * step).min(1.0);
+                            let v = (x_new - x).norm() / step;
+                            let alpha_v = (std::f64::consts::TAU * 10.0 * step).min(1.0);
                             speed = if speed.is_finite() { speed + (v - speed) * alpha_v } else { v };
                             filtered = Some((x_new, f.t_secs));
                         }
@@ -399,13 +425,15 @@ fn sweep<D: Device, C: Clock>(
                     // A sample counts once the arm has stayed still for `STILL_WINDOW` after it:
                     // the speed estimate lags, so the first instants of a move look still.
                     if deadline - level_start >= plan.settle_secs && speed < plan.still_speed_m_per_s {
-                        if pending.len() == pending.capacity() {
-                            let (dq, tau, dx, p) = pending.pop_front().unwrap_or_default();
+                        while let Some(&(t, dq, tau, dx, p)) = pending.front()
+                            && f.t_secs - t >= window_secs
+                        {
                             sums.add(dq, tau, dx, &p);
+                            pending.pop_front();
                         }
                         let tau = robot.arm.jacobian(f.joints).transpose() * f.force_n;
                         let dq = f.joints.as_vec() - rest_q.as_vec();
-                        pending.push_back((dq, tau, pose.tip_m - robot.rest_tip_m, f.pressures_pa));
+                        pending.push_back((f.t_secs, dq, tau, pose.tip_m - robot.rest_tip_m, f.pressures_pa));
                     } else {
                         pending.clear();
                     }
@@ -535,6 +563,76 @@ mod tests {
         let e = identify(&mut dev, &mut SimClock::default(), &robot, &plan, |_| true).expect_err("no probe");
         assert!(matches!(e, IdentifyError::NotExcited { pair: 1, .. }), "{e}");
         assert!(e.to_string().contains("--patient probe"), "{e}");
+    }
+
+    fn assert_close_to_analytic(id: &Identification, plan: &IdentifyPlan, tolerance: f64) {
+        for (j, b) in [37_580.0, 150_320.0, 37_580.0].into_iter().enumerate() {
+            let m = id.pressure_map[j];
+            let k_max = plan.max_mean_pa / b;
+            for i in 0..=10 {
+                let p = plan.min_mean_pa + (plan.max_mean_pa - plan.min_mean_pa) * f64::from(i) / 10.0;
+                let err = (stiffness_at(&m, p) - p / b).abs() / k_max;
+                assert!(err < tolerance, "pair {} at {p} Pa: {m:?} vs b = {b}: {err}", j + 1);
+            }
+        }
+    }
+
+    #[test]
+    fn a_level_too_short_for_the_probe_runs_on_until_the_handle_was_held_at_enough_points() {
+        let robot = RobotConfig::simulator_default();
+        // 0.6 s a level, 0.3 s of it settling: the probe (0.25 s a point) holds the handle at one
+        // or two points of its circle, a spread along one direction only.
+        let short = IdentifyPlan { levels: 3, level_secs: 0.6, max_extra_secs: 0.0, ..IdentifyPlan::for_robot(&robot) };
+        let e = identify(&mut sim_device(&robot, true), &mut SimClock::default(), &robot, &short, |_| true);
+        assert!(matches!(e, Err(IdentifyError::NotExcited { pair: 1, .. })), "{e:?}");
+        // Allowed to run on, each level takes the extra time it needs (at most one probe
+        // cycle of 2 s more) and the fit is close (three levels: eq. 9 goes through each
+        // level's point, so no averaging over levels).
+        let patient = IdentifyPlan { max_extra_secs: 10.0, ..short };
+        let mut clock = SimClock::default();
+        let id = identify(&mut sim_device(&robot, true), &mut clock, &robot, &patient, |_| true).expect("identify");
+        assert!(clock.now_secs() > 9.0 * 0.6 + 1.0 && clock.now_secs() < 9.0 * 2.6, "{}", clock.now_secs());
+        assert!(id.levels.iter().all(|l| l.excitation_m >= patient.min_excitation_m), "{:?}", id.levels);
+        assert_close_to_analytic(&id, &patient, 0.05);
+    }
+
+    /// A machine as loaded as CI's: the loop gets the processor only 4 ms out of every 7 (the
+    /// rest is somebody else's time slice) and has a 60 ms stall every half second.
+    struct LoadedClock {
+        now_secs: f64,
+    }
+
+    impl Clock for LoadedClock {
+        fn now_secs(&self) -> f64 {
+            self.now_secs
+        }
+        fn sleep_until(&mut self, deadline_secs: f64, _spin_secs: f64) {
+            let mut t = self.now_secs.max(deadline_secs);
+            let stall = t % 0.5;
+            if stall < 0.06 {
+                t += 0.06 - stall;
+            }
+            let slice = t % 0.007;
+            if slice > 0.004 {
+                t += 0.007 - slice;
+            }
+            self.now_secs = t;
+        }
+    }
+
+    #[test]
+    fn a_loaded_machine_misses_ticks_but_not_the_identification() {
+        // Nearly half the ticks are skipped while the simulated arm moves on. Frames are judged
+        // on their own time stamps, so a gap neither counts as stillness nor stretches the
+        // still window (counted in ticks, it would outlast the probe's holds).
+        let robot = RobotConfig::simulator_default();
+        let plan = IdentifyPlan::for_robot(&robot);
+        let mut dev = sim_device(&robot, true);
+        let mut clock = LoadedClock { now_secs: 0.0 };
+        let id = identify(&mut dev, &mut clock, &robot, &plan, |_| true).expect("identify");
+        assert_close_to_analytic(&id, &plan, 0.02);
+        // It needed no extra time: the probe's cycle fits in each level.
+        assert!(clock.now_secs() < plan.duration_secs() + 0.1, "{}", clock.now_secs());
     }
 
     #[test]

@@ -43,6 +43,10 @@ pub struct IdentifyArgs {
     /// Seconds at each level.
     #[arg(long, default_value_t = 2.5, value_parser = super::positive)]
     pub level_secs: f64,
+    /// Extra seconds a level may run on when the handle has not yet been held still at enough
+    /// points around the rest point (a slow hand, or a loaded PC missing ticks).
+    #[arg(long, default_value_t = 10.0)]
+    pub max_extra_secs: f64,
     /// Simulator seed (sensor noise).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -67,7 +71,12 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
         None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),
     };
     let robot = RobotConfig::from_ron(&base_text).with_context(|| format!("in {base_name}"))?;
-    let plan = IdentifyPlan { levels: a.levels, level_secs: a.level_secs, ..IdentifyPlan::for_robot(&robot) };
+    let plan = IdentifyPlan {
+        levels: a.levels,
+        level_secs: a.level_secs,
+        max_extra_secs: a.max_extra_secs,
+        ..IdentifyPlan::for_robot(&robot)
+    };
     plan.validate(&robot)?;
     let bar = Progress::new(1000, "identifying", a.json);
     let progress = |f: f64| {
