@@ -35,6 +35,12 @@ pub struct DeviceFrame {
     pub force_n: Vec2,
     /// Muscle pressures `[1+, 1−, 2+, 2−, 3+, 3−]`, Pa.
     pub pressures_pa: [f64; 6],
+    /// The lowest and highest valve command per muscle, Pa, that the device applied between
+    /// its previous frame read and this one — when it says which commands it applied (the UDP
+    /// link does, by echoing the command sequence number; a late command is then not mistaken
+    /// for a valve fault). `None`: the last command written was applied at once, as the
+    /// in-process simulator does.
+    pub command_range_pa: Option<[[f64; 6]; 2]>,
 }
 
 /// Frame accounting of a device link.
@@ -308,6 +314,7 @@ impl Device for SimDevice {
             joints: f.joints,
             force_n: f.force_n,
             pressures_pa: f.pressures_pa,
+            command_range_pa: None,
         };
         if let Some(spike) = self.active_fault(FaultKind::ForceSpike, t)
             && t < spike.at_secs + FORCE_SPIKE_SECS

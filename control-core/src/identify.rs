@@ -596,8 +596,8 @@ mod tests {
         assert_close_to_analytic(&id, &patient, 0.05);
     }
 
-    /// A machine as loaded as CI's: the loop gets the processor only 4 ms out of every 7 (the
-    /// rest is somebody else's time slice) and has a 60 ms stall every half second.
+    /// A machine as loaded as CI's: the loop gets the processor only 2 ms out of every 10 (the
+    /// rest is other processes' time slices) and has a 60 ms stall every half second.
     struct LoadedClock {
         now_secs: f64,
     }
@@ -612,9 +612,9 @@ mod tests {
             if stall < 0.06 {
                 t += 0.06 - stall;
             }
-            let slice = t % 0.007;
-            if slice > 0.004 {
-                t += 0.007 - slice;
+            let slice = t % 0.010;
+            if slice > 0.002 {
+                t += 0.010 - slice;
             }
             self.now_secs = t;
         }
@@ -622,9 +622,10 @@ mod tests {
 
     #[test]
     fn a_loaded_machine_misses_ticks_but_not_the_identification() {
-        // Nearly half the ticks are skipped while the simulated arm moves on. Frames are judged
-        // on their own time stamps, so a gap neither counts as stillness nor stretches the
-        // still window (counted in ticks, it would outlast the probe's holds).
+        // Four ticks in five are skipped while the simulated arm moves on. The tip and speed
+        // filters and the still window run on the frames' own time stamps: counted in ticks
+        // (as they first were), a 30 Hz filter became a 6 Hz one and the arm looked in motion
+        // through most of each of the probe's holds — the CI failure.
         let robot = RobotConfig::simulator_default();
         let plan = IdentifyPlan::for_robot(&robot);
         let mut dev = sim_device(&robot, true);

@@ -201,7 +201,10 @@ pub struct SafetySupervisor {
     last_fresh_secs: f64,
     last_frame: Option<DeviceFrame>,
     last_tip_m: Option<(Vec2, f64)>,
-    expected_pa: Option<[f64; 6]>,
+    /// The valve model's pressure band `[low, high]`: the first-order valve fed with the
+    /// lowest and the highest command the valves may have had (one value when the device
+    /// applies each command as it is written).
+    expected_pa: Option<[[f64; 6]; 2]>,
     frozen: Option<(f64, Vec2)>,
     consecutive_overruns: u32,
     first_overrun_secs: f64,
@@ -313,8 +316,8 @@ impl SafetySupervisor {
     }
 
     /// Checks one read: `frame` is `None` when no fresh frame came, with `tip_m` the tip
-    /// position of its joints; `commanded_pa` the valve commands of the last tick; `command_m`
-    /// the last commanded tip position.
+    /// position of its joints; `commanded_pa` the valve commands of the last tick (the frame's
+    /// own `command_range_pa` takes precedence); `command_m` the last commanded tip position.
     ///
     /// # Errors
     /// The trip, when a limit is broken (or one is latched).
@@ -437,7 +440,11 @@ impl SafetySupervisor {
         Ok(())
     }
 
-    /// Pressures within the supply range, and close to the valve model's expectation.
+    /// Pressures within the supply range, and close to the valve model's expectation. The
+    /// model is a band: a first-order valve fed with the lowest and one fed with the highest
+    /// command the device may have applied since the last frame. A first-order lag keeps its
+    /// output between those two (it is monotone in its input), so a pressure outside the band
+    /// by more than the tolerance is the valve's fault, not the link's timing.
     fn check_pressures(
         &mut self,
         now_secs: f64,
@@ -452,13 +459,16 @@ impl SafetySupervisor {
             t.reading = f.pressures_pa[i];
             return Err(self.trip(t));
         }
-        match (self.expected_pa.as_mut(), commanded_pa) {
-            (Some(expected), Some(cmd)) => {
+        let band = f.command_range_pa.or_else(|| commanded_pa.map(|c| [*c, *c]));
+        match (self.expected_pa.as_mut(), band) {
+            (Some([low, high]), Some([cmd_low, cmd_high])) => {
                 let a = (self.valve_alpha_per_sec * dt_device.max(0.0)).min(1.0);
                 let (mut worst, mut worst_off) = (0, 0.0);
                 for i in 0..6 {
-                    expected[i] += (cmd[i] - expected[i]) * a;
-                    let off = (f.pressures_pa[i] - expected[i]).abs();
+                    low[i] += (cmd_low[i] - low[i]) * a;
+                    high[i] += (cmd_high[i] - high[i]) * a;
+                    let p = f.pressures_pa[i];
+                    let off = (low[i] - p).max(p - high[i]).max(0.0);
                     if off > worst_off {
                         (worst, worst_off) = (i, off);
                     }
@@ -470,7 +480,7 @@ impl SafetySupervisor {
                     return Err(self.trip(t));
                 }
             }
-            _ => self.expected_pa = Some(f.pressures_pa),
+            _ => self.expected_pa = Some([f.pressures_pa; 2]),
         }
         Ok(())
     }
@@ -486,7 +496,14 @@ mod tests {
     }
 
     fn frame(seq: u64, t: f64, joints: JointAngles) -> DeviceFrame {
-        DeviceFrame { seq, t_secs: t, joints, force_n: Vec2::ZERO, pressures_pa: [200_000.0; 6] }
+        DeviceFrame {
+            seq,
+            t_secs: t,
+            joints,
+            force_n: Vec2::ZERO,
+            pressures_pa: [200_000.0; 6],
+            command_range_pa: None,
+        }
     }
 
     fn tip_of(f: &DeviceFrame) -> Vec2 {
@@ -623,6 +640,55 @@ mod tests {
         let t = s.check_frame(0.001, Some((&f, tip_of(&f))), Some(&cmd), Vec2::ZERO).expect_err("valve");
         assert_eq!((t.cause, t.index), (TripCause::PressureLimit, Some(0)));
         assert!(t.detail().contains("shoulder flexor"), "{}", t.detail());
+    }
+
+    /// Frames of a device whose valves got a step from 285 to 540 kPa, written by the PC at
+    /// tick 1 but applied by the device only from tick `late` on; whether the frames report
+    /// the commands applied, and which tick (if any) tripped.
+    fn late_step(late: u32, reported: bool, jam_at: Option<u32>) -> Option<(u32, Trip)> {
+        let r = robot();
+        let a = 0.001 / r.muscles.valve_time_constant_secs;
+        let (before, after) = ([285_000.0; 6], [540_000.0; 6]);
+        let applied = |k: u32| if k >= late { after } else { before };
+        let mut s = SafetySupervisor::new(&r, 0.0);
+        let mut p = before;
+        for k in 0..100 {
+            if k > 0 {
+                for (p, cmd) in p.iter_mut().zip(applied(k)) {
+                    *p += (cmd - *p) * a;
+                }
+            }
+            if jam_at.is_some_and(|j| k >= j) {
+                p[0] = 600_000.0;
+            }
+            let mut f = frame(u64::from(k) + 1, f64::from(k) * 0.001, home());
+            f.pressures_pa = p;
+            if reported && k > 0 {
+                let (x, y) = (applied(k - 1)[0], applied(k)[0]);
+                f.command_range_pa = Some([[x.min(y); 6], [x.max(y); 6]]);
+            }
+            let written = if k >= 1 { after } else { before };
+            if let Err(t) = s.check_frame(f64::from(k) * 0.001, Some((&f, tip_of(&f))), Some(&written), Vec2::ZERO) {
+                return Some((k, t));
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn a_late_command_is_no_valve_fault_when_the_device_says_what_it_applied() {
+        // On time, nothing trips either way.
+        assert!(late_step(1, false, None).is_none() && late_step(1, true, None).is_none());
+        // 5 ms late: the model fed with what the PC wrote runs ahead of the valve by
+        // 255 kPa × (1 − 0.95⁵) ≈ 58 kPa, over the 30 kPa tolerance: a false valve fault.
+        let (_, t) = late_step(6, false, None).expect("a false trip without acknowledgements");
+        assert_eq!(t.cause, TripCause::PressureLimit);
+        // With the range of commands the device applied, the band follows the valve.
+        assert!(late_step(6, true, None).is_none());
+        assert!(late_step(40, true, None).is_none());
+        // And a valve jammed open still trips at once (600 kPa is 60 kPa over the band's top).
+        let (k, t) = late_step(6, true, Some(50)).expect("the jam trips");
+        assert_eq!((k, t.cause, t.index), (50, TripCause::PressureLimit, Some(0)));
     }
 
     #[test]
