@@ -360,10 +360,70 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
     if bytes.is_empty() {
         return Err(RecordingError::Empty);
     }
-    if let Some(r) = read_indexed(bytes)? {
+    let sums = checksums(bytes);
+    if sums.data != Some(false)
+        && sums.summary != Some(false)
+        && let Some(r) = read_indexed(bytes)?
+    {
         return Ok(r);
     }
-    read_linear(bytes)
+    let mut r = read_linear(bytes)?;
+    if r.warning.is_none() {
+        let n = r.session.samples.len();
+        r.warning = if sums.data == Some(false) {
+            Some(format!(
+                "the file's checksum does not match what was recorded: something outside the sample blocks \
+                 (the manifest with the configs, most likely) changed after the session; all {n} samples kept, \
+                 check the configs before trusting them"
+            ))
+        } else if sums.summary == Some(false) {
+            Some(format!("all {n} samples kept; the index at the end of the file is damaged"))
+        } else {
+            None
+        };
+    }
+    Ok(r)
+}
+
+/// What a closed file's own checksums say: `Some(true)` intact, `Some(false)` changed after it
+/// was written, `None` not known (a cut file has no footer to find them by).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Checksums {
+    /// The MCAP data section: every record from the file's start to the data end record.
+    data: Option<bool>,
+    /// The summary section (the indexes) and the footer's offsets.
+    summary: Option<bool>,
+}
+
+fn checksums(bytes: &[u8]) -> Checksums {
+    // The footer record: opcode, length (20), summary start, summary offset start, summary CRC;
+    // then the closing magic. The data end record (opcode, length 4, CRC) sits just before the
+    // summary section.
+    const FOOTER: usize = 1 + 8 + 20;
+    const DATA_END: usize = 1 + 8 + 4;
+    let unknown = Checksums { data: None, summary: None };
+    let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
+    let u32_at = |at: usize| bytes.get(at..at + 4).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
+    if !bytes.ends_with(mcap::MAGIC) || bytes.len() < mcap::MAGIC.len() + FOOTER {
+        return unknown;
+    }
+    let footer = bytes.len() - mcap::MAGIC.len() - FOOTER;
+    if bytes[footer] != mcap::records::op::FOOTER || u64_at(footer + 1) != Some(20) {
+        return unknown;
+    }
+    let (Some(summary_start), Some(summary_crc)) = (u64_at(footer + 9), u32_at(footer + 25)) else {
+        return unknown;
+    };
+    let summary_start = usize::try_from(summary_start).unwrap_or(usize::MAX);
+    let data_end_end = if summary_start == 0 { footer } else { summary_start };
+    let summary = (summary_start != 0 && summary_start <= footer && summary_crc != 0)
+        .then(|| crc32fast::hash(&bytes[summary_start..footer + 25]) == summary_crc);
+    let data = data_end_end.checked_sub(DATA_END).and_then(|at| {
+        let crc = u32_at(at + 9)?;
+        (bytes[at] == mcap::records::op::DATA_END && u64_at(at + 1) == Some(4) && crc != 0)
+            .then(|| crc32fast::hash(&bytes[..at]) == crc)
+    });
+    Checksums { data, summary }
 }
 
 /// The index path: the manifest and summary from the metadata index, the samples and events
@@ -407,8 +467,11 @@ fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingError> {
 
 /// The linear scan, record by record, stopping at the first damaged one.
 fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
-    let records = mcap::read::ChunkFlattener::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
-        .map_err(|e| RecordingError::NotMcap(e.to_string()))?;
+    let records = mcap::read::ChunkFlattener::new_with_options(
+        bytes,
+        mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs,
+    )
+    .map_err(|e| RecordingError::NotMcap(e.to_string()))?;
     let mut header: Option<SessionHeader> = None;
     // About 32 bytes a tick on disk: room for that many samples up front, no regrowth.
     let (mut samples, mut events) = (Vec::with_capacity(bytes.len() / 24), Vec::new());
@@ -599,6 +662,49 @@ mod tests {
         assert_eq!(r.session.samples.len(), 1000);
         let warning = r.warning.expect("a warning");
         assert!(warning.contains("all 1000 samples") && warning.contains("cut off"), "{warning}");
+    }
+
+    #[test]
+    fn a_changed_manifest_is_caught_by_the_files_checksum() {
+        // The pseudonym P-rt becomes P-rs: the manifest still parses, only the data section's
+        // CRC (written by the MCAP writer, checked on every read) tells.
+        let mut bytes = cached().to_vec();
+        let at = bytes.windows(4).position(|w| w == b"P-rt").expect("the pseudonym is in the manifest");
+        bytes[at + 3] = b's';
+        assert_eq!(checksums(&bytes), Checksums { data: Some(false), summary: Some(true) });
+        let r = read(&bytes).expect("readable");
+        assert_eq!(r.session.samples.len(), 1000, "nothing recorded is dropped");
+        let warning = r.warning.expect("a warning");
+        assert!(warning.contains("checksum") && warning.contains("configs"), "{warning}");
+        assert_eq!(checksums(cached()), Checksums { data: Some(true), summary: Some(true) });
+    }
+
+    #[test]
+    fn a_damaged_chunk_of_a_whole_file_keeps_the_chunks_before_it() {
+        let mut bytes = cached().to_vec();
+        let summary = mcap::read::Summary::read(&bytes).expect("summary").expect("indexed");
+        let mut chunks = summary.chunk_indexes.clone();
+        chunks.sort_by_key(|c| c.chunk_start_offset);
+        // Every block ends its chunk; flip one byte in the middle of the fifth chunk.
+        let c = &chunks[4];
+        let at = usize::try_from(c.chunk_start_offset + c.chunk_length / 2).expect("offset");
+        bytes[at] ^= 0x01;
+        let samples_id = summary.channels.values().find(|ch| ch.topic == SAMPLES_TOPIC).expect("channel").id;
+        let blocks_before = chunks[..4].iter().filter(|c| c.message_index_offsets.contains_key(&samples_id)).count();
+        assert!(blocks_before >= 3, "{blocks_before}");
+        let r = read(&bytes).expect("readable");
+        assert_eq!(r.session.samples.len(), 100 * blocks_before);
+        let warning = r.warning.expect("a warning");
+        assert!(warning.contains(&format!("kept {} samples", 100 * blocks_before)), "{warning}");
+        // And an index that changed is not trusted either: all samples, from the linear scan.
+        let mut bytes = cached().to_vec();
+        // Two bytes before the footer: the summary section's last record.
+        let in_summary = bytes.len() - mcap::MAGIC.len() - 29 - 2;
+        bytes[in_summary] ^= 0x01;
+        assert_eq!(checksums(&bytes), Checksums { data: Some(true), summary: Some(false) });
+        let r = read(&bytes).expect("readable");
+        assert_eq!(r.session.samples.len(), 1000);
+        assert!(r.warning.expect("a warning").contains("index"));
     }
 
     #[test]

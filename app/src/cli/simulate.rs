@@ -7,6 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use control_core::device::Fault;
 use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::session::Sample;
 use control_core::stage::Stage;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -143,10 +144,13 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
 }
 
 /// Steps `runner` to its end (or until `interrupted`), changing stage at the `switches`
-/// (sorted by time) and recording every sample; in real time unless `fast`.
+/// (sorted by time) and recording every sample; in real time unless `fast`. The samples are
+/// encoded, compressed and written on a second thread (`tonus-recorder`), fed in blocks of 100
+/// through a bounded channel, so the file costs the simulation no time on a second core (the
+/// bytes are the same as from one thread: one writer, samples in order).
 ///
 /// # Errors
-/// When the file cannot be written.
+/// When the file cannot be written (what was written before stays a readable file).
 pub(super) fn drive(
     runner: &mut HeadlessRunner,
     switches: Vec<(Stage, f64)>,
@@ -155,29 +159,53 @@ pub(super) fn drive(
     interrupted: &std::sync::atomic::AtomicBool,
     progress: &Progress,
 ) -> Result<()> {
-    let dt = runner.header().dt_secs;
-    let started = Instant::now();
-    let mut next_switch = switches.into_iter().peekable();
-    while !interrupted.load(Ordering::Relaxed) {
-        let t = runner.ticks_done() as f64 * dt;
-        while let Some(&(stage, _)) = next_switch.peek().filter(|(_, at)| *at <= t) {
-            runner.set_stage(stage);
-            next_switch.next();
-        }
-        let Some(sample) = runner.step() else { break };
-        writer.push(&sample)?;
-        let done = runner.ticks_done();
-        if done.is_multiple_of(10) && !fast {
-            let due = Duration::from_secs_f64(done as f64 * dt);
-            if let Some(wait) = due.checked_sub(started.elapsed()) {
-                std::thread::sleep(wait);
+    const BATCH: usize = crate::recording::BLOCK_SAMPLES;
+    let (tx, rx) = crossbeam_channel::bounded::<Vec<Sample>>(32);
+    std::thread::scope(|scope| {
+        let recorder = std::thread::Builder::new()
+            .name("tonus-recorder".into())
+            .spawn_scoped(scope, move || -> Result<()> {
+                for batch in rx {
+                    for sample in &batch {
+                        writer.push(sample)?;
+                    }
+                }
+                Ok(())
+            })
+            .context("cannot start the recorder thread")?;
+        let dt = runner.header().dt_secs;
+        let started = Instant::now();
+        let mut next_switch = switches.into_iter().peekable();
+        let mut batch = Vec::with_capacity(BATCH);
+        while !interrupted.load(Ordering::Relaxed) {
+            let t = runner.ticks_done() as f64 * dt;
+            while let Some(&(stage, _)) = next_switch.peek().filter(|(_, at)| *at <= t) {
+                runner.set_stage(stage);
+                next_switch.next();
+            }
+            let Some(sample) = runner.step() else { break };
+            batch.push(sample);
+            // A failed send means the recorder stopped on an error: it is reported below.
+            if batch.len() == BATCH && tx.send(std::mem::replace(&mut batch, Vec::with_capacity(BATCH))).is_err() {
+                break;
+            }
+            let done = runner.ticks_done();
+            if done.is_multiple_of(10) && !fast {
+                let due = Duration::from_secs_f64(done as f64 * dt);
+                if let Some(wait) = due.checked_sub(started.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+            if done.is_multiple_of(1000) {
+                progress.set(done);
             }
         }
-        if done.is_multiple_of(1000) {
-            progress.set(done);
+        if !batch.is_empty() {
+            let _ = tx.send(batch);
         }
-    }
-    Ok(())
+        drop(tx);
+        recorder.join().map_err(|_| anyhow::anyhow!("the recorder thread panicked"))?
+    })
 }
 
 /// The session setup and the sorted stage switches the arguments ask for.
