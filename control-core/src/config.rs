@@ -245,12 +245,24 @@ pub struct SafetyConfig {
     /// command through the valve's first-order lag) → `pressure_limit`, Pa.
     pub pressure_tracking_tolerance_pa: f64,
     /// Encoders that do not change at all for this long while the command moved by more than
-    /// `stuck_command_travel_m` → `sensor_invalid` (stuck), s.
+    /// `stuck_command_travel_m`, or the target did with a hand on the handle pushing at least
+    /// `stuck_hand_force_n` → `sensor_invalid` (stuck), s.
     pub stuck_encoder_secs: f64,
-    /// Command travel that must show up on the encoders within `stuck_encoder_secs`, m.
+    /// Command (or target) travel that must show up on the encoders within
+    /// `stuck_encoder_secs`, m.
     pub stuck_command_travel_m: f64,
+    /// Handle force above which a patient is holding the handle, N: in the active stages the
+    /// command stands still and the patient moves the arm after the target, and a hand on the
+    /// handle is never still to the encoder count for long (tremor alone moves it by tens of µm).
+    /// Default 0.5 N (ten times the simulated sensor noise), for files from before it existed.
+    #[serde(default = "default_stuck_hand_force_n")]
+    pub stuck_hand_force_n: f64,
     /// Pressure of every muscle in the safe state (compliant, low), Pa.
     pub safe_pressure_pa: f64,
+}
+
+const fn default_stuck_hand_force_n() -> f64 {
+    0.5
 }
 
 impl RobotConfig {
@@ -391,6 +403,7 @@ impl RobotConfig {
         positive(W, "safety.pressure_tracking_tolerance_pa", s.pressure_tracking_tolerance_pa)?;
         positive(W, "safety.stuck_encoder_secs", s.stuck_encoder_secs)?;
         positive(W, "safety.stuck_command_travel_m", s.stuck_command_travel_m)?;
+        positive(W, "safety.stuck_hand_force_n", s.stuck_hand_force_n)?;
         check(
             W,
             "safety.safe_pressure_pa",

@@ -20,7 +20,7 @@ use crate::device::{Device, DeviceError};
 use crate::math::{Mat2, Vec2, solve3};
 use crate::pressure::mean_pressure;
 use crate::runtime::Clock;
-use crate::safety::{SafetySupervisor, Trip};
+use crate::safety::{Motion, SafetySupervisor, Trip};
 use crate::stiffness::StiffnessRange;
 use std::collections::VecDeque;
 
@@ -404,7 +404,7 @@ fn sweep<D: Device, C: Clock>(
                 let checked = frame.as_ref().zip(pose.map(|p| p.tip_m));
                 let check = safety
                     .check_timing(now, now - deadline)
-                    .and_then(|()| safety.check_frame(now, checked, written.as_ref(), robot.rest_tip_m));
+                    .and_then(|()| safety.check_frame(now, checked, written.as_ref(), Motion::still(robot.rest_tip_m)));
                 if let Err(trip) = check {
                     let _ = device.write(&safety.safe_pressures_pa(), now);
                     return Err(IdentifyError::Trip(trip));

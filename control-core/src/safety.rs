@@ -87,8 +87,28 @@ pub enum SensorFault {
     EncoderNotFinite,
     /// The encoders did not change while the command moved.
     EncoderStuck,
+    /// The encoders did not change while the target moved and a hand pushed on the handle.
+    EncoderStuckUnderHand,
     /// A pressure sensor read NaN or infinity.
     PressureNotFinite,
+}
+
+/// Where the arm is asked to be this tick: the evidence that it should be moving, for the
+/// frozen-encoder check.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Motion {
+    /// The controller's commanded tip position, m.
+    pub command_m: Vec2,
+    /// The exercise target the patient follows, m.
+    pub target_m: Vec2,
+}
+
+impl Motion {
+    /// Nothing asked to move: command and target at `at_m`.
+    #[must_use]
+    pub const fn still(at_m: Vec2) -> Self {
+        Self { command_m: at_m, target_m: at_m }
+    }
 }
 
 /// A trip: cause, time and the numbers behind it.
@@ -108,7 +128,8 @@ pub struct Trip {
     pub sensor: SensorFault,
     /// For timing and stuck-encoder trips: when the condition began, s of loop time.
     pub since_secs: f64,
-    /// For pressure trips: the measured pressure, Pa.
+    /// For pressure trips: the measured pressure, Pa; for a frozen encoder under a hand: the
+    /// handle force, N.
     pub reading: f64,
 }
 
@@ -150,6 +171,12 @@ impl Trip {
                     "encoders unchanged for {:.0} ms while the command moved {:.2} mm",
                     (self.at_secs - self.since_secs) * 1e3,
                     v * 1e3
+                ),
+                SensorFault::EncoderStuckUnderHand => format!(
+                    "encoders unchanged for {:.0} ms while the target moved {:.2} mm and the hand pushed {:.1} N",
+                    (self.at_secs - self.since_secs) * 1e3,
+                    v * 1e3,
+                    self.reading
                 ),
                 SensorFault::PressureNotFinite => {
                     format!("pressure sensor {} reads NaN", muscle_name(self.index.unwrap_or(0)))
@@ -205,7 +232,8 @@ pub struct SafetySupervisor {
     /// lowest and the highest command the valves may have had (one value when the device
     /// applies each command as it is written).
     expected_pa: Option<[[f64; 6]; 2]>,
-    frozen: Option<(f64, Vec2)>,
+    /// Since when the encoders read the same, and the command and target then.
+    frozen: Option<(f64, Motion)>,
     consecutive_overruns: u32,
     first_overrun_secs: f64,
     heartbeat: Option<f64>,
@@ -317,7 +345,7 @@ impl SafetySupervisor {
 
     /// Checks one read: `frame` is `None` when no fresh frame came, with `tip_m` the tip
     /// position of its joints; `commanded_pa` the valve commands of the last tick (the frame's
-    /// own `command_range_pa` takes precedence); `command_m` the last commanded tip position.
+    /// own `command_range_pa` takes precedence); `motion` the last command and target.
     ///
     /// # Errors
     /// The trip, when a limit is broken (or one is latched).
@@ -326,7 +354,7 @@ impl SafetySupervisor {
         now_secs: f64,
         frame: Option<(&DeviceFrame, Vec2)>,
         commanded_pa: Option<&[f64; 6]>,
-        command_m: Vec2,
+        motion: Motion,
     ) -> Result<(), Trip> {
         if let Some(t) = self.tripped {
             return Err(t);
@@ -351,7 +379,7 @@ impl SafetySupervisor {
         let previous = self.last_frame.replace(f);
         // Sensor sanity first: nothing else means anything with a broken sensor.
         self.check_sensors(now_secs, &f)?;
-        self.check_stuck_encoder(now_secs, previous_fresh_secs, &f, previous.as_ref(), command_m)?;
+        self.check_stuck_encoder(now_secs, previous_fresh_secs, &f, previous.as_ref(), motion)?;
         self.check_motion(now_secs, &f, tip)?;
         self.check_pressures(now_secs, &f, commanded_pa, dt_device)
     }
@@ -393,25 +421,32 @@ impl SafetySupervisor {
         previous_secs: f64,
         f: &DeviceFrame,
         previous: Option<&DeviceFrame>,
-        command_m: Vec2,
+        motion: Motion,
     ) -> Result<(), Trip> {
         let same = previous.is_some_and(|p| p.joints == f.joints);
         match (same, self.frozen) {
             (false, _) => self.frozen = None,
             // Frozen since the previous frame, the last one that could have changed.
-            (true, None) => self.frozen = Some((previous_secs, command_m)),
-            (true, Some((since, start))) => {
-                let travel = (command_m - start).norm();
-                if now_secs - since + TIME_EPSILON_SECS >= self.limits.stuck_encoder_secs
-                    && travel > self.limits.stuck_command_travel_m
-                {
-                    let mut t =
-                        Trip::new(TripCause::SensorInvalid, now_secs, travel, self.limits.stuck_command_travel_m);
-                    t.sensor = SensorFault::EncoderStuck;
-                    t.since_secs = since;
-                    return Err(self.trip(t));
-                }
+            (true, None) => self.frozen = Some((previous_secs, motion)),
+            (true, Some((since, start))) if now_secs - since + TIME_EPSILON_SECS >= self.limits.stuck_encoder_secs => {
+                let travel = self.limits.stuck_command_travel_m;
+                let command = (motion.command_m - start.command_m).norm();
+                let target = (motion.target_m - start.target_m).norm();
+                let hand = f.force_n.norm();
+                let (sensor, value) = if command > travel {
+                    (SensorFault::EncoderStuck, command)
+                } else if target > travel && hand >= self.limits.stuck_hand_force_n {
+                    (SensorFault::EncoderStuckUnderHand, target)
+                } else {
+                    return Ok(());
+                };
+                let mut t = Trip::new(TripCause::SensorInvalid, now_secs, value, travel);
+                t.sensor = sensor;
+                t.since_secs = since;
+                t.reading = hand;
+                return Err(self.trip(t));
             }
+            (true, Some(_)) => {}
         }
         Ok(())
     }
@@ -525,36 +560,39 @@ mod tests {
         let r = robot();
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut f = frame(1, 0.0, home());
-        s.check_frame(0.0, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect("ok");
+        s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect("ok");
         f.seq = 2;
         f.t_secs = 0.001;
         f.force_n = Vec2::new(0.0, 61.0);
-        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("trip");
+        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("trip");
         assert_eq!(t.cause, TripCause::ForceLimit);
         assert!(t.detail().contains("61.0 N"));
         // Latched: a good frame does not clear it.
         f.seq = 3;
         f.force_n = Vec2::ZERO;
         assert_eq!(
-            s.check_frame(0.002, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("latched").cause,
+            s.check_frame(0.002, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("latched").cause,
             TripCause::ForceLimit
         );
         assert_eq!(s.check_timing(0.002, 0.0).expect_err("latched").cause, TripCause::ForceLimit);
         s.reset(0.003);
         f.seq = 4;
-        s.check_frame(0.003, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect("clear after reset");
+        s.check_frame(0.003, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect("clear after reset");
     }
 
     #[test]
     fn link_loss_after_the_timeout_and_not_before() {
         let r = robot();
         let mut s = SafetySupervisor::new(&r, 0.0);
-        s.check_frame(0.0, with_tip(&frame(1, 0.0, home())), None, Vec2::ZERO).expect("ok");
+        s.check_frame(0.0, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::ZERO)).expect("ok");
         let timeout = r.timing.link_timeout_secs;
-        s.check_frame(timeout - 0.001, None, None, Vec2::ZERO).expect("still within the timeout");
+        s.check_frame(timeout - 0.001, None, None, Motion::still(Vec2::ZERO)).expect("still within the timeout");
         // A repeated (stale) frame is no fresh frame.
-        s.check_frame(timeout, with_tip(&frame(1, 0.0, home())), None, Vec2::ZERO).expect("stale but within");
-        let t = s.check_frame(timeout + 0.001, with_tip(&frame(1, 0.0, home())), None, Vec2::ZERO).expect_err("lost");
+        s.check_frame(timeout, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::ZERO))
+            .expect("stale but within");
+        let t = s
+            .check_frame(timeout + 0.001, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::ZERO))
+            .expect_err("lost");
         assert_eq!(t.cause, TripCause::DeviceLinkLost);
     }
 
@@ -564,12 +602,39 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut f = frame(1, 0.0, home());
         f.force_n = Vec2::new(f64::NAN, 0.0);
-        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("nan");
+        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("nan");
         assert_eq!((t.cause, t.sensor), (TripCause::SensorInvalid, SensorFault::ForceNotFinite));
         let mut s = SafetySupervisor::new(&r, 0.0);
         f.force_n = Vec2::new(250.0, 0.0);
-        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Vec2::ZERO).expect_err("range");
+        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("range");
         assert_eq!((t.cause, t.sensor), (TripCause::SensorInvalid, SensorFault::ForceOutOfRange));
+    }
+
+    #[test]
+    fn stuck_encoder_under_a_hand_needs_target_travel_and_a_push() {
+        // The active stages: the command stands still, the target moves 4 mm/s and the patient
+        // moves the arm after it. Encoders frozen under a 1 N push trip at 100 ms; with only
+        // 0.2 N on the handle (nobody holding it: the arm may rest) they never do.
+        let r = robot();
+        let q = home();
+        let run = |push_n: f64| {
+            let mut s = SafetySupervisor::new(&r, 0.0);
+            for i in 0..500_u32 {
+                let t = f64::from(i) * 0.001;
+                let mut f = frame(u64::from(i) + 1, t, q);
+                f.force_n = Vec2::new(0.0, push_n);
+                let motion = Motion { command_m: Vec2::ZERO, target_m: Vec2::new(0.0, 0.004 * t) };
+                if let Err(trip) = s.check_frame(t, Some((&f, tip_of(&f))), None, motion) {
+                    return Some((t, trip));
+                }
+            }
+            None
+        };
+        let (at, trip) = run(1.0).expect("frozen under a hand");
+        assert!((0.0995..=0.1005).contains(&at), "detected at {at} s");
+        assert_eq!((trip.cause, trip.sensor), (TripCause::SensorInvalid, SensorFault::EncoderStuckUnderHand));
+        assert!(trip.detail().contains("target moved") && trip.detail().contains("1.0 N"), "{}", trip.detail());
+        assert!(run(0.2).is_none());
     }
 
     #[test]
@@ -580,16 +645,20 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         for i in 0..500_u32 {
             let t = f64::from(i) * 0.001;
-            s.check_frame(t, with_tip(&frame(u64::from(i) + 1, t, q)), None, Vec2::ZERO).expect("still is fine");
+            s.check_frame(t, with_tip(&frame(u64::from(i) + 1, t, q)), None, Motion::still(Vec2::ZERO))
+                .expect("still is fine");
         }
         // Still encoders while the command moves 4 mm/s: trips once 100 ms have passed.
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut tripped_at = None;
         for i in 0..500_u32 {
             let t = f64::from(i) * 0.001;
-            if let Err(trip) =
-                s.check_frame(t, with_tip(&frame(u64::from(i) + 1, t, q)), None, Vec2::new(0.0, 0.004 * t))
-            {
+            if let Err(trip) = s.check_frame(
+                t,
+                with_tip(&frame(u64::from(i) + 1, t, q)),
+                None,
+                Motion::still(Vec2::new(0.0, 0.004 * t)),
+            ) {
                 assert_eq!((trip.cause, trip.sensor), (TripCause::SensorInvalid, SensorFault::EncoderStuck));
                 tripped_at = Some(t);
                 break;
@@ -633,11 +702,11 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         let cmd = [200_000.0; 6];
         let mut f = frame(1, 0.0, home());
-        s.check_frame(0.0, Some((&f, tip_of(&f))), Some(&cmd), Vec2::ZERO).expect("first");
+        s.check_frame(0.0, Some((&f, tip_of(&f))), Some(&cmd), Motion::still(Vec2::ZERO)).expect("first");
         f.seq = 2;
         f.t_secs = 0.001;
         f.pressures_pa[0] = 240_000.0;
-        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), Some(&cmd), Vec2::ZERO).expect_err("valve");
+        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), Some(&cmd), Motion::still(Vec2::ZERO)).expect_err("valve");
         assert_eq!((t.cause, t.index), (TripCause::PressureLimit, Some(0)));
         assert!(t.detail().contains("shoulder flexor"), "{}", t.detail());
     }
@@ -668,7 +737,9 @@ mod tests {
                 f.command_range_pa = Some([[x.min(y); 6], [x.max(y); 6]]);
             }
             let written = if k >= 1 { after } else { before };
-            if let Err(t) = s.check_frame(f64::from(k) * 0.001, Some((&f, tip_of(&f))), Some(&written), Vec2::ZERO) {
+            if let Err(t) =
+                s.check_frame(f64::from(k) * 0.001, Some((&f, tip_of(&f))), Some(&written), Motion::still(Vec2::ZERO))
+            {
                 return Some((k, t));
             }
         }

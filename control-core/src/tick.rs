@@ -4,7 +4,7 @@
 
 use crate::controller::{ControlInput, ControlOutput, Controller};
 use crate::device::{Device, DeviceFrame};
-use crate::safety::{SafetySupervisor, Trip};
+use crate::safety::{Motion, SafetySupervisor, Trip};
 use crate::session::{SafetyState, Sample};
 use crate::stage::Stage;
 
@@ -106,13 +106,14 @@ impl<D: Device> TickCore<D> {
             self.device_errors += 1;
             None
         });
-        let command_m = self.controller.output().command.position_m;
+        let out = self.controller.output();
+        let motion = Motion { command_m: out.command.position_m, target_m: out.target.position_m };
         let pose = frame.map(|f| self.controller.arm().pose(f.joints));
         let checked = frame.as_ref().zip(pose.map(|p| p.tip_m));
         let check = self
             .safety
             .check_timing(now_secs, lateness_secs)
-            .and_then(|()| self.safety.check_frame(now_secs, checked, self.last_written_pa.as_ref(), command_m));
+            .and_then(|()| self.safety.check_frame(now_secs, checked, self.last_written_pa.as_ref(), motion));
         if let Some(f) = frame {
             self.last_frame = f;
         }

@@ -7,14 +7,19 @@ const FAULT_AT_SECS: f64 = 1.5;
 
 /// Runs a passive session with a healthy patient and one fault; returns (cause, delay in s).
 fn trip_of(fault: &str, robot: Option<&str>) -> (String, f64) {
-    let dir = temp_dir(&format!("fault-{fault}"));
+    trip_in_stage(fault, "passive", robot)
+}
+
+/// The same in `stage`.
+fn trip_in_stage(fault: &str, stage: &str, robot: Option<&str>) -> (String, f64) {
+    let dir = temp_dir(&format!("fault-{fault}-{stage}"));
     let out = dir.join("s");
     let out_s = out.to_str().expect("p");
     let spec = format!("{fault}@{FAULT_AT_SECS}");
     let mut args = vec![
         "simulate",
         "--stage",
-        "passive",
+        stage,
         "--patient",
         "healthy",
         "--duration",
@@ -67,6 +72,17 @@ fn a_stuck_encoder_trips_sensor_invalid_within_100_ms() {
     let (cause, delay) = trip_of("encoder-stuck", None);
     assert_eq!(cause, "sensor_invalid");
     assert!((0.0..=0.1005).contains(&delay), "{delay} s");
+}
+
+#[test]
+fn a_stuck_encoder_is_caught_in_every_stage_within_100_ms() {
+    // In the active stages the command stands still and the patient moves the arm: there the
+    // evidence is the target moving under a hand that pushes (see SafetyConfig).
+    for stage in ["active-assistive", "active", "resistive"] {
+        let (cause, delay) = trip_in_stage("encoder-stuck", stage, None);
+        assert_eq!(cause, "sensor_invalid", "{stage}");
+        assert!((0.0..=0.1005).contains(&delay), "{stage}: {delay} s");
+    }
 }
 
 #[test]
