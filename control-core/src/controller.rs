@@ -193,6 +193,32 @@ impl Controller {
         });
     }
 
+    /// Restarts the control after a safety trip, bumplessly from the arm's present tip
+    /// `tip_m` (with `force_n` on the handle): the stage's command starts there and joins the
+    /// stage's own course over the ramp time (in passive, the target shifted by the distance
+    /// to it, the shift fading out), the control stiffness and the resistive load ramp in from
+    /// zero (the compliant safe state) over the same time, and the filters forget the motion
+    /// they did not see while tripped — a stale last tip would read as a velocity spike and the
+    /// damping would turn it into a force spike.
+    pub fn restart_from(&mut self, tip_m: Vec2, force_n: Vec2) {
+        let stage = self.current.stage();
+        self.current = CommandGenerator::new(stage, tip_m);
+        self.last_command = Command { position_m: tip_m, velocity_m_per_s: Vec2::ZERO };
+        self.transition = Some(Transition {
+            from: CommandGenerator::new(stage, tip_m),
+            offset: None,
+            from_terms: StageTerms::default(),
+            ramp: StageRamp::start(self.ramp_secs),
+        });
+        self.last_terms = StageTerms::default();
+        self.last_tip_m = None;
+        self.tip_velocity_m_per_s = Vec2::ZERO;
+        self.command_velocity_m_per_s = Vec2::ZERO;
+        self.load_velocity_m_per_s = Vec2::ZERO;
+        self.filtered_force_n = if force_n.x.is_finite() && force_n.y.is_finite() { force_n } else { Vec2::ZERO };
+        self.last_q_cmd = None;
+    }
+
     /// Sets the mechanical stiffness (open-loop co-contraction), N/m.
     pub const fn set_mech_stiffness(&mut self, n_per_m: f64) {
         self.mech_stiffness_n_per_m = n_per_m;

@@ -487,7 +487,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                 }
                 RuntimeCommand::Reset => {
                     if self.core.safety().tripped().is_some() {
-                        self.core.safety_mut().reset(now);
+                        self.core.reset(now);
                         let _ = self.channels.events.try_send(LoopEvent::Reset { at_secs: now });
                     }
                 }
@@ -756,6 +756,52 @@ mod tests {
         let (report, _) = l.run();
         assert!(report.trip.is_none());
         assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Reset { .. })));
+    }
+
+    /// A passive session tripped by the emergency stop at 1 s, held tripped for 3 s (the
+    /// target moves on, the vented arm rests where it is), then reset: the largest handle
+    /// force and tip speed in the 2 s after the reset, and any new trip. `bumpless` uses the
+    /// core's reset; otherwise only the supervisor's latch is cleared (as before).
+    fn after_reset(bumpless: bool) -> (f64, f64, Option<Trip>) {
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot);
+        s.stage = Stage::Passive;
+        let mut core = s.sim_core().expect("core");
+        let dt = 0.001;
+        let (mut force, mut speed, mut trip) = (0.0_f64, 0.0_f64, None);
+        for k in 0..6000_u32 {
+            let now = f64::from(k) * dt;
+            if k == 1000 {
+                core.safety_mut().emergency_stop(now);
+            }
+            if k == 4000 {
+                if bumpless {
+                    core.reset(now);
+                } else {
+                    core.safety_mut().reset(now);
+                }
+            }
+            let out = core.tick(now, 0.0);
+            if k >= 4000 {
+                force = force.max(out.sample.force_n.norm());
+                speed = speed.max(out.sample.tip_velocity_m_per_s.norm());
+                trip = trip.or(out.new_trip);
+            }
+        }
+        (force, speed, trip)
+    }
+
+    #[test]
+    fn a_reset_restarts_the_control_bumplessly_from_where_the_arm_is() {
+        let (force, speed, trip) = after_reset(true);
+        assert!(trip.is_none(), "{:?}", trip.map(|t| t.detail()));
+        // Passive takes the arm back onto the target over the 1 s ramp: measured 0.9 N and
+        // 0.02 m/s at most.
+        assert!(force < 3.0 && speed < 0.05, "force {force:.1} N, speed {speed:.3} m/s");
+        // Clearing only the latch restarted from the state before the trip: measured 5.8 N
+        // and a 1.15 m/s velocity spike (the stale last tip), which the damping acts on.
+        let (old_force, old_speed, _) = after_reset(false);
+        assert!(old_force > 3.0 && old_speed > 0.5, "{old_force} N, {old_speed} m/s");
     }
 
     #[test]

@@ -86,6 +86,19 @@ impl<D: Device> TickCore<D> {
         self.device_errors
     }
 
+    /// Clears a latched trip (the explicit reset) and restarts the control bumplessly from
+    /// where the arm is now (see [`Controller::restart_from`]): while tripped the controller
+    /// did not run, and the arm went where the compliant safe state and the patient let it.
+    /// Nothing happens when nothing is tripped.
+    pub fn reset(&mut self, now_secs: f64) {
+        if self.safety.tripped().is_none() {
+            return;
+        }
+        self.safety.reset(now_secs);
+        let tip = self.controller.arm().pose(self.last_frame.joints).tip_m;
+        self.controller.restart_from(tip, self.last_frame.force_n);
+    }
+
     /// Pauses or resumes the exercise: the controller holds its command and the target stops
     /// (also the simulator's, for its virtual patient). The supervisor keeps watching.
     pub fn set_paused(&mut self, paused: bool) {
