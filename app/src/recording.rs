@@ -18,10 +18,14 @@
 //! - Channel `/tonus/events`, JSON (`{"t_secs": …, "kind": {…}}`), one message per event.
 //! - Chunks are zstd-compressed; every block ends its chunk, so a file cut anywhere keeps every
 //!   whole chunk before the cut. Nothing is ever rewritten: the writer does not seek.
-//! - At the end: metadata `tonus.summary` (`samples`, `dropped_samples`), then the MCAP summary
+//! - At the end: metadata `tonus.summary` (`samples`, `dropped_samples`, and `metrics_ron`: the
+//!   per-stage-segment metrics of SPEC §3.6 as a RON list of `SegmentMetrics` — stage, start,
+//!   duration, mean distance, mean absolute errors and forces along and across, samples; tripped
+//!   samples left out), then the MCAP summary
 //!   section (chunk and metadata indexes, statistics) and footer.
 
 use anyhow::{Context, Result};
+use control_core::metrics::{SegmentMetrics, SegmentTracker};
 use control_core::session::{Event, SafetyState, Sample, Session, SessionHeader};
 use control_core::stage::Stage;
 use std::collections::BTreeMap;
@@ -88,6 +92,8 @@ pub struct Recorder<W: Write + Seek> {
     seq: u32,
     samples: u64,
     last_flush: Instant,
+    /// The metrics summary, kept up to date as samples come.
+    metrics: SegmentTracker,
 }
 
 #[allow(clippy::needless_pass_by_value)] // the shape `map_err` wants
@@ -136,6 +142,7 @@ impl<W: Write + Seek> Recorder<W> {
             seq: 0,
             samples: 0,
             last_flush: Instant::now(),
+            metrics: SegmentTracker::new(header.protocol.trajectory.movement_dir(), header.dt_secs),
         })
     }
 
@@ -146,6 +153,7 @@ impl<W: Write + Seek> Recorder<W> {
     pub fn push(&mut self, s: &Sample) -> Result<()> {
         self.block.push(*s);
         self.samples += 1;
+        self.metrics.push(s);
         if self.block.len() >= BLOCK_SAMPLES || self.last_flush.elapsed() >= FLUSH_EVERY {
             self.flush()?;
         }
@@ -208,9 +216,11 @@ impl<W: Write + Seek> Recorder<W> {
         for e in events {
             self.event(e)?;
         }
+        let metrics_ron = ron::to_string(&self.metrics.segments()).context("cannot write the metrics summary")?;
         let metadata = BTreeMap::from([
             ("samples".to_owned(), self.samples.to_string()),
             ("dropped_samples".to_owned(), dropped_samples.to_string()),
+            ("metrics_ron".to_owned(), metrics_ron),
         ]);
         self.mcap.write_metadata(&mcap::records::Metadata { name: SUMMARY.into(), metadata }).map_err(mcap_err)?;
         self.mcap.finish().map_err(mcap_err)?;
@@ -329,6 +339,9 @@ pub enum RecordingError {
     /// An MCAP file without a Tonus manifest.
     #[error("an MCAP file, but not a Tonus session (no tonus.manifest before: {0})")]
     NotTonus(String),
+    /// A Tonus-looking file that ends, or is damaged, before its manifest is whole.
+    #[error("the file is cut off or damaged before its manifest ended ({0}): nothing of the session can be read")]
+    CutBeforeManifest(String),
     /// Another format version.
     #[error("session format version {found}; this Tonus reads version {FORMAT_VERSION}")]
     WrongVersion {
@@ -349,6 +362,13 @@ pub struct Recovered {
     pub warning: Option<String>,
     /// Samples the recorder dropped, from the summary (absent in a file not closed).
     pub dropped_samples: Option<u64>,
+    /// The metrics summary written at the close (absent in a file not closed).
+    pub metrics: Option<Vec<SegmentMetrics>>,
+}
+
+/// The `samples`-independent parts of the `tonus.summary` record.
+fn summary_of(m: &BTreeMap<String, String>) -> (Option<u64>, Option<Vec<SegmentMetrics>>) {
+    (m.get("dropped_samples").and_then(|v| v.parse().ok()), m.get("metrics_ron").and_then(|v| ron::from_str(v).ok()))
 }
 
 /// Reads a session: through its index (the summary section) when the file is whole; a
@@ -359,6 +379,12 @@ pub struct Recovered {
 pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
     if bytes.is_empty() {
         return Err(RecordingError::Empty);
+    }
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RecordingError::NotMcap(format!(
+            "it does not start with the MCAP magic bytes (it starts {:02x?})",
+            &bytes[..bytes.len().min(8)]
+        )));
     }
     let sums = checksums(bytes);
     if sums.data != Some(false)
@@ -383,6 +409,15 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
         };
     }
     Ok(r)
+}
+
+/// Whether the file at `path` starts like an MCAP file (and so may be a session): a file's kind
+/// is told from its content, not its name. Unreadable files are not.
+#[must_use]
+pub fn looks_like_mcap(path: &Path) -> bool {
+    use std::io::Read as _;
+    let mut head = [0_u8; 8];
+    File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == mcap::MAGIC
 }
 
 /// What a closed file's own checksums say: `Some(true)` intact, `Some(false)` changed after it
@@ -432,12 +467,12 @@ fn checksums(bytes: &[u8]) -> Checksums {
 fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingError> {
     let Ok(Some(summary)) = mcap::read::Summary::read(bytes) else { return Ok(None) };
     let mut header = None;
-    let mut dropped = None;
+    let (mut dropped, mut metrics) = (None, None);
     for idx in &summary.metadata_indexes {
         let Ok(m) = mcap::read::metadata(bytes, idx) else { return Ok(None) };
         match m.name.as_str() {
             MANIFEST => header = Some(manifest(&m.metadata)?),
-            SUMMARY => dropped = m.metadata.get("dropped_samples").and_then(|v| v.parse().ok()),
+            SUMMARY => (dropped, metrics) = summary_of(&m.metadata),
             _ => {}
         }
     }
@@ -462,8 +497,17 @@ fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingError> {
             }
         }
     }
-    Ok(Some(Recovered { session: Session { header, samples, events }, warning: None, dropped_samples: dropped }))
+    Ok(Some(Recovered {
+        session: Session { header, samples, events },
+        warning: None,
+        dropped_samples: dropped,
+        metrics,
+    }))
 }
+
+/// A file shorter than this that breaks off before a manifest was read is taken as cut inside
+/// the manifest (which is the first record and takes a few kB), not as a foreign file.
+const MANIFEST_CUT_BYTES: usize = 64 * 1024;
 
 /// The linear scan, record by record, stopping at the first damaged one.
 fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
@@ -477,11 +521,16 @@ fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
     let (mut samples, mut events) = (Vec::with_capacity(bytes.len() / 24), Vec::new());
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let mut stop: Option<String> = None;
-    let mut dropped = None;
+    let (mut dropped, mut metrics) = (None, None);
     let (mut closed, mut data_end) = (false, false);
     for r in records {
         let record = match r {
             Ok(r) => r,
+            // Short of the first kilobytes the manifest (the first record, a few kB of RON) may
+            // simply have been cut: say so rather than call the file foreign.
+            Err(e) if header.is_none() && bytes.len() < MANIFEST_CUT_BYTES => {
+                return Err(RecordingError::CutBeforeManifest(e.to_string()));
+            }
             Err(e) if header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
             Err(e) => {
                 stop = Some(e.to_string());
@@ -491,7 +540,7 @@ fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
         match record {
             mcap::records::Record::Metadata(m) if m.name == MANIFEST => header = Some(manifest(&m.metadata)?),
             mcap::records::Record::Metadata(m) if m.name == SUMMARY => {
-                dropped = m.metadata.get("dropped_samples").and_then(|v| v.parse().ok());
+                (dropped, metrics) = summary_of(&m.metadata);
             }
             mcap::records::Record::Channel(c) => {
                 topics.insert(c.id, c.topic);
@@ -525,7 +574,13 @@ fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
             _ => {}
         }
     }
-    let header = header.ok_or_else(|| RecordingError::NotTonus("the end of the file".into()))?;
+    let header = header.ok_or_else(|| {
+        if bytes.len() < MANIFEST_CUT_BYTES {
+            RecordingError::CutBeforeManifest("the file ends".into())
+        } else {
+            RecordingError::NotTonus("the end of the file".into())
+        }
+    })?;
     let span = samples.last().map_or(0.0, |s| s.t_secs);
     let n = samples.len();
     let warning = match (stop, closed, data_end) {
@@ -538,7 +593,7 @@ fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
         }
         (None, true, _) => None,
     };
-    Ok(Recovered { session: Session { header, samples, events }, warning, dropped_samples: dropped })
+    Ok(Recovered { session: Session { header, samples, events }, warning, dropped_samples: dropped, metrics })
 }
 
 fn manifest(m: &BTreeMap<String, String>) -> Result<SessionHeader, RecordingError> {
@@ -665,6 +720,19 @@ mod tests {
     }
 
     #[test]
+    fn foreign_and_early_cut_files_are_named_for_what_they_are() {
+        let e = read(b"random bytes, not a session at all").expect_err("foreign");
+        assert!(matches!(e, RecordingError::NotMcap(_)), "{e}");
+        assert!(e.to_string().contains("MCAP magic"), "{e}");
+        // Cut inside the manifest (the first record): cut off, not foreign.
+        for cut in [9, 100, 2000] {
+            let e = read(&cached()[..cut]).expect_err("cut in the manifest");
+            assert!(matches!(e, RecordingError::CutBeforeManifest(_)), "{cut}: {e}");
+            assert!(e.to_string().contains("cut off"), "{e}");
+        }
+    }
+
+    #[test]
     fn a_changed_manifest_is_caught_by_the_files_checksum() {
         // The pseudonym P-rt becomes P-rs: the manifest still parses, only the data section's
         // CRC (written by the MCAP writer, checked on every read) tells.
@@ -714,6 +782,30 @@ mod tests {
         let linear = read_linear(&bytes).expect("linear");
         assert_eq!(indexed.session, linear.session);
         assert_eq!(indexed.dropped_samples, Some(3));
+        // The metrics summary: what the samples give, in the file itself.
+        let dir = indexed.session.header.protocol.trajectory.movement_dir();
+        let expected =
+            control_core::metrics::segment_metrics(&indexed.session.samples, dir, indexed.session.header.dt_secs);
+        assert!(!expected.is_empty());
+        // Computed by the recorder from the f64 samples; the file keeps most values as f32.
+        let close = |a: &SegmentMetrics, b: &SegmentMetrics| {
+            // (positions near 0.35 m as f32: 3e-8 m apart; errors are their differences)
+            let near = |x: f64, y: f64| (x - y).abs() <= 1e-7 + 1e-5 * x.abs().max(y.abs());
+            (a.stage, a.samples) == (b.stage, b.samples)
+                && near(a.start_secs, b.start_secs)
+                && near(a.duration_secs, b.duration_secs)
+                && near(a.mean_distance_m, b.mean_distance_m)
+                && near(a.mean_abs_error_movement_m, b.mean_abs_error_movement_m)
+                && near(a.mean_abs_error_cross_m, b.mean_abs_error_cross_m)
+                && near(a.mean_abs_force_movement_n, b.mean_abs_force_movement_n)
+                && near(a.mean_abs_force_cross_n, b.mean_abs_force_cross_n)
+        };
+        for got in [&indexed.metrics, &linear.metrics] {
+            let got = got.as_ref().expect("a metrics summary");
+            assert_eq!(got.len(), expected.len());
+            let bad = got.iter().zip(&expected).find(|(a, b)| !close(a, b));
+            assert!(bad.is_none(), "{bad:?}");
+        }
         assert!(indexed.warning.is_none() && linear.warning.is_none());
         // A cut file has no usable index: the linear scan takes over.
         assert!(read_indexed(&bytes[..bytes.len() - 10]).expect("ok").is_none());

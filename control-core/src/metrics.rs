@@ -3,10 +3,12 @@
 //! For each contiguous run of one stage: the mean distance between tip and target, the mean
 //! absolute error along the movement direction and across it, and the mean absolute patient
 //! force along each direction. Samples are labelled with the stage being moved to, so the
-//! ramp of a stage change (1 s by default) counts in the new stage's segment.
+//! ramp of a stage change (1 s by default) counts in the new stage's segment. Samples taken
+//! while the supervisor was tripped are no exercise and do not count; a segment's duration is
+//! the time of the samples that do.
 
 use crate::math::Vec2;
-use crate::session::Sample;
+use crate::session::{SafetyState, Sample};
 use crate::stage::Stage;
 use serde::{Deserialize, Serialize};
 
@@ -97,16 +99,19 @@ impl SegmentTracker {
         Self { u: movement_dir, dt_secs, done: Vec::new(), current: None }
     }
 
-    /// Adds a sample; a new stage starts a new segment.
+    /// Adds a sample; a new stage starts a new segment. A tripped sample is left out.
     pub fn push(&mut self, s: &Sample) {
+        if s.safety == SafetyState::Tripped {
+            return;
+        }
         match &mut self.current {
             Some((stage, _, last, acc)) if *stage == s.stage => {
                 *last = s.t_secs;
                 acc.add(s, self.u, self.u.perp());
             }
             _ => {
-                if let Some((stage, start, last, acc)) = self.current.take() {
-                    self.done.push(acc.finish(stage, start, last - start + self.dt_secs));
+                if let Some((stage, start, _, acc)) = self.current.take() {
+                    self.done.push(acc.finish(stage, start, acc.n as f64 * self.dt_secs));
                 }
                 let mut acc = Acc::default();
                 acc.add(s, self.u, self.u.perp());
@@ -119,8 +124,8 @@ impl SegmentTracker {
     #[must_use]
     pub fn segments(&self) -> Vec<SegmentMetrics> {
         let mut out = self.done.clone();
-        if let Some((stage, start, last, acc)) = &self.current {
-            out.push(acc.finish(*stage, *start, last - start + self.dt_secs));
+        if let Some((stage, start, _, acc)) = &self.current {
+            out.push(acc.finish(*stage, *start, acc.n as f64 * self.dt_secs));
         }
         out
     }
@@ -129,6 +134,29 @@ impl SegmentTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tripped_samples_are_no_exercise() {
+        let mk = |t: f64, safety| Sample {
+            t_secs: t,
+            stage: Stage::Resistive,
+            safety,
+            tip_m: Vec2::new(0.0, 0.01),
+            ..Sample::default()
+        };
+        // 2 s exercised, 3 s tripped (the arm far off), 1 s exercised again after the reset.
+        let mut samples: Vec<Sample> = (0..2000).map(|i| mk(f64::from(i) * 0.001, SafetyState::Ok)).collect();
+        samples.extend(
+            (2000..5000)
+                .map(|i| Sample { tip_m: Vec2::new(0.0, 0.5), ..mk(f64::from(i) * 0.001, SafetyState::Tripped) }),
+        );
+        samples.extend((5000..6000).map(|i| mk(f64::from(i) * 0.001, SafetyState::Ok)));
+        let m = segment_metrics(&samples, Vec2::new(0.0, 1.0), 0.001);
+        assert_eq!(m.len(), 1);
+        assert_eq!(m[0].samples, 3000);
+        assert!((m[0].duration_secs - 3.0).abs() < 1e-9, "{}", m[0].duration_secs);
+        assert!((m[0].mean_distance_m - 0.01).abs() < 1e-12, "{}", m[0].mean_distance_m);
+    }
 
     #[test]
     fn worked_segment() {

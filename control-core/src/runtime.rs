@@ -622,6 +622,15 @@ pub fn request_realtime_priority() -> Priority {
     let prio = ThreadPriority::Crossplatform(80_u8.try_into().unwrap_or_default());
     match set_thread_priority_and_policy(thread_native_id(), prio, policy) {
         Ok(()) => Priority::RealTime,
+        // EPERM is the usual answer for a normal user: say what would grant it.
+        Err(thread_priority::Error::OS(1)) => Priority::Normal(
+            "the OS refused it (EPERM): it needs CAP_SYS_NICE or a real-time priority limit, e.g. `ulimit -r 99` \
+             or an rtprio line in /etc/security/limits.conf"
+                .to_owned(),
+        ),
+        Err(thread_priority::Error::OS(code)) => {
+            Priority::Normal(format!("the OS refused it: {}", std::io::Error::from_raw_os_error(code)))
+        }
         Err(e) => Priority::Normal(format!("{e:?}")),
     }
 }
@@ -789,6 +798,29 @@ mod tests {
             }
         }
         (force, speed, trip)
+    }
+
+    #[test]
+    fn while_tripped_the_samples_follow_the_measured_arm() {
+        // The controller does not run while tripped, but the patient still moves the vented
+        // arm: the recorded tip is that of the measured joints, not the controller's last one.
+        let robot = RobotConfig::simulator_default();
+        let mut core = setup(robot.clone()).sim_core().expect("core");
+        let mut tips = Vec::new();
+        for k in 0..3000_u32 {
+            let now = f64::from(k) * 0.001;
+            if k == 1000 {
+                core.safety_mut().emergency_stop(now);
+            }
+            let s = core.tick(now, 0.0).sample;
+            if k > 1000 {
+                assert_eq!(s.safety, SafetyState::Tripped);
+                assert!((s.tip_m - robot.arm.forward(s.joints)).norm() < 1e-12);
+                tips.push(s.tip_m);
+            }
+        }
+        let moved = (tips[tips.len() - 1] - tips[0]).norm();
+        assert!(moved > 0.001, "the arm moved {moved} m while tripped");
     }
 
     #[test]

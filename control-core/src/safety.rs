@@ -152,7 +152,9 @@ impl Trip {
     pub fn detail(&self) -> String {
         let (v, l) = (self.value, self.limit);
         match self.cause {
-            TripCause::EmergencyStop => "emergency stop".into(),
+            TripCause::EmergencyStop => {
+                format!("pressed at {:.3} s; the muscles were vented to the safe pressure", self.at_secs)
+            }
             TripCause::ForceLimit => format!("handle force {v:.1} N above the {l:.1} N limit"),
             TripCause::VelocityLimit => format!("tip speed {v:.3} m/s above the {l:.3} m/s limit"),
             TripCause::WorkspaceLimit => format!("tip {:.1} mm outside the workspace", v * 1e3),

@@ -4,6 +4,7 @@
 
 use crate::controller::{ControlInput, ControlOutput, Controller};
 use crate::device::{Device, DeviceFrame};
+use crate::math::Vec2;
 use crate::safety::{Motion, SafetySupervisor, Trip};
 use crate::session::{SafetyState, Sample};
 use crate::stage::Stage;
@@ -28,6 +29,8 @@ pub struct TickCore<D: Device> {
     dt_secs: f64,
     last_written_pa: Option<[f64; 6]>,
     last_frame: DeviceFrame,
+    /// The tip of the last sample and its time, for the velocity of ticks the controller skips.
+    last_sample_tip: Option<(Vec2, f64)>,
     device_errors: u64,
 }
 
@@ -41,6 +44,7 @@ impl<D: Device> TickCore<D> {
             dt_secs,
             last_written_pa: None,
             last_frame: DeviceFrame::default(),
+            last_sample_tip: None,
             device_errors: 0,
         }
     }
@@ -130,6 +134,7 @@ impl<D: Device> TickCore<D> {
         if let Some(f) = frame {
             self.last_frame = f;
         }
+        let running = check.is_ok();
         let pressures = match (check, frame, pose) {
             (Ok(()), Some(f), Some(pose)) => {
                 let input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
@@ -147,14 +152,28 @@ impl<D: Device> TickCore<D> {
         let out = self.controller.output();
         let f = self.last_frame;
         let tripped = self.safety.tripped();
+        // The controller's tip and velocity are this tick's when it ran (held over a tick
+        // without a fresh frame); while tripped it does not run, and the arm still moves: then
+        // the sample takes the tip from the measured joints and the velocity as the raw
+        // difference of those tips.
+        let (tip_m, tip_velocity_m_per_s) = if running {
+            (out.tip_m, out.tip_velocity_m_per_s)
+        } else {
+            let tip = pose.map_or_else(|| self.controller.arm().pose(f.joints).tip_m, |p| p.tip_m);
+            let v = self.last_sample_tip.map_or(Vec2::ZERO, |(last, t)| {
+                if now_secs > t { (tip - last) * (1.0 / (now_secs - t)) } else { Vec2::ZERO }
+            });
+            (tip, v)
+        };
+        self.last_sample_tip = Some((tip_m, now_secs));
         let sample = Sample {
             t_secs: now_secs,
             stage: out.stage,
             safety: if tripped.is_some() { SafetyState::Tripped } else { SafetyState::Ok },
             target_m: out.target.position_m,
             command_m: out.command.position_m,
-            tip_m: out.tip_m,
-            tip_velocity_m_per_s: out.tip_velocity_m_per_s,
+            tip_m,
+            tip_velocity_m_per_s,
             joints: f.joints,
             force_n: f.force_n,
             pressures_pa: f.pressures_pa,

@@ -129,7 +129,8 @@ impl Emulator {
         assert!(ok.success());
     }
 
-    /// SIGTERM, then its `stats` line; it must exit 0.
+    /// SIGTERM, then its `stats` line; it must exit 0. (A test that fails before this leaves
+    /// the process to `Drop`, which kills it.)
     ///
     /// # Panics
     /// When it does not.
@@ -140,5 +141,15 @@ impl Emulator {
         let status = self.child.wait().expect("wait");
         assert!(status.success(), "{status:?}");
         stats
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        // Already exited after `stop`; otherwise a failed test must not leave it running.
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
     }
 }

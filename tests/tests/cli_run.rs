@@ -22,7 +22,8 @@ fn a_real_time_run_reports_its_loop_and_saves_the_session() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v = json(&o);
     let l = &v["loop"];
-    assert_eq!(l["rate_hz"], serde_json::json!(1000.0));
+    // An integer, as the contract writes it.
+    assert_eq!(l["rate_hz"], serde_json::json!(1000));
     for k in [
         "ticks",
         "period_error_p50_us",

@@ -123,7 +123,7 @@ fn bad_input_exits_2_naming_the_problem() {
     let dir = temp_dir("bad");
     let out = dir.join("x");
     let out_s = out.to_str().expect("p");
-    let cases: [(&[&str], &str); 12] = [
+    let cases: [(&[&str], &str); 13] = [
         (&["simulate", "--stage", "sideways", "--patient", "none", "--duration", "1", "--out", out_s], "sideways"),
         (
             &["simulate", "--stage", "passive", "--patient", "none", "--duration", "-5", "--out", out_s],
@@ -215,6 +215,22 @@ fn bad_input_exits_2_naming_the_problem() {
                 out_s,
             ],
             "melt",
+        ),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "passive",
+                "--patient",
+                "none",
+                "--duration",
+                "2",
+                "--fault",
+                "force-spike@9",
+                "--out",
+                out_s,
+            ],
+            "would never happen",
         ),
         (&["simulate", "--stage", "passive", "--patient", "none", "--duration", "1", "--out", "/"], "folder"),
         (&["report", "/nonexistent/session.file"], "/nonexistent/session.file"),

@@ -114,19 +114,25 @@ fn csv_export_has_a_row_per_tick_with_units_in_the_header() {
 #[test]
 fn a_folder_report_lists_every_session_in_time_order() {
     let dir = temp_dir("folder");
-    for (name, seed) in [("a.session", "4"), ("b.session", "5")] {
+    // Sessions are told by content: "b" has no extension, "c.mcap" another one.
+    for (name, seed) in [("c.mcap", "4"), ("b", "5")] {
         simulate(&dir.join(name), "1", seed);
         std::thread::sleep(Duration::from_millis(1100));
     }
+    // The order is the sessions' recorded start, not the files' times: c's file is touched
+    // a day later (a copy, a backup) and still comes first.
+    let later = std::time::SystemTime::now() + Duration::from_hours(24);
+    std::fs::File::options().write(true).open(dir.join("c.mcap")).and_then(|f| f.set_modified(later)).expect("touch");
     std::fs::write(dir.join("junk.session"), b"junk").expect("write");
+    std::fs::write(dir.join("notes.txt"), b"therapist notes").expect("write");
     let o = tonus(&["report", dir.to_str().expect("utf-8"), "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("junk.session"), "a bad file is named: {}", stderr(&o));
+    assert!(stderr(&o).contains("junk.session") && stderr(&o).contains("notes.txt"), "{}", stderr(&o));
     let v = json(&o);
     let rows = v["sessions"].as_array().expect("sessions");
     assert_eq!(rows.len(), 2);
-    assert!(rows[0]["file"].as_str().is_some_and(|f| f.ends_with("a.session")));
-    assert!(rows[1]["file"].as_str().is_some_and(|f| f.ends_with("b.session")));
+    assert!(rows[0]["file"].as_str().is_some_and(|f| f.ends_with("c.mcap")), "{rows:?}");
+    assert!(rows[1]["file"].as_str().is_some_and(|f| f.ends_with('b')), "{rows:?}");
     for r in rows {
         assert_eq!(r["stages"][0], "active-assistive");
         assert!(r["mean_distance_m"].as_f64().is_some_and(|d| d > 0.0 && d < 0.01));
@@ -184,6 +190,33 @@ fn rerun_reproduces_the_samples_bit_for_bit_and_changes_on_request() {
     assert_eq!(r["mech_stiffness_n_per_m"], 150.0);
     assert_eq!(r["segments"].as_array().map(Vec::len), Some(3));
     assert_ne!(csv(&original, "c.csv"), csv(&stiff, "d.csv"));
+}
+
+#[test]
+fn rerun_of_a_tripped_session_is_the_same_file() {
+    // The manifest keeps the planned 3 s (not the 1 s that ran before the trip), so the re-run
+    // plans the same session, trips at the same tick and writes the same bytes.
+    let dir = temp_dir("rerun-trip");
+    let original = dir.join("orig");
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "passive",
+        "--patient",
+        "healthy",
+        "--duration",
+        "3",
+        "--fast",
+        "--fault",
+        "valve-stuck@1",
+        "--out",
+        original.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let same = dir.join("same");
+    let o = tonus(&["rerun", original.to_str().expect("utf-8"), "--out", same.to_str().expect("utf-8")]);
+    assert_eq!(o.status.code(), Some(3), "the same trip: {}", stderr(&o));
+    assert_eq!(std::fs::read(&original).expect("a"), std::fs::read(&same).expect("b"));
 }
 
 #[test]

@@ -98,7 +98,8 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
 pub enum Command {
     /// Run a session on the simulator (pneumatic arm + virtual patient) and save it.
     Simulate(simulate::SimulateArgs),
-    /// Metrics of a saved session, per stage segment.
+    /// Metrics of a saved session per stage segment, or of every session in a folder (a
+    /// progress table in time order).
     Report(report::ReportArgs),
     /// Endpoint stiffness from muscle stiffness, or muscle stiffness (and feasibility) from an
     /// endpoint stiffness.
@@ -111,9 +112,10 @@ pub enum Command {
     Emulate(emulate::EmulateArgs),
     /// Identify the pressure map (eq. 9) of a robot and write a robot config with it.
     Identify(identify::IdentifyArgs),
-    /// Benchmarks: `tonus bench loop` measures the control loop's jitter against a bare loop.
+    /// Benchmarks: `loop` (the control loop's jitter against a bare loop), `gui` (console frame
+    /// time and telemetry lag), `record` (a 30-minute session file: size and report time).
     Bench(bench::BenchArgs),
-    /// Export a session for other tools (`--csv`).
+    /// Export a session for other tools: `--csv` (a row per tick) or `--c3d` (biomechanics).
     Export(export::ExportArgs),
     /// Re-run a simulated session from its recording (optionally with changes).
     Rerun(rerun::RerunArgs),

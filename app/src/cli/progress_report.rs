@@ -1,6 +1,7 @@
-//! `tonus report FOLDER`: progress across sessions — one row per session file in the folder, in
-//! time order (the session's start, or the file's modification time for sessions without one),
-//! with its stages and key metrics over the whole session.
+//! `tonus report FOLDER`: progress across sessions — one row per session file in the folder
+//! (told by content, whatever the file names), in time order (the session's recorded start; the
+//! file's modification time only for files from before `simulate` recorded it), with its
+//! stages and key metrics over the whole session.
 
 use super::print_json;
 use crate::files;
@@ -26,10 +27,17 @@ fn date(unix_secs: u64) -> String {
 
 fn rows(dir: &Path) -> Result<Vec<Row>> {
     let mut out = Vec::new();
+    let mut others = Vec::new();
     let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read the folder {}", dir.display()))?;
     for e in entries {
         let path = e.with_context(|| format!("cannot read the folder {}", dir.display()))?.path();
-        if path.extension().and_then(|x| x.to_str()) != Some("session") {
+        if !path.is_file() {
+            continue;
+        }
+        // Sessions are told by their content, whatever their names (SPEC §8); exports and
+        // notes next to them are left out, and said so once below.
+        if !crate::recording::looks_like_mcap(&path) {
+            others.push(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
             continue;
         }
         // A file that is not a session is reported by name and skipped; the others still count.
@@ -47,6 +55,10 @@ fn rows(dir: &Path) -> Result<Vec<Row>> {
             .map_or(0, |d| d.as_secs());
         let started_unix_secs = session.header.started_unix_secs.unwrap_or(mtime);
         out.push(Row { file: path, started_unix_secs, session });
+    }
+    if !others.is_empty() {
+        others.sort();
+        eprintln!("tonus: note: {} file(s) in {} are not sessions: {}", others.len(), dir.display(), others.join(", "));
     }
     out.sort_by(|a, b| a.started_unix_secs.cmp(&b.started_unix_secs).then_with(|| a.file.cmp(&b.file)));
     Ok(out)

@@ -51,8 +51,11 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     if let Some(k) = a.mech_stiffness {
         protocol.mech_stiffness_n_per_m = k;
     }
-    // As long as the recording: an interrupted session re-runs only what was recorded.
-    let recorded_secs = old.samples.len() as f64 * h.dt_secs;
+    // An interrupted session re-runs only what was recorded. One that a safety trip ended
+    // re-runs its whole planned length: unchanged, the same trip ends it at the same tick; with
+    // changes, it may not trip at all and then runs to the end, to compare.
+    let tripped = old.samples.last().is_some_and(|s| s.safety == control_core::session::SafetyState::Tripped);
+    let recorded_secs = if tripped { h.duration_secs } else { old.samples.len() as f64 * h.dt_secs };
     let setup = SessionSetup {
         robot: h.robot.clone(),
         protocol,
@@ -75,7 +78,11 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
             .collect()
     };
     let mut runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;
-    let mut writer = files::SessionFile::create(&a.out, &runner.header())?;
+    // The re-run keeps the recorded session's start time: it reproduces that session (without
+    // changes, byte for byte); the new file's own time says when the re-run happened.
+    let mut header = runner.header();
+    header.started_unix_secs = h.started_unix_secs;
+    let mut writer = files::SessionFile::create(&a.out, &header)?;
     let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
     let never = std::sync::atomic::AtomicBool::new(false);
     drive(&mut runner, switches, &mut writer, true, &never, &progress)?;

@@ -79,6 +79,13 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     if udp_peer.is_some() && !a.faults.is_empty() {
         bail!("--fault injects faults into the built-in simulator: use it with --device sim");
     }
+    if let Some(f) = a.faults.iter().find(|f| f.at_secs >= a.duration) {
+        bail!(
+            "--fault at {} s is not before the end of the session ({} s): it would never happen",
+            f.at_secs,
+            a.duration
+        );
+    }
     super::check_out(&a.out, a.overwrite)?;
     let mut robot = files::robot_config(a.robot.as_deref())?;
     if let Some(ms) = a.watchdog_ms {
@@ -225,14 +232,23 @@ fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priori
         .iter()
         .map(|t| serde_json::json!({"cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail()}))
         .collect();
-    let priority_text = match priority {
+    let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
         Priority::Normal(why) => format!("normal (real-time priority refused: {why})"),
     };
+    // On stderr in both modes, so a JSON reader's stdout stays clean.
+    if let Priority::Normal(why) = &priority {
+        eprintln!("tonus: warning: the control thread runs without real-time priority: {why}");
+    }
     if a.json {
         print_json(&serde_json::json!({
             "loop": {
-                "rate_hz": report.rate_hz,
+                // An integral rate is an integer in the JSON (`1000`, as the contract shows it).
+                "rate_hz": if report.rate_hz.fract() == 0.0 && report.rate_hz < 1e9 {
+                    serde_json::json!(report.rate_hz as u64)
+                } else {
+                    serde_json::json!(report.rate_hz)
+                },
                 "ticks": report.ticks,
                 "period_error_p50_us": report.period_error_p50_us,
                 "period_error_p99_us": report.period_error_p99_us,
@@ -248,9 +264,6 @@ fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priori
             "out": a.out.display().to_string(),
         }));
     } else {
-        if let Priority::Normal(why) = priority {
-            eprintln!("tonus: warning: the control thread runs without real-time priority ({why})");
-        }
         println!(
             "ran {} ticks at {} Hz on the simulator; period error p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} overruns, {} missed periods; saved to {}",
             report.ticks,

@@ -98,7 +98,10 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let (setup, switches) = setup_from(a)?;
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
-    let mut writer = files::SessionFile::create(&a.out, &runner.header())?;
+    // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`).
+    let mut header = runner.header();
+    header.started_unix_secs = crate::gui::live::unix_now();
+    let mut writer = files::SessionFile::create(&a.out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
     let started = Instant::now();
@@ -230,6 +233,13 @@ fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
     }
     if switches.iter().any(|(_, at)| *at <= 0.0) {
         bail!("--switch at 0 s: give the first stage with --stage");
+    }
+    if let Some(f) = a.faults.iter().find(|f| f.at_secs >= a.duration) {
+        bail!(
+            "--fault at {} s is not before the end of the session ({} s): it would never happen",
+            f.at_secs,
+            a.duration
+        );
     }
     super::check_out(&a.out, a.overwrite)?;
     let setup = SessionSetup {

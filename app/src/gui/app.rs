@@ -19,7 +19,8 @@ use std::time::{Duration, Instant};
 /// Samples the traces keep: 60 s at 1 kHz.
 pub const TRACE_CAPACITY: usize = 60_000;
 /// Trail of the hand cursor, samples (1.5 s at 1 kHz, every 10th kept).
-const TRAIL_LEN: usize = 150;
+/// Trail points, one every 10 ms: 4 s of the hand's path.
+const TRAIL_LEN: usize = 400;
 /// Time the console spends per frame receiving telemetry, at most.
 const DRAIN_BUDGET: Duration = Duration::from_millis(3);
 
@@ -346,6 +347,9 @@ impl TherapistApp {
 
     /// Pauses or resumes the running session.
     pub fn toggle_pause(&mut self) {
+        if self.is_latched() {
+            return;
+        }
         let paused = self.last.is_some_and(|t| t.paused);
         if let Some(live) = &self.live {
             live.send(if paused { RuntimeCommand::Resume } else { RuntimeCommand::Pause });

@@ -47,6 +47,10 @@ pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {
         .enumerate()
         .map(|(i, s)| Bar::new(i as f64 + 0.2, s.mean_abs_force_movement_n).width(0.35).name(stage_title(s.stage)))
         .collect();
+    // Headroom above the tallest bar keeps the legend off the bars.
+    let top =
+        segments.iter().map(|s| (s.mean_distance_m * 1000.0).max(s.mean_abs_force_movement_n)).fold(0.0, f64::max);
+    let names: Vec<&'static str> = segments.iter().map(|s| short_title(s.stage)).collect();
     Plot::new("stage-bars")
         .height(170.0)
         .legend(Legend::default().position(egui_plot::Corner::LeftTop))
@@ -54,13 +58,19 @@ pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {
         .allow_zoom(false)
         .allow_scroll(false)
         .show_x(false)
-        .x_axis_formatter(|mark, _| {
+        .include_y(0.0)
+        .include_y(top * 1.6)
+        .x_axis_formatter(move |mark, _| {
             let i = mark.value.round();
-            if (mark.value - i).abs() < 1e-6 && i >= 0.0 { format!("#{}", i as usize + 1) } else { String::new() }
+            let label = (mark.value - i).abs() < 1e-6 && i >= 0.0;
+            label
+                .then(|| names.get(i as usize).map(|n| format!("{}. {n}", i as usize + 1)))
+                .flatten()
+                .unwrap_or_default()
         })
         .show(ui, |p| {
-            p.bar_chart(BarChart::new("error (mm)", error).color(theme::TARGET));
-            p.bar_chart(BarChart::new("force along (N)", force).color(theme::FORCE));
+            p.bar_chart(BarChart::new("tracking error (mm)", error).color(theme::TARGET));
+            p.bar_chart(BarChart::new("force along the path (N)", force).color(theme::FORCE));
         });
-    ui.label(RichText::new("bars: segment #1, #2, … in the order run").size(13.0));
+    ui.label(RichText::new("left bar: error in mm; right bar: force in N; segments in the order run").size(13.0));
 }

@@ -7,6 +7,7 @@ use super::patient_view::{PatientScene, PatientState, patient_ui};
 use super::theme;
 use super::traces::Series;
 use super::workspace_view::{WorkspaceScene, workspace_ui};
+use control_core::math::Mat2;
 use control_core::runtime::RuntimeCommand;
 use control_core::stage::Stage;
 use egui::{Color32, Key, RichText};
@@ -109,17 +110,20 @@ impl TherapistApp {
         };
         for (i, stage) in Stage::ALL.into_iter().enumerate() {
             let label = format!("{}  {}", i + 1, stage_title(stage));
+            // Narrower than the panel, so its scroll bar never covers the buttons.
             let r =
-                ui.add_sized([360.0, 34.0], egui::Button::selectable(shown == stage, RichText::new(label).size(18.0)));
+                ui.add_sized([340.0, 34.0], egui::Button::selectable(shown == stage, RichText::new(label).size(18.0)));
             if r.clicked() {
                 self.select_stage(stage);
             }
         }
-        if let Some(t) = self.last.filter(|t| t.stage_blend < 1.0) {
-            ui.add(
-                egui::ProgressBar::new(t.stage_blend as f32).text(format!("ramping to {}", stage_title(self.stage))),
-            );
-        }
+        // Always there, so nothing below jumps when a change starts or ends.
+        let (blend, text) = match self.last {
+            Some(t) if t.stage_blend < 1.0 => (t.stage_blend as f32, format!("ramping to {}", stage_title(self.stage))),
+            Some(_) => (1.0, format!("in {}", stage_title(shown))),
+            None => (0.0, "no session".to_owned()),
+        };
+        ui.add(egui::ProgressBar::new(blend).desired_width(340.0).text(text));
         ui.add_space(8.0);
         self.session_buttons_ui(ui);
         ui.add_space(8.0);
@@ -137,7 +141,7 @@ impl TherapistApp {
                     .map(|d| {
                         d.filter_map(Result::ok)
                             .map(|e| e.path())
-                            .filter(|p| p.extension().is_some_and(|x| x == "session"))
+                            .filter(|p| p.is_file() && crate::recording::looks_like_mcap(p))
                             .collect()
                     })
                     .unwrap_or_default();
@@ -156,7 +160,7 @@ impl TherapistApp {
                         self.open_replay(&p);
                     }
                 });
-                ui.label(RichText::new("or drop a .session file on the window").size(13.0));
+                ui.label(RichText::new("or drop a session file on the window").size(13.0));
             },
         );
     }
@@ -220,7 +224,9 @@ impl TherapistApp {
             }
             let paused = self.last.is_some_and(|t| t.paused);
             let pause_label = if paused { "Resume" } else { "Pause" };
-            if ui.add_enabled(self.is_running(), egui::Button::new(RichText::new(pause_label).size(18.0))).clicked() {
+            // Tripped, there is nothing to pause or resume: the reset comes first.
+            let can_pause = self.is_running() && !self.is_latched();
+            if ui.add_enabled(can_pause, egui::Button::new(RichText::new(pause_label).size(18.0))).clicked() {
                 self.toggle_pause();
             }
             if ui.add_enabled(self.is_running(), egui::Button::new(RichText::new("Stop").size(18.0))).clicked() {
@@ -266,6 +272,14 @@ impl TherapistApp {
             ui.label(RichText::new("STOPPED: emergency stop pressed").size(18.0).strong().color(theme::STOP_RED));
         } else {
             ui.label(RichText::new("Safety OK").size(18.0).color(theme::OK_GREEN));
+            if self.is_running() && self.last.is_some_and(|t| t.paused) {
+                ui.label(
+                    RichText::new("PAUSED: the target and the robot hold still (still recording)")
+                        .size(18.0)
+                        .strong()
+                        .color(theme::TARGET),
+                );
+            }
         }
         if self.is_latched() && ui.button(RichText::new("Reset safety trip…").size(17.0)).clicked() {
             self.request_reset();
@@ -278,7 +292,12 @@ impl TherapistApp {
             let s = t.sample;
             ((s.tip_m - s.target_m).norm() * 1000.0, s.force_n.dot(u), s.force_n.dot(u.perp()))
         });
-        let fmt = |v: f64, digits: usize| if v.is_finite() { format!("{v:.digits$}") } else { "--".into() };
+        // Rounded first, so that a small negative value does not show as "-0.0".
+        let fmt = |v: f64, digits: usize| {
+            let scale = 10_f64.powi(i32::try_from(digits).unwrap_or(6));
+            let v = (v * scale).round() / scale + 0.0;
+            if v.is_finite() { format!("{v:.digits$}") } else { "--".into() }
+        };
         theme::big_value(ui, "tracking error", &fmt(err, 1), "mm");
         theme::big_value(ui, "force, movement", &fmt(fm, 1), "N");
         theme::big_value(ui, "force, cross", &fmt(fc, 1), "N");
@@ -292,8 +311,9 @@ impl TherapistApp {
                 target_m: t.sample.target_m,
                 tip_m: t.sample.tip_m,
                 trail_m: self.trail.iter().copied().collect(),
-                commanded_n_per_m: t.control_stiffness_n_per_m,
-                mech_n_per_m: t.mech_stiffness_n_per_m,
+                // Tripped, the muscles are vented: no stiffness to show.
+                commanded_n_per_m: if t.trip.is_some() { Mat2::ZERO } else { t.control_stiffness_n_per_m },
+                mech_n_per_m: if t.trip.is_some() { 0.0 } else { t.mech_stiffness_n_per_m },
                 force_n: t.sample.force_n,
                 live: true,
             },
@@ -326,22 +346,22 @@ impl TherapistApp {
                     "force",
                     "force (N)",
                     vec![
-                        (Series::ForceMovement, "movement", theme::FORCE),
-                        (Series::ForceCross, "cross", theme::CURSOR),
+                        (Series::ForceMovement, "movement", theme::FORCE, false),
+                        (Series::ForceCross, "cross", theme::CURSOR, true),
                     ],
                 ),
                 (
                     "error",
                     "tracking error (mm)",
                     vec![
-                        (Series::ErrorMovement, "movement", theme::TARGET),
-                        (Series::ErrorCross, "cross", theme::COMMANDED),
+                        (Series::ErrorMovement, "movement", theme::TARGET, false),
+                        (Series::ErrorCross, "cross", theme::COMMANDED, true),
                     ],
                 ),
                 (
                     "pressure",
                     "pressure (kPa)",
-                    (0..6).map(|i| (Series::Pressure(i), MUSCLE_NAMES[i], theme::MUSCLES[i])).collect(),
+                    (0..6).map(|i| (Series::Pressure(i), MUSCLE_NAMES[i], theme::MUSCLES[i], i % 2 == 1)).collect(),
                 ),
             ];
             for (id, title, series) in plots {
@@ -349,8 +369,9 @@ impl TherapistApp {
                     ui.set_width(each);
                     ui.horizontal(|ui| {
                         ui.label(RichText::new(title).strong());
-                        for (_, name, color) in &series {
-                            ui.label(RichText::new(format!("— {name}")).color(*color).size(13.0));
+                        for (_, name, color, dashed) in &series {
+                            let mark = if *dashed { "- -" } else { "—" };
+                            ui.label(RichText::new(format!("{mark} {name}")).color(*color).size(13.0).strong());
                         }
                     });
                     Plot::new(id)
@@ -362,8 +383,9 @@ impl TherapistApp {
                         .allow_scroll(false)
                         .x_axis_label("s")
                         .show(ui, |p| {
-                            for (s, name, color) in series {
-                                p.line(Line::new(name, self.traces.decimated(s, t0, t1, columns)).color(color));
+                            for (s, name, color, dashed) in series {
+                                let line = Line::new(name, self.traces.decimated(s, t0, t1, columns)).color(color);
+                                p.line(if dashed { line.style(egui_plot::LineStyle::dashed_dense()) } else { line });
                             }
                         });
                 });
@@ -377,7 +399,7 @@ impl TherapistApp {
             ui.separator();
             ui.label(format!("loop {:.0} Hz", self.rate.hz));
             ui.separator();
-            ui.label(format!("p99 {:.0} µs", self.lateness.quantile_us(0.99)));
+            ui.label(format!("period error p99 {:.0} µs", self.lateness.quantile_us(0.99)));
             ui.separator();
             let (overruns, missed) = self.last.map_or((0, 0), |t| (t.overruns, t.missed_periods));
             ui.label(format!("overruns {overruns} · missed {missed}"));
@@ -428,18 +450,30 @@ impl TherapistApp {
 
     fn patient_viewport(&mut self, ctx: &egui::Context) {
         let scene = self.patient_scene();
-        let mut builder =
-            egui::ViewportBuilder::default().with_title("Tonus — patient").with_inner_size([960.0, 720.0]);
+        // Full screen is set both ways: unticking it must leave full screen.
+        let mut builder = egui::ViewportBuilder::default()
+            .with_title("Tonus — patient")
+            .with_inner_size([960.0, 720.0])
+            .with_fullscreen(self.patient_window.fullscreen);
         if self.patient_window.fullscreen {
-            builder = builder.with_monitor(self.patient_window.monitor).with_fullscreen(true);
+            builder = builder.with_monitor(self.patient_window.monitor);
         }
-        let closed = ctx.show_viewport_immediate(egui::ViewportId::from_hash_of("tonus-patient"), builder, |ui, _| {
-            egui::CentralPanel::no_frame().show(ui, |ui| {
-                ui.label(RichText::new("patient view").size(1.0).color(Color32::TRANSPARENT));
-                patient_ui(ui, &scene);
+        let (closed, stop) =
+            ctx.show_viewport_immediate(egui::ViewportId::from_hash_of("tonus-patient"), builder, |ui, class| {
+                egui::CentralPanel::no_frame().show(ui, |ui| {
+                    ui.label(RichText::new("patient view").size(1.0).color(Color32::TRANSPARENT));
+                    patient_ui(ui, &scene);
+                });
+                // The emergency stop keys work with the patient window focused too (it has no
+                // text fields, so Space always counts). Embedded in the console's own window (a
+                // backend without viewports) the console's keys already saw them.
+                let own_window = class != egui::ViewportClass::EmbeddedWindow;
+                let stop = own_window && ui.input(|i| i.key_pressed(Key::Escape) || i.key_pressed(Key::Space));
+                (ui.input(|i| i.viewport().close_requested()), stop)
             });
-            ui.input(|i| i.viewport().close_requested())
-        });
+        if stop {
+            self.emergency_stop();
+        }
         if closed {
             self.patient_window.open = false;
         }
@@ -474,7 +508,9 @@ impl TherapistApp {
 }
 
 /// A plot: id, title, and its series with their names and colours.
-type PlotSpec<'a> = (&'a str, &'a str, Vec<(Series, &'a str, Color32)>);
+/// A plot: id, title and its series (which, name, colour, dashed). Colour is never the only
+/// carrier: movement and flexor lines are solid, cross and extensor lines dashed.
+type PlotSpec<'a> = (&'a str, &'a str, Vec<(Series, &'a str, Color32, bool)>);
 
 /// Muscle names for the pressure plot legend.
 const MUSCLE_NAMES: [&str; 6] = ["shoulder+", "shoulder-", "elbow+", "elbow-", "bi-art.+", "bi-art.-"];

@@ -62,7 +62,7 @@ pub fn patient_ui(ui: &mut egui::Ui, scene: &PatientScene) {
     match scene.state {
         PatientState::Running => {}
         PatientState::Paused | PatientState::Stopped => {
-            let text = if scene.state == PatientState::Paused { "Paused — rest a moment" } else { "Please wait" };
+            let text = if scene.state == PatientState::Paused { "Paused — rest a moment" } else { "Rest for now" };
             painter.text(
                 rect.center(),
                 egui::Align2::CENTER_CENTER,

@@ -25,15 +25,15 @@ pub const FORCE: Color32 = Color32::from_rgb(200, 30, 40);
 pub const STOP_RED: Color32 = Color32::from_rgb(196, 18, 28);
 /// Safe / OK state.
 pub const OK_GREEN: Color32 = Color32::from_rgb(20, 120, 50);
-/// Six muscle pressures, in the order `[1+, 1−, 2+, 2−, 3+, 3−]` (flexor solid, extensor a
-/// lighter shade of the same hue).
+/// Six muscle pressures, in the order `[1+, 1−, 2+, 2−, 3+, 3−]`: one hue a pair, the
+/// extensor a little lighter (and dashed in the plots, so colour is not the only carrier).
 pub const MUSCLES: [Color32; 6] = [
     Color32::from_rgb(0, 90, 181),
-    Color32::from_rgb(110, 160, 220),
+    Color32::from_rgb(60, 120, 200),
     Color32::from_rgb(200, 80, 0),
-    Color32::from_rgb(240, 160, 90),
+    Color32::from_rgb(190, 110, 30),
     Color32::from_rgb(20, 120, 50),
-    Color32::from_rgb(120, 190, 130),
+    Color32::from_rgb(60, 140, 80),
 ];
 
 /// Applies the theme: light visuals, bigger text.

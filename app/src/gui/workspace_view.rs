@@ -17,7 +17,11 @@ use egui::{Color32, Pos2, Rect, Shape, Stroke, pos2, vec2};
 /// Stiffness ellipse scale: this many metres of semi-axis per N/m.
 pub const ELLIPSE_M_PER_N_PER_M: f64 = 0.0002;
 /// Force arrow scale: metres of arrow per newton.
-pub const ARROW_M_PER_N: f64 = 0.005;
+pub const ARROW_M_PER_N: f64 = 0.02;
+
+/// Longest force arrow drawn, m (7.5 N at the scale; a longer force is drawn this long and
+/// thicker, so a force spike does not cover the view).
+pub const ARROW_MAX_M: f64 = 0.15;
 
 /// What the view shows at one instant.
 #[derive(Clone, Debug, Default)]
@@ -116,8 +120,10 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
     painter.circle_filled(tip, 8.0, theme::CURSOR);
     painter.circle_stroke(tip, 8.0, Stroke::new(2.0, Color32::WHITE));
     let f = scene.force_n * ARROW_M_PER_N;
-    if f.norm() > 1e-4 {
-        painter.arrow(tip, vec2(view.len(f.x), -view.len(f.y)), Stroke::new(3.0, theme::FORCE));
+    let len = f.norm();
+    if len > 1e-4 && len.is_finite() {
+        let (f, width) = if len > ARROW_MAX_M { (f * (ARROW_MAX_M / len), 5.0) } else { (f, 3.0) };
+        painter.arrow(tip, vec2(view.len(f.x), -view.len(f.y)), Stroke::new(width, theme::FORCE));
     }
 }
 
@@ -214,7 +220,8 @@ fn ellipse(painter: &egui::Painter, view: &View, centre: Vec2, k: Mat2, stroke: 
 #[must_use]
 pub fn ellipse_points(centre: Vec2, k: Mat2, n: usize) -> Vec<Vec2> {
     let e = k.sym_eigen();
-    if !(e.min > 0.0 && e.max.is_finite()) {
+    // A stiffness of zero in one direction (resistive: none along the path) is a line.
+    if !(e.min >= 0.0 && e.max > 0.0 && e.max.is_finite()) {
         return Vec::new();
     }
     let major = Vec2::from_angle(e.major_angle_rad);
@@ -237,7 +244,7 @@ fn legend(painter: &egui::Painter, rect: Rect) {
     let x = box_rect.left() + 10.0;
     let rows: [(&str, Color32, bool); 4] = [
         ("target (ring)", theme::TARGET, false),
-        ("hand (disc), trail", theme::CURSOR, false),
+        ("hand (disc), trail of 4 s", theme::CURSOR, false),
         ("commanded stiffness (solid), 100 N/m = 20 mm", theme::COMMANDED, false),
         ("mechanical stiffness (dashed)", theme::MECHANICAL, true),
     ];
@@ -253,7 +260,13 @@ fn legend(painter: &egui::Painter, rect: Rect) {
         y += 16.0;
     }
     painter.arrow(pos2(x, y), vec2(24.0, 0.0), Stroke::new(2.5, theme::FORCE));
-    painter.text(pos2(x + 30.0, y), egui::Align2::LEFT_CENTER, "handle force, 10 N = 50 mm", font, theme::INK);
+    painter.text(
+        pos2(x + 30.0, y),
+        egui::Align2::LEFT_CENTER,
+        "handle force, 1 N = 20 mm (longest 7.5 N)",
+        font,
+        theme::INK,
+    );
 }
 
 #[cfg(test)]
@@ -279,5 +292,9 @@ mod tests {
         assert!((pts[0] - Vec2::new(0.08, 0.0)).norm() < 1e-12, "{:?}", pts[0]);
         assert!((pts[1].y.abs() - 0.02).abs() < 1e-12 && pts[1].x.abs() < 1e-12, "{:?}", pts[1]);
         assert!(ellipse_points(Vec2::ZERO, Mat2::diag(-1.0, 1.0), 8).is_empty());
+        assert!(ellipse_points(Vec2::ZERO, Mat2::diag(0.0, 0.0), 8).is_empty(), "vented: nothing");
+        // Resistive: 0 N/m along the path, 400 across: a line 160 mm long.
+        let line = ellipse_points(Vec2::ZERO, Mat2::diag(0.0, 400.0), 4);
+        assert!((line[0] - Vec2::new(0.0, 0.08)).norm() < 1e-12 && line[1].norm() < 1e-12, "{line:?}");
     }
 }
