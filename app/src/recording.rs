@@ -387,8 +387,10 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
         )));
     }
     let sums = checksums(bytes);
-    if sums.data != Some(false)
-        && sums.summary != Some(false)
+    // The index is trusted only when both checksums say the file is as written; anything else
+    // goes through the guarded linear scan.
+    if sums.data == Some(true)
+        && sums.summary == Some(true)
         && let Some(r) = read_indexed(bytes)?
     {
         return Ok(r);
@@ -509,13 +511,84 @@ fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingError> {
 /// the manifest (which is the first record and takes a few kB), not as a foreign file.
 const MANIFEST_CUT_BYTES: usize = 64 * 1024;
 
+/// The largest uncompressed chunk believed: ours hold 100 ticks (about 10 kB) or a few events.
+const MAX_CHUNK_BYTES: u64 = 64 << 20;
+
+/// How much of `bytes` the MCAP reader may be given: up to the first record that runs past the
+/// end of the file (a cut: the reader then ends cleanly before it), or the first chunk claiming
+/// an absurd uncompressed size (a damaged header: the reader would try to allocate it and abort
+/// the process), with the reason for the latter.
+fn sane_prefix(bytes: &[u8]) -> (usize, Option<String>) {
+    let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
+    let mut at = mcap::MAGIC.len();
+    while at < bytes.len() {
+        if &bytes[at..] == mcap::MAGIC {
+            break; // the closing magic after the footer
+        }
+        let Some(len) = u64_at(at + 1) else { return (at, None) };
+        let body = at + 9;
+        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len())
+        else {
+            return (at, None);
+        };
+        if bytes[at] == mcap::records::op::CHUNK
+            && let Some(size) = u64_at(body + 16)
+            && size > MAX_CHUNK_BYTES
+        {
+            return (at, Some(format!("the chunk at byte {at} claims {size} bytes uncompressed (a damaged header)")));
+        }
+        at = end;
+    }
+    (bytes.len(), None)
+}
+
+/// The records of `buf`, chunks flattened, read with every guard the mcap reader has: no end
+/// magic needed (a cut file), each chunk's CRC checked before its records are parsed (a bit
+/// flip that still decompresses yields no garbage records), and no record or chunk longer than
+/// [`MAX_CHUNK_BYTES`] (a damaged length must not make it allocate exabytes and abort).
+struct GuardedRecords<'a> {
+    buf: &'a [u8],
+    reader: mcap::sans_io::LinearReader,
+}
+
+impl<'a> GuardedRecords<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(usize::try_from(MAX_CHUNK_BYTES).unwrap_or(usize::MAX));
+        Self { buf, reader: mcap::sans_io::LinearReader::new_with_options(options) }
+    }
+}
+
+impl<'a> Iterator for GuardedRecords<'a> {
+    type Item = Result<mcap::records::Record<'a>, mcap::McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.buf.len());
+                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
+                    self.reader.notify_read(len);
+                    self.buf = &self.buf[len..];
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(mcap::records::Record::into_owned));
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
 /// The linear scan, record by record, stopping at the first damaged one.
-fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
-    let records = mcap::read::ChunkFlattener::new_with_options(
-        bytes,
-        mcap::read::Options::IgnoreEndMagic | mcap::read::Options::ValidateChunkCrcs,
-    )
-    .map_err(|e| RecordingError::NotMcap(e.to_string()))?;
+fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
+    let (sane, damaged) = sane_prefix(whole);
+    let bytes = &whole[..sane];
+    let records = GuardedRecords::new(bytes);
     let mut header: Option<SessionHeader> = None;
     // About 32 bytes a tick on disk: room for that many samples up front, no regrowth.
     let (mut samples, mut events) = (Vec::with_capacity(bytes.len() / 24), Vec::new());
@@ -528,7 +601,7 @@ fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
             Ok(r) => r,
             // Short of the first kilobytes the manifest (the first record, a few kB of RON) may
             // simply have been cut: say so rather than call the file foreign.
-            Err(e) if header.is_none() && bytes.len() < MANIFEST_CUT_BYTES => {
+            Err(e) if header.is_none() && whole.len() < MANIFEST_CUT_BYTES => {
                 return Err(RecordingError::CutBeforeManifest(e.to_string()));
             }
             Err(e) if header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
@@ -574,8 +647,12 @@ fn read_linear(bytes: &[u8]) -> Result<Recovered, RecordingError> {
             _ => {}
         }
     }
+    // A damaged chunk header ended the scan early: that is why it stopped.
+    if damaged.is_some() {
+        stop = damaged;
+    }
     let header = header.ok_or_else(|| {
-        if bytes.len() < MANIFEST_CUT_BYTES {
+        if whole.len() < MANIFEST_CUT_BYTES {
             RecordingError::CutBeforeManifest("the file ends".into())
         } else {
             RecordingError::NotTonus("the end of the file".into())
@@ -730,6 +807,45 @@ mod tests {
             assert!(matches!(e, RecordingError::CutBeforeManifest(_)), "{cut}: {e}");
             assert!(e.to_string().contains("cut off"), "{e}");
         }
+    }
+
+    #[test]
+    #[ignore = "exhaustive: every bit of a 12 kB file flipped in turn (about 5 minutes); run with --ignored"]
+    fn every_single_bit_flip_reads_without_an_abort() {
+        let bytes = cached();
+        for at in 0..bytes.len() {
+            for bit in 0..8 {
+                eprintln!("flip {at} {bit}");
+                let mut b = bytes.to_vec();
+                b[at] ^= 1 << bit;
+                let _ = read(&b);
+            }
+        }
+    }
+
+    #[test]
+    fn a_chunk_header_claiming_exabytes_is_damage_not_an_abort() {
+        // Found by the bit-flip proptest in CI: a flipped high bit in a chunk's uncompressed
+        // size made the mcap reader allocate 8.8 EB and abort the process.
+        let mut bytes = cached().to_vec();
+        let summary = mcap::read::Summary::read(&bytes).expect("summary").expect("indexed");
+        let mut chunks = summary.chunk_indexes.clone();
+        chunks.sort_by_key(|c| c.chunk_start_offset);
+        let c = &chunks[4];
+        let size_msb = usize::try_from(c.chunk_start_offset).expect("offset") + 9 + 16 + 7;
+        bytes[size_msb] = 0x7a;
+        let r = read(&bytes).expect("readable");
+        let samples_id = summary.channels.values().find(|ch| ch.topic == SAMPLES_TOPIC).expect("channel").id;
+        let before = chunks[..4].iter().filter(|c| c.message_index_offsets.contains_key(&samples_id)).count();
+        assert_eq!(r.session.samples.len(), 100 * before);
+        let warning = r.warning.expect("a warning");
+        assert!(warning.contains("uncompressed") && warning.contains("damaged"), "{warning}");
+        // A record length flipped past the end of the file: the records before it are kept.
+        let mut bytes = cached().to_vec();
+        bytes[usize::try_from(c.chunk_start_offset).expect("offset") + 1 + 7] = 0x40;
+        let r = read(&bytes).expect("readable");
+        assert_eq!(r.session.samples.len(), 100 * before);
+        assert!(r.warning.is_some());
     }
 
     #[test]

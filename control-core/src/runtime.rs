@@ -544,12 +544,15 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
     pub fn run_with_stats(mut self) -> (LoopReport, LoopStats, TickCore<D>) {
         // Deadlines count from the start of the run, not from construction.
         self.pacer.restart();
+        // Ticks run: the pacer also counts the wake-up on which a Stop arrived.
+        let mut ran = 0_u64;
         loop {
             let (t, lateness) = self.pacer.wait();
             if !self.drain_commands(t) {
                 break;
             }
             let outcome = self.core.tick(t, lateness);
+            ran += 1;
             if let Some(trip) = outcome.new_trip {
                 let _ = self.channels.events.try_send(LoopEvent::Tripped(trip));
             }
@@ -586,7 +589,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
         let s = self.pacer.stats();
         let report = LoopReport {
             rate_hz: 1.0 / self.pacer.period_secs(),
-            ticks: s.ticks,
+            ticks: ran,
             period_error_p50_us: s.quantile_us(0.5),
             period_error_p99_us: s.quantile_us(0.99),
             period_error_p9999_us: s.quantile_us(0.9999),
@@ -679,6 +682,18 @@ mod tests {
         let channels = LoopChannels { commands: crx, telemetry: ttx, samples: Some(stx), events: etx };
         let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), stop_on_trip, channels);
         (l, Ends { commands: ctx, telemetry: trx, samples: srx, events: erx })
+    }
+
+    #[test]
+    fn the_reported_ticks_are_the_samples_sent_when_a_stop_ends_the_run() {
+        // The Stop arrives on a wake-up that then runs no tick: it must not be counted.
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 1000, true);
+        ends.commands.send(RuntimeCommand::Stop).expect("send");
+        let (report, _) = l.run();
+        assert_eq!(report.ticks, 0);
+        assert_eq!(ends.samples.try_iter().count(), 0);
     }
 
     #[test]
