@@ -535,21 +535,10 @@ mod tests {
         let mut dev = sim_device(&robot, true);
         let id = identify(&mut dev, &mut SimClock::default(), &robot, &plan, |_| true).expect("identify");
         assert_eq!(id.levels.len(), 18);
-        // The simulator's Tondu–Lopez muscles at rest: k = β P+ with β worked out in the
-        // shipped config's comment, i.e. b = 1/β = 37 580 Pa per N·m/rad for the 40 mm
-        // pulleys and 150 320 for the 20 mm one; a = c = 0.
-        for (j, b) in [37_580.0, 150_320.0, 37_580.0].into_iter().enumerate() {
-            let m = id.pressure_map[j];
-            let k_max = plan.max_mean_pa / b;
-            // Over the pressure range, the identified stiffness agrees with the analytic one
-            // within 2 % of the pair's largest stiffness (the probe's force is small at low
-            // pressure: 0.1 N·m/rad over 10 mm is a torque of about 3 mN·m).
-            for i in 0..=10 {
-                let p = plan.min_mean_pa + (plan.max_mean_pa - plan.min_mean_pa) * f64::from(i) / 10.0;
-                let err = (stiffness_at(&m, p) - p / b).abs() / k_max;
-                assert!(err < 0.02, "pair {} at {p} Pa: {m:?} vs b = {b}: {err}", j + 1);
-            }
-        }
+        // Over the pressure range, the identified stiffness agrees with the analytic one
+        // within 2 % of the pair's largest stiffness (the probe's force is small at low
+        // pressure: 0.1 N·m/rad over 10 mm is a torque of about 3 mN·m).
+        assert_close_to_analytic(&id, &plan, 0.02);
         assert!(id.levels.iter().all(|l| l.asymmetry < 0.05), "{:?}", id.levels);
         // The arm went back to its safe state.
         assert_eq!(dev.state(), crate::device::LifecycleState::Inactive);
@@ -565,6 +554,10 @@ mod tests {
         assert!(e.to_string().contains("--patient probe"), "{e}");
     }
 
+    /// The simulator's Tondu–Lopez muscles at rest: k = β P+ with β worked out in the shipped
+    /// config's comment, i.e. b = 1/β = 37 580 Pa per N·m/rad for the 40 mm pulleys and 150 320
+    /// for the 20 mm one; a = c = 0. The identified map's stiffness over the pressure range is
+    /// within `tolerance` of each pair's largest stiffness.
     fn assert_close_to_analytic(id: &Identification, plan: &IdentifyPlan, tolerance: f64) {
         for (j, b) in [37_580.0, 150_320.0, 37_580.0].into_iter().enumerate() {
             let m = id.pressure_map[j];
