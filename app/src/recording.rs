@@ -823,26 +823,33 @@ mod tests {
         }
     }
 
+    /// The fifth chunk of the cached file (every block ends its chunk): its start and length,
+    /// bytes, and how many sample blocks the chunks before it hold.
+    fn fifth_chunk() -> (usize, usize, usize) {
+        let summary = mcap::read::Summary::read(cached()).expect("summary").expect("indexed");
+        let mut chunks = summary.chunk_indexes.clone();
+        chunks.sort_by_key(|c| c.chunk_start_offset);
+        let samples_id = summary.channels.values().find(|ch| ch.topic == SAMPLES_TOPIC).expect("channel").id;
+        let blocks_before = chunks[..4].iter().filter(|c| c.message_index_offsets.contains_key(&samples_id)).count();
+        let c = &chunks[4];
+        let offset = |v: u64| usize::try_from(v).expect("offset");
+        (offset(c.chunk_start_offset), offset(c.chunk_length), blocks_before)
+    }
+
     #[test]
     fn a_chunk_header_claiming_exabytes_is_damage_not_an_abort() {
         // Found by the bit-flip proptest in CI: a flipped high bit in a chunk's uncompressed
         // size made the mcap reader allocate 8.8 EB and abort the process.
+        let (start, _, before) = fifth_chunk();
         let mut bytes = cached().to_vec();
-        let summary = mcap::read::Summary::read(&bytes).expect("summary").expect("indexed");
-        let mut chunks = summary.chunk_indexes.clone();
-        chunks.sort_by_key(|c| c.chunk_start_offset);
-        let c = &chunks[4];
-        let size_msb = usize::try_from(c.chunk_start_offset).expect("offset") + 9 + 16 + 7;
-        bytes[size_msb] = 0x7a;
+        bytes[start + 9 + 16 + 7] = 0x7a;
         let r = read(&bytes).expect("readable");
-        let samples_id = summary.channels.values().find(|ch| ch.topic == SAMPLES_TOPIC).expect("channel").id;
-        let before = chunks[..4].iter().filter(|c| c.message_index_offsets.contains_key(&samples_id)).count();
         assert_eq!(r.session.samples.len(), 100 * before);
         let warning = r.warning.expect("a warning");
         assert!(warning.contains("uncompressed") && warning.contains("damaged"), "{warning}");
         // A record length flipped past the end of the file: the records before it are kept.
         let mut bytes = cached().to_vec();
-        bytes[usize::try_from(c.chunk_start_offset).expect("offset") + 1 + 7] = 0x40;
+        bytes[start + 1 + 7] = 0x40;
         let r = read(&bytes).expect("readable");
         assert_eq!(r.session.samples.len(), 100 * before);
         assert!(r.warning.is_some());
@@ -865,16 +872,10 @@ mod tests {
 
     #[test]
     fn a_damaged_chunk_of_a_whole_file_keeps_the_chunks_before_it() {
+        // Flip one byte in the middle of the fifth chunk.
+        let (start, length, blocks_before) = fifth_chunk();
         let mut bytes = cached().to_vec();
-        let summary = mcap::read::Summary::read(&bytes).expect("summary").expect("indexed");
-        let mut chunks = summary.chunk_indexes.clone();
-        chunks.sort_by_key(|c| c.chunk_start_offset);
-        // Every block ends its chunk; flip one byte in the middle of the fifth chunk.
-        let c = &chunks[4];
-        let at = usize::try_from(c.chunk_start_offset + c.chunk_length / 2).expect("offset");
-        bytes[at] ^= 0x01;
-        let samples_id = summary.channels.values().find(|ch| ch.topic == SAMPLES_TOPIC).expect("channel").id;
-        let blocks_before = chunks[..4].iter().filter(|c| c.message_index_offsets.contains_key(&samples_id)).count();
+        bytes[start + length / 2] ^= 0x01;
         assert!(blocks_before >= 3, "{blocks_before}");
         let r = read(&bytes).expect("readable");
         assert_eq!(r.session.samples.len(), 100 * blocks_before);
