@@ -3,9 +3,9 @@
 //! snapshots of the therapist and patient windows (rendered with wgpu; lavapipe in CI).
 
 use control_core::config::{PatientConfig, Protocol};
-use control_core::runner::{HeadlessRunner, SessionSetup};
-use control_core::safety::TripCause;
-use control_core::stage::Stage;
+use control_core::control::stage::Stage;
+use control_core::runtime::safety::TripCause;
+use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use std::path::PathBuf;
@@ -93,7 +93,7 @@ fn start_and_stop_record_a_session() {
     assert!(!h.state().is_running());
     let ended = h.state().ended().expect("ended").clone();
     assert!(ended.samples > 400, "{}", ended.samples);
-    let session = tonus_app::files::load_session(&ended.out).expect("the recording opens");
+    let session = tonus_app::disk::files::load_session(&ended.out).expect("the recording opens");
     assert_eq!(session.samples.len() as u64, ended.samples);
     assert!(session.events.iter().any(|e| matches!(&e.kind,
         control_core::session::EventKind::Ended { reason } if reason.contains("stopped"))));
@@ -260,7 +260,7 @@ fn a_session_over_the_device_link_against_the_emulator() {
     let _ = emu.wait();
     let ended = h.state().ended().expect("ended").clone();
     assert!(ended.samples > 200, "{}", ended.samples);
-    let session = tonus_app::files::load_session(&ended.out).expect("recording");
+    let session = tonus_app::disk::files::load_session(&ended.out).expect("recording");
     assert_eq!(session.header.device, format!("udp://{addr}"));
 }
 

@@ -6,10 +6,10 @@
 //!   in memory (target ≥ 1000× real time, i.e. ≤ 100 ms).
 
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
-use control_core::controller::{ControlInput, Controller};
-use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::control::controller::{ControlInput, Controller};
+use control_core::control::stage::Stage;
+use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use control_core::sim::Simulator;
-use control_core::stage::Stage;
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 

@@ -6,7 +6,7 @@
 //! compiled-in configs.
 
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
-use control_core::experiment::ExperimentConfig;
+use control_core::procedures::experiment::ExperimentConfig;
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -50,7 +50,7 @@ fn main() {
                 .expect("cell")
                 .metrics
         };
-        let d = |m: control_core::metrics::SegmentMetrics| m.mean_distance_m;
+        let d = |m: control_core::session::metrics::SegmentMetrics| m.mean_distance_m;
         let (n40, n83, n160) =
             (get("none", "passive", 40.0), get("none", "passive", 83.0), get("none", "passive", 160.0));
         let (a40, a83, a160) =

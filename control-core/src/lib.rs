@@ -1,29 +1,23 @@
-//! Tonus control core: models, controllers, the simulator and the headless session runner.
+//! Tonus control core: models, controllers, the simulator, devices, the real-time runtime and
+//! the headless session runner.
 //!
-//! Pure by construction: no GUI, no files, no wall clock. Algorithms are plain structs stepped
-//! with an explicit `dt_secs`; time comes from the caller, so the simulator is deterministic.
-//! See `ARCHITECTURE.md` at the repository root for how the modules fit together.
+//! The crate is built in layers, one folder each (see `ARCHITECTURE.md` at the repository root):
+//! - pure layers, checked by `tests/purity.rs` to name no clock, file, socket, thread or process:
+//!   [`model`] (maths, kinematics, stiffness, trajectory), [`control`] (stages, command, pressure,
+//!   controller, filters), [`config`], [`sim`], [`session`] (types, headless runner, metrics) and
+//!   [`procedures`] (identification, experiments). Algorithms are plain structs stepped with an
+//!   explicit `dt_secs`; time comes from the caller, so the simulator is deterministic.
+//! - layers at the edge, which may: [`device`] (the trait, the simulator device, the UDP link)
+//!   and [`runtime`] (clocks, pacer, the control loop, the tick and its safety supervisor).
 
-pub mod command;
 pub mod config;
-pub mod controller;
+pub mod control;
 pub mod device;
-pub mod experiment;
-pub mod identify;
-pub mod kinematics;
-pub mod link;
-pub mod math;
-pub mod metrics;
-pub mod pressure;
-pub mod runner;
+pub mod model;
+pub mod procedures;
 pub mod runtime;
-pub mod safety;
 pub mod session;
 pub mod sim;
-pub mod stage;
-pub mod stiffness;
-pub mod tick;
-pub mod trajectory;
 
-pub use math::{Mat2, Vec2};
-pub use stage::Stage;
+pub use control::stage::Stage;
+pub use model::math::{Mat2, Vec2};

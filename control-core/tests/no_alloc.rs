@@ -7,12 +7,12 @@
 #![allow(unsafe_code)]
 
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
-use control_core::controller::Controller;
+use control_core::control::controller::Controller;
+use control_core::control::stage::Stage;
 use control_core::device::{Device, Fault, FaultKind, SimDevice};
-use control_core::safety::SafetySupervisor;
+use control_core::runtime::safety::SafetySupervisor;
+use control_core::runtime::tick::TickCore;
 use control_core::sim::Simulator;
-use control_core::stage::Stage;
-use control_core::tick::TickCore;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 

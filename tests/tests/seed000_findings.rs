@@ -1,7 +1,7 @@
 //! The four conclusions of seed 000 hold in simulation at the seed's settings, for every seed
 //! tried (five virtual subjects, like the seed's five), not for one tuned seed.
 
-use control_core::experiment::ExperimentConfig;
+use control_core::procedures::experiment::ExperimentConfig;
 
 #[test]
 fn the_four_findings_of_seed_000_hold_for_every_seed() {

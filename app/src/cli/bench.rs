@@ -7,11 +7,11 @@
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use control_core::config::{PatientConfig, Protocol};
-use control_core::runner::SessionSetup;
+use control_core::control::stage::Stage;
 use control_core::runtime::{
     ControlLoop, LoopChannels, LoopStats, MonotonicClock, Priority, request_realtime_priority, run_bare,
 };
-use control_core::stage::Stage;
+use control_core::session::runner::SessionSetup;
 use crossbeam_channel::bounded;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -50,7 +50,7 @@ pub struct RecordBenchArgs {
 fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     use std::time::Instant;
     let setup = SessionSetup {
-        robot: crate::files::robot_config(None)?,
+        robot: crate::disk::files::robot_config(None)?,
         protocol: Protocol::seed000(),
         patient: PatientConfig::builtin("healthy")?,
         stage: Stage::ActiveAssistive,
@@ -61,8 +61,8 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     };
     let path = std::env::temp_dir().join(format!("tonus-bench-record-{}.session", std::process::id()));
     let start = Instant::now();
-    let mut runner = control_core::runner::HeadlessRunner::new(setup).context("simulator")?;
-    let mut file = crate::files::SessionFile::create(&path, &runner.header())?;
+    let mut runner = control_core::session::runner::HeadlessRunner::new(setup).context("simulator")?;
+    let mut file = crate::disk::files::SessionFile::create(&path, &runner.header())?;
     while let Some(s) = runner.step() {
         file.push(&s)?;
     }
@@ -71,10 +71,13 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     let write_secs = start.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).context("the file")?;
     let start = Instant::now();
-    let session = crate::files::load_session(&path)?;
+    let session = crate::disk::files::load_session(&path)?;
     let h = &session.header;
-    let segs =
-        control_core::metrics::segment_metrics(&session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);
+    let segs = control_core::session::metrics::segment_metrics(
+        &session.samples,
+        h.protocol.trajectory.movement_dir(),
+        h.dt_secs,
+    );
     let report_secs = start.elapsed().as_secs_f64();
     let _ = std::fs::remove_file(&path);
     let v = serde_json::json!({
@@ -191,7 +194,7 @@ fn ratio(p: &Phase, q: f64) -> f64 {
 }
 
 fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
-    let robot = crate::files::robot_config(a.robot.as_deref())?;
+    let robot = crate::disk::files::robot_config(a.robot.as_deref())?;
     if a.rounds == 0 {
         anyhow::bail!("--rounds must be at least 1");
     }

@@ -4,10 +4,10 @@
 
 use crate::gui::{GuiConfig, TherapistApp, theme};
 use anyhow::{Context, Result};
-use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::control::stage::Stage;
 use control_core::runtime::LoopStats;
 use control_core::session::Sample;
-use control_core::stage::Stage;
+use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use std::time::{Duration, Instant};
 
 /// Runs one headless frame of `app` in `ctx` at `size` and returns its CPU time, s.

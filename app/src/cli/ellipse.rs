@@ -1,12 +1,12 @@
 //! `tonus ellipse`: the stiffness maps of seed 000 (eq. 1, 2, 8) at one posture.
 
 use super::{finite, parse_list, positive, print_json};
-use crate::files;
+use crate::disk::files;
 use anyhow::{Result, bail};
 use clap::{ArgGroup, Args};
-use control_core::kinematics::{ArmGeometry, JointAngles};
-use control_core::math::Mat2;
-use control_core::stiffness::{MuscleStiffness, StiffnessEllipse, feasibility};
+use control_core::model::kinematics::{ArmGeometry, JointAngles};
+use control_core::model::math::Mat2;
+use control_core::model::stiffness::{MuscleStiffness, StiffnessEllipse, feasibility};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -3,10 +3,10 @@
 //! One JSON line per event on stdout; on SIGTERM/SIGINT a last `stats` line and exit 0.
 
 use super::positive;
-use crate::files;
+use crate::disk::files;
 use anyhow::{Context, Result};
 use clap::Args;
-use control_core::link::{Datagram, MAX_DATAGRAM, Message, PROTOCOL_VERSION, decode, encode};
+use control_core::device::link::{Datagram, MAX_DATAGRAM, Message, PROTOCOL_VERSION, decode, encode};
 use control_core::sim::Simulator;
 use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};

@@ -5,7 +5,7 @@ use super::progress::Progress;
 use super::{positive, print_json};
 use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
-use control_core::experiment::{ExperimentConfig, GridRun, MECH_STIFFNESS_GRID_N_PER_M, NOT_WORSE_RATIO};
+use control_core::procedures::experiment::{ExperimentConfig, GridRun, MECH_STIFFNESS_GRID_N_PER_M, NOT_WORSE_RATIO};
 use std::process::ExitCode;
 
 /// Which experiment.

@@ -1,7 +1,7 @@
 //! `tonus export FILE --csv OUT`: one row per tick with a header naming every column with its
 //! unit, for spreadsheets and analysis tools.
 
-use crate::files;
+use crate::disk::files;
 use anyhow::{Context, Result};
 use clap::Args;
 use control_core::session::Sample;
@@ -51,7 +51,7 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
     if let Some(out) = &a.c3d {
         let file = std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
         let mut w = std::io::BufWriter::new(file);
-        crate::c3d::write(&mut w, &session)
+        crate::disk::c3d::write(&mut w, &session)
             .and_then(|()| w.flush())
             .with_context(|| format!("cannot write {}", out.display()))?;
         println!("wrote {} frames to {}", session.samples.len(), out.display());

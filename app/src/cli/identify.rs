@@ -8,13 +8,13 @@
 //! it runs in real time, and somebody (or `tonus emulate --patient probe`) moves the handle.
 
 use super::progress::Progress;
-use crate::files;
+use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use control_core::config::RobotConfig;
 use control_core::device::SimDevice;
-use control_core::identify::{Identification, IdentifyError, IdentifyPlan, identify};
-use control_core::link::UdpDevice;
+use control_core::device::link::UdpDevice;
+use control_core::procedures::identify::{Identification, IdentifyError, IdentifyPlan, identify};
 use control_core::runtime::{MonotonicClock, SimClock};
 use control_core::sim::Simulator;
 use control_core::sim::probe::ProbeConfig;

@@ -68,7 +68,7 @@ pub struct ReplayArgs {
 
 fn replay(a: &ReplayArgs) -> anyhow::Result<ExitCode> {
     // Refuse a bad file here, with exit 2, before a window opens.
-    crate::files::load_session(&a.file)?;
+    crate::disk::files::load_session(&a.file)?;
     crate::gui::run_with(crate::gui::GuiConfig::simulator(), Some(a.file.clone()))?;
     Ok(ExitCode::SUCCESS)
 }
@@ -82,7 +82,7 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
     control_core::config::PatientConfig::builtin(&a.patient).context("--patient")?;
     let cfg = crate::gui::GuiConfig {
         device,
-        robot: crate::files::robot_config(a.robot.as_deref())?,
+        robot: crate::disk::files::robot_config(a.robot.as_deref())?,
         protocol: control_core::config::Protocol::seed000(),
         patient: a.patient.clone(),
         seed: a.seed,

@@ -4,10 +4,10 @@
 //! stages and key metrics over the whole session.
 
 use super::print_json;
-use crate::files;
+use crate::disk::files;
 use anyhow::{Context, Result};
-use control_core::metrics::segment_metrics;
 use control_core::session::Session;
+use control_core::session::metrics::segment_metrics;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::UNIX_EPOCH;
@@ -21,7 +21,7 @@ struct Row {
 
 fn date(unix_secs: u64) -> String {
     let (d, rem) = (unix_secs / 86_400, unix_secs % 86_400);
-    let (y, m, day) = crate::gui::live::civil_from_days(d.cast_signed());
+    let (y, m, day) = crate::live::civil_from_days(d.cast_signed());
     format!("{y:04}-{m:02}-{day:02} {:02}:{:02}", rem / 3600, rem % 3600 / 60)
 }
 
@@ -36,7 +36,7 @@ fn rows(dir: &Path) -> Result<Vec<Row>> {
         }
         // Sessions are told by their content, whatever their names (SPEC §8); exports and
         // notes next to them are left out, and said so once below.
-        if !crate::recording::looks_like_mcap(&path) {
+        if !crate::disk::recording::looks_like_mcap(&path) {
             others.push(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
             continue;
         }
@@ -75,7 +75,7 @@ pub fn run(dir: &Path, json: bool) -> Result<ExitCode> {
         let h = &r.session.header;
         let segs = segment_metrics(&r.session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);
         let n = r.session.samples.len().max(1) as f64;
-        let weighted = |f: fn(&control_core::metrics::SegmentMetrics) -> f64| {
+        let weighted = |f: fn(&control_core::session::metrics::SegmentMetrics) -> f64| {
             segs.iter().map(|s| f(s) * s.samples as f64).sum::<f64>() / n
         };
         let mut stages: Vec<&str> = Vec::new();

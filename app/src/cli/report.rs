@@ -1,11 +1,11 @@
 //! `tonus report`: metrics per stage segment of a saved session.
 
 use super::print_json;
-use crate::files;
+use crate::disk::files;
 use anyhow::Result;
 use clap::Args;
-use control_core::metrics::segment_metrics;
 use control_core::session::EventKind;
+use control_core::session::metrics::segment_metrics;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

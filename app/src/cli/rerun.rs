@@ -5,12 +5,12 @@
 
 use super::progress::Progress;
 use super::simulate::{drive, parse_stage};
-use crate::files;
+use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use control_core::runner::{HeadlessRunner, SessionSetup};
+use control_core::control::stage::Stage;
 use control_core::session::EventKind;
-use control_core::stage::Stage;
+use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

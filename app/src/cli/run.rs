@@ -2,21 +2,21 @@
 //! recorder on its own thread, the session saved at the end (also after a trip or Ctrl-C).
 
 use super::{EXIT_TRIPPED, non_negative, positive, print_json};
-use crate::files;
+use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use control_core::controller::Controller;
+use control_core::control::controller::Controller;
+use control_core::control::stage::Stage;
+use control_core::device::link::UdpDevice;
 use control_core::device::{Device, Fault};
-use control_core::link::UdpDevice;
-use control_core::runner::SessionSetup;
+use control_core::runtime::safety::SafetySupervisor;
+use control_core::runtime::tick::TickCore;
 use control_core::runtime::{
     ControlLoop, LoopChannels, LoopEvent, MonotonicClock, Priority, RuntimeCommand, request_realtime_priority,
 };
-use control_core::safety::SafetySupervisor;
 use control_core::session::Sample;
 use control_core::session::SessionHeader;
-use control_core::stage::Stage;
-use control_core::tick::TickCore;
+use control_core::session::runner::SessionSetup;
 use crossbeam_channel::bounded;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -105,13 +105,17 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         patient_pseudonym: a.pseudonym.clone(),
         faults: a.faults.clone(),
     };
-    control_core::runner::check_path(&robot, &setup.protocol.trajectory, setup.protocol.mech_stiffness_n_per_m)
-        .context("cannot start the session")?;
+    control_core::session::runner::check_path(
+        &robot,
+        &setup.protocol.trajectory,
+        setup.protocol.mech_stiffness_n_per_m,
+    )
+    .context("cannot start the session")?;
     match udp_peer {
         None => {
             let core = setup.sim_core().context("cannot start the session")?;
             let mut header = setup.header();
-            header.started_unix_secs = crate::gui::live::unix_now();
+            header.started_unix_secs = crate::live::unix_now();
             drive(core, &setup, &header, a, &interrupted)
         }
         Some(peer) => {
@@ -120,7 +124,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             let controller = Controller::new(&robot, &setup.protocol, setup.stage);
             let core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), 1.0 / robot.rate_hz);
             let mut header = setup.header();
-            header.started_unix_secs = crate::gui::live::unix_now();
+            header.started_unix_secs = crate::live::unix_now();
             header.device.clone_from(&a.device);
             header.patient = None;
             drive(core, &setup, &header, a, &interrupted)
@@ -156,7 +160,7 @@ fn drive<D: Device + Send + 'static>(
         .context("cannot start the control thread")?;
     // The recorder: this thread writes every sample and event the control thread hands over.
     let mut log =
-        crate::events::EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs);
+        crate::live::events::EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs);
     let write_error = record(&sample_rx, &event_rx, &mut log, &mut file, interrupted, &cmd_tx);
     let (report, priority) = control.join().map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
     end_events(&event_rx, &mut log, &report, interrupted.load(Ordering::Relaxed));
@@ -172,7 +176,7 @@ fn drive<D: Device + Send + 'static>(
 fn record(
     samples: &crossbeam_channel::Receiver<Sample>,
     events: &crossbeam_channel::Receiver<LoopEvent>,
-    log: &mut crate::events::EventLog,
+    log: &mut crate::live::events::EventLog,
     file: &mut files::SessionFile,
     interrupted: &AtomicBool,
     commands: &crossbeam_channel::Sender<RuntimeCommand>,
@@ -209,7 +213,7 @@ fn record(
 /// The last events the control thread reported, and the end of the session.
 fn end_events(
     event_rx: &crossbeam_channel::Receiver<LoopEvent>,
-    log: &mut crate::events::EventLog,
+    log: &mut crate::live::events::EventLog,
     report: &control_core::runtime::LoopReport,
     interrupted: bool,
 ) {

@@ -2,13 +2,13 @@
 
 use super::progress::Progress;
 use super::{finite, non_negative, positive, print_json};
-use crate::files;
+use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use control_core::control::stage::Stage;
 use control_core::device::Fault;
-use control_core::runner::{HeadlessRunner, SessionSetup};
 use control_core::session::Sample;
-use control_core::stage::Stage;
+use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
@@ -100,7 +100,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
     // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`).
     let mut header = runner.header();
-    header.started_unix_secs = crate::gui::live::unix_now();
+    header.started_unix_secs = crate::live::unix_now();
     let mut writer = files::SessionFile::create(&a.out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
@@ -162,7 +162,7 @@ pub(super) fn drive(
     interrupted: &std::sync::atomic::AtomicBool,
     progress: &Progress,
 ) -> Result<()> {
-    const BATCH: usize = crate::recording::BLOCK_SAMPLES;
+    const BATCH: usize = crate::disk::recording::BLOCK_SAMPLES;
     let (tx, rx) = crossbeam_channel::bounded::<Vec<Sample>>(32);
     std::thread::scope(|scope| {
         let recorder = std::thread::Builder::new()

@@ -2,16 +2,16 @@
 //! keeps for its views, and the actions (start, pause, stop, stage, emergency stop, reset). The
 //! drawing is in `panels`; both work on [`TherapistApp`].
 
-use super::live::{DeviceChoice, Ended, LiveSession, session_path};
 use super::traces::Traces;
+use crate::live::{DeviceChoice, Ended, LiveSession, session_path};
 use anyhow::Result;
 use control_core::Vec2;
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
-use control_core::metrics::{SegmentMetrics, SegmentTracker};
-use control_core::runner::SessionSetup;
+use control_core::control::stage::Stage;
+use control_core::runtime::safety::Trip;
 use control_core::runtime::{LoopEvent, LoopStats, RuntimeCommand, Telemetry};
-use control_core::safety::Trip;
-use control_core::stage::Stage;
+use control_core::session::metrics::{SegmentMetrics, SegmentTracker};
+use control_core::session::runner::SessionSetup;
 use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -501,7 +501,7 @@ impl TherapistApp {
             self.notice = Some(Notice::Error("Stop the live session before opening a recording.".into()));
             return;
         }
-        match crate::files::load_session(path) {
+        match crate::disk::files::load_session(path) {
             Ok(session) => {
                 let dir = session.header.protocol.trajectory.movement_dir();
                 self.clear_views(dir, session.header.dt_secs);

@@ -4,14 +4,14 @@
 
 use super::panels::stage_title;
 use super::theme;
-use control_core::metrics::SegmentMetrics;
+use control_core::session::metrics::SegmentMetrics;
 use egui::RichText;
 use egui_plot::{Bar, BarChart, Legend, Plot};
 
 /// A stage's name short enough for the table.
-const fn short_title(s: control_core::stage::Stage) -> &'static str {
+const fn short_title(s: control_core::control::stage::Stage) -> &'static str {
     match s {
-        control_core::stage::Stage::ActiveAssistive => "Act.-assist.",
+        control_core::control::stage::Stage::ActiveAssistive => "Act.-assist.",
         other => stage_title(other),
     }
 }

@@ -4,11 +4,9 @@
 //! - `app`: state, logic and actions; `panels`: the layout; `params`: the parameter controls;
 //! - `workspace_view`, `patient_view`, `metrics_view`: the drawings;
 //! - `traces`: ring buffers of the plotted series with min/max decimation;
-//! - `live`: the control and recorder threads of a running session, behind bounded channels;
 //! - `theme`: colours and type for a clinic.
 
 pub mod app;
-pub mod live;
 pub mod metrics_view;
 pub mod panels;
 pub mod params;
@@ -18,8 +16,8 @@ pub mod theme;
 pub mod traces;
 pub mod workspace_view;
 
+pub use crate::live::DeviceChoice;
 pub use app::{GuiConfig, Notice, TherapistApp};
-pub use live::DeviceChoice;
 
 /// Opens the therapist window and runs until it is closed.
 ///

@@ -7,9 +7,9 @@ use super::patient_view::{PatientScene, PatientState, patient_ui};
 use super::theme;
 use super::traces::Series;
 use super::workspace_view::{WorkspaceScene, workspace_ui};
-use control_core::math::Mat2;
+use control_core::control::stage::Stage;
+use control_core::model::math::Mat2;
 use control_core::runtime::RuntimeCommand;
-use control_core::stage::Stage;
 use egui::{Color32, Key, RichText};
 use egui_plot::{Line, Plot};
 use std::time::Instant;
@@ -77,8 +77,8 @@ impl TherapistApp {
             ui.label("protocol: tracking (seed 000)");
             ui.separator();
             let device = match self.cfg.device {
-                super::live::DeviceChoice::Simulator => format!("device: simulator, {}", self.patient),
-                ref d @ super::live::DeviceChoice::Udp(_) => format!("device: {}", d.label()),
+                crate::live::DeviceChoice::Simulator => format!("device: simulator, {}", self.patient),
+                ref d @ crate::live::DeviceChoice::Udp(_) => format!("device: {}", d.label()),
             };
             ui.label(device);
             if let Some(r) = &self.replay {
@@ -141,7 +141,7 @@ impl TherapistApp {
                     .map(|d| {
                         d.filter_map(Result::ok)
                             .map(|e| e.path())
-                            .filter(|p| p.is_file() && crate::recording::looks_like_mcap(p))
+                            .filter(|p| p.is_file() && crate::disk::recording::looks_like_mcap(p))
                             .collect()
                     })
                     .unwrap_or_default();

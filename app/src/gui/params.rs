@@ -4,8 +4,8 @@
 
 use super::app::{Notice, TherapistApp};
 use super::panels::stage_title;
+use control_core::control::stage::Stage;
 use control_core::runtime::RuntimeCommand;
-use control_core::stage::Stage;
 use egui::{RichText, Role, WidgetInfo};
 use std::ops::RangeInclusive;
 
@@ -123,7 +123,7 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
 /// A mechanical stiffness the muscles cannot realise along the path is refused, not clamped.
 fn set_mech_stiffness(app: &mut TherapistApp, k: f64) {
     let robot = &app.cfg.robot;
-    match control_core::runner::check_path(robot, &app.protocol.trajectory, k) {
+    match control_core::session::runner::check_path(robot, &app.protocol.trajectory, k) {
         Ok(()) => {
             app.protocol.mech_stiffness_n_per_m = k;
             app.send(RuntimeCommand::SetMechStiffness(k));
@@ -145,7 +145,7 @@ fn next_session_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
             app.duration_secs = d;
         }
     });
-    if app.cfg.device == super::live::DeviceChoice::Simulator {
+    if app.cfg.device == crate::live::DeviceChoice::Simulator {
         egui::ComboBox::new("virtual-patient", "Virtual patient").selected_text(app.patient.clone()).show_ui(
             ui,
             |ui| {

@@ -3,8 +3,8 @@
 //! markers, notes), play/pause, speed 0.25×–8× and scrubbing.
 
 use control_core::Mat2;
+use control_core::control::stage::stage_stiffness_matrix;
 use control_core::session::{EventKind, Session};
-use control_core::stage::stage_stiffness_matrix;
 use std::path::PathBuf;
 
 /// Playback speeds offered.

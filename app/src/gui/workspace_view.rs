@@ -9,9 +9,9 @@
 use super::theme;
 use control_core::Vec2;
 use control_core::config::{RobotConfig, Workspace};
-use control_core::kinematics::JointAngles;
-use control_core::math::Mat2;
-use control_core::trajectory::Trajectory;
+use control_core::model::kinematics::JointAngles;
+use control_core::model::math::Mat2;
+use control_core::model::trajectory::Trajectory;
 use egui::{Color32, Pos2, Rect, Shape, Stroke, pos2, vec2};
 
 /// Stiffness ellipse scale: this many metres of semi-axis per N/m.

@@ -6,8 +6,8 @@
 //! Euler at the control rate.
 
 use crate::config::{LinkDynamics, RobotConfig};
-use crate::kinematics::{ArmGeometry, ArmPose, JointAngles};
-use crate::math::{Mat2, Vec2};
+use crate::model::kinematics::{ArmGeometry, ArmPose, JointAngles};
+use crate::model::math::{Mat2, Vec2};
 
 /// Velocity scale of the smoothed Coulomb friction, rad/s.
 const COULOMB_SMOOTHING_RAD_PER_S: f64 = 0.01;

@@ -11,9 +11,9 @@ pub mod probe;
 pub mod rng;
 
 use crate::config::{PatientConfig, RobotConfig};
-use crate::kinematics::{IkError, JointAngles};
-use crate::math::Vec2;
-use crate::trajectory::Trajectory;
+use crate::model::kinematics::{IkError, JointAngles};
+use crate::model::math::Vec2;
+use crate::model::trajectory::Trajectory;
 use arm::ArmPlant;
 use muscle::MuscleBank;
 use patient::{Patient, PatientForce};
@@ -135,7 +135,7 @@ impl Simulator {
     }
 
     /// Tells the virtual patient the stage (what the therapist says to the patient).
-    pub fn instruct_patient(&mut self, stage: crate::stage::Stage) {
+    pub fn instruct_patient(&mut self, stage: crate::control::stage::Stage) {
         self.patient.instruct(stage, self.trajectory.direction_rad);
     }
 
@@ -187,7 +187,7 @@ impl Simulator {
         // calling sin and cos (renormalised each step so it stays on the unit circle).
         let tr = &self.trajectory;
         let (s, c) = (self.phase.y, self.phase.x);
-        let target = crate::trajectory::TargetState {
+        let target = crate::model::trajectory::TargetState {
             position_m: tr.centre_m + self.movement_dir * (tr.amplitude_m * s),
             velocity_m_per_s: self.movement_dir * (tr.amplitude_m * tr.omega_rad_per_s * c),
         };

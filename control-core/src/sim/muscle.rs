@@ -8,9 +8,9 @@
 //! first-order lag toward the commanded pressure, limited to `[0, P_max]`.
 
 use crate::config::MuscleConfig;
-use crate::kinematics::JointAngles;
-use crate::math::Vec2;
-use crate::pressure::pair_angles;
+use crate::control::pressure::pair_angles;
+use crate::model::kinematics::JointAngles;
+use crate::model::math::Vec2;
 
 /// Velocity scale of the smoothed braid friction, rad/s.
 const HYSTERESIS_SMOOTHING_RAD_PER_S: f64 = 0.01;
@@ -142,7 +142,7 @@ mod tests {
         // 2.6610e-5 N·m/rad per Pa, worked by hand in the shipped config's comment.
         assert!((beta - 2.6610e-5).abs() < 1e-8, "{beta}");
         // The identified map of the shipped config agrees within 2 % of the pair's range.
-        let k_identified = crate::identify::stiffness_at(&robot.pressure_map[0], p);
+        let k_identified = crate::procedures::identify::stiffness_at(&robot.pressure_map[0], p);
         assert!((k_identified - p * beta).abs() < 0.02 * 540_000.0 * beta, "{k_identified} vs {}", p * beta);
     }
 

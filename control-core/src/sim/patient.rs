@@ -19,10 +19,10 @@
 //!   scales the arm stiffness, damping and visual correction along each direction.
 
 use crate::config::{EffortSplit, PatientConfig};
-use crate::math::{Mat2, Vec2};
+use crate::control::stage::Stage;
+use crate::model::math::{Mat2, Vec2};
+use crate::model::trajectory::TargetState;
 use crate::sim::rng::Rng;
-use crate::stage::Stage;
-use crate::trajectory::TargetState;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Seen {

@@ -6,7 +6,7 @@
 //! The set point moves from point to point along a smoothstep in `move_secs` and then holds
 //! for `hold_secs`; a full cycle visits `points` points.
 
-use crate::math::Vec2;
+use crate::model::math::Vec2;
 
 /// How the probe moves.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -10,7 +10,7 @@
 //! along it with a therapist-set viscous and elastic resistance. The commanded control
 //! stiffness is `K_cmd = R(φ) diag(k_move, k_cross) R(φ)ᵀ`, φ the direction the target moves.
 
-use crate::math::Mat2;
+use crate::model::math::Mat2;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;

@@ -2,10 +2,13 @@
 //! format (MCAP, version [`FORMAT_VERSION`]) is written and read by the app's `recording`
 //! module, at the binary's edge: this crate does no IO.
 
+pub mod metrics;
+pub mod runner;
+
 use crate::config::{PatientConfig, Protocol, RobotConfig};
-use crate::kinematics::JointAngles;
-use crate::math::Vec2;
-use crate::stage::Stage;
+use crate::control::stage::Stage;
+use crate::model::kinematics::JointAngles;
+use crate::model::math::Vec2;
 use serde::{Deserialize, Serialize};
 
 /// Version of the session file format.

@@ -8,14 +8,17 @@
 //! Time comes from a [`Clock`]: [`MonotonicClock`] for real runs, [`SimClock`] for tests, with
 //! stalls injected on purpose.
 
-use crate::command::CommandParams;
+pub mod safety;
+pub mod tick;
+
+use crate::control::command::CommandParams;
+use crate::control::stage::DirectionalStiffness;
+use crate::control::stage::Stage;
 use crate::device::{Device, LinkStats};
-use crate::math::Mat2;
-use crate::safety::Trip;
+use crate::model::math::Mat2;
+use crate::runtime::safety::Trip;
+use crate::runtime::tick::TickCore;
 use crate::session::Sample;
-use crate::stage::DirectionalStiffness;
-use crate::stage::Stage;
-use crate::tick::TickCore;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use serde::Serialize;
 use std::time::{Duration, Instant};
@@ -643,9 +646,9 @@ mod tests {
     use super::*;
     use crate::config::{PatientConfig, Protocol, RobotConfig};
     use crate::device::SimDevice;
-    use crate::runner::SessionSetup;
-    use crate::safety::TripCause;
+    use crate::runtime::safety::TripCause;
     use crate::session::SafetyState;
+    use crate::session::runner::SessionSetup;
     use crossbeam_channel::bounded;
 
     fn setup(robot: RobotConfig) -> SessionSetup {
@@ -878,7 +881,8 @@ mod tests {
         ends.commands.send(RuntimeCommand::SetStage(Stage::Active)).expect("send");
         let (_, core) = l.run();
         let focus = s.patient.focus.get(Stage::Active);
-        let expected = crate::math::Mat2::oriented(s.protocol.trajectory.direction_rad, focus.movement, focus.cross);
+        let expected =
+            crate::model::math::Mat2::oriented(s.protocol.trajectory.direction_rad, focus.movement, focus.cross);
         let got = core.device().simulator().patient().effort();
         assert!((got - expected).to_rows().iter().flatten().all(|v| v.abs() < 1e-12), "{got:?} vs {expected:?}");
     }

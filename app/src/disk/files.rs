@@ -52,7 +52,7 @@ pub fn patient(name: &str) -> Result<PatientConfig> {
 /// A session being recorded to a file, sample by sample (see `recording` for the format).
 pub struct SessionFile {
     path: std::path::PathBuf,
-    recorder: crate::recording::Recorder<crate::recording::SyncingFile>,
+    recorder: crate::disk::recording::Recorder<crate::disk::recording::SyncingFile>,
 }
 
 impl SessionFile {
@@ -61,7 +61,7 @@ impl SessionFile {
     /// # Errors
     /// When the file cannot be created or written.
     pub fn create(path: &Path, header: &SessionHeader) -> Result<Self> {
-        Ok(Self { path: path.to_owned(), recorder: crate::recording::create(path, header)? })
+        Ok(Self { path: path.to_owned(), recorder: crate::disk::recording::create(path, header)? })
     }
 
     /// Appends a sample (on disk within 100 ms).
@@ -103,7 +103,7 @@ impl SessionFile {
 /// When the file cannot be read or is not a readable Tonus session (the error names the file).
 pub fn load_session(path: &Path) -> Result<Session> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let r = crate::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
+    let r = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
     if let Some(w) = &r.warning {
         eprintln!("tonus: warning: {}: {w}", path.display());
     }

@@ -7,7 +7,7 @@
 
 use crate::config::{RobotConfig, SafetyConfig, TimingConfig};
 use crate::device::DeviceFrame;
-use crate::math::Vec2;
+use crate::model::math::Vec2;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -526,7 +526,7 @@ impl SafetySupervisor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::JointAngles;
+    use crate::model::kinematics::JointAngles;
 
     fn robot() -> RobotConfig {
         RobotConfig::simulator_default()

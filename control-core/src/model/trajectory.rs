@@ -1,6 +1,6 @@
 //! Target trajectories the patient follows (seed 000, eq. 14–15).
 
-use crate::math::Vec2;
+use crate::model::math::Vec2;
 use serde::{Deserialize, Serialize};
 
 /// A target oscillating along a straight line: `p(t) = c + A sin(ω t) u`, `u = (cos φ, sin φ)`.

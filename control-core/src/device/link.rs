@@ -31,8 +31,8 @@
 //! network) is not mistaken for a valve that does not follow.
 
 use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, LinkStats};
-use crate::kinematics::JointAngles;
-use crate::math::Vec2;
+use crate::model::kinematics::JointAngles;
+use crate::model::math::Vec2;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 

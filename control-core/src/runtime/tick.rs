@@ -2,12 +2,12 @@
 //! thread: read the device → safety check → controller → write the device, and the sample of
 //! it. Nothing here allocates, locks or logs.
 
-use crate::controller::{ControlInput, ControlOutput, Controller};
+use crate::control::controller::{ControlInput, ControlOutput, Controller};
+use crate::control::stage::Stage;
 use crate::device::{Device, DeviceFrame};
-use crate::math::Vec2;
-use crate::safety::{Motion, SafetySupervisor, Trip};
+use crate::model::math::Vec2;
+use crate::runtime::safety::{Motion, SafetySupervisor, Trip};
 use crate::session::{SafetyState, Sample};
-use crate::stage::Stage;
 
 /// What one tick did.
 #[derive(Clone, Copy, Debug, PartialEq)]

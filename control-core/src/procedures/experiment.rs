@@ -13,9 +13,9 @@
 //! difference). Every check is made per seed, not on averages.
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};
-use crate::metrics::{SegmentMetrics, segment_metrics};
-use crate::runner::{HeadlessRunner, RunError, SessionSetup};
-use crate::stage::Stage;
+use crate::control::stage::Stage;
+use crate::session::metrics::{SegmentMetrics, segment_metrics};
+use crate::session::runner::{HeadlessRunner, RunError, SessionSetup};
 use serde::Serialize;
 
 /// The mechanical stiffnesses of the grid, N/m (the seed's 83 N/m with one lower, one higher).

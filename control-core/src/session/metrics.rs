@@ -7,9 +7,9 @@
 //! while the supervisor was tripped are no exercise and do not count; a segment's duration is
 //! the time of the samples that do.
 
-use crate::math::Vec2;
+use crate::control::stage::Stage;
+use crate::model::math::Vec2;
 use crate::session::{SafetyState, Sample};
-use crate::stage::Stage;
 use serde::{Deserialize, Serialize};
 
 /// Metrics of one stage segment.

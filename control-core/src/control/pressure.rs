@@ -10,9 +10,9 @@
 //! toward the middle of the path). Each muscle gets `P+_i ± ΔP_i`, limited to `[0, P_max]`.
 
 use crate::config::{PressureMapCoeffs, RobotConfig};
-use crate::kinematics::{ArmGeometry, JointAngles};
-use crate::math::{Mat2, Vec2};
-use crate::stiffness::{MuscleStiffness, StiffnessRange};
+use crate::model::kinematics::{ArmGeometry, JointAngles};
+use crate::model::math::{Mat2, Vec2};
+use crate::model::stiffness::{MuscleStiffness, StiffnessRange};
 
 /// Mean pressure of one pair for stiffness `k` (eq. 9), Pa, before limits.
 #[must_use]

@@ -3,7 +3,7 @@
 //! Shoulder at the origin, x forward, y to the side; θ1 is the shoulder angle from the x axis,
 //! θ2 the elbow angle relative to the upper arm and θ3 = θ1 + θ2.
 
-use crate::math::{Mat2, Vec2};
+use crate::model::math::{Mat2, Vec2};
 use serde::{Deserialize, Serialize};
 
 /// Joint angles of the two-link arm, radians.

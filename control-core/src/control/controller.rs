@@ -5,13 +5,13 @@
 //! pressures together with every intermediate term (target, command, stiffness, feedback
 //! force), so the GUI can plot them and tests can check them. It allocates nothing.
 
-use crate::command::{Command, CommandGenerator, CommandInputs, CommandParams};
 use crate::config::{FeedbackConfig, Protocol, ResistiveLoad, RobotConfig};
-use crate::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
-use crate::math::{Mat2, Vec2};
-use crate::pressure::{PressureCommand, PressureController};
-use crate::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
-use crate::trajectory::{TargetState, Trajectory};
+use crate::control::command::{Command, CommandGenerator, CommandInputs, CommandParams};
+use crate::control::pressure::{PressureCommand, PressureController};
+use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
+use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
+use crate::model::math::{Mat2, Vec2};
+use crate::model::trajectory::{TargetState, Trajectory};
 
 /// Measurements handed to the controller each tick.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

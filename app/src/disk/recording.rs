@@ -25,9 +25,9 @@
 //!   section (chunk and metadata indexes, statistics) and footer.
 
 use anyhow::{Context, Result};
-use control_core::metrics::{SegmentMetrics, SegmentTracker};
+use control_core::control::stage::Stage;
+use control_core::session::metrics::{SegmentMetrics, SegmentTracker};
 use control_core::session::{Event, SafetyState, Sample, Session, SessionHeader};
-use control_core::stage::Stage;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
@@ -687,8 +687,8 @@ fn manifest(m: &BTreeMap<String, String>) -> Result<SessionHeader, RecordingErro
 #[cfg(test)]
 mod tests {
     use super::*;
-    use control_core::kinematics::JointAngles;
-    use control_core::math::Vec2;
+    use control_core::model::kinematics::JointAngles;
+    use control_core::model::math::Vec2;
 
     fn sample(i: u32) -> Sample {
         let t = f64::from(i) * 0.001;
@@ -726,7 +726,7 @@ mod tests {
     }
 
     fn header() -> SessionHeader {
-        control_core::runner::SessionSetup {
+        control_core::session::runner::SessionSetup {
             robot: control_core::config::RobotConfig::simulator_default(),
             protocol: control_core::config::Protocol::seed000(),
             patient: control_core::config::PatientConfig::builtin("none").expect("patient"),
@@ -901,8 +901,11 @@ mod tests {
         assert_eq!(indexed.dropped_samples, Some(3));
         // The metrics summary: what the samples give, in the file itself.
         let dir = indexed.session.header.protocol.trajectory.movement_dir();
-        let expected =
-            control_core::metrics::segment_metrics(&indexed.session.samples, dir, indexed.session.header.dt_secs);
+        let expected = control_core::session::metrics::segment_metrics(
+            &indexed.session.samples,
+            dir,
+            indexed.session.header.dt_secs,
+        );
         assert!(!expected.is_empty());
         // Computed by the recorder from the f64 samples; the file keeps most values as f32.
         let close = |a: &SegmentMetrics, b: &SegmentMetrics| {

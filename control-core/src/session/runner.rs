@@ -3,14 +3,14 @@
 //! A safety trip ends the session (the tick of the trip is its last sample).
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};
-use crate::controller::{ControlInput, ControlOutput, Controller};
+use crate::control::controller::{ControlInput, ControlOutput, Controller};
+use crate::control::stage::Stage;
 use crate::device::{Device, Fault, SimDevice};
-use crate::kinematics::IkError;
-use crate::safety::{SafetySupervisor, Trip};
+use crate::model::kinematics::IkError;
+use crate::runtime::safety::{SafetySupervisor, Trip};
+use crate::runtime::tick::TickCore;
 use crate::session::{Event, EventKind, FORMAT_VERSION, Sample, Session, SessionHeader};
 use crate::sim::Simulator;
-use crate::stage::Stage;
-use crate::tick::TickCore;
 
 /// Everything needed to run a simulated session.
 #[derive(Clone, Debug, PartialEq)]
@@ -173,9 +173,13 @@ pub const MAX_SESSION_SECS: f64 = 86_400.0;
 ///
 /// # Errors
 /// [`RunError`] naming the first point that fails.
-pub fn check_path(robot: &RobotConfig, tr: &crate::trajectory::Trajectory, mech_n_per_m: f64) -> Result<(), RunError> {
+pub fn check_path(
+    robot: &RobotConfig,
+    tr: &crate::model::trajectory::Trajectory,
+    mech_n_per_m: f64,
+) -> Result<(), RunError> {
     const PAIRS: [&str; 3] = ["shoulder", "elbow", "bi-articular"];
-    let k_mech = crate::math::Mat2::diag(mech_n_per_m, mech_n_per_m);
+    let k_mech = crate::model::math::Mat2::diag(mech_n_per_m, mech_n_per_m);
     for i in 0..=PATH_CHECK_POINTS {
         let s = (f64::from(i) / f64::from(PATH_CHECK_POINTS)).mul_add(2.0, -1.0);
         let p = tr.centre_m + tr.movement_dir() * (tr.amplitude_m * s);
@@ -199,7 +203,7 @@ pub fn check_path(robot: &RobotConfig, tr: &crate::trajectory::Trajectory, mech_
                 theta2_rad: q.theta2_rad,
             });
         }
-        let k = crate::stiffness::MuscleStiffness::from_endpoint(k_mech, &robot.arm, q);
+        let k = crate::model::stiffness::MuscleStiffness::from_endpoint(k_mech, &robot.arm, q);
         for (j, (&need, range)) in k.to_array().iter().zip(&robot.stiffness_range).enumerate() {
             if !range.contains(need) {
                 return Err(RunError::InfeasibleMechStiffness {
@@ -372,7 +376,7 @@ mod tests {
             s.duration_secs = 8.0;
             s.protocol.stage_ramp_secs = ramp_secs;
             let mut r = HeadlessRunner::new(s).expect("runner");
-            let mut last: Option<crate::math::Vec2> = None;
+            let mut last: Option<crate::model::math::Vec2> = None;
             let mut worst: f64 = 0.0;
             while let Some(sample) = r.step() {
                 let out = *r.last_output();
@@ -404,7 +408,7 @@ mod tests {
         let mut s = setup(Stage::Active, 3, "healthy");
         s.duration_secs = 8.0;
         let mut r = HeadlessRunner::new(s).expect("runner");
-        let mut last: Option<(crate::math::Vec2, crate::math::Vec2)> = None;
+        let mut last: Option<(crate::model::math::Vec2, crate::model::math::Vec2)> = None;
         let (mut worst_force, mut worst_command): (f64, f64) = (0.0, 0.0);
         while let Some(sample) = r.step() {
             let out = *r.last_output();
@@ -432,11 +436,11 @@ mod tests {
     #[test]
     fn unreachable_path_and_bad_duration_are_refused() {
         let mut s = setup(Stage::Passive, 1, "none");
-        s.protocol.trajectory.centre_m = crate::math::Vec2::new(0.7, 0.0);
+        s.protocol.trajectory.centre_m = crate::model::math::Vec2::new(0.7, 0.0);
         assert!(matches!(HeadlessRunner::new(s.clone()).map(|_| ()), Err(RunError::OutsideWorkspace { .. })));
         s.robot.safety.workspace.x_max_m = 1.0;
         assert!(matches!(HeadlessRunner::new(s.clone()).map(|_| ()), Err(RunError::Unreachable(_))));
-        s.protocol.trajectory.centre_m = crate::math::Vec2::new(0.35, 0.16);
+        s.protocol.trajectory.centre_m = crate::model::math::Vec2::new(0.35, 0.16);
         s.protocol.mech_stiffness_n_per_m = 500.0;
         assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::InfeasibleMechStiffness { .. })));
         for d in [-1.0, 0.0, 0.0004, 1e30, f64::NAN] {

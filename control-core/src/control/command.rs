@@ -12,9 +12,9 @@
 //! band (below it `v_cmd = 0`) and offers a proportional variant `v = F/B_virtual`, capped at
 //! `v_max`.
 
-use crate::math::Vec2;
-use crate::stage::Stage;
-use crate::trajectory::TargetState;
+use crate::control::stage::Stage;
+use crate::model::math::Vec2;
+use crate::model::trajectory::TargetState;
 use serde::{Deserialize, Serialize};
 
 /// How the patient's force becomes a commanded velocity.

@@ -7,8 +7,8 @@
 //! sines where cosines belong); everything here uses the matrix form, and the tests check the
 //! corrected closed form against it.
 
-use crate::kinematics::{ArmGeometry, JointAngles};
-use crate::math::{Mat2, SymEigen};
+use crate::model::kinematics::{ArmGeometry, JointAngles};
+use crate::model::math::{Mat2, SymEigen};
 use serde::{Deserialize, Serialize};
 
 /// Angular stiffness of the three antagonistic muscle pairs, N·m/rad.

@@ -4,20 +4,22 @@
 //! through bounded channels: commands in with `try_send`, telemetry and events out, drained with
 //! `try_recv` for a bounded time per frame. Nothing here blocks the control thread.
 
-use crate::events::EventLog;
-use crate::files::SessionFile;
+pub mod events;
+
+use crate::disk::files::SessionFile;
+use crate::live::events::EventLog;
 use anyhow::{Context, Result};
-use control_core::controller::Controller;
+use control_core::control::controller::Controller;
 use control_core::device::Device;
-use control_core::link::UdpDevice;
-use control_core::runner::SessionSetup;
+use control_core::device::link::UdpDevice;
+use control_core::runtime::safety::SafetySupervisor;
+use control_core::runtime::tick::TickCore;
 use control_core::runtime::{
     Clock, ControlLoop, LoopChannels, LoopEvent, LoopReport, MonotonicClock, Priority, RuntimeCommand, Telemetry,
     request_realtime_priority,
 };
-use control_core::safety::SafetySupervisor;
+use control_core::session::runner::SessionSetup;
 use control_core::session::{Event, Sample};
-use control_core::tick::TickCore;
 use crossbeam_channel::{Receiver, Sender, TryRecvError, bounded};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -103,7 +105,7 @@ impl LiveSession {
                 spawn_control(l)?
             }
             DeviceChoice::Udp(peer) => {
-                control_core::runner::check_path(
+                control_core::session::runner::check_path(
                     robot,
                     &setup.protocol.trajectory,
                     setup.protocol.mech_stiffness_n_per_m,

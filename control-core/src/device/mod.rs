@@ -3,9 +3,11 @@
 //! active. Backends: [`SimDevice`] (the simulator in process, with fault injection),
 //! [`MockDevice`] (commands copied to states, for tests), and the UDP device link in `link`.
 
+pub mod link;
+
 use crate::config::RobotConfig;
-use crate::kinematics::JointAngles;
-use crate::math::Vec2;
+use crate::model::kinematics::JointAngles;
+use crate::model::math::Vec2;
 use crate::sim::Simulator;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -128,7 +130,7 @@ pub trait Device {
     fn set_paused(&mut self, _paused: bool) {}
     /// The therapist changed the stage (the simulator tells its virtual patient, as a
     /// therapist tells a real one; a real robot has nothing to do).
-    fn stage_changed(&mut self, _stage: crate::stage::Stage) {}
+    fn stage_changed(&mut self, _stage: crate::control::stage::Stage) {}
     /// Link accounting (zero for in-process devices).
     fn link_stats(&self) -> LinkStats {
         LinkStats::default()
@@ -297,7 +299,7 @@ impl Device for SimDevice {
         self.sim.set_target_paused(paused);
     }
 
-    fn stage_changed(&mut self, stage: crate::stage::Stage) {
+    fn stage_changed(&mut self, stage: crate::control::stage::Stage) {
         self.sim.instruct_patient(stage);
     }
 

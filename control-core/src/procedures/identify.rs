@@ -16,12 +16,12 @@
 //! device deactivated.
 
 use crate::config::{PressureMapCoeffs, RobotConfig};
+use crate::control::pressure::mean_pressure;
 use crate::device::{Device, DeviceError};
-use crate::math::{Mat2, Vec2, solve3};
-use crate::pressure::mean_pressure;
+use crate::model::math::{Mat2, Vec2, solve3};
+use crate::model::stiffness::StiffnessRange;
 use crate::runtime::Clock;
-use crate::safety::{Motion, SafetySupervisor, Trip};
-use crate::stiffness::StiffnessRange;
+use crate::runtime::safety::{Motion, SafetySupervisor, Trip};
 use std::collections::VecDeque;
 
 /// What an identification run does.
@@ -363,7 +363,7 @@ fn sweep<D: Device, C: Clock>(
     clock: &mut C,
     robot: &RobotConfig,
     plan: &IdentifyPlan,
-    rest_q: crate::kinematics::JointAngles,
+    rest_q: crate::model::kinematics::JointAngles,
     progress: &mut impl FnMut(f64) -> bool,
 ) -> Result<Vec<LevelResult>, IdentifyError> {
     let dt = 1.0 / robot.rate_hz;
