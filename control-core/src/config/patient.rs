@@ -1,6 +1,8 @@
 //! The virtual patients of the simulator.
 
-use super::{ConfigError, check, non_negative, parse, positive};
+use super::{
+    ConfigError, PATIENT_HEALTHY_RON, PATIENT_IMPAIRED_RON, PATIENT_NONE_RON, check, non_negative, parse, positive,
+};
 use serde::{Deserialize, Serialize};
 
 /// A virtual patient: limb impedance, voluntary tracking, noise and pathology.

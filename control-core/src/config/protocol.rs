@@ -1,6 +1,6 @@
 //! The therapy protocol: the path, the stages' stiffness and the command parameters.
 
-use super::{ConfigError, check, non_negative, parse, positive};
+use super::{ConfigError, SEED000_PROTOCOL_RON, check, non_negative, parse, positive};
 use crate::control::command::CommandParams;
 use crate::control::stage::StageStiffnessTable;
 use crate::model::trajectory::Trajectory;

@@ -1,6 +1,6 @@
 //! The robot: geometry, plant, muscles, pressure map, sensors, feedback, timing and safety.
 
-use super::{ConfigError, check, non_negative, parse, positive};
+use super::{ConfigError, SIMULATOR_ROBOT_RON, check, non_negative, parse, positive};
 use crate::model::kinematics::{ArmGeometry, ElbowBranch};
 use crate::model::math::Vec2;
 use crate::model::stiffness::StiffnessRange;
