@@ -1,0 +1,638 @@
+//! The real-time control loop (SPEC §5): a named thread that runs [`TickCore`] at absolute
+//! deadlines — sleep to just before each deadline, spin the rest — measures its own period
+//! error, skips (and counts) the periods it missed after a stall instead of running a burst of
+//! late ticks, and talks to the rest of the program only through bounded channels: commands
+//! in, telemetry, samples and events out, always with `try_send` (a stalled consumer costs
+//! dropped messages, counted, never a late tick).
+//!
+//! Time comes from a [`Clock`](crate::runtime::Clock): [`MonotonicClock`] for real runs, [`SimClock`] for tests, with
+//! stalls injected on purpose.
+
+use crate::control::command::CommandParams;
+use crate::control::stage::DirectionalStiffness;
+use crate::control::stage::Stage;
+use crate::device::{Device, LinkStats};
+use crate::model::math::Mat2;
+use crate::runtime::clock::Clock;
+use crate::runtime::pacer::Pacer;
+use crate::runtime::safety::Trip;
+use crate::runtime::stats::LoopStats;
+use crate::runtime::tick::TickCore;
+use crate::session::Sample;
+use crossbeam_channel::{Receiver, Sender, TrySendError};
+use serde::Serialize;
+
+/// Commands to the control loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RuntimeCommand {
+    /// Change stage (bumpless).
+    SetStage(Stage),
+    /// Latch an emergency stop.
+    EmergencyStop,
+    /// Clear a latched trip.
+    Reset,
+    /// From now on a console must send heartbeats.
+    RequireHeartbeat,
+    /// A console heartbeat.
+    Heartbeat,
+    /// Set the mechanical stiffness, N/m.
+    SetMechStiffness(f64),
+    /// Set one stage's control stiffness along and across the path.
+    SetStageStiffness(Stage, DirectionalStiffness),
+    /// Set the command creation parameters (`v_max`, dead band, law, force filter).
+    SetCommandParams(CommandParams),
+    /// Pause the exercise: the target stops, the command holds still.
+    Pause,
+    /// Resume a paused exercise.
+    Resume,
+    /// End the loop.
+    Stop,
+}
+
+/// A parameter that can be edited while the loop runs (for events and the session record).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Param {
+    /// Mechanical stiffness, N/m.
+    MechStiffness,
+    /// A stage's control stiffness along the path, N/m.
+    MovementStiffness(Stage),
+    /// A stage's control stiffness across the path, N/m.
+    CrossStiffness(Stage),
+    /// Largest command speed, m/s.
+    VMax,
+    /// Force dead band, N.
+    DeadBand,
+}
+
+impl Param {
+    /// The name recorded in the session (`mech_stiffness_n_per_m`,
+    /// `active_assistive.movement_n_per_m`, `v_max_m_per_s`, `dead_band_n`, …).
+    #[must_use]
+    pub fn name(self) -> String {
+        match self {
+            Self::MechStiffness => "mech_stiffness_n_per_m".into(),
+            Self::MovementStiffness(s) => format!("{}.movement_n_per_m", s.name().replace('-', "_")),
+            Self::CrossStiffness(s) => format!("{}.cross_n_per_m", s.name().replace('-', "_")),
+            Self::VMax => "v_max_m_per_s".into(),
+            Self::DeadBand => "dead_band_n".into(),
+        }
+    }
+}
+
+/// What the loop reports besides samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LoopEvent {
+    /// A stage change was applied at this time.
+    StageChanged {
+        /// Loop time, s.
+        at_secs: f64,
+        /// Stage entered.
+        stage: Stage,
+    },
+    /// The supervisor tripped.
+    Tripped(Trip),
+    /// A trip was reset.
+    Reset {
+        /// Loop time, s.
+        at_secs: f64,
+    },
+    /// A parameter took a new value.
+    ParameterChanged {
+        /// Loop time, s.
+        at_secs: f64,
+        /// Which.
+        param: Param,
+        /// New value, SI units.
+        value: f64,
+    },
+    /// The exercise was paused.
+    Paused {
+        /// Loop time, s.
+        at_secs: f64,
+    },
+    /// The exercise was resumed.
+    Resumed {
+        /// Loop time, s.
+        at_secs: f64,
+    },
+}
+
+/// A telemetry message (one per tick, dropped when the consumer is behind).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Telemetry {
+    /// The tick's sample.
+    pub sample: Sample,
+    /// Lateness of the tick, s.
+    pub lateness_secs: f64,
+    /// The loop clock's reading at the tick (`Clock::now_secs`), s: a consumer holding a copy
+    /// of the clock measures its lag from it.
+    pub clock_secs: f64,
+    /// Control stiffness in force, N/m.
+    pub control_stiffness_n_per_m: Mat2,
+    /// Mechanical stiffness in force, N/m.
+    pub mech_stiffness_n_per_m: f64,
+    /// Blend of a stage change in progress (1 when none).
+    pub stage_blend: f64,
+    /// Whether the exercise is paused.
+    pub paused: bool,
+    /// The latched trip, if any.
+    pub trip: Option<Trip>,
+    /// Periods skipped after stalls so far.
+    pub missed_periods: u64,
+    /// Overruns so far.
+    pub overruns: u64,
+}
+
+/// Summary of a run of the loop.
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopReport {
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Period error percentiles and maximum, µs.
+    pub period_error_p50_us: f64,
+    /// 99th percentile, µs.
+    pub period_error_p99_us: f64,
+    /// 99.99th percentile, µs.
+    pub period_error_p9999_us: f64,
+    /// Maximum, µs.
+    pub period_error_max_us: f64,
+    /// Ticks that started later than the overrun threshold.
+    pub overruns: u64,
+    /// Periods skipped after stalls.
+    pub missed_periods: u64,
+    /// Telemetry messages dropped because the consumer was behind.
+    pub dropped_telemetry: u64,
+    /// Samples dropped because the recorder was behind.
+    pub dropped_samples: u64,
+    /// Link accounting of the device.
+    #[serde(skip)]
+    pub link: LinkStats,
+    /// The trip that is latched at the end, if any.
+    #[serde(skip)]
+    pub trip: Option<Trip>,
+}
+
+/// The channels the loop talks over (all bounded).
+#[derive(Debug)]
+pub struct LoopChannels {
+    /// Commands in.
+    pub commands: Receiver<RuntimeCommand>,
+    /// Telemetry out.
+    pub telemetry: Sender<Telemetry>,
+    /// Every tick's sample out (to the recorder).
+    pub samples: Option<Sender<Sample>>,
+    /// Events out (to the recorder).
+    pub events: Sender<LoopEvent>,
+}
+
+/// The control loop.
+#[derive(Debug)]
+pub struct ControlLoop<D: Device, C: Clock> {
+    core: TickCore<D>,
+    pacer: Pacer<C>,
+    stop_on_trip: bool,
+    max_ticks: Option<u64>,
+    channels: LoopChannels,
+    dropped_telemetry: u64,
+    dropped_samples: u64,
+}
+
+impl<D: Device, C: Clock> ControlLoop<D, C> {
+    /// A loop at `rate_hz` over `core`, timed by `clock`; ends after `max_ticks` ticks (if
+    /// given), on [`RuntimeCommand::Stop`], or — with `stop_on_trip` — after a trip.
+    pub fn new(
+        core: TickCore<D>,
+        clock: C,
+        timing: &crate::config::TimingConfig,
+        rate_hz: f64,
+        max_ticks: Option<u64>,
+        stop_on_trip: bool,
+        channels: LoopChannels,
+    ) -> Self {
+        Self {
+            core,
+            pacer: Pacer::new(clock, 1.0 / rate_hz, timing.spin_secs, timing.overrun_threshold_secs),
+            stop_on_trip,
+            max_ticks,
+            channels,
+            dropped_telemetry: 0,
+            dropped_samples: 0,
+        }
+    }
+
+    /// The timing statistics so far.
+    pub const fn stats(&self) -> &LoopStats {
+        self.pacer.stats()
+    }
+
+    /// Applies the pending commands; returns false on `Stop`.
+    fn drain_commands(&mut self, now: f64) -> bool {
+        while let Ok(cmd) = self.channels.commands.try_recv() {
+            match cmd {
+                RuntimeCommand::SetStage(stage) => {
+                    if stage != self.core.controller().stage() {
+                        self.core.set_stage(stage);
+                        let _ = self.channels.events.try_send(LoopEvent::StageChanged { at_secs: now, stage });
+                    }
+                }
+                RuntimeCommand::EmergencyStop => {
+                    let already = self.core.safety().tripped().is_some();
+                    let trip = self.core.safety_mut().emergency_stop(now);
+                    if !already {
+                        let _ = self.channels.events.try_send(LoopEvent::Tripped(trip));
+                    }
+                }
+                RuntimeCommand::Reset => {
+                    if self.core.safety().tripped().is_some() {
+                        self.core.reset(now);
+                        let _ = self.channels.events.try_send(LoopEvent::Reset { at_secs: now });
+                    }
+                }
+                RuntimeCommand::RequireHeartbeat => self.core.safety_mut().require_heartbeat(now),
+                RuntimeCommand::Heartbeat => self.core.safety_mut().heartbeat(now),
+                RuntimeCommand::SetMechStiffness(k) => {
+                    self.core.controller_mut().set_mech_stiffness(k);
+                    self.changed(now, Param::MechStiffness, k);
+                }
+                RuntimeCommand::SetStageStiffness(stage, s) => {
+                    self.core.controller_mut().set_stage_stiffness(stage, s);
+                    self.changed(now, Param::MovementStiffness(stage), s.movement_n_per_m);
+                    self.changed(now, Param::CrossStiffness(stage), s.cross_n_per_m);
+                }
+                RuntimeCommand::SetCommandParams(p) => {
+                    let old = *self.core.controller().command_params();
+                    self.core.controller_mut().set_command_params(p);
+                    if (old.v_max_m_per_s - p.v_max_m_per_s).abs() > 0.0 {
+                        self.changed(now, Param::VMax, p.v_max_m_per_s);
+                    }
+                    if (old.dead_band_n - p.dead_band_n).abs() > 0.0 {
+                        self.changed(now, Param::DeadBand, p.dead_band_n);
+                    }
+                }
+                RuntimeCommand::Pause | RuntimeCommand::Resume => {
+                    let pause = cmd == RuntimeCommand::Pause;
+                    if pause != self.core.controller().paused() {
+                        self.core.set_paused(pause);
+                        let e = if pause {
+                            LoopEvent::Paused { at_secs: now }
+                        } else {
+                            LoopEvent::Resumed { at_secs: now }
+                        };
+                        let _ = self.channels.events.try_send(e);
+                    }
+                }
+                RuntimeCommand::Stop => return false,
+            }
+        }
+        true
+    }
+
+    fn changed(&self, at_secs: f64, param: Param, value: f64) {
+        let _ = self.channels.events.try_send(LoopEvent::ParameterChanged { at_secs, param, value });
+    }
+
+    /// Runs until the end condition; returns the report. Nothing in a normal tick allocates.
+    pub fn run(self) -> (LoopReport, TickCore<D>) {
+        let (report, _, core) = self.run_with_stats();
+        (report, core)
+    }
+
+    /// [`ControlLoop::run`], also returning the full timing statistics.
+    pub fn run_with_stats(mut self) -> (LoopReport, LoopStats, TickCore<D>) {
+        // Deadlines count from the start of the run, not from construction.
+        self.pacer.restart();
+        // Ticks run: the pacer also counts the wake-up on which a Stop arrived.
+        let mut ran = 0_u64;
+        loop {
+            let (t, lateness) = self.pacer.wait();
+            if !self.drain_commands(t) {
+                break;
+            }
+            let outcome = self.core.tick(t, lateness);
+            ran += 1;
+            if let Some(trip) = outcome.new_trip {
+                let _ = self.channels.events.try_send(LoopEvent::Tripped(trip));
+            }
+            if let Some(tx) = &self.channels.samples
+                && tx.try_send(outcome.sample).is_err()
+            {
+                self.dropped_samples += 1;
+            }
+            let out = self.core.output();
+            let controller = self.core.controller();
+            let stats = self.pacer.stats();
+            let telemetry = Telemetry {
+                sample: outcome.sample,
+                lateness_secs: lateness,
+                clock_secs: self.pacer.clock_secs(),
+                control_stiffness_n_per_m: out.control_stiffness_n_per_m,
+                mech_stiffness_n_per_m: controller.mech_stiffness_n_per_m(),
+                stage_blend: out.stage_blend,
+                paused: controller.paused(),
+                trip: self.core.safety().tripped(),
+                missed_periods: stats.missed_periods,
+                overruns: stats.overruns,
+            };
+            match self.channels.telemetry.try_send(telemetry) {
+                Ok(()) | Err(TrySendError::Disconnected(_)) => {}
+                Err(TrySendError::Full(_)) => self.dropped_telemetry += 1,
+            }
+            if (self.stop_on_trip && self.core.safety().tripped().is_some())
+                || self.max_ticks.is_some_and(|m| self.pacer.stats().ticks >= m)
+            {
+                break;
+            }
+        }
+        let s = self.pacer.stats();
+        let report = LoopReport {
+            rate_hz: 1.0 / self.pacer.period_secs(),
+            ticks: ran,
+            period_error_p50_us: s.quantile_us(0.5),
+            period_error_p99_us: s.quantile_us(0.99),
+            period_error_p9999_us: s.quantile_us(0.9999),
+            period_error_max_us: s.max_error_secs * 1e6,
+            overruns: s.overruns,
+            missed_periods: s.missed_periods,
+            dropped_telemetry: self.dropped_telemetry,
+            dropped_samples: self.dropped_samples,
+            link: self.core.device().link_stats(),
+            trip: self.core.safety().tripped(),
+        };
+        (report, self.pacer.into_stats(), self.core)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{PatientConfig, Protocol, RobotConfig};
+    use crate::device::SimDevice;
+    use crate::runtime::clock::SimClock;
+    use crate::runtime::pacer::run_bare;
+    use crate::runtime::safety::TripCause;
+    use crate::session::SafetyState;
+    use crate::session::runner::SessionSetup;
+    use crossbeam_channel::bounded;
+
+    fn setup(robot: RobotConfig) -> SessionSetup {
+        SessionSetup {
+            robot,
+            protocol: Protocol::seed000(),
+            patient: PatientConfig::builtin("healthy").expect("patient"),
+            stage: Stage::ActiveAssistive,
+            duration_secs: 10.0,
+            seed: 2,
+            patient_pseudonym: "P-rt".into(),
+            faults: Vec::new(),
+        }
+    }
+
+    struct Ends {
+        commands: Sender<RuntimeCommand>,
+        telemetry: Receiver<Telemetry>,
+        samples: Receiver<Sample>,
+        events: Receiver<LoopEvent>,
+    }
+
+    fn make_loop(
+        robot: &RobotConfig,
+        core: TickCore<SimDevice>,
+        clock: SimClock,
+        max_ticks: u64,
+        stop_on_trip: bool,
+    ) -> (ControlLoop<SimDevice, SimClock>, Ends) {
+        let (ctx, crx) = bounded(16);
+        let (ttx, trx) = bounded(1);
+        let (stx, srx) = bounded(20_000);
+        let (etx, erx) = bounded(64);
+        let channels = LoopChannels { commands: crx, telemetry: ttx, samples: Some(stx), events: etx };
+        let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), stop_on_trip, channels);
+        (l, Ends { commands: ctx, telemetry: trx, samples: srx, events: erx })
+    }
+
+    #[test]
+    fn the_reported_ticks_are_the_samples_sent_when_a_stop_ends_the_run() {
+        // The Stop arrives on a wake-up that then runs no tick: it must not be counted.
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 1000, true);
+        ends.commands.send(RuntimeCommand::Stop).expect("send");
+        let (report, _) = l.run();
+        assert_eq!(report.ticks, 0);
+        assert_eq!(ends.samples.try_iter().count(), 0);
+    }
+
+    #[test]
+    fn a_stall_skips_its_periods_and_never_bursts() {
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        // A 45 ms stall at 0.5 s, like the ones these machines have.
+        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.5, 0.045)]), 1000, true);
+        let (report, _) = l.run();
+        assert_eq!(report.ticks, 1000);
+        assert_eq!(report.missed_periods, 45);
+        assert!(report.trip.is_none(), "{:?}", report.trip.map(|t| t.detail()));
+        assert!((report.period_error_max_us - 45_000.0).abs() < 1.0, "{}", report.period_error_max_us);
+        // No burst: consecutive samples are at least one period apart.
+        let times: Vec<f64> = ends.samples.try_iter().map(|s| s.t_secs).collect();
+        assert_eq!(times.len(), 1000);
+        assert!(times.windows(2).all(|w| w[1] - w[0] > 0.000_999), "ticks ran closer than a period");
+        let gap = times.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+        assert!((gap - 0.046).abs() < 1e-6, "the stall shows as one gap of 46 ms, got {gap}");
+        // Telemetry nobody read: all but one dropped, and the loop did not care.
+        assert_eq!(report.dropped_telemetry, 999);
+        assert_eq!(ends.telemetry.len(), 1);
+    }
+
+    #[test]
+    fn the_bare_loop_is_paced_like_the_control_loop() {
+        let stalls = vec![(0.2, 0.0035), (0.6, 0.045)];
+        let bare = run_bare(SimClock::with_stalls(stalls.clone()), 0.001, 0.0002, 1000);
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, _ends) = make_loop(&robot, core, SimClock::with_stalls(stalls), 1000, true);
+        let control = l.run().0;
+        assert_eq!(bare.ticks, 1000);
+        assert_eq!(bare.missed_periods, 3 + 45);
+        assert_eq!((control.ticks, control.missed_periods), (bare.ticks, bare.missed_periods));
+        assert!((bare.max_error_secs * 1e6 - control.period_error_max_us).abs() < 1e-6);
+        let mut merged = bare.clone();
+        merged.merge(&bare);
+        assert_eq!((merged.ticks, merged.missed_periods), (2000, 96));
+        assert!((merged.quantile_us(0.5) - bare.quantile_us(0.5)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_stall_beyond_the_bound_trips_and_names_the_stall() {
+        let robot: RobotConfig = RobotConfig::from_ron(
+            crate::config::SIMULATOR_ROBOT_RON
+                .replace("overrun_bound_secs: 0.25,", "overrun_bound_secs: 0.002,")
+                .as_str(),
+        )
+        .expect("robot");
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.3, 0.005)]), 1000, true);
+        let (report, _) = l.run();
+        let trip = report.trip.expect("trip");
+        assert_eq!(trip.cause, TripCause::DeadlineOverrun);
+        assert!((trip.value - 0.005).abs() < 1e-9, "{}", trip.value);
+        assert!(trip.detail().contains("5.0 ms late"), "{}", trip.detail());
+        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause == TripCause::DeadlineOverrun));
+        assert!(report.ticks < 400, "the session ended at the trip");
+    }
+
+    #[test]
+    fn emergency_stop_acts_within_one_tick_and_latches_until_reset() {
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 100, false);
+        ends.commands.send(RuntimeCommand::EmergencyStop).expect("send");
+        let (_, core) = l.run();
+        let samples: Vec<Sample> = ends.samples.try_iter().collect();
+        assert!(samples.iter().all(|s| s.safety == SafetyState::Tripped), "tripped from the first tick on");
+        assert!(
+            matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause == TripCause::EmergencyStop && t.at_secs == 0.0)
+        );
+        // The valves were commanded to the safe pressure in that first tick and after.
+        let safe = robot.safety.safe_pressure_pa;
+        assert!(samples.last().expect("sample").pressures_pa.iter().all(|p| (p - safe).abs() < 5_000.0));
+        // Still latched in a new run until a reset comes.
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, false);
+        let (report, core) = l.run();
+        assert!(report.trip.is_some());
+        assert!(ends.samples.try_iter().all(|s| s.safety == SafetyState::Tripped));
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, false);
+        ends.commands.send(RuntimeCommand::Reset).expect("send");
+        let (report, _) = l.run();
+        assert!(report.trip.is_none());
+        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Reset { .. })));
+    }
+
+    /// A passive session tripped by the emergency stop at 1 s, held tripped for 3 s (the
+    /// target moves on, the vented arm rests where it is), then reset: the largest handle
+    /// force and tip speed in the 2 s after the reset, and any new trip. `bumpless` uses the
+    /// core's reset; otherwise only the supervisor's latch is cleared (as before).
+    fn after_reset(bumpless: bool) -> (f64, f64, Option<Trip>) {
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot);
+        s.stage = Stage::Passive;
+        let mut core = s.sim_core().expect("core");
+        let dt = 0.001;
+        let (mut force, mut speed, mut trip) = (0.0_f64, 0.0_f64, None);
+        for k in 0..6000_u32 {
+            let now = f64::from(k) * dt;
+            if k == 1000 {
+                core.safety_mut().emergency_stop(now);
+            }
+            if k == 4000 {
+                if bumpless {
+                    core.reset(now);
+                } else {
+                    core.safety_mut().reset(now);
+                }
+            }
+            let out = core.tick(now, 0.0);
+            if k >= 4000 {
+                force = force.max(out.sample.force_n.norm());
+                speed = speed.max(out.sample.tip_velocity_m_per_s.norm());
+                trip = trip.or(out.new_trip);
+            }
+        }
+        (force, speed, trip)
+    }
+
+    #[test]
+    fn while_tripped_the_samples_follow_the_measured_arm() {
+        // The controller does not run while tripped, but the patient still moves the vented
+        // arm: the recorded tip is that of the measured joints, not the controller's last one.
+        let robot = RobotConfig::simulator_default();
+        let mut core = setup(robot.clone()).sim_core().expect("core");
+        let mut tips = Vec::new();
+        for k in 0..3000_u32 {
+            let now = f64::from(k) * 0.001;
+            if k == 1000 {
+                core.safety_mut().emergency_stop(now);
+            }
+            let s = core.tick(now, 0.0).sample;
+            if k > 1000 {
+                assert_eq!(s.safety, SafetyState::Tripped);
+                assert!((s.tip_m - robot.arm.forward(s.joints)).norm() < 1e-12);
+                tips.push(s.tip_m);
+            }
+        }
+        let moved = (tips[tips.len() - 1] - tips[0]).norm();
+        assert!(moved > 0.001, "the arm moved {moved} m while tripped");
+    }
+
+    #[test]
+    fn a_reset_restarts_the_control_bumplessly_from_where_the_arm_is() {
+        let (force, speed, trip) = after_reset(true);
+        assert!(trip.is_none(), "{:?}", trip.map(|t| t.detail()));
+        // Passive takes the arm back onto the target over the 1 s ramp: measured 0.9 N and
+        // 0.02 m/s at most.
+        assert!(force < 3.0 && speed < 0.05, "force {force:.1} N, speed {speed:.3} m/s");
+        // Clearing only the latch restarted from the state before the trip: measured 5.8 N
+        // and a 1.15 m/s velocity spike (the stale last tip), which the damping acts on.
+        let (old_force, old_speed, _) = after_reset(false);
+        assert!(old_force > 3.0 && old_speed > 0.5, "{old_force} N, {old_speed} m/s");
+    }
+
+    #[test]
+    fn a_console_that_stops_sending_heartbeats_trips_the_loop() {
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 3000, true);
+        // The console attaches and sends one heartbeat, then falls silent.
+        ends.commands.send(RuntimeCommand::RequireHeartbeat).expect("send");
+        ends.commands.send(RuntimeCommand::Heartbeat).expect("send");
+        let (report, _) = l.run();
+        let trip = report.trip.expect("trip");
+        assert_eq!(trip.cause, TripCause::HeartbeatLost);
+        // The first tick past the timeout (1 s in the simulator config), not later.
+        let timeout = robot.timing.heartbeat_timeout_secs;
+        assert!(trip.at_secs > timeout && trip.at_secs <= timeout + 0.0011, "{}", trip.at_secs);
+        assert!(trip.detail().contains("no heartbeat from the console"), "{}", trip.detail());
+    }
+
+    #[test]
+    fn a_stage_change_in_the_loop_instructs_the_virtual_patient() {
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot.clone());
+        s.stage = Stage::Passive;
+        let core = s.sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 10, true);
+        ends.commands.send(RuntimeCommand::SetStage(Stage::Active)).expect("send");
+        let (_, core) = l.run();
+        let focus = s.patient.focus.get(Stage::Active);
+        let expected =
+            crate::model::math::Mat2::oriented(s.protocol.trajectory.direction_rad, focus.movement, focus.cross);
+        let got = core.device().simulator().patient().effort();
+        assert!((got - expected).to_rows().iter().flatten().all(|v| v.abs() < 1e-12), "{got:?} vs {expected:?}");
+    }
+
+    #[test]
+    fn pause_holds_the_command_and_resume_carries_on() {
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot.clone());
+        s.stage = Stage::Passive;
+        let core = s.sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 2000, true);
+        ends.commands.send(RuntimeCommand::Pause).expect("send");
+        let (_, core) = l.run();
+        let held: Vec<Sample> = ends.samples.try_iter().collect();
+        // Paused from the first tick: the target and the command stand still for 2 s.
+        let (first, last) = (held[1], held[held.len() - 1]);
+        assert!((last.target_m - first.target_m).norm() < 1e-12, "{:?} {:?}", first.target_m, last.target_m);
+        assert!((last.command_m - first.command_m).norm() < 1e-12);
+        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Paused { at_secs }) if at_secs == 0.0));
+        // Resumed: the target moves again from where it stopped (no jump).
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 500, true);
+        ends.commands.send(RuntimeCommand::Resume).expect("send");
+        let _ = l.run();
+        let resumed: Vec<Sample> = ends.samples.try_iter().collect();
+        assert!((resumed[0].target_m - last.target_m).norm() < 1e-5, "no jump on resume");
+        assert!((resumed[499].target_m - last.target_m).norm() > 1e-4, "moving again");
+    }
+}
