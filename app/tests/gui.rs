@@ -106,7 +106,7 @@ fn the_emergency_stop_latches_and_start_is_refused_until_reset() {
     h.key_press(egui::Key::Space);
     h.step();
     step_until(&mut h, "the trip in the loop", |a| {
-        a.telemetry().is_some_and(|t| t.trip.is_some_and(|t| t.cause == TripCause::EmergencyStop))
+        a.telemetry().is_some_and(|t| t.trip.is_some_and(|t| t.cause() == TripCause::EmergencyStop))
     });
     assert!(h.state().is_latched());
     h.get_by_label("Stop").click();

@@ -95,7 +95,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
             "out": a.out.display().to_string(),
             "from": a.file.display().to_string(),
             "ticks": ticks,
-            "trips": trip.iter().map(|t| serde_json::json!({"cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail()})).collect::<Vec<_>>(),
+            "trips": trip.iter().map(|t| serde_json::json!({"cause": t.cause().name(), "at_secs": t.at_secs, "detail": t.detail()})).collect::<Vec<_>>(),
         }));
     } else {
         println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), a.out.display());

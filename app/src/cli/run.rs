@@ -222,7 +222,7 @@ fn end_events(
     }
     let end_time = report.ticks as f64 / report.rate_hz;
     let reason = match (report.trip, interrupted) {
-        (Some(t), _) => format!("safety trip: {}", t.cause.name()),
+        (Some(t), _) => format!("safety trip: {}", t.cause().name()),
         (None, true) => "interrupted".into(),
         (None, false) => "duration reached".into(),
     };
@@ -234,7 +234,7 @@ fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priori
     let trips: Vec<_> = report
         .trip
         .iter()
-        .map(|t| serde_json::json!({"cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail()}))
+        .map(|t| serde_json::json!({"cause": t.cause().name(), "at_secs": t.at_secs, "detail": t.detail()}))
         .collect();
     let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
@@ -280,7 +280,7 @@ fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priori
             a.out.display()
         );
         if let Some(t) = report.trip {
-            println!("safety trip {} at {:.3} s: {}", t.cause, t.at_secs, t.detail());
+            println!("safety trip {} at {:.3} s: {}", t.cause(), t.at_secs, t.detail());
         }
     }
 }

@@ -126,7 +126,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             "real_time_factor": sim_secs / wall.max(1e-9),
             "interrupted": interrupted.load(Ordering::Relaxed),
             "trips": trip.iter().map(|t| serde_json::json!({
-                "cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail(),
+                "cause": t.cause().name(), "at_secs": t.at_secs, "detail": t.detail(),
             })).collect::<Vec<_>>(),
         }));
     } else {
@@ -137,7 +137,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             sim_secs / wall.max(1e-9)
         );
         if let Some(t) = trip {
-            println!("safety trip {} at {:.3} s: {} — the session ended there", t.cause, t.at_secs, t.detail());
+            println!("safety trip {} at {:.3} s: {} — the session ended there", t.cause(), t.at_secs, t.detail());
         }
         if interrupted.load(Ordering::Relaxed) {
             println!("interrupted: the session was saved up to {sim_secs:.3} s");

@@ -290,7 +290,7 @@ impl TherapistApp {
         match *e {
             LoopEvent::Tripped(t) => {
                 self.latched = Some(t);
-                self.notice = Some(Notice::Error(format!("{}: {}", t.cause.plain_words(), t.detail())));
+                self.notice = Some(Notice::Error(format!("{}: {}", t.cause().plain_words(), t.detail())));
             }
             LoopEvent::Reset { .. } => self.latched = None,
             LoopEvent::StageChanged { .. }

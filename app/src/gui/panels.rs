@@ -265,7 +265,10 @@ impl TherapistApp {
     fn safety_ui(&mut self, ui: &mut egui::Ui) {
         if let Some(t) = self.latched {
             ui.label(
-                RichText::new(format!("STOPPED: {}", t.cause.plain_words())).size(18.0).strong().color(theme::STOP_RED),
+                RichText::new(format!("STOPPED: {}", t.cause().plain_words()))
+                    .size(18.0)
+                    .strong()
+                    .color(theme::STOP_RED),
             );
             ui.label(t.detail());
         } else if self.estop_idle {

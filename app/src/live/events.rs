@@ -39,9 +39,10 @@ impl EventLog {
                 self.stage = stage;
                 Event { t_secs: at_secs, kind }
             }
-            LoopEvent::Tripped(t) => {
-                Event { t_secs: t.at_secs, kind: EventKind::Trip { cause: t.cause.name().into(), detail: t.detail() } }
-            }
+            LoopEvent::Tripped(t) => Event {
+                t_secs: t.at_secs,
+                kind: EventKind::Trip { cause: t.cause().name().into(), detail: t.detail() },
+            },
             LoopEvent::Reset { at_secs } => note(at_secs, "trip reset"),
             LoopEvent::Paused { at_secs } => note(at_secs, "paused"),
             LoopEvent::Resumed { at_secs } => note(at_secs, "resumed"),

@@ -272,7 +272,7 @@ impl LiveSession {
             self.log.push(&e);
         }
         let reason = match report.trip {
-            Some(t) if reason == "duration reached" => format!("safety trip: {}", t.cause.name()),
+            Some(t) if reason == "duration reached" => format!("safety trip: {}", t.cause().name()),
             _ => reason.to_owned(),
         };
         let samples = file.samples();

@@ -371,7 +371,7 @@ mod tests {
     use crate::device::SimDevice;
     use crate::runtime::clock::SimClock;
     use crate::runtime::pacer::run_bare;
-    use crate::runtime::safety::TripCause;
+    use crate::runtime::safety::{TripCause, TripKind};
     use crate::session::SafetyState;
     use crate::session::runner::SessionSetup;
     use crossbeam_channel::bounded;
@@ -476,10 +476,11 @@ mod tests {
         let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.3, 0.005)]), 1000, true);
         let (report, _) = l.run();
         let trip = report.trip.expect("trip");
-        assert_eq!(trip.cause, TripCause::DeadlineOverrun);
-        assert!((trip.value - 0.005).abs() < 1e-9, "{}", trip.value);
+        assert_eq!(trip.cause(), TripCause::DeadlineOverrun);
+        let TripKind::DeadlineOverrun { lateness_secs, .. } = trip.kind else { panic!("{trip:?}") };
+        assert!((lateness_secs - 0.005).abs() < 1e-9, "{lateness_secs}");
         assert!(trip.detail().contains("5.0 ms late"), "{}", trip.detail());
-        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause == TripCause::DeadlineOverrun));
+        assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause() == TripCause::DeadlineOverrun));
         assert!(report.ticks < 400, "the session ended at the trip");
     }
 
@@ -493,7 +494,7 @@ mod tests {
         let samples: Vec<Sample> = ends.samples.try_iter().collect();
         assert!(samples.iter().all(|s| s.safety == SafetyState::Tripped), "tripped from the first tick on");
         assert!(
-            matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause == TripCause::EmergencyStop && t.at_secs == 0.0)
+            matches!(ends.events.try_recv(), Ok(LoopEvent::Tripped(t)) if t.cause() == TripCause::EmergencyStop && t.at_secs == 0.0)
         );
         // The valves were commanded to the safe pressure in that first tick and after.
         let safe = robot.safety.safe_pressure_pa;
@@ -589,7 +590,7 @@ mod tests {
         ends.commands.send(RuntimeCommand::Heartbeat).expect("send");
         let (report, _) = l.run();
         let trip = report.trip.expect("trip");
-        assert_eq!(trip.cause, TripCause::HeartbeatLost);
+        assert_eq!(trip.cause(), TripCause::HeartbeatLost);
         // The first tick past the timeout (1 s in the simulator config), not later.
         let timeout = robot.timing.heartbeat_timeout_secs;
         assert!(trip.at_secs > timeout && trip.at_secs <= timeout + 0.0011, "{}", trip.at_secs);

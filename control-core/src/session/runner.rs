@@ -298,7 +298,7 @@ impl HeadlessRunner {
             self.trip = Some(trip);
             self.events.push(Event {
                 t_secs: trip.at_secs,
-                kind: EventKind::Trip { cause: trip.cause.name().into(), detail: trip.detail() },
+                kind: EventKind::Trip { cause: trip.cause().name().into(), detail: trip.detail() },
             });
         }
         Some(outcome.sample)
@@ -328,7 +328,7 @@ impl HeadlessRunner {
     #[must_use]
     pub fn finish(mut self) -> Vec<Event> {
         let reason = match self.trip {
-            Some(t) => format!("safety trip: {}", t.cause.name()),
+            Some(t) => format!("safety trip: {}", t.cause().name()),
             None if self.tick >= self.total_ticks => "duration reached".into(),
             None => "stopped".into(),
         };
