@@ -30,7 +30,7 @@
 //! before ([`DeviceFrame::command_range_pa`]), so a command that arrives late (a loaded PC or
 //! network) is not mistaken for a valve that does not follow.
 
-use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, LinkStats};
+use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, LinkStats, Transition};
 use crate::model::kinematics::JointAngles;
 use crate::model::math::Vec2;
 use std::net::{SocketAddr, UdpSocket};
@@ -322,8 +322,8 @@ impl Device for UdpDevice {
     fn state(&self) -> LifecycleState {
         self.state
     }
-    fn state_mut(&mut self) -> &mut LifecycleState {
-        &mut self.state
+    fn enter(&mut self, transition: Transition) {
+        self.state = transition.to();
     }
     fn on_deactivate(&mut self) -> Result<(), DeviceError> {
         self.send(Message::Command { pressures_pa: [0.0; 6], active: false })

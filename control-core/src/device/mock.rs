@@ -1,6 +1,6 @@
 //! A device for tests: commands copied to states (after `ros2_control`'s mock hardware).
 
-use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState};
+use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, Transition};
 use crate::model::kinematics::JointAngles;
 
 /// A device for tests: whatever is written shows up as the measured pressures, the joints
@@ -39,8 +39,8 @@ impl Device for MockDevice {
     fn state(&self) -> LifecycleState {
         self.state
     }
-    fn state_mut(&mut self) -> &mut LifecycleState {
-        &mut self.state
+    fn enter(&mut self, transition: Transition) {
+        self.state = transition.to();
     }
     fn read(&mut self, now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {
         if !self.delivering {

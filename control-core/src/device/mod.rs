@@ -14,6 +14,7 @@ use crate::config::RobotConfig;
 use crate::model::kinematics::JointAngles;
 use crate::model::math::Vec2;
 use serde::{Deserialize, Serialize};
+use std::fmt;
 
 /// Where a device is in its lifecycle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -24,6 +25,56 @@ pub enum LifecycleState {
     Inactive,
     /// Active: valves follow the commands.
     Active,
+}
+
+/// A step of the lifecycle: what a caller asks of a device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum LifecycleAction {
+    /// Load the robot config (limits, watchdog): `Unconfigured`/`Inactive` → `Inactive`.
+    Configure,
+    /// Open the valves to the commands: `Inactive` → `Active`.
+    Activate,
+    /// Close the valves to the commands (safe pressures): `Active` → `Inactive`.
+    Deactivate,
+}
+
+impl LifecycleAction {
+    /// The action's name (`configure`).
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Configure => "configure",
+            Self::Activate => "activate",
+            Self::Deactivate => "deactivate",
+        }
+    }
+}
+
+impl fmt::Display for LifecycleAction {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A lifecycle transition that was checked against the table of [`transition`]. Only the
+/// lifecycle methods of [`Device`] make one and hand it to [`Device::enter`]: no caller can
+/// move a device to a state without going through them.
+#[derive(Debug, PartialEq, Eq)]
+pub struct Transition {
+    to: LifecycleState,
+}
+
+impl Transition {
+    /// Checks `action` from `state`.
+    fn checked(state: LifecycleState, action: LifecycleAction) -> Result<Self, DeviceError> {
+        transition(state, action).map(|to| Self { to })
+    }
+
+    /// The state the transition leads to.
+    #[must_use]
+    pub const fn to(&self) -> LifecycleState {
+        self.to
+    }
 }
 
 /// One frame of measurements from a device.
@@ -63,7 +114,7 @@ pub enum DeviceError {
     #[error("cannot {action} a device that is {state:?}")]
     Lifecycle {
         /// What was asked.
-        action: &'static str,
+        action: LifecycleAction,
         /// Where the device was.
         state: LifecycleState,
     },
@@ -81,15 +132,15 @@ pub trait Device {
     fn name(&self) -> String;
     /// Present lifecycle state.
     fn state(&self) -> LifecycleState;
-    /// The lifecycle state, for the default transitions below.
-    fn state_mut(&mut self) -> &mut LifecycleState;
+    /// Takes the state of a checked transition (the backend stores `transition.to()`). Only
+    /// the lifecycle methods below call it: nothing else can make a [`Transition`].
+    fn enter(&mut self, transition: Transition);
     /// Loads the robot config into the device (limits, watchdog) — no motion.
     ///
     /// # Errors
     /// When the device refuses the config or is not `Unconfigured`/`Inactive`.
     fn configure(&mut self, _robot: &RobotConfig) -> Result<(), DeviceError> {
-        let s = self.state_mut();
-        *s = transition(*s, "configure")?;
+        self.enter(Transition::checked(self.state(), LifecycleAction::Configure)?);
         Ok(())
     }
     /// Opens the valves to the commands.
@@ -97,8 +148,7 @@ pub trait Device {
     /// # Errors
     /// When not configured.
     fn activate(&mut self) -> Result<(), DeviceError> {
-        let s = self.state_mut();
-        *s = transition(*s, "activate")?;
+        self.enter(Transition::checked(self.state(), LifecycleAction::Activate)?);
         Ok(())
     }
     /// Closes the valves to the commands (safe pressures), then runs [`Device::on_deactivate`].
@@ -106,8 +156,7 @@ pub trait Device {
     /// # Errors
     /// When not active, or what `on_deactivate` returns.
     fn deactivate(&mut self) -> Result<(), DeviceError> {
-        let s = self.state_mut();
-        *s = transition(*s, "deactivate")?;
+        self.enter(Transition::checked(self.state(), LifecycleAction::Deactivate)?);
         self.on_deactivate()
     }
     /// What the backend does when it is deactivated (nothing by default).
@@ -143,11 +192,11 @@ pub trait Device {
 ///
 /// # Errors
 /// [`DeviceError::Lifecycle`] when `action` is not allowed from `state`.
-pub const fn transition(state: LifecycleState, action: &'static str) -> Result<LifecycleState, DeviceError> {
-    match (action.as_bytes(), state) {
-        (b"configure", LifecycleState::Unconfigured | LifecycleState::Inactive)
-        | (b"deactivate", LifecycleState::Active) => Ok(LifecycleState::Inactive),
-        (b"activate", LifecycleState::Inactive) => Ok(LifecycleState::Active),
+pub const fn transition(state: LifecycleState, action: LifecycleAction) -> Result<LifecycleState, DeviceError> {
+    match (action, state) {
+        (LifecycleAction::Configure, LifecycleState::Unconfigured | LifecycleState::Inactive)
+        | (LifecycleAction::Deactivate, LifecycleState::Active) => Ok(LifecycleState::Inactive),
+        (LifecycleAction::Activate, LifecycleState::Inactive) => Ok(LifecycleState::Active),
         _ => Err(DeviceError::Lifecycle { action, state }),
     }
 }
@@ -163,6 +212,10 @@ mod tests {
         let mut d = MockDevice::new(JointAngles::new(0.0, 1.5));
         assert_eq!(d.write(&[0.0; 6], 0.0), Err(DeviceError::NotActive));
         assert!(d.activate().is_err(), "activate before configure");
+        assert_eq!(
+            d.activate().expect_err("unconfigured").to_string(),
+            "cannot activate a device that is Unconfigured"
+        );
         d.configure(&robot).expect("configure");
         assert_eq!(d.write(&[1.0; 6], 0.0), Err(DeviceError::NotActive), "no motion while inactive");
         d.activate().expect("activate");

@@ -1,7 +1,7 @@
 //! The simulator as a device, with fault injection (SPEC §5, issue 3).
 
 use crate::config::RobotConfig;
-use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState};
+use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, Transition};
 use crate::model::kinematics::JointAngles;
 use crate::model::math::Vec2;
 use crate::sim::Simulator;
@@ -145,8 +145,8 @@ impl Device for SimDevice {
         self.state
     }
 
-    fn state_mut(&mut self) -> &mut LifecycleState {
-        &mut self.state
+    fn enter(&mut self, transition: Transition) {
+        self.state = transition.to();
     }
 
     fn on_deactivate(&mut self) -> Result<(), DeviceError> {
