@@ -65,7 +65,7 @@ fn the_control_tick_does_not_allocate() {
     device.activate().expect("activate");
     let controller = Controller::new(&robot, &protocol, Stage::ActiveAssistive);
     let dt = 1.0 / robot.rate_hz;
-    let mut core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), dt);
+    let mut core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), dt).with_virtual_patient();
     for i in 0..100_u32 {
         core.tick(f64::from(i) * dt, 0.0);
     }
@@ -97,7 +97,7 @@ fn tripping_does_not_allocate_either() {
     device.activate().expect("activate");
     let dt = 1.0 / robot.rate_hz;
     let controller = Controller::new(&robot, &protocol, Stage::Passive);
-    let mut core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), dt);
+    let mut core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), dt).with_virtual_patient();
     core.tick(0.0, 0.0);
     let before = allocations();
     let mut trips = 0;

@@ -8,7 +8,9 @@ pub mod mock;
 pub mod sim_device;
 
 pub use mock::MockDevice;
-pub use sim_device::{FORCE_SPIKE_SECS, Fault, FaultKind, STUCK_VALVE_INDEX, SimDevice};
+pub use sim_device::{
+    FORCE_SPIKE_SECS, Fault, FaultKind, PatientCue, STUCK_VALVE_INDEX, SimDevice, VirtualPatientControl,
+};
 
 use crate::config::RobotConfig;
 use crate::model::kinematics::JointAngles;
@@ -176,12 +178,6 @@ pub trait Device {
     /// # Errors
     /// [`DeviceError::NotActive`] unless active; link failures.
     fn write(&mut self, pressures_pa: &[f64; 6], now_secs: f64) -> Result<(), DeviceError>;
-    /// The exercise was paused or resumed (the simulator stops its patient's target; a real
-    /// robot has nothing to do).
-    fn set_paused(&mut self, _paused: bool) {}
-    /// The therapist changed the stage (the simulator tells its virtual patient, as a
-    /// therapist tells a real one; a real robot has nothing to do).
-    fn stage_changed(&mut self, _stage: crate::control::stage::Stage) {}
     /// Link accounting (zero for in-process devices).
     fn link_stats(&self) -> LinkStats {
         LinkStats::default()

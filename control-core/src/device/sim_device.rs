@@ -1,6 +1,7 @@
 //! The simulator as a device, with fault injection (SPEC §5, issue 3).
 
 use crate::config::RobotConfig;
+use crate::control::stage::Stage;
 use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, Transition};
 use crate::model::kinematics::JointAngles;
 use crate::model::math::Vec2;
@@ -136,6 +137,34 @@ impl SimDevice {
     }
 }
 
+/// What the therapist tells the patient during a session: the stage changed, or the exercise
+/// was paused or resumed. A real patient hears it from the therapist and a real robot has no
+/// part in it, so it is not part of [`Device`]; the simulator's virtual patient hears it
+/// through [`VirtualPatientControl`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PatientCue {
+    /// The therapist changed the stage.
+    Stage(Stage),
+    /// The exercise was paused (`true`: the target stops) or resumed (`false`).
+    Paused(bool),
+}
+
+/// A device with a virtual patient behind it, who is told what a therapist would tell a real
+/// one.
+pub trait VirtualPatientControl {
+    /// Tells the virtual patient `cue`.
+    fn tell_patient(&mut self, cue: PatientCue);
+}
+
+impl VirtualPatientControl for SimDevice {
+    fn tell_patient(&mut self, cue: PatientCue) {
+        match cue {
+            PatientCue::Stage(stage) => self.sim.instruct_patient(stage),
+            PatientCue::Paused(paused) => self.sim.set_target_paused(paused),
+        }
+    }
+}
+
 impl Device for SimDevice {
     fn name(&self) -> String {
         "simulator".into()
@@ -152,14 +181,6 @@ impl Device for SimDevice {
     fn on_deactivate(&mut self) -> Result<(), DeviceError> {
         self.sim.write([self.safe_pressure_pa; 6]);
         Ok(())
-    }
-
-    fn set_paused(&mut self, paused: bool) {
-        self.sim.set_target_paused(paused);
-    }
-
-    fn stage_changed(&mut self, stage: crate::control::stage::Stage) {
-        self.sim.instruct_patient(stage);
     }
 
     fn read(&mut self, _now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {

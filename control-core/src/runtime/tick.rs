@@ -4,7 +4,7 @@
 
 use crate::control::controller::{ControlInput, ControlOutput, Controller};
 use crate::control::stage::Stage;
-use crate::device::{Device, DeviceFrame};
+use crate::device::{Device, DeviceFrame, PatientCue, VirtualPatientControl};
 use crate::model::math::Vec2;
 use crate::runtime::safety::{Motion, SafetySupervisor, Trip};
 use crate::session::{SafetyState, Sample};
@@ -32,10 +32,14 @@ pub struct TickCore<D: Device> {
     /// The tip of the last sample and its time, for the velocity of ticks the controller skips.
     last_sample_tip: Option<(Vec2, f64)>,
     device_errors: u64,
+    /// How stage changes and pauses reach a virtual patient behind the device (the
+    /// simulator's), if there is one: a hook beside the device, not part of [`Device`].
+    patient: Option<fn(&mut D, PatientCue)>,
 }
 
 impl<D: Device> TickCore<D> {
-    /// Steps `device` with `controller` under `safety`, every `dt_secs`.
+    /// Steps `device` with `controller` under `safety`, every `dt_secs`. A device with a
+    /// virtual patient is told nothing unless [`TickCore::with_virtual_patient`] is called.
     pub fn new(device: D, controller: Controller, safety: SafetySupervisor, dt_secs: f64) -> Self {
         Self {
             device,
@@ -46,6 +50,7 @@ impl<D: Device> TickCore<D> {
             last_frame: DeviceFrame::default(),
             last_sample_tip: None,
             device_errors: 0,
+            patient: None,
         }
     }
 
@@ -107,13 +112,19 @@ impl<D: Device> TickCore<D> {
     /// (also the simulator's, for its virtual patient). The supervisor keeps watching.
     pub fn set_paused(&mut self, paused: bool) {
         self.controller.set_paused(paused);
-        self.device.set_paused(paused);
+        self.tell_patient(PatientCue::Paused(paused));
     }
 
     /// Changes stage (bumpless).
     pub fn set_stage(&mut self, stage: Stage) {
         self.controller.set_stage(stage);
-        self.device.stage_changed(stage);
+        self.tell_patient(PatientCue::Stage(stage));
+    }
+
+    fn tell_patient(&mut self, cue: PatientCue) {
+        if let Some(tell) = self.patient {
+            tell(&mut self.device, cue);
+        }
     }
 
     /// One tick at loop time `now_secs`, `lateness_secs` after its deadline.
@@ -180,5 +191,16 @@ impl<D: Device> TickCore<D> {
             alpha: 0.0,
         };
         TickOutcome { sample, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+    }
+}
+
+impl<D: Device + VirtualPatientControl> TickCore<D> {
+    /// The core that also tells the device's virtual patient (the simulator's) the stage
+    /// changes and pauses, as a therapist tells a real patient.
+    #[must_use]
+    pub fn with_virtual_patient(mut self) -> Self {
+        let tell: fn(&mut D, PatientCue) = D::tell_patient;
+        self.patient = Some(tell);
+        self
     }
 }

@@ -61,7 +61,7 @@ impl SessionSetup {
         let mut device = SimDevice::new(sim, robot, self.faults.clone());
         // The simulator's lifecycle cannot fail from a fresh device.
         let _ = device.configure(robot).and_then(|()| device.activate());
-        Ok(TickCore::new(device, controller, SafetySupervisor::new(robot, 0.0), dt_secs))
+        Ok(TickCore::new(device, controller, SafetySupervisor::new(robot, 0.0), dt_secs).with_virtual_patient())
     }
 
     /// The header of a session with this setup.
