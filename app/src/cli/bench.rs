@@ -9,7 +9,8 @@ use clap::{Args, Subcommand};
 use control_core::config::{PatientConfig, Protocol};
 use control_core::control::stage::Stage;
 use control_core::runtime::{
-    ControlLoop, LoopChannels, LoopStats, MonotonicClock, Priority, request_realtime_priority, run_bare,
+    ControlLoop, LoopChannels, LoopSettings, LoopStats, MonotonicClock, OnTrip, Priority, request_realtime_priority,
+    run_bare,
 };
 use control_core::session::runner::SessionSetup;
 use crossbeam_channel::bounded;
@@ -288,7 +289,9 @@ fn control_round(setup: &SessionSetup, ticks: u64) -> LoopStats {
     let (events, _ev_rx) = bounded(64);
     let channels = LoopChannels { commands, telemetry, samples: None, events };
     let robot = &setup.robot;
-    let l = ControlLoop::new(core, MonotonicClock::new(), &robot.timing, robot.rate_hz, Some(ticks), false, channels);
+    let settings =
+        LoopSettings { max_ticks: Some(ticks), on_trip: OnTrip::KeepRunning, ..LoopSettings::for_robot(robot) };
+    let l = ControlLoop::new(core, MonotonicClock::new(), settings, channels);
     l.run_with_stats().1
 }
 

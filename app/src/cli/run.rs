@@ -12,7 +12,8 @@ use control_core::device::{Device, Fault};
 use control_core::runtime::safety::SafetySupervisor;
 use control_core::runtime::tick::TickCore;
 use control_core::runtime::{
-    ControlLoop, LoopChannels, LoopEvent, MonotonicClock, Priority, RuntimeCommand, request_realtime_priority,
+    ControlLoop, LoopChannels, LoopEvent, LoopSettings, MonotonicClock, OnTrip, Priority, RuntimeCommand,
+    request_realtime_priority,
 };
 use control_core::session::Sample;
 use control_core::session::SessionHeader;
@@ -148,8 +149,9 @@ fn drive<D: Device + Send + 'static>(
     let (event_tx, event_rx) = bounded::<LoopEvent>(1024);
     let channels = LoopChannels { commands: cmd_rx, telemetry: tel_tx, samples: Some(sample_tx), events: event_tx };
     let max_ticks = (a.duration * robot.rate_hz).round() as u64;
-    let control_loop =
-        ControlLoop::new(core, MonotonicClock::new(), &robot.timing, robot.rate_hz, Some(max_ticks), true, channels);
+    let settings =
+        LoopSettings { max_ticks: Some(max_ticks), on_trip: OnTrip::EndRun, ..LoopSettings::for_robot(robot) };
+    let control_loop = ControlLoop::new(core, MonotonicClock::new(), settings, channels);
     let control = std::thread::Builder::new()
         .name("tonus-control".into())
         .spawn(move || {

@@ -15,8 +15,8 @@ use control_core::device::link::UdpDevice;
 use control_core::runtime::safety::SafetySupervisor;
 use control_core::runtime::tick::TickCore;
 use control_core::runtime::{
-    Clock, ControlLoop, LoopChannels, LoopEvent, LoopReport, MonotonicClock, Priority, RuntimeCommand, Telemetry,
-    request_realtime_priority,
+    Clock, ControlLoop, LoopChannels, LoopEvent, LoopReport, LoopSettings, MonotonicClock, OnTrip, Priority,
+    RuntimeCommand, Telemetry, request_realtime_priority,
 };
 use control_core::session::runner::SessionSetup;
 use control_core::session::{Event, Sample};
@@ -96,12 +96,14 @@ impl LiveSession {
         let (event_tx, event_rx) = bounded(1024);
         let channels = LoopChannels { commands: cmd_rx, telemetry: tel_tx, samples: Some(sample_tx), events: event_tx };
         let max_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
+        let settings =
+            LoopSettings { max_ticks: Some(max_ticks), on_trip: OnTrip::KeepRunning, ..LoopSettings::for_robot(robot) };
         let mut header = setup.header();
         header.started_unix_secs = unix_now();
         let control = match device {
             DeviceChoice::Simulator => {
                 let core = setup.sim_core().context("cannot start the session")?;
-                let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), false, channels);
+                let l = ControlLoop::new(core, clock, settings, channels);
                 spawn_control(l)?
             }
             DeviceChoice::Udp(peer) => {
@@ -117,7 +119,7 @@ impl LiveSession {
                 let core = TickCore::new(dev, controller, SafetySupervisor::new(robot, 0.0), 1.0 / robot.rate_hz);
                 header.device = device.label();
                 header.patient = None;
-                let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), false, channels);
+                let l = ControlLoop::new(core, clock, settings, channels);
                 spawn_control(l)?
             }
         };

@@ -8,6 +8,7 @@
 //! Time comes from a [`Clock`](crate::runtime::Clock): [`MonotonicClock`] for real runs, [`SimClock`] for tests, with
 //! stalls injected on purpose.
 
+use crate::config::RobotConfig;
 use crate::control::command::CommandParams;
 use crate::control::stage::DirectionalStiffness;
 use crate::control::stage::Stage;
@@ -187,12 +188,53 @@ pub struct LoopChannels {
     pub events: Sender<LoopEvent>,
 }
 
+/// What a trip does to the loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnTrip {
+    /// The loop ends after the tick that tripped (`tonus run`: the session ends there).
+    EndRun,
+    /// The loop runs on in the safe state, until a reset or the end (the console).
+    KeepRunning,
+}
+
+/// How a control loop is paced and when it ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoopSettings {
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Before each deadline the loop stops sleeping and spins this long, s.
+    pub spin_secs: f64,
+    /// A tick that starts this much after its deadline counts as an overrun, s.
+    pub overrun_threshold_secs: f64,
+    /// The loop ends after this many ticks; `None`: only on [`RuntimeCommand::Stop`] (or a
+    /// trip, see `on_trip`).
+    pub max_ticks: Option<u64>,
+    /// What a trip does to the loop.
+    pub on_trip: OnTrip,
+}
+
+impl LoopSettings {
+    /// The robot's rate and timing; the loop runs until [`RuntimeCommand::Stop`], on through
+    /// trips. Change the rest with struct update syntax:
+    /// `LoopSettings { max_ticks: Some(n), on_trip: OnTrip::EndRun, ..LoopSettings::for_robot(robot) }`.
+    #[must_use]
+    pub const fn for_robot(robot: &RobotConfig) -> Self {
+        Self {
+            rate_hz: robot.rate_hz,
+            spin_secs: robot.timing.spin_secs,
+            overrun_threshold_secs: robot.timing.overrun_threshold_secs,
+            max_ticks: None,
+            on_trip: OnTrip::KeepRunning,
+        }
+    }
+}
+
 /// The control loop.
 #[derive(Debug)]
 pub struct ControlLoop<D: Device, C: Clock> {
     core: TickCore<D>,
     pacer: Pacer<C>,
-    stop_on_trip: bool,
+    on_trip: OnTrip,
     max_ticks: Option<u64>,
     channels: LoopChannels,
     dropped_telemetry: u64,
@@ -200,21 +242,15 @@ pub struct ControlLoop<D: Device, C: Clock> {
 }
 
 impl<D: Device, C: Clock> ControlLoop<D, C> {
-    /// A loop at `rate_hz` over `core`, timed by `clock`; ends after `max_ticks` ticks (if
-    /// given), on [`RuntimeCommand::Stop`], or — with `stop_on_trip` — after a trip.
-    pub fn new(
-        core: TickCore<D>,
-        clock: C,
-        timing: &crate::config::TimingConfig,
-        rate_hz: f64,
-        max_ticks: Option<u64>,
-        stop_on_trip: bool,
-        channels: LoopChannels,
-    ) -> Self {
+    /// A loop over `core`, timed by `clock`, paced as `settings` say; ends after
+    /// `settings.max_ticks` ticks (if given), on [`RuntimeCommand::Stop`], or — with
+    /// [`OnTrip::EndRun`] — after a trip.
+    pub fn new(core: TickCore<D>, clock: C, settings: LoopSettings, channels: LoopChannels) -> Self {
+        let LoopSettings { rate_hz, spin_secs, overrun_threshold_secs, max_ticks, on_trip } = settings;
         Self {
             core,
-            pacer: Pacer::new(clock, 1.0 / rate_hz, timing.spin_secs, timing.overrun_threshold_secs),
-            stop_on_trip,
+            pacer: Pacer::new(clock, 1.0 / rate_hz, spin_secs, overrun_threshold_secs),
+            on_trip,
             max_ticks,
             channels,
             dropped_telemetry: 0,
@@ -339,7 +375,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                 Ok(()) | Err(TrySendError::Disconnected(_)) => {}
                 Err(TrySendError::Full(_)) => self.dropped_telemetry += 1,
             }
-            if (self.stop_on_trip && self.core.safety().tripped().is_some())
+            if (self.on_trip == OnTrip::EndRun && self.core.safety().tripped().is_some())
                 || self.max_ticks.is_some_and(|m| self.pacer.stats().ticks >= m)
             {
                 break;
@@ -401,14 +437,15 @@ mod tests {
         core: TickCore<SimDevice>,
         clock: SimClock,
         max_ticks: u64,
-        stop_on_trip: bool,
+        on_trip: OnTrip,
     ) -> (ControlLoop<SimDevice, SimClock>, Ends) {
         let (ctx, crx) = bounded(16);
         let (ttx, trx) = bounded(1);
         let (stx, srx) = bounded(20_000);
         let (etx, erx) = bounded(64);
         let channels = LoopChannels { commands: crx, telemetry: ttx, samples: Some(stx), events: etx };
-        let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), stop_on_trip, channels);
+        let settings = LoopSettings { max_ticks: Some(max_ticks), on_trip, ..LoopSettings::for_robot(robot) };
+        let l = ControlLoop::new(core, clock, settings, channels);
         (l, Ends { commands: ctx, telemetry: trx, samples: srx, events: erx })
     }
 
@@ -417,7 +454,7 @@ mod tests {
         // The Stop arrives on a wake-up that then runs no tick: it must not be counted.
         let robot = RobotConfig::simulator_default();
         let core = setup(robot.clone()).sim_core().expect("core");
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 1000, true);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 1000, OnTrip::EndRun);
         ends.commands.send(RuntimeCommand::Stop).expect("send");
         let (report, _) = l.run();
         assert_eq!(report.ticks, 0);
@@ -429,7 +466,7 @@ mod tests {
         let robot = RobotConfig::simulator_default();
         let core = setup(robot.clone()).sim_core().expect("core");
         // A 45 ms stall at 0.5 s, like the ones these machines have.
-        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.5, 0.045)]), 1000, true);
+        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.5, 0.045)]), 1000, OnTrip::EndRun);
         let (report, _) = l.run();
         assert_eq!(report.ticks, 1000);
         assert_eq!(report.missed_periods, 45);
@@ -452,7 +489,7 @@ mod tests {
         let bare = run_bare(SimClock::with_stalls(stalls.clone()), 0.001, 0.0002, 1000);
         let robot = RobotConfig::simulator_default();
         let core = setup(robot.clone()).sim_core().expect("core");
-        let (l, _ends) = make_loop(&robot, core, SimClock::with_stalls(stalls), 1000, true);
+        let (l, _ends) = make_loop(&robot, core, SimClock::with_stalls(stalls), 1000, OnTrip::EndRun);
         let control = l.run().0;
         assert_eq!(bare.ticks, 1000);
         assert_eq!(bare.missed_periods, 3 + 45);
@@ -473,7 +510,7 @@ mod tests {
         )
         .expect("robot");
         let core = setup(robot.clone()).sim_core().expect("core");
-        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.3, 0.005)]), 1000, true);
+        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(vec![(0.3, 0.005)]), 1000, OnTrip::EndRun);
         let (report, _) = l.run();
         let trip = report.trip.expect("trip");
         assert_eq!(trip.cause(), TripCause::DeadlineOverrun);
@@ -488,7 +525,7 @@ mod tests {
     fn emergency_stop_acts_within_one_tick_and_latches_until_reset() {
         let robot = RobotConfig::simulator_default();
         let core = setup(robot.clone()).sim_core().expect("core");
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 100, false);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 100, OnTrip::KeepRunning);
         ends.commands.send(RuntimeCommand::EmergencyStop).expect("send");
         let (_, core) = l.run();
         let samples: Vec<Sample> = ends.samples.try_iter().collect();
@@ -500,11 +537,11 @@ mod tests {
         let safe = robot.safety.safe_pressure_pa;
         assert!(samples.last().expect("sample").pressures_pa.iter().all(|p| (p - safe).abs() < 5_000.0));
         // Still latched in a new run until a reset comes.
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, false);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, OnTrip::KeepRunning);
         let (report, core) = l.run();
         assert!(report.trip.is_some());
         assert!(ends.samples.try_iter().all(|s| s.safety == SafetyState::Tripped));
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, false);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 50, OnTrip::KeepRunning);
         ends.commands.send(RuntimeCommand::Reset).expect("send");
         let (report, _) = l.run();
         assert!(report.trip.is_none());
@@ -584,7 +621,7 @@ mod tests {
     fn a_console_that_stops_sending_heartbeats_trips_the_loop() {
         let robot = RobotConfig::simulator_default();
         let core = setup(robot.clone()).sim_core().expect("core");
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 3000, true);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 3000, OnTrip::EndRun);
         // The console attaches and sends one heartbeat, then falls silent.
         ends.commands.send(RuntimeCommand::RequireHeartbeat).expect("send");
         ends.commands.send(RuntimeCommand::Heartbeat).expect("send");
@@ -603,7 +640,7 @@ mod tests {
         let mut s = setup(robot.clone());
         s.stage = Stage::Passive;
         let core = s.sim_core().expect("core");
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 10, true);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 10, OnTrip::EndRun);
         ends.commands.send(RuntimeCommand::SetStage(Stage::Active)).expect("send");
         let (_, core) = l.run();
         let focus = s.patient.focus.get(Stage::Active);
@@ -619,7 +656,7 @@ mod tests {
         let mut s = setup(robot.clone());
         s.stage = Stage::Passive;
         let core = s.sim_core().expect("core");
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 2000, true);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 2000, OnTrip::EndRun);
         ends.commands.send(RuntimeCommand::Pause).expect("send");
         let (_, core) = l.run();
         let held: Vec<Sample> = ends.samples.try_iter().collect();
@@ -629,7 +666,7 @@ mod tests {
         assert!((last.command_m - first.command_m).norm() < 1e-12);
         assert!(matches!(ends.events.try_recv(), Ok(LoopEvent::Paused { at_secs }) if at_secs == 0.0));
         // Resumed: the target moves again from where it stopped (no jump).
-        let (l, ends) = make_loop(&robot, core, SimClock::default(), 500, true);
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 500, OnTrip::EndRun);
         ends.commands.send(RuntimeCommand::Resume).expect("send");
         let _ = l.run();
         let resumed: Vec<Sample> = ends.samples.try_iter().collect();

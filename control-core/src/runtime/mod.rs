@@ -13,7 +13,9 @@ pub mod stats;
 pub mod tick;
 
 pub use clock::{Clock, MonotonicClock, SimClock};
-pub use control_loop::{ControlLoop, LoopChannels, LoopEvent, LoopReport, Param, RuntimeCommand, Telemetry};
+pub use control_loop::{
+    ControlLoop, LoopChannels, LoopEvent, LoopReport, LoopSettings, OnTrip, Param, RuntimeCommand, Telemetry,
+};
 pub use pacer::{Pacer, run_bare};
 pub use priority::{Priority, request_realtime_priority};
 pub use stats::LoopStats;
