@@ -18,7 +18,7 @@ use crate::runtime::clock::Clock;
 use crate::runtime::pacer::Pacer;
 use crate::runtime::safety::Trip;
 use crate::runtime::stats::LoopStats;
-use crate::runtime::tick::TickCore;
+use crate::runtime::tick::{TickCore, TickOutcome};
 use crate::session::Sample;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use serde::Serialize;
@@ -270,20 +270,20 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                 RuntimeCommand::SetStage(stage) => {
                     if stage != self.core.controller().stage() {
                         self.core.set_stage(stage);
-                        let _ = self.channels.events.try_send(LoopEvent::StageChanged { at_secs: now, stage });
+                        self.send(LoopEvent::StageChanged { at_secs: now, stage });
                     }
                 }
                 RuntimeCommand::EmergencyStop => {
                     let already = self.core.safety().tripped().is_some();
                     let trip = self.core.safety_mut().emergency_stop(now);
                     if !already {
-                        let _ = self.channels.events.try_send(LoopEvent::Tripped(trip));
+                        self.send(LoopEvent::Tripped(trip));
                     }
                 }
                 RuntimeCommand::Reset => {
                     if self.core.safety().tripped().is_some() {
                         self.core.reset(now);
-                        let _ = self.channels.events.try_send(LoopEvent::Reset { at_secs: now });
+                        self.send(LoopEvent::Reset { at_secs: now });
                     }
                 }
                 RuntimeCommand::RequireHeartbeat => self.core.safety_mut().require_heartbeat(now),
@@ -297,36 +297,40 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                     self.changed(now, Param::MovementStiffness(stage), s.movement_n_per_m);
                     self.changed(now, Param::CrossStiffness(stage), s.cross_n_per_m);
                 }
-                RuntimeCommand::SetCommandParams(p) => {
-                    let old = *self.core.controller().command_params();
-                    self.core.controller_mut().set_command_params(p);
-                    if (old.v_max_m_per_s - p.v_max_m_per_s).abs() > 0.0 {
-                        self.changed(now, Param::VMax, p.v_max_m_per_s);
-                    }
-                    if (old.dead_band_n - p.dead_band_n).abs() > 0.0 {
-                        self.changed(now, Param::DeadBand, p.dead_band_n);
-                    }
-                }
-                RuntimeCommand::Pause | RuntimeCommand::Resume => {
-                    let pause = cmd == RuntimeCommand::Pause;
-                    if pause != self.core.controller().paused() {
-                        self.core.set_paused(pause);
-                        let e = if pause {
-                            LoopEvent::Paused { at_secs: now }
-                        } else {
-                            LoopEvent::Resumed { at_secs: now }
-                        };
-                        let _ = self.channels.events.try_send(e);
-                    }
-                }
+                RuntimeCommand::SetCommandParams(p) => self.set_command_params(now, p),
+                RuntimeCommand::Pause => self.set_paused(now, true),
+                RuntimeCommand::Resume => self.set_paused(now, false),
                 RuntimeCommand::Stop => return false,
             }
         }
         true
     }
 
+    fn set_command_params(&mut self, now: f64, p: CommandParams) {
+        let old = *self.core.controller().command_params();
+        self.core.controller_mut().set_command_params(p);
+        if (old.v_max_m_per_s - p.v_max_m_per_s).abs() > 0.0 {
+            self.changed(now, Param::VMax, p.v_max_m_per_s);
+        }
+        if (old.dead_band_n - p.dead_band_n).abs() > 0.0 {
+            self.changed(now, Param::DeadBand, p.dead_band_n);
+        }
+    }
+
+    fn set_paused(&mut self, now: f64, pause: bool) {
+        if pause != self.core.controller().paused() {
+            self.core.set_paused(pause);
+            self.send(if pause { LoopEvent::Paused { at_secs: now } } else { LoopEvent::Resumed { at_secs: now } });
+        }
+    }
+
+    /// Sends an event; a full channel drops it (the loop never waits).
+    fn send(&self, event: LoopEvent) {
+        let _ = self.channels.events.try_send(event);
+    }
+
     fn changed(&self, at_secs: f64, param: Param, value: f64) {
-        let _ = self.channels.events.try_send(LoopEvent::ParameterChanged { at_secs, param, value });
+        self.send(LoopEvent::ParameterChanged { at_secs, param, value });
     }
 
     /// Runs until the end condition; returns the report. Nothing in a normal tick allocates.
@@ -348,43 +352,54 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             }
             let outcome = self.core.tick(t, lateness);
             ran += 1;
-            if let Some(trip) = outcome.new_trip {
-                let _ = self.channels.events.try_send(LoopEvent::Tripped(trip));
-            }
-            if let Some(tx) = &self.channels.samples
-                && tx.try_send(outcome.sample).is_err()
-            {
-                self.dropped_samples += 1;
-            }
-            let out = self.core.output();
-            let controller = self.core.controller();
-            let stats = self.pacer.stats();
-            let telemetry = Telemetry {
-                sample: outcome.sample,
-                lateness_secs: lateness,
-                clock_secs: self.pacer.clock_secs(),
-                control_stiffness_n_per_m: out.control_stiffness_n_per_m,
-                mech_stiffness_n_per_m: controller.mech_stiffness_n_per_m(),
-                stage_blend: out.stage_blend,
-                paused: controller.paused(),
-                trip: self.core.safety().tripped(),
-                missed_periods: stats.missed_periods,
-                overruns: stats.overruns,
-            };
-            match self.channels.telemetry.try_send(telemetry) {
-                Ok(()) | Err(TrySendError::Disconnected(_)) => {}
-                Err(TrySendError::Full(_)) => self.dropped_telemetry += 1,
-            }
+            self.publish(&outcome, lateness);
             if (self.on_trip == OnTrip::EndRun && self.core.safety().tripped().is_some())
                 || self.max_ticks.is_some_and(|m| self.pacer.stats().ticks >= m)
             {
                 break;
             }
         }
+        let report = self.report(ran);
+        (report, self.pacer.into_stats(), self.core)
+    }
+
+    /// Sends a tick's new trip, sample and telemetry, counting what the consumers dropped.
+    fn publish(&mut self, outcome: &TickOutcome, lateness_secs: f64) {
+        if let Some(trip) = outcome.new_trip {
+            self.send(LoopEvent::Tripped(trip));
+        }
+        if let Some(tx) = &self.channels.samples
+            && tx.try_send(outcome.sample).is_err()
+        {
+            self.dropped_samples += 1;
+        }
+        let out = self.core.output();
+        let controller = self.core.controller();
+        let stats = self.pacer.stats();
+        let telemetry = Telemetry {
+            sample: outcome.sample,
+            lateness_secs,
+            clock_secs: self.pacer.clock_secs(),
+            control_stiffness_n_per_m: out.control_stiffness_n_per_m,
+            mech_stiffness_n_per_m: controller.mech_stiffness_n_per_m(),
+            stage_blend: out.stage_blend,
+            paused: controller.paused(),
+            trip: self.core.safety().tripped(),
+            missed_periods: stats.missed_periods,
+            overruns: stats.overruns,
+        };
+        match self.channels.telemetry.try_send(telemetry) {
+            Ok(()) | Err(TrySendError::Disconnected(_)) => {}
+            Err(TrySendError::Full(_)) => self.dropped_telemetry += 1,
+        }
+    }
+
+    /// The report of a run of `ticks` ticks.
+    fn report(&self, ticks: u64) -> LoopReport {
         let s = self.pacer.stats();
-        let report = LoopReport {
+        LoopReport {
             rate_hz: 1.0 / self.pacer.period_secs(),
-            ticks: ran,
+            ticks,
             period_error_p50_us: s.quantile_us(0.5),
             period_error_p99_us: s.quantile_us(0.99),
             period_error_p9999_us: s.quantile_us(0.9999),
@@ -395,8 +410,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             dropped_samples: self.dropped_samples,
             link: self.core.device().link_stats(),
             trip: self.core.safety().tripped(),
-        };
-        (report, self.pacer.into_stats(), self.core)
+        }
     }
 }
 

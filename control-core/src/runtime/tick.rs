@@ -160,9 +160,16 @@ impl<D: Device> TickCore<D> {
             self.device_errors += 1;
         }
         self.last_written_pa = Some(pressures);
+        let tripped = self.safety.tripped();
+        let sample = self.sample(now_secs, running, pose.map(|p| p.tip_m));
+        TickOutcome { sample, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+    }
+
+    /// The sample of a tick at `now_secs`, in which the controller ran or not; `measured_tip_m`
+    /// is the tip of a fresh frame's joints.
+    fn sample(&mut self, now_secs: f64, running: bool, measured_tip_m: Option<Vec2>) -> Sample {
         let out = self.controller.output();
         let f = self.last_frame;
-        let tripped = self.safety.tripped();
         // The controller's tip and velocity are this tick's when it ran (held over a tick
         // without a fresh frame); while tripped it does not run, and the arm still moves: then
         // the sample takes the tip from the measured joints and the velocity as the raw
@@ -170,17 +177,17 @@ impl<D: Device> TickCore<D> {
         let (tip_m, tip_velocity_m_per_s) = if running {
             (out.tip_m, out.tip_velocity_m_per_s)
         } else {
-            let tip = pose.map_or_else(|| self.controller.arm().pose(f.joints).tip_m, |p| p.tip_m);
+            let tip = measured_tip_m.unwrap_or_else(|| self.controller.arm().pose(f.joints).tip_m);
             let v = self.last_sample_tip.map_or(Vec2::ZERO, |(last, t)| {
                 if now_secs > t { (tip - last) * (1.0 / (now_secs - t)) } else { Vec2::ZERO }
             });
             (tip, v)
         };
         self.last_sample_tip = Some((tip_m, now_secs));
-        let sample = Sample {
+        Sample {
             t_secs: now_secs,
             stage: out.stage,
-            safety: if tripped.is_some() { SafetyState::Tripped } else { SafetyState::Ok },
+            safety: if self.safety.tripped().is_some() { SafetyState::Tripped } else { SafetyState::Ok },
             target_m: out.target.position_m,
             command_m: out.command.position_m,
             tip_m,
@@ -189,8 +196,7 @@ impl<D: Device> TickCore<D> {
             force_n: f.force_n,
             pressures_pa: f.pressures_pa,
             alpha: 0.0,
-        };
-        TickOutcome { sample, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+        }
     }
 }
 
