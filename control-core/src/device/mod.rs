@@ -1,7 +1,10 @@
 //! Devices behind a lifecycle (SPEC §5, after the hardware interface of `ros2_control`):
-//! `configure → activate → deactivate`; `read` and `write` return errors; motion only when
-//! active. Backends: [`SimDevice`] (the simulator in process, with fault injection),
-//! [`MockDevice`] (commands copied to states, for tests), and the UDP device link in `link`.
+//! `configure → activate → deactivate` ([`LifecycleAction`], checked by [`transition`]; a
+//! backend only stores the state of a checked [`Transition`], so no caller can skip a step);
+//! `read` and `write` return errors; motion only when active. Backends: [`SimDevice`] (the
+//! simulator in process, with fault injection; its virtual patient hears stage changes and
+//! pauses through [`VirtualPatientControl`], which is not part of [`Device`]), [`MockDevice`]
+//! (commands copied to states, for tests), and the UDP device link in [`link`].
 
 pub mod link;
 pub mod mock;
@@ -60,7 +63,12 @@ impl fmt::Display for LifecycleAction {
 
 /// A lifecycle transition that was checked against the table of [`transition`]. Only the
 /// lifecycle methods of [`Device`] make one and hand it to [`Device::enter`]: no caller can
-/// move a device to a state without going through them.
+/// move a device to a state without going through them:
+///
+/// ```compile_fail,E0451
+/// use control_core::device::{LifecycleState, Transition};
+/// let skip = Transition { to: LifecycleState::Active }; // private field: refused
+/// ```
 #[derive(Debug, PartialEq, Eq)]
 pub struct Transition {
     to: LifecycleState,

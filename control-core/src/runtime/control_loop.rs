@@ -5,8 +5,8 @@
 //! in, telemetry, samples and events out, always with `try_send` (a stalled consumer costs
 //! dropped messages, counted, never a late tick).
 //!
-//! Time comes from a [`Clock`](crate::runtime::Clock): [`MonotonicClock`] for real runs, [`SimClock`] for tests, with
-//! stalls injected on purpose.
+//! Time comes from a [`Clock`]: [`MonotonicClock`](crate::runtime::MonotonicClock) for real
+//! runs, [`SimClock`](crate::runtime::SimClock) for tests, with stalls injected on purpose.
 
 use crate::config::RobotConfig;
 use crate::control::command::CommandParams;

@@ -4,8 +4,8 @@
 //! is recorded with its cause, time and numbers, and stays until an explicit reset. The trip
 //! record ([`trip`]) is `Copy` and holds numbers only, so tripping allocates nothing in the
 //! tick; its text is made afterwards by [`Trip::detail`]. The checks come in families, one file
-//! each: [`timing`] (overruns, heartbeat), [`sensors`] (sanity, force limit, frozen encoders),
-//! [`motion`] (workspace, tip speed) and [`pressures`] (supply range, valve model).
+//! each: `timing` (overruns, heartbeat), `sensors` (sanity, force limit, frozen encoders),
+//! `motion` (workspace, tip speed) and `pressures` (supply range, valve model).
 
 mod motion;
 mod pressures;
