@@ -338,6 +338,72 @@ mod tests {
     use super::*;
 
     #[test]
+    fn every_kind_says_what_happened_with_its_numbers() {
+        let at = |kind| Trip::new(2.5, kind).detail();
+        assert_eq!(at(TripKind::EmergencyStop), "pressed at 2.500 s; the muscles were vented to the safe pressure");
+        assert_eq!(
+            at(TripKind::ForceLimit { force_n: 61.25, limit_n: 60.0 }),
+            "handle force 61.2 N above the 60.0 N limit"
+        );
+        assert_eq!(
+            at(TripKind::VelocityLimit { speed_m_per_s: 0.75, limit_m_per_s: 0.5 }),
+            "tip speed 0.750 m/s above the 0.500 m/s limit"
+        );
+        assert_eq!(at(TripKind::WorkspaceLimit { outside_m: 0.0042 }), "tip 4.2 mm outside the workspace");
+        assert_eq!(
+            at(TripKind::PressureLimit {
+                muscle: 0,
+                pressure_pa: 240_000.0,
+                tolerance_pa: 30_000.0,
+                fault: PressureFault::OffValveModel { off_pa: 40_000.0 },
+            }),
+            "muscle shoulder flexor pressure 240 kPa is 40 kPa from what its valve should deliver (tolerance 30 kPa)"
+        );
+        assert_eq!(
+            at(TripKind::PressureLimit {
+                muscle: 5,
+                pressure_pa: -50_000.0,
+                tolerance_pa: 30_000.0,
+                fault: PressureFault::OutsideSupplyRange { max_pressure_pa: 600_000.0 },
+            }),
+            "muscle bi-articular extensor pressure -50 kPa is outside the supply range 0 to 600 kPa (tolerance 30 kPa)"
+        );
+        let sensor = |fault| at(TripKind::SensorInvalid(fault));
+        assert_eq!(sensor(SensorFault::ForceNotFinite), "force sensor reads NaN");
+        assert_eq!(
+            sensor(SensorFault::ForceOutOfRange { reading_n: 250.0, range_n: 200.0 }),
+            "force sensor reads 250.0 N, at or beyond its 200 N range"
+        );
+        assert_eq!(sensor(SensorFault::EncoderNotFinite), "encoder reads NaN");
+        assert_eq!(
+            sensor(SensorFault::EncoderStuck { since_secs: 2.4, command_travel_m: 0.0004, travel_limit_m: 0.0002 }),
+            "encoders unchanged for 100 ms while the command moved 0.40 mm"
+        );
+        assert_eq!(
+            sensor(SensorFault::EncoderStuckUnderHand {
+                since_secs: 2.4,
+                target_travel_m: 0.0004,
+                travel_limit_m: 0.0002,
+                hand_force_n: 1.0,
+            }),
+            "encoders unchanged for 100 ms while the target moved 0.40 mm and the hand pushed 1.0 N"
+        );
+        assert_eq!(sensor(SensorFault::PressureNotFinite { muscle: 3 }), "pressure sensor elbow extensor reads NaN");
+        assert_eq!(
+            at(TripKind::DeviceLinkLost { silent_secs: 0.0505, timeout_secs: 0.05 }),
+            "no fresh frame from the device for 50.5 ms (timeout 50.0 ms)"
+        );
+        assert_eq!(
+            at(TripKind::DeadlineOverrun { lateness_secs: 0.005, bound_secs: 0.002, since_secs: 2.495, in_a_row: 1 }),
+            "stall: the loop started a tick 5.0 ms late at 2.495 s (bound 2.0 ms); overruns in a row: 1"
+        );
+        assert_eq!(
+            at(TripKind::HeartbeatLost { silent_secs: 1.2, timeout_secs: 1.0 }),
+            "no heartbeat from the console for 1200 ms (timeout 1000 ms)"
+        );
+    }
+
+    #[test]
     fn cause_names_are_the_contract() {
         let names = [
             TripCause::EmergencyStop,
