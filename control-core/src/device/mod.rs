@@ -1,17 +1,25 @@
 //! Devices behind a lifecycle (SPEC §5, after the hardware interface of `ros2_control`):
-//! `configure → activate → deactivate`; `read` and `write` return errors; motion only when
-//! active. Backends: [`SimDevice`] (the simulator in process, with fault injection),
-//! [`MockDevice`] (commands copied to states, for tests), and the UDP device link in `link`.
+//! `configure → activate → deactivate` ([`LifecycleAction`], checked by [`transition`]; a
+//! backend only stores the state of a checked [`Transition`], so no caller can skip a step);
+//! `read` and `write` return errors; motion only when active. Backends: [`SimDevice`] (the
+//! simulator in process, with fault injection; its virtual patient hears stage changes and
+//! pauses through [`VirtualPatientControl`], which is not part of [`Device`]), [`MockDevice`]
+//! (commands copied to states, for tests), and the UDP device link in [`link`].
 
 pub mod link;
+pub mod mock;
+pub mod sim_device;
+
+pub use mock::MockDevice;
+pub use sim_device::{
+    FORCE_SPIKE_SECS, Fault, FaultKind, PatientCue, STUCK_VALVE_INDEX, SimDevice, VirtualPatientControl,
+};
 
 use crate::config::RobotConfig;
 use crate::model::kinematics::JointAngles;
 use crate::model::math::Vec2;
-use crate::sim::Simulator;
 use serde::{Deserialize, Serialize};
 use std::fmt;
-use std::str::FromStr;
 
 /// Where a device is in its lifecycle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -22,6 +30,61 @@ pub enum LifecycleState {
     Inactive,
     /// Active: valves follow the commands.
     Active,
+}
+
+/// A step of the lifecycle: what a caller asks of a device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum LifecycleAction {
+    /// Load the robot config (limits, watchdog): `Unconfigured`/`Inactive` → `Inactive`.
+    Configure,
+    /// Open the valves to the commands: `Inactive` → `Active`.
+    Activate,
+    /// Close the valves to the commands (safe pressures): `Active` → `Inactive`.
+    Deactivate,
+}
+
+impl LifecycleAction {
+    /// The action's name (`configure`).
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Configure => "configure",
+            Self::Activate => "activate",
+            Self::Deactivate => "deactivate",
+        }
+    }
+}
+
+impl fmt::Display for LifecycleAction {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A lifecycle transition that was checked against the table of [`transition`]. Only the
+/// lifecycle methods of [`Device`] make one and hand it to [`Device::enter`]: no caller can
+/// move a device to a state without going through them:
+///
+/// ```compile_fail,E0451
+/// use control_core::device::{LifecycleState, Transition};
+/// let skip = Transition { to: LifecycleState::Active }; // private field: refused
+/// ```
+#[derive(Debug, PartialEq, Eq)]
+pub struct Transition {
+    to: LifecycleState,
+}
+
+impl Transition {
+    /// Checks `action` from `state`.
+    fn checked(state: LifecycleState, action: LifecycleAction) -> Result<Self, DeviceError> {
+        transition(state, action).map(|to| Self { to })
+    }
+
+    /// The state the transition leads to.
+    #[must_use]
+    pub const fn to(&self) -> LifecycleState {
+        self.to
+    }
 }
 
 /// One frame of measurements from a device.
@@ -61,7 +124,7 @@ pub enum DeviceError {
     #[error("cannot {action} a device that is {state:?}")]
     Lifecycle {
         /// What was asked.
-        action: &'static str,
+        action: LifecycleAction,
         /// Where the device was.
         state: LifecycleState,
     },
@@ -79,15 +142,15 @@ pub trait Device {
     fn name(&self) -> String;
     /// Present lifecycle state.
     fn state(&self) -> LifecycleState;
-    /// The lifecycle state, for the default transitions below.
-    fn state_mut(&mut self) -> &mut LifecycleState;
+    /// Takes the state of a checked transition (the backend stores `transition.to()`). Only
+    /// the lifecycle methods below call it: nothing else can make a [`Transition`].
+    fn enter(&mut self, transition: Transition);
     /// Loads the robot config into the device (limits, watchdog) — no motion.
     ///
     /// # Errors
     /// When the device refuses the config or is not `Unconfigured`/`Inactive`.
     fn configure(&mut self, _robot: &RobotConfig) -> Result<(), DeviceError> {
-        let s = self.state_mut();
-        *s = transition(*s, "configure")?;
+        self.enter(Transition::checked(self.state(), LifecycleAction::Configure)?);
         Ok(())
     }
     /// Opens the valves to the commands.
@@ -95,8 +158,7 @@ pub trait Device {
     /// # Errors
     /// When not configured.
     fn activate(&mut self) -> Result<(), DeviceError> {
-        let s = self.state_mut();
-        *s = transition(*s, "activate")?;
+        self.enter(Transition::checked(self.state(), LifecycleAction::Activate)?);
         Ok(())
     }
     /// Closes the valves to the commands (safe pressures), then runs [`Device::on_deactivate`].
@@ -104,8 +166,7 @@ pub trait Device {
     /// # Errors
     /// When not active, or what `on_deactivate` returns.
     fn deactivate(&mut self) -> Result<(), DeviceError> {
-        let s = self.state_mut();
-        *s = transition(*s, "deactivate")?;
+        self.enter(Transition::checked(self.state(), LifecycleAction::Deactivate)?);
         self.on_deactivate()
     }
     /// What the backend does when it is deactivated (nothing by default).
@@ -125,12 +186,6 @@ pub trait Device {
     /// # Errors
     /// [`DeviceError::NotActive`] unless active; link failures.
     fn write(&mut self, pressures_pa: &[f64; 6], now_secs: f64) -> Result<(), DeviceError>;
-    /// The exercise was paused or resumed (the simulator stops its patient's target; a real
-    /// robot has nothing to do).
-    fn set_paused(&mut self, _paused: bool) {}
-    /// The therapist changed the stage (the simulator tells its virtual patient, as a
-    /// therapist tells a real one; a real robot has nothing to do).
-    fn stage_changed(&mut self, _stage: crate::control::stage::Stage) {}
     /// Link accounting (zero for in-process devices).
     fn link_stats(&self) -> LinkStats {
         LinkStats::default()
@@ -141,272 +196,12 @@ pub trait Device {
 ///
 /// # Errors
 /// [`DeviceError::Lifecycle`] when `action` is not allowed from `state`.
-pub const fn transition(state: LifecycleState, action: &'static str) -> Result<LifecycleState, DeviceError> {
-    match (action.as_bytes(), state) {
-        (b"configure", LifecycleState::Unconfigured | LifecycleState::Inactive)
-        | (b"deactivate", LifecycleState::Active) => Ok(LifecycleState::Inactive),
-        (b"activate", LifecycleState::Inactive) => Ok(LifecycleState::Active),
+pub const fn transition(state: LifecycleState, action: LifecycleAction) -> Result<LifecycleState, DeviceError> {
+    match (action, state) {
+        (LifecycleAction::Configure, LifecycleState::Unconfigured | LifecycleState::Inactive)
+        | (LifecycleAction::Deactivate, LifecycleState::Active) => Ok(LifecycleState::Inactive),
+        (LifecycleAction::Activate, LifecycleState::Inactive) => Ok(LifecycleState::Active),
         _ => Err(DeviceError::Lifecycle { action, state }),
-    }
-}
-
-/// Faults that can be injected into the simulator (SPEC §5, issue 3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum FaultKind {
-    /// The handle force reads twice the force limit for 50 ms → `force_limit`.
-    ForceSpike,
-    /// The force sensor reads NaN from then on → `sensor_invalid`.
-    SensorNan,
-    /// The encoders freeze while the arm moves → `sensor_invalid`.
-    EncoderStuck,
-    /// The shoulder flexor valve jams fully open; the muscle fills toward the supply pressure
-    /// and leaves its commanded pressure → `pressure_limit`.
-    ValveStuck,
-    /// The device stops delivering frames → `device_link_lost`.
-    LinkDrop,
-}
-
-impl FaultKind {
-    /// All kinds.
-    pub const ALL: [Self; 5] =
-        [Self::ForceSpike, Self::SensorNan, Self::EncoderStuck, Self::ValveStuck, Self::LinkDrop];
-
-    /// Command-line name (`force-spike`).
-    #[must_use]
-    pub const fn name(self) -> &'static str {
-        match self {
-            Self::ForceSpike => "force-spike",
-            Self::SensorNan => "sensor-nan",
-            Self::EncoderStuck => "encoder-stuck",
-            Self::ValveStuck => "valve-stuck",
-            Self::LinkDrop => "link-drop",
-        }
-    }
-}
-
-impl fmt::Display for FaultKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for FaultKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-            format!(
-                "unknown fault '{s}' (expected one of: force-spike, sensor-nan, encoder-stuck, valve-stuck, link-drop)"
-            )
-        })
-    }
-}
-
-/// A fault at a time.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Fault {
-    /// What.
-    pub kind: FaultKind,
-    /// When, s of device time.
-    pub at_secs: f64,
-}
-
-impl FromStr for Fault {
-    type Err = String;
-    /// Parses `KIND@SECS`, e.g. `force-spike@2.5`.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let (kind, at) = s.split_once('@').ok_or_else(|| format!("expected KIND@SECONDS, got '{s}'"))?;
-        let at_secs: f64 = at.parse().map_err(|_| format!("'{at}' is not a number of seconds"))?;
-        if !(at_secs.is_finite() && at_secs >= 0.0) {
-            return Err(format!("fault time must be zero or positive, got {at}"));
-        }
-        Ok(Self { kind: kind.parse()?, at_secs })
-    }
-}
-
-/// Length of an injected force spike, s.
-pub const FORCE_SPIKE_SECS: f64 = 0.05;
-/// Valve that `valve-stuck` jams (shoulder flexor).
-pub const STUCK_VALVE_INDEX: usize = 0;
-
-/// The simulator as a device, stepped to the time of each `write`, with fault injection.
-#[derive(Debug)]
-pub struct SimDevice {
-    sim: Simulator,
-    state: LifecycleState,
-    faults: Vec<Fault>,
-    force_limit_n: f64,
-    safe_pressure_pa: f64,
-    seq: u64,
-    frozen_joints: Option<JointAngles>,
-    valve_jammed: bool,
-}
-
-/// Longest physics catch-up after a stall of the caller, s: the world keeps moving while the
-/// loop is late, up to this much.
-const MAX_CATCH_UP_SECS: f64 = 1.0;
-
-impl SimDevice {
-    /// Wraps a simulator; `faults` fire at their device times.
-    #[must_use]
-    pub fn new(sim: Simulator, robot: &RobotConfig, faults: Vec<Fault>) -> Self {
-        Self {
-            sim,
-            state: LifecycleState::Unconfigured,
-            faults,
-            force_limit_n: robot.safety.force_limit_n,
-            safe_pressure_pa: robot.safety.safe_pressure_pa,
-            seq: 0,
-            frozen_joints: None,
-            valve_jammed: false,
-        }
-    }
-
-    /// The wrapped simulator.
-    #[must_use]
-    pub const fn simulator(&self) -> &Simulator {
-        &self.sim
-    }
-
-    /// The wrapped simulator, mutably (instructing the virtual patient).
-    pub const fn simulator_mut(&mut self) -> &mut Simulator {
-        &mut self.sim
-    }
-
-    fn active_fault(&self, kind: FaultKind, t: f64) -> Option<&Fault> {
-        self.faults.iter().find(|f| f.kind == kind && t >= f.at_secs)
-    }
-}
-
-impl Device for SimDevice {
-    fn name(&self) -> String {
-        "simulator".into()
-    }
-
-    fn state(&self) -> LifecycleState {
-        self.state
-    }
-
-    fn state_mut(&mut self) -> &mut LifecycleState {
-        &mut self.state
-    }
-
-    fn on_deactivate(&mut self) -> Result<(), DeviceError> {
-        self.sim.write([self.safe_pressure_pa; 6]);
-        Ok(())
-    }
-
-    fn set_paused(&mut self, paused: bool) {
-        self.sim.set_target_paused(paused);
-    }
-
-    fn stage_changed(&mut self, stage: crate::control::stage::Stage) {
-        self.sim.instruct_patient(stage);
-    }
-
-    fn read(&mut self, _now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {
-        let f = self.sim.read();
-        let t = f.t_secs;
-        if self.active_fault(FaultKind::LinkDrop, t).is_some() {
-            return Ok(None);
-        }
-        self.seq += 1;
-        let mut frame = DeviceFrame {
-            seq: self.seq,
-            t_secs: t,
-            joints: f.joints,
-            force_n: f.force_n,
-            pressures_pa: f.pressures_pa,
-            command_range_pa: None,
-        };
-        if let Some(spike) = self.active_fault(FaultKind::ForceSpike, t)
-            && t < spike.at_secs + FORCE_SPIKE_SECS
-        {
-            frame.force_n = Vec2::new(2.0 * self.force_limit_n, 0.0);
-        }
-        if self.active_fault(FaultKind::SensorNan, t).is_some() {
-            frame.force_n = Vec2::new(f64::NAN, f64::NAN);
-        }
-        if self.active_fault(FaultKind::EncoderStuck, t).is_some() {
-            frame.joints = *self.frozen_joints.get_or_insert(frame.joints);
-        }
-        Ok(Some(frame))
-    }
-
-    fn write(&mut self, pressures_pa: &[f64; 6], now_secs: f64) -> Result<(), DeviceError> {
-        if self.state != LifecycleState::Active {
-            return Err(DeviceError::NotActive);
-        }
-        self.sim.write(*pressures_pa);
-        if !self.valve_jammed && self.active_fault(FaultKind::ValveStuck, self.sim.t_secs()).is_some() {
-            self.sim.jam_valve_open(STUCK_VALVE_INDEX);
-            self.valve_jammed = true;
-        }
-        // One period per write; after a stall of the caller, catch the world up to `now`.
-        let dt = self.sim.dt_secs();
-        let target = now_secs.min(self.sim.t_secs() + MAX_CATCH_UP_SECS);
-        self.sim.step();
-        while self.sim.t_secs() + 0.5 * dt < target {
-            self.sim.step();
-        }
-        Ok(())
-    }
-}
-
-/// A device for tests: whatever is written shows up as the measured pressures, the joints
-/// and force are set by the test.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MockDevice {
-    state: LifecycleState,
-    /// Frame returned by the next reads (its `seq` is advanced on each read).
-    pub frame: DeviceFrame,
-    /// When false, `read` returns no fresh frame.
-    pub delivering: bool,
-    /// Last pressures written.
-    pub written_pa: Option<[f64; 6]>,
-    /// Number of writes.
-    pub writes: u64,
-}
-
-impl MockDevice {
-    /// A mock at `joints`, no force.
-    #[must_use]
-    pub fn new(joints: JointAngles) -> Self {
-        Self {
-            state: LifecycleState::Unconfigured,
-            frame: DeviceFrame { joints, ..DeviceFrame::default() },
-            delivering: true,
-            written_pa: None,
-            writes: 0,
-        }
-    }
-}
-
-impl Device for MockDevice {
-    fn name(&self) -> String {
-        "mock".into()
-    }
-    fn state(&self) -> LifecycleState {
-        self.state
-    }
-    fn state_mut(&mut self) -> &mut LifecycleState {
-        &mut self.state
-    }
-    fn read(&mut self, now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {
-        if !self.delivering {
-            return Ok(None);
-        }
-        self.frame.seq += 1;
-        self.frame.t_secs = now_secs;
-        Ok(Some(self.frame))
-    }
-    fn write(&mut self, pressures_pa: &[f64; 6], _now_secs: f64) -> Result<(), DeviceError> {
-        if self.state != LifecycleState::Active {
-            return Err(DeviceError::NotActive);
-        }
-        self.written_pa = Some(*pressures_pa);
-        self.frame.pressures_pa = *pressures_pa;
-        self.writes += 1;
-        Ok(())
     }
 }
 
@@ -421,6 +216,10 @@ mod tests {
         let mut d = MockDevice::new(JointAngles::new(0.0, 1.5));
         assert_eq!(d.write(&[0.0; 6], 0.0), Err(DeviceError::NotActive));
         assert!(d.activate().is_err(), "activate before configure");
+        assert_eq!(
+            d.activate().expect_err("unconfigured").to_string(),
+            "cannot activate a device that is Unconfigured"
+        );
         d.configure(&robot).expect("configure");
         assert_eq!(d.write(&[1.0; 6], 0.0), Err(DeviceError::NotActive), "no motion while inactive");
         d.activate().expect("activate");
@@ -429,14 +228,5 @@ mod tests {
         d.deactivate().expect("deactivate");
         assert!(d.deactivate().is_err());
         assert_eq!(d.state(), LifecycleState::Inactive);
-    }
-
-    #[test]
-    fn faults_parse_with_their_names() {
-        let f: Fault = "encoder-stuck@2.5".parse().expect("parse");
-        assert_eq!(f, Fault { kind: FaultKind::EncoderStuck, at_secs: 2.5 });
-        assert!("melt@1".parse::<Fault>().expect_err("unknown").contains("melt"));
-        assert!("force-spike".parse::<Fault>().is_err());
-        assert!("force-spike@-1".parse::<Fault>().is_err());
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::control::controller::{ControlInput, ControlOutput, Controller};
 use crate::control::stage::Stage;
-use crate::device::{Device, DeviceFrame};
+use crate::device::{Device, DeviceFrame, PatientCue, VirtualPatientControl};
 use crate::model::math::Vec2;
 use crate::runtime::safety::{Motion, SafetySupervisor, Trip};
 use crate::session::{SafetyState, Sample};
@@ -32,10 +32,14 @@ pub struct TickCore<D: Device> {
     /// The tip of the last sample and its time, for the velocity of ticks the controller skips.
     last_sample_tip: Option<(Vec2, f64)>,
     device_errors: u64,
+    /// How stage changes and pauses reach a virtual patient behind the device (the
+    /// simulator's), if there is one: a hook beside the device, not part of [`Device`].
+    patient: Option<fn(&mut D, PatientCue)>,
 }
 
 impl<D: Device> TickCore<D> {
-    /// Steps `device` with `controller` under `safety`, every `dt_secs`.
+    /// Steps `device` with `controller` under `safety`, every `dt_secs`. A device with a
+    /// virtual patient is told nothing unless [`TickCore::with_virtual_patient`] is called.
     pub fn new(device: D, controller: Controller, safety: SafetySupervisor, dt_secs: f64) -> Self {
         Self {
             device,
@@ -46,6 +50,7 @@ impl<D: Device> TickCore<D> {
             last_frame: DeviceFrame::default(),
             last_sample_tip: None,
             device_errors: 0,
+            patient: None,
         }
     }
 
@@ -107,13 +112,19 @@ impl<D: Device> TickCore<D> {
     /// (also the simulator's, for its virtual patient). The supervisor keeps watching.
     pub fn set_paused(&mut self, paused: bool) {
         self.controller.set_paused(paused);
-        self.device.set_paused(paused);
+        self.tell_patient(PatientCue::Paused(paused));
     }
 
     /// Changes stage (bumpless).
     pub fn set_stage(&mut self, stage: Stage) {
         self.controller.set_stage(stage);
-        self.device.stage_changed(stage);
+        self.tell_patient(PatientCue::Stage(stage));
+    }
+
+    fn tell_patient(&mut self, cue: PatientCue) {
+        if let Some(tell) = self.patient {
+            tell(&mut self.device, cue);
+        }
     }
 
     /// One tick at loop time `now_secs`, `lateness_secs` after its deadline.
@@ -149,9 +160,16 @@ impl<D: Device> TickCore<D> {
             self.device_errors += 1;
         }
         self.last_written_pa = Some(pressures);
+        let tripped = self.safety.tripped();
+        let sample = self.sample(now_secs, running, pose.map(|p| p.tip_m));
+        TickOutcome { sample, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+    }
+
+    /// The sample of a tick at `now_secs`, in which the controller ran or not; `measured_tip_m`
+    /// is the tip of a fresh frame's joints.
+    fn sample(&mut self, now_secs: f64, running: bool, measured_tip_m: Option<Vec2>) -> Sample {
         let out = self.controller.output();
         let f = self.last_frame;
-        let tripped = self.safety.tripped();
         // The controller's tip and velocity are this tick's when it ran (held over a tick
         // without a fresh frame); while tripped it does not run, and the arm still moves: then
         // the sample takes the tip from the measured joints and the velocity as the raw
@@ -159,17 +177,17 @@ impl<D: Device> TickCore<D> {
         let (tip_m, tip_velocity_m_per_s) = if running {
             (out.tip_m, out.tip_velocity_m_per_s)
         } else {
-            let tip = pose.map_or_else(|| self.controller.arm().pose(f.joints).tip_m, |p| p.tip_m);
+            let tip = measured_tip_m.unwrap_or_else(|| self.controller.arm().pose(f.joints).tip_m);
             let v = self.last_sample_tip.map_or(Vec2::ZERO, |(last, t)| {
                 if now_secs > t { (tip - last) * (1.0 / (now_secs - t)) } else { Vec2::ZERO }
             });
             (tip, v)
         };
         self.last_sample_tip = Some((tip_m, now_secs));
-        let sample = Sample {
+        Sample {
             t_secs: now_secs,
             stage: out.stage,
-            safety: if tripped.is_some() { SafetyState::Tripped } else { SafetyState::Ok },
+            safety: if self.safety.tripped().is_some() { SafetyState::Tripped } else { SafetyState::Ok },
             target_m: out.target.position_m,
             command_m: out.command.position_m,
             tip_m,
@@ -178,7 +196,17 @@ impl<D: Device> TickCore<D> {
             force_n: f.force_n,
             pressures_pa: f.pressures_pa,
             alpha: 0.0,
-        };
-        TickOutcome { sample, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+        }
+    }
+}
+
+impl<D: Device + VirtualPatientControl> TickCore<D> {
+    /// The core that also tells the device's virtual patient (the simulator's) the stage
+    /// changes and pauses, as a therapist tells a real patient.
+    #[must_use]
+    pub fn with_virtual_patient(mut self) -> Self {
+        let tell: fn(&mut D, PatientCue) = D::tell_patient;
+        self.patient = Some(tell);
+        self
     }
 }
