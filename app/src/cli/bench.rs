@@ -8,9 +8,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use control_core::config::{PatientConfig, Protocol};
 use control_core::control::stage::Stage;
-use control_core::runtime::{
-    ControlLoop, LoopChannels, LoopStats, MonotonicClock, Priority, request_realtime_priority, run_bare,
-};
+use control_core::runtime::{LoopChannels, LoopStats, MonotonicClock, Priority, request_realtime_priority, run_bare};
 use control_core::session::runner::SessionSetup;
 use crossbeam_channel::bounded;
 use std::process::ExitCode;
@@ -224,7 +222,7 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
                 let mut phase = Phase { bare: LoopStats::default(), control: LoopStats::default() };
                 for _ in 0..rounds {
                     phase.bare.merge(&run_bare(MonotonicClock::new(), period, spin, ticks));
-                    phase.control.merge(&control_round(&setup, ticks));
+                    phase.control.merge(&control_round(&setup));
                 }
                 drop(load);
                 phases.push(phase);
@@ -281,14 +279,15 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
 }
 
 /// One round of the real control loop over a fresh simulator; its timing statistics.
-fn control_round(setup: &SessionSetup, ticks: u64) -> LoopStats {
+fn control_round(setup: &SessionSetup) -> LoopStats {
     let Ok(core) = setup.sim_core() else { return LoopStats::default() };
     let (_cmd_tx, commands) = bounded(16);
     let (telemetry, _tel_rx) = bounded(1);
     let (events, _ev_rx) = bounded(64);
     let channels = LoopChannels { commands, telemetry, samples: None, events };
-    let robot = &setup.robot;
-    let l = ControlLoop::new(core, MonotonicClock::new(), &robot.timing, robot.rate_hz, Some(ticks), false, channels);
+    // The sessions' own loop (as the console drives it: a trip latches, the round runs on),
+    // for the setup's duration: as many ticks as the bare round.
+    let l = crate::live::control_loop(core, MonotonicClock::new(), setup, crate::live::Driver::Console, channels);
     l.run_with_stats().1
 }
 

@@ -3,26 +3,20 @@
 
 use super::{EXIT_TRIPPED, non_negative, positive, print_json};
 use crate::disk::files;
+use crate::live::{DeviceChoice, Driver, LiveSession, LiveStart, StopReason};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use control_core::control::controller::Controller;
 use control_core::control::stage::Stage;
-use control_core::device::link::UdpDevice;
-use control_core::device::{Device, Fault};
-use control_core::runtime::safety::SafetySupervisor;
-use control_core::runtime::tick::TickCore;
-use control_core::runtime::{
-    ControlLoop, LoopChannels, LoopEvent, MonotonicClock, Priority, RuntimeCommand, request_realtime_priority,
-};
-use control_core::session::Sample;
-use control_core::session::SessionHeader;
+use control_core::device::Fault;
+use control_core::runtime::{Priority, RuntimeCommand};
 use control_core::session::runner::SessionSetup;
-use crossbeam_channel::bounded;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::time::Duration;
+
+/// How often the command line looks for a signal and hands events to the recorder.
+const POLL: Duration = Duration::from_millis(20);
 
 /// Arguments of `tonus run`.
 #[derive(Debug, Args)]
@@ -111,122 +105,23 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         setup.protocol.mech_stiffness_n_per_m,
     )
     .context("cannot start the session")?;
-    match udp_peer {
-        None => {
-            let core = setup.sim_core().context("cannot start the session")?;
-            let mut header = setup.header();
-            header.started_unix_secs = crate::live::unix_now();
-            drive(core, &setup, &header, a, &interrupted)
-        }
-        Some(peer) => {
-            let mut device = UdpDevice::connect(peer, Duration::from_secs(2)).context("cannot reach the device")?;
-            device.configure(&robot).and_then(|()| device.activate()).context("device lifecycle")?;
-            let controller = Controller::new(&robot, &setup.protocol, setup.stage);
-            let core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), 1.0 / robot.rate_hz);
-            let mut header = setup.header();
-            header.started_unix_secs = crate::live::unix_now();
-            header.device.clone_from(&a.device);
-            header.patient = None;
-            drive(core, &setup, &header, a, &interrupted)
-        }
-    }
-}
-
-/// Runs the control thread over `core` and records the session.
-fn drive<D: Device + Send + 'static>(
-    core: TickCore<D>,
-    setup: &SessionSetup,
-    header: &SessionHeader,
-    a: &RunArgs,
-    interrupted: &Arc<AtomicBool>,
-) -> Result<ExitCode> {
-    let robot = &setup.robot;
-    let mut file = files::SessionFile::create(&a.out, header)?;
-    let (cmd_tx, cmd_rx) = bounded::<RuntimeCommand>(64);
-    let (tel_tx, _tel_rx) = bounded(1);
-    let (sample_tx, sample_rx) = bounded::<Sample>(16_384);
-    let (event_tx, event_rx) = bounded::<LoopEvent>(1024);
-    let channels = LoopChannels { commands: cmd_rx, telemetry: tel_tx, samples: Some(sample_tx), events: event_tx };
-    let max_ticks = (a.duration * robot.rate_hz).round() as u64;
-    let control_loop =
-        ControlLoop::new(core, MonotonicClock::new(), &robot.timing, robot.rate_hz, Some(max_ticks), true, channels);
-    let control = std::thread::Builder::new()
-        .name("tonus-control".into())
-        .spawn(move || {
-            let priority = request_realtime_priority();
-            let (report, _core) = control_loop.run();
-            (report, priority)
-        })
-        .context("cannot start the control thread")?;
-    // The recorder: this thread writes every sample and event the control thread hands over.
-    let mut log =
-        crate::live::events::EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs);
-    let write_error = record(&sample_rx, &event_rx, &mut log, &mut file, interrupted, &cmd_tx);
-    let (report, priority) = control.join().map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
-    end_events(&event_rx, &mut log, &report, interrupted.load(Ordering::Relaxed));
-    if let Some(e) = write_error {
-        return Err(e);
-    }
-    file.finish(&log.take_new(), report.dropped_samples)?;
-    print_summary(a, &report, &priority);
-    Ok(if report.trip.is_some() { ExitCode::from(EXIT_TRIPPED) } else { ExitCode::SUCCESS })
-}
-
-/// Writes every sample until the control thread hangs up; asks it to stop on a signal.
-fn record(
-    samples: &crossbeam_channel::Receiver<Sample>,
-    events: &crossbeam_channel::Receiver<LoopEvent>,
-    log: &mut crate::live::events::EventLog,
-    file: &mut files::SessionFile,
-    interrupted: &AtomicBool,
-    commands: &crossbeam_channel::Sender<RuntimeCommand>,
-) -> Option<anyhow::Error> {
-    let mut write_error = None;
-    loop {
+    let device = udp_peer.map_or(DeviceChoice::Simulator, DeviceChoice::Udp);
+    let start = LiveStart { device: &device, out: &a.out, driver: Driver::Command, device_name: Some(&a.device) };
+    let mut session = LiveSession::start(&setup, &start)?;
+    // Until the loop ends by itself (duration, trip) or on Stop: a signal asks for it.
+    while !session.finished() {
         if interrupted.load(Ordering::Relaxed) {
-            let _ = commands.try_send(RuntimeCommand::Stop);
+            session.send(RuntimeCommand::Stop);
         }
-        for e in events.try_iter() {
-            log.push(&e);
-        }
-        for e in log.take_new() {
-            if write_error.is_none()
-                && let Err(err) = file.event(&e)
-            {
-                write_error = Some(err);
-            }
-        }
-        match samples.recv_timeout(Duration::from_millis(20)) {
-            Ok(s) => {
-                if write_error.is_none()
-                    && let Err(e) = file.push(&s)
-                {
-                    write_error = Some(e);
-                }
-            }
-            Err(crossbeam_channel::RecvTimeoutError::Timeout) => {}
-            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => return write_error,
-        }
+        let _ = session.drain(Duration::ZERO, |_| {});
+        std::thread::sleep(POLL);
     }
-}
-
-/// The last events the control thread reported, and the end of the session.
-fn end_events(
-    event_rx: &crossbeam_channel::Receiver<LoopEvent>,
-    log: &mut crate::live::events::EventLog,
-    report: &control_core::runtime::LoopReport,
-    interrupted: bool,
-) {
-    for e in event_rx.try_iter() {
-        log.push(&e);
-    }
-    let end_time = report.ticks as f64 / report.rate_hz;
-    let reason = match (report.trip, interrupted) {
-        (Some(t), _) => format!("safety trip: {}", t.cause.name()),
-        (None, true) => "interrupted".into(),
-        (None, false) => "duration reached".into(),
-    };
-    log.end(end_time, &reason);
+    let reason =
+        if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
+    let ended = session.stop(reason)?;
+    let report = &ended.report;
+    print_summary(a, report, &ended.priority);
+    Ok(if report.trip.is_some() { ExitCode::from(EXIT_TRIPPED) } else { ExitCode::SUCCESS })
 }
 
 /// Prints the run's summary (JSON with `--json`).

@@ -3,7 +3,7 @@
 //! drawing is in `panels`; both work on [`TherapistApp`].
 
 use super::traces::Traces;
-use crate::live::{DeviceChoice, Ended, LiveSession, session_path};
+use crate::live::{DeviceChoice, Driver, Ended, LiveSession, LiveStart, StopReason, session_path};
 use anyhow::Result;
 use control_core::Vec2;
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
@@ -282,7 +282,7 @@ impl TherapistApp {
             self.on_event(&e);
         }
         if self.live.as_ref().is_some_and(LiveSession::finished) {
-            self.finish("duration reached");
+            self.finish(StopReason::DurationReached);
         }
     }
 
@@ -330,7 +330,8 @@ impl TherapistApp {
             return;
         }
         let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
-        match self.setup().and_then(|s| LiveSession::start(&s, &self.cfg.device, &out)) {
+        let how = LiveStart { device: &self.cfg.device, out: &out, driver: Driver::Console, device_name: None };
+        match self.setup().and_then(|s| LiveSession::start(&s, &how)) {
             Ok(live) => {
                 let dir = self.protocol.trajectory.movement_dir();
                 self.clear_views(dir, 1.0 / self.cfg.robot.rate_hz);
@@ -358,10 +359,10 @@ impl TherapistApp {
 
     /// Stops the running session and saves it.
     pub fn stop(&mut self) {
-        self.finish("stopped by the therapist");
+        self.finish(StopReason::Therapist);
     }
 
-    fn finish(&mut self, reason: &str) {
+    fn finish(&mut self, reason: StopReason) {
         let Some(live) = self.live.take() else { return };
         // The last messages before the loop ended.
         let mut live = live;
@@ -597,7 +598,7 @@ impl TherapistApp {
 
     /// Stops any running session (window closing).
     pub fn shutdown(&mut self) {
-        self.finish("console closed");
+        self.finish(StopReason::ConsoleClosed);
     }
 }
 

@@ -1,8 +1,9 @@
-//! A live session behind the console: the control thread (`tonus-control`, the runtime's
-//! `ControlLoop` over the simulator or the UDP device link) and the recorder thread
-//! (`tonus-recorder`, writing every sample to the session file). The console talks to them only
-//! through bounded channels: commands in with `try_send`, telemetry and events out, drained with
-//! `try_recv` for a bounded time per frame. Nothing here blocks the control thread.
+//! A live session: the control thread (`tonus-control`, the runtime's `ControlLoop` over the
+//! simulator or the UDP device link) and the recorder thread (`tonus-recorder`, writing every
+//! sample to the session file). The one session start of the console and of `tonus run`; the
+//! loop benchmark builds its loop here too. The caller talks to the threads only through bounded
+//! channels: commands in with `try_send`, telemetry and events out, drained with `try_recv` for
+//! a bounded time. Nothing here blocks the control thread.
 
 pub mod events;
 
@@ -28,6 +29,10 @@ use std::time::{Duration, Instant};
 
 /// Telemetry the console can fall behind by before messages are dropped (8 s at 1 kHz).
 pub const TELEMETRY_CAPACITY: usize = 8192;
+/// Samples the recorder can fall behind by before they are dropped (16 s at 1 kHz).
+const SAMPLE_CAPACITY: usize = 16_384;
+/// Events in flight from the control thread, and from the caller to the recorder.
+const EVENT_CAPACITY: usize = 1024;
 
 /// Where the robot is.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -49,6 +54,87 @@ impl DeviceChoice {
     }
 }
 
+/// Who drives a live session: what a trip does, and whether the loop must hear heartbeats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Driver {
+    /// The therapist console: it drains the telemetry for its views and sends heartbeats (the
+    /// loop trips without them); a trip latches and the loop runs on until a reset or a stop.
+    Console,
+    /// `tonus run`: nobody watches the telemetry and no heartbeats come; a trip ends the
+    /// session.
+    Command,
+}
+
+impl Driver {
+    /// Commands that can wait for the loop.
+    const fn command_capacity(self) -> usize {
+        match self {
+            Self::Console => 256,
+            Self::Command => 64,
+        }
+    }
+
+    /// Telemetry that can wait for the driver (a command line reads none of it).
+    const fn telemetry_capacity(self) -> usize {
+        match self {
+            Self::Console => TELEMETRY_CAPACITY,
+            Self::Command => 1,
+        }
+    }
+}
+
+/// How a live session starts: on which device, recording where, driven by whom.
+#[derive(Clone, Copy, Debug)]
+pub struct LiveStart<'a> {
+    /// The robot.
+    pub device: &'a DeviceChoice,
+    /// The session file to create.
+    pub out: &'a Path,
+    /// The console or `tonus run`.
+    pub driver: Driver,
+    /// The device link as the session file names it, when not [`DeviceChoice::label`]
+    /// (`tonus run` keeps its `--device` as typed).
+    pub device_name: Option<&'a str>,
+}
+
+/// Why a session is stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// The planned duration was reached: the loop ended by itself.
+    DurationReached,
+    /// `tonus run` got SIGINT or SIGTERM.
+    Interrupted,
+    /// The therapist pressed Stop.
+    Therapist,
+    /// The console was closed.
+    ConsoleClosed,
+}
+
+impl StopReason {
+    /// The reason as the `Ended` event and the console say it.
+    #[must_use]
+    pub const fn text(self) -> &'static str {
+        match self {
+            Self::DurationReached => "duration reached",
+            Self::Interrupted => "interrupted",
+            Self::Therapist => "stopped by the therapist",
+            Self::ConsoleClosed => "console closed",
+        }
+    }
+
+    /// Whether a trip latched at the end names the end instead (`safety trip: force_limit`):
+    /// it does unless a person chose to stop.
+    const fn yields_to_trip(self) -> bool {
+        matches!(self, Self::DurationReached | Self::Interrupted)
+    }
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.text())
+    }
+}
+
 /// How a session ended.
 #[derive(Clone, Debug)]
 pub struct Ended {
@@ -56,6 +142,8 @@ pub struct Ended {
     pub out: PathBuf,
     /// The loop's report.
     pub report: LoopReport,
+    /// Whether the control thread got real-time priority.
+    pub priority: Priority,
     /// The events recorded.
     pub events: Vec<Event>,
     /// Samples written.
@@ -76,78 +164,47 @@ pub struct LiveSession {
     out: PathBuf,
     started: Instant,
     disconnected: bool,
-    priority: Option<Priority>,
     /// Events the recorder could not take at once, written at the end.
     unsent: Vec<Event>,
 }
 
 impl LiveSession {
-    /// Starts the control and recorder threads for `setup` on `device`, recording to `out`.
+    /// Starts the control and recorder threads for `setup` as `how` says.
     ///
     /// # Errors
-    /// A setup the runner refuses (path, stiffness, duration), an unreachable device, or a file
-    /// that cannot be created.
-    pub fn start(setup: &SessionSetup, device: &DeviceChoice, out: &Path) -> Result<Self> {
-        let robot = &setup.robot;
+    /// A setup the runner refuses (path, stiffness, duration), an unreachable device, a file
+    /// that cannot be created, or a thread that cannot be started.
+    pub fn start(setup: &SessionSetup, how: &LiveStart<'_>) -> Result<Self> {
         let clock = MonotonicClock::new();
-        let (cmd_tx, cmd_rx) = bounded(256);
-        let (tel_tx, tel_rx) = bounded(TELEMETRY_CAPACITY);
-        let (sample_tx, sample_rx) = bounded::<Sample>(16_384);
-        let (event_tx, event_rx) = bounded(1024);
+        let (cmd_tx, cmd_rx) = bounded(how.driver.command_capacity());
+        let (tel_tx, tel_rx) = bounded(how.driver.telemetry_capacity());
+        let (sample_tx, sample_rx) = bounded::<Sample>(SAMPLE_CAPACITY);
+        let (event_tx, event_rx) = bounded(EVENT_CAPACITY);
         let channels = LoopChannels { commands: cmd_rx, telemetry: tel_tx, samples: Some(sample_tx), events: event_tx };
-        let max_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
         let mut header = setup.header();
         header.started_unix_secs = unix_now();
-        let control = match device {
+        // The file is created once the device is ready and before the loop runs, so neither a
+        // failed connection leaves a file nor a failed file leaves the robot running.
+        let (file, control) = match how.device {
             DeviceChoice::Simulator => {
                 let core = setup.sim_core().context("cannot start the session")?;
-                let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), false, channels);
-                spawn_control(l)?
+                let file = SessionFile::create(how.out, &header)?;
+                (file, spawn_control(control_loop(core, clock, setup, how.driver, channels))?)
             }
             DeviceChoice::Udp(peer) => {
-                control_core::session::runner::check_path(
-                    robot,
-                    &setup.protocol.trajectory,
-                    setup.protocol.mech_stiffness_n_per_m,
-                )
-                .context("cannot start the session")?;
-                let mut dev = UdpDevice::connect(*peer, Duration::from_secs(2)).context("cannot reach the device")?;
-                dev.configure(robot).and_then(|()| dev.activate()).context("device lifecycle")?;
-                let controller = Controller::new(robot, &setup.protocol, setup.stage);
-                let core = TickCore::new(dev, controller, SafetySupervisor::new(robot, 0.0), 1.0 / robot.rate_hz);
-                header.device = device.label();
+                let core = udp_core(setup, *peer)?;
+                header.device = how.device_name.map_or_else(|| how.device.label(), str::to_owned);
                 header.patient = None;
-                let l = ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), false, channels);
-                spawn_control(l)?
+                let file = SessionFile::create(how.out, &header)?;
+                (file, spawn_control(control_loop(core, clock, setup, how.driver, channels))?)
             }
         };
-        let mut file = SessionFile::create(out, &header)?;
-        let (rec_event_tx, rec_event_rx) = bounded::<Event>(1024);
-        let recorder = std::thread::Builder::new()
-            .name("tonus-recorder".into())
-            .spawn(move || {
-                // Samples from the control thread and events from the console, as they come.
-                loop {
-                    crossbeam_channel::select! {
-                        recv(sample_rx) -> s => match s {
-                            Ok(s) => file.push(&s)?,
-                            Err(_) => break,
-                        },
-                        recv(rec_event_rx) -> e => {
-                            if let Ok(e) = e {
-                                file.event(&e)?;
-                            }
-                        }
-                    }
-                }
-                for e in rec_event_rx.try_iter() {
-                    file.event(&e)?;
-                }
-                Ok(file)
-            })
-            .context("cannot start the recorder thread")?;
-        // The console is attached: from now on it must send heartbeats.
-        let _ = cmd_tx.try_send(RuntimeCommand::RequireHeartbeat);
+        let (rec_event_tx, rec_event_rx) = bounded::<Event>(EVENT_CAPACITY);
+        let recorder = spawn_recorder(file, sample_rx, rec_event_rx)?;
+        if how.driver == Driver::Console {
+            // The console is attached: from now on it must send heartbeats.
+            let _ = cmd_tx.try_send(RuntimeCommand::RequireHeartbeat);
+        }
         Ok(Self {
             commands: cmd_tx,
             telemetry: tel_rx,
@@ -157,10 +214,9 @@ impl LiveSession {
             recorder: Some(recorder),
             log: EventLog::new(setup.stage, setup.protocol.stage_stiffness, setup.protocol.stage_ramp_secs),
             clock,
-            out: out.to_owned(),
+            out: how.out.to_owned(),
             started: Instant::now(),
             disconnected: false,
-            priority: None,
             unsent: Vec::new(),
         })
     }
@@ -229,12 +285,6 @@ impl LiveSession {
         self.started.elapsed()
     }
 
-    /// Whether the control thread got real-time priority (known once it ended).
-    #[must_use]
-    pub const fn priority(&self) -> Option<&Priority> {
-        self.priority.as_ref()
-    }
-
     /// The events so far.
     #[must_use]
     pub fn events(&self) -> &[Event] {
@@ -247,11 +297,12 @@ impl LiveSession {
         self.record_new_events();
     }
 
-    /// Stops the loop (if it still runs), waits for both threads and finishes the file.
+    /// Stops the loop (if it still runs), waits for both threads and finishes the file with the
+    /// `Ended` event: `reason`, or the trip latched at the end if the reason yields to it.
     ///
     /// # Errors
     /// When a thread panicked or the file could not be written.
-    pub fn stop(mut self, reason: &str) -> Result<Ended> {
+    pub fn stop(mut self, reason: StopReason) -> Result<Ended> {
         let _ = self.commands.try_send(RuntimeCommand::Stop);
         let (report, priority) = self
             .control
@@ -260,7 +311,6 @@ impl LiveSession {
             .transpose()
             .map_err(|_| anyhow::anyhow!("the control thread panicked"))?
             .context("the control thread is gone")?;
-        self.priority = Some(priority);
         let file = self
             .recorder
             .take()
@@ -272,8 +322,8 @@ impl LiveSession {
             self.log.push(&e);
         }
         let reason = match report.trip {
-            Some(t) if reason == "duration reached" => format!("safety trip: {}", t.cause.name()),
-            _ => reason.to_owned(),
+            Some(t) if reason.yields_to_trip() => format!("safety trip: {}", t.cause.name()),
+            _ => reason.text().to_owned(),
         };
         let samples = file.samples();
         self.log.end(report.ticks as f64 / report.rate_hz, &reason);
@@ -281,8 +331,34 @@ impl LiveSession {
         tail.extend(self.log.take_new());
         file.finish(&tail, report.dropped_samples)?;
         let events = self.log.events().to_vec();
-        Ok(Ended { out: self.out.clone(), report, events, samples })
+        Ok(Ended { out: self.out.clone(), report, priority, events, samples })
     }
+}
+
+/// The control loop of `setup` over `core`, timed by `clock`: it ends after the setup's
+/// duration, on [`RuntimeCommand::Stop`], or — driven by a command — after a trip.
+pub fn control_loop<D: Device>(
+    core: TickCore<D>,
+    clock: MonotonicClock,
+    setup: &SessionSetup,
+    driver: Driver,
+    channels: LoopChannels,
+) -> ControlLoop<D, MonotonicClock> {
+    let robot = &setup.robot;
+    let max_ticks = (setup.duration_secs * robot.rate_hz).round() as u64;
+    let stop_on_trip = driver == Driver::Command;
+    ControlLoop::new(core, clock, &robot.timing, robot.rate_hz, Some(max_ticks), stop_on_trip, channels)
+}
+
+/// The tick core over the robot at `peer`: path checked, link connected, lifecycle run.
+fn udp_core(setup: &SessionSetup, peer: SocketAddr) -> Result<TickCore<UdpDevice>> {
+    let robot = &setup.robot;
+    control_core::session::runner::check_path(robot, &setup.protocol.trajectory, setup.protocol.mech_stiffness_n_per_m)
+        .context("cannot start the session")?;
+    let mut dev = UdpDevice::connect(peer, Duration::from_secs(2)).context("cannot reach the device")?;
+    dev.configure(robot).and_then(|()| dev.activate()).context("device lifecycle")?;
+    let controller = Controller::new(robot, &setup.protocol, setup.stage);
+    Ok(TickCore::new(dev, controller, SafetySupervisor::new(robot, 0.0), 1.0 / robot.rate_hz))
 }
 
 fn spawn_control<D: Device + Send + 'static>(
@@ -296,6 +372,37 @@ fn spawn_control<D: Device + Send + 'static>(
             (report, priority)
         })
         .context("cannot start the control thread")
+}
+
+/// The recorder thread: writes the samples from the control thread and the events from the
+/// driver as they come, until the control thread hangs up; then the events still waiting.
+fn spawn_recorder(
+    mut file: SessionFile,
+    samples: Receiver<Sample>,
+    events: Receiver<Event>,
+) -> Result<JoinHandle<Result<SessionFile>>> {
+    std::thread::Builder::new()
+        .name("tonus-recorder".into())
+        .spawn(move || {
+            loop {
+                crossbeam_channel::select! {
+                    recv(samples) -> s => match s {
+                        Ok(s) => file.push(&s)?,
+                        Err(_) => break,
+                    },
+                    recv(events) -> e => {
+                        if let Ok(e) = e {
+                            file.event(&e)?;
+                        }
+                    }
+                }
+            }
+            for e in events.try_iter() {
+                file.event(&e)?;
+            }
+            Ok(file)
+        })
+        .context("cannot start the recorder thread")
 }
 
 /// Seconds since 1970 now.
