@@ -1,9 +1,11 @@
-//! The therapist console's state and logic: the session it drives, the parameters, the data it
-//! keeps for its views, and the actions (start, pause, stop, stage, emergency stop, reset). The
-//! drawing is in `panels`; both work on [`TherapistApp`].
+//! The therapist console's state: the mode it is in (idle, a live session, a replay), the
+//! parameters, the data it keeps for its views, and the per-frame logic that feeds them. The
+//! actions are in `actions` (live) and `playback` (replay), the drawing in `panels`, `header`,
+//! `plots` and `timeline`; all of them work on [`TherapistApp`].
 
+use super::replay::Replay;
 use super::traces::Traces;
-use crate::live::{DeviceChoice, Driver, Ended, LiveSession, LiveStart, StopReason, session_path};
+use crate::live::{DeviceChoice, Ended, LiveSession, StopReason};
 use anyhow::Result;
 use control_core::Vec2;
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
@@ -18,7 +20,6 @@ use std::time::{Duration, Instant};
 
 /// Samples the traces keep: 60 s at 1 kHz.
 pub const TRACE_CAPACITY: usize = 60_000;
-/// Trail of the hand cursor, samples (1.5 s at 1 kHz, every 10th kept).
 /// Trail points, one every 10 ms: 4 s of the hand's path.
 const TRAIL_LEN: usize = 400;
 /// Time the console spends per frame receiving telemetry, at most.
@@ -68,6 +69,16 @@ pub enum Notice {
     Error(String),
 }
 
+/// What the console is doing: at most one session, live or replayed.
+pub(super) enum Mode {
+    /// Neither: ready to start a session or open a recording.
+    Idle,
+    /// A live session runs (boxed, like the replay: the idle console stays small).
+    Live(Box<LiveSession>),
+    /// A saved session is replayed.
+    Replay(Box<Replay>),
+}
+
 /// The console.
 pub struct TherapistApp {
     pub(super) cfg: GuiConfig,
@@ -76,7 +87,8 @@ pub struct TherapistApp {
     pub(super) stage: Stage,
     pub(super) duration_secs: f64,
     pub(super) patient: String,
-    pub(super) live: Option<LiveSession>,
+    /// Idle, live or replaying.
+    pub(super) mode: Mode,
     pub(super) ended: Option<Ended>,
     pub(super) notice: Option<Notice>,
     /// A trip (or an emergency stop) waiting for a reset; start is refused until then.
@@ -98,8 +110,6 @@ pub struct TherapistApp {
     pub(super) patient_window: PatientWindow,
     pub(super) rate: RateMeter,
     pub(super) note_text: String,
-    /// A saved session being replayed (instead of a live one).
-    pub(super) replay: Option<super::replay::Replay>,
     /// The path typed into File → Open.
     pub(super) open_path: String,
 }
@@ -151,7 +161,7 @@ impl TherapistApp {
             duration_secs: 100.0,
             patient: cfg.patient.clone(),
             protocol,
-            live: None,
+            mode: Mode::Idle,
             ended: None,
             notice: None,
             latched: None,
@@ -168,7 +178,6 @@ impl TherapistApp {
             patient_window: PatientWindow::default(),
             rate: RateMeter::default(),
             note_text: String::new(),
-            replay: None,
             open_path: String::new(),
             cfg,
         }
@@ -177,7 +186,46 @@ impl TherapistApp {
     /// True while a session runs.
     #[must_use]
     pub const fn is_running(&self) -> bool {
-        self.live.is_some()
+        matches!(self.mode, Mode::Live(_))
+    }
+
+    /// The live session, if one runs.
+    pub(super) fn live(&self) -> Option<&LiveSession> {
+        match &self.mode {
+            Mode::Live(live) => Some(live.as_ref()),
+            Mode::Idle | Mode::Replay(_) => None,
+        }
+    }
+
+    /// The replay, if one is open.
+    #[must_use]
+    pub fn replay(&self) -> Option<&Replay> {
+        match &self.mode {
+            Mode::Replay(r) => Some(r.as_ref()),
+            Mode::Idle | Mode::Live(_) => None,
+        }
+    }
+
+    /// Takes the live session out (the console is idle after).
+    pub(super) fn take_live(&mut self) -> Option<LiveSession> {
+        match std::mem::replace(&mut self.mode, Mode::Idle) {
+            Mode::Live(live) => Some(*live),
+            other => {
+                self.mode = other;
+                None
+            }
+        }
+    }
+
+    /// Takes the replay out (the console is idle until it is put back).
+    pub(super) fn take_replay(&mut self) -> Option<Box<Replay>> {
+        match std::mem::replace(&mut self.mode, Mode::Idle) {
+            Mode::Replay(r) => Some(r),
+            other => {
+                self.mode = other;
+                None
+            }
+        }
     }
 
     /// The stage selected (the one in force, or the one the next session starts in).
@@ -253,7 +301,7 @@ impl TherapistApp {
     /// Per-frame work that does not draw: receive telemetry and events, send the heartbeat,
     /// notice a session that ended by itself. Called every frame (and by eframe while hidden).
     pub fn logic(&mut self) {
-        let Some(live) = self.live.as_mut() else { return };
+        let Mode::Live(live) = &mut self.mode else { return };
         // (A replay is fed from `ui`, which knows the frame time.)
         let mut newest = None;
         let mut n = 0_u64;
@@ -281,7 +329,7 @@ impl TherapistApp {
         for e in events {
             self.on_event(&e);
         }
-        if self.live.as_ref().is_some_and(LiveSession::finished) {
+        if self.live().is_some_and(LiveSession::finished) {
             self.finish(StopReason::DurationReached);
         }
     }
@@ -317,138 +365,6 @@ impl TherapistApp {
         })
     }
 
-    /// Starts a session (refused while a trip is latched or one already runs).
-    pub fn start(&mut self) {
-        if self.live.is_some() {
-            return;
-        }
-        if self.replay.is_some() {
-            self.close_replay();
-        }
-        if self.is_latched() {
-            self.notice = Some(Notice::Error("Start refused: reset the safety trip first.".into()));
-            return;
-        }
-        let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
-        let how = LiveStart { device: &self.cfg.device, out: &out, driver: Driver::Console, device_name: None };
-        match self.setup().and_then(|s| LiveSession::start(&s, &how)) {
-            Ok(live) => {
-                let dir = self.protocol.trajectory.movement_dir();
-                self.clear_views(dir, 1.0 / self.cfg.robot.rate_hz);
-                self.last = None;
-                self.lag = LoopStats::default();
-                self.lateness = LoopStats::default();
-                self.ended = None;
-                self.notice = Some(Notice::Info(format!("Recording to {}", out.display())));
-                self.live = Some(live);
-            }
-            Err(e) => self.notice = Some(Notice::Error(format!("Cannot start: {e:#}"))),
-        }
-    }
-
-    /// Pauses or resumes the running session.
-    pub fn toggle_pause(&mut self) {
-        if self.is_latched() {
-            return;
-        }
-        let paused = self.last.is_some_and(|t| t.paused);
-        if let Some(live) = &self.live {
-            live.send(if paused { RuntimeCommand::Resume } else { RuntimeCommand::Pause });
-        }
-    }
-
-    /// Stops the running session and saves it.
-    pub fn stop(&mut self) {
-        self.finish(StopReason::Therapist);
-    }
-
-    fn finish(&mut self, reason: StopReason) {
-        let Some(live) = self.live.take() else { return };
-        // The last messages before the loop ended.
-        let mut live = live;
-        let (traces, metrics) = (&mut self.traces, &mut self.metrics);
-        let _ = live.drain(Duration::from_millis(50), |t| {
-            traces.push(&t.sample);
-            metrics.push(&t.sample);
-        });
-        match live.stop(reason) {
-            Ok(ended) => {
-                self.notice = Some(Notice::Info(format!(
-                    "Saved {} ({} samples, {})",
-                    ended.out.display(),
-                    ended.samples,
-                    reason
-                )));
-                if let Some(t) = ended.report.trip {
-                    self.latched = Some(t);
-                }
-                self.ended = Some(ended);
-            }
-            Err(e) => self.notice = Some(Notice::Error(format!("Saving failed: {e:#}"))),
-        }
-    }
-
-    /// Selects a stage: at once (bumpless) in a running session, or for the next one.
-    pub fn select_stage(&mut self, stage: Stage) {
-        if self.replay.is_some() {
-            return; // a recording's stages are what they were
-        }
-        self.stage = stage;
-        if let Some(live) = &self.live {
-            live.send(RuntimeCommand::SetStage(stage));
-        }
-    }
-
-    /// The emergency stop: latches in the control loop within one tick (or in the console when
-    /// idle); start is refused until a confirmed reset.
-    pub fn emergency_stop(&mut self) {
-        match &self.live {
-            Some(live) => {
-                live.send(RuntimeCommand::EmergencyStop);
-            }
-            None => self.estop_idle = true,
-        }
-        if self.latched.is_none() {
-            self.notice = Some(Notice::Error("EMERGENCY STOP: the robot is in its safe state.".into()));
-        }
-    }
-
-    /// Asks for the reset confirmation.
-    pub const fn request_reset(&mut self) {
-        self.confirm_reset = true;
-    }
-
-    /// The confirmed reset: clears the latch here and in the control loop.
-    pub fn confirm_reset(&mut self) {
-        self.confirm_reset = false;
-        self.estop_idle = false;
-        self.latched = None;
-        if let Some(live) = &self.live {
-            live.send(RuntimeCommand::Reset);
-        }
-        self.notice = Some(Notice::Info("Safety trip reset.".into()));
-    }
-
-    /// Sends a parameter change to the running session (the protocol is already updated).
-    pub(super) fn send(&self, cmd: RuntimeCommand) {
-        if let Some(live) = &self.live {
-            live.send(cmd);
-        }
-    }
-
-    /// Adds a therapist note to the running session.
-    pub fn add_note(&mut self, text: &str) {
-        let t = self.last.map_or(0.0, |t| t.sample.t_secs);
-        if let Some(live) = self.live.as_mut() {
-            live.note(t, text);
-        }
-    }
-
-    /// Opens or closes the patient window.
-    pub const fn set_patient_window(&mut self, open: bool) {
-        self.patient_window.open = open;
-    }
-
     /// Shows recorded samples as if they had just arrived (a benchmark, a snapshot, a replay):
     /// traces, trail, metrics and the latest state, with the given stiffness.
     pub fn show_samples(&mut self, samples: &[control_core::session::Sample], control_stiffness: control_core::Mat2) {
@@ -462,13 +378,13 @@ impl TherapistApp {
 
     /// Empties the traces, the trail and the metrics for data along `movement_dir` sampled
     /// every `dt_secs` (a new session, a replay, a seek backwards).
-    fn clear_views(&mut self, movement_dir: control_core::Vec2, dt_secs: f64) {
+    pub(super) fn clear_views(&mut self, movement_dir: control_core::Vec2, dt_secs: f64) {
         self.traces.clear(movement_dir);
         self.trail.clear();
         self.metrics = SegmentTracker::new(movement_dir, dt_secs);
     }
 
-    fn push_recorded(&mut self, s: &control_core::session::Sample, i: usize, to_metrics: bool) {
+    pub(super) fn push_recorded(&mut self, s: &control_core::session::Sample, i: usize, to_metrics: bool) {
         self.traces.push(s);
         if to_metrics {
             self.metrics.push(s);
@@ -481,7 +397,7 @@ impl TherapistApp {
         }
     }
 
-    fn set_last_recorded(&mut self, s: &control_core::session::Sample, k: control_core::Mat2, mech: f64) {
+    pub(super) fn set_last_recorded(&mut self, s: &control_core::session::Sample, k: control_core::Mat2, mech: f64) {
         self.last = Some(Telemetry {
             sample: *s,
             lateness_secs: 0.0,
@@ -494,100 +410,6 @@ impl TherapistApp {
             missed_periods: 0,
             overruns: 0,
         });
-    }
-
-    /// Opens a saved session for replay (refused while a live session runs).
-    pub fn open_replay(&mut self, path: &std::path::Path) {
-        if self.live.is_some() {
-            self.notice = Some(Notice::Error("Stop the live session before opening a recording.".into()));
-            return;
-        }
-        match crate::disk::files::load_session(path) {
-            Ok(session) => {
-                let dir = session.header.protocol.trajectory.movement_dir();
-                self.clear_views(dir, session.header.dt_secs);
-                self.last = None;
-                self.protocol = session.header.protocol.clone();
-                self.notice = Some(Notice::Info(format!("Replaying {}", path.display())));
-                self.replay = Some(super::replay::Replay::new(path.to_owned(), session));
-            }
-            Err(e) => self.notice = Some(Notice::Error(format!("Cannot open: {e:#}"))),
-        }
-    }
-
-    /// The replay, if one is open.
-    #[must_use]
-    pub const fn replay(&self) -> Option<&super::replay::Replay> {
-        self.replay.as_ref()
-    }
-
-    /// Closes the replay; the console is ready for a live session again.
-    pub fn close_replay(&mut self) {
-        self.replay = None;
-        self.last = None;
-        self.protocol = self.cfg.protocol.clone();
-        self.clear_views(self.protocol.trajectory.movement_dir(), 1.0 / self.cfg.robot.rate_hz);
-    }
-
-    /// Plays or pauses the replay.
-    pub fn toggle_replay(&mut self) {
-        if let Some(r) = self.replay.as_mut() {
-            r.playing = !r.playing;
-        }
-    }
-
-    /// Sets the replay speed (0.25–8).
-    pub fn set_replay_speed(&mut self, speed: f64) {
-        if let Some(r) = self.replay.as_mut() {
-            r.speed = speed.clamp(0.25, 8.0);
-        }
-    }
-
-    /// Moves the replay to `t_secs`; the views show the data up to there.
-    pub fn seek(&mut self, t_secs: f64) {
-        let Some(mut r) = self.replay.take() else { return };
-        let (t0, t1) = r.span_secs();
-        let t = t_secs.clamp(t0, t1);
-        if t < r.t_secs {
-            let dir = r.session.header.protocol.trajectory.movement_dir();
-            self.clear_views(dir, r.session.header.dt_secs);
-            let upto = r.index_after(t);
-            let from = r.index_after(t - super::app::TRACE_CAPACITY as f64 * r.session.header.dt_secs);
-            for s in &r.session.samples[..from] {
-                self.metrics.push(s);
-            }
-            for (i, s) in r.session.samples[from..upto].iter().enumerate() {
-                self.push_recorded(s, i, true);
-            }
-            r.next = upto;
-        }
-        r.t_secs = t;
-        self.replay = Some(r);
-        self.replay_logic(0.0);
-    }
-
-    /// Advances the replay by `dt_secs` of wall time and feeds the views.
-    pub(super) fn replay_logic(&mut self, dt_secs: f64) {
-        let Some(mut r) = self.replay.take() else { return };
-        let (_, end) = r.span_secs();
-        if r.playing {
-            r.t_secs = (r.t_secs + dt_secs * r.speed).min(end);
-            if r.t_secs >= end {
-                r.playing = false;
-            }
-        }
-        let upto = r.index_after(r.t_secs);
-        for i in r.next..upto {
-            let s = r.session.samples[i];
-            self.push_recorded(&s, i, true);
-        }
-        r.next = r.next.max(upto);
-        if upto > 0 {
-            let s = r.session.samples[upto - 1];
-            let k = r.control_stiffness(upto - 1);
-            self.set_last_recorded(&s, k, r.session.header.protocol.mech_stiffness_n_per_m);
-        }
-        self.replay = Some(r);
     }
 
     /// CPU time per frame so far.

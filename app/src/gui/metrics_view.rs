@@ -2,19 +2,11 @@
 //! run so far (mean distance and mean force along the movement direction, like seed 000
 //! Fig. 10 and 11).
 
-use super::panels::stage_title;
+use super::labels::{short_stage_title as short_title, stage_title};
 use super::theme;
 use control_core::session::metrics::SegmentMetrics;
 use egui::RichText;
 use egui_plot::{Bar, BarChart, Legend, Plot};
-
-/// A stage's name short enough for the table.
-const fn short_title(s: control_core::control::stage::Stage) -> &'static str {
-    match s {
-        control_core::control::stage::Stage::ActiveAssistive => "Act.-assist.",
-        other => stage_title(other),
-    }
-}
 
 /// The table and the chart.
 pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {

@@ -1,18 +1,32 @@
 //! The therapist console (egui/eframe): a library, driven by tests through the real
 //! [`TherapistApp`]; `tonus` with no subcommand opens it.
 //!
-//! - `app`: state, logic and actions; `panels`: the layout; `params`: the parameter controls;
+//! - `app`: the state (idle, live or replay: one `Mode`) and the per-frame logic;
+//! - `actions`: start, pause, stop, stage, emergency stop and reset, edits and notes;
+//!   `playback`: open, play, seek and close a replay (`replay`: the recording being replayed);
+//! - `panels`: the layout, with `header` (top and status bars), `plots`, `timeline` (the
+//!   replay's) and `params` (the parameter controls);
 //! - `workspace_view`, `patient_view`, `metrics_view`: the drawings;
 //! - `traces`: ring buffers of the plotted series with min/max decimation;
-//! - `theme`: colours and type for a clinic.
+//! - `labels`: the names the therapist reads; `theme`: colours and type for a clinic.
+//!
+//! Imports go one way: `app` knows only the session (`live`), `replay` and `traces`; the modules
+//! that act or draw read `app`, the names in `labels` and the drawings below them, and nothing
+//! imports `panels`, so there is no cycle.
 
+mod actions;
 pub mod app;
+mod header;
+pub mod labels;
 pub mod metrics_view;
 pub mod panels;
 pub mod params;
 pub mod patient_view;
+mod playback;
+mod plots;
 pub mod replay;
 pub mod theme;
+mod timeline;
 pub mod traces;
 pub mod workspace_view;
 

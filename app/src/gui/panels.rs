@@ -1,17 +1,16 @@
 //! The therapist window's layout: header, stage and parameter controls on the left, the
 //! workspace in the middle, the emergency stop, live numbers and per-stage metrics on the
-//! right, the plots and the status bar at the bottom, and the patient window.
+//! right, the plots and the status bar at the bottom, and the patient window. The header and
+//! status bar are drawn in `header`, the plots in `plots`, the replay's timeline in `timeline`.
 
 use super::app::{Notice, TherapistApp};
+use super::labels::stage_title;
 use super::patient_view::{PatientScene, PatientState, patient_ui};
 use super::theme;
-use super::traces::Series;
 use super::workspace_view::{WorkspaceScene, workspace_ui};
 use control_core::control::stage::Stage;
 use control_core::model::math::Mat2;
-use control_core::runtime::RuntimeCommand;
 use egui::{Color32, Key, RichText};
-use egui_plot::{Line, Plot};
 use std::time::Instant;
 
 impl TherapistApp {
@@ -28,7 +27,7 @@ impl TherapistApp {
         egui::Panel::top("header").show(ui, |ui| self.header_ui(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
         egui::Panel::bottom("plots").resizable(false).exact_size(250.0).show(ui, |ui| self.plots_ui(ui));
-        if self.replay.is_some() {
+        if self.replay().is_some() {
             egui::Panel::bottom("timeline").show(ui, |ui| self.timeline_ui(ui));
         }
         egui::Panel::left("controls").resizable(false).exact_size(390.0).show(ui, |ui| {
@@ -43,7 +42,7 @@ impl TherapistApp {
         if self.patient_window.open {
             self.patient_viewport(ui.ctx());
         }
-        if self.is_running() || self.replay.as_ref().is_some_and(|r| r.playing) {
+        if self.is_running() || self.replay().is_some_and(|r| r.playing) {
             ui.ctx().request_repaint();
         }
         self.frame_times.record(frame_start.elapsed().as_secs_f64());
@@ -67,44 +66,10 @@ impl TherapistApp {
         }
     }
 
-    fn header_ui(&mut self, ui: &mut egui::Ui) {
-        ui.horizontal(|ui| {
-            ui.heading(RichText::new("Tonus").strong());
-            ui.separator();
-            let pseudonym = self.replay.as_ref().map_or(&self.cfg.pseudonym, |r| &r.session.header.patient_pseudonym);
-            ui.label(format!("patient {pseudonym}"));
-            ui.separator();
-            ui.label("protocol: tracking (seed 000)");
-            ui.separator();
-            let device = match self.cfg.device {
-                crate::live::DeviceChoice::Simulator => format!("device: simulator, {}", self.patient),
-                ref d @ crate::live::DeviceChoice::Udp(_) => format!("device: {}", d.label()),
-            };
-            ui.label(device);
-            if let Some(r) = &self.replay {
-                ui.separator();
-                ui.label(RichText::new(format!("REPLAY {}", r.file.display())).strong().color(theme::COMMANDED));
-            }
-            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-                let mut open = self.patient_window.open;
-                if ui.checkbox(&mut open, "Show patient window").changed() {
-                    self.set_patient_window(open);
-                }
-                ui.separator();
-                if let Some(live) = &self.live {
-                    let secs = live.elapsed().as_secs();
-                    ui.label(
-                        RichText::new(format!("REC {:02}:{:02}", secs / 60, secs % 60)).color(theme::STOP_RED).strong(),
-                    );
-                }
-            });
-        });
-    }
-
     fn controls_ui(&mut self, ui: &mut egui::Ui) {
         ui.heading("Stage");
         // In a replay the selector shows the recorded stage.
-        let shown = match (&self.replay, &self.last) {
+        let shown = match (self.replay(), &self.last) {
             (Some(_), Some(t)) => t.sample.stage,
             _ => self.stage,
         };
@@ -165,60 +130,10 @@ impl TherapistApp {
         );
     }
 
-    fn timeline_ui(&mut self, ui: &mut egui::Ui) {
-        let Some(r) = &self.replay else { return };
-        let (t0, t1) = r.span_secs();
-        let (playing, speed, mut t) = (r.playing, r.speed, r.t_secs);
-        let markers = r.markers.clone();
-        let shown: Vec<String> =
-            r.markers_so_far().iter().rev().take(3).map(|m| format!("{:.1} s  {}", m.t_secs, m.text)).collect();
-        ui.horizontal(|ui| {
-            if ui.button(RichText::new(if playing { "Pause replay" } else { "Play" }).size(17.0)).clicked() {
-                self.toggle_replay();
-            }
-            let mut s = speed;
-            egui::ComboBox::new("replay-speed", "speed").selected_text(format!("{s}x")).show_ui(ui, |ui| {
-                for v in super::replay::SPEEDS {
-                    ui.selectable_value(&mut s, v, format!("{v}x"));
-                }
-            });
-            if (s - speed).abs() > 0.0 {
-                self.set_replay_speed(s);
-            }
-            ui.label(format!("{t:.1} / {t1:.1} s"));
-            if ui.button("Close replay").clicked() {
-                self.close_replay();
-            }
-        });
-        if self.replay.is_none() {
-            return;
-        }
-        let width = ui.available_width() - 100.0;
-        ui.spacing_mut().slider_width = width;
-        let slider = egui::Slider::new(&mut t, t0..=t1.max(t0 + 1e-3)).show_value(false).text("timeline");
-        let resp = ui.add(slider);
-        if resp.changed() {
-            self.seek(t);
-        }
-        // Stage changes (violet) and trips (red) on a strip under the slider's track.
-        let (rect, _) = ui.allocate_exact_size(egui::vec2(width, 10.0), egui::Sense::hover());
-        let painter = ui.painter();
-        let span = (t1 - t0).max(1e-9);
-        for m in &markers {
-            let x = rect.left() + rect.width() * ((m.t_secs - t0) / span) as f32;
-            let color = if m.trip { theme::STOP_RED } else { theme::COMMANDED };
-            painter
-                .line_segment([egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())], egui::Stroke::new(3.0, color));
-        }
-        for line in shown {
-            ui.label(RichText::new(line).size(14.0));
-        }
-    }
-
     fn session_buttons_ui(&mut self, ui: &mut egui::Ui) {
         ui.heading("Session");
         ui.horizontal(|ui| {
-            let can_start = !self.is_running() && !self.is_latched() && self.replay.is_none();
+            let can_start = !self.is_running() && !self.is_latched() && self.replay().is_none();
             if ui.add_enabled(can_start, egui::Button::new(RichText::new("Start").size(18.0))).clicked() {
                 self.start();
             }
@@ -323,110 +238,6 @@ impl TherapistApp {
         ui.allocate_rect(rect, egui::Sense::hover());
     }
 
-    fn plots_ui(&mut self, ui: &mut egui::Ui) {
-        ui.horizontal(|ui| {
-            egui::ComboBox::new("window", "plot window").selected_text(format!("{:.0} s", self.window_secs)).show_ui(
-                ui,
-                |ui| {
-                    for w in [5.0, 10.0, 30.0, 60.0] {
-                        ui.selectable_value(&mut self.window_secs, w, format!("{w:.0} s"));
-                    }
-                },
-            );
-        });
-        let t1 = self.traces.last_t_secs().unwrap_or(0.0);
-        let t0 = t1 - self.window_secs;
-        let width = ui.available_width();
-        let each = (width - 24.0) / 3.0;
-        let columns = (each as usize).max(50);
-        let height = ui.available_height() - 8.0;
-        ui.horizontal(|ui| {
-            let plots: [PlotSpec<'_>; 3] = [
-                (
-                    "force",
-                    "force (N)",
-                    vec![
-                        (Series::ForceMovement, "movement", theme::FORCE, false),
-                        (Series::ForceCross, "cross", theme::CURSOR, true),
-                    ],
-                ),
-                (
-                    "error",
-                    "tracking error (mm)",
-                    vec![
-                        (Series::ErrorMovement, "movement", theme::TARGET, false),
-                        (Series::ErrorCross, "cross", theme::COMMANDED, true),
-                    ],
-                ),
-                (
-                    "pressure",
-                    "pressure (kPa)",
-                    (0..6).map(|i| (Series::Pressure(i), MUSCLE_NAMES[i], theme::MUSCLES[i], i % 2 == 1)).collect(),
-                ),
-            ];
-            for (id, title, series) in plots {
-                ui.vertical(|ui| {
-                    ui.set_width(each);
-                    ui.horizontal(|ui| {
-                        ui.label(RichText::new(title).strong());
-                        for (_, name, color, dashed) in &series {
-                            let mark = if *dashed { "- -" } else { "—" };
-                            ui.label(RichText::new(format!("{mark} {name}")).color(*color).size(13.0).strong());
-                        }
-                    });
-                    Plot::new(id)
-                        .height(height - 24.0)
-                        .include_x(-self.window_secs)
-                        .include_x(0.0)
-                        .allow_drag(false)
-                        .allow_zoom(false)
-                        .allow_scroll(false)
-                        .x_axis_label("s")
-                        .show(ui, |p| {
-                            for (s, name, color, dashed) in series {
-                                let line = Line::new(name, self.traces.decimated(s, t0, t1, columns)).color(color);
-                                p.line(if dashed { line.style(egui_plot::LineStyle::dashed_dense()) } else { line });
-                            }
-                        });
-                });
-            }
-        });
-    }
-
-    fn status_ui(&self, ui: &mut egui::Ui) {
-        ui.horizontal(|ui| {
-            ui.label(format!("device {}", self.cfg.device.label()));
-            ui.separator();
-            ui.label(format!("loop {:.0} Hz", self.rate.hz));
-            ui.separator();
-            ui.label(format!("period error p99 {:.0} µs", self.lateness.quantile_us(0.99)));
-            ui.separator();
-            let (overruns, missed) = self.last.map_or((0, 0), |t| (t.overruns, t.missed_periods));
-            ui.label(format!("overruns {overruns} · missed {missed}"));
-            ui.separator();
-            ui.label(format!("lag p99 {:.0} ms", self.lag.quantile_us(0.99) / 1000.0));
-            ui.separator();
-            let safety = if self.is_latched() { "safety: TRIPPED" } else { "safety: OK" };
-            ui.label(RichText::new(safety).strong().color(if self.is_latched() {
-                theme::STOP_RED
-            } else {
-                theme::OK_GREEN
-            }));
-            ui.separator();
-            match (&self.live, &self.ended) {
-                (Some(live), _) => {
-                    ui.label(format!("recording {} ({:.0} s)", live.out().display(), live.elapsed().as_secs_f64()));
-                }
-                (None, Some(e)) => {
-                    ui.label(format!("saved {}", e.out.display()));
-                }
-                (None, None) => {
-                    ui.label("not recording");
-                }
-            }
-        });
-    }
-
     fn reset_modal(&mut self, ctx: &egui::Context) {
         if !self.confirm_reset {
             return;
@@ -483,7 +294,7 @@ impl TherapistApp {
     #[must_use]
     pub fn patient_scene(&self) -> PatientScene {
         let tr = &self.protocol.trajectory;
-        let state = match (&self.live, &self.last) {
+        let state = match (self.live(), &self.last) {
             (Some(_), Some(t)) if t.paused => PatientState::Paused,
             (Some(_), Some(t)) if t.trip.is_none() => PatientState::Running,
             _ => PatientState::Stopped,
@@ -500,29 +311,6 @@ impl TherapistApp {
             show_force: self.patient_window.force_feedback,
             state,
         }
-    }
-
-    pub(super) fn send_stage_stiffness(&self, stage: Stage) {
-        self.send(RuntimeCommand::SetStageStiffness(stage, self.protocol.stage_stiffness.get(stage)));
-    }
-}
-
-/// A plot: id, title, and its series with their names and colours.
-/// A plot: id, title and its series (which, name, colour, dashed). Colour is never the only
-/// carrier: movement and flexor lines are solid, cross and extensor lines dashed.
-type PlotSpec<'a> = (&'a str, &'a str, Vec<(Series, &'a str, Color32, bool)>);
-
-/// Muscle names for the pressure plot legend.
-const MUSCLE_NAMES: [&str; 6] = ["shoulder+", "shoulder-", "elbow+", "elbow-", "bi-art.+", "bi-art.-"];
-
-/// The stage's name as the therapist reads it.
-#[must_use]
-pub const fn stage_title(s: Stage) -> &'static str {
-    match s {
-        Stage::Passive => "Passive",
-        Stage::ActiveAssistive => "Active-assistive",
-        Stage::Active => "Active",
-        Stage::Resistive => "Resistive",
     }
 }
 

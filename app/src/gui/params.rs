@@ -3,7 +3,7 @@
 //! the path, the duration and the virtual patient apply to the next session.
 
 use super::app::{Notice, TherapistApp};
-use super::panels::stage_title;
+use super::labels::stage_title;
 use control_core::control::stage::Stage;
 use control_core::runtime::RuntimeCommand;
 use egui::{RichText, Role, WidgetInfo};

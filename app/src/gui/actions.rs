@@ -1,0 +1,148 @@
+//! The console's actions on a live session: start, pause, stop, stage, emergency stop and its
+//! confirmed reset, parameter edits and notes. Each is a method of [`TherapistApp`] that the
+//! panels (and the tests) call.
+
+use super::app::{Mode, Notice, TherapistApp};
+use crate::live::{Driver, LiveSession, LiveStart, StopReason, session_path};
+use control_core::control::stage::Stage;
+use control_core::runtime::{LoopStats, RuntimeCommand};
+use std::time::Duration;
+
+impl TherapistApp {
+    /// Starts a session (refused while a trip is latched or one already runs).
+    pub fn start(&mut self) {
+        if self.is_running() {
+            return;
+        }
+        if self.replay().is_some() {
+            self.close_replay();
+        }
+        if self.is_latched() {
+            self.notice = Some(Notice::Error("Start refused: reset the safety trip first.".into()));
+            return;
+        }
+        let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
+        let how = LiveStart { device: &self.cfg.device, out: &out, driver: Driver::Console, device_name: None };
+        match self.setup().and_then(|s| LiveSession::start(&s, &how)) {
+            Ok(live) => {
+                let dir = self.protocol.trajectory.movement_dir();
+                self.clear_views(dir, 1.0 / self.cfg.robot.rate_hz);
+                self.last = None;
+                self.lag = LoopStats::default();
+                self.lateness = LoopStats::default();
+                self.ended = None;
+                self.notice = Some(Notice::Info(format!("Recording to {}", out.display())));
+                self.mode = Mode::Live(Box::new(live));
+            }
+            Err(e) => self.notice = Some(Notice::Error(format!("Cannot start: {e:#}"))),
+        }
+    }
+
+    /// Pauses or resumes the running session.
+    pub fn toggle_pause(&mut self) {
+        if self.is_latched() {
+            return;
+        }
+        let paused = self.last.is_some_and(|t| t.paused);
+        if let Some(live) = self.live() {
+            live.send(if paused { RuntimeCommand::Resume } else { RuntimeCommand::Pause });
+        }
+    }
+
+    /// Stops the running session and saves it.
+    pub fn stop(&mut self) {
+        self.finish(StopReason::Therapist);
+    }
+
+    /// Ends the running session (if any) and saves it; the console is idle after.
+    pub(super) fn finish(&mut self, reason: StopReason) {
+        let Some(mut live) = self.take_live() else { return };
+        // The last messages before the loop ended.
+        let (traces, metrics) = (&mut self.traces, &mut self.metrics);
+        let _ = live.drain(Duration::from_millis(50), |t| {
+            traces.push(&t.sample);
+            metrics.push(&t.sample);
+        });
+        match live.stop(reason) {
+            Ok(ended) => {
+                self.notice = Some(Notice::Info(format!(
+                    "Saved {} ({} samples, {})",
+                    ended.out.display(),
+                    ended.samples,
+                    reason
+                )));
+                if let Some(t) = ended.report.trip {
+                    self.latched = Some(t);
+                }
+                self.ended = Some(ended);
+            }
+            Err(e) => self.notice = Some(Notice::Error(format!("Saving failed: {e:#}"))),
+        }
+    }
+
+    /// Selects a stage: at once (bumpless) in a running session, or for the next one.
+    pub fn select_stage(&mut self, stage: Stage) {
+        if self.replay().is_some() {
+            return; // a recording's stages are what they were
+        }
+        self.stage = stage;
+        if let Some(live) = self.live() {
+            live.send(RuntimeCommand::SetStage(stage));
+        }
+    }
+
+    /// The emergency stop: latches in the control loop within one tick (or in the console when
+    /// idle); start is refused until a confirmed reset.
+    pub fn emergency_stop(&mut self) {
+        match self.live() {
+            Some(live) => {
+                live.send(RuntimeCommand::EmergencyStop);
+            }
+            None => self.estop_idle = true,
+        }
+        if self.latched.is_none() {
+            self.notice = Some(Notice::Error("EMERGENCY STOP: the robot is in its safe state.".into()));
+        }
+    }
+
+    /// Asks for the reset confirmation.
+    pub const fn request_reset(&mut self) {
+        self.confirm_reset = true;
+    }
+
+    /// The confirmed reset: clears the latch here and in the control loop.
+    pub fn confirm_reset(&mut self) {
+        self.confirm_reset = false;
+        self.estop_idle = false;
+        self.latched = None;
+        if let Some(live) = self.live() {
+            live.send(RuntimeCommand::Reset);
+        }
+        self.notice = Some(Notice::Info("Safety trip reset.".into()));
+    }
+
+    /// Sends a parameter change to the running session (the protocol is already updated).
+    pub(super) fn send(&self, cmd: RuntimeCommand) {
+        if let Some(live) = self.live() {
+            live.send(cmd);
+        }
+    }
+
+    /// Adds a therapist note to the running session.
+    pub fn add_note(&mut self, text: &str) {
+        let t = self.last.map_or(0.0, |t| t.sample.t_secs);
+        if let Mode::Live(live) = &mut self.mode {
+            live.note(t, text);
+        }
+    }
+
+    /// Opens or closes the patient window.
+    pub const fn set_patient_window(&mut self, open: bool) {
+        self.patient_window.open = open;
+    }
+
+    /// Sends `stage`'s stiffness as edited to the running session.
+    pub(super) fn send_stage_stiffness(&self, stage: Stage) {
+        self.send(RuntimeCommand::SetStageStiffness(stage, self.protocol.stage_stiffness.get(stage)));
+    }
+}

@@ -1,0 +1,114 @@
+//! The plots under the workspace: force, tracking error and pressure over a rolling window,
+//! decimated to the pixels they have (min/max per column, in `traces`).
+
+use super::app::TherapistApp;
+use super::labels::MUSCLE_NAMES;
+use super::theme;
+use super::traces::Series;
+use egui::{Color32, RichText};
+use egui_plot::{Line, Plot};
+
+/// A plot: id, title and its series (which, name, colour, dashed). Colour is never the only
+/// carrier: movement and flexor lines are solid, cross and extensor lines dashed.
+type PlotSpec = (&'static str, &'static str, Vec<(Series, &'static str, Color32, bool)>);
+
+/// The three plots.
+fn plot_specs() -> [PlotSpec; 3] {
+    [
+        (
+            "force",
+            "force (N)",
+            vec![
+                (Series::ForceMovement, "movement", theme::FORCE, false),
+                (Series::ForceCross, "cross", theme::CURSOR, true),
+            ],
+        ),
+        (
+            "error",
+            "tracking error (mm)",
+            vec![
+                (Series::ErrorMovement, "movement", theme::TARGET, false),
+                (Series::ErrorCross, "cross", theme::COMMANDED, true),
+            ],
+        ),
+        (
+            "pressure",
+            "pressure (kPa)",
+            (0..6).map(|i| (Series::Pressure(i), MUSCLE_NAMES[i], theme::MUSCLES[i], i % 2 == 1)).collect(),
+        ),
+    ]
+}
+
+/// Where the plots draw: the time span shown, s, and each plot's size.
+struct PlotArea {
+    t0: f64,
+    t1: f64,
+    /// Width of one plot, points.
+    width: f32,
+    /// Columns the series are decimated to.
+    columns: usize,
+    /// Height of the plot row, points.
+    height: f32,
+}
+
+impl TherapistApp {
+    /// The plot window's choice, then the plots side by side.
+    pub(super) fn plots_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| self.plot_window_ui(ui));
+        let t1 = self.traces.last_t_secs().unwrap_or(0.0);
+        let width = (ui.available_width() - 24.0) / 3.0;
+        let area = PlotArea {
+            t0: t1 - self.window_secs,
+            t1,
+            width,
+            columns: (width as usize).max(50),
+            height: ui.available_height() - 8.0,
+        };
+        ui.horizontal(|ui| {
+            for spec in plot_specs() {
+                self.plot_ui(ui, &area, spec);
+            }
+        });
+    }
+
+    /// The rolling window's length.
+    fn plot_window_ui(&mut self, ui: &mut egui::Ui) {
+        egui::ComboBox::new("window", "plot window").selected_text(format!("{:.0} s", self.window_secs)).show_ui(
+            ui,
+            |ui| {
+                for w in [5.0, 10.0, 30.0, 60.0] {
+                    ui.selectable_value(&mut self.window_secs, w, format!("{w:.0} s"));
+                }
+            },
+        );
+    }
+
+    /// One plot: its title and legend, then its lines.
+    fn plot_ui(&self, ui: &mut egui::Ui, area: &PlotArea, (id, title, series): PlotSpec) {
+        ui.vertical(|ui| {
+            ui.set_width(area.width);
+            ui.horizontal(|ui| {
+                ui.label(RichText::new(title).strong());
+                for (_, name, color, dashed) in &series {
+                    let mark = if *dashed { "- -" } else { "—" };
+                    ui.label(RichText::new(format!("{mark} {name}")).color(*color).size(13.0).strong());
+                }
+            });
+            Plot::new(id)
+                .height(area.height - 24.0)
+                .include_x(-self.window_secs)
+                .include_x(0.0)
+                .allow_drag(false)
+                .allow_zoom(false)
+                .allow_scroll(false)
+                .x_axis_label("s")
+                .show(ui, |p| {
+                    for (s, name, color, dashed) in series {
+                        let line =
+                            Line::new(name, self.traces.decimated(s, area.t0, area.t1, area.columns)).color(color);
+                        p.line(if dashed { line.style(egui_plot::LineStyle::dashed_dense()) } else { line });
+                    }
+                });
+        });
+    }
+}
