@@ -449,6 +449,51 @@ mod tests {
     }
 
     #[test]
+    fn a_trip_names_the_end_unless_a_person_stopped() {
+        assert!(StopReason::DurationReached.yields_to_trip());
+        assert!(StopReason::Interrupted.yields_to_trip());
+        assert!(!StopReason::Therapist.yields_to_trip());
+        assert!(!StopReason::ConsoleClosed.yields_to_trip());
+        assert_eq!(StopReason::Interrupted.to_string(), "interrupted");
+        assert_eq!(StopReason::Therapist.to_string(), "stopped by the therapist");
+    }
+
+    /// A command-driven session on the simulator, stopped early as `tonus run` does on a
+    /// signal: the file holds every sample the loop ran, and the log ends "interrupted".
+    #[test]
+    fn a_command_session_stopped_early_is_saved_as_interrupted() {
+        let dir = std::env::temp_dir().join(format!("tonus-live-{}", std::process::id()));
+        let out = dir.join("stopped.session");
+        let setup = SessionSetup {
+            robot: control_core::config::RobotConfig::simulator_default(),
+            protocol: control_core::config::Protocol::seed000(),
+            patient: control_core::config::PatientConfig::builtin("healthy").expect("patient"),
+            stage: control_core::control::stage::Stage::Passive,
+            duration_secs: 30.0,
+            seed: 1,
+            patient_pseudonym: "P-test".into(),
+            faults: Vec::new(),
+        };
+        let how = LiveStart { device: &DeviceChoice::Simulator, out: &out, driver: Driver::Command, device_name: None };
+        let mut session = LiveSession::start(&setup, &how).expect("start");
+        std::thread::sleep(Duration::from_millis(100));
+        session.send(RuntimeCommand::Stop);
+        while !session.finished() {
+            let _ = session.drain(Duration::ZERO, |_| {});
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let ended = session.stop(StopReason::Interrupted).expect("stop");
+        assert!(ended.report.ticks > 0 && ended.report.ticks < 30_000, "{}", ended.report.ticks);
+        assert!(matches!(&ended.events.last().expect("events").kind,
+            control_core::session::EventKind::Ended { reason } if reason == "interrupted"));
+        let saved = crate::disk::files::load_session(&out).expect("the file opens");
+        assert_eq!(saved.samples.len() as u64, ended.samples);
+        assert_eq!(saved.events, ended.events);
+        assert!(ended.samples + 1 >= ended.report.ticks, "{} samples, {} ticks", ended.samples, ended.report.ticks);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn session_file_names_are_safe() {
         let p = session_path(Path::new("sessions"), "P 014/x");
         let name = p.file_name().and_then(|n| n.to_str()).expect("name");
