@@ -95,6 +95,14 @@ fn push_group(out: &mut Vec<u8>, id: i8, name: &str) {
     out.push(0);
 }
 
+/// The 3D points, in this order per frame.
+const POINTS: [&str; 3] = ["hand", "target", "command"];
+/// The analog channels, one sample per frame each.
+const ANALOG: [&str; 8] =
+    ["force_x", "force_y", "p1_flexor", "p1_extensor", "p2_flexor", "p2_extensor", "p3_flexor", "p3_extensor"];
+/// The analog channels' units.
+const UNITS: [&str; 8] = ["N", "N", "Pa", "Pa", "Pa", "Pa", "Pa", "Pa"];
+
 /// Writes `session` as C3D.
 ///
 /// # Errors
@@ -102,45 +110,51 @@ fn push_group(out: &mut Vec<u8>, id: i8, name: &str) {
 pub fn write(w: &mut impl Write, session: &Session) -> std::io::Result<()> {
     let rate = (1.0 / session.header.dt_secs) as f32;
     let frames = session.samples.len();
-    let points = ["hand", "target", "command"];
-    let analog =
-        ["force_x", "force_y", "p1_flexor", "p1_extensor", "p2_flexor", "p2_extensor", "p3_flexor", "p3_extensor"];
-    let units = ["N", "N", "Pa", "Pa", "Pa", "Pa", "Pa", "Pa"];
+    let (params, data_start) = parameter_section(rate, frames);
+    w.write_all(&header_block(rate, frames, data_start))?;
+    w.write_all(&params)?;
+    w.write_all(&data_section(session))
+}
+
+/// The parameters (groups POINT, ANALOG, TRIAL) of a file of `frames` frames at `rate` Hz.
+fn parameters(rate: f32, frames: usize) -> [Param; 16] {
     let frames16 = frames.min(65_535) as u16;
-    // Parameter section.
-    let mut params = vec![0_u8, 0, 0, 84]; // reserved, reserved, block count (patched), Intel
-    push_group(&mut params, 1, "POINT");
-    push_group(&mut params, 2, "ANALOG");
-    push_group(&mut params, 3, "TRIAL");
-    let ps = [
-        Param { group: 1, name: "USED", value: Value::Int(vec![int16(points.len())]) },
+    let texts = |v: &[&str]| v.iter().map(|s| (*s).to_owned()).collect();
+    [
+        Param { group: 1, name: "USED", value: Value::Int(vec![int16(POINTS.len())]) },
         Param { group: 1, name: "SCALE", value: Value::Float(vec![-1.0]) },
         Param { group: 1, name: "RATE", value: Value::Float(vec![rate]) },
         Param { group: 1, name: "DATA_START", value: Value::Int(vec![0]) }, // patched below
         Param { group: 1, name: "FRAMES", value: Value::Int(vec![frames16.cast_signed()]) },
         Param { group: 1, name: "UNITS", value: Value::Text(vec!["mm".into()], 4) },
-        Param { group: 1, name: "LABELS", value: Value::Text(points.iter().map(|s| (*s).to_owned()).collect(), 8) },
-        Param { group: 2, name: "USED", value: Value::Int(vec![int16(analog.len())]) },
+        Param { group: 1, name: "LABELS", value: Value::Text(texts(&POINTS), 8) },
+        Param { group: 2, name: "USED", value: Value::Int(vec![int16(ANALOG.len())]) },
         Param { group: 2, name: "RATE", value: Value::Float(vec![rate]) },
         Param { group: 2, name: "GEN_SCALE", value: Value::Float(vec![1.0]) },
-        Param { group: 2, name: "SCALE", value: Value::Float(vec![1.0; analog.len()]) },
-        Param { group: 2, name: "OFFSET", value: Value::Int(vec![0; analog.len()]) },
-        Param { group: 2, name: "LABELS", value: Value::Text(analog.iter().map(|s| (*s).to_owned()).collect(), 12) },
-        Param { group: 2, name: "UNITS", value: Value::Text(units.iter().map(|s| (*s).to_owned()).collect(), 4) },
+        Param { group: 2, name: "SCALE", value: Value::Float(vec![1.0; ANALOG.len()]) },
+        Param { group: 2, name: "OFFSET", value: Value::Int(vec![0; ANALOG.len()]) },
+        Param { group: 2, name: "LABELS", value: Value::Text(texts(&ANALOG), 12) },
+        Param { group: 2, name: "UNITS", value: Value::Text(texts(&UNITS), 4) },
         Param { group: 3, name: "ACTUAL_START_FIELD", value: Value::Int(vec![1, 0]) },
         Param { group: 3, name: "ACTUAL_END_FIELD", value: Value::Int(vec![word(frames), word(frames >> 16)]) },
-    ];
-    let data_start_at = {
-        let mut at = 0;
-        for p in &ps {
-            if p.name == "DATA_START" && p.group == 1 {
-                // name length, group, name, offset (2), type, dims(0) → the value.
-                at = params.len() + 2 + p.name.len() + 2 + 1 + 1;
-            }
-            push_param(&mut params, p);
+    ]
+}
+
+/// The parameter section, whole 512-byte blocks, and the block the data starts at (which it
+/// holds in `POINT:DATA_START`).
+fn parameter_section(rate: f32, frames: usize) -> (Vec<u8>, u16) {
+    let mut params = vec![0_u8, 0, 0, 84]; // reserved, reserved, block count (patched), Intel
+    push_group(&mut params, 1, "POINT");
+    push_group(&mut params, 2, "ANALOG");
+    push_group(&mut params, 3, "TRIAL");
+    let mut data_start_at = 0;
+    for p in &parameters(rate, frames) {
+        if p.name == "DATA_START" && p.group == 1 {
+            // name length, group, name, offset (2), type, dims(0) → the value.
+            data_start_at = params.len() + 2 + p.name.len() + 2 + 1 + 1;
         }
-        at
-    };
+        push_param(&mut params, p);
+    }
     params.push(0); // end of parameters: a zero-length name…
     params.push(0);
     let param_blocks = params.len().div_ceil(BLOCK);
@@ -148,15 +162,19 @@ pub fn write(w: &mut impl Write, session: &Session) -> std::io::Result<()> {
     params[2] = param_blocks as u8;
     let data_start = (2 + param_blocks) as u16;
     params[data_start_at..data_start_at + 2].copy_from_slice(&data_start.to_le_bytes());
-    // Header block.
+    (params, data_start)
+}
+
+/// The header block (block 1).
+fn header_block(rate: f32, frames: usize, data_start: u16) -> Vec<u8> {
     let mut header = vec![0_u8; BLOCK];
     header[0] = 2; // parameters start in block 2
     header[1] = 0x50;
     let words: [(usize, u16); 6] = [
-        (2, points.len() as u16),
-        (4, analog.len() as u16), // analog values per frame: channels × 1 sample
+        (2, POINTS.len() as u16),
+        (4, ANALOG.len() as u16), // analog values per frame: channels × 1 sample
         (6, 1),
-        (8, frames16),
+        (8, frames.min(65_535) as u16),
         (10, 0),
         (16, data_start),
     ];
@@ -166,10 +184,13 @@ pub fn write(w: &mut impl Write, session: &Session) -> std::io::Result<()> {
     header[12..16].copy_from_slice(&(-1.0_f32).to_le_bytes());
     header[18..20].copy_from_slice(&1_u16.to_le_bytes()); // analog samples per frame
     header[20..24].copy_from_slice(&rate.to_le_bytes());
-    w.write_all(&header)?;
-    w.write_all(&params)?;
-    // Data: per frame, each point X, Y, Z, residual; then the analog channels.
-    let mut data = Vec::with_capacity(frames * (points.len() * 16 + analog.len() * 4));
+    header
+}
+
+/// The data, whole blocks: per frame, each point X, Y, Z, residual; then the analog channels.
+fn data_section(session: &Session) -> Vec<u8> {
+    let frames = session.samples.len();
+    let mut data = Vec::with_capacity(frames * (POINTS.len() * 16 + ANALOG.len() * 4));
     for s in &session.samples {
         for p in [s.tip_m, s.target_m, s.command_m] {
             for v in [p.x * 1000.0, p.y * 1000.0, 0.0, 0.0] {
@@ -183,5 +204,5 @@ pub fn write(w: &mut impl Write, session: &Session) -> std::io::Result<()> {
     }
     let padded = data.len().div_ceil(BLOCK) * BLOCK;
     data.resize(padded, 0);
-    w.write_all(&data)
+    data
 }

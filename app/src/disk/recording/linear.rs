@@ -1,0 +1,204 @@
+//! The recovery scan: a file read record by record from its start, every guard on, kept up to
+//! its first damaged record — for a cut file, or one whose checksums or index cannot be trusted.
+
+use super::codec::decode_block;
+use super::{EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLES_TOPIC, SUMMARY, manifest, summary_of};
+use control_core::session::metrics::SegmentMetrics;
+use control_core::session::{Event, Sample, Session, SessionHeader};
+use std::collections::BTreeMap;
+
+/// A file shorter than this that breaks off before a manifest was read is taken as cut inside
+/// the manifest (which is the first record and takes a few kB), not as a foreign file.
+const MANIFEST_CUT_BYTES: usize = 64 * 1024;
+
+/// The largest uncompressed chunk believed: ours hold 100 ticks (about 10 kB) or a few events.
+const MAX_CHUNK_BYTES: u64 = 64 << 20;
+
+/// How much of `bytes` the MCAP reader may be given: up to the first record that runs past the
+/// end of the file (a cut: the reader then ends cleanly before it), or the first chunk claiming
+/// an absurd uncompressed size (a damaged header: the reader would try to allocate it and abort
+/// the process), with the reason for the latter.
+fn sane_prefix(bytes: &[u8]) -> (usize, Option<String>) {
+    let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
+    let mut at = mcap::MAGIC.len();
+    while at < bytes.len() {
+        if &bytes[at..] == mcap::MAGIC {
+            break; // the closing magic after the footer
+        }
+        let Some(len) = u64_at(at + 1) else { return (at, None) };
+        let body = at + 9;
+        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len())
+        else {
+            return (at, None);
+        };
+        if bytes[at] == mcap::records::op::CHUNK
+            && let Some(size) = u64_at(body + 16)
+            && size > MAX_CHUNK_BYTES
+        {
+            return (at, Some(format!("the chunk at byte {at} claims {size} bytes uncompressed (a damaged header)")));
+        }
+        at = end;
+    }
+    (bytes.len(), None)
+}
+
+/// The records of `buf`, chunks flattened, read with every guard the mcap reader has: no end
+/// magic needed (a cut file), each chunk's CRC checked before its records are parsed (a bit
+/// flip that still decompresses yields no garbage records), and no record or chunk longer than
+/// [`MAX_CHUNK_BYTES`] (a damaged length must not make it allocate exabytes and abort).
+struct GuardedRecords<'a> {
+    buf: &'a [u8],
+    reader: mcap::sans_io::LinearReader,
+}
+
+impl<'a> GuardedRecords<'a> {
+    fn new(buf: &'a [u8]) -> Self {
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(usize::try_from(MAX_CHUNK_BYTES).unwrap_or(usize::MAX));
+        Self { buf, reader: mcap::sans_io::LinearReader::new_with_options(options) }
+    }
+}
+
+impl<'a> Iterator for GuardedRecords<'a> {
+    type Item = Result<mcap::records::Record<'a>, mcap::McapError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while let Some(event) = self.reader.next_event() {
+            match event {
+                Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
+                    let len = need.min(self.buf.len());
+                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
+                    self.reader.notify_read(len);
+                    self.buf = &self.buf[len..];
+                }
+                Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
+                    return Some(mcap::parse_record(opcode, data).map(mcap::records::Record::into_owned));
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        None
+    }
+}
+
+/// The linear scan, record by record, stopping at the first damaged one.
+pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
+    let (sane, damaged) = sane_prefix(whole);
+    let bytes = &whole[..sane];
+    // About 32 bytes a tick on disk: room for that many samples up front, no regrowth.
+    let mut scan = Scan { samples: Vec::with_capacity(bytes.len() / 24), ..Scan::default() };
+    let mut stop: Option<String> = None;
+    for r in GuardedRecords::new(bytes) {
+        let record = match r {
+            Ok(r) => r,
+            // Short of the first kilobytes the manifest (the first record, a few kB of RON) may
+            // simply have been cut: say so rather than call the file foreign.
+            Err(e) if scan.header.is_none() && whole.len() < MANIFEST_CUT_BYTES => {
+                return Err(RecordingError::CutBeforeManifest(e.to_string()));
+            }
+            Err(e) if scan.header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
+            Err(e) => {
+                stop = Some(e.to_string());
+                break;
+            }
+        };
+        if let Some(why) = scan.take(record, bytes)? {
+            stop = Some(why);
+            break;
+        }
+    }
+    // A damaged chunk header ended the scan early: that is why it stopped.
+    if damaged.is_some() {
+        stop = damaged;
+    }
+    scan.finish(stop, whole.len())
+}
+
+/// What the linear scan has read so far.
+#[derive(Default)]
+struct Scan {
+    header: Option<SessionHeader>,
+    samples: Vec<Sample>,
+    events: Vec<Event>,
+    /// Channel id → topic.
+    topics: BTreeMap<u16, String>,
+    dropped: Option<u64>,
+    metrics: Option<Vec<SegmentMetrics>>,
+    /// The footer and the closing magic were read.
+    closed: bool,
+    /// The data end record was read.
+    data_end: bool,
+}
+
+impl Scan {
+    /// Takes one record of `bytes` (the part of the file scanned); `Some(why)` when it is
+    /// damaged and the scan stops there.
+    fn take(&mut self, record: mcap::records::Record<'_>, bytes: &[u8]) -> Result<Option<String>, RecordingError> {
+        match record {
+            mcap::records::Record::Metadata(m) if m.name == MANIFEST => self.header = Some(manifest(&m.metadata)?),
+            mcap::records::Record::Metadata(m) if m.name == SUMMARY => {
+                (self.dropped, self.metrics) = summary_of(&m.metadata);
+            }
+            mcap::records::Record::Channel(c) => {
+                self.topics.insert(c.id, c.topic);
+            }
+            mcap::records::Record::Message { header: h, data } => return self.message(h.channel_id, &data),
+            mcap::records::Record::DataEnd(_) => self.data_end = true,
+            // Closed means the footer and the closing magic after it: a file missing its
+            // last bytes is cut, even when nothing recorded is lost.
+            mcap::records::Record::Footer(_) => self.closed = bytes.ends_with(mcap::MAGIC),
+            _ => {}
+        }
+        Ok(None)
+    }
+
+    /// Takes one message; `Some(why)` when it is damaged.
+    fn message(&mut self, channel_id: u16, data: &[u8]) -> Result<Option<String>, RecordingError> {
+        if self.header.is_none() {
+            return Err(RecordingError::NotTonus("a message".into()));
+        }
+        match self.topics.get(&channel_id).map(String::as_str) {
+            Some(SAMPLES_TOPIC) => match decode_block(data) {
+                Ok(mut block) => self.samples.append(&mut block),
+                Err(e) => return Ok(Some(format!("damaged sample block: {e}"))),
+            },
+            Some(EVENTS_TOPIC) => match serde_json::from_slice::<Event>(data) {
+                Ok(e) => self.events.push(e),
+                Err(e) => return Ok(Some(format!("damaged event: {e}"))),
+            },
+            _ => {}
+        }
+        Ok(None)
+    }
+
+    /// The session read, with the warning that says how and why the scan stopped (`stop`) in a
+    /// file of `file_len` bytes.
+    fn finish(self, stop: Option<String>, file_len: usize) -> Result<Recovered, RecordingError> {
+        let header = self.header.ok_or_else(|| {
+            if file_len < MANIFEST_CUT_BYTES {
+                RecordingError::CutBeforeManifest("the file ends".into())
+            } else {
+                RecordingError::NotTonus("the end of the file".into())
+            }
+        })?;
+        let span = self.samples.last().map_or(0.0, |s| s.t_secs);
+        let n = self.samples.len();
+        let warning = match (stop, self.closed, self.data_end) {
+            (Some(why), _, false) => {
+                Some(format!("kept {n} samples ({span:.2} s); the rest is damaged or cut off: {why}"))
+            }
+            (Some(_), _, true) | (None, false, true) => Some(format!(
+                "all {n} samples ({span:.2} s) kept; the index at the end of the file is damaged or cut off"
+            )),
+            (None, false, false) => {
+                Some(format!("the recording was not closed (the program ended early); kept {n} samples ({span:.2} s)"))
+            }
+            (None, true, _) => None,
+        };
+        let session = Session { header, samples: self.samples, events: self.events };
+        Ok(Recovered { session, warning, dropped_samples: self.dropped, metrics: self.metrics })
+    }
+}
