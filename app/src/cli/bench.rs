@@ -13,6 +13,7 @@ use control_core::runtime::{
 };
 use control_core::session::runner::SessionSetup;
 use crossbeam_channel::bounded;
+use serde::Serialize;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -45,6 +46,20 @@ pub struct RecordBenchArgs {
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `bench record --json`.
+#[derive(Debug, Serialize)]
+struct RecordBenchJson {
+    minutes: f64,
+    ticks: u64,
+    /// The session file's size.
+    bytes: u64,
+    bytes_per_tick: f64,
+    simulate_and_write_secs: f64,
+    /// Reading the file back and computing its segment metrics.
+    report_secs: f64,
+    segments: usize,
 }
 
 fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
@@ -80,17 +95,16 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     );
     let report_secs = start.elapsed().as_secs_f64();
     let _ = std::fs::remove_file(&path);
-    let v = serde_json::json!({
-        "minutes": a.minutes,
-        "ticks": ticks,
-        "bytes": bytes,
-        "bytes_per_tick": bytes as f64 / ticks.max(1) as f64,
-        "simulate_and_write_secs": write_secs,
-        "report_secs": report_secs,
-        "segments": segs.len(),
-    });
     if a.json {
-        super::print_json(&v);
+        super::print_json(&RecordBenchJson {
+            minutes: a.minutes,
+            ticks,
+            bytes,
+            bytes_per_tick: bytes as f64 / ticks.max(1) as f64,
+            simulate_and_write_secs: write_secs,
+            report_secs,
+            segments: segs.len(),
+        });
     } else {
         println!(
             "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 60); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s)",
@@ -150,20 +164,14 @@ pub fn run(a: &BenchArgs) -> Result<ExitCode> {
             if g.json {
                 super::print_json(&v);
             } else {
-                let f = |k: &str, q: &str| v[k][q].as_f64().unwrap_or(f64::NAN);
+                let (s, l, lag) = (&v.static_60s_traces, &v.live, &v.telemetry_lag);
                 println!(
                     "frame CPU time, 60 s of 1 kHz traces on screen: p50 {:.2} ms, p95 {:.2} ms, max {:.2} ms (target p95 ≤ 4 ms)",
-                    f("static_60s_traces", "p50_ms"),
-                    f("static_60s_traces", "p95_ms"),
-                    f("static_60s_traces", "max_ms")
+                    s.p50_ms, s.p95_ms, s.max_ms
                 );
                 println!(
                     "live session at 60 fps: frame p50 {:.2} ms, p95 {:.2} ms; telemetry lag p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms (target p99 ≤ 20 ms)",
-                    f("live", "p50_ms"),
-                    f("live", "p95_ms"),
-                    f("telemetry_lag", "p50_ms"),
-                    f("telemetry_lag", "p99_ms"),
-                    f("telemetry_lag", "max_ms")
+                    l.p50_ms, l.p95_ms, lag.p50_ms, lag.p99_ms, lag.max_ms
                 );
             }
             Ok(ExitCode::SUCCESS)
@@ -177,15 +185,66 @@ struct Phase {
     control: LoopStats,
 }
 
-fn summary(s: &LoopStats) -> serde_json::Value {
-    serde_json::json!({
-        "ticks": s.ticks,
-        "period_error_p50_us": s.quantile_us(0.5),
-        "period_error_p99_us": s.quantile_us(0.99),
-        "period_error_p9999_us": s.quantile_us(0.9999),
-        "period_error_max_us": s.max_error_secs * 1e6,
-        "missed_periods": s.missed_periods,
-    })
+/// `bench loop --json`.
+#[derive(Debug, Serialize)]
+struct LoopBenchJson {
+    rate_hz: f64,
+    rounds: u32,
+    round_secs: f64,
+    /// Cores available to the process.
+    cpus: usize,
+    /// The benchmark thread's scheduling, e.g. `SCHED_FIFO`.
+    priority: String,
+    /// Nothing else running.
+    alone: PhaseJson,
+    /// A busy load on another core.
+    loaded: PhaseJson,
+}
+
+/// `bench loop --json`: one phase.
+#[derive(Debug, Serialize)]
+struct PhaseJson {
+    bare: LoopSummaryJson,
+    control: LoopSummaryJson,
+    /// Control loop's median period error over the bare loop's.
+    ratio_p50: f64,
+    /// The same of the 99th percentiles.
+    ratio_p99: f64,
+}
+
+impl PhaseJson {
+    fn of(p: &Phase) -> Self {
+        Self {
+            bare: LoopSummaryJson::of(&p.bare),
+            control: LoopSummaryJson::of(&p.control),
+            ratio_p50: ratio(p, 0.5),
+            ratio_p99: ratio(p, 0.99),
+        }
+    }
+}
+
+/// `bench loop --json`: one loop's period error distribution.
+#[derive(Debug, Serialize)]
+struct LoopSummaryJson {
+    ticks: u64,
+    period_error_p50_us: f64,
+    period_error_p99_us: f64,
+    period_error_p9999_us: f64,
+    period_error_max_us: f64,
+    missed_periods: u64,
+}
+
+impl LoopSummaryJson {
+    fn of(s: &LoopStats) -> Self {
+        Self {
+            ticks: s.ticks,
+            period_error_p50_us: s.quantile_us(0.5),
+            period_error_p99_us: s.quantile_us(0.99),
+            period_error_p9999_us: s.quantile_us(0.9999),
+            period_error_max_us: s.max_error_secs * 1e6,
+            missed_periods: s.missed_periods,
+        }
+    }
 }
 
 /// Ratio of the control loop's quantile to the bare loop's (both are bin upper edges, ≥ 1 µs).
@@ -211,15 +270,45 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
     };
     // Check the setup once here, so the measuring thread cannot fail half-way.
     setup.sim_core().context("cannot start the simulator")?;
-    let rounds = a.rounds;
+    let ([alone, loaded], priority) = measure(setup, a.rounds, ticks)?;
+    let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let priority_text = match &priority {
+        Priority::RealTime => "SCHED_FIFO".to_owned(),
+        Priority::Normal(why) => format!("normal ({why})"),
+    };
+    if a.json {
+        super::print_json(&LoopBenchJson {
+            rate_hz: robot.rate_hz,
+            rounds: a.rounds,
+            round_secs: a.round_secs,
+            cpus,
+            priority: priority_text,
+            alone: PhaseJson::of(&alone),
+            loaded: PhaseJson::of(&loaded),
+        });
+    } else {
+        println!(
+            "loop jitter at {:.0} Hz, {} alternating rounds of {:.1} s each, {cpus} CPUs, priority {priority_text}",
+            robot.rate_hz, a.rounds, a.round_secs
+        );
+        print_loop_table(&[alone, loaded]);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Both phases (alone, then with a busy core), `rounds` alternating rounds of `ticks` ticks of
+/// each loop, on one named thread at real-time priority when granted.
+///
+/// # Errors
+/// When the thread cannot be started or panics.
+fn measure(setup: SessionSetup, rounds: u32, ticks: u64) -> Result<([Phase; 2], Priority)> {
     let worker = std::thread::Builder::new()
         .name("tonus-control".into())
         .spawn(move || {
             let priority = request_realtime_priority();
             let period = 1.0 / setup.robot.rate_hz;
             let spin = setup.robot.timing.spin_secs;
-            let mut phases = Vec::new();
-            for loaded in [false, true] {
+            let phases = [false, true].map(|loaded| {
                 let load = loaded.then(BusyLoad::start);
                 let mut phase = Phase { bare: LoopStats::default(), control: LoopStats::default() };
                 for _ in 0..rounds {
@@ -227,57 +316,31 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
                     phase.control.merge(&control_round(&setup, ticks));
                 }
                 drop(load);
-                phases.push(phase);
-            }
+                phase
+            });
             (phases, priority)
         })
         .context("cannot start the benchmark thread")?;
-    let (phases, priority) = worker.join().map_err(|_| anyhow::anyhow!("the benchmark thread panicked"))?;
-    let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
-    let priority_text = match &priority {
-        Priority::RealTime => "SCHED_FIFO".to_owned(),
-        Priority::Normal(why) => format!("normal ({why})"),
-    };
-    if a.json {
-        let phase_json = |p: &Phase| {
-            serde_json::json!({
-                "bare": summary(&p.bare),
-                "control": summary(&p.control),
-                "ratio_p50": ratio(p, 0.5),
-                "ratio_p99": ratio(p, 0.99),
-            })
-        };
-        super::print_json(&serde_json::json!({
-            "rate_hz": robot.rate_hz,
-            "rounds": rounds,
-            "round_secs": a.round_secs,
-            "cpus": cpus,
-            "priority": priority_text,
-            "alone": phase_json(&phases[0]),
-            "loaded": phase_json(&phases[1]),
-        }));
-    } else {
-        println!(
-            "loop jitter at {:.0} Hz, {rounds} alternating rounds of {:.1} s each, {cpus} CPUs, priority {priority_text}",
-            robot.rate_hz, a.round_secs
-        );
-        println!("phase    loop        ticks   p50 µs   p99 µs   p99.99 µs    max µs   missed");
-        for (name, p) in ["alone", "loaded"].iter().zip(&phases) {
-            for (kind, s) in [("bare", &p.bare), ("control", &p.control)] {
-                println!(
-                    "{name:<8} {kind:<8} {:>8} {:>8.0} {:>8.0} {:>11.0} {:>9.0} {:>8}",
-                    s.ticks,
-                    s.quantile_us(0.5),
-                    s.quantile_us(0.99),
-                    s.quantile_us(0.9999),
-                    s.max_error_secs * 1e6,
-                    s.missed_periods
-                );
-            }
-            println!("{name:<8} control/bare: p50 {:.2}×, p99 {:.2}× (target ≤ 1.2×)", ratio(p, 0.5), ratio(p, 0.99));
+    worker.join().map_err(|_| anyhow::anyhow!("the benchmark thread panicked"))
+}
+
+/// The phases as a table: a row per loop, then the control/bare ratios.
+fn print_loop_table(phases: &[Phase; 2]) {
+    println!("phase    loop        ticks   p50 µs   p99 µs   p99.99 µs    max µs   missed");
+    for (name, p) in ["alone", "loaded"].iter().zip(phases) {
+        for (kind, s) in [("bare", &p.bare), ("control", &p.control)] {
+            println!(
+                "{name:<8} {kind:<8} {:>8} {:>8.0} {:>8.0} {:>11.0} {:>9.0} {:>8}",
+                s.ticks,
+                s.quantile_us(0.5),
+                s.quantile_us(0.99),
+                s.quantile_us(0.9999),
+                s.max_error_secs * 1e6,
+                s.missed_periods
+            );
         }
+        println!("{name:<8} control/bare: p50 {:.2}×, p99 {:.2}× (target ≤ 1.2×)", ratio(p, 0.5), ratio(p, 0.99));
     }
-    Ok(ExitCode::SUCCESS)
 }
 
 /// One round of the real control loop over a fresh simulator; its timing statistics.

@@ -8,6 +8,7 @@ use control_core::control::stage::Stage;
 use control_core::runtime::LoopStats;
 use control_core::session::Sample;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
+use serde::Serialize;
 use std::time::{Duration, Instant};
 
 /// Runs one headless frame of `app` in `ctx` at `size` and returns its CPU time, s.
@@ -24,14 +25,55 @@ fn frame(ctx: &egui::Context, app: &mut TherapistApp, size: egui::Vec2, t_secs: 
     start.elapsed().as_secs_f64()
 }
 
-fn quantiles_ms(s: &LoopStats) -> serde_json::Value {
-    serde_json::json!({
-        "frames": s.ticks,
-        "p50_ms": s.quantile_us(0.5) / 1000.0,
-        "p95_ms": s.quantile_us(0.95) / 1000.0,
-        "p99_ms": s.quantile_us(0.99) / 1000.0,
-        "max_ms": s.max_error_secs * 1000.0,
-    })
+/// `bench gui --json`.
+#[derive(Debug, Serialize)]
+pub struct GuiBenchJson {
+    /// Frame CPU time with 60 s of 1 kHz traces on screen.
+    pub static_60s_traces: FrameTimesJson,
+    /// Frame CPU time in a live simulated session at 60 frames per second.
+    pub live: FrameTimesJson,
+    /// From control tick to drawn frame in the live session.
+    pub telemetry_lag: LagJson,
+}
+
+/// Frame CPU times, ms.
+#[derive(Debug, Serialize)]
+pub struct FrameTimesJson {
+    /// Frames drawn.
+    pub frames: u64,
+    /// Median.
+    pub p50_ms: f64,
+    /// 95th percentile.
+    pub p95_ms: f64,
+    /// 99th percentile.
+    pub p99_ms: f64,
+    /// Longest.
+    pub max_ms: f64,
+}
+
+impl FrameTimesJson {
+    fn of(s: &LoopStats) -> Self {
+        Self {
+            frames: s.ticks,
+            p50_ms: s.quantile_us(0.5) / 1000.0,
+            p95_ms: s.quantile_us(0.95) / 1000.0,
+            p99_ms: s.quantile_us(0.99) / 1000.0,
+            max_ms: s.max_error_secs * 1000.0,
+        }
+    }
+}
+
+/// Telemetry lag, ms.
+#[derive(Debug, Serialize)]
+pub struct LagJson {
+    /// Frames measured.
+    pub frames: u64,
+    /// Median.
+    pub p50_ms: f64,
+    /// 99th percentile.
+    pub p99_ms: f64,
+    /// Longest.
+    pub max_ms: f64,
 }
 
 /// 60 s of a simulated active-assistive session.
@@ -55,11 +97,11 @@ fn recorded_minute() -> Result<Vec<Sample>> {
     Ok(samples)
 }
 
-/// Runs the benchmark; returns the JSON summary.
+/// Runs the benchmark; returns its summary.
 ///
 /// # Errors
 /// When the simulator or a live session cannot start.
-pub fn bench_gui(live_secs: f64, frames: u32) -> Result<serde_json::Value> {
+pub fn bench_gui(live_secs: f64, frames: u32) -> Result<GuiBenchJson> {
     let size = egui::vec2(1600.0, 960.0);
     // 1. Frame time with a full minute of traces on screen (60 s window).
     let ctx = egui::Context::default();
@@ -96,14 +138,14 @@ pub fn bench_gui(live_secs: f64, frames: u32) -> Result<serde_json::Value> {
     let lag = app.lag_stats().clone();
     app.stop();
     let _ = std::fs::remove_dir_all(&dir);
-    Ok(serde_json::json!({
-        "static_60s_traces": quantiles_ms(&static_frames),
-        "live": quantiles_ms(&live_frames),
-        "telemetry_lag": {
-            "frames": lag.ticks,
-            "p50_ms": lag.quantile_us(0.5) / 1000.0,
-            "p99_ms": lag.quantile_us(0.99) / 1000.0,
-            "max_ms": lag.max_error_secs * 1000.0,
+    Ok(GuiBenchJson {
+        static_60s_traces: FrameTimesJson::of(&static_frames),
+        live: FrameTimesJson::of(&live_frames),
+        telemetry_lag: LagJson {
+            frames: lag.ticks,
+            p50_ms: lag.quantile_us(0.5) / 1000.0,
+            p99_ms: lag.quantile_us(0.99) / 1000.0,
+            max_ms: lag.max_error_secs * 1000.0,
         },
-    }))
+    })
 }

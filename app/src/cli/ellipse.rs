@@ -6,7 +6,8 @@ use anyhow::{Result, bail};
 use clap::{ArgGroup, Args};
 use control_core::model::kinematics::{ArmGeometry, JointAngles};
 use control_core::model::math::Mat2;
-use control_core::model::stiffness::{MuscleStiffness, StiffnessEllipse, feasibility};
+use control_core::model::stiffness::{Feasibility, MuscleStiffness, StiffnessEllipse, StiffnessRange, feasibility};
+use serde::Serialize;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -40,13 +41,85 @@ pub struct EllipseArgs {
     pub json: bool,
 }
 
-fn rows(m: Mat2) -> serde_json::Value {
-    serde_json::json!(m.to_rows())
+/// A stiffness ellipse in the JSON: its principal stiffnesses and the direction of its major axis.
+#[derive(Debug, Serialize)]
+struct EllipseJson {
+    /// `[major, minor]`, N/m.
+    principal_stiffness_n_per_m: [f64; 2],
+    /// Of the major axis, in (−π/2, π/2].
+    major_axis_angle_rad: f64,
 }
 
-fn ellipse_json(k: Mat2) -> (serde_json::Value, serde_json::Value) {
-    let e = StiffnessEllipse::of(k);
-    (serde_json::json!([e.major_n_per_m, e.minor_n_per_m]), serde_json::json!(e.major_axis_angle_rad))
+impl EllipseJson {
+    fn of(k: Mat2) -> Self {
+        let e = StiffnessEllipse::of(k);
+        Self {
+            principal_stiffness_n_per_m: [e.major_n_per_m, e.minor_n_per_m],
+            major_axis_angle_rad: e.major_axis_angle_rad,
+        }
+    }
+}
+
+/// `ellipse --muscle … --json`.
+#[derive(Debug, Serialize)]
+struct MuscleJson {
+    /// `[[kxx, kxy], [kyx, kyy]]`.
+    endpoint_stiffness_n_per_m: [[f64; 2]; 2],
+    #[serde(flatten)]
+    ellipse: EllipseJson,
+    joint_stiffness_nm_per_rad: [[f64; 2]; 2],
+    /// No negative muscle stiffness.
+    muscles_physical: bool,
+    /// The endpoint stiffness has an ellipse at all.
+    positive_definite: bool,
+}
+
+/// `ellipse --endpoint … --json`.
+#[derive(Debug, Serialize)]
+struct EndpointJson {
+    /// `[k1, k2, k3]` (eq. 8).
+    muscle_stiffness_nm_per_rad: [f64; 3],
+    feasible: bool,
+    pair_feasible: [bool; 3],
+    /// Per pair `[min, max]`.
+    ranges_nm_per_rad: [[f64; 2]; 3],
+    #[serde(flatten)]
+    ellipse: EllipseJson,
+    /// When infeasible.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    nearest_feasible: Option<NearestJson>,
+}
+
+/// `ellipse --endpoint … --json`: the nearest feasible ellipse.
+#[derive(Debug, Serialize)]
+struct NearestJson {
+    muscle_stiffness_nm_per_rad: [f64; 3],
+    endpoint_stiffness_n_per_m: [[f64; 2]; 2],
+    #[serde(flatten)]
+    ellipse: EllipseJson,
+    /// Frobenius distance to the endpoint stiffness asked for.
+    distance_n_per_m: f64,
+    /// How "nearest" is measured.
+    metric: &'static str,
+}
+
+impl EndpointJson {
+    fn of(k_cmd: Mat2, f: &Feasibility, ranges: &[StiffnessRange; 3]) -> Self {
+        Self {
+            muscle_stiffness_nm_per_rad: f.required.to_array(),
+            feasible: f.feasible(),
+            pair_feasible: f.pair_feasible,
+            ranges_nm_per_rad: ranges.map(|r| [r.min_nm_per_rad, r.max_nm_per_rad]),
+            ellipse: EllipseJson::of(k_cmd),
+            nearest_feasible: f.nearest.map(|n| NearestJson {
+                muscle_stiffness_nm_per_rad: n.muscle.to_array(),
+                endpoint_stiffness_n_per_m: n.endpoint_n_per_m.to_rows(),
+                ellipse: EllipseJson::of(n.endpoint_n_per_m),
+                distance_n_per_m: n.distance_n_per_m,
+                metric: "frobenius norm of the endpoint stiffness difference, over the pairs' ranges",
+            }),
+        }
+    }
 }
 
 /// Runs `tonus ellipse`.
@@ -70,37 +143,26 @@ pub fn run(a: &EllipseArgs) -> Result<ExitCode> {
         return muscle_to_endpoint(a, &arm, q, k);
     }
     let Some([kxx, kxy, kyy]) = a.endpoint else { bail!("give --muscle or --endpoint") };
-    let k_cmd = Mat2::symmetric(kxx, kxy, kyy);
-    let ranges = robot.stiffness_range;
-    let Some(f) = feasibility(k_cmd, &arm, q, &ranges).filter(|f| f.required.to_array().iter().all(|k| k.is_finite()))
+    endpoint_to_muscle(a, &arm, q, Mat2::symmetric(kxx, kxy, kyy), &robot.stiffness_range)
+}
+
+/// `--endpoint`: the muscle stiffness it needs, its feasibility and the nearest feasible ellipse.
+fn endpoint_to_muscle(
+    a: &EllipseArgs,
+    arm: &ArmGeometry,
+    q: JointAngles,
+    k_cmd: Mat2,
+    ranges: &[StiffnessRange; 3],
+) -> Result<ExitCode> {
+    let Some(f) = feasibility(k_cmd, arm, q, ranges).filter(|f| f.required.to_array().iter().all(|k| k.is_finite()))
     else {
         bail!("the muscle stiffness overflows (not a finite number): use smaller endpoint stiffnesses")
     };
-    let req = f.required.to_array();
     if a.json {
-        let (principal, angle) = ellipse_json(k_cmd);
-        let mut out = serde_json::json!({
-            "muscle_stiffness_nm_per_rad": req,
-            "feasible": f.feasible(),
-            "pair_feasible": f.pair_feasible,
-            "ranges_nm_per_rad": ranges.map(|r| [r.min_nm_per_rad, r.max_nm_per_rad]),
-            "principal_stiffness_n_per_m": principal,
-            "major_axis_angle_rad": angle,
-        });
-        if let Some(n) = f.nearest {
-            let (p, ang) = ellipse_json(n.endpoint_n_per_m);
-            out["nearest_feasible"] = serde_json::json!({
-                "muscle_stiffness_nm_per_rad": n.muscle.to_array(),
-                "endpoint_stiffness_n_per_m": rows(n.endpoint_n_per_m),
-                "principal_stiffness_n_per_m": p,
-                "major_axis_angle_rad": ang,
-                "distance_n_per_m": n.distance_n_per_m,
-                "metric": "frobenius norm of the endpoint stiffness difference, over the pairs' ranges",
-            });
-        }
-        print_json(&out);
+        print_json(&EndpointJson::of(k_cmd, &f, ranges));
         return Ok(ExitCode::SUCCESS);
     }
+    let req = f.required.to_array();
     println!("muscle stiffness (eq. 8): k1 = {:.4}, k2 = {:.4}, k3 = {:.4} N·m/rad", req[0], req[1], req[2]);
     for (i, name) in ["shoulder", "elbow", "bi-articular"].iter().enumerate() {
         println!(
@@ -135,19 +197,17 @@ fn muscle_to_endpoint(a: &EllipseArgs, arm: &ArmGeometry, q: JointAngles, [k1, k
     let Some(k) = m.endpoint_stiffness(arm, q).filter(|k| k.is_finite()) else {
         bail!("the endpoint stiffness overflows (not a finite number): use smaller muscle stiffnesses")
     };
-    let (principal, angle) = ellipse_json(k);
     // Muscles only add stiffness: a negative k is not a muscle, and an indefinite K is no ellipse.
     let muscles_physical = [k1, k2, k3].iter().all(|&v| v >= 0.0);
     let positive_definite = StiffnessEllipse::of(k).minor_n_per_m > 0.0;
     if a.json {
-        print_json(&serde_json::json!({
-            "endpoint_stiffness_n_per_m": rows(k),
-            "principal_stiffness_n_per_m": principal,
-            "major_axis_angle_rad": angle,
-            "joint_stiffness_nm_per_rad": rows(m.joint_stiffness()),
-            "muscles_physical": muscles_physical,
-            "positive_definite": positive_definite,
-        }));
+        print_json(&MuscleJson {
+            endpoint_stiffness_n_per_m: k.to_rows(),
+            ellipse: EllipseJson::of(k),
+            joint_stiffness_nm_per_rad: m.joint_stiffness().to_rows(),
+            muscles_physical,
+            positive_definite,
+        });
     } else {
         let e = StiffnessEllipse::of(k);
         println!("endpoint stiffness K = J⁻ᵀ Kj J⁻¹ (N/m):");

@@ -2,6 +2,7 @@
 //! with its own watchdog: no valid command for `--watchdog-ms` → its safe state, by itself.
 //! One JSON line per event on stdout; on SIGTERM/SIGINT a last `stats` line and exit 0.
 
+use super::output::EmulateEvent;
 use super::positive;
 use crate::disk::files;
 use anyhow::{Context, Result};
@@ -36,7 +37,8 @@ pub struct EmulateArgs {
     pub robot: Option<PathBuf>,
 }
 
-fn event(v: &serde_json::Value) {
+fn event(e: &EmulateEvent) {
+    let Ok(v) = super::output::to_json(e) else { return };
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "{v}");
     let _ = out.flush();
@@ -63,7 +65,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let safe = [robot.safety.safe_pressure_pa; 6];
     sim.precharge(safe);
     sim.write(safe);
-    event(&serde_json::json!({"event": "listening", "addr": local.to_string(), "protocol_version": PROTOCOL_VERSION}));
+    event(&EmulateEvent::Listening { addr: local.to_string(), protocol_version: PROTOCOL_VERSION });
 
     let watchdog = a.watchdog_ms / 1000.0;
     let started = Instant::now();
@@ -93,7 +95,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
                         let _ = socket.send_to(&buf[..len], from);
                         if peer != Some(from) {
                             peer = Some(from);
-                            event(&serde_json::json!({"event": "peer", "addr": from.to_string(), "at_secs": now}));
+                            event(&EmulateEvent::Peer { addr: from.to_string(), at_secs: now });
                         }
                     }
                     Message::Command { pressures_pa, active } if Some(from) == peer => {
@@ -104,7 +106,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
                             last_command = Some(now);
                             if in_safe_state {
                                 in_safe_state = false;
-                                event(&serde_json::json!({"event": "active", "at_secs": now}));
+                                event(&EmulateEvent::Active { at_secs: now });
                             }
                         }
                     }
@@ -118,9 +120,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
             sim.write(safe);
             in_safe_state = true;
             watchdog_trips += 1;
-            event(
-                &serde_json::json!({"event": "watchdog_safe_state", "at_secs": now, "silent_ms": last_command.map(|t| (now - t) * 1e3)}),
-            );
+            event(&EmulateEvent::WatchdogSafeState { at_secs: now, silent_ms: last_command.map(|t| (now - t) * 1e3) });
         }
         // Physics keeps up with the wall clock (after a stall, the world has moved on).
         while sim.t_secs() < now {
@@ -152,13 +152,12 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
             std::thread::sleep(wait);
         }
     }
-    event(&serde_json::json!({
-        "event": "stats",
-        "bad_packets": bad_packets,
-        "commands": commands,
-        "frames_sent": frames_sent,
-        "watchdog_trips": watchdog_trips,
-        "at_secs": started.elapsed().as_secs_f64(),
-    }));
+    event(&EmulateEvent::Stats {
+        bad_packets,
+        commands,
+        frames_sent,
+        watchdog_trips,
+        at_secs: started.elapsed().as_secs_f64(),
+    });
     Ok(ExitCode::SUCCESS)
 }

@@ -5,7 +5,10 @@ use super::progress::Progress;
 use super::{positive, print_json};
 use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
-use control_core::procedures::experiment::{ExperimentConfig, GridRun, MECH_STIFFNESS_GRID_N_PER_M, NOT_WORSE_RATIO};
+use control_core::procedures::experiment::{
+    ExperimentConfig, GridRun, MECH_STIFFNESS_GRID_N_PER_M, NOT_WORSE_RATIO, SeedResult,
+};
+use serde::Serialize;
 use std::process::ExitCode;
 
 /// Which experiment.
@@ -47,6 +50,30 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// `experiment --json`.
+#[derive(Debug, Serialize)]
+struct ExperimentJson<'a> {
+    experiment: &'static str,
+    seeds: u64,
+    duration_secs: f64,
+    /// How much worse than passive active-assistive may be and still count as "not worse".
+    not_worse_ratio: f64,
+    findings: Vec<FindingJson>,
+    /// Every run of every seed, with its metrics.
+    runs: Vec<&'a GridRun>,
+}
+
+/// `experiment --json`: one finding of the seed and how many seeds it holds for.
+#[derive(Debug, Serialize)]
+struct FindingJson {
+    /// 1 to 4.
+    finding: usize,
+    description: &'static str,
+    seeds_holding: u64,
+    /// Whether it holds for every seed.
+    holds: bool,
+}
+
 /// Runs `tonus experiment`.
 ///
 /// # Errors
@@ -67,18 +94,32 @@ pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
     progress.finish();
     let holds: Vec<u64> = (0..4).map(|i| results.iter().filter(|r| r.findings[i]).count() as u64).collect();
     if a.json {
-        print_json(&serde_json::json!({
-            "experiment": "seed000",
-            "seeds": a.seeds,
-            "duration_secs": a.duration,
-            "not_worse_ratio": NOT_WORSE_RATIO,
-            "findings": FINDINGS.iter().zip(&holds).enumerate().map(|(i, (d, h))| serde_json::json!({
-                "finding": i + 1, "description": d, "seeds_holding": h, "holds": *h == a.seeds,
-            })).collect::<Vec<_>>(),
-            "runs": results.iter().flat_map(|r| r.runs.iter()).collect::<Vec<&GridRun>>(),
-        }));
-        return Ok(ExitCode::SUCCESS);
+        print_json(&ExperimentJson {
+            experiment: "seed000",
+            seeds: a.seeds,
+            duration_secs: a.duration,
+            not_worse_ratio: NOT_WORSE_RATIO,
+            findings: FINDINGS
+                .iter()
+                .zip(&holds)
+                .enumerate()
+                .map(|(i, (d, h))| FindingJson {
+                    finding: i + 1,
+                    description: d,
+                    seeds_holding: *h,
+                    holds: *h == a.seeds,
+                })
+                .collect(),
+            runs: results.iter().flat_map(|r| r.runs.iter()).collect(),
+        });
+    } else {
+        print_table(a, &results, &holds);
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The results as a Markdown table, mean ± s.d. over the seeds per cell, then the findings.
+fn print_table(a: &ExperimentArgs, results: &[SeedResult], holds: &[u64]) {
     println!("seed 000 tracking experiment, {} seeds × {} s, mean ± s.d. over seeds (mm, N)\n", a.seeds, a.duration);
     println!(
         "| patient | stage | mech N/m | distance mm | error movement mm | error cross mm | force movement N | force cross N |"
@@ -113,8 +154,7 @@ pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
         );
     }
     println!();
-    for (i, (d, h)) in FINDINGS.iter().zip(&holds).enumerate() {
+    for (i, (d, h)) in FINDINGS.iter().zip(holds).enumerate() {
         println!("finding {}: {} — holds for {h}/{} seeds", i + 1, d, a.seeds);
     }
-    Ok(ExitCode::SUCCESS)
 }

@@ -130,29 +130,68 @@ fn write_atomically(out: &Path, text: &str) -> Result<()> {
     std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))
 }
 
-fn to_json(id: &Identification, out: &Path) -> serde_json::Value {
-    let levels: Vec<_> = id
-        .levels
-        .iter()
-        .map(|l| {
-            serde_json::json!({
-                "pair": l.pair + 1,
-                "mean_pa": l.mean_pa,
-                "pair_stiffness_nm_per_rad": l.pair_stiffness,
-                "samples": l.samples,
-                "excitation_m": l.excitation_m,
-                "asymmetry": l.asymmetry,
+/// `identify --json`.
+#[derive(Debug, serde::Serialize)]
+struct IdentifyJson {
+    /// The robot config written.
+    out: String,
+    /// Eq. 9 per pair.
+    pressure_map: [CoeffsJson; 3],
+    stiffness_range: [RangeJson; 3],
+    /// Per pair.
+    fit_rms_pa: [f64; 3],
+    /// Every level, in run order.
+    levels: Vec<LevelJson>,
+}
+
+/// `identify --json`: one pair's eq. 9, `P = a k² + b k + c`.
+#[derive(Debug, serde::Serialize)]
+struct CoeffsJson {
+    a: f64,
+    b: f64,
+    c: f64,
+}
+
+/// `identify --json`: one pair's stiffness range.
+#[derive(Debug, serde::Serialize)]
+struct RangeJson {
+    min_nm_per_rad: f64,
+    max_nm_per_rad: f64,
+}
+
+/// `identify --json`: one level of the sweep.
+#[derive(Debug, serde::Serialize)]
+struct LevelJson {
+    /// The pair swept, 1 to 3.
+    pair: usize,
+    mean_pa: [f64; 3],
+    pair_stiffness_nm_per_rad: [f64; 3],
+    samples: usize,
+    excitation_m: f64,
+    asymmetry: f64,
+}
+
+fn to_json(id: &Identification, out: &Path) -> IdentifyJson {
+    IdentifyJson {
+        out: out.display().to_string(),
+        pressure_map: id.pressure_map.map(|c| CoeffsJson { a: c.a, b: c.b, c: c.c }),
+        stiffness_range: id
+            .stiffness_range
+            .map(|r| RangeJson { min_nm_per_rad: r.min_nm_per_rad, max_nm_per_rad: r.max_nm_per_rad }),
+        fit_rms_pa: id.fit_rms_pa,
+        levels: id
+            .levels
+            .iter()
+            .map(|l| LevelJson {
+                pair: l.pair + 1,
+                mean_pa: l.mean_pa,
+                pair_stiffness_nm_per_rad: l.pair_stiffness,
+                samples: l.samples,
+                excitation_m: l.excitation_m,
+                asymmetry: l.asymmetry,
             })
-        })
-        .collect();
-    serde_json::json!({
-        "out": out.display().to_string(),
-        "pressure_map": id.pressure_map.iter().map(|c| serde_json::json!({"a": c.a, "b": c.b, "c": c.c})).collect::<Vec<_>>(),
-        "stiffness_range": id.stiffness_range.iter().map(|r| serde_json::json!({
-            "min_nm_per_rad": r.min_nm_per_rad, "max_nm_per_rad": r.max_nm_per_rad})).collect::<Vec<_>>(),
-        "fit_rms_pa": id.fit_rms_pa,
-        "levels": levels,
-    })
+            .collect(),
+    }
 }
 
 fn print_summary(id: &Identification, out: &Path) {

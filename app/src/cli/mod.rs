@@ -8,6 +8,7 @@ mod emulate;
 mod experiment;
 mod export;
 mod identify;
+mod output;
 mod progress;
 mod progress_report;
 mod report;
@@ -16,6 +17,7 @@ mod run;
 mod simulate;
 
 use clap::{Parser, Subcommand};
+use output::print_json;
 use std::ffi::OsString;
 use std::process::ExitCode;
 
@@ -235,11 +237,6 @@ fn positive(s: &str) -> Result<f64, String> {
 fn non_negative(s: &str) -> Result<f64, String> {
     let v = finite(s)?;
     if v >= 0.0 { Ok(v) } else { Err(format!("must not be negative, got {s}")) }
-}
-
-/// Prints a JSON value on one line.
-fn print_json(v: &serde_json::Value) {
-    println!("{v}");
 }
 
 #[cfg(test)]

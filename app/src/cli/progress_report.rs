@@ -4,10 +4,11 @@
 //! stages and key metrics over the whole session.
 
 use super::print_json;
-use crate::disk::files;
+use crate::disk::{dates, files};
 use anyhow::{Context, Result};
-use control_core::session::Session;
-use control_core::session::metrics::segment_metrics;
+use control_core::session::metrics::{SegmentMetrics, segment_metrics};
+use control_core::session::{EventKind, Session};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::UNIX_EPOCH;
@@ -17,12 +18,6 @@ struct Row {
     file: PathBuf,
     started_unix_secs: u64,
     session: Session,
-}
-
-fn date(unix_secs: u64) -> String {
-    let (d, rem) = (unix_secs / 86_400, unix_secs % 86_400);
-    let (y, m, day) = crate::live::civil_from_days(d.cast_signed());
-    format!("{y:04}-{m:02}-{day:02} {:02}:{:02}", rem / 3600, rem % 3600 / 60)
 }
 
 fn rows(dir: &Path) -> Result<Vec<Row>> {
@@ -64,42 +59,70 @@ fn rows(dir: &Path) -> Result<Vec<Row>> {
     Ok(out)
 }
 
-/// Runs the folder report.
-///
-/// # Errors
-/// When the folder cannot be read.
-pub fn run(dir: &Path, json: bool) -> Result<ExitCode> {
-    let rows = rows(dir)?;
-    let mut out = Vec::new();
-    for r in &rows {
+/// `report FOLDER --json`.
+#[derive(Debug, Serialize)]
+struct ProgressJson<'a> {
+    folder: String,
+    /// One per session, in time order.
+    sessions: &'a [SessionJson<'a>],
+}
+
+/// `report FOLDER --json`: one session, its metrics over the whole session.
+#[derive(Debug, Serialize)]
+struct SessionJson<'a> {
+    file: String,
+    /// When it started, UTC, `YYYY-MM-DD HH:MM`.
+    date: String,
+    patient_pseudonym: &'a str,
+    /// The stages it went through, each once, in the order first seen.
+    stages: Vec<&'static str>,
+    duration_secs: f64,
+    samples: usize,
+    mean_distance_m: f64,
+    mean_abs_error_movement_m: f64,
+    mean_abs_error_cross_m: f64,
+    mean_abs_force_movement_n: f64,
+    /// How many safety trips it recorded.
+    trips: usize,
+}
+
+impl<'a> SessionJson<'a> {
+    fn of(r: &'a Row) -> Self {
         let h = &r.session.header;
         let segs = segment_metrics(&r.session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);
         let n = r.session.samples.len().max(1) as f64;
-        let weighted = |f: fn(&control_core::session::metrics::SegmentMetrics) -> f64| {
-            segs.iter().map(|s| f(s) * s.samples as f64).sum::<f64>() / n
-        };
+        let weighted = |f: fn(&SegmentMetrics) -> f64| segs.iter().map(|s| f(s) * s.samples as f64).sum::<f64>() / n;
         let mut stages: Vec<&str> = Vec::new();
         for s in &segs {
             if !stages.contains(&s.stage.name()) {
                 stages.push(s.stage.name());
             }
         }
-        out.push(serde_json::json!({
-            "file": r.file.display().to_string(),
-            "date": date(r.started_unix_secs),
-            "patient_pseudonym": h.patient_pseudonym,
-            "stages": stages,
-            "duration_secs": r.session.samples.len() as f64 * h.dt_secs,
-            "samples": r.session.samples.len(),
-            "mean_distance_m": weighted(|s| s.mean_distance_m),
-            "mean_abs_error_movement_m": weighted(|s| s.mean_abs_error_movement_m),
-            "mean_abs_error_cross_m": weighted(|s| s.mean_abs_error_cross_m),
-            "mean_abs_force_movement_n": weighted(|s| s.mean_abs_force_movement_n),
-            "trips": r.session.events.iter().filter(|e| matches!(e.kind, control_core::session::EventKind::Trip { .. })).count(),
-        }));
+        Self {
+            file: r.file.display().to_string(),
+            date: dates::utc_minute(r.started_unix_secs),
+            patient_pseudonym: &h.patient_pseudonym,
+            stages,
+            duration_secs: r.session.samples.len() as f64 * h.dt_secs,
+            samples: r.session.samples.len(),
+            mean_distance_m: weighted(|s| s.mean_distance_m),
+            mean_abs_error_movement_m: weighted(|s| s.mean_abs_error_movement_m),
+            mean_abs_error_cross_m: weighted(|s| s.mean_abs_error_cross_m),
+            mean_abs_force_movement_n: weighted(|s| s.mean_abs_force_movement_n),
+            trips: r.session.events.iter().filter(|e| matches!(e.kind, EventKind::Trip { .. })).count(),
+        }
     }
+}
+
+/// Runs the folder report.
+///
+/// # Errors
+/// When the folder cannot be read.
+pub fn run(dir: &Path, json: bool) -> Result<ExitCode> {
+    let rows = rows(dir)?;
+    let out: Vec<SessionJson> = rows.iter().map(SessionJson::of).collect();
     if json {
-        print_json(&serde_json::json!({"folder": dir.display().to_string(), "sessions": out}));
+        print_json(&ProgressJson { folder: dir.display().to_string(), sessions: &out });
         return Ok(ExitCode::SUCCESS);
     }
     println!("progress in {} ({} sessions)", dir.display(), out.len());
@@ -108,20 +131,18 @@ pub fn run(dir: &Path, json: bool) -> Result<ExitCode> {
         "date", "patient", "secs", "dist mm", "err mov mm", "err crs mm", "|F| mov N", "trips"
     );
     for v in &out {
-        let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-        let stages: Vec<&str> =
-            v["stages"].as_array().map(|a| a.iter().filter_map(|s| s.as_str()).collect()).unwrap_or_default();
+        // The trip count unpadded, as the table has always printed it.
         println!(
-            "  {:<16} {:<8} {:>7.0} {:>9.2} {:>10.2} {:>10.2} {:>9.2} {:>5}  {}",
-            v["date"].as_str().unwrap_or(""),
-            v["patient_pseudonym"].as_str().unwrap_or(""),
-            f("duration_secs"),
-            f("mean_distance_m") * 1e3,
-            f("mean_abs_error_movement_m") * 1e3,
-            f("mean_abs_error_cross_m") * 1e3,
-            f("mean_abs_force_movement_n"),
-            v["trips"],
-            stages.join(", ")
+            "  {:<16} {:<8} {:>7.0} {:>9.2} {:>10.2} {:>10.2} {:>9.2} {}  {}",
+            v.date,
+            v.patient_pseudonym,
+            v.duration_secs,
+            v.mean_distance_m * 1e3,
+            v.mean_abs_error_movement_m * 1e3,
+            v.mean_abs_error_cross_m * 1e3,
+            v.mean_abs_force_movement_n,
+            v.trips,
+            v.stages.join(", ")
         );
     }
     Ok(ExitCode::SUCCESS)

@@ -1,12 +1,14 @@
 //! `tonus report`: metrics per stage segment of a saved session.
 
+use super::output::TripJson;
 use super::print_json;
 use crate::disk::files;
 use anyhow::Result;
 use clap::Args;
-use control_core::session::EventKind;
-use control_core::session::metrics::segment_metrics;
-use std::path::PathBuf;
+use control_core::session::metrics::{SegmentMetrics, segment_metrics};
+use control_core::session::{EventKind, Session};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Arguments of `tonus report`.
@@ -17,6 +19,53 @@ pub struct ReportArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `report --json`.
+#[derive(Debug, Serialize)]
+struct ReportJson<'a> {
+    file: String,
+    format_version: u32,
+    software_version: &'a str,
+    patient_pseudonym: &'a str,
+    device: &'a str,
+    /// The simulator's virtual patient, by name (none on a robot).
+    virtual_patient: Option<&'a str>,
+    seed: u64,
+    mech_stiffness_n_per_m: f64,
+    samples: usize,
+    segments: Vec<SegmentJson>,
+    trips: &'a [TripJson],
+}
+
+/// `report --json`: one stage segment's metrics (SPEC §3.6).
+#[derive(Debug, Serialize)]
+struct SegmentJson {
+    stage: &'static str,
+    start_secs: f64,
+    duration_secs: f64,
+    mean_distance_m: f64,
+    mean_abs_error_movement_m: f64,
+    mean_abs_error_cross_m: f64,
+    mean_abs_force_movement_n: f64,
+    mean_abs_force_cross_n: f64,
+    samples: usize,
+}
+
+impl SegmentJson {
+    fn of(m: &SegmentMetrics) -> Self {
+        Self {
+            stage: m.stage.name(),
+            start_secs: m.start_secs,
+            duration_secs: m.duration_secs,
+            mean_distance_m: m.mean_distance_m,
+            mean_abs_error_movement_m: m.mean_abs_error_movement_m,
+            mean_abs_error_cross_m: m.mean_abs_error_cross_m,
+            mean_abs_force_movement_n: m.mean_abs_force_movement_n,
+            mean_abs_force_cross_n: m.mean_abs_force_cross_n,
+            samples: m.samples,
+        }
+    }
 }
 
 /// Runs `tonus report`.
@@ -30,49 +79,41 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
     let session = files::load_session(&a.file)?;
     let h = &session.header;
     let segments = segment_metrics(&session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);
-    let trips: Vec<(f64, String, String)> = session
+    // The trips as the session recorded them (their cause and sentence are text in the file).
+    let trips: Vec<TripJson> = session
         .events
         .iter()
         .filter_map(|e| match &e.kind {
-            EventKind::Trip { cause, detail } => Some((e.t_secs, cause.clone(), detail.clone())),
+            EventKind::Trip { cause, detail } => {
+                Some(TripJson { cause: cause.clone(), at_secs: e.t_secs, detail: detail.clone() })
+            }
             _ => None,
         })
         .collect();
     if a.json {
-        let segs: Vec<_> = segments
-            .iter()
-            .map(|m| {
-                serde_json::json!({
-                    "stage": m.stage.name(),
-                    "start_secs": m.start_secs,
-                    "duration_secs": m.duration_secs,
-                    "mean_distance_m": m.mean_distance_m,
-                    "mean_abs_error_movement_m": m.mean_abs_error_movement_m,
-                    "mean_abs_error_cross_m": m.mean_abs_error_cross_m,
-                    "mean_abs_force_movement_n": m.mean_abs_force_movement_n,
-                    "mean_abs_force_cross_n": m.mean_abs_force_cross_n,
-                    "samples": m.samples,
-                })
-            })
-            .collect();
-        let trips: Vec<_> =
-            trips.iter().map(|(t, c, d)| serde_json::json!({"cause": c, "at_secs": t, "detail": d})).collect();
-        print_json(&serde_json::json!({
-            "file": a.file.display().to_string(),
-            "format_version": h.format_version,
-            "software_version": h.software_version,
-            "patient_pseudonym": h.patient_pseudonym,
-            "device": h.device,
-            "virtual_patient": h.patient.as_ref().map(|p| p.name.clone()),
-            "seed": h.seed,
-            "mech_stiffness_n_per_m": h.protocol.mech_stiffness_n_per_m,
-            "samples": session.samples.len(),
-            "segments": segs,
-            "trips": trips,
-        }));
-        return Ok(ExitCode::SUCCESS);
+        print_json(&ReportJson {
+            file: a.file.display().to_string(),
+            format_version: h.format_version,
+            software_version: &h.software_version,
+            patient_pseudonym: &h.patient_pseudonym,
+            device: &h.device,
+            virtual_patient: h.patient.as_ref().map(|p| p.name.as_str()),
+            seed: h.seed,
+            mech_stiffness_n_per_m: h.protocol.mech_stiffness_n_per_m,
+            samples: session.samples.len(),
+            segments: segments.iter().map(SegmentJson::of).collect(),
+            trips: &trips,
+        });
+    } else {
+        print_table(&a.file, &session, &segments, &trips);
     }
-    println!("session {}", a.file.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The report as text: the session's header line, a row per segment, the trips.
+fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trips: &[TripJson]) {
+    let h = &session.header;
+    println!("session {}", file.display());
     println!(
         "  patient {} | device {}{} | seed {} | mechanical stiffness {} N/m | {} samples",
         h.patient_pseudonym,
@@ -87,7 +128,7 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
         "  {:<17} {:>8} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
         "stage", "start s", "length s", "dist mm", "err mov mm", "err crs mm", "|F| mov N", "|F| crs N"
     );
-    for m in &segments {
+    for m in segments {
         println!(
             "  {:<17} {:>8.1} {:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
             m.stage.name(),
@@ -104,9 +145,8 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
     if trips.is_empty() {
         println!("  no safety trips");
     } else {
-        for (t, c, d) in &trips {
-            println!("  trip {c} at {t:.3} s: {d}");
+        for t in trips {
+            println!("  trip {} at {:.3} s: {}", t.cause, t.at_secs, t.detail);
         }
     }
-    Ok(ExitCode::SUCCESS)
 }

@@ -3,14 +3,15 @@
 //! new file's samples are bit for bit the recorded ones; with changes it is a session that
 //! `tonus report` can compare with the original.
 
+use super::output::TripJson;
 use super::progress::Progress;
 use super::simulate::{drive, parse_stage};
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use control_core::control::stage::Stage;
-use control_core::session::EventKind;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
+use control_core::session::{EventKind, SafetyState, Session};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -36,6 +37,17 @@ pub struct RerunArgs {
     pub json: bool,
 }
 
+/// `rerun --json`.
+#[derive(Debug, serde::Serialize)]
+struct RerunJson {
+    /// The new session.
+    out: String,
+    /// The session re-run.
+    from: String,
+    ticks: u64,
+    trips: Vec<TripJson>,
+}
+
 /// Runs `tonus rerun`.
 ///
 /// # Errors
@@ -43,6 +55,39 @@ pub struct RerunArgs {
 pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     super::check_out(&a.out, a.overwrite)?;
     let old = files::load_session(&a.file)?;
+    let (setup, switches) = replan(&old, a)?;
+    let mut runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;
+    // The re-run keeps the recorded session's start time: it reproduces that session (without
+    // changes, byte for byte); the new file's own time says when the re-run happened.
+    let mut header = runner.header();
+    header.started_unix_secs = old.header.started_unix_secs;
+    let mut writer = files::SessionFile::create(&a.out, &header)?;
+    let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
+    let never = std::sync::atomic::AtomicBool::new(false);
+    drive(&mut runner, switches, &mut writer, true, &never, &progress)?;
+    progress.finish();
+    let ticks = writer.samples();
+    let trip = runner.trip();
+    writer.finish(&runner.finish(), 0)?;
+    if a.json {
+        super::print_json(&RerunJson {
+            out: a.out.display().to_string(),
+            from: a.file.display().to_string(),
+            ticks,
+            trips: TripJson::list(trip.as_ref()),
+        });
+    } else {
+        println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), a.out.display());
+    }
+    Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+}
+
+/// The recorded session's setup with the changes `a` asks for, and its stage changes (none
+/// when `--stage` sets one stage for the whole run).
+///
+/// # Errors
+/// When the session was not recorded on the simulator.
+fn replan(old: &Session, a: &RerunArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
     let h = &old.header;
     let Some(patient) = h.patient.clone() else {
         bail!("{}: recorded on {}, not on the simulator: there is nothing to re-run", a.file.display(), h.device);
@@ -54,7 +99,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     // An interrupted session re-runs only what was recorded. One that a safety trip ended
     // re-runs its whole planned length: unchanged, the same trip ends it at the same tick; with
     // changes, it may not trip at all and then runs to the end, to compare.
-    let tripped = old.samples.last().is_some_and(|s| s.safety == control_core::session::SafetyState::Tripped);
+    let tripped = old.samples.last().is_some_and(|s| s.safety == SafetyState::Tripped);
     let recorded_secs = if tripped { h.duration_secs } else { old.samples.len() as f64 * h.dt_secs };
     let setup = SessionSetup {
         robot: h.robot.clone(),
@@ -66,7 +111,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
         patient_pseudonym: h.patient_pseudonym.clone(),
         faults: h.faults.clone(),
     };
-    let switches: Vec<(Stage, f64)> = if a.stage.is_some() {
+    let switches = if a.stage.is_some() {
         Vec::new()
     } else {
         old.events
@@ -77,28 +122,5 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
             })
             .collect()
     };
-    let mut runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;
-    // The re-run keeps the recorded session's start time: it reproduces that session (without
-    // changes, byte for byte); the new file's own time says when the re-run happened.
-    let mut header = runner.header();
-    header.started_unix_secs = h.started_unix_secs;
-    let mut writer = files::SessionFile::create(&a.out, &header)?;
-    let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
-    let never = std::sync::atomic::AtomicBool::new(false);
-    drive(&mut runner, switches, &mut writer, true, &never, &progress)?;
-    progress.finish();
-    let ticks = writer.samples();
-    let trip = runner.trip();
-    writer.finish(&runner.finish(), 0)?;
-    if a.json {
-        super::print_json(&serde_json::json!({
-            "out": a.out.display().to_string(),
-            "from": a.file.display().to_string(),
-            "ticks": ticks,
-            "trips": trip.iter().map(|t| serde_json::json!({"cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail()})).collect::<Vec<_>>(),
-        }));
-    } else {
-        println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), a.out.display());
-    }
-    Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+    Ok((setup, switches))
 }

@@ -1,6 +1,7 @@
 //! `tonus run`: a real-time session — the control thread at 1 kHz over a device, the
 //! recorder on its own thread, the session saved at the end (also after a trip or Ctrl-C).
 
+use super::output::RunJson;
 use super::{EXIT_TRIPPED, non_negative, positive, print_json};
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
@@ -231,11 +232,6 @@ fn end_events(
 
 /// Prints the run's summary (JSON with `--json`).
 fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priority: &Priority) {
-    let trips: Vec<_> = report
-        .trip
-        .iter()
-        .map(|t| serde_json::json!({"cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail()}))
-        .collect();
     let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
         Priority::Normal(why) => format!("normal (real-time priority refused: {why})"),
@@ -245,28 +241,7 @@ fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priori
         eprintln!("tonus: warning: the control thread runs without real-time priority: {why}");
     }
     if a.json {
-        print_json(&serde_json::json!({
-            "loop": {
-                // An integral rate is an integer in the JSON (`1000`, as the contract shows it).
-                "rate_hz": if report.rate_hz.fract() == 0.0 && report.rate_hz < 1e9 {
-                    serde_json::json!(report.rate_hz as u64)
-                } else {
-                    serde_json::json!(report.rate_hz)
-                },
-                "ticks": report.ticks,
-                "period_error_p50_us": report.period_error_p50_us,
-                "period_error_p99_us": report.period_error_p99_us,
-                "period_error_p9999_us": report.period_error_p9999_us,
-                "period_error_max_us": report.period_error_max_us,
-                "overruns": report.overruns,
-                "missed_periods": report.missed_periods,
-                "dropped_samples": report.dropped_samples,
-                "priority": priority_text,
-            },
-            "link": {"bad_packets": report.link.bad_packets, "lost_frames": report.link.lost_frames},
-            "trips": trips,
-            "out": a.out.display().to_string(),
-        }));
+        print_json(&RunJson::of(report, priority_text, a.out.display().to_string()));
     } else {
         println!(
             "ran {} ticks at {} Hz on the simulator; period error p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} overruns, {} missed periods; saved to {}",

@@ -1,5 +1,6 @@
 //! `tonus simulate`: a session on the simulator, saved to a file.
 
+use super::output::TripJson;
 use super::progress::Progress;
 use super::{finite, non_negative, positive, print_json};
 use crate::disk::files;
@@ -114,21 +115,19 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
     if a.json {
-        print_json(&serde_json::json!({
-            "out": a.out.display().to_string(),
-            "ticks": ticks,
-            "duration_secs": sim_secs,
-            "stage": a.stage.name(),
-            "patient": header.patient.as_ref().map(|p| p.name.clone()),
-            "seed": a.seed,
-            "mech_stiffness_n_per_m": header.protocol.mech_stiffness_n_per_m,
-            "wall_secs": wall,
-            "real_time_factor": sim_secs / wall.max(1e-9),
-            "interrupted": interrupted.load(Ordering::Relaxed),
-            "trips": trip.iter().map(|t| serde_json::json!({
-                "cause": t.cause.name(), "at_secs": t.at_secs, "detail": t.detail(),
-            })).collect::<Vec<_>>(),
-        }));
+        print_json(&SimulateJson {
+            out: a.out.display().to_string(),
+            ticks,
+            duration_secs: sim_secs,
+            stage: a.stage.name(),
+            patient: header.patient.as_ref().map(|p| p.name.clone()),
+            seed: a.seed,
+            mech_stiffness_n_per_m: header.protocol.mech_stiffness_n_per_m,
+            wall_secs: wall,
+            real_time_factor: sim_secs / wall.max(1e-9),
+            interrupted: interrupted.load(Ordering::Relaxed),
+            trips: TripJson::list(trip.as_ref()),
+        });
     } else {
         println!(
             "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
@@ -144,6 +143,25 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
         }
     }
     Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+}
+
+/// `simulate --json`.
+#[derive(Debug, serde::Serialize)]
+struct SimulateJson {
+    out: String,
+    ticks: u64,
+    duration_secs: f64,
+    stage: &'static str,
+    /// The virtual patient's name.
+    patient: Option<String>,
+    seed: u64,
+    mech_stiffness_n_per_m: f64,
+    wall_secs: f64,
+    /// Simulated seconds per wall second.
+    real_time_factor: f64,
+    /// Ended early by Ctrl-C or SIGTERM.
+    interrupted: bool,
+    trips: Vec<TripJson>,
 }
 
 /// Steps `runner` to its end (or until `interrupted`), changing stage at the `switches`

@@ -6,6 +6,7 @@
 
 pub mod events;
 
+pub use crate::disk::dates::{session_path, unix_now};
 use crate::disk::files::SessionFile;
 use crate::live::events::EventLog;
 use anyhow::{Context, Result};
@@ -296,56 +297,4 @@ fn spawn_control<D: Device + Send + 'static>(
             (report, priority)
         })
         .context("cannot start the control thread")
-}
-
-/// Seconds since 1970 now.
-#[must_use]
-pub fn unix_now() -> Option<u64> {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).ok().map(|d| d.as_secs())
-}
-
-/// A session file name in `dir`: `YYYY-MM-DD_HHMMSS_PSEUDONYM.session` (UTC).
-#[must_use]
-pub fn session_path(dir: &Path, pseudonym: &str) -> PathBuf {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    let (days, rem) = (secs / 86_400, secs % 86_400);
-    let (y, m, d) = civil_from_days(days.cast_signed());
-    let safe: String = pseudonym.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
-    dir.join(format!("{y:04}-{m:02}-{d:02}_{:02}{:02}{:02}_{safe}.session", rem / 3600, rem % 3600 / 60, rem % 60))
-}
-
-/// Days since 1970-01-01 to a civil date (H. Hinnant's algorithm).
-#[must_use]
-pub const fn civil_from_days(z: i64) -> (i64, u32, u32) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (yoe + era * 400 + if m <= 2 { 1 } else { 0 }, m, d)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn civil_dates_of_known_days() {
-        assert_eq!(civil_from_days(0), (1970, 1, 1));
-        // 2026-12-13 is day 20 800 since the epoch (worked: 56 years incl. 14 leap days = 20 454
-        // days to 2026-01-01, plus 346 days to 13 December).
-        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
-        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
-    }
-
-    #[test]
-    fn session_file_names_are_safe() {
-        let p = session_path(Path::new("sessions"), "P 014/x");
-        let name = p.file_name().and_then(|n| n.to_str()).expect("name");
-        assert!(name.ends_with("_P_014_x.session"), "{name}");
-        assert!(p.starts_with("sessions"));
-    }
 }
