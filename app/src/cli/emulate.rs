@@ -6,14 +6,14 @@ use super::positive;
 use crate::disk::files;
 use anyhow::{Context, Result};
 use clap::Args;
-use control_core::device::link::{Datagram, MAX_DATAGRAM, Message, PROTOCOL_VERSION, decode, encode};
+use control_core::device::link::{DeviceEndpoint, EndpointEvent, PROTOCOL_VERSION};
+use control_core::runtime::{MonotonicClock, Pacer};
 use control_core::sim::Simulator;
 use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
 
 /// Arguments of `tonus emulate`.
 #[derive(Debug, Args)]
@@ -42,11 +42,24 @@ fn event(v: &serde_json::Value) {
     let _ = out.flush();
 }
 
-/// Runs `tonus emulate`.
+/// Prints what the device did as its JSON line.
+fn report(e: EndpointEvent<SocketAddr>) {
+    match e {
+        EndpointEvent::Peer { addr, at_secs } => {
+            event(&serde_json::json!({"event": "peer", "addr": addr.to_string(), "at_secs": at_secs}));
+        }
+        EndpointEvent::Active { at_secs } => event(&serde_json::json!({"event": "active", "at_secs": at_secs})),
+        EndpointEvent::WatchdogSafeState { at_secs, silent_ms } => {
+            event(&serde_json::json!({"event": "watchdog_safe_state", "at_secs": at_secs, "silent_ms": silent_ms}));
+        }
+    }
+}
+
+/// Runs `tonus emulate`: the device side of the link ([`DeviceEndpoint`]) behind a socket,
+/// paced by the control loop's [`Pacer`] at the simulator's rate.
 ///
 /// # Errors
 /// A bad address, config or patient.
-#[allow(clippy::too_many_lines)] // one event loop, read top to bottom
 pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let stop = super::interrupt_flag()?;
     let robot = files::robot_config(a.robot.as_deref())?;
@@ -60,105 +73,42 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     if probe {
         sim.attach_probe(control_core::sim::probe::ProbeConfig::around(robot.rest_tip_m));
     }
-    let safe = [robot.safety.safe_pressure_pa; 6];
-    sim.precharge(safe);
-    sim.write(safe);
+    let mut device = DeviceEndpoint::new(sim, robot.safety.safe_pressure_pa, a.watchdog_ms / 1000.0);
     event(&serde_json::json!({"event": "listening", "addr": local.to_string(), "protocol_version": PROTOCOL_VERSION}));
 
-    let watchdog = a.watchdog_ms / 1000.0;
-    let started = Instant::now();
-    let dt = sim.dt_secs();
-    let mut peer: Option<SocketAddr> = None;
-    let mut in_safe_state = true;
-    let mut last_command: Option<f64> = None;
-    let (mut bad_packets, mut commands, mut frames_sent, mut watchdog_trips, mut seq) =
-        (0_u64, 0_u64, 0_u64, 0_u64, 0_u32);
-    let mut last_command_seq = 0_u32;
-    let mut buf = [0_u8; MAX_DATAGRAM];
+    // Sleep only, no spinning: the emulator shares the machine with the PC side's loop.
+    let mut pacer = Pacer::new(MonotonicClock::new(), device.dt_secs(), 0.0, f64::INFINITY);
+    let mut frames_sent = 0_u64;
     let mut recv = [0_u8; 2048];
-    let mut tick: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
-        let now = started.elapsed().as_secs_f64();
+        let (now, _) = pacer.wait();
         while let Ok((n, from)) = socket.recv_from(&mut recv) {
-            match decode(&recv[..n]) {
-                Ok(d) => match d.message {
-                    Message::Hello { .. } => {
-                        seq = seq.wrapping_add(1);
-                        let ack = Datagram {
-                            seq,
-                            timestamp_us: (now * 1e6) as u64,
-                            message: Message::HelloAck { version: u16::from(PROTOCOL_VERSION) },
-                        };
-                        let len = encode(&ack, &mut buf);
-                        let _ = socket.send_to(&buf[..len], from);
-                        if peer != Some(from) {
-                            peer = Some(from);
-                            event(&serde_json::json!({"event": "peer", "addr": from.to_string(), "at_secs": now}));
-                        }
-                    }
-                    Message::Command { pressures_pa, active } if Some(from) == peer => {
-                        commands += 1;
-                        last_command_seq = d.seq;
-                        if active && pressures_pa.iter().all(|p| p.is_finite()) {
-                            sim.write(pressures_pa.map(f64::from));
-                            last_command = Some(now);
-                            if in_safe_state {
-                                in_safe_state = false;
-                                event(&serde_json::json!({"event": "active", "at_secs": now}));
-                            }
-                        }
-                    }
-                    _ => {}
-                },
-                Err(_) => bad_packets += 1,
+            let r = device.receive(&recv[..n], from, now);
+            if let Some(reply) = r.reply {
+                let _ = socket.send_to(reply.bytes, reply.to);
+            }
+            if let Some(e) = r.event {
+                report(e);
             }
         }
-        // The watchdog: the device must not rely on the PC.
-        if !in_safe_state && last_command.is_none_or(|t| now - t > watchdog) {
-            sim.write(safe);
-            in_safe_state = true;
-            watchdog_trips += 1;
-            event(
-                &serde_json::json!({"event": "watchdog_safe_state", "at_secs": now, "silent_ms": last_command.map(|t| (now - t) * 1e3)}),
-            );
+        let tick = device.tick(now);
+        if let Some(e) = tick.event {
+            report(e);
         }
-        // Physics keeps up with the wall clock (after a stall, the world has moved on).
-        while sim.t_secs() < now {
-            sim.step();
-        }
-        if let Some(p) = peer {
-            let f = sim.read();
-            seq = seq.wrapping_add(1);
-            let frame = Datagram {
-                seq,
-                timestamp_us: (now * 1e6) as u64,
-                message: Message::Frame {
-                    command_seq: last_command_seq,
-                    t_secs: f.t_secs,
-                    joints: f.joints,
-                    force_n: f.force_n,
-                    pressures_pa: f.pressures_pa.map(|v| v as f32),
-                    safe_state: in_safe_state,
-                },
-            };
-            let len = encode(&frame, &mut buf);
-            if socket.send_to(&buf[..len], p).is_ok() {
-                frames_sent += 1;
-            }
-        }
-        tick += 1;
-        let due = Duration::from_secs_f64(tick as f64 * dt);
-        if let Some(wait) = due.checked_sub(started.elapsed()) {
-            std::thread::sleep(wait);
+        if let Some(frame) = tick.frame
+            && socket.send_to(frame.bytes, frame.to).is_ok()
+        {
+            frames_sent += 1;
         }
     }
+    let stats = device.stats();
     event(&serde_json::json!({
         "event": "stats",
-        "bad_packets": bad_packets,
-        "commands": commands,
+        "bad_packets": stats.bad_packets,
+        "commands": stats.commands,
         "frames_sent": frames_sent,
-        "watchdog_trips": watchdog_trips,
-        "at_secs": started.elapsed().as_secs_f64(),
+        "watchdog_trips": stats.watchdog_trips,
+        "at_secs": pacer.clock_secs(),
     }));
     Ok(ExitCode::SUCCESS)
 }
