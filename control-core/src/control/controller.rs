@@ -7,6 +7,7 @@
 
 use crate::config::{FeedbackConfig, Protocol, ResistiveLoad, RobotConfig};
 use crate::control::command::{Command, CommandGenerator, CommandInputs, CommandParams};
+use crate::control::filter::LowPass;
 use crate::control::pressure::{PressureCommand, PressureController};
 use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
 use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
@@ -110,15 +111,17 @@ pub struct Controller {
     current: CommandGenerator,
     transition: Option<Transition>,
     last_tip_m: Option<Vec2>,
-    tip_velocity_m_per_s: Vec2,
+    /// Tip velocity from the tip's differences, filtered at the feedback's cut-off, m/s.
+    tip_velocity_m_per_s: LowPass<Vec2>,
     last_command: Command,
     /// Command velocity after the smoothing filter, m/s.
-    command_velocity_m_per_s: Vec2,
+    command_velocity_m_per_s: LowPass<Vec2>,
     /// Tip velocity smoothed for the resistive load, m/s.
-    load_velocity_m_per_s: Vec2,
+    load_velocity_m_per_s: LowPass<Vec2>,
     output: ControlOutput,
     last_terms: StageTerms,
-    filtered_force_n: Vec2,
+    /// Handle force filtered at the command parameters' cut-off, N.
+    filtered_force_n: LowPass<Vec2>,
     movement_dir: Vec2,
     /// Posture of the last command, the start of the next tick's Newton step.
     last_q_cmd: Option<JointAngles>,
@@ -151,13 +154,13 @@ impl Controller {
             current: CommandGenerator::new(stage, start),
             transition: None,
             last_tip_m: None,
-            tip_velocity_m_per_s: Vec2::ZERO,
+            tip_velocity_m_per_s: LowPass::new(robot.feedback.velocity_filter_hz, Vec2::ZERO),
             last_command: Command { position_m: start, velocity_m_per_s: Vec2::ZERO },
-            command_velocity_m_per_s: Vec2::ZERO,
-            load_velocity_m_per_s: Vec2::ZERO,
+            command_velocity_m_per_s: LowPass::new(COMMAND_VELOCITY_FILTER_HZ, Vec2::ZERO),
+            load_velocity_m_per_s: LowPass::new(COMMAND_VELOCITY_FILTER_HZ, Vec2::ZERO),
             output: ControlOutput::default(),
             last_terms: StageTerms::default(),
-            filtered_force_n: Vec2::ZERO,
+            filtered_force_n: LowPass::new(protocol.command.force_filter_hz, Vec2::ZERO),
             movement_dir: protocol.trajectory.movement_dir(),
             last_q_cmd: None,
             path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
@@ -212,10 +215,10 @@ impl Controller {
         });
         self.last_terms = StageTerms::default();
         self.last_tip_m = None;
-        self.tip_velocity_m_per_s = Vec2::ZERO;
-        self.command_velocity_m_per_s = Vec2::ZERO;
-        self.load_velocity_m_per_s = Vec2::ZERO;
-        self.filtered_force_n = if force_n.x.is_finite() && force_n.y.is_finite() { force_n } else { Vec2::ZERO };
+        self.tip_velocity_m_per_s.reset(Vec2::ZERO);
+        self.command_velocity_m_per_s.reset(Vec2::ZERO);
+        self.load_velocity_m_per_s.reset(Vec2::ZERO);
+        self.filtered_force_n.reset(if force_n.x.is_finite() && force_n.y.is_finite() { force_n } else { Vec2::ZERO });
         self.last_q_cmd = None;
     }
 
@@ -229,9 +232,10 @@ impl Controller {
         *self.stage_stiffness.get_mut(stage) = s;
     }
 
-    /// Sets command creation parameters (`v_max`, dead band, law).
+    /// Sets command creation parameters (`v_max`, dead band, law, force filter).
     pub const fn set_command_params(&mut self, p: CommandParams) {
         self.command_params = p;
+        self.filtered_force_n.set_cutoff_hz(p.force_filter_hz);
     }
 
     /// Pauses (`true`) or resumes the exercise: while paused the target stops where it is and
@@ -339,13 +343,7 @@ impl Controller {
     /// [`Controller::output`].
     pub fn step_with_pose(&mut self, input: &ControlInput, pose: &ArmPose, dt_secs: f64) {
         let tip = pose.tip_m;
-        let alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * self.feedback.velocity_filter_hz));
-        if let Some(last) = self.last_tip_m {
-            let raw = (tip - last) * (1.0 / dt_secs);
-            self.tip_velocity_m_per_s += (raw - self.tip_velocity_m_per_s) * alpha;
-        }
-        self.last_tip_m = Some(tip);
-        let vel = self.tip_velocity_m_per_s;
+        let vel = self.tip_velocity(tip, dt_secs);
         let u = self.movement_dir;
         if self.held {
             self.paused_secs += dt_secs;
@@ -353,9 +351,7 @@ impl Controller {
         let target = self.trajectory.at_along(input.t_secs - self.paused_secs, u);
         let params = self.command_params;
 
-        let force_alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * params.force_filter_hz));
-        self.filtered_force_n += (input.force_n - self.filtered_force_n) * force_alpha;
-        let force = self.filtered_force_n;
+        let force = self.filtered_force_n.update(input.force_n, dt_secs);
         let cmd_in = CommandInputs { target, force_n: force, tip_m: tip, tip_velocity_m_per_s: vel, movement_dir: u };
         let (command, terms, blend) = if self.held {
             // Paused: hold the command where it is; a stage ramp waits too.
@@ -366,11 +362,62 @@ impl Controller {
         };
         self.last_command = command;
         self.last_terms = terms;
+        let fb = self.feedback_terms(&terms, &command, tip, vel, dt_secs);
+
+        // The equilibrium feed-forward centres the muscles' own spring on the command.
+        let equilibrium_m = command.position_m;
+        let near = self.last_q_cmd.unwrap_or(input.joints);
+        let q_cmd =
+            self.arm.inverse_near(equilibrium_m, near, NEWTON_MAX_STEP_M, self.elbow, self.singularity_margin).ok();
+        let command_reachable = q_cmd.is_some();
+        // An unreachable command keeps the last reachable equilibrium (no torque step).
+        let q_cmd = q_cmd.or(self.last_q_cmd);
+        self.last_q_cmd = q_cmd;
+        let k_mech = self.mech_stiffness_n_per_m;
+        let pressure =
+            self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, fb.feedback_force_n);
+        self.output = ControlOutput {
+            stage: self.current.stage(),
+            stage_blend: blend,
+            target,
+            command,
+            tip_m: tip,
+            tip_velocity_m_per_s: vel,
+            control_stiffness_n_per_m: fb.control_stiffness_n_per_m,
+            control_damping_ns_per_m: fb.control_damping_ns_per_m,
+            resistive_force_n: fb.resistive_force_n,
+            feedback_force_n: fb.feedback_force_n,
+            pressure,
+            command_reachable,
+        };
+    }
+
+    /// The tip velocity from the difference to the last tip, low-passed (unchanged on the first
+    /// tick, which has no last tip), m/s.
+    fn tip_velocity(&mut self, tip: Vec2, dt_secs: f64) -> Vec2 {
+        if let Some(last) = self.last_tip_m {
+            let raw = (tip - last) * (1.0 / dt_secs);
+            self.tip_velocity_m_per_s.update(raw, dt_secs);
+        }
+        self.last_tip_m = Some(tip);
+        self.tip_velocity_m_per_s.value()
+    }
+
+    /// The Cartesian feedback of this tick: control stiffness and damping in the path frame on
+    /// the error to the command, plus the resistive load.
+    fn feedback_terms(
+        &mut self,
+        terms: &StageTerms,
+        command: &Command,
+        tip: Vec2,
+        vel: Vec2,
+        dt_secs: f64,
+    ) -> FeedbackTerms {
         // The relay of eq. 12 makes the command velocity jump; smooth it before it meets the
         // damping so the jumps do not become force steps.
-        let v_alpha = dt_secs / (dt_secs + 1.0 / (std::f64::consts::TAU * COMMAND_VELOCITY_FILTER_HZ));
-        self.command_velocity_m_per_s += (command.velocity_m_per_s - self.command_velocity_m_per_s) * v_alpha;
+        let command_velocity = self.command_velocity_m_per_s.update(command.velocity_m_per_s, dt_secs);
 
+        let u = self.movement_dir;
         let k_mech = self.mech_stiffness_n_per_m;
         let zeta2 = 2.0 * self.feedback.damping_ratio;
         let m = self.feedback.nominal_mass_kg;
@@ -382,39 +429,27 @@ impl Controller {
         let along = (tip - self.trajectory.centre_m).dot(u);
         // The viscous load acts on a smoothed velocity: the encoders' quantization would
         // otherwise turn into force noise.
-        self.load_velocity_m_per_s += (vel - self.load_velocity_m_per_s) * v_alpha;
+        let load_velocity = self.load_velocity_m_per_s.update(vel, dt_secs);
         let resistive_force = u
             * (-terms.load
-                * (self.resistive.viscous_ns_per_m * self.load_velocity_m_per_s.dot(u)
-                    + self.resistive.elastic_n_per_m * along));
-        let feedback =
-            k_ctrl * (command.position_m - tip) + d_ctrl * (self.command_velocity_m_per_s - vel) + resistive_force;
-
-        // The equilibrium feed-forward centres the muscles' own spring on the command.
-        let equilibrium_m = command.position_m;
-        let near = self.last_q_cmd.unwrap_or(input.joints);
-        let q_cmd =
-            self.arm.inverse_near(equilibrium_m, near, NEWTON_MAX_STEP_M, self.elbow, self.singularity_margin).ok();
-        let command_reachable = q_cmd.is_some();
-        // An unreachable command keeps the last reachable equilibrium (no torque step).
-        let q_cmd = q_cmd.or(self.last_q_cmd);
-        self.last_q_cmd = q_cmd;
-        let pressure = self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, feedback);
-        self.output = ControlOutput {
-            stage: self.current.stage(),
-            stage_blend: blend,
-            target,
-            command,
-            tip_m: tip,
-            tip_velocity_m_per_s: vel,
+                * (self.resistive.viscous_ns_per_m * load_velocity.dot(u) + self.resistive.elastic_n_per_m * along));
+        let feedback = k_ctrl * (command.position_m - tip) + d_ctrl * (command_velocity - vel) + resistive_force;
+        FeedbackTerms {
             control_stiffness_n_per_m: k_ctrl,
             control_damping_ns_per_m: d_ctrl,
             resistive_force_n: resistive_force,
             feedback_force_n: feedback,
-            pressure,
-            command_reachable,
-        };
+        }
     }
+}
+
+/// The Cartesian feedback of one tick.
+#[derive(Clone, Copy, Debug)]
+struct FeedbackTerms {
+    control_stiffness_n_per_m: Mat2,
+    control_damping_ns_per_m: Mat2,
+    resistive_force_n: Vec2,
+    feedback_force_n: Vec2,
 }
 
 #[cfg(test)]
