@@ -12,8 +12,11 @@
 //! yields all three pair stiffnesses. Finally each pair's points `(k, P+)` are fitted with
 //! eq. 9, `P+ = a k² + b k + c`, and the stiffness range follows from the mean-pressure range.
 //!
-//! The run is watched by the same [`SafetySupervisor`] as a session; a trip ends it with the
-//! device deactivated.
+//! The run is paced by the control loop's `Pacer` and watched by the same
+//! [`SafetySupervisor`](crate::runtime::safety::SafetySupervisor) as a session; a trip ends it
+//! with the device deactivated. The sweep itself is in `sweep`.
+
+mod sweep;
 
 use crate::config::{PressureMapCoeffs, RobotConfig};
 use crate::control::pressure::mean_pressure;
@@ -21,8 +24,7 @@ use crate::device::{Device, DeviceError};
 use crate::model::math::{Mat2, Vec2, solve3};
 use crate::model::stiffness::StiffnessRange;
 use crate::runtime::Clock;
-use crate::runtime::safety::{Motion, SafetySupervisor, Trip};
-use std::collections::VecDeque;
+use crate::runtime::safety::Trip;
 
 /// What an identification run does.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -313,26 +315,12 @@ pub fn stiffness_at(c: &PressureMapCoeffs, p_pa: f64) -> f64 {
     if 2.0 * c.a * r1 + c.b > 0.0 { r1 } else { r2 }
 }
 
-/// How long the arm must stay still after a sample for the sample to count, s (device time,
-/// so missed ticks do not stretch it).
-const STILL_WINDOW_SECS: f64 = 0.05;
-
 /// Fewest still samples a level needs.
 const MIN_STILL_SAMPLES: usize = 50;
 
-fn pressures(plan: &IdentifyPlan, pair: usize, level: usize) -> [f64; 6] {
-    let mut p = [0.0; 6];
-    for j in 0..3 {
-        let mean = if j == pair { plan.level_pa(level) } else { plan.base_mean_pa };
-        p[2 * j] = mean;
-        p[2 * j + 1] = mean;
-    }
-    p
-}
-
 /// Runs an identification on `device` (configured and activated here, deactivated at the end)
-/// paced by `clock` at the robot's rate. `progress` gets the fraction done after each level and
-/// returns `false` to stop.
+/// paced at the robot's rate by the control loop's [`Pacer`](crate::runtime::Pacer) on
+/// `clock`. `progress` gets the fraction done after each level and returns `false` to stop.
 ///
 /// # Errors
 /// A device failure, a safety trip, a level without excitation, a failed fit, or a stop.
@@ -350,109 +338,12 @@ pub fn identify<D: Device, C: Clock>(
         .map_err(|e| IdentifyError::Plan(format!("rest posture: {e}")))?;
     device.configure(robot)?;
     device.activate()?;
-    let result = sweep(device, clock, robot, plan, rest_q, &mut progress);
+    let result = sweep::sweep(device, clock, robot, plan, rest_q, &mut progress);
     // Leave the robot in its safe state whatever happened.
     let deactivated = device.deactivate();
     let levels = result?;
     deactivated?;
     fit_all(levels, plan)
-}
-
-fn sweep<D: Device, C: Clock>(
-    device: &mut D,
-    clock: &mut C,
-    robot: &RobotConfig,
-    plan: &IdentifyPlan,
-    rest_q: crate::model::kinematics::JointAngles,
-    progress: &mut impl FnMut(f64) -> bool,
-) -> Result<Vec<LevelResult>, IdentifyError> {
-    let dt = 1.0 / robot.rate_hz;
-    let spin = robot.timing.spin_secs;
-    let start = clock.now_secs();
-    let mut safety = SafetySupervisor::new(robot, start);
-    let mut deadline = start;
-    let mut written: Option<[f64; 6]> = None;
-    // The tip position low-passed at 30 Hz (the encoder steps are 5 µm: a raw difference
-    // per tick would read as mm/s) and its speed low-passed at 10 Hz, both over the frames'
-    // own time steps (over a loaded link, frames arrive late and some ticks are missed).
-    let mut filtered: Option<(Vec2, f64)> = None;
-    let mut speed = f64::INFINITY;
-    let mut out = Vec::with_capacity(3 * plan.levels);
-    // Still samples wait here until the arm has stayed still `STILL_WINDOW_SECS` after them;
-    // half a tick of slack so that, at one frame a tick, exactly the window's ticks count.
-    let window_secs = STILL_WINDOW_SECS - 0.5 * dt;
-    let mut pending: VecDeque<(f64, Vec2, Vec2, Vec2, [f64; 6])> =
-        VecDeque::with_capacity(((STILL_WINDOW_SECS / dt).ceil() as usize + 1).max(2));
-    let total = 3 * plan.levels;
-    for pair in 0..3 {
-        for level in 0..plan.levels {
-            let command = pressures(plan, pair, level);
-            let level_start = deadline;
-            let mut sums = LevelSums::default();
-            pending.clear();
-            loop {
-                let elapsed = deadline - level_start;
-                if elapsed >= plan.level_secs
-                    && (sums.excited(plan) || elapsed >= plan.level_secs + plan.max_extra_secs)
-                {
-                    break;
-                }
-                clock.sleep_until(deadline, spin);
-                let now = clock.now_secs();
-                let frame = device.read(now)?;
-                let pose = frame.map(|f| robot.arm.pose(f.joints));
-                let checked = frame.as_ref().zip(pose.map(|p| p.tip_m));
-                let check = safety
-                    .check_timing(now, now - deadline)
-                    .and_then(|()| safety.check_frame(now, checked, written.as_ref(), Motion::still(robot.rest_tip_m)));
-                if let Err(trip) = check {
-                    let _ = device.write(&safety.safe_pressures_pa(), now);
-                    return Err(IdentifyError::Trip(trip));
-                }
-                if let (Some(f), Some(pose)) = (frame, pose) {
-                    match filtered {
-                        Some((x, t)) if f.t_secs > t => {
-                            let step = f.t_secs - t;
-                            let x_new = x + (pose.tip_m - x) * (std::f64::consts::TAU * 30.0 * step).min(1.0);
-                            let v = (x_new - x).norm() / step;
-                            let alpha_v = (std::f64::consts::TAU * 10.0 * step).min(1.0);
-                            speed = if speed.is_finite() { speed + (v - speed) * alpha_v } else { v };
-                            filtered = Some((x_new, f.t_secs));
-                        }
-                        Some(_) => {}
-                        None => filtered = Some((pose.tip_m, f.t_secs)),
-                    }
-                    // A sample counts once the arm has stayed still for `STILL_WINDOW` after it:
-                    // the speed estimate lags, so the first instants of a move look still.
-                    if deadline - level_start >= plan.settle_secs && speed < plan.still_speed_m_per_s {
-                        while let Some(&(t, dq, tau, dx, p)) = pending.front()
-                            && f.t_secs - t >= window_secs
-                        {
-                            sums.add(dq, tau, dx, &p);
-                            pending.pop_front();
-                        }
-                        let tau = robot.arm.jacobian(f.joints).transpose() * f.force_n;
-                        let dq = f.joints.as_vec() - rest_q.as_vec();
-                        pending.push_back((f.t_secs, dq, tau, pose.tip_m - robot.rest_tip_m, f.pressures_pa));
-                    } else {
-                        pending.clear();
-                    }
-                }
-                device.write(&command, now)?;
-                written = Some(command);
-                deadline += dt;
-                // After a stall, skip the missed periods rather than run a burst.
-                if now - deadline > dt {
-                    deadline += ((now - deadline) / dt).floor() * dt;
-                }
-            }
-            out.push(sums.finish(pair, plan.level_pa(level), plan)?);
-            if !progress(out.len() as f64 / total as f64) {
-                return Err(IdentifyError::Interrupted);
-            }
-        }
-    }
-    Ok(out)
 }
 
 fn fit_all(levels: Vec<LevelResult>, plan: &IdentifyPlan) -> Result<Identification, IdentifyError> {
