@@ -149,7 +149,7 @@ fn parameter_edits_reach_the_controller() {
     h.get_by_label("increase Passive, along").click();
     h.step();
     step_until(&mut h, "the new control stiffness in the loop", |a| {
-        a.telemetry().is_some_and(|t| (t.control_stiffness_n_per_m.d - (along + 10.0)).abs() < 1e-6)
+        a.telemetry().is_some_and(|t| (t.control_stiffness_n_per_m.m22 - (along + 10.0)).abs() < 1e-6)
     });
     h.state_mut().stop();
     let ended = h.state().ended().expect("ended");

@@ -20,4 +20,4 @@ pub mod session;
 pub mod sim;
 
 pub use control::stage::Stage;
-pub use model::math::{Mat2, Vec2};
+pub use model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};

@@ -8,6 +8,7 @@ use control_core::control::stage::Stage;
 use control_core::runtime::LoopStats;
 use control_core::session::Sample;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
+use control_core::{Mat2, Mat2Ext};
 use std::time::{Duration, Instant};
 
 /// Runs one headless frame of `app` in `ctx` at `size` and returns its CPU time, s.
@@ -66,7 +67,7 @@ pub fn bench_gui(live_secs: f64, frames: u32) -> Result<serde_json::Value> {
     theme::apply(&ctx);
     let mut app = TherapistApp::new(GuiConfig::simulator());
     let samples = recorded_minute()?;
-    app.show_samples(&samples, control_core::Mat2::diag(20.0, 400.0));
+    app.show_samples(&samples, Mat2::diag(20.0, 400.0));
     app.set_window_secs(60.0);
     let mut static_frames = LoopStats::default();
     for i in 0..frames {

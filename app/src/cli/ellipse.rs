@@ -5,7 +5,7 @@ use crate::disk::files;
 use anyhow::{Result, bail};
 use clap::{ArgGroup, Args};
 use control_core::model::kinematics::{ArmGeometry, JointAngles};
-use control_core::model::math::Mat2;
+use control_core::model::math::{Mat2, Mat2Ext};
 use control_core::model::stiffness::{MuscleStiffness, StiffnessEllipse, feasibility};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -119,7 +119,7 @@ pub fn run(a: &EllipseArgs) -> Result<ExitCode> {
             let [m1, m2, m3] = n.muscle.to_array();
             println!("  muscles {m1:.4}, {m2:.4}, {m3:.4} N·m/rad");
             let k = n.endpoint_n_per_m;
-            println!("  endpoint [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m", k.a, k.b, k.c, k.d);
+            println!("  endpoint [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m", k.m11, k.m12, k.m21, k.m22);
             println!(
                 "  principal {:.3} / {:.3} N/m at {:.4} rad",
                 e.major_n_per_m, e.minor_n_per_m, e.major_axis_angle_rad
@@ -132,7 +132,7 @@ pub fn run(a: &EllipseArgs) -> Result<ExitCode> {
 /// `--muscle`: endpoint stiffness and its ellipse.
 fn muscle_to_endpoint(a: &EllipseArgs, arm: &ArmGeometry, q: JointAngles, [k1, k2, k3]: [f64; 3]) -> Result<ExitCode> {
     let m = MuscleStiffness::new(k1, k2, k3);
-    let Some(k) = m.endpoint_stiffness(arm, q).filter(|k| k.is_finite()) else {
+    let Some(k) = m.endpoint_stiffness(arm, q).filter(|k| k.all_finite()) else {
         bail!("the endpoint stiffness overflows (not a finite number): use smaller muscle stiffnesses")
     };
     let (principal, angle) = ellipse_json(k);
@@ -151,8 +151,8 @@ fn muscle_to_endpoint(a: &EllipseArgs, arm: &ArmGeometry, q: JointAngles, [k1, k
     } else {
         let e = StiffnessEllipse::of(k);
         println!("endpoint stiffness K = J⁻ᵀ Kj J⁻¹ (N/m):");
-        println!("  [{:10.3} {:10.3}]", k.a, k.b);
-        println!("  [{:10.3} {:10.3}]", k.c, k.d);
+        println!("  [{:10.3} {:10.3}]", k.m11, k.m12);
+        println!("  [{:10.3} {:10.3}]", k.m21, k.m22);
         println!(
             "principal stiffness {:.3} / {:.3} N/m, major axis at {:.4} rad ({:.1}°)",
             e.major_n_per_m,

@@ -8,7 +8,7 @@ use super::theme;
 use super::traces::Series;
 use super::workspace_view::{WorkspaceScene, workspace_ui};
 use control_core::control::stage::Stage;
-use control_core::model::math::Mat2;
+use control_core::model::math::{Mat2, Vec2Ext};
 use control_core::runtime::RuntimeCommand;
 use egui::{Color32, Key, RichText};
 use egui_plot::{Line, Plot};
@@ -290,7 +290,7 @@ impl TherapistApp {
         let (err, fm, fc) = self.last.map_or((f64::NAN, f64::NAN, f64::NAN), |t| {
             let u = self.protocol.trajectory.movement_dir();
             let s = t.sample;
-            ((s.tip_m - s.target_m).norm() * 1000.0, s.force_n.dot(u), s.force_n.dot(u.perp()))
+            ((s.tip_m - s.target_m).norm() * 1000.0, s.force_n.dot(&u), s.force_n.dot(&u.perp_ccw()))
         });
         // Rounded first, so that a small negative value does not show as "-0.0".
         let fmt = |v: f64, digits: usize| {
@@ -312,7 +312,7 @@ impl TherapistApp {
                 tip_m: t.sample.tip_m,
                 trail_m: self.trail.iter().copied().collect(),
                 // Tripped, the muscles are vented: no stiffness to show.
-                commanded_n_per_m: if t.trip.is_some() { Mat2::ZERO } else { t.control_stiffness_n_per_m },
+                commanded_n_per_m: if t.trip.is_some() { Mat2::zeros() } else { t.control_stiffness_n_per_m },
                 mech_n_per_m: if t.trip.is_some() { 0.0 } else { t.mech_stiffness_n_per_m },
                 force_n: t.sample.force_n,
                 live: true,
@@ -488,7 +488,7 @@ impl TherapistApp {
             (Some(_), Some(t)) if t.trip.is_none() => PatientState::Running,
             _ => PatientState::Stopped,
         };
-        let (target, hand, force) = self.last.map_or((tr.centre_m, tr.centre_m, control_core::Vec2::ZERO), |t| {
+        let (target, hand, force) = self.last.map_or((tr.centre_m, tr.centre_m, control_core::Vec2::zeros()), |t| {
             (t.sample.target_m, t.sample.tip_m, t.sample.force_n)
         });
         PatientScene {

@@ -2,8 +2,8 @@
 //! 1 kHz (allocated once), and min/max decimation so a plot draws two points per pixel column
 //! however many samples its window holds.
 
-use control_core::Vec2;
 use control_core::session::Sample;
+use control_core::{Vec2, Vec2Ext};
 
 /// A plotted quantity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,7 +109,7 @@ impl Traces {
     /// Adds a sample, dropping the oldest when full.
     pub fn push(&mut self, s: &Sample) {
         let u = self.movement_dir;
-        let n = u.perp();
+        let n = u.perp_ccw();
         let e = s.tip_m - s.target_m;
         let at = if self.len < self.capacity {
             self.len += 1;
@@ -122,10 +122,10 @@ impl Traces {
         self.t_secs[at] = s.t_secs;
         let p = s.pressures_pa.map(|p| p / 1000.0);
         let row = [
-            s.force_n.dot(u),
-            s.force_n.dot(n),
-            e.dot(u) * 1000.0,
-            e.dot(n) * 1000.0,
+            s.force_n.dot(&u),
+            s.force_n.dot(&n),
+            e.dot(&u) * 1000.0,
+            e.dot(&n) * 1000.0,
             p[0],
             p[1],
             p[2],

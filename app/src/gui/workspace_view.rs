@@ -10,7 +10,8 @@ use super::theme;
 use control_core::Vec2;
 use control_core::config::{RobotConfig, Workspace};
 use control_core::model::kinematics::JointAngles;
-use control_core::model::math::Mat2;
+use control_core::model::math::{Mat2, Mat2Ext, Vec2Ext};
+use control_core::model::stiffness::StiffnessEllipse;
 use control_core::model::trajectory::Trajectory;
 use egui::{Color32, Pos2, Rect, Shape, Stroke, pos2, vec2};
 
@@ -85,7 +86,7 @@ pub fn world_bounds(robot: &RobotConfig) -> (Vec2, Vec2) {
     let elbow = robot
         .arm
         .inverse(robot.rest_tip_m, robot.elbow, robot.singularity_margin)
-        .map_or(Vec2::ZERO, |q| robot.arm.elbow(q));
+        .map_or(Vec2::zeros(), |q| robot.arm.elbow(q));
     (
         // The elbow swings below its rest position as the hand moves: twice the margin there.
         Vec2::new(w.x_min_m.min(0.0).min(elbow.x) - margin, w.y_min_m.min(0.0).min(elbow.y) - 2.0 * margin),
@@ -172,7 +173,7 @@ fn boundary(painter: &egui::Painter, view: &View, w: &Workspace) {
 
 fn path_ui(painter: &egui::Painter, view: &View, path: &Trajectory) {
     let u = path.movement_dir();
-    let n = u.perp();
+    let n = u.perp_ccw();
     let c = path.centre_m;
     let (a, b) = (c - u * path.amplitude_m, c + u * path.amplitude_m);
     let dashes = Shape::dashed_line(&[view.to_screen(a), view.to_screen(b)], Stroke::new(1.5, theme::TARGET), 6.0, 4.0);
@@ -190,7 +191,7 @@ fn path_ui(painter: &egui::Painter, view: &View, path: &Trajectory) {
 }
 
 fn arm(painter: &egui::Painter, view: &View, robot: &RobotConfig, q: JointAngles) {
-    let shoulder = view.to_screen(Vec2::ZERO);
+    let shoulder = view.to_screen(Vec2::zeros());
     let elbow = view.to_screen(robot.arm.elbow(q));
     let tip = view.to_screen(robot.arm.forward(q));
     let stroke = Stroke::new(7.0, theme::LINK);
@@ -219,14 +220,14 @@ fn ellipse(painter: &egui::Painter, view: &View, centre: Vec2, k: Mat2, stroke: 
 /// Points on the stiffness ellipse of `k` around `centre` (none for a non-positive `k`).
 #[must_use]
 pub fn ellipse_points(centre: Vec2, k: Mat2, n: usize) -> Vec<Vec2> {
-    let e = k.sym_eigen();
+    let e = StiffnessEllipse::of(k);
     // A stiffness of zero in one direction (resistive: none along the path) is a line.
-    if !(e.min >= 0.0 && e.max > 0.0 && e.max.is_finite()) {
+    if !(e.minor_n_per_m >= 0.0 && e.major_n_per_m > 0.0 && e.major_n_per_m.is_finite()) {
         return Vec::new();
     }
-    let major = Vec2::from_angle(e.major_angle_rad);
-    let minor = major.perp();
-    let (a, b) = (e.max * ELLIPSE_M_PER_N_PER_M, e.min * ELLIPSE_M_PER_N_PER_M);
+    let major = Vec2::from_angle(e.major_axis_angle_rad);
+    let minor = major.perp_ccw();
+    let (a, b) = (e.major_n_per_m * ELLIPSE_M_PER_N_PER_M, e.minor_n_per_m * ELLIPSE_M_PER_N_PER_M);
     (0..=n)
         .map(|i| {
             let t = std::f64::consts::TAU * i as f64 / n as f64;
@@ -275,9 +276,9 @@ mod tests {
 
     #[test]
     fn the_view_keeps_y_up_and_square_pixels() {
-        let v = View::fit(Rect::from_min_size(pos2(0.0, 0.0), vec2(200.0, 100.0)), Vec2::ZERO, Vec2::new(1.0, 1.0));
+        let v = View::fit(Rect::from_min_size(pos2(0.0, 0.0), vec2(200.0, 100.0)), Vec2::zeros(), Vec2::new(1.0, 1.0));
         // 100 px per metre (the height limits), centred horizontally.
-        let o = v.to_screen(Vec2::ZERO);
+        let o = v.to_screen(Vec2::zeros());
         let up = v.to_screen(Vec2::new(0.0, 1.0));
         assert!((o.x - 50.0).abs() < 1e-4 && (o.y - 100.0).abs() < 1e-4, "{o:?}");
         assert!((up.y - 0.0).abs() < 1e-4, "y grows upward on screen: {up:?}");
@@ -287,14 +288,14 @@ mod tests {
     #[test]
     fn the_ellipse_points_along_the_stiff_direction() {
         // 400 N/m along x, 100 N/m along y: semi-axes 80 mm and 20 mm.
-        let pts = ellipse_points(Vec2::ZERO, Mat2::diag(400.0, 100.0), 4);
+        let pts = ellipse_points(Vec2::zeros(), Mat2::diag(400.0, 100.0), 4);
         assert_eq!(pts.len(), 5);
         assert!((pts[0] - Vec2::new(0.08, 0.0)).norm() < 1e-12, "{:?}", pts[0]);
         assert!((pts[1].y.abs() - 0.02).abs() < 1e-12 && pts[1].x.abs() < 1e-12, "{:?}", pts[1]);
-        assert!(ellipse_points(Vec2::ZERO, Mat2::diag(-1.0, 1.0), 8).is_empty());
-        assert!(ellipse_points(Vec2::ZERO, Mat2::diag(0.0, 0.0), 8).is_empty(), "vented: nothing");
+        assert!(ellipse_points(Vec2::zeros(), Mat2::diag(-1.0, 1.0), 8).is_empty());
+        assert!(ellipse_points(Vec2::zeros(), Mat2::diag(0.0, 0.0), 8).is_empty(), "vented: nothing");
         // Resistive: 0 N/m along the path, 400 across: a line 160 mm long.
-        let line = ellipse_points(Vec2::ZERO, Mat2::diag(0.0, 400.0), 4);
+        let line = ellipse_points(Vec2::zeros(), Mat2::diag(0.0, 400.0), 4);
         assert!((line[0] - Vec2::new(0.0, 0.08)).norm() < 1e-12 && line[1].norm() < 1e-12, "{line:?}");
     }
 }

@@ -3,6 +3,7 @@
 use super::{ConfigError, SEED000_PROTOCOL_RON, check, non_negative, parse, positive};
 use crate::control::command::CommandParams;
 use crate::control::stage::StageStiffnessTable;
+use crate::model::math::Vec2Ext;
 use crate::model::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
 
@@ -64,7 +65,7 @@ impl Protocol {
     pub fn validate(&self) -> Result<(), ConfigError> {
         const W: &str = "protocol";
         let t = &self.trajectory;
-        check(W, "trajectory.centre_m", t.centre_m.is_finite(), || "must be finite".into())?;
+        check(W, "trajectory.centre_m", t.centre_m.all_finite(), || "must be finite".into())?;
         non_negative(W, "trajectory.amplitude_m", t.amplitude_m)?;
         non_negative(W, "trajectory.omega_rad_per_s", t.omega_rad_per_s)?;
         check(W, "trajectory.direction_rad", t.direction_rad.is_finite(), || "must be finite".into())?;

@@ -106,6 +106,7 @@ pub struct RobotConfig {
     /// Refuse postures with |sin θ2| below this.
     pub singularity_margin: f64,
     /// Tip position at which every muscle sits at its rest contraction, m.
+    #[serde(with = "crate::model::math::serde_vec2")]
     pub rest_tip_m: Vec2,
     /// Mechanical stops of the joints: `[(θ1 min, θ1 max), (θ2 min, θ2 max)]`, rad.
     pub joint_limits_rad: [(f64, f64); 2],

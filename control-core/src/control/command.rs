@@ -13,7 +13,7 @@
 //! `v_max`.
 
 use crate::control::stage::Stage;
-use crate::model::math::Vec2;
+use crate::model::math::{Vec2, Vec2Ext};
 use crate::model::trajectory::TargetState;
 use serde::{Deserialize, Serialize};
 
@@ -51,7 +51,7 @@ impl CommandParams {
         let f = force_n.norm();
         // NaN forces command nothing, like forces inside the dead band.
         if f.is_nan() || f <= self.dead_band_n {
-            return Vec2::ZERO;
+            return Vec2::zeros();
         }
         let dir = force_n * (1.0 / f);
         match self.law {
@@ -111,7 +111,7 @@ impl CommandGenerator {
     /// One step: creates the command from the target, the patient force and the tip state.
     pub fn update(&mut self, params: &CommandParams, inputs: &CommandInputs, dt_secs: f64) -> Command {
         let CommandInputs { target, force_n, tip_m, tip_velocity_m_per_s, movement_dir: u } = *inputs;
-        let n = u.perp();
+        let n = u.perp_ccw();
         match self.stage {
             Stage::Passive => {
                 self.integrated_m = target.position_m;
@@ -119,13 +119,13 @@ impl CommandGenerator {
             }
             Stage::ActiveAssistive => {
                 let v = params.velocity(force_n);
-                let v_move = v.dot(u);
-                let s = self.integrated_m.dot(u) + v_move * dt_secs;
-                let cross = target.position_m.dot(n);
+                let v_move = v.dot(&u);
+                let s = self.integrated_m.dot(&u) + v_move * dt_secs;
+                let cross = target.position_m.dot(&n);
                 self.integrated_m = u * s + n * cross;
                 Command {
                     position_m: self.integrated_m,
-                    velocity_m_per_s: u * v_move + n * target.velocity_m_per_s.dot(n),
+                    velocity_m_per_s: u * v_move + n * target.velocity_m_per_s.dot(&n),
                 }
             }
             Stage::Active => {
@@ -134,12 +134,12 @@ impl CommandGenerator {
                 Command { position_m: self.integrated_m, velocity_m_per_s: v }
             }
             Stage::Resistive => {
-                let s = tip_m.dot(u);
-                let cross = target.position_m.dot(n);
+                let s = tip_m.dot(&u);
+                let cross = target.position_m.dot(&n);
                 self.integrated_m = u * s + n * cross;
                 Command {
                     position_m: self.integrated_m,
-                    velocity_m_per_s: u * tip_velocity_m_per_s.dot(u) + n * target.velocity_m_per_s.dot(n),
+                    velocity_m_per_s: u * tip_velocity_m_per_s.dot(&u) + n * target.velocity_m_per_s.dot(&n),
                 }
             }
         }
@@ -155,10 +155,10 @@ mod tests {
 
     #[test]
     fn unit_vector_law_with_dead_band() {
-        assert_eq!(UNIT.velocity(Vec2::new(0.3, 0.3)), Vec2::ZERO); // |F| = 0.42 N < 0.5 N
+        assert_eq!(UNIT.velocity(Vec2::new(0.3, 0.3)), Vec2::zeros()); // |F| = 0.42 N < 0.5 N
         let v = UNIT.velocity(Vec2::new(3.0, 4.0)); // |F| = 5 N → 0.02 · (0.6, 0.8)
         assert!((v.x - 0.012).abs() < 1e-12 && (v.y - 0.016).abs() < 1e-12);
-        assert_eq!(UNIT.velocity(Vec2::new(f64::NAN, 0.0)), Vec2::ZERO);
+        assert_eq!(UNIT.velocity(Vec2::new(f64::NAN, 0.0)), Vec2::zeros());
     }
 
     #[test]
@@ -173,7 +173,7 @@ mod tests {
     fn active_assistive_moves_only_along_the_path() {
         let u = Vec2::new(0.0, 1.0);
         let mut g = CommandGenerator::new(Stage::ActiveAssistive, Vec2::new(0.35, 0.16));
-        let target = TargetState { position_m: Vec2::new(0.35, 0.17), velocity_m_per_s: Vec2::ZERO };
+        let target = TargetState { position_m: Vec2::new(0.35, 0.17), velocity_m_per_s: Vec2::zeros() };
         // A push of 5 N diagonally: the unit-vector velocity is 0.02·(0.6, 0.8); only its y part
         // (0.016 m/s) integrates, for 0.1 s → 1.6 mm. The cross part stays on the target.
         let mut c = Command::default();
@@ -190,7 +190,7 @@ mod tests {
 
     #[test]
     fn active_integrates_both_directions() {
-        let mut g = CommandGenerator::new(Stage::Active, Vec2::ZERO);
+        let mut g = CommandGenerator::new(Stage::Active, Vec2::zeros());
         let t = TargetState::default();
         let mut c = Command::default();
         for _ in 0..1000 {

@@ -10,7 +10,7 @@ use crate::control::command::{Command, CommandGenerator, CommandInputs, CommandP
 use crate::control::pressure::{PressureCommand, PressureController};
 use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
 use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
-use crate::model::math::{Mat2, Vec2};
+use crate::model::math::{Mat2, Mat2Ext, Vec2};
 use crate::model::trajectory::{TargetState, Trajectory};
 
 /// Measurements handed to the controller each tick.
@@ -151,13 +151,13 @@ impl Controller {
             current: CommandGenerator::new(stage, start),
             transition: None,
             last_tip_m: None,
-            tip_velocity_m_per_s: Vec2::ZERO,
-            last_command: Command { position_m: start, velocity_m_per_s: Vec2::ZERO },
-            command_velocity_m_per_s: Vec2::ZERO,
-            load_velocity_m_per_s: Vec2::ZERO,
+            tip_velocity_m_per_s: Vec2::zeros(),
+            last_command: Command { position_m: start, velocity_m_per_s: Vec2::zeros() },
+            command_velocity_m_per_s: Vec2::zeros(),
+            load_velocity_m_per_s: Vec2::zeros(),
             output: ControlOutput::default(),
             last_terms: StageTerms::default(),
-            filtered_force_n: Vec2::ZERO,
+            filtered_force_n: Vec2::zeros(),
             movement_dir: protocol.trajectory.movement_dir(),
             last_q_cmd: None,
             path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
@@ -203,7 +203,7 @@ impl Controller {
     pub fn restart_from(&mut self, tip_m: Vec2, force_n: Vec2) {
         let stage = self.current.stage();
         self.current = CommandGenerator::new(stage, tip_m);
-        self.last_command = Command { position_m: tip_m, velocity_m_per_s: Vec2::ZERO };
+        self.last_command = Command { position_m: tip_m, velocity_m_per_s: Vec2::zeros() };
         self.transition = Some(Transition {
             from: CommandGenerator::new(stage, tip_m),
             offset: None,
@@ -212,10 +212,10 @@ impl Controller {
         });
         self.last_terms = StageTerms::default();
         self.last_tip_m = None;
-        self.tip_velocity_m_per_s = Vec2::ZERO;
-        self.command_velocity_m_per_s = Vec2::ZERO;
-        self.load_velocity_m_per_s = Vec2::ZERO;
-        self.filtered_force_n = if force_n.x.is_finite() && force_n.y.is_finite() { force_n } else { Vec2::ZERO };
+        self.tip_velocity_m_per_s = Vec2::zeros();
+        self.command_velocity_m_per_s = Vec2::zeros();
+        self.load_velocity_m_per_s = Vec2::zeros();
+        self.filtered_force_n = if force_n.x.is_finite() && force_n.y.is_finite() { force_n } else { Vec2::zeros() };
         self.last_q_cmd = None;
     }
 
@@ -359,7 +359,7 @@ impl Controller {
         let cmd_in = CommandInputs { target, force_n: force, tip_m: tip, tip_velocity_m_per_s: vel, movement_dir: u };
         let (command, terms, blend) = if self.held {
             // Paused: hold the command where it is; a stage ramp waits too.
-            let hold = Command { position_m: self.last_command.position_m, velocity_m_per_s: Vec2::ZERO };
+            let hold = Command { position_m: self.last_command.position_m, velocity_m_per_s: Vec2::zeros() };
             (hold, self.last_terms, self.output.stage_blend)
         } else {
             self.next_command(&params, &cmd_in, dt_secs)
@@ -379,13 +379,13 @@ impl Controller {
         let frame = self.path_frame;
         let k_ctrl = frame * Mat2::diag(terms.movement_n_per_m, terms.cross_n_per_m) * frame.transpose();
         let d_ctrl = frame * Mat2::diag(d_move, d_cross) * frame.transpose();
-        let along = (tip - self.trajectory.centre_m).dot(u);
+        let along = (tip - self.trajectory.centre_m).dot(&u);
         // The viscous load acts on a smoothed velocity: the encoders' quantization would
         // otherwise turn into force noise.
         self.load_velocity_m_per_s += (vel - self.load_velocity_m_per_s) * v_alpha;
         let resistive_force = u
             * (-terms.load
-                * (self.resistive.viscous_ns_per_m * self.load_velocity_m_per_s.dot(u)
+                * (self.resistive.viscous_ns_per_m * self.load_velocity_m_per_s.dot(&u)
                     + self.resistive.elastic_n_per_m * along));
         let feedback =
             k_ctrl * (command.position_m - tip) + d_ctrl * (self.command_velocity_m_per_s - vel) + resistive_force;
@@ -437,7 +437,7 @@ mod tests {
         let q_off = robot.arm.inverse(tip, robot.elbow, 0.1).expect("reachable");
         let mut out = ControlOutput::default();
         for i in 0..3 {
-            out = c.update(&ControlInput { t_secs: 0.0, joints: q_off, force_n: Vec2::ZERO }, 0.001);
+            out = c.update(&ControlInput { t_secs: 0.0, joints: q_off, force_n: Vec2::zeros() }, 0.001);
             let _ = i;
         }
         assert!((out.feedback_force_n.x - 4.0).abs() < 0.05, "{:?}", out.feedback_force_n);
@@ -447,13 +447,13 @@ mod tests {
     #[test]
     fn stage_change_ramps_stiffness() {
         let (_, mut c, q) = setup(Stage::Passive);
-        let input = ControlInput { t_secs: 0.0, joints: q, force_n: Vec2::ZERO };
+        let input = ControlInput { t_secs: 0.0, joints: q, force_n: Vec2::zeros() };
         c.update(&input, 0.001);
         c.set_stage(Stage::Active);
-        let mut last = c.update(&input, 0.001).control_stiffness_n_per_m.a;
+        let mut last = c.update(&input, 0.001).control_stiffness_n_per_m.m11;
         assert!(last > 399.0, "starts at passive stiffness, got {last}");
         for _ in 0..1100 {
-            let k = c.update(&input, 0.001).control_stiffness_n_per_m.a;
+            let k = c.update(&input, 0.001).control_stiffness_n_per_m.m11;
             assert!(k <= last + 1e-9 && last - k < 1.0, "no step: {last} → {k}");
             last = k;
         }

@@ -129,6 +129,7 @@ impl PressureController {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::math::Mat2Ext;
 
     #[test]
     fn eq9_quadratic() {
@@ -150,7 +151,7 @@ mod tests {
         let pc = PressureController::new(&robot);
         let q = robot.arm.inverse(robot.rest_tip_m, robot.elbow, 0.1).expect("rest reachable");
         // No feedback, command at rest: equal pressures on both sides of every pair.
-        let out = pc.update(Mat2::diag(83.0, 83.0), q, Some(q), Vec2::ZERO);
+        let out = pc.update(Mat2::diag(83.0, 83.0), q, Some(q), Vec2::zeros());
         for i in 0..3 {
             assert!((out.pressures_pa[2 * i] - out.pressures_pa[2 * i + 1]).abs() < 1e-6);
         }

@@ -10,7 +10,7 @@
 //! along it with a therapist-set viscous and elastic resistance. The commanded control
 //! stiffness is `K_cmd = R(φ) diag(k_move, k_cross) R(φ)ᵀ`, φ the direction the target moves.
 
-use crate::model::math::Mat2;
+use crate::model::math::{Mat2, Mat2Ext};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -205,7 +205,7 @@ mod tests {
             DirectionalStiffness { movement_n_per_m: 50.0, cross_n_per_m: 400.0 },
             std::f64::consts::FRAC_PI_2,
         );
-        assert!((k.a - 400.0).abs() < 1e-9 && (k.d - 50.0).abs() < 1e-9 && k.b.abs() < 1e-9);
+        assert!((k.m11 - 400.0).abs() < 1e-9 && (k.m22 - 50.0).abs() < 1e-9 && k.m12.abs() < 1e-9);
     }
 
     #[test]

@@ -455,7 +455,7 @@ mod tests {
             command_seq: ack_seq,
             t_secs: f64::from(frame_seq) * 0.001,
             joints: JointAngles::new(0.1, 1.5),
-            force_n: Vec2::ZERO,
+            force_n: Vec2::zeros(),
             pressures_pa: [1e5; 6],
             safe_state: false,
         };

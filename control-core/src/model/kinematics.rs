@@ -3,7 +3,7 @@
 //! Shoulder at the origin, x forward, y to the side; θ1 is the shoulder angle from the x axis,
 //! θ2 the elbow angle relative to the upper arm and θ3 = θ1 + θ2.
 
-use crate::model::math::{Mat2, Vec2};
+use crate::model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};
 use serde::{Deserialize, Serialize};
 
 /// Joint angles of the two-link arm, radians.
@@ -169,11 +169,11 @@ impl ArmGeometry {
     /// # Errors
     /// [`IkError`] names why the target was refused.
     pub fn inverse(&self, p: Vec2, branch: ElbowBranch, singularity_margin: f64) -> Result<JointAngles, IkError> {
-        if !p.is_finite() {
+        if !p.all_finite() {
             return Err(IkError::NotFinite);
         }
         let (l1, l2) = (self.l1_m, self.l2_m);
-        let d2 = p.dot(p);
+        let d2 = p.dot(&p);
         let distance_m = d2.sqrt();
         let (min_m, max_m) = ((l1 - l2).abs(), l1 + l2);
         let cos2 = (d2 - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
@@ -215,7 +215,7 @@ impl ArmGeometry {
         let pose = self.pose(near);
         let delta = p - pose.tip_m;
         if delta.norm() <= max_step_m
-            && let Some(j_inv) = pose.jacobian.inverse()
+            && let Some(j_inv) = pose.jacobian.regular_inverse()
         {
             let dq = j_inv * delta;
             let q = JointAngles::new(near.theta1_rad + dq.x, near.theta2_rad + dq.y);
@@ -223,7 +223,7 @@ impl ArmGeometry {
             // sin θ2 = (e × f) / (l1 l2) for the elbow vector e and the forearm vector f.
             let (e, f) = (pose.elbow_m, pose.tip_m - pose.elbow_m);
             let scale = 1.0 / (self.l1_m * self.l2_m);
-            let (s2, c2) = ((e.x * f.y - e.y * f.x) * scale, e.dot(f) * scale);
+            let (s2, c2) = ((e.x * f.y - e.y * f.x) * scale, e.dot(&f) * scale);
             let sin2 = c2.mul_add(dq.y, s2);
             let on_branch = match branch {
                 ElbowBranch::Positive => sin2 > 0.0,
@@ -264,7 +264,7 @@ mod tests {
         assert!((p.tip_m - ARM.forward(q)).norm() < 1e-15);
         assert!((p.elbow_m - ARM.elbow(q)).norm() < 1e-15);
         let (j, k) = (p.jacobian, ARM.jacobian(q));
-        assert!((j.a - k.a).abs() + (j.b - k.b).abs() + (j.c - k.c).abs() + (j.d - k.d).abs() < 1e-15);
+        assert!((j.m11 - k.m11).abs() + (j.m12 - k.m12).abs() + (j.m21 - k.m21).abs() + (j.m22 - k.m22).abs() < 1e-15);
     }
 
     #[test]
@@ -273,13 +273,13 @@ mod tests {
         let dq = Vec2::new(0.7, -1.1);
         let a = ARM.jacobian_dot(q, dq);
         let b = ArmGeometry::jacobian_dot_at(&ARM.pose(q), dq);
-        assert!((a.a - b.a).abs() + (a.b - b.b).abs() + (a.c - b.c).abs() + (a.d - b.d).abs() < 1e-14);
+        assert!((a.m11 - b.m11).abs() + (a.m12 - b.m12).abs() + (a.m21 - b.m21).abs() + (a.m22 - b.m22).abs() < 1e-14);
     }
 
     #[test]
     fn jacobian_determinant_is_l1_l2_sin_theta2() {
         let q = JointAngles::new(0.4, 1.1);
-        let det = ARM.jacobian(q).det();
+        let det = ARM.jacobian(q).determinant();
         assert!((det - 0.3 * 0.25 * 1.1_f64.sin()).abs() < 1e-12);
     }
 
@@ -290,8 +290,8 @@ mod tests {
         let h = 1e-7;
         let dp1 = (ARM.forward(JointAngles::new(q.theta1_rad + h, q.theta2_rad)) - ARM.forward(q)) * (1.0 / h);
         let dp2 = (ARM.forward(JointAngles::new(q.theta1_rad, q.theta2_rad + h)) - ARM.forward(q)) * (1.0 / h);
-        assert!((j.a - dp1.x).abs() < 1e-6 && (j.c - dp1.y).abs() < 1e-6);
-        assert!((j.b - dp2.x).abs() < 1e-6 && (j.d - dp2.y).abs() < 1e-6);
+        assert!((j.m11 - dp1.x).abs() < 1e-6 && (j.m21 - dp1.y).abs() < 1e-6);
+        assert!((j.m12 - dp2.x).abs() < 1e-6 && (j.m22 - dp2.y).abs() < 1e-6);
     }
 
     #[test]

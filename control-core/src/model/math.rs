@@ -1,286 +1,170 @@
-//! Small fixed-size linear algebra for the planar arm: [`Vec2`] and [`Mat2`].
+//! Linear algebra for the planar arm: nalgebra's fixed-size types, and the few domain helpers
+//! nalgebra lacks.
 //!
-//! Everything here is `Copy` and allocation-free so it can be used inside the control tick.
+//! [`Vec2`] and [`Mat2`] are nalgebra's `Vector2<f64>` and `Matrix2<f64>`: `Copy`, on the stack,
+//! allocation-free, so they can be used inside the control tick. [`Vec2Ext`] and [`Mat2Ext`] add
+//! what the therapy maths needs on top (unit vector at an angle, the turn by +90°, a length cap,
+//! `R(φ) diag(a, b) R(φ)ᵀ`, an inverse that refuses a numerically singular matrix), and
+//! [`solve3`] puts our singularity rule on nalgebra's LU. The file
+//! formats keep their own shapes: [`serde_vec2`] writes a `Vec2` as `(x: …, y: …)`.
 
-use serde::{Deserialize, Serialize};
-use std::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
+use nalgebra::{Matrix2, Matrix3, Rotation2, SMatrix, Vector2};
 
 /// A 2-D vector (usually metres, newtons or metres per second in the robot's plane).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Vec2 {
-    /// Forward component (x axis).
-    pub x: f64,
-    /// Sideways component (y axis).
-    pub y: f64,
-}
+pub type Vec2 = Vector2<f64>;
 
-impl Vec2 {
-    /// The zero vector.
-    pub const ZERO: Self = Self { x: 0.0, y: 0.0 };
+/// A 2×2 matrix; `Mat2::new(m11, m12, m21, m22)` takes it row by row.
+pub type Mat2 = Matrix2<f64>;
 
-    /// Builds a vector from its components.
-    #[must_use]
-    pub const fn new(x: f64, y: f64) -> Self {
-        Self { x, y }
-    }
-
+/// Planar-vector helpers nalgebra lacks.
+pub trait Vec2Ext: Sized {
     /// Unit vector at `angle_rad` from the x axis.
     #[must_use]
-    pub fn from_angle(angle_rad: f64) -> Self {
-        Self::new(angle_rad.cos(), angle_rad.sin())
-    }
+    fn from_angle(angle_rad: f64) -> Self;
 
-    /// Dot product.
+    /// The vector turned by +90° (counter-clockwise). nalgebra's `perp` is the 2-D cross product.
     #[must_use]
-    pub fn dot(self, other: Self) -> f64 {
-        self.x * other.x + self.y * other.y
-    }
+    fn perp_ccw(self) -> Self;
 
-    /// Euclidean length.
+    /// Scales the vector so its length is at most `max_len` (a zero vector stays zero).
     #[must_use]
-    pub fn norm(self) -> f64 {
-        // Plain square root rather than `hypot`: the magnitudes here never overflow.
-        self.x.mul_add(self.x, self.y * self.y).sqrt()
-    }
-
-    /// The vector turned by +90° (counter-clockwise).
-    #[must_use]
-    pub const fn perp(self) -> Self {
-        Self::new(-self.y, self.x)
-    }
+    fn clamp_norm(self, max_len: f64) -> Self;
 
     /// True when both components are finite.
     #[must_use]
-    pub const fn is_finite(self) -> bool {
-        self.x.is_finite() && self.y.is_finite()
+    fn all_finite(self) -> bool;
+}
+
+impl Vec2Ext for Vec2 {
+    fn from_angle(angle_rad: f64) -> Self {
+        let (s, c) = angle_rad.sin_cos();
+        Self::new(c, s)
     }
 
-    /// Scales the vector so its length is at most `max_len`.
-    #[must_use]
-    pub fn clamp_norm(self, max_len: f64) -> Self {
+    fn perp_ccw(self) -> Self {
+        Self::new(-self.y, self.x)
+    }
+
+    fn clamp_norm(self, max_len: f64) -> Self {
         let n = self.norm();
         if n > max_len && n > 0.0 { self * (max_len / n) } else { self }
     }
-}
 
-impl Add for Vec2 {
-    type Output = Self;
-    fn add(self, o: Self) -> Self {
-        Self::new(self.x + o.x, self.y + o.y)
-    }
-}
-impl AddAssign for Vec2 {
-    fn add_assign(&mut self, o: Self) {
-        self.x += o.x;
-        self.y += o.y;
-    }
-}
-impl Sub for Vec2 {
-    type Output = Self;
-    fn sub(self, o: Self) -> Self {
-        Self::new(self.x - o.x, self.y - o.y)
-    }
-}
-impl SubAssign for Vec2 {
-    fn sub_assign(&mut self, o: Self) {
-        self.x -= o.x;
-        self.y -= o.y;
-    }
-}
-impl Mul<f64> for Vec2 {
-    type Output = Self;
-    fn mul(self, s: f64) -> Self {
-        Self::new(self.x * s, self.y * s)
-    }
-}
-impl Neg for Vec2 {
-    type Output = Self;
-    fn neg(self) -> Self {
-        Self::new(-self.x, -self.y)
+    fn all_finite(self) -> bool {
+        self.x.is_finite() && self.y.is_finite()
     }
 }
 
-/// A 2×2 matrix stored row-major: `[[a, b], [c, d]]`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Mat2 {
-    /// Row 0, column 0.
-    pub a: f64,
-    /// Row 0, column 1.
-    pub b: f64,
-    /// Row 1, column 0.
-    pub c: f64,
-    /// Row 1, column 1.
-    pub d: f64,
-}
-
-/// Eigen-decomposition of a symmetric 2×2 matrix.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SymEigen {
-    /// The larger eigenvalue.
-    pub max: f64,
-    /// The smaller eigenvalue.
-    pub min: f64,
-    /// Angle of the eigenvector of `max` from the x axis, in (−π/2, π/2].
-    pub major_angle_rad: f64,
-}
-
-impl Mat2 {
-    /// The zero matrix.
-    pub const ZERO: Self = Self { a: 0.0, b: 0.0, c: 0.0, d: 0.0 };
-    /// The identity.
-    pub const IDENTITY: Self = Self { a: 1.0, b: 0.0, c: 0.0, d: 1.0 };
-
-    /// Builds a matrix from its rows.
-    #[must_use]
-    pub const fn new(a: f64, b: f64, c: f64, d: f64) -> Self {
-        Self { a, b, c, d }
-    }
-
+/// 2×2-matrix helpers nalgebra lacks.
+pub trait Mat2Ext: Sized {
     /// A symmetric matrix `[[xx, xy], [xy, yy]]`.
     #[must_use]
-    pub const fn symmetric(xx: f64, xy: f64, yy: f64) -> Self {
-        Self::new(xx, xy, xy, yy)
-    }
+    fn symmetric(xx: f64, xy: f64, yy: f64) -> Self;
 
     /// `diag(d0, d1)`.
     #[must_use]
-    pub const fn diag(d0: f64, d1: f64) -> Self {
-        Self::new(d0, 0.0, 0.0, d1)
-    }
+    fn diag(d0: f64, d1: f64) -> Self;
 
-    /// Rotation by `angle_rad`.
+    /// Rotation by `angle_rad` (counter-clockwise).
     #[must_use]
-    pub fn rotation(angle_rad: f64) -> Self {
-        let (s, c) = angle_rad.sin_cos();
-        Self::new(c, -s, s, c)
-    }
+    fn rotation(angle_rad: f64) -> Self;
 
     /// `R(φ) diag(along, across) R(φ)ᵀ`: a symmetric matrix with eigenvalue `along` in
     /// direction φ and `across` perpendicular to it.
     #[must_use]
-    pub fn oriented(angle_rad: f64, along: f64, across: f64) -> Self {
+    fn oriented(angle_rad: f64, along: f64, across: f64) -> Self;
+
+    /// Inverse, or `None` when the determinant is numerically zero: not finite, or at most
+    /// `1e-15 · (Σ|mᵢⱼ|)²` (nalgebra's `try_inverse` refuses only an exact zero).
+    #[must_use]
+    fn regular_inverse(self) -> Option<Self>;
+
+    /// True when all elements are finite.
+    #[must_use]
+    fn all_finite(self) -> bool;
+
+    /// Rows as nested arrays, `[[m11, m12], [m21, m22]]` (nalgebra's own arrays are columns).
+    #[must_use]
+    fn to_rows(self) -> [[f64; 2]; 2];
+}
+
+impl Mat2Ext for Mat2 {
+    fn symmetric(xx: f64, xy: f64, yy: f64) -> Self {
+        Self::new(xx, xy, xy, yy)
+    }
+
+    fn diag(d0: f64, d1: f64) -> Self {
+        Self::from_diagonal(&Vec2::new(d0, d1))
+    }
+
+    fn rotation(angle_rad: f64) -> Self {
+        Rotation2::new(angle_rad).into_inner()
+    }
+
+    fn oriented(angle_rad: f64, along: f64, across: f64) -> Self {
         let r = Self::rotation(angle_rad);
         r * Self::diag(along, across) * r.transpose()
     }
 
-    /// Determinant.
-    #[must_use]
-    pub fn det(self) -> f64 {
-        self.a * self.d - self.b * self.c
-    }
-
-    /// Transpose.
-    #[must_use]
-    pub const fn transpose(self) -> Self {
-        Self::new(self.a, self.c, self.b, self.d)
-    }
-
-    /// Inverse, or `None` when the determinant is (numerically) zero.
-    #[must_use]
-    pub fn inverse(self) -> Option<Self> {
-        let det = self.det();
-        let scale = self.a.abs() + self.b.abs() + self.c.abs() + self.d.abs();
+    fn regular_inverse(self) -> Option<Self> {
+        let det = self.determinant();
+        let scale = self.abs().sum();
         if !det.is_finite() || det.abs() <= 1e-15 * scale * scale {
             return None;
         }
-        Some(Self::new(self.d / det, -self.b / det, -self.c / det, self.a / det))
+        self.try_inverse()
     }
 
-    /// Element-wise linear blend `(1 − s)·self + s·other`.
-    #[must_use]
-    pub fn lerp(self, other: Self, s: f64) -> Self {
-        self * (1.0 - s) + other * s
+    fn all_finite(self) -> bool {
+        self.iter().all(|v| v.is_finite())
     }
 
-    /// True when all elements are finite.
-    #[must_use]
-    pub const fn is_finite(self) -> bool {
-        self.a.is_finite() && self.b.is_finite() && self.c.is_finite() && self.d.is_finite()
-    }
-
-    /// Rows as nested arrays, `[[a, b], [c, d]]`.
-    #[must_use]
-    pub const fn to_rows(self) -> [[f64; 2]; 2] {
-        [[self.a, self.b], [self.c, self.d]]
-    }
-
-    /// Eigen-decomposition, treating the matrix as symmetric (the mean of `b` and `c` is used).
-    #[must_use]
-    pub fn sym_eigen(self) -> SymEigen {
-        let off = 0.5 * (self.b + self.c);
-        let mean = 0.5 * (self.a + self.d);
-        let half_diff = 0.5 * (self.a - self.d);
-        let radius = half_diff.hypot(off);
-        let major_angle_rad = if radius == 0.0 { 0.0 } else { 0.5 * (2.0 * off).atan2(self.a - self.d) };
-        SymEigen { max: mean + radius, min: mean - radius, major_angle_rad }
+    fn to_rows(self) -> [[f64; 2]; 2] {
+        [[self.m11, self.m12], [self.m21, self.m22]]
     }
 }
 
-impl Add for Mat2 {
-    type Output = Self;
-    fn add(self, o: Self) -> Self {
-        Self::new(self.a + o.a, self.b + o.b, self.c + o.c, self.d + o.d)
-    }
-}
-impl Sub for Mat2 {
-    type Output = Self;
-    fn sub(self, o: Self) -> Self {
-        Self::new(self.a - o.a, self.b - o.b, self.c - o.c, self.d - o.d)
-    }
-}
-impl Mul for Mat2 {
-    type Output = Self;
-    fn mul(self, o: Self) -> Self {
-        Self::new(
-            self.a * o.a + self.b * o.c,
-            self.a * o.b + self.b * o.d,
-            self.c * o.a + self.d * o.c,
-            self.c * o.b + self.d * o.d,
-        )
-    }
-}
-impl Mul<Vec2> for Mat2 {
-    type Output = Vec2;
-    fn mul(self, v: Vec2) -> Vec2 {
-        Vec2::new(self.a * v.x + self.b * v.y, self.c * v.x + self.d * v.y)
-    }
-}
-impl Mul<f64> for Mat2 {
-    type Output = Self;
-    fn mul(self, s: f64) -> Self {
-        Self::new(self.a * s, self.b * s, self.c * s, self.d * s)
-    }
-}
-
-/// Solves the 3×3 system `m x = r` by Gaussian elimination with partial pivoting; `None`
-/// when `m` is singular (a pivot below `1e-300` or not finite).
+/// Solves `m x = rhs` (one column of `x` per column of `rhs`) by nalgebra's LU decomposition
+/// with partial pivoting; `None` when `m` is singular (a pivot not above `1e-300`, or NaN) or
+/// the solution is not finite.
 #[must_use]
-pub fn solve3(mut m: [[f64; 3]; 3], mut r: [f64; 3]) -> Option<[f64; 3]> {
-    for col in 0..3 {
-        let pivot = (col..3).max_by(|&i, &j| m[i][col].abs().total_cmp(&m[j][col].abs()))?;
-        let p = m[pivot][col].abs();
-        if p.is_nan() || p <= 1e-300 {
-            return None;
-        }
-        m.swap(col, pivot);
-        r.swap(col, pivot);
-        let (pivot_row, pivot_r) = (m[col], r[col]);
-        for (row, r_row) in m.iter_mut().zip(r.iter_mut()).skip(col + 1) {
-            let f = row[col] / pivot_row[col];
-            for (x, p) in row.iter_mut().zip(pivot_row).skip(col) {
-                *x -= f * p;
-            }
-            *r_row -= f * pivot_r;
-        }
+pub fn solve3<const C: usize>(m: Matrix3<f64>, rhs: SMatrix<f64, 3, C>) -> Option<SMatrix<f64, 3, C>> {
+    let lu = m.lu();
+    if !lu.u().diagonal().iter().all(|p| p.abs() > 1e-300) {
+        return None;
     }
-    let mut x = [0.0; 3];
-    for row in (0..3).rev() {
-        let tail: f64 = (row + 1..3).map(|k| m[row][k] * x[k]).sum();
-        x[row] = (r[row] - tail) / m[row][row];
+    lu.solve(&rhs).filter(|x| x.iter().all(|v| v.is_finite()))
+}
+
+/// Serde adapter for a [`Vec2`] field: the struct `(x: …, y: …)` the config and session files
+/// have always used, not nalgebra's `[x, y]`. Use as `#[serde(with = "crate::model::math::serde_vec2")]`.
+pub mod serde_vec2 {
+    use super::Vec2;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    /// The on-disk shape of a vector.
+    #[derive(Serialize, Deserialize)]
+    #[serde(rename = "Vec2", deny_unknown_fields)]
+    struct Xy {
+        x: f64,
+        y: f64,
     }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+
+    /// Writes `v` as `(x: …, y: …)`.
+    ///
+    /// # Errors
+    /// Whatever the serializer reports.
+    pub fn serialize<S: Serializer>(v: &Vec2, s: S) -> Result<S::Ok, S::Error> {
+        Xy { x: v.x, y: v.y }.serialize(s)
+    }
+
+    /// Reads `(x: …, y: …)`.
+    ///
+    /// # Errors
+    /// A missing or unknown field, or a value that is not a number.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec2, D::Error> {
+        Xy::deserialize(d).map(|Xy { x, y }| Vec2::new(x, y))
+    }
 }
 
 #[cfg(test)]
@@ -291,36 +175,68 @@ mod tests {
     fn solve3_of_known_system() {
         // x + y + z = 6, 2y + 5z = −4, 2x + 5y − z = 27 → (5, 3, −2), worked by hand; the zero
         // in the first column of row 2 needs a pivot swap.
-        let x = solve3([[0.0, 2.0, 5.0], [1.0, 1.0, 1.0], [2.0, 5.0, -1.0]], [-4.0, 6.0, 27.0]).expect("regular");
+        let m = Matrix3::new(0.0, 2.0, 5.0, 1.0, 1.0, 1.0, 2.0, 5.0, -1.0);
+        let x = solve3(m, nalgebra::Vector3::new(-4.0, 6.0, 27.0)).expect("regular");
         for (got, want) in x.iter().zip([5.0, 3.0, -2.0]) {
             assert!((got - want).abs() < 1e-12, "{x:?}");
         }
-        assert!(solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0]).is_none());
+        let singular = Matrix3::new(1.0, 2.0, 3.0, 2.0, 4.0, 6.0, 0.0, 1.0, 1.0);
+        assert!(solve3(singular, nalgebra::Vector3::new(1.0, 2.0, 3.0)).is_none());
+        assert!(solve3(Matrix3::identity() * 1e-301, nalgebra::Vector3::new(1.0, 2.0, 3.0)).is_none());
     }
 
     #[test]
-    fn inverse_of_known_matrix() {
+    fn regular_inverse_of_known_matrix() {
         // [[2, 1], [1, 1]]⁻¹ = [[1, −1], [−1, 2]] (det 1), worked by hand.
-        let inv = Mat2::new(2.0, 1.0, 1.0, 1.0).inverse().expect("invertible");
+        let inv = Mat2::new(2.0, 1.0, 1.0, 1.0).regular_inverse().expect("invertible");
         assert_eq!(inv, Mat2::new(1.0, -1.0, -1.0, 2.0));
-        assert!(Mat2::new(1.0, 2.0, 2.0, 4.0).inverse().is_none());
+        assert!(Mat2::new(1.0, 2.0, 2.0, 4.0).regular_inverse().is_none());
+        // det = 2⁻⁵² is not exactly zero (nalgebra would invert it), but far below 1e-15 · 4².
+        let eps = f64::EPSILON;
+        assert!(Mat2::new(1.0, 1.0, 1.0, 1.0 + eps).try_inverse().is_some());
+        assert!(Mat2::new(1.0, 1.0, 1.0, 1.0 + eps).regular_inverse().is_none());
+        assert!(Mat2::new(1.0, 1.0, 1.0, 1.0 + 1e-9).regular_inverse().is_some());
+        assert!(Mat2::new(f64::NAN, 0.0, 0.0, 1.0).regular_inverse().is_none());
     }
 
     #[test]
-    fn eigen_of_known_symmetric_matrix() {
-        // [[3, 1], [1, 3]] has eigenvalues 4 (along (1, 1)) and 2.
-        let e = Mat2::symmetric(3.0, 1.0, 3.0).sym_eigen();
-        assert!((e.max - 4.0).abs() < 1e-12);
-        assert!((e.min - 2.0).abs() < 1e-12);
-        assert!((e.major_angle_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+    fn rows_are_rows() {
+        assert_eq!(Mat2::new(1.0, 2.0, 3.0, 4.0).to_rows(), [[1.0, 2.0], [3.0, 4.0]]);
     }
 
     #[test]
-    fn oriented_matrix_has_requested_eigen_structure() {
-        let m = Mat2::oriented(0.3, 500.0, 50.0);
-        let e = m.sym_eigen();
-        assert!((e.max - 500.0).abs() < 1e-9);
-        assert!((e.min - 50.0).abs() < 1e-9);
-        assert!((e.major_angle_rad - 0.3).abs() < 1e-12);
+    fn turn_and_angle_helpers() {
+        assert_eq!(Vec2::new(3.0, 4.0).perp_ccw(), Vec2::new(-4.0, 3.0));
+        let u = Vec2::from_angle(std::f64::consts::FRAC_PI_2);
+        assert!(u.x.abs() < 1e-15 && (u.y - 1.0).abs() < 1e-15);
+        // |(3, 4)| = 5, capped to 2.5 → (1.5, 2); a short vector and the zero vector stay.
+        assert_eq!(Vec2::new(3.0, 4.0).clamp_norm(2.5), Vec2::new(1.5, 2.0));
+        assert_eq!(Vec2::new(0.3, 0.4).clamp_norm(2.5), Vec2::new(0.3, 0.4));
+        assert_eq!(Vec2::zeros().clamp_norm(-1.0), Vec2::zeros());
+        assert!(!Vec2::new(f64::INFINITY, 0.0).all_finite() && Vec2::new(1.0, 2.0).all_finite());
+    }
+
+    #[test]
+    fn oriented_matrix_worked_by_hand() {
+        // φ = 90°: R = [[0, −1], [1, 0]], R diag(5, 2) Rᵀ = diag(2, 5).
+        let m = Mat2::oriented(std::f64::consts::FRAC_PI_2, 5.0, 2.0);
+        for (got, want) in m.to_rows().iter().flatten().zip([2.0, 0.0, 0.0, 5.0]) {
+            assert!((got - want).abs() < 1e-12, "{m:?}");
+        }
+    }
+
+    #[test]
+    fn vec2_keeps_its_file_shape() {
+        #[derive(serde::Serialize, serde::Deserialize, PartialEq, Debug)]
+        struct Holder {
+            #[serde(with = "serde_vec2")]
+            p: Vec2,
+        }
+        let text = ron::to_string(&Holder { p: Vec2::new(0.35, -0.5) }).expect("serialise");
+        assert_eq!(text, "(p:(x:0.35,y:-0.5))");
+        let back: Holder = ron::from_str("(p: (x: 0.35, y: -0.5))").expect("read");
+        assert_eq!(back.p, Vec2::new(0.35, -0.5));
+        assert!(ron::from_str::<Holder>("(p: (x: 1.0, y: 2.0, z: 3.0))").is_err());
+        assert!(ron::from_str::<Holder>("(p: (1.0, 2.0))").is_err());
     }
 }

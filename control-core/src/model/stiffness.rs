@@ -8,8 +8,10 @@
 //! corrected closed form against it.
 
 use crate::model::kinematics::{ArmGeometry, JointAngles};
-use crate::model::math::{Mat2, SymEigen};
+use crate::model::math::{Mat2, Mat2Ext, solve3};
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
+use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Angular stiffness of the three antagonistic muscle pairs, N·m/rad.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -52,7 +54,7 @@ impl MuscleStiffness {
     /// Endpoint stiffness `K = J⁻ᵀ Kj J⁻¹` (eq. 2), N/m, or `None` at a singular posture.
     #[must_use]
     pub fn endpoint_stiffness(self, arm: &ArmGeometry, q: JointAngles) -> Option<Mat2> {
-        let j_inv = arm.jacobian(q).inverse()?;
+        let j_inv = arm.jacobian(q).regular_inverse()?;
         Some(j_inv.transpose() * self.joint_stiffness() * j_inv)
     }
 
@@ -66,10 +68,10 @@ impl MuscleStiffness {
     /// [`MuscleStiffness::from_endpoint`] with the Jacobian already at hand.
     #[must_use]
     pub fn from_endpoint_with_jacobian(k_cmd: Mat2, j: Mat2) -> Self {
-        let k_sym = Mat2::symmetric(k_cmd.a, 0.5 * (k_cmd.b + k_cmd.c), k_cmd.d);
+        let k_sym = Mat2::symmetric(k_cmd.m11, 0.5 * (k_cmd.m12 + k_cmd.m21), k_cmd.m22);
         let a = j.transpose() * k_sym * j;
-        let k3 = 0.5 * (a.b + a.c);
-        Self::new(a.a - k3, a.d - k3, k3)
+        let k3 = 0.5 * (a.m12 + a.m21);
+        Self::new(a.m11 - k3, a.m22 - k3, k3)
     }
 }
 
@@ -104,13 +106,31 @@ pub struct StiffnessEllipse {
 }
 
 impl StiffnessEllipse {
-    /// Eigen-decomposition of the symmetric part of `k`.
+    /// Eigen-decomposition (nalgebra's `SymmetricEigen`) of the symmetric part of `k`; all
+    /// three numbers are NaN when it does not converge (a `k` that is not finite).
     #[must_use]
     pub fn of(k: Mat2) -> Self {
-        let SymEigen { max, min, major_angle_rad } = k.sym_eigen();
-        Self { major_n_per_m: max, minor_n_per_m: min, major_axis_angle_rad: major_angle_rad }
+        let not_a_number = Self { major_n_per_m: f64::NAN, minor_n_per_m: f64::NAN, major_axis_angle_rad: f64::NAN };
+        let Some(eig) = ((k + k.transpose()) * 0.5).try_symmetric_eigen(f64::EPSILON, EIGEN_MAX_ITERATIONS) else {
+            return not_a_number;
+        };
+        let (major, minor) = if eig.eigenvalues[1] > eig.eigenvalues[0] { (1, 0) } else { (0, 1) };
+        let v = eig.eigenvectors.column(major);
+        // An eigenvector's sign is arbitrary: fold its angle into (−π/2, π/2].
+        let angle = v[1].atan2(v[0]);
+        let major_axis_angle_rad = if angle <= -FRAC_PI_2 {
+            angle + PI
+        } else if angle > FRAC_PI_2 {
+            angle - PI
+        } else {
+            angle
+        };
+        Self { major_n_per_m: eig.eigenvalues[major], minor_n_per_m: eig.eigenvalues[minor], major_axis_angle_rad }
     }
 }
+
+/// Iterations allowed to the symmetric eigen-solver (a 2×2 converges in one or two).
+const EIGEN_MAX_ITERATIONS: usize = 64;
 
 /// Feasibility of a commanded endpoint stiffness for the robot's muscle ranges.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -152,7 +172,7 @@ pub fn feasibility(
     q: JointAngles,
     ranges: &[StiffnessRange; 3],
 ) -> Option<Feasibility> {
-    let j_inv = arm.jacobian(q).inverse()?;
+    let j_inv = arm.jacobian(q).regular_inverse()?;
     let required = MuscleStiffness::from_endpoint(k_cmd, arm, q);
     let req = required.to_array();
     let pair_feasible = [ranges[0].contains(req[0]), ranges[1].contains(req[1]), ranges[2].contains(req[2])];
@@ -161,8 +181,8 @@ pub fn feasibility(
 }
 
 /// Symmetric matrix as a vector whose Euclidean norm is the Frobenius norm.
-fn sym_vec(m: Mat2) -> [f64; 3] {
-    [m.a, std::f64::consts::SQRT_2 * 0.5 * (m.b + m.c), m.d]
+fn sym_vec(m: Mat2) -> Vector3<f64> {
+    Vector3::new(m.m11, std::f64::consts::SQRT_2 * 0.5 * (m.m12 + m.m21), m.m22)
 }
 
 /// Box-constrained least squares over (k1, k2, k3): the endpoint stiffness is linear in k,
@@ -170,16 +190,17 @@ fn sym_vec(m: Mat2) -> [f64; 3] {
 /// KKT conditions for one of the 27 patterns of (lower, upper, free) per variable; each pattern
 /// is solved exactly and the best admissible candidate is the global optimum.
 fn nearest_feasible(k_cmd: Mat2, j_inv: Mat2, ranges: &[StiffnessRange; 3]) -> NearestFeasible {
-    let basis = [Mat2::diag(1.0, 0.0), Mat2::diag(0.0, 1.0), Mat2::symmetric(1.0, 1.0, 1.0)]
-        .map(|kj| sym_vec(j_inv.transpose() * kj * j_inv));
+    // Column i is Mᵢ as a vector, so `basis * k` is K(k).
+    let basis = Matrix3::from_columns(
+        &[Mat2::diag(1.0, 0.0), Mat2::diag(0.0, 1.0), Mat2::symmetric(1.0, 1.0, 1.0)]
+            .map(|kj| sym_vec(j_inv.transpose() * kj * j_inv)),
+    );
     let target = sym_vec(k_cmd);
-    let residual = |k: [f64; 3]| -> f64 {
-        (0..3).map(|r| (target[r] - (0..3).map(|i| k[i] * basis[i][r]).sum::<f64>()).powi(2)).sum::<f64>().sqrt()
-    };
-    let mut best: Option<([f64; 3], f64)> = None;
+    let residual = |k: &Vector3<f64>| -> f64 { (target - basis * k).norm() };
+    let mut best: Option<(Vector3<f64>, f64)> = None;
     for pattern in 0..27_u32 {
         let modes = [pattern % 3, (pattern / 3) % 3, pattern / 9];
-        let mut k = [0.0; 3];
+        let mut k = Vector3::zeros();
         let mut free = [false; 3];
         for i in 0..3 {
             match modes[i] {
@@ -194,77 +215,50 @@ fn nearest_feasible(k_cmd: Mat2, j_inv: Mat2, ranges: &[StiffnessRange; 3]) -> N
         if !(0..3).all(|i| k[i] >= ranges[i].min_nm_per_rad - 1e-9 && k[i] <= ranges[i].max_nm_per_rad + 1e-9) {
             continue;
         }
-        let r = residual(k);
+        let r = residual(&k);
         if best.is_none_or(|(_, b)| r < b) {
             best = Some((k, r));
         }
     }
     // Pattern "all at lower bound" always solves, so `best` is set; fall back to it regardless.
     let (k, distance) = best.unwrap_or_else(|| {
-        let k = ranges.map(|r| r.min_nm_per_rad);
-        (k, residual(k))
+        let k = Vector3::from(ranges.map(|r| r.min_nm_per_rad));
+        (k, residual(&k))
     });
-    let muscle = MuscleStiffness::from_array(k);
+    let muscle = MuscleStiffness::from_array(k.into());
     let endpoint = j_inv.transpose() * muscle.joint_stiffness() * j_inv;
     NearestFeasible { muscle, endpoint_n_per_m: endpoint, distance_n_per_m: distance }
 }
 
 /// Solves the normal equations for the free variables with the others fixed. Returns false
 /// when the reduced system is singular.
-fn solve_free(basis: &[[f64; 3]; 3], target: &[f64; 3], k: &mut [f64; 3], free: [bool; 3]) -> bool {
-    let idx: Vec<usize> = (0..3).filter(|&i| free[i]).collect();
-    if idx.is_empty() {
+fn solve_free(basis: &Matrix3<f64>, target: &Vector3<f64>, k: &mut Vector3<f64>, free: [bool; 3]) -> bool {
+    if !free.contains(&true) {
         return true;
     }
     // Right-hand side: target minus the fixed variables' contribution.
-    let mut rhs_vec = *target;
-    for i in (0..3).filter(|&i| !free[i]) {
-        for r in 0..3 {
-            rhs_vec[r] -= k[i] * basis[i][r];
+    let fixed = Vector3::from_fn(|i, _| if free[i] { 0.0 } else { k[i] });
+    let atb = basis.tr_mul(&(target - basis * fixed));
+    let ata = basis.tr_mul(basis);
+    // A fixed variable gets the identity's row and column and a zero right-hand side, so the
+    // 3×3 solve is the reduced system of the free ones.
+    let m = Matrix3::from_fn(|i, j| {
+        if free[i] && free[j] {
+            ata[(i, j)]
+        } else if i == j {
+            1.0
+        } else {
+            0.0
         }
-    }
-    let n = idx.len();
-    let mut ata = [[0.0_f64; 3]; 3];
-    let mut atb = [0.0_f64; 3];
-    for (p, &i) in idx.iter().enumerate() {
-        atb[p] = (0..3).map(|r| basis[i][r] * rhs_vec[r]).sum();
-        for (q, &j) in idx.iter().enumerate() {
-            ata[p][q] = (0..3).map(|r| basis[i][r] * basis[j][r]).sum();
-        }
-    }
-    let Some(sol) = gauss_solve(ata, atb, n) else {
+    });
+    let rhs = Vector3::from_fn(|i, _| if free[i] { atb[i] } else { 0.0 });
+    let Some(sol) = solve3(m, rhs) else {
         return false;
     };
-    for (p, &i) in idx.iter().enumerate() {
-        k[i] = sol[p];
+    for i in (0..3).filter(|&i| free[i]) {
+        k[i] = sol[i];
     }
     true
-}
-
-/// Gaussian elimination with partial pivoting on the leading `n × n` block.
-fn gauss_solve(mut a: [[f64; 3]; 3], mut b: [f64; 3], n: usize) -> Option<[f64; 3]> {
-    for col in 0..n {
-        let pivot = (col..n).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
-        if a[pivot][col].abs() < 1e-300 {
-            return None;
-        }
-        a.swap(col, pivot);
-        b.swap(col, pivot);
-        for row in col + 1..n {
-            let f = a[row][col] / a[col][col];
-            let pivot_row = a[col];
-            for (dst, src) in a[row][col..n].iter_mut().zip(&pivot_row[col..n]) {
-                *dst -= f * src;
-            }
-            b[row] -= f * b[col];
-        }
-    }
-    let mut x = [0.0; 3];
-    for row in (0..n).rev() {
-        let s: f64 = (row + 1..n).map(|c| a[row][c] * x[c]).sum();
-        x[row] = (b[row] - s) / a[row][row];
-    }
-    Some(x)
 }
 
 #[cfg(test)]
@@ -293,7 +287,7 @@ mod tests {
         let arm = ArmGeometry { l1_m: 1.0, l2_m: 2.0 };
         let q = JointAngles::new(0.0, std::f64::consts::FRAC_PI_2);
         let k = MuscleStiffness::new(1.0, 2.0, 3.0).endpoint_stiffness(&arm, q).expect("regular");
-        for (got, want) in [(k.a, 1.25), (k.b, 1.0), (k.c, 1.0), (k.d, 3.0)] {
+        for (got, want) in [(k.m11, 1.25), (k.m12, 1.0), (k.m21, 1.0), (k.m22, 3.0)] {
             assert!((got - want).abs() < 1e-12, "{got} vs {want}");
         }
     }
@@ -305,13 +299,13 @@ mod tests {
         let arm = ArmGeometry { l1_m: 1.0, l2_m: 2.0 };
         let q = JointAngles::new(0.0, std::f64::consts::FRAC_PI_2);
         let k = MuscleStiffness::new(1.0, 2.0, 3.0).endpoint_stiffness(&arm, q).expect("regular");
-        assert!((k.a - 2.75).abs() > 1.0);
+        assert!((k.m11 - 2.75).abs() > 1.0);
         let arm = ArmGeometry { l1_m: 0.3, l2_m: 0.28 };
         let q = JointAngles::new(0.35, 1.4);
         let m = MuscleStiffness::new(6.0, 2.5, 4.0);
         let k = m.endpoint_stiffness(&arm, q).expect("regular");
         let [k11, k12, k22] = closed_form(m, &arm, q);
-        assert!((k.a - k11).abs() < 1e-9 && (k.b - k12).abs() < 1e-9 && (k.d - k22).abs() < 1e-9);
+        assert!((k.m11 - k11).abs() < 1e-9 && (k.m12 - k12).abs() < 1e-9 && (k.m22 - k22).abs() < 1e-9);
     }
 
     #[test]
@@ -350,6 +344,33 @@ mod tests {
         assert!((n.distance_n_per_m - frob(n.endpoint_n_per_m - k_bad)).abs() < 1e-9);
     }
 
+    #[test]
+    fn ellipse_of_known_symmetric_matrix() {
+        // [[3, 1], [1, 3]] has eigenvalues 4 (along (1, 1)) and 2.
+        let e = StiffnessEllipse::of(Mat2::symmetric(3.0, 1.0, 3.0));
+        assert!((e.major_n_per_m - 4.0).abs() < 1e-12);
+        assert!((e.minor_n_per_m - 2.0).abs() < 1e-12);
+        assert!((e.major_axis_angle_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        // Only the symmetric part counts: [[3, 0], [2, 3]] is [[3, 1], [1, 3]] plus a skew part.
+        let skew = StiffnessEllipse::of(Mat2::new(3.0, 0.0, 2.0, 3.0));
+        assert!((skew.major_n_per_m - 4.0).abs() < 1e-12 && (skew.minor_n_per_m - 2.0).abs() < 1e-12);
+        // Stiff along y: the angle is +π/2 (the range is (−π/2, π/2]); isotropic: 0.
+        let e = StiffnessEllipse::of(Mat2::diag(100.0, 400.0));
+        assert!((e.major_axis_angle_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12, "{e:?}");
+        assert!(StiffnessEllipse::of(Mat2::diag(7.0, 7.0)).major_axis_angle_rad.abs() < 1e-15);
+        assert!(StiffnessEllipse::of(Mat2::new(f64::NAN, 0.0, 0.0, 1.0)).major_n_per_m.is_nan());
+    }
+
+    #[test]
+    fn oriented_matrix_has_requested_ellipse() {
+        for angle in [0.3, -1.2, 1.5, -0.01] {
+            let e = StiffnessEllipse::of(Mat2::oriented(angle, 500.0, 50.0));
+            assert!((e.major_n_per_m - 500.0).abs() < 1e-9);
+            assert!((e.minor_n_per_m - 50.0).abs() < 1e-9);
+            assert!((e.major_axis_angle_rad - angle).abs() < 1e-12, "{angle}: {e:?}");
+        }
+    }
+
     proptest! {
         #[test]
         fn muscle_to_endpoint_to_muscle_round_trips(
@@ -366,7 +387,7 @@ mod tests {
             }
             let [k11, k12, k22] = closed_form(m, &arm, q);
             let scale = 1.0 + k11.abs() + k22.abs();
-            prop_assert!((k.a - k11).abs() < 1e-9 * scale && (k.b - k12).abs() < 1e-9 * scale && (k.d - k22).abs() < 1e-9 * scale);
+            prop_assert!((k.m11 - k11).abs() < 1e-9 * scale && (k.m12 - k12).abs() < 1e-9 * scale && (k.m22 - k22).abs() < 1e-9 * scale);
         }
 
         #[test]

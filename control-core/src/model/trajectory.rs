@@ -1,6 +1,6 @@
 //! Target trajectories the patient follows (seed 000, eq. 14–15).
 
-use crate::model::math::Vec2;
+use crate::model::math::{Vec2, Vec2Ext};
 use serde::{Deserialize, Serialize};
 
 /// A target oscillating along a straight line: `p(t) = c + A sin(ω t) u`, `u = (cos φ, sin φ)`.
@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct Trajectory {
     /// Centre of the path, m.
+    #[serde(with = "crate::model::math::serde_vec2")]
     pub centre_m: Vec2,
     /// Amplitude along the path, m.
     pub amplitude_m: f64,
@@ -50,7 +51,7 @@ impl Trajectory {
     /// Unit vector of the cross direction (movement turned by +90°).
     #[must_use]
     pub fn cross_dir(&self) -> Vec2 {
-        self.movement_dir().perp()
+        self.movement_dir().perp_ccw()
     }
 
     /// Target at time `t_secs`.

@@ -18,10 +18,11 @@
 use crate::config::{PressureMapCoeffs, RobotConfig};
 use crate::control::pressure::mean_pressure;
 use crate::device::{Device, DeviceError};
-use crate::model::math::{Mat2, Vec2, solve3};
+use crate::model::math::{Mat2, Mat2Ext, Vec2, solve3};
 use crate::model::stiffness::StiffnessRange;
 use crate::runtime::Clock;
 use crate::runtime::safety::{Motion, SafetySupervisor, Trip};
+use nalgebra::{Matrix3, Matrix3x2, Vector3};
 use std::collections::VecDeque;
 
 /// What an identification run does.
@@ -190,29 +191,22 @@ pub enum IdentifyError {
 struct LevelSums {
     n: usize,
     /// Σ z zᵀ with z = (Δq1, Δq2, 1).
-    zz: [[f64; 3]; 3],
-    /// Σ z τ1, Σ z τ2.
-    zt: [[f64; 3]; 2],
+    zz: Matrix3<f64>,
+    /// Σ z τᵀ: column 0 is Σ z τ1, column 1 is Σ z τ2.
+    zt: Matrix3x2<f64>,
     /// Σ x, Σ x xᵀ of the tip (relative to rest), for the excitation.
     x: Vec2,
-    xx: [f64; 3],
+    xx: Mat2,
     mean_pa: [f64; 3],
 }
 
 impl LevelSums {
     fn add(&mut self, dq: Vec2, tau: Vec2, dx: Vec2, pressures_pa: &[f64; 6]) {
-        let z = [dq.x, dq.y, 1.0];
-        for i in 0..3 {
-            for j in 0..3 {
-                self.zz[i][j] += z[i] * z[j];
-            }
-            self.zt[0][i] += z[i] * tau.x;
-            self.zt[1][i] += z[i] * tau.y;
-        }
+        let z = Vector3::new(dq.x, dq.y, 1.0);
+        self.zz += z * z.transpose();
+        self.zt += z * tau.transpose();
         self.x += dx;
-        self.xx[0] += dx.x * dx.x;
-        self.xx[1] += dx.x * dx.y;
-        self.xx[2] += dx.y * dx.y;
+        self.xx += dx * dx.transpose();
         for p in 0..3 {
             self.mean_pa[p] += 0.5 * (pressures_pa[2 * p] + pressures_pa[2 * p + 1]);
         }
@@ -226,8 +220,8 @@ impl LevelSums {
         }
         let n = self.n as f64;
         let m = self.x * (1.0 / n);
-        let cov = Mat2::symmetric(self.xx[0] / n - m.x * m.x, self.xx[1] / n - m.x * m.y, self.xx[2] / n - m.y * m.y);
-        cov.sym_eigen().min.max(0.0).sqrt()
+        let cov = self.xx / n - m * m.transpose();
+        cov.symmetric_eigenvalues().min().max(0.0).sqrt()
     }
 
     /// Whether the still samples so far determine the stiffness.
@@ -247,21 +241,20 @@ impl LevelSums {
             });
         }
         let fit_err = || IdentifyError::Fit { pair: pair + 1, reason: "the stiffness fit is singular".into() };
-        let row1 = solve3(self.zz, self.zt[0]).ok_or_else(fit_err)?;
-        let row2 = solve3(self.zz, self.zt[1]).ok_or_else(fit_err)?;
-        let raw = Mat2::new(row1[0], row1[1], row2[0], row2[1]);
-        let off = 0.5 * (raw.b + raw.c);
-        let k = Mat2::symmetric(raw.a, off, raw.d);
-        let norm = (raw.a * raw.a + raw.b * raw.b + raw.c * raw.c + raw.d * raw.d).sqrt();
+        // Column j of the solution is (Kj1, Kj2, offset) of τj: the first two rows, transposed.
+        let raw = solve3(self.zz, self.zt).ok_or_else(fit_err)?.fixed_rows::<2>(0).transpose();
+        let off = 0.5 * (raw.m12 + raw.m21);
+        let k = Mat2::symmetric(raw.m11, off, raw.m22);
+        let norm = raw.norm();
         let n = self.n as f64;
         Ok(LevelResult {
             pair,
             mean_pa: self.mean_pa.map(|p| p / n),
             joint_stiffness: k,
-            pair_stiffness: [k.a - off, k.d - off, off],
+            pair_stiffness: [k.m11 - off, k.m22 - off, off],
             samples: self.n,
             excitation_m,
-            asymmetry: if norm > 0.0 { (raw.b - raw.c).abs() / norm } else { 0.0 },
+            asymmetry: if norm > 0.0 { (raw.m12 - raw.m21).abs() / norm } else { 0.0 },
         })
     }
 }
@@ -276,18 +269,16 @@ pub fn fit_pressure_map(
     k_span: (f64, f64),
 ) -> Result<(PressureMapCoeffs, f64), IdentifyError> {
     let fail = |reason: String| IdentifyError::Fit { pair: pair + 1, reason };
-    let mut m = [[0.0; 3]; 3];
-    let mut r = [0.0; 3];
+    // The normal equations Σ z zᵀ · (a, b, c) = Σ z P with z = (k², k, 1).
+    let mut m = Matrix3::zeros();
+    let mut r = Vector3::zeros();
     for &(k, p) in points {
-        let z = [k * k, k, 1.0];
-        for i in 0..3 {
-            for j in 0..3 {
-                m[i][j] += z[i] * z[j];
-            }
-            r[i] += z[i] * p;
-        }
+        let z = Vector3::new(k * k, k, 1.0);
+        m += z * z.transpose();
+        r += z * p;
     }
-    let [a, b, c] = solve3(m, r).ok_or_else(|| fail("fewer than three distinct stiffness values".into()))?;
+    let [a, b, c]: [f64; 3] =
+        solve3(m, r).ok_or_else(|| fail("fewer than three distinct stiffness values".into()))?.into();
     let coeffs = PressureMapCoeffs { a, b, c };
     let (lo, hi) = k_span;
     if 2.0 * a * lo + b <= 0.0 || 2.0 * a * hi + b <= 0.0 {

@@ -646,6 +646,7 @@ mod tests {
     use super::*;
     use crate::config::{PatientConfig, Protocol, RobotConfig};
     use crate::device::SimDevice;
+    use crate::model::math::Mat2Ext;
     use crate::runtime::safety::TripCause;
     use crate::session::SafetyState;
     use crate::session::runner::SessionSetup;

@@ -7,7 +7,7 @@
 
 use crate::config::{RobotConfig, SafetyConfig, TimingConfig};
 use crate::device::DeviceFrame;
-use crate::model::math::Vec2;
+use crate::model::math::{Vec2, Vec2Ext};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -393,7 +393,7 @@ impl SafetySupervisor {
     }
 
     fn check_sensors(&mut self, now_secs: f64, f: &DeviceFrame) -> Result<(), Trip> {
-        if !f.force_n.is_finite() {
+        if !f.force_n.all_finite() {
             return Err(self.sensor_trip(now_secs, SensorFault::ForceNotFinite, f64::NAN, self.force_range_n));
         }
         if !(f.joints.theta1_rad.is_finite() && f.joints.theta2_rad.is_finite()) {
@@ -537,7 +537,7 @@ mod tests {
             seq,
             t_secs: t,
             joints,
-            force_n: Vec2::ZERO,
+            force_n: Vec2::zeros(),
             pressures_pa: [200_000.0; 6],
             command_range_pa: None,
         }
@@ -562,38 +562,40 @@ mod tests {
         let r = robot();
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut f = frame(1, 0.0, home());
-        s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect("ok");
+        s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::zeros())).expect("ok");
         f.seq = 2;
         f.t_secs = 0.001;
         f.force_n = Vec2::new(0.0, 61.0);
-        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("trip");
+        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), None, Motion::still(Vec2::zeros())).expect_err("trip");
         assert_eq!(t.cause, TripCause::ForceLimit);
         assert!(t.detail().contains("61.0 N"));
         // Latched: a good frame does not clear it.
         f.seq = 3;
-        f.force_n = Vec2::ZERO;
+        f.force_n = Vec2::zeros();
         assert_eq!(
-            s.check_frame(0.002, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("latched").cause,
+            s.check_frame(0.002, Some((&f, tip_of(&f))), None, Motion::still(Vec2::zeros()))
+                .expect_err("latched")
+                .cause,
             TripCause::ForceLimit
         );
         assert_eq!(s.check_timing(0.002, 0.0).expect_err("latched").cause, TripCause::ForceLimit);
         s.reset(0.003);
         f.seq = 4;
-        s.check_frame(0.003, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect("clear after reset");
+        s.check_frame(0.003, Some((&f, tip_of(&f))), None, Motion::still(Vec2::zeros())).expect("clear after reset");
     }
 
     #[test]
     fn link_loss_after_the_timeout_and_not_before() {
         let r = robot();
         let mut s = SafetySupervisor::new(&r, 0.0);
-        s.check_frame(0.0, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::ZERO)).expect("ok");
+        s.check_frame(0.0, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::zeros())).expect("ok");
         let timeout = r.timing.link_timeout_secs;
-        s.check_frame(timeout - 0.001, None, None, Motion::still(Vec2::ZERO)).expect("still within the timeout");
+        s.check_frame(timeout - 0.001, None, None, Motion::still(Vec2::zeros())).expect("still within the timeout");
         // A repeated (stale) frame is no fresh frame.
-        s.check_frame(timeout, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::ZERO))
+        s.check_frame(timeout, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::zeros()))
             .expect("stale but within");
         let t = s
-            .check_frame(timeout + 0.001, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::ZERO))
+            .check_frame(timeout + 0.001, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::zeros()))
             .expect_err("lost");
         assert_eq!(t.cause, TripCause::DeviceLinkLost);
     }
@@ -604,11 +606,11 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         let mut f = frame(1, 0.0, home());
         f.force_n = Vec2::new(f64::NAN, 0.0);
-        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("nan");
+        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::zeros())).expect_err("nan");
         assert_eq!((t.cause, t.sensor), (TripCause::SensorInvalid, SensorFault::ForceNotFinite));
         let mut s = SafetySupervisor::new(&r, 0.0);
         f.force_n = Vec2::new(250.0, 0.0);
-        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::ZERO)).expect_err("range");
+        let t = s.check_frame(0.0, Some((&f, tip_of(&f))), None, Motion::still(Vec2::zeros())).expect_err("range");
         assert_eq!((t.cause, t.sensor), (TripCause::SensorInvalid, SensorFault::ForceOutOfRange));
     }
 
@@ -625,7 +627,7 @@ mod tests {
                 let t = f64::from(i) * 0.001;
                 let mut f = frame(u64::from(i) + 1, t, q);
                 f.force_n = Vec2::new(0.0, push_n);
-                let motion = Motion { command_m: Vec2::ZERO, target_m: Vec2::new(0.0, 0.004 * t) };
+                let motion = Motion { command_m: Vec2::zeros(), target_m: Vec2::new(0.0, 0.004 * t) };
                 if let Err(trip) = s.check_frame(t, Some((&f, tip_of(&f))), None, motion) {
                     return Some((t, trip));
                 }
@@ -647,7 +649,7 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         for i in 0..500_u32 {
             let t = f64::from(i) * 0.001;
-            s.check_frame(t, with_tip(&frame(u64::from(i) + 1, t, q)), None, Motion::still(Vec2::ZERO))
+            s.check_frame(t, with_tip(&frame(u64::from(i) + 1, t, q)), None, Motion::still(Vec2::zeros()))
                 .expect("still is fine");
         }
         // Still encoders while the command moves 4 mm/s: trips once 100 ms have passed.
@@ -704,11 +706,12 @@ mod tests {
         let mut s = SafetySupervisor::new(&r, 0.0);
         let cmd = [200_000.0; 6];
         let mut f = frame(1, 0.0, home());
-        s.check_frame(0.0, Some((&f, tip_of(&f))), Some(&cmd), Motion::still(Vec2::ZERO)).expect("first");
+        s.check_frame(0.0, Some((&f, tip_of(&f))), Some(&cmd), Motion::still(Vec2::zeros())).expect("first");
         f.seq = 2;
         f.t_secs = 0.001;
         f.pressures_pa[0] = 240_000.0;
-        let t = s.check_frame(0.001, Some((&f, tip_of(&f))), Some(&cmd), Motion::still(Vec2::ZERO)).expect_err("valve");
+        let t =
+            s.check_frame(0.001, Some((&f, tip_of(&f))), Some(&cmd), Motion::still(Vec2::zeros())).expect_err("valve");
         assert_eq!((t.cause, t.index), (TripCause::PressureLimit, Some(0)));
         assert!(t.detail().contains("shoulder flexor"), "{}", t.detail());
     }
@@ -739,9 +742,12 @@ mod tests {
                 f.command_range_pa = Some([[x.min(y); 6], [x.max(y); 6]]);
             }
             let written = if k >= 1 { after } else { before };
-            if let Err(t) =
-                s.check_frame(f64::from(k) * 0.001, Some((&f, tip_of(&f))), Some(&written), Motion::still(Vec2::ZERO))
-            {
+            if let Err(t) = s.check_frame(
+                f64::from(k) * 0.001,
+                Some((&f, tip_of(&f))),
+                Some(&written),
+                Motion::still(Vec2::zeros()),
+            ) {
                 return Some((k, t));
             }
         }

@@ -160,8 +160,8 @@ impl<D: Device> TickCore<D> {
             (out.tip_m, out.tip_velocity_m_per_s)
         } else {
             let tip = pose.map_or_else(|| self.controller.arm().pose(f.joints).tip_m, |p| p.tip_m);
-            let v = self.last_sample_tip.map_or(Vec2::ZERO, |(last, t)| {
-                if now_secs > t { (tip - last) * (1.0 / (now_secs - t)) } else { Vec2::ZERO }
+            let v = self.last_sample_tip.map_or(Vec2::zeros(), |(last, t)| {
+                if now_secs > t { (tip - last) * (1.0 / (now_secs - t)) } else { Vec2::zeros() }
             });
             (tip, v)
         };

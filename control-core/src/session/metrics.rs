@@ -8,7 +8,7 @@
 //! the time of the samples that do.
 
 use crate::control::stage::Stage;
-use crate::model::math::Vec2;
+use crate::model::math::{Vec2, Vec2Ext};
 use crate::session::{SafetyState, Sample};
 use serde::{Deserialize, Serialize};
 
@@ -50,10 +50,10 @@ impl Acc {
         let e = s.tip_m - s.target_m;
         self.n += 1;
         self.dist += e.norm();
-        self.em += e.dot(u).abs();
-        self.ec += e.dot(n).abs();
-        self.fm += s.force_n.dot(u).abs();
-        self.fc += s.force_n.dot(n).abs();
+        self.em += e.dot(&u).abs();
+        self.ec += e.dot(&n).abs();
+        self.fm += s.force_n.dot(&u).abs();
+        self.fc += s.force_n.dot(&n).abs();
     }
 
     fn finish(&self, stage: Stage, start_secs: f64, duration_secs: f64) -> SegmentMetrics {
@@ -107,14 +107,14 @@ impl SegmentTracker {
         match &mut self.current {
             Some((stage, _, last, acc)) if *stage == s.stage => {
                 *last = s.t_secs;
-                acc.add(s, self.u, self.u.perp());
+                acc.add(s, self.u, self.u.perp_ccw());
             }
             _ => {
                 if let Some((stage, start, _, acc)) = self.current.take() {
                     self.done.push(acc.finish(stage, start, acc.n as f64 * self.dt_secs));
                 }
                 let mut acc = Acc::default();
-                acc.add(s, self.u, self.u.perp());
+                acc.add(s, self.u, self.u.perp_ccw());
                 self.current = Some((s.stage, s.t_secs, s.t_secs, acc));
             }
         }
@@ -167,7 +167,7 @@ mod tests {
         let s = [
             mk(0.0, Stage::Passive, Vec2::new(0.003, 0.004), Vec2::new(1.0, -2.0)),
             mk(0.001, Stage::Passive, Vec2::new(0.0, -0.002), Vec2::new(-3.0, 0.0)),
-            mk(0.002, Stage::Active, Vec2::ZERO, Vec2::ZERO),
+            mk(0.002, Stage::Active, Vec2::zeros(), Vec2::zeros()),
         ];
         let m = segment_metrics(&s, Vec2::new(0.0, 1.0), 0.001);
         assert_eq!(m.len(), 2);

@@ -115,7 +115,7 @@ impl Sample {
     /// Every number of the sample but time: target, command, tip, tip velocity (x, y each),
     /// joint angles, force, the six pressures, α.
     #[must_use]
-    pub const fn values(&self) -> [f64; SAMPLE_VALUES] {
+    pub fn values(&self) -> [f64; SAMPLE_VALUES] {
         let p = self.pressures_pa;
         [
             self.target_m.x,

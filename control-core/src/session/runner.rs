@@ -7,6 +7,7 @@ use crate::control::controller::{ControlInput, ControlOutput, Controller};
 use crate::control::stage::Stage;
 use crate::device::{Device, Fault, SimDevice};
 use crate::model::kinematics::IkError;
+use crate::model::math::{Mat2, Mat2Ext};
 use crate::runtime::safety::{SafetySupervisor, Trip};
 use crate::runtime::tick::TickCore;
 use crate::session::{Event, EventKind, FORMAT_VERSION, Sample, Session, SessionHeader};
@@ -179,7 +180,7 @@ pub fn check_path(
     mech_n_per_m: f64,
 ) -> Result<(), RunError> {
     const PAIRS: [&str; 3] = ["shoulder", "elbow", "bi-articular"];
-    let k_mech = crate::model::math::Mat2::diag(mech_n_per_m, mech_n_per_m);
+    let k_mech = Mat2::diag(mech_n_per_m, mech_n_per_m);
     for i in 0..=PATH_CHECK_POINTS {
         let s = (f64::from(i) / f64::from(PATH_CHECK_POINTS)).mul_add(2.0, -1.0);
         let p = tr.centre_m + tr.movement_dir() * (tr.amplitude_m * s);

@@ -7,7 +7,7 @@
 
 use crate::config::{LinkDynamics, RobotConfig};
 use crate::model::kinematics::{ArmGeometry, ArmPose, JointAngles};
-use crate::model::math::{Mat2, Vec2};
+use crate::model::math::{Mat2, Mat2Ext, Vec2};
 
 /// Velocity scale of the smoothed Coulomb friction, rad/s.
 const COULOMB_SMOOTHING_RAD_PER_S: f64 = 0.01;
@@ -50,7 +50,7 @@ impl ArmPlant {
             links: robot.links,
             tip_mass_kg: robot.links.handle_mass_kg + limb_mass_kg,
             limits: robot.joint_limits_rad,
-            state: ArmState { q, dq: Vec2::ZERO, tip_accel_m_per_s2: Vec2::ZERO },
+            state: ArmState { q, dq: Vec2::zeros(), tip_accel_m_per_s2: Vec2::zeros() },
             pose: robot.arm.pose(q),
         }
     }
@@ -105,7 +105,7 @@ impl ArmPlant {
             -self.links.viscous_nms_per_rad * dq.y - fr * smooth_sign(dq.y / COULOMB_SMOOTHING_RAD_PER_S),
         );
         let tau = tau_muscle_nm + friction + j.transpose() * force_n - coriolis - tip_bias;
-        let ddq = m.inverse().map_or(Vec2::ZERO, |mi| mi * tau);
+        let ddq = m.regular_inverse().map_or(Vec2::zeros(), |mi| mi * tau);
         let mut dq_new = dq + ddq * dt_secs;
         let mut q_new = JointAngles::new(q.theta1_rad + dq_new.x * dt_secs, q.theta2_rad + dq_new.y * dt_secs);
         // Mechanical stops: the joint stops dead at its limit.
@@ -141,16 +141,16 @@ mod tests {
         let mut work = 0.0;
         for _ in 0..100 {
             let v_before = arm.tip_velocity_m_per_s();
-            arm.step(Vec2::ZERO, f, 1e-4);
+            arm.step(Vec2::zeros(), f, 1e-4);
             let v_after = arm.tip_velocity_m_per_s();
-            work += f.dot((v_before + v_after) * 0.5) * 1e-4;
+            work += f.dot(&((v_before + v_after) * 0.5)) * 1e-4;
         }
         let s = arm.state();
         let m = arm.link_inertia(s.q.theta2_rad.cos()) + {
             let j = robot.arm.jacobian(s.q);
             j.transpose() * j * (robot.links.handle_mass_kg + 1.0)
         };
-        let ke = 0.5 * s.dq.dot(m * s.dq);
+        let ke = 0.5 * s.dq.dot(&(m * s.dq));
         assert!((ke - work).abs() / work < 0.02, "KE {ke} vs work {work}");
     }
 }

@@ -12,7 +12,7 @@ pub mod rng;
 
 use crate::config::{PatientConfig, RobotConfig};
 use crate::model::kinematics::{IkError, JointAngles};
-use crate::model::math::Vec2;
+use crate::model::math::{Vec2, Vec2Ext};
 use crate::model::trajectory::Trajectory;
 use arm::ArmPlant;
 use muscle::MuscleBank;
@@ -194,7 +194,7 @@ impl Simulator {
         let (z, w) = (self.phase, self.phase_step);
         if !self.target_paused {
             let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
-            self.phase = turned * (1.5 - 0.5 * turned.dot(turned));
+            self.phase = turned * (1.5 - 0.5 * turned.dot(&turned));
         }
         self.last_patient = match &self.probe {
             Some(p) => {

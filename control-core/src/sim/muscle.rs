@@ -129,8 +129,8 @@ mod tests {
         let p = 200_000.0;
         let bank = MuscleBank::new(robot.muscles, rest, [p; 6]);
         let h = 1e-5;
-        let plus = bank.joint_torque(JointAngles::new(rest.theta1_rad + h, rest.theta2_rad), Vec2::ZERO);
-        let minus = bank.joint_torque(JointAngles::new(rest.theta1_rad - h, rest.theta2_rad), Vec2::ZERO);
+        let plus = bank.joint_torque(JointAngles::new(rest.theta1_rad + h, rest.theta2_rad), Vec2::zeros());
+        let minus = bank.joint_torque(JointAngles::new(rest.theta1_rad - h, rest.theta2_rad), Vec2::zeros());
         // Moving θ1 stretches pairs 1 and 3: τ1 stiffness is k1 + k3 = 2 p / b.
         let k_measured = -(plus.x - minus.x) / (2.0 * h);
         let m = robot.muscles;

@@ -20,7 +20,7 @@
 
 use crate::config::{EffortSplit, PatientConfig};
 use crate::control::stage::Stage;
-use crate::model::math::{Mat2, Vec2};
+use crate::model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};
 use crate::model::trajectory::TargetState;
 use crate::sim::rng::Rng;
 
@@ -88,12 +88,12 @@ impl Patient {
             history: vec![Seen::default(); len],
             head: 0,
             filled: 0,
-            correction_m: Vec2::ZERO,
-            noise_n: Vec2::ZERO,
+            correction_m: Vec2::zeros(),
+            noise_n: Vec2::zeros(),
             tremor_dir,
             tremor_phasor: Vec2::from_angle(tremor_phase_rad),
             tremor_step: Vec2::from_angle(std::f64::consts::TAU * cfg_tremor_hz * dt_secs),
-            effort: Mat2::IDENTITY,
+            effort: Mat2::identity(),
             noise_decay: (-dt_secs * std::f64::consts::TAU * cfg_noise_hz).exp(),
         }
     }
@@ -143,7 +143,7 @@ impl Patient {
             total -= v * (c.spastic_damping_ns_per_m * (speed - c.spastic_threshold_m_per_s) / speed);
         }
         if !c.voluntary {
-            return PatientForce { total_n: total, voluntary_n: Vec2::ZERO };
+            return PatientForce { total_n: total, voluntary_n: Vec2::zeros() };
         }
         let seen = self.delayed(self.visual_delay_ticks);
         let felt = self.delayed(self.proprio_delay_ticks);
@@ -168,7 +168,7 @@ impl Patient {
         // Turn the phasor by one tick (complex multiplication) and pull it back to unit length.
         let (z, w) = (self.tremor_phasor, self.tremor_step);
         let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
-        self.tremor_phasor = turned * (1.5 - 0.5 * turned.dot(turned));
+        self.tremor_phasor = turned * (1.5 - 0.5 * turned.dot(&turned));
         let tremor = self.tremor_dir * (c.tremor_amplitude_n * self.tremor_phasor.y);
         total += voluntary + self.noise_n + tremor;
         PatientForce { total_n: total, voluntary_n: voluntary }
@@ -195,7 +195,7 @@ mod tests {
         let cfg = PatientConfig::builtin("none").expect("none");
         let mut p = Patient::new(cfg, 1, 0.001);
         let t = TargetState::default();
-        let f = p.step(t, Vec2::ZERO, Vec2::new(0.1, 0.0), 0.001);
+        let f = p.step(t, Vec2::zeros(), Vec2::new(0.1, 0.0), 0.001);
         assert!((f.total_n.x + 0.2).abs() < 1e-12 && f.total_n.y.abs() < 1e-12);
     }
 
@@ -207,10 +207,10 @@ mod tests {
             1,
             0.001,
         );
-        let t = TargetState { position_m: Vec2::new(0.0, 0.01), velocity_m_per_s: Vec2::ZERO };
+        let t = TargetState { position_m: Vec2::new(0.0, 0.01), velocity_m_per_s: Vec2::zeros() };
         let mut f = PatientForce::default();
         for _ in 0..300 {
-            f = p.step(t, Vec2::ZERO, Vec2::ZERO, 0.001);
+            f = p.step(t, Vec2::zeros(), Vec2::zeros(), 0.001);
         }
         // 10 mm short, K_h = 300 N/m: at least 3 N toward +y.
         assert!(f.voluntary_n.y >= 3.0 && f.voluntary_n.x.abs() < 1e-9, "{f:?}");
@@ -221,9 +221,9 @@ mod tests {
         let cfg = PatientConfig::builtin("impaired").expect("impaired");
         let max = cfg.max_force_n;
         let mut p = Patient::new(cfg, 3, 0.001);
-        let t = TargetState { position_m: Vec2::new(0.0, 0.5), velocity_m_per_s: Vec2::ZERO };
+        let t = TargetState { position_m: Vec2::new(0.0, 0.5), velocity_m_per_s: Vec2::zeros() };
         for _ in 0..500 {
-            let f = p.step(t, Vec2::ZERO, Vec2::ZERO, 0.001);
+            let f = p.step(t, Vec2::zeros(), Vec2::zeros(), 0.001);
             assert!(f.voluntary_n.norm() <= max + 1e-9);
         }
     }

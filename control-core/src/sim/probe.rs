@@ -6,7 +6,7 @@
 //! The set point moves from point to point along a smoothstep in `move_secs` and then holds
 //! for `hold_secs`; a full cycle visits `points` points.
 
-use crate::model::math::Vec2;
+use crate::model::math::{Vec2, Vec2Ext};
 
 /// How the probe moves.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -105,8 +105,8 @@ mod tests {
 
     #[test]
     fn pulls_toward_its_set_point() {
-        let p = ProbeConfig::around(Vec2::ZERO);
-        let f = p.force_n(0.1, Vec2::ZERO, Vec2::ZERO);
+        let p = ProbeConfig::around(Vec2::zeros());
+        let f = p.force_n(0.1, Vec2::zeros(), Vec2::zeros());
         // 10 mm short of (0.01, 0) with 30 000 N/m: 300 N toward +x.
         assert!((f.x - 300.0).abs() < 1e-9 && f.y.abs() < 1e-9);
     }
