@@ -117,7 +117,7 @@ mod tests {
 
     #[test]
     fn vectors_are_filtered_componentwise_and_a_reset_forgets() {
-        let mut lp = LowPass::new(ONE_SECOND_HZ, Vec2::ZERO);
+        let mut lp = LowPass::new(ONE_SECOND_HZ, Vec2::zeros());
         let y = lp.update(Vec2::new(2.0, -4.0), std::f64::consts::LN_2);
         assert!((y.x - 1.0).abs() < 1e-12 && (y.y + 2.0).abs() < 1e-12, "{y:?}");
         lp.reset(Vec2::new(5.0, 5.0));

@@ -419,6 +419,7 @@ mod tests {
     use super::*;
     use crate::config::{PatientConfig, Protocol, RobotConfig};
     use crate::device::SimDevice;
+    use crate::model::math::Mat2Ext;
     use crate::runtime::clock::SimClock;
     use crate::runtime::pacer::run_bare;
     use crate::runtime::safety::{TripCause, TripKind};

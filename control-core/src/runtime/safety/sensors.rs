@@ -2,6 +2,7 @@
 //! and encoders that are not frozen while the arm should be moving.
 
 use crate::device::DeviceFrame;
+use crate::model::math::Vec2Ext;
 use crate::runtime::safety::{Motion, SafetySupervisor, SensorFault, TIME_EPSILON_SECS, Trip, TripKind};
 
 impl SafetySupervisor {
@@ -11,7 +12,7 @@ impl SafetySupervisor {
 
     /// Finite readings, the force within the sensor's range, then the force limit.
     pub(super) fn check_sensors(&mut self, now_secs: f64, f: &DeviceFrame) -> Result<(), Trip> {
-        if !f.force_n.is_finite() {
+        if !f.force_n.all_finite() {
             return Err(self.sensor_trip(now_secs, SensorFault::ForceNotFinite));
         }
         if !(f.joints.theta1_rad.is_finite() && f.joints.theta2_rad.is_finite()) {
