@@ -2,7 +2,7 @@
 //! and bad input.
 
 use std::time::Instant;
-use tonus_tests::{json, stderr, stdout, temp_dir, tonus};
+use tonus_tests::{json, stderr, stdout, temp_dir, tonus, tonus_with_env};
 
 const SEGMENT_KEYS: [&str; 8] = [
     "stage",
@@ -72,20 +72,24 @@ fn same_seed_same_file_bytes() {
     let dir = temp_dir("determinism");
     let run = |name: &str, seed: &str| {
         let p = dir.join(name);
-        let o = tonus(&[
-            "simulate",
-            "--stage",
-            "active",
-            "--patient",
-            "impaired",
-            "--duration",
-            "3",
-            "--seed",
-            seed,
-            "--fast",
-            "--out",
-            p.to_str().expect("p"),
-        ]);
+        // One start time for all three (a run that crosses a second would record another).
+        let o = tonus_with_env(
+            &[
+                "simulate",
+                "--stage",
+                "active",
+                "--patient",
+                "impaired",
+                "--duration",
+                "3",
+                "--seed",
+                seed,
+                "--fast",
+                "--out",
+                p.to_str().expect("p"),
+            ],
+            &[("SOURCE_DATE_EPOCH", "1765800000")],
+        );
         assert!(o.status.success(), "{}", stderr(&o));
         std::fs::read(p).expect("read")
     };

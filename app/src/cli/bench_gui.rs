@@ -5,12 +5,12 @@
 use crate::gui::{GuiConfig, TherapistApp, theme};
 use anyhow::{Context, Result};
 use control_core::control::stage::Stage;
-use control_core::runtime::LoopStats;
+use control_core::runtime::{LoopStats, MonotonicClock, Pacer};
 use control_core::session::Sample;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use control_core::{Mat2, Mat2Ext};
 use serde::Serialize;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Runs one headless frame of `app` in `ctx` at `size` and returns its CPU time, s.
 fn frame(ctx: &egui::Context, app: &mut TherapistApp, size: egui::Vec2, t_secs: f64) -> f64 {
@@ -128,13 +128,12 @@ pub fn bench_gui(live_secs: f64, frames: u32) -> Result<GuiBenchJson> {
     anyhow::ensure!(app.is_running(), "the live session did not start: {:?}", app.notice());
     let start = Instant::now();
     let mut live_frames = LoopStats::default();
-    let mut next = start;
+    // 60 frames a second, paced by the control loop's pacer (sleep only).
+    let mut pacer = Pacer::new(MonotonicClock::new(), 1.0 / 60.0, 0.0, f64::INFINITY);
+    pacer.wait();
     while start.elapsed().as_secs_f64() < live_secs {
         live_frames.record(frame(&ctx, &mut app, size, start.elapsed().as_secs_f64()));
-        next += Duration::from_micros(16_667);
-        if let Some(wait) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
+        pacer.wait();
     }
     let lag = app.lag_stats().clone();
     app.stop();

@@ -8,12 +8,13 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use control_core::control::stage::Stage;
 use control_core::device::Fault;
+use control_core::runtime::{MonotonicClock, Pacer};
 use control_core::session::Sample;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Arguments of `tonus simulate`.
 #[derive(Debug, Args)]
@@ -99,9 +100,10 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let (setup, switches) = setup_from(a)?;
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
-    // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`).
+    // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`;
+    // `SOURCE_DATE_EPOCH` sets it, for files that must come out the same).
     let mut header = runner.header();
-    header.started_unix_secs = crate::live::unix_now();
+    header.started_unix_secs = crate::disk::dates::recorded_start_secs();
     let mut writer = files::SessionFile::create(&a.out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
@@ -181,6 +183,7 @@ pub(super) fn drive(
     progress: &Progress,
 ) -> Result<()> {
     const BATCH: usize = crate::disk::recording::BLOCK_SAMPLES;
+    const PACED_TICKS: u64 = 10;
     let (tx, rx) = crossbeam_channel::bounded::<Vec<Sample>>(32);
     std::thread::scope(|scope| {
         let recorder = std::thread::Builder::new()
@@ -195,7 +198,11 @@ pub(super) fn drive(
             })
             .context("cannot start the recorder thread")?;
         let dt = runner.header().dt_secs;
-        let started = Instant::now();
+        // Real time: the control loop's pacer, one deadline per ten ticks (the first at once).
+        let mut pacer = (!fast).then(|| Pacer::new(MonotonicClock::new(), PACED_TICKS as f64 * dt, 0.0, f64::INFINITY));
+        if let Some(p) = pacer.as_mut() {
+            p.wait();
+        }
         let mut next_switch = switches.into_iter().peekable();
         let mut batch = Vec::with_capacity(BATCH);
         while !interrupted.load(Ordering::Relaxed) {
@@ -211,11 +218,8 @@ pub(super) fn drive(
                 break;
             }
             let done = runner.ticks_done();
-            if done.is_multiple_of(10) && !fast {
-                let due = Duration::from_secs_f64(done as f64 * dt);
-                if let Some(wait) = due.checked_sub(started.elapsed()) {
-                    std::thread::sleep(wait);
-                }
+            if let Some(p) = pacer.as_mut().filter(|_| done.is_multiple_of(PACED_TICKS)) {
+                p.wait();
             }
             if done.is_multiple_of(1000) {
                 progress.set(done);

@@ -11,6 +11,14 @@ pub fn unix_now() -> Option<u64> {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).ok().map(|d| d.as_secs())
 }
 
+/// The start time a simulated session records: `SOURCE_DATE_EPOCH` when it is set to whole
+/// seconds (the reproducible-builds convention, so two runs of one command make one file),
+/// otherwise now.
+#[must_use]
+pub fn recorded_start_secs() -> Option<u64> {
+    std::env::var("SOURCE_DATE_EPOCH").ok().and_then(|v| v.trim().parse().ok()).or_else(unix_now)
+}
+
 /// `unix_secs` in UTC with the `strftime` format `fmt`; `None` past the year 9999 (jiff's range).
 fn utc(unix_secs: u64, fmt: &str) -> Option<String> {
     let t = Timestamp::from_second(i64::try_from(unix_secs).ok()?).ok()?;

@@ -239,6 +239,21 @@ impl RobotConfig {
     /// [`ConfigError::Invalid`] for the first bad field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         const W: &str = "robot config";
+        self.validate_geometry()?;
+        self.validate_muscles()?;
+        self.validate_sensors()?;
+        self.validate_timing_and_safety()?;
+        let rest = self
+            .arm
+            .inverse(self.rest_tip_m, self.elbow, self.singularity_margin)
+            .map_err(|e| ConfigError::Invalid { what: W, field: "rest_tip_m", reason: e.to_string() })?;
+        check(W, "rest_tip_m", self.within_joint_limits(rest), || "lies outside the joint limits".into())?;
+        Ok(())
+    }
+
+    /// The rate, the joints, the arm and the links.
+    fn validate_geometry(&self) -> Result<(), ConfigError> {
+        const W: &str = "robot config";
         check(W, "rate_hz", (100.0..=10_000.0).contains(&self.rate_hz), || {
             format!("must be within 100..10000 Hz, got {}", self.rate_hz)
         })?;
@@ -267,6 +282,12 @@ impl RobotConfig {
         ] {
             non_negative(W, f, v)?;
         }
+        Ok(())
+    }
+
+    /// The muscles, the torque gains, the pressure map and the stiffness ranges.
+    fn validate_muscles(&self) -> Result<(), ConfigError> {
+        const W: &str = "robot config";
         let m = &self.muscles;
         positive(W, "muscles.max_force_n", m.max_force_n)?;
         check(W, "muscles.max_shortening", m.max_shortening > 0.0 && m.max_shortening < 1.0, || {
@@ -303,6 +324,12 @@ impl RobotConfig {
                 || format!("needs 0 ≤ min < max, got {}..{}", r.min_nm_per_rad, r.max_nm_per_rad),
             )?;
         }
+        Ok(())
+    }
+
+    /// The sensors and the feedback.
+    fn validate_sensors(&self) -> Result<(), ConfigError> {
+        const W: &str = "robot config";
         let s = &self.sensors;
         positive(W, "sensors.force_range_n", s.force_range_n)?;
         non_negative(W, "sensors.force_noise_n", s.force_noise_n)?;
@@ -311,12 +338,6 @@ impl RobotConfig {
         positive(W, "feedback.damping_ratio", self.feedback.damping_ratio)?;
         positive(W, "feedback.nominal_mass_kg", self.feedback.nominal_mass_kg)?;
         positive(W, "feedback.velocity_filter_hz", self.feedback.velocity_filter_hz)?;
-        self.validate_timing_and_safety()?;
-        let rest = self
-            .arm
-            .inverse(self.rest_tip_m, self.elbow, self.singularity_margin)
-            .map_err(|e| ConfigError::Invalid { what: W, field: "rest_tip_m", reason: e.to_string() })?;
-        check(W, "rest_tip_m", self.within_joint_limits(rest), || "lies outside the joint limits".into())?;
         Ok(())
     }
 

@@ -15,7 +15,7 @@ use std::time::Instant;
 
 /// The sample schema's data. Every session file holds these bytes, so they stay as written,
 /// though the module doc they point to is now in `app/src/disk/recording/mod.rs`.
-const SCHEMA_TEXT: &[u8] = b"see the module doc of app/src/recording.rs";
+const SCHEMA_TEXT: &[u8] = b"see the module doc of app/src/disk/recording/mod.rs";
 
 /// A file that syncs itself to disk when flushed, at most once per [`SYNC_EVERY`].
 pub struct SyncingFile {
