@@ -9,13 +9,14 @@
 #     (`cargo bench -p control-core --bench tick --no-run` prints their paths).
 # Prints, per build, the whole-process time of a 100 s `simulate --fast` (best and median of
 # ROUNDS runs, default 10) and the controller tick median (criterion's estimate, one
-# measurement per round, default 3 rounds), then the new/old ratios.
+# measurement per round, TICK_ROUNDS rounds, default 5), then the new/old ratios.
 set -euo pipefail
 old=$1
 new=$2
 rounds=${3:-10}
 old_tick=${4:-}
 new_tick=${5:-}
+tick_rounds=${TICK_ROUNDS:-5}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 
@@ -45,7 +46,7 @@ tick_median_ns() {
 : > "$dir/old_tick"
 : > "$dir/new_tick"
 if [ -n "$old_tick" ] && [ -n "$new_tick" ]; then
-    for _ in 1 2 3; do
+    for _ in $(seq "$tick_rounds"); do
         tick_median_ns "$old_tick" >> "$dir/old_tick"
         tick_median_ns "$new_tick" >> "$dir/new_tick"
     done
@@ -61,7 +62,7 @@ awk -v ob="$old_best" -v om="$old_med" -v nb="$new_best" -v nm="$new_med" 'BEGIN
 if [ -s "$dir/old_tick" ]; then
     read -r _ old_tmed < <(stats "$dir/old_tick")
     read -r _ new_tmed < <(stats "$dir/new_tick")
-    echo "controller tick (criterion estimate), median of 3 alternate measurements each:"
+    echo "controller tick (criterion estimate), median of $tick_rounds alternate measurements each:"
     awk -v o="$old_tmed" -v n="$new_tmed" 'BEGIN {
         printf "  old: %.1f ns\n  new: %.1f ns\n  new/old: %.3f\n", o, n, n / o }'
 fi

@@ -428,8 +428,9 @@ impl Controller {
         let d_move = zeta2 * (m * (terms.movement_n_per_m + k_mech)).sqrt();
         let d_cross = zeta2 * (m * (terms.cross_n_per_m + k_mech)).sqrt();
         let frame = self.path_frame;
-        let k_ctrl = frame * Mat2::diag(terms.movement_n_per_m, terms.cross_n_per_m) * frame.transpose();
-        let d_ctrl = frame * Mat2::diag(d_move, d_cross) * frame.transpose();
+        // R diag Rᵀ, R = the path frame.
+        let k_ctrl = frame.transpose().congruence(Mat2::diag(terms.movement_n_per_m, terms.cross_n_per_m));
+        let d_ctrl = frame.transpose().congruence(Mat2::diag(d_move, d_cross));
         let along = (tip - self.trajectory.centre_m).dot(&u);
         // The viscous load acts on a smoothed velocity: the encoders' quantization would
         // otherwise turn into force noise.

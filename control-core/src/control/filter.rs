@@ -19,11 +19,51 @@ pub fn lag_gain(rate_per_sec: f64, dt_secs: f64) -> f64 {
     -(-rate_per_sec * dt_secs).exp_m1()
 }
 
+/// [`lag_gain`] for a step that is usually the same as the one before: the exponential is
+/// worked out again only when the rate or the step changes (a tick of a steady loop costs a
+/// comparison, not an `exp`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LagGain {
+    rate_per_sec: f64,
+    dt_secs: f64,
+    gain: f64,
+}
+
+impl LagGain {
+    /// A gain for a lag of rate `rate_per_sec` (`1/τ`), worked out at the first step.
+    #[must_use]
+    pub const fn new(rate_per_sec: f64) -> Self {
+        Self { rate_per_sec, dt_secs: f64::NAN, gain: 0.0 }
+    }
+
+    /// [`lag_gain`]`(rate, dt_secs)`, the same to the bit.
+    pub fn of(&mut self, dt_secs: f64) -> f64 {
+        // NaN (the start, or a NaN step) never equals: the gain is worked out afresh.
+        if dt_secs.to_bits() != self.dt_secs.to_bits() || self.dt_secs.is_nan() {
+            self.dt_secs = dt_secs;
+            self.gain = lag_gain(self.rate_per_sec, dt_secs);
+        }
+        self.gain
+    }
+
+    /// The rate, 1/s.
+    #[must_use]
+    pub const fn rate_per_sec(&self) -> f64 {
+        self.rate_per_sec
+    }
+
+    /// Changes the rate from the next step on.
+    pub const fn set_rate_per_sec(&mut self, rate_per_sec: f64) {
+        *self = Self::new(rate_per_sec);
+    }
+}
+
 /// A first-order low-pass filter of `T` (`f64`, `Vec2`, …) at a cut-off frequency, stepped with
 /// an explicit `dt_secs`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LowPass<T> {
     cutoff_hz: f64,
+    gain: LagGain,
     value: T,
 }
 
@@ -34,7 +74,7 @@ where
     /// A filter at `cutoff_hz` whose output starts at `initial`.
     #[must_use]
     pub const fn new(cutoff_hz: f64, initial: T) -> Self {
-        Self { cutoff_hz, value: initial }
+        Self { cutoff_hz, gain: LagGain::new(std::f64::consts::TAU * cutoff_hz), value: initial }
     }
 
     /// The gain of one step of `dt_secs` at `cutoff_hz`: `1 − e^(−2π f_c dt)`.
@@ -45,7 +85,7 @@ where
 
     /// Steps the filter by `dt_secs` toward `input`; returns the new output.
     pub fn update(&mut self, input: T, dt_secs: f64) -> T {
-        let alpha = Self::gain(self.cutoff_hz, dt_secs);
+        let alpha = self.gain.of(dt_secs);
         self.value = self.value + (input - self.value) * alpha;
         self.value
     }
@@ -70,6 +110,7 @@ where
     /// Changes the cut-off frequency from the next step on, Hz.
     pub const fn set_cutoff_hz(&mut self, cutoff_hz: f64) {
         self.cutoff_hz = cutoff_hz;
+        self.gain.set_rate_per_sec(std::f64::consts::TAU * cutoff_hz);
     }
 }
 
@@ -113,6 +154,24 @@ mod tests {
             short.update(1.0, 0.001);
         }
         assert!((long.value() - short.value()).abs() < 1e-12, "{} vs {}", long.value(), short.value());
+    }
+
+    #[test]
+    fn the_kept_gain_is_the_gain_of_every_step() {
+        // Steps as a loaded loop sees them: the same one again and again, then others.
+        let mut kept = LagGain::new(50.0);
+        for dt in [0.001, 0.001, 0.001, 0.008, 0.001, 0.0, 0.25, 0.25, 0.001] {
+            assert_eq!(kept.of(dt).to_bits(), lag_gain(50.0, dt).to_bits(), "dt {dt}");
+        }
+        kept.set_rate_per_sec(10.0);
+        assert_eq!(kept.of(0.001).to_bits(), lag_gain(10.0, 0.001).to_bits(), "after a new rate");
+        assert!((kept.rate_per_sec() - 10.0).abs() < f64::EPSILON);
+        // A filter whose cut-off changes mid-run takes the new gain at once.
+        let (mut changed, mut fresh) = (LowPass::new(5.0, 0.0), LowPass::new(20.0, 0.0));
+        changed.update(1.0, 0.001);
+        changed.reset(0.0);
+        changed.set_cutoff_hz(20.0);
+        assert_eq!(changed.update(1.0, 0.001).to_bits(), fresh.update(1.0, 0.001).to_bits());
     }
 
     #[test]

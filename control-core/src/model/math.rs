@@ -83,6 +83,12 @@ pub trait Mat2Ext: Sized {
     #[must_use]
     fn all_finite(self) -> bool;
 
+    /// `selfᵀ · k · self` (a stiffness carried through a Jacobian, or `R diag Rᵀ` with
+    /// `self = Rᵀ`), written out: the same products in the same order as nalgebra's
+    /// `self.transpose() * k * self`, so the same to the bit.
+    #[must_use]
+    fn congruence(self, k: Self) -> Self;
+
     /// Rows as nested arrays, `[[m11, m12], [m21, m22]]` (nalgebra's own arrays are columns).
     #[must_use]
     fn to_rows(self) -> [[f64; 2]; 2];
@@ -107,16 +113,35 @@ impl Mat2Ext for Mat2 {
     }
 
     fn regular_inverse(self) -> Option<Self> {
-        let det = self.determinant();
+        // nalgebra's own 2×2 inverse, to the bit (the same determinant, the same divisions),
+        // without working the determinant out twice.
+        let det = self.m11 * self.m22 - self.m21 * self.m12;
         let scale = self.abs().sum();
         if !det.is_finite() || det.abs() <= 1e-15 * scale * scale {
             return None;
         }
-        self.try_inverse()
+        Some(Self::new(self.m22 / det, -self.m12 / det, -self.m21 / det, self.m11 / det))
     }
 
     fn all_finite(self) -> bool {
         self.iter().all(|v| v.is_finite())
+    }
+
+    fn congruence(self, k: Self) -> Self {
+        let j = self;
+        // p = jᵀ k, then p j; element (r, c) of a product is a(r,0) b(0,c) + a(r,1) b(1,c).
+        let p = Self::new(
+            j.m11 * k.m11 + j.m21 * k.m21,
+            j.m11 * k.m12 + j.m21 * k.m22,
+            j.m12 * k.m11 + j.m22 * k.m21,
+            j.m12 * k.m12 + j.m22 * k.m22,
+        );
+        Self::new(
+            p.m11 * j.m11 + p.m12 * j.m21,
+            p.m11 * j.m12 + p.m12 * j.m22,
+            p.m21 * j.m11 + p.m22 * j.m21,
+            p.m21 * j.m12 + p.m22 * j.m22,
+        )
     }
 
     fn to_rows(self) -> [[f64; 2]; 2] {
@@ -197,6 +222,18 @@ mod tests {
         assert!(Mat2::new(1.0, 1.0, 1.0, 1.0 + eps).regular_inverse().is_none());
         assert!(Mat2::new(1.0, 1.0, 1.0, 1.0 + 1e-9).regular_inverse().is_some());
         assert!(Mat2::new(f64::NAN, 0.0, 0.0, 1.0).regular_inverse().is_none());
+        // Where it inverts, it is nalgebra's inverse to the bit; the congruence is nalgebra's
+        // product to the bit.
+        let k = Mat2::new(412.5, -37.25, -36.75, 88.125);
+        for m in
+            [Mat2::new(0.3, -0.21, 0.27, 0.11), Mat2::new(-1e-3, 7.0, 2.5, 1e3), Mat2::new(0.1, 0.2, 0.3, 0.4 + 1e-7)]
+        {
+            let ours = m.regular_inverse().expect("regular").to_rows();
+            let theirs = m.try_inverse().expect("regular").to_rows();
+            assert_eq!(ours.map(|r| r.map(f64::to_bits)), theirs.map(|r| r.map(f64::to_bits)), "{m:?}");
+            let (ours, theirs) = (m.congruence(k).to_rows(), (m.transpose() * k * m).to_rows());
+            assert_eq!(ours.map(|r| r.map(f64::to_bits)), theirs.map(|r| r.map(f64::to_bits)), "{m:?}");
+        }
     }
 
     #[test]

@@ -69,7 +69,7 @@ impl MuscleStiffness {
     #[must_use]
     pub fn from_endpoint_with_jacobian(k_cmd: Mat2, j: Mat2) -> Self {
         let k_sym = Mat2::symmetric(k_cmd.m11, 0.5 * (k_cmd.m12 + k_cmd.m21), k_cmd.m22);
-        let a = j.transpose() * k_sym * j;
+        let a = j.congruence(k_sym);
         let k3 = 0.5 * (a.m12 + a.m21);
         Self::new(a.m11 - k3, a.m22 - k3, k3)
     }

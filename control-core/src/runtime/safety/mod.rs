@@ -16,6 +16,7 @@ pub mod trip;
 pub use trip::{PressureFault, SensorFault, Trip, TripCause, TripKind, muscle_name};
 
 use crate::config::{RobotConfig, SafetyConfig, TimingConfig};
+use crate::control::filter::LagGain;
 use crate::device::DeviceFrame;
 use crate::model::math::Vec2;
 
@@ -47,7 +48,8 @@ pub struct SafetySupervisor {
     timing: TimingConfig,
     force_range_n: f64,
     max_pressure_pa: f64,
-    valve_alpha_per_sec: f64,
+    /// The valve model's step gain (a first-order lag at the valves' time constant).
+    valve_gain: LagGain,
     tripped: Option<Trip>,
     last_fresh_secs: f64,
     last_frame: Option<DeviceFrame>,
@@ -72,7 +74,7 @@ impl SafetySupervisor {
             timing: robot.timing,
             force_range_n: robot.sensors.force_range_n,
             max_pressure_pa: robot.muscles.max_pressure_pa,
-            valve_alpha_per_sec: 1.0 / robot.muscles.valve_time_constant_secs,
+            valve_gain: LagGain::new(1.0 / robot.muscles.valve_time_constant_secs),
             tripped: None,
             last_fresh_secs: now_secs,
             last_frame: None,

@@ -31,7 +31,7 @@ impl SafetySupervisor {
         let band = f.command_range_pa.or_else(|| commanded_pa.map(|c| [*c, *c]));
         match (self.expected_pa.as_mut(), band) {
             (Some([low, high]), Some([cmd_low, cmd_high])) => {
-                let a = crate::control::filter::lag_gain(self.valve_alpha_per_sec, dt_device.max(0.0));
+                let a = self.valve_gain.of(dt_device.max(0.0));
                 let (mut worst, mut worst_off) = (0, 0.0);
                 for i in 0..6 {
                     low[i] += (cmd_low[i] - low[i]) * a;
