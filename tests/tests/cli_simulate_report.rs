@@ -101,6 +101,28 @@ fn same_seed_same_file_bytes() {
 }
 
 #[test]
+fn a_start_time_that_is_not_whole_seconds_is_refused_before_any_file() {
+    let dir = temp_dir("source-date-epoch");
+    let out = dir.join("s.session");
+    let args = [
+        "simulate",
+        "--stage",
+        "active",
+        "--patient",
+        "healthy",
+        "--duration",
+        "1",
+        "--fast",
+        "--out",
+        out.to_str().expect("p"),
+    ];
+    let o = tonus_with_env(&args, &[("SOURCE_DATE_EPOCH", "yesterday")]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("SOURCE_DATE_EPOCH must be whole seconds since 1970"), "{}", stderr(&o));
+    assert!(!out.exists(), "a refused run wrote a file");
+}
+
+#[test]
 fn without_fast_it_runs_in_real_time() {
     let dir = temp_dir("realtime");
     let p = dir.join("rt");

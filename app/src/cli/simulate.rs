@@ -103,7 +103,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`;
     // `SOURCE_DATE_EPOCH` sets it, for files that must come out the same).
     let mut header = runner.header();
-    header.started_unix_secs = crate::disk::dates::recorded_start_secs();
+    header.started_unix_secs = crate::disk::dates::recorded_start_secs().map_err(anyhow::Error::msg)?;
     let mut writer = files::SessionFile::create(&a.out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
