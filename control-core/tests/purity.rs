@@ -15,7 +15,7 @@ const PURE: [&str; 6] = ["model", "control", "config", "sim", "session", "proced
 const EDGE: [&str; 2] = ["device", "runtime"];
 
 /// What a pure layer must not name, and why.
-const FORBIDDEN: [(&str, &str); 16] = [
+const FORBIDDEN: [(&str, &str); 21] = [
     ("std::time", "a clock"),
     ("std::net", "a socket"),
     ("std::thread", "a thread or sleeping"),
@@ -32,6 +32,13 @@ const FORBIDDEN: [(&str, &str); 16] = [
     ("thread_priority", "an OS call"),
     ("crossbeam_channel", "a channel between threads"),
     ("signal_hook", "an OS call"),
+    // The edge layers' own ways to the outside, so a pure file cannot reach them through the
+    // crate either: the wall clock, real-time priority, the socket and the loop's channels.
+    ("MonotonicClock", "the wall clock"),
+    ("request_realtime_priority", "an OS call"),
+    ("UdpDevice", "a socket"),
+    ("device::link", "the network link"),
+    ("LoopChannels", "channels between threads"),
 ];
 
 /// The file's code with comments and the contents of string and char literals blanked out, so
@@ -217,4 +224,7 @@ fn the_check_sees_through_groups_and_spacing_but_not_comments() {
     assert!(violations(r#"let s = "std::process";"#).is_empty());
     assert!(violations("struct InstantRate; fn stdio() {}").is_empty());
     assert!(violations("use std::fmt::Write;").is_empty());
+    // Reaching the edge through the crate is caught too.
+    assert_eq!(violations("let c = crate::runtime::MonotonicClock::new();").len(), 1);
+    assert_eq!(violations("use crate::device::link::UdpDevice;").len(), 2);
 }

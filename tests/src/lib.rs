@@ -32,20 +32,6 @@ pub fn tonus(args: &[&str]) -> Output {
     Command::new(tonus_bin()).args(args).stdin(std::process::Stdio::null()).output().expect("run tonus")
 }
 
-/// Runs `tonus` with `args` and the environment variables `envs`, with stdin closed.
-///
-/// # Panics
-/// When the process cannot be started.
-#[must_use]
-pub fn tonus_with_env(args: &[&str], envs: &[(&str, &str)]) -> Output {
-    Command::new(tonus_bin())
-        .args(args)
-        .envs(envs.iter().copied())
-        .stdin(std::process::Stdio::null())
-        .output()
-        .expect("run tonus")
-}
-
 /// Standard output as text.
 #[must_use]
 pub fn stdout(o: &Output) -> String {

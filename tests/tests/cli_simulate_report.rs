@@ -2,7 +2,7 @@
 //! and bad input.
 
 use std::time::Instant;
-use tonus_tests::{json, stderr, stdout, temp_dir, tonus, tonus_with_env};
+use tonus_tests::{json, stderr, stdout, temp_dir, tonus};
 
 const SEGMENT_KEYS: [&str; 8] = [
     "stage",
@@ -73,23 +73,22 @@ fn same_seed_same_file_bytes() {
     let run = |name: &str, seed: &str| {
         let p = dir.join(name);
         // One start time for all three (a run that crosses a second would record another).
-        let o = tonus_with_env(
-            &[
-                "simulate",
-                "--stage",
-                "active",
-                "--patient",
-                "impaired",
-                "--duration",
-                "3",
-                "--seed",
-                seed,
-                "--fast",
-                "--out",
-                p.to_str().expect("p"),
-            ],
-            &[("SOURCE_DATE_EPOCH", "1765800000")],
-        );
+        let o = tonus(&[
+            "simulate",
+            "--stage",
+            "active",
+            "--patient",
+            "impaired",
+            "--duration",
+            "3",
+            "--seed",
+            seed,
+            "--fast",
+            "--started-unix-secs",
+            "1765800000",
+            "--out",
+            p.to_str().expect("p"),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
         std::fs::read(p).expect("read")
     };
@@ -102,24 +101,27 @@ fn same_seed_same_file_bytes() {
 
 #[test]
 fn a_start_time_that_is_not_whole_seconds_is_refused_before_any_file() {
-    let dir = temp_dir("source-date-epoch");
+    let dir = temp_dir("started-unix-secs");
     let out = dir.join("s.session");
-    let args = [
-        "simulate",
-        "--stage",
-        "active",
-        "--patient",
-        "healthy",
-        "--duration",
-        "1",
-        "--fast",
-        "--out",
-        out.to_str().expect("p"),
-    ];
-    let o = tonus_with_env(&args, &[("SOURCE_DATE_EPOCH", "yesterday")]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("SOURCE_DATE_EPOCH must be whole seconds since 1970"), "{}", stderr(&o));
-    assert!(!out.exists(), "a refused run wrote a file");
+    for bad in ["yesterday", "-5", "1.5"] {
+        let o = tonus(&[
+            "simulate",
+            "--stage",
+            "active",
+            "--patient",
+            "healthy",
+            "--duration",
+            "1",
+            "--fast",
+            "--started-unix-secs",
+            bad,
+            "--out",
+            out.to_str().expect("p"),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--started-unix-secs"), "{bad}: {}", stderr(&o));
+        assert!(!out.exists(), "{bad}: a refused run wrote a file");
+    }
 }
 
 #[test]

@@ -72,6 +72,10 @@ pub struct SimulateArgs {
     /// Patient pseudonym stored in the session.
     #[arg(long, default_value = "P-000")]
     pub pseudonym: String,
+    /// The start time the session records, whole seconds since 1970 (default: now). Two runs
+    /// with the same value and seed write the same file, byte for byte.
+    #[arg(long, value_name = "SECS")]
+    pub started_unix_secs: Option<u64>,
     /// Inject a fault, e.g. `--fault sensor-nan@2.5` (repeatable). Kinds: force-spike,
     /// sensor-nan, encoder-stuck, valve-stuck, link-drop. A trip ends the session (exit 3).
     #[arg(long = "fault")]
@@ -101,9 +105,9 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
     // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`;
-    // `SOURCE_DATE_EPOCH` sets it, for files that must come out the same).
+    // `--started-unix-secs` sets it, for files that must come out the same).
     let mut header = runner.header();
-    header.started_unix_secs = crate::disk::dates::recorded_start_secs().map_err(anyhow::Error::msg)?;
+    header.started_unix_secs = a.started_unix_secs.or_else(crate::disk::dates::unix_now);
     let mut writer = files::SessionFile::create(&a.out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);

@@ -11,31 +11,6 @@ pub fn unix_now() -> Option<u64> {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).ok().map(|d| d.as_secs())
 }
 
-/// The start time a simulated session records: `SOURCE_DATE_EPOCH` when it is set (the
-/// reproducible-builds convention, so two runs of one command make one file), otherwise now.
-///
-/// # Errors
-/// `SOURCE_DATE_EPOCH` set to anything but whole seconds since 1970.
-pub fn recorded_start_secs() -> Result<Option<u64>, String> {
-    match std::env::var("SOURCE_DATE_EPOCH") {
-        Ok(v) => start_secs_from(&v).map(Some),
-        Err(std::env::VarError::NotPresent) => Ok(unix_now()),
-        Err(std::env::VarError::NotUnicode(v)) => Err(not_seconds(&v.to_string_lossy())),
-    }
-}
-
-/// `SOURCE_DATE_EPOCH`'s value as seconds since 1970.
-fn start_secs_from(v: &str) -> Result<u64, String> {
-    if v.is_empty() || !v.bytes().all(|b| b.is_ascii_digit()) {
-        return Err(not_seconds(v));
-    }
-    v.parse().map_err(|_| not_seconds(v))
-}
-
-fn not_seconds(v: &str) -> String {
-    format!("SOURCE_DATE_EPOCH must be whole seconds since 1970 (digits only), got {v:?}")
-}
-
 /// `unix_secs` in UTC with the `strftime` format `fmt`; `None` past the year 9999 (jiff's range).
 fn utc(unix_secs: u64, fmt: &str) -> Option<String> {
     let t = Timestamp::from_second(i64::try_from(unix_secs).ok()?).ok()?;
@@ -73,16 +48,6 @@ mod tests {
         assert_eq!(utc_minute(11_016 * 86_400 + 86_399), "2000-02-29 23:59");
         assert_eq!(utc(11_016 * 86_400 + 3_723, "%Y-%m-%d_%H%M%S").as_deref(), Some("2000-02-29_010203"));
         assert_eq!(utc_minute(u64::MAX), format!("{} s after 1970", u64::MAX));
-    }
-
-    #[test]
-    fn source_date_epoch_is_whole_seconds_or_refused() {
-        assert_eq!(start_secs_from("1797143177"), Ok(1_797_143_177));
-        assert_eq!(start_secs_from("0"), Ok(0));
-        for bad in ["", " 1", "-5", "1.5", "abc", "18446744073709551616"] {
-            let e = start_secs_from(bad).expect_err(bad);
-            assert!(e.starts_with("SOURCE_DATE_EPOCH must be whole seconds") && e.contains(&format!("{bad:?}")), "{e}");
-        }
     }
 
     #[test]

@@ -3,7 +3,8 @@
 //! panels (and the tests) call.
 
 use super::app::{Mode, Notice, TherapistApp};
-use crate::live::{Driver, LiveSession, LiveStart, StopReason, session_path};
+use crate::disk::dates::session_path;
+use crate::live::{Driver, LiveSession, LiveStart, StopReason};
 use control_core::control::stage::Stage;
 use control_core::runtime::{LoopStats, RuntimeCommand};
 use std::time::Duration;

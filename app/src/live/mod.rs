@@ -7,7 +7,7 @@
 
 pub mod events;
 
-pub use crate::disk::dates::{session_path, unix_now};
+use crate::disk::dates::unix_now;
 use crate::disk::files::SessionFile;
 use crate::live::events::EventLog;
 use anyhow::{Context, Result};

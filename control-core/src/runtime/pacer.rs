@@ -6,8 +6,9 @@ use crate::runtime::stats::LoopStats;
 
 /// The loop's timing: absolute deadlines one period apart, sleep to just before each and spin
 /// the rest, the period error of every wake-up recorded, and after a stall the swallowed
-/// periods skipped (counted) — never a burst of late ticks. Shared by the control loop and the
-/// bare reference loop of `tonus bench loop`, so both are timed by the same code.
+/// periods skipped (counted) — never a burst of late ticks. The one pacer: the control loop,
+/// the bare reference loop of `tonus bench loop` (so both are timed by the same code),
+/// `identify`, `tonus emulate`, `simulate` in real time and `tonus bench gui`.
 #[derive(Debug)]
 pub struct Pacer<C: Clock> {
     clock: C,
