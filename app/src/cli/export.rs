@@ -2,6 +2,7 @@
 //! unit, for spreadsheets and analysis tools.
 
 use crate::disk::files;
+use crate::disk::output::WholeFile;
 use anyhow::{Context, Result};
 use clap::Args;
 use control_core::session::Sample;
@@ -44,25 +45,35 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
     if a.csv.is_none() && a.c3d.is_none() {
         anyhow::bail!("nothing to export: give --csv OUT and/or --c3d OUT");
     }
-    for out in a.csv.iter().chain(&a.c3d) {
+    let outputs: Vec<(&str, &std::path::Path)> = [("--csv", a.csv.as_deref()), ("--c3d", a.c3d.as_deref())]
+        .into_iter()
+        .filter_map(|(n, p)| Some((n, p?)))
+        .collect();
+    crate::disk::output::check_paths(&[("FILE", &a.file)], &outputs)?;
+    for (_, out) in &outputs {
         super::check_out(out, a.overwrite)?;
     }
     let session = files::load_session(&a.file)?;
+    // Each output appears whole, at the end of its writing, or not at all.
     if let Some(out) = &a.c3d {
-        let file = std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
-        let mut w = std::io::BufWriter::new(file);
-        crate::disk::c3d::write(&mut w, &session)
-            .and_then(|()| w.flush())
-            .with_context(|| format!("cannot write {}", out.display()))?;
+        let mut file = WholeFile::create(out, a.overwrite)?;
+        crate::disk::c3d::write(file.writer(), &session).with_context(|| format!("cannot write {}", out.display()))?;
+        file.finish()?;
         println!("wrote {} frames to {}", session.samples.len(), out.display());
     }
     let Some(out) = &a.csv else { return Ok(ExitCode::SUCCESS) };
-    let file = std::fs::File::create(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    let err = || format!("cannot write {}", out.display());
-    writeln!(w, "{}", csv_header()).with_context(err)?;
+    let mut file = WholeFile::create(out, a.overwrite)?;
+    write_csv(file.writer(), &session.samples).with_context(|| format!("cannot write {}", out.display()))?;
+    file.finish()?;
+    println!("wrote {} rows to {}", session.samples.len(), out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The CSV: the header, then a row per sample.
+fn write_csv(w: &mut impl Write, samples: &[Sample]) -> std::io::Result<()> {
+    writeln!(w, "{}", csv_header())?;
     let mut line = String::with_capacity(400);
-    for s in &session.samples {
+    for s in samples {
         use std::fmt::Write as _;
         line.clear();
         let safety = if s.safety == control_core::session::SafetyState::Ok { "ok" } else { "tripped" };
@@ -70,9 +81,7 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
         for v in s.values() {
             let _ = write!(line, ",{v}");
         }
-        writeln!(w, "{line}").with_context(err)?;
+        writeln!(w, "{line}")?;
     }
-    w.flush().with_context(err)?;
-    println!("wrote {} rows to {}", session.samples.len(), out.display());
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }

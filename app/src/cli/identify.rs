@@ -115,19 +115,13 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     let text = identified_config(&base_text, &id, &a.device, &plan)?;
     // What we write must load: the same parser `simulate` and `run` use.
     RobotConfig::from_ron(&text).context("the identified config does not validate")?;
-    write_atomically(&a.out, &text)?;
+    crate::disk::output::write_whole(&a.out, a.overwrite, &text)?;
     if a.json {
         super::print_json(&to_json(&id, &a.out));
     } else {
         print_summary(&id, &a.out);
     }
     Ok(ExitCode::SUCCESS)
-}
-
-fn write_atomically(out: &Path, text: &str) -> Result<()> {
-    let tmp = out.with_extension("ron.partial");
-    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, out).with_context(|| format!("cannot write {}", out.display()))
 }
 
 /// `identify --json`.

@@ -81,6 +81,13 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             a.duration
         );
     }
+    let patient_file = std::path::Path::new(&a.patient);
+    let inputs: Vec<(&str, &std::path::Path)> =
+        [("--robot", a.robot.as_deref()), ("--patient", Some(patient_file).filter(|p| p.is_file()))]
+            .into_iter()
+            .filter_map(|(n, p)| Some((n, p?)))
+            .collect();
+    crate::disk::output::check_paths(&inputs, &[("--out", &a.out)])?;
     super::check_out(&a.out, a.overwrite)?;
     let mut robot = files::robot_config(a.robot.as_deref())?;
     if let Some(ms) = a.watchdog_ms {

@@ -267,6 +267,16 @@ fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
             a.duration
         );
     }
+    let patient_file = std::path::Path::new(&a.patient);
+    let inputs: Vec<(&str, &std::path::Path)> = [
+        ("--robot", a.robot.as_deref()),
+        ("--protocol", a.protocol.as_deref()),
+        ("--patient", Some(patient_file).filter(|p| p.is_file())),
+    ]
+    .into_iter()
+    .filter_map(|(n, p)| Some((n, p?)))
+    .collect();
+    crate::disk::output::check_paths(&inputs, &[("--out", &a.out)])?;
     super::check_out(&a.out, a.overwrite)?;
     let setup = SessionSetup {
         robot,

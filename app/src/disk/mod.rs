@@ -1,7 +1,9 @@
 //! Files on disk: the session file format (`recording`), the C3D writer, reading configs and
-//! sessions with errors that name the file (`files`), and the UTC dates of sessions (`dates`).
+//! sessions with errors that name the file (`files`), the UTC dates of sessions (`dates`), and
+//! outputs that never collide and never half-exist (`output`).
 
 pub mod c3d;
 pub mod dates;
 pub mod files;
+pub mod output;
 pub mod recording;

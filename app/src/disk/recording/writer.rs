@@ -198,11 +198,9 @@ impl<W: Write + Seek> Recorder<W> {
 /// Creates `path` (and its folder) and starts a recording in it.
 ///
 /// # Errors
-/// When the file cannot be created or written.
+/// When the file cannot be created or written, or another process is writing it.
 pub fn create(path: &Path, header: &SessionHeader) -> Result<Recorder<SyncingFile>> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
-    }
-    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    // Locked while it is written: a second writer of this path is refused meanwhile.
+    let file = crate::disk::output::lock_session_file(path)?;
     Recorder::new(SyncingFile::new(file), header).with_context(|| format!("cannot write {}", path.display()))
 }

@@ -1,0 +1,267 @@
+//! Outputs that never collide and never half-exist.
+//!
+//! - [`check_paths`] refuses an output that is one of the command's inputs (`export S --csv S`)
+//!   or that another output names too (`--csv X --c3d X`), however the two are spelled.
+//! - [`WholeFile`] writes a whole-file output (CSV, C3D, RON) beside its path, as
+//!   `.NAME.partial` in the same folder, locked while it is written, and renames it over the
+//!   path only when all of it is on disk: a reader sees the old file or the new one, never half
+//!   of one, and a failed or interrupted write leaves nothing behind. A second writer of the
+//!   same path finds the lock taken and is refused while the first runs.
+//! - [`lock_session_file`] does the same for a session file, which grows in place (so a cut
+//!   keeps what was recorded): the file itself is locked for as long as it is written.
+//!
+//! The locks are the OS's advisory file locks (`flock`), released when the file is closed, also
+//! when the process dies.
+
+use anyhow::{Context, Result, bail};
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Refuses an output that is one of `inputs` or that another of `outputs` names too. Each path
+/// comes with the option it was given by (`--csv`, `FILE`), so the message names what the user
+/// typed.
+///
+/// # Errors
+/// Naming both options and the path.
+pub fn check_paths(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<()> {
+    for (i, (out_name, out)) in outputs.iter().enumerate() {
+        if let Some((in_name, _)) = inputs.iter().find(|(_, p)| same_file(p, out)) {
+            bail!("{out_name} {} is the input {in_name}: write the output to another file", out.display());
+        }
+        if let Some((other, _)) = outputs[..i].iter().find(|(_, p)| same_file(p, out)) {
+            bail!("{other} and {out_name} name one file, {}: give each output its own", out.display());
+        }
+    }
+    Ok(())
+}
+
+/// Whether two paths name one file: the same file on disk when both exist (links and other
+/// spellings included), else the same absolute path once `.` and `..` are resolved.
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(ma), Ok(mb)) => ma.dev() == mb.dev() && ma.ino() == mb.ino(),
+        _ => absolute(a) == absolute(b),
+    }
+}
+
+/// `p` absolute, with its folder resolved through the file system where it exists.
+fn absolute(p: &Path) -> PathBuf {
+    let p = std::path::absolute(p).unwrap_or_else(|_| p.to_owned());
+    match (p.parent().and_then(|d| d.canonicalize().ok()), p.file_name()) {
+        (Some(dir), Some(name)) => dir.join(name),
+        _ => p,
+    }
+}
+
+/// A whole-file output being written beside its path; see the [module](self) doc.
+#[derive(Debug)]
+pub struct WholeFile {
+    path: PathBuf,
+    partial: PathBuf,
+    overwrite: bool,
+    out: Option<BufWriter<File>>,
+}
+
+impl WholeFile {
+    /// Starts writing `path` (the file appears at [`WholeFile::finish`]). An existing `path` is
+    /// replaced only with `overwrite`.
+    ///
+    /// # Errors
+    /// `path` exists without `overwrite`, another process is writing it, or the partial file
+    /// cannot be created.
+    pub fn create(path: &Path, overwrite: bool) -> Result<Self> {
+        let Some(name) = path.file_name() else { bail!("{} is not a file name", path.display()) };
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let mut partial_name = std::ffi::OsString::from(".");
+        partial_name.push(name);
+        partial_name.push(".partial");
+        let partial = dir.join(partial_name);
+        let file = lock_new(&partial, path)?;
+        if path.exists() && !overwrite {
+            let _ = std::fs::remove_file(&partial);
+            bail!("{} exists; pass --overwrite to replace it", path.display());
+        }
+        Ok(Self { path: path.to_owned(), partial, overwrite, out: Some(BufWriter::new(file)) })
+    }
+
+    /// Where the bytes go.
+    ///
+    /// # Panics
+    /// Never: the writer is there until `finish` takes it.
+    pub fn writer(&mut self) -> &mut BufWriter<File> {
+        self.out.as_mut().expect("a WholeFile is written until finish")
+    }
+
+    /// Puts all of it on disk and renames it over the path.
+    ///
+    /// # Errors
+    /// When the bytes cannot be written or the file cannot be renamed (nothing is left behind).
+    pub fn finish(mut self) -> Result<()> {
+        let Some(out) = self.out.take() else { bail!("{} was already finished", self.path.display()) };
+        let file = out.into_inner().map_err(std::io::IntoInnerError::into_error);
+        let synced = file.and_then(|f| f.sync_all().map(|()| f));
+        let file = synced.with_context(|| format!("cannot write {}", self.path.display()))?;
+        if !self.overwrite && self.path.exists() {
+            bail!("{} appeared while it was written; pass --overwrite to replace it", self.path.display());
+        }
+        std::fs::rename(&self.partial, &self.path).with_context(|| format!("cannot write {}", self.path.display()))?;
+        // The lock goes with the file, after the rename: nobody else took the partial name.
+        drop(file);
+        Ok(())
+    }
+}
+
+impl Drop for WholeFile {
+    /// A write that did not finish leaves nothing behind.
+    fn drop(&mut self) {
+        if self.out.take().is_some() {
+            let _ = std::fs::remove_file(&self.partial);
+        }
+    }
+}
+
+/// Opens (or creates) `partial`, takes its lock and empties it. Refused when another process
+/// holds the lock, i.e. is writing `path`.
+fn lock_new(partial: &Path, path: &Path) -> Result<File> {
+    for _ in 0..3 {
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(partial)
+            .with_context(|| format!("cannot create {}", partial.display()))?;
+        locked(&file, path)?;
+        // The name may have been renamed to the output by the writer that held the lock before
+        // us: then this lock is on that output, not on a partial file. Open the name afresh.
+        if names_file(partial, &file) {
+            file.set_len(0).with_context(|| format!("cannot write {}", partial.display()))?;
+            return Ok(file);
+        }
+    }
+    bail!("{} is being written by another process; try again when it ends", path.display())
+}
+
+/// Takes `file`'s lock, or says who has it.
+fn locked(file: &File, path: &Path) -> Result<()> {
+    match file.try_lock() {
+        Ok(()) => Ok(()),
+        Err(TryLockError::WouldBlock) => {
+            bail!("{} is being written by another process; try again when it ends", path.display())
+        }
+        Err(TryLockError::Error(e)) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
+    }
+}
+
+/// Whether `path` names the open `file` (not another file since put at that name).
+fn names_file(path: &Path, file: &File) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(path), file.metadata()) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+/// Opens a session file to record into (creating its folder), locked for as long as the file
+/// is open, and empties it. A session file grows at its path, so a cut keeps what was recorded;
+/// the lock keeps a second writer out meanwhile.
+///
+/// # Errors
+/// Another process is writing `path`, or it cannot be created.
+pub fn lock_session_file(path: &Path) -> Result<File> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
+    }
+    let file = OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    locked(&file, path)?;
+    file.set_len(0).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(file)
+}
+
+/// Writes `text` to `path` whole or not at all (see [`WholeFile`]).
+///
+/// # Errors
+/// As [`WholeFile::create`] and [`WholeFile::finish`].
+pub fn write_whole(path: &Path, overwrite: bool, text: &str) -> Result<()> {
+    let mut out = WholeFile::create(path, overwrite)?;
+    out.writer().write_all(text.as_bytes()).with_context(|| format!("cannot write {}", path.display()))?;
+    out.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("tonus-output-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("dir");
+        d
+    }
+
+    #[test]
+    fn an_output_on_an_input_or_on_another_output_is_refused() {
+        let d = dir("paths");
+        let s = d.join("s.session");
+        std::fs::write(&s, b"x").expect("write");
+        let again = d.join(".").join("s.session");
+        let e = check_paths(&[("FILE", &s)], &[("--csv", &again)]).expect_err("onto the input");
+        assert!(e.to_string().starts_with("--csv ") && e.to_string().contains("is the input FILE"), "{e}");
+        // A hard link is the same file under another name.
+        let link = d.join("link.session");
+        std::fs::hard_link(&s, &link).expect("link");
+        assert!(check_paths(&[("FILE", &s)], &[("--c3d", &link)]).is_err());
+        // Two outputs on one new path, spelled two ways.
+        let x = d.join("x.out");
+        let x2 = d.join("sub").join("..").join("x.out");
+        std::fs::create_dir_all(d.join("sub")).expect("sub");
+        let e = check_paths(&[("FILE", &s)], &[("--csv", &x), ("--c3d", &x2)]).expect_err("one file");
+        assert!(e.to_string().starts_with("--csv and --c3d name one file"), "{e}");
+        check_paths(&[("FILE", &s)], &[("--csv", &d.join("a.csv")), ("--c3d", &d.join("a.c3d"))]).expect("distinct");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_whole_file_appears_at_finish_and_a_dropped_one_leaves_nothing() {
+        let d = dir("whole");
+        let p = d.join("out.csv");
+        std::fs::write(&p, b"old").expect("old");
+        let mut w = WholeFile::create(&p, true).expect("create");
+        w.writer().write_all(b"new, half").expect("write");
+        assert_eq!(std::fs::read(&p).expect("read"), b"old", "the old file stays until finish");
+        drop(w);
+        assert_eq!(std::fs::read(&p).expect("read"), b"old", "a dropped write changes nothing");
+        assert_eq!(std::fs::read_dir(&d).expect("ls").count(), 1, "and leaves no partial file");
+        write_whole(&p, true, "new").expect("whole");
+        assert_eq!(std::fs::read(&p).expect("read"), b"new");
+        let e = write_whole(&p, false, "newer").expect_err("exists");
+        assert!(e.to_string().contains("exists; pass --overwrite"), "{e}");
+        assert_eq!(std::fs::read_dir(&d).expect("ls").count(), 1);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_second_writer_of_one_path_is_refused_while_the_first_runs() {
+        let d = dir("two");
+        let p = d.join("robot.ron");
+        let first = WholeFile::create(&p, true).expect("first");
+        let e = WholeFile::create(&p, true).expect_err("second");
+        assert!(e.to_string().contains("is being written by another process"), "{e}");
+        first.finish().expect("finish");
+        WholeFile::create(&p, true).expect("free again").finish().expect("finish");
+        let s = d.join("s.session");
+        let held = lock_session_file(&s).expect("session");
+        let e = lock_session_file(&s).expect_err("second session writer");
+        assert!(e.to_string().contains("is being written by another process"), "{e}");
+        drop(held);
+        lock_session_file(&s).expect("free again");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}

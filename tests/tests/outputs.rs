@@ -1,0 +1,100 @@
+//! Outputs never collide and never half-exist (issue 10, item 2): an output onto an input, two
+//! outputs on one path and a second writer of a path being written are refused, and what was
+//! there is untouched.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+use tonus_tests::{json, stderr, temp_dir, tonus, tonus_bin};
+
+fn simulate_fast(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["simulate", "--stage", "active", "--patient", "healthy", "--duration", "1", "--fast"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--out", out.to_str().expect("utf-8")]);
+    tonus(&args)
+}
+
+fn samples_in(session: &Path) -> u64 {
+    let o = tonus(&["report", session.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    json(&o)["samples"].as_u64().expect("samples")
+}
+
+#[test]
+fn an_export_onto_its_input_is_refused_and_the_session_kept() {
+    let dir = temp_dir("out-onto-input");
+    let s = dir.join("s.session");
+    assert!(simulate_fast(&s, &[]).status.success());
+    let before = std::fs::read(&s).expect("read");
+    for opt in ["--csv", "--c3d"] {
+        let same = dir.join(".").join("s.session");
+        let o = tonus(&["export", s.to_str().expect("p"), opt, same.to_str().expect("p"), "--overwrite"]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(&format!("{opt} ")) && stderr(&o).contains("is the input FILE"), "{}", stderr(&o));
+    }
+    let o = tonus(&["rerun", s.to_str().expect("p"), "--out", s.to_str().expect("p"), "--overwrite"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--out ") && stderr(&o).contains("is the input FILE"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&s).expect("read"), before, "the session is untouched");
+}
+
+#[test]
+fn two_outputs_on_one_path_are_refused_before_either_is_written() {
+    let dir = temp_dir("out-two-on-one");
+    let s = dir.join("s.session");
+    assert!(simulate_fast(&s, &[]).status.success());
+    let x = dir.join("x.out");
+    let o =
+        tonus(&["export", s.to_str().expect("p"), "--csv", x.to_str().expect("p"), "--c3d", x.to_str().expect("p")]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--csv and --c3d name one file"), "{}", stderr(&o));
+    assert!(!x.exists());
+    // Apart, both are written whole, and nothing is left beside them.
+    let (csv, c3d) = (dir.join("x.csv"), dir.join("x.c3d"));
+    let o = tonus(&[
+        "export",
+        s.to_str().expect("p"),
+        "--csv",
+        csv.to_str().expect("p"),
+        "--c3d",
+        c3d.to_str().expect("p"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv_text = std::fs::read_to_string(&csv).expect("csv");
+    assert_eq!(csv_text.lines().count(), 1 + 1000, "a header and a row a tick");
+    assert!(c3d.metadata().expect("c3d").len() > 512);
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .expect("ls")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(!names.iter().any(|n| n.ends_with(".partial")), "{names:?}");
+}
+
+#[test]
+fn a_second_writer_of_a_session_being_written_is_refused_and_the_first_is_undisturbed() {
+    let dir = temp_dir("out-two-writers");
+    let s = dir.join("s.session");
+    // The first writer: 3 s in real time.
+    let mut first = Command::new(tonus_bin())
+        .args(["simulate", "--stage", "active", "--patient", "healthy", "--duration", "3", "--out"])
+        .arg(&s)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let give_up = Instant::now() + Duration::from_secs(20);
+    while !s.exists() {
+        assert!(Instant::now() < give_up, "the first writer never created its file");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let o = simulate_fast(&s, &["--overwrite"]);
+    let status = first.wait().expect("wait");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is being written by another process"), "{}", stderr(&o));
+    assert!(status.success(), "the first writer failed");
+    assert_eq!(samples_in(&s), 3000, "the first writer's session is whole");
+    // Once the first has ended, the path is free.
+    assert!(simulate_fast(&s, &["--overwrite"]).status.success());
+    assert_eq!(samples_in(&s), 1000);
+}
