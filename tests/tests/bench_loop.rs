@@ -23,4 +23,7 @@ fn bench_loop_reports_both_loops_in_both_phases() {
     let o = tonus(&["bench", "loop", "--rounds", "0"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--rounds"), "{}", stderr(&o));
+    let o = tonus(&["bench", "gui", "--frames", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--frames"), "{}", stderr(&o));
 }

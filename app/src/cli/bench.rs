@@ -123,8 +123,8 @@ pub struct GuiBenchArgs {
     /// Seconds of the live simulated session.
     #[arg(long, default_value_t = 10.0, value_parser = super::positive)]
     pub live_secs: f64,
-    /// Frames drawn with the recorded minute on screen.
-    #[arg(long, default_value_t = 300)]
+    /// Frames drawn with the recorded minute on screen (at least 1).
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..))]
     pub frames: u32,
     /// Print the result as JSON.
     #[arg(long)]

@@ -115,7 +115,8 @@ pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
     } else {
         print_table(a, &results, &holds);
     }
-    Ok(ExitCode::SUCCESS)
+    // A finding that does not hold on every seed is a failed experiment (exit 1).
+    Ok(if holds.iter().all(|&h| h == a.seeds) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
 
 /// The results as a Markdown table, mean ± s.d. over the seeds per cell, then the findings.

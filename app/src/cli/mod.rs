@@ -196,12 +196,28 @@ fn check_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
 fn parse_device(device: &str) -> anyhow::Result<Option<std::net::SocketAddr>> {
     match device {
         "sim" => Ok(None),
-        d => match d.strip_prefix("udp://").map(str::parse::<std::net::SocketAddr>) {
-            Some(Ok(addr)) => Ok(Some(addr)),
-            Some(Err(e)) => anyhow::bail!("--device {d}: not a HOST:PORT address ({e})"),
+        d => match d.strip_prefix("udp://") {
+            Some(host_port) => resolve(host_port).map(Some).map_err(|e| anyhow::anyhow!("--device {d}: {e}")),
             None => anyhow::bail!("--device {d}: expected `sim` or `udp://HOST:PORT`"),
         },
     }
+}
+
+/// `HOST:PORT` as one address: an IP address, or a name (`localhost`) looked up, its first
+/// address taken (IPv4 before IPv6, as the emulator's usual `127.0.0.1` listens there).
+fn resolve(host_port: &str) -> Result<std::net::SocketAddr, String> {
+    use std::net::ToSocketAddrs;
+    if let Ok(addr) = host_port.parse() {
+        return Ok(addr);
+    }
+    let addrs: Vec<std::net::SocketAddr> =
+        host_port.to_socket_addrs().map_err(|e| format!("not a HOST:PORT address ({e})"))?.collect();
+    addrs
+        .iter()
+        .find(|a| a.is_ipv4())
+        .or_else(|| addrs.first())
+        .copied()
+        .ok_or_else(|| format!("{host_port} names no address"))
 }
 
 /// Parses a comma-separated list of exactly `N` numbers (`6,1.3,6`).
@@ -250,5 +266,16 @@ mod tests {
         assert!(parse_list::<2>("1,x").is_err());
         assert!(parse_list::<1>("inf").is_err());
         assert!(positive("0").is_err() && positive("-1").is_err() && positive("2").is_ok());
+    }
+
+    #[test]
+    fn a_device_address_may_be_a_name() {
+        let local = std::net::SocketAddr::from(([127, 0, 0, 1], 9870));
+        assert_eq!(parse_device("udp://127.0.0.1:9870").expect("ip"), Some(local));
+        assert_eq!(parse_device("udp://localhost:9870").expect("localhost"), Some(local));
+        assert_eq!(parse_device("sim").expect("sim"), None);
+        let e = parse_device("udp://localhost").expect_err("no port").to_string();
+        assert!(e.starts_with("--device udp://localhost: not a HOST:PORT address"), "{e}");
+        assert!(parse_device("tcp://localhost:1").expect_err("scheme").to_string().contains("expected `sim`"));
     }
 }

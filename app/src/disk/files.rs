@@ -12,7 +12,12 @@ use std::path::Path;
 /// # Errors
 /// When the file cannot be read or is not UTF-8.
 pub fn read_text(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    // A byte-order mark (some Windows editors write one) is not part of the document.
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_owned(),
+        None => text,
+    })
 }
 
 /// The robot config from `path`, or the shipped simulator config.
@@ -108,4 +113,19 @@ pub fn load_session(path: &Path) -> Result<Session> {
         eprintln!("tonus: warning: {}: {w}", path.display());
     }
     Ok(r.session)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_byte_order_mark_is_not_part_of_the_document() {
+        let p = std::env::temp_dir().join(format!("tonus-bom-{}.ron", std::process::id()));
+        let shipped = control_core::config::SIMULATOR_ROBOT_RON;
+        std::fs::write(&p, format!("\u{feff}{shipped}")).expect("write");
+        assert_eq!(read_text(&p).expect("read"), shipped);
+        assert_eq!(robot_config(Some(&p)).expect("a robot config with a BOM reads"), RobotConfig::simulator_default());
+        let _ = std::fs::remove_file(&p);
+    }
 }
