@@ -74,9 +74,9 @@ fn two_outputs_on_one_path_are_refused_before_either_is_written() {
 fn a_second_writer_of_a_session_being_written_is_refused_and_the_first_is_undisturbed() {
     let dir = temp_dir("out-two-writers");
     let s = dir.join("s.session");
-    // The first writer: 3 s in real time.
+    // The first writer: 8 s in real time (room for a loaded machine to start the second).
     let mut first = Command::new(tonus_bin())
-        .args(["simulate", "--stage", "active", "--patient", "healthy", "--duration", "3", "--out"])
+        .args(["simulate", "--stage", "active", "--patient", "healthy", "--duration", "8", "--out"])
         .arg(&s)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -93,7 +93,7 @@ fn a_second_writer_of_a_session_being_written_is_refused_and_the_first_is_undist
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("is being written by another process"), "{}", stderr(&o));
     assert!(status.success(), "the first writer failed");
-    assert_eq!(samples_in(&s), 3000, "the first writer's session is whole");
+    assert_eq!(samples_in(&s), 8000, "the first writer's session is whole");
     // Once the first has ended, the path is free.
     assert!(simulate_fast(&s, &["--overwrite"]).status.success());
     assert_eq!(samples_in(&s), 1000);
