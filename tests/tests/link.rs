@@ -29,7 +29,8 @@ fn a_session_over_the_link_with_garbage_dropped_and_the_watchdog_after() {
         out.to_str().expect("p"),
         "--json",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    // A trip ends the run with exit 3 and says why on stdout (the JSON): show both.
+    assert!(o.status.success(), "exit {:?}: {} {}", o.status.code(), stderr(&o), String::from_utf8_lossy(&o.stdout));
     let v = json(&o);
     assert_eq!(v["trips"], serde_json::json!([]), "{v}");
     assert!(v["loop"]["ticks"].as_u64().expect("ticks") > 700);

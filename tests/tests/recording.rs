@@ -75,6 +75,47 @@ fn a_cut_file_is_recovered_with_a_warning() {
     assert_eq!(json(&o)["samples"], 3000);
 }
 
+/// Where the chunks of a session file start: an MCAP chunk record (opcode 6) whose header
+/// names our compression, `zstd`.
+fn chunk_starts(bytes: &[u8]) -> Vec<usize> {
+    (8..bytes.len().saturating_sub(45))
+        .filter(|&p| bytes[p] == 6 && bytes[p + 37..p + 41] == 4_u32.to_le_bytes() && &bytes[p + 41..p + 45] == b"zstd")
+        .collect()
+}
+
+#[test]
+fn a_bit_flip_in_the_middle_chunk_keeps_the_chunks_after_it_and_reports_the_gap() {
+    let dir = temp_dir("flip-middle");
+    let full = dir.join("full.session");
+    simulate(&full, "3", "3");
+    let mut bytes = std::fs::read(&full).expect("read");
+    let chunks = chunk_starts(&bytes);
+    assert!(chunks.len() > 20, "{} chunks", chunks.len());
+    let (start, end) = (chunks[chunks.len() / 2], chunks[chunks.len() / 2 + 1]);
+    bytes[start + 45 + (end - start - 45) / 2] ^= 0x10;
+    let flipped = dir.join("flipped.session");
+    std::fs::write(&flipped, &bytes).expect("write");
+    let o = tonus(&["report", flipped.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("a damaged part skipped, the chunks after kept"), "{}", stderr(&o));
+    let v = json(&o);
+    // One chunk is lost, a block of 100 samples, no more; the gap is the time it held.
+    assert_eq!(v["samples"], 2900, "{v}");
+    let gaps = v["gaps"].as_array().expect("gaps");
+    assert_eq!(gaps.len(), 1, "{v}");
+    let (from, to) = (gaps[0]["from_secs"].as_f64().expect("from"), gaps[0]["to_secs"].as_f64().expect("to"));
+    assert!(from > 0.5 && to < 2.5 && (to - from - 0.101).abs() < 0.002, "{v}");
+    // The samples after the damage are there: the last one is the session's last.
+    let o = tonus(&["export", flipped.to_str().expect("utf-8"), "--csv", dir.join("f.csv").to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.join("f.csv")).expect("csv");
+    let last_t: f64 = csv.lines().last().and_then(|l| l.split(',').next()).and_then(|t| t.parse().ok()).expect("t");
+    assert!((last_t - 2.999).abs() < 1e-6, "{last_t}");
+    // A whole file reports no gaps.
+    let o = tonus(&["report", full.to_str().expect("utf-8"), "--json"]);
+    assert_eq!(json(&o)["gaps"], serde_json::json!([]));
+}
+
 #[test]
 fn garbage_and_empty_files_are_refused_by_name() {
     let dir = temp_dir("garbage");

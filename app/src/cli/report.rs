@@ -36,6 +36,15 @@ struct ReportJson<'a> {
     samples: usize,
     segments: Vec<SegmentJson>,
     trips: &'a [TripJson],
+    /// Time ranges lost to damage in the file (empty when it read whole).
+    gaps: Vec<GapJson>,
+}
+
+/// `report --json`: a time range lost to damage, s.
+#[derive(Debug, Serialize)]
+struct GapJson {
+    from_secs: f64,
+    to_secs: f64,
 }
 
 /// `report --json`: one stage segment's metrics (SPEC §3.6).
@@ -76,7 +85,8 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
     if a.file.is_dir() {
         return super::progress_report::run(&a.file, a.json);
     }
-    let session = files::load_session(&a.file)?;
+    let recovered = files::load_recovered(&a.file)?;
+    let session = recovered.session;
     let h = &session.header;
     let segments = segment_metrics(&session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);
     // The trips as the session recorded them (their cause and sentence are text in the file).
@@ -103,6 +113,7 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
             samples: session.samples.len(),
             segments: segments.iter().map(SegmentJson::of).collect(),
             trips: &trips,
+            gaps: recovered.gaps.iter().map(|&(from_secs, to_secs)| GapJson { from_secs, to_secs }).collect(),
         });
     } else {
         print_table(&a.file, &session, &segments, &trips);

@@ -107,12 +107,20 @@ impl SessionFile {
 /// # Errors
 /// When the file cannot be read or is not a readable Tonus session (the error names the file).
 pub fn load_session(path: &Path) -> Result<Session> {
+    Ok(load_recovered(path)?.session)
+}
+
+/// [`load_session`] with what the reading had to leave out (the warning is printed too).
+///
+/// # Errors
+/// As [`load_session`].
+pub fn load_recovered(path: &Path) -> Result<crate::disk::recording::Recovered> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     let r = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
     if let Some(w) = &r.warning {
         eprintln!("tonus: warning: {}: {w}", path.display());
     }
-    Ok(r.session)
+    Ok(r)
 }
 
 #[cfg(test)]

@@ -1,5 +1,8 @@
-//! The recovery scan: a file read record by record from its start, every guard on, kept up to
-//! its first damaged record — for a cut file, or one whose checksums or index cannot be trusted.
+//! The recovery scan: a file read record by record from its start, every guard on — for a cut
+//! file, or one whose checksums or index cannot be trusted. MCAP chunks stand alone, so past a
+//! damaged record the scan looks for the next chunk that is whole (its header plausible, its
+//! CRC holding) and goes on from there: every intact chunk is kept, before and after the
+//! damage, and the time ranges lost are reported as gaps.
 
 use super::codec::decode_block;
 use super::{EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLES_TOPIC, SUMMARY, manifest, summary_of};
@@ -14,13 +17,13 @@ const MANIFEST_CUT_BYTES: usize = 64 * 1024;
 /// The largest uncompressed chunk believed: ours hold 100 ticks (about 10 kB) or a few events.
 const MAX_CHUNK_BYTES: u64 = 64 << 20;
 
-/// How much of `bytes` the MCAP reader may be given: up to the first record that runs past the
+/// How much of `bytes`, from the record boundary `from`, the MCAP reader may be given: up to the first record that runs past the
 /// end of the file (a cut: the reader then ends cleanly before it), or the first chunk claiming
 /// an absurd uncompressed size (a damaged header: the reader would try to allocate it and abort
 /// the process), with the reason for the latter.
-fn sane_prefix(bytes: &[u8]) -> (usize, Option<String>) {
+fn sane_prefix(bytes: &[u8], from: usize) -> (usize, Option<String>) {
     let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
-    let mut at = mcap::MAGIC.len();
+    let mut at = from;
     while at < bytes.len() {
         if &bytes[at..] == mcap::MAGIC {
             break; // the closing magic after the footer
@@ -42,6 +45,23 @@ fn sane_prefix(bytes: &[u8]) -> (usize, Option<String>) {
     (bytes.len(), None)
 }
 
+/// Where the next chunk at or after `from` seems to start: a chunk opcode, a record length that
+/// ends within the file, and the compression our writer uses (`zstd`) where a chunk header
+/// names it. The reader's CRC check then tells a real chunk from bytes that only look like one.
+fn next_chunk(bytes: &[u8], from: usize) -> Option<usize> {
+    let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
+    let u32_at = |at: usize| bytes.get(at..at + 4).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
+    (from..bytes.len().saturating_sub(45)).find(|&p| {
+        bytes[p] == mcap::records::op::CHUNK
+            && u32_at(p + 37) == Some(4)
+            && &bytes[p + 41..p + 45] == b"zstd"
+            && u64_at(p + 1)
+                .and_then(|l| usize::try_from(l).ok())
+                .and_then(|l| (p + 9).checked_add(l))
+                .is_some_and(|e| e <= bytes.len())
+    })
+}
+
 /// The records of `buf`, chunks flattened, read with every guard the mcap reader has: no end
 /// magic needed (a cut file), each chunk's CRC checked before its records are parsed (a bit
 /// flip that still decompresses yields no garbage records), and no record or chunk longer than
@@ -49,16 +69,20 @@ fn sane_prefix(bytes: &[u8]) -> (usize, Option<String>) {
 struct GuardedRecords<'a> {
     buf: &'a [u8],
     reader: mcap::sans_io::LinearReader,
+    /// Bytes handed to the reader so far: after a record, where it ends.
+    fed: usize,
 }
 
 impl<'a> GuardedRecords<'a> {
-    fn new(buf: &'a [u8]) -> Self {
+    /// From the start of a file (`at_file_start`, its magic first) or from a record boundary.
+    fn new(buf: &'a [u8], at_file_start: bool) -> Self {
         let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_skip_start_magic(!at_file_start)
             .with_skip_end_magic(true)
             .with_validate_chunk_crcs(true)
             .with_prevalidate_chunk_crcs(true)
             .with_record_length_limit(usize::try_from(MAX_CHUNK_BYTES).unwrap_or(usize::MAX));
-        Self { buf, reader: mcap::sans_io::LinearReader::new_with_options(options) }
+        Self { buf, reader: mcap::sans_io::LinearReader::new_with_options(options), fed: 0 }
     }
 }
 
@@ -73,6 +97,7 @@ impl<'a> Iterator for GuardedRecords<'a> {
                     self.reader.insert(len).copy_from_slice(&self.buf[..len]);
                     self.reader.notify_read(len);
                     self.buf = &self.buf[len..];
+                    self.fed += len;
                 }
                 Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
                     return Some(mcap::parse_record(opcode, data).map(mcap::records::Record::into_owned));
@@ -84,14 +109,39 @@ impl<'a> Iterator for GuardedRecords<'a> {
     }
 }
 
-/// The linear scan, record by record, stopping at the first damaged one.
+/// The linear scan, record by record; past a damaged record, on from the next whole chunk.
 pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
-    let (sane, damaged) = sane_prefix(whole);
-    let bytes = &whole[..sane];
     // About 32 bytes a tick on disk: room for that many samples up front, no regrowth.
-    let mut scan = Scan { samples: Vec::with_capacity(bytes.len() / 24), ..Scan::default() };
-    let mut stop: Option<String> = None;
-    for r in GuardedRecords::new(bytes) {
+    let mut scan = Scan { samples: Vec::with_capacity(whole.len() / 24), ..Scan::default() };
+    let mut from = 0;
+    let stop = loop {
+        let Some(damage) = read_segment(whole, from, &mut scan)? else { break None };
+        match next_chunk(whole, damage.resume_from) {
+            Some(at) => {
+                scan.gap_from_here(damage.why);
+                from = at;
+            }
+            None => break Some(damage.why),
+        }
+    };
+    scan.finish(stop, whole.len())
+}
+
+/// Where a segment of the scan met damage: why, and where to look for the next chunk.
+struct Damage {
+    why: String,
+    resume_from: usize,
+}
+
+/// Scans `whole` from `from` (0: the file's start, else a chunk's) until the end or the first
+/// damage.
+fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Damage>, RecordingError> {
+    let (sane, damaged) = sane_prefix(whole, if from == 0 { mcap::MAGIC.len() } else { from });
+    let bytes = &whole[..sane];
+    let mut records = GuardedRecords::new(&bytes[from..], from == 0);
+    // The end of the last record read whole: the failing record starts there.
+    let mut last_good = from;
+    while let Some(r) = records.next() {
         let record = match r {
             Ok(r) => r,
             // Short of the first kilobytes the manifest (the first record, a few kB of RON) may
@@ -100,21 +150,23 @@ pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
                 return Err(RecordingError::CutBeforeManifest(e.to_string()));
             }
             Err(e) if scan.header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
-            Err(e) => {
-                stop = Some(e.to_string());
-                break;
-            }
+            Err(e) => return Ok(Some(Damage { why: e.to_string(), resume_from: last_good + 1 })),
         };
         if let Some(why) = scan.take(record, bytes)? {
-            stop = Some(why);
-            break;
+            return Ok(Some(Damage { why, resume_from: from + records.fed }));
         }
+        last_good = from + records.fed;
     }
-    // A damaged chunk header ended the scan early: that is why it stopped.
-    if damaged.is_some() {
-        stop = damaged;
+    // A damaged chunk header ended the segment early; so did a record running past the end —
+    // a cut, or, when a whole chunk follows, a damaged record length.
+    if let Some(why) = damaged {
+        return Ok(Some(Damage { why, resume_from: sane + 1 }));
     }
-    scan.finish(stop, whole.len())
+    if sane < whole.len() && !scan.closed && next_chunk(whole, sane + 1).is_some() {
+        let why = format!("the record at byte {sane} claims a length past the end of the file (a damaged header)");
+        return Ok(Some(Damage { why, resume_from: sane + 1 }));
+    }
+    Ok(None)
 }
 
 /// What the linear scan has read so far.
@@ -131,9 +183,23 @@ struct Scan {
     closed: bool,
     /// The data end record was read.
     data_end: bool,
+    /// Time ranges lost to damage, s: from the last sample before to the first after.
+    gaps: Vec<(f64, f64)>,
+    /// A gap begun at this sample time (0 before any), waiting for the next sample.
+    open_gap: Option<f64>,
+    /// What the first damage skipped was.
+    first_damage: Option<String>,
 }
 
 impl Scan {
+    /// The scan skips damage here: a gap begins after the last sample read.
+    fn gap_from_here(&mut self, why: String) {
+        self.first_damage.get_or_insert(why);
+        if self.open_gap.is_none() {
+            self.open_gap = Some(self.samples.last().map_or(0.0, |s| s.t_secs));
+        }
+    }
+
     /// Takes one record of `bytes` (the part of the file scanned); `Some(why)` when it is
     /// damaged and the scan stops there.
     fn take(&mut self, record: mcap::records::Record<'_>, bytes: &[u8]) -> Result<Option<String>, RecordingError> {
@@ -162,7 +228,12 @@ impl Scan {
         }
         match self.topics.get(&channel_id).map(String::as_str) {
             Some(SAMPLES_TOPIC) => match decode_block(data) {
-                Ok(mut block) => self.samples.append(&mut block),
+                Ok(mut block) => {
+                    if let (Some(from), Some(first)) = (self.open_gap.take(), block.first()) {
+                        self.gaps.push((from, first.t_secs));
+                    }
+                    self.samples.append(&mut block);
+                }
                 Err(e) => return Ok(Some(format!("damaged sample block: {e}"))),
             },
             Some(EVENTS_TOPIC) => match serde_json::from_slice::<Event>(data) {
@@ -186,6 +257,11 @@ impl Scan {
         })?;
         let span = self.samples.last().map_or(0.0, |s| s.t_secs);
         let n = self.samples.len();
+        let mut gaps = self.gaps;
+        if let Some(from) = self.open_gap {
+            // Nothing recorded came after the last damage: lost to the end of the session.
+            gaps.push((from, header.duration_secs.max(from)));
+        }
         let warning = match (stop, self.closed, self.data_end) {
             (Some(why), _, false) => {
                 Some(format!("kept {n} samples ({span:.2} s); the rest is damaged or cut off: {why}"))
@@ -198,7 +274,20 @@ impl Scan {
             }
             (None, true, _) => None,
         };
+        let warning =
+            if gaps.is_empty() {
+                warning
+            } else {
+                let parts = gaps.iter().map(|(a, b)| format!("{a:.3}–{b:.3} s")).collect::<Vec<_>>().join(", ");
+                let what = if gaps.len() == 1 { "a damaged part" } else { "damaged parts" };
+                let why = self.first_damage.unwrap_or_default();
+                let skipped = format!("{what} skipped, the chunks after kept; lost: {parts} ({why})");
+                Some(warning.map_or_else(
+                    || format!("kept {n} samples ({span:.2} s); {skipped}"),
+                    |w| format!("{w}; {skipped}"),
+                ))
+            };
         let session = Session { header, samples: self.samples, events: self.events };
-        Ok(Recovered { session, warning, dropped_samples: self.dropped, metrics: self.metrics })
+        Ok(Recovered { session, warning, dropped_samples: self.dropped, metrics: self.metrics, gaps })
     }
 }

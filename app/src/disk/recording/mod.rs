@@ -94,6 +94,9 @@ pub struct Recovered {
     pub dropped_samples: Option<u64>,
     /// The metrics summary written at the close (absent in a file not closed).
     pub metrics: Option<Vec<SegmentMetrics>>,
+    /// Time ranges lost to damage inside the file, s (from the last sample before the damage
+    /// to the first after it; to the session's end when nothing came after).
+    pub gaps: Vec<(f64, f64)>,
 }
 
 /// The `samples`-independent parts of the `tonus.summary` record.
@@ -259,15 +262,18 @@ mod tests {
         let mut bytes = cached().to_vec();
         bytes[start + 9 + 16 + 7] = 0x7a;
         let r = read(&bytes).expect("readable");
-        assert_eq!(r.session.samples.len(), 100 * before);
+        // The chunk is skipped; every one before and after it is kept.
+        assert_eq!(r.session.samples.len(), 1000 - 100, "{:?}", r.warning);
+        assert_eq!(r.gaps.len(), 1, "{:?}", r.gaps);
         let warning = r.warning.expect("a warning");
         assert!(warning.contains("uncompressed") && warning.contains("damaged"), "{warning}");
-        // A record length flipped past the end of the file: the records before it are kept.
+        // A record length flipped past the end of the file: the chunks after it are found again.
         let mut bytes = cached().to_vec();
         bytes[start + 1 + 7] = 0x40;
         let r = read(&bytes).expect("readable");
-        assert_eq!(r.session.samples.len(), 100 * before);
+        assert_eq!(r.session.samples.len(), 1000 - 100, "{:?}", r.warning);
         assert!(r.warning.is_some());
+        let _ = before;
     }
 
     #[test]
@@ -286,16 +292,24 @@ mod tests {
     }
 
     #[test]
-    fn a_damaged_chunk_of_a_whole_file_keeps_the_chunks_before_it() {
-        // Flip one byte in the middle of the fifth chunk.
+    fn a_damaged_chunk_of_a_whole_file_keeps_every_chunk_before_and_after_it() {
+        // Flip one byte in the middle of the fifth chunk: its block of 100 samples is lost, the
+        // blocks before and after it are kept, and the gap is the time between them.
         let (start, length, blocks_before) = fifth_chunk();
         let mut bytes = cached().to_vec();
         bytes[start + length / 2] ^= 0x01;
         assert!(blocks_before >= 3, "{blocks_before}");
         let r = read(&bytes).expect("readable");
-        assert_eq!(r.session.samples.len(), 100 * blocks_before);
+        let all: Vec<Sample> = (0..1000).map(sample).collect();
+        let lost = 100 * blocks_before..100 * (blocks_before + 1);
+        let expected: Vec<u64> =
+            all.iter().enumerate().filter(|(i, _)| !lost.contains(i)).map(|(_, s)| s.t_secs.to_bits()).collect();
+        let got: Vec<u64> = r.session.samples.iter().map(|s| s.t_secs.to_bits()).collect();
+        assert_eq!(got, expected);
+        assert_eq!(r.gaps, vec![(all[lost.start - 1].t_secs, all[lost.end].t_secs)]);
         let warning = r.warning.expect("a warning");
-        assert!(warning.contains(&format!("kept {} samples", 100 * blocks_before)), "{warning}");
+        assert!(warning.contains("a damaged part skipped, the chunks after kept"), "{warning}");
+        assert_eq!(r.session.events.len(), 1, "the event after the damage is kept too");
         // And an index that changed is not trusted either: all samples, from the linear scan.
         let mut bytes = cached().to_vec();
         // Two bytes before the footer: the summary section's last record.

@@ -9,7 +9,8 @@ use std::fs::File;
 use std::path::Path;
 
 /// Reads a session: through its index (the summary section) when the file is whole; a
-/// truncated or partly damaged file is scanned instead and recovered up to its last good chunk.
+/// truncated or partly damaged file is scanned instead: every chunk that is whole is kept,
+/// before and after the damage, and the time ranges lost are in [`Recovered::gaps`].
 ///
 /// # Errors
 /// [`RecordingError`] for an empty, foreign, wrong-version or manifest-less file.
@@ -141,5 +142,6 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingE
         warning: None,
         dropped_samples: dropped,
         metrics,
+        gaps: Vec::new(),
     }))
 }
