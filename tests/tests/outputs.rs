@@ -49,6 +49,10 @@ fn two_outputs_on_one_path_are_refused_before_either_is_written() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--csv and --c3d name one file"), "{}", stderr(&o));
     assert!(!x.exists());
+    // An output that is a folder is named by the option that gave it.
+    let o = tonus(&["export", s.to_str().expect("p"), "--c3d", dir.to_str().expect("p")]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains(&format!("--c3d {} is a folder", dir.display())), "{}", stderr(&o));
     // Apart, both are written whole, and nothing is left beside them.
     let (csv, c3d) = (dir.join("x.csv"), dir.join("x.c3d"));
     let o = tonus(&[

@@ -50,8 +50,8 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
         .filter_map(|(n, p)| Some((n, p?)))
         .collect();
     crate::disk::output::check_paths(&[("FILE", &a.file)], &outputs)?;
-    for (_, out) in &outputs {
-        super::check_out(out, a.overwrite)?;
+    for (option, out) in &outputs {
+        super::check_out(option, out, a.overwrite)?;
     }
     let session = files::load_session(&a.file)?;
     // Each output appears whole, at the end of its writing, or not at all.

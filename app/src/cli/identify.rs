@@ -65,7 +65,7 @@ pub struct IdentifyArgs {
 pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     let stop = super::interrupt_flag()?;
     let peer = super::parse_device(&a.device)?;
-    super::check_out(&a.out, a.overwrite)?;
+    super::check_out("--out", &a.out, a.overwrite)?;
     let (base_text, base_name) = match &a.robot {
         Some(p) => (files::read_text(p)?, p.display().to_string()),
         None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),

@@ -175,13 +175,14 @@ fn interrupt_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBo
     Ok(flag)
 }
 
-/// Refuses an `--out` that is a folder, or an existing file without `--overwrite`.
+/// Refuses an output (given by `option`, e.g. `--csv`) that is a folder, or an existing file
+/// without `--overwrite`.
 ///
 /// # Errors
 /// Naming the path and what to do.
-fn check_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
+fn check_out(option: &str, out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
     if out.is_dir() {
-        anyhow::bail!("--out {} is a folder; give a file name", out.display());
+        anyhow::bail!("{option} {} is a folder; give a file name", out.display());
     }
     if out.exists() && !overwrite {
         anyhow::bail!("{} exists; pass --overwrite to replace it", out.display());

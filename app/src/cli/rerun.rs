@@ -54,7 +54,7 @@ struct RerunJson {
 /// A file that is not a simulated session, or an output that cannot be written.
 pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     crate::disk::output::check_paths(&[("FILE", &a.file)], &[("--out", &a.out)])?;
-    super::check_out(&a.out, a.overwrite)?;
+    super::check_out("--out", &a.out, a.overwrite)?;
     let old = files::load_session(&a.file)?;
     let (setup, switches) = replan(&old, a)?;
     let mut runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;

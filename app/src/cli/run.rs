@@ -88,7 +88,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             .filter_map(|(n, p)| Some((n, p?)))
             .collect();
     crate::disk::output::check_paths(&inputs, &[("--out", &a.out)])?;
-    super::check_out(&a.out, a.overwrite)?;
+    super::check_out("--out", &a.out, a.overwrite)?;
     let mut robot = files::robot_config(a.robot.as_deref())?;
     if let Some(ms) = a.watchdog_ms {
         robot.timing.link_timeout_secs = ms / 1000.0;

@@ -277,7 +277,7 @@ fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
     .filter_map(|(n, p)| Some((n, p?)))
     .collect();
     crate::disk::output::check_paths(&inputs, &[("--out", &a.out)])?;
-    super::check_out(&a.out, a.overwrite)?;
+    super::check_out("--out", &a.out, a.overwrite)?;
     let setup = SessionSetup {
         robot,
         protocol,
