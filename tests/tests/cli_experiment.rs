@@ -12,6 +12,14 @@ fn a_finding_that_fails_makes_the_experiment_exit_1_and_still_reports() {
     let findings = v["findings"].as_array().expect("findings");
     assert_eq!(findings.len(), 4);
     assert!(findings.iter().any(|f| f["holds"] == serde_json::json!(false)), "{v}");
+    // Stages by their command-line names, in the runs and in their metrics.
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 18, "{v}");
+    for r in runs {
+        for stage in [&r["stage"], &r["metrics"]["stage"]] {
+            assert!(["passive", "active-assistive", "active"].contains(&stage.as_str().expect("stage")), "{r}");
+        }
+    }
     // Long enough, every finding holds: exit 0.
     let o = tonus(&["experiment", "seed000", "--seeds", "1", "--duration", "3"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));

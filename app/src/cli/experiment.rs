@@ -60,7 +60,29 @@ struct ExperimentJson<'a> {
     not_worse_ratio: f64,
     findings: Vec<FindingJson>,
     /// Every run of every seed, with its metrics.
-    runs: Vec<&'a GridRun>,
+    runs: Vec<RunJson<'a>>,
+}
+
+/// `experiment --json`: one run of the grid; the stage by its command-line name.
+#[derive(Debug, Serialize)]
+struct RunJson<'a> {
+    patient: &'a str,
+    stage: &'static str,
+    mech_stiffness_n_per_m: f64,
+    seed: u64,
+    metrics: super::report::SegmentJson,
+}
+
+impl<'a> RunJson<'a> {
+    fn of(r: &'a GridRun) -> Self {
+        Self {
+            patient: &r.patient,
+            stage: r.stage.name(),
+            mech_stiffness_n_per_m: r.mech_stiffness_n_per_m,
+            seed: r.seed,
+            metrics: super::report::SegmentJson::of(&r.metrics),
+        }
+    }
 }
 
 /// `experiment --json`: one finding of the seed and how many seeds it holds for.
@@ -110,7 +132,7 @@ pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
                     holds: *h == a.seeds,
                 })
                 .collect(),
-            runs: results.iter().flat_map(|r| r.runs.iter()).collect(),
+            runs: results.iter().flat_map(|r| r.runs.iter()).map(RunJson::of).collect(),
         });
     } else {
         print_table(a, &results, &holds);

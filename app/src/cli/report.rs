@@ -49,7 +49,7 @@ struct GapJson {
 
 /// `report --json`: one stage segment's metrics (SPEC §3.6).
 #[derive(Debug, Serialize)]
-struct SegmentJson {
+pub(super) struct SegmentJson {
     stage: &'static str,
     start_secs: f64,
     duration_secs: f64,
@@ -62,7 +62,7 @@ struct SegmentJson {
 }
 
 impl SegmentJson {
-    fn of(m: &SegmentMetrics) -> Self {
+    pub(super) fn of(m: &SegmentMetrics) -> Self {
         Self {
             stage: m.stage.name(),
             start_secs: m.start_secs,
