@@ -126,13 +126,7 @@ impl Drop for WholeFile {
 /// holds the lock, i.e. is writing `path`.
 fn lock_new(partial: &Path, path: &Path) -> Result<File> {
     for _ in 0..3 {
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(partial)
-            .with_context(|| format!("cannot create {}", partial.display()))?;
+        let file = open_for_writing(partial)?;
         locked(&file, path)?;
         // The name may have been renamed to the output by the writer that held the lock before
         // us: then this lock is on that output, not on a partial file. Open the name afresh.
@@ -142,6 +136,17 @@ fn lock_new(partial: &Path, path: &Path) -> Result<File> {
         }
     }
     bail!("{} is being written by another process; try again when it ends", path.display())
+}
+
+/// Opens `path` to write, creating it, without emptying it: it is emptied once its lock is ours
+/// (emptying first would cut the file of a writer that holds the lock).
+fn open_for_writing(path: &Path) -> Result<File> {
+    OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .with_context(|| format!("cannot create {}", path.display()))
 }
 
 /// Takes `file`'s lock, or says who has it.
@@ -174,12 +179,7 @@ pub fn lock_session_file(path: &Path) -> Result<File> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
     }
-    let file = OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(path)
-        .with_context(|| format!("cannot create {}", path.display()))?;
+    let file = open_for_writing(path)?;
     locked(&file, path)?;
     file.set_len(0).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(file)
