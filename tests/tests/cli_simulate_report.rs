@@ -125,6 +125,31 @@ fn a_start_time_that_is_not_whole_seconds_is_refused_before_any_file() {
 }
 
 #[test]
+fn a_pseudonym_with_a_control_character_is_refused() {
+    let dir = temp_dir("pseudonym-control");
+    let out = dir.join("s.session");
+    for bad in ["P-1\nforged: line", "P-\u{1b}[31mred"] {
+        let o = tonus(&[
+            "simulate",
+            "--stage",
+            "active",
+            "--patient",
+            "healthy",
+            "--duration",
+            "1",
+            "--fast",
+            "--pseudonym",
+            bad,
+            "--out",
+            out.to_str().expect("p"),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("must not hold control characters"), "{}", stderr(&o));
+        assert!(!out.exists());
+    }
+}
+
+#[test]
 fn without_fast_it_runs_in_real_time() {
     let dir = temp_dir("realtime");
     let p = dir.join("rt");

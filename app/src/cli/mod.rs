@@ -47,8 +47,8 @@ pub struct ConsoleArgs {
     /// Virtual patient of the simulator: none, healthy, impaired.
     #[arg(long, default_value = "healthy")]
     pub patient: String,
-    /// Patient pseudonym for the recordings.
-    #[arg(long, default_value = "P-000")]
+    /// Patient pseudonym for the recordings (no control characters).
+    #[arg(long, default_value = "P-000", value_parser = pseudonym)]
     pub pseudonym: String,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
@@ -244,6 +244,18 @@ fn finite(s: &str) -> Result<f64, String> {
     if v.is_finite() { Ok(v) } else { Err(format!("'{s}' is not a finite number")) }
 }
 
+/// A pseudonym as given, refused when it holds a control character (a newline or an escape
+/// would forge lines or colours wherever it is printed) or is empty.
+fn pseudonym(s: &str) -> Result<String, String> {
+    if s.trim().is_empty() {
+        return Err("must not be empty".into());
+    }
+    match s.chars().find(|c| c.is_control()) {
+        Some(c) => Err(format!("must not hold control characters, got {c:?} in {s:?}")),
+        None => Ok(s.to_owned()),
+    }
+}
+
 /// Parses a finite number greater than zero.
 fn positive(s: &str) -> Result<f64, String> {
     let v = finite(s)?;
@@ -267,6 +279,15 @@ mod tests {
         assert!(parse_list::<2>("1,x").is_err());
         assert!(parse_list::<1>("inf").is_err());
         assert!(positive("0").is_err() && positive("-1").is_err() && positive("2").is_ok());
+    }
+
+    #[test]
+    fn pseudonyms_hold_no_control_characters() {
+        assert_eq!(pseudonym("P-014 ü"), Ok("P-014 ü".to_owned()));
+        for bad in ["P-1\nforged line", "P\u{1b}[31m", "", "  "] {
+            assert!(pseudonym(bad).is_err(), "{bad:?}");
+        }
+        assert!(pseudonym("a\tb").expect_err("tab").contains("control characters"));
     }
 
     #[test]

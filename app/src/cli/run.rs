@@ -56,8 +56,8 @@ pub struct RunArgs {
     /// Inject a fault into the simulator, e.g. `--fault link-drop@2` (repeatable).
     #[arg(long = "fault")]
     pub faults: Vec<Fault>,
-    /// Patient pseudonym stored in the session.
-    #[arg(long, default_value = "P-000")]
+    /// Patient pseudonym stored in the session (no control characters).
+    #[arg(long, default_value = "P-000", value_parser = super::pseudonym)]
     pub pseudonym: String,
     /// Print a JSON summary.
     #[arg(long)]
@@ -146,9 +146,10 @@ fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priori
         print_json(&RunJson::of(report, priority_text, a.out.display().to_string()));
     } else {
         println!(
-            "ran {} ticks at {} Hz on the simulator; period error p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} overruns, {} missed periods; saved to {}",
+            "ran {} ticks at {} Hz on {}; period error p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} overruns, {} missed periods; saved to {}",
             report.ticks,
             report.rate_hz,
+            if a.device == "sim" { "the simulator" } else { a.device.as_str() },
             report.period_error_p50_us,
             report.period_error_p99_us,
             report.period_error_max_us,

@@ -69,8 +69,8 @@ pub struct SimulateArgs {
     /// Change stage during the session, e.g. `--switch active@50` (repeatable).
     #[arg(long = "switch", value_parser = parse_switch)]
     pub switches: Vec<(Stage, f64)>,
-    /// Patient pseudonym stored in the session.
-    #[arg(long, default_value = "P-000")]
+    /// Patient pseudonym stored in the session (no control characters).
+    #[arg(long, default_value = "P-000", value_parser = super::pseudonym)]
     pub pseudonym: String,
     /// The start time the session records, whole seconds since 1970 (default: now). Two runs
     /// with the same value and seed write the same file, byte for byte.
