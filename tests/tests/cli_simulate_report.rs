@@ -99,25 +99,20 @@ fn same_seed_same_file_bytes() {
     assert!(a != c, "different seeds gave the same file");
 }
 
+/// `simulate` of 1 s with one more option `opt VALUE` into `out`.
+fn simulate_1s_with(opt: &str, value: &str, out: &std::path::Path) -> std::process::Output {
+    let args =
+        ["simulate", "--stage", "active", "--patient", "healthy", "--duration", "1", "--fast", opt, value, "--out"];
+    let mut all: Vec<&str> = args.to_vec();
+    all.push(out.to_str().expect("p"));
+    tonus(&all)
+}
+
 #[test]
 fn a_start_time_that_is_not_whole_seconds_is_refused_before_any_file() {
-    let dir = temp_dir("started-unix-secs");
-    let out = dir.join("s.session");
+    let out = temp_dir("started-unix-secs").join("s.session");
     for bad in ["yesterday", "-5", "1.5"] {
-        let o = tonus(&[
-            "simulate",
-            "--stage",
-            "active",
-            "--patient",
-            "healthy",
-            "--duration",
-            "1",
-            "--fast",
-            "--started-unix-secs",
-            bad,
-            "--out",
-            out.to_str().expect("p"),
-        ]);
+        let o = simulate_1s_with("--started-unix-secs", bad, &out);
         assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
         assert!(stderr(&o).contains("--started-unix-secs"), "{bad}: {}", stderr(&o));
         assert!(!out.exists(), "{bad}: a refused run wrote a file");
@@ -126,23 +121,9 @@ fn a_start_time_that_is_not_whole_seconds_is_refused_before_any_file() {
 
 #[test]
 fn a_pseudonym_with_a_control_character_is_refused() {
-    let dir = temp_dir("pseudonym-control");
-    let out = dir.join("s.session");
+    let out = temp_dir("pseudonym-control").join("s.session");
     for bad in ["P-1\nforged: line", "P-\u{1b}[31mred"] {
-        let o = tonus(&[
-            "simulate",
-            "--stage",
-            "active",
-            "--patient",
-            "healthy",
-            "--duration",
-            "1",
-            "--fast",
-            "--pseudonym",
-            bad,
-            "--out",
-            out.to_str().expect("p"),
-        ]);
+        let o = simulate_1s_with("--pseudonym", bad, &out);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains("must not hold control characters"), "{}", stderr(&o));
         assert!(!out.exists());
