@@ -45,13 +45,12 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
     if a.csv.is_none() && a.c3d.is_none() {
         anyhow::bail!("nothing to export: give --csv OUT and/or --c3d OUT");
     }
-    let outputs: Vec<(&str, &std::path::Path)> = [("--csv", a.csv.as_deref()), ("--c3d", a.c3d.as_deref())]
-        .into_iter()
-        .filter_map(|(n, p)| Some((n, p?)))
-        .collect();
-    crate::disk::output::check_paths(&[("FILE", &a.file)], &outputs)?;
-    for (option, out) in &outputs {
-        super::check_out(option, out, a.overwrite)?;
+    let outputs = [("--csv", a.csv.as_deref()), ("--c3d", a.c3d.as_deref())];
+    crate::disk::output::check_paths(&[("FILE", Some(&a.file))], &outputs)?;
+    for (option, out) in outputs {
+        if let Some(out) = out {
+            super::check_out(option, out, a.overwrite)?;
+        }
     }
     let session = files::load_session(&a.file)?;
     // Each output appears whole, at the end of its writing, or not at all.

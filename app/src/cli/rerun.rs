@@ -53,7 +53,7 @@ struct RerunJson {
 /// # Errors
 /// A file that is not a simulated session, or an output that cannot be written.
 pub fn run(a: &RerunArgs) -> Result<ExitCode> {
-    crate::disk::output::check_paths(&[("FILE", &a.file)], &[("--out", &a.out)])?;
+    crate::disk::output::check_paths(&[("FILE", Some(&a.file))], &[("--out", Some(&a.out))])?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let old = files::load_session(&a.file)?;
     let (setup, switches) = replan(&old, a)?;

@@ -82,12 +82,8 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         );
     }
     let patient_file = std::path::Path::new(&a.patient);
-    let inputs: Vec<(&str, &std::path::Path)> =
-        [("--robot", a.robot.as_deref()), ("--patient", Some(patient_file).filter(|p| p.is_file()))]
-            .into_iter()
-            .filter_map(|(n, p)| Some((n, p?)))
-            .collect();
-    crate::disk::output::check_paths(&inputs, &[("--out", &a.out)])?;
+    let inputs = [("--robot", a.robot.as_deref()), ("--patient", Some(patient_file).filter(|p| p.is_file()))];
+    crate::disk::output::check_paths(&inputs, &[("--out", Some(&a.out))])?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let mut robot = files::robot_config(a.robot.as_deref())?;
     if let Some(ms) = a.watchdog_ms {

@@ -268,15 +268,12 @@ fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
         );
     }
     let patient_file = std::path::Path::new(&a.patient);
-    let inputs: Vec<(&str, &std::path::Path)> = [
+    let inputs = [
         ("--robot", a.robot.as_deref()),
         ("--protocol", a.protocol.as_deref()),
         ("--patient", Some(patient_file).filter(|p| p.is_file())),
-    ]
-    .into_iter()
-    .filter_map(|(n, p)| Some((n, p?)))
-    .collect();
-    crate::disk::output::check_paths(&inputs, &[("--out", &a.out)])?;
+    ];
+    crate::disk::output::check_paths(&inputs, &[("--out", Some(&a.out))])?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let setup = SessionSetup {
         robot,

@@ -20,11 +20,12 @@ use std::path::{Path, PathBuf};
 
 /// Refuses an output that is one of `inputs` or that another of `outputs` names too. Each path
 /// comes with the option it was given by (`--csv`, `FILE`), so the message names what the user
-/// typed.
+/// typed; an option not given (`None`) is passed over.
 ///
 /// # Errors
 /// Naming both options and the path.
-pub fn check_paths(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<()> {
+pub fn check_paths(inputs: &[(&str, Option<&Path>)], outputs: &[(&str, Option<&Path>)]) -> Result<()> {
+    let (inputs, outputs) = (given(inputs), given(outputs));
     for (i, (out_name, out)) in outputs.iter().enumerate() {
         if let Some((in_name, _)) = inputs.iter().find(|(_, p)| same_file(p, out)) {
             bail!("{out_name} {} is the input {in_name}: write the output to another file", out.display());
@@ -34,6 +35,11 @@ pub fn check_paths(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Resul
         }
     }
     Ok(())
+}
+
+/// The options of `list` that were given, with their paths.
+fn given<'a>(list: &[(&'a str, Option<&'a Path>)]) -> Vec<(&'a str, &'a Path)> {
+    list.iter().filter_map(|&(n, p)| Some((n, p?))).collect()
 }
 
 /// Whether two paths name one file: the same file on disk when both exist (links and other
@@ -212,19 +218,23 @@ mod tests {
         let s = d.join("s.session");
         std::fs::write(&s, b"x").expect("write");
         let again = d.join(".").join("s.session");
-        let e = check_paths(&[("FILE", &s)], &[("--csv", &again)]).expect_err("onto the input");
+        let e = check_paths(&[("FILE", Some(&s))], &[("--csv", Some(&again))]).expect_err("onto the input");
         assert!(e.to_string().starts_with("--csv ") && e.to_string().contains("is the input FILE"), "{e}");
         // A hard link is the same file under another name.
         let link = d.join("link.session");
         std::fs::hard_link(&s, &link).expect("link");
-        assert!(check_paths(&[("FILE", &s)], &[("--c3d", &link)]).is_err());
+        assert!(check_paths(&[("FILE", Some(&s))], &[("--c3d", Some(&link))]).is_err());
         // Two outputs on one new path, spelled two ways.
         let x = d.join("x.out");
         let x2 = d.join("sub").join("..").join("x.out");
         std::fs::create_dir_all(d.join("sub")).expect("sub");
-        let e = check_paths(&[("FILE", &s)], &[("--csv", &x), ("--c3d", &x2)]).expect_err("one file");
+        let e = check_paths(&[("FILE", Some(&s))], &[("--csv", Some(&x)), ("--c3d", Some(&x2))]).expect_err("one file");
         assert!(e.to_string().starts_with("--csv and --c3d name one file"), "{e}");
-        check_paths(&[("FILE", &s)], &[("--csv", &d.join("a.csv")), ("--c3d", &d.join("a.c3d"))]).expect("distinct");
+        check_paths(
+            &[("FILE", Some(&s))],
+            &[("--csv", Some(&d.join("a.csv"))), ("--c3d", Some(&d.join("a.c3d"))), ("--json", None)],
+        )
+        .expect("distinct");
         let _ = std::fs::remove_dir_all(&d);
     }
 
