@@ -116,7 +116,7 @@ pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
     let mut from = 0;
     let stop = loop {
         let Some(damage) = read_segment(whole, from, &mut scan)? else { break None };
-        match next_chunk(whole, damage.resume_from) {
+        match damage.next_chunk {
             Some(at) => {
                 scan.gap_from_here(damage.why);
                 from = at;
@@ -127,10 +127,18 @@ pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
     scan.finish(stop, whole.len())
 }
 
-/// Where a segment of the scan met damage: why, and where to look for the next chunk.
+/// Where a segment of the scan met damage: why, and where the next whole-looking chunk after
+/// it starts (none: nothing after it can be read).
 struct Damage {
     why: String,
-    resume_from: usize,
+    next_chunk: Option<usize>,
+}
+
+impl Damage {
+    /// Damage for `why`, the next chunk looked for from `resume_from` in `whole`.
+    fn at(why: String, whole: &[u8], resume_from: usize) -> Self {
+        Self { why, next_chunk: next_chunk(whole, resume_from) }
+    }
 }
 
 /// Scans `whole` from `from` (0: the file's start, else a chunk's) until the end or the first
@@ -150,21 +158,23 @@ fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Dam
                 return Err(RecordingError::CutBeforeManifest(e.to_string()));
             }
             Err(e) if scan.header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
-            Err(e) => return Ok(Some(Damage { why: e.to_string(), resume_from: last_good + 1 })),
+            Err(e) => return Ok(Some(Damage::at(e.to_string(), whole, last_good + 1))),
         };
         if let Some(why) = scan.take(record, bytes)? {
-            return Ok(Some(Damage { why, resume_from: from + records.fed }));
+            return Ok(Some(Damage::at(why, whole, from + records.fed)));
         }
         last_good = from + records.fed;
     }
     // A damaged chunk header ended the segment early; so did a record running past the end —
     // a cut, or, when a whole chunk follows, a damaged record length.
     if let Some(why) = damaged {
-        return Ok(Some(Damage { why, resume_from: sane + 1 }));
+        return Ok(Some(Damage::at(why, whole, sane + 1)));
     }
-    if sane < whole.len() && !scan.closed && next_chunk(whole, sane + 1).is_some() {
+    if sane < whole.len() && !scan.closed {
         let why = format!("the record at byte {sane} claims a length past the end of the file (a damaged header)");
-        return Ok(Some(Damage { why, resume_from: sane + 1 }));
+        let damage = Damage::at(why, whole, sane + 1);
+        // No whole chunk after it: the file was cut there, not damaged.
+        return Ok(damage.next_chunk.is_some().then_some(damage));
     }
     Ok(None)
 }
