@@ -8,7 +8,11 @@ use tonus_tests::{Emulator, json, stderr, temp_dir, tonus, tonus_bin};
 
 #[test]
 fn a_session_over_the_link_with_garbage_dropped_and_the_watchdog_after() {
-    let emu = Emulator::start(&["--patient", "healthy"]);
+    // A watchdog longer than this VM's stalls (10-90 ms), as identify's test has: at the default
+    // 10 ms a stall of the PC sends the emulator to its safe state mid-session, and the PC then
+    // trips pressure_limit with a valve sentence — issue 10's item 1 (the frames' safe-state
+    // flag is not yet read on the PC side), not what this test is about.
+    let emu = Emulator::start(&["--patient", "healthy", "--watchdog-ms", "250"]);
     // Garbage first: counted and dropped, nothing breaks.
     let sock = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
     for i in 0..20_u8 {
