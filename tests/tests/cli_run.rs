@@ -80,7 +80,7 @@ fn bad_devices_exit_2() {
     for (dev, needle) in [
         ("serial:/dev/ttyS0", "--device"),
         ("udp://nowhere", "--device"),
-        ("udp://127.0.0.1:9", "no answer from the device at 127.0.0.1:9"),
+        ("udp://127.0.0.1:9", "no answer from the device at udp://127.0.0.1:9"),
     ] {
         let o = tonus(&["run", "--device", dev, "--stage", "passive", "--duration", "1", "--out", out_s]);
         assert_eq!(o.status.code(), Some(2));

@@ -5,9 +5,9 @@
 use super::output::EmulateEvent;
 use super::positive;
 use crate::disk::files;
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
-use control_core::device::link::{DeviceEndpoint, EndpointEvent, PROTOCOL_VERSION};
+use control_core::device::link::{DeviceEndpoint, EndpointEvent, LinkKey, PROTOCOL_VERSION, RefusalReason};
 use control_core::runtime::{MonotonicClock, Pacer};
 use control_core::sim::Simulator;
 use std::io::Write;
@@ -35,6 +35,10 @@ pub struct EmulateArgs {
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
     pub robot: Option<PathBuf>,
+    /// File holding the device link's pairing key (64 hexadecimal digits), shared with the
+    /// console; it replaces the robot config's `pairing_key`.
+    #[arg(long)]
+    pub pairing_key_file: Option<PathBuf>,
 }
 
 fn event(e: &EmulateEvent) {
@@ -50,6 +54,14 @@ fn report(e: EndpointEvent<SocketAddr>) {
         EndpointEvent::Peer { addr, at_secs } => {
             event(&EmulateEvent::Peer { addr: addr.to_string(), at_secs });
         }
+        EndpointEvent::HelloRefused { addr, reason, at_secs } => {
+            let reason = match reason {
+                RefusalReason::Busy => "busy",
+                RefusalReason::KeyRequired => "key_required",
+            };
+            event(&EmulateEvent::HelloRefused { addr: addr.to_string(), reason, at_secs });
+        }
+        EndpointEvent::PeerLeft { addr, at_secs } => event(&EmulateEvent::PeerLeft { addr: addr.to_string(), at_secs }),
         EndpointEvent::Active { at_secs } => event(&EmulateEvent::Active { at_secs }),
         EndpointEvent::WatchdogSafeState { at_secs, silent_ms } => {
             event(&EmulateEvent::WatchdogSafeState { at_secs, silent_ms });
@@ -64,19 +76,35 @@ fn report(e: EndpointEvent<SocketAddr>) {
 /// A bad address, config or patient.
 pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let stop = super::interrupt_flag()?;
-    let robot = files::robot_config(a.robot.as_deref())?;
+    let robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
+    let key = LinkKey::from_config(robot.pairing_key.as_ref());
     let protocol = files::protocol(None)?;
     let probe = a.patient == "probe";
     let patient = files::patient(if probe { "none" } else { &a.patient })?;
     let socket = UdpSocket::bind(&a.listen).with_context(|| format!("--listen {}: cannot bind", a.listen))?;
     socket.set_nonblocking(true).context("non-blocking socket")?;
     let local = socket.local_addr().context("local address")?;
+    if !key.is_paired() {
+        if !local.ip().is_loopback() {
+            bail!(
+                "--listen {}: {}",
+                a.listen,
+                control_core::device::link::NO_KEY_OFF_LOOPBACK.replace("--pairing-key", "--pairing-key-file")
+            );
+        }
+        eprintln!(
+            "warning: no pairing key: any process on this machine can talk to the device at {local} (allowed on the \
+             loopback address only)"
+        );
+    }
+    let nonce_seed = getrandom_seed()?;
     let mut sim = Simulator::new(&robot, patient, protocol.trajectory, a.seed).context("cannot start the simulator")?;
     if probe {
         sim.attach_probe(control_core::sim::probe::ProbeConfig::around(robot.rest_tip_m));
     }
-    let mut device = DeviceEndpoint::new(sim, robot.safety.safe_pressure_pa, a.watchdog_ms / 1000.0);
-    event(&EmulateEvent::Listening { addr: local.to_string(), protocol_version: PROTOCOL_VERSION });
+    let paired = key.is_paired();
+    let mut device = DeviceEndpoint::new(sim, robot.safety.safe_pressure_pa, a.watchdog_ms / 1000.0, key, nonce_seed);
+    event(&EmulateEvent::Listening { addr: local.to_string(), protocol_version: PROTOCOL_VERSION, paired });
 
     // Sleep only, no spinning: the emulator shares the machine with the PC side's loop.
     let mut pacer = Pacer::new(MonotonicClock::new(), device.dt_secs(), 0.0, f64::INFINITY);
@@ -106,10 +134,18 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let stats = device.stats();
     event(&EmulateEvent::Stats {
         bad_packets: stats.bad_packets,
+        unauthenticated: stats.unauthenticated,
+        replayed: stats.replayed,
+        refused_hellos: stats.refused_hellos,
         commands: stats.commands,
         frames_sent,
         watchdog_trips: stats.watchdog_trips,
         at_secs: pacer.clock_secs(),
     });
     Ok(ExitCode::SUCCESS)
+}
+
+/// A random seed for the device's session nonces.
+fn getrandom_seed() -> Result<u64> {
+    getrandom::u64().map_err(|e| anyhow::anyhow!("no random numbers for the session nonces: {e}"))
 }

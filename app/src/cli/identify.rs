@@ -13,7 +13,6 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use control_core::config::RobotConfig;
 use control_core::device::SimDevice;
-use control_core::device::link::UdpDevice;
 use control_core::procedures::identify::{Identification, IdentifyError, IdentifyPlan, identify};
 use control_core::runtime::{MonotonicClock, SimClock};
 use control_core::sim::Simulator;
@@ -22,7 +21,6 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
-use std::time::Duration;
 
 /// Arguments of `tonus identify`.
 #[derive(Debug, Args)]
@@ -56,6 +54,10 @@ pub struct IdentifyArgs {
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+    /// File holding the device link's pairing key (64 hexadecimal digits), shared with the
+    /// device; it replaces the robot config's `pairing_key`.
+    #[arg(long)]
+    pub pairing_key_file: Option<PathBuf>,
 }
 
 /// Runs `tonus identify`.
@@ -70,7 +72,10 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
         Some(p) => (files::read_text(p)?, p.display().to_string()),
         None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),
     };
-    let robot = RobotConfig::from_ron(&base_text).with_context(|| format!("in {base_name}"))?;
+    let mut robot = RobotConfig::from_ron(&base_text).with_context(|| format!("in {base_name}"))?;
+    if let Some(file) = &a.pairing_key_file {
+        robot.pairing_key = Some(files::pairing_key(file)?);
+    }
     let plan = IdentifyPlan {
         levels: a.levels,
         level_secs: a.level_secs,
@@ -102,7 +107,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
                     robot.rest_tip_m.y * 1000.0
                 );
             }
-            let mut device = UdpDevice::connect(addr, Duration::from_secs(2)).context("cannot reach the device")?;
+            let mut device = crate::live::connect_device(&robot, addr)?;
             identify(&mut device, &mut MonotonicClock::new(), &robot, &plan, progress)
         }
     };

@@ -25,6 +25,9 @@ use std::process::ExitCode;
 pub const EXIT_BAD_INPUT: u8 = 2;
 /// Exit code when a safety trip ended the session (the session is still saved).
 pub const EXIT_TRIPPED: u8 = 3;
+/// Exit code when the recording failed (a full disk): the session was stopped at once, and
+/// what was recorded before is kept.
+pub const EXIT_RECORDING_FAILED: u8 = 4;
 
 /// Tonus: therapist console and control core for robot-assisted upper-limb exercise therapy.
 #[derive(Debug, Parser)]
@@ -56,6 +59,10 @@ pub struct ConsoleArgs {
     /// Folder the sessions are saved to.
     #[arg(long, default_value = "sessions")]
     pub sessions: std::path::PathBuf,
+    /// File holding the device link's pairing key (64 hexadecimal digits), shared with the
+    /// device; it replaces the robot config's `pairing_key`.
+    #[arg(long)]
+    pub pairing_key_file: Option<std::path::PathBuf>,
     /// Simulator seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -84,7 +91,7 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
     control_core::config::PatientConfig::builtin(&a.patient).context("--patient")?;
     let cfg = crate::gui::GuiConfig {
         device,
-        robot: crate::disk::files::robot_config(a.robot.as_deref())?,
+        robot: crate::disk::files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?,
         protocol: control_core::config::Protocol::seed000(),
         patient: a.patient.clone(),
         seed: a.seed,

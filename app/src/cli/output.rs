@@ -75,6 +75,8 @@ pub struct RunJson {
     pub trips: Vec<TripJson>,
     /// The session file.
     pub out: String,
+    /// Why the recording failed (the session was stopped at once), or null.
+    pub recording_error: Option<String>,
 }
 
 /// `run --json`: `loop`.
@@ -109,6 +111,10 @@ pub struct LinkJson {
     pub bad_packets: u64,
     /// Frames missing from the sequence.
     pub lost_frames: u64,
+    /// Datagrams dropped for a missing or wrong pairing tag.
+    pub unauthenticated: u64,
+    /// Frames dropped for a sequence number not newer than the last.
+    pub replayed: u64,
 }
 
 impl RunJson {
@@ -128,9 +134,15 @@ impl RunJson {
                 dropped_samples: report.dropped_samples,
                 priority,
             },
-            link: LinkJson { bad_packets: report.link.bad_packets, lost_frames: report.link.lost_frames },
+            link: LinkJson {
+                bad_packets: report.link.bad_packets,
+                lost_frames: report.link.lost_frames,
+                unauthenticated: report.link.unauthenticated,
+                replayed: report.link.replayed,
+            },
             trips: TripJson::list(report.trip.as_ref()),
             out,
+            recording_error: None,
         }
     }
 }
@@ -145,9 +157,28 @@ pub enum EmulateEvent {
         addr: String,
         /// The device-link protocol version spoken.
         protocol_version: u8,
+        /// Datagrams must carry the pairing key's tag.
+        paired: bool,
     },
     /// A new peer said hello.
     Peer {
+        /// Its address.
+        addr: String,
+        /// Emulator time, s.
+        at_secs: f64,
+    },
+    /// A hello refused: another console holds the device, or the hello had no tag and the
+    /// device has a pairing key.
+    HelloRefused {
+        /// Who said hello.
+        addr: String,
+        /// `busy` or `key_required`.
+        reason: &'static str,
+        /// Emulator time, s.
+        at_secs: f64,
+    },
+    /// The peer said bye: the device is in its safe state and free.
+    PeerLeft {
         /// Its address.
         addr: String,
         /// Emulator time, s.
@@ -169,6 +200,12 @@ pub enum EmulateEvent {
     Stats {
         /// Malformed datagrams dropped.
         bad_packets: u64,
+        /// Datagrams dropped for a missing or wrong pairing tag.
+        unauthenticated: u64,
+        /// Datagrams from the peer dropped for an old sequence number.
+        replayed: u64,
+        /// Hellos refused.
+        refused_hellos: u64,
         /// Commands received from the peer.
         commands: u64,
         /// Frames sent.

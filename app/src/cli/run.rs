@@ -53,6 +53,10 @@ pub struct RunArgs {
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
     pub robot: Option<PathBuf>,
+    /// File holding the device link's pairing key (64 hexadecimal digits), shared with the
+    /// device; it replaces the robot config's `pairing_key`.
+    #[arg(long)]
+    pub pairing_key_file: Option<PathBuf>,
     /// Inject a fault into the simulator, e.g. `--fault link-drop@2` (repeatable).
     #[arg(long = "fault")]
     pub faults: Vec<Fault>,
@@ -85,7 +89,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let inputs = [("--robot", a.robot.as_deref()), ("--patient", Some(patient_file).filter(|p| p.is_file()))];
     crate::disk::output::check_paths(&inputs, &[("--out", Some(&a.out))])?;
     super::check_out("--out", &a.out, a.overwrite)?;
-    let mut robot = files::robot_config(a.robot.as_deref())?;
+    let mut robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
     if let Some(ms) = a.watchdog_ms {
         robot.timing.link_timeout_secs = ms / 1000.0;
     }
@@ -124,12 +128,19 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
     let ended = session.stop(reason)?;
     let report = &ended.report;
-    print_summary(a, report, &ended.priority);
-    Ok(if report.trip.is_some() { ExitCode::from(EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+    print_summary(a, &ended);
+    Ok(if ended.recording_error.is_some() {
+        ExitCode::from(super::EXIT_RECORDING_FAILED)
+    } else if report.trip.is_some() {
+        ExitCode::from(EXIT_TRIPPED)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 /// Prints the run's summary (JSON with `--json`).
-fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priority: &Priority) {
+fn print_summary(a: &RunArgs, ended: &crate::live::Ended) {
+    let (report, priority) = (&ended.report, &ended.priority);
     let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
         Priority::Normal(why) => format!("normal (real-time priority refused: {why})"),
@@ -138,8 +149,15 @@ fn print_summary(a: &RunArgs, report: &control_core::runtime::LoopReport, priori
     if let Priority::Normal(why) = &priority {
         eprintln!("tonus: warning: the control thread runs without real-time priority: {why}");
     }
+    if let Some(why) = &ended.recording_error {
+        eprintln!("tonus: error: the recording failed, so the session was stopped at once (safe stop): {why}");
+    }
     if a.json {
-        print_json(&RunJson::of(report, priority_text, a.out.display().to_string()));
+        let json = RunJson {
+            recording_error: ended.recording_error.clone(),
+            ..RunJson::of(report, priority_text, a.out.display().to_string())
+        };
+        print_json(&json);
     } else {
         println!(
             "ran {} ticks at {} Hz on {}; period error p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} overruns, {} missed periods; saved to {}",

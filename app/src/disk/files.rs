@@ -31,6 +31,29 @@ pub fn robot_config(path: Option<&Path>) -> Result<RobotConfig> {
     }
 }
 
+/// The robot config from `path` (or the shipped simulator's) with the device link's pairing
+/// key from `pairing_key_file` when one is given (it replaces the config's).
+///
+/// # Errors
+/// When a file cannot be read, the config is not valid, or the key file holds no key.
+pub fn robot_config_with_key(path: Option<&Path>, pairing_key_file: Option<&Path>) -> Result<RobotConfig> {
+    let mut robot = robot_config(path)?;
+    if let Some(file) = pairing_key_file {
+        robot.pairing_key = Some(pairing_key(file)?);
+    }
+    Ok(robot)
+}
+
+/// The pairing key in `path`: 64 hexadecimal digits.
+///
+/// # Errors
+/// When the file cannot be read or holds no key.
+pub fn pairing_key(path: &Path) -> Result<control_core::config::PairingKey> {
+    let text = read_text(path)?;
+    control_core::config::PairingKey::from_hex(&text)
+        .with_context(|| format!("--pairing-key-file {}: not a pairing key", path.display()))
+}
+
 /// The protocol from `path`, or the shipped seed-000 tracking protocol.
 ///
 /// # Errors
@@ -64,25 +87,34 @@ impl SessionFile {
     /// Creates the file (and its folder) and writes the manifest.
     ///
     /// # Errors
-    /// When the file cannot be created or written.
+    /// When the file cannot be created or written (a file that could not take its manifest is
+    /// removed: nothing in it could be read).
     pub fn create(path: &Path, header: &SessionHeader) -> Result<Self> {
-        Ok(Self { path: path.to_owned(), recorder: crate::disk::recording::create(path, header)? })
+        match crate::disk::recording::create(path, header) {
+            Ok(recorder) => Ok(Self { path: path.to_owned(), recorder }),
+            Err(e) => {
+                if path.is_file() && std::fs::metadata(path).is_ok_and(|m| m.len() < 4096) {
+                    let _ = std::fs::remove_file(path);
+                }
+                Err(e)
+            }
+        }
     }
 
     /// Appends a sample (on disk within 100 ms).
     ///
     /// # Errors
-    /// When writing fails.
+    /// When writing fails: the OS's reason, and what of the session is kept.
     pub fn push(&mut self, sample: &Sample) -> Result<()> {
-        self.recorder.push(sample).with_context(|| format!("cannot write {}", self.path.display()))
+        self.recorder.push(sample).map_err(|e| write_failed(&self.path, &e))
     }
 
     /// Records an event at once.
     ///
     /// # Errors
-    /// When writing fails.
+    /// When writing fails: the OS's reason, and what of the session is kept.
     pub fn event(&mut self, event: &Event) -> Result<()> {
-        self.recorder.event(event).with_context(|| format!("cannot write {}", self.path.display()))
+        self.recorder.event(event).map_err(|e| write_failed(&self.path, &e))
     }
 
     /// Samples written so far.
@@ -91,14 +123,30 @@ impl SessionFile {
         self.recorder.samples()
     }
 
+    /// The file.
+    #[must_use]
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Writes the last samples, `events`, the dropped-sample count and closes the file.
     ///
     /// # Errors
-    /// When writing fails.
+    /// When writing fails: the OS's reason, and what of the session is kept.
     pub fn finish(self, events: &[Event], dropped_samples: u64) -> Result<()> {
         let path = self.path;
-        self.recorder.finish(events, dropped_samples).with_context(|| format!("cannot write {}", path.display()))
+        self.recorder.finish(events, dropped_samples).map_err(|e| write_failed(&path, &e))
     }
+}
+
+/// A failed write of the session file at `path`: the OS's reason (the innermost error), and
+/// that what was recorded before stays readable there (every block is its own chunk).
+fn write_failed(path: &Path, e: &anyhow::Error) -> anyhow::Error {
+    anyhow::anyhow!(
+        "cannot write {p}: {reason}; what was recorded before is kept in {p}, readable (`tonus report {p}`)",
+        p = path.display(),
+        reason = e.root_cause(),
+    )
 }
 
 /// Reads a session file; a truncated or damaged one is recovered up to its last good part, with

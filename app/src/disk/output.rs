@@ -12,11 +12,70 @@
 //!
 //! The locks are the OS's advisory file locks (`flock`), released when the file is closed, also
 //! when the process dies.
+//!
+//! Every byte Tonus writes to a file goes through [`DiskFile`]. For tests of a full disk, the
+//! environment variable `TONUS_FAULT_DISK_FULL_AFTER_BYTES=N` makes the process's writes fail
+//! with the OS's own "No space left on device" once `N` bytes were written in all (as
+//! `--fault` does for the simulator); unset, nothing changes.
 
 use anyhow::{Context, Result, bail};
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The environment variable of the full-disk fault (see the module doc).
+pub const DISK_FULL_AFTER_ENV: &str = "TONUS_FAULT_DISK_FULL_AFTER_BYTES";
+
+/// Bytes written by this process, for the full-disk fault.
+static WRITTEN: AtomicU64 = AtomicU64::new(0);
+
+/// The full-disk fault's budget, read once.
+fn disk_budget() -> Option<u64> {
+    static BUDGET: OnceLock<Option<u64>> = OnceLock::new();
+    *BUDGET.get_or_init(|| std::env::var(DISK_FULL_AFTER_ENV).ok()?.trim().parse().ok())
+}
+
+/// A file Tonus writes: a `File` whose writes count against the full-disk fault's budget.
+#[derive(Debug)]
+pub struct DiskFile(File);
+
+impl DiskFile {
+    /// `file`, to write.
+    #[must_use]
+    pub const fn new(file: File) -> Self {
+        Self(file)
+    }
+
+    /// The file.
+    #[must_use]
+    pub const fn file(&self) -> &File {
+        &self.0
+    }
+}
+
+impl Write for DiskFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if let Some(budget) = disk_budget() {
+            let before = WRITTEN.fetch_add(buf.len() as u64, Ordering::Relaxed);
+            if before + buf.len() as u64 > budget {
+                // ENOSPC: what a full disk answers, with the OS's words for it.
+                return Err(std::io::Error::from_raw_os_error(28));
+            }
+        }
+        self.0.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
+}
+
+impl std::io::Seek for DiskFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.0.seek(pos)
+    }
+}
 
 /// Refuses an output that is one of `inputs` or that another of `outputs` names too. Each path
 /// comes with the option it was given by (`--csv`, `FILE`), so the message names what the user
@@ -67,7 +126,7 @@ pub struct WholeFile {
     path: PathBuf,
     partial: PathBuf,
     overwrite: bool,
-    out: Option<BufWriter<File>>,
+    out: Option<BufWriter<DiskFile>>,
 }
 
 impl WholeFile {
@@ -89,14 +148,14 @@ impl WholeFile {
             let _ = std::fs::remove_file(&partial);
             bail!("{} exists; pass --overwrite to replace it", path.display());
         }
-        Ok(Self { path: path.to_owned(), partial, overwrite, out: Some(BufWriter::new(file)) })
+        Ok(Self { path: path.to_owned(), partial, overwrite, out: Some(BufWriter::new(DiskFile::new(file))) })
     }
 
     /// Where the bytes go.
     ///
     /// # Panics
     /// Never: the writer is there until `finish` takes it.
-    pub fn writer(&mut self) -> &mut BufWriter<File> {
+    pub fn writer(&mut self) -> &mut BufWriter<DiskFile> {
         self.out.as_mut().expect("a WholeFile is written until finish")
     }
 
@@ -106,7 +165,7 @@ impl WholeFile {
     /// When the bytes cannot be written or the file cannot be renamed (nothing is left behind).
     pub fn finish(mut self) -> Result<()> {
         let Some(out) = self.out.take() else { bail!("{} was already finished", self.path.display()) };
-        let file = out.into_inner().map_err(std::io::IntoInnerError::into_error);
+        let file = out.into_inner().map_err(std::io::IntoInnerError::into_error).map(|f| f.0);
         let synced = file.and_then(|f| f.sync_all().map(|()| f));
         let file = synced.with_context(|| format!("cannot write {}", self.path.display()))?;
         if !self.overwrite && self.path.exists() {

@@ -65,6 +65,16 @@ impl TherapistApp {
             metrics.push(&t.sample);
         });
         match live.stop(reason) {
+            Ok(ended) if ended.recording_error.is_some() => {
+                self.notice = Some(Notice::Error(format!(
+                    "Recording failed, so the session was stopped at once (the robot is in its safe state): {}",
+                    ended.recording_error.as_deref().unwrap_or_default()
+                )));
+                if let Some(t) = ended.report.trip {
+                    self.latched = Some(t);
+                }
+                self.ended = Some(ended);
+            }
             Ok(ended) => {
                 self.notice = Some(Notice::Info(format!(
                     "Saved {} ({} samples, {})",

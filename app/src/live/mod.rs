@@ -149,6 +149,10 @@ pub struct Ended {
     pub events: Vec<Event>,
     /// Samples written.
     pub samples: u64,
+    /// The recording failed (a full disk, …): why, with what was kept. The recorder stopped
+    /// the loop at once when it failed — the normal safe stop — so the session is shorter than
+    /// asked.
+    pub recording_error: Option<String>,
 }
 
 /// A running session.
@@ -159,7 +163,7 @@ pub struct LiveSession {
     control: Option<JoinHandle<(LoopReport, Priority)>>,
     /// Events to the recorder, as they happen.
     recorder_events: Sender<Event>,
-    recorder: Option<JoinHandle<Result<SessionFile>>>,
+    recorder: Option<JoinHandle<Recorded>>,
     log: EventLog,
     clock: MonotonicClock,
     out: PathBuf,
@@ -201,7 +205,7 @@ impl LiveSession {
             }
         };
         let (rec_event_tx, rec_event_rx) = bounded::<Event>(EVENT_CAPACITY);
-        let recorder = spawn_recorder(file, sample_rx, rec_event_rx)?;
+        let recorder = spawn_recorder(file, sample_rx, rec_event_rx, cmd_tx.clone())?;
         if how.driver == Driver::Console {
             // The console is attached: from now on it must send heartbeats.
             let _ = cmd_tx.try_send(RuntimeCommand::RequireHeartbeat);
@@ -312,13 +316,13 @@ impl LiveSession {
             .transpose()
             .map_err(|_| anyhow::anyhow!("the control thread panicked"))?
             .context("the control thread is gone")?;
-        let file = self
+        let recorded = self
             .recorder
             .take()
             .map(JoinHandle::join)
             .transpose()
             .map_err(|_| anyhow::anyhow!("the recorder thread panicked"))?
-            .context("the recorder thread is gone")??;
+            .context("the recorder thread is gone")?;
         for e in self.events.try_iter() {
             self.log.push(&e);
         }
@@ -326,13 +330,18 @@ impl LiveSession {
             Some(t) if reason.yields_to_trip() => format!("safety trip: {}", t.cause().name()),
             _ => reason.text().to_owned(),
         };
-        let samples = file.samples();
         self.log.end(report.ticks as f64 / report.rate_hz, &reason);
-        let mut tail = std::mem::take(&mut self.unsent);
-        tail.extend(self.log.take_new());
-        file.finish(&tail, report.dropped_samples)?;
+        let (samples, recording_error) = match recorded {
+            Ok(file) => {
+                let samples = file.samples();
+                let mut tail = std::mem::take(&mut self.unsent);
+                tail.extend(self.log.take_new());
+                (samples, file.finish(&tail, report.dropped_samples).err().map(|e| format!("{e:#}")))
+            }
+            Err(failure) => (failure.samples, Some(format!("{:#}", failure.error))),
+        };
         let events = self.log.events().to_vec();
-        Ok(Ended { out: self.out.clone(), report, priority, events, samples })
+        Ok(Ended { out: self.out.clone(), report, priority, events, samples, recording_error })
     }
 }
 
@@ -352,12 +361,28 @@ pub fn control_loop<D: Device>(
     ControlLoop::new(core, clock, settings, channels)
 }
 
+/// Connects to the device at `peer` with the robot config's pairing key (a link without one,
+/// allowed on the loopback address only, gets a warning on stderr).
+///
+/// # Errors
+/// When the device cannot be reached or refuses.
+pub fn connect_device(robot: &control_core::config::RobotConfig, peer: SocketAddr) -> Result<UdpDevice> {
+    let key = control_core::device::link::LinkKey::from_config(robot.pairing_key.as_ref());
+    if !key.is_paired() {
+        eprintln!(
+            "warning: the device link to udp://{peer} has no pairing key: any process on this machine can talk to \
+             the device (allowed on the loopback address only)"
+        );
+    }
+    UdpDevice::connect(peer, key, Duration::from_secs(2)).context("cannot reach the device")
+}
+
 /// The tick core over the robot at `peer`: path checked, link connected, lifecycle run.
 fn udp_core(setup: &SessionSetup, peer: SocketAddr) -> Result<TickCore<UdpDevice>> {
     let robot = &setup.robot;
     control_core::session::runner::check_path(robot, &setup.protocol.trajectory, setup.protocol.mech_stiffness_n_per_m)
         .context("cannot start the session")?;
-    let mut dev = UdpDevice::connect(peer, Duration::from_secs(2)).context("cannot reach the device")?;
+    let mut dev = connect_device(robot, peer)?;
     dev.configure(robot).and_then(|()| dev.activate()).context("device lifecycle")?;
     let controller = Controller::new(robot, &setup.protocol, setup.stage);
     Ok(TickCore::new(dev, controller, SafetySupervisor::new(robot, 0.0), 1.0 / robot.rate_hz))
@@ -376,35 +401,63 @@ fn spawn_control<D: Device + Send + 'static>(
         .context("cannot start the control thread")
 }
 
+/// What the recorder thread ends with: the file to finish, or why it failed.
+type Recorded = std::result::Result<SessionFile, RecorderFailure>;
+
+/// A recorder that could not write.
+#[derive(Debug)]
+struct RecorderFailure {
+    /// Why (the OS's reason, and what of the file is kept).
+    error: anyhow::Error,
+    /// Samples written before.
+    samples: u64,
+}
+
 /// The recorder thread: writes the samples from the control thread and the events from the
-/// driver as they come, until the control thread hangs up; then the events still waiting.
+/// driver as they come, until the control thread hangs up; then the events still waiting. When
+/// a write fails it stops the loop at once through `commands` (the normal safe stop: a session
+/// that cannot be recorded does not go on) and ends with the failure.
 fn spawn_recorder(
     mut file: SessionFile,
     samples: Receiver<Sample>,
     events: Receiver<Event>,
-) -> Result<JoinHandle<Result<SessionFile>>> {
+    commands: Sender<RuntimeCommand>,
+) -> Result<JoinHandle<Recorded>> {
     std::thread::Builder::new()
         .name("tonus-recorder".into())
         .spawn(move || {
-            loop {
-                crossbeam_channel::select! {
-                    recv(samples) -> s => match s {
-                        Ok(s) => file.push(&s)?,
-                        Err(_) => break,
-                    },
-                    recv(events) -> e => {
-                        if let Ok(e) = e {
-                            file.event(&e)?;
-                        }
-                    }
+            let written = record(&mut file, &samples, &events);
+            match written {
+                Ok(()) => Ok(file),
+                Err(error) => {
+                    // Blocks only this thread, and only while the loop's queue is full.
+                    let _ = commands.send(RuntimeCommand::Stop);
+                    Err(RecorderFailure { error, samples: file.samples() })
                 }
             }
-            for e in events.try_iter() {
-                file.event(&e)?;
-            }
-            Ok(file)
         })
         .context("cannot start the recorder thread")
+}
+
+/// The recorder's work until the control thread hangs up.
+fn record(file: &mut SessionFile, samples: &Receiver<Sample>, events: &Receiver<Event>) -> Result<()> {
+    loop {
+        crossbeam_channel::select! {
+            recv(samples) -> s => match s {
+                Ok(s) => file.push(&s)?,
+                Err(_) => break,
+            },
+            recv(events) -> e => {
+                if let Ok(e) = e {
+                    file.event(&e)?;
+                }
+            }
+        }
+    }
+    for e in events.try_iter() {
+        file.event(&e)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -4,10 +4,12 @@
 //! defaults from `assets/` are compiled in (`RobotConfig::simulator_default` and friends) so the
 //! library and the binary work from any directory.
 
+mod pairing;
 mod patient;
 mod protocol;
 mod robot;
 
+pub use pairing::{KeyError, PAIRING_KEY_BYTES, PairingKey};
 pub use patient::*;
 pub use protocol::*;
 pub use robot::*;

@@ -128,6 +128,10 @@ pub struct RobotConfig {
     pub timing: TimingConfig,
     /// Limits the safety supervisor enforces every tick.
     pub safety: SafetyConfig,
+    /// The device link's pairing key (64 hexadecimal digits), shared with the device. Without
+    /// one the link is allowed only on the loopback address.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pairing_key: Option<super::PairingKey>,
 }
 
 /// Timing rules (SPEC §5). Tight in the hardware template; tolerant in the simulator config,

@@ -106,6 +106,10 @@ pub struct DeviceFrame {
     /// for a valve fault). `None`: the last command written was applied at once, as the
     /// in-process simulator does.
     pub command_range_pa: Option<[[f64; 6]; 2]>,
+    /// The device says it is in its own safe state (its watchdog heard no valid command in
+    /// time), in this frame or one since the previous read. Never set by the in-process
+    /// simulator.
+    pub device_safe_state: bool,
 }
 
 /// Frame accounting of a device link.
@@ -115,6 +119,13 @@ pub struct LinkStats {
     pub bad_packets: u64,
     /// Frames missing from the sequence.
     pub lost_frames: u64,
+    /// Datagrams dropped for a missing or wrong pairing tag.
+    #[serde(default)]
+    pub unauthenticated: u64,
+    /// Frames dropped for a sequence number not newer than the last (late, repeated or
+    /// replayed).
+    #[serde(default)]
+    pub replayed: u64,
 }
 
 /// What went wrong with a device.

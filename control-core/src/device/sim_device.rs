@@ -197,6 +197,7 @@ impl Device for SimDevice {
             force_n: f.force_n,
             pressures_pa: f.pressures_pa,
             command_range_pa: None,
+            device_safe_state: false,
         };
         if let Some(spike) = self.active_fault(FaultKind::ForceSpike, t)
             && t < spike.at_secs + FORCE_SPIKE_SECS

@@ -4,6 +4,7 @@
 use super::codec::encode_block;
 use super::{BLOCK_SAMPLES, EVENTS_TOPIC, FLUSH_EVERY, FORMAT_VERSION, MANIFEST, SAMPLES_ENCODING, SAMPLES_TOPIC};
 use super::{SUMMARY, SYNC_EVERY};
+use crate::disk::output::DiskFile;
 use anyhow::{Context, Result};
 use control_core::session::metrics::SegmentTracker;
 use control_core::session::{Event, Sample, SessionHeader};
@@ -19,13 +20,13 @@ const SCHEMA_TEXT: &[u8] = b"see the module doc of app/src/disk/recording/mod.rs
 
 /// A file that syncs itself to disk when flushed, at most once per [`SYNC_EVERY`].
 pub struct SyncingFile {
-    inner: BufWriter<File>,
+    inner: BufWriter<DiskFile>,
     last_sync: Instant,
 }
 
 impl SyncingFile {
     fn new(file: File) -> Self {
-        Self { inner: BufWriter::with_capacity(1 << 16, file), last_sync: Instant::now() }
+        Self { inner: BufWriter::with_capacity(1 << 16, DiskFile::new(file)), last_sync: Instant::now() }
     }
 }
 
@@ -36,7 +37,7 @@ impl Write for SyncingFile {
     fn flush(&mut self) -> std::io::Result<()> {
         self.inner.flush()?;
         if self.last_sync.elapsed() >= SYNC_EVERY {
-            self.inner.get_ref().sync_data()?;
+            self.inner.get_ref().file().sync_data()?;
             self.last_sync = Instant::now();
         }
         Ok(())
@@ -65,7 +66,11 @@ pub struct Recorder<W: Write + Seek> {
 
 #[allow(clippy::needless_pass_by_value)] // the shape `map_err` wants
 fn mcap_err(e: mcap::McapError) -> anyhow::Error {
-    anyhow::anyhow!("{e}")
+    match e {
+        // The OS's own reason ("No space left on device"), not mcap's "I/O error from writing".
+        mcap::McapError::Io(io) => anyhow::Error::from(io),
+        e => anyhow::anyhow!("{e}"),
+    }
 }
 
 impl<W: Write + Seek> Recorder<W> {

@@ -1,20 +1,47 @@
 //! The device side of the link, without a socket: [`DeviceEndpoint`] is what a networked I/O
-//! controller runs behind the protocol of the [`super`] module — the handshake, the watchdog and
-//! the frames — around the simulator. Its owner (`tonus emulate`) feeds it the datagrams it
-//! receives and the time, sends what it returns, and paces it.
+//! controller runs behind the protocol of the [`super`] module — the pairing, the handshake,
+//! the watchdog and the frames — around the simulator. Its owner (`tonus emulate`) feeds it the
+//! datagrams it receives and the time, sends what it returns, and paces it.
 //!
-//! The device obeys one peer: the last one that said hello. Its commands reach the valves when
-//! they are active and finite; its own watchdog puts the valves to the safe pressure when no
-//! such command came for the watchdog time — the device must not rely on the PC.
+//! The device obeys one console, its peer, and changes masters only when the peer is gone:
+//! a hello from anyone else is refused while the peer holds the device. The peer holds it
+//! until it says bye, until the watchdog fires (no valid command for the watchdog time once
+//! it commanded), or — before its first command — after [`HANDSHAKE_LEASE_SECS`] of silence.
+//! With a pairing key, every datagram must carry the key's tag over the session's nonces;
+//! from the peer, a sequence number not newer than the last is a replay. Both are dropped and
+//! counted. The peer's commands reach the valves when they are active and finite; the watchdog
+//! puts the valves to the safe pressure when no such command came for the watchdog time — the
+//! device must not rely on the PC — and the frames say so.
 
-use super::protocol::{Datagram, MAX_DATAGRAM, Message, PROTOCOL_VERSION, decode, encode};
+use super::protocol::{
+    Datagram, DecodeError, LinkKey, MAX_DATAGRAM, Message, Nonces, PROTOCOL_VERSION, RefusalReason, decode, encode,
+};
 use crate::sim::Simulator;
+
+/// Before its first command, a peer that is silent this long no longer holds the device, s.
+pub const HANDSHAKE_LEASE_SECS: f64 = 1.0;
 
 /// Something the device did that its operator hears of.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EndpointEvent<A> {
     /// A new peer shook hands: from now on its commands are obeyed and it gets the frames.
     Peer {
+        /// The peer's address.
+        addr: A,
+        /// When, s since the device started.
+        at_secs: f64,
+    },
+    /// A hello the device did not take, answered with a refusal.
+    HelloRefused {
+        /// Who said hello.
+        addr: A,
+        /// Why it was refused.
+        reason: RefusalReason,
+        /// When, s since the device started.
+        at_secs: f64,
+    },
+    /// The peer said bye: the device went to its safe state and is free.
+    PeerLeft {
         /// The peer's address.
         addr: A,
         /// When, s since the device started.
@@ -39,6 +66,12 @@ pub enum EndpointEvent<A> {
 pub struct EndpointStats {
     /// Datagrams dropped as malformed.
     pub bad_packets: u64,
+    /// Datagrams dropped for a missing or wrong pairing tag.
+    pub unauthenticated: u64,
+    /// Datagrams from the peer dropped for a sequence number not newer than the last.
+    pub replayed: u64,
+    /// Hellos refused because another console held the device (or without a needed tag).
+    pub refused_hellos: u64,
     /// Commands received from the peer (valid or not for the valves).
     pub commands: u64,
     /// Times the watchdog put the device to its safe state.
@@ -57,7 +90,7 @@ pub struct Outgoing<'a, A> {
 /// What a received datagram asks of the owner.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Received<'a, A> {
-    /// An answer to send at once (the hello-ack).
+    /// An answer to send at once (the hello-ack or a refusal).
     pub reply: Option<Outgoing<'a, A>>,
     /// What happened, to report.
     pub event: Option<EndpointEvent<A>>,
@@ -72,6 +105,21 @@ pub struct TickOut<'a, A> {
     pub frame: Option<Outgoing<'a, A>>,
 }
 
+/// The peer and its session.
+#[derive(Clone, Copy, Debug)]
+struct Peer<A> {
+    addr: A,
+    nonces: Nonces,
+    /// Its last sequence number taken.
+    last_seq: u32,
+    /// When it was last heard from (an authenticated, fresh datagram), s.
+    heard_secs: f64,
+    /// It has made the device active (the watchdog now decides whether it holds the device).
+    commanded: bool,
+    /// The watchdog fired since: another console may say hello.
+    released: bool,
+}
+
 /// The device side of the link around a simulator; `A` is the peer's address (a
 /// `SocketAddr` for `tonus emulate`, anything comparable in tests).
 #[derive(Debug)]
@@ -79,7 +127,10 @@ pub struct DeviceEndpoint<A> {
     sim: Simulator,
     safe_pa: [f64; 6],
     watchdog_secs: f64,
-    peer: Option<A>,
+    key: LinkKey,
+    nonce_seed: u64,
+    handshakes: u64,
+    peer: Option<Peer<A>>,
     in_safe_state: bool,
     /// Time of the last valid command, s.
     last_command_secs: Option<f64>,
@@ -91,12 +142,21 @@ pub struct DeviceEndpoint<A> {
     out: [u8; MAX_DATAGRAM],
 }
 
+/// `SplitMix64`: the device's nonce of each handshake from the owner's seed.
+const fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
 impl<A: Copy + PartialEq> DeviceEndpoint<A> {
     /// The device around `sim`, in its safe state: the muscles filled to `safe_pressure_pa`
     /// and the valves commanded to it; without a valid command for `watchdog_secs` it goes back
-    /// there by itself.
+    /// there by itself. `key` authenticates the link; `nonce_seed` (random, from the owner)
+    /// makes each handshake's nonce.
     #[must_use]
-    pub fn new(mut sim: Simulator, safe_pressure_pa: f64, watchdog_secs: f64) -> Self {
+    pub fn new(mut sim: Simulator, safe_pressure_pa: f64, watchdog_secs: f64, key: LinkKey, nonce_seed: u64) -> Self {
         let safe_pa = [safe_pressure_pa; 6];
         sim.precharge(safe_pa);
         sim.write(safe_pa);
@@ -104,6 +164,9 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             sim,
             safe_pa,
             watchdog_secs,
+            key,
+            nonce_seed,
+            handshakes: 0,
             peer: None,
             in_safe_state: true,
             last_command_secs: None,
@@ -114,37 +177,131 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         }
     }
 
+    /// Whether the peer holds the device at `now_secs` (see the module's text).
+    fn held(&self, now_secs: f64) -> bool {
+        self.peer.is_some_and(
+            |p| {
+                if p.commanded { !p.released } else { now_secs - p.heard_secs <= HANDSHAKE_LEASE_SECS }
+            },
+        )
+    }
+
     /// Takes a datagram received from `from` at `now_secs` (s since the device started).
     pub fn receive(&mut self, bytes: &[u8], from: A, now_secs: f64) -> Received<'_, A> {
-        let mut event = None;
-        let Ok(d) = decode(bytes) else {
-            self.stats.bad_packets += 1;
-            return Received { reply: None, event };
-        };
-        match d.message {
-            Message::Hello { .. } => {
-                if self.peer != Some(from) {
-                    self.peer = Some(from);
-                    event = Some(EndpointEvent::Peer { addr: from, at_secs: now_secs });
+        let none = Received { reply: None, event: None };
+        let session = self.peer.filter(|p| p.addr == from).map(|p| p.nonces).unwrap_or_default();
+        let d = match decode(bytes, &self.key, session) {
+            Ok(d) => d,
+            Err(DecodeError::Untagged) => {
+                self.stats.unauthenticated += 1;
+                // An untagged hello gets told that this device needs the key.
+                if let Ok(Datagram { message: Message::Hello { console_nonce, .. }, .. }) =
+                    decode(bytes, &LinkKey::none(), Nonces::default())
+                {
+                    return self.refuse(from, RefusalReason::KeyRequired, console_nonce, now_secs);
                 }
-                let n = self.encode(Message::HelloAck { version: u16::from(PROTOCOL_VERSION) }, now_secs);
-                return Received { reply: Some(Outgoing { to: from, bytes: &self.out[..n] }), event };
+                return none;
             }
-            Message::Command { pressures_pa, active } if Some(from) == self.peer => {
+            Err(e) if e.is_unauthenticated() => {
+                self.stats.unauthenticated += 1;
+                return none;
+            }
+            Err(_) => {
+                self.stats.bad_packets += 1;
+                return none;
+            }
+        };
+        let from_peer = self.peer.filter(|p| p.addr == from);
+        if let Message::Hello { console_nonce, .. } = d.message {
+            let same_session = from_peer.is_some_and(|p| p.nonces.console == console_nonce);
+            if !same_session && self.held(now_secs) {
+                return self.refuse(from, RefusalReason::Busy, console_nonce, now_secs);
+            }
+            if same_session {
+                // The console asks again (an ack was lost): the same session, acked again.
+                if !self.fresh(d.seq, now_secs) {
+                    return none;
+                }
+            } else {
+                self.handshakes += 1;
+                let device = splitmix64(self.nonce_seed ^ self.handshakes);
+                let nonces = Nonces { console: console_nonce, device };
+                self.peer = Some(Peer {
+                    addr: from,
+                    nonces,
+                    last_seq: d.seq,
+                    heard_secs: now_secs,
+                    commanded: false,
+                    released: false,
+                });
+                self.last_command_seq = 0;
+            }
+            let event = (!same_session).then_some(EndpointEvent::Peer { addr: from, at_secs: now_secs });
+            let nonces = self.peer.map(|p| p.nonces).unwrap_or_default();
+            let ack = Message::HelloAck {
+                version: u16::from(PROTOCOL_VERSION),
+                console_nonce: nonces.console,
+                device_nonce: nonces.device,
+            };
+            let n = self.encode(ack, nonces, now_secs);
+            return Received { reply: Some(Outgoing { to: from, bytes: &self.out[..n] }), event };
+        }
+        if from_peer.is_none() || !self.fresh(d.seq, now_secs) {
+            return none;
+        }
+        let mut event = None;
+        match d.message {
+            Message::Command { pressures_pa, active } => {
                 self.stats.commands += 1;
                 self.last_command_seq = d.seq;
                 if active && pressures_pa.iter().all(|p| p.is_finite()) {
                     self.sim.write(pressures_pa.map(f64::from));
                     self.last_command_secs = Some(now_secs);
+                    if let Some(p) = &mut self.peer {
+                        p.commanded = true;
+                        p.released = false;
+                    }
                     if self.in_safe_state {
                         self.in_safe_state = false;
                         event = Some(EndpointEvent::Active { at_secs: now_secs });
                     }
                 }
             }
+            Message::Bye => {
+                self.go_safe();
+                self.peer = None;
+                event = Some(EndpointEvent::PeerLeft { addr: from, at_secs: now_secs });
+            }
             _ => {}
         }
         Received { reply: None, event }
+    }
+
+    /// Takes the peer's sequence number `seq` when it is newer than its last (and hears the
+    /// peer); counts a replay when not.
+    fn fresh(&mut self, seq: u32, now_secs: f64) -> bool {
+        let Some(p) = &mut self.peer else { return false };
+        if seq <= p.last_seq {
+            self.stats.replayed += 1;
+            return false;
+        }
+        p.last_seq = seq;
+        p.heard_secs = now_secs;
+        true
+    }
+
+    fn refuse(&mut self, to: A, reason: RefusalReason, console_nonce: u64, now_secs: f64) -> Received<'_, A> {
+        self.stats.refused_hellos += 1;
+        let message = Message::Refused { reason, console_nonce };
+        // Told without a tag when the hello had none: that console has no key to check it.
+        let key = if reason == RefusalReason::KeyRequired { LinkKey::none() } else { self.key.clone() };
+        self.seq = self.seq.wrapping_add(1);
+        let d = Datagram { seq: self.seq, timestamp_us: (now_secs * 1e6) as u64, message };
+        let n = encode(&d, &key, Nonces::default(), &mut self.out);
+        Received {
+            reply: Some(Outgoing { to, bytes: &self.out[..n] }),
+            event: Some(EndpointEvent::HelloRefused { addr: to, reason, at_secs: now_secs }),
+        }
     }
 
     /// One tick at `now_secs`: the watchdog, the physics caught up with the time (after a
@@ -154,7 +311,7 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         while self.sim.t_secs() < now_secs {
             self.sim.step();
         }
-        let Some(to) = self.peer else {
+        let Some(peer) = self.peer else {
             return TickOut { event, frame: None };
         };
         let f = self.sim.read();
@@ -166,8 +323,8 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             pressures_pa: f.pressures_pa.map(|v| v as f32),
             safe_state: self.in_safe_state,
         };
-        let n = self.encode(frame, now_secs);
-        TickOut { event, frame: Some(Outgoing { to, bytes: &self.out[..n] }) }
+        let n = self.encode(frame, peer.nonces, now_secs);
+        TickOut { event, frame: Some(Outgoing { to: peer.addr, bytes: &self.out[..n] }) }
     }
 
     /// The device's accounting so far.
@@ -182,6 +339,12 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         self.in_safe_state
     }
 
+    /// Whether the link is authenticated with a pairing key.
+    #[must_use]
+    pub const fn is_paired(&self) -> bool {
+        self.key.is_paired()
+    }
+
     /// The simulator behind the device.
     #[must_use]
     pub const fn simulator(&self) -> &Simulator {
@@ -194,23 +357,30 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         self.sim.dt_secs()
     }
 
+    fn go_safe(&mut self) {
+        self.sim.write(self.safe_pa);
+        self.in_safe_state = true;
+    }
+
     fn watchdog(&mut self, now_secs: f64) -> Option<EndpointEvent<A>> {
         let silent = self.last_command_secs.is_none_or(|t| now_secs - t > self.watchdog_secs);
         if self.in_safe_state || !silent {
             return None;
         }
-        self.sim.write(self.safe_pa);
-        self.in_safe_state = true;
+        self.go_safe();
+        if let Some(p) = &mut self.peer {
+            p.released = true;
+        }
         self.stats.watchdog_trips += 1;
         let silent_ms = self.last_command_secs.map(|t| (now_secs - t) * 1e3);
         Some(EndpointEvent::WatchdogSafeState { at_secs: now_secs, silent_ms })
     }
 
     /// Encodes `message` as this side's next datagram into the send buffer; returns its length.
-    fn encode(&mut self, message: Message, now_secs: f64) -> usize {
+    fn encode(&mut self, message: Message, nonces: Nonces, now_secs: f64) -> usize {
         self.seq = self.seq.wrapping_add(1);
         let d = Datagram { seq: self.seq, timestamp_us: (now_secs * 1e6) as u64, message };
-        encode(&d, &mut self.out)
+        encode(&d, &self.key, nonces, &mut self.out)
     }
 }
 
@@ -222,53 +392,87 @@ mod tests {
     const PC: u8 = 1;
     const STRANGER: u8 = 2;
     const WATCHDOG_SECS: f64 = 0.010;
+    const KEY_HEX: &str = "8f1e2d3c4b5a69788796a5b4c3d2e1f00112233445566778899aabbccddeeff0";
 
-    fn endpoint() -> (RobotConfig, DeviceEndpoint<u8>) {
+    fn endpoint_with(key: LinkKey) -> (RobotConfig, DeviceEndpoint<u8>) {
         let robot = RobotConfig::simulator_default();
         let patient = PatientConfig::builtin("none").expect("none");
         let sim = Simulator::new(&robot, patient, Protocol::seed000().trajectory, 1).expect("sim");
         let safe = robot.safety.safe_pressure_pa;
-        (robot, DeviceEndpoint::new(sim, safe, WATCHDOG_SECS))
+        (robot, DeviceEndpoint::new(sim, safe, WATCHDOG_SECS, key, 7))
     }
 
-    fn datagram(seq: u32, message: Message) -> Vec<u8> {
-        let mut buf = [0; MAX_DATAGRAM];
-        let n = encode(&Datagram { seq, timestamp_us: 0, message }, &mut buf);
-        buf[..n].to_vec()
+    fn endpoint() -> (RobotConfig, DeviceEndpoint<u8>) {
+        endpoint_with(LinkKey::none())
     }
 
-    fn hello() -> Vec<u8> {
-        datagram(1, Message::Hello { version: 1 })
+    /// The console side of a test: its key, nonce, sequence numbers and session.
+    struct Console {
+        key: LinkKey,
+        nonce: u64,
+        seq: u32,
+        session: Nonces,
     }
 
-    fn command(seq: u32, pressures_pa: f32, active: bool) -> Vec<u8> {
-        datagram(seq, Message::Command { pressures_pa: [pressures_pa; 6], active })
+    impl Console {
+        fn new(key: LinkKey, nonce: u64) -> Self {
+            Self { key, nonce, seq: 0, session: Nonces::default() }
+        }
+
+        fn datagram(&mut self, message: Message) -> Vec<u8> {
+            self.seq += 1;
+            let mut buf = [0; MAX_DATAGRAM];
+            let n = encode(&Datagram { seq: self.seq, timestamp_us: 0, message }, &self.key, self.session, &mut buf);
+            buf[..n].to_vec()
+        }
+
+        fn hello(&mut self) -> Vec<u8> {
+            self.datagram(Message::Hello { version: 2, console_nonce: self.nonce })
+        }
+
+        fn command(&mut self, pressures_pa: f32, active: bool) -> Vec<u8> {
+            self.datagram(Message::Command { pressures_pa: [pressures_pa; 6], active })
+        }
+
+        /// Says hello to `dev` as `addr` at `now`; takes the session from the ack.
+        fn connect(&mut self, dev: &mut DeviceEndpoint<u8>, addr: u8, now: f64) -> Option<EndpointEvent<u8>> {
+            let hello = self.hello();
+            let r = dev.receive(&hello, addr, now);
+            let reply = decode(r.reply.expect("an answer").bytes, &self.key, Nonces::default()).expect("valid");
+            let Message::HelloAck { console_nonce, device_nonce, .. } = reply.message else {
+                panic!("not an ack: {reply:?}")
+            };
+            assert_eq!(console_nonce, self.nonce, "the ack echoes the console's nonce");
+            self.session = Nonces { console: console_nonce, device: device_nonce };
+            r.event
+        }
+
+        /// The frame of a tick at `now_secs`, decoded with this console's session.
+        fn frame_at(&self, dev: &mut DeviceEndpoint<u8>, now_secs: f64) -> (Option<EndpointEvent<u8>>, Datagram) {
+            let out = dev.tick(now_secs);
+            let frame = out.frame.expect("a frame for the peer");
+            assert_eq!(frame.to, PC);
+            (out.event, decode(frame.bytes, &self.key, self.session).expect("a valid frame"))
+        }
     }
 
-    /// The frame of a tick at `now_secs`, decoded.
-    fn frame_at(dev: &mut DeviceEndpoint<u8>, now_secs: f64) -> (Option<EndpointEvent<u8>>, Datagram) {
-        let out = dev.tick(now_secs);
-        let frame = out.frame.expect("a frame for the peer");
-        assert_eq!(frame.to, PC);
-        (out.event, decode(frame.bytes).expect("a valid frame"))
+    fn pc() -> Console {
+        Console::new(LinkKey::none(), 11)
     }
 
     #[test]
-    fn a_hello_is_answered_with_the_version_and_makes_its_sender_the_peer() {
+    fn a_hello_is_answered_with_the_session_s_nonces_and_makes_its_sender_the_peer() {
         let (_, mut dev) = endpoint();
         assert_eq!(dev.tick(0.0).frame, None, "no frames before a handshake");
-        let r = dev.receive(&hello(), PC, 0.25);
-        assert_eq!(r.event, Some(EndpointEvent::Peer { addr: PC, at_secs: 0.25 }));
-        let reply = r.reply.expect("a hello-ack");
-        assert_eq!(reply.to, PC);
-        let ack = Datagram { seq: 1, timestamp_us: 250_000, message: Message::HelloAck { version: 1 } };
-        assert_eq!(decode(reply.bytes), Ok(ack));
-        // The same peer again: answered, no new peer; the sequence goes on.
-        let again = dev.receive(&hello(), PC, 0.5);
-        assert_eq!(again.event, None);
-        assert_eq!(decode(again.reply.expect("ack").bytes).map(|d| d.seq), Ok(2));
+        let mut pc = pc();
+        assert_eq!(pc.connect(&mut dev, PC, 0.25), Some(EndpointEvent::Peer { addr: PC, at_secs: 0.25 }));
+        assert_ne!(pc.session.device, 0, "the device's nonce");
+        // The same console again (an ack lost): answered, no new peer, the same session.
+        let session = pc.session;
+        assert_eq!(pc.connect(&mut dev, PC, 0.5), None);
+        assert_eq!(pc.session, session);
         // Frames go to the peer, numbered after the acks, from the device in its safe state.
-        let (_, f) = frame_at(&mut dev, 0.5);
+        let (_, f) = pc.frame_at(&mut dev, 0.5);
         assert_eq!(f.seq, 3);
         assert!(matches!(f.message, Message::Frame { command_seq: 0, safe_state: true, .. }), "{f:?}");
     }
@@ -276,59 +480,161 @@ mod tests {
     #[test]
     fn only_the_peer_s_valid_active_commands_reach_the_valves_and_frames_acknowledge_them() {
         let (_, mut dev) = endpoint();
+        let mut pc = pc();
         // Before any handshake, and from a stranger after it, commands are ignored.
-        assert_eq!(dev.receive(&command(5, 200_000.0, true), PC, 0.0).event, None);
-        dev.receive(&hello(), PC, 0.0);
-        assert_eq!(dev.receive(&command(6, 200_000.0, true), STRANGER, 0.001).event, None);
+        assert_eq!(dev.receive(&pc.command(200_000.0, true), PC, 0.0).event, None);
+        pc.connect(&mut dev, PC, 0.0);
+        let mut stranger = Console::new(LinkKey::none(), 99);
+        stranger.seq = 100;
+        assert_eq!(dev.receive(&stranger.command(200_000.0, true), STRANGER, 0.001).event, None);
         assert_eq!(dev.stats().commands, 0);
         // Inactive or not finite: counted and acknowledged, not applied.
-        assert_eq!(dev.receive(&command(7, 200_000.0, false), PC, 0.001).event, None);
-        assert_eq!(dev.receive(&command(8, f32::NAN, true), PC, 0.001).event, None);
-        let (_, f) = frame_at(&mut dev, 0.001);
-        assert!(matches!(f.message, Message::Frame { command_seq: 8, safe_state: true, .. }), "{f:?}");
+        assert_eq!(dev.receive(&pc.command(200_000.0, false), PC, 0.001).event, None);
+        let nan = pc.command(f32::NAN, true);
+        assert_eq!(dev.receive(&nan, PC, 0.001).event, None);
+        let (_, f) = pc.frame_at(&mut dev, 0.001);
+        assert!(matches!(f.message, Message::Frame { command_seq: 4, safe_state: true, .. }), "{f:?}");
         // A valid one: active from now on, once.
-        let r = dev.receive(&command(9, 200_000.0, true), PC, 0.002);
+        let r = dev.receive(&pc.command(200_000.0, true), PC, 0.002);
         assert_eq!(r.reply, None);
         assert_eq!(r.event, Some(EndpointEvent::Active { at_secs: 0.002 }));
-        assert_eq!(dev.receive(&command(10, 200_000.0, true), PC, 0.003).event, None);
-        let (_, f) = frame_at(&mut dev, 0.003);
-        assert!(matches!(f.message, Message::Frame { command_seq: 10, safe_state: false, .. }), "{f:?}");
+        assert_eq!(dev.receive(&pc.command(200_000.0, true), PC, 0.003).event, None);
+        let (_, f) = pc.frame_at(&mut dev, 0.003);
+        assert!(matches!(f.message, Message::Frame { command_seq: 6, safe_state: false, .. }), "{f:?}");
         assert_eq!(dev.stats().commands, 4);
         assert!(!dev.in_safe_state());
     }
 
     #[test]
-    fn silence_longer_than_the_watchdog_sends_the_device_to_its_safe_pressure() {
+    fn silence_longer_than_the_watchdog_sends_the_device_to_its_safe_pressure_and_frees_it() {
         let (robot, mut dev) = endpoint();
-        dev.receive(&hello(), PC, 0.0);
-        dev.receive(&command(2, 300_000.0, true), PC, 0.1);
-        // Within the watchdog time: still active.
-        let (event, _) = frame_at(&mut dev, 0.1 + 0.9 * WATCHDOG_SECS);
+        let mut pc = pc();
+        pc.connect(&mut dev, PC, 0.0);
+        dev.receive(&pc.command(300_000.0, true), PC, 0.1);
+        // Within the watchdog time: still active, and still held.
+        let (event, _) = pc.frame_at(&mut dev, 0.1 + 0.9 * WATCHDOG_SECS);
         assert_eq!(event, None);
         // Past it: the safe state, by itself, reported once with the silence.
-        let (event, f) = frame_at(&mut dev, 0.1 + 1.5 * WATCHDOG_SECS);
+        let (event, f) = pc.frame_at(&mut dev, 0.1 + 1.5 * WATCHDOG_SECS);
         let Some(EndpointEvent::WatchdogSafeState { at_secs, silent_ms: Some(ms) }) = event else {
             panic!("no watchdog event: {event:?}");
         };
         assert!((at_secs - 0.115).abs() < 1e-12 && (ms - 15.0).abs() < 1e-9, "{at_secs} {ms}");
         assert!(matches!(f.message, Message::Frame { safe_state: true, .. }), "{f:?}");
-        assert_eq!(frame_at(&mut dev, 0.2).0, None, "one trip, not one a tick");
+        assert_eq!(pc.frame_at(&mut dev, 0.2).0, None, "one trip, not one a tick");
         assert_eq!(dev.stats().watchdog_trips, 1);
         // The valves were sent to the safe pressure: a second later the muscles are there.
-        let (_, f) = frame_at(&mut dev, 1.2);
+        let (_, f) = pc.frame_at(&mut dev, 1.2);
         let Message::Frame { pressures_pa, t_secs, .. } = f.message else { panic!("{f:?}") };
         assert!(t_secs >= 1.2, "the physics kept up with the time: {t_secs}");
         let safe = robot.safety.safe_pressure_pa;
         assert!(pressures_pa.iter().all(|&p| (f64::from(p) - safe).abs() < 0.01 * safe), "{pressures_pa:?} vs {safe}");
         // A valid command makes it active again.
-        let r = dev.receive(&command(3, 300_000.0, true), PC, 1.2);
+        let r = dev.receive(&pc.command(300_000.0, true), PC, 1.2);
         assert_eq!(r.event, Some(EndpointEvent::Active { at_secs: 1.2 }));
+        // After the watchdog fires, another console may take the device.
+        let (event, _) = pc.frame_at(&mut dev, 1.3);
+        assert!(matches!(event, Some(EndpointEvent::WatchdogSafeState { .. })), "{event:?}");
+        let mut other = Console::new(LinkKey::none(), 12);
+        assert_eq!(other.connect(&mut dev, STRANGER, 1.3), Some(EndpointEvent::Peer { addr: STRANGER, at_secs: 1.3 }));
+    }
+
+    #[test]
+    fn a_second_console_is_refused_while_the_peer_holds_the_device() {
+        let (_, mut dev) = endpoint();
+        let mut pc = pc();
+        pc.connect(&mut dev, PC, 0.0);
+        dev.receive(&pc.command(300_000.0, true), PC, 0.001);
+        let mut other = Console::new(LinkKey::none(), 12);
+        let r = dev.receive(&other.hello(), STRANGER, 0.002);
+        assert_eq!(
+            r.event,
+            Some(EndpointEvent::HelloRefused { addr: STRANGER, reason: RefusalReason::Busy, at_secs: 0.002 })
+        );
+        let reply = r.reply.expect("a clear answer");
+        assert_eq!(reply.to, STRANGER);
+        let refusal = decode(reply.bytes, &LinkKey::none(), Nonces::default()).expect("valid").message;
+        assert_eq!(refusal, Message::Refused { reason: RefusalReason::Busy, console_nonce: 12 });
+        // The same address with a new session is a second console too.
+        let mut restarted = Console::new(LinkKey::none(), 13);
+        restarted.seq = 50;
+        let r = dev.receive(&restarted.hello(), PC, 0.0025);
+        assert!(matches!(r.event, Some(EndpointEvent::HelloRefused { reason: RefusalReason::Busy, .. })), "{r:?}");
+        // The peer's session goes on undisturbed: its commands obeyed, its frames to it.
+        dev.receive(&pc.command(250_000.0, true), PC, 0.003);
+        let (_, f) = pc.frame_at(&mut dev, 0.003);
+        assert!(matches!(f.message, Message::Frame { safe_state: false, .. }), "{f:?}");
+        assert_eq!(dev.stats().refused_hellos, 2);
+        // It leaves: safe state, no more frames, and the other may come.
+        let bye = pc.datagram(Message::Bye);
+        assert_eq!(dev.receive(&bye, PC, 0.004).event, Some(EndpointEvent::PeerLeft { addr: PC, at_secs: 0.004 }));
+        assert!(dev.in_safe_state());
+        assert_eq!(dev.tick(0.005).frame, None);
+        assert_eq!(
+            other.connect(&mut dev, STRANGER, 0.006),
+            Some(EndpointEvent::Peer { addr: STRANGER, at_secs: 0.006 })
+        );
+    }
+
+    #[test]
+    fn a_console_that_never_commands_holds_the_device_for_the_lease_only() {
+        let (_, mut dev) = endpoint();
+        pc().connect(&mut dev, PC, 0.0);
+        let mut other = Console::new(LinkKey::none(), 12);
+        let early = dev.receive(&other.hello(), STRANGER, 0.9 * HANDSHAKE_LEASE_SECS);
+        assert!(matches!(early.event, Some(EndpointEvent::HelloRefused { .. })), "{early:?}");
+        assert_eq!(
+            other.connect(&mut dev, STRANGER, 1.1 * HANDSHAKE_LEASE_SECS),
+            Some(EndpointEvent::Peer { addr: STRANGER, at_secs: 1.1 * HANDSHAKE_LEASE_SECS })
+        );
+    }
+
+    #[test]
+    fn with_a_key_untagged_wrongly_tagged_and_replayed_datagrams_are_dropped_and_counted() {
+        let key = LinkKey::from_hex(KEY_HEX).expect("key");
+        let (_, mut dev) = endpoint_with(key.clone());
+        assert!(dev.is_paired());
+        // No key: told so, without a tag; counted.
+        let mut keyless = Console::new(LinkKey::none(), 5);
+        let r = dev.receive(&keyless.hello(), STRANGER, 0.0);
+        let refusal = decode(r.reply.expect("an answer").bytes, &LinkKey::none(), Nonces::default()).expect("valid");
+        assert_eq!(refusal.message, Message::Refused { reason: RefusalReason::KeyRequired, console_nonce: 5 });
+        // A wrong key: no answer at all.
+        let wrong = LinkKey::from_hex(&KEY_HEX.replace('8', "9")).expect("key");
+        let mut impostor = Console::new(wrong, 6);
+        assert_eq!(dev.receive(&impostor.hello(), STRANGER, 0.0), Received { reply: None, event: None });
+        assert_eq!(dev.tick(0.0).frame, None, "no peer from either");
+        // The paired console: its session works.
+        let mut pc = Console::new(key.clone(), 7);
+        pc.connect(&mut dev, PC, 0.001);
+        let first = pc.command(300_000.0, true);
+        assert!(matches!(dev.receive(&first, PC, 0.002).event, Some(EndpointEvent::Active { .. })));
+        // Replayed: the same datagram again, and an older one; dropped, counted.
+        assert_eq!(dev.receive(&first, PC, 0.003).event, None);
+        let mut replay = Console::new(key.clone(), 7);
+        replay.session = pc.session;
+        replay.seq = pc.seq - 2;
+        assert_eq!(dev.receive(&replay.command(100_000.0, true), PC, 0.003).event, None);
+        // A command from another session (an old session's nonces) fails its tag.
+        let mut old = Console::new(key, 7);
+        old.session = Nonces { console: 7, device: pc.session.device ^ 1 };
+        old.seq = 1000;
+        dev.receive(&old.command(100_000.0, true), PC, 0.004);
+        // Unkeyed, and wrongly keyed, commands from the peer's own address.
+        keyless.seq = 2000;
+        dev.receive(&keyless.command(100_000.0, true), PC, 0.004);
+        let s = dev.stats();
+        assert_eq!((s.unauthenticated, s.replayed, s.refused_hellos, s.commands), (4, 2, 1, 1), "{s:?}");
+        assert_eq!(dev.stats().bad_packets, 0);
+        // None of it reached the valves: the frame still acknowledges the first command.
+        let (_, f) = pc.frame_at(&mut dev, 0.005);
+        assert!(matches!(f.message, Message::Frame { command_seq: 2, safe_state: false, .. }), "{f:?}");
     }
 
     #[test]
     fn a_damaged_datagram_is_dropped_and_counted() {
         let (_, mut dev) = endpoint();
-        let mut bad = hello();
+        let mut bad = pc().hello();
         bad[9] ^= 1;
         let r = dev.receive(&bad, PC, 0.0);
         assert_eq!((r.reply, r.event), (None, None));

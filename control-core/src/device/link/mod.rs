@@ -1,29 +1,48 @@
-//! The device link: a versioned binary protocol over UDP to a networked I/O controller, and
-//! [`UdpDevice`], the PC side of it, in [`udp`]; the wire format in [`protocol`]; the device side,
-//! without a socket, in [`endpoint`] ([`DeviceEndpoint`]), which `tonus emulate` runs behind a
-//! socket as a separate process.
+//! The device link: a versioned, authenticated binary protocol over UDP to a networked I/O
+//! controller, and [`UdpDevice`], the PC side of it, in [`udp`]; the wire format in
+//! [`protocol`]; the device side, without a socket, in [`endpoint`] ([`DeviceEndpoint`]), which
+//! `tonus emulate` runs behind a socket as a separate process.
 //!
-//! # Protocol, version 1
+//! # Protocol, version 2
 //! Every datagram is little-endian:
 //!
 //! | bytes | field |
 //! |---|---|
 //! | 4 | magic `TNUS` |
-//! | 1 | protocol version (1) |
-//! | 1 | kind: 1 hello, 2 hello-ack, 3 command, 4 frame |
-//! | 2 | reserved, 0 |
+//! | 1 | protocol version (2) |
+//! | 1 | kind: 1 hello, 2 hello-ack, 3 command, 4 frame, 5 refused, 6 bye |
+//! | 1 | flags: bit 0 — tagged with the pairing key |
+//! | 1 | reserved, 0 |
 //! | 4 | sequence number of the sender (starts at 1, +1 per datagram) |
 //! | 8 | sender's timestamp, µs since it started |
 //! | n | payload (by kind, below) |
+//! | 16 | tag: HMAC-SHA-256 with the pairing key over the session's two nonces (`u64` console, `u64` device) and all the bytes before the tag, truncated to 16 bytes; zeros without a key |
 //! | 4 | CRC-32 (IEEE) of all the bytes before it |
 //!
-//! Payloads: hello and hello-ack — the sender's protocol version (`u16`); command (PC →
-//! device) — six valve pressures (`f32`, Pa, order `1+ 1− 2+ 2− 3+ 3−`) and a flags byte
-//! (bit 0: active); frame (device → PC) — the sequence number of the last command it applied
-//! (`u32`), device time (`f64`, s), joint angles θ1, θ2 (`f64`, rad), handle force x, y
-//! (`f64`, N), six pressures (`f32`, Pa) and a flags byte (bit 0: in its own safe state).
-//! A datagram with a wrong length, magic, version, kind or CRC is dropped and counted; a gap
-//! in the frame sequence counts as lost frames.
+//! Payloads: hello (console → device) — protocol version (`u16`) and the console's nonce
+//! (`u64`, random per session); hello-ack (device → console) — protocol version, the console's
+//! nonce echoed and the device's nonce (`u64`, new per handshake); command (console → device)
+//! — six valve pressures (`f32`, Pa, order `1+ 1− 2+ 2− 3+ 3−`) and a flags byte (bit 0:
+//! active); frame (device → console) — the sequence number of the last command it applied
+//! (`u32`), device time (`f64`, s), joint angles θ1, θ2 (`f64`, rad), handle force x, y (`f64`,
+//! N), six pressures (`f32`, Pa) and a flags byte (bit 0: in its own safe state); refused
+//! (device → console) — a reason byte (1: another console holds the device, 2: the device
+//! needs the pairing key) and the console's nonce echoed; bye (console → device) — empty.
+//! The handshake's messages are tagged over their own nonces (the hello and the refusal over
+//! the console's and zero); every other datagram over both nonces of the session, so a
+//! datagram recorded in one session fails the tag in any other.
+//!
+//! A datagram with a wrong length, magic, version, kind or CRC is dropped and counted as bad;
+//! with a pairing key, one without the tag or with a wrong tag is dropped and counted as
+//! unauthenticated; one from the peer whose sequence number is not newer than the last is
+//! dropped and counted as replayed; a gap in the frame sequence counts as lost frames. A
+//! link without a key is allowed only on the loopback address.
+//!
+//! The device holds one console at a time (see [`endpoint`]): a hello from another is
+//! answered with a refusal until the peer says bye, its watchdog fires, or — before its first
+//! command — it is silent for [`HANDSHAKE_LEASE_SECS`]. When the device's watchdog puts it in
+//! its safe state, its frames say so and the PC's supervisor trips `device_link_lost` naming
+//! the device's safe state.
 //!
 //! The command sequence number in each frame is what lets the PC's safety supervisor model
 //! the valves on the commands the device really had: [`UdpDevice`] keeps its last
@@ -35,6 +54,9 @@ pub mod endpoint;
 pub mod protocol;
 pub mod udp;
 
-pub use endpoint::{DeviceEndpoint, EndpointEvent, EndpointStats, Outgoing, Received, TickOut};
-pub use protocol::{Datagram, DecodeError, MAX_DATAGRAM, Message, PROTOCOL_VERSION, decode, encode};
-pub use udp::{SENT_COMMANDS, UdpDevice};
+pub use endpoint::{DeviceEndpoint, EndpointEvent, EndpointStats, HANDSHAKE_LEASE_SECS, Outgoing, Received, TickOut};
+pub use protocol::{
+    Datagram, DecodeError, LinkKey, MAX_DATAGRAM, Message, Nonces, PROTOCOL_VERSION, RefusalReason, TAG_BYTES, decode,
+    encode,
+};
+pub use udp::{NO_KEY_OFF_LOOPBACK, SENT_COMMANDS, UdpDevice};

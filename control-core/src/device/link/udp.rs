@@ -1,7 +1,10 @@
-//! [`UdpDevice`], the PC side of the link: the handshake, commands out, frames in, and the
-//! command ranges each frame acknowledges (see the [`super`] module).
+//! [`UdpDevice`], the PC side of the link: the paired handshake, commands out, frames in, the
+//! command ranges each frame acknowledges, and the device's own safe state (see the [`super`]
+//! module).
 
-use super::protocol::{Datagram, MAX_DATAGRAM, Message, PROTOCOL_VERSION, decode, encode};
+use super::protocol::{
+    Datagram, DecodeError, LinkKey, MAX_DATAGRAM, Message, Nonces, PROTOCOL_VERSION, RefusalReason, decode, encode,
+};
 use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, LinkStats, Transition};
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -15,6 +18,8 @@ pub const SENT_COMMANDS: usize = 256;
 pub struct UdpDevice {
     socket: UdpSocket,
     peer: SocketAddr,
+    key: LinkKey,
+    nonces: Nonces,
     state: LifecycleState,
     seq: u32,
     started: Instant,
@@ -29,19 +34,33 @@ pub struct UdpDevice {
     recv: [u8; 512],
 }
 
+/// Why a link without a pairing key is refused off the loopback address.
+pub const NO_KEY_OFF_LOOPBACK: &str = "a link without a pairing key is allowed only on the loopback address \
+     (127.0.0.1, ::1); give the key both sides share (64 hexadecimal digits) with --pairing-key or the robot \
+     config's pairing_key";
+
 impl UdpDevice {
-    /// Connects to the device at `peer` and shakes hands (waiting up to `timeout`).
+    /// Connects to the device at `peer`, authenticated with `key`, and shakes hands (waiting
+    /// up to `timeout`). Without a key only a loopback `peer` is allowed.
     ///
     /// # Errors
-    /// When the socket cannot be opened, no answer comes, or the versions differ.
-    pub fn connect(peer: SocketAddr, timeout: Duration) -> Result<Self, DeviceError> {
+    /// No key off the loopback address; the socket cannot be opened; no answer comes; the
+    /// device refuses (another console holds it, or it needs the key); the versions differ.
+    pub fn connect(peer: SocketAddr, key: LinkKey, timeout: Duration) -> Result<Self, DeviceError> {
+        if !key.is_paired() && !peer.ip().is_loopback() {
+            return Err(DeviceError::Failure(format!("udp://{peer}: {NO_KEY_OFF_LOOPBACK}")));
+        }
         let io = |e: std::io::Error| DeviceError::Failure(format!("udp {peer}: {e}"));
+        let console_nonce = getrandom::u64()
+            .map_err(|e| DeviceError::Failure(format!("no random number for the session's nonce: {e}")))?;
         let bind: SocketAddr = if peer.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
         let socket = UdpSocket::bind(bind).map_err(io)?;
         socket.connect(peer).map_err(io)?;
         let mut d = Self {
             socket,
             peer,
+            key,
+            nonces: Nonces { console: console_nonce, device: 0 },
             state: LifecycleState::Unconfigured,
             seq: 0,
             started: Instant::now(),
@@ -54,34 +73,70 @@ impl UdpDevice {
             recv: [0; 512],
         };
         d.socket.set_read_timeout(Some(Duration::from_millis(50))).map_err(io)?;
+        let refused = |why: &str| Err(DeviceError::Failure(format!("the device at udp://{peer} refused: {why}")));
         let deadline = Instant::now() + timeout;
         while Instant::now() < deadline {
-            d.send(Message::Hello { version: u16::from(PROTOCOL_VERSION) }).map_err(io)?;
-            if let Ok(n) = d.socket.recv(&mut d.recv) {
-                match decode(&d.recv[..n]) {
-                    Ok(Datagram { message: Message::HelloAck { version }, .. })
-                        if version == u16::from(PROTOCOL_VERSION) =>
+            d.send(Message::Hello { version: u16::from(PROTOCOL_VERSION), console_nonce }).map_err(io)?;
+            let Ok(n) = d.socket.recv(&mut d.recv) else { continue };
+            match decode(&d.recv[..n], &d.key, Nonces::default()) {
+                Ok(Datagram { message: Message::HelloAck { console_nonce: echo, device_nonce, .. }, .. })
+                    if echo == console_nonce =>
+                {
+                    d.nonces.device = device_nonce;
+                    d.socket.set_nonblocking(true).map_err(io)?;
+                    return Ok(d);
+                }
+                Ok(Datagram { message: Message::Refused { reason, console_nonce: echo }, .. })
+                    if echo == console_nonce =>
+                {
+                    return match reason {
+                        RefusalReason::Busy => refused(
+                            "another console drives it; it takes a new one when that one leaves or its watchdog fires",
+                        ),
+                        RefusalReason::KeyRequired => refused(
+                            "it needs the pairing key; give it with --pairing-key or the robot config's pairing_key",
+                        ),
+                    };
+                }
+                Ok(_) => {}
+                Err(DecodeError::Version(v)) => {
+                    return Err(DeviceError::Failure(format!(
+                        "the device at udp://{peer} speaks protocol version {v}, this Tonus {PROTOCOL_VERSION}"
+                    )));
+                }
+                Err(DecodeError::Untagged) => {
+                    d.stats.unauthenticated += 1;
+                    if let Ok(Datagram { message: Message::HelloAck { console_nonce: echo, .. }, .. }) =
+                        decode(&d.recv[..n], &LinkKey::none(), Nonces::default())
+                        && echo == console_nonce
                     {
-                        d.socket.set_nonblocking(true).map_err(io)?;
-                        return Ok(d);
-                    }
-                    Ok(Datagram { message: Message::HelloAck { version }, .. }) => {
                         return Err(DeviceError::Failure(format!(
-                            "device at {peer} speaks protocol version {version}, this Tonus {PROTOCOL_VERSION}"
+                            "the device at udp://{peer} answered without a pairing tag: it has no pairing key, and \
+                             this console has one"
                         )));
                     }
-                    Ok(_) => {}
-                    Err(_) => d.stats.bad_packets += 1,
                 }
+                Err(e) if e.is_unauthenticated() => d.stats.unauthenticated += 1,
+                Err(_) => d.stats.bad_packets += 1,
             }
         }
-        Err(DeviceError::Failure(format!("no answer from the device at {peer} within {} ms", timeout.as_millis())))
+        let hint = if d.key.is_paired() { " (a device with another pairing key does not answer)" } else { "" };
+        Err(DeviceError::Failure(format!(
+            "no answer from the device at udp://{peer} within {} ms{hint}",
+            timeout.as_millis()
+        )))
+    }
+
+    /// Whether the link is authenticated with a pairing key.
+    #[must_use]
+    pub const fn is_paired(&self) -> bool {
+        self.key.is_paired()
     }
 
     fn send(&mut self, message: Message) -> std::io::Result<()> {
         self.seq = self.seq.wrapping_add(1);
         let d = Datagram { seq: self.seq, timestamp_us: self.started.elapsed().as_micros() as u64, message };
-        let n = encode(&d, &mut self.buf);
+        let n = encode(&d, &self.key, self.nonces, &mut self.buf);
         self.socket.send(&self.buf[..n]).map(|_| ())
     }
 
@@ -126,22 +181,26 @@ impl Device for UdpDevice {
     fn read(&mut self, _now_secs: f64) -> Result<Option<DeviceFrame>, DeviceError> {
         let mut newest: Option<(u32, DeviceFrame)> = None;
         let mut ack = None;
+        // The device's safe state in any frame of this read counts: it went there.
+        let mut safe_state_seen = false;
         loop {
             match self.socket.recv(&mut self.recv) {
-                Ok(n) => match decode(&self.recv[..n]) {
+                Ok(n) => match decode(&self.recv[..n], &self.key, self.nonces) {
                     Ok(Datagram {
                         seq,
-                        message: Message::Frame { command_seq, t_secs, joints, force_n, pressures_pa, .. },
+                        message: Message::Frame { command_seq, t_secs, joints, force_n, pressures_pa, safe_state },
                         ..
                     }) => {
                         if let Some(last) = self.last_frame_seq {
                             if seq <= last {
-                                continue; // late or repeated: not fresh
+                                self.stats.replayed += 1; // late, repeated or replayed: not fresh
+                                continue;
                             }
                             self.stats.lost_frames += u64::from(seq - last - 1);
                         }
                         self.last_frame_seq = Some(seq);
                         self.frames += 1;
+                        safe_state_seen |= safe_state;
                         let frame = DeviceFrame {
                             seq: self.frames,
                             t_secs,
@@ -149,11 +208,13 @@ impl Device for UdpDevice {
                             force_n,
                             pressures_pa: pressures_pa.map(f64::from),
                             command_range_pa: None,
+                            device_safe_state: false,
                         };
                         newest = Some((seq, frame));
                         ack = Some(command_seq);
                     }
                     Ok(_) => {}
+                    Err(e) if e.is_unauthenticated() => self.stats.unauthenticated += 1,
                     Err(_) => self.stats.bad_packets += 1,
                 },
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
@@ -162,6 +223,7 @@ impl Device for UdpDevice {
             }
         }
         Ok(newest.map(|(_, mut f)| {
+            f.device_safe_state = safe_state_seen;
             if let Some(ack) = ack {
                 // Since the frame before, the valves had the command acknowledged then, the
                 // ones after it, up to this acknowledgement.
@@ -186,14 +248,24 @@ impl Device for UdpDevice {
     }
 }
 
+impl Drop for UdpDevice {
+    /// The console leaves: the device goes to its safe state and may take another console.
+    fn drop(&mut self) {
+        let _ = self.send(Message::Bye);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::kinematics::JointAngles;
     use crate::model::math::Vec2;
 
-    /// A device on a local socket that answers the handshake; the test sends its frames.
-    fn fake_device() -> (UdpSocket, UdpDevice) {
+    const DEVICE_NONCE: u64 = 0x1234_5678;
+
+    /// A device on a local socket that answers the handshake; the test sends its frames, with
+    /// the session's nonces.
+    fn fake_device() -> (UdpSocket, UdpDevice, Nonces) {
         let dev = UdpSocket::bind("127.0.0.1:0").expect("bind");
         dev.set_read_timeout(Some(Duration::from_secs(5))).expect("timeout");
         let addr = dev.local_addr().expect("addr");
@@ -201,20 +273,23 @@ mod tests {
         let handshake = std::thread::Builder::new().name("fake-device".into()).spawn(move || {
             let mut b = [0; 512];
             let (n, from) = answer.recv_from(&mut b).expect("hello");
-            assert!(matches!(decode(&b[..n]).map(|d| d.message), Ok(Message::Hello { .. })));
+            let hello = decode(&b[..n], &LinkKey::none(), Nonces::default()).map(|d| d.message);
+            let Ok(Message::Hello { console_nonce, .. }) = hello else { panic!("not a hello: {hello:?}") };
             let mut out = [0; MAX_DATAGRAM];
-            let ack = Datagram { seq: 1, timestamp_us: 0, message: Message::HelloAck { version: 1 } };
-            let len = encode(&ack, &mut out);
+            let message = Message::HelloAck { version: 2, console_nonce, device_nonce: DEVICE_NONCE };
+            let len =
+                encode(&Datagram { seq: 1, timestamp_us: 0, message }, &LinkKey::none(), Nonces::default(), &mut out);
             answer.send_to(&out[..len], from).expect("ack");
+            console_nonce
         });
         let handshake = handshake.expect("thread");
-        let pc = UdpDevice::connect(addr, Duration::from_secs(5)).expect("connect");
-        handshake.join().expect("handshake");
-        (dev, pc)
+        let pc = UdpDevice::connect(addr, LinkKey::none(), Duration::from_secs(5)).expect("connect");
+        let console = handshake.join().expect("handshake");
+        (dev, pc, Nonces { console, device: DEVICE_NONCE })
     }
 
-    /// Reads the command the fake device got, and answers with a frame acknowledging it.
-    fn acknowledge(dev: &UdpSocket, frame_seq: u32, ack_seq: u32) {
+    /// Answers the command the fake device got with a frame acknowledging `ack_seq`.
+    fn acknowledge(dev: &UdpSocket, nonces: Nonces, frame_seq: u32, ack_seq: u32, safe_state: bool) {
         let mut out = [0; MAX_DATAGRAM];
         let frame = Message::Frame {
             command_seq: ack_seq,
@@ -222,9 +297,10 @@ mod tests {
             joints: JointAngles::new(0.1, 1.5),
             force_n: Vec2::zeros(),
             pressures_pa: [1e5; 6],
-            safe_state: false,
+            safe_state,
         };
-        let len = encode(&Datagram { seq: frame_seq, timestamp_us: 0, message: frame }, &mut out);
+        let len =
+            encode(&Datagram { seq: frame_seq, timestamp_us: 0, message: frame }, &LinkKey::none(), nonces, &mut out);
         let peer = dev.peek_from(&mut [0; 512]).expect("a command came").1;
         dev.send_to(&out[..len], peer).expect("frame");
     }
@@ -242,7 +318,7 @@ mod tests {
 
     #[test]
     fn each_frame_carries_the_range_of_commands_the_device_applied_since_the_last() {
-        let (dev, mut pc) = fake_device();
+        let (dev, mut pc, nonces) = fake_device();
         pc.configure(&crate::config::RobotConfig::simulator_default()).expect("configure");
         pc.activate().expect("activate");
         // The PC's own sequence numbers: 1 was the hello, so the commands are 2, 3, 4.
@@ -250,14 +326,31 @@ mod tests {
             pc.write(&[p; 6], 0.0).expect("write");
         }
         // The device has applied only the first: the range is that one command.
-        acknowledge(&dev, 1, 2);
-        assert_eq!(read_one(&mut pc).command_range_pa, Some([[100_000.0; 6]; 2]));
+        acknowledge(&dev, nonces, 1, 2, false);
+        let f = read_one(&mut pc);
+        assert_eq!(f.command_range_pa, Some([[100_000.0; 6]; 2]));
+        assert!(!f.device_safe_state);
         // Then the third: in between it had the second as well.
-        acknowledge(&dev, 2, 4);
+        acknowledge(&dev, nonces, 2, 4, false);
         assert_eq!(read_one(&mut pc).command_range_pa, Some([[100_000.0; 6], [300_000.0; 6]]));
         // An acknowledgement going backwards (a confused device) matches no range: none, and
         // the supervisor falls back to the last command written.
-        acknowledge(&dev, 3, 1);
+        acknowledge(&dev, nonces, 3, 1, false);
         assert_eq!(read_one(&mut pc).command_range_pa, None);
+        // The device's own safe state comes through.
+        acknowledge(&dev, nonces, 4, 4, true);
+        assert!(read_one(&mut pc).device_safe_state);
+        // A replayed frame is dropped and counted.
+        acknowledge(&dev, nonces, 4, 4, false);
+        acknowledge(&dev, nonces, 5, 4, false);
+        assert!((read_one(&mut pc).t_secs - 0.005).abs() < 1e-12);
+        assert_eq!((pc.link_stats().replayed, pc.link_stats().unauthenticated), (1, 0));
+    }
+
+    #[test]
+    fn without_a_key_only_the_loopback_address_is_allowed() {
+        let far: SocketAddr = "192.0.2.7:9870".parse().expect("addr");
+        let e = UdpDevice::connect(far, LinkKey::none(), Duration::from_millis(1)).expect_err("refused");
+        assert!(e.to_string().contains("allowed only on the loopback address"), "{e}");
     }
 }

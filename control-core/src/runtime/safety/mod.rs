@@ -63,6 +63,9 @@ pub struct SafetySupervisor {
     consecutive_overruns: u32,
     first_overrun_secs: f64,
     heartbeat: Option<f64>,
+    /// A frame said the device follows the commands (not in its own safe state) since the
+    /// start or the last reset: a safe state after that is the device's watchdog.
+    device_followed: bool,
 }
 
 impl SafetySupervisor {
@@ -84,6 +87,7 @@ impl SafetySupervisor {
             consecutive_overruns: 0,
             first_overrun_secs: now_secs,
             heartbeat: None,
+            device_followed: false,
         }
     }
 
@@ -117,6 +121,7 @@ impl SafetySupervisor {
         self.expected_pa = None;
         self.frozen = None;
         self.consecutive_overruns = 0;
+        self.device_followed = false;
         if self.heartbeat.is_some() {
             self.heartbeat = Some(now_secs);
         }
@@ -166,6 +171,11 @@ impl SafetySupervisor {
         let previous_fresh_secs = self.last_fresh_secs;
         self.last_fresh_secs = now_secs;
         let previous = self.last_frame.replace(f);
+        // The device left the commands by itself: nothing it measures is under control.
+        if f.device_safe_state && self.device_followed {
+            return Err(self.trip(Trip::new(now_secs, TripKind::DeviceSafeState)));
+        }
+        self.device_followed |= !f.device_safe_state;
         // Sensor sanity first: nothing else means anything with a broken sensor.
         self.check_sensors(now_secs, &f)?;
         self.check_stuck_encoder(now_secs, previous_fresh_secs, &f, previous.as_ref(), motion)?;
@@ -191,6 +201,7 @@ mod tests {
             force_n: Vec2::zeros(),
             pressures_pa: [200_000.0; 6],
             command_range_pa: None,
+            device_safe_state: false,
         }
     }
 
@@ -249,6 +260,29 @@ mod tests {
             .check_frame(timeout + 0.001, with_tip(&frame(1, 0.0, home())), None, Motion::still(Vec2::zeros()))
             .expect_err("lost");
         assert_eq!(t.cause(), TripCause::DeviceLinkLost);
+    }
+
+    #[test]
+    fn the_device_s_own_safe_state_after_it_followed_trips_as_link_lost_naming_it() {
+        let r = robot();
+        let mut s = SafetySupervisor::new(&r, 0.0);
+        let still = Motion::still(Vec2::zeros());
+        // At the start the device is in its safe state until the first command reaches it.
+        let mut f = frame(1, 0.0, home());
+        f.device_safe_state = true;
+        s.check_frame(0.0, with_tip(&f), None, still).expect("not yet following: no trip");
+        let mut f = frame(2, 0.001, home());
+        s.check_frame(0.001, with_tip(&f), None, still).expect("following");
+        // Then its watchdog sends it to its safe state: the trip names that.
+        f.seq = 3;
+        f.device_safe_state = true;
+        let t = s.check_frame(0.002, with_tip(&f), None, still).expect_err("the device left the commands");
+        assert_eq!((t.cause(), t.kind), (TripCause::DeviceLinkLost, TripKind::DeviceSafeState));
+        assert!(t.detail().contains("the device's own watchdog put it in its safe state"), "{}", t.detail());
+        // After a reset the device is in its safe state again until the commands reach it.
+        s.reset(0.003);
+        f.seq = 4;
+        s.check_frame(0.003, with_tip(&f), None, still).expect("not following since the reset");
     }
 
     #[test]

@@ -168,6 +168,9 @@ pub enum TripKind {
         /// The link timeout, s.
         timeout_secs: f64,
     },
+    /// The device's own watchdog put it in its safe state (it heard no valid command in
+    /// time): the link is lost from the device's side.
+    DeviceSafeState,
     /// The loop ran late.
     DeadlineOverrun {
         /// How late the tick started, s.
@@ -199,7 +202,7 @@ impl TripKind {
             Self::WorkspaceLimit { .. } => TripCause::WorkspaceLimit,
             Self::PressureLimit { .. } => TripCause::PressureLimit,
             Self::SensorInvalid(_) => TripCause::SensorInvalid,
-            Self::DeviceLinkLost { .. } => TripCause::DeviceLinkLost,
+            Self::DeviceLinkLost { .. } | Self::DeviceSafeState => TripCause::DeviceLinkLost,
             Self::DeadlineOverrun { .. } => TripCause::DeadlineOverrun,
             Self::HeartbeatLost { .. } => TripCause::HeartbeatLost,
         }
@@ -258,6 +261,10 @@ impl fmt::Display for Trip {
                 "no fresh frame from the device for {:.1} ms (timeout {:.1} ms)",
                 silent_secs * 1e3,
                 timeout_secs * 1e3
+            ),
+            TripKind::DeviceSafeState => f.write_str(
+                "the device's own watchdog put it in its safe state: it heard no valid command in time (the PC or \
+                 the network stalled)",
             ),
             TripKind::DeadlineOverrun { lateness_secs, bound_secs, since_secs, in_a_row } => write!(
                 f,

@@ -1,0 +1,80 @@
+//! A full disk, for `simulate`, `run` and `export`: the writes fail the way a full disk fails
+//! (`TONUS_FAULT_DISK_FULL_AFTER_BYTES`, the OS's own ENOSPC). The OS's reason is named, a
+//! partial session is named as kept and reads back, a failed recorder ends `tonus run` at once
+//! with its `--json` summary still printed, and a whole-file output leaves nothing behind.
+
+use std::process::{Command, Output};
+use tonus_tests::{json, stderr, temp_dir, tonus, tonus_bin};
+
+const FULL_AFTER: &str = "TONUS_FAULT_DISK_FULL_AFTER_BYTES";
+
+fn tonus_on_a_full_disk(budget_bytes: u64, args: &[&str]) -> Output {
+    Command::new(tonus_bin())
+        .args(args)
+        .env(FULL_AFTER, budget_bytes.to_string())
+        .stdin(std::process::Stdio::null())
+        .output()
+        .expect("run tonus")
+}
+
+/// The session at `path` reads back (recovered), with some samples in it.
+fn reads_back_partly(path: &str) -> serde_json::Value {
+    let r = tonus(&["report", path, "--json"]);
+    assert!(r.status.success(), "the kept part reads: {}", stderr(&r));
+    let v = json(&r);
+    assert!(v["samples"].as_u64().expect("samples") > 500, "{v}");
+    v
+}
+
+#[test]
+fn simulate_names_the_full_disk_and_keeps_what_it_recorded() {
+    let dir = temp_dir("full-simulate");
+    let out = dir.join("s.session");
+    let p = out.to_str().expect("p");
+    let args = ["simulate", "--stage", "passive", "--patient", "healthy", "--duration", "60", "--fast", "--out", p];
+    let o = tonus_on_a_full_disk(200_000, &args);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("No space left on device"), "the OS's reason: {e}");
+    assert!(!e.contains("I/O error from writing"), "{e}");
+    assert!(e.contains(&format!("is kept in {p}, readable")), "the partial file named as kept: {e}");
+    let v = reads_back_partly(p);
+    assert!(v["samples"].as_u64().expect("samples") < 60_000, "{v}");
+}
+
+#[test]
+fn run_stops_at_once_when_its_recorder_fails_and_still_prints_its_summary() {
+    let dir = temp_dir("full-run");
+    let out = dir.join("r.session");
+    let p = out.to_str().expect("p");
+    let args = ["run", "--device", "sim", "--stage", "passive", "--duration", "30", "--out", p, "--json"];
+    let o = tonus_on_a_full_disk(200_000, &args);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    let v = json(&o);
+    let why = v["recording_error"].as_str().expect("recording_error");
+    assert!(why.contains("No space left on device") && why.contains("is kept in"), "{why}");
+    // Stopped at once: far from the 30 s asked (the budget holds a few seconds of samples).
+    let ticks = v["loop"]["ticks"].as_u64().expect("ticks");
+    assert!(ticks < 20_000, "the loop went on for {ticks} ticks after the recorder failed");
+    assert!(stderr(&o).contains("the session was stopped at once"), "{}", stderr(&o));
+    reads_back_partly(p);
+}
+
+#[test]
+fn export_names_the_full_disk_and_leaves_nothing_behind() {
+    let dir = temp_dir("full-export");
+    let session = dir.join("e.session");
+    let s = session.to_str().expect("p");
+    let o =
+        tonus(&["simulate", "--stage", "passive", "--patient", "healthy", "--duration", "20", "--fast", "--out", s]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (option, name) in [("--csv", "e.csv"), ("--c3d", "e.c3d")] {
+        let target = dir.join(name);
+        let o = tonus_on_a_full_disk(100_000, &["export", s, option, target.to_str().expect("p")]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("No space left on device"), "{option}: {}", stderr(&o));
+        assert!(!target.exists(), "{option}: no half file");
+    }
+    let left: Vec<_> = std::fs::read_dir(&dir).expect("dir").map(|e| e.expect("e").file_name()).collect();
+    assert_eq!(left, vec![std::ffi::OsString::from("e.session")], "no partial file left: {left:?}");
+}
