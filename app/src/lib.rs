@@ -8,3 +8,5 @@ pub mod cli;
 pub mod disk;
 pub mod gui;
 pub mod live;
+pub mod signals;
+pub mod text;

@@ -99,5 +99,33 @@ fn session_100s(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, controller_tick, closed_loop_tick, session_100s);
+/// One frame of the device link encoded and decoded, with and without the pairing tag: what
+/// the tag costs each datagram.
+fn link_frame(c: &mut Criterion) {
+    use control_core::device::link::{Datagram, LinkKey, MAX_DATAGRAM, Message, Nonces, decode, encode};
+    use control_core::model::kinematics::JointAngles;
+    use control_core::model::math::Vec2;
+    let frame = Message::Frame {
+        command_seq: 7,
+        t_secs: 1.25,
+        joints: JointAngles::new(-0.2, 1.6),
+        force_n: Vec2::new(0.5, -3.0),
+        pressures_pa: [1e5; 6],
+        safe_state: false,
+    };
+    let d = Datagram { seq: 42, timestamp_us: 1, message: frame };
+    let nonces = Nonces { console: 1, device: 2 };
+    let paired = LinkKey::from_hex(&"3c".repeat(32)).expect("key");
+    for (name, key) in [("link_frame_untagged", LinkKey::none()), ("link_frame_tagged", paired)] {
+        let mut buf = [0_u8; MAX_DATAGRAM];
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let n = encode(std::hint::black_box(&d), &key, nonces, &mut buf);
+                decode(&buf[..n], &key, nonces).expect("valid")
+            });
+        });
+    }
+}
+
+criterion_group!(benches, controller_tick, closed_loop_tick, session_100s, link_frame);
 criterion_main!(benches);

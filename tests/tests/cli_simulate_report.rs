@@ -161,7 +161,7 @@ fn bad_input_exits_2_naming_the_problem() {
         (&["simulate", "--stage", "sideways", "--patient", "none", "--duration", "1", "--out", out_s], "sideways"),
         (
             &["simulate", "--stage", "passive", "--patient", "none", "--duration", "-5", "--out", out_s],
-            "greater than zero",
+            "must be more than 0 and at most 86400 s, got -5 s",
         ),
         (&["simulate", "--stage", "passive", "--patient", "none", "--duration", "1e30", "--out", out_s], "duration"),
         (&["simulate", "--stage", "passive", "--patient", "none", "--duration", "0.0001", "--out", out_s], "duration"),
@@ -212,7 +212,7 @@ fn bad_input_exits_2_naming_the_problem() {
                 "--duration",
                 "1",
                 "--mech-stiffness",
-                "1e9",
+                "4000",
                 "--out",
                 out_s,
             ],

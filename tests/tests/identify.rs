@@ -58,7 +58,7 @@ fn identify_names_bad_input() {
     let out = out.to_str().expect("utf-8");
     for (args, needle) in [
         (vec!["--device", "serial0"], "expected `sim` or `udp://HOST:PORT`"),
-        (vec!["--device", "sim", "--levels", "2"], "3 pressure levels"),
+        (vec!["--device", "sim", "--levels", "2"], "must be from 3 to 50, a whole number, got 2"),
         (vec!["--device", "sim", "--level-secs", "0.2"], "longer than the settling time"),
         (vec!["--device", "sim", "--robot", "/nonexistent/robot.ron"], "/nonexistent/robot.ron"),
     ] {

@@ -37,9 +37,10 @@ pub enum BenchWhat {
 
 /// Arguments of `tonus bench record`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct RecordBenchArgs {
     /// Length of the simulated session, minutes.
-    #[arg(long, default_value_t = 30.0, value_parser = super::positive)]
+    #[arg(long, default_value_t = 30.0, value_parser = super::bounded("--minutes"))]
     pub minutes: f64,
     /// Print the result as JSON.
     #[arg(long)]
@@ -75,6 +76,7 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     let path = std::env::temp_dir().join(format!("tonus-bench-record-{}.session", std::process::id()));
     let start = Instant::now();
     let mut runner = control_core::session::runner::HeadlessRunner::new(setup).context("simulator")?;
+    crate::signals::register_partial(&path);
     let mut file = crate::disk::files::SessionFile::create(&path, &runner.header())?;
     while let Some(s) = runner.step() {
         file.push(&s)?;
@@ -93,6 +95,7 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     );
     let report_secs = start.elapsed().as_secs_f64();
     let _ = std::fs::remove_file(&path);
+    crate::signals::unregister_partial(&path);
     if a.json {
         super::print_json(&RecordBenchJson {
             minutes: a.minutes,
@@ -119,12 +122,13 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
 
 /// Arguments of `tonus bench gui`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct GuiBenchArgs {
     /// Seconds of the live simulated session.
-    #[arg(long, default_value_t = 10.0, value_parser = super::positive)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--live-secs"))]
     pub live_secs: f64,
     /// Frames drawn with the recorded minute on screen (at least 1).
-    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 300, value_parser = super::bounded_count::<u32>("--frames"))]
     pub frames: u32,
     /// Print the result as JSON.
     #[arg(long)]
@@ -133,13 +137,14 @@ pub struct GuiBenchArgs {
 
 /// Arguments of `tonus bench loop`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct LoopBenchArgs {
     /// Rounds of each loop per phase (they alternate: bare, control, bare, control, …).
     /// Short rounds, many of them: both loops see the same stalls of a shared machine.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = super::bounded_count::<u32>("--rounds"))]
     pub rounds: u32,
     /// Seconds per round.
-    #[arg(long, default_value_t = 0.5, value_parser = super::positive)]
+    #[arg(long, default_value_t = 0.5, value_parser = super::bounded("--round-secs"))]
     pub round_secs: f64,
     /// Robot config (RON) for the rate and spin time. Default: the shipped simulator.
     #[arg(long)]

@@ -1,6 +1,6 @@
 //! `tonus ellipse`: the stiffness maps of seed 000 (eq. 1, 2, 8) at one posture.
 
-use super::{finite, parse_list, positive, print_json};
+use super::{bounded, bounded_list, print_json};
 use crate::disk::files;
 use anyhow::{Result, bail};
 use clap::{ArgGroup, Args};
@@ -16,22 +16,22 @@ use std::process::ExitCode;
 #[command(group(ArgGroup::new("given").required(true).args(["muscle", "endpoint"])), allow_negative_numbers = true)]
 pub struct EllipseArgs {
     /// Upper-arm length l1, m.
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = bounded("--l1"))]
     pub l1: f64,
     /// Forearm length l2, m.
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = bounded("--l2"))]
     pub l2: f64,
     /// Shoulder angle θ1, rad.
-    #[arg(long, value_parser = finite, allow_hyphen_values = true)]
+    #[arg(long, value_parser = bounded("--theta1"), allow_hyphen_values = true)]
     pub theta1: f64,
     /// Elbow angle θ2 relative to the upper arm, rad.
-    #[arg(long, value_parser = finite, allow_hyphen_values = true)]
+    #[arg(long, value_parser = bounded("--theta2"), allow_hyphen_values = true)]
     pub theta2: f64,
     /// Muscle stiffness K1,K2,K3 (shoulder, elbow, bi-articular), N·m/rad.
-    #[arg(long, value_parser = parse_list::<3>, allow_hyphen_values = true)]
+    #[arg(long, value_parser = bounded_list::<3>("--muscle"), allow_hyphen_values = true)]
     pub muscle: Option<[f64; 3]>,
     /// Endpoint stiffness KXX,KXY,KYY, N/m.
-    #[arg(long, value_parser = parse_list::<3>, allow_hyphen_values = true)]
+    #[arg(long, value_parser = bounded_list::<3>("--endpoint"), allow_hyphen_values = true)]
     pub endpoint: Option<[f64; 3]>,
     /// Robot config whose muscle ranges and singularity margin apply. Default: the simulator's.
     #[arg(long)]

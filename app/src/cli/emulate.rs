@@ -3,7 +3,6 @@
 //! One JSON line per event on stdout; on SIGTERM/SIGINT a last `stats` line and exit 0.
 
 use super::output::EmulateEvent;
-use super::positive;
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -18,6 +17,7 @@ use std::sync::atomic::Ordering;
 
 /// Arguments of `tonus emulate`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct EmulateArgs {
     /// Address to listen on, e.g. `127.0.0.1:9870` (port 0: any free port, printed).
     #[arg(long)]
@@ -30,7 +30,7 @@ pub struct EmulateArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// No valid command for this long → safe state, ms.
-    #[arg(long, default_value_t = 10.0, value_parser = positive)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--watchdog-ms"))]
     pub watchdog_ms: f64,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
@@ -75,7 +75,7 @@ fn report(e: EndpointEvent<SocketAddr>) {
 /// # Errors
 /// A bad address, config or patient.
 pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
-    let stop = super::interrupt_flag()?;
+    let stop = super::interrupt_flag();
     let robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
     let key = LinkKey::from_config(robot.pairing_key.as_ref());
     let protocol = files::protocol(None)?;

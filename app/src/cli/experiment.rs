@@ -1,8 +1,8 @@
 //! `tonus experiment seed000`: the tracking experiment of seed 000 on the simulator, over
 //! several seeds, with the check of its four findings.
 
+use super::print_json;
 use super::progress::Progress;
-use super::{positive, print_json};
 use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
 use control_core::procedures::experiment::{
@@ -26,10 +26,10 @@ pub struct ExperimentArgs {
     #[arg(value_enum)]
     pub which: Which,
     /// Number of seeds (virtual subjects), 1..=N.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = super::bounded_count::<u64>("--seeds"))]
     pub seeds: u64,
     /// Length of each run, s.
-    #[arg(long, default_value_t = 100.0, value_parser = positive)]
+    #[arg(long, default_value_t = 100.0, value_parser = super::bounded("--duration"))]
     pub duration: f64,
     /// Print JSON instead of a table.
     #[arg(long)]

@@ -12,6 +12,7 @@ use std::process::ExitCode;
 
 /// Arguments of `tonus export`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct ExportArgs {
     /// Session file.
     pub file: PathBuf,

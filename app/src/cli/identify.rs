@@ -24,6 +24,7 @@ use std::sync::atomic::Ordering;
 
 /// Arguments of `tonus identify`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct IdentifyArgs {
     /// Device: `sim` (the simulator with its identification probe) or `udp://HOST:PORT`.
     #[arg(long)]
@@ -36,14 +37,14 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub robot: Option<PathBuf>,
     /// Mean-pressure levels per pair (at least 3).
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = 6, value_parser = super::bounded_count::<usize>("--levels"))]
     pub levels: usize,
     /// Seconds at each level.
-    #[arg(long, default_value_t = 2.5, value_parser = super::positive)]
+    #[arg(long, default_value_t = 2.5, value_parser = super::bounded("--level-secs"))]
     pub level_secs: f64,
     /// Extra seconds a level may run on when the handle has not yet been held still at enough
     /// points around the rest point (a slow hand, or a loaded PC missing ticks).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--max-extra-secs"))]
     pub max_extra_secs: f64,
     /// Simulator seed (sensor noise).
     #[arg(long, default_value_t = 1)]
@@ -65,7 +66,7 @@ pub struct IdentifyArgs {
 /// # Errors
 /// Bad input, an unreachable device, a failed identification, or a file that cannot be written.
 pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
-    let stop = super::interrupt_flag()?;
+    let stop = super::interrupt_flag();
     let peer = super::parse_device(&a.device)?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let (base_text, base_name) = match &a.robot {

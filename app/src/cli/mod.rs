@@ -16,7 +16,9 @@ mod rerun;
 mod run;
 mod simulate;
 
+use crate::signals;
 use clap::{Parser, Subcommand};
+use control_core::config::ranges::{self, Range, Source};
 use output::print_json;
 use std::ffi::OsString;
 use std::process::ExitCode;
@@ -138,6 +140,10 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
+    if let Err(e) = signals::install() {
+        eprintln!("tonus: error: {e:#}");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     let cli = match Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(e) => {
@@ -169,17 +175,10 @@ where
     }
 }
 
-/// A flag that SIGINT and SIGTERM set: long commands poll it and end cleanly.
-///
-/// # Errors
-/// When the handler cannot be installed.
-fn interrupt_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
-    use anyhow::Context;
-    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, std::sync::Arc::clone(&flag)).context("cannot install the signal handler")?;
-    }
-    Ok(flag)
+/// The flag that SIGINT, SIGTERM and SIGHUP set: the calling command polls it and ends
+/// cleanly (see [`signals`]).
+fn interrupt_flag() -> &'static std::sync::atomic::AtomicBool {
+    signals::cooperate()
 }
 
 /// Refuses an output (given by `option`, e.g. `--csv`) that is a folder, or an existing file
@@ -228,27 +227,54 @@ fn resolve(host_port: &str) -> Result<std::net::SocketAddr, String> {
         .ok_or_else(|| format!("{host_port} names no address"))
 }
 
-/// Parses a comma-separated list of exactly `N` numbers (`6,1.3,6`).
-fn parse_list<const N: usize>(s: &str) -> Result<[f64; N], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if parts.len() != N {
-        return Err(format!("expected {N} comma-separated numbers, got {} in '{s}'", parts.len()));
-    }
-    let mut out = [0.0; N];
-    for (o, p) in out.iter_mut().zip(&parts) {
-        let v: f64 = p.parse().map_err(|_| format!("'{p}' is not a number"))?;
-        if !v.is_finite() {
-            return Err(format!("'{p}' is not a finite number"));
-        }
-        *o = v;
-    }
-    Ok(out)
+/// The documented range of the command-line option `option` (see
+/// `control_core::config::ranges`).
+fn option_range(option: &'static str) -> &'static Range {
+    ranges::range(Source::CommandLine, option).unwrap_or(&UNDOCUMENTED)
 }
 
-/// Parses a finite number.
-fn finite(s: &str) -> Result<f64, String> {
-    let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
-    if v.is_finite() { Ok(v) } else { Err(format!("'{s}' is not a finite number")) }
+/// What an option without a documented range gets: nothing passes (a test keeps it unused).
+const UNDOCUMENTED: Range = Range {
+    source: Source::CommandLine,
+    field: "(undocumented)",
+    min: 0.0,
+    min_excluded: true,
+    max: 0.0,
+    unit: "",
+    whole: false,
+};
+
+/// The parser of a number option: refused outside its documented range, with the same words
+/// in every command.
+fn bounded(option: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s| option_range(option).parse(s)
+}
+
+/// The parser of a count option (a whole number in its documented range).
+fn bounded_count<T: TryFrom<u64>>(
+    option: &'static str,
+) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static {
+    move |s| {
+        let v = option_range(option).parse(s)?;
+        T::try_from(v as u64).map_err(|_| option_range(option).refusal(v))
+    }
+}
+
+/// The parser of a list of exactly `N` numbers (`6,1.3,6`), each in the option's range.
+fn bounded_list<const N: usize>(
+    option: &'static str,
+) -> impl Fn(&str) -> Result<[f64; N], String> + Clone + Send + Sync + 'static {
+    move |s| {
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        if parts.len() != N {
+            return Err(format!("expected {N} comma-separated numbers, got {} in '{s}'", parts.len()));
+        }
+        let mut out = [0.0; N];
+        for (o, p) in out.iter_mut().zip(&parts) {
+            *o = option_range(option).parse(p)?;
+        }
+        Ok(out)
+    }
 }
 
 /// A pseudonym as given, refused when it holds a control character (a newline or an escape
@@ -257,22 +283,10 @@ fn pseudonym(s: &str) -> Result<String, String> {
     if s.trim().is_empty() {
         return Err("must not be empty".into());
     }
-    match s.chars().find(|c| c.is_control()) {
+    match crate::text::control_char(s) {
         Some(c) => Err(format!("must not hold control characters, got {c:?} in {s:?}")),
         None => Ok(s.to_owned()),
     }
-}
-
-/// Parses a finite number greater than zero.
-fn positive(s: &str) -> Result<f64, String> {
-    let v = finite(s)?;
-    if v > 0.0 { Ok(v) } else { Err(format!("must be greater than zero, got {s}")) }
-}
-
-/// Parses a finite number not below zero.
-fn non_negative(s: &str) -> Result<f64, String> {
-    let v = finite(s)?;
-    if v >= 0.0 { Ok(v) } else { Err(format!("must not be negative, got {s}")) }
 }
 
 #[cfg(test)]
@@ -280,12 +294,25 @@ mod tests {
     use super::*;
 
     #[test]
-    fn list_parsing() {
-        assert_eq!(parse_list::<3>("1, 2.5,-3"), Ok([1.0, 2.5, -3.0]));
-        assert!(parse_list::<3>("1,2").is_err());
-        assert!(parse_list::<2>("1,x").is_err());
-        assert!(parse_list::<1>("inf").is_err());
-        assert!(positive("0").is_err() && positive("-1").is_err() && positive("2").is_ok());
+    fn bounded_parsing_of_numbers_lists_and_counts() {
+        let endpoint = bounded_list::<3>("--endpoint");
+        assert_eq!(endpoint("1, 2.5,-3"), Ok([1.0, 2.5, -3.0]));
+        assert!(endpoint("1,2").is_err());
+        assert!(bounded_list::<2>("--endpoint")("1,x").is_err());
+        assert!(bounded_list::<1>("--endpoint")("inf").is_err());
+        assert_eq!(
+            bounded_list::<3>("--muscle")("1,-2,3"),
+            Err("must be from 0 to 10000 N·m/rad, got -2 N·m/rad".into())
+        );
+        let duration = bounded("--duration");
+        assert!(duration("0").is_err() && duration("-1").is_err() && duration("2").is_ok());
+        assert_eq!(
+            bounded_count::<u32>("--frames")("0"),
+            Err("must be from 1 to 1000000, a whole number, got 0".into())
+        );
+        assert_eq!(bounded_count::<u32>("--frames")("12"), Ok(12));
+        // An option left out of the table refuses everything, so a test notices at once.
+        assert!(option_range("--not-in-the-table").parse("1").is_err());
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 use super::print_json;
 use crate::disk::{dates, files};
+use crate::text::printable;
 use anyhow::{Context, Result};
 use control_core::session::metrics::{SegmentMetrics, segment_metrics};
 use control_core::session::{EventKind, Session};
@@ -135,7 +136,7 @@ pub fn run(dir: &Path, json: bool) -> Result<ExitCode> {
         println!(
             "  {:<16} {:<8} {:>7.0} {:>9.2} {:>10.2} {:>10.2} {:>9.2} {}  {}",
             v.date,
-            v.patient_pseudonym,
+            printable(v.patient_pseudonym),
             v.duration_secs,
             v.mean_distance_m * 1e3,
             v.mean_abs_error_movement_m * 1e3,

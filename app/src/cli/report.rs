@@ -3,6 +3,7 @@
 use super::output::TripJson;
 use super::print_json;
 use crate::disk::files;
+use crate::text::printable;
 use anyhow::Result;
 use clap::Args;
 use control_core::session::metrics::{SegmentMetrics, segment_metrics};
@@ -13,6 +14,7 @@ use std::process::ExitCode;
 
 /// Arguments of `tonus report`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct ReportArgs {
     /// Session file, or a folder of them (a progress table, one row per session).
     pub file: PathBuf,
@@ -127,9 +129,9 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
     println!("session {}", file.display());
     println!(
         "  patient {} | device {}{} | seed {} | mechanical stiffness {} N/m | {} samples",
-        h.patient_pseudonym,
-        h.device,
-        h.patient.as_ref().map(|p| format!(" ({})", p.name)).unwrap_or_default(),
+        printable(&h.patient_pseudonym),
+        printable(&h.device),
+        h.patient.as_ref().map(|p| format!(" ({})", printable(&p.name))).unwrap_or_default(),
         h.seed,
         h.protocol.mech_stiffness_n_per_m,
         session.samples.len()

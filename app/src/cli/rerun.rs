@@ -17,6 +17,7 @@ use std::process::ExitCode;
 
 /// Arguments of `tonus rerun`.
 #[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct RerunArgs {
     /// A session recorded on the simulator.
     pub file: PathBuf,
@@ -24,7 +25,7 @@ pub struct RerunArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Another mechanical stiffness, N/m.
-    #[arg(long, value_parser = super::positive)]
+    #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
     /// Run the whole session in this stage (the recorded stage changes are dropped).
     #[arg(long, value_parser = parse_stage)]
@@ -62,6 +63,8 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     // changes, byte for byte); the new file's own time says when the re-run happened.
     let mut header = runner.header();
     header.started_unix_secs = old.header.started_unix_secs;
+    // A re-run interrupted by a signal leaves nothing: it can be made again.
+    crate::signals::register_partial(&a.out);
     let mut writer = files::SessionFile::create(&a.out, &header)?;
     let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
     let never = std::sync::atomic::AtomicBool::new(false);
@@ -70,6 +73,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     let ticks = writer.samples();
     let trip = runner.trip();
     writer.finish(&runner.finish(), 0)?;
+    crate::signals::unregister_partial(&a.out);
     if a.json {
         super::print_json(&RerunJson {
             out: a.out.display().to_string(),

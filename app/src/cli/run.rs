@@ -2,7 +2,7 @@
 //! recorder on its own thread, the session saved at the end (also after a trip or Ctrl-C).
 
 use super::output::RunJson;
-use super::{EXIT_TRIPPED, non_negative, positive, print_json};
+use super::{EXIT_TRIPPED, print_json};
 use crate::disk::files;
 use crate::live::{DeviceChoice, Driver, LiveSession, LiveStart, StopReason};
 use anyhow::{Context, Result, bail};
@@ -30,7 +30,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = super::simulate::parse_stage)]
     pub stage: Stage,
     /// Session length, seconds.
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = super::bounded("--duration"))]
     pub duration: f64,
     /// Session file to write (taken as given). An existing file needs `--overwrite`.
     #[arg(long)]
@@ -39,7 +39,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub overwrite: bool,
     /// Device-link timeout, ms (default: the robot config's).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = super::bounded("--watchdog-ms"))]
     pub watchdog_ms: Option<f64>,
     /// Virtual patient of the simulator: none, healthy, impaired.
     #[arg(long, default_value = "healthy")]
@@ -48,7 +48,7 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Mechanical stiffness, N/m (default: the protocol's).
-    #[arg(long, value_parser = non_negative)]
+    #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
@@ -73,7 +73,7 @@ pub struct RunArgs {
 /// # Errors
 /// Bad input, a device that cannot be used, or a file that cannot be written.
 pub fn run(a: &RunArgs) -> Result<ExitCode> {
-    let interrupted = super::interrupt_flag()?;
+    let interrupted = super::interrupt_flag();
     let udp_peer = super::parse_device(&a.device)?;
     if udp_peer.is_some() && !a.faults.is_empty() {
         bail!("--fault injects faults into the built-in simulator: use it with --device sim");

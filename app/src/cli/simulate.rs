@@ -1,8 +1,8 @@
 //! `tonus simulate`: a session on the simulator, saved to a file.
 
 use super::output::TripJson;
+use super::print_json;
 use super::progress::Progress;
-use super::{finite, non_negative, positive, print_json};
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -27,10 +27,10 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub patient: String,
     /// Session length, seconds.
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = super::bounded("--duration"))]
     pub duration: f64,
     /// Mechanical (muscle co-contraction) stiffness, N/m. Default: the protocol's (83 N/m).
-    #[arg(long, value_parser = non_negative)]
+    #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
     /// Random seed of the virtual patient and the sensors.
     #[arg(long, default_value_t = 1)]
@@ -52,19 +52,19 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub protocol: Option<PathBuf>,
     /// Centre of the target path, x, m (default 0.350).
-    #[arg(long, value_parser = finite)]
+    #[arg(long, value_parser = super::bounded("--target-x"))]
     pub target_x: Option<f64>,
     /// Centre of the target path, y, m (default 0.160).
-    #[arg(long, value_parser = finite)]
+    #[arg(long, value_parser = super::bounded("--target-y"))]
     pub target_y: Option<f64>,
     /// Amplitude of the target motion, m (default 0.040).
-    #[arg(long, value_parser = non_negative)]
+    #[arg(long, value_parser = super::bounded("--amplitude"))]
     pub amplitude: Option<f64>,
     /// Angular frequency of the target motion, rad/s (default 0.1).
-    #[arg(long, value_parser = non_negative)]
+    #[arg(long, value_parser = super::bounded("--omega"))]
     pub omega: Option<f64>,
     /// Direction of the target motion from the x axis, rad (default π/2: along y).
-    #[arg(long, value_parser = finite)]
+    #[arg(long, value_parser = super::bounded("--direction"))]
     pub direction: Option<f64>,
     /// Change stage during the session, e.g. `--switch active@50` (repeatable).
     #[arg(long = "switch", value_parser = parse_switch)]
@@ -74,7 +74,7 @@ pub struct SimulateArgs {
     pub pseudonym: String,
     /// The start time the session records, whole seconds since 1970 (default: now). Two runs
     /// with the same value and seed write the same file, byte for byte.
-    #[arg(long, value_name = "SECS")]
+    #[arg(long, value_name = "SECS", value_parser = super::bounded_count::<u64>("--started-unix-secs"))]
     pub started_unix_secs: Option<u64>,
     /// Inject a fault, e.g. `--fault sensor-nan@2.5` (repeatable). Kinds: force-spike,
     /// sensor-nan, encoder-stuck, valve-stuck, link-drop. A trip ends the session (exit 3).
@@ -91,7 +91,7 @@ pub(super) fn parse_stage(s: &str) -> Result<Stage, String> {
 
 fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
     let (stage, at) = s.split_once('@').ok_or_else(|| format!("expected STAGE@SECONDS, got '{s}'"))?;
-    Ok((parse_stage(stage)?, non_negative(at)?))
+    Ok((parse_stage(stage)?, super::bounded("--switch")(at)?))
 }
 
 /// Runs `tonus simulate`.
@@ -100,7 +100,7 @@ fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
 /// Bad configuration files, an unreachable target, or a file that cannot be written.
 pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the session early; what ran so far is saved properly.
-    let interrupted = super::interrupt_flag()?;
+    let interrupted = super::interrupt_flag();
     let (setup, switches) = setup_from(a)?;
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
@@ -112,7 +112,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
     let started = Instant::now();
-    drive(&mut runner, switches, &mut writer, a.fast, &interrupted, &progress)?;
+    drive(&mut runner, switches, &mut writer, a.fast, interrupted, &progress)?;
     progress.finish();
     let ticks = writer.samples();
     let header = runner.header();

@@ -71,10 +71,14 @@ pub fn protocol(path: Option<&Path>) -> Result<Protocol> {
 /// When the name is unknown and no such file exists, or the file is invalid.
 pub fn patient(name: &str) -> Result<PatientConfig> {
     let path = Path::new(name);
-    if !matches!(name, "none" | "healthy" | "impaired") && path.is_file() {
+    let builtin = matches!(name, "none" | "healthy" | "impaired");
+    // A name with a folder or a `.ron` ending is a file: a missing one is "cannot read".
+    let looks_like_file =
+        name.contains(std::path::MAIN_SEPARATOR) || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ron"));
+    if !builtin && (path.is_file() || looks_like_file) {
         return PatientConfig::from_ron(&read_text(path)?).with_context(|| format!("in {}", path.display()));
     }
-    Ok(PatientConfig::builtin(name)?)
+    PatientConfig::builtin(name).with_context(|| format!("--patient {name}: not a virtual patient nor a patient file"))
 }
 
 /// A session being recorded to a file, sample by sample (see `recording` for the format).

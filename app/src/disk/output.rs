@@ -148,6 +148,8 @@ impl WholeFile {
             let _ = std::fs::remove_file(&partial);
             bail!("{} exists; pass --overwrite to replace it", path.display());
         }
+        // Removed if a signal ends the process before it is whole.
+        crate::signals::register_partial(&partial);
         Ok(Self { path: path.to_owned(), partial, overwrite, out: Some(BufWriter::new(DiskFile::new(file))) })
     }
 
@@ -172,6 +174,7 @@ impl WholeFile {
             bail!("{} appeared while it was written; pass --overwrite to replace it", self.path.display());
         }
         std::fs::rename(&self.partial, &self.path).with_context(|| format!("cannot write {}", self.path.display()))?;
+        crate::signals::unregister_partial(&self.partial);
         // The lock goes with the file, after the rename: nobody else took the partial name.
         drop(file);
         Ok(())
@@ -183,6 +186,7 @@ impl Drop for WholeFile {
     fn drop(&mut self) {
         if self.out.take().is_some() {
             let _ = std::fs::remove_file(&self.partial);
+            crate::signals::unregister_partial(&self.partial);
         }
     }
 }

@@ -139,8 +139,13 @@ impl TherapistApp {
         }
     }
 
-    /// Adds a therapist note to the running session.
+    /// Adds a therapist note to the running session (one with a control character is refused,
+    /// with a notice).
     pub fn add_note(&mut self, text: &str) {
+        if let Some(c) = crate::text::control_char(text) {
+            self.notice = Some(Notice::Error(format!("A note cannot hold control characters ({c:?}): not added.")));
+            return;
+        }
         let t = self.last.map_or(0.0, |t| t.sample.t_secs);
         if let Mode::Live(live) = &mut self.mode {
             live.note(t, text);

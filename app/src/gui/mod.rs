@@ -59,6 +59,10 @@ pub fn run_with(cfg: GuiConfig, replay: Option<std::path::PathBuf>) -> anyhow::R
         options,
         Box::new(move |cc| {
             theme::apply(&cc.egui_ctx);
+            // A signal wakes an idle window, so that it notices and closes.
+            crate::signals::cooperate();
+            let ctx = cc.egui_ctx.clone();
+            crate::signals::on_interrupt(move || ctx.request_repaint());
             let mut app = TherapistApp::new(cfg);
             if let Some(p) = &replay {
                 app.open_replay(p);

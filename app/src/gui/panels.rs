@@ -319,6 +319,13 @@ impl TherapistApp {
 
 impl eframe::App for TherapistApp {
     fn logic(&mut self, ctx: &egui::Context, _frame: &mut eframe::Frame) {
+        // SIGINT, SIGTERM or SIGHUP: the session ends and is saved as for a stop, then the
+        // window closes.
+        if crate::signals::interrupted() {
+            self.finish(crate::live::StopReason::Interrupted);
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            return;
+        }
         TherapistApp::logic(self);
         // Keep draining telemetry and sending heartbeats while the window is hidden or
         // minimised (eframe then calls only this): a session must not trip `heartbeat_lost`

@@ -168,7 +168,12 @@ fn patient_window_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
 
 fn notes_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     ui.add(egui::TextEdit::singleline(&mut app.note_text).hint_text("a note for the record"));
-    if ui.add_enabled(app.is_running() && !app.note_text.trim().is_empty(), egui::Button::new("Add note")).clicked() {
+    let control = crate::text::control_char(&app.note_text);
+    if let Some(c) = control {
+        ui.colored_label(ui.visuals().warn_fg_color, format!("A note cannot hold control characters ({c:?})."));
+    }
+    let ok = app.is_running() && !app.note_text.trim().is_empty() && control.is_none();
+    if ui.add_enabled(ok, egui::Button::new("Add note")).clicked() {
         let text = std::mem::take(&mut app.note_text);
         app.add_note(text.trim());
     }

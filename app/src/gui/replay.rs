@@ -50,7 +50,7 @@ impl Replay {
                 let (text, trip) = match &e.kind {
                     EventKind::StageChange { to, .. } => (format!("stage: {to}"), false),
                     EventKind::Trip { cause, detail } => (format!("trip {cause}: {detail}"), true),
-                    EventKind::Note { text } => (format!("note: {text}"), false),
+                    EventKind::Note { text } => (format!("note: {}", crate::text::printable(text)), false),
                     EventKind::ParameterEdit { name, value } => (format!("{name} = {value}"), false),
                     EventKind::Started | EventKind::Ended { .. } => return None,
                 };

@@ -7,6 +7,7 @@
 mod pairing;
 mod patient;
 mod protocol;
+pub mod ranges;
 mod robot;
 
 pub use pairing::{KeyError, PAIRING_KEY_BYTES, PairingKey};
@@ -57,12 +58,18 @@ fn check(
     if ok { Ok(()) } else { Err(ConfigError::Invalid { what, field, reason: reason() }) }
 }
 
-fn positive(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
-    check(what, field, v.is_finite() && v > 0.0, || format!("must be a positive number, got {v}"))
-}
-
-fn non_negative(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
-    check(what, field, v.is_finite() && v >= 0.0, || format!("must be zero or positive, got {v}"))
+/// Checks `v` against the documented range of `field` in the document `what` (see
+/// [`ranges`]).
+fn within(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
+    let source = match what {
+        "robot config" => ranges::Source::Robot,
+        "patient" => ranges::Source::Patient,
+        _ => ranges::Source::Protocol,
+    };
+    let Some(range) = ranges::range(source, field) else {
+        return Err(ConfigError::Invalid { what, field, reason: "has no documented range (a bug in Tonus)".into() });
+    };
+    check(what, field, range.contains(v), || range.refusal(v))
 }
 
 fn parse<T: serde::de::DeserializeOwned>(what: &'static str, text: &str) -> Result<T, ConfigError> {

@@ -1,8 +1,6 @@
 //! The virtual patients of the simulator.
 
-use super::{
-    ConfigError, PATIENT_HEALTHY_RON, PATIENT_IMPAIRED_RON, PATIENT_NONE_RON, check, non_negative, parse, positive,
-};
+use super::{ConfigError, PATIENT_HEALTHY_RON, PATIENT_IMPAIRED_RON, PATIENT_NONE_RON, check, parse, within};
 use serde::{Deserialize, Serialize};
 
 /// A virtual patient: limb impedance, voluntary tracking, noise and pathology.
@@ -139,19 +137,18 @@ impl PatientConfig {
             ("spastic_damping_ns_per_m", self.spastic_damping_ns_per_m),
             ("spastic_threshold_m_per_s", self.spastic_threshold_m_per_s),
         ] {
-            non_negative(W, f, v)?;
+            within(W, f, v)?;
         }
-        positive(W, "noise_bandwidth_hz", self.noise_bandwidth_hz)?;
+        within(W, "noise_bandwidth_hz", self.noise_bandwidth_hz)?;
         for st in crate::control::stage::Stage::ALL {
             let f = self.focus.get(st);
-            non_negative(W, "focus.movement", f.movement)?;
-            non_negative(W, "focus.cross", f.cross)?;
+            within(W, "focus.movement", f.movement)?;
+            within(W, "focus.cross", f.cross)?;
         }
         let [lo, hi] = self.visual_delay_secs;
-        check(W, "visual_delay_secs", lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi && hi <= 1.0, || {
-            format!("needs 0 ≤ low ≤ high ≤ 1 s, got [{lo}, {hi}]")
-        })?;
-        check(W, "proprio_delay_secs", self.proprio_delay_secs <= 1.0, || "must be at most 1 s".into())?;
+        within(W, "visual_delay_secs", lo)?;
+        within(W, "visual_delay_secs", hi)?;
+        check(W, "visual_delay_secs", lo <= hi, || format!("needs low ≤ high, got [{lo}, {hi}]"))?;
         Ok(())
     }
 }

@@ -1,9 +1,8 @@
 //! The therapy protocol: the path, the stages' stiffness and the command parameters.
 
-use super::{ConfigError, SEED000_PROTOCOL_RON, check, non_negative, parse, positive};
+use super::{ConfigError, SEED000_PROTOCOL_RON, parse, within};
 use crate::control::command::CommandParams;
 use crate::control::stage::StageStiffnessTable;
-use crate::model::math::Vec2Ext;
 use crate::model::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
 
@@ -65,25 +64,26 @@ impl Protocol {
     pub fn validate(&self) -> Result<(), ConfigError> {
         const W: &str = "protocol";
         let t = &self.trajectory;
-        check(W, "trajectory.centre_m", t.centre_m.all_finite(), || "must be finite".into())?;
-        non_negative(W, "trajectory.amplitude_m", t.amplitude_m)?;
-        non_negative(W, "trajectory.omega_rad_per_s", t.omega_rad_per_s)?;
-        check(W, "trajectory.direction_rad", t.direction_rad.is_finite(), || "must be finite".into())?;
-        non_negative(W, "mech_stiffness_n_per_m", self.mech_stiffness_n_per_m)?;
+        within(W, "trajectory.centre_m", t.centre_m.x)?;
+        within(W, "trajectory.centre_m", t.centre_m.y)?;
+        within(W, "trajectory.amplitude_m", t.amplitude_m)?;
+        within(W, "trajectory.omega_rad_per_s", t.omega_rad_per_s)?;
+        within(W, "trajectory.direction_rad", t.direction_rad)?;
+        within(W, "mech_stiffness_n_per_m", self.mech_stiffness_n_per_m)?;
         for st in crate::control::stage::Stage::ALL {
             let s = self.stage_stiffness.get(st);
-            non_negative(W, "stage_stiffness.movement_n_per_m", s.movement_n_per_m)?;
-            non_negative(W, "stage_stiffness.cross_n_per_m", s.cross_n_per_m)?;
+            within(W, "stage_stiffness.movement_n_per_m", s.movement_n_per_m)?;
+            within(W, "stage_stiffness.cross_n_per_m", s.cross_n_per_m)?;
         }
-        positive(W, "command.v_max_m_per_s", self.command.v_max_m_per_s)?;
-        non_negative(W, "command.dead_band_n", self.command.dead_band_n)?;
-        positive(W, "command.force_filter_hz", self.command.force_filter_hz)?;
+        within(W, "command.v_max_m_per_s", self.command.v_max_m_per_s)?;
+        within(W, "command.dead_band_n", self.command.dead_band_n)?;
+        within(W, "command.force_filter_hz", self.command.force_filter_hz)?;
         if let crate::control::command::VelocityLaw::Proportional { virtual_damping_ns_per_m } = self.command.law {
-            positive(W, "command.law.virtual_damping_ns_per_m", virtual_damping_ns_per_m)?;
+            within(W, "command.law.virtual_damping_ns_per_m", virtual_damping_ns_per_m)?;
         }
-        non_negative(W, "stage_ramp_secs", self.stage_ramp_secs)?;
-        non_negative(W, "resistive.viscous_ns_per_m", self.resistive.viscous_ns_per_m)?;
-        non_negative(W, "resistive.elastic_n_per_m", self.resistive.elastic_n_per_m)?;
+        within(W, "stage_ramp_secs", self.stage_ramp_secs)?;
+        within(W, "resistive.viscous_ns_per_m", self.resistive.viscous_ns_per_m)?;
+        within(W, "resistive.elastic_n_per_m", self.resistive.elastic_n_per_m)?;
         Ok(())
     }
 }

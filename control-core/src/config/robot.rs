@@ -1,6 +1,6 @@
 //! The robot: geometry, plant, muscles, pressure map, sensors, feedback, timing and safety.
 
-use super::{ConfigError, SIMULATOR_ROBOT_RON, check, non_negative, parse, positive};
+use super::{ConfigError, SIMULATOR_ROBOT_RON, check, parse, within};
 use crate::model::kinematics::{ArmGeometry, ElbowBranch};
 use crate::model::math::Vec2;
 use crate::model::stiffness::StiffnessRange;
@@ -258,24 +258,22 @@ impl RobotConfig {
     /// The rate, the joints, the arm and the links.
     fn validate_geometry(&self) -> Result<(), ConfigError> {
         const W: &str = "robot config";
-        check(W, "rate_hz", (100.0..=10_000.0).contains(&self.rate_hz), || {
-            format!("must be within 100..10000 Hz, got {}", self.rate_hz)
-        })?;
+        within(W, "rate_hz", self.rate_hz)?;
         for (lo, hi) in self.joint_limits_rad {
-            check(W, "joint_limits_rad", lo.is_finite() && hi.is_finite() && lo < hi, || {
-                format!("needs finite min < max, got ({lo}, {hi})")
-            })?;
+            within(W, "joint_limits_rad", lo)?;
+            within(W, "joint_limits_rad", hi)?;
+            check(W, "joint_limits_rad", lo < hi, || format!("needs min < max, got ({lo}, {hi})"))?;
         }
-        positive(W, "arm.l1_m", self.arm.l1_m)?;
-        positive(W, "arm.l2_m", self.arm.l2_m)?;
-        check(W, "singularity_margin", (0.0..1.0).contains(&self.singularity_margin), || {
-            format!("must be in [0, 1), got {}", self.singularity_margin)
-        })?;
+        within(W, "rest_tip_m", self.rest_tip_m.x)?;
+        within(W, "rest_tip_m", self.rest_tip_m.y)?;
+        within(W, "arm.l1_m", self.arm.l1_m)?;
+        within(W, "arm.l2_m", self.arm.l2_m)?;
+        within(W, "singularity_margin", self.singularity_margin)?;
         let l = &self.links;
         for (f, v) in
             [("links.m1_kg", l.m1_kg), ("links.m2_kg", l.m2_kg), ("links.lc1_m", l.lc1_m), ("links.lc2_m", l.lc2_m)]
         {
-            positive(W, f, v)?;
+            within(W, f, v)?;
         }
         for (f, v) in [
             ("links.i1_kg_m2", l.i1_kg_m2),
@@ -284,7 +282,7 @@ impl RobotConfig {
             ("links.viscous_nms_per_rad", l.viscous_nms_per_rad),
             ("links.coulomb_nm", l.coulomb_nm),
         ] {
-            non_negative(W, f, v)?;
+            within(W, f, v)?;
         }
         Ok(())
     }
@@ -293,40 +291,66 @@ impl RobotConfig {
     fn validate_muscles(&self) -> Result<(), ConfigError> {
         const W: &str = "robot config";
         let m = &self.muscles;
-        positive(W, "muscles.max_force_n", m.max_force_n)?;
-        check(W, "muscles.max_shortening", m.max_shortening > 0.0 && m.max_shortening < 1.0, || {
-            format!("must be in (0, 1), got {}", m.max_shortening)
+        within(W, "muscles.max_force_n", m.max_force_n)?;
+        within(W, "muscles.max_shortening", m.max_shortening)?;
+        within(W, "muscles.max_pressure_pa", m.max_pressure_pa)?;
+        within(W, "muscles.rest_length_m", m.rest_length_m)?;
+        within(W, "muscles.rest_contraction", m.rest_contraction)?;
+        check(W, "muscles.rest_contraction", m.rest_contraction < m.max_shortening, || {
+            format!("must be below max_shortening ({}), got {}", m.max_shortening, m.rest_contraction)
         })?;
-        positive(W, "muscles.max_pressure_pa", m.max_pressure_pa)?;
-        positive(W, "muscles.rest_length_m", m.rest_length_m)?;
-        check(
-            W,
-            "muscles.rest_contraction",
-            m.rest_contraction >= 0.0 && m.rest_contraction < m.max_shortening,
-            || format!("must be in [0, max_shortening), got {}", m.rest_contraction),
-        )?;
-        positive(W, "muscles.valve_time_constant_secs", m.valve_time_constant_secs)?;
-        check(W, "muscles.hysteresis_ratio", (0.0..0.5).contains(&m.hysteresis_ratio), || {
-            format!("must be in [0, 0.5), got {}", m.hysteresis_ratio)
-        })?;
+        within(W, "muscles.valve_time_constant_secs", m.valve_time_constant_secs)?;
+        within(W, "muscles.hysteresis_ratio", m.hysteresis_ratio)?;
         for r in m.pulley_radius_m {
-            positive(W, "muscles.pulley_radius_m", r)?;
+            within(W, "muscles.pulley_radius_m", r)?;
         }
         for kw in self.torque_gain_pa_per_nm {
-            positive(W, "torque_gain_pa_per_nm", kw)?;
+            within(W, "torque_gain_pa_per_nm", kw)?;
         }
         for c in &self.pressure_map {
-            check(W, "pressure_map", c.a.is_finite() && c.b.is_finite() && c.c.is_finite(), || {
-                "has a non-finite coefficient".into()
-            })?;
+            for v in [c.a, c.b, c.c] {
+                within(W, "pressure_map", v)?;
+            }
         }
         for r in &self.stiffness_range {
-            check(
-                W,
-                "stiffness_range",
-                r.min_nm_per_rad >= 0.0 && r.max_nm_per_rad > r.min_nm_per_rad && r.max_nm_per_rad.is_finite(),
-                || format!("needs 0 ≤ min < max, got {}..{}", r.min_nm_per_rad, r.max_nm_per_rad),
-            )?;
+            within(W, "stiffness_range", r.min_nm_per_rad)?;
+            within(W, "stiffness_range", r.max_nm_per_rad)?;
+            check(W, "stiffness_range", r.max_nm_per_rad > r.min_nm_per_rad, || {
+                format!("needs min < max, got {}..{}", r.min_nm_per_rad, r.max_nm_per_rad)
+            })?;
+        }
+        self.check_pressure_map_realises_stiffness_range()
+    }
+
+    /// Each pair's pressure map must give a mean pressure within the supply, `0 ..
+    /// max_pressure_pa`, over the whole stiffness range it claims (the quadratic checked at
+    /// both ends and at its turning point inside).
+    fn check_pressure_map_realises_stiffness_range(&self) -> Result<(), ConfigError> {
+        const W: &str = "robot config";
+        const PAIRS: [&str; 3] = ["shoulder", "elbow", "bi-articular"];
+        let p_max = self.muscles.max_pressure_pa;
+        for (i, (c, r)) in self.pressure_map.iter().zip(&self.stiffness_range).enumerate() {
+            let mean = |k: f64| c.a * k * k + c.b * k + c.c;
+            let mut ks = vec![r.min_nm_per_rad, r.max_nm_per_rad];
+            if c.a != 0.0 {
+                let turn = -c.b / (2.0 * c.a);
+                if (r.min_nm_per_rad..=r.max_nm_per_rad).contains(&turn) {
+                    ks.push(turn);
+                }
+            }
+            for k in ks {
+                let p = mean(k);
+                check(W, "pressure_map", (0.0..=p_max).contains(&p), || {
+                    format!(
+                        "cannot give the {} pair's stiffness range: at {} N·m/rad the mean pressure would be {} Pa, \
+                         outside the supply 0..{} Pa",
+                        PAIRS[i],
+                        super::ranges::compact(k),
+                        super::ranges::compact(p.round()),
+                        super::ranges::compact(p_max)
+                    )
+                })?;
+            }
         }
         Ok(())
     }
@@ -335,46 +359,47 @@ impl RobotConfig {
     fn validate_sensors(&self) -> Result<(), ConfigError> {
         const W: &str = "robot config";
         let s = &self.sensors;
-        positive(W, "sensors.force_range_n", s.force_range_n)?;
-        non_negative(W, "sensors.force_noise_n", s.force_noise_n)?;
-        non_negative(W, "sensors.force_resolution_n", s.force_resolution_n)?;
-        non_negative(W, "sensors.tip_resolution_m", s.tip_resolution_m)?;
-        positive(W, "feedback.damping_ratio", self.feedback.damping_ratio)?;
-        positive(W, "feedback.nominal_mass_kg", self.feedback.nominal_mass_kg)?;
-        positive(W, "feedback.velocity_filter_hz", self.feedback.velocity_filter_hz)?;
+        within(W, "sensors.force_range_n", s.force_range_n)?;
+        within(W, "sensors.force_noise_n", s.force_noise_n)?;
+        within(W, "sensors.force_resolution_n", s.force_resolution_n)?;
+        within(W, "sensors.tip_resolution_m", s.tip_resolution_m)?;
+        within(W, "feedback.damping_ratio", self.feedback.damping_ratio)?;
+        within(W, "feedback.nominal_mass_kg", self.feedback.nominal_mass_kg)?;
+        within(W, "feedback.velocity_filter_hz", self.feedback.velocity_filter_hz)?;
         Ok(())
     }
 
     fn validate_timing_and_safety(&self) -> Result<(), ConfigError> {
         const W: &str = "robot config";
         let t = &self.timing;
-        positive(W, "timing.link_timeout_secs", t.link_timeout_secs)?;
-        positive(W, "timing.overrun_threshold_secs", t.overrun_threshold_secs)?;
-        check(W, "timing.max_consecutive_overruns", t.max_consecutive_overruns > 0, || "must be at least 1".into())?;
-        positive(W, "timing.overrun_bound_secs", t.overrun_bound_secs)?;
-        positive(W, "timing.heartbeat_timeout_secs", t.heartbeat_timeout_secs)?;
-        non_negative(W, "timing.spin_secs", t.spin_secs)?;
+        within(W, "timing.link_timeout_secs", t.link_timeout_secs)?;
+        within(W, "timing.overrun_threshold_secs", t.overrun_threshold_secs)?;
+        within(W, "timing.max_consecutive_overruns", f64::from(t.max_consecutive_overruns))?;
+        within(W, "timing.overrun_bound_secs", t.overrun_bound_secs)?;
+        within(W, "timing.heartbeat_timeout_secs", t.heartbeat_timeout_secs)?;
+        within(W, "timing.spin_secs", t.spin_secs)?;
         check(W, "timing.spin_secs", t.spin_secs < 1.0 / self.rate_hz, || "must be shorter than one period".into())?;
         let s = &self.safety;
-        positive(W, "safety.force_limit_n", s.force_limit_n)?;
+        within(W, "safety.force_limit_n", s.force_limit_n)?;
         check(W, "safety.force_limit_n", s.force_limit_n < self.sensors.force_range_n, || {
             format!("must be below the force sensor's range ({} N)", self.sensors.force_range_n)
         })?;
-        positive(W, "safety.velocity_limit_m_per_s", s.velocity_limit_m_per_s)?;
+        within(W, "safety.velocity_limit_m_per_s", s.velocity_limit_m_per_s)?;
         let w = &s.workspace;
+        for v in [w.x_min_m, w.x_max_m, w.y_min_m, w.y_max_m] {
+            within(W, "safety.workspace", v)?;
+        }
         check(W, "safety.workspace", w.x_min_m < w.x_max_m && w.y_min_m < w.y_max_m, || {
             "needs min < max on both axes".into()
         })?;
-        positive(W, "safety.pressure_tracking_tolerance_pa", s.pressure_tracking_tolerance_pa)?;
-        positive(W, "safety.stuck_encoder_secs", s.stuck_encoder_secs)?;
-        positive(W, "safety.stuck_command_travel_m", s.stuck_command_travel_m)?;
-        positive(W, "safety.stuck_hand_force_n", s.stuck_hand_force_n)?;
-        check(
-            W,
-            "safety.safe_pressure_pa",
-            (0.0..=self.muscles.max_pressure_pa).contains(&s.safe_pressure_pa),
-            || format!("must be within 0..{} Pa", self.muscles.max_pressure_pa),
-        )?;
+        within(W, "safety.pressure_tracking_tolerance_pa", s.pressure_tracking_tolerance_pa)?;
+        within(W, "safety.stuck_encoder_secs", s.stuck_encoder_secs)?;
+        within(W, "safety.stuck_command_travel_m", s.stuck_command_travel_m)?;
+        within(W, "safety.stuck_hand_force_n", s.stuck_hand_force_n)?;
+        within(W, "safety.safe_pressure_pa", s.safe_pressure_pa)?;
+        check(W, "safety.safe_pressure_pa", s.safe_pressure_pa <= self.muscles.max_pressure_pa, || {
+            format!("must be at most the muscles' maximum pressure, {} Pa", self.muscles.max_pressure_pa)
+        })?;
         Ok(())
     }
 }

@@ -147,6 +147,16 @@ pub enum RunError {
         /// Its range, N·m/rad.
         max_nm_per_rad: f64,
     },
+    /// The target moves faster than the robot may move its tip.
+    #[error(
+        "the target path moves at up to {peak_m_per_s:.3} m/s (amplitude × ω), faster than the robot's velocity limit of {limit_m_per_s:.3} m/s"
+    )]
+    PathTooFast {
+        /// The target's peak speed, m/s.
+        peak_m_per_s: f64,
+        /// The safety supervisor's tip-speed limit, m/s.
+        limit_m_per_s: f64,
+    },
     /// The safety supervisor stopped a run that had to complete (experiments).
     #[error("the run was stopped by a safety trip: {0}")]
     Tripped(String),
@@ -169,8 +179,9 @@ const PATH_CHECK_POINTS: u32 = 64;
 /// Longest session, s (a day).
 pub const MAX_SESSION_SECS: f64 = 86_400.0;
 
-/// Checks that every point of the path lies in the workspace, can be reached within the joint
-/// limits away from the singularity, and that the mechanical stiffness can be realised there.
+/// Checks that the target moves no faster than the robot's tip may, that every point of the
+/// path lies in the workspace, can be reached within the joint limits away from the
+/// singularity, and that the mechanical stiffness can be realised there.
 ///
 /// # Errors
 /// [`RunError`] naming the first point that fails.
@@ -180,6 +191,11 @@ pub fn check_path(
     mech_n_per_m: f64,
 ) -> Result<(), RunError> {
     const PAIRS: [&str; 3] = ["shoulder", "elbow", "bi-articular"];
+    let peak_m_per_s = tr.amplitude_m * tr.omega_rad_per_s;
+    let limit_m_per_s = robot.safety.velocity_limit_m_per_s;
+    if peak_m_per_s > limit_m_per_s {
+        return Err(RunError::PathTooFast { peak_m_per_s, limit_m_per_s });
+    }
     let k_mech = Mat2::diag(mech_n_per_m, mech_n_per_m);
     for i in 0..=PATH_CHECK_POINTS {
         let s = (f64::from(i) / f64::from(PATH_CHECK_POINTS)).mul_add(2.0, -1.0);

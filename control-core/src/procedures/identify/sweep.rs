@@ -45,7 +45,10 @@ pub(super) fn sweep<D: Device, C: Clock>(
     let mut tick = pacer.wait();
     for pair in 0..3 {
         for level in 0..plan.levels {
-            let sums = run.level(&mut pacer, &mut tick, &pressures(plan, pair, level))?;
+            let done = out.len() as f64;
+            // Asked every tenth of a second within a level too: a stop is heard at once.
+            let mut within = |f: f64| progress((done + f) / total as f64);
+            let sums = run.level(&mut pacer, &mut tick, &pressures(plan, pair, level), &mut within)?;
             out.push(sums.finish(pair, plan.level_pa(level), plan)?);
             if !progress(out.len() as f64 / total as f64) {
                 return Err(IdentifyError::Interrupted);
@@ -162,16 +165,25 @@ impl<'a, D: Device> Sweep<'a, D> {
         pacer: &mut Pacer<C>,
         tick: &mut (f64, f64),
         command: &[f64; 6],
+        progress: &mut impl FnMut(f64) -> bool,
     ) -> Result<LevelSums, IdentifyError> {
+        /// Ticks between two asks whether to go on.
+        const ASK_EVERY: u64 = 100;
         let plan = self.plan;
         let level_start = tick.0 - tick.1;
         let mut sums = LevelSums::default();
         self.pending.clear();
+        let mut ticks = 0_u64;
         loop {
             let (t, lateness) = *tick;
             let elapsed = t - lateness - level_start;
             if elapsed >= plan.level_secs && (sums.excited(plan) || elapsed >= plan.level_secs + plan.max_extra_secs) {
                 return Ok(sums);
+            }
+            ticks += 1;
+            if ticks.is_multiple_of(ASK_EVERY) && !progress((elapsed / plan.level_secs).min(1.0)) {
+                let _ = self.device.write(&self.safety.safe_pressures_pa(), pacer.clock_secs());
+                return Err(IdentifyError::Interrupted);
             }
             self.tick(pacer.clock_secs(), lateness, elapsed, command, &mut sums)?;
             *tick = pacer.wait();

@@ -1,0 +1,34 @@
+//! Text from users and files, made safe to print: a control character (a newline, an escape)
+//! in a pseudonym or a note would forge lines or colours wherever it is printed, so entry
+//! refuses it ([`control_char`]) and text output escapes what older or foreign files hold
+//! ([`printable`]).
+
+use std::borrow::Cow;
+
+/// The first control character of `s`, if any.
+#[must_use]
+pub fn control_char(s: &str) -> Option<char> {
+    s.chars().find(|c| c.is_control())
+}
+
+/// `s` with each control character written as its escape (`\n`, `\u{1b}`).
+#[must_use]
+pub fn printable(s: &str) -> Cow<'_, str> {
+    if control_char(s).is_none() {
+        return Cow::Borrowed(s);
+    }
+    Cow::Owned(s.chars().map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn control_characters_are_found_and_escaped() {
+        assert_eq!(control_char("P-014"), None);
+        assert_eq!(control_char("a\u{1b}[31mred"), Some('\u{1b}'));
+        assert_eq!(printable("P-014"), "P-014");
+        assert_eq!(printable("a\nb\u{1b}"), "a\\nb\\u{1b}");
+    }
+}
