@@ -15,7 +15,7 @@ use std::sync::{Mutex, Once, OnceLock};
 use std::time::Duration;
 
 /// How long a cooperating command has to stop before the process is ended for it.
-pub const BACKSTOP: Duration = Duration::from_millis(2500);
+pub const BACKSTOP: Duration = Duration::from_secs(1);
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 static COOPERATIVE: AtomicBool = AtomicBool::new(false);

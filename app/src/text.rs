@@ -5,6 +5,25 @@
 
 use std::borrow::Cow;
 
+/// Longest pseudonym, characters (it goes into file names and table columns).
+pub const MAX_PSEUDONYM_CHARS: usize = 64;
+/// Longest therapist note, characters.
+pub const MAX_NOTE_CHARS: usize = 2000;
+
+/// Why a text given by a user as a pseudonym or note (`what`, at most `max` characters) is
+/// refused, if it is: empty, too long, or holding a control character.
+#[must_use]
+pub fn refusal(text: &str, max: usize) -> Option<String> {
+    let n = text.chars().count();
+    if text.trim().is_empty() {
+        Some("must not be empty".into())
+    } else if n > max {
+        Some(format!("must be at most {max} characters, got {n}"))
+    } else {
+        control_char(text).map(|c| format!("must not hold control characters, got {c:?}"))
+    }
+}
+
 /// The first control character of `s`, if any.
 #[must_use]
 pub fn control_char(s: &str) -> Option<char> {
@@ -30,5 +49,9 @@ mod tests {
         assert_eq!(control_char("a\u{1b}[31mred"), Some('\u{1b}'));
         assert_eq!(printable("P-014"), "P-014");
         assert_eq!(printable("a\nb\u{1b}"), "a\\nb\\u{1b}");
+        assert_eq!(refusal("P-014", 64), None);
+        assert_eq!(refusal(" ", 64), Some("must not be empty".into()));
+        assert_eq!(refusal(&"x".repeat(65), 64), Some("must be at most 64 characters, got 65".into()));
+        assert_eq!(refusal("a\tb", 64), Some("must not hold control characters, got '\\t'".into()));
     }
 }

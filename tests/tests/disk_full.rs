@@ -33,13 +33,21 @@ fn simulate_names_the_full_disk_and_keeps_what_it_recorded() {
     let p = out.to_str().expect("p");
     let args = ["simulate", "--stage", "passive", "--patient", "healthy", "--duration", "60", "--fast", "--out", p];
     let o = tonus_on_a_full_disk(200_000, &args);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(e.contains("No space left on device"), "the OS's reason: {e}");
     assert!(!e.contains("I/O error from writing"), "{e}");
     assert!(e.contains(&format!("is kept in {p}, readable")), "the partial file named as kept: {e}");
     let v = reads_back_partly(p);
     assert!(v["samples"].as_u64().expect("samples") < 60_000, "{v}");
+    // With --json the summary still comes, with the reason.
+    let mut args = args.to_vec();
+    args.extend(["--overwrite", "--json"]);
+    let o = tonus_on_a_full_disk(200_000, &args);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    let v = json(&o);
+    assert!(v["recording_error"].as_str().expect("recording_error").contains("No space left on device"), "{v}");
+    assert!(v["ticks"].as_u64().expect("ticks") < 60_000, "{v}");
 }
 
 #[test]

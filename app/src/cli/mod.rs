@@ -280,11 +280,8 @@ fn bounded_list<const N: usize>(
 /// A pseudonym as given, refused when it holds a control character (a newline or an escape
 /// would forge lines or colours wherever it is printed) or is empty.
 fn pseudonym(s: &str) -> Result<String, String> {
-    if s.trim().is_empty() {
-        return Err("must not be empty".into());
-    }
-    match crate::text::control_char(s) {
-        Some(c) => Err(format!("must not hold control characters, got {c:?} in {s:?}")),
+    match crate::text::refusal(s, crate::text::MAX_PSEUDONYM_CHARS) {
+        Some(why) => Err(format!("{why} (in {:?})", crate::text::printable(s))),
         None => Ok(s.to_owned()),
     }
 }

@@ -112,14 +112,29 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
     let started = Instant::now();
-    drive(&mut runner, switches, &mut writer, a.fast, interrupted, &progress)?;
+    // A recorder that fails (a full disk) ends the session at once; the summary still comes.
+    let recorded = drive(&mut runner, switches, &mut writer, a.fast, interrupted, &progress);
     progress.finish();
     let ticks = writer.samples();
     let header = runner.header();
     let trip = runner.trip();
-    writer.finish(&runner.finish(), 0)?;
+    let recording_error = match recorded {
+        Ok(()) => writer.finish(&runner.finish(), 0).err(),
+        Err(e) => Some(e),
+    }
+    .map(|e| format!("{e:#}"));
+    if let Some(why) = &recording_error {
+        eprintln!("tonus: error: the recording failed, so the session was stopped at once: {why}");
+    }
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
+    let exit = if recording_error.is_some() {
+        ExitCode::from(super::EXIT_RECORDING_FAILED)
+    } else if trip.is_some() {
+        ExitCode::from(super::EXIT_TRIPPED)
+    } else {
+        ExitCode::SUCCESS
+    };
     if a.json {
         print_json(&SimulateJson {
             out: a.out.display().to_string(),
@@ -133,8 +148,9 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             real_time_factor: sim_secs / wall.max(1e-9),
             interrupted: interrupted.load(Ordering::Relaxed),
             trips: TripJson::list(trip.as_ref()),
+            recording_error,
         });
-    } else {
+    } else if recording_error.is_none() {
         println!(
             "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
             a.stage,
@@ -148,7 +164,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             println!("interrupted: the session was saved up to {sim_secs:.3} s");
         }
     }
-    Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+    Ok(exit)
 }
 
 /// `simulate --json`.
@@ -165,9 +181,11 @@ struct SimulateJson {
     wall_secs: f64,
     /// Simulated seconds per wall second.
     real_time_factor: f64,
-    /// Ended early by Ctrl-C or SIGTERM.
+    /// Ended early by Ctrl-C, SIGTERM or SIGHUP.
     interrupted: bool,
     trips: Vec<TripJson>,
+    /// Why the recording failed (the session was stopped at once), or null.
+    recording_error: Option<String>,
 }
 
 /// Steps `runner` to its end (or until `interrupted`), changing stage at the `switches`

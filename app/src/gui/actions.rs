@@ -142,8 +142,8 @@ impl TherapistApp {
     /// Adds a therapist note to the running session (one with a control character is refused,
     /// with a notice).
     pub fn add_note(&mut self, text: &str) {
-        if let Some(c) = crate::text::control_char(text) {
-            self.notice = Some(Notice::Error(format!("A note cannot hold control characters ({c:?}): not added.")));
+        if let Some(why) = crate::text::refusal(text, crate::text::MAX_NOTE_CHARS) {
+            self.notice = Some(Notice::Error(format!("The note {why}: not added.")));
             return;
         }
         let t = self.last.map_or(0.0, |t| t.sample.t_secs);

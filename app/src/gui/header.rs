@@ -69,6 +69,12 @@ impl TherapistApp {
                 (Some(live), _) => {
                     ui.label(format!("recording {} ({:.0} s)", live.out().display(), live.elapsed().as_secs_f64()));
                 }
+                (None, Some(e)) if e.recording_error.is_some() => {
+                    ui.colored_label(
+                        ui.visuals().error_fg_color,
+                        format!("recording failed; the part before kept in {}", e.out.display()),
+                    );
+                }
                 (None, Some(e)) => {
                     ui.label(format!("saved {}", e.out.display()));
                 }

@@ -168,11 +168,11 @@ fn patient_window_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
 
 fn notes_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     ui.add(egui::TextEdit::singleline(&mut app.note_text).hint_text("a note for the record"));
-    let control = crate::text::control_char(&app.note_text);
-    if let Some(c) = control {
-        ui.colored_label(ui.visuals().warn_fg_color, format!("A note cannot hold control characters ({c:?})."));
+    let refusal = crate::text::refusal(&app.note_text, crate::text::MAX_NOTE_CHARS);
+    if let Some(why) = refusal.as_ref().filter(|_| !app.note_text.is_empty()) {
+        ui.colored_label(ui.visuals().warn_fg_color, format!("The note {why}."));
     }
-    let ok = app.is_running() && !app.note_text.trim().is_empty() && control.is_none();
+    let ok = app.is_running() && refusal.is_none();
     if ui.add_enabled(ok, egui::Button::new("Add note")).clicked() {
         let text = std::mem::take(&mut app.note_text);
         app.add_note(text.trim());

@@ -374,7 +374,7 @@ pub fn connect_device(robot: &control_core::config::RobotConfig, peer: SocketAdd
              the device (allowed on the loopback address only)"
         );
     }
-    UdpDevice::connect(peer, key, Duration::from_secs(2)).context("cannot reach the device")
+    UdpDevice::connect(peer, key, Duration::from_secs(2)).context("cannot connect to the device")
 }
 
 /// The tick core over the robot at `peer`: path checked, link connected, lifecycle run.

@@ -145,6 +145,9 @@ pub enum DeviceError {
     /// The device or link failed.
     #[error("device failure: {0}")]
     Failure(String),
+    /// The link to the device could not be opened: no answer, a refusal, another protocol.
+    #[error("{0}")]
+    Connect(String),
 }
 
 /// A robot, real or simulated.

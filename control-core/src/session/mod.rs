@@ -237,7 +237,7 @@ impl SessionHeader {
         if !(self.dt_secs.is_finite()
             && self.dt_secs > 0.0
             && self.duration_secs.is_finite()
-            && self.duration_secs >= 0.0)
+            && (0.0..=crate::session::runner::MAX_SESSION_SECS).contains(&self.duration_secs))
         {
             return Err(format!("bad timing (dt {} s, duration {} s)", self.dt_secs, self.duration_secs));
         }

@@ -48,11 +48,11 @@ impl UdpDevice {
     /// device refuses (another console holds it, or it needs the key); the versions differ.
     pub fn connect(peer: SocketAddr, key: LinkKey, timeout: Duration) -> Result<Self, DeviceError> {
         if !key.is_paired() && !peer.ip().is_loopback() {
-            return Err(DeviceError::Failure(format!("udp://{peer}: {NO_KEY_OFF_LOOPBACK}")));
+            return Err(DeviceError::Connect(format!("udp://{peer}: {NO_KEY_OFF_LOOPBACK}")));
         }
-        let io = |e: std::io::Error| DeviceError::Failure(format!("udp {peer}: {e}"));
+        let io = |e: std::io::Error| DeviceError::Connect(format!("udp {peer}: {e}"));
         let console_nonce = getrandom::u64()
-            .map_err(|e| DeviceError::Failure(format!("no random number for the session's nonce: {e}")))?;
+            .map_err(|e| DeviceError::Connect(format!("no random number for the session's nonce: {e}")))?;
         let bind: SocketAddr = if peer.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
         let socket = UdpSocket::bind(bind).map_err(io)?;
         socket.connect(peer).map_err(io)?;
@@ -73,7 +73,7 @@ impl UdpDevice {
             recv: [0; 512],
         };
         d.socket.set_read_timeout(Some(Duration::from_millis(50))).map_err(io)?;
-        let refused = |why: &str| Err(DeviceError::Failure(format!("the device at udp://{peer} refused: {why}")));
+        let refused = |why: &str| Err(DeviceError::Connect(format!("the device at udp://{peer} refused: {why}")));
         let deadline = Instant::now() + timeout;
         while Instant::now() < deadline {
             d.send(Message::Hello { version: u16::from(PROTOCOL_VERSION), console_nonce }).map_err(io)?;
@@ -100,7 +100,7 @@ impl UdpDevice {
                 }
                 Ok(_) => {}
                 Err(DecodeError::Version(v)) => {
-                    return Err(DeviceError::Failure(format!(
+                    return Err(DeviceError::Connect(format!(
                         "the device at udp://{peer} speaks protocol version {v}, this Tonus {PROTOCOL_VERSION}"
                     )));
                 }
@@ -110,7 +110,7 @@ impl UdpDevice {
                         decode(&d.recv[..n], &LinkKey::none(), Nonces::default())
                         && echo == console_nonce
                     {
-                        return Err(DeviceError::Failure(format!(
+                        return Err(DeviceError::Connect(format!(
                             "the device at udp://{peer} answered without a pairing tag: it has no pairing key, and \
                              this console has one"
                         )));
@@ -121,7 +121,7 @@ impl UdpDevice {
             }
         }
         let hint = if d.key.is_paired() { " (a device with another pairing key does not answer)" } else { "" };
-        Err(DeviceError::Failure(format!(
+        Err(DeviceError::Connect(format!(
             "no answer from the device at udp://{peer} within {} ms{hint}",
             timeout.as_millis()
         )))
