@@ -24,19 +24,28 @@ pub fn refusal(text: &str, max: usize) -> Option<String> {
     }
 }
 
-/// The first control character of `s`, if any.
+/// The first control character of `s`, if any — or a character that changes how the text
+/// around it is shown without being seen: the bidirectional overrides and isolates (U+202A …
+/// U+202E, U+2066 … U+2069), the direction marks and zero-width characters (U+200B … U+200F,
+/// U+2060 … U+2064) and the byte-order mark.
 #[must_use]
 pub fn control_char(s: &str) -> Option<char> {
-    s.chars().find(|c| c.is_control())
+    s.chars().find(|&c| hidden(c))
 }
 
-/// `s` with each control character written as its escape (`\n`, `\u{1b}`).
+/// Whether `c` is one of the characters [`control_char`] finds.
+fn hidden(c: char) -> bool {
+    c.is_control()
+        || matches!(c, '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{2069}' | '\u{FEFF}')
+}
+
+/// `s` with each character [`control_char`] finds written as its escape (`\u{a}`, `\u{1b}`).
 #[must_use]
 pub fn printable(s: &str) -> Cow<'_, str> {
     if control_char(s).is_none() {
         return Cow::Borrowed(s);
     }
-    Cow::Owned(s.chars().map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect())
+    Cow::Owned(s.chars().map(|c| if hidden(c) { c.escape_unicode().to_string() } else { c.to_string() }).collect())
 }
 
 #[cfg(test)]
@@ -47,8 +56,10 @@ mod tests {
     fn control_characters_are_found_and_escaped() {
         assert_eq!(control_char("P-014"), None);
         assert_eq!(control_char("a\u{1b}[31mred"), Some('\u{1b}'));
+        assert_eq!(control_char("P\u{202e}1"), Some('\u{202e}'), "a right-to-left override");
+        assert_eq!(control_char("ü é ß 中"), None);
         assert_eq!(printable("P-014"), "P-014");
-        assert_eq!(printable("a\nb\u{1b}"), "a\\nb\\u{1b}");
+        assert_eq!(printable("a\nb\u{1b}"), "a\\u{a}b\\u{1b}");
         assert_eq!(refusal("P-014", 64), None);
         assert_eq!(refusal(" ", 64), Some("must not be empty".into()));
         assert_eq!(refusal(&"x".repeat(65), 64), Some("must be at most 64 characters, got 65".into()));

@@ -81,9 +81,15 @@ fn bad_devices_exit_2() {
         ("serial:/dev/ttyS0", "--device"),
         ("udp://nowhere", "--device"),
         ("udp://127.0.0.1:9", "no answer from the device at udp://127.0.0.1:9"),
+        ("udp://localhost:0", "port 0 is no device's port"),
+        // Without a pairing key only the loopback address, and no warning for a refused link.
+        ("udp://192.0.2.7:9870", "allowed only on the loopback address"),
     ] {
         let o = tonus(&["run", "--device", dev, "--stage", "passive", "--duration", "1", "--out", out_s]);
         assert_eq!(o.status.code(), Some(2));
         assert!(stderr(&o).contains(needle), "{dev}: {}", stderr(&o));
+        if dev.contains("192.0.2.7") {
+            assert!(!stderr(&o).contains("warning"), "{dev}: {}", stderr(&o));
+        }
     }
 }

@@ -122,12 +122,14 @@ fn a_start_time_that_is_not_whole_seconds_is_refused_before_any_file() {
 #[test]
 fn a_pseudonym_with_a_control_character_is_refused() {
     let out = temp_dir("pseudonym-control").join("s.session");
-    for bad in ["P-1\nforged: line", "P-\u{1b}[31mred"] {
+    for bad in ["P-1\nforged: line", "P-\u{1b}[31mred", "P\u{202e}1-P"] {
         let o = simulate_1s_with("--pseudonym", bad, &out);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains("must not hold control characters"), "{}", stderr(&o));
         assert!(!out.exists());
     }
+    let o = simulate_1s_with("--pseudonym", &"P".repeat(65), &out);
+    assert!(stderr(&o).contains("must be at most 64 characters, got 65"), "{}", stderr(&o));
 }
 
 #[test]

@@ -69,6 +69,35 @@ fn run_stops_at_once_when_its_recorder_fails_and_still_prints_its_summary() {
 }
 
 #[test]
+fn rerun_keeps_its_summary_and_bench_record_its_scratch_file_gone() {
+    let dir = temp_dir("full-rerun");
+    let session = dir.join("src.session");
+    let s = session.to_str().expect("p");
+    let o =
+        tonus(&["simulate", "--stage", "passive", "--patient", "healthy", "--duration", "20", "--fast", "--out", s]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = dir.join("again.session");
+    let o = tonus_on_a_full_disk(100_000, &["rerun", s, "--out", out.to_str().expect("p"), "--json"]);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    let v = json(&o);
+    assert!(v["recording_error"].as_str().expect("recording_error").contains("No space left on device"), "{v}");
+    // The ticks said are the ones the file keeps.
+    let kept = reads_back_partly(out.to_str().expect("p"));
+    assert_eq!(v["ticks"], kept["samples"], "{v} {kept}");
+    let o = tonus_on_a_full_disk(100_000, &["bench", "record", "--minutes", "1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("No space left on device") && !e.contains("kept"), "{e}");
+    let scratch: Vec<_> = std::fs::read_dir(std::env::temp_dir())
+        .expect("tmp")
+        .filter_map(Result::ok)
+        .filter(|f| f.file_name().to_string_lossy().starts_with("tonus-bench-record-"))
+        .filter(|f| f.metadata().is_ok_and(|m| m.modified().is_ok_and(|t| t.elapsed().is_ok_and(|d| d.as_secs() < 60))))
+        .collect();
+    assert!(scratch.is_empty(), "the scratch file was removed: {scratch:?}");
+}
+
+#[test]
 fn export_names_the_full_disk_and_leaves_nothing_behind() {
     let dir = temp_dir("full-export");
     let session = dir.join("e.session");

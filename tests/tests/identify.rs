@@ -59,7 +59,7 @@ fn identify_names_bad_input() {
     for (args, needle) in [
         (vec!["--device", "serial0"], "expected `sim` or `udp://HOST:PORT`"),
         (vec!["--device", "sim", "--levels", "2"], "must be from 3 to 50, a whole number, got 2"),
-        (vec!["--device", "sim", "--level-secs", "0.2"], "longer than the settling time"),
+        (vec!["--device", "sim", "--level-secs", "0.2"], "must be from 1 to 60 s, got 0.2 s"),
         (vec!["--device", "sim", "--robot", "/nonexistent/robot.ron"], "/nonexistent/robot.ron"),
     ] {
         let mut all = vec!["identify", "--out", out];

@@ -102,6 +102,18 @@ fn the_same_bad_value_gets_the_same_words_in_every_command() {
     assert!(e.contains("must be from 1 to 10000 ms, got 1e8 ms"), "{e}");
     let e = stderr(&tonus(&["bench", "loop", "--rounds", "0"]));
     assert!(e.contains("must be from 1 to 100000, a whole number, got 0"), "{e}");
+    for (args, needle) in [
+        (vec!["--seed", "-1"], "must be from 0 to 9007199254740991, a whole number, got -1"),
+        (vec!["--seed", "18446744073709551616"], "got 1.8446744073709552e19"),
+        (vec!["--fault", "sensor-nan@1e400"], "fault time must be from 0 to 86400 s, got inf s"),
+    ] {
+        let mut all = vec!["simulate", "--stage", "passive", "--patient", "none", "--duration", "1", "--out", "/tmp/x"];
+        all.extend(args);
+        let e = stderr(&tonus(&all));
+        assert!(e.contains(needle), "{all:?}: {e}");
+    }
+    let e = stderr(&tonus(&["identify", "--device", "sim", "--out", "/tmp/x.ron", "--level-secs", "0.3"]));
+    assert!(e.contains("'--level-secs <LEVEL_SECS>': must be from 1 to 60 s, got 0.3 s"), "{e}");
 }
 
 #[test]
@@ -128,6 +140,8 @@ fn configs_are_checked_for_range_and_consistency() {
         ),
         // The pressure map cannot give the shoulder's top stiffness within the supply.
         ("max_nm_per_rad: 14.2569", "max_nm_per_rad: 40.0", "cannot give the shoulder pair's stiffness range"),
+        ("lc1_m: 0.15", "lc1_m: 1.9", "`links.lc1_m` must lie on its link (at most its length, 0.3 m), got 1.9 m"),
+        ("overrun_threshold_secs: 0.002", "overrun_threshold_secs: 0.5", "must be at most timing.overrun_bound_secs"),
     ] {
         assert!(base.contains(from), "{from}");
         let robot = dir.join("robot.ron");

@@ -117,6 +117,8 @@ struct Proxy {
     addr: String,
     stop: Arc<AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,
+    /// The first datagram the console sent (its hello), as recorded.
+    first: Arc<Mutex<Option<Vec<u8>>>>,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -141,6 +143,8 @@ impl Proxy {
         let addr = front.local_addr().expect("addr").to_string();
         let stop = Arc::new(AtomicBool::new(false));
         let console: Arc<Mutex<Option<SocketAddr>>> = Arc::default();
+        let first: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
+        let first_up = first.clone();
         let (f2, b2) = (front.try_clone().expect("clone"), back.try_clone().expect("clone"));
         let (stop1, stop2, console1, console2) = (stop.clone(), stop.clone(), console.clone(), console);
         let up = std::thread::Builder::new().name("proxy-up".into()).spawn(move || {
@@ -151,6 +155,7 @@ impl Proxy {
             while !stop1.load(Ordering::Relaxed) {
                 let Ok((n, from)) = front.recv_from(&mut buf) else { continue };
                 *console1.lock().expect("lock") = Some(from);
+                first_up.lock().expect("lock").get_or_insert_with(|| buf[..n].to_vec());
                 let since = first.get_or_insert_with(Instant::now).elapsed().as_secs_f64();
                 if m.blackhole_commands_secs.is_some_and(|(a, b)| (a..b).contains(&since)) {
                     continue;
@@ -185,7 +190,7 @@ impl Proxy {
                 }
             }
         });
-        Self { addr, stop, threads: vec![up.expect("thread"), down.expect("thread")] }
+        Self { addr, stop, threads: vec![up.expect("thread"), down.expect("thread")], first }
     }
 }
 
@@ -267,6 +272,63 @@ fn a_paired_link_drops_forged_and_replayed_datagrams_without_a_trip() {
 }
 
 #[test]
+fn a_recorded_hello_sent_again_takes_nothing_and_the_next_console_gets_the_device() {
+    let dir = temp_dir("link-replayed-hello");
+    let key = key_file(&dir, "pairing.key", KEY_HEX);
+    let emu = Emulator::start(&["--patient", "healthy", "--watchdog-ms", "250", "--pairing-key-file", &key]);
+    let proxy = Proxy::start(&emu.addr, Mischief::default());
+    let out = dir.join("first.session");
+    let device = format!("udp://{}", proxy.addr);
+    let mut args = run_args(&device, "0.5", out.to_str().expect("p"));
+    args.extend(["--pairing-key-file", &key]);
+    let o = tonus(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let hello = proxy.first.lock().expect("lock").clone().expect("the hello was recorded");
+    drop(proxy);
+    // An attacker sends the recorded hello from other ports, over and over, while the next
+    // console connects.
+    let stop = Arc::new(AtomicBool::new(false));
+    let (stop2, target) = (stop.clone(), emu.addr.clone());
+    let flood = std::thread::Builder::new()
+        .name("replayer".into())
+        .spawn(move || {
+            while !stop2.load(Ordering::Relaxed) {
+                let s = UdpSocket::bind("127.0.0.1:0").expect("bind");
+                let _ = s.send_to(&hello, &target);
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        })
+        .expect("thread");
+    let next = dir.join("next.session");
+    let device = format!("udp://{}", emu.addr);
+    let mut args = run_args(&device, "0.5", next.to_str().expect("p"));
+    args.extend(["--pairing-key-file", &key]);
+    let o = tonus(&args);
+    stop.store(true, Ordering::Relaxed);
+    flood.join().expect("join");
+    assert!(o.status.success(), "the next console gets the device: {}", stderr(&o));
+    let stats = emu.stop();
+    assert!(stats["replayed"].as_u64().expect("replayed") >= 10, "the replays dropped and counted: {stats}");
+}
+
+#[test]
+fn sim_only_options_are_refused_for_a_device() {
+    let emu = Emulator::start(&["--patient", "healthy"]);
+    let dir = temp_dir("link-sim-only");
+    let out = dir.join("s.session");
+    let device = format!("udp://{}", emu.addr);
+    for extra in [["--patient", "impaired"], ["--seed", "9"]] {
+        let mut args = run_args(&device, "0.5", out.to_str().expect("p"));
+        args.extend(extra);
+        let o = tonus(&args);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}");
+        assert!(stderr(&o).contains("on --device udp://"), "{extra:?}: {}", stderr(&o));
+    }
+    assert!(!out.exists());
+    let _stats = emu.stop();
+}
+
+#[test]
 fn a_keyed_device_refuses_a_console_without_its_key() {
     let dir = temp_dir("link-keys");
     let key = key_file(&dir, "pairing.key", KEY_HEX);
@@ -276,7 +338,7 @@ fn a_keyed_device_refuses_a_console_without_its_key() {
     let out = dir.join("s.session");
     let o = tonus(&run_args(&device, "0.5", out.to_str().expect("p")));
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains("it needs the pairing key"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("it needs the pairing key; give it with --pairing-key-file"), "{}", stderr(&o));
     let mut args = run_args(&device, "0.5", out.to_str().expect("p"));
     args.extend(["--pairing-key-file", &wrong]);
     let o = tonus(&args);

@@ -102,3 +102,16 @@ fn a_second_writer_of_a_session_being_written_is_refused_and_the_first_is_undist
     assert!(simulate_fast(&s, &["--overwrite"]).status.success());
     assert_eq!(samples_in(&s), 1000);
 }
+
+#[test]
+fn identify_does_not_write_over_its_pairing_key() {
+    let dir = temp_dir("out-identify-key");
+    let key = dir.join("pairing.key");
+    let hex = "3c1f9a0b7d2e4c6a8b0d1f3e5a7c9b1d2f4e6a8c0b2d4f6e8a1c3e5b7d9f0a2c";
+    std::fs::write(&key, hex).expect("key");
+    let k = key.to_str().expect("p");
+    let o = tonus(&["identify", "--device", "sim", "--out", k, "--pairing-key-file", k, "--overwrite"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is the input --pairing-key-file"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&key).expect("key"), hex, "the key file untouched");
+}

@@ -61,6 +61,24 @@ struct RecordBenchJson {
     segments: usize,
 }
 
+/// A scratch file: removed when dropped (an error or the end), and by a signal that ends the
+/// process meanwhile.
+struct Scratch(std::path::PathBuf);
+
+impl Scratch {
+    fn new(path: std::path::PathBuf) -> Self {
+        crate::signals::register_partial(&path);
+        Self(path)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+        crate::signals::unregister_partial(&self.0);
+    }
+}
+
 fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     use std::time::Instant;
     let setup = SessionSetup {
@@ -76,13 +94,16 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     let path = std::env::temp_dir().join(format!("tonus-bench-record-{}.session", std::process::id()));
     let start = Instant::now();
     let mut runner = control_core::session::runner::HeadlessRunner::new(setup).context("simulator")?;
-    crate::signals::register_partial(&path);
-    let mut file = crate::disk::files::SessionFile::create(&path, &runner.header())?;
+    let scratch = Scratch::new(path.clone());
+    // The scratch file is removed in every case; an error names the OS's reason only.
+    let scratch_failed =
+        |e: anyhow::Error| anyhow::anyhow!("cannot write the scratch session {}: {}", path.display(), e.root_cause());
+    let mut file = crate::disk::recording::create(&path, &runner.header()).map_err(scratch_failed)?;
     while let Some(s) = runner.step() {
-        file.push(&s)?;
+        file.push(&s).map_err(scratch_failed)?;
     }
     let ticks = file.samples();
-    file.finish(&runner.finish(), 0)?;
+    file.finish(&runner.finish(), 0).map_err(scratch_failed)?;
     let write_secs = start.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).context("the file")?;
     let start = Instant::now();
@@ -94,8 +115,7 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
         h.dt_secs,
     );
     let report_secs = start.elapsed().as_secs_f64();
-    let _ = std::fs::remove_file(&path);
-    crate::signals::unregister_partial(&path);
+    drop(scratch);
     if a.json {
         super::print_json(&RecordBenchJson {
             minutes: a.minutes,

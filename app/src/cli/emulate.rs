@@ -27,7 +27,7 @@ pub struct EmulateArgs {
     #[arg(long, default_value = "healthy")]
     pub patient: String,
     /// Random seed.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
     pub seed: u64,
     /// No valid command for this long → safe state, ms.
     #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--watchdog-ms"))]
@@ -86,11 +86,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let local = socket.local_addr().context("local address")?;
     if !key.is_paired() {
         if !local.ip().is_loopback() {
-            bail!(
-                "--listen {}: {}",
-                a.listen,
-                control_core::device::link::NO_KEY_OFF_LOOPBACK.replace("--pairing-key", "--pairing-key-file")
-            );
+            bail!("--listen {}: {}", a.listen, control_core::device::link::NO_KEY_OFF_LOOPBACK);
         }
         eprintln!(
             "warning: no pairing key: any process on this machine can talk to the device at {local} (allowed on the \
@@ -117,7 +113,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
             if let Some(reply) = r.reply {
                 let _ = socket.send_to(reply.bytes, reply.to);
             }
-            if let Some(e) = r.event {
+            for e in [r.event, r.then].into_iter().flatten() {
                 report(e);
             }
         }

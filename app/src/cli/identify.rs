@@ -47,7 +47,7 @@ pub struct IdentifyArgs {
     #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--max-extra-secs"))]
     pub max_extra_secs: f64,
     /// Simulator seed (sensor noise).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
     pub seed: u64,
     /// Replace `--out` if it exists.
     #[arg(long)]
@@ -68,6 +68,12 @@ pub struct IdentifyArgs {
 pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     let stop = super::interrupt_flag();
     let peer = super::parse_device(&a.device)?;
+    // `--robot R --out R --overwrite` is allowed (R is read whole first); the key file is not an
+    // output.
+    crate::disk::output::check_paths(
+        &[("--pairing-key-file", a.pairing_key_file.as_deref())],
+        &[("--out", Some(&a.out))],
+    )?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let (base_text, base_name) = match &a.robot {
         Some(p) => (files::read_text(p)?, p.display().to_string()),
@@ -99,6 +105,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
             identify(&mut device, &mut SimClock::default(), &robot, &plan, progress)
         }
         Some(addr) => {
+            let mut device = crate::live::connect_device(&robot, addr)?;
             if !a.json {
                 eprintln!(
                     "identifying over udp://{addr}: about {:.0} s. Displace the handle by about 10 mm around the rest \
@@ -108,7 +115,6 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
                     robot.rest_tip_m.y * 1000.0
                 );
             }
-            let mut device = crate::live::connect_device(&robot, addr)?;
             identify(&mut device, &mut MonotonicClock::new(), &robot, &plan, progress)
         }
     };

@@ -66,7 +66,7 @@ pub struct ConsoleArgs {
     #[arg(long)]
     pub pairing_key_file: Option<std::path::PathBuf>,
     /// Simulator seed.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = bounded_count::<u64>("--seed"))]
     pub seed: u64,
 }
 
@@ -214,8 +214,11 @@ fn parse_device(device: &str) -> anyhow::Result<Option<std::net::SocketAddr>> {
 /// address taken (IPv4 before IPv6, as the emulator's usual `127.0.0.1` listens there).
 fn resolve(host_port: &str) -> Result<std::net::SocketAddr, String> {
     use std::net::ToSocketAddrs;
-    if let Ok(addr) = host_port.parse() {
-        return Ok(addr);
+    if let Ok(addr) = host_port.parse::<std::net::SocketAddr>() {
+        return if addr.port() == 0 { Err("port 0 is no device's port".into()) } else { Ok(addr) };
+    }
+    if host_port.ends_with(":0") {
+        return Err("port 0 is no device's port".into());
     }
     let addrs: Vec<std::net::SocketAddr> =
         host_port.to_socket_addrs().map_err(|e| format!("not a HOST:PORT address ({e})"))?.collect();

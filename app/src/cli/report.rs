@@ -128,11 +128,12 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
     let h = &session.header;
     println!("session {}", file.display());
     println!(
-        "  patient {} | device {}{} | seed {} | mechanical stiffness {} N/m | {} samples",
+        "  patient {} | device {}{}{} | mechanical stiffness {} N/m | {} samples",
         printable(&h.patient_pseudonym),
         printable(&h.device),
         h.patient.as_ref().map(|p| format!(" ({})", printable(&p.name))).unwrap_or_default(),
-        h.seed,
+        // A seed means something only for the simulator (it drew the virtual patient).
+        if h.patient.is_some() { format!(" | seed {}", h.seed) } else { String::new() },
         h.protocol.mech_stiffness_n_per_m,
         session.samples.len()
     );

@@ -47,6 +47,8 @@ struct RerunJson {
     from: String,
     ticks: u64,
     trips: Vec<TripJson>,
+    /// Why the recording failed (the re-run was stopped at once), or null.
+    recording_error: Option<String>,
 }
 
 /// Runs `tonus rerun`.
@@ -68,23 +70,38 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     let mut writer = files::SessionFile::create(&a.out, &header)?;
     let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
     let never = std::sync::atomic::AtomicBool::new(false);
-    drive(&mut runner, switches, &mut writer, true, &never, &progress)?;
+    // A recorder that fails (a full disk) ends the re-run at once; the summary still comes.
+    let recorded = drive(&mut runner, switches, &mut writer, true, &never, &progress);
     progress.finish();
-    let ticks = writer.samples();
     let trip = runner.trip();
-    writer.finish(&runner.finish(), 0)?;
+    let ticks = if recorded.is_ok() { writer.samples() } else { writer.samples_kept() };
+    let recording_error = match recorded {
+        Ok(()) => writer.finish(&runner.finish(), 0).err(),
+        Err(e) => Some(e),
+    }
+    .map(|e| format!("{e:#}"));
     crate::signals::unregister_partial(&a.out);
+    if let Some(why) = &recording_error {
+        eprintln!("tonus: error: the recording failed, so the re-run was stopped at once: {why}");
+    }
     if a.json {
         super::print_json(&RerunJson {
             out: a.out.display().to_string(),
             from: a.file.display().to_string(),
             ticks,
             trips: TripJson::list(trip.as_ref()),
+            recording_error: recording_error.clone(),
         });
-    } else {
+    } else if recording_error.is_none() {
         println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), a.out.display());
     }
-    Ok(if trip.is_some() { ExitCode::from(super::EXIT_TRIPPED) } else { ExitCode::SUCCESS })
+    Ok(if recording_error.is_some() {
+        ExitCode::from(super::EXIT_RECORDING_FAILED)
+    } else if trip.is_some() {
+        ExitCode::from(super::EXIT_TRIPPED)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 /// The recorded session's setup with the changes `a` asks for, and its stage changes (none
@@ -105,7 +122,10 @@ fn replan(old: &Session, a: &RerunArgs) -> Result<(SessionSetup, Vec<(Stage, f64
     // re-runs its whole planned length: unchanged, the same trip ends it at the same tick; with
     // changes, it may not trip at all and then runs to the end, to compare.
     let tripped = old.samples.last().is_some_and(|s| s.safety == SafetyState::Tripped);
-    let recorded_secs = if tripped { h.duration_secs } else { old.samples.len() as f64 * h.dt_secs };
+    // Recorded up to the last sample's tick (a file recovered past a gap lacks some samples in
+    // the middle, not its end).
+    let ticks_recorded = old.samples.last().map_or(0.0, |s| (s.t_secs / h.dt_secs).round() + 1.0);
+    let recorded_secs = if tripped { h.duration_secs } else { ticks_recorded * h.dt_secs };
     let setup = SessionSetup {
         robot: h.robot.clone(),
         protocol,

@@ -41,12 +41,13 @@ pub struct RunArgs {
     /// Device-link timeout, ms (default: the robot config's).
     #[arg(long, value_parser = super::bounded("--watchdog-ms"))]
     pub watchdog_ms: Option<f64>,
-    /// Virtual patient of the simulator: none, healthy, impaired.
-    #[arg(long, default_value = "healthy")]
-    pub patient: String,
-    /// Random seed of the simulator.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// Virtual patient of the simulator: none, healthy (the default), impaired, or a patient
+    /// RON file. Only with `--device sim`: on a robot a person holds the handle.
+    #[arg(long)]
+    pub patient: Option<String>,
+    /// Random seed of the simulator (default 1). Only with `--device sim`.
+    #[arg(long, value_parser = super::bounded_count::<u64>("--seed"))]
+    pub seed: Option<u64>,
     /// Mechanical stiffness, N/m (default: the protocol's).
     #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
@@ -85,8 +86,20 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             a.duration
         );
     }
-    let patient_file = std::path::Path::new(&a.patient);
-    let inputs = [("--robot", a.robot.as_deref()), ("--patient", Some(patient_file).filter(|p| p.is_file()))];
+    if udp_peer.is_some() && (a.patient.is_some() || a.seed.is_some()) {
+        bail!(
+            "--patient and --seed set the built-in simulator's virtual patient: on --device {} a person holds the \
+             handle; leave them out",
+            a.device
+        );
+    }
+    let patient_name = a.patient.as_deref().unwrap_or("healthy");
+    let patient_file = std::path::Path::new(patient_name);
+    let inputs = [
+        ("--robot", a.robot.as_deref()),
+        ("--patient", Some(patient_file).filter(|p| p.is_file())),
+        ("--pairing-key-file", a.pairing_key_file.as_deref()),
+    ];
     crate::disk::output::check_paths(&inputs, &[("--out", Some(&a.out))])?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let mut robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
@@ -100,10 +113,10 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let setup = SessionSetup {
         robot: robot.clone(),
         protocol,
-        patient: files::patient(&a.patient)?,
+        patient: files::patient(patient_name)?,
         stage: a.stage,
         duration_secs: a.duration,
-        seed: a.seed,
+        seed: a.seed.unwrap_or(1),
         patient_pseudonym: a.pseudonym.clone(),
         faults: a.faults.clone(),
     };

@@ -33,7 +33,7 @@ pub struct SimulateArgs {
     #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
     /// Random seed of the virtual patient and the sensors.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
     pub seed: u64,
     /// Run as fast as possible instead of in real time.
     #[arg(long)]
@@ -115,9 +115,10 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // A recorder that fails (a full disk) ends the session at once; the summary still comes.
     let recorded = drive(&mut runner, switches, &mut writer, a.fast, interrupted, &progress);
     progress.finish();
-    let ticks = writer.samples();
     let header = runner.header();
     let trip = runner.trip();
+    // After a failed write, what the file keeps.
+    let ticks = if recorded.is_ok() { writer.samples() } else { writer.samples_kept() };
     let recording_error = match recorded {
         Ok(()) => writer.finish(&runner.finish(), 0).err(),
         Err(e) => Some(e),

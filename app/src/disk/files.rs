@@ -127,6 +127,12 @@ impl SessionFile {
         self.recorder.samples()
     }
 
+    /// Samples in chunks on disk: after a failed write, those the file keeps.
+    #[must_use]
+    pub const fn samples_kept(&self) -> u64 {
+        self.recorder.samples_kept()
+    }
+
     /// The file.
     #[must_use]
     pub fn path(&self) -> &Path {

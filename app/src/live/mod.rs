@@ -368,7 +368,8 @@ pub fn control_loop<D: Device>(
 /// When the device cannot be reached or refuses.
 pub fn connect_device(robot: &control_core::config::RobotConfig, peer: SocketAddr) -> Result<UdpDevice> {
     let key = control_core::device::link::LinkKey::from_config(robot.pairing_key.as_ref());
-    if !key.is_paired() {
+    // Warned only where a keyless link is allowed; elsewhere `connect` refuses it.
+    if !key.is_paired() && peer.ip().is_loopback() {
         eprintln!(
             "warning: the device link to udp://{peer} has no pairing key: any process on this machine can talk to \
              the device (allowed on the loopback address only)"
@@ -432,7 +433,7 @@ fn spawn_recorder(
                 Err(error) => {
                     // Blocks only this thread, and only while the loop's queue is full.
                     let _ = commands.send(RuntimeCommand::Stop);
-                    Err(RecorderFailure { error, samples: file.samples() })
+                    Err(RecorderFailure { error, samples: file.samples_kept() })
                 }
             }
         })

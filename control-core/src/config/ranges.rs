@@ -69,6 +69,8 @@ pub const RANGES: &[Range] = &[
     // The command line.
     above(Cli, "--duration", 0.0, 86_400.0, "s"),
     r(Cli, "--switch", 0.0, 86_400.0, "s"),
+    r(Cli, "--fault", 0.0, 86_400.0, "s"),
+    count(Cli, "--seed", 0.0, 9_007_199_254_740_991.0),
     r(Cli, "--watchdog-ms", 1.0, 10_000.0, "ms"),
     r(Cli, "--mech-stiffness", 0.0, 5_000.0, "N/m"),
     r(Cli, "--target-x", -2.0, 2.0, "m"),
@@ -78,7 +80,7 @@ pub const RANGES: &[Range] = &[
     r(Cli, "--direction", -10.0, 10.0, "rad"),
     count(Cli, "--seeds", 1.0, 1_000.0),
     count(Cli, "--levels", 3.0, 50.0),
-    above(Cli, "--level-secs", 0.0, 60.0, "s"),
+    r(Cli, "--level-secs", 1.0, 60.0, "s"),
     r(Cli, "--max-extra-secs", 0.0, 600.0, "s"),
     above(Cli, "--minutes", 0.0, 1_440.0, "min"),
     above(Cli, "--live-secs", 0.0, 3_600.0, "s"),
@@ -201,7 +203,7 @@ impl Range {
     pub fn describe(&self) -> String {
         let unit = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
         let whole = if self.whole { ", a whole number" } else { "" };
-        let (min, max) = (compact(self.min), compact(self.max));
+        let (min, max) = (self.show(self.min), self.show(self.max));
         if self.min_excluded {
             format!("more than {min} and at most {max}{unit}{whole}")
         } else {
@@ -213,7 +215,12 @@ impl Range {
     #[must_use]
     pub fn refusal(&self, v: f64) -> String {
         let unit = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
-        format!("must be {}, got {}{unit}", self.describe(), compact(v))
+        format!("must be {}, got {}{unit}", self.describe(), self.show(v))
+    }
+
+    /// `v` as the range shows it: a count in all its digits, else [`compact`].
+    fn show(&self, v: f64) -> String {
+        if self.whole && v.fract() == 0.0 && v.abs() < 1e16 { format!("{}", v as i64) } else { compact(v) }
     }
 
     /// `v` when it lies in the range; else why not.

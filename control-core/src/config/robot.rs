@@ -275,6 +275,10 @@ impl RobotConfig {
         {
             within(W, f, v)?;
         }
+        // A link's centre of mass lies on the link.
+        for (f, lc, len) in [("links.lc1_m", l.lc1_m, self.arm.l1_m), ("links.lc2_m", l.lc2_m, self.arm.l2_m)] {
+            check(W, f, lc <= len, || format!("must lie on its link (at most its length, {len} m), got {lc} m"))?;
+        }
         for (f, v) in [
             ("links.i1_kg_m2", l.i1_kg_m2),
             ("links.i2_kg_m2", l.i2_kg_m2),
@@ -376,6 +380,12 @@ impl RobotConfig {
         within(W, "timing.overrun_threshold_secs", t.overrun_threshold_secs)?;
         within(W, "timing.max_consecutive_overruns", f64::from(t.max_consecutive_overruns))?;
         within(W, "timing.overrun_bound_secs", t.overrun_bound_secs)?;
+        check(W, "timing.overrun_threshold_secs", t.overrun_threshold_secs <= t.overrun_bound_secs, || {
+            format!(
+                "must be at most timing.overrun_bound_secs ({} s), got {} s",
+                t.overrun_bound_secs, t.overrun_threshold_secs
+            )
+        })?;
         within(W, "timing.heartbeat_timeout_secs", t.heartbeat_timeout_secs)?;
         within(W, "timing.spin_secs", t.spin_secs)?;
         check(W, "timing.spin_secs", t.spin_secs < 1.0 / self.rate_hz, || "must be shorter than one period".into())?;

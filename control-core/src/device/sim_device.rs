@@ -75,10 +75,9 @@ impl FromStr for Fault {
     /// Parses `KIND@SECS`, e.g. `force-spike@2.5`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let (kind, at) = s.split_once('@').ok_or_else(|| format!("expected KIND@SECONDS, got '{s}'"))?;
-        let at_secs: f64 = at.parse().map_err(|_| format!("'{at}' is not a number of seconds"))?;
-        if !(at_secs.is_finite() && at_secs >= 0.0) {
-            return Err(format!("fault time must be zero or positive, got {at}"));
-        }
+        let range = crate::config::ranges::range(crate::config::ranges::Source::CommandLine, "--fault")
+            .ok_or_else(|| "the fault time has no documented range".to_owned())?;
+        let at_secs = range.parse(at).map_err(|e| format!("fault time {e}"))?;
         Ok(Self { kind: kind.parse()?, at_secs })
     }
 }

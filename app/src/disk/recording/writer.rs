@@ -59,6 +59,8 @@ pub struct Recorder<W: Write + Seek> {
     bytes: Vec<u8>,
     seq: u32,
     samples: u64,
+    /// Samples in chunks written and flushed: what a failed write leaves readable.
+    kept: u64,
     last_flush: Instant,
     /// The metrics summary, kept up to date as samples come.
     metrics: SegmentTracker,
@@ -111,6 +113,7 @@ impl<W: Write + Seek> Recorder<W> {
             bytes: Vec::with_capacity(BLOCK_SAMPLES * 200),
             seq: 0,
             samples: 0,
+            kept: 0,
             last_flush: Instant::now(),
             metrics: SegmentTracker::new(header.protocol.trajectory.movement_dir(), header.dt_secs),
         })
@@ -168,6 +171,7 @@ impl<W: Write + Seek> Recorder<W> {
         }
         self.mcap.flush().map_err(mcap_err)?;
         self.last_flush = Instant::now();
+        self.kept = self.samples;
         Ok(())
     }
 
@@ -175,6 +179,12 @@ impl<W: Write + Seek> Recorder<W> {
     #[must_use]
     pub const fn samples(&self) -> u64 {
         self.samples
+    }
+
+    /// Samples in chunks on disk: after a failed write, those the file keeps.
+    #[must_use]
+    pub const fn samples_kept(&self) -> u64 {
+        self.kept
     }
 
     /// Writes the last samples, `events`, the summary (`dropped_samples`) and closes the file.

@@ -3,6 +3,13 @@
 //! the watchdog and the frames — around the simulator. Its owner (`tonus emulate`) feeds it the
 //! datagrams it receives and the time, sends what it returns, and paces it.
 //!
+//! The handshake has three steps: the console's hello (with its nonce), the device's hello-ack
+//! (with its own, new for each handshake), and the console's confirmation, tagged under both
+//! nonces — only a console holding the key and hearing this ack can make it, so a recorded
+//! hello sent again makes nothing (and a hello whose nonce was seen before is dropped and counted
+//! as a replay). A confirmed console is the peer (a first command confirms too, should the
+//! confirmation be lost); handshakes waiting for confirmation hold nothing.
+//!
 //! The device obeys one console, its peer, and changes masters only when the peer is gone:
 //! a hello from anyone else is refused while the peer holds the device. The peer holds it
 //! until it says bye, until the watchdog fires (no valid command for the watchdog time once
@@ -94,6 +101,9 @@ pub struct Received<'a, A> {
     pub reply: Option<Outgoing<'a, A>>,
     /// What happened, to report.
     pub event: Option<EndpointEvent<A>>,
+    /// What happened after it, to report (a handshake confirmed by a first command: the peer,
+    /// then the valves active).
+    pub then: Option<EndpointEvent<A>>,
 }
 
 /// What a tick of the device asks of the owner.
@@ -103,6 +113,20 @@ pub struct TickOut<'a, A> {
     pub event: Option<EndpointEvent<A>>,
     /// The frame for the peer, when there is one.
     pub frame: Option<Outgoing<'a, A>>,
+}
+
+/// Handshakes answered but not yet confirmed, kept at once (a new one replaces the oldest).
+const PENDING: usize = 4;
+/// Console nonces remembered, to drop a recorded hello sent again.
+const SEEN_NONCES: usize = 64;
+
+/// A handshake answered, waiting for its confirmation.
+#[derive(Clone, Copy, Debug)]
+struct Pending<A> {
+    addr: A,
+    nonces: Nonces,
+    last_seq: u32,
+    at_secs: f64,
 }
 
 /// The peer and its session.
@@ -130,6 +154,9 @@ pub struct DeviceEndpoint<A> {
     key: LinkKey,
     nonce_seed: u64,
     handshakes: u64,
+    /// Console nonces of the last handshakes.
+    seen_console_nonces: [Option<u64>; SEEN_NONCES],
+    pending: [Option<Pending<A>>; PENDING],
     peer: Option<Peer<A>>,
     in_safe_state: bool,
     /// Time of the last valid command, s.
@@ -167,6 +194,8 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             key,
             nonce_seed,
             handshakes: 0,
+            seen_console_nonces: [None; SEEN_NONCES],
+            pending: [None; PENDING],
             peer: None,
             in_safe_state: true,
             last_command_secs: None,
@@ -186,11 +215,18 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         )
     }
 
+    /// The nonces of `from`'s session: the peer's, a pending handshake's, or none.
+    fn nonces_of(&self, from: A) -> Nonces {
+        match self.peer.filter(|p| p.addr == from) {
+            Some(p) => p.nonces,
+            None => self.pending.iter().flatten().find(|h| h.addr == from).map(|h| h.nonces).unwrap_or_default(),
+        }
+    }
+
     /// Takes a datagram received from `from` at `now_secs` (s since the device started).
     pub fn receive(&mut self, bytes: &[u8], from: A, now_secs: f64) -> Received<'_, A> {
-        let none = Received { reply: None, event: None };
-        let session = self.peer.filter(|p| p.addr == from).map(|p| p.nonces).unwrap_or_default();
-        let d = match decode(bytes, &self.key, session) {
+        let none = Received { reply: None, event: None, then: None };
+        let d = match decode(bytes, &self.key, self.nonces_of(from)) {
             Ok(d) => d,
             Err(DecodeError::Untagged) => {
                 self.stats.unauthenticated += 1;
@@ -211,49 +247,106 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
                 return none;
             }
         };
-        let from_peer = self.peer.filter(|p| p.addr == from);
         if let Message::Hello { console_nonce, .. } = d.message {
-            let same_session = from_peer.is_some_and(|p| p.nonces.console == console_nonce);
-            if !same_session && self.held(now_secs) {
-                return self.refuse(from, RefusalReason::Busy, console_nonce, now_secs);
-            }
-            if same_session {
-                // The console asks again (an ack was lost): the same session, acked again.
-                if !self.fresh(d.seq, now_secs) {
-                    return none;
-                }
-            } else {
-                self.handshakes += 1;
-                let device = splitmix64(self.nonce_seed ^ self.handshakes);
-                let nonces = Nonces { console: console_nonce, device };
-                self.peer = Some(Peer {
-                    addr: from,
-                    nonces,
-                    last_seq: d.seq,
-                    heard_secs: now_secs,
-                    commanded: false,
-                    released: false,
-                });
-                self.last_command_seq = 0;
-            }
-            let event = (!same_session).then_some(EndpointEvent::Peer { addr: from, at_secs: now_secs });
-            let nonces = self.peer.map(|p| p.nonces).unwrap_or_default();
-            let ack = Message::HelloAck {
-                version: u16::from(PROTOCOL_VERSION),
-                console_nonce: nonces.console,
-                device_nonce: nonces.device,
-            };
-            let n = self.encode(ack, nonces, now_secs);
-            return Received { reply: Some(Outgoing { to: from, bytes: &self.out[..n] }), event };
-        }
-        if from_peer.is_none() || !self.fresh(d.seq, now_secs) {
-            return none;
+            return self.hello(from, d.seq, console_nonce, now_secs);
         }
         let mut event = None;
-        match d.message {
+        if self.peer.is_none_or(|p| p.addr != from) {
+            // Not the peer: the confirmation of a pending handshake makes it the peer.
+            let Some(i) = self.pending.iter().position(|h| h.is_some_and(|h| h.addr == from)) else {
+                return none;
+            };
+            let Some(h) = self.pending[i] else { return none };
+            if d.seq <= h.last_seq {
+                self.stats.replayed += 1;
+                return none;
+            }
+            if self.held(now_secs) {
+                return none; // another console confirmed first
+            }
+            self.pending[i] = None;
+            let peer = Peer {
+                addr: from,
+                nonces: h.nonces,
+                last_seq: h.last_seq,
+                heard_secs: now_secs,
+                commanded: false,
+                released: false,
+            };
+            self.peer = Some(peer);
+            self.last_command_seq = 0;
+            event = Some(EndpointEvent::Peer { addr: from, at_secs: now_secs });
+        }
+        if !self.fresh(d.seq, now_secs) {
+            return none;
+        }
+        let obeyed = self.obey(d.seq, d.message, from, now_secs);
+        if event.is_none() {
+            return Received { reply: None, event: obeyed, then: None };
+        }
+        Received { reply: None, event, then: obeyed }
+    }
+
+    /// A hello from `from`: answered with a hello-ack when the device may take that console
+    /// (the handshake then waits for its confirmation), with a refusal when another holds the
+    /// device; a hello seen before (a replay) is dropped and counted.
+    fn hello(&mut self, from: A, seq: u32, console_nonce: u64, now_secs: f64) -> Received<'_, A> {
+        let none = Received { reply: None, event: None, then: None };
+        // The peer itself asking again (a retransmission that crossed the ack): acked again.
+        if self.peer.is_some_and(|p| p.addr == from && p.nonces.console == console_nonce) {
+            if !self.fresh(seq, now_secs) {
+                return none;
+            }
+            let nonces = self.nonces_of(from);
+            return self.ack(from, nonces, now_secs);
+        }
+        // A handshake answered and not yet confirmed: its retransmission is acked again.
+        let same = self.pending.iter_mut().flatten().find(|h| h.addr == from && h.nonces.console == console_nonce);
+        if let Some(h) = same {
+            if seq <= h.last_seq {
+                self.stats.replayed += 1;
+                return none;
+            }
+            h.last_seq = seq;
+            let nonces = h.nonces;
+            return self.ack(from, nonces, now_secs);
+        }
+        // A console's nonce is new for every connection: one seen before is a recorded hello.
+        if self.seen_console_nonces.contains(&Some(console_nonce)) {
+            self.stats.replayed += 1;
+            return none;
+        }
+        if self.held(now_secs) {
+            return self.refuse(from, RefusalReason::Busy, console_nonce, now_secs);
+        }
+        self.seen_console_nonces[self.handshakes as usize % SEEN_NONCES] = Some(console_nonce);
+        self.handshakes += 1;
+        let nonces = Nonces { console: console_nonce, device: splitmix64(self.nonce_seed ^ self.handshakes) };
+        let h = Pending { addr: from, nonces, last_seq: seq, at_secs: now_secs };
+        // Into a free place, else over the oldest handshake waiting.
+        // (A free place counts as the oldest of all.)
+        let age = |i: &usize| self.pending[*i].map_or(f64::NEG_INFINITY, |h| h.at_secs);
+        let slot = (0..PENDING).min_by(|a, b| age(a).total_cmp(&age(b))).unwrap_or(0);
+        self.pending[slot] = Some(h);
+        self.ack(from, nonces, now_secs)
+    }
+
+    fn ack(&mut self, to: A, nonces: Nonces, now_secs: f64) -> Received<'_, A> {
+        let ack = Message::HelloAck {
+            version: u16::from(PROTOCOL_VERSION),
+            console_nonce: nonces.console,
+            device_nonce: nonces.device,
+        };
+        let n = self.encode(ack, nonces, now_secs);
+        Received { reply: Some(Outgoing { to, bytes: &self.out[..n] }), event: None, then: None }
+    }
+
+    /// Does what the peer's datagram `message` (sequence number `seq`) asks.
+    fn obey(&mut self, seq: u32, message: Message, from: A, now_secs: f64) -> Option<EndpointEvent<A>> {
+        match message {
             Message::Command { pressures_pa, active } => {
                 self.stats.commands += 1;
-                self.last_command_seq = d.seq;
+                self.last_command_seq = seq;
                 if active && pressures_pa.iter().all(|p| p.is_finite()) {
                     self.sim.write(pressures_pa.map(f64::from));
                     self.last_command_secs = Some(now_secs);
@@ -263,18 +356,18 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
                     }
                     if self.in_safe_state {
                         self.in_safe_state = false;
-                        event = Some(EndpointEvent::Active { at_secs: now_secs });
+                        return Some(EndpointEvent::Active { at_secs: now_secs });
                     }
                 }
+                None
             }
             Message::Bye => {
                 self.go_safe();
                 self.peer = None;
-                event = Some(EndpointEvent::PeerLeft { addr: from, at_secs: now_secs });
+                Some(EndpointEvent::PeerLeft { addr: from, at_secs: now_secs })
             }
-            _ => {}
+            _ => None,
         }
-        Received { reply: None, event }
     }
 
     /// Takes the peer's sequence number `seq` when it is newer than its last (and hears the
@@ -301,6 +394,7 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         Received {
             reply: Some(Outgoing { to, bytes: &self.out[..n] }),
             event: Some(EndpointEvent::HelloRefused { addr: to, reason, at_secs: now_secs }),
+            then: None,
         }
     }
 
@@ -443,8 +537,10 @@ mod tests {
                 panic!("not an ack: {reply:?}")
             };
             assert_eq!(console_nonce, self.nonce, "the ack echoes the console's nonce");
+            assert_eq!(r.event, None, "a hello alone makes no peer");
             self.session = Nonces { console: console_nonce, device: device_nonce };
-            r.event
+            let confirm = self.datagram(Message::Confirm);
+            dev.receive(&confirm, addr, now).event
         }
 
         /// The frame of a tick at `now_secs`, decoded with this console's session.
@@ -493,14 +589,14 @@ mod tests {
         let nan = pc.command(f32::NAN, true);
         assert_eq!(dev.receive(&nan, PC, 0.001).event, None);
         let (_, f) = pc.frame_at(&mut dev, 0.001);
-        assert!(matches!(f.message, Message::Frame { command_seq: 4, safe_state: true, .. }), "{f:?}");
+        assert!(matches!(f.message, Message::Frame { command_seq: 5, safe_state: true, .. }), "{f:?}");
         // A valid one: active from now on, once.
         let r = dev.receive(&pc.command(200_000.0, true), PC, 0.002);
         assert_eq!(r.reply, None);
         assert_eq!(r.event, Some(EndpointEvent::Active { at_secs: 0.002 }));
         assert_eq!(dev.receive(&pc.command(200_000.0, true), PC, 0.003).event, None);
         let (_, f) = pc.frame_at(&mut dev, 0.003);
-        assert!(matches!(f.message, Message::Frame { command_seq: 6, safe_state: false, .. }), "{f:?}");
+        assert!(matches!(f.message, Message::Frame { command_seq: 7, safe_state: false, .. }), "{f:?}");
         assert_eq!(dev.stats().commands, 4);
         assert!(!dev.in_safe_state());
     }
@@ -602,7 +698,7 @@ mod tests {
         // A wrong key: no answer at all.
         let wrong = LinkKey::from_hex(&KEY_HEX.replace('8', "9")).expect("key");
         let mut impostor = Console::new(wrong, 6);
-        assert_eq!(dev.receive(&impostor.hello(), STRANGER, 0.0), Received { reply: None, event: None });
+        assert_eq!(dev.receive(&impostor.hello(), STRANGER, 0.0), Received { reply: None, event: None, then: None });
         assert_eq!(dev.tick(0.0).frame, None, "no peer from either");
         // The paired console: its session works.
         let mut pc = Console::new(key.clone(), 7);
@@ -628,7 +724,47 @@ mod tests {
         assert_eq!(dev.stats().bad_packets, 0);
         // None of it reached the valves: the frame still acknowledges the first command.
         let (_, f) = pc.frame_at(&mut dev, 0.005);
-        assert!(matches!(f.message, Message::Frame { command_seq: 2, safe_state: false, .. }), "{f:?}");
+        assert!(matches!(f.message, Message::Frame { command_seq: 3, safe_state: false, .. }), "{f:?}");
+    }
+
+    #[test]
+    fn a_recorded_hello_sent_again_takes_nothing() {
+        let key = LinkKey::from_hex(KEY_HEX).expect("key");
+        let (_, mut dev) = endpoint_with(key.clone());
+        let mut pc = Console::new(key.clone(), 7);
+        let hello = pc.hello();
+        // The console's real handshake, confirmed; a session; then it leaves.
+        let r = dev.receive(&hello, PC, 0.0);
+        let ack = decode(r.reply.expect("ack").bytes, &key, Nonces::default()).expect("valid");
+        let Message::HelloAck { device_nonce, .. } = ack.message else { panic!("{ack:?}") };
+        pc.session = Nonces { console: 7, device: device_nonce };
+        assert!(matches!(dev.receive(&pc.datagram(Message::Confirm), PC, 0.0).event, Some(EndpointEvent::Peer { .. })));
+        assert_eq!(
+            dev.receive(&pc.datagram(Message::Bye), PC, 0.5).event,
+            Some(EndpointEvent::PeerLeft { addr: PC, at_secs: 0.5 })
+        );
+        // The recorded hello, sent again from other ports: dropped, counted, no answer.
+        for port in [STRANGER, 3, 4] {
+            assert_eq!(dev.receive(&hello, port, 1.0), Received { reply: None, event: None, then: None });
+        }
+        assert_eq!(dev.stats().replayed, 3);
+        // A hello that is never confirmed holds nothing: a real console gets the device.
+        let mut lurker = Console::new(key.clone(), 8);
+        let r = dev.receive(&lurker.hello(), 5, 1.1);
+        assert!(r.reply.is_some() && r.event.is_none(), "answered, no peer: {r:?}");
+        assert_eq!(dev.tick(1.1).frame, None, "no frames to a handshake not confirmed");
+        let mut next = Console::new(key, 9);
+        assert_eq!(next.connect(&mut dev, PC, 1.2), Some(EndpointEvent::Peer { addr: PC, at_secs: 1.2 }));
+        // A first command confirms as well, should the confirmation be lost.
+        let (_, mut dev) = endpoint();
+        let mut pc = Console::new(LinkKey::none(), 10);
+        let r = dev.receive(&pc.hello(), PC, 0.0);
+        assert!(r.reply.is_some());
+        let r = dev.receive(&pc.command(300_000.0, true), PC, 0.001);
+        assert_eq!(
+            (r.event, r.then),
+            (Some(EndpointEvent::Peer { addr: PC, at_secs: 0.001 }), Some(EndpointEvent::Active { at_secs: 0.001 }))
+        );
     }
 
     #[test]

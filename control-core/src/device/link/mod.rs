@@ -10,7 +10,7 @@
 //! |---|---|
 //! | 4 | magic `TNUS` |
 //! | 1 | protocol version (2) |
-//! | 1 | kind: 1 hello, 2 hello-ack, 3 command, 4 frame, 5 refused, 6 bye |
+//! | 1 | kind: 1 hello, 2 hello-ack, 3 command, 4 frame, 5 refused, 6 bye, 7 confirm |
 //! | 1 | flags: bit 0 — tagged with the pairing key |
 //! | 1 | reserved, 0 |
 //! | 4 | sequence number of the sender (starts at 1, +1 per datagram) |
@@ -27,7 +27,10 @@
 //! (`u32`), device time (`f64`, s), joint angles θ1, θ2 (`f64`, rad), handle force x, y (`f64`,
 //! N), six pressures (`f32`, Pa) and a flags byte (bit 0: in its own safe state); refused
 //! (device → console) — a reason byte (1: another console holds the device, 2: the device
-//! needs the pairing key) and the console's nonce echoed; bye (console → device) — empty.
+//! needs the pairing key) and the console's nonce echoed; bye and confirm (console → device) —
+//! empty. The handshake is hello, hello-ack, confirm: the device takes a console as its peer
+//! only once it confirms (or sends a first command) under both nonces, so a recorded hello sent
+//! again takes nothing; a hello whose console nonce was seen before is dropped as a replay.
 //! The handshake's messages are tagged over their own nonces (the hello and the refusal over
 //! the console's and zero); every other datagram over both nonces of the session, so a
 //! datagram recorded in one session fails the tag in any other.

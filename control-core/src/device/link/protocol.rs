@@ -81,6 +81,10 @@ pub enum Message {
     },
     /// The console leaves: the device goes to its safe state and is free (console → device).
     Bye,
+    /// The console confirms the session right after the hello-ack (console → device): tagged
+    /// under both nonces, it proves the hello was no replay. Until it (or a first command)
+    /// comes, the device holds nothing for that console.
+    Confirm,
 }
 
 impl Message {
@@ -92,6 +96,7 @@ impl Message {
             Self::Frame { .. } => 4,
             Self::Refused { .. } => 5,
             Self::Bye => 6,
+            Self::Confirm => 7,
         }
     }
 
@@ -273,7 +278,7 @@ pub fn encode(d: &Datagram, key: &LinkKey, nonces: Nonces, buf: &mut [u8; MAX_DA
             }]);
             put(&console_nonce.to_le_bytes());
         }
-        Message::Bye => {}
+        Message::Bye | Message::Confirm => {}
     }
     let tag = key.tag(d.message.nonces(nonces), &buf[..n]).unwrap_or([0; TAG_BYTES]);
     buf[n..n + TAG_BYTES].copy_from_slice(&tag);
@@ -290,7 +295,7 @@ fn payload_len(kind: u8) -> Option<usize> {
         3 => Some(25),
         4 => Some(69),
         5 => Some(9),
-        6 => Some(0),
+        6 | 7 => Some(0),
         _ => None,
     }
 }
@@ -351,7 +356,8 @@ pub fn decode(b: &[u8], key: &LinkKey, nonces: Nonces) -> Result<Datagram, Decod
             reason: if b[p] == 2 { RefusalReason::KeyRequired } else { RefusalReason::Busy },
             console_nonce: u64_at(p + 1),
         },
-        _ => Message::Bye,
+        6 => Message::Bye,
+        _ => Message::Confirm,
     };
     if key.is_paired() {
         if b[6] & FLAG_TAGGED == 0 {
@@ -374,7 +380,7 @@ mod tests {
 
     const KEY_HEX: &str = "000102030405060708090a0b0c0d0e0f101112131415161718191a1b1c1d1e1f";
 
-    fn all_kinds() -> [Message; 7] {
+    fn all_kinds() -> [Message; 8] {
         [
             Message::Hello { version: 2, console_nonce: 0xfeed },
             Message::HelloAck { version: 2, console_nonce: 0xfeed, device_nonce: 0xbeef },
@@ -390,6 +396,7 @@ mod tests {
             Message::Refused { reason: RefusalReason::Busy, console_nonce: 3 },
             Message::Refused { reason: RefusalReason::KeyRequired, console_nonce: 4 },
             Message::Bye,
+            Message::Confirm,
         ]
     }
 

@@ -36,7 +36,7 @@ pub struct UdpDevice {
 
 /// Why a link without a pairing key is refused off the loopback address.
 pub const NO_KEY_OFF_LOOPBACK: &str = "a link without a pairing key is allowed only on the loopback address \
-     (127.0.0.1, ::1); give the key both sides share (64 hexadecimal digits) with --pairing-key or the robot \
+     (127.0.0.1, ::1); give the key both sides share (64 hexadecimal digits) with --pairing-key-file or the robot \
      config's pairing_key";
 
 impl UdpDevice {
@@ -83,6 +83,8 @@ impl UdpDevice {
                     if echo == console_nonce =>
                 {
                     d.nonces.device = device_nonce;
+                    // The third step: proves this console heard this ack (no replayed hello).
+                    d.send(Message::Confirm).map_err(io)?;
                     d.socket.set_nonblocking(true).map_err(io)?;
                     return Ok(d);
                 }
@@ -94,7 +96,7 @@ impl UdpDevice {
                             "another console drives it; it takes a new one when that one leaves or its watchdog fires",
                         ),
                         RefusalReason::KeyRequired => refused(
-                            "it needs the pairing key; give it with --pairing-key or the robot config's pairing_key",
+                            "it needs the pairing key; give it with --pairing-key-file or the robot config's pairing_key",
                         ),
                     };
                 }
@@ -321,28 +323,29 @@ mod tests {
         let (dev, mut pc, nonces) = fake_device();
         pc.configure(&crate::config::RobotConfig::simulator_default()).expect("configure");
         pc.activate().expect("activate");
-        // The PC's own sequence numbers: 1 was the hello, so the commands are 2, 3, 4.
+        // The PC's own sequence numbers: 1 was the hello, 2 the confirmation, so the commands
+        // are 3, 4, 5.
         for p in [100_000.0, 300_000.0, 200_000.0] {
             pc.write(&[p; 6], 0.0).expect("write");
         }
         // The device has applied only the first: the range is that one command.
-        acknowledge(&dev, nonces, 1, 2, false);
+        acknowledge(&dev, nonces, 1, 3, false);
         let f = read_one(&mut pc);
         assert_eq!(f.command_range_pa, Some([[100_000.0; 6]; 2]));
         assert!(!f.device_safe_state);
         // Then the third: in between it had the second as well.
-        acknowledge(&dev, nonces, 2, 4, false);
+        acknowledge(&dev, nonces, 2, 5, false);
         assert_eq!(read_one(&mut pc).command_range_pa, Some([[100_000.0; 6], [300_000.0; 6]]));
         // An acknowledgement going backwards (a confused device) matches no range: none, and
         // the supervisor falls back to the last command written.
         acknowledge(&dev, nonces, 3, 1, false);
         assert_eq!(read_one(&mut pc).command_range_pa, None);
         // The device's own safe state comes through.
-        acknowledge(&dev, nonces, 4, 4, true);
+        acknowledge(&dev, nonces, 4, 5, true);
         assert!(read_one(&mut pc).device_safe_state);
         // A replayed frame is dropped and counted.
-        acknowledge(&dev, nonces, 4, 4, false);
-        acknowledge(&dev, nonces, 5, 4, false);
+        acknowledge(&dev, nonces, 4, 5, false);
+        acknowledge(&dev, nonces, 5, 5, false);
         assert!((read_one(&mut pc).t_secs - 0.005).abs() < 1e-12);
         assert_eq!((pc.link_stats().replayed, pc.link_stats().unauthenticated), (1, 0));
     }
