@@ -5,7 +5,9 @@
 //! damage, and the time ranges lost are reported as gaps.
 
 use super::codec::decode_block;
-use super::{EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLES_TOPIC, SUMMARY, manifest, summary_of};
+use super::{
+    EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLES_TOPIC, SUMMARY, manifest, summary_of,
+};
 use control_core::session::metrics::SegmentMetrics;
 use control_core::session::{Event, Sample, Session, SessionHeader};
 use std::collections::BTreeMap;
@@ -110,10 +112,45 @@ impl<'a> Iterator for GuardedRecords<'a> {
 }
 
 /// The linear scan, record by record; past a damaged record, on from the next whole chunk.
+/// When the manifest itself is damaged, the scan starts again after its copy.
 pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
+    match scan_from(whole, Scan::default(), 0) {
+        Err(
+            e @ (RecordingError::BadManifest(_) | RecordingError::NotTonus(_) | RecordingError::CutBeforeManifest(_)),
+        ) => {
+            let Some((header, end)) = manifest_copy(whole) else { return Err(e) };
+            let scan = Scan { header: Some(header), manifest_damaged: Some(e.to_string()), ..Scan::default() };
+            scan_from(whole, scan, end)
+        }
+        read => read,
+    }
+}
+
+/// The manifest's copy in the first bytes of `whole`, and where its record ends: found by its
+/// name, the metadata record around it checked for opcode and lengths.
+fn manifest_copy(whole: &[u8]) -> Option<(SessionHeader, usize)> {
+    let head = &whole[..whole.len().min(MANIFEST_CUT_BYTES * 4)];
+    let name = MANIFEST_COPY.as_bytes();
+    let at = head.windows(name.len()).position(|w| w == name)?;
+    // opcode (1) | record length (u64) | name length (u32) | name …
+    let start = at.checked_sub(1 + 8 + 4)?;
+    let u64_at = |p: usize| whole.get(p..p + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
+    let u32_at = |p: usize| whole.get(p..p + 4).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
+    if whole[start] != mcap::records::op::METADATA || u32_at(start + 9) != u32::try_from(name.len()).ok() {
+        return None;
+    }
+    let len = usize::try_from(u64_at(start + 1)?).ok()?;
+    let end = (start + 9).checked_add(len).filter(|&e| e <= whole.len())?;
+    match mcap::parse_record(mcap::records::op::METADATA, &whole[start + 9..end]).ok()? {
+        mcap::records::Record::Metadata(m) => manifest(&m.metadata).ok().map(|h| (h, end)),
+        _ => None,
+    }
+}
+
+/// The scan from `from` (0: the file's start) with what `scan` holds already.
+fn scan_from(whole: &[u8], mut scan: Scan, mut from: usize) -> Result<Recovered, RecordingError> {
     // About 32 bytes a tick on disk: room for that many samples up front, no regrowth.
-    let mut scan = Scan { samples: Vec::with_capacity(whole.len() / 24), ..Scan::default() };
-    let mut from = 0;
+    scan.samples.reserve(whole.len() / 24);
     let stop = loop {
         let Some(damage) = read_segment(whole, from, &mut scan)? else { break None };
         match damage.next_chunk {
@@ -199,6 +236,8 @@ struct Scan {
     open_gap: Option<f64>,
     /// What the first damage skipped was.
     first_damage: Option<String>,
+    /// The manifest was damaged (why) and its copy read.
+    manifest_damaged: Option<String>,
 }
 
 impl Scan {
@@ -297,6 +336,13 @@ impl Scan {
                     |w| format!("{w}; {skipped}"),
                 ))
             };
+        let warning = match self.manifest_damaged {
+            Some(why) => {
+                let note = format!("the manifest was damaged ({why}); its copy was read");
+                Some(warning.map_or_else(|| format!("{note}; all {n} samples kept"), |w| format!("{note}; {w}")))
+            }
+            None => warning,
+        };
         let session = Session { header, samples: self.samples, events: self.events };
         Ok(Recovered { session, warning, dropped_samples: self.dropped, metrics: self.metrics, gaps })
     }

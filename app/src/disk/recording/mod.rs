@@ -5,7 +5,9 @@
 //! - MCAP profile `tonus`, library `tonus <version>`.
 //! - First record after the header: metadata `tonus.manifest` with the keys `format_version`
 //!   (`"2"`), `software_version`, and `manifest_ron` (the session header in RON: pseudonym,
-//!   device, robot config, protocol, virtual patient, seed, initial stage, duration, period).
+//!   device, robot config, protocol, virtual patient, seed, initial stage, duration, period);
+//!   then the same metadata again as `tonus.manifest.copy`, so that a damaged manifest leaves
+//!   the recording readable (older files of format 2 have no copy).
 //! - Channel `/tonus/samples`, schema `tonus.SampleBlock` (encoding `tonus-columns-v1`), one
 //!   message per block of up to 100 ticks (100 ms at 1 kHz), `log_time` = the block's first
 //!   sample time in ns. A block is `u32 n`, then column after column: `t_secs` as `n` f64, then
@@ -54,6 +56,8 @@ const SAMPLES_TOPIC: &str = "/tonus/samples";
 const EVENTS_TOPIC: &str = "/tonus/events";
 const SAMPLES_ENCODING: &str = "tonus-columns-v1";
 const MANIFEST: &str = "tonus.manifest";
+/// The manifest's copy, written right after it (files since 2026-12-15; older ones have none).
+const MANIFEST_COPY: &str = "tonus.manifest.copy";
 const SUMMARY: &str = "tonus.summary";
 const F32_COLUMNS: usize = control_core::session::SAMPLE_VALUES;
 
@@ -274,6 +278,28 @@ mod tests {
         assert_eq!(r.session.samples.len(), 1000 - 100, "{:?}", r.warning);
         assert!(r.warning.is_some());
         let _ = before;
+    }
+
+    #[test]
+    fn a_damaged_manifest_leaves_its_copy_and_every_sample() {
+        let bytes = cached();
+        let copy = bytes.windows(MANIFEST_COPY.len()).position(|w| w == MANIFEST_COPY.as_bytes()).expect("a copy");
+        let first = bytes.windows(MANIFEST.len()).position(|w| w == MANIFEST.as_bytes()).expect("a manifest");
+        assert!(first < copy, "the manifest comes first");
+        // The header record, the manifest's record length, its name, and inside its RON.
+        for at in [12, 20, first - 13 + 1, first - 13 + 5, first + 3, usize::midpoint(first, copy), copy - 40] {
+            let mut b = bytes.to_vec();
+            b[at] ^= 0x5a;
+            let r = read(&b).unwrap_or_else(|e| panic!("flip at {at}: {e}"));
+            assert_eq!(r.session.samples.len(), 1000, "flip at {at}: {:?}", r.warning);
+            assert_eq!(r.session.header, header(), "flip at {at}");
+            let warning = r.warning.unwrap_or_else(|| panic!("flip at {at}: no warning"));
+            assert!(warning.contains("checksum") || warning.contains("its copy was read"), "flip at {at}: {warning}");
+        }
+        // A damaged record length: only the copy could be read.
+        let mut b = bytes.to_vec();
+        b[first - 13 + 1] ^= 0x5a;
+        assert!(read(&b).expect("readable").warning.expect("warning").contains("its copy was read"));
     }
 
     #[test]

@@ -2,7 +2,9 @@
 //! that a cut file keeps everything before the cut; synced to disk at least once a second.
 
 use super::codec::encode_block;
-use super::{BLOCK_SAMPLES, EVENTS_TOPIC, FLUSH_EVERY, FORMAT_VERSION, MANIFEST, SAMPLES_ENCODING, SAMPLES_TOPIC};
+use super::{
+    BLOCK_SAMPLES, EVENTS_TOPIC, FLUSH_EVERY, FORMAT_VERSION, MANIFEST, MANIFEST_COPY, SAMPLES_ENCODING, SAMPLES_TOPIC,
+};
 use super::{SUMMARY, SYNC_EVERY};
 use crate::disk::output::DiskFile;
 use anyhow::{Context, Result};
@@ -99,7 +101,10 @@ impl<W: Write + Seek> Recorder<W> {
             ("software_version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
             ("manifest_ron".to_owned(), manifest_ron),
         ]);
+        // The manifest twice: a damaged first one leaves its copy, so the samples stay readable.
+        let copy = mcap::records::Metadata { name: MANIFEST_COPY.into(), metadata: metadata.clone() };
         mcap.write_metadata(&mcap::records::Metadata { name: MANIFEST.into(), metadata }).map_err(mcap_err)?;
+        mcap.write_metadata(&copy).map_err(mcap_err)?;
         let schema = mcap.add_schema("tonus.SampleBlock", SAMPLES_ENCODING, SCHEMA_TEXT).map_err(mcap_err)?;
         let samples_channel =
             mcap.add_channel(schema, SAMPLES_TOPIC, SAMPLES_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
