@@ -314,5 +314,9 @@ with open(sys.argv[1], 'rb') as f:
     let py = Command::new("python3").arg("-c").arg(script).arg(&s).output().expect("python3");
     assert!(py.status.success(), "the mcap reader failed (pip install mcap): {}", String::from_utf8_lossy(&py.stderr));
     let out = String::from_utf8_lossy(&py.stdout);
-    assert_eq!(out.trim(), "tonus /tonus/events,/tonus/samples 15 tonus.manifest,tonus.manifest.copy,tonus.summary", "{out}");
+    assert_eq!(
+        out.trim(),
+        "tonus /tonus/events,/tonus/samples 15 tonus.manifest,tonus.manifest.copy,tonus.summary",
+        "{out}"
+    );
 }

@@ -46,9 +46,9 @@ pub struct IdentifyArgs {
     /// points around the rest point (a slow hand, or a loaded PC missing ticks).
     #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--max-extra-secs"))]
     pub max_extra_secs: f64,
-    /// Simulator seed (sensor noise).
-    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
-    pub seed: u64,
+    /// Simulator seed (sensor noise; default 1). Only with `--device sim`.
+    #[arg(long, value_parser = super::bounded_count::<u64>("--seed"))]
+    pub seed: Option<u64>,
     /// Replace `--out` if it exists.
     #[arg(long)]
     pub overwrite: bool,
@@ -68,6 +68,9 @@ pub struct IdentifyArgs {
 pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     let stop = super::interrupt_flag();
     let peer = super::parse_device(&a.device)?;
+    if peer.is_some() && a.seed.is_some() {
+        bail!("--seed sets the built-in simulator's noise: on --device {} leave it out", a.device);
+    }
     // `--robot R --out R --overwrite` is allowed (R is read whole first); the key file is not an
     // output.
     crate::disk::output::check_paths(
@@ -99,7 +102,8 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
         None => {
             let patient = control_core::config::PatientConfig::builtin("none")?;
             let trajectory = files::protocol(None)?.trajectory;
-            let mut sim = Simulator::new(&robot, patient, trajectory, a.seed).context("cannot start the simulator")?;
+            let mut sim = Simulator::new(&robot, patient, trajectory, a.seed.unwrap_or(1))
+                .context("cannot start the simulator")?;
             sim.attach_probe(ProbeConfig::around(robot.rest_tip_m));
             let mut device = SimDevice::new(sim, &robot, Vec::new());
             identify(&mut device, &mut SimClock::default(), &robot, &plan, progress)

@@ -49,9 +49,10 @@ pub struct ConsoleArgs {
     /// Device: `sim` (the built-in simulator) or `udp://HOST:PORT`.
     #[arg(long, default_value = "sim")]
     pub device: String,
-    /// Virtual patient of the simulator: none, healthy, impaired.
-    #[arg(long, default_value = "healthy")]
-    pub patient: String,
+    /// Virtual patient of the simulator: none, healthy (the default), impaired. Only with
+    /// `--device sim`.
+    #[arg(long)]
+    pub patient: Option<String>,
     /// Patient pseudonym for the recordings (no control characters).
     #[arg(long, default_value = "P-000", value_parser = pseudonym)]
     pub pseudonym: String,
@@ -65,9 +66,9 @@ pub struct ConsoleArgs {
     /// device; it replaces the robot config's `pairing_key`.
     #[arg(long)]
     pub pairing_key_file: Option<std::path::PathBuf>,
-    /// Simulator seed.
-    #[arg(long, default_value_t = 1, value_parser = bounded_count::<u64>("--seed"))]
-    pub seed: u64,
+    /// Simulator seed (default 1). Only with `--device sim`.
+    #[arg(long, value_parser = bounded_count::<u64>("--seed"))]
+    pub seed: Option<u64>,
 }
 
 /// Arguments of `tonus replay`.
@@ -90,13 +91,21 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
         None => crate::gui::DeviceChoice::Simulator,
         Some(addr) => crate::gui::DeviceChoice::Udp(addr),
     };
-    control_core::config::PatientConfig::builtin(&a.patient).context("--patient")?;
+    if matches!(device, crate::gui::DeviceChoice::Udp(_)) && (a.patient.is_some() || a.seed.is_some()) {
+        anyhow::bail!(
+            "--patient and --seed set the built-in simulator's virtual patient: on --device {} a person holds the \
+             handle; leave them out",
+            a.device
+        );
+    }
+    let patient = a.patient.clone().unwrap_or_else(|| "healthy".to_owned());
+    control_core::config::PatientConfig::builtin(&patient).context("--patient")?;
     let cfg = crate::gui::GuiConfig {
         device,
         robot: crate::disk::files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?,
         protocol: control_core::config::Protocol::seed000(),
-        patient: a.patient.clone(),
-        seed: a.seed,
+        patient,
+        seed: a.seed.unwrap_or(1),
         pseudonym: a.pseudonym.clone(),
         sessions_dir: a.sessions.clone(),
     };

@@ -232,7 +232,7 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "exhaustive: every bit of a 12 kB file flipped in turn (about 5 minutes); run with --ignored"]
+    #[ignore = "exhaustive: every bit of a 1000-sample file flipped in turn (about 6 minutes); run with --ignored"]
     fn every_single_bit_flip_reads_without_an_abort() {
         let bytes = cached();
         for at in 0..bytes.len() {
