@@ -112,6 +112,23 @@ fn export_names_the_full_disk_and_leaves_nothing_behind() {
         assert!(stderr(&o).contains("No space left on device"), "{option}: {}", stderr(&o));
         assert!(!target.exists(), "{option}: no half file");
     }
+    // The disk fills at the very end (the last flush and sync): nothing left either.
+    let whole = dir.join("whole.csv");
+    let o = tonus(&["export", s, "--csv", whole.to_str().expect("p")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let size = std::fs::metadata(&whole).expect("csv").len();
+    std::fs::remove_file(&whole).expect("rm");
+    let near = dir.join("near.csv");
+    let o = tonus_on_a_full_disk(size - 10, &["export", s, "--csv", near.to_str().expect("p")]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("No space left on device"), "{}", stderr(&o));
+    // And identify's robot config, at a few sizes of disk.
+    for budget in [0, 100, 3000] {
+        let out = dir.join("id.ron");
+        let o = tonus_on_a_full_disk(budget, &["identify", "--device", "sim", "--out", out.to_str().expect("p")]);
+        assert_eq!(o.status.code(), Some(2), "{budget}: {}", stderr(&o));
+        assert!(stderr(&o).contains("No space left on device"), "{budget}: {}", stderr(&o));
+    }
     let left: Vec<_> = std::fs::read_dir(&dir).expect("dir").map(|e| e.expect("e").file_name()).collect();
     assert_eq!(left, vec![std::ffi::OsString::from("e.session")], "no partial file left: {left:?}");
 }

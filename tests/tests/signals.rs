@@ -69,6 +69,7 @@ fn sigterm_and_sighup_end_a_real_time_run_which_saves_and_prints_its_summary() {
         assert!(took < Duration::from_secs(10), "{sig}: took {took:?}");
         let v = json(&o);
         assert!(v["loop"]["ticks"].as_u64().expect("ticks") < 60_000, "{sig}: {v}");
+        assert_eq!(v["interrupted"], true, "{sig}: {v}");
         let r = tonus(&["report", p, "--json"]);
         assert!(r.status.success() && stderr(&r).is_empty(), "{sig}: {}", stderr(&r));
     }

@@ -77,6 +77,8 @@ pub struct RunJson {
     pub out: String,
     /// Why the recording failed (the session was stopped at once), or null.
     pub recording_error: Option<String>,
+    /// Ended early by SIGINT, SIGTERM or SIGHUP (what ran is saved).
+    pub interrupted: bool,
 }
 
 /// `run --json`: `loop`.
@@ -143,6 +145,7 @@ impl RunJson {
             trips: TripJson::list(report.trip.as_ref()),
             out,
             recording_error: None,
+            interrupted: false,
         }
     }
 }

@@ -141,7 +141,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
     let ended = session.stop(reason)?;
     let report = &ended.report;
-    print_summary(a, &ended);
+    print_summary(a, &ended, reason == StopReason::Interrupted);
     Ok(if ended.recording_error.is_some() {
         ExitCode::from(super::EXIT_RECORDING_FAILED)
     } else if report.trip.is_some() {
@@ -152,7 +152,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
 }
 
 /// Prints the run's summary (JSON with `--json`).
-fn print_summary(a: &RunArgs, ended: &crate::live::Ended) {
+fn print_summary(a: &RunArgs, ended: &crate::live::Ended, interrupted: bool) {
     let (report, priority) = (&ended.report, &ended.priority);
     let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
@@ -168,6 +168,7 @@ fn print_summary(a: &RunArgs, ended: &crate::live::Ended) {
     if a.json {
         let json = RunJson {
             recording_error: ended.recording_error.clone(),
+            interrupted,
             ..RunJson::of(report, priority_text, a.out.display().to_string())
         };
         print_json(&json);
@@ -186,6 +187,9 @@ fn print_summary(a: &RunArgs, ended: &crate::live::Ended) {
         );
         if let Some(t) = report.trip {
             println!("safety trip {} at {:.3} s: {}", t.cause(), t.at_secs, t.detail());
+        }
+        if interrupted {
+            println!("interrupted: the session was saved up to {:.3} s", report.ticks as f64 / report.rate_hz);
         }
     }
 }

@@ -167,6 +167,17 @@ impl WholeFile {
     /// When the bytes cannot be written or the file cannot be renamed (nothing is left behind).
     pub fn finish(mut self) -> Result<()> {
         let Some(out) = self.out.take() else { bail!("{} was already finished", self.path.display()) };
+        let done = self.put_in_place(out);
+        if done.is_err() {
+            // Nothing half-written stays: the partial file goes with the failure.
+            let _ = std::fs::remove_file(&self.partial);
+        }
+        crate::signals::unregister_partial(&self.partial);
+        done
+    }
+
+    /// Syncs `out` and renames the partial file over the path.
+    fn put_in_place(&self, out: BufWriter<DiskFile>) -> Result<()> {
         let file = out.into_inner().map_err(std::io::IntoInnerError::into_error).map(|f| f.0);
         let synced = file.and_then(|f| f.sync_all().map(|()| f));
         let file = synced.with_context(|| format!("cannot write {}", self.path.display()))?;
@@ -174,7 +185,6 @@ impl WholeFile {
             bail!("{} appeared while it was written; pass --overwrite to replace it", self.path.display());
         }
         std::fs::rename(&self.partial, &self.path).with_context(|| format!("cannot write {}", self.path.display()))?;
-        crate::signals::unregister_partial(&self.partial);
         // The lock goes with the file, after the rename: nobody else took the partial name.
         drop(file);
         Ok(())

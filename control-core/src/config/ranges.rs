@@ -237,7 +237,8 @@ impl Range {
     /// Not a number, or out of range.
     pub fn parse(&self, text: &str) -> Result<f64, String> {
         let v: f64 = text.trim().parse().map_err(|_| format!("not a number: `{text}`"))?;
-        self.check(v)
+        // `-0` is zero.
+        self.check(v + 0.0)
     }
 }
 

@@ -388,7 +388,9 @@ impl RobotConfig {
         })?;
         within(W, "timing.heartbeat_timeout_secs", t.heartbeat_timeout_secs)?;
         within(W, "timing.spin_secs", t.spin_secs)?;
-        check(W, "timing.spin_secs", t.spin_secs < 1.0 / self.rate_hz, || "must be shorter than one period".into())?;
+        check(W, "timing.spin_secs", t.spin_secs < 1.0 / self.rate_hz, || {
+            format!("must be shorter than one period (1/rate_hz = {} s), got {} s", 1.0 / self.rate_hz, t.spin_secs)
+        })?;
         let s = &self.safety;
         within(W, "safety.force_limit_n", s.force_limit_n)?;
         check(W, "safety.force_limit_n", s.force_limit_n < self.sensors.force_range_n, || {

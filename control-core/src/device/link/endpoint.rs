@@ -115,8 +115,9 @@ pub struct TickOut<'a, A> {
     pub frame: Option<Outgoing<'a, A>>,
 }
 
-/// Handshakes answered but not yet confirmed, kept at once (a new one replaces the oldest).
-const PENDING: usize = 4;
+/// Handshakes answered but not yet confirmed, kept at once (a new one replaces the oldest; one
+/// older than [`HANDSHAKE_LEASE_SECS`] is gone).
+const PENDING: usize = 16;
 /// Console nonces remembered, to drop a recorded hello sent again.
 const SEEN_NONCES: usize = 64;
 
@@ -163,8 +164,10 @@ pub struct DeviceEndpoint<A> {
     last_command_secs: Option<f64>,
     /// Sequence number of the last command from the peer: the frames acknowledge it.
     last_command_seq: u32,
-    /// This side's sequence number, one per datagram sent.
+    /// This side's sequence number of the answers it sends (acks, refusals).
     seq: u32,
+    /// The frames' own sequence number.
+    frame_seq: u32,
     stats: EndpointStats,
     out: [u8; MAX_DATAGRAM],
 }
@@ -201,6 +204,7 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             last_command_secs: None,
             last_command_seq: 0,
             seq: 0,
+            frame_seq: 0,
             stats: EndpointStats::default(),
             out: [0; MAX_DATAGRAM],
         }
@@ -216,17 +220,25 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
     }
 
     /// The nonces of `from`'s session: the peer's, a pending handshake's, or none.
-    fn nonces_of(&self, from: A) -> Nonces {
+    fn nonces_of(&self, from: A, now_secs: f64) -> Nonces {
         match self.peer.filter(|p| p.addr == from) {
             Some(p) => p.nonces,
-            None => self.pending.iter().flatten().find(|h| h.addr == from).map(|h| h.nonces).unwrap_or_default(),
+            None => self.pending_of(from, now_secs).and_then(|i| self.pending[i]).map(|h| h.nonces).unwrap_or_default(),
         }
+    }
+
+    /// The place of `from`'s pending handshake, if it has one not older than
+    /// [`HANDSHAKE_LEASE_SECS`].
+    fn pending_of(&self, from: A, now_secs: f64) -> Option<usize> {
+        self.pending
+            .iter()
+            .position(|h| h.is_some_and(|h| h.addr == from && now_secs - h.at_secs <= HANDSHAKE_LEASE_SECS))
     }
 
     /// Takes a datagram received from `from` at `now_secs` (s since the device started).
     pub fn receive(&mut self, bytes: &[u8], from: A, now_secs: f64) -> Received<'_, A> {
         let none = Received { reply: None, event: None, then: None };
-        let d = match decode(bytes, &self.key, self.nonces_of(from)) {
+        let d = match decode(bytes, &self.key, self.nonces_of(from, now_secs)) {
             Ok(d) => d,
             Err(DecodeError::Untagged) => {
                 self.stats.unauthenticated += 1;
@@ -253,18 +265,20 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         let mut event = None;
         if self.peer.is_none_or(|p| p.addr != from) {
             // Not the peer: the confirmation of a pending handshake makes it the peer.
-            let Some(i) = self.pending.iter().position(|h| h.is_some_and(|h| h.addr == from)) else {
-                return none;
-            };
+            let Some(i) = self.pending_of(from, now_secs) else { return none };
             let Some(h) = self.pending[i] else { return none };
             if d.seq <= h.last_seq {
                 self.stats.replayed += 1;
                 return none;
             }
-            if self.held(now_secs) {
-                return none; // another console confirmed first
-            }
             self.pending[i] = None;
+            if matches!(d.message, Message::Bye) {
+                return none; // it leaves before it came
+            }
+            if self.held(now_secs) {
+                // Another console confirmed first: this one is told, under its own nonce.
+                return self.refuse(from, RefusalReason::Busy, h.nonces.console, now_secs);
+            }
             let peer = Peer {
                 addr: from,
                 nonces: h.nonces,
@@ -297,11 +311,13 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             if !self.fresh(seq, now_secs) {
                 return none;
             }
-            let nonces = self.nonces_of(from);
+            let nonces = self.nonces_of(from, now_secs);
             return self.ack(from, nonces, now_secs);
         }
         // A handshake answered and not yet confirmed: its retransmission is acked again.
-        let same = self.pending.iter_mut().flatten().find(|h| h.addr == from && h.nonces.console == console_nonce);
+        let same = self.pending.iter_mut().flatten().find(|h| {
+            h.addr == from && h.nonces.console == console_nonce && now_secs - h.at_secs <= HANDSHAKE_LEASE_SECS
+        });
         if let Some(h) = same {
             if seq <= h.last_seq {
                 self.stats.replayed += 1;
@@ -417,7 +433,10 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             pressures_pa: f.pressures_pa.map(|v| v as f32),
             safe_state: self.in_safe_state,
         };
-        let n = self.encode(frame, peer.nonces, now_secs);
+        // Frames are numbered on their own: what the device answers others leaves no gap in them.
+        self.frame_seq = self.frame_seq.wrapping_add(1);
+        let d = Datagram { seq: self.frame_seq, timestamp_us: (now_secs * 1e6) as u64, message: frame };
+        let n = encode(&d, &self.key, peer.nonces, &mut self.out);
         TickOut { event, frame: Some(Outgoing { to: peer.addr, bytes: &self.out[..n] }) }
     }
 
@@ -567,9 +586,9 @@ mod tests {
         let session = pc.session;
         assert_eq!(pc.connect(&mut dev, PC, 0.5), None);
         assert_eq!(pc.session, session);
-        // Frames go to the peer, numbered after the acks, from the device in its safe state.
+        // Frames go to the peer, numbered on their own, from the device in its safe state.
         let (_, f) = pc.frame_at(&mut dev, 0.5);
-        assert_eq!(f.seq, 3);
+        assert_eq!(f.seq, 1);
         assert!(matches!(f.message, Message::Frame { command_seq: 0, safe_state: true, .. }), "{f:?}");
     }
 
@@ -765,6 +784,44 @@ mod tests {
             (r.event, r.then),
             (Some(EndpointEvent::Peer { addr: PC, at_secs: 0.001 }), Some(EndpointEvent::Active { at_secs: 0.001 }))
         );
+    }
+
+    #[test]
+    fn of_two_handshakes_the_first_to_confirm_wins_and_the_other_is_told() {
+        let (_, mut dev) = endpoint();
+        let (mut a, mut b) = (Console::new(LinkKey::none(), 21), Console::new(LinkKey::none(), 22));
+        // Both said hello and got their acks; A confirms first.
+        for (c, addr) in [(&mut a, PC), (&mut b, STRANGER)] {
+            let r = dev.receive(&c.hello(), addr, 0.0);
+            let ack = decode(r.reply.expect("ack").bytes, &LinkKey::none(), Nonces::default()).expect("ack");
+            let Message::HelloAck { device_nonce, .. } = ack.message else { panic!("{ack:?}") };
+            c.session = Nonces { console: c.nonce, device: device_nonce };
+        }
+        let r = dev.receive(&a.datagram(Message::Confirm), PC, 0.001);
+        assert_eq!(r.event, Some(EndpointEvent::Peer { addr: PC, at_secs: 0.001 }));
+        let r = dev.receive(&b.datagram(Message::Confirm), STRANGER, 0.002);
+        let refusal = decode(r.reply.expect("told").bytes, &LinkKey::none(), Nonces::default()).expect("valid");
+        assert_eq!(refusal.message, Message::Refused { reason: RefusalReason::Busy, console_nonce: 22 });
+        // Answers to others leave no gap in the peer's frames.
+        let (_, f1) = a.frame_at(&mut dev, 0.003);
+        dev.receive(&Console::new(LinkKey::none(), 23).hello(), 9, 0.003);
+        let (_, f2) = a.frame_at(&mut dev, 0.004);
+        assert_eq!(f2.seq, f1.seq + 1);
+    }
+
+    #[test]
+    fn a_handshake_expires_and_a_bye_does_not_confirm_it() {
+        let (_, mut dev) = endpoint();
+        let mut late = Console::new(LinkKey::none(), 31);
+        dev.receive(&late.hello(), PC, 0.0);
+        // Its confirmation after the lease: nothing (the handshake is gone).
+        let r = dev.receive(&late.datagram(Message::Confirm), PC, 1.5 * HANDSHAKE_LEASE_SECS);
+        assert_eq!((r.event, r.reply), (None, None));
+        let mut leaving = Console::new(LinkKey::none(), 32);
+        dev.receive(&leaving.hello(), STRANGER, 2.0);
+        let r = dev.receive(&leaving.datagram(Message::Bye), STRANGER, 2.001);
+        assert_eq!((r.event, r.then), (None, None), "no peer, no peer_left");
+        assert_eq!(dev.tick(2.002).frame, None);
     }
 
     #[test]

@@ -30,7 +30,12 @@
 //! needs the pairing key) and the console's nonce echoed; bye and confirm (console → device) —
 //! empty. The handshake is hello, hello-ack, confirm: the device takes a console as its peer
 //! only once it confirms (or sends a first command) under both nonces, so a recorded hello sent
-//! again takes nothing; a hello whose console nonce was seen before is dropped as a replay.
+//! again takes nothing; a hello whose console nonce was seen before is dropped as a replay. A
+//! handshake waits for its confirmation at most 1 s; a confirmation that comes when another
+//! console got the device first is answered with a refusal. The console is connected when the
+//! device's first frame of the session comes; none within 300 ms of its confirmation, it starts
+//! again with a new nonce. The device numbers its frames on their own (its answers to other
+//! consoles leave no gap in them).
 //! The handshake's messages are tagged over their own nonces (the hello and the refusal over
 //! the console's and zero); every other datagram over both nonces of the session, so a
 //! datagram recorded in one session fails the tag in any other.

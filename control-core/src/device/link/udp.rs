@@ -39,9 +39,21 @@ pub const NO_KEY_OFF_LOOPBACK: &str = "a link without a pairing key is allowed o
      (127.0.0.1, ::1); give the key both sides share (64 hexadecimal digits) with --pairing-key-file or the robot \
      config's pairing_key";
 
+/// The handshake's hello is sent again this often until an answer comes.
+const HELLO_EVERY: Duration = Duration::from_millis(50);
+/// After the confirmation, the device's first frame must come within this; else the handshake
+/// starts again with a new nonce.
+const FIRST_FRAME_WITHIN: Duration = Duration::from_millis(300);
+
+/// A console nonce: random, new for every handshake.
+fn random_nonce() -> Result<u64, DeviceError> {
+    getrandom::u64().map_err(|e| DeviceError::Connect(format!("no random number for the session's nonce: {e}")))
+}
+
 impl UdpDevice {
     /// Connects to the device at `peer`, authenticated with `key`, and shakes hands (waiting
-    /// up to `timeout`). Without a key only a loopback `peer` is allowed.
+    /// up to `timeout`): hello, ack, confirm, and connected when the device's first frame of the
+    /// session comes. Without a key only a loopback `peer` is allowed.
     ///
     /// # Errors
     /// No key off the loopback address; the socket cannot be opened; no answer comes; the
@@ -51,8 +63,7 @@ impl UdpDevice {
             return Err(DeviceError::Connect(format!("udp://{peer}: {NO_KEY_OFF_LOOPBACK}")));
         }
         let io = |e: std::io::Error| DeviceError::Connect(format!("udp {peer}: {e}"));
-        let console_nonce = getrandom::u64()
-            .map_err(|e| DeviceError::Connect(format!("no random number for the session's nonce: {e}")))?;
+        let console_nonce = random_nonce()?;
         let bind: SocketAddr = if peer.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
         let socket = UdpSocket::bind(bind).map_err(io)?;
         socket.connect(peer).map_err(io)?;
@@ -72,19 +83,38 @@ impl UdpDevice {
             buf: [0; MAX_DATAGRAM],
             recv: [0; 512],
         };
-        d.socket.set_read_timeout(Some(Duration::from_millis(50))).map_err(io)?;
+        d.socket.set_read_timeout(Some(Duration::from_millis(20))).map_err(io)?;
         let refused = |why: &str| Err(DeviceError::Connect(format!("the device at udp://{peer} refused: {why}")));
         let deadline = Instant::now() + timeout;
+        // Sent the confirmation at: connected when a frame of the session follows.
+        let mut confirmed: Option<Instant> = None;
+        let mut last_hello: Option<Instant> = None;
         while Instant::now() < deadline {
-            d.send(Message::Hello { version: u16::from(PROTOCOL_VERSION), console_nonce }).map_err(io)?;
+            if confirmed.is_none() && last_hello.is_none_or(|t| t.elapsed() >= HELLO_EVERY) {
+                d.send(Message::Hello { version: u16::from(PROTOCOL_VERSION), console_nonce: d.nonces.console })
+                    .map_err(io)?;
+                last_hello = Some(Instant::now());
+            }
+            if confirmed.is_some_and(|t| t.elapsed() >= FIRST_FRAME_WITHIN) {
+                // No frame: the device dropped this handshake (others crowded it out, or the
+                // confirmation was lost). Again, as a new session.
+                d.nonces = Nonces { console: random_nonce()?, device: 0 };
+                (confirmed, last_hello) = (None, None);
+                continue;
+            }
             let Ok(n) = d.socket.recv(&mut d.recv) else { continue };
-            match decode(&d.recv[..n], &d.key, Nonces::default()) {
+            let console_nonce = d.nonces.console;
+            match decode(&d.recv[..n], &d.key, d.nonces) {
                 Ok(Datagram { message: Message::HelloAck { console_nonce: echo, device_nonce, .. }, .. })
-                    if echo == console_nonce =>
+                    if echo == console_nonce && confirmed.is_none() =>
                 {
                     d.nonces.device = device_nonce;
                     // The third step: proves this console heard this ack (no replayed hello).
                     d.send(Message::Confirm).map_err(io)?;
+                    confirmed = Some(Instant::now());
+                }
+                Ok(Datagram { message: Message::Frame { .. }, .. }) if confirmed.is_some() => {
+                    // The device took this console: its frames come.
                     d.socket.set_nonblocking(true).map_err(io)?;
                     return Ok(d);
                 }
@@ -282,6 +312,28 @@ mod tests {
             let len =
                 encode(&Datagram { seq: 1, timestamp_us: 0, message }, &LinkKey::none(), Nonces::default(), &mut out);
             answer.send_to(&out[..len], from).expect("ack");
+            // The confirmation (after any hello sent again meanwhile), answered with a first
+            // frame: then the console is connected.
+            loop {
+                let (n, _) = answer.recv_from(&mut b).expect("confirm");
+                match decode(&b[..n], &LinkKey::none(), Nonces::default()).map(|d| d.message) {
+                    Ok(Message::Confirm) => break,
+                    Ok(Message::Hello { .. }) => {}
+                    other => panic!("not a confirmation: {other:?}"),
+                }
+            }
+            let session = Nonces { console: console_nonce, device: DEVICE_NONCE };
+            let welcome = Message::Frame {
+                command_seq: 0,
+                t_secs: 0.0,
+                joints: JointAngles::new(0.1, 1.5),
+                force_n: Vec2::zeros(),
+                pressures_pa: [1e5; 6],
+                safe_state: true,
+            };
+            let d = Datagram { seq: 0, timestamp_us: 0, message: welcome };
+            let len = encode(&d, &LinkKey::none(), session, &mut out);
+            answer.send_to(&out[..len], from).expect("frame");
             console_nonce
         });
         let handshake = handshake.expect("thread");
@@ -348,6 +400,56 @@ mod tests {
         acknowledge(&dev, nonces, 5, 5, false);
         assert!((read_one(&mut pc).t_secs - 0.005).abs() < 1e-12);
         assert_eq!((pc.link_stats().replayed, pc.link_stats().unauthenticated), (1, 0));
+    }
+
+    #[test]
+    fn a_handshake_the_device_dropped_is_made_again_as_a_new_session() {
+        let dev = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        dev.set_read_timeout(Some(Duration::from_secs(5))).expect("timeout");
+        let addr = dev.local_addr().expect("addr");
+        let device = std::thread::Builder::new().name("forgetful-device".into()).spawn(move || {
+            let mut b = [0; 512];
+            let mut out = [0; MAX_DATAGRAM];
+            let mut nonces = Vec::new();
+            // Acks every new hello; frames only the second session's confirmation.
+            loop {
+                let (n, from) = dev.recv_from(&mut b).expect("datagram");
+                match decode(&b[..n], &LinkKey::none(), Nonces::default()).map(|d| d.message) {
+                    Ok(Message::Hello { console_nonce, .. }) if !nonces.contains(&console_nonce) => {
+                        nonces.push(console_nonce);
+                        let ack = Message::HelloAck { version: 2, console_nonce, device_nonce: 5 };
+                        let d = Datagram { seq: 1, timestamp_us: 0, message: ack };
+                        let len = encode(&d, &LinkKey::none(), Nonces::default(), &mut out);
+                        dev.send_to(&out[..len], from).expect("ack");
+                    }
+                    Ok(Message::Confirm) if nonces.len() == 2 => {
+                        let frame = Message::Frame {
+                            command_seq: 0,
+                            t_secs: 0.0,
+                            joints: JointAngles::new(0.1, 1.5),
+                            force_n: Vec2::zeros(),
+                            pressures_pa: [1e5; 6],
+                            safe_state: true,
+                        };
+                        let session = Nonces { console: nonces[1], device: 5 };
+                        let len = encode(
+                            &Datagram { seq: 1, timestamp_us: 0, message: frame },
+                            &LinkKey::none(),
+                            session,
+                            &mut out,
+                        );
+                        dev.send_to(&out[..len], from).expect("frame");
+                        return nonces;
+                    }
+                    _ => {}
+                }
+            }
+        });
+        let device = device.expect("thread");
+        let pc = UdpDevice::connect(addr, LinkKey::none(), Duration::from_secs(5)).expect("connected the second time");
+        let nonces = device.join().expect("device");
+        assert_ne!(nonces[0], nonces[1], "a new nonce for the new handshake");
+        assert_eq!(pc.nonces, Nonces { console: nonces[1], device: 5 });
     }
 
     #[test]
