@@ -370,3 +370,33 @@ fn sigterm_during_a_real_time_run_saves_what_ran() {
     let samples = json(&r)["samples"].as_u64().expect("samples");
     assert!(samples > 0 && samples < 60_000, "{samples} samples");
 }
+
+#[test]
+fn options_before_the_subcommand_are_refused_and_a_full_stdout_is_an_error() {
+    let o = tonus(&[
+        "--seed",
+        "7",
+        "simulate",
+        "--stage",
+        "passive",
+        "--patient",
+        "none",
+        "--duration",
+        "0.1",
+        "--fast",
+        "--out",
+        "/tmp/x",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+    let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../sessions/example-P-014.session");
+    let full = std::fs::File::create("/dev/full").expect("/dev/full");
+    let o = std::process::Command::new(tonus_tests::tonus_bin())
+        .args(["report", example.to_str().expect("p")])
+        .stdout(full)
+        .output()
+        .expect("run");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cannot write to standard output: No space left on device"), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+}

@@ -115,3 +115,34 @@ fn identify_does_not_write_over_its_pairing_key() {
     assert!(stderr(&o).contains("is the input --pairing-key-file"), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(&key).expect("key"), hex, "the key file untouched");
 }
+
+#[test]
+fn links_at_an_output_or_its_partial_name_are_not_followed_and_identify_keeps_its_base() {
+    let dir = temp_dir("out-links");
+    let session = dir.join("s.session");
+    let s = session.to_str().expect("p");
+    let o = tonus(&["simulate", "--stage", "passive", "--patient", "none", "--duration", "0.5", "--fast", "--out", s]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A link put at the partial name does not redirect the write.
+    let victim = dir.join("victim.txt");
+    std::fs::write(&victim, "keep me").expect("victim");
+    std::os::unix::fs::symlink(&victim, dir.join(".y.csv.partial")).expect("link");
+    let y = dir.join("y.csv");
+    let o = tonus(&["export", s, "--csv", y.to_str().expect("p")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&victim).expect("victim"), "keep me");
+    assert!(!std::fs::symlink_metadata(&y).expect("y").file_type().is_symlink(), "y.csv is a file of its own");
+    // A dangling link at the output is something there: replaced only with --overwrite.
+    let dangling = dir.join("dangling.csv");
+    std::os::unix::fs::symlink(dir.join("nowhere.csv"), &dangling).expect("link");
+    let o = tonus(&["export", s, "--csv", dangling.to_str().expect("p")]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("exists; pass --overwrite"), "{}", stderr(&o));
+    // identify does not write over its base config.
+    let base = dir.join("robot.ron");
+    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/robot/simulator.ron"), &base).expect("copy");
+    let b = base.to_str().expect("p");
+    let o = tonus(&["identify", "--device", "sim", "--robot", b, "--out", b, "--overwrite"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is the input --robot"), "{}", stderr(&o));
+}

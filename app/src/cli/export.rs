@@ -56,13 +56,17 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
     let session = files::load_session(&a.file)?;
     // Each output appears whole, at the end of its writing, or not at all.
     if let Some(out) = &a.c3d {
-        let mut file = WholeFile::create(out, a.overwrite)?;
+        let mut file = WholeFile::create(out, a.overwrite).with_context(|| format!("--c3d {}", out.display()))?;
         crate::disk::c3d::write(file.writer(), &session).with_context(|| format!("cannot write {}", out.display()))?;
         file.finish()?;
-        println!("wrote {} frames to {}", session.samples.len(), out.display());
+        let frames = crate::disk::c3d::frames(&session);
+        let missing = frames.iter().filter(|f| f.is_none()).count();
+        let filled =
+            if missing == 0 { String::new() } else { format!(" ({missing} lost to damage, written as invalid)") };
+        println!("wrote {} frames{filled} to {}", frames.len(), out.display());
     }
     let Some(out) = &a.csv else { return Ok(ExitCode::SUCCESS) };
-    let mut file = WholeFile::create(out, a.overwrite)?;
+    let mut file = WholeFile::create(out, a.overwrite).with_context(|| format!("--csv {}", out.display()))?;
     write_csv(file.writer(), &session.samples).with_context(|| format!("cannot write {}", out.display()))?;
     file.finish()?;
     println!("wrote {} rows to {}", session.samples.len(), out.display());

@@ -71,18 +71,20 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     if peer.is_some() && a.seed.is_some() {
         bail!("--seed sets the built-in simulator's noise: on --device {} leave it out", a.device);
     }
-    // `--robot R --out R --overwrite` is allowed (R is read whole first); the key file is not an
-    // output.
+    // The base config and the key file are inputs: neither is the output.
     crate::disk::output::check_paths(
-        &[("--pairing-key-file", a.pairing_key_file.as_deref())],
+        &[("--robot", a.robot.as_deref()), ("--pairing-key-file", a.pairing_key_file.as_deref())],
         &[("--out", Some(&a.out))],
     )?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let (base_text, base_name) = match &a.robot {
-        Some(p) => (files::read_text(p)?, p.display().to_string()),
+        Some(p) => (
+            files::read_text(p).with_context(|| format!("--robot {}", p.display()))?,
+            format!("--robot {}", p.display()),
+        ),
         None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),
     };
-    let mut robot = RobotConfig::from_ron(&base_text).with_context(|| format!("in {base_name}"))?;
+    let mut robot = RobotConfig::from_ron(&base_text).with_context(|| base_name.clone())?;
     if let Some(file) = &a.pairing_key_file {
         robot.pairing_key = Some(files::pairing_key(file)?);
     }

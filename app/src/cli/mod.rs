@@ -33,7 +33,9 @@ pub const EXIT_RECORDING_FAILED: u8 = 4;
 
 /// Tonus: therapist console and control core for robot-assisted upper-limb exercise therapy.
 #[derive(Debug, Parser)]
-#[command(name = "tonus", version, about, allow_negative_numbers = true)]
+// The console's options go before no subcommand: `tonus --seed 7 simulate …` is refused, not
+// silently dropped.
+#[command(name = "tonus", version, about, allow_negative_numbers = true, args_conflicts_with_subcommands = true)]
 pub struct Cli {
     /// What to do. With none, the therapist console opens.
     #[command(subcommand)]
@@ -161,6 +163,40 @@ where
             return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(EXIT_BAD_INPUT));
         }
     };
+    // Standard output that cannot be written (a full disk, a closed pipe) makes `println!`
+    // panic: that is an error of the command's output, said as one, not a crash.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !panic_text(info.payload()).is_some_and(is_stdout_failure) {
+            default_hook(info);
+        }
+    }));
+    let run = std::panic::AssertUnwindSafe(move || run_command(cli));
+    match std::panic::catch_unwind(run) {
+        Ok(code) => code,
+        Err(payload) => match panic_text(payload.as_ref()).filter(|t| is_stdout_failure(t)) {
+            Some(text) => {
+                let reason = text.rsplit(": ").next().unwrap_or(text);
+                eprintln!("tonus: error: cannot write to standard output: {reason}");
+                ExitCode::from(EXIT_BAD_INPUT)
+            }
+            None => std::panic::resume_unwind(payload),
+        },
+    }
+}
+
+/// The text of a panic's payload, when it has one.
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> Option<&str> {
+    payload.downcast_ref::<String>().map(String::as_str).or_else(|| payload.downcast_ref::<&str>().copied())
+}
+
+/// Whether a panic is `println!` failing to write standard output.
+fn is_stdout_failure(text: &str) -> bool {
+    text.starts_with("failed printing to stdout")
+}
+
+/// Runs the parsed command; its exit code.
+fn run_command(cli: Cli) -> ExitCode {
     let result = match cli.command {
         None => console(&cli.console),
         Some(Command::Simulate(a)) => simulate::run(&a),
@@ -199,7 +235,7 @@ fn check_out(option: &str, out: &std::path::Path, overwrite: bool) -> anyhow::Re
     if out.is_dir() {
         anyhow::bail!("{option} {} is a folder; give a file name", out.display());
     }
-    if out.exists() && !overwrite {
+    if crate::disk::output::exists(out) && !overwrite {
         anyhow::bail!("{} exists; pass --overwrite to replace it", out.display());
     }
     Ok(())

@@ -109,11 +109,36 @@ const UNITS: [&str; 8] = ["N", "N", "Pa", "Pa", "Pa", "Pa", "Pa", "Pa"];
 /// When writing fails.
 pub fn write(w: &mut impl Write, session: &Session) -> std::io::Result<()> {
     let rate = (1.0 / session.header.dt_secs) as f32;
-    let frames = session.samples.len();
-    let (params, data_start) = parameter_section(rate, frames);
-    w.write_all(&header_block(rate, frames, data_start))?;
+    let frames = frames(session);
+    let (params, data_start) = parameter_section(rate, frames.len());
+    w.write_all(&header_block(rate, frames.len(), data_start))?;
     w.write_all(&params)?;
-    w.write_all(&data_section(session))
+    w.write_all(&data_section(&frames))
+}
+
+/// The session's frames at its fixed rate, one per tick from the first sample to the last: a
+/// tick lost to damage in the file (a gap) is a frame without a sample, written as invalid (the
+/// points' residual −1), so that every frame after it keeps its time.
+#[must_use]
+pub fn frames(session: &Session) -> Vec<Option<&control_core::session::Sample>> {
+    let dt = session.header.dt_secs;
+    let mut out = Vec::with_capacity(session.samples.len());
+    // No frame past the session's planned end (a sample time from a foreign file could ask for
+    // billions of empty frames).
+    let last_tick = (session.header.duration_secs / dt).ceil() as usize;
+    for s in &session.samples {
+        let tick = (s.t_secs / dt).round().max(0.0) as usize;
+        if tick > last_tick {
+            break;
+        }
+        while out.len() < tick {
+            out.push(None);
+        }
+        if out.len() == tick {
+            out.push(Some(s));
+        }
+    }
+    out
 }
 
 /// The parameters (groups POINT, ANALOG, TRIAL) of a file of `frames` frames at `rate` Hz.
@@ -188,10 +213,19 @@ fn header_block(rate: f32, frames: usize, data_start: u16) -> Vec<u8> {
 }
 
 /// The data, whole blocks: per frame, each point X, Y, Z, residual; then the analog channels.
-fn data_section(session: &Session) -> Vec<u8> {
-    let frames = session.samples.len();
-    let mut data = Vec::with_capacity(frames * (POINTS.len() * 16 + ANALOG.len() * 4));
-    for s in &session.samples {
+fn data_section(frames: &[Option<&control_core::session::Sample>]) -> Vec<u8> {
+    let mut data = Vec::with_capacity(frames.len() * (POINTS.len() * 16 + ANALOG.len() * 4));
+    for frame in frames {
+        let Some(s) = frame else {
+            // No sample for this tick: every point invalid, the analog channels zero.
+            for _ in 0..POINTS.len() {
+                for v in [0.0_f32, 0.0, 0.0, -1.0] {
+                    data.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            data.resize(data.len() + ANALOG.len() * 4, 0);
+            continue;
+        };
         for p in [s.tip_m, s.target_m, s.command_m] {
             for v in [p.x * 1000.0, p.y * 1000.0, 0.0, 0.0] {
                 data.extend_from_slice(&(v as f32).to_le_bytes());

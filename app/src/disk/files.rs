@@ -27,7 +27,10 @@ pub fn read_text(path: &Path) -> Result<String> {
 pub fn robot_config(path: Option<&Path>) -> Result<RobotConfig> {
     match path {
         None => Ok(RobotConfig::simulator_default()),
-        Some(p) => RobotConfig::from_ron(&read_text(p)?).with_context(|| format!("in {}", p.display())),
+        Some(p) => {
+            let named = || format!("--robot {}", p.display());
+            RobotConfig::from_ron(&read_text(p).with_context(named)?).with_context(named)
+        }
     }
 }
 
@@ -61,7 +64,10 @@ pub fn pairing_key(path: &Path) -> Result<control_core::config::PairingKey> {
 pub fn protocol(path: Option<&Path>) -> Result<Protocol> {
     match path {
         None => Ok(Protocol::seed000()),
-        Some(p) => Protocol::from_ron(&read_text(p)?).with_context(|| format!("in {}", p.display())),
+        Some(p) => {
+            let named = || format!("--protocol {}", p.display());
+            Protocol::from_ron(&read_text(p).with_context(named)?).with_context(named)
+        }
     }
 }
 
@@ -76,7 +82,8 @@ pub fn patient(name: &str) -> Result<PatientConfig> {
     let looks_like_file =
         name.contains(std::path::MAIN_SEPARATOR) || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ron"));
     if !builtin && (path.is_file() || looks_like_file) {
-        return PatientConfig::from_ron(&read_text(path)?).with_context(|| format!("in {}", path.display()));
+        let named = || format!("--patient {}", path.display());
+        return PatientConfig::from_ron(&read_text(path).with_context(named)?).with_context(named);
     }
     PatientConfig::builtin(name).with_context(|| format!("--patient {name}: not a virtual patient nor a patient file"))
 }
@@ -174,11 +181,21 @@ pub fn load_session(path: &Path) -> Result<Session> {
 /// As [`load_session`].
 pub fn load_recovered(path: &Path) -> Result<crate::disk::recording::Recovered> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let r = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
+    let mut r = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
+    // A recording still locked by its writer is not one that ended early: it goes on.
+    if r.warning.as_deref().is_some_and(|w| w.starts_with("the recording was not closed")) && being_written(path) {
+        let n = r.session.samples.len();
+        r.warning = Some(format!("is being recorded by another process: read as far as it is now ({n} samples)"));
+    }
     if let Some(w) = &r.warning {
         eprintln!("tonus: warning: {}: {w}", path.display());
     }
     Ok(r)
+}
+
+/// Whether another process holds the writer's lock on `path` (see `disk::output`).
+fn being_written(path: &Path) -> bool {
+    std::fs::File::open(path).is_ok_and(|f| matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)))
 }
 
 #[cfg(test)]

@@ -144,7 +144,7 @@ impl WholeFile {
         partial_name.push(".partial");
         let partial = dir.join(partial_name);
         let file = lock_new(&partial, path)?;
-        if path.exists() && !overwrite {
+        if exists(path) && !overwrite {
             let _ = std::fs::remove_file(&partial);
             bail!("{} exists; pass --overwrite to replace it", path.display());
         }
@@ -181,7 +181,7 @@ impl WholeFile {
         let file = out.into_inner().map_err(std::io::IntoInnerError::into_error).map(|f| f.0);
         let synced = file.and_then(|f| f.sync_all().map(|()| f));
         let file = synced.with_context(|| format!("cannot write {}", self.path.display()))?;
-        if !self.overwrite && self.path.exists() {
+        if !self.overwrite && exists(&self.path) {
             bail!("{} appeared while it was written; pass --overwrite to replace it", self.path.display());
         }
         std::fs::rename(&self.partial, &self.path).with_context(|| format!("cannot write {}", self.path.display()))?;
@@ -201,9 +201,20 @@ impl Drop for WholeFile {
     }
 }
 
+/// Whether something is at `path`: a file, a folder, or a symbolic link, dangling or not (a
+/// dangling link is replaced only with `--overwrite` too).
+#[must_use]
+pub fn exists(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok()
+}
+
 /// Opens (or creates) `partial`, takes its lock and empties it. Refused when another process
 /// holds the lock, i.e. is writing `path`.
 fn lock_new(partial: &Path, path: &Path) -> Result<File> {
+    // The partial name is ours: a symbolic link put there would make us write where it points.
+    if std::fs::symlink_metadata(partial).is_ok_and(|m| m.file_type().is_symlink()) {
+        std::fs::remove_file(partial).with_context(|| format!("cannot remove the link {}", partial.display()))?;
+    }
     for _ in 0..3 {
         let file = open_for_writing(partial)?;
         locked(&file, path)?;

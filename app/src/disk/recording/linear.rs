@@ -238,6 +238,8 @@ struct Scan {
     first_damage: Option<String>,
     /// The manifest was damaged (why) and its copy read.
     manifest_damaged: Option<String>,
+    /// Samples dropped for coming out of time order.
+    out_of_order: usize,
 }
 
 impl Scan {
@@ -275,14 +277,16 @@ impl Scan {
         if self.header.is_none() {
             return Err(RecordingError::NotTonus("a message".into()));
         }
-        match self.topics.get(&channel_id).map(String::as_str) {
+        // The channels are declared in the first chunk; when it was lost, Tonus's own numbering
+        // (the samples first, then the events) stands in for it.
+        let topic = self.topics.get(&channel_id).map(String::as_str).or(match channel_id {
+            1 => Some(SAMPLES_TOPIC),
+            2 => Some(EVENTS_TOPIC),
+            _ => None,
+        });
+        match topic {
             Some(SAMPLES_TOPIC) => match decode_block(data) {
-                Ok(mut block) => {
-                    if let (Some(from), Some(first)) = (self.open_gap.take(), block.first()) {
-                        self.gaps.push((from, first.t_secs));
-                    }
-                    self.samples.append(&mut block);
-                }
+                Ok(block) => self.take_block(block),
                 Err(e) => return Ok(Some(format!("damaged sample block: {e}"))),
             },
             Some(EVENTS_TOPIC) => match serde_json::from_slice::<Event>(data) {
@@ -292,6 +296,39 @@ impl Scan {
             _ => {}
         }
         Ok(None)
+    }
+
+    /// Takes a block of samples in time order: one that does not come after the last sample (a
+    /// chunk repeated or moved) is dropped as damage; one that comes later than the next tick
+    /// leaves a gap (a chunk missing).
+    fn take_block(&mut self, mut block: Vec<Sample>) {
+        let Some(first) = block.first().map(|s| s.t_secs) else { return };
+        let dt = self.header.as_ref().map_or(0.001, |h| h.dt_secs);
+        if let Some(last) = self.samples.last().map(|s| s.t_secs) {
+            if first <= last {
+                self.first_damage.get_or_insert_with(|| {
+                    format!(
+                        "a block at {first:.3} s came after {last:.3} s (a chunk repeated or out of place), dropped"
+                    )
+                });
+                self.out_of_order += block.len();
+                return;
+            }
+            if self.open_gap.is_none() && first > last + 1.5 * dt {
+                self.first_damage
+                    .get_or_insert_with(|| format!("no samples from {last:.3} s to {first:.3} s (a chunk missing)"));
+                self.open_gap = Some(last);
+            }
+        }
+        if let Some(from) = self.open_gap.take() {
+            // A gap only where ticks are missing: damage between two blocks that follow each
+            // other (a damaged event, the channels' chunk) lost no samples.
+            let expected = self.samples.last().map_or(0.0, |s| s.t_secs + dt);
+            if first > expected + 0.5 * dt {
+                self.gaps.push((from, first));
+            }
+        }
+        self.samples.append(&mut block);
     }
 
     /// The session read, with the warning that says how and why the scan stopped (`stop`) in a
@@ -311,17 +348,21 @@ impl Scan {
             // Nothing recorded came after the last damage: lost to the end of the session.
             gaps.push((from, header.duration_secs.max(from)));
         }
+        // The times of the samples, to the microsecond (no float noise from the sums of periods).
+        let gaps: Vec<(f64, f64)> =
+            gaps.iter().map(|&(a, b)| ((a * 1e6).round() / 1e6, (b * 1e6).round() / 1e6)).collect();
+        let lost_some = !gaps.is_empty() || self.out_of_order > 0;
         let warning = match (stop, self.closed, self.data_end) {
             (Some(why), _, false) => {
                 Some(format!("kept {n} samples ({span:.2} s); the rest is damaged or cut off: {why}"))
             }
-            (Some(_), _, true) | (None, false, true) => Some(format!(
+            (Some(_), _, true) | (None, false, true) if !lost_some => Some(format!(
                 "all {n} samples ({span:.2} s) kept; the index at the end of the file is damaged or cut off"
             )),
             (None, false, false) => {
                 Some(format!("the recording was not closed (the program ended early); kept {n} samples ({span:.2} s)"))
             }
-            (None, true, _) => None,
+            (Some(_), _, true) | (None, false, true) | (None, true, _) => None,
         };
         let warning =
             if gaps.is_empty() {
@@ -336,6 +377,18 @@ impl Scan {
                     |w| format!("{w}; {skipped}"),
                 ))
             };
+        let warning = if self.out_of_order > 0 {
+            let dropped =
+                format!("{} samples out of time order dropped (a chunk repeated or out of place)", self.out_of_order);
+            Some(
+                warning.map_or_else(
+                    || format!("kept {n} samples ({span:.2} s); {dropped}"),
+                    |w| format!("{w}; {dropped}"),
+                ),
+            )
+        } else {
+            warning
+        };
         let warning = match self.manifest_damaged {
             Some(why) => {
                 let note = format!("the manifest was damaged ({why}); its copy was read");

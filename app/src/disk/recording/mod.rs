@@ -303,6 +303,37 @@ mod tests {
     }
 
     #[test]
+    fn chunks_repeated_missing_or_out_of_place_are_named_not_read_as_whole() {
+        let (start, length, _) = fifth_chunk();
+        let bytes = cached();
+        let chunk = &bytes[start..start + length];
+        // Repeated: the copy is dropped, every sample once, in order.
+        let mut dup = bytes[..start + length].to_vec();
+        dup.extend_from_slice(chunk);
+        dup.extend_from_slice(&bytes[start + length..]);
+        let r = read(&dup).expect("readable");
+        assert_eq!(r.session.samples.len(), 1000);
+        assert!(r.session.samples.windows(2).all(|w| w[0].t_secs < w[1].t_secs));
+        assert!(r.warning.expect("warning").contains("out of time order dropped"));
+        // Missing: a gap where its 100 ticks were.
+        let mut del = bytes[..start].to_vec();
+        del.extend_from_slice(&bytes[start + length..]);
+        let r = read(&del).expect("readable");
+        assert_eq!(r.session.samples.len(), 900);
+        assert_eq!(r.gaps.len(), 1, "{:?}", r.gaps);
+        let (from, to) = r.gaps[0];
+        assert!((to - from - 0.101).abs() < 1e-6, "{:?}", r.gaps);
+        // The first chunk, which declares the channels, damaged: the samples after it are read.
+        let summary = mcap::read::Summary::read(bytes).expect("summary").expect("indexed");
+        let first = summary.chunk_indexes.iter().map(|c| c.chunk_start_offset).min().expect("chunks");
+        let mut b = bytes.to_vec();
+        let at = usize::try_from(first).expect("offset") + 60;
+        b[at] ^= 0xff;
+        let r = read(&b).expect("readable");
+        assert!(r.session.samples.len() >= 900, "{} samples, {:?}", r.session.samples.len(), r.warning);
+    }
+
+    #[test]
     fn a_changed_manifest_is_caught_by_the_files_checksum() {
         // The pseudonym P-rt becomes P-rs: the manifest still parses, only the data section's
         // CRC (written by the MCAP writer, checked on every read) tells.
