@@ -56,7 +56,7 @@ pub struct ConsoleArgs {
     #[arg(long)]
     pub patient: Option<String>,
     /// Patient pseudonym for the recordings (no control characters).
-    #[arg(long, default_value = "P-000", value_parser = pseudonym)]
+    #[arg(long, default_value = "P-000")]
     pub pseudonym: String,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
@@ -100,6 +100,7 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
             a.device
         );
     }
+    check_pseudonym(&a.pseudonym)?;
     let patient = a.patient.clone().unwrap_or_else(|| "healthy".to_owned());
     control_core::config::PatientConfig::builtin(&patient).context("--patient")?;
     let cfg = crate::gui::GuiConfig {
@@ -329,9 +330,18 @@ fn bounded_list<const N: usize>(
 /// would forge lines or colours wherever it is printed) or is empty.
 fn pseudonym(s: &str) -> Result<String, String> {
     match crate::text::refusal(s, crate::text::MAX_PSEUDONYM_CHARS) {
-        Some(why) => Err(format!("{why} (in {:?})", crate::text::printable(s))),
+        Some(why) => Err(format!("{why} (in \"{}\")", crate::text::printable(s))),
         None => Ok(s.to_owned()),
     }
+}
+
+/// `--pseudonym` checked after parsing, so that a refused one is never echoed raw (the parser's
+/// own message would print it as typed, escapes and all).
+///
+/// # Errors
+/// Naming the option and the pseudonym, escaped.
+fn check_pseudonym(s: &str) -> anyhow::Result<()> {
+    pseudonym(s).map(drop).map_err(|why| anyhow::anyhow!("--pseudonym {why}"))
 }
 
 #[cfg(test)]

@@ -62,7 +62,7 @@ pub struct RunArgs {
     #[arg(long = "fault")]
     pub faults: Vec<Fault>,
     /// Patient pseudonym stored in the session (no control characters).
-    #[arg(long, default_value = "P-000", value_parser = super::pseudonym)]
+    #[arg(long, default_value = "P-000")]
     pub pseudonym: String,
     /// Print a JSON summary.
     #[arg(long)]
@@ -75,6 +75,7 @@ pub struct RunArgs {
 /// Bad input, a device that cannot be used, or a file that cannot be written.
 pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let interrupted = super::interrupt_flag();
+    super::check_pseudonym(&a.pseudonym)?;
     let udp_peer = super::parse_device(&a.device)?;
     if udp_peer.is_some() && !a.faults.is_empty() {
         bail!("--fault injects faults into the built-in simulator: use it with --device sim");

@@ -70,7 +70,7 @@ pub struct SimulateArgs {
     #[arg(long = "switch", value_parser = parse_switch)]
     pub switches: Vec<(Stage, f64)>,
     /// Patient pseudonym stored in the session (no control characters).
-    #[arg(long, default_value = "P-000", value_parser = super::pseudonym)]
+    #[arg(long, default_value = "P-000")]
     pub pseudonym: String,
     /// The start time the session records, whole seconds since 1970 (default: now). Two runs
     /// with the same value and seed write the same file, byte for byte.
@@ -101,6 +101,7 @@ fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
 pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the session early; what ran so far is saved properly.
     let interrupted = super::interrupt_flag();
+    super::check_pseudonym(&a.pseudonym)?;
     let (setup, switches) = setup_from(a)?;
     let dt = 1.0 / setup.robot.rate_hz;
     let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
