@@ -295,6 +295,18 @@ mod tests {
 
     const DEVICE_NONCE: u64 = 0x1234_5678;
 
+    /// A frame of the arm at rest, acknowledging command `command_seq`, at device time `t_secs`.
+    fn test_frame(command_seq: u32, t_secs: f64, safe_state: bool) -> Message {
+        Message::Frame {
+            command_seq,
+            t_secs,
+            joints: JointAngles::new(0.1, 1.5),
+            force_n: Vec2::zeros(),
+            pressures_pa: [1e5; 6],
+            safe_state,
+        }
+    }
+
     /// A device on a local socket that answers the handshake; the test sends its frames, with
     /// the session's nonces.
     fn fake_device() -> (UdpSocket, UdpDevice, Nonces) {
@@ -323,14 +335,7 @@ mod tests {
                 }
             }
             let session = Nonces { console: console_nonce, device: DEVICE_NONCE };
-            let welcome = Message::Frame {
-                command_seq: 0,
-                t_secs: 0.0,
-                joints: JointAngles::new(0.1, 1.5),
-                force_n: Vec2::zeros(),
-                pressures_pa: [1e5; 6],
-                safe_state: true,
-            };
+            let welcome = test_frame(0, 0.0, true);
             let d = Datagram { seq: 0, timestamp_us: 0, message: welcome };
             let len = encode(&d, &LinkKey::none(), session, &mut out);
             answer.send_to(&out[..len], from).expect("frame");
@@ -345,14 +350,7 @@ mod tests {
     /// Answers the command the fake device got with a frame acknowledging `ack_seq`.
     fn acknowledge(dev: &UdpSocket, nonces: Nonces, frame_seq: u32, ack_seq: u32, safe_state: bool) {
         let mut out = [0; MAX_DATAGRAM];
-        let frame = Message::Frame {
-            command_seq: ack_seq,
-            t_secs: f64::from(frame_seq) * 0.001,
-            joints: JointAngles::new(0.1, 1.5),
-            force_n: Vec2::zeros(),
-            pressures_pa: [1e5; 6],
-            safe_state,
-        };
+        let frame = test_frame(ack_seq, f64::from(frame_seq) * 0.001, safe_state);
         let len =
             encode(&Datagram { seq: frame_seq, timestamp_us: 0, message: frame }, &LinkKey::none(), nonces, &mut out);
         let peer = dev.peek_from(&mut [0; 512]).expect("a command came").1;
@@ -423,14 +421,7 @@ mod tests {
                         dev.send_to(&out[..len], from).expect("ack");
                     }
                     Ok(Message::Confirm) if nonces.len() == 2 => {
-                        let frame = Message::Frame {
-                            command_seq: 0,
-                            t_secs: 0.0,
-                            joints: JointAngles::new(0.1, 1.5),
-                            force_n: Vec2::zeros(),
-                            pressures_pa: [1e5; 6],
-                            safe_state: true,
-                        };
+                        let frame = test_frame(0, 0.0, true);
                         let session = Nonces { console: nonces[1], device: 5 };
                         let len = encode(
                             &Datagram { seq: 1, timestamp_us: 0, message: frame },
