@@ -315,10 +315,8 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             return self.ack(from, nonces, now_secs);
         }
         // A handshake answered and not yet confirmed: its retransmission is acked again.
-        let same = self.pending.iter_mut().flatten().find(|h| {
-            h.addr == from && h.nonces.console == console_nonce && now_secs - h.at_secs <= HANDSHAKE_LEASE_SECS
-        });
-        if let Some(h) = same {
+        let waiting = self.pending_of(from, now_secs);
+        if let Some(h) = waiting.and_then(|i| self.pending[i].as_mut()).filter(|h| h.nonces.console == console_nonce) {
             if seq <= h.last_seq {
                 self.stats.replayed += 1;
                 return none;
@@ -339,10 +337,12 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         self.handshakes += 1;
         let nonces = Nonces { console: console_nonce, device: splitmix64(self.nonce_seed ^ self.handshakes) };
         let h = Pending { addr: from, nonces, last_seq: seq, at_secs: now_secs };
-        // Into a free place, else over the oldest handshake waiting.
-        // (A free place counts as the oldest of all.)
+        // One handshake per console: a new one from the same address (a console starting over
+        // with a new nonce) replaces its last; else into a free place, else over the oldest (a
+        // free place counts as the oldest of all).
         let age = |i: &usize| self.pending[*i].map_or(f64::NEG_INFINITY, |h| h.at_secs);
-        let slot = (0..PENDING).min_by(|a, b| age(a).total_cmp(&age(b))).unwrap_or(0);
+        let oldest = || (0..PENDING).min_by(|a, b| age(a).total_cmp(&age(b))).unwrap_or(0);
+        let slot = self.pending.iter().position(|h| h.is_some_and(|h| h.addr == from)).unwrap_or_else(oldest);
         self.pending[slot] = Some(h);
         self.ack(from, nonces, now_secs)
     }
@@ -353,7 +353,8 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             console_nonce: nonces.console,
             device_nonce: nonces.device,
         };
-        let n = self.encode(ack, nonces, now_secs);
+        self.seq = self.seq.wrapping_add(1);
+        let n = self.encode(self.seq, ack, nonces, true, now_secs);
         Received { reply: Some(Outgoing { to, bytes: &self.out[..n] }), event: None, then: None }
     }
 
@@ -403,10 +404,9 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         self.stats.refused_hellos += 1;
         let message = Message::Refused { reason, console_nonce };
         // Told without a tag when the hello had none: that console has no key to check it.
-        let key = if reason == RefusalReason::KeyRequired { LinkKey::none() } else { self.key.clone() };
+        let tagged = reason != RefusalReason::KeyRequired;
         self.seq = self.seq.wrapping_add(1);
-        let d = Datagram { seq: self.seq, timestamp_us: (now_secs * 1e6) as u64, message };
-        let n = encode(&d, &key, Nonces::default(), &mut self.out);
+        let n = self.encode(self.seq, message, Nonces::default(), tagged, now_secs);
         Received {
             reply: Some(Outgoing { to, bytes: &self.out[..n] }),
             event: Some(EndpointEvent::HelloRefused { addr: to, reason, at_secs: now_secs }),
@@ -435,8 +435,7 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         };
         // Frames are numbered on their own: what the device answers others leaves no gap in them.
         self.frame_seq = self.frame_seq.wrapping_add(1);
-        let d = Datagram { seq: self.frame_seq, timestamp_us: (now_secs * 1e6) as u64, message: frame };
-        let n = encode(&d, &self.key, peer.nonces, &mut self.out);
+        let n = self.encode(self.frame_seq, frame, peer.nonces, true, now_secs);
         TickOut { event, frame: Some(Outgoing { to: peer.addr, bytes: &self.out[..n] }) }
     }
 
@@ -489,11 +488,13 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         Some(EndpointEvent::WatchdogSafeState { at_secs: now_secs, silent_ms })
     }
 
-    /// Encodes `message` as this side's next datagram into the send buffer; returns its length.
-    fn encode(&mut self, message: Message, nonces: Nonces, now_secs: f64) -> usize {
-        self.seq = self.seq.wrapping_add(1);
-        let d = Datagram { seq: self.seq, timestamp_us: (now_secs * 1e6) as u64, message };
-        encode(&d, &self.key, nonces, &mut self.out)
+    /// Encodes `message` with sequence number `seq` into the send buffer, under `nonces`, with
+    /// the key's tag when `tagged` (a console without the key gets its refusal untagged);
+    /// returns its length.
+    fn encode(&mut self, seq: u32, message: Message, nonces: Nonces, tagged: bool, now_secs: f64) -> usize {
+        let d = Datagram { seq, timestamp_us: (now_secs * 1e6) as u64, message };
+        let none = LinkKey::none();
+        encode(&d, if tagged { &self.key } else { &none }, nonces, &mut self.out)
     }
 }
 
@@ -807,6 +808,20 @@ mod tests {
         dev.receive(&Console::new(LinkKey::none(), 23).hello(), 9, 0.003);
         let (_, f2) = a.frame_at(&mut dev, 0.004);
         assert_eq!(f2.seq, f1.seq + 1);
+    }
+
+    #[test]
+    fn a_console_starting_over_from_its_address_replaces_its_handshake() {
+        let key = LinkKey::from_hex(KEY_HEX).expect("key");
+        let (_, mut dev) = endpoint_with(key.clone());
+        // Its first handshake is answered and never confirmed (the ack was lost, say) ...
+        let mut first = Console::new(key.clone(), 41);
+        assert!(dev.receive(&first.hello(), PC, 0.0).reply.is_some());
+        // ... so it starts over from the same socket with a new nonce: that session is the one.
+        let mut again = Console::new(key, 42);
+        again.seq = first.seq;
+        assert_eq!(again.connect(&mut dev, PC, 0.3), Some(EndpointEvent::Peer { addr: PC, at_secs: 0.3 }));
+        assert_eq!(dev.stats().unauthenticated, 0, "its confirmation checked under its own session");
     }
 
     #[test]
