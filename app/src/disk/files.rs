@@ -98,18 +98,9 @@ impl SessionFile {
     /// Creates the file (and its folder) and writes the manifest.
     ///
     /// # Errors
-    /// When the file cannot be created or written (a file that could not take its manifest is
-    /// removed: nothing in it could be read).
+    /// As [`crate::disk::recording::create`].
     pub fn create(path: &Path, header: &SessionHeader) -> Result<Self> {
-        match crate::disk::recording::create(path, header) {
-            Ok(recorder) => Ok(Self { path: path.to_owned(), recorder }),
-            Err(e) => {
-                if path.is_file() && std::fs::metadata(path).is_ok_and(|m| m.len() < 4096) {
-                    let _ = std::fs::remove_file(path);
-                }
-                Err(e)
-            }
-        }
+        Ok(Self { path: path.to_owned(), recorder: crate::disk::recording::create(path, header)? })
     }
 
     /// Appends a sample (on disk within 100 ms).

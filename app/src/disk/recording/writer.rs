@@ -218,9 +218,15 @@ impl<W: Write + Seek> Recorder<W> {
 /// Creates `path` (and its folder) and starts a recording in it.
 ///
 /// # Errors
-/// When the file cannot be created or written, or another process is writing it.
+/// When the file cannot be created or written (a file that could not take its manifest is
+/// removed: nothing in it could be read), or another process is writing it (its file is left
+/// alone).
 pub fn create(path: &Path, header: &SessionHeader) -> Result<Recorder<SyncingFile>> {
     // Locked while it is written: a second writer of this path is refused meanwhile.
     let file = crate::disk::output::lock_session_file(path)?;
-    Recorder::new(SyncingFile::new(file), header).with_context(|| format!("cannot write {}", path.display()))
+    // From here the file is ours (locked and emptied).
+    Recorder::new(SyncingFile::new(file), header).map_err(|e| {
+        let _ = std::fs::remove_file(path);
+        e.context(format!("cannot write {}", path.display()))
+    })
 }
