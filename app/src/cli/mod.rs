@@ -196,6 +196,18 @@ fn is_stdout_failure(text: &str) -> bool {
     text.starts_with("failed printing to stdout")
 }
 
+/// How a session command ends: 4 when its recording failed, else 3 when a trip ended the
+/// session, else 0.
+fn session_exit(recording_failed: bool, tripped: bool) -> ExitCode {
+    if recording_failed {
+        ExitCode::from(EXIT_RECORDING_FAILED)
+    } else if tripped {
+        ExitCode::from(EXIT_TRIPPED)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
 /// Runs the parsed command; its exit code.
 fn run_command(cli: Cli) -> ExitCode {
     let result = match cli.command {

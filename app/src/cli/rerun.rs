@@ -5,7 +5,7 @@
 
 use super::output::TripJson;
 use super::progress::Progress;
-use super::simulate::{drive, parse_stage};
+use super::simulate::{Recorded, parse_stage, record};
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -60,30 +60,19 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     super::check_out("--out", &a.out, a.overwrite)?;
     let old = files::load_session(&a.file)?;
     let (setup, switches) = replan(&old, a)?;
-    let mut runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;
+    let runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;
     // The re-run keeps the recorded session's start time: it reproduces that session (without
     // changes, byte for byte); the new file's own time says when the re-run happened.
     let mut header = runner.header();
     header.started_unix_secs = old.header.started_unix_secs;
     // A re-run interrupted by a signal leaves nothing: it can be made again.
     crate::signals::register_partial(&a.out);
-    let mut writer = files::SessionFile::create(&a.out, &header)?;
+    let writer = files::SessionFile::create(&a.out, &header)?;
     let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
     let never = std::sync::atomic::AtomicBool::new(false);
-    // A recorder that fails (a full disk) ends the re-run at once; the summary still comes.
-    let recorded = drive(&mut runner, switches, &mut writer, true, &never, &progress);
-    progress.finish();
-    let trip = runner.trip();
-    let ticks = if recorded.is_ok() { writer.samples() } else { writer.samples_kept() };
-    let recording_error = match recorded {
-        Ok(()) => writer.finish(&runner.finish(), 0).err(),
-        Err(e) => Some(e),
-    }
-    .map(|e| format!("{e:#}"));
+    let Recorded { ticks, trip, recording_error } =
+        record(runner, switches, writer, true, &never, &progress, "the re-run");
     crate::signals::unregister_partial(&a.out);
-    if let Some(why) = &recording_error {
-        eprintln!("tonus: error: the recording failed, so the re-run was stopped at once: {why}");
-    }
     if a.json {
         super::print_json(&RerunJson {
             out: a.out.display().to_string(),
@@ -95,13 +84,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     } else if recording_error.is_none() {
         println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), a.out.display());
     }
-    Ok(if recording_error.is_some() {
-        ExitCode::from(super::EXIT_RECORDING_FAILED)
-    } else if trip.is_some() {
-        ExitCode::from(super::EXIT_TRIPPED)
-    } else {
-        ExitCode::SUCCESS
-    })
+    Ok(super::session_exit(recording_error.is_some(), trip.is_some()))
 }
 
 /// The recorded session's setup with the changes `a` asks for, and its stage changes (none

@@ -2,7 +2,7 @@
 //! recorder on its own thread, the session saved at the end (also after a trip or Ctrl-C).
 
 use super::output::RunJson;
-use super::{EXIT_TRIPPED, print_json};
+use super::print_json;
 use crate::disk::files;
 use crate::live::{DeviceChoice, Driver, LiveSession, LiveStart, StopReason};
 use anyhow::{Context, Result, bail};
@@ -143,13 +143,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let ended = session.stop(reason)?;
     let report = &ended.report;
     print_summary(a, &ended, reason == StopReason::Interrupted);
-    Ok(if ended.recording_error.is_some() {
-        ExitCode::from(super::EXIT_RECORDING_FAILED)
-    } else if report.trip.is_some() {
-        ExitCode::from(EXIT_TRIPPED)
-    } else {
-        ExitCode::SUCCESS
-    })
+    Ok(super::session_exit(ended.recording_error.is_some(), report.trip.is_some()))
 }
 
 /// Prints the run's summary (JSON with `--json`).

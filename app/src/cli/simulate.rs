@@ -104,39 +104,20 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     super::check_pseudonym(&a.pseudonym)?;
     let (setup, switches) = setup_from(a)?;
     let dt = 1.0 / setup.robot.rate_hz;
-    let mut runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
+    let runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
     // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`;
     // `--started-unix-secs` sets it, for files that must come out the same).
     let mut header = runner.header();
     header.started_unix_secs = a.started_unix_secs.or_else(crate::disk::dates::unix_now);
-    let mut writer = files::SessionFile::create(&a.out, &header)?;
+    let writer = files::SessionFile::create(&a.out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
     let started = Instant::now();
-    // A recorder that fails (a full disk) ends the session at once; the summary still comes.
-    let recorded = drive(&mut runner, switches, &mut writer, a.fast, interrupted, &progress);
-    progress.finish();
-    let header = runner.header();
-    let trip = runner.trip();
-    // After a failed write, what the file keeps.
-    let ticks = if recorded.is_ok() { writer.samples() } else { writer.samples_kept() };
-    let recording_error = match recorded {
-        Ok(()) => writer.finish(&runner.finish(), 0).err(),
-        Err(e) => Some(e),
-    }
-    .map(|e| format!("{e:#}"));
-    if let Some(why) = &recording_error {
-        eprintln!("tonus: error: the recording failed, so the session was stopped at once: {why}");
-    }
+    let Recorded { ticks, trip, recording_error } =
+        record(runner, switches, writer, a.fast, interrupted, &progress, "the session");
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
-    let exit = if recording_error.is_some() {
-        ExitCode::from(super::EXIT_RECORDING_FAILED)
-    } else if trip.is_some() {
-        ExitCode::from(super::EXIT_TRIPPED)
-    } else {
-        ExitCode::SUCCESS
-    };
+    let exit = super::session_exit(recording_error.is_some(), trip.is_some());
     if a.json {
         print_json(&SimulateJson {
             out: a.out.display().to_string(),
@@ -188,6 +169,43 @@ struct SimulateJson {
     trips: Vec<TripJson>,
     /// Why the recording failed (the session was stopped at once), or null.
     recording_error: Option<String>,
+}
+
+/// How a recording made by [`record`] ended.
+pub(super) struct Recorded {
+    /// Samples the file holds: all of them, or after a failed write those it keeps.
+    pub ticks: u64,
+    /// The safety trip that ended the run, if any.
+    pub trip: Option<control_core::runtime::safety::Trip>,
+    /// Why the recording failed (the run was stopped at once), or none.
+    pub recording_error: Option<String>,
+}
+
+/// [`drive`], then the file finished; a recorder that fails (a full disk) ends the run at once
+/// and is said on stderr (`what` stopped: "the session", "the re-run"), the caller's summary
+/// still to come.
+pub(super) fn record(
+    mut runner: HeadlessRunner,
+    switches: Vec<(Stage, f64)>,
+    mut writer: files::SessionFile,
+    fast: bool,
+    interrupted: &std::sync::atomic::AtomicBool,
+    progress: &Progress,
+    what: &str,
+) -> Recorded {
+    let driven = drive(&mut runner, switches, &mut writer, fast, interrupted, progress);
+    progress.finish();
+    let trip = runner.trip();
+    let ticks = if driven.is_ok() { writer.samples() } else { writer.samples_kept() };
+    let recording_error = match driven {
+        Ok(()) => writer.finish(&runner.finish(), 0).err(),
+        Err(e) => Some(e),
+    }
+    .map(|e| format!("{e:#}"));
+    if let Some(why) = &recording_error {
+        eprintln!("tonus: error: the recording failed, so {what} was stopped at once: {why}");
+    }
+    Recorded { ticks, trip, recording_error }
 }
 
 /// Steps `runner` to its end (or until `interrupted`), changing stage at the `switches`
