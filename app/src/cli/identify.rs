@@ -78,10 +78,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     )?;
     super::check_out("--out", &a.out, a.overwrite)?;
     let (base_text, base_name) = match &a.robot {
-        Some(p) => (
-            files::read_text(p).with_context(|| format!("--robot {}", p.display()))?,
-            format!("--robot {}", p.display()),
-        ),
+        Some(p) => (files::option_text("--robot", p)?, format!("--robot {}", p.display())),
         None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),
     };
     let mut robot = RobotConfig::from_ron(&base_text).with_context(|| base_name.clone())?;

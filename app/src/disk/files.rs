@@ -20,6 +20,23 @@ pub fn read_text(path: &Path) -> Result<String> {
     })
 }
 
+/// The text of the file `path` given with `option` (`--robot`): an error names both.
+///
+/// # Errors
+/// When the file cannot be read.
+pub fn option_text(option: &str, path: &Path) -> Result<String> {
+    read_text(path).with_context(|| format!("{option} {}", path.display()))
+}
+
+/// The document in the file `path` given with `option`, read with `parse`; an error names the
+/// option and the file.
+fn option_file<T, E>(option: &str, path: &Path, parse: impl FnOnce(&str) -> Result<T, E>) -> Result<T>
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
+    parse(&option_text(option, path)?).with_context(|| format!("{option} {}", path.display()))
+}
+
 /// The robot config from `path`, or the shipped simulator config.
 ///
 /// # Errors
@@ -27,10 +44,7 @@ pub fn read_text(path: &Path) -> Result<String> {
 pub fn robot_config(path: Option<&Path>) -> Result<RobotConfig> {
     match path {
         None => Ok(RobotConfig::simulator_default()),
-        Some(p) => {
-            let named = || format!("--robot {}", p.display());
-            RobotConfig::from_ron(&read_text(p).with_context(named)?).with_context(named)
-        }
+        Some(p) => option_file("--robot", p, RobotConfig::from_ron),
     }
 }
 
@@ -52,9 +66,7 @@ pub fn robot_config_with_key(path: Option<&Path>, pairing_key_file: Option<&Path
 /// # Errors
 /// When the file cannot be read or holds no key.
 pub fn pairing_key(path: &Path) -> Result<control_core::config::PairingKey> {
-    let text = read_text(path)?;
-    control_core::config::PairingKey::from_hex(&text)
-        .with_context(|| format!("--pairing-key-file {}: not a pairing key", path.display()))
+    option_file("--pairing-key-file", path, control_core::config::PairingKey::from_hex)
 }
 
 /// The protocol from `path`, or the shipped seed-000 tracking protocol.
@@ -64,10 +76,7 @@ pub fn pairing_key(path: &Path) -> Result<control_core::config::PairingKey> {
 pub fn protocol(path: Option<&Path>) -> Result<Protocol> {
     match path {
         None => Ok(Protocol::seed000()),
-        Some(p) => {
-            let named = || format!("--protocol {}", p.display());
-            Protocol::from_ron(&read_text(p).with_context(named)?).with_context(named)
-        }
+        Some(p) => option_file("--protocol", p, Protocol::from_ron),
     }
 }
 
@@ -82,8 +91,7 @@ pub fn patient(name: &str) -> Result<PatientConfig> {
     let looks_like_file =
         name.contains(std::path::MAIN_SEPARATOR) || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ron"));
     if !builtin && (path.is_file() || looks_like_file) {
-        let named = || format!("--patient {}", path.display());
-        return PatientConfig::from_ron(&read_text(path).with_context(named)?).with_context(named);
+        return option_file("--patient", path, PatientConfig::from_ron);
     }
     PatientConfig::builtin(name).with_context(|| format!("--patient {name}: not a virtual patient nor a patient file"))
 }

@@ -61,12 +61,9 @@ fn check(
 /// Checks `v` against the documented range of `field` in the document `what` (see
 /// [`ranges`]).
 fn within(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
-    let source = match what {
-        "robot config" => ranges::Source::Robot,
-        "patient" => ranges::Source::Patient,
-        _ => ranges::Source::Protocol,
-    };
-    let Some(range) = ranges::range(source, field) else {
+    // The document's name is its source's (`Source::name`): one spelling of each.
+    let sources = [ranges::Source::Robot, ranges::Source::Patient, ranges::Source::Protocol];
+    let Some(range) = sources.into_iter().find(|s| s.name() == what).and_then(|s| ranges::range(s, field)) else {
         return Err(ConfigError::Invalid { what, field, reason: "has no documented range (a bug in Tonus)".into() });
     };
     check(what, field, range.contains(v), || range.refusal(v))
