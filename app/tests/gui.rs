@@ -303,3 +303,16 @@ fn a_saved_session_replays_with_play_pause_speed_and_scrubbing() {
     h.run_steps(2);
     assert!(h.state().replay().is_none());
 }
+
+#[test]
+fn a_session_file_of_format_2_replays_too() {
+    let old = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/format2-P-014.session");
+    let mut h = console("replay-format-2");
+    h.state_mut().open_replay(&old);
+    h.step();
+    let r = h.state().replay().expect("replay open");
+    assert_eq!((r.session.header.format_version, r.session.samples.len()), (2, 6000));
+    h.state_mut().seek(5.5);
+    h.step();
+    assert_eq!(h.state().segments().len(), 3);
+}

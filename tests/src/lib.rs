@@ -1,7 +1,8 @@
-//! Helpers for the workspace integration tests: find and run the `tonus` binary.
+//! Helpers for the workspace integration tests: find and run the `tonus` binary, and the
+//! Python of the tests' own virtual environment (the independent readers of Tonus's files).
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
@@ -21,6 +22,78 @@ pub fn tonus_bin() -> PathBuf {
     let bin = dir.join(format!("tonus{}", std::env::consts::EXE_SUFFIX));
     assert!(bin.exists(), "{} is missing: run `cargo test --workspace`", bin.display());
     bin
+}
+
+/// The Python readers the tests use, pinned (`tests/python-requirements.txt`).
+const PYTHON_REQUIREMENTS: &str = include_str!("../python-requirements.txt");
+
+/// The `python` of the tests' own virtual environment, `target/python-env`: made on first use
+/// (`python3 -m venv`, then `pip install` of the pinned readers — `mcap`,
+/// `mcap-protobuf-support`, `c3d`), reused afterwards, made again when the pins change. A
+/// fresh machine needs only `python3` with `venv` (and the package index).
+///
+/// # Panics
+/// When the environment cannot be made: the message says which step failed and why.
+#[must_use]
+pub fn python() -> PathBuf {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(make_python_env).clone()
+}
+
+fn target_dir() -> PathBuf {
+    // target/<profile>/deps/<test-binary> → target
+    let exe = std::env::current_exe().expect("current exe");
+    exe.ancestors().nth(3).expect("the target folder").to_path_buf()
+}
+
+fn make_python_env() -> PathBuf {
+    let target = target_dir();
+    let env = target.join("python-env");
+    let python = if cfg!(windows) { env.join("Scripts").join("python.exe") } else { env.join("bin").join("python") };
+    let stamp = env.join("tonus-requirements.txt");
+    // Test binaries run one after the other, but a developer may run two: one makes it.
+    let lock = std::fs::File::create(target.join("python-env.lock")).expect("the python-env lock file");
+    lock.lock().expect("lock python-env");
+    if python.exists() && std::fs::read_to_string(&stamp).is_ok_and(|s| s == PYTHON_REQUIREMENTS) {
+        return python;
+    }
+    let _ = std::fs::remove_dir_all(&env);
+    run_step(
+        Command::new("python3").args(["-m", "venv"]).arg(&env),
+        "python3 -m venv (a fresh machine needs python3 with venv: apt-get install python3-venv)",
+    );
+    let requirements = Path::new(env!("CARGO_MANIFEST_DIR")).join("python-requirements.txt");
+    run_step(
+        Command::new(&python)
+            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"])
+            .arg(&requirements),
+        "pip install -r tests/python-requirements.txt (the package index must be reachable)",
+    );
+    std::fs::write(&stamp, PYTHON_REQUIREMENTS).expect("write the python-env stamp");
+    python
+}
+
+fn run_step(command: &mut Command, what: &str) {
+    match command.stdin(Stdio::null()).output() {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => panic!(
+            "making the tests' Python environment failed at {what}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        ),
+        Err(e) => panic!("making the tests' Python environment failed at {what}: {e}"),
+    }
+}
+
+/// Runs the tests' Python (see [`python`]) on `script` with `args`; its standard output.
+///
+/// # Panics
+/// When the script fails: its standard error is in the message.
+#[must_use]
+pub fn run_python(script: &str, args: &[&Path]) -> String {
+    let o = Command::new(python()).arg("-c").arg(script).args(args).output().expect("run python");
+    assert!(o.status.success(), "the Python reader failed: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 /// Runs `tonus` with `args`, with stdin closed.

@@ -5,7 +5,7 @@
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use tonus_tests::{json, stderr, temp_dir, tonus, tonus_bin};
+use tonus_tests::{json, stderr, stdout, temp_dir, tonus, tonus_bin};
 
 fn simulate(out: &std::path::Path, secs: &str, seed: &str) {
     let o = tonus(&[
@@ -268,7 +268,7 @@ fn the_c3d_export_opens_with_an_independent_reader() {
     let out = dir.join("s.c3d");
     let o = tonus(&["export", s.to_str().expect("utf-8"), "--c3d", out.to_str().expect("utf-8")]);
     assert!(o.status.success(), "{}", stderr(&o));
-    // The Python `c3d` package (pip install c3d; .ci/run installs it) reads it back.
+    // The Python `c3d` package (in the tests' own environment) reads it back.
     let script = r#"
 import sys, c3d
 r = c3d.Reader(open(sys.argv[1], 'rb'))
@@ -282,9 +282,7 @@ for i, points, analog in r.read_frames():
     n += 1
 print(n, r.point_rate, ",".join(labels), ",".join(alabels), "%.3f %.3f %.4f %.1f" % first)
 "#;
-    let py = Command::new("python3").arg("-c").arg(script).arg(&out).output().expect("python3");
-    assert!(py.status.success(), "the c3d reader failed (pip install c3d): {}", String::from_utf8_lossy(&py.stderr));
-    let text = String::from_utf8_lossy(&py.stdout);
+    let text = tonus_tests::run_python(script, &[&out]);
     let f: Vec<&str> = text.split_whitespace().collect();
     assert_eq!(f[0], "2000", "{text}");
     assert!(f[1].starts_with("1000"), "{text}");
@@ -300,23 +298,165 @@ fn the_official_mcap_reader_opens_a_session() {
     let dir = temp_dir("mcap-py");
     let s = dir.join("s.session");
     simulate(&s, "1.5", "7");
-    // The `mcap` Python package (pip install mcap; .ci/run installs it) reads it as MCAP.
+    // The `mcap` Python package reads it as MCAP: the topics with their schemas and encodings,
+    // a message per tick, the scene at 50 Hz, the metadata.
     let script = r#"
 import sys
 from mcap.reader import make_reader
 with open(sys.argv[1], 'rb') as f:
     r = make_reader(f)
-    topics = sorted(c.topic for c in r.get_summary().channels.values())
-    blocks = sum(1 for _, ch, _ in r.iter_messages() if ch.topic == '/tonus/samples')
+    s = r.get_summary()
+    topics = sorted("%s:%s:%s:%s" % (c.topic, s.schemas[c.schema_id].name, s.schemas[c.schema_id].encoding, c.message_encoding) for c in s.channels.values())
+    counts = {}
+    for _, ch, _ in r.iter_messages():
+        counts[ch.topic] = counts.get(ch.topic, 0) + 1
     names = sorted(m.name for m in r.iter_metadata())
-    print(r.get_header().profile, ",".join(topics), blocks, ",".join(names))
+    print(r.get_header().profile, " ".join(topics), counts['/tonus/sample'], counts['/tonus/scene'], ",".join(names))
 "#;
-    let py = Command::new("python3").arg("-c").arg(script).arg(&s).output().expect("python3");
-    assert!(py.status.success(), "the mcap reader failed (pip install mcap): {}", String::from_utf8_lossy(&py.stderr));
-    let out = String::from_utf8_lossy(&py.stdout);
+    let out = tonus_tests::run_python(script, &[&s]);
     assert_eq!(
         out.trim(),
-        "tonus /tonus/events,/tonus/samples 15 tonus.manifest,tonus.manifest.copy,tonus.summary",
+        "tonus /tonus/events:tonus.Event:jsonschema:json /tonus/log:foxglove.Log:protobuf:protobuf \
+         /tonus/sample:tonus.Sample:protobuf:protobuf /tonus/scene:foxglove.SceneUpdate:protobuf:protobuf \
+         1500 75 tonus.manifest,tonus.manifest.copy,tonus.summary",
         "{out}"
     );
+}
+
+/// The CSV export of `session` (written next to it as `name`).
+fn export_csv(session: &std::path::Path, name: &str) -> std::path::PathBuf {
+    let out = session.with_file_name(name);
+    let o = tonus(&["export", session.to_str().expect("utf-8"), "--csv", out.to_str().expect("utf-8"), "--overwrite"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out
+}
+
+#[test]
+fn every_sample_decodes_by_field_name_with_the_protobuf_reader_and_equals_the_csv_export() {
+    let dir = temp_dir("mcap-protobuf");
+    let s = dir.join("s.session");
+    simulate(&s, "10", "8");
+    let csv = export_csv(&s, "s.csv");
+    // No Tonus code: the official reader with `mcap-protobuf-support` decodes each message with
+    // the schema in the file, and every field is found by the CSV column of the same name.
+    let script = r"
+import sys, csv
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+rows = list(csv.DictReader(open(sys.argv[2])))
+n, bad, fields = 0, [], set()
+with open(sys.argv[1], 'rb') as f:
+    r = make_reader(f, decoder_factories=[DecoderFactory()])
+    for schema, channel, message, m in r.iter_decoded_messages(topics=['/tonus/sample']):
+        row = rows[n]
+        if abs(message.log_time / 1e9 - float(row['t_s'])) > 1e-9:
+            bad.append(('t_s', n))
+        stage = m.DESCRIPTOR.fields_by_name['stage'].enum_type.values_by_number[m.stage].name
+        if stage != 'STAGE_' + row['stage'].upper().replace('-', '_'):
+            bad.append(('stage', n, stage))
+        safety = m.DESCRIPTOR.fields_by_name['safety'].enum_type.values_by_number[m.safety].name
+        if safety != 'SAFETY_STATE_' + row['safety'].upper():
+            bad.append(('safety', n, safety))
+        for name, text in row.items():
+            if name in ('t_s', 'stage', 'safety'):
+                continue
+            fields.add(name)
+            if getattr(m, name) != float(text):
+                bad.append((name, n, getattr(m, name), text))
+        n += 1
+print(n, len(rows), len(fields), bad[:5])
+";
+    let out = tonus_tests::run_python(script, &[&s, &csv]);
+    assert_eq!(out.trim(), "10000 10000 20 []", "{out}");
+}
+
+/// The README's Python example (the first `python` block after "Open a session in Python").
+fn readme_python_example() -> String {
+    let readme = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"))
+        .expect("README.md");
+    let from = readme.find("Open a session in Python").expect("the README's Python section");
+    let block = &readme[from..];
+    let start = block.find("```python\n").expect("a python block") + "```python\n".len();
+    let end = start + block[start..].find("```").expect("its end");
+    block[start..end].to_owned()
+}
+
+#[test]
+fn the_readme_python_example_loads_the_force_of_every_tick() {
+    let dir = temp_dir("readme-python");
+    let s = dir.join("s.session");
+    simulate(&s, "2", "9");
+    let example = readme_python_example();
+    assert!(example.lines().count() <= 8, "a short example:\n{example}");
+    // The example reads `session.mcap`; run it on this session, then count what it loaded.
+    let script = format!(
+        "{}\nprint(len(force_x_n), min(force_x_n) < max(force_x_n))\n",
+        example.replace("\"session.mcap\"", "sys.argv[1]")
+    );
+    let script = format!("import sys\n{script}");
+    let out = tonus_tests::run_python(&script, &[&s]);
+    assert_eq!(out.trim(), "2000 True", "{out}");
+}
+
+/// The format-2 file kept as a fixture: the example session as Tonus wrote it before format 3.
+fn format2_fixture() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/format2-P-014.session")
+}
+
+/// The CSV rows of `path`, as numbers where they are numbers.
+fn csv_rows(path: &std::path::Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(path)
+        .expect("csv")
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect()
+}
+
+#[test]
+fn a_format_2_file_reads_with_every_command_and_holds_what_format_3_holds() {
+    let dir = temp_dir("format2");
+    let old = dir.join("old.session");
+    std::fs::copy(format2_fixture(), &old).expect("copy the fixture");
+    let old_s = old.to_str().expect("utf-8");
+    // report, as text and JSON.
+    let o = tonus(&["report", old_s]);
+    assert!(o.status.success() && stderr(&o).is_empty(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("P-014") && stdout(&o).contains("6000 samples"), "{}", stdout(&o));
+    let v = json(&tonus(&["report", old_s, "--json"]));
+    assert_eq!((v["format_version"].as_u64(), v["samples"].as_u64()), (Some(2), Some(6000)), "{v}");
+    assert_eq!(v["segments"].as_array().map(Vec::len), Some(3), "{v}");
+    // export, CSV and C3D.
+    let old_csv = export_csv(&old, "old.csv");
+    let c3d = dir.join("old.c3d");
+    let o = tonus(&["export", old_s, "--c3d", c3d.to_str().expect("utf-8")]);
+    assert!(o.status.success() && stdout(&o).contains("6000 frames"), "{}{}", stdout(&o), stderr(&o));
+    // rerun: the same session again, now in format 3 — the same samples as the old file.
+    let new = dir.join("new.session");
+    let o = tonus(&["rerun", old_s, "--out", new.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&tonus(&["report", new.to_str().expect("utf-8"), "--json"]));
+    assert_eq!(v["format_version"].as_u64(), Some(3), "{v}");
+    let (a, b) = (csv_rows(&old_csv), csv_rows(&export_csv(&new, "new.csv")));
+    assert_eq!(a.len(), b.len());
+    for (ra, rb) in a.iter().zip(&b) {
+        let t: Vec<f64> = [&ra[0], &rb[0]].iter().map(|t| t.parse().expect("t")).collect();
+        // Format 3 keeps time to the ns (the message's log_time), and not the sign of a zero
+        // (proto3 leaves a zero out); everything else is the same.
+        assert!((t[0] - t[1]).abs() < 1e-9, "{ra:?} {rb:?}");
+        assert_eq!(ra[1..3], rb[1..3], "at {}", t[0]);
+        let numbers = |r: &[String]| r[3..].iter().map(|v| v.parse::<f64>().expect("a number")).collect::<Vec<_>>();
+        assert_eq!(numbers(ra), numbers(rb), "at {}", t[0]);
+    }
+    // The folder report lists both.
+    let v = json(&tonus(&["report", dir.to_str().expect("utf-8"), "--json"]));
+    assert_eq!(v["sessions"].as_array().map(Vec::len), Some(2), "{v}");
+    // Cut short, format 2 is recovered as before.
+    let bytes = std::fs::read(&old).expect("read");
+    let cut = dir.join("cut");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
+    let o = tonus(&["report", cut.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success() && stderr(&o).contains("warning"), "{}", stderr(&o));
+    let n = json(&o)["samples"].as_u64().expect("samples");
+    assert!(n > 2000 && n < 6000, "{n}");
 }

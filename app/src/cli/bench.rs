@@ -128,7 +128,7 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
         });
     } else {
         println!(
-            "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 60); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s)",
+            "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 90, format 3: a protobuf message per tick); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s)",
             a.minutes,
             ticks,
             bytes as f64 / 1e6,

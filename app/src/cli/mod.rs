@@ -6,7 +6,7 @@ mod bench_gui;
 mod ellipse;
 mod emulate;
 mod experiment;
-mod export;
+pub(crate) mod export;
 mod identify;
 mod output;
 mod progress;

@@ -224,7 +224,7 @@ pub(super) fn drive(
     interrupted: &std::sync::atomic::AtomicBool,
     progress: &Progress,
 ) -> Result<()> {
-    const BATCH: usize = crate::disk::recording::BLOCK_SAMPLES;
+    const BATCH: usize = crate::disk::recording::CHUNK_SAMPLES;
     const PACED_TICKS: u64 = 10;
     let (tx, rx) = crossbeam_channel::bounded::<Vec<Sample>>(32);
     std::thread::scope(|scope| {

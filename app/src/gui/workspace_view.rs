@@ -220,20 +220,7 @@ fn ellipse(painter: &egui::Painter, view: &View, centre: Vec2, k: Mat2, stroke: 
 /// Points on the stiffness ellipse of `k` around `centre` (none for a non-positive `k`).
 #[must_use]
 pub fn ellipse_points(centre: Vec2, k: Mat2, n: usize) -> Vec<Vec2> {
-    let e = StiffnessEllipse::of(k);
-    // A stiffness of zero in one direction (resistive: none along the path) is a line.
-    if !(e.minor_n_per_m >= 0.0 && e.major_n_per_m > 0.0 && e.major_n_per_m.is_finite()) {
-        return Vec::new();
-    }
-    let major = Vec2::from_angle(e.major_axis_angle_rad);
-    let minor = major.perp_ccw();
-    let (a, b) = (e.major_n_per_m * ELLIPSE_M_PER_N_PER_M, e.minor_n_per_m * ELLIPSE_M_PER_N_PER_M);
-    (0..=n)
-        .map(|i| {
-            let t = std::f64::consts::TAU * i as f64 / n as f64;
-            centre + major * (a * t.cos()) + minor * (b * t.sin())
-        })
-        .collect()
+    StiffnessEllipse::of(k).outline(ELLIPSE_M_PER_N_PER_M, n).into_iter().map(|p| centre + p).collect()
 }
 
 fn legend(painter: &egui::Painter, rect: Rect) {

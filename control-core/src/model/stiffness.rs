@@ -8,7 +8,7 @@
 //! corrected closed form against it.
 
 use crate::model::kinematics::{ArmGeometry, JointAngles};
-use crate::model::math::{Mat2, Mat2Ext, solve3};
+use crate::model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext, solve3};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -126,6 +126,26 @@ impl StiffnessEllipse {
             angle
         };
         Self { major_n_per_m: eig.eigenvalues[major], minor_n_per_m: eig.eigenvalues[minor], major_axis_angle_rad }
+    }
+
+    /// `n + 1` points around the ellipse (the last repeats the first), centred on the origin,
+    /// its semi-axes `m_per_n_per_m` metres per N/m of principal stiffness; none when the
+    /// stiffness is not drawable (not finite, negative, or zero in every direction — vented). A
+    /// stiffness of zero in one direction (resistive: none along the path) is a line.
+    #[must_use]
+    pub fn outline(&self, m_per_n_per_m: f64, n: usize) -> Vec<Vec2> {
+        if !(self.minor_n_per_m >= 0.0 && self.major_n_per_m > 0.0 && self.major_n_per_m.is_finite()) || n == 0 {
+            return Vec::new();
+        }
+        let major = Vec2::from_angle(self.major_axis_angle_rad);
+        let minor = major.perp_ccw();
+        let (a, b) = (self.major_n_per_m * m_per_n_per_m, self.minor_n_per_m * m_per_n_per_m);
+        (0..=n)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                major * (a * t.cos()) + minor * (b * t.sin())
+            })
+            .collect()
     }
 }
 

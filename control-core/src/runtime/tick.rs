@@ -195,7 +195,7 @@ impl<D: Device> TickCore<D> {
             joints: f.joints,
             force_n: f.force_n,
             pressures_pa: f.pressures_pa,
-            alpha: 0.0,
+            alpha: Vec2::zeros(),
         }
     }
 }

@@ -1,6 +1,6 @@
 //! Sessions: what a run records — the header (manifest), the samples and the events. The file
-//! format (MCAP, version [`FORMAT_VERSION`]) is written and read by the app's `recording`
-//! module, at the binary's edge: this crate does no IO.
+//! format (MCAP, version [`FORMAT_VERSION`]; version 2 still read) is written and read by the
+//! app's `recording` module, at the binary's edge: this crate does no IO.
 
 pub mod metrics;
 pub mod runner;
@@ -12,7 +12,7 @@ use crate::model::math::Vec2;
 use serde::{Deserialize, Serialize};
 
 /// Version of the session file format.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Everything that describes a session except its samples and events.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -81,12 +81,13 @@ pub struct Sample {
     pub force_n: Vec2,
     /// Muscle pressures, Pa.
     pub pressures_pa: [f64; 6],
-    /// Hybrid-mode weight α (0 where unused).
-    pub alpha: f64,
+    /// Hybrid-mode weight α per axis, x and y (1 position priority, 0 force priority; 0 where
+    /// unused).
+    pub alpha: Vec2,
 }
 
 /// How many numbers [`Sample::values`] has.
-pub const SAMPLE_VALUES: usize = 19;
+pub const SAMPLE_VALUES: usize = 20;
 
 impl Sample {
     /// The names, with units, of [`Sample::values`] in order (the CSV header uses them).
@@ -109,11 +110,12 @@ impl Sample {
         "p2_extensor_pa",
         "p3_flexor_pa",
         "p3_extensor_pa",
-        "alpha",
+        "alpha_x",
+        "alpha_y",
     ];
 
     /// Every number of the sample but time: target, command, tip, tip velocity (x, y each),
-    /// joint angles, force, the six pressures, α.
+    /// joint angles, force, the six pressures, α (x, y).
     #[must_use]
     pub fn values(&self) -> [f64; SAMPLE_VALUES] {
         let p = self.pressures_pa;
@@ -136,7 +138,8 @@ impl Sample {
             p[3],
             p[4],
             p[5],
-            self.alpha,
+            self.alpha.x,
+            self.alpha.y,
         ]
     }
 
@@ -154,7 +157,7 @@ impl Sample {
             joints: JointAngles::new(v[8], v[9]),
             force_n: Vec2::new(v[10], v[11]),
             pressures_pa: [v[12], v[13], v[14], v[15], v[16], v[17]],
-            alpha: v[18],
+            alpha: Vec2::new(v[18], v[19]),
         }
     }
 }

@@ -1,10 +1,20 @@
-//! The sample block: a block of ticks as columns, each numeric column delta-coded on its raw
-//! bit patterns and byte-shuffled (layout in the module doc of [`super`]).
+//! Format 2's sample block: a block of ticks as columns, each numeric column delta-coded on its
+//! raw bit patterns and byte-shuffled. Read, no longer written (the encoder is kept for the
+//! tests).
+//!
+//! A block is `u32 n`, then column after column: `t_secs` as `n` f64, then `stage` (`n` u8: 0
+//! passive, 1 active-assistive, 2 active, 3 resistive), `safety` (`n` u8: 0 ok, 1 tripped),
+//! then 19 f32 columns: target x, y; command x, y; tip x, y; tip velocity x, y; joint θ1, θ2;
+//! force x, y; pressures 1+, 1−, 2+, 2−, 3+, 3−; α (one for both axes). SI units. Each numeric
+//! column is stored as the wrapping difference of consecutive raw bit patterns (u64 for time,
+//! u32 for the f32s), byte-shuffled (all first bytes, then all second bytes, …).
 
-use super::F32_COLUMNS;
+/// The f32 columns of a block.
+const F32_COLUMNS: usize = 19;
 use control_core::control::stage::Stage;
 use control_core::session::{SafetyState, Sample};
 
+#[cfg(test)]
 fn shuffle_into(raw: &[u8], width: usize, out: &mut Vec<u8>) {
     let n = raw.len() / width;
     for byte in 0..width {
@@ -17,11 +27,15 @@ fn unshuffled<const N: usize>(data: &[u8], n: usize, i: usize) -> [u8; N] {
     std::array::from_fn(|byte| data[byte * n + i])
 }
 
-pub(super) fn f32_columns(s: &Sample) -> [f32; F32_COLUMNS] {
-    s.values().map(|v| v as f32)
+/// The block's columns of a sample: every value, α once (its x).
+#[cfg(test)]
+fn f32_columns(s: &Sample) -> [f32; F32_COLUMNS] {
+    let v = s.values();
+    std::array::from_fn(|i| v[i] as f32)
 }
 
-/// Encodes samples as one block (see the module doc).
+/// Encodes samples as one block, as format 2 wrote it (see the module doc).
+#[cfg(test)]
 pub fn encode_block(samples: &[Sample], out: &mut Vec<u8>) {
     let n = samples.len();
     out.extend_from_slice(&(n as u32).to_le_bytes());
@@ -85,7 +99,10 @@ pub fn decode_block(b: &[u8]) -> Result<Vec<Sample>, String> {
             1 => SafetyState::Tripped,
             x => return Err(format!("unknown safety code {x}")),
         };
-        out.push(Sample::from_values(f64::from_bits(prev), stage, safety, cols[i].map(f64::from)));
+        let c = cols[i];
+        // α was one number for both axes.
+        let values = std::array::from_fn(|v| f64::from(c[v.min(F32_COLUMNS - 1)]));
+        out.push(Sample::from_values(f64::from_bits(prev), stage, safety, values));
     }
     Ok(out)
 }
@@ -94,6 +111,7 @@ pub fn decode_block(b: &[u8]) -> Result<Vec<Sample>, String> {
 mod tests {
     use super::*;
     use crate::disk::recording::tests::sample;
+    const _: () = assert!(control_core::session::SAMPLE_VALUES == F32_COLUMNS + 1, "α was one column");
 
     #[test]
     fn a_block_round_trips_every_field() {

@@ -6,7 +6,8 @@
 
 use super::codec::decode_block;
 use super::{
-    EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLES_TOPIC, SUMMARY, manifest, summary_of,
+    EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
+    manifest, summary_of,
 };
 use control_core::session::metrics::SegmentMetrics;
 use control_core::session::{Event, Sample, Session, SessionHeader};
@@ -17,7 +18,7 @@ use std::collections::BTreeMap;
 const MANIFEST_CUT_BYTES: usize = 64 * 1024;
 
 /// The largest uncompressed chunk believed: ours hold 100 ticks (about 10 kB) or a few events.
-const MAX_CHUNK_BYTES: u64 = 64 << 20;
+pub(super) const MAX_CHUNK_BYTES: u64 = 64 << 20;
 
 /// How much of `bytes`, from the record boundary `from`, the MCAP reader may be given: up to the first record that runs past the
 /// end of the file (a cut: the reader then ends cleanly before it), or the first chunk claiming
@@ -149,8 +150,8 @@ fn manifest_copy(whole: &[u8]) -> Option<(SessionHeader, usize)> {
 
 /// The scan from `from` (0: the file's start) with what `scan` holds already.
 fn scan_from(whole: &[u8], mut scan: Scan, mut from: usize) -> Result<Recovered, RecordingError> {
-    // About 32 bytes a tick on disk: room for that many samples up front, no regrowth.
-    scan.samples.reserve(whole.len() / 24);
+    // 33 (format 2) to 90 (format 3) bytes a tick on disk: room for most samples up front.
+    scan.samples.reserve(whole.len() / 48);
     let stop = loop {
         let Some(damage) = read_segment(whole, from, &mut scan)? else { break None };
         match damage.next_chunk {
@@ -240,6 +241,8 @@ struct Scan {
     manifest_damaged: Option<String>,
     /// Samples dropped for coming out of time order.
     out_of_order: usize,
+    /// The sequence number of the last sample taken (format 3 numbers them from 1).
+    last_seq: Option<u32>,
 }
 
 impl Scan {
@@ -262,7 +265,7 @@ impl Scan {
             mcap::records::Record::Channel(c) => {
                 self.topics.insert(c.id, c.topic);
             }
-            mcap::records::Record::Message { header: h, data } => return self.message(h.channel_id, &data),
+            mcap::records::Record::Message { header: h, data } => return self.message(&h, &data),
             mcap::records::Record::DataEnd(_) => self.data_end = true,
             // Closed means the footer and the closing magic after it: a file missing its
             // last bytes is cut, even when nothing recorded is lost.
@@ -273,20 +276,24 @@ impl Scan {
     }
 
     /// Takes one message; `Some(why)` when it is damaged.
-    fn message(&mut self, channel_id: u16, data: &[u8]) -> Result<Option<String>, RecordingError> {
-        if self.header.is_none() {
-            return Err(RecordingError::NotTonus("a message".into()));
-        }
+    fn message(&mut self, h: &mcap::records::MessageHeader, data: &[u8]) -> Result<Option<String>, RecordingError> {
+        let channel_id = h.channel_id;
+        let Some(header) = &self.header else { return Err(RecordingError::NotTonus("a message".into())) };
         // The channels are declared in the first chunk; when it was lost, Tonus's own numbering
         // (the samples first, then the events) stands in for it.
+        let samples = if header.format_version == 2 { SAMPLE_BLOCKS_TOPIC } else { SAMPLE_TOPIC };
         let topic = self.topics.get(&channel_id).map(String::as_str).or(match channel_id {
-            1 => Some(SAMPLES_TOPIC),
+            1 => Some(samples),
             2 => Some(EVENTS_TOPIC),
             _ => None,
         });
         match topic {
-            Some(SAMPLES_TOPIC) => match decode_block(data) {
-                Ok(block) => self.take_block(block),
+            Some(SAMPLE_TOPIC) => match super::message::decode(data, h.log_time) {
+                Ok(sample) => self.take_block(std::slice::from_ref(&sample), Some(h.sequence)),
+                Err(e) => return Ok(Some(format!("damaged sample: {e}"))),
+            },
+            Some(SAMPLE_BLOCKS_TOPIC) => match decode_block(data) {
+                Ok(block) => self.take_block(&block, None),
                 Err(e) => return Ok(Some(format!("damaged sample block: {e}"))),
             },
             Some(EVENTS_TOPIC) => match serde_json::from_slice::<Event>(data) {
@@ -298,13 +305,20 @@ impl Scan {
         Ok(None)
     }
 
-    /// Takes a block of samples in time order: one that does not come after the last sample (a
-    /// chunk repeated or moved) is dropped as damage; one that comes later than the next tick
-    /// leaves a gap (a chunk missing).
-    fn take_block(&mut self, mut block: Vec<Sample>) {
+    /// Takes samples in time order: a block that does not come after the last sample (a chunk
+    /// repeated or moved) is dropped as damage; one that does not follow the last (format 3:
+    /// its sequence number, the first of the block's, is not the next; format 2, numbering
+    /// none: it comes later than the next tick) leaves a gap (a chunk missing).
+    fn take_block(&mut self, block: &[Sample], first_seq: Option<u32>) {
         let Some(first) = block.first().map(|s| s.t_secs) else { return };
         let dt = self.header.as_ref().map_or(0.001, |h| h.dt_secs);
-        if let Some(last) = self.samples.last().map(|s| s.t_secs) {
+        let last = self.samples.last().map(|s| s.t_secs);
+        let jumped = match (first_seq, self.last_seq) {
+            (Some(seq), Some(last_seq)) => seq != last_seq.wrapping_add(1),
+            (Some(seq), None) => seq != 1,
+            (None, _) => first > last.map_or(0.0, |l| l + dt) + 0.5 * dt,
+        };
+        if let Some(last) = last {
             if first <= last {
                 self.first_damage.get_or_insert_with(|| {
                     format!(
@@ -314,7 +328,7 @@ impl Scan {
                 self.out_of_order += block.len();
                 return;
             }
-            if self.open_gap.is_none() && first > last + 1.5 * dt {
+            if self.open_gap.is_none() && jumped {
                 self.first_damage
                     .get_or_insert_with(|| format!("no samples from {last:.3} s to {first:.3} s (a chunk missing)"));
                 self.open_gap = Some(last);
@@ -323,12 +337,12 @@ impl Scan {
         if let Some(from) = self.open_gap.take() {
             // A gap only where ticks are missing: damage between two blocks that follow each
             // other (a damaged event, the channels' chunk) lost no samples.
-            let expected = self.samples.last().map_or(0.0, |s| s.t_secs + dt);
-            if first > expected + 0.5 * dt {
+            if jumped {
                 self.gaps.push((from, first));
             }
         }
-        self.samples.append(&mut block);
+        self.samples.extend_from_slice(block);
+        self.last_seq = first_seq.map(|s| s.wrapping_add(block.len() as u32 - 1));
     }
 
     /// The session read, with the warning that says how and why the scan stopped (`stop`) in a

@@ -1,40 +1,55 @@
-//! The Tonus session file, format version 2: an MCAP file (<https://mcap.dev>), so the `mcap`
-//! tools, the Python reader and Foxglove open it too.
+//! The Tonus session file, format version 3: an MCAP file (<https://mcap.dev>) whose every
+//! tick is one protobuf message with its schema in the file, so the `mcap` tools, the Python
+//! reader (with `mcap-protobuf-support`) and Foxglove open it and decode every field without
+//! Tonus code. Files of format 2 are still read (by every command).
 //!
-//! Layout (everything little-endian):
+//! Layout of format 3 (everything little-endian):
 //! - MCAP profile `tonus`, library `tonus <version>`.
 //! - First record after the header: metadata `tonus.manifest` with the keys `format_version`
-//!   (`"2"`), `software_version`, and `manifest_ron` (the session header in RON: pseudonym,
-//!   device, robot config, protocol, virtual patient, seed, initial stage, duration, period);
-//!   then the same metadata again as `tonus.manifest.copy`, so that a damaged manifest leaves
-//!   the recording readable (older files of format 2 have no copy).
-//! - Channel `/tonus/samples`, schema `tonus.SampleBlock` (encoding `tonus-columns-v1`), one
-//!   message per block of up to 100 ticks (100 ms at 1 kHz), `log_time` = the block's first
-//!   sample time in ns. A block is `u32 n`, then column after column: `t_secs` as `n` f64, then
-//!   `stage` (`n` u8: 0 passive, 1 active-assistive, 2 active, 3 resistive), `safety` (`n` u8:
-//!   0 ok, 1 tripped), then 19 f32 columns: target x, y; command x, y; tip x, y; tip velocity
-//!   x, y; joint θ1, θ2; force x, y; pressures 1+, 1−, 2+, 2−, 3+, 3−; α. SI units. Each numeric
-//!   column is stored as the wrapping difference of consecutive raw bit patterns (u64 for time,
-//!   u32 for the f32s), byte-shuffled (all first bytes, then all second bytes, …): smooth
-//!   signals then compress well.
-//! - Channel `/tonus/events`, JSON (`{"t_secs": …, "kind": {…}}`), one message per event.
-//! - Chunks are zstd-compressed; every block ends its chunk, so a file cut anywhere keeps every
-//!   whole chunk before the cut. Nothing is ever rewritten: the writer does not seek.
+//!   (`"3"`), `software_version`, and `manifest_ron` (the [`manifest::Manifest`] in RON:
+//!   pseudonym, device, robot config, protocol, virtual patient, seed, initial stage, duration,
+//!   period, start time, faults); then the same metadata again as `tonus.manifest.copy`, so that
+//!   a damaged manifest leaves the recording readable.
+//! - Channel 1, `/tonus/sample`: schema `tonus.Sample` (encoding `protobuf`, the
+//!   `FileDescriptorSet` of `app/proto/tonus/sample.proto`), one message per tick, `log_time` =
+//!   `publish_time` = the sample's time (ns since the start, to the nearest: the time is not
+//!   repeated in the message), `sequence` = the sample's number from 1 (a missing chunk is a
+//!   jump). Fields named with their unit: `stage` and `safety` as enums, then target, command,
+//!   tip, tip velocity, joint angles, force, the six pressures and α per axis as float32 — the
+//!   CSV export's columns, by the same names.
+//! - Channel 2, `/tonus/events`: schema `tonus.Event` (encoding `jsonschema`), one JSON message
+//!   per event (`{"t_secs": …, "kind": {…}}`): stage changes with their parameters, parameter
+//!   edits, trips, notes, start and end.
+//! - `/tonus/log`: each event again as a `foxglove.Log` line (Foxglove's Log panel).
+//! - `/tonus/scene`: 50 times a second a `foxglove.SceneUpdate` for Foxglove's 3D panel (see
+//!   [`scene`]).
+//! - Chunks are zstd-compressed and closed every [`CHUNK_SAMPLES`] ticks or [`FLUSH_EVERY`],
+//!   whichever comes first, so a file cut anywhere keeps every whole chunk before the cut;
+//!   synced every [`SYNC_EVERY`]. Nothing is ever rewritten: the writer does not seek. Each
+//!   chunk is followed by its message indexes.
 //! - At the end: metadata `tonus.summary` (`samples`, `dropped_samples`, and `metrics_ron`: the
 //!   per-stage-segment metrics of SPEC §3.6 as a RON list of `SegmentMetrics` — stage, start,
 //!   duration, mean distance, mean absolute errors and forces along and across, samples; tripped
-//!   samples left out), then the MCAP summary
-//!   section (chunk and metadata indexes, statistics) and footer.
+//!   samples left out), then the MCAP summary section (schemas, channels, chunk and metadata
+//!   indexes, statistics) and footer.
 //!
-//! The code: `writer` records, `codec` encodes the sample blocks, `reader` reads a whole file
-//! through its index and `linear` recovers a cut or damaged one.
+//! Format 2 differs only in the samples: channel 1 is `/tonus/samples` (schema
+//! `tonus.SampleBlock`, encoding `tonus-columns-v1`), one message per block of up to 100 ticks
+//! in Tonus's own column codec ([`codec`]), with a single α; events on channel 2 without a
+//! schema; no log or scene.
+//!
+//! The code: `writer` records, `message` is the sample message, `scene` the 3D view,
+//! `manifest` the manifest's types, `codec` decodes format 2's blocks, `reader` reads a whole
+//! file through its index and `linear` recovers a cut or damaged one.
 
 mod codec;
 mod linear;
+pub mod manifest;
+pub mod message;
 mod reader;
+pub mod scene;
 mod writer;
 
-pub use codec::{decode_block, encode_block};
 pub use reader::{looks_like_mcap, read};
 pub use writer::{Recorder, SyncingFile, create};
 
@@ -43,23 +58,67 @@ use control_core::session::{Session, SessionHeader};
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-/// The format version written and read.
-pub const FORMAT_VERSION: u32 = 2;
-/// Ticks per sample block (and chunk).
-pub const BLOCK_SAMPLES: usize = 100;
-/// A block is flushed at least this often (wall time), however few samples it holds.
+/// The format version written.
+pub const FORMAT_VERSION: u32 = control_core::session::FORMAT_VERSION;
+/// The format versions read.
+pub const READS: [u32; 2] = [2, 3];
+/// Ticks per chunk at most.
+pub const CHUNK_SAMPLES: usize = 100;
+/// A chunk is closed at least this often (wall time), however few samples it holds.
 pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
 /// The file is synced to disk at least this often.
 pub const SYNC_EVERY: Duration = Duration::from_secs(1);
 
-const SAMPLES_TOPIC: &str = "/tonus/samples";
+/// Format 3's sample topic.
+const SAMPLE_TOPIC: &str = "/tonus/sample";
+/// Format 2's sample-block topic.
+const SAMPLE_BLOCKS_TOPIC: &str = "/tonus/samples";
 const EVENTS_TOPIC: &str = "/tonus/events";
-const SAMPLES_ENCODING: &str = "tonus-columns-v1";
+const LOG_TOPIC: &str = "/tonus/log";
+const SCENE_TOPIC: &str = "/tonus/scene";
 const MANIFEST: &str = "tonus.manifest";
 /// The manifest's copy, written right after it (files since 2026-12-15; older ones have none).
 const MANIFEST_COPY: &str = "tonus.manifest.copy";
 const SUMMARY: &str = "tonus.summary";
-const F32_COLUMNS: usize = control_core::session::SAMPLE_VALUES;
+
+/// The JSON Schema of the events' messages (`serde_json` of `control_core::session::Event`).
+/// Written for Foxglove's schema reader, which takes objects, arrays and plain types (and
+/// `oneOf` only for numeric enums): `kind` is an object with one key, the kind, except the
+/// start, which is the string `"Started"`.
+const EVENT_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "tonus.Event",
+  "description": "Something that happened during a Tonus session besides the samples.",
+  "type": "object",
+  "required": ["t_secs", "kind"],
+  "properties": {
+    "t_secs": { "type": "number", "description": "Time since the session started, s" },
+    "kind": {
+      "type": "object",
+      "description": "What happened: an object with one key, the kind (the start is the string \"Started\")",
+      "properties": {
+        "StageChange": {
+          "type": "object", "description": "A stage change, with the new stage's parameters",
+          "properties": {
+            "from": { "type": "string" }, "to": { "type": "string" },
+            "movement_n_per_m": { "type": "number" }, "cross_n_per_m": { "type": "number" },
+            "ramp_secs": { "type": "number" } } },
+        "ParameterEdit": {
+          "type": "object", "description": "A parameter edited (SI units)",
+          "properties": { "name": { "type": "string" }, "value": { "type": "number" } } },
+        "Trip": {
+          "type": "object", "description": "A safety trip",
+          "properties": { "cause": { "type": "string" }, "detail": { "type": "string" } } },
+        "Note": {
+          "type": "object", "description": "A therapist note",
+          "properties": { "text": { "type": "string" } } },
+        "Ended": {
+          "type": "object", "description": "The session ended",
+          "properties": { "reason": { "type": "string" } } }
+      }
+    }
+  }
+}"#;
 
 /// What is wrong with a file that is not a readable session.
 #[derive(Debug, thiserror::Error)]
@@ -77,7 +136,7 @@ pub enum RecordingError {
     #[error("the file is cut off or damaged before its manifest ended ({0}): nothing of the session can be read")]
     CutBeforeManifest(String),
     /// Another format version.
-    #[error("session format version {found}; this Tonus reads version {FORMAT_VERSION}")]
+    #[error("session format version {found}; this Tonus reads versions 2 and 3")]
     WrongVersion {
         /// The version in the file.
         found: String,
@@ -108,14 +167,15 @@ fn summary_of(m: &BTreeMap<String, String>) -> (Option<u64>, Option<Vec<SegmentM
     (m.get("dropped_samples").and_then(|v| v.parse().ok()), m.get("metrics_ron").and_then(|v| ron::from_str(v).ok()))
 }
 
+/// The session header of a manifest record (format 2 or 3); its `format_version` says which.
 fn manifest(m: &BTreeMap<String, String>) -> Result<SessionHeader, RecordingError> {
-    let version = m.get("format_version").cloned().unwrap_or_default();
-    if version != FORMAT_VERSION.to_string() {
-        return Err(RecordingError::WrongVersion { found: version });
-    }
+    let found = m.get("format_version").cloned().unwrap_or_default();
+    let Some(version) = found.parse::<u32>().ok().filter(|v| READS.contains(v)) else {
+        return Err(RecordingError::WrongVersion { found });
+    };
     let text = m.get("manifest_ron").ok_or_else(|| RecordingError::BadManifest("no manifest_ron".into()))?;
-    let h: SessionHeader = ron::from_str(text).map_err(|e| RecordingError::BadManifest(e.to_string()))?;
-    h.validate().map_err(RecordingError::BadManifest)?;
+    let mut h = manifest::from_ron(text).map_err(RecordingError::BadManifest)?;
+    h.format_version = version;
     Ok(h)
 }
 
@@ -127,11 +187,12 @@ mod tests {
     use control_core::control::stage::Stage;
     use control_core::model::kinematics::JointAngles;
     use control_core::model::math::Vec2;
-    use control_core::session::{Event, SafetyState, Sample};
+    use control_core::session::{Event, EventKind, SafetyState, Sample};
 
     /// Sample `i` of a made-up session: every field varies, stages and trips included.
     pub(super) fn sample(i: u32) -> Sample {
-        let t = f64::from(i) * 0.001;
+        // A time the file keeps exactly: a whole number of ns.
+        let t = super::message::secs(super::message::nanos(f64::from(i) * 0.001));
         Sample {
             t_secs: t,
             stage: Stage::ALL[(i / 7 % 4) as usize],
@@ -143,11 +204,11 @@ mod tests {
             joints: JointAngles::new(0.3, 1.7),
             force_n: Vec2::new(f64::from(i % 13) * 0.01, -1.5),
             pressures_pa: [200_000.0, 210_000.0, 190_000.0, 180_000.0, 220_000.0, 230_000.5],
-            alpha: 0.25,
+            alpha: Vec2::new(0.25, 0.75),
         }
     }
 
-    fn header() -> SessionHeader {
+    pub(super) fn header() -> SessionHeader {
         control_core::session::runner::SessionSetup {
             robot: control_core::config::RobotConfig::simulator_default(),
             protocol: control_core::config::Protocol::seed000(),
@@ -251,7 +312,7 @@ mod tests {
         let summary = mcap::read::Summary::read(cached()).expect("summary").expect("indexed");
         let mut chunks = summary.chunk_indexes.clone();
         chunks.sort_by_key(|c| c.chunk_start_offset);
-        let samples_id = summary.channels.values().find(|ch| ch.topic == SAMPLES_TOPIC).expect("channel").id;
+        let samples_id = summary.channels.values().find(|ch| ch.topic == SAMPLE_TOPIC).expect("channel").id;
         let blocks_before = chunks[..4].iter().filter(|c| c.message_index_offsets.contains_key(&samples_id)).count();
         let c = &chunks[4];
         let offset = |v: u64| usize::try_from(v).expect("offset");
@@ -427,7 +488,37 @@ mod tests {
         drop(w);
         let e = read(&buf.into_inner()).expect_err("version 9");
         assert!(matches!(&e, RecordingError::WrongVersion { found } if found == "9"), "{e}");
-        assert!(e.to_string().contains("version 9") && e.to_string().contains("reads version 2"), "{e}");
+        assert!(e.to_string().contains("version 9") && e.to_string().contains("reads versions 2 and 3"), "{e}");
+    }
+
+    #[test]
+    fn the_event_schema_is_json_and_names_every_kind_of_event() {
+        let schema: serde_json::Value = serde_json::from_str(EVENT_SCHEMA).expect("JSON");
+        let kinds = &schema["properties"]["kind"]["properties"];
+        let stage = control_core::Stage::Passive;
+        let all = [
+            EventKind::StageChange {
+                from: stage,
+                to: stage,
+                movement_n_per_m: 1.0,
+                cross_n_per_m: 1.0,
+                ramp_secs: 1.0,
+            },
+            EventKind::ParameterEdit { name: "x".into(), value: 1.0 },
+            EventKind::Trip { cause: "c".into(), detail: "d".into() },
+            EventKind::Note { text: "n".into() },
+            EventKind::Ended { reason: "r".into() },
+        ];
+        for kind in all {
+            let json = serde_json::to_value(&Event { t_secs: 1.0, kind }).expect("json");
+            let (name, fields) = json["kind"].as_object().and_then(|o| o.iter().next()).expect("one key");
+            let described = kinds[name]["properties"].as_object().unwrap_or_else(|| panic!("{name} described"));
+            for field in fields.as_object().expect("fields").keys() {
+                assert!(described.contains_key(field), "{name}.{field}");
+            }
+        }
+        let started = serde_json::to_value(&Event { t_secs: 0.0, kind: EventKind::Started }).expect("json");
+        assert_eq!(started["kind"], "Started", "as the schema's description says");
     }
 
     #[test]

@@ -3,8 +3,11 @@
 
 use super::codec::decode_block;
 use super::linear::read_linear;
-use super::{EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLES_TOPIC, SUMMARY, manifest, summary_of};
-use control_core::session::{Event, Session};
+use super::{
+    EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY, manifest, summary_of,
+};
+use control_core::session::{Event, Sample, Session};
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::Path;
 
@@ -49,6 +52,91 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
         };
     }
     Ok(r)
+}
+
+/// What a channel holds.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Topic {
+    Sample,
+    Blocks,
+    Event,
+    Other,
+}
+
+/// The samples and events of `chunks` (whole chunk records of a file whose checksums hold),
+/// `None` at the first thing malformed. The chunks are decompressed with one zstd context
+/// (a context made per chunk cost a sixth of the time) and their records walked here.
+fn read_chunks(
+    bytes: &[u8],
+    chunks: &[mcap::records::ChunkIndex],
+    kinds: &BTreeMap<u16, Topic>,
+    capacity: usize,
+) -> Option<(Vec<Sample>, Vec<Event>)> {
+    let mut dctx = zstd::bulk::Decompressor::new().ok()?;
+    let (mut samples, mut events) = (Vec::with_capacity(capacity), Vec::new());
+    let mut buf = Vec::new();
+    for c in chunks {
+        let records = chunk_records(bytes, c, &mut dctx, &mut buf)?;
+        let mut at = 0;
+        while at < records.len() {
+            let op = records[at];
+            let len = usize::try_from(u64_at(records, at + 1)?).ok()?;
+            let body = records.get(at + 9..(at + 9).checked_add(len)?)?;
+            at += 9 + len;
+            if op != mcap::records::op::MESSAGE || body.len() < 22 {
+                continue;
+            }
+            let channel = u16::from_le_bytes([body[0], body[1]]);
+            let (log_time, data) = (u64_at(body, 6)?, &body[22..]);
+            match kinds.get(&channel) {
+                Some(Topic::Sample) => samples.push(super::message::decode(data, log_time).ok()?),
+                Some(Topic::Blocks) => samples.append(&mut decode_block(data).ok()?),
+                Some(Topic::Event) => events.push(serde_json::from_slice::<Event>(data).ok()?),
+                Some(Topic::Other) => {}
+                None => return None,
+            }
+        }
+    }
+    Some((samples, events))
+}
+
+fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+    b.get(at..at.checked_add(8)?).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes)
+}
+
+/// The records of the chunk `c` of `bytes`, decompressed into `buf`.
+fn chunk_records<'b>(
+    bytes: &[u8],
+    c: &mcap::records::ChunkIndex,
+    dctx: &mut zstd::bulk::Decompressor,
+    buf: &'b mut Vec<u8>,
+) -> Option<&'b [u8]> {
+    // opcode | record length | start, end time | uncompressed size, CRC | compression | records
+    let start = usize::try_from(c.chunk_start_offset).ok()?;
+    let record = bytes.get(start..start.checked_add(usize::try_from(c.chunk_length).ok()?)?)?;
+    if record.first() != Some(&mcap::records::op::CHUNK) {
+        return None;
+    }
+    let size = u64_at(record, 9 + 16)?;
+    if size > super::linear::MAX_CHUNK_BYTES {
+        return None;
+    }
+    let name_len = usize::try_from(u32::from_le_bytes(record.get(37..41)?.try_into().ok()?)).ok()?;
+    let name = record.get(41..41 + name_len)?;
+    let at = 41 + name_len;
+    let len = usize::try_from(u64_at(record, at)?).ok()?;
+    let compressed = record.get(at + 8..(at + 8).checked_add(len)?)?;
+    let size = usize::try_from(size).ok()?;
+    buf.clear();
+    match name {
+        b"zstd" => {
+            buf.reserve(size);
+            dctx.decompress_to_buffer(compressed, buf).ok()?;
+        }
+        b"" => buf.extend_from_slice(compressed),
+        _ => return None,
+    }
+    (buf.len() == size).then_some(buf.as_slice())
 }
 
 /// Whether the file at `path` starts like an MCAP file (and so may be a session): a file's kind
@@ -119,24 +207,39 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingE
     let Some(header) = header else { return Ok(None) };
     let mut chunks = summary.chunk_indexes.clone();
     chunks.sort_by_key(|c| c.chunk_start_offset);
-    let (mut samples, mut events) = (Vec::with_capacity(bytes.len() / 24), Vec::new());
-    for c in &chunks {
-        let Ok(messages) = summary.stream_chunk(bytes, c) else { return Ok(None) };
-        for m in messages {
-            let Ok(m) = m else { return Ok(None) };
-            match m.channel.topic.as_str() {
-                SAMPLES_TOPIC => match decode_block(&m.data) {
-                    Ok(mut block) => samples.append(&mut block),
-                    Err(_) => return Ok(None),
-                },
-                EVENTS_TOPIC => match serde_json::from_slice::<Event>(&m.data) {
-                    Ok(e) => events.push(e),
-                    Err(_) => return Ok(None),
-                },
-                _ => {}
-            }
-        }
-    }
+    // What each channel holds, by its id.
+    let kinds: BTreeMap<u16, Topic> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let kind = match c.topic.as_str() {
+                SAMPLE_TOPIC => Topic::Sample,
+                SAMPLE_BLOCKS_TOPIC => Topic::Blocks,
+                EVENTS_TOPIC => Topic::Event,
+                _ => Topic::Other,
+            };
+            (c.id, kind)
+        })
+        .collect();
+    // Format 3 counts its samples in the statistics (a sample a message): room for each half.
+    let counted = summary.stats.as_ref().and_then(|st| {
+        let id = summary.channels.values().find(|c| c.topic == SAMPLE_TOPIC)?.id;
+        st.channel_message_counts.get(&id).copied()
+    });
+    let capacity = counted.and_then(|n| usize::try_from(n).ok()).unwrap_or(bytes.len() / 40).min(bytes.len() / 8);
+    // Two halves of the chunks on two threads (a 30-minute session: 18 000 chunks to
+    // decompress and 1.8 million messages to decode), joined in order.
+    let (first, second) = chunks.split_at(chunks.len() / 2);
+    let halves = std::thread::scope(|scope| {
+        let later = scope.spawn(|| read_chunks(bytes, second, &kinds, capacity / 2 + 1));
+        let earlier = read_chunks(bytes, first, &kinds, capacity / 2 + 1);
+        (earlier, later.join().ok().flatten())
+    });
+    let (Some((mut samples, mut events)), Some((mut later_samples, mut later_events))) = halves else {
+        return Ok(None);
+    };
+    samples.append(&mut later_samples);
+    events.append(&mut later_events);
     Ok(Some(Recovered {
         session: Session { header, samples, events },
         warning: None,

@@ -1,24 +1,22 @@
-//! The writer: a session recorded as it runs, block by block, each block its own chunk so
-//! that a cut file keeps everything before the cut; synced to disk at least once a second.
+//! The writer (format 3): one protobuf message per tick, the chunk closed every 100 ticks (or
+//! 100 ms), so that a cut file keeps everything before the cut; synced to disk at least once a
+//! second. Nothing is rewritten: the writer never seeks.
 
-use super::codec::encode_block;
+use super::message::{DESCRIPTOR_SET, SCHEMA_NAME, encode};
+use super::scene::SceneMaker;
 use super::{
-    BLOCK_SAMPLES, EVENTS_TOPIC, FLUSH_EVERY, FORMAT_VERSION, MANIFEST, MANIFEST_COPY, SAMPLES_ENCODING, SAMPLES_TOPIC,
+    CHUNK_SAMPLES, EVENT_SCHEMA, EVENTS_TOPIC, FLUSH_EVERY, FORMAT_VERSION, LOG_TOPIC, MANIFEST, MANIFEST_COPY,
+    SAMPLE_TOPIC, SCENE_TOPIC, SUMMARY, SYNC_EVERY,
 };
-use super::{SUMMARY, SYNC_EVERY};
 use crate::disk::output::DiskFile;
 use anyhow::{Context, Result};
 use control_core::session::metrics::SegmentTracker;
-use control_core::session::{Event, Sample, SessionHeader};
+use control_core::session::{Event, EventKind, Sample, SessionHeader};
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::Path;
 use std::time::Instant;
-
-/// The sample schema's data. Every session file holds these bytes, so they stay as written,
-/// though the module doc they point to is now in `app/src/disk/recording/mod.rs`.
-const SCHEMA_TEXT: &[u8] = b"see the module doc of app/src/disk/recording/mod.rs";
 
 /// A file that syncs itself to disk when flushed, at most once per [`SYNC_EVERY`].
 pub struct SyncingFile {
@@ -55,17 +53,29 @@ impl Seek for SyncingFile {
 /// Writes one session.
 pub struct Recorder<W: Write + Seek> {
     mcap: mcap::Writer<W>,
-    samples_channel: u16,
+    sample_channel: u16,
     events_channel: u16,
-    block: Vec<Sample>,
+    log_channel: u16,
+    scene_channel: u16,
+    scene: SceneMaker,
     bytes: Vec<u8>,
-    seq: u32,
+    /// Sequence numbers of the events and the scene (the samples' is their count).
+    event_seq: u32,
+    scene_seq: u32,
     samples: u64,
+    /// Samples in the chunk being written.
+    in_chunk: usize,
     /// Samples in chunks written and flushed: what a failed write leaves readable.
     kept: u64,
     last_flush: Instant,
     /// The metrics summary, kept up to date as samples come.
     metrics: SegmentTracker,
+}
+
+/// A message header: `log_time` and `publish_time` the time `t_secs`, to the nearest ns.
+fn header_at(channel_id: u16, sequence: u32, t_secs: f64) -> mcap::records::MessageHeader {
+    let t = super::message::nanos(t_secs);
+    mcap::records::MessageHeader { channel_id, sequence, log_time: t, publish_time: t }
 }
 
 #[allow(clippy::needless_pass_by_value)] // the shape `map_err` wants
@@ -90,12 +100,14 @@ impl<W: Write + Seek> Recorder<W> {
             // Compress on the recorder's own thread: no helper threads next to the control
             // thread on a small machine (and 100-tick chunks are too small to split anyway).
             .compression_threads(0)
-            .compression_level(1)
+            // Level 3 takes 6 % off the file against level 1 (85 against 90 bytes a tick: level
+            // 1 would miss the 90-byte target), for about a third more of the recorder
+            // thread's time (zstd is most of it).
+            .compression_level(3)
             .chunk_size(None)
             .disable_seeking(true);
         let mut mcap = opts.create(w).map_err(mcap_err)?;
-        let manifest_ron = ron::ser::to_string_pretty(header, ron::ser::PrettyConfig::default())
-            .context("cannot write the manifest")?;
+        let manifest_ron = super::manifest::to_ron(header).context("cannot write the manifest")?;
         let metadata = BTreeMap::from([
             ("format_version".to_owned(), FORMAT_VERSION.to_string()),
             ("software_version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
@@ -105,78 +117,93 @@ impl<W: Write + Seek> Recorder<W> {
         let copy = mcap::records::Metadata { name: MANIFEST_COPY.into(), metadata: metadata.clone() };
         mcap.write_metadata(&mcap::records::Metadata { name: MANIFEST.into(), metadata }).map_err(mcap_err)?;
         mcap.write_metadata(&copy).map_err(mcap_err)?;
-        let schema = mcap.add_schema("tonus.SampleBlock", SAMPLES_ENCODING, SCHEMA_TEXT).map_err(mcap_err)?;
-        let samples_channel =
-            mcap.add_channel(schema, SAMPLES_TOPIC, SAMPLES_ENCODING, &BTreeMap::new()).map_err(mcap_err)?;
-        let events_channel = mcap.add_channel(0, EVENTS_TOPIC, "json", &BTreeMap::new()).map_err(mcap_err)?;
+        // Channel ids 1 (samples) and 2 (events): the recovery scan falls back on them when the
+        // chunk that declares the channels is lost.
+        let none = BTreeMap::new();
+        let schema = mcap.add_schema(SCHEMA_NAME, "protobuf", DESCRIPTOR_SET).map_err(mcap_err)?;
+        let sample_channel = mcap.add_channel(schema, SAMPLE_TOPIC, "protobuf", &none).map_err(mcap_err)?;
+        let schema = mcap.add_schema("tonus.Event", "jsonschema", EVENT_SCHEMA.as_bytes()).map_err(mcap_err)?;
+        let events_channel = mcap.add_channel(schema, EVENTS_TOPIC, "json", &none).map_err(mcap_err)?;
+        let channel = |mcap: &mut mcap::Writer<W>, topic: &str, schema: Option<foxglove::Schema>| {
+            let schema = schema.context("a Foxglove schema")?;
+            let id = mcap.add_schema(&schema.name, &schema.encoding, &schema.data).map_err(mcap_err)?;
+            mcap.add_channel(id, topic, "protobuf", &BTreeMap::new()).map_err(mcap_err)
+        };
+        let log_channel = channel(&mut mcap, LOG_TOPIC, <foxglove::messages::Log as foxglove::Encode>::get_schema())?;
+        let scene_channel =
+            channel(&mut mcap, SCENE_TOPIC, <foxglove::messages::SceneUpdate as foxglove::Encode>::get_schema())?;
+        debug_assert_eq!((sample_channel, events_channel), (1, 2));
         mcap.flush().map_err(mcap_err)?;
         Ok(Self {
             mcap,
-            samples_channel,
+            sample_channel,
             events_channel,
-            block: Vec::with_capacity(BLOCK_SAMPLES),
-            bytes: Vec::with_capacity(BLOCK_SAMPLES * 200),
-            seq: 0,
+            log_channel,
+            scene_channel,
+            scene: SceneMaker::new(header),
+            bytes: Vec::with_capacity(4096),
+            event_seq: 0,
+            scene_seq: 0,
             samples: 0,
+            in_chunk: 0,
             kept: 0,
             last_flush: Instant::now(),
             metrics: SegmentTracker::new(header.protocol.trajectory.movement_dir(), header.dt_secs),
         })
     }
 
-    /// Adds a sample; a full block (or one older than [`FLUSH_EVERY`]) goes to disk.
+    /// Adds a sample (and, 50 times a second, the 3D scene); a chunk of
+    /// [`CHUNK_SAMPLES`] (or one older than [`FLUSH_EVERY`]) goes to disk.
     ///
     /// # Errors
     /// When writing fails.
     pub fn push(&mut self, s: &Sample) -> Result<()> {
-        self.block.push(*s);
+        encode(s, &mut self.bytes);
+        // The samples' sequence numbers count them from 1: a missing chunk is a jump.
+        let seq = (self.samples + 1) as u32;
+        self.mcap
+            .write_to_known_channel(&header_at(self.sample_channel, seq, s.t_secs), &self.bytes)
+            .map_err(mcap_err)?;
+        if self.scene.due(self.samples) {
+            self.bytes.clear();
+            let _ = prost::Message::encode(&self.scene.scene(s), &mut self.bytes);
+            self.scene_seq += 1;
+            let h = header_at(self.scene_channel, self.scene_seq, s.t_secs);
+            self.mcap.write_to_known_channel(&h, &self.bytes).map_err(mcap_err)?;
+        }
         self.samples += 1;
+        self.in_chunk += 1;
         self.metrics.push(s);
-        if self.block.len() >= BLOCK_SAMPLES || self.last_flush.elapsed() >= FLUSH_EVERY {
+        if self.in_chunk >= CHUNK_SAMPLES || self.last_flush.elapsed() >= FLUSH_EVERY {
             self.flush()?;
         }
         Ok(())
     }
 
-    /// Records an event now.
+    /// Records an event now: as JSON on `/tonus/events`, and as a line of Foxglove's log.
     ///
     /// # Errors
     /// When writing fails.
     pub fn event(&mut self, e: &Event) -> Result<()> {
         let data = serde_json::to_vec(e).context("cannot encode an event")?;
-        let t = (e.t_secs.max(0.0) * 1e9) as u64;
-        self.seq += 1;
-        let header = mcap::records::MessageHeader {
-            channel_id: self.events_channel,
-            sequence: self.seq,
-            log_time: t,
-            publish_time: t,
-        };
-        self.mcap.write_to_known_channel(&header, &data).map_err(mcap_err)
+        self.event_seq += 1;
+        let h = header_at(self.events_channel, self.event_seq, e.t_secs);
+        self.mcap.write_to_known_channel(&h, &data).map_err(mcap_err)?;
+        self.bytes.clear();
+        let _ = prost::Message::encode(&log_line(e), &mut self.bytes);
+        let h = header_at(self.log_channel, self.event_seq, e.t_secs);
+        self.mcap.write_to_known_channel(&h, &self.bytes).map_err(mcap_err)
     }
 
-    /// Writes the pending samples as a block and ends the chunk (it is then on disk).
+    /// Ends the chunk being written (it is then on disk).
     ///
     /// # Errors
     /// When writing fails.
     pub fn flush(&mut self) -> Result<()> {
-        if !self.block.is_empty() {
-            self.bytes.clear();
-            encode_block(&self.block, &mut self.bytes);
-            let t = (self.block[0].t_secs.max(0.0) * 1e9) as u64;
-            self.seq += 1;
-            let header = mcap::records::MessageHeader {
-                channel_id: self.samples_channel,
-                sequence: self.seq,
-                log_time: t,
-                publish_time: t,
-            };
-            self.mcap.write_to_known_channel(&header, &self.bytes).map_err(mcap_err)?;
-            self.block.clear();
-        }
         self.mcap.flush().map_err(mcap_err)?;
         self.last_flush = Instant::now();
         self.kept = self.samples;
+        self.in_chunk = 0;
         Ok(())
     }
 
@@ -212,6 +239,32 @@ impl<W: Write + Seek> Recorder<W> {
         let mut w = self.mcap.into_inner();
         w.flush()?;
         Ok(())
+    }
+}
+
+/// An event as a line of Foxglove's Log panel: a trip is an error, the rest information.
+fn log_line(e: &Event) -> foxglove::messages::Log {
+    use foxglove::messages::log::Level;
+    let (level, message) = match &e.kind {
+        EventKind::Started => (Level::Info, "session started".to_owned()),
+        EventKind::StageChange { from, to, movement_n_per_m, cross_n_per_m, ramp_secs } => (
+            Level::Info,
+            format!(
+                "stage {from} → {to}: {movement_n_per_m:.0} N/m along the path, {cross_n_per_m:.0} N/m across, ramp {ramp_secs:.1} s"
+            ),
+        ),
+        EventKind::ParameterEdit { name, value } => (Level::Info, format!("{name} = {value}")),
+        EventKind::Trip { cause, detail } => (Level::Error, format!("safety trip {cause}: {detail}")),
+        EventKind::Note { text } => (Level::Info, format!("note: {text}")),
+        EventKind::Ended { reason } => (Level::Info, format!("session ended: {reason}")),
+    };
+    foxglove::messages::Log {
+        timestamp: Some(super::scene::timestamp(e.t_secs)),
+        level: level.into(),
+        message,
+        name: "tonus".into(),
+        file: String::new(),
+        line: 0,
     }
 }
 
