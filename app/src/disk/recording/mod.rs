@@ -234,6 +234,23 @@ mod tests {
         buf.into_inner()
     }
 
+    /// The format-2 fixture: the example session as Tonus wrote it before format 3.
+    fn format_2() -> &'static [u8] {
+        include_bytes!("../../../../tests/fixtures/format2-P-014.session")
+    }
+
+    #[test]
+    fn the_format_2_fixture_reads_whole_through_its_index_and_by_the_scan_alike() {
+        let indexed = read_indexed(format_2()).expect("ok").expect("an index");
+        let linear = read_linear(format_2()).expect("linear");
+        assert_eq!(indexed.session, linear.session);
+        assert_eq!((indexed.session.header.format_version, indexed.session.samples.len()), (2, 6000));
+        assert!(indexed.warning.is_none() && linear.warning.is_none());
+        // Format 2's single α reads into both axes.
+        assert!(indexed.session.samples.iter().all(|s| s.alpha.x.to_bits() == s.alpha.y.to_bits()));
+        assert_eq!(indexed.session.header.patient_pseudonym, "P-014");
+    }
+
     fn cached() -> &'static [u8] {
         static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
         BYTES.get_or_init(|| closed(1000))
@@ -253,6 +270,27 @@ mod tests {
                     proptest::prop_assert_eq!(a.t_secs.to_bits(), b.t_secs.to_bits());
                 }
                 if cut < bytes.len() {
+                    proptest::prop_assert!(r.warning.is_some());
+                }
+            }
+        }
+
+        #[test]
+        fn a_format_2_file_cut_or_flipped_never_panics_and_keeps_a_prefix(
+            cut in 0usize..210_000,
+            flips in proptest::collection::vec((0usize..210_000, 0u8..8), 0..4),
+        ) {
+            let whole = format_2();
+            let mut bytes = whole[..cut.min(whole.len())].to_vec();
+            let n = bytes.len();
+            if n > 0 {
+                for (at, bit) in &flips {
+                    bytes[at % n] ^= 1 << bit;
+                }
+            }
+            if let Ok(r) = read(&bytes) {
+                proptest::prop_assert!(r.session.samples.len() <= 6000);
+                if flips.is_empty() && cut < whole.len() {
                     proptest::prop_assert!(r.warning.is_some());
                 }
             }
