@@ -1,9 +1,11 @@
 //! The controller (pure): therapy stages and their stiffness, command value creation, the
-//! pressure map and pressure controller, the per-tick `Controller`, and the one first-order
-//! low-pass filter they all use.
+//! pressure map and pressure controller, the per-tick `Controller`, the one first-order
+//! low-pass filter they all use, and seed 001's hybrid position/force law (`hybrid`, not yet a
+//! stage).
 
 pub mod command;
 pub mod controller;
 pub mod filter;
+pub mod hybrid;
 pub mod pressure;
 pub mod stage;

@@ -1,0 +1,227 @@
+//! Seed 001's hybrid-mode position/force impedance law (SPEC §3.7), per axis of the robot's
+//! plane — the core of the force-training stage (issue 12; the stage itself is not wired yet).
+//!
+//! Position mode (seed eq. 8): `M r̈ + D1 (ṙ − ṙ_d) + K (r − r_d) = F_h′`.
+//! Force mode (eq. 9): `D2 (ṙ − ṙ_d) = F_d′`.
+//! Hybrid (eq. 7): `Γ M r̈ + (Γ D1 + (I − Γ) D2)(ṙ − ṙ_d) + Γ K (r − r_d) = Γ F_h′ + (I − Γ) F_d′`,
+//! `Γ = diag(α_x, α_y)`, `α_i = |r_i − r_d,i| / E_max,i` limited to `[α_min, α_max]` with
+//! `0 < α_min < α_max < 1` (eq. 10–12): a large error gives position priority, a small one force
+//! priority. `F_h′` is the patient's force of the previous tick.
+//!
+//! The modified force reference, eq. 3–6, is garbled in print — `F_dh′ = F_h′ − F_dh` (4),
+//! `F_dn′ = F_d − F_dn` (5), `F_dn′ = (F_d·F_h′/|F_h′|²) F_d` (6) names two different things
+//! `F_dn′` and projects onto the wrong vector. The reading used (SPEC §3.7): split `F_d` into its part
+//! along the patient's last force, `F_d∥ = (F_d·F_h′/|F_h′|²) F_h′` (zero when `|F_h′|` is below a
+//! threshold), and the rest `F_d⊥ = F_d − F_d∥`; then `F_d′ = (F_h′ − F_d∥) + F_d⊥`.
+//!
+//! How it drives the pneumatic arm: as an admittance. Eq. 7 is solved for `r̈` on each axis and
+//! integrated into a commanded position `r` (with its velocity), which the arm's stiffness
+//! controller tracks like any other command value: a pneumatic-muscle arm cannot be torque
+//! controlled fast and cleanly enough to render eq. 7 as an impedance (the valves lag by tens of
+//! ms), but it follows a position command with the stiffness it is given. Dividing eq. 7 by
+//! `α_i M` is why `α_min > 0`.
+
+use crate::model::math::Vec2;
+
+/// The hybrid law's virtual impedance and its weighting, per axis where it says so.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HybridParams {
+    /// Virtual mass M, kg.
+    pub mass_kg: f64,
+    /// Position-mode damping D1, N·s/m.
+    pub d1_ns_per_m: f64,
+    /// Force-mode damping D2, N·s/m.
+    pub d2_ns_per_m: f64,
+    /// Position-mode stiffness K, N/m.
+    pub k_n_per_m: f64,
+    /// The allowed position error per axis, `E_max`, m.
+    pub e_max_m: Vec2,
+    /// Lower limit of α (`0 < α_min < α_max`).
+    pub alpha_min: f64,
+    /// Upper limit of α (`α_max < 1`).
+    pub alpha_max: f64,
+    /// Below this patient force, N, it has no direction: `F_d∥` is zero.
+    pub force_threshold_n: f64,
+}
+
+impl HybridParams {
+    /// Seed 001's simulation: M = D1 = D2 = 10, K = 100 on every axis; `E_max` 100 mm, α in
+    /// [0.05, 0.95], 0.5 N force threshold (the seed gives no values for these three).
+    #[must_use]
+    pub const fn seed001() -> Self {
+        Self {
+            mass_kg: 10.0,
+            d1_ns_per_m: 10.0,
+            d2_ns_per_m: 10.0,
+            k_n_per_m: 100.0,
+            e_max_m: Vec2::new(0.1, 0.1),
+            alpha_min: 0.05,
+            alpha_max: 0.95,
+            force_threshold_n: 0.5,
+        }
+    }
+}
+
+/// `α_i = |error_i| / E_max,i` limited to `[alpha_min, alpha_max]` (eq. 10, 12); a non-finite
+/// error is position priority (`alpha_max`).
+#[must_use]
+pub fn alpha(error_m: Vec2, p: &HybridParams) -> Vec2 {
+    let one = |e: f64, e_max: f64| {
+        let a = e.abs() / e_max;
+        if a.is_nan() { p.alpha_max } else { a.clamp(p.alpha_min, p.alpha_max) }
+    };
+    Vec2::new(one(error_m.x, p.e_max_m.x), one(error_m.y, p.e_max_m.y))
+}
+
+/// The modified force reference `F_d′ = (F_h′ − F_d∥) + F_d⊥` (the reading in the module doc).
+#[must_use]
+pub fn modified_force_reference(desired_n: Vec2, patient_prev_n: Vec2, threshold_n: f64) -> Vec2 {
+    let h2 = patient_prev_n.norm_squared();
+    let parallel =
+        if h2.sqrt() > threshold_n { patient_prev_n * (desired_n.dot(&patient_prev_n) / h2) } else { Vec2::zeros() };
+    let across = desired_n - parallel;
+    (patient_prev_n - parallel) + across
+}
+
+/// The commanded position and velocity the hybrid law integrates (an admittance).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HybridAdmittance {
+    /// Commanded position r, m.
+    pub position_m: Vec2,
+    /// Its velocity ṙ, m/s.
+    pub velocity_m_per_s: Vec2,
+}
+
+impl HybridAdmittance {
+    /// Starting at `position_m`, at rest.
+    #[must_use]
+    pub fn at(position_m: Vec2) -> Self {
+        Self { position_m, velocity_m_per_s: Vec2::zeros() }
+    }
+
+    /// The acceleration eq. 7 gives on each axis with weights `alpha`, the desired position and
+    /// velocity, the patient's previous force and the modified force reference.
+    #[must_use]
+    pub fn acceleration(
+        &self,
+        p: &HybridParams,
+        alpha: Vec2,
+        desired_m: Vec2,
+        desired_m_per_s: Vec2,
+        patient_prev_n: Vec2,
+        reference_n: Vec2,
+    ) -> Vec2 {
+        let axis = |a: f64, r: f64, v: f64, rd: f64, vd: f64, fh: f64, fd: f64| {
+            let damping = a * p.d1_ns_per_m + (1.0 - a) * p.d2_ns_per_m;
+            (a * fh + (1.0 - a) * fd - damping * (v - vd) - a * p.k_n_per_m * (r - rd)) / (a * p.mass_kg)
+        };
+        let (r, v) = (self.position_m, self.velocity_m_per_s);
+        Vec2::new(
+            axis(alpha.x, r.x, v.x, desired_m.x, desired_m_per_s.x, patient_prev_n.x, reference_n.x),
+            axis(alpha.y, r.y, v.y, desired_m.y, desired_m_per_s.y, patient_prev_n.y, reference_n.y),
+        )
+    }
+
+    /// One tick of `dt_secs` (semi-implicit Euler: the velocity first, then the position with
+    /// the new velocity); returns the new commanded position.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        p: &HybridParams,
+        alpha: Vec2,
+        desired_m: Vec2,
+        desired_m_per_s: Vec2,
+        patient_prev_n: Vec2,
+        reference_n: Vec2,
+        dt_secs: f64,
+    ) -> Vec2 {
+        let a = self.acceleration(p, alpha, desired_m, desired_m_per_s, patient_prev_n, reference_n);
+        self.velocity_m_per_s += a * dt_secs;
+        self.position_m += self.velocity_m_per_s * dt_secs;
+        self.position_m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: HybridParams = HybridParams::seed001();
+
+    fn near(a: Vec2, b: Vec2, tol: f64) -> bool {
+        (a - b).norm() <= tol
+    }
+
+    #[test]
+    fn alpha_is_the_error_over_its_allowance_limited_at_both_ends() {
+        // 50 mm of 100 mm: 0.5; none: α_min; 300 mm: α_max; per axis, sign ignored.
+        assert!(near(alpha(Vec2::new(0.05, -0.02), &P), Vec2::new(0.5, 0.2), 1e-12));
+        assert!(near(alpha(Vec2::zeros(), &P), Vec2::new(0.05, 0.05), 1e-12));
+        assert!(near(alpha(Vec2::new(-0.3, 0.3), &P), Vec2::new(0.95, 0.95), 1e-12));
+        assert!(near(alpha(Vec2::new(f64::NAN, 0.001), &P), Vec2::new(0.95, 0.05), 1e-12));
+    }
+
+    #[test]
+    fn the_force_reference_along_across_and_without_a_patient_force() {
+        // F_d parallel to F_h′ = (10, 0): F_d∥ = F_d = (30, 0), F_d⊥ = 0 → F_d′ = (10 − 30, 0).
+        let f = modified_force_reference(Vec2::new(30.0, 0.0), Vec2::new(10.0, 0.0), 0.5);
+        assert!(near(f, Vec2::new(-20.0, 0.0), 1e-12), "{f}");
+        // Perpendicular: F_d∥ = 0 → F_d′ = F_h′ + F_d = (10, 30).
+        let f = modified_force_reference(Vec2::new(0.0, 30.0), Vec2::new(10.0, 0.0), 0.5);
+        assert!(near(f, Vec2::new(10.0, 30.0), 1e-12), "{f}");
+        // At 45°: F_d = (30, 30) on F_h′ = (0, 20): F_d∥ = (0, 30), F_d⊥ = (30, 0) →
+        // F_d′ = (0, 20 − 30) + (30, 0) = (30, −10).
+        let f = modified_force_reference(Vec2::new(30.0, 30.0), Vec2::new(0.0, 20.0), 0.5);
+        assert!(near(f, Vec2::new(30.0, -10.0), 1e-12), "{f}");
+        // A patient force below the threshold has no direction: F_d′ = F_h′ + F_d.
+        let f = modified_force_reference(Vec2::new(30.0, 0.0), Vec2::new(0.1, 0.2), 0.5);
+        assert!(near(f, Vec2::new(30.1, 0.2), 1e-12), "{f}");
+        assert!(near(modified_force_reference(Vec2::new(3.0, 4.0), Vec2::zeros(), 0.5), Vec2::new(3.0, 4.0), 1e-12));
+    }
+
+    #[test]
+    fn gamma_one_is_position_mode() {
+        // α = 1: M r̈ = F_h′ − D1 (ṙ − ṙ_d) − K (r − r_d), worked: r − r_d = (0.1, −0.05),
+        // ṙ − ṙ_d = (0.2, 0), F_h′ = (3, 1): r̈ = ((3 − 2 − 10)/10, (1 + 5)/10) = (−0.9, 0.6).
+        let s = HybridAdmittance { position_m: Vec2::new(0.1, -0.05), velocity_m_per_s: Vec2::new(0.3, 0.0) };
+        let a = s.acceleration(
+            &P,
+            Vec2::new(1.0, 1.0),
+            Vec2::zeros(),
+            Vec2::new(0.1, 0.0),
+            Vec2::new(3.0, 1.0),
+            Vec2::new(99.0, -99.0),
+        );
+        assert!(near(a, Vec2::new(-0.9, 0.6), 1e-12), "{a}");
+    }
+
+    #[test]
+    fn gamma_near_zero_is_force_mode() {
+        // α → 0: D2 (ṙ − ṙ_d) → F_d′. With α = 1e-4 the velocity settles within a few ms to
+        // ṙ_d + F_d′ / D2 = (0.1, 0) + (2, −1)/10 = (0.3, −0.1), whatever the position error.
+        let tiny = HybridParams { alpha_min: 1e-4, ..P };
+        let mut s = HybridAdmittance::at(Vec2::new(0.2, -0.1));
+        for _ in 0..200 {
+            s.step(
+                &tiny,
+                Vec2::new(1e-4, 1e-4),
+                Vec2::zeros(),
+                Vec2::new(0.1, 0.0),
+                Vec2::new(5.0, 5.0),
+                Vec2::new(2.0, -1.0),
+                1e-5,
+            );
+        }
+        assert!(near(s.velocity_m_per_s, Vec2::new(0.3, -0.1), 2e-3), "{}", s.velocity_m_per_s);
+    }
+
+    #[test]
+    fn position_mode_pulls_the_command_onto_the_path() {
+        // α = α_max, no patient force, a still target 100 mm away: the command closes on it.
+        let mut s = HybridAdmittance::at(Vec2::new(0.1, 0.0));
+        for _ in 0..5000 {
+            s.step(&P, Vec2::new(0.95, 0.95), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), 1e-3);
+        }
+        assert!(s.position_m.norm() < 0.02, "{}", s.position_m);
+    }
+}
