@@ -160,7 +160,7 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
         println!("  no safety trips");
     } else {
         for t in trips {
-            println!("  trip {} at {:.3} s: {}", t.cause, t.at_secs, t.detail);
+            println!("  trip {} at {:.3} s: {}", printable(&t.cause), t.at_secs, printable(&t.detail));
         }
     }
 }

@@ -237,12 +237,18 @@ impl SessionHeader {
         if let Some(p) = &self.patient {
             p.validate().map_err(|e| format!("patient: {e}"))?;
         }
+        // The period is the robot's: one tick per 1/rate_hz (a made-up 1e-12 s would make a
+        // reader plan 10^12 frames a second).
         if !(self.dt_secs.is_finite()
             && self.dt_secs > 0.0
+            && (self.dt_secs * self.robot.rate_hz - 1.0).abs() <= 1e-9
             && self.duration_secs.is_finite()
             && (0.0..=crate::session::runner::MAX_SESSION_SECS).contains(&self.duration_secs))
         {
-            return Err(format!("bad timing (dt {} s, duration {} s)", self.dt_secs, self.duration_secs));
+            return Err(format!(
+                "bad timing (dt {} s, duration {} s; the robot runs at {} Hz)",
+                self.dt_secs, self.duration_secs, self.robot.rate_hz
+            ));
         }
         Ok(())
     }

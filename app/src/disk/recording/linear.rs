@@ -28,8 +28,9 @@ fn sane_prefix(bytes: &[u8], from: usize) -> (usize, Option<String>) {
     let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
     let mut at = from;
     while at < bytes.len() {
-        if &bytes[at..] == mcap::MAGIC {
-            break; // the closing magic after the footer
+        if bytes[at..].starts_with(mcap::MAGIC) {
+            // The closing magic after the footer (anything after it is not this recording's).
+            return ((at + mcap::MAGIC.len()).min(bytes.len()), None);
         }
         let Some(len) = u64_at(at + 1) else { return (at, None) };
         let body = at + 9;
@@ -63,6 +64,16 @@ fn next_chunk(bytes: &[u8], from: usize) -> Option<usize> {
                 .and_then(|l| (p + 9).checked_add(l))
                 .is_some_and(|e| e <= bytes.len())
     })
+}
+
+/// Where another MCAP file begins in `whole` at or after `from` (its magic and header opcode).
+fn joined_at(whole: &[u8], from: usize) -> Option<usize> {
+    let from = from.max(mcap::MAGIC.len());
+    whole
+        .get(from..)?
+        .windows(mcap::MAGIC.len() + 1)
+        .position(|w| w.starts_with(mcap::MAGIC) && w[mcap::MAGIC.len()] == mcap::records::op::HEADER)
+        .map(|p| from + p)
 }
 
 /// The records of `buf`, chunks flattened, read with every guard the mcap reader has: no end
@@ -150,8 +161,9 @@ fn manifest_copy(whole: &[u8]) -> Option<(SessionHeader, usize)> {
 
 /// The scan from `from` (0: the file's start) with what `scan` holds already.
 fn scan_from(whole: &[u8], mut scan: Scan, mut from: usize) -> Result<Recovered, RecordingError> {
-    // 33 (format 2) to 90 (format 3) bytes a tick on disk: room for most samples up front.
-    scan.samples.reserve(whole.len() / 48);
+    // 85 bytes a tick on disk in format 3 (33 in format 2, which then grows once or twice):
+    // room for most samples up front, never much more than the file could hold.
+    scan.samples.reserve(whole.len() / 96);
     let stop = loop {
         let Some(damage) = read_segment(whole, from, &mut scan)? else { break None };
         match damage.next_chunk {
@@ -175,7 +187,17 @@ struct Damage {
 impl Damage {
     /// Damage for `why`, the next chunk looked for from `resume_from` in `whole`.
     fn at(why: String, whole: &[u8], resume_from: usize) -> Self {
-        Self { why, next_chunk: next_chunk(whole, resume_from) }
+        // Past the damage, the scan never goes on into another MCAP file (two files joined):
+        // its chunks are another recording's.
+        let joined = joined_at(whole, resume_from);
+        let next = next_chunk(whole, resume_from).filter(|&c| joined.is_none_or(|j| c < j));
+        let why = match joined {
+            Some(j) if next.is_none() => {
+                format!("{why}; another MCAP file begins at byte {j} (files joined?), not read")
+            }
+            _ => why,
+        };
+        Self { why, next_chunk: next }
     }
 }
 
@@ -207,6 +229,9 @@ fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Dam
     // a cut, or, when a whole chunk follows, a damaged record length.
     if let Some(why) = damaged {
         return Ok(Some(Damage::at(why, whole, sane + 1)));
+    }
+    if sane < whole.len() && scan.closed {
+        scan.trailing = Some((sane, joined_at(whole, sane) == Some(sane)));
     }
     if sane < whole.len() && !scan.closed {
         let why = format!("the record at byte {sane} claims a length past the end of the file (a damaged header)");
@@ -243,6 +268,12 @@ struct Scan {
     out_of_order: usize,
     /// The sequence number of the last sample taken (format 3 numbers them from 1).
     last_seq: Option<u32>,
+    /// Messages whose chunk was whole but that could not be decoded (an unknown stage or event
+    /// kind, say, from a newer Tonus): skipped one by one, the first's reason kept.
+    undecodable: usize,
+    first_undecodable: Option<String>,
+    /// Where bytes follow a closed recording, and whether another MCAP file begins there.
+    trailing: Option<(usize, bool)>,
 }
 
 impl Scan {
@@ -288,21 +319,29 @@ impl Scan {
             _ => None,
         });
         match topic {
+            // The chunk's CRC held: a message that does not decode is one this Tonus does not
+            // know, not damage — it alone is skipped.
             Some(SAMPLE_TOPIC) => match super::message::decode(data, h.log_time) {
                 Ok(sample) => self.take_block(std::slice::from_ref(&sample), Some(h.sequence)),
-                Err(e) => return Ok(Some(format!("damaged sample: {e}"))),
+                Err(e) => self.skip(format!("a sample at {:.3} s: {e}", super::message::secs(h.log_time))),
             },
             Some(SAMPLE_BLOCKS_TOPIC) => match decode_block(data) {
                 Ok(block) => self.take_block(&block, None),
-                Err(e) => return Ok(Some(format!("damaged sample block: {e}"))),
+                Err(e) => self.skip(format!("a sample block: {e}")),
             },
             Some(EVENTS_TOPIC) => match serde_json::from_slice::<Event>(data) {
                 Ok(e) => self.events.push(e),
-                Err(e) => return Ok(Some(format!("damaged event: {e}"))),
+                Err(e) => self.skip(format!("an event: {e}")),
             },
             _ => {}
         }
         Ok(None)
+    }
+
+    /// A message skipped because it does not decode.
+    fn skip(&mut self, why: String) {
+        self.undecodable += 1;
+        self.first_undecodable.get_or_insert(why);
     }
 
     /// Takes samples in time order: a block that does not come after the last sample (a chunk
@@ -310,6 +349,8 @@ impl Scan {
     /// its sequence number, the first of the block's, is not the next; format 2, numbering
     /// none: it comes later than the next tick) leaves a gap (a chunk missing).
     fn take_block(&mut self, block: &[Sample], first_seq: Option<u32>) {
+        // Sequence numbers are optional in MCAP (0: none); Tonus numbers its samples from 1.
+        let first_seq = first_seq.filter(|&s| s != 0);
         let Some(first) = block.first().map(|s| s.t_secs) else { return };
         let dt = self.header.as_ref().map_or(0.001, |h| h.dt_secs);
         let last = self.samples.last().map(|s| s.t_secs);
@@ -402,6 +443,25 @@ impl Scan {
             )
         } else {
             warning
+        };
+        let warning = if self.undecodable > 0 {
+            let note = format!(
+                "{} message(s) could not be decoded and were skipped (the first: {})",
+                self.undecodable,
+                self.first_undecodable.unwrap_or_default()
+            );
+            Some(warning.map_or_else(|| format!("kept {n} samples ({span:.2} s); {note}"), |w| format!("{w}; {note}")))
+        } else {
+            warning
+        };
+        let warning = match self.trailing {
+            Some((at, mcap_follows)) => {
+                let what =
+                    if mcap_follows { "another MCAP file (files joined?)" } else { "bytes that are not part of it" };
+                let note = format!("the recording ends at byte {at}; {what} follows, not read");
+                Some(warning.map_or_else(|| format!("all {n} samples kept; {note}"), |w| format!("{w}; {note}")))
+            }
+            None => warning,
         };
         let warning = match self.manifest_damaged {
             Some(why) => {

@@ -704,6 +704,15 @@ mod tests {
     }
 
     #[test]
+    fn a_period_that_is_not_the_robots_is_refused() {
+        // Found by the review: dt 1e-12 s passed and made the C3D export plan 10^12 frames a
+        // second, aborting on memory.
+        let text = to_ron(&header()).expect("ron").replacen("dt_secs: 0.001", "dt_secs: 0.000000000001", 1);
+        let e = from_ron(&text).expect_err("dt 1e-12");
+        assert!(e.contains("bad timing") && e.contains("1000 Hz"), "{e}");
+    }
+
+    #[test]
     fn the_pairing_key_is_never_written() {
         let mut h = header();
         h.robot.pairing_key = Some(cfg::PairingKey::from_hex(&"ab".repeat(32)).expect("key"));

@@ -241,7 +241,7 @@ mod tests {
 
     #[test]
     fn the_format_2_fixture_reads_whole_through_its_index_and_by_the_scan_alike() {
-        let indexed = read_indexed(format_2()).expect("ok").expect("an index");
+        let indexed = read_indexed(format_2()).expect("an index");
         let linear = read_linear(format_2()).expect("linear");
         assert_eq!(indexed.session, linear.session);
         assert_eq!((indexed.session.header.format_version, indexed.session.samples.len()), (2, 6000));
@@ -480,7 +480,7 @@ mod tests {
     #[test]
     fn a_whole_file_is_read_through_its_index_and_both_paths_agree() {
         let bytes = closed(777);
-        let indexed = read_indexed(&bytes).expect("ok").expect("an index");
+        let indexed = read_indexed(&bytes).expect("an index");
         let linear = read_linear(&bytes).expect("linear");
         assert_eq!(indexed.session, linear.session);
         assert_eq!(indexed.dropped_samples, Some(3));
@@ -513,7 +513,7 @@ mod tests {
         }
         assert!(indexed.warning.is_none() && linear.warning.is_none());
         // A cut file has no usable index: the linear scan takes over.
-        assert!(read_indexed(&bytes[..bytes.len() - 10]).expect("ok").is_none());
+        assert!(read_indexed(&bytes[..bytes.len() - 10]).is_none());
     }
 
     #[test]
@@ -527,6 +527,102 @@ mod tests {
         let e = read(&buf.into_inner()).expect_err("version 9");
         assert!(matches!(&e, RecordingError::WrongVersion { found } if found == "9"), "{e}");
         assert!(e.to_string().contains("version 9") && e.to_string().contains("reads versions 2 and 3"), "{e}");
+    }
+
+    /// A file written with the mcap crate directly: Tonus's manifest, then `n` sample messages
+    /// (channel 1), message `i` with the sequence number `seq(i)`, the time of `sample(time(i))`
+    /// and the bytes `message(i)`; closed, in one chunk, with its CRCs.
+    fn handmade(
+        n: u32,
+        seq: impl Fn(u32) -> u32,
+        time: impl Fn(u32) -> u32,
+        message: impl Fn(u32) -> Vec<u8>,
+    ) -> Vec<u8> {
+        let mut buf = std::io::Cursor::new(Vec::new());
+        let mut w = mcap::WriteOptions::new().profile("tonus").create(&mut buf).expect("writer");
+        let metadata = BTreeMap::from([
+            ("format_version".to_owned(), "3".to_owned()),
+            ("manifest_ron".to_owned(), manifest::to_ron(&header()).expect("ron")),
+        ]);
+        w.write_metadata(&mcap::records::Metadata { name: MANIFEST.into(), metadata }).expect("metadata");
+        let schema = w.add_schema(message::SCHEMA_NAME, "protobuf", message::DESCRIPTOR_SET).expect("schema");
+        let channel = w.add_channel(schema, SAMPLE_TOPIC, "protobuf", &BTreeMap::new()).expect("channel");
+        for i in 0..n {
+            let t = message::nanos(sample(time(i)).t_secs);
+            let h =
+                mcap::records::MessageHeader { channel_id: channel, sequence: seq(i), log_time: t, publish_time: t };
+            w.write_to_known_channel(&h, &message(i)).expect("message");
+        }
+        w.finish().expect("finish");
+        drop(w);
+        buf.into_inner()
+    }
+
+    fn encoded(i: u32) -> Vec<u8> {
+        let mut b = Vec::new();
+        message::encode(&sample(i), &mut b);
+        b
+    }
+
+    #[test]
+    fn a_message_this_tonus_cannot_decode_is_skipped_alone_and_named() {
+        // Found by the review: one sample with an unknown stage (a newer Tonus's) lost every
+        // sample after it in its chunk (a whole 1 MB chunk of another writer).
+        let bytes = handmade(
+            1000,
+            |i| i + 1,
+            |i| i,
+            |i| {
+                if i == 300 {
+                    let mut m = message::message(&sample(i));
+                    m.stage = 9;
+                    prost::Message::encode_to_vec(&m)
+                } else {
+                    encoded(i)
+                }
+            },
+        );
+        let r = read(&bytes).expect("readable");
+        assert_eq!(r.session.samples.len(), 999, "{:?}", r.warning);
+        let warning = r.warning.expect("a warning");
+        assert!(
+            warning.contains("1 message(s) could not be decoded") && warning.contains("unknown stage 9"),
+            "{warning}"
+        );
+    }
+
+    #[test]
+    fn samples_out_of_order_or_unnumbered_in_a_whole_file() {
+        // Whole files with their CRCs, but a sample back in time: the index path leaves it to
+        // the scan, which drops it and says so.
+        let back = handmade(200, |i| i + 1, |i| if i == 150 { 100 } else { i }, encoded);
+        let r = read(&back).expect("readable");
+        assert_eq!(r.session.samples.len(), 199);
+        assert!(r.session.samples.windows(2).all(|w| w[0].t_secs < w[1].t_secs));
+        assert!(r.warning.is_some_and(|w| w.contains("out of time order")));
+        // Sequence 0 on every sample (MCAP's "not numbered", another writer's default) is no
+        // damage: every sample, no gap.
+        let none = handmade(200, |_| 0, |i| i, encoded);
+        let r = read(&none).expect("readable");
+        assert_eq!((r.session.samples.len(), r.gaps.len()), (200, 0), "{:?}", r.warning);
+    }
+
+    #[test]
+    fn two_files_joined_are_read_as_the_first_and_the_rest_named() {
+        // Found by the review: a cut file with another patient's appended was read as one
+        // session, the second's samples under the first's manifest.
+        let bytes = cached();
+        let mut joined = bytes.to_vec();
+        joined.extend_from_slice(bytes);
+        let r = read(&joined).expect("readable");
+        assert_eq!((r.session.samples.len(), r.gaps.len()), (1000, 0), "{:?}", r.warning);
+        assert!(r.warning.expect("a warning").contains("another MCAP file (files joined?) follows"));
+        // The second file's samples come later (2.0–2.7 s): none of them may be taken.
+        let mut spliced = bytes[..bytes.len() / 2].to_vec();
+        spliced.extend_from_slice(&handmade(700, |i| i + 1, |i| i + 2000, |i| encoded(i + 2000)));
+        let r = read(&spliced).expect("readable");
+        assert!(r.session.samples.iter().all(|s| s.t_secs < 1.0), "{:?}", r.warning);
+        assert!(r.warning.expect("a warning").contains("another MCAP file begins at byte"));
     }
 
     #[test]

@@ -32,7 +32,7 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
     // goes through the guarded linear scan.
     if sums.data == Some(true)
         && sums.summary == Some(true)
-        && let Some(r) = read_indexed(bytes)?
+        && let Some(r) = read_indexed(bytes)
     {
         return Ok(r);
     }
@@ -63,17 +63,28 @@ enum Topic {
     Other,
 }
 
+/// What a run of chunks holds: samples, events, and the first and last sample numbers.
+struct Chunks {
+    samples: Vec<Sample>,
+    events: Vec<Event>,
+    first_seq: Option<u32>,
+    last_seq: Option<u32>,
+}
+
 /// The samples and events of `chunks` (whole chunk records of a file whose checksums hold),
-/// `None` at the first thing malformed. The chunks are decompressed with one zstd context
-/// (a context made per chunk cost a sixth of the time) and their records walked here.
+/// `None` at the first thing malformed or irregular — a message that does not decode, a sample
+/// not numbered on from the last or not later than it: the scan then keeps what it can and says
+/// what it skipped. The chunks are decompressed with one zstd context (a context made per
+/// chunk cost a sixth of the time) and their records walked here.
 fn read_chunks(
     bytes: &[u8],
     chunks: &[mcap::records::ChunkIndex],
     kinds: &BTreeMap<u16, Topic>,
     capacity: usize,
-) -> Option<(Vec<Sample>, Vec<Event>)> {
+) -> Option<Chunks> {
     let mut dctx = zstd::bulk::Decompressor::new().ok()?;
-    let (mut samples, mut events) = (Vec::with_capacity(capacity), Vec::new());
+    let (mut samples, mut events) = (Vec::<Sample>::with_capacity(capacity), Vec::new());
+    let (mut first_seq, mut last_seq) = (None, None::<u32>);
     let mut buf = Vec::new();
     for c in chunks {
         let records = chunk_records(bytes, c, &mut dctx, &mut buf)?;
@@ -87,9 +98,21 @@ fn read_chunks(
                 continue;
             }
             let channel = u16::from_le_bytes([body[0], body[1]]);
+            let sequence = u32::from_le_bytes([body[2], body[3], body[4], body[5]]);
             let (log_time, data) = (u64_at(body, 6)?, &body[22..]);
             match kinds.get(&channel) {
-                Some(Topic::Sample) => samples.push(super::message::decode(data, log_time).ok()?),
+                Some(Topic::Sample) => {
+                    let s = super::message::decode(data, log_time).ok()?;
+                    let in_order = last_seq.is_none_or(|l| sequence == l.wrapping_add(1))
+                        && sequence != 0
+                        && samples.last().is_none_or(|l| s.t_secs > l.t_secs);
+                    if !in_order {
+                        return None;
+                    }
+                    first_seq.get_or_insert(sequence);
+                    last_seq = Some(sequence);
+                    samples.push(s);
+                }
                 Some(Topic::Blocks) => samples.append(&mut decode_block(data).ok()?),
                 Some(Topic::Event) => events.push(serde_json::from_slice::<Event>(data).ok()?),
                 Some(Topic::Other) => {}
@@ -97,7 +120,7 @@ fn read_chunks(
             }
         }
     }
-    Some((samples, events))
+    Some(Chunks { samples, events, first_seq, last_seq })
 }
 
 fn u64_at(b: &[u8], at: usize) -> Option<u64> {
@@ -192,19 +215,20 @@ pub(super) fn checksums(bytes: &[u8]) -> Checksums {
 /// The index path: the manifest and summary from the metadata index, the samples and events
 /// chunk by chunk from the chunk index. `None` when the file has no usable index or any part
 /// of it fails (the linear scan then says what is wrong and keeps what it can).
-pub(super) fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingError> {
-    let Ok(Some(summary)) = mcap::read::Summary::read(bytes) else { return Ok(None) };
+pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
+    let summary = mcap::read::Summary::read(bytes).ok()??;
     let mut header = None;
     let (mut dropped, mut metrics) = (None, None);
     for idx in &summary.metadata_indexes {
-        let Ok(m) = mcap::read::metadata(bytes, idx) else { return Ok(None) };
+        let m = mcap::read::metadata(bytes, idx).ok()?;
         match m.name.as_str() {
-            MANIFEST => header = Some(manifest(&m.metadata)?),
+            // A manifest that does not read: the scan says why (or reads its copy).
+            MANIFEST => header = Some(manifest(&m.metadata).ok()?),
             SUMMARY => (dropped, metrics) = summary_of(&m.metadata),
             _ => {}
         }
     }
-    let Some(header) = header else { return Ok(None) };
+    let header = header?;
     let mut chunks = summary.chunk_indexes.clone();
     chunks.sort_by_key(|c| c.chunk_start_offset);
     // What each channel holds, by its id.
@@ -226,7 +250,16 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingE
         let id = summary.channels.values().find(|c| c.topic == SAMPLE_TOPIC)?.id;
         st.channel_message_counts.get(&id).copied()
     });
-    let capacity = counted.and_then(|n| usize::try_from(n).ok()).unwrap_or(bytes.len() / 40).min(bytes.len() / 8);
+    // Messages outside chunks (a file Tonus did not write): the scan reads those.
+    if chunks.is_empty() && summary.stats.as_ref().is_some_and(|st| st.message_count > 0) {
+        return None;
+    }
+    // Believed only up to what the chunks can hold as Tonus writes them (a chunk has at most
+    // CHUNK_SAMPLES ticks): a count made up in a crafted file reserves nothing absurd.
+    let capacity = counted
+        .and_then(|n| usize::try_from(n).ok())
+        .unwrap_or(bytes.len() / 96)
+        .min(chunks.len().saturating_mul(super::CHUNK_SAMPLES));
     // Two halves of the chunks on two threads (a 30-minute session: 18 000 chunks to
     // decompress and 1.8 million messages to decode), joined in order.
     let (first, second) = chunks.split_at(chunks.len() / 2);
@@ -235,16 +268,27 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Result<Option<Recovered>, RecordingE
         let earlier = read_chunks(bytes, first, &kinds, capacity / 2 + 1);
         (earlier, later.join().ok().flatten())
     });
-    let (Some((mut samples, mut events)), Some((mut later_samples, mut later_events))) = halves else {
-        return Ok(None);
-    };
+    let (Some(earlier), Some(later)) = halves else { return None };
+    // The two halves must join as the ticks do: numbered on (format 3) and in time order.
+    if let (Some(a), Some(b)) = (earlier.last_seq, later.first_seq)
+        && b != a.wrapping_add(1)
+    {
+        return None;
+    }
+    let (mut samples, mut events) = (earlier.samples, earlier.events);
+    let (mut later_samples, mut later_events) = (later.samples, later.events);
+    if let (Some(a), Some(b)) = (samples.last(), later_samples.first())
+        && b.t_secs <= a.t_secs
+    {
+        return None;
+    }
     samples.append(&mut later_samples);
     events.append(&mut later_events);
-    Ok(Some(Recovered {
+    Some(Recovered {
         session: Session { header, samples, events },
         warning: None,
         dropped_samples: dropped,
         metrics,
         gaps: Vec::new(),
-    }))
+    })
 }

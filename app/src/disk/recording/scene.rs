@@ -40,10 +40,10 @@ pub struct SceneMaker {
     ellipse: Option<(Stage, Vec<Point3>)>,
 }
 
-/// Foxglove's timestamp of a session time, s (negative: 0).
+/// Foxglove's timestamp of a session time, s: the same ns as the message's `log_time`.
 pub(super) fn timestamp(t_secs: f64) -> Timestamp {
-    let t = t_secs.max(0.0);
-    Timestamp::new(t.trunc().min(f64::from(u32::MAX)) as u32, ((t.fract() * 1e9) as u32).min(999_999_999))
+    let ns = super::message::nanos(t_secs);
+    Timestamp::new(u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX), (ns % 1_000_000_000) as u32)
 }
 
 /// `v` rounded to a multiple of 2⁻¹².
