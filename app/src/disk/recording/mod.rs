@@ -251,6 +251,19 @@ mod tests {
         assert_eq!(indexed.session.header.patient_pseudonym, "P-014");
     }
 
+    #[test]
+    fn the_first_format_3_file_still_reads() {
+        // Kept as written on the day format 3 came (the example session then): whatever the
+        // internal configs gain later, this file must read, through both paths alike.
+        let bytes: &[u8] = include_bytes!("../../../../tests/fixtures/format3-P-014.session");
+        let indexed = read_indexed(bytes).expect("an index");
+        assert_eq!(indexed.session, read_linear(bytes).expect("linear").session);
+        let h = &indexed.session.header;
+        assert_eq!((h.format_version, h.patient_pseudonym.as_str(), h.seed), (3, "P-014", 14));
+        assert_eq!((indexed.session.samples.len(), indexed.warning), (6000, None));
+        assert!(indexed.session.events.iter().any(|e| matches!(e.kind, EventKind::StageChange { .. })));
+    }
+
     fn cached() -> &'static [u8] {
         static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
         BYTES.get_or_init(|| closed(1000))
