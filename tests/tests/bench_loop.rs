@@ -1,4 +1,5 @@
-//! `tonus bench loop` runs both loops in both phases and reports the contract keys. Timing is
+//! `tonus bench loop` runs the bare loop, the control loop and the control loop recording
+//! every tick, in both phases, and reports the contract keys. Timing is
 //! not asserted here (a shared machine stalls); the figures are quoted in the README.
 
 use tonus_tests::{json, stderr, tonus};
@@ -9,7 +10,7 @@ fn bench_loop_reports_both_loops_in_both_phases() {
     assert!(o.status.success(), "{}", stderr(&o));
     let v = json(&o);
     for phase in ["alone", "loaded"] {
-        for kind in ["bare", "control"] {
+        for kind in ["bare", "control", "recording"] {
             let s = &v[phase][kind];
             assert_eq!(s["ticks"], 200, "{v}");
             for key in ["period_error_p50_us", "period_error_p99_us", "period_error_p9999_us", "period_error_max_us"] {
@@ -19,6 +20,7 @@ fn bench_loop_reports_both_loops_in_both_phases() {
         }
         assert!(v[phase]["ratio_p50"].as_f64().is_some_and(|r| r > 0.0));
         assert!(v[phase]["ratio_p99"].as_f64().is_some_and(|r| r > 0.0));
+        assert!(v[phase]["recording_dropped_samples"].as_u64().is_some(), "{v}");
     }
     let o = tonus(&["bench", "loop", "--rounds", "0"]);
     assert_eq!(o.status.code(), Some(2));

@@ -206,6 +206,11 @@ pub fn run(a: &BenchArgs) -> Result<ExitCode> {
 struct Phase {
     bare: LoopStats,
     control: LoopStats,
+    /// The control loop again, every tick recorded to a session file by a recorder thread, as
+    /// in a live session.
+    recording: LoopStats,
+    /// Samples the recording rounds dropped (the recorder behind the loop).
+    dropped_samples: u64,
 }
 
 /// `bench loop --json`.
@@ -229,10 +234,14 @@ struct LoopBenchJson {
 struct PhaseJson {
     bare: LoopSummaryJson,
     control: LoopSummaryJson,
+    /// The control loop with every tick recorded (format 3, a recorder thread).
+    recording: LoopSummaryJson,
     /// Control loop's median period error over the bare loop's.
     ratio_p50: f64,
     /// The same of the 99th percentiles.
     ratio_p99: f64,
+    /// Samples the recording rounds dropped.
+    recording_dropped_samples: u64,
 }
 
 impl PhaseJson {
@@ -240,8 +249,10 @@ impl PhaseJson {
         Self {
             bare: LoopSummaryJson::of(&p.bare),
             control: LoopSummaryJson::of(&p.control),
+            recording: LoopSummaryJson::of(&p.recording),
             ratio_p50: ratio(p, 0.5),
             ratio_p99: ratio(p, 0.99),
+            recording_dropped_samples: p.dropped_samples,
         }
     }
 }
@@ -293,7 +304,9 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
     };
     // Check the setup once here, so the measuring thread cannot fail half-way.
     setup.sim_core().context("cannot start the simulator")?;
-    let ([alone, loaded], priority) = measure(setup, a.rounds, ticks)?;
+    let scratch = Scratch::new(std::env::temp_dir().join(format!("tonus-bench-loop-{}.session", std::process::id())));
+    let ([alone, loaded], priority) = measure(setup, a.rounds, ticks, scratch.0.clone())?;
+    drop(scratch);
     let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
@@ -324,7 +337,12 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
 ///
 /// # Errors
 /// When the thread cannot be started or panics.
-fn measure(setup: SessionSetup, rounds: u32, ticks: u64) -> Result<([Phase; 2], Priority)> {
+fn measure(
+    setup: SessionSetup,
+    rounds: u32,
+    ticks: u64,
+    scratch: std::path::PathBuf,
+) -> Result<([Phase; 2], Priority)> {
     let worker = std::thread::Builder::new()
         .name("tonus-control".into())
         .spawn(move || {
@@ -333,10 +351,18 @@ fn measure(setup: SessionSetup, rounds: u32, ticks: u64) -> Result<([Phase; 2], 
             let spin = setup.robot.timing.spin_secs;
             let phases = [false, true].map(|loaded| {
                 let load = loaded.then(BusyLoad::start);
-                let mut phase = Phase { bare: LoopStats::default(), control: LoopStats::default() };
+                let mut phase = Phase {
+                    bare: LoopStats::default(),
+                    control: LoopStats::default(),
+                    recording: LoopStats::default(),
+                    dropped_samples: 0,
+                };
                 for _ in 0..rounds {
                     phase.bare.merge(&run_bare(MonotonicClock::new(), period, spin, ticks));
                     phase.control.merge(&control_round(&setup));
+                    let (stats, dropped) = recording_round(&setup, &scratch);
+                    phase.recording.merge(&stats);
+                    phase.dropped_samples += dropped;
                 }
                 drop(load);
                 phase
@@ -351,7 +377,7 @@ fn measure(setup: SessionSetup, rounds: u32, ticks: u64) -> Result<([Phase; 2], 
 fn print_loop_table(phases: &[Phase; 2]) {
     println!("phase    loop        ticks   p50 µs   p99 µs   p99.99 µs    max µs   missed");
     for (name, p) in ["alone", "loaded"].iter().zip(phases) {
-        for (kind, s) in [("bare", &p.bare), ("control", &p.control)] {
+        for (kind, s) in [("bare", &p.bare), ("control", &p.control), ("+record", &p.recording)] {
             println!(
                 "{name:<8} {kind:<8} {:>8} {:>8.0} {:>8.0} {:>11.0} {:>9.0} {:>8}",
                 s.ticks,
@@ -363,6 +389,10 @@ fn print_loop_table(phases: &[Phase; 2]) {
             );
         }
         println!("{name:<8} control/bare: p50 {:.2}×, p99 {:.2}× (target ≤ 1.2×)", ratio(p, 0.5), ratio(p, 0.99));
+        println!(
+            "{name:<8} recording: {} samples dropped; missed periods {} against the control loop's {}",
+            p.dropped_samples, p.recording.missed_periods, p.control.missed_periods
+        );
     }
 }
 
@@ -377,6 +407,34 @@ fn control_round(setup: &SessionSetup) -> LoopStats {
     // for the setup's duration: as many ticks as the bare round.
     let l = crate::live::control_loop(core, MonotonicClock::new(), setup, crate::live::Driver::Console, channels);
     l.run_with_stats().1
+}
+
+/// One round of the control loop with every tick recorded to a session file at `path` by a
+/// recorder thread, as a live session does; its timing statistics and the samples it dropped.
+fn recording_round(setup: &SessionSetup, path: &std::path::Path) -> (LoopStats, u64) {
+    let Ok(core) = setup.sim_core() else { return (LoopStats::default(), 0) };
+    let _ = std::fs::remove_file(path);
+    let Ok(mut file) = crate::disk::files::SessionFile::create(path, &setup.header()) else {
+        return (LoopStats::default(), 0);
+    };
+    let (_cmd_tx, commands) = bounded(16);
+    let (telemetry, _tel_rx) = bounded(1);
+    let (events, _ev_rx) = bounded(64);
+    let (samples, sample_rx) = bounded(16_384);
+    let channels = LoopChannels { commands, telemetry, samples: Some(samples), events };
+    let recorder = std::thread::Builder::new().name("tonus-recorder".into()).spawn(move || {
+        for s in sample_rx {
+            file.push(&s)?;
+        }
+        file.finish(&[], 0)
+    });
+    let l = crate::live::control_loop(core, MonotonicClock::new(), setup, crate::live::Driver::Console, channels);
+    // The loop's channels go with it: the recorder then ends.
+    let (report, stats, _) = l.run_with_stats();
+    if let Ok(r) = recorder {
+        let _ = r.join();
+    }
+    (stats, report.dropped_samples)
 }
 
 /// A thread that keeps a core busy (arithmetic and memory traffic) until dropped.
