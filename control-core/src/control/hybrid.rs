@@ -99,47 +99,40 @@ impl HybridAdmittance {
         Self { position_m, velocity_m_per_s: Vec2::zeros() }
     }
 
-    /// The acceleration eq. 7 gives on each axis with weights `alpha`, the desired position and
-    /// velocity, the patient's previous force and the modified force reference.
+    /// The acceleration eq. 7 gives on each axis for the tick's inputs `i`.
     #[must_use]
-    pub fn acceleration(
-        &self,
-        p: &HybridParams,
-        alpha: Vec2,
-        desired_m: Vec2,
-        desired_m_per_s: Vec2,
-        patient_prev_n: Vec2,
-        reference_n: Vec2,
-    ) -> Vec2 {
+    pub fn acceleration(&self, p: &HybridParams, i: &HybridInput) -> Vec2 {
         let axis = |a: f64, r: f64, v: f64, rd: f64, vd: f64, fh: f64, fd: f64| {
             let damping = a * p.d1_ns_per_m + (1.0 - a) * p.d2_ns_per_m;
             (a * fh + (1.0 - a) * fd - damping * (v - vd) - a * p.k_n_per_m * (r - rd)) / (a * p.mass_kg)
         };
-        let (r, v) = (self.position_m, self.velocity_m_per_s);
-        Vec2::new(
-            axis(alpha.x, r.x, v.x, desired_m.x, desired_m_per_s.x, patient_prev_n.x, reference_n.x),
-            axis(alpha.y, r.y, v.y, desired_m.y, desired_m_per_s.y, patient_prev_n.y, reference_n.y),
-        )
+        let (r, v, rd, vd) = (self.position_m, self.velocity_m_per_s, i.desired_m, i.desired_m_per_s);
+        let (a, fh, fd) = (i.alpha, i.patient_prev_n, i.reference_n);
+        Vec2::new(axis(a.x, r.x, v.x, rd.x, vd.x, fh.x, fd.x), axis(a.y, r.y, v.y, rd.y, vd.y, fh.y, fd.y))
     }
 
     /// One tick of `dt_secs` (semi-implicit Euler: the velocity first, then the position with
     /// the new velocity); returns the new commanded position.
-    #[allow(clippy::too_many_arguments)]
-    pub fn step(
-        &mut self,
-        p: &HybridParams,
-        alpha: Vec2,
-        desired_m: Vec2,
-        desired_m_per_s: Vec2,
-        patient_prev_n: Vec2,
-        reference_n: Vec2,
-        dt_secs: f64,
-    ) -> Vec2 {
-        let a = self.acceleration(p, alpha, desired_m, desired_m_per_s, patient_prev_n, reference_n);
-        self.velocity_m_per_s += a * dt_secs;
+    pub fn step(&mut self, p: &HybridParams, i: &HybridInput, dt_secs: f64) -> Vec2 {
+        self.velocity_m_per_s += self.acceleration(p, i) * dt_secs;
         self.position_m += self.velocity_m_per_s * dt_secs;
         self.position_m
     }
+}
+
+/// What one tick of the hybrid law takes besides its state and parameters.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HybridInput {
+    /// The weights `Γ = diag(α_x, α_y)` ([`alpha`]).
+    pub alpha: Vec2,
+    /// The desired position `r_d`, m.
+    pub desired_m: Vec2,
+    /// The desired velocity `ṙ_d`, m/s.
+    pub desired_m_per_s: Vec2,
+    /// The patient's force of the previous tick `F_h′`, N.
+    pub patient_prev_n: Vec2,
+    /// The modified force reference `F_d′` ([`modified_force_reference`]), N.
+    pub reference_n: Vec2,
 }
 
 #[cfg(test)]
@@ -184,14 +177,14 @@ mod tests {
         // α = 1: M r̈ = F_h′ − D1 (ṙ − ṙ_d) − K (r − r_d), worked: r − r_d = (0.1, −0.05),
         // ṙ − ṙ_d = (0.2, 0), F_h′ = (3, 1): r̈ = ((3 − 2 − 10)/10, (1 + 5)/10) = (−0.9, 0.6).
         let s = HybridAdmittance { position_m: Vec2::new(0.1, -0.05), velocity_m_per_s: Vec2::new(0.3, 0.0) };
-        let a = s.acceleration(
-            &P,
-            Vec2::new(1.0, 1.0),
-            Vec2::zeros(),
-            Vec2::new(0.1, 0.0),
-            Vec2::new(3.0, 1.0),
-            Vec2::new(99.0, -99.0),
-        );
+        let i = HybridInput {
+            alpha: Vec2::new(1.0, 1.0),
+            desired_m: Vec2::zeros(),
+            desired_m_per_s: Vec2::new(0.1, 0.0),
+            patient_prev_n: Vec2::new(3.0, 1.0),
+            reference_n: Vec2::new(99.0, -99.0),
+        };
+        let a = s.acceleration(&P, &i);
         assert!(near(a, Vec2::new(-0.9, 0.6), 1e-12), "{a}");
     }
 
@@ -201,16 +194,15 @@ mod tests {
         // ṙ_d + F_d′ / D2 = (0.1, 0) + (2, −1)/10 = (0.3, −0.1), whatever the position error.
         let tiny = HybridParams { alpha_min: 1e-4, ..P };
         let mut s = HybridAdmittance::at(Vec2::new(0.2, -0.1));
+        let i = HybridInput {
+            alpha: Vec2::new(1e-4, 1e-4),
+            desired_m: Vec2::zeros(),
+            desired_m_per_s: Vec2::new(0.1, 0.0),
+            patient_prev_n: Vec2::new(5.0, 5.0),
+            reference_n: Vec2::new(2.0, -1.0),
+        };
         for _ in 0..200 {
-            s.step(
-                &tiny,
-                Vec2::new(1e-4, 1e-4),
-                Vec2::zeros(),
-                Vec2::new(0.1, 0.0),
-                Vec2::new(5.0, 5.0),
-                Vec2::new(2.0, -1.0),
-                1e-5,
-            );
+            s.step(&tiny, &i, 1e-5);
         }
         assert!(near(s.velocity_m_per_s, Vec2::new(0.3, -0.1), 2e-3), "{}", s.velocity_m_per_s);
     }
@@ -219,8 +211,9 @@ mod tests {
     fn position_mode_pulls_the_command_onto_the_path() {
         // α = α_max, no patient force, a still target 100 mm away: the command closes on it.
         let mut s = HybridAdmittance::at(Vec2::new(0.1, 0.0));
+        let i = HybridInput { alpha: Vec2::new(0.95, 0.95), ..HybridInput::default() };
         for _ in 0..5000 {
-            s.step(&P, Vec2::new(0.95, 0.95), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), Vec2::zeros(), 1e-3);
+            s.step(&P, &i, 1e-3);
         }
         assert!(s.position_m.norm() < 0.02, "{}", s.position_m);
     }
