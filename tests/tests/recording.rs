@@ -207,12 +207,7 @@ fn rerun_reproduces_the_samples_bit_for_bit_and_changes_on_request() {
     let same = dir.join("same.session");
     let o = tonus(&["rerun", original.to_str().expect("utf-8"), "--out", same.to_str().expect("utf-8")]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let csv = |f: &std::path::Path, name: &str| {
-        let out = dir.join(name);
-        let o = tonus(&["export", f.to_str().expect("utf-8"), "--csv", out.to_str().expect("utf-8")]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        std::fs::read_to_string(out).expect("csv")
-    };
+    let csv = |f: &std::path::Path, name: &str| std::fs::read_to_string(export_csv(f, name)).expect("csv");
     // The same samples, bit for bit (the CSV prints every value exactly), and the same file.
     assert_eq!(csv(&original, "a.csv"), csv(&same, "b.csv"));
     assert_eq!(std::fs::read(&original).expect("a"), std::fs::read(&same).expect("b"));

@@ -7,7 +7,7 @@
 use super::codec::decode_block;
 use super::{
     EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
-    manifest, summary_of,
+    manifest, summary_of, u32_at, u64_at,
 };
 use control_core::session::metrics::SegmentMetrics;
 use control_core::session::{Event, Sample, Session, SessionHeader};
@@ -25,7 +25,7 @@ pub(super) const MAX_CHUNK_BYTES: u64 = 64 << 20;
 /// an absurd uncompressed size (a damaged header: the reader would try to allocate it and abort
 /// the process), with the reason for the latter.
 fn sane_prefix(bytes: &[u8], from: usize) -> (usize, Option<String>) {
-    let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
+    let u64_at = |at: usize| u64_at(bytes, at);
     let mut at = from;
     while at < bytes.len() {
         if bytes[at..].starts_with(mcap::MAGIC) {
@@ -53,8 +53,8 @@ fn sane_prefix(bytes: &[u8], from: usize) -> (usize, Option<String>) {
 /// ends within the file, and the compression our writer uses (`zstd`) where a chunk header
 /// names it. The reader's CRC check then tells a real chunk from bytes that only look like one.
 fn next_chunk(bytes: &[u8], from: usize) -> Option<usize> {
-    let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
-    let u32_at = |at: usize| bytes.get(at..at + 4).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
+    let u64_at = |at: usize| u64_at(bytes, at);
+    let u32_at = |at: usize| u32_at(bytes, at);
     (from..bytes.len().saturating_sub(45)).find(|&p| {
         bytes[p] == mcap::records::op::CHUNK
             && u32_at(p + 37) == Some(4)
@@ -146,8 +146,8 @@ fn manifest_copy(whole: &[u8]) -> Option<(SessionHeader, usize)> {
     let at = head.windows(name.len()).position(|w| w == name)?;
     // opcode (1) | record length (u64) | name length (u32) | name …
     let start = at.checked_sub(1 + 8 + 4)?;
-    let u64_at = |p: usize| whole.get(p..p + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
-    let u32_at = |p: usize| whole.get(p..p + 4).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
+    let u64_at = |p: usize| u64_at(whole, p);
+    let u32_at = |p: usize| u32_at(whole, p);
     if whole[start] != mcap::records::op::METADATA || u32_at(start + 9) != u32::try_from(name.len()).ok() {
         return None;
     }

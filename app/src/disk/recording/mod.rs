@@ -162,6 +162,16 @@ pub struct Recovered {
     pub gaps: Vec<(f64, f64)>,
 }
 
+/// The little-endian `u64` at `at` in `b` (none past its end): MCAP's lengths, sizes and times.
+fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+    b.get(at..at.checked_add(8)?).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes)
+}
+
+/// The little-endian `u32` at `at` in `b` (none past its end).
+fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+    b.get(at..at.checked_add(4)?).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes)
+}
+
 /// The `samples`-independent parts of the `tonus.summary` record.
 fn summary_of(m: &BTreeMap<String, String>) -> (Option<u64>, Option<Vec<SegmentMetrics>>) {
     (m.get("dropped_samples").and_then(|v| v.parse().ok()), m.get("metrics_ron").and_then(|v| ron::from_str(v).ok()))

@@ -4,7 +4,8 @@
 use super::codec::decode_block;
 use super::linear::read_linear;
 use super::{
-    EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY, manifest, summary_of,
+    EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY, manifest,
+    summary_of, u32_at, u64_at,
 };
 use control_core::session::{Event, Sample, Session};
 use std::collections::BTreeMap;
@@ -123,10 +124,6 @@ fn read_chunks(
     Some(Chunks { samples, events, first_seq, last_seq })
 }
 
-fn u64_at(b: &[u8], at: usize) -> Option<u64> {
-    b.get(at..at.checked_add(8)?).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes)
-}
-
 /// The records of the chunk `c` of `bytes`, decompressed into `buf`.
 fn chunk_records<'b>(
     bytes: &[u8],
@@ -144,7 +141,7 @@ fn chunk_records<'b>(
     if size > super::linear::MAX_CHUNK_BYTES {
         return None;
     }
-    let name_len = usize::try_from(u32::from_le_bytes(record.get(37..41)?.try_into().ok()?)).ok()?;
+    let name_len = usize::try_from(u32_at(record, 37)?).ok()?;
     let name = record.get(41..41 + name_len)?;
     let at = 41 + name_len;
     let len = usize::try_from(u64_at(record, at)?).ok()?;
@@ -188,8 +185,8 @@ pub(super) fn checksums(bytes: &[u8]) -> Checksums {
     const FOOTER: usize = 1 + 8 + 20;
     const DATA_END: usize = 1 + 8 + 4;
     let unknown = Checksums { data: None, summary: None };
-    let u64_at = |at: usize| bytes.get(at..at + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
-    let u32_at = |at: usize| bytes.get(at..at + 4).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes);
+    let u64_at = |at: usize| u64_at(bytes, at);
+    let u32_at = |at: usize| u32_at(bytes, at);
     if !bytes.ends_with(mcap::MAGIC) || bytes.len() < mcap::MAGIC.len() + FOOTER {
         return unknown;
     }
