@@ -6,7 +6,7 @@ use crate::disk::files;
 use crate::text::printable;
 use anyhow::Result;
 use clap::Args;
-use control_core::session::metrics::{SegmentMetrics, segment_metrics};
+use control_core::session::metrics::{SegmentMetrics, segment_metrics_within};
 use control_core::session::{EventKind, Session};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -61,6 +61,9 @@ pub(super) struct SegmentJson {
     mean_abs_force_movement_n: f64,
     mean_abs_force_cross_n: f64,
     samples: usize,
+    /// A force-training segment only (seed 001's figures; README "Force training").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    force_training: Option<control_core::session::metrics::ForceTrainingMetrics>,
 }
 
 impl SegmentJson {
@@ -75,6 +78,7 @@ impl SegmentJson {
             mean_abs_force_movement_n: m.mean_abs_force_movement_n,
             mean_abs_force_cross_n: m.mean_abs_force_cross_n,
             samples: m.samples,
+            force_training: m.force_training,
         }
     }
 }
@@ -90,7 +94,12 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
     let recovered = files::load_recovered(&a.file)?;
     let session = recovered.session;
     let h = &session.header;
-    let segments = segment_metrics(&session.samples, h.protocol.trajectory.movement_dir(), h.dt_secs);
+    let segments = segment_metrics_within(
+        &session.samples,
+        h.protocol.trajectory.movement_dir(),
+        h.dt_secs,
+        h.protocol.force_training.converged_error_m,
+    );
     // The trips as the session recorded them (their cause and sentence are text in the file).
     let trips: Vec<TripJson> = session
         .events
@@ -154,6 +163,20 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
             m.mean_abs_force_movement_n,
             m.mean_abs_force_cross_n
         );
+        if let Some(f) = m.force_training {
+            let mm = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.1}", v * 1e3));
+            let n = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+            println!(
+                "    force training: on the path (< {:.0} mm) after {} s | α min {:.3}, mean after {} | position RMSE {} mm | F_r−F_d′ RMSE {} N | F_h−F_d RMSE {} N",
+                f.converged_error_m * 1e3,
+                f.position_converged_secs.map_or_else(|| "never".to_owned(), |t| format!("{t:.2}")),
+                f.alpha_min,
+                n(f.alpha_mean_after_convergence),
+                mm(f.position_rmse_m),
+                n(f.force_rmse_n),
+                n(f.patient_force_rmse_n),
+            );
+        }
     }
     println!();
     if trips.is_empty() {

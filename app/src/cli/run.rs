@@ -126,6 +126,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         &setup.protocol.trajectory,
         setup.protocol.mech_stiffness_n_per_m,
     )
+    .and_then(|()| control_core::session::runner::check_force_training(&robot, &setup.protocol))
     .context("cannot start the session")?;
     let device = udp_peer.map_or(DeviceChoice::Simulator, DeviceChoice::Udp);
     let start = LiveStart { device: &device, out: &a.out, driver: Driver::Command, device_name: Some(&a.device) };

@@ -10,6 +10,7 @@ pub const fn stage_title(s: Stage) -> &'static str {
         Stage::ActiveAssistive => "Active-assistive",
         Stage::Active => "Active",
         Stage::Resistive => "Resistive",
+        Stage::ForceTraining => "Force training",
     }
 }
 
@@ -18,6 +19,7 @@ pub const fn stage_title(s: Stage) -> &'static str {
 pub const fn short_stage_title(s: Stage) -> &'static str {
     match s {
         Stage::ActiveAssistive => "Act.-assist.",
+        Stage::ForceTraining => "Force train.",
         other => stage_title(other),
     }
 }

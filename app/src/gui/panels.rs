@@ -51,7 +51,7 @@ impl TherapistApp {
     fn keys(&mut self, ctx: &egui::Context) {
         let typing = ctx.egui_wants_keyboard_input();
         let (escape, space, digits) = ctx.input(|i| {
-            let d = [Key::Num1, Key::Num2, Key::Num3, Key::Num4].map(|k| i.key_pressed(k));
+            let d = [Key::Num1, Key::Num2, Key::Num3, Key::Num4, Key::Num5].map(|k| i.key_pressed(k));
             (i.key_pressed(Key::Escape), i.key_pressed(Key::Space), d)
         });
         if escape || (space && !typing) {
@@ -233,6 +233,8 @@ impl TherapistApp {
                 commanded_n_per_m: if t.trip.is_some() { Mat2::zeros() } else { t.control_stiffness_n_per_m },
                 mech_n_per_m: if t.trip.is_some() { 0.0 } else { t.mech_stiffness_n_per_m },
                 force_n: t.sample.force_n,
+                force_training: (t.sample.stage == control_core::Stage::ForceTraining)
+                    .then_some((t.sample.desired_force_n, self.protocol.force_training.path)),
                 live: true,
             },
             None => WorkspaceScene::default(),

@@ -112,6 +112,12 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
             ui.label(RichText::new("Path, duration and patient apply to the next session.").size(13.0));
         }
     });
+    egui::CollapsingHeader::new(RichText::new("Force training").heading()).default_open(false).show(ui, |ui| {
+        ui.add_enabled_ui(!running, |ui| force_training_ui(app, ui));
+        if running {
+            ui.label(RichText::new("Force training's settings apply to the next session.").size(13.0));
+        }
+    });
     egui::CollapsingHeader::new(RichText::new("Patient window").heading()).default_open(false).show(ui, |ui| {
         patient_window_ui(app, ui);
     });
@@ -129,6 +135,41 @@ fn set_mech_stiffness(app: &mut TherapistApp, k: f64) {
             app.send(RuntimeCommand::SetMechStiffness(k));
         }
         Err(e) => app.notice = Some(Notice::Error(format!("Mechanical stiffness {k:.0} N/m refused: {e}"))),
+    }
+}
+
+/// Force training's path, desired force and hybrid law (seed 001), for the next session. A
+/// desired force above the cap (2/3 of the supervisor's force limit) is refused with the
+/// reason, not clamped.
+fn force_training_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    let mut ft = app.protocol.force_training;
+    egui::Grid::new("force-training").num_columns(2).show(ui, |ui| {
+        let c = &mut ft.path;
+        param_row(ui, "Circle centre x", &mut c.centre_m.x, 200.0..=500.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Circle centre y", &mut c.centre_m.y, 0.0..=350.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Circle radius", &mut c.radius_m, 10.0..=200.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Circle ω", &mut c.omega_rad_per_s, -2.0..=2.0, 0.05, "rad/s", 1.0);
+        if let control_core::config::ForceProfile::Rotating { amplitude_n } = &mut ft.desired_force {
+            param_row(ui, "Desired force", amplitude_n, 0.0..=100.0, 1.0, "N", 1.0);
+        }
+        let h = &mut ft.hybrid;
+        param_row(ui, "Allowed error E_max x", &mut h.e_max_m.x, 5.0..=300.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Allowed error E_max y", &mut h.e_max_m.y, 5.0..=300.0, 5.0, "mm", 1000.0);
+        param_row(ui, "α min", &mut h.alpha_min, 0.01..=0.5, 0.01, "", 1.0);
+        param_row(ui, "α max", &mut h.alpha_max, 0.5..=0.99, 0.01, "", 1.0);
+        param_row(ui, "Virtual mass M", &mut h.mass_kg, 1.0..=5000.0, 10.0, "kg", 1.0);
+        param_row(ui, "Damping D1 (position)", &mut h.d1_ns_per_m, 0.0..=10000.0, 10.0, "N·s/m", 1.0);
+        param_row(ui, "Damping D2 (force)", &mut h.d2_ns_per_m, 0.0..=10000.0, 10.0, "N·s/m", 1.0);
+        param_row(ui, "Stiffness K", &mut h.k_n_per_m, 0.0..=50000.0, 100.0, "N/m", 1.0);
+    });
+    if ft == app.protocol.force_training {
+        return;
+    }
+    let checked =
+        ft.validate().map_err(|e| e.to_string()).and_then(|()| ft.check_force_cap(app.cfg.robot.safety.force_limit_n));
+    match checked {
+        Ok(()) => app.protocol.force_training = ft,
+        Err(e) => app.notice = Some(Notice::Error(format!("Force training setting refused: {e}"))),
     }
 }
 

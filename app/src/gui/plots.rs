@@ -12,8 +12,27 @@ use egui_plot::{Line, Plot};
 /// carrier: movement and flexor lines are solid, cross and extensor lines dashed.
 type PlotSpec = (&'static str, &'static str, Vec<(Series, &'static str, Color32, bool)>);
 
-/// The three plots.
-fn plot_specs() -> [PlotSpec; 3] {
+/// The three plots: force training's (each axis's force against `F_d′` and `F_d`, α as in
+/// seed 001's Fig. 4d) or the other stages' (force, error, pressure).
+fn plot_specs(force_training: bool) -> [PlotSpec; 3] {
+    if force_training {
+        let axis = |i: usize| {
+            vec![
+                (Series::Force(i), "F_h", theme::FORCE, false),
+                (Series::ForceReference(i), "F_d′", theme::COMMANDED, true),
+                (Series::DesiredForce(i), "F_d", theme::DESIRED_FORCE, true),
+            ]
+        };
+        return [
+            ("force_x", "force x (N)", axis(0)),
+            ("force_y", "force y (N)", axis(1)),
+            (
+                "alpha",
+                "α (1 position, 0 force)",
+                vec![(Series::Alpha(0), "x", theme::TARGET, false), (Series::Alpha(1), "y", theme::CURSOR, true)],
+            ),
+        ];
+    }
     [
         (
             "force",
@@ -64,8 +83,9 @@ impl TherapistApp {
             columns: (width as usize).max(50),
             height: ui.available_height() - 8.0,
         };
+        let force_training = self.last.is_some_and(|t| t.sample.stage == control_core::Stage::ForceTraining);
         ui.horizontal(|ui| {
-            for spec in plot_specs() {
+            for spec in plot_specs(force_training) {
                 self.plot_ui(ui, &area, spec);
             }
         });

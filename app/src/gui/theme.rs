@@ -21,6 +21,8 @@ pub const COMMANDED: Color32 = Color32::from_rgb(120, 40, 160);
 pub const MECHANICAL: Color32 = Color32::from_rgb(0, 130, 110);
 /// Measured force arrow.
 pub const FORCE: Color32 = Color32::from_rgb(200, 30, 40);
+/// Force training's desired force: a dark green arrow beside the red measured one.
+pub const DESIRED_FORCE: Color32 = Color32::from_rgb(20, 120, 50);
 /// The emergency stop.
 pub const STOP_RED: Color32 = Color32::from_rgb(196, 18, 28);
 /// Safe / OK state.

@@ -18,6 +18,14 @@ pub enum Series {
     ErrorCross,
     /// One muscle's pressure, kPa (`[1+, 1−, 2+, 2−, 3+, 3−]`).
     Pressure(usize),
+    /// Force training: a component (0 x, 1 y) of the handle force `F_h`, N.
+    Force(usize),
+    /// Force training: a component of the modified force reference `F_d′`, N.
+    ForceReference(usize),
+    /// Force training: a component of the desired force `F_d`, N.
+    DesiredForce(usize),
+    /// Force training: α on an axis (0 x, 1 y).
+    Alpha(usize),
 }
 
 impl Series {
@@ -29,11 +37,20 @@ impl Series {
             Self::ErrorMovement => 2,
             Self::ErrorCross => 3,
             Self::Pressure(i) => 4 + if i < 6 { i } else { 5 },
+            Self::Force(i) => 10 + axis(i),
+            Self::ForceReference(i) => 12 + axis(i),
+            Self::DesiredForce(i) => 14 + axis(i),
+            Self::Alpha(i) => 16 + axis(i),
         }
     }
 }
 
-const COLUMNS: usize = 10;
+/// An axis index, 0 (x) or 1 (y).
+const fn axis(i: usize) -> usize {
+    if i == 0 { 0 } else { 1 }
+}
+
+const COLUMNS: usize = 18;
 /// Samples per block of the min/max cache.
 const BLOCK: usize = 16;
 
@@ -132,6 +149,14 @@ impl Traces {
             p[3],
             p[4],
             p[5],
+            s.force_n.x,
+            s.force_n.y,
+            s.force_reference_n.x,
+            s.force_reference_n.y,
+            s.desired_force_n.x,
+            s.desired_force_n.y,
+            s.alpha.x,
+            s.alpha.y,
         ];
         for (c, v) in row.into_iter().enumerate() {
             self.values[c][at] = v;

@@ -20,6 +20,10 @@ pub const ELLIPSE_M_PER_N_PER_M: f64 = 0.0002;
 /// Force arrow scale: metres of arrow per newton.
 pub const ARROW_M_PER_N: f64 = 0.02;
 
+/// Force arrow scale in force training, whose forces are tens of newtons: metres per newton
+/// (30 N = 120 mm).
+pub const FORCE_TRAINING_ARROW_M_PER_N: f64 = 0.004;
+
 /// Longest force arrow drawn, m (7.5 N at the scale; a longer force is drawn this long and
 /// thicker, so a force spike does not cover the view).
 pub const ARROW_MAX_M: f64 = 0.15;
@@ -41,6 +45,9 @@ pub struct WorkspaceScene {
     pub mech_n_per_m: f64,
     /// Measured handle force, N.
     pub force_n: Vec2,
+    /// Force training: the desired force `F_d` (drawn as a second arrow at the hand) and the
+    /// circle the hand follows; `None` in the other stages.
+    pub force_training: Option<(Vec2, control_core::model::trajectory::CirclePath)>,
     /// Whether there is an arm to draw yet.
     pub live: bool,
 }
@@ -102,8 +109,11 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
     let view = View::fit(rect.shrink(8.0), lo, hi);
     grid(&painter, &view, lo, hi);
     boundary(&painter, &view, &robot.safety.workspace);
-    path_ui(&painter, &view, path);
-    legend(&painter, rect);
+    match &scene.force_training {
+        Some((_, circle)) => circle_ui(&painter, &view, circle),
+        None => path_ui(&painter, &view, path),
+    }
+    legend(&painter, rect, scene.force_training.is_some());
     if !scene.live {
         return;
     }
@@ -120,12 +130,32 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
     ellipse(&painter, &view, scene.tip_m, mech, Stroke::new(2.0, theme::MECHANICAL), true);
     painter.circle_filled(tip, 8.0, theme::CURSOR);
     painter.circle_stroke(tip, 8.0, Stroke::new(2.0, Color32::WHITE));
-    let f = scene.force_n * ARROW_M_PER_N;
-    let len = f.norm();
-    if len > 1e-4 && len.is_finite() {
-        let (f, width) = if len > ARROW_MAX_M { (f * (ARROW_MAX_M / len), 5.0) } else { (f, 3.0) };
-        painter.arrow(tip, vec2(view.len(f.x), -view.len(f.y)), Stroke::new(width, theme::FORCE));
+    let scale = if scene.force_training.is_some() { FORCE_TRAINING_ARROW_M_PER_N } else { ARROW_M_PER_N };
+    if let Some((desired, _)) = scene.force_training {
+        force_arrow(&painter, &view, tip, desired * scale, theme::DESIRED_FORCE);
     }
+    force_arrow(&painter, &view, tip, scene.force_n * scale, theme::FORCE);
+}
+
+/// An arrow of `f_m` (already scaled to metres) from `from`, at most [`ARROW_MAX_M`] long (and
+/// thicker when cut short).
+fn force_arrow(painter: &egui::Painter, view: &View, from: Pos2, f_m: Vec2, color: Color32) {
+    let len = f_m.norm();
+    if len > 1e-4 && len.is_finite() {
+        let (f, width) = if len > ARROW_MAX_M { (f_m * (ARROW_MAX_M / len), 5.0) } else { (f_m, 3.0) };
+        painter.arrow(from, vec2(view.len(f.x), -view.len(f.y)), Stroke::new(width, color));
+    }
+}
+
+/// Force training's desired path: the circle, dashed.
+fn circle_ui(painter: &egui::Painter, view: &View, c: &control_core::model::trajectory::CirclePath) {
+    let points: Vec<Pos2> = (0..=96)
+        .map(|i| {
+            let a = std::f64::consts::TAU * f64::from(i) / 96.0;
+            view.to_screen(c.centre_m + Vec2::new(a.cos(), a.sin()) * c.radius_m)
+        })
+        .collect();
+    painter.extend(Shape::dashed_line(&points, Stroke::new(1.5, theme::TARGET), 6.0, 4.0));
 }
 
 fn grid(painter: &egui::Painter, view: &View, lo: Vec2, hi: Vec2) {
@@ -223,9 +253,10 @@ pub fn ellipse_points(centre: Vec2, k: Mat2, n: usize) -> Vec<Vec2> {
     StiffnessEllipse::of(k).outline(ELLIPSE_M_PER_N_PER_M, n).into_iter().map(|p| centre + p).collect()
 }
 
-fn legend(painter: &egui::Painter, rect: Rect) {
+fn legend(painter: &egui::Painter, rect: Rect, force_training: bool) {
     let font = egui::FontId::proportional(13.0);
-    let box_rect = Rect::from_min_size(pos2(rect.right() - 330.0, rect.bottom() - 98.0), vec2(322.0, 90.0));
+    let height = if force_training { 106.0 } else { 90.0 };
+    let box_rect = Rect::from_min_size(pos2(rect.right() - 330.0, rect.bottom() - height - 8.0), vec2(322.0, height));
     painter.rect_filled(box_rect, 4.0, Color32::from_white_alpha(235));
     painter.rect_stroke(box_rect, 4.0, Stroke::new(1.0, theme::GRID_MAJOR), egui::StrokeKind::Inside);
     let mut y = box_rect.top() + 12.0;
@@ -248,13 +279,17 @@ fn legend(painter: &egui::Painter, rect: Rect) {
         y += 16.0;
     }
     painter.arrow(pos2(x, y), vec2(24.0, 0.0), Stroke::new(2.5, theme::FORCE));
-    painter.text(
-        pos2(x + 30.0, y),
-        egui::Align2::LEFT_CENTER,
-        "handle force, 1 N = 20 mm (longest 7.5 N)",
-        font,
-        theme::INK,
-    );
+    let force_text = if force_training {
+        "handle force, 10 N = 40 mm (longest 37.5 N)"
+    } else {
+        "handle force, 1 N = 20 mm (longest 7.5 N)"
+    };
+    painter.text(pos2(x + 30.0, y), egui::Align2::LEFT_CENTER, force_text, font.clone(), theme::INK);
+    if force_training {
+        y += 16.0;
+        painter.arrow(pos2(x, y), vec2(24.0, 0.0), Stroke::new(2.5, theme::DESIRED_FORCE));
+        painter.text(pos2(x + 30.0, y), egui::Align2::LEFT_CENTER, "desired force F_d (same scale)", font, theme::INK);
+    }
 }
 
 #[cfg(test)]

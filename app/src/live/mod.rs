@@ -382,6 +382,7 @@ pub fn connect_device(robot: &control_core::config::RobotConfig, peer: SocketAdd
 fn udp_core(setup: &SessionSetup, peer: SocketAddr) -> Result<TickCore<UdpDevice>> {
     let robot = &setup.robot;
     control_core::session::runner::check_path(robot, &setup.protocol.trajectory, setup.protocol.mech_stiffness_n_per_m)
+        .and_then(|()| control_core::session::runner::check_force_training(robot, &setup.protocol))
         .context("cannot start the session")?;
     let mut dev = connect_device(robot, peer)?;
     dev.configure(robot).and_then(|()| dev.activate()).context("device lifecycle")?;

@@ -45,6 +45,15 @@ pub struct PatientConfig {
     /// How the patient spreads their effort over the movement and cross directions in each
     /// stage, as they were instructed by the therapist (see `sim::patient`).
     pub focus: PatientFocus,
+    /// Force training: the share of the desired force shown on the screen that the patient
+    /// puts into their push, on top of following the path (0: they ignore it). A patient
+    /// written before the stage existed gets 1.
+    #[serde(default = "one")]
+    pub force_following: f64,
+}
+
+const fn one() -> f64 {
+    1.0
 }
 
 /// Effort of a voluntary patient along and across the path, as a multiple of their arm
@@ -70,6 +79,19 @@ pub struct PatientFocus {
     pub active: EffortSplit,
     /// Resistive: the robot holds the path, the patient works against the load along it.
     pub resistive: EffortSplit,
+    /// Force training: the path is a circle, so along and across it turn with the target; the
+    /// split is meant to be the same both ways. A patient written before the stage existed
+    /// gets 1 each way.
+    #[serde(default = "EffortSplit::full")]
+    pub force_training: EffortSplit,
+}
+
+impl EffortSplit {
+    /// Full effort both ways.
+    #[must_use]
+    pub const fn full() -> Self {
+        Self { movement: 1.0, cross: 1.0 }
+    }
 }
 
 impl PatientFocus {
@@ -81,6 +103,7 @@ impl PatientFocus {
             crate::control::stage::Stage::ActiveAssistive => self.active_assistive,
             crate::control::stage::Stage::Active => self.active,
             crate::control::stage::Stage::Resistive => self.resistive,
+            crate::control::stage::Stage::ForceTraining => self.force_training,
         }
     }
 }
@@ -136,6 +159,7 @@ impl PatientConfig {
             ("tremor_frequency_hz", self.tremor_frequency_hz),
             ("spastic_damping_ns_per_m", self.spastic_damping_ns_per_m),
             ("spastic_threshold_m_per_s", self.spastic_threshold_m_per_s),
+            ("force_following", self.force_following),
         ] {
             within(W, f, v)?;
         }

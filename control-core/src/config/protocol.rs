@@ -2,8 +2,10 @@
 
 use super::{ConfigError, SEED000_PROTOCOL_RON, parse, within};
 use crate::control::command::CommandParams;
+use crate::control::hybrid::HybridParams;
 use crate::control::stage::StageStiffnessTable;
-use crate::model::trajectory::Trajectory;
+use crate::model::math::Vec2;
+use crate::model::trajectory::{CirclePath, Trajectory};
 use serde::{Deserialize, Serialize};
 
 /// Load along the path in the resistive stage.
@@ -34,6 +36,164 @@ pub struct Protocol {
     pub stage_ramp_secs: f64,
     /// Load of the resistive stage.
     pub resistive: ResistiveLoad,
+    /// The force-training stage: its path, desired force and hybrid law (seed 001). A protocol
+    /// written before the stage existed gets seed 001's.
+    #[serde(default)]
+    pub force_training: ForceTraining,
+}
+
+/// The desired force of the force-training stage, `F_d(t)`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ForceProfile {
+    /// Seed 001's: `F_d = A (sin ωt, cos ωt)`, ω the path's — a force of constant size turning
+    /// against the path's sense.
+    Rotating {
+        /// Its size A, N.
+        amplitude_n: f64,
+    },
+    /// A constant force, N.
+    Constant {
+        /// x component, N.
+        x_n: f64,
+        /// y component, N.
+        y_n: f64,
+    },
+}
+
+impl ForceProfile {
+    /// `F_d` at path time `t_secs` on a path turning at `omega_rad_per_s`, N.
+    #[must_use]
+    pub fn at(&self, t_secs: f64, omega_rad_per_s: f64) -> Vec2 {
+        match *self {
+            Self::Rotating { amplitude_n } => {
+                let (s, c) = (omega_rad_per_s * t_secs).sin_cos();
+                Vec2::new(amplitude_n * s, amplitude_n * c)
+            }
+            Self::Constant { x_n, y_n } => Vec2::new(x_n, y_n),
+        }
+    }
+
+    /// How fast `F_d` changes at path time `t_secs`, N/s.
+    #[must_use]
+    pub fn rate_at(&self, t_secs: f64, omega_rad_per_s: f64) -> Vec2 {
+        match *self {
+            Self::Rotating { amplitude_n } => {
+                let (s, c) = (omega_rad_per_s * t_secs).sin_cos();
+                Vec2::new(amplitude_n * omega_rad_per_s * c, -amplitude_n * omega_rad_per_s * s)
+            }
+            Self::Constant { .. } => Vec2::zeros(),
+        }
+    }
+
+    /// The largest size the profile reaches, N.
+    #[must_use]
+    pub fn peak_n(&self) -> f64 {
+        match *self {
+            Self::Rotating { amplitude_n } => amplitude_n.abs(),
+            Self::Constant { x_n, y_n } => x_n.hypot(y_n),
+        }
+    }
+}
+
+/// The force-training stage's settings (seed 001, SPEC §3.7).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceTraining {
+    /// The desired path `r_d(t)`.
+    pub path: CirclePath,
+    /// The desired force `F_d(t)`.
+    pub desired_force: ForceProfile,
+    /// M, D1, D2, K, `E_max` per axis, α's limits and the force threshold of `F_d′`.
+    pub hybrid: HybridParams,
+    /// Position error under which the hand counts as on the path, for the segment's
+    /// convergence time (`tonus report`), m.
+    pub converged_error_m: f64,
+}
+
+/// The largest desired force a protocol may ask for, as a share of the supervisor's force
+/// limit: the patient's force follows `F_d` plus their own noise and the transients of a
+/// start, and must not reach the limit in normal use.
+pub const DESIRED_FORCE_SHARE_OF_LIMIT: f64 = 2.0 / 3.0;
+
+impl ForceTraining {
+    /// Seed 001's simulation in the simulator's workspace: a circle of 150 mm at ω = π/3 rad/s
+    /// round the middle of the safety workspace (x 0.15–0.55 m, y −0.05–0.40 m), 30 N turning,
+    /// the seed's M, D1, D2, K ([`HybridParams::seed001`]), on the path within 30 mm (the
+    /// simulated patient's hand wanders 10–25 mm about the circle, see the README).
+    #[must_use]
+    pub const fn seed001() -> Self {
+        Self {
+            path: CirclePath {
+                centre_m: Vec2::new(0.35, 0.175),
+                radius_m: 0.15,
+                omega_rad_per_s: std::f64::consts::FRAC_PI_3,
+            },
+            desired_force: ForceProfile::Rotating { amplitude_n: 30.0 },
+            hybrid: HybridParams::seed001(),
+            converged_error_m: 0.03,
+        }
+    }
+
+    /// Refuses a desired force above [`DESIRED_FORCE_SHARE_OF_LIMIT`] of `force_limit_n` —
+    /// refused, not clamped: the therapist asked for something the robot will not do.
+    ///
+    /// # Errors
+    /// The reason, with both numbers.
+    pub fn check_force_cap(&self, force_limit_n: f64) -> Result<(), String> {
+        let cap = DESIRED_FORCE_SHARE_OF_LIMIT * force_limit_n;
+        let peak = self.desired_force.peak_n();
+        if peak <= cap {
+            Ok(())
+        } else {
+            Err(format!(
+                "the desired force reaches {peak:.1} N, above the force-training cap of {cap:.1} N (2/3 of the safety force limit of {force_limit_n} N)"
+            ))
+        }
+    }
+
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] for the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        const W: &str = "protocol";
+        let p = &self.path;
+        within(W, "force_training.path.centre_m", p.centre_m.x)?;
+        within(W, "force_training.path.centre_m", p.centre_m.y)?;
+        within(W, "force_training.path.radius_m", p.radius_m)?;
+        within(W, "force_training.path.omega_rad_per_s", p.omega_rad_per_s)?;
+        match self.desired_force {
+            ForceProfile::Rotating { amplitude_n } => {
+                within(W, "force_training.desired_force.amplitude_n", amplitude_n)?;
+            }
+            ForceProfile::Constant { x_n, y_n } => {
+                within(W, "force_training.desired_force.x_n", x_n)?;
+                within(W, "force_training.desired_force.y_n", y_n)?;
+            }
+        }
+        let h = &self.hybrid;
+        within(W, "force_training.hybrid.mass_kg", h.mass_kg)?;
+        within(W, "force_training.hybrid.d1_ns_per_m", h.d1_ns_per_m)?;
+        within(W, "force_training.hybrid.d2_ns_per_m", h.d2_ns_per_m)?;
+        within(W, "force_training.hybrid.k_n_per_m", h.k_n_per_m)?;
+        within(W, "force_training.hybrid.e_max_m", h.e_max_m.x)?;
+        within(W, "force_training.hybrid.e_max_m", h.e_max_m.y)?;
+        within(W, "force_training.hybrid.alpha_min", h.alpha_min)?;
+        within(W, "force_training.hybrid.alpha_max", h.alpha_max)?;
+        super::check(W, "force_training.hybrid.alpha_min", h.alpha_min < h.alpha_max, || {
+            format!("must be below alpha_max ({}), got {}", h.alpha_max, h.alpha_min)
+        })?;
+        within(W, "force_training.hybrid.force_threshold_n", h.force_threshold_n)?;
+        within(W, "force_training.hybrid.speed_limit_m_per_s", h.speed_limit_m_per_s)?;
+        within(W, "force_training.converged_error_m", self.converged_error_m)?;
+        Ok(())
+    }
+}
+
+impl Default for ForceTraining {
+    fn default() -> Self {
+        Self::seed001()
+    }
 }
 
 impl Protocol {
@@ -84,6 +244,6 @@ impl Protocol {
         within(W, "stage_ramp_secs", self.stage_ramp_secs)?;
         within(W, "resistive.viscous_ns_per_m", self.resistive.viscous_ns_per_m)?;
         within(W, "resistive.elastic_n_per_m", self.resistive.elastic_n_per_m)?;
-        Ok(())
+        self.force_training.validate()
     }
 }

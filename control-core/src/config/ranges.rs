@@ -160,6 +160,7 @@ pub const RANGES: &[Range] = &[
     r(Pat, "spastic_threshold_m_per_s", 0.0, 10.0, "m/s"),
     r(Pat, "focus.movement", 0.0, 10.0, ""),
     r(Pat, "focus.cross", 0.0, 10.0, ""),
+    r(Pat, "force_following", 0.0, 2.0, ""),
     // A protocol.
     r(Pro, "trajectory.centre_m", -2.0, 2.0, "m"),
     r(Pro, "trajectory.amplitude_m", 0.0, 0.5, "m"),
@@ -175,6 +176,22 @@ pub const RANGES: &[Range] = &[
     r(Pro, "stage_ramp_secs", 0.0, 60.0, "s"),
     r(Pro, "resistive.viscous_ns_per_m", 0.0, 1_000.0, "N·s/m"),
     r(Pro, "resistive.elastic_n_per_m", 0.0, 5_000.0, "N/m"),
+    r(Pro, "force_training.path.centre_m", -2.0, 2.0, "m"),
+    above(Pro, "force_training.path.radius_m", 0.0, 0.5, "m"),
+    r(Pro, "force_training.path.omega_rad_per_s", -10.0, 10.0, "rad/s"),
+    r(Pro, "force_training.desired_force.amplitude_n", 0.0, 200.0, "N"),
+    r(Pro, "force_training.desired_force.x_n", -200.0, 200.0, "N"),
+    r(Pro, "force_training.desired_force.y_n", -200.0, 200.0, "N"),
+    above(Pro, "force_training.hybrid.mass_kg", 0.0, 1_000.0, "kg"),
+    r(Pro, "force_training.hybrid.d1_ns_per_m", 0.0, 10_000.0, "N·s/m"),
+    r(Pro, "force_training.hybrid.d2_ns_per_m", 0.0, 10_000.0, "N·s/m"),
+    r(Pro, "force_training.hybrid.k_n_per_m", 0.0, 100_000.0, "N/m"),
+    above(Pro, "force_training.hybrid.e_max_m", 0.0, 0.5, "m"),
+    above(Pro, "force_training.hybrid.alpha_min", 0.0, 0.99, ""),
+    above(Pro, "force_training.hybrid.alpha_max", 0.0, 0.99, ""),
+    r(Pro, "force_training.hybrid.force_threshold_n", 0.0, 50.0, "N"),
+    above(Pro, "force_training.hybrid.speed_limit_m_per_s", 0.0, 2.0, "m/s"),
+    above(Pro, "force_training.converged_error_m", 0.0, 0.5, "m"),
 ];
 
 /// The range of `field` given in `source`.

@@ -5,14 +5,18 @@
 //!   `∫ v_cmd dt` along the movement direction (eq. 11);
 //! - active: `x_cmd = ∫ v_cmd dt` in both directions (eq. 13);
 //! - resistive: the cross component follows the target, the movement component follows the tip
-//!   (so the only load along the path is the therapist-set resistance, see `controller`).
+//!   (so the only load along the path is the therapist-set resistance, see `controller`);
+//! - force training: `x_cmd = r`, the commanded position of seed 001's hybrid law integrated
+//!   as an admittance (`control::hybrid`), with α from the hand's error to the desired path and
+//!   `F_h′` the handle force of the previous tick.
 //!
 //! `v_cmd` comes from the patient's force at the handle. The seed's law (eq. 12) is
 //! `v_cmd = v_max F/|F|`, which jumps to `v_max` for any force however small; Tonus adds a dead
 //! band (below it `v_cmd = 0`) and offers a proportional variant `v = F/B_virtual`, capped at
 //! `v_max`.
 
-use crate::control::stage::Stage;
+use crate::control::hybrid::{self, HybridAdmittance, HybridInput, HybridParams, HybridTerms};
+use crate::control::stage::{Stage, StageRamp};
 use crate::model::math::{Vec2, Vec2Ext};
 use crate::model::trajectory::TargetState;
 use serde::{Deserialize, Serialize};
@@ -86,6 +90,19 @@ pub struct CommandInputs {
     pub tip_velocity_m_per_s: Vec2,
     /// Unit vector of the movement direction.
     pub movement_dir: Vec2,
+    /// Force training: the desired path's point `r_d`, `ṙ_d` (the circle).
+    pub desired: TargetState,
+    /// Force training: the desired force `F_d`, N.
+    pub desired_force_n: Vec2,
+    /// Force training: the hybrid law's parameters.
+    pub hybrid: HybridParams,
+    /// Force training: over this time from the stage's start the desired force grows in (the
+    /// stage ramp), s.
+    pub force_ramp_secs: f64,
+    /// Force training: the stiffness with which the arm follows the command (control plus
+    /// mechanical), N/m: the command is set off by the patient's force over it so that the
+    /// hand, not the command, follows the law (see `hybrid_step`).
+    pub follow_stiffness_n_per_m: f64,
 }
 
 /// The state of command value creation for one stage: the integrator of eq. 11/13.
@@ -93,13 +110,46 @@ pub struct CommandInputs {
 pub struct CommandGenerator {
     stage: Stage,
     integrated_m: Vec2,
+    /// Force training: the hybrid law's commanded position and velocity.
+    admittance: HybridAdmittance,
+    /// Force training: the handle force of the previous tick, `F_h′`, N.
+    last_force_n: Vec2,
+    /// Force training: what the law computed in the last tick.
+    terms: HybridTerms,
+    /// Force training: time since the law started, s (the desired force grows in over the
+    /// stage ramp: at once it would be a 30 N step for the patient).
+    engaged_secs: f64,
 }
 
 impl CommandGenerator {
     /// Starts command creation for `stage` from the command `start_m` (bumpless start).
     #[must_use]
-    pub const fn new(stage: Stage, start_m: Vec2) -> Self {
-        Self { stage, integrated_m: start_m }
+    pub fn new(stage: Stage, start_m: Vec2) -> Self {
+        Self {
+            stage,
+            integrated_m: start_m,
+            admittance: HybridAdmittance::at(start_m),
+            last_force_n: Vec2::zeros(),
+            terms: HybridTerms::default(),
+            engaged_secs: 0.0,
+        }
+    }
+
+    /// The command now belongs to this generator alone (a stage change finished at
+    /// `position_m`, which is this generator's own command): the integrators carry on from
+    /// there, and the hybrid law keeps its velocity (a restart would step the command's).
+    pub fn settle_at(&mut self, position_m: Vec2) {
+        // The hybrid law's command is its admittance's position set off by the patient's force:
+        // at the ramp's end it already is `position_m`, and its state carries on untouched.
+        if self.stage != Stage::ForceTraining {
+            self.integrated_m = position_m;
+        }
+    }
+
+    /// Force training: what the hybrid law computed in the last tick (zeros in other stages).
+    #[must_use]
+    pub const fn hybrid_terms(&self) -> HybridTerms {
+        self.terms
     }
 
     /// The stage this generator creates commands for.
@@ -110,7 +160,7 @@ impl CommandGenerator {
 
     /// One step: creates the command from the target, the patient force and the tip state.
     pub fn update(&mut self, params: &CommandParams, inputs: &CommandInputs, dt_secs: f64) -> Command {
-        let CommandInputs { target, force_n, tip_m, tip_velocity_m_per_s, movement_dir: u } = *inputs;
+        let CommandInputs { target, force_n, tip_m, tip_velocity_m_per_s, movement_dir: u, .. } = *inputs;
         let n = u.perp_ccw();
         match self.stage {
             Stage::Passive => {
@@ -142,7 +192,43 @@ impl CommandGenerator {
                     velocity_m_per_s: u * tip_velocity_m_per_s.dot(&u) + n * target.velocity_m_per_s.dot(&n),
                 }
             }
+            Stage::ForceTraining => self.hybrid_step(inputs, dt_secs),
         }
+    }
+
+    /// One tick of seed 001's law: α from the hand's error to the desired path, `F_d′` from
+    /// `F_d` and the last tick's handle force, eq. 7 integrated into the command.
+    fn hybrid_step(&mut self, inputs: &CommandInputs, dt_secs: f64) -> Command {
+        let p = &inputs.hybrid;
+        let desired = inputs.desired;
+        let alpha = hybrid::alpha(inputs.tip_m - desired.position_m, p);
+        let prev = self.last_force_n;
+        let desired_force_n = inputs.desired_force_n * StageRamp::weight_at(self.engaged_secs, inputs.force_ramp_secs);
+        self.engaged_secs += dt_secs;
+        let reference = hybrid::modified_force_reference(desired_force_n, prev, p.force_threshold_n);
+        let step = HybridInput {
+            alpha,
+            desired_m: desired.position_m,
+            desired_m_per_s: desired.velocity_m_per_s,
+            patient_prev_n: prev,
+            reference_n: reference,
+        };
+        self.admittance.step(p, &step, dt_secs);
+        // A non-finite force (a sensor fault the supervisor trips on) must not poison F_h′.
+        self.last_force_n =
+            if inputs.force_n.x.is_finite() && inputs.force_n.y.is_finite() { inputs.force_n } else { Vec2::zeros() };
+        self.terms = HybridTerms { alpha, force_reference_n: reference, desired_force_n };
+        // The law's r is the robot's end point (seed 001 has a stiff industrial arm). This arm
+        // follows its command with a finite stiffness K_f: under the patient's force F_h the
+        // hand sits F_h/K_f beyond the command (15 mm at 30 N and 2000 N/m). Setting the
+        // command off by −F_h/K_f puts the hand where the law says.
+        let offset = if inputs.follow_stiffness_n_per_m > 0.0 {
+            self.last_force_n * (-1.0 / inputs.follow_stiffness_n_per_m)
+        } else {
+            Vec2::zeros()
+        };
+        self.integrated_m = self.admittance.position_m + offset;
+        Command { position_m: self.integrated_m, velocity_m_per_s: self.admittance.velocity_m_per_s }
     }
 }
 

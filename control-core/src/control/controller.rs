@@ -5,9 +5,10 @@
 //! pressures together with every intermediate term (target, command, stiffness, feedback
 //! force), so the GUI can plot them and tests can check them. It allocates nothing.
 
-use crate::config::{FeedbackConfig, Protocol, ResistiveLoad, RobotConfig};
+use crate::config::{FeedbackConfig, ForceTraining, Protocol, ResistiveLoad, RobotConfig};
 use crate::control::command::{Command, CommandGenerator, CommandInputs, CommandParams};
 use crate::control::filter::LowPass;
+use crate::control::hybrid::HybridTerms;
 use crate::control::pressure::{PressureCommand, PressureController};
 use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
 use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
@@ -52,6 +53,9 @@ pub struct ControlOutput {
     pub pressure: PressureCommand,
     /// False when the command lay outside the reachable workspace (no feed-forward then).
     pub command_reachable: bool,
+    /// Force training: α per axis, `F_d′` and `F_d` of the hybrid law (zeros in the other
+    /// stages; during a change into or out of force training, the law still running).
+    pub hybrid: HybridTerms,
 }
 
 /// Cut-off of the smoothing of the command velocity before the damping, Hz.
@@ -108,6 +112,9 @@ pub struct Controller {
     mech_stiffness_n_per_m: f64,
     ramp_secs: f64,
     resistive: ResistiveLoad,
+    force_training: ForceTraining,
+    /// The supervisor's force limit: the desired force of force training stays under its cap.
+    force_limit_n: f64,
     current: CommandGenerator,
     transition: Option<Transition>,
     last_tip_m: Option<Vec2>,
@@ -151,6 +158,8 @@ impl Controller {
             mech_stiffness_n_per_m: protocol.mech_stiffness_n_per_m,
             ramp_secs: protocol.stage_ramp_secs,
             resistive: protocol.resistive,
+            force_training: protocol.force_training,
+            force_limit_n: robot.safety.force_limit_n,
             current: CommandGenerator::new(stage, start),
             transition: None,
             last_tip_m: None,
@@ -242,6 +251,25 @@ impl Controller {
         self.filtered_force_n.set_cutoff_hz(p.force_filter_hz);
     }
 
+    /// Sets the force-training stage's path, desired force and hybrid law. A desired force
+    /// above the cap (2/3 of the supervisor's force limit) or an invalid value is refused and
+    /// nothing changes.
+    ///
+    /// # Errors
+    /// Why it was refused.
+    pub fn set_force_training(&mut self, ft: ForceTraining) -> Result<(), String> {
+        ft.validate().map_err(|e| e.to_string())?;
+        ft.check_force_cap(self.force_limit_n)?;
+        self.force_training = ft;
+        Ok(())
+    }
+
+    /// The force-training settings in force.
+    #[must_use]
+    pub const fn force_training(&self) -> &ForceTraining {
+        &self.force_training
+    }
+
     /// Pauses (`true`) or resumes the exercise: while paused the target stops where it is and
     /// the command holds still (with the stage's stiffness); on resume both carry on from there.
     pub const fn set_paused(&mut self, paused: bool) {
@@ -300,7 +328,9 @@ impl Controller {
             None => (new_cmd, new_terms, 1.0),
             Some(mut tr) => {
                 let w = tr.ramp.advance(dt_secs);
-                let old_cmd = tr.from.update(params, cmd_in, dt_secs);
+                // Leaving force training, its desired force fades out with the ramp.
+                let from_in = CommandInputs { desired_force_n: cmd_in.desired_force_n * (1.0 - w), ..*cmd_in };
+                let old_cmd = tr.from.update(params, &from_in, dt_secs);
                 let last = self.last_command;
                 let offset = *tr.offset.get_or_insert(Command {
                     position_m: last.position_m - old_cmd.position_m,
@@ -319,7 +349,7 @@ impl Controller {
         if self.transition.is_some_and(|t| t.ramp.is_done()) {
             self.transition = None;
             // The finished stage now owns the command: carry on from the blended value.
-            self.current = CommandGenerator::new(self.current.stage(), command.position_m);
+            self.current.settle_at(command.position_m);
         }
         (command, terms, blend)
     }
@@ -352,11 +382,36 @@ impl Controller {
         if self.held {
             self.paused_secs += dt_secs;
         }
-        let target = self.trajectory.at_along(input.t_secs - self.paused_secs, u);
+        let path_t = input.t_secs - self.paused_secs;
+        let line_target = self.trajectory.at_along(path_t, u);
         let params = self.command_params;
+        let ft = self.force_training;
+        let hybrid_running = self.current.stage() == Stage::ForceTraining
+            || self.transition.is_some_and(|t| t.from.stage() == Stage::ForceTraining);
+        let (desired, desired_force_n) = if hybrid_running {
+            (ft.path.at(path_t), ft.desired_force.at(path_t, ft.path.omega_rad_per_s))
+        } else {
+            (TargetState::default(), Vec2::zeros())
+        };
+        // The target shown and recorded is the path of the stage held or being moved to.
+        let target = if self.current.stage() == Stage::ForceTraining { desired } else { line_target };
 
         let force = self.filtered_force_n.update(input.force_n, dt_secs);
-        let cmd_in = CommandInputs { target, force_n: force, tip_m: tip, tip_velocity_m_per_s: vel, movement_dir: u };
+        let cmd_in = CommandInputs {
+            target: line_target,
+            force_n: force,
+            tip_m: tip,
+            tip_velocity_m_per_s: vel,
+            movement_dir: u,
+            desired,
+            desired_force_n,
+            hybrid: ft.hybrid,
+            force_ramp_secs: self.ramp_secs,
+            follow_stiffness_n_per_m: {
+                let k = self.stage_stiffness.force_training;
+                0.5 * (k.movement_n_per_m + k.cross_n_per_m) + self.mech_stiffness_n_per_m
+            },
+        };
         let (command, terms, blend) = if self.held {
             // Paused: hold the command where it is; a stage ramp waits too.
             let hold = Command { position_m: self.last_command.position_m, velocity_m_per_s: Vec2::zeros() };
@@ -380,6 +435,11 @@ impl Controller {
         let k_mech = self.mech_stiffness_n_per_m;
         let pressure =
             self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, fb.feedback_force_n);
+        let hybrid = match (self.current.stage(), self.transition) {
+            (Stage::ForceTraining, _) => self.current.hybrid_terms(),
+            (_, Some(tr)) if tr.from.stage() == Stage::ForceTraining => tr.from.hybrid_terms(),
+            _ => HybridTerms::default(),
+        };
         self.output = ControlOutput {
             stage: self.current.stage(),
             stage_blend: blend,
@@ -393,6 +453,7 @@ impl Controller {
             feedback_force_n: fb.feedback_force_n,
             pressure,
             command_reachable,
+            hybrid,
         };
     }
 

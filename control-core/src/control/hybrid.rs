@@ -1,5 +1,5 @@
 //! Seed 001's hybrid-mode position/force impedance law (SPEC §3.7), per axis of the robot's
-//! plane — the core of the force-training stage (issue 12; the stage itself is not wired yet).
+//! plane — the law of the force-training stage (`Stage::ForceTraining`, see `command`).
 //!
 //! Position mode (seed eq. 8): `M r̈ + D1 (ṙ − ṙ_d) + K (r − r_d) = F_h′`.
 //! Force mode (eq. 9): `D2 (ṙ − ṙ_d) = F_d′`.
@@ -22,9 +22,11 @@
 //! `α_i M` is why `α_min > 0`.
 
 use crate::model::math::Vec2;
+use serde::{Deserialize, Serialize};
 
 /// The hybrid law's virtual impedance and its weighting, per axis where it says so.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct HybridParams {
     /// Virtual mass M, kg.
     pub mass_kg: f64,
@@ -35,6 +37,7 @@ pub struct HybridParams {
     /// Position-mode stiffness K, N/m.
     pub k_n_per_m: f64,
     /// The allowed position error per axis, `E_max`, m.
+    #[serde(with = "crate::model::math::serde_vec2")]
     pub e_max_m: Vec2,
     /// Lower limit of α (`0 < α_min < α_max`).
     pub alpha_min: f64,
@@ -42,24 +45,52 @@ pub struct HybridParams {
     pub alpha_max: f64,
     /// Below this patient force, N, it has no direction: `F_d∥` is zero.
     pub force_threshold_n: f64,
+    /// The largest speed of the command relative to the path's point, `|ṙ − ṙ_d|`, m/s: the
+    /// seed's D2 = 10 N·s/m turns a 30 N force error into 3 m/s, which no arm beside a patient
+    /// may do; the supervisor's speed limit stays out of reach.
+    pub speed_limit_m_per_s: f64,
 }
 
 impl HybridParams {
-    /// Seed 001's simulation: M = D1 = D2 = 10, K = 100 on every axis; `E_max` 100 mm, α in
-    /// [0.05, 0.95], 0.5 N force threshold (the seed gives no values for these three).
+    /// Seed 001's simulation: M = D1 = D2 = 10, K = 100 on every axis **in the seed's units**,
+    /// which measure r in cm (its simulation starts at r = (10, 0, −80) cm; its links are given
+    /// in cm): 10 N·s²/cm, 10 N·s/cm, 100 N/cm, i.e. M = 1000 kg, D1 = D2 = 1000 N·s/m,
+    /// K = 10 000 N/m in SI. The same numbers read as SI (a 10 N·s/m force damper) turn the
+    /// 30 N desired force into 3 m/s: on the simulator the arm reaches the supervisor's speed
+    /// limit 46 ms into the stage. The time behaviour is the seed's either way (√(K/M) = 3.2
+    /// rad/s, M/D2 = 1 s). `E_max` 100 mm, α in [0.05, 0.95], 0.5 N force threshold, 0.2 m/s
+    /// speed limit: the seed gives no values for these four.
     #[must_use]
     pub const fn seed001() -> Self {
         Self {
-            mass_kg: 10.0,
-            d1_ns_per_m: 10.0,
-            d2_ns_per_m: 10.0,
-            k_n_per_m: 100.0,
+            mass_kg: 1000.0,
+            d1_ns_per_m: 1000.0,
+            d2_ns_per_m: 1000.0,
+            k_n_per_m: 10_000.0,
             e_max_m: Vec2::new(0.1, 0.1),
             alpha_min: 0.05,
             alpha_max: 0.95,
             force_threshold_n: 0.5,
+            speed_limit_m_per_s: 0.2,
         }
     }
+}
+
+impl Default for HybridParams {
+    fn default() -> Self {
+        Self::seed001()
+    }
+}
+
+/// What the hybrid law computed in one tick, for the display and the recording.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HybridTerms {
+    /// `Γ = diag(α_x, α_y)`.
+    pub alpha: Vec2,
+    /// The modified force reference `F_d′`, N.
+    pub force_reference_n: Vec2,
+    /// The desired force `F_d`, N.
+    pub desired_force_n: Vec2,
 }
 
 /// `α_i = |error_i| / E_max,i` limited to `[alpha_min, alpha_max]` (eq. 10, 12); a non-finite
@@ -112,9 +143,19 @@ impl HybridAdmittance {
     }
 
     /// One tick of `dt_secs` (semi-implicit Euler: the velocity first, then the position with
-    /// the new velocity); returns the new commanded position.
+    /// the new velocity), the velocity relative to the path limited to `speed_limit_m_per_s`;
+    /// returns the new commanded position.
     pub fn step(&mut self, p: &HybridParams, i: &HybridInput, dt_secs: f64) -> Vec2 {
-        self.velocity_m_per_s += self.acceleration(p, i) * dt_secs;
+        let v = self.velocity_m_per_s + self.acceleration(p, i) * dt_secs;
+        let relative = v - i.desired_m_per_s;
+        let n = relative.norm();
+        self.velocity_m_per_s = if n > p.speed_limit_m_per_s {
+            i.desired_m_per_s + relative * (p.speed_limit_m_per_s / n)
+        } else if n.is_finite() {
+            v
+        } else {
+            i.desired_m_per_s
+        };
         self.position_m += self.velocity_m_per_s * dt_secs;
         self.position_m
     }
@@ -139,7 +180,14 @@ pub struct HybridInput {
 mod tests {
     use super::*;
 
-    const P: HybridParams = HybridParams::seed001();
+    /// Seed 001's numbers read as SI (M = D1 = D2 = 10, K = 100): the worked values below.
+    const P: HybridParams = HybridParams {
+        mass_kg: 10.0,
+        d1_ns_per_m: 10.0,
+        d2_ns_per_m: 10.0,
+        k_n_per_m: 100.0,
+        ..HybridParams::seed001()
+    };
 
     fn near(a: Vec2, b: Vec2, tol: f64) -> bool {
         (a - b).norm() <= tol
@@ -192,7 +240,7 @@ mod tests {
     fn gamma_near_zero_is_force_mode() {
         // α → 0: D2 (ṙ − ṙ_d) → F_d′. With α = 1e-4 the velocity settles within a few ms to
         // ṙ_d + F_d′ / D2 = (0.1, 0) + (2, −1)/10 = (0.3, −0.1), whatever the position error.
-        let tiny = HybridParams { alpha_min: 1e-4, ..P };
+        let tiny = HybridParams { alpha_min: 1e-4, speed_limit_m_per_s: 10.0, ..P };
         let mut s = HybridAdmittance::at(Vec2::new(0.2, -0.1));
         let i = HybridInput {
             alpha: Vec2::new(1e-4, 1e-4),

@@ -7,7 +7,9 @@
 //! | active | low | low |
 //!
 //! plus `resistive`, where the robot holds the path in the cross direction and loads motion
-//! along it with a therapist-set viscous and elastic resistance. The commanded control
+//! along it with a therapist-set viscous and elastic resistance, and `force-training`, seed
+//! 001's hybrid position/force law (`control::hybrid`): its command comes from the law, its
+//! stiffness (the table's `force_training` row) makes the arm follow that command. The commanded control
 //! stiffness is `K_cmd = R(φ) diag(k_move, k_cross) R(φ)ᵀ`, φ the direction the target moves.
 
 use crate::model::math::{Mat2, Mat2Ext};
@@ -27,11 +29,15 @@ pub enum Stage {
     Active,
     /// The robot holds the path and resists motion along it.
     Resistive,
+    /// Seed 001's hybrid position/force impedance: on the path within `E_max`, the patient
+    /// works against a desired force.
+    ForceTraining,
 }
 
 impl Stage {
-    /// All stages, in the order of the stage selector (keys 1–4).
-    pub const ALL: [Self; 4] = [Self::Passive, Self::ActiveAssistive, Self::Active, Self::Resistive];
+    /// All stages, in the order of the stage selector (keys 1–5).
+    pub const ALL: [Self; 5] =
+        [Self::Passive, Self::ActiveAssistive, Self::Active, Self::Resistive, Self::ForceTraining];
 
     /// The stage's name as used on the command line and in files (`active-assistive`).
     #[must_use]
@@ -41,6 +47,7 @@ impl Stage {
             Self::ActiveAssistive => "active-assistive",
             Self::Active => "active",
             Self::Resistive => "resistive",
+            Self::ForceTraining => "force-training",
         }
     }
 
@@ -52,6 +59,7 @@ impl Stage {
             Self::ActiveAssistive => 1,
             Self::Active => 2,
             Self::Resistive => 3,
+            Self::ForceTraining => 4,
         }
     }
 
@@ -63,6 +71,7 @@ impl Stage {
             1 => Some(Self::ActiveAssistive),
             2 => Some(Self::Active),
             3 => Some(Self::Resistive),
+            4 => Some(Self::ForceTraining),
             _ => None,
         }
     }
@@ -76,7 +85,7 @@ impl fmt::Display for Stage {
 
 /// A stage name that is not one of the known stages.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown stage '{0}' (expected one of: passive, active-assistive, active, resistive)")]
+#[error("unknown stage '{0}' (expected one of: passive, active-assistive, active, resistive, force-training)")]
 pub struct UnknownStage(pub String);
 
 impl FromStr for Stage {
@@ -108,6 +117,20 @@ pub struct StageStiffnessTable {
     pub active: DirectionalStiffness,
     /// Resistive: the control stiffness that holds the path (movement is loaded separately).
     pub resistive: DirectionalStiffness,
+    /// Force training: the stiffness with which the arm follows the hybrid law's command
+    /// (the law itself sets how the patient feels the path). A table written before the stage
+    /// existed gets 1000 N/m each way.
+    #[serde(default = "DirectionalStiffness::force_training_default")]
+    pub force_training: DirectionalStiffness,
+}
+
+impl DirectionalStiffness {
+    /// The force-training row of a table that has none: 1000 N/m each way (the arm follows
+    /// the law's command within 30 mm under a 30 N push).
+    #[must_use]
+    pub const fn force_training_default() -> Self {
+        Self { movement_n_per_m: 1000.0, cross_n_per_m: 1000.0 }
+    }
 }
 
 impl StageStiffnessTable {
@@ -119,6 +142,7 @@ impl StageStiffnessTable {
             Stage::ActiveAssistive => self.active_assistive,
             Stage::Active => self.active,
             Stage::Resistive => self.resistive,
+            Stage::ForceTraining => self.force_training,
         }
     }
 
@@ -129,6 +153,7 @@ impl StageStiffnessTable {
             Stage::ActiveAssistive => &mut self.active_assistive,
             Stage::Active => &mut self.active,
             Stage::Resistive => &mut self.resistive,
+            Stage::ForceTraining => &mut self.force_training,
         }
     }
 }
@@ -171,10 +196,16 @@ impl StageRamp {
     /// Current blend weight in [0, 1].
     #[must_use]
     pub fn weight(&self) -> f64 {
-        if self.ramp_secs <= 0.0 {
+        Self::weight_at(self.elapsed_secs, self.ramp_secs)
+    }
+
+    /// The weight of a ramp of `ramp_secs`, `elapsed_secs` after its start.
+    #[must_use]
+    pub fn weight_at(elapsed_secs: f64, ramp_secs: f64) -> f64 {
+        if ramp_secs <= 0.0 {
             return 1.0;
         }
-        let s = (self.elapsed_secs / self.ramp_secs).clamp(0.0, 1.0);
+        let s = (elapsed_secs / ramp_secs).clamp(0.0, 1.0);
         s * s * (3.0 - 2.0 * s)
     }
 

@@ -140,12 +140,14 @@ impl SimDevice {
 /// was paused or resumed. A real patient hears it from the therapist and a real robot has no
 /// part in it, so it is not part of [`Device`]; the simulator's virtual patient hears it
 /// through [`VirtualPatientControl`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PatientCue {
     /// The therapist changed the stage.
     Stage(Stage),
     /// The exercise was paused (`true`: the target stops) or resumed (`false`).
     Paused(bool),
+    /// The force-training path or desired force changed (what the patient's screen shows).
+    ForceTraining(crate::config::ForceTraining),
 }
 
 /// A device with a virtual patient behind it, who is told what a therapist would tell a real
@@ -160,6 +162,7 @@ impl VirtualPatientControl for SimDevice {
         match cue {
             PatientCue::Stage(stage) => self.sim.instruct_patient(stage),
             PatientCue::Paused(paused) => self.sim.set_target_paused(paused),
+            PatientCue::ForceTraining(ft) => self.sim.set_force_training(ft),
         }
     }
 }

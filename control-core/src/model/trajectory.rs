@@ -78,6 +78,39 @@ impl Trajectory {
     }
 }
 
+/// A target going round a circle: `p(t) = c + R (cos ωt, sin ωt)` — the desired path of seed
+/// 001's simulation (radius 150 mm at ω = π/3 rad/s), used by the force-training stage.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CirclePath {
+    /// Centre of the circle, m.
+    #[serde(with = "crate::model::math::serde_vec2")]
+    pub centre_m: Vec2,
+    /// Radius, m.
+    pub radius_m: f64,
+    /// Angular frequency ω (positive: counter-clockwise), rad/s.
+    pub omega_rad_per_s: f64,
+}
+
+impl CirclePath {
+    /// Target at time `t_secs`.
+    #[must_use]
+    pub fn at(&self, t_secs: f64) -> TargetState {
+        let (s, c) = (self.omega_rad_per_s * t_secs).sin_cos();
+        let r = self.radius_m;
+        TargetState {
+            position_m: self.centre_m + Vec2::new(r * c, r * s),
+            velocity_m_per_s: Vec2::new(-r * self.omega_rad_per_s * s, r * self.omega_rad_per_s * c),
+        }
+    }
+
+    /// The target's speed, m/s.
+    #[must_use]
+    pub fn speed_m_per_s(&self) -> f64 {
+        (self.radius_m * self.omega_rad_per_s).abs()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -92,5 +125,20 @@ mod tests {
         // t = 0: p = (350, 160) mm moving at 4 mm/s along +y.
         let s = tr.at(0.0);
         assert!((s.velocity_m_per_s.y - 0.004).abs() < 1e-12);
+    }
+
+    #[test]
+    fn circle_values() {
+        // R = 150 mm, ω = π/3: at t = 1.5 s the angle is π/2 → (c.x, c.y + 0.15), moving at
+        // 0.15·π/3 = 0.157 m/s toward −x.
+        let c = CirclePath {
+            centre_m: Vec2::new(0.35, 0.175),
+            radius_m: 0.15,
+            omega_rad_per_s: std::f64::consts::FRAC_PI_3,
+        };
+        let s = c.at(1.5);
+        assert!((s.position_m - Vec2::new(0.35, 0.325)).norm() < 1e-12);
+        assert!((s.velocity_m_per_s - Vec2::new(-0.05 * std::f64::consts::PI, 0.0)).norm() < 1e-12);
+        assert!((c.speed_m_per_s() - 0.05 * std::f64::consts::PI).abs() < 1e-12);
     }
 }

@@ -176,6 +176,7 @@ mod tests {
             mean_abs_force_movement_n: force_move_n,
             mean_abs_force_cross_n: 0.0,
             samples: 100_000,
+            force_training: None,
         }
     }
 

@@ -195,7 +195,9 @@ impl<D: Device> TickCore<D> {
             joints: f.joints,
             force_n: f.force_n,
             pressures_pa: f.pressures_pa,
-            alpha: Vec2::zeros(),
+            alpha: out.hybrid.alpha,
+            force_reference_n: out.hybrid.force_reference_n,
+            desired_force_n: out.hybrid.desired_force_n,
         }
     }
 }

@@ -6,6 +6,14 @@
 //! ramp of a stage change (1 s by default) counts in the new stage's segment. Samples taken
 //! while the supervisor was tripped are no exercise and do not count; a segment's duration is
 //! the time of the samples that do.
+//!
+//! A force-training segment also carries [`ForceTrainingMetrics`] (seed 001): when the hand's
+//! position converged onto the path — the first time after which the error stays under the
+//! protocol's `converged_error_m` for the rest of the segment — and, after it, the mean α, the
+//! position RMSE, the RMSE of the seed's interaction force `F_r = Γ F_h + (I − Γ) F_d′` (its
+//! eq. 13 right-hand side, what its Fig. 4c compares with `F_d′`) against `F_d′`, and the RMSE
+//! of the patient's force `F_h` against the desired force `F_d`. Computed one sample at a time:
+//! the sums after convergence restart whenever the error goes over the threshold.
 
 use crate::control::stage::Stage;
 use crate::model::math::{Vec2, Vec2Ext};
@@ -33,6 +41,92 @@ pub struct SegmentMetrics {
     pub mean_abs_force_cross_n: f64,
     /// Number of samples.
     pub samples: usize,
+    /// Force training only: convergence, α and the force and position errors after it.
+    #[serde(default)]
+    pub force_training: Option<ForceTrainingMetrics>,
+}
+
+/// What a force-training segment adds (see the module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ForceTrainingMetrics {
+    /// Time from the segment's start until the position error stays under the threshold, s
+    /// (`None`: it never did to the end).
+    pub position_converged_secs: Option<f64>,
+    /// The threshold used, m.
+    pub converged_error_m: f64,
+    /// The smallest α (either axis) in the segment.
+    pub alpha_min: f64,
+    /// Mean α (both axes) after convergence.
+    pub alpha_mean_after_convergence: Option<f64>,
+    /// RMS of `|F_r − F_d′|` after convergence, N.
+    pub force_rmse_n: Option<f64>,
+    /// RMS of `|tip − target|` after convergence, m.
+    pub position_rmse_m: Option<f64>,
+    /// RMS of `|F_h − F_d|` after convergence: how well the patient produced the desired
+    /// force, N.
+    pub patient_force_rmse_n: Option<f64>,
+}
+
+/// The running sums of a force-training segment.
+#[derive(Clone, Copy, Debug, Default)]
+struct HybridAcc {
+    threshold_m: f64,
+    dt_secs: f64,
+    alpha_min: f64,
+    /// Time of the last sample over the threshold (`None`: none yet).
+    last_over_secs: Option<f64>,
+    /// Sums since then: samples, α, `|F_r − F_d′|²`, `|e|²`, `|F_h − F_d|²`.
+    n: usize,
+    alpha: f64,
+    fr2: f64,
+    e2: f64,
+    fh2: f64,
+}
+
+impl HybridAcc {
+    fn new(threshold_m: f64, dt_secs: f64) -> Self {
+        Self { threshold_m, dt_secs, alpha_min: f64::INFINITY, ..Self::default() }
+    }
+
+    fn add(&mut self, s: &Sample) {
+        let e = (s.tip_m - s.target_m).norm();
+        self.alpha_min = self.alpha_min.min(s.alpha.x.min(s.alpha.y));
+        if e >= self.threshold_m || e.is_nan() {
+            // Over the threshold (or not a number): convergence, if any, comes later.
+            *self = Self { last_over_secs: Some(s.t_secs), ..Self::new(self.threshold_m, self.dt_secs) }
+                .with_alpha_min(self.alpha_min);
+            return;
+        }
+        let (a, fh, fr) = (s.alpha, s.force_n, s.force_reference_n);
+        // F_r − F_d′ = Γ F_h + (I − Γ) F_d′ − F_d′ = Γ (F_h − F_d′).
+        let d = fh - fr;
+        let gap = Vec2::new(a.x * d.x, a.y * d.y);
+        self.n += 1;
+        self.alpha += 0.5 * (a.x + a.y);
+        self.fr2 += gap.norm_squared();
+        self.e2 += e * e;
+        self.fh2 += (fh - s.desired_force_n).norm_squared();
+    }
+
+    const fn with_alpha_min(mut self, alpha_min: f64) -> Self {
+        self.alpha_min = alpha_min;
+        self
+    }
+
+    fn finish(&self, start_secs: f64) -> ForceTrainingMetrics {
+        let converged = self.n > 0;
+        let k = 1.0 / self.n.max(1) as f64;
+        let after = |v: f64| converged.then_some(v);
+        ForceTrainingMetrics {
+            position_converged_secs: after(self.last_over_secs.map_or(0.0, |t| t + self.dt_secs - start_secs)),
+            converged_error_m: self.threshold_m,
+            alpha_min: if self.alpha_min.is_finite() { self.alpha_min } else { 0.0 },
+            alpha_mean_after_convergence: after(self.alpha * k),
+            force_rmse_n: after((self.fr2 * k).sqrt()),
+            position_rmse_m: after((self.e2 * k).sqrt()),
+            patient_force_rmse_n: after((self.fh2 * k).sqrt()),
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -43,10 +137,14 @@ struct Acc {
     ec: f64,
     fm: f64,
     fc: f64,
+    hybrid: Option<HybridAcc>,
 }
 
 impl Acc {
     fn add(&mut self, s: &Sample, u: Vec2, n: Vec2) {
+        if let Some(h) = &mut self.hybrid {
+            h.add(s);
+        }
         let e = s.tip_m - s.target_m;
         self.n += 1;
         self.dist += e.norm();
@@ -68,6 +166,7 @@ impl Acc {
             mean_abs_force_movement_n: self.fm * k,
             mean_abs_force_cross_n: self.fc * k,
             samples: self.n,
+            force_training: self.hybrid.map(|h| h.finish(start_secs)),
         }
     }
 }
@@ -76,7 +175,18 @@ impl Acc {
 /// of the movement direction, `dt_secs` the sample period.
 #[must_use]
 pub fn segment_metrics(samples: &[Sample], movement_dir: Vec2, dt_secs: f64) -> Vec<SegmentMetrics> {
-    let mut t = SegmentTracker::new(movement_dir, dt_secs);
+    segment_metrics_within(samples, movement_dir, dt_secs, crate::config::ForceTraining::seed001().converged_error_m)
+}
+
+/// [`segment_metrics`] with force training's convergence threshold `converged_error_m`.
+#[must_use]
+pub fn segment_metrics_within(
+    samples: &[Sample],
+    movement_dir: Vec2,
+    dt_secs: f64,
+    converged_error_m: f64,
+) -> Vec<SegmentMetrics> {
+    let mut t = SegmentTracker::new(movement_dir, dt_secs).converged_within(converged_error_m);
     for s in samples {
         t.push(s);
     }
@@ -88,15 +198,26 @@ pub fn segment_metrics(samples: &[Sample], movement_dir: Vec2, dt_secs: f64) -> 
 pub struct SegmentTracker {
     u: Vec2,
     dt_secs: f64,
+    converged_error_m: f64,
     done: Vec<SegmentMetrics>,
     current: Option<(Stage, f64, f64, Acc)>,
 }
 
 impl SegmentTracker {
-    /// A tracker for a path along `movement_dir` sampled every `dt_secs`.
+    /// A tracker for a path along `movement_dir` sampled every `dt_secs`; force training's
+    /// convergence threshold is the seed-001 protocol's until [`SegmentTracker::converged_within`].
     #[must_use]
     pub fn new(movement_dir: Vec2, dt_secs: f64) -> Self {
-        Self { u: movement_dir, dt_secs, done: Vec::new(), current: None }
+        let converged_error_m = crate::config::ForceTraining::seed001().converged_error_m;
+        Self { u: movement_dir, dt_secs, converged_error_m, done: Vec::new(), current: None }
+    }
+
+    /// The tracker with force training's convergence threshold `m` (the protocol's
+    /// `force_training.converged_error_m`).
+    #[must_use]
+    pub const fn converged_within(mut self, m: f64) -> Self {
+        self.converged_error_m = m;
+        self
     }
 
     /// Adds a sample; a new stage starts a new segment. A tripped sample is left out.
@@ -113,7 +234,9 @@ impl SegmentTracker {
                 if let Some((stage, start, _, acc)) = self.current.take() {
                     self.done.push(acc.finish(stage, start, acc.n as f64 * self.dt_secs));
                 }
-                let mut acc = Acc::default();
+                let hybrid =
+                    (s.stage == Stage::ForceTraining).then(|| HybridAcc::new(self.converged_error_m, self.dt_secs));
+                let mut acc = Acc { hybrid, ..Acc::default() };
                 acc.add(s, self.u, self.u.perp_ccw());
                 self.current = Some((s.stage, s.t_secs, s.t_secs, acc));
             }
@@ -179,5 +302,44 @@ mod tests {
         assert!((p.mean_abs_force_cross_n - 2.0).abs() < 1e-12); // (1 + 3) / 2
         assert!((p.duration_secs - 0.002).abs() < 1e-12);
         assert_eq!(m[1].stage, Stage::Active);
+        assert!(p.force_training.is_none());
+    }
+
+    #[test]
+    fn force_training_convergence_and_errors_after_it() {
+        // 10 ms samples: errors 50, 40, 20 mm (the 40 mm one is the last over 30 mm), then
+        // 10 mm and 0 with α (0.1, 0.3) and (0.05, 0.05), F_h (10, 0) N, F_d′ (4, 0) N,
+        // F_d (10, 3) N. Converged at 0.02 + 0.01 s; after it 3 samples (20, 10, 0 mm):
+        // position RMSE √((4 + 1 + 0)/3 · 1e-4) m; α mean (0.2 + 0.2 + 0.05)/3 — the first of
+        // them is the 20 mm one with α (0.1, 0.3); F_r − F_d′ = Γ (F_h − F_d′) = (0.6, 0) N,
+        // (0.6, 0), (0.3, 0) → RMSE √((0.36 + 0.36 + 0.09)/3); F_h − F_d = (0, −3) → 3 N.
+        let mk = |i: u32, e_mm: f64, a: Vec2| Sample {
+            t_secs: f64::from(i) * 0.01,
+            stage: Stage::ForceTraining,
+            tip_m: Vec2::new(e_mm * 1e-3, 0.0),
+            alpha: a,
+            force_n: Vec2::new(10.0, 0.0),
+            force_reference_n: Vec2::new(4.0, 0.0),
+            desired_force_n: Vec2::new(10.0, 3.0),
+            ..Sample::default()
+        };
+        let s = [
+            mk(0, 50.0, Vec2::new(0.5, 0.5)),
+            mk(1, 20.0, Vec2::new(0.2, 0.2)),
+            mk(2, 40.0, Vec2::new(0.4, 0.04)),
+            mk(3, 20.0, Vec2::new(0.1, 0.3)),
+            mk(4, 10.0, Vec2::new(0.1, 0.3)),
+            mk(5, 0.0, Vec2::new(0.05, 0.05)),
+        ];
+        let m = segment_metrics_within(&s, Vec2::new(0.0, 1.0), 0.01, 0.03)[0].force_training.expect("force training");
+        assert!((m.position_converged_secs.expect("converged") - 0.03).abs() < 1e-12, "{m:?}");
+        assert!((m.alpha_min - 0.04).abs() < 1e-12);
+        assert!((m.alpha_mean_after_convergence.expect("α") - 0.45 / 3.0).abs() < 1e-12, "{m:?}");
+        assert!((m.position_rmse_m.expect("e") - (5e-4_f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((m.force_rmse_n.expect("F_r") - (0.81_f64 / 3.0).sqrt()).abs() < 1e-12, "{m:?}");
+        assert!((m.patient_force_rmse_n.expect("F_h") - 3.0).abs() < 1e-12);
+        // Ending over the threshold: never converged, nothing after it.
+        let never = segment_metrics_within(&s[..3], Vec2::new(0.0, 1.0), 0.01, 0.03)[0].force_training.expect("ft");
+        assert_eq!((never.position_converged_secs, never.force_rmse_n), (None, None));
     }
 }

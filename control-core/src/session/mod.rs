@@ -84,10 +84,15 @@ pub struct Sample {
     /// Hybrid-mode weight α per axis, x and y (1 position priority, 0 force priority; 0 where
     /// unused).
     pub alpha: Vec2,
+    /// Force training: the modified force reference `F_d′` of the hybrid law, N (0 where
+    /// unused).
+    pub force_reference_n: Vec2,
+    /// Force training: the desired force `F_d`, N (0 where unused).
+    pub desired_force_n: Vec2,
 }
 
 /// How many numbers [`Sample::values`] has.
-pub const SAMPLE_VALUES: usize = 20;
+pub const SAMPLE_VALUES: usize = 24;
 
 impl Sample {
     /// The names, with units, of [`Sample::values`] in order (the CSV header uses them).
@@ -112,10 +117,14 @@ impl Sample {
         "p3_extensor_pa",
         "alpha_x",
         "alpha_y",
+        "force_reference_x_n",
+        "force_reference_y_n",
+        "desired_force_x_n",
+        "desired_force_y_n",
     ];
 
     /// Every number of the sample but time: target, command, tip, tip velocity (x, y each),
-    /// joint angles, force, the six pressures, α (x, y).
+    /// joint angles, force, the six pressures, α (x, y), `F_d′` (x, y), `F_d` (x, y).
     #[must_use]
     pub fn values(&self) -> [f64; SAMPLE_VALUES] {
         let p = self.pressures_pa;
@@ -140,6 +149,10 @@ impl Sample {
             p[5],
             self.alpha.x,
             self.alpha.y,
+            self.force_reference_n.x,
+            self.force_reference_n.y,
+            self.desired_force_n.x,
+            self.desired_force_n.y,
         ]
     }
 
@@ -158,6 +171,8 @@ impl Sample {
             force_n: Vec2::new(v[10], v[11]),
             pressures_pa: [v[12], v[13], v[14], v[15], v[16], v[17]],
             alpha: Vec2::new(v[18], v[19]),
+            force_reference_n: Vec2::new(v[20], v[21]),
+            desired_force_n: Vec2::new(v[22], v[23]),
         }
     }
 }

@@ -49,7 +49,10 @@ impl SessionSetup {
         }
         let tr = self.protocol.trajectory;
         check_path(robot, &tr, self.protocol.mech_stiffness_n_per_m)?;
+        check_force_training(robot, &self.protocol)?;
         let mut sim = Simulator::new(robot, self.patient.clone(), tr, self.seed)?;
+        sim.set_force_training(self.protocol.force_training);
+        sim.set_force_ramp_secs(self.protocol.stage_ramp_secs);
         let controller = Controller::new(robot, &self.protocol, self.stage);
         let frame = sim.read();
         let dt_secs = sim.dt_secs();
@@ -157,6 +160,9 @@ pub enum RunError {
         /// The safety supervisor's tip-speed limit, m/s.
         limit_m_per_s: f64,
     },
+    /// The force-training stage asks for a desired force above its cap.
+    #[error("force training: {0}")]
+    DesiredForceTooHigh(String),
     /// The safety supervisor stopped a run that had to complete (experiments).
     #[error("the run was stopped by a safety trip: {0}")]
     Tripped(String),
@@ -190,16 +196,46 @@ pub fn check_path(
     tr: &crate::model::trajectory::Trajectory,
     mech_n_per_m: f64,
 ) -> Result<(), RunError> {
+    let points = (0..=PATH_CHECK_POINTS).map(|i| {
+        let s = (f64::from(i) / f64::from(PATH_CHECK_POINTS)).mul_add(2.0, -1.0);
+        tr.centre_m + tr.movement_dir() * (tr.amplitude_m * s)
+    });
+    check_points(robot, tr.amplitude_m * tr.omega_rad_per_s.abs(), points, Some(mech_n_per_m))
+}
+
+/// Checks the force-training stage of `protocol` as [`check_path`] checks the line path — its
+/// circle: speed, workspace, reach, joint limits — and that its desired force stays under the
+/// cap ([`crate::config::ForceTraining::check_force_cap`]). Not the mechanical stiffness: an
+/// isotropic one needs the elbow bent past 90° (the elbow pair's share is `−k l1 l2 cos θ2`),
+/// which no 150 mm circle in this arm's workspace keeps; on the circle each pair's
+/// co-contraction is held to its range (`PressureCommand::stiffness_limited`) and the control
+/// stiffness does the tracking.
+///
+/// # Errors
+/// [`RunError`] naming what fails.
+pub fn check_force_training(robot: &RobotConfig, protocol: &Protocol) -> Result<(), RunError> {
+    let ft = &protocol.force_training;
+    ft.check_force_cap(robot.safety.force_limit_n).map_err(RunError::DesiredForceTooHigh)?;
+    let c = ft.path;
+    let points = (0..PATH_CHECK_POINTS).map(|i| {
+        let a = std::f64::consts::TAU * f64::from(i) / f64::from(PATH_CHECK_POINTS);
+        c.centre_m + crate::model::math::Vec2::new(a.cos(), a.sin()) * c.radius_m
+    });
+    check_points(robot, c.speed_m_per_s(), points, None)
+}
+
+fn check_points(
+    robot: &RobotConfig,
+    peak_m_per_s: f64,
+    points: impl Iterator<Item = crate::model::math::Vec2>,
+    mech_n_per_m: Option<f64>,
+) -> Result<(), RunError> {
     const PAIRS: [&str; 3] = ["shoulder", "elbow", "bi-articular"];
-    let peak_m_per_s = tr.amplitude_m * tr.omega_rad_per_s;
     let limit_m_per_s = robot.safety.velocity_limit_m_per_s;
     if peak_m_per_s > limit_m_per_s {
         return Err(RunError::PathTooFast { peak_m_per_s, limit_m_per_s });
     }
-    let k_mech = Mat2::diag(mech_n_per_m, mech_n_per_m);
-    for i in 0..=PATH_CHECK_POINTS {
-        let s = (f64::from(i) / f64::from(PATH_CHECK_POINTS)).mul_add(2.0, -1.0);
-        let p = tr.centre_m + tr.movement_dir() * (tr.amplitude_m * s);
+    for p in points {
         let w = robot.safety.workspace;
         if !w.contains(p) {
             return Err(RunError::OutsideWorkspace {
@@ -220,6 +256,8 @@ pub fn check_path(
                 theta2_rad: q.theta2_rad,
             });
         }
+        let Some(mech_n_per_m) = mech_n_per_m else { continue };
+        let k_mech = Mat2::diag(mech_n_per_m, mech_n_per_m);
         let k = crate::model::stiffness::MuscleStiffness::from_endpoint(k_mech, &robot.arm, q);
         for (j, (&need, range)) in k.to_array().iter().zip(&robot.stiffness_range).enumerate() {
             if !range.contains(need) {
@@ -479,5 +517,107 @@ mod tests {
         assert!(matches!(events[1].kind, EventKind::StageChange { from: Stage::Passive, to: Stage::Resistive, .. }));
         assert!((events[1].t_secs - 0.1).abs() < 1e-9);
         assert!(matches!(events[2].kind, EventKind::Ended { .. }));
+    }
+
+    /// Seed 001's simulation result with the default protocol: the arm at rest 150 mm off the
+    /// circle, the healthy virtual patient. Measured (seeds 1–8, 20 s): on the path within
+    /// 30 mm after 0.69–0.70 s, α after it 0.083–0.084 (`α_min` 0.05), `F_r − F_d′` RMSE 3.0 N,
+    /// position RMSE 13 mm, the patient's force against `F_d` 7.7–8.0 N, peak force 47 N.
+    #[test]
+    fn force_training_reproduces_seed_001() {
+        use crate::model::math::Vec2;
+        for seed in [1, 2] {
+            let mut s = setup(Stage::ForceTraining, seed, "healthy");
+            s.duration_secs = 10.0;
+            let session = HeadlessRunner::new(s).expect("runner").run(|_, _| {});
+            assert_eq!(session.samples.len(), 10_000, "seed {seed}: a trip cut the session short");
+            let m = crate::session::metrics::segment_metrics_within(&session.samples, Vec2::new(0.0, 1.0), 0.001, 0.03);
+            let f = m[0].force_training.expect("a force-training segment");
+            let converged = f.position_converged_secs.expect("the position converges");
+            assert!(converged < 3.0, "seed {seed}: converged after {converged} s");
+            let alpha = f.alpha_mean_after_convergence.expect("α");
+            assert!(alpha < 0.12 && (f.alpha_min - 0.05).abs() < 1e-9, "seed {seed}: α {alpha}, min {}", f.alpha_min);
+            assert!(f.force_rmse_n.expect("F_r") < 4.0, "{f:?}");
+            assert!(f.position_rmse_m.expect("e") < 0.02, "{f:?}");
+            assert!(f.patient_force_rmse_n.expect("F_h") < 10.0, "{f:?}");
+            // The desired force is the seed's: 30 N turning, (0, 30) N at the start.
+            let last = session.samples.last().expect("samples");
+            assert!((last.desired_force_n.norm() - 30.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn switching_into_and_out_of_force_training_never_steps_the_force() {
+        use crate::model::math::Vec2;
+        // Passive → force training at 3 s → passive at 7 s: the feedback force changes by
+        // less than 1 N per tick around both changes (the force-training law moves its command
+        // fast, 0.2 m/s relative to the circle at most, but continuously), and nothing trips;
+        // switched at once it steps by more and trips on the speed limit.
+        let worst = |ramp_secs: f64| -> f64 {
+            let mut s = setup(Stage::Passive, 3, "healthy");
+            s.duration_secs = 9.0;
+            s.protocol.stage_ramp_secs = ramp_secs;
+            let mut r = HeadlessRunner::new(s).expect("runner");
+            let mut last: Option<Vec2> = None;
+            let mut worst: f64 = 0.0;
+            while let Some(sample) = r.step() {
+                match r.ticks_done() {
+                    3000 => r.set_stage(Stage::ForceTraining),
+                    7000 => r.set_stage(Stage::Passive),
+                    _ => {}
+                }
+                // Ramped, the changes run within every limit; at once, the arm may well trip.
+                assert!(ramp_secs == 0.0 || r.trip().is_none(), "tripped at {} s: {:?}", sample.t_secs, r.trip());
+                let out = *r.last_output();
+                let near = (2.9..4.5).contains(&sample.t_secs) || (6.9..8.5).contains(&sample.t_secs);
+                if near {
+                    if let Some(l) = last {
+                        worst = worst.max((out.feedback_force_n - l).norm());
+                    }
+                    last = Some(out.feedback_force_n);
+                } else {
+                    last = None;
+                }
+            }
+            worst
+        };
+        let ramped = worst(1.0);
+        let instant = worst(0.0);
+        assert!(ramped < 1.0, "a ramped change stepped the feedback force by {ramped} N in one tick");
+        // Measured: 0.67 N ramped; at once 1.45 N before the arm trips on its speed limit.
+        assert!(instant > 2.0 * ramped, "an instant change ({instant} N) should step more than a ramp ({ramped} N)");
+    }
+
+    #[test]
+    fn a_desired_force_above_the_cap_is_refused_not_clamped() {
+        // Cap: 2/3 of the 60 N force limit = 40 N.
+        let mut s = setup(Stage::ForceTraining, 1, "healthy");
+        s.protocol.force_training.desired_force = crate::config::ForceProfile::Rotating { amplitude_n: 45.0 };
+        let err = HeadlessRunner::new(s.clone()).map(|_| ()).expect_err("45 N is above the cap");
+        assert!(
+            matches!(&err, RunError::DesiredForceTooHigh(m) if m.contains("45.0 N") && m.contains("40.0 N")),
+            "{err}"
+        );
+        // The same check on a running controller: refused, the settings in force unchanged.
+        let mut c = Controller::new(&s.robot, &Protocol::seed000(), Stage::ForceTraining);
+        let before = *c.force_training();
+        assert!(c.set_force_training(s.protocol.force_training).is_err());
+        assert_eq!(*c.force_training(), before);
+        s.protocol.force_training.desired_force = crate::config::ForceProfile::Constant { x_n: 24.0, y_n: 32.0 };
+        assert!(c.set_force_training(s.protocol.force_training).is_ok(), "40 N is at the cap");
+    }
+
+    #[test]
+    fn a_trip_in_force_training_ends_the_session_as_in_the_other_stages() {
+        let mut s = setup(Stage::ForceTraining, 1, "healthy");
+        s.faults = vec![crate::device::Fault { kind: crate::device::FaultKind::SensorNan, at_secs: 2.0 }];
+        let mut r = HeadlessRunner::new(s).expect("runner");
+        let mut n = 0;
+        while r.step().is_some() {
+            n += 1;
+        }
+        let trip = r.trip().expect("the NaN force trips");
+        assert!((trip.at_secs - 2.0).abs() < 0.01, "{trip:?}");
+        assert_eq!(n, 2001);
     }
 }

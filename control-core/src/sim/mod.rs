@@ -16,7 +16,7 @@ use crate::model::math::{Vec2, Vec2Ext};
 use crate::model::trajectory::Trajectory;
 use arm::ArmPlant;
 use muscle::MuscleBank;
-use patient::{Patient, PatientForce};
+use patient::{Patient, PatientForce, Screen};
 use rng::Rng;
 
 /// One sample of the simulated sensors (sample-and-hold at the loop rate).
@@ -65,6 +65,19 @@ pub struct Simulator {
     probe: Option<probe::ProbeConfig>,
     /// The exercise is paused: the target the virtual patient sees stands still.
     target_paused: bool,
+    /// The force-training stage's path and desired force, what the patient's screen shows in
+    /// that stage.
+    force_training: crate::config::ForceTraining,
+    /// The stage the patient was told.
+    stage: crate::control::stage::Stage,
+    /// Steps run while not paused: the path time of the force-training circle.
+    path_ticks: u64,
+    /// Steps since the patient was told force training: the arrow grows in over the ramp.
+    force_ticks: u64,
+    /// The protocol's stage ramp, s.
+    force_ramp_secs: f64,
+    /// The last stage change left force training (the arrow fades out).
+    left_force_training: bool,
 }
 
 fn quantize(v: f64, step: f64) -> f64 {
@@ -102,6 +115,12 @@ impl Simulator {
             phase_step: Vec2::from_angle(trajectory.omega_rad_per_s * dt_secs),
             probe: None,
             target_paused: false,
+            force_training: crate::config::ForceTraining::seed001(),
+            stage: crate::control::stage::Stage::Passive,
+            path_ticks: 0,
+            force_ticks: 0,
+            force_ramp_secs: 1.0,
+            left_force_training: false,
         })
     }
 
@@ -136,7 +155,24 @@ impl Simulator {
 
     /// Tells the virtual patient the stage (what the therapist says to the patient).
     pub fn instruct_patient(&mut self, stage: crate::control::stage::Stage) {
+        if stage != self.stage {
+            self.force_ticks = 0;
+            self.left_force_training = self.stage == crate::control::stage::Stage::ForceTraining;
+        }
+        self.stage = stage;
         self.patient.instruct(stage, self.trajectory.direction_rad);
+    }
+
+    /// Sets what the patient's screen shows in the force-training stage (the protocol's
+    /// circle and desired force; seed 001's until set).
+    pub const fn set_force_training(&mut self, ft: crate::config::ForceTraining) {
+        self.force_training = ft;
+    }
+
+    /// The stage ramp, over which the force-training arrow grows in as the controller's
+    /// desired force does (1 s until set).
+    pub const fn set_force_ramp_secs(&mut self, ramp_secs: f64) {
+        self.force_ramp_secs = ramp_secs;
     }
 
     /// Fills the muscles to `pressures_pa` at once (pre-charging before a session starts).
@@ -179,6 +215,28 @@ impl Simulator {
         self.muscles.command(pressures_pa);
     }
 
+    /// What the virtual patient's screen shows this step: the line target, or in force
+    /// training the circle and the desired force (growing in over the ramp, fading out on the
+    /// way back).
+    fn screen(&mut self, target: crate::model::trajectory::TargetState) -> Screen {
+        let leaving = self.left_force_training && (self.force_ticks as f64 * self.dt_secs) < self.force_ramp_secs;
+        if self.stage != crate::control::stage::Stage::ForceTraining && !leaving {
+            return Screen::target(target);
+        }
+        let ft = &self.force_training;
+        let t = self.path_ticks as f64 * self.dt_secs;
+        let w = ft.path.omega_rad_per_s;
+        let ramp =
+            crate::control::stage::StageRamp::weight_at(self.force_ticks as f64 * self.dt_secs, self.force_ramp_secs);
+        let grown = if leaving { 1.0 - ramp } else { ramp };
+        self.force_ticks += 1;
+        Screen {
+            target: if leaving { target } else { ft.path.at(t) },
+            desired_force_n: ft.desired_force.at(t, w) * grown,
+            desired_force_rate_n_per_s: ft.desired_force.rate_at(t, w) * grown,
+        }
+    }
+
     /// Advances the physics by one period.
     pub fn step(&mut self) {
         let tip = self.arm.tip_m();
@@ -196,13 +254,16 @@ impl Simulator {
             let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
             self.phase = turned * (1.5 - 0.5 * turned.dot(&turned));
         }
-        self.last_patient = match &self.probe {
-            Some(p) => {
-                let f = p.force_n(self.t_secs(), tip, vel);
-                PatientForce { total_n: f, voluntary_n: f }
-            }
-            None => self.patient.step(target, tip, vel, self.dt_secs),
+        self.last_patient = if let Some(p) = &self.probe {
+            let f = p.force_n(self.t_secs(), tip, vel);
+            PatientForce { total_n: f, voluntary_n: f }
+        } else {
+            let screen = self.screen(target);
+            self.patient.step(screen, tip, vel, self.dt_secs)
         };
+        if !self.target_paused {
+            self.path_ticks += 1;
+        }
         let state = self.arm.state();
         let tau = self.muscles.joint_torque(state.q, state.dq);
         self.arm.step(tau, self.last_patient.total_n, self.dt_secs);

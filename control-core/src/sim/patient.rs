@@ -16,7 +16,12 @@
 //!   concentrates on moving along it, as seed 000 reads its own force data ("the subjects
 //!   concentrated on the operation on movement direction"); in passive they go along with the
 //!   robot (the "slacking" of assisted subjects, Emken et al. 2007, seed 000 ref. 8). The split
-//!   scales the arm stiffness, damping and visual correction along each direction.
+//!   scales the arm stiffness, damping and visual correction along each direction;
+//! - in force training the screen also shows the desired force (an arrow at the hand): the
+//!   patient adds it, seen with the same visual delay and extrapolated over it like the target,
+//!   times their `force_following`, to the push with which they follow the path — all within
+//!   their maximum force. A strong patient so meets seed 001's 30 N while staying on the circle;
+//!   a weak one falls short, and the hybrid law gives the path priority.
 
 use crate::config::{EffortSplit, PatientConfig};
 use crate::control::stage::Stage;
@@ -27,8 +32,30 @@ use crate::sim::rng::Rng;
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct Seen {
     target: TargetState,
+    desired_force_n: Vec2,
+    desired_force_rate_n_per_s: Vec2,
     tip_m: Vec2,
     tip_velocity_m_per_s: Vec2,
+}
+
+/// What the patient sees on their screen.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Screen {
+    /// The target.
+    pub target: TargetState,
+    /// The desired force (force training's arrow; zero in the other stages), N.
+    pub desired_force_n: Vec2,
+    /// How fast the arrow changes, N/s: the patient anticipates a smooth, predictable arrow
+    /// as they do the target.
+    pub desired_force_rate_n_per_s: Vec2,
+}
+
+impl Screen {
+    /// A screen showing only a target.
+    #[must_use]
+    pub fn target(target: TargetState) -> Self {
+        Self { target, ..Self::default() }
+    }
 }
 
 /// The force the patient exerts, with its parts.
@@ -64,6 +91,12 @@ pub struct Patient {
 
 /// Largest visual correction the patient builds up, m.
 const MAX_CORRECTION_M: f64 = 0.05;
+
+/// Largest gap between the intended and the felt hand position the arm's stiffness acts on,
+/// m: a patient far from the target closes the gap in a deliberate movement, not by throwing
+/// the arm at it with their whole strength. Tracking errors are millimetres; a start off the
+/// path (force training) is 150 mm.
+const MAX_PURSUIT_M: f64 = 0.03;
 
 impl Patient {
     /// A patient from `cfg`, with its random draws from `seed`, stepped every `dt_secs`.
@@ -129,11 +162,14 @@ impl Patient {
         self.history[(self.head + len - back) % len]
     }
 
-    /// One step: the patient sees the target and their tip and pushes.
-    pub fn step(&mut self, target: TargetState, tip_m: Vec2, tip_velocity_m_per_s: Vec2, dt_secs: f64) -> PatientForce {
+    /// One step: the patient sees the target, the desired force (zero outside force training)
+    /// and their tip, and pushes.
+    pub fn step(&mut self, screen: Screen, tip_m: Vec2, tip_velocity_m_per_s: Vec2, dt_secs: f64) -> PatientForce {
+        let Screen { target, desired_force_n, desired_force_rate_n_per_s } = screen;
         let len = self.history.len();
         self.head = (self.head + 1) % len;
-        self.history[self.head] = Seen { target, tip_m, tip_velocity_m_per_s };
+        self.history[self.head] =
+            Seen { target, desired_force_n, desired_force_rate_n_per_s, tip_m, tip_velocity_m_per_s };
         self.filled = (self.filled + 1).min(len);
         let c = &self.cfg;
         let v = tip_velocity_m_per_s;
@@ -154,9 +190,12 @@ impl Patient {
         self.correction_m =
             (self.correction_m + g * error * (c.visual_correction_per_s * dt_secs)).clamp_norm(MAX_CORRECTION_M);
         let desired = predicted + self.correction_m;
+        // The desired force as seen, extrapolated over the delay.
+        let shown = seen.desired_force_n + seen.desired_force_rate_n_per_s * d;
         let voluntary = (g
-            * ((desired - felt.tip_m) * c.arm_stiffness_n_per_m
-                + (seen.target.velocity_m_per_s - felt.tip_velocity_m_per_s) * c.arm_damping_ns_per_m))
+            * ((desired - felt.tip_m).clamp_norm(MAX_PURSUIT_M) * c.arm_stiffness_n_per_m
+                + (seen.target.velocity_m_per_s - felt.tip_velocity_m_per_s) * c.arm_damping_ns_per_m)
+            + shown * c.force_following)
             .clamp_norm(c.max_force_n);
         // Band-limited, signal-dependent motor noise (Ornstein–Uhlenbeck per axis).
         let sigma = c.noise_base_n + c.noise_signal_ratio * voluntary.norm();
@@ -195,7 +234,7 @@ mod tests {
         let cfg = PatientConfig::builtin("none").expect("none");
         let mut p = Patient::new(cfg, 1, 0.001);
         let t = TargetState::default();
-        let f = p.step(t, Vec2::zeros(), Vec2::new(0.1, 0.0), 0.001);
+        let f = p.step(Screen::target(t), Vec2::zeros(), Vec2::new(0.1, 0.0), 0.001);
         assert!((f.total_n.x + 0.2).abs() < 1e-12 && f.total_n.y.abs() < 1e-12);
     }
 
@@ -210,7 +249,7 @@ mod tests {
         let t = TargetState { position_m: Vec2::new(0.0, 0.01), velocity_m_per_s: Vec2::zeros() };
         let mut f = PatientForce::default();
         for _ in 0..300 {
-            f = p.step(t, Vec2::zeros(), Vec2::zeros(), 0.001);
+            f = p.step(Screen::target(t), Vec2::zeros(), Vec2::zeros(), 0.001);
         }
         // 10 mm short, K_h = 300 N/m: at least 3 N toward +y.
         assert!(f.voluntary_n.y >= 3.0 && f.voluntary_n.x.abs() < 1e-9, "{f:?}");
@@ -223,7 +262,7 @@ mod tests {
         let mut p = Patient::new(cfg, 3, 0.001);
         let t = TargetState { position_m: Vec2::new(0.0, 0.5), velocity_m_per_s: Vec2::zeros() };
         for _ in 0..500 {
-            let f = p.step(t, Vec2::zeros(), Vec2::zeros(), 0.001);
+            let f = p.step(Screen::target(t), Vec2::zeros(), Vec2::zeros(), 0.001);
             assert!(f.voluntary_n.norm() <= max + 1e-9);
         }
     }

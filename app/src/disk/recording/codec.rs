@@ -27,7 +27,7 @@ fn unshuffled<const N: usize>(data: &[u8], n: usize, i: usize) -> [u8; N] {
     std::array::from_fn(|byte| data[byte * n + i])
 }
 
-/// The block's columns of a sample: every value, α once (its x).
+/// The block's columns of a sample: every value up to α, α once (its x).
 #[cfg(test)]
 fn f32_columns(s: &Sample) -> [f32; F32_COLUMNS] {
     let v = s.values();
@@ -100,8 +100,8 @@ pub fn decode_block(b: &[u8]) -> Result<Vec<Sample>, String> {
             x => return Err(format!("unknown safety code {x}")),
         };
         let c = cols[i];
-        // α was one number for both axes.
-        let values = std::array::from_fn(|v| f64::from(c[v.min(F32_COLUMNS - 1)]));
+        // α was one number for both axes; format 2 had no force training (F_d′, F_d are 0).
+        let values = std::array::from_fn(|v| if v <= F32_COLUMNS { f64::from(c[v.min(F32_COLUMNS - 1)]) } else { 0.0 });
         out.push(Sample::from_values(f64::from_bits(prev), stage, safety, values));
     }
     Ok(out)
@@ -111,7 +111,8 @@ pub fn decode_block(b: &[u8]) -> Result<Vec<Sample>, String> {
 mod tests {
     use super::*;
     use crate::disk::recording::tests::sample;
-    const _: () = assert!(control_core::session::SAMPLE_VALUES == F32_COLUMNS + 1, "α was one column");
+    const _: () =
+        assert!(control_core::session::SAMPLE_VALUES == F32_COLUMNS + 5, "α was one column, F_d′ and F_d none");
 
     #[test]
     fn a_block_round_trips_every_field() {

@@ -323,6 +323,9 @@ pub struct Protocol {
     pub command: Command,
     pub stage_ramp_secs: f64,
     pub resistive: Resistive,
+    /// Absent from files written before the force-training stage: seed 001's then.
+    #[serde(default)]
+    pub force_training: Option<ForceTraining>,
 }
 
 impl From<&cfg::Protocol> for Protocol {
@@ -343,6 +346,7 @@ impl From<&cfg::Protocol> for Protocol {
                 active_assistive: Directional::from(&s.active_assistive),
                 active: Directional::from(&s.active),
                 resistive: Directional::from(&s.resistive),
+                force_training: Some(Directional::from(&s.force_training)),
             },
             command: Command {
                 v_max_m_per_s: c.command.v_max_m_per_s,
@@ -352,6 +356,7 @@ impl From<&cfg::Protocol> for Protocol {
             },
             stage_ramp_secs: c.stage_ramp_secs,
             resistive: Resistive::from(&c.resistive),
+            force_training: Some(ForceTraining::from(&c.force_training)),
         }
     }
 }
@@ -373,6 +378,10 @@ impl From<Protocol> for cfg::Protocol {
                 active_assistive: s.active_assistive.into(),
                 active: s.active.into(),
                 resistive: s.resistive.into(),
+                force_training: s.force_training.map_or_else(
+                    control_core::control::stage::DirectionalStiffness::force_training_default,
+                    Into::into,
+                ),
             },
             command: control_core::control::command::CommandParams {
                 v_max_m_per_s: m.command.v_max_m_per_s,
@@ -382,6 +391,105 @@ impl From<Protocol> for cfg::Protocol {
             },
             stage_ramp_secs: m.stage_ramp_secs,
             resistive: m.resistive.into(),
+            force_training: m.force_training.map_or_else(cfg::ForceTraining::seed001, Into::into),
+        }
+    }
+}
+
+/// The force-training stage's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct ForceTraining {
+    pub path: Circle,
+    pub desired_force: ForceProfile,
+    pub hybrid: Hybrid,
+    pub converged_error_m: f64,
+}
+
+/// A circular path.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct Circle {
+    pub centre_m: Xy,
+    pub radius_m: f64,
+    pub omega_rad_per_s: f64,
+}
+
+/// The desired force's profile.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub enum ForceProfile {
+    Rotating { amplitude_n: f64 },
+    Constant { x_n: f64, y_n: f64 },
+}
+
+/// The hybrid law's parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct Hybrid {
+    pub mass_kg: f64,
+    pub d1_ns_per_m: f64,
+    pub d2_ns_per_m: f64,
+    pub k_n_per_m: f64,
+    pub e_max_m: Xy,
+    pub alpha_min: f64,
+    pub alpha_max: f64,
+    pub force_threshold_n: f64,
+    /// Absent from no file yet; kept optional for files that predate it should it move.
+    #[serde(default)]
+    pub speed_limit_m_per_s: Option<f64>,
+}
+
+impl From<&cfg::ForceTraining> for ForceTraining {
+    fn from(c: &cfg::ForceTraining) -> Self {
+        let (p, h) = (&c.path, &c.hybrid);
+        Self {
+            path: Circle { centre_m: p.centre_m.into(), radius_m: p.radius_m, omega_rad_per_s: p.omega_rad_per_s },
+            desired_force: match c.desired_force {
+                cfg::ForceProfile::Rotating { amplitude_n } => ForceProfile::Rotating { amplitude_n },
+                cfg::ForceProfile::Constant { x_n, y_n } => ForceProfile::Constant { x_n, y_n },
+            },
+            hybrid: Hybrid {
+                mass_kg: h.mass_kg,
+                d1_ns_per_m: h.d1_ns_per_m,
+                d2_ns_per_m: h.d2_ns_per_m,
+                k_n_per_m: h.k_n_per_m,
+                e_max_m: h.e_max_m.into(),
+                alpha_min: h.alpha_min,
+                alpha_max: h.alpha_max,
+                force_threshold_n: h.force_threshold_n,
+                speed_limit_m_per_s: Some(h.speed_limit_m_per_s),
+            },
+            converged_error_m: c.converged_error_m,
+        }
+    }
+}
+
+impl From<ForceTraining> for cfg::ForceTraining {
+    fn from(m: ForceTraining) -> Self {
+        let (p, h) = (m.path, m.hybrid);
+        Self {
+            path: control_core::model::trajectory::CirclePath {
+                centre_m: p.centre_m.into(),
+                radius_m: p.radius_m,
+                omega_rad_per_s: p.omega_rad_per_s,
+            },
+            desired_force: match m.desired_force {
+                ForceProfile::Rotating { amplitude_n } => cfg::ForceProfile::Rotating { amplitude_n },
+                ForceProfile::Constant { x_n, y_n } => cfg::ForceProfile::Constant { x_n, y_n },
+            },
+            hybrid: control_core::control::hybrid::HybridParams {
+                mass_kg: h.mass_kg,
+                d1_ns_per_m: h.d1_ns_per_m,
+                d2_ns_per_m: h.d2_ns_per_m,
+                k_n_per_m: h.k_n_per_m,
+                e_max_m: h.e_max_m.into(),
+                alpha_min: h.alpha_min,
+                alpha_max: h.alpha_max,
+                force_threshold_n: h.force_threshold_n,
+                speed_limit_m_per_s: h.speed_limit_m_per_s.unwrap_or(0.2),
+            },
+            converged_error_m: m.converged_error_m,
         }
     }
 }
@@ -404,6 +512,9 @@ pub struct StageStiffness {
     pub active_assistive: Directional,
     pub active: Directional,
     pub resistive: Directional,
+    /// Absent from files written before the force-training stage.
+    #[serde(default)]
+    pub force_training: Option<Directional>,
 }
 
 mirror!(
@@ -474,6 +585,9 @@ pub struct Patient {
     pub spastic_damping_ns_per_m: f64,
     pub spastic_threshold_m_per_s: f64,
     pub focus: Focus,
+    /// Absent from files written before the force-training stage (1 then).
+    #[serde(default)]
+    pub force_following: Option<f64>,
 }
 
 /// The patient's effort along and across the path in each stage.
@@ -484,6 +598,9 @@ pub struct Focus {
     pub active_assistive: Effort,
     pub active: Effort,
     pub resistive: Effort,
+    /// Absent from files written before the force-training stage (1 each way then).
+    #[serde(default)]
+    pub force_training: Option<Effort>,
 }
 
 mirror!(
@@ -517,7 +634,9 @@ impl From<&cfg::PatientConfig> for Patient {
                 active_assistive: Effort::from(&f.active_assistive),
                 active: Effort::from(&f.active),
                 resistive: Effort::from(&f.resistive),
+                force_training: Some(Effort::from(&f.force_training)),
             },
+            force_following: Some(c.force_following),
         }
     }
 }
@@ -548,7 +667,9 @@ impl From<Patient> for cfg::PatientConfig {
                 active_assistive: f.active_assistive.into(),
                 active: f.active.into(),
                 resistive: f.resistive.into(),
+                force_training: f.force_training.map_or_else(cfg::EffortSplit::full, Into::into),
             },
+            force_following: m.force_following.unwrap_or(1.0),
         }
     }
 }
@@ -588,6 +709,7 @@ pub enum Stage {
     ActiveAssistive,
     Active,
     Resistive,
+    ForceTraining,
 }
 
 impl From<control_core::Stage> for Stage {
@@ -598,6 +720,7 @@ impl From<control_core::Stage> for Stage {
             S::ActiveAssistive => Self::ActiveAssistive,
             S::Active => Self::Active,
             S::Resistive => Self::Resistive,
+            S::ForceTraining => Self::ForceTraining,
         }
     }
 }
@@ -609,6 +732,7 @@ impl From<Stage> for control_core::Stage {
             Stage::ActiveAssistive => Self::ActiveAssistive,
             Stage::Active => Self::Active,
             Stage::Resistive => Self::Resistive,
+            Stage::ForceTraining => Self::ForceTraining,
         }
     }
 }

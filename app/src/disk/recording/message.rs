@@ -27,6 +27,7 @@ pub fn message(s: &Sample) -> SampleMessage {
         Stage::ActiveAssistive => generated::Stage::ActiveAssistive,
         Stage::Active => generated::Stage::Active,
         Stage::Resistive => generated::Stage::Resistive,
+        Stage::ForceTraining => generated::Stage::ForceTraining,
     };
     let safety = match s.safety {
         SafetyState::Ok => generated::SafetyState::Ok,
@@ -57,6 +58,10 @@ pub fn message(s: &Sample) -> SampleMessage {
         p3_extensor_pa: f(p[5]),
         alpha_x: f(s.alpha.x),
         alpha_y: f(s.alpha.y),
+        force_reference_x_n: f(s.force_reference_n.x),
+        force_reference_y_n: f(s.force_reference_n.y),
+        desired_force_x_n: f(s.desired_force_n.x),
+        desired_force_y_n: f(s.desired_force_n.y),
     }
 }
 
@@ -91,6 +96,7 @@ pub fn decode(bytes: &[u8], log_time_ns: u64) -> Result<Sample, String> {
         Ok(generated::Stage::ActiveAssistive) => Stage::ActiveAssistive,
         Ok(generated::Stage::Active) => Stage::Active,
         Ok(generated::Stage::Resistive) => Stage::Resistive,
+        Ok(generated::Stage::ForceTraining) => Stage::ForceTraining,
         Ok(generated::Stage::Unspecified) | Err(_) => return Err(format!("unknown stage {}", m.stage)),
     };
     let safety = match generated::SafetyState::try_from(m.safety) {
@@ -121,6 +127,10 @@ pub fn decode(bytes: &[u8], log_time_ns: u64) -> Result<Sample, String> {
         m.p3_extensor_pa,
         m.alpha_x,
         m.alpha_y,
+        m.force_reference_x_n,
+        m.force_reference_y_n,
+        m.desired_force_x_n,
+        m.desired_force_y_n,
     ];
     Ok(Sample::from_values(secs(log_time_ns), stage, safety, v.map(f64::from)))
 }

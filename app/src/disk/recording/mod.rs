@@ -215,6 +215,8 @@ mod tests {
             force_n: Vec2::new(f64::from(i % 13) * 0.01, -1.5),
             pressures_pa: [200_000.0, 210_000.0, 190_000.0, 180_000.0, 220_000.0, 230_000.5],
             alpha: Vec2::new(0.25, 0.75),
+            force_reference_n: Vec2::new(-2.5, 0.125 * f64::from(i % 5)),
+            desired_force_n: Vec2::new(30.0, -0.5),
         }
     }
 

@@ -148,7 +148,8 @@ impl<W: Write + Seek> Recorder<W> {
             in_chunk: 0,
             kept: 0,
             last_flush: Instant::now(),
-            metrics: SegmentTracker::new(header.protocol.trajectory.movement_dir(), header.dt_secs),
+            metrics: SegmentTracker::new(header.protocol.trajectory.movement_dir(), header.dt_secs)
+                .converged_within(header.protocol.force_training.converged_error_m),
         })
     }
 
