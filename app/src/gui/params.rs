@@ -165,9 +165,7 @@ fn force_training_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     if ft == app.protocol.force_training {
         return;
     }
-    let checked =
-        ft.validate().map_err(|e| e.to_string()).and_then(|()| ft.check_force_cap(app.cfg.robot.safety.force_limit_n));
-    match checked {
+    match ft.check(app.cfg.robot.safety.force_limit_n) {
         Ok(()) => app.protocol.force_training = ft,
         Err(e) => app.notice = Some(Notice::Error(format!("Force training setting refused: {e}"))),
     }

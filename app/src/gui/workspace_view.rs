@@ -149,12 +149,8 @@ fn force_arrow(painter: &egui::Painter, view: &View, from: Pos2, f_m: Vec2, colo
 
 /// Force training's desired path: the circle, dashed.
 fn circle_ui(painter: &egui::Painter, view: &View, c: &control_core::model::trajectory::CirclePath) {
-    let points: Vec<Pos2> = (0..=96)
-        .map(|i| {
-            let a = std::f64::consts::TAU * f64::from(i) / 96.0;
-            view.to_screen(c.centre_m + Vec2::new(a.cos(), a.sin()) * c.radius_m)
-        })
-        .collect();
+    let points: Vec<Pos2> =
+        (0..=96).map(|i| view.to_screen(c.point(std::f64::consts::TAU * f64::from(i) / 96.0))).collect();
     painter.extend(Shape::dashed_line(&points, Stroke::new(1.5, theme::TARGET), 6.0, 4.0));
 }
 

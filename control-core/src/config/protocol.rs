@@ -151,6 +151,17 @@ impl ForceTraining {
         }
     }
 
+    /// Both checks of a change made while Tonus runs (the console, the controller): every
+    /// value in its range ([`ForceTraining::validate`]) and the desired force under its cap
+    /// ([`ForceTraining::check_force_cap`]).
+    ///
+    /// # Errors
+    /// The first reason it is refused.
+    pub fn check(&self, force_limit_n: f64) -> Result<(), String> {
+        self.validate().map_err(|e| e.to_string())?;
+        self.check_force_cap(force_limit_n)
+    }
+
     /// Checks every value.
     ///
     /// # Errors

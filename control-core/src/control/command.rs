@@ -215,8 +215,7 @@ impl CommandGenerator {
         };
         self.admittance.step(p, &step, dt_secs);
         // A non-finite force (a sensor fault the supervisor trips on) must not poison F_h′.
-        self.last_force_n =
-            if inputs.force_n.x.is_finite() && inputs.force_n.y.is_finite() { inputs.force_n } else { Vec2::zeros() };
+        self.last_force_n = if inputs.force_n.all_finite() { inputs.force_n } else { Vec2::zeros() };
         self.terms = HybridTerms { alpha, force_reference_n: reference, desired_force_n };
         // The law's r is the robot's end point (seed 001 has a stiff industrial arm). This arm
         // follows its command with a finite stiffness K_f: under the patient's force F_h the

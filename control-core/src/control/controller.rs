@@ -258,8 +258,7 @@ impl Controller {
     /// # Errors
     /// Why it was refused.
     pub fn set_force_training(&mut self, ft: ForceTraining) -> Result<(), String> {
-        ft.validate().map_err(|e| e.to_string())?;
-        ft.check_force_cap(self.force_limit_n)?;
+        ft.check(self.force_limit_n)?;
         self.force_training = ft;
         Ok(())
     }
@@ -386,9 +385,7 @@ impl Controller {
         let line_target = self.trajectory.at_along(path_t, u);
         let params = self.command_params;
         let ft = self.force_training;
-        let hybrid_running = self.current.stage() == Stage::ForceTraining
-            || self.transition.is_some_and(|t| t.from.stage() == Stage::ForceTraining);
-        let (desired, desired_force_n) = if hybrid_running {
+        let (desired, desired_force_n) = if self.hybrid_generator().is_some() {
             (ft.path.at(path_t), ft.desired_force.at(path_t, ft.path.omega_rad_per_s))
         } else {
             (TargetState::default(), Vec2::zeros())
@@ -435,11 +432,7 @@ impl Controller {
         let k_mech = self.mech_stiffness_n_per_m;
         let pressure =
             self.pressure.update_with_jacobian(Mat2::diag(k_mech, k_mech), pose.jacobian, q_cmd, fb.feedback_force_n);
-        let hybrid = match (self.current.stage(), self.transition) {
-            (Stage::ForceTraining, _) => self.current.hybrid_terms(),
-            (_, Some(tr)) if tr.from.stage() == Stage::ForceTraining => tr.from.hybrid_terms(),
-            _ => HybridTerms::default(),
-        };
+        let hybrid = self.hybrid_generator().map(CommandGenerator::hybrid_terms).unwrap_or_default();
         self.output = ControlOutput {
             stage: self.current.stage(),
             stage_blend: blend,
@@ -455,6 +448,13 @@ impl Controller {
             command_reachable,
             hybrid,
         };
+    }
+
+    /// The generator running the hybrid law, if one is: force training held or being moved
+    /// to, else the one being left during a change out of it.
+    fn hybrid_generator(&self) -> Option<&CommandGenerator> {
+        let from = self.transition.as_ref().map(|t| &t.from);
+        std::iter::once(&self.current).chain(from).find(|g| g.stage() == Stage::ForceTraining)
     }
 
     /// The tip velocity from the difference to the last tip, low-passed (unchanged on the first

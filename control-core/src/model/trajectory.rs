@@ -96,12 +96,15 @@ impl CirclePath {
     /// Target at time `t_secs`.
     #[must_use]
     pub fn at(&self, t_secs: f64) -> TargetState {
-        let (s, c) = (self.omega_rad_per_s * t_secs).sin_cos();
-        let r = self.radius_m;
-        TargetState {
-            position_m: self.centre_m + Vec2::new(r * c, r * s),
-            velocity_m_per_s: Vec2::new(-r * self.omega_rad_per_s * s, r * self.omega_rad_per_s * c),
-        }
+        let angle = self.omega_rad_per_s * t_secs;
+        let speed = self.radius_m * self.omega_rad_per_s;
+        TargetState { position_m: self.point(angle), velocity_m_per_s: Vec2::from_angle(angle).perp_ccw() * speed }
+    }
+
+    /// The point of the circle at `angle_rad` from its centre's +x direction.
+    #[must_use]
+    pub fn point(&self, angle_rad: f64) -> Vec2 {
+        self.centre_m + Vec2::from_angle(angle_rad) * self.radius_m
     }
 
     /// The target's speed, m/s.

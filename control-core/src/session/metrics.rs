@@ -75,7 +75,14 @@ struct HybridAcc {
     alpha_min: f64,
     /// Time of the last sample over the threshold (`None`: none yet).
     last_over_secs: Option<f64>,
-    /// Sums since then: samples, α, `|F_r − F_d′|²`, `|e|²`, `|F_h − F_d|²`.
+    /// The sums since then.
+    after: AfterConvergence,
+}
+
+/// Sums over the samples since the last one over the threshold: their number, α,
+/// `|F_r − F_d′|²`, `|e|²`, `|F_h − F_d|²`.
+#[derive(Clone, Copy, Debug, Default)]
+struct AfterConvergence {
     n: usize,
     alpha: f64,
     fr2: f64,
@@ -93,38 +100,35 @@ impl HybridAcc {
         self.alpha_min = self.alpha_min.min(s.alpha.x.min(s.alpha.y));
         if e >= self.threshold_m || e.is_nan() {
             // Over the threshold (or not a number): convergence, if any, comes later.
-            *self = Self { last_over_secs: Some(s.t_secs), ..Self::new(self.threshold_m, self.dt_secs) }
-                .with_alpha_min(self.alpha_min);
+            self.last_over_secs = Some(s.t_secs);
+            self.after = AfterConvergence::default();
             return;
         }
         let (a, fh, fr) = (s.alpha, s.force_n, s.force_reference_n);
         // F_r − F_d′ = Γ F_h + (I − Γ) F_d′ − F_d′ = Γ (F_h − F_d′).
         let d = fh - fr;
         let gap = Vec2::new(a.x * d.x, a.y * d.y);
-        self.n += 1;
-        self.alpha += 0.5 * (a.x + a.y);
-        self.fr2 += gap.norm_squared();
-        self.e2 += e * e;
-        self.fh2 += (fh - s.desired_force_n).norm_squared();
-    }
-
-    const fn with_alpha_min(mut self, alpha_min: f64) -> Self {
-        self.alpha_min = alpha_min;
-        self
+        let sums = &mut self.after;
+        sums.n += 1;
+        sums.alpha += 0.5 * (a.x + a.y);
+        sums.fr2 += gap.norm_squared();
+        sums.e2 += e * e;
+        sums.fh2 += (fh - s.desired_force_n).norm_squared();
     }
 
     fn finish(&self, start_secs: f64) -> ForceTrainingMetrics {
-        let converged = self.n > 0;
-        let k = 1.0 / self.n.max(1) as f64;
+        let sums = self.after;
+        let converged = sums.n > 0;
+        let k = 1.0 / sums.n.max(1) as f64;
         let after = |v: f64| converged.then_some(v);
         ForceTrainingMetrics {
             position_converged_secs: after(self.last_over_secs.map_or(0.0, |t| t + self.dt_secs - start_secs)),
             converged_error_m: self.threshold_m,
             alpha_min: if self.alpha_min.is_finite() { self.alpha_min } else { 0.0 },
-            alpha_mean_after_convergence: after(self.alpha * k),
-            force_rmse_n: after((self.fr2 * k).sqrt()),
-            position_rmse_m: after((self.e2 * k).sqrt()),
-            patient_force_rmse_n: after((self.fh2 * k).sqrt()),
+            alpha_mean_after_convergence: after(sums.alpha * k),
+            force_rmse_n: after((sums.fr2 * k).sqrt()),
+            position_rmse_m: after((sums.e2 * k).sqrt()),
+            patient_force_rmse_n: after((sums.fh2 * k).sqrt()),
         }
     }
 }

@@ -217,10 +217,8 @@ pub fn check_force_training(robot: &RobotConfig, protocol: &Protocol) -> Result<
     let ft = &protocol.force_training;
     ft.check_force_cap(robot.safety.force_limit_n).map_err(RunError::DesiredForceTooHigh)?;
     let c = ft.path;
-    let points = (0..PATH_CHECK_POINTS).map(|i| {
-        let a = std::f64::consts::TAU * f64::from(i) / f64::from(PATH_CHECK_POINTS);
-        c.centre_m + crate::model::math::Vec2::new(a.cos(), a.sin()) * c.radius_m
-    });
+    let points =
+        (0..PATH_CHECK_POINTS).map(|i| c.point(std::f64::consts::TAU * f64::from(i) / f64::from(PATH_CHECK_POINTS)));
     check_points(robot, c.speed_m_per_s(), points, None)
 }
 
