@@ -324,8 +324,8 @@ pub struct Protocol {
     pub stage_ramp_secs: f64,
     pub resistive: Resistive,
     /// Absent from files written before the force-training stage: seed 001's then.
-    #[serde(default)]
-    pub force_training: Option<ForceTraining>,
+    #[serde(default = "ForceTraining::seed001")]
+    pub force_training: ForceTraining,
 }
 
 impl From<&cfg::Protocol> for Protocol {
@@ -346,7 +346,7 @@ impl From<&cfg::Protocol> for Protocol {
                 active_assistive: Directional::from(&s.active_assistive),
                 active: Directional::from(&s.active),
                 resistive: Directional::from(&s.resistive),
-                force_training: Some(Directional::from(&s.force_training)),
+                force_training: Directional::from(&s.force_training),
             },
             command: Command {
                 v_max_m_per_s: c.command.v_max_m_per_s,
@@ -356,7 +356,7 @@ impl From<&cfg::Protocol> for Protocol {
             },
             stage_ramp_secs: c.stage_ramp_secs,
             resistive: Resistive::from(&c.resistive),
-            force_training: Some(ForceTraining::from(&c.force_training)),
+            force_training: ForceTraining::from(&c.force_training),
         }
     }
 }
@@ -378,10 +378,7 @@ impl From<Protocol> for cfg::Protocol {
                 active_assistive: s.active_assistive.into(),
                 active: s.active.into(),
                 resistive: s.resistive.into(),
-                force_training: s.force_training.map_or_else(
-                    control_core::control::stage::DirectionalStiffness::force_training_default,
-                    Into::into,
-                ),
+                force_training: s.force_training.into(),
             },
             command: control_core::control::command::CommandParams {
                 v_max_m_per_s: m.command.v_max_m_per_s,
@@ -391,7 +388,7 @@ impl From<Protocol> for cfg::Protocol {
             },
             stage_ramp_secs: m.stage_ramp_secs,
             resistive: m.resistive.into(),
-            force_training: m.force_training.map_or_else(cfg::ForceTraining::seed001, Into::into),
+            force_training: m.force_training.into(),
         }
     }
 }
@@ -435,9 +432,33 @@ pub struct Hybrid {
     pub alpha_min: f64,
     pub alpha_max: f64,
     pub force_threshold_n: f64,
-    /// Absent from no file yet; kept optional for files that predate it should it move.
-    #[serde(default)]
-    pub speed_limit_m_per_s: Option<f64>,
+    pub speed_limit_m_per_s: f64,
+}
+
+impl ForceTraining {
+    /// Seed 001's: what a file written before the force-training stage gets.
+    fn seed001() -> Self {
+        Self::from(&cfg::ForceTraining::seed001())
+    }
+}
+
+impl Directional {
+    /// The force-training row of a file written before the stage.
+    fn force_training_default() -> Self {
+        Self::from(&control_core::control::stage::DirectionalStiffness::force_training_default())
+    }
+}
+
+impl Effort {
+    /// The force-training effort of a patient written before the stage: full both ways.
+    fn full() -> Self {
+        Self::from(&cfg::EffortSplit::full())
+    }
+}
+
+/// The force following of a patient written before the force-training stage.
+const fn full_force_following() -> f64 {
+    1.0
 }
 
 impl From<&cfg::ForceTraining> for ForceTraining {
@@ -458,7 +479,7 @@ impl From<&cfg::ForceTraining> for ForceTraining {
                 alpha_min: h.alpha_min,
                 alpha_max: h.alpha_max,
                 force_threshold_n: h.force_threshold_n,
-                speed_limit_m_per_s: Some(h.speed_limit_m_per_s),
+                speed_limit_m_per_s: h.speed_limit_m_per_s,
             },
             converged_error_m: c.converged_error_m,
         }
@@ -487,7 +508,7 @@ impl From<ForceTraining> for cfg::ForceTraining {
                 alpha_min: h.alpha_min,
                 alpha_max: h.alpha_max,
                 force_threshold_n: h.force_threshold_n,
-                speed_limit_m_per_s: h.speed_limit_m_per_s.unwrap_or(0.2),
+                speed_limit_m_per_s: h.speed_limit_m_per_s,
             },
             converged_error_m: m.converged_error_m,
         }
@@ -513,8 +534,8 @@ pub struct StageStiffness {
     pub active: Directional,
     pub resistive: Directional,
     /// Absent from files written before the force-training stage.
-    #[serde(default)]
-    pub force_training: Option<Directional>,
+    #[serde(default = "Directional::force_training_default")]
+    pub force_training: Directional,
 }
 
 mirror!(
@@ -586,8 +607,8 @@ pub struct Patient {
     pub spastic_threshold_m_per_s: f64,
     pub focus: Focus,
     /// Absent from files written before the force-training stage (1 then).
-    #[serde(default)]
-    pub force_following: Option<f64>,
+    #[serde(default = "full_force_following")]
+    pub force_following: f64,
 }
 
 /// The patient's effort along and across the path in each stage.
@@ -599,8 +620,8 @@ pub struct Focus {
     pub active: Effort,
     pub resistive: Effort,
     /// Absent from files written before the force-training stage (1 each way then).
-    #[serde(default)]
-    pub force_training: Option<Effort>,
+    #[serde(default = "Effort::full")]
+    pub force_training: Effort,
 }
 
 mirror!(
@@ -634,9 +655,9 @@ impl From<&cfg::PatientConfig> for Patient {
                 active_assistive: Effort::from(&f.active_assistive),
                 active: Effort::from(&f.active),
                 resistive: Effort::from(&f.resistive),
-                force_training: Some(Effort::from(&f.force_training)),
+                force_training: Effort::from(&f.force_training),
             },
-            force_following: Some(c.force_following),
+            force_following: c.force_following,
         }
     }
 }
@@ -667,9 +688,9 @@ impl From<Patient> for cfg::PatientConfig {
                 active_assistive: f.active_assistive.into(),
                 active: f.active.into(),
                 resistive: f.resistive.into(),
-                force_training: f.force_training.map_or_else(cfg::EffortSplit::full, Into::into),
+                force_training: f.force_training.into(),
             },
-            force_following: m.force_following.unwrap_or(1.0),
+            force_following: m.force_following,
         }
     }
 }

@@ -420,10 +420,15 @@ mod tests {
             let warning = r.warning.unwrap_or_else(|| panic!("flip at {at}: no warning"));
             assert!(warning.contains("checksum") || warning.contains("its copy was read"), "flip at {at}: {warning}");
         }
-        // A damaged record length: only the copy could be read.
+        // A damaged record length that cuts the manifest short (its second byte halved: the
+        // manifest is some 6 kB, so this takes kilobytes off): only the copy could be read. (A
+        // flip that lengthens it instead reads the manifest whole, with the checksum warning —
+        // the loop above.)
         let mut b = bytes.to_vec();
-        b[first - 13 + 1] ^= 0x5a;
-        assert!(read(&b).expect("readable").warning.expect("warning").contains("its copy was read"));
+        b[first - 13 + 1] /= 2;
+        assert!(b[first - 13 + 1] < bytes[first - 13 + 1], "the manifest's length must shrink");
+        let w = read(&b).expect("readable").warning.expect("warning");
+        assert!(w.contains("its copy was read"), "{w}");
     }
 
     #[test]
