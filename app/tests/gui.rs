@@ -139,6 +139,11 @@ fn parameter_edits_reach_the_controller() {
     let mut h = console("params");
     start(&mut h);
     let before = h.state().telemetry().expect("telemetry").mech_stiffness_n_per_m;
+    // With five stages the controls panel is taller than the window while a session runs: the
+    // mechanical stiffness sits at its lower edge, under the plots. The therapist scrolls the
+    // panel down first.
+    h.get_by_label("increase Mechanical stiffness").scroll_down();
+    h.run_steps(10);
     h.get_by_label("increase Mechanical stiffness").click();
     h.step();
     step_until(&mut h, "the new mechanical stiffness in the loop", |a| {

@@ -362,7 +362,8 @@ with open(sys.argv[1], 'rb') as f:
 print(n, len(rows), len(fields), bad[:5])
 ";
     let out = tonus_tests::run_python(script, &[&s, &csv]);
-    assert_eq!(out.trim(), "10000 10000 20 []", "{out}");
+    // Every value field: 24 (target … α, F_d′, F_d) besides time, stage and safety.
+    assert_eq!(out.trim(), "10000 10000 24 []", "{out}");
 }
 
 /// The README's Python example (the first `python` block after "Open a session in Python").
