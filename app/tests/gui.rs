@@ -57,6 +57,7 @@ fn each_stage_by_click_and_by_key() {
         ("2  Active-assistive", Stage::ActiveAssistive),
         ("3  Active", Stage::Active),
         ("4  Resistive", Stage::Resistive),
+        ("5  Force training", Stage::ForceTraining),
         ("1  Passive", Stage::Passive),
     ] {
         h.get_by_label(label).click();
@@ -67,6 +68,7 @@ fn each_stage_by_click_and_by_key() {
         (egui::Key::Num3, Stage::Active),
         (egui::Key::Num2, Stage::ActiveAssistive),
         (egui::Key::Num4, Stage::Resistive),
+        (egui::Key::Num5, Stage::ForceTraining),
         (egui::Key::Num1, Stage::Passive),
     ] {
         h.key_press(key);
@@ -168,6 +170,64 @@ fn parameter_edits_reach_the_controller() {
         .collect();
     assert!(names.contains(&"mech_stiffness_n_per_m".to_owned()), "{names:?}");
     assert!(names.contains(&"passive.movement_n_per_m".to_owned()), "{names:?}");
+}
+
+#[test]
+fn force_trainings_law_is_live_its_circle_waits_and_too_much_force_is_refused() {
+    let mut h = console("force-law");
+    start(&mut h);
+    h.key_press(egui::Key::Num5);
+    h.step();
+    step_until(&mut h, "the loop in force training", |a| {
+        a.telemetry().is_some_and(|t| t.sample.stage == Stage::ForceTraining)
+    });
+    // The collapsing header (the stiffness table has a row label of the same name).
+    let header = || egui::accesskit::Role::DisclosureTriangle;
+    h.get_by_role_and_label(header(), "Force training").scroll_down();
+    h.run_steps(10);
+    h.get_by_role_and_label(header(), "Force training").click();
+    h.run_steps(10);
+    // The circle applies to the next session: its steppers are disabled while one runs.
+    let radius_before = h.state().protocol().force_training.path.radius_m;
+    h.get_by_label("increase Circle radius").scroll_down();
+    h.run_steps(10);
+    h.get_by_label("increase Circle radius").click();
+    h.step();
+    assert!((h.state().protocol().force_training.path.radius_m - radius_before).abs() < 1e-12);
+    // The desired force is live: 30 N → 40 N (the cap, 2/3 of the 60 N force limit) is taken
+    // step by step, 41 N is refused with a notice.
+    h.get_by_label("increase Desired force").scroll_down();
+    h.run_steps(10);
+    for _ in 0..11 {
+        h.get_by_label("increase Desired force").click();
+        // Apart in time, or egui takes two clicks as one double click.
+        h.run_steps(30);
+    }
+    let desired = h.state().protocol().force_training.desired_force;
+    assert_eq!(desired, control_core::config::ForceProfile::Rotating { amplitude_n: 40.0 });
+    assert!(
+        matches!(h.state().notice(), Some(tonus_app::gui::Notice::Error(s)) if s.contains("refused")),
+        "{:?}",
+        h.state().notice()
+    );
+    step_until(&mut h, "the 40 N desired force in the loop", |a| {
+        a.telemetry().is_some_and(|t| t.sample.stage == Stage::ForceTraining && t.sample.desired_force_n.norm() > 35.0)
+    });
+    h.state_mut().stop();
+    let ended = h.state().ended().expect("ended");
+    let edits: Vec<f64> = ended
+        .events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            control_core::session::EventKind::ParameterEdit { name, value }
+                if name == "force_training.desired_force.amplitude_n" =>
+            {
+                Some(*value)
+            }
+            _ => None,
+        })
+        .collect();
+    assert_eq!(edits, (31..=40).map(f64::from).collect::<Vec<_>>());
 }
 
 #[test]

@@ -6,6 +6,7 @@ use super::output::EmulateEvent;
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use control_core::control::stage::Stage;
 use control_core::device::link::{DeviceEndpoint, EndpointEvent, LinkKey, PROTOCOL_VERSION, RefusalReason};
 use control_core::runtime::{MonotonicClock, Pacer};
 use control_core::sim::Simulator;
@@ -26,6 +27,14 @@ pub struct EmulateArgs {
     /// or `probe`, the identification probe that `tonus identify` needs.
     #[arg(long, default_value = "healthy")]
     pub patient: String,
+    /// The stage the virtual patient behaves in: passive, active-assistive, active, resistive,
+    /// force-training. The link carries frames and commands, not what the therapist tells the
+    /// patient (a real patient hears it, or reads the patient window), so the emulator's
+    /// patient is told here: it takes part (in this stage) while a console drives the device,
+    /// and rests (passive) before, after and in the device's safe state — a patient does not
+    /// push a vented robot with the session's force.
+    #[arg(long, default_value = "passive", value_parser = super::simulate::parse_stage)]
+    pub stage: Stage,
     /// Random seed.
     #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
     pub seed: u64,
@@ -66,6 +75,17 @@ fn report(e: EndpointEvent<SocketAddr>) {
         EndpointEvent::WatchdogSafeState { at_secs, silent_ms } => {
             event(&EmulateEvent::WatchdogSafeState { at_secs, silent_ms });
         }
+    }
+}
+
+/// The virtual patient takes part in `stage` while the device is driven, and rests otherwise.
+fn instruct(sim: &mut Simulator, e: &EndpointEvent<SocketAddr>, stage: Stage) {
+    match e {
+        EndpointEvent::Active { .. } => sim.instruct_patient(stage),
+        EndpointEvent::PeerLeft { .. } | EndpointEvent::WatchdogSafeState { .. } => {
+            sim.instruct_patient(Stage::Passive);
+        }
+        EndpointEvent::Peer { .. } | EndpointEvent::HelloRefused { .. } => {}
     }
 }
 
@@ -116,17 +136,20 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
                 let _ = socket.send_to(reply.bytes, reply.to);
             }
             for e in [r.event, r.then].into_iter().flatten() {
+                instruct(device.simulator_mut(), &e, a.stage);
                 report(e);
             }
         }
         let tick = device.tick(now);
-        if let Some(e) = tick.event {
-            report(e);
-        }
+        let event = tick.event;
         if let Some(frame) = tick.frame
             && socket.send_to(frame.bytes, frame.to).is_ok()
         {
             frames_sent += 1;
+        }
+        if let Some(e) = event {
+            instruct(device.simulator_mut(), &e, a.stage);
+            report(e);
         }
     }
     let stats = device.stats();

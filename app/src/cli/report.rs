@@ -166,10 +166,12 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
         if let Some(f) = m.force_training {
             let mm = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.1}", v * 1e3));
             let n = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+            let on_path = f.position_converged_secs.map_or_else(
+                || format!("never on the path (< {:.0} mm)", f.converged_error_m * 1e3),
+                |t| format!("on the path (< {:.0} mm) after {t:.2} s", f.converged_error_m * 1e3),
+            );
             println!(
-                "    force training: on the path (< {:.0} mm) after {} s | α min {:.3}, mean after {} | position RMSE {} mm | F_r−F_d′ RMSE {} N | F_h−F_d RMSE {} N",
-                f.converged_error_m * 1e3,
-                f.position_converged_secs.map_or_else(|| "never".to_owned(), |t| format!("{t:.2}")),
+                "    force training: {on_path} | α min {:.3}, mean after {} | position RMSE {} mm | F_r−F_d′ RMSE {} N | F_h−F_d RMSE {} N",
                 f.alpha_min,
                 n(f.alpha_mean_after_convergence),
                 mm(f.position_rmse_m),

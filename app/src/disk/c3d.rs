@@ -1,6 +1,7 @@
 //! A minimal C3D writer (<https://www.c3d.org>) for biomechanics tools: the hand (tip), the
-//! target and the command as 3D points (mm, z = 0), the handle forces and the six muscle
-//! pressures as analog channels, one analog sample per frame, at the session's rate.
+//! target and the command as 3D points (mm, z = 0), the handle forces, the six muscle
+//! pressures and force training's α, `F_d′` and `F_d` per axis as analog channels, one analog
+//! sample per frame, at the session's rate.
 //!
 //! Layout: block 1 the header; blocks 2.. the parameter section (groups POINT, ANALOG, TRIAL);
 //! then the data, floating point (POINT:SCALE < 0), Intel byte order (processor type 84).
@@ -98,10 +99,25 @@ fn push_group(out: &mut Vec<u8>, id: i8, name: &str) {
 /// The 3D points, in this order per frame.
 const POINTS: [&str; 3] = ["hand", "target", "command"];
 /// The analog channels, one sample per frame each.
-const ANALOG: [&str; 8] =
-    ["force_x", "force_y", "p1_flexor", "p1_extensor", "p2_flexor", "p2_extensor", "p3_flexor", "p3_extensor"];
+const ANALOG: [&str; 14] = [
+    "force_x",
+    "force_y",
+    "p1_flexor",
+    "p1_extensor",
+    "p2_flexor",
+    "p2_extensor",
+    "p3_flexor",
+    "p3_extensor",
+    // Force training (seed 001): α per axis, the modified reference F_d′, the desired F_d.
+    "alpha_x",
+    "alpha_y",
+    "force_ref_x",
+    "force_ref_y",
+    "force_des_x",
+    "force_des_y",
+];
 /// The analog channels' units.
-const UNITS: [&str; 8] = ["N", "N", "Pa", "Pa", "Pa", "Pa", "Pa", "Pa"];
+const UNITS: [&str; 14] = ["N", "N", "Pa", "Pa", "Pa", "Pa", "Pa", "Pa", "1", "1", "N", "N", "N", "N"];
 
 /// Writes `session` as C3D.
 ///
@@ -231,8 +247,16 @@ fn data_section(frames: &[Option<&control_core::session::Sample>]) -> Vec<u8> {
                 data.extend_from_slice(&(v as f32).to_le_bytes());
             }
         }
-        let a = [s.force_n.x, s.force_n.y];
-        for v in a.iter().chain(s.pressures_pa.iter()) {
+        let forces = [s.force_n.x, s.force_n.y];
+        let hybrid = [
+            s.alpha.x,
+            s.alpha.y,
+            s.force_reference_n.x,
+            s.force_reference_n.y,
+            s.desired_force_n.x,
+            s.desired_force_n.y,
+        ];
+        for v in forces.iter().chain(s.pressures_pa.iter()).chain(hybrid.iter()) {
             data.extend_from_slice(&(*v as f32).to_le_bytes());
         }
     }

@@ -73,14 +73,18 @@ impl TherapistApp {
             (Some(_), Some(t)) => t.sample.stage,
             _ => self.stage,
         };
-        for (i, stage) in Stage::ALL.into_iter().enumerate() {
-            let label = format!("{}  {}", i + 1, stage_title(stage));
-            // Narrower than the panel, so its scroll bar never covers the buttons.
-            let r =
-                ui.add_sized([340.0, 34.0], egui::Button::selectable(shown == stage, RichText::new(label).size(18.0)));
-            if r.clicked() {
-                self.select_stage(stage);
-            }
+        // Two to a row, so that the panel's controls fit the window; narrower than the panel
+        // together, so its scroll bar never covers the buttons.
+        for (row, pair) in Stage::ALL.chunks(2).enumerate() {
+            ui.horizontal(|ui| {
+                for (j, &stage) in pair.iter().enumerate() {
+                    let label = format!("{}  {}", 2 * row + j + 1, stage_title(stage));
+                    let button = egui::Button::selectable(shown == stage, RichText::new(label).size(17.0));
+                    if ui.add_sized([168.0, 32.0], button).clicked() {
+                        self.select_stage(stage);
+                    }
+                }
+            });
         }
         // Always there, so nothing below jumps when a change starts or ends.
         let (blend, text) = match self.last {

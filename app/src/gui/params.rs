@@ -1,6 +1,7 @@
 //! The parameter controls, each with its unit and limits. Live ones (stiffness, mechanical
-//! stiffness, `v_max`, dead band) reach the control loop at once and are recorded as events;
-//! the path, the duration and the virtual patient apply to the next session.
+//! stiffness, `v_max`, dead band, force training's desired force and law) reach the control
+//! loop at once and are recorded as events; the path, force training's circle, the duration
+//! and the virtual patient apply to the next session.
 
 use super::app::{Notice, TherapistApp};
 use super::labels::stage_title;
@@ -113,10 +114,11 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
         }
     });
     egui::CollapsingHeader::new(RichText::new("Force training").heading()).default_open(false).show(ui, |ui| {
-        ui.add_enabled_ui(!running, |ui| force_training_ui(app, ui));
+        ui.add_enabled_ui(!running, |ui| force_circle_ui(app, ui));
         if running {
-            ui.label(RichText::new("Force training's settings apply to the next session.").size(13.0));
+            ui.label(RichText::new("The circle applies to the next session.").size(13.0));
         }
+        force_law_ui(app, ui);
     });
     egui::CollapsingHeader::new(RichText::new("Patient window").heading()).default_open(false).show(ui, |ui| {
         patient_window_ui(app, ui);
@@ -138,35 +140,55 @@ fn set_mech_stiffness(app: &mut TherapistApp, k: f64) {
     }
 }
 
-/// Force training's path, desired force and hybrid law (seed 001), for the next session. A
-/// desired force above the cap (2/3 of the supervisor's force limit) is refused with the
-/// reason, not clamped.
-fn force_training_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+/// Force training's circle (seed 001), for the next session: a new circle mid-session would
+/// move the target in a step.
+fn force_circle_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     let mut ft = app.protocol.force_training;
-    egui::Grid::new("force-training").num_columns(2).show(ui, |ui| {
+    egui::Grid::new("force-training-circle").num_columns(2).show(ui, |ui| {
         let c = &mut ft.path;
         param_row(ui, "Circle centre x", &mut c.centre_m.x, 200.0..=500.0, 5.0, "mm", 1000.0);
         param_row(ui, "Circle centre y", &mut c.centre_m.y, 0.0..=350.0, 5.0, "mm", 1000.0);
         param_row(ui, "Circle radius", &mut c.radius_m, 10.0..=200.0, 5.0, "mm", 1000.0);
         param_row(ui, "Circle ω", &mut c.omega_rad_per_s, -2.0..=2.0, 0.05, "rad/s", 1.0);
+    });
+    apply_force_training(app, ft, false);
+}
+
+/// Force training's desired force and hybrid law (seed 001): live, like the stiffness.
+fn force_law_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    let mut ft = app.protocol.force_training;
+    egui::Grid::new("force-training-law").num_columns(2).show(ui, |ui| {
         if let control_core::config::ForceProfile::Rotating { amplitude_n } = &mut ft.desired_force {
             param_row(ui, "Desired force", amplitude_n, 0.0..=100.0, 1.0, "N", 1.0);
         }
         let h = &mut ft.hybrid;
-        param_row(ui, "Allowed error E_max x", &mut h.e_max_m.x, 5.0..=300.0, 5.0, "mm", 1000.0);
-        param_row(ui, "Allowed error E_max y", &mut h.e_max_m.y, 5.0..=300.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Error E_max x", &mut h.e_max_m.x, 5.0..=300.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Error E_max y", &mut h.e_max_m.y, 5.0..=300.0, 5.0, "mm", 1000.0);
         param_row(ui, "α min", &mut h.alpha_min, 0.01..=0.5, 0.01, "", 1.0);
         param_row(ui, "α max", &mut h.alpha_max, 0.5..=0.99, 0.01, "", 1.0);
-        param_row(ui, "Virtual mass M", &mut h.mass_kg, 1.0..=5000.0, 10.0, "kg", 1.0);
-        param_row(ui, "Damping D1 (position)", &mut h.d1_ns_per_m, 0.0..=10000.0, 10.0, "N·s/m", 1.0);
-        param_row(ui, "Damping D2 (force)", &mut h.d2_ns_per_m, 0.0..=10000.0, 10.0, "N·s/m", 1.0);
+        param_row(ui, "Mass M", &mut h.mass_kg, 1.0..=5000.0, 10.0, "kg", 1.0);
+        param_row(ui, "Damping D1", &mut h.d1_ns_per_m, 0.0..=10000.0, 10.0, "N·s/m", 1.0);
+        param_row(ui, "Damping D2", &mut h.d2_ns_per_m, 0.0..=10000.0, 10.0, "N·s/m", 1.0);
         param_row(ui, "Stiffness K", &mut h.k_n_per_m, 0.0..=50000.0, 100.0, "N/m", 1.0);
     });
+    ui.label(RichText::new("E_max: the error at which α reaches 1; D1 position, D2 force mode.").size(13.0));
+    apply_force_training(app, ft, true);
+}
+
+/// Takes an edited force training when it passes its check (a desired force above the cap —
+/// 2/3 of the supervisor's force limit — is refused with the reason, not clamped); a `live`
+/// edit also reaches the running loop, which records it.
+fn apply_force_training(app: &mut TherapistApp, ft: control_core::config::ForceTraining, live: bool) {
     if ft == app.protocol.force_training {
         return;
     }
     match ft.check(app.cfg.robot.safety.force_limit_n) {
-        Ok(()) => app.protocol.force_training = ft,
+        Ok(()) => {
+            app.protocol.force_training = ft;
+            if live {
+                app.send(RuntimeCommand::SetForceLaw { desired_force: ft.desired_force, hybrid: ft.hybrid });
+            }
+        }
         Err(e) => app.notice = Some(Notice::Error(format!("Force training setting refused: {e}"))),
     }
 }

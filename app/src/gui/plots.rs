@@ -19,7 +19,9 @@ fn plot_specs(force_training: bool) -> [PlotSpec; 3] {
         let axis = |i: usize| {
             vec![
                 (Series::Force(i), "F_h", theme::FORCE, false),
-                (Series::ForceReference(i), "F_d′", theme::COMMANDED, true),
+                // An ASCII prime: the console's font has no U+2032 (egui panics on a missing glyph
+                // in debug builds).
+                (Series::ForceReference(i), "F_d'", theme::COMMANDED, true),
                 (Series::DesiredForce(i), "F_d", theme::DESIRED_FORCE, true),
             ]
         };

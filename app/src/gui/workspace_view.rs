@@ -17,6 +17,9 @@ use egui::{Color32, Pos2, Rect, Shape, Stroke, pos2, vec2};
 
 /// Stiffness ellipse scale: this many metres of semi-axis per N/m.
 pub const ELLIPSE_M_PER_N_PER_M: f64 = 0.0002;
+/// Stiffness ellipse scale in force training, whose stiffness is 1000 N/m (at the other
+/// stages' scale a 200 mm circle over half the workspace): 100 N/m = 5 mm.
+pub const FORCE_TRAINING_ELLIPSE_M_PER_N_PER_M: f64 = 0.00005;
 /// Force arrow scale: metres of arrow per newton.
 pub const ARROW_M_PER_N: f64 = 0.02;
 
@@ -125,9 +128,12 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
     let trail: Vec<Pos2> = scene.trail_m.iter().map(|p| view.to_screen(*p)).collect();
     painter.add(Shape::line(trail, Stroke::new(2.0, theme::CURSOR.gamma_multiply(0.45))));
     let tip = view.to_screen(scene.tip_m);
-    ellipse(&painter, &view, scene.tip_m, scene.commanded_n_per_m, Stroke::new(2.5, theme::COMMANDED), false);
+    let k_scale =
+        if scene.force_training.is_some() { FORCE_TRAINING_ELLIPSE_M_PER_N_PER_M } else { ELLIPSE_M_PER_N_PER_M };
+    let commanded = Stroke::new(2.5, theme::COMMANDED);
+    ellipse(&painter, &view, scene.tip_m, scene.commanded_n_per_m, k_scale, commanded, false);
     let mech = Mat2::diag(scene.mech_n_per_m, scene.mech_n_per_m);
-    ellipse(&painter, &view, scene.tip_m, mech, Stroke::new(2.0, theme::MECHANICAL), true);
+    ellipse(&painter, &view, scene.tip_m, mech, k_scale, Stroke::new(2.0, theme::MECHANICAL), true);
     painter.circle_filled(tip, 8.0, theme::CURSOR);
     painter.circle_stroke(tip, 8.0, Stroke::new(2.0, Color32::WHITE));
     let scale = if scene.force_training.is_some() { FORCE_TRAINING_ARROW_M_PER_N } else { ARROW_M_PER_N };
@@ -230,9 +236,17 @@ fn arm(painter: &egui::Painter, view: &View, robot: &RobotConfig, q: JointAngles
 }
 
 /// The stiffness ellipse of `k` at `centre`: semi-axes along the eigenvectors, proportional to
-/// the eigenvalues (`ELLIPSE_M_PER_N_PER_M`).
-fn ellipse(painter: &egui::Painter, view: &View, centre: Vec2, k: Mat2, stroke: Stroke, dashed: bool) {
-    let pts = ellipse_points(centre, k, 64).into_iter().map(|p| view.to_screen(p)).collect::<Vec<_>>();
+/// the eigenvalues (`m_per_n_per_m`).
+fn ellipse(
+    painter: &egui::Painter,
+    view: &View,
+    centre: Vec2,
+    k: Mat2,
+    m_per_n_per_m: f64,
+    stroke: Stroke,
+    dashed: bool,
+) {
+    let pts = ellipse_points(centre, k, m_per_n_per_m, 64).into_iter().map(|p| view.to_screen(p)).collect::<Vec<_>>();
     if pts.is_empty() {
         return;
     }
@@ -245,8 +259,8 @@ fn ellipse(painter: &egui::Painter, view: &View, centre: Vec2, k: Mat2, stroke: 
 
 /// Points on the stiffness ellipse of `k` around `centre` (none for a non-positive `k`).
 #[must_use]
-pub fn ellipse_points(centre: Vec2, k: Mat2, n: usize) -> Vec<Vec2> {
-    StiffnessEllipse::of(k).outline(ELLIPSE_M_PER_N_PER_M, n).into_iter().map(|p| centre + p).collect()
+pub fn ellipse_points(centre: Vec2, k: Mat2, m_per_n_per_m: f64, n: usize) -> Vec<Vec2> {
+    StiffnessEllipse::of(k).outline(m_per_n_per_m, n).into_iter().map(|p| centre + p).collect()
 }
 
 fn legend(painter: &egui::Painter, rect: Rect, force_training: bool) {
@@ -260,7 +274,15 @@ fn legend(painter: &egui::Painter, rect: Rect, force_training: bool) {
     let rows: [(&str, Color32, bool); 4] = [
         ("target (ring)", theme::TARGET, false),
         ("hand (disc), trail of 4 s", theme::CURSOR, false),
-        ("commanded stiffness (solid), 100 N/m = 20 mm", theme::COMMANDED, false),
+        (
+            if force_training {
+                "commanded stiffness (solid), 100 N/m = 5 mm"
+            } else {
+                "commanded stiffness (solid), 100 N/m = 20 mm"
+            },
+            theme::COMMANDED,
+            false,
+        ),
         ("mechanical stiffness (dashed)", theme::MECHANICAL, true),
     ];
     for (text, color, dashed) in rows {
@@ -306,14 +328,17 @@ mod tests {
     #[test]
     fn the_ellipse_points_along_the_stiff_direction() {
         // 400 N/m along x, 100 N/m along y: semi-axes 80 mm and 20 mm.
-        let pts = ellipse_points(Vec2::zeros(), Mat2::diag(400.0, 100.0), 4);
+        let pts = ellipse_points(Vec2::zeros(), Mat2::diag(400.0, 100.0), ELLIPSE_M_PER_N_PER_M, 4);
         assert_eq!(pts.len(), 5);
         assert!((pts[0] - Vec2::new(0.08, 0.0)).norm() < 1e-12, "{:?}", pts[0]);
         assert!((pts[1].y.abs() - 0.02).abs() < 1e-12 && pts[1].x.abs() < 1e-12, "{:?}", pts[1]);
-        assert!(ellipse_points(Vec2::zeros(), Mat2::diag(-1.0, 1.0), 8).is_empty());
-        assert!(ellipse_points(Vec2::zeros(), Mat2::diag(0.0, 0.0), 8).is_empty(), "vented: nothing");
+        assert!(ellipse_points(Vec2::zeros(), Mat2::diag(-1.0, 1.0), ELLIPSE_M_PER_N_PER_M, 8).is_empty());
+        assert!(
+            ellipse_points(Vec2::zeros(), Mat2::diag(0.0, 0.0), ELLIPSE_M_PER_N_PER_M, 8).is_empty(),
+            "vented: nothing"
+        );
         // Resistive: 0 N/m along the path, 400 across: a line 160 mm long.
-        let line = ellipse_points(Vec2::zeros(), Mat2::diag(0.0, 400.0), 4);
+        let line = ellipse_points(Vec2::zeros(), Mat2::diag(0.0, 400.0), ELLIPSE_M_PER_N_PER_M, 4);
         assert!((line[0] - Vec2::new(0.0, 0.08)).norm() < 1e-12 && line[1].norm() < 1e-12, "{line:?}");
     }
 }

@@ -8,8 +8,9 @@
 //! Time comes from a [`Clock`]: [`MonotonicClock`](crate::runtime::MonotonicClock) for real
 //! runs, [`SimClock`](crate::runtime::SimClock) for tests, with stalls injected on purpose.
 
-use crate::config::RobotConfig;
+use crate::config::{ForceProfile, ForceTraining, RobotConfig};
 use crate::control::command::CommandParams;
+use crate::control::hybrid::HybridParams;
 use crate::control::stage::DirectionalStiffness;
 use crate::control::stage::Stage;
 use crate::device::{Device, LinkStats};
@@ -42,6 +43,15 @@ pub enum RuntimeCommand {
     SetStageStiffness(Stage, DirectionalStiffness),
     /// Set the command creation parameters (`v_max`, dead band, law, force filter).
     SetCommandParams(CommandParams),
+    /// Set force training's desired force and hybrid law (its circle applies to the next
+    /// session only: a new circle would move the target in a step). Refused — nothing changes,
+    /// no event — when the desired force is over the cap or a value is out of its range.
+    SetForceLaw {
+        /// The desired force profile.
+        desired_force: ForceProfile,
+        /// The hybrid law's parameters.
+        hybrid: HybridParams,
+    },
     /// Pause the exercise: the target stops, the command holds still.
     Pause,
     /// Resume a paused exercise.
@@ -63,6 +73,86 @@ pub enum Param {
     VMax,
     /// Force dead band, N.
     DeadBand,
+    /// One number of force training's desired force or hybrid law.
+    ForceLaw(ForceLawParam),
+}
+
+/// The numbers of force training's desired force and hybrid law that can be edited live.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ForceLawParam {
+    /// The rotating desired force's size, N.
+    DesiredForceAmplitude,
+    /// A constant desired force's x component, N.
+    DesiredForceX,
+    /// A constant desired force's y component, N.
+    DesiredForceY,
+    /// Virtual mass M, kg.
+    Mass,
+    /// Position-mode damping D1, N·s/m.
+    D1,
+    /// Force-mode damping D2, N·s/m.
+    D2,
+    /// Position-mode stiffness K, N/m.
+    K,
+    /// Allowed error `E_max` along x, m.
+    EMaxX,
+    /// Allowed error `E_max` along y, m.
+    EMaxY,
+    /// Lower limit of α.
+    AlphaMin,
+    /// Upper limit of α.
+    AlphaMax,
+    /// Force threshold of `F_d∥`, N.
+    ForceThreshold,
+    /// Speed limit of the command relative to the path, m/s.
+    SpeedLimit,
+}
+
+impl ForceLawParam {
+    /// Every number with its value in `desired_force` and `hybrid` (a profile's numbers that
+    /// it does not have read 0).
+    #[must_use]
+    pub fn values(desired_force: ForceProfile, hybrid: &HybridParams) -> [(Self, f64); 13] {
+        let (amplitude, x, y) = match desired_force {
+            ForceProfile::Rotating { amplitude_n } => (amplitude_n, 0.0, 0.0),
+            ForceProfile::Constant { x_n, y_n } => (0.0, x_n, y_n),
+        };
+        [
+            (Self::DesiredForceAmplitude, amplitude),
+            (Self::DesiredForceX, x),
+            (Self::DesiredForceY, y),
+            (Self::Mass, hybrid.mass_kg),
+            (Self::D1, hybrid.d1_ns_per_m),
+            (Self::D2, hybrid.d2_ns_per_m),
+            (Self::K, hybrid.k_n_per_m),
+            (Self::EMaxX, hybrid.e_max_m.x),
+            (Self::EMaxY, hybrid.e_max_m.y),
+            (Self::AlphaMin, hybrid.alpha_min),
+            (Self::AlphaMax, hybrid.alpha_max),
+            (Self::ForceThreshold, hybrid.force_threshold_n),
+            (Self::SpeedLimit, hybrid.speed_limit_m_per_s),
+        ]
+    }
+
+    /// The name after `force_training.` in the session, as in the protocol file.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::DesiredForceAmplitude => "desired_force.amplitude_n",
+            Self::DesiredForceX => "desired_force.x_n",
+            Self::DesiredForceY => "desired_force.y_n",
+            Self::Mass => "hybrid.mass_kg",
+            Self::D1 => "hybrid.d1_ns_per_m",
+            Self::D2 => "hybrid.d2_ns_per_m",
+            Self::K => "hybrid.k_n_per_m",
+            Self::EMaxX => "hybrid.e_max_x_m",
+            Self::EMaxY => "hybrid.e_max_y_m",
+            Self::AlphaMin => "hybrid.alpha_min",
+            Self::AlphaMax => "hybrid.alpha_max",
+            Self::ForceThreshold => "hybrid.force_threshold_n",
+            Self::SpeedLimit => "hybrid.speed_limit_m_per_s",
+        }
+    }
 }
 
 impl Param {
@@ -76,6 +166,7 @@ impl Param {
             Self::CrossStiffness(s) => format!("{}.cross_n_per_m", s.name().replace('-', "_")),
             Self::VMax => "v_max_m_per_s".into(),
             Self::DeadBand => "dead_band_n".into(),
+            Self::ForceLaw(p) => format!("force_training.{}", p.name()),
         }
     }
 }
@@ -298,6 +389,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                     self.changed(now, Param::CrossStiffness(stage), s.cross_n_per_m);
                 }
                 RuntimeCommand::SetCommandParams(p) => self.set_command_params(now, p),
+                RuntimeCommand::SetForceLaw { desired_force, hybrid } => self.set_force_law(now, desired_force, hybrid),
                 RuntimeCommand::Pause => self.set_paused(now, true),
                 RuntimeCommand::Resume => self.set_paused(now, false),
                 RuntimeCommand::Stop => return false,
@@ -314,6 +406,22 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
         }
         if (old.dead_band_n - p.dead_band_n).abs() > 0.0 {
             self.changed(now, Param::DeadBand, p.dead_band_n);
+        }
+    }
+
+    /// Applies a force law the controller accepts, with an event per number that changed.
+    fn set_force_law(&mut self, now: f64, desired_force: ForceProfile, hybrid: HybridParams) {
+        let old = *self.core.controller().force_training();
+        let new = ForceTraining { desired_force, hybrid, ..old };
+        if self.core.set_force_training(new).is_err() {
+            return;
+        }
+        let before = ForceLawParam::values(old.desired_force, &old.hybrid);
+        let after = ForceLawParam::values(desired_force, &hybrid);
+        for ((param, a), (_, b)) in before.into_iter().zip(after) {
+            if (a - b).abs() > 0.0 {
+                self.changed(now, Param::ForceLaw(param), b);
+            }
         }
     }
 
@@ -687,5 +795,43 @@ mod tests {
         let resumed: Vec<Sample> = ends.samples.try_iter().collect();
         assert!((resumed[0].target_m - last.target_m).norm() < 1e-5, "no jump on resume");
         assert!((resumed[499].target_m - last.target_m).norm() > 1e-4, "moving again");
+    }
+
+    #[test]
+    fn a_live_force_law_is_applied_recorded_and_shown_or_refused_whole() {
+        use crate::config::ForceProfile;
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot.clone());
+        s.stage = Stage::ForceTraining;
+        let core = s.sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 10, OnTrip::EndRun);
+        let mut hybrid = s.protocol.force_training.hybrid;
+        hybrid.alpha_min = 0.1;
+        let desired_force = ForceProfile::Rotating { amplitude_n: 20.0 };
+        ends.commands.send(RuntimeCommand::SetForceLaw { desired_force, hybrid }).expect("send");
+        // 50 N is over the cap (2/3 of the 60 N force limit): refused, nothing changes.
+        let too_much = ForceProfile::Rotating { amplitude_n: 50.0 };
+        ends.commands.send(RuntimeCommand::SetForceLaw { desired_force: too_much, hybrid }).expect("send");
+        let (_, core) = l.run();
+        let ft = core.controller().force_training();
+        assert_eq!(ft.desired_force, desired_force);
+        assert!((ft.hybrid.alpha_min - 0.1).abs() < 1e-15);
+        assert_eq!(ft.path, s.protocol.force_training.path, "the circle stays");
+        assert_eq!(core.device().simulator().force_training().desired_force, desired_force, "the patient sees it");
+        let edits: Vec<(String, f64)> = ends
+            .events
+            .try_iter()
+            .filter_map(|e| match e {
+                LoopEvent::ParameterChanged { param, value, .. } => Some((param.name(), value)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            edits,
+            vec![
+                ("force_training.desired_force.amplitude_n".to_owned(), 20.0),
+                ("force_training.hybrid.alpha_min".to_owned(), 0.1)
+            ]
+        );
     }
 }

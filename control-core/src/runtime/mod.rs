@@ -14,7 +14,8 @@ pub mod tick;
 
 pub use clock::{Clock, MonotonicClock, SimClock};
 pub use control_loop::{
-    ControlLoop, LoopChannels, LoopEvent, LoopReport, LoopSettings, OnTrip, Param, RuntimeCommand, Telemetry,
+    ControlLoop, ForceLawParam, LoopChannels, LoopEvent, LoopReport, LoopSettings, OnTrip, Param, RuntimeCommand,
+    Telemetry,
 };
 pub use pacer::{Pacer, run_bare};
 pub use priority::{Priority, request_realtime_priority};

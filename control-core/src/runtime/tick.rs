@@ -115,6 +115,17 @@ impl<D: Device> TickCore<D> {
         self.tell_patient(PatientCue::Paused(paused));
     }
 
+    /// Sets force training's path, desired force and law when the controller accepts them
+    /// (see [`Controller::set_force_training`]), and shows them to a virtual patient.
+    ///
+    /// # Errors
+    /// The controller's refusal: a desired force over the cap, a value out of its range.
+    pub fn set_force_training(&mut self, ft: crate::config::ForceTraining) -> Result<(), String> {
+        self.controller.set_force_training(ft)?;
+        self.tell_patient(PatientCue::ForceTraining(ft));
+        Ok(())
+    }
+
     /// Changes stage (bumpless).
     pub fn set_stage(&mut self, stage: Stage) {
         self.controller.set_stage(stage);

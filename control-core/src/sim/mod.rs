@@ -169,6 +169,12 @@ impl Simulator {
         self.force_training = ft;
     }
 
+    /// What the patient's screen shows in the force-training stage.
+    #[must_use]
+    pub const fn force_training(&self) -> &crate::config::ForceTraining {
+        &self.force_training
+    }
+
     /// The stage ramp, over which the force-training arrow grows in as the controller's
     /// desired force does (1 s until set).
     pub const fn set_force_ramp_secs(&mut self, ramp_secs: f64) {

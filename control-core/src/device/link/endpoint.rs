@@ -463,6 +463,11 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         &self.sim
     }
 
+    /// The simulator behind the device, to instruct its virtual patient.
+    pub const fn simulator_mut(&mut self) -> &mut Simulator {
+        &mut self.sim
+    }
+
     /// The simulator's period, s.
     #[must_use]
     pub const fn dt_secs(&self) -> f64 {
