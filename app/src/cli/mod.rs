@@ -1,8 +1,10 @@
 //! The `tonus` command line. Every subcommand has `--help`, exits 2 with a message naming the
 //! problem on bad input, and prints machine-readable results with `--json`.
 
+mod assess;
 mod bench;
 mod bench_gui;
+mod damping;
 mod ellipse;
 mod emulate;
 mod experiment;
@@ -127,6 +129,10 @@ pub enum Command {
     /// Endpoint stiffness from muscle stiffness, or muscle stiffness (and feasibility) from an
     /// endpoint stiffness.
     Ellipse(ellipse::EllipseArgs),
+    /// A patient's endpoint impedance (M, B, K) from a perturbation recording (seed 002).
+    Assess(assess::AssessArgs),
+    /// The robot damping for a chosen damping ratio of patient and robot (seed 002, eq. 4).
+    Damping(damping::DampingArgs),
     /// Re-run a published experiment on the simulator and check its findings.
     Experiment(experiment::ExperimentArgs),
     /// A real-time session: the 1 kHz control thread over a device, recorded.
@@ -215,6 +221,8 @@ fn run_command(cli: Cli) -> ExitCode {
         Some(Command::Simulate(a)) => simulate::run(&a),
         Some(Command::Report(a)) => report::run(&a),
         Some(Command::Ellipse(a)) => ellipse::run(&a),
+        Some(Command::Assess(a)) => assess::run(&a),
+        Some(Command::Damping(a)) => damping::run(&a),
         Some(Command::Experiment(a)) => experiment::run(&a),
         Some(Command::Run(a)) => run::run(&a),
         Some(Command::Emulate(a)) => emulate::run(&a),

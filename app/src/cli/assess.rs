@@ -1,0 +1,221 @@
+//! `tonus assess`: a patient's endpoint impedance (seed 002, eq. 2) — from a perturbation
+//! recording in a CSV file (`--csv`).
+
+use super::{bounded, print_json};
+use crate::disk::files;
+use anyhow::{Result, anyhow, bail};
+use clap::Args;
+use control_core::model::impedance::estimate::{EstimateOptions, ImpedanceFit, Record, estimate};
+use control_core::model::math::Mat2;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `tonus assess`.
+#[derive(Debug, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct AssessArgs {
+    /// A perturbation recording: a header line, then a row per sample, comma-separated, SI
+    /// units: `t,x,f` (1-D) or `t,x,y,fx,fy` (2-D), in any order, other columns ignored. The
+    /// force is the one the limb applies to the robot.
+    #[arg(long)]
+    pub csv: PathBuf,
+    /// Cutoff of the zero-phase low-pass applied to position and force before the position is
+    /// differentiated, Hz.
+    #[arg(long, value_parser = bounded("--cutoff-hz"), default_value_t = EstimateOptions::default().cutoff_hz)]
+    pub cutoff_hz: f64,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A number (1-D) or a 2×2 matrix (2-D) in the JSON.
+#[derive(Debug, Serialize)]
+#[serde(untagged)]
+pub enum Value {
+    /// 1-D.
+    Scalar(f64),
+    /// 2-D, rows.
+    Matrix([[f64; 2]; 2]),
+}
+
+impl Value {
+    fn of(m: Mat2, dimensions: usize) -> Self {
+        if dimensions == 1 {
+            Self::Scalar(m[(0, 0)])
+        } else {
+            Self::Matrix([[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]])
+        }
+    }
+}
+
+/// `assess --json`.
+#[derive(Debug, Serialize)]
+pub struct AssessJson {
+    /// 1 or 2.
+    pub dimensions: usize,
+    /// `M_e`, kg.
+    pub mass_kg: Value,
+    /// `B_e`, N·s/m.
+    pub damping_ns_per_m: Value,
+    /// `K_e`, N/m.
+    pub stiffness_n_per_m: Value,
+    /// Coefficient of determination.
+    pub r_squared: f64,
+    /// RMS of the force residual, N.
+    pub residual_rms_n: f64,
+    /// Start of the perturbation, s.
+    pub t0_secs: f64,
+    /// Samples fitted.
+    pub samples: usize,
+    /// The largest displacement from the starting posture, m.
+    pub largest_displacement_m: f64,
+    /// The filter's cutoff, Hz.
+    pub cutoff_hz: f64,
+}
+
+impl AssessJson {
+    /// The JSON of a fit.
+    #[must_use]
+    pub fn of(f: &ImpedanceFit, cutoff_hz: f64) -> Self {
+        let d = f.dimensions;
+        Self {
+            dimensions: d,
+            mass_kg: Value::of(f.mass_kg, d),
+            damping_ns_per_m: Value::of(f.damping_ns_per_m, d),
+            stiffness_n_per_m: Value::of(f.stiffness_n_per_m, d),
+            r_squared: f.r_squared,
+            residual_rms_n: f.residual_rms_n,
+            t0_secs: f.t0_secs,
+            samples: f.samples,
+            largest_displacement_m: f.largest_displacement_m,
+            cutoff_hz,
+        }
+    }
+}
+
+/// The columns of a perturbation CSV.
+#[derive(Debug, PartialEq)]
+pub struct Columns {
+    /// Times, s.
+    pub t: Vec<f64>,
+    /// Position per axis, m.
+    pub position: Vec<Vec<f64>>,
+    /// Force per axis, N.
+    pub force: Vec<Vec<f64>>,
+}
+
+/// Parses a perturbation CSV (see [`AssessArgs::csv`]).
+///
+/// # Errors
+/// No header, a missing or repeated column, a row of the wrong length, a field that is not a
+/// number — each naming the row (data rows counted from 1) and column.
+pub fn parse_csv(text: &str) -> Result<Columns> {
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let Some((_, header)) = lines.next() else { bail!("empty: no header line (t,x,f or t,x,y,fx,fy)") };
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    for (i, n) in names.iter().enumerate() {
+        if names[..i].contains(n) && !n.is_empty() {
+            bail!("column {n} appears twice in the header");
+        }
+    }
+    let two_d = names.iter().any(|n| *n == "y" || *n == "fx" || *n == "fy");
+    let wanted: &[&str] = if two_d { &["t", "x", "y", "fx", "fy"] } else { &["t", "x", "f"] };
+    let missing: Vec<&str> = wanted.iter().copied().filter(|w| !names.contains(w)).collect();
+    if !missing.is_empty() {
+        bail!(
+            "missing column{} {} in the header '{header}' (1-D takes t,x,f; 2-D takes t,x,y,fx,fy)",
+            if missing.len() > 1 { "s" } else { "" },
+            missing.join(", ")
+        );
+    }
+    let index: Vec<usize> = wanted.iter().map(|w| names.iter().position(|n| n == w).unwrap_or(0)).collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::new(); wanted.len()];
+    for (row, (_, line)) in lines.enumerate() {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if fields.len() != names.len() {
+            bail!("row {}: {} fields, the header has {}", row + 1, fields.len(), names.len());
+        }
+        for ((col, &i), name) in cols.iter_mut().zip(&index).zip(wanted) {
+            let v: f64 = fields[i]
+                .parse()
+                .map_err(|_| anyhow!("row {}: column {name} is '{}', not a number", row + 1, fields[i]))?;
+            col.push(v);
+        }
+    }
+    let mut cols = cols.into_iter();
+    let t = cols.next().unwrap_or_default();
+    let rest: Vec<Vec<f64>> = cols.collect();
+    let d = if two_d { 2 } else { 1 };
+    let (position, force) = rest.split_at(d);
+    Ok(Columns { t, position: position.to_vec(), force: force.to_vec() })
+}
+
+/// The fit of a perturbation CSV file.
+///
+/// # Errors
+/// An unreadable or malformed file, or a record the estimator refuses (named).
+pub fn assess_csv(path: &Path, options: &EstimateOptions) -> Result<ImpedanceFit> {
+    let text = files::option_text("--csv", path)?;
+    let c = parse_csv(&text).map_err(|e| anyhow!("--csv {}: {e}", path.display()))?;
+    let record = Record { t_secs: &c.t, position_m: &c.position, force_n: &c.force };
+    estimate(&record, options).map_err(|e| anyhow!("--csv {}: {e}", path.display()))
+}
+
+/// Prints a fit as text.
+pub fn print_text(f: &ImpedanceFit) {
+    let d = f.dimensions;
+    let show = |name: &str, unit: &str, m: Mat2| {
+        if d == 1 {
+            println!("  {name:<10} {:>10.3} {unit}", m[(0, 0)]);
+        } else {
+            println!(
+                "  {name:<10} [[{:.3}, {:.3}], [{:.3}, {:.3}]] {unit}",
+                m[(0, 0)],
+                m[(0, 1)],
+                m[(1, 0)],
+                m[(1, 1)]
+            );
+        }
+    };
+    println!("{d}-D impedance, perturbation from t0 = {:.3} s, {} samples fitted:", f.t0_secs, f.samples);
+    show("mass", "kg", f.mass_kg);
+    show("damping", "N·s/m", f.damping_ns_per_m);
+    show("stiffness", "N/m", f.stiffness_n_per_m);
+    println!("  fit        R² {:.4}, residual RMS {:.3} N", f.r_squared, f.residual_rms_n);
+}
+
+/// Runs `tonus assess`.
+///
+/// # Errors
+/// See [`assess_csv`].
+pub fn run(a: &AssessArgs) -> Result<ExitCode> {
+    let options = EstimateOptions { cutoff_hz: a.cutoff_hz, ..EstimateOptions::default() };
+    let fit = assess_csv(&a.csv, &options)?;
+    if a.json {
+        print_json(&AssessJson::of(&fit, a.cutoff_hz));
+    } else {
+        print_text(&fit);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn columns_in_any_order_and_their_refusals() {
+        let c = parse_csv("f, t ,x,extra\n1,0,0.1,z\n2,0.001,0.2,z\n").expect("1-D");
+        assert_eq!(c, Columns { t: vec![0.0, 0.001], position: vec![vec![0.1, 0.2]], force: vec![vec![1.0, 2.0]] });
+        let c = parse_csv("t,x,y,fx,fy\n0,1,2,3,4\n").expect("2-D");
+        assert_eq!((c.position.len(), c.force[1][0]), (2, 4.0));
+        let e = |text: &str| parse_csv(text).expect_err("refused").to_string();
+        assert!(e("t,x\n0,1\n").contains("missing column f"), "{}", e("t,x\n0,1\n"));
+        assert!(e("t,x,y,fx\n0,1,2,3\n").contains("missing column fy"));
+        assert!(e("t,x,x,f\n").contains("twice"));
+        assert!(e("").contains("no header"));
+        assert!(e("t,x,f\n0,1,2\n0.001,1\n").contains("row 2: 2 fields"));
+        assert!(e("t,x,f\n0,1,abc\n").contains("row 1: column f is 'abc'"));
+    }
+}
