@@ -231,6 +231,39 @@ fn force_trainings_law_is_live_its_circle_waits_and_too_much_force_is_refused() 
 }
 
 #[test]
+fn an_impedance_assessment_from_the_console_is_recorded_and_drawn() {
+    let mut h = console("assess");
+    h.step();
+    let header = egui::accesskit::Role::DisclosureTriangle;
+    h.get_by_role_and_label(header, "Impedance assessment").scroll_down();
+    h.run_steps(10);
+    h.get_by_role_and_label(header, "Impedance assessment").click();
+    h.run_steps(10);
+    h.get_by_label("Assess on the simulator").scroll_down();
+    h.run_steps(10);
+    h.get_by_label("Assess on the simulator").click();
+    h.run_steps(3);
+    let a = h.state().assessment().expect("an assessment").clone();
+    let truth = a.truth.expect("the virtual patient's impedance");
+    let k = a.fit.stiffness_n_per_m;
+    let scale = truth.stiffness_n_per_m.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    assert!(
+        (k - truth.stiffness_n_per_m).iter().all(|e| e.abs() < 0.05 * scale),
+        "{k:?} vs {:?}",
+        truth.stiffness_n_per_m
+    );
+    // Recorded as a session with the assessment as an event, and the numbers are shown.
+    let session = tonus_app::disk::files::load_session(&a.file).expect("the assessment's session");
+    assert!(session.events.iter().any(|e| matches!(e.kind, control_core::session::EventKind::Assessment { .. })));
+    assert!(h.query_by_label_contains("principal").is_some(), "the principal stiffness is shown");
+    // Refused while a session runs.
+    start(&mut h);
+    h.state_mut().assess();
+    assert!(matches!(h.state().notice(), Some(tonus_app::gui::Notice::Error(s)) if s.contains("refused")));
+    h.state_mut().stop();
+}
+
+#[test]
 fn the_patient_window_opens_and_closes() {
     let mut h = console("patient");
     h.step();

@@ -222,3 +222,60 @@ fn damping_refuses_the_infeasible_and_what_the_table_lacks() {
     refused(&["damping", "--zeta", "0.65", "--me", "4.47"], "--be");
     refused(&["damping", "--zeta", "-1", "--me", "1", "--be", "1", "--ke", "1"], "--zeta");
 }
+
+#[test]
+fn assess_on_the_simulator_records_the_assessment_and_report_shows_it() {
+    let dir = temp_dir("assess-sim");
+    let out = dir.join("assess.session");
+    let o = out.to_str().expect("utf-8");
+    let r = tonus(&["assess", "--device", "sim", "--posture", "0.35,0.175", "--out", o, "--json"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let v = json(&r);
+    assert_eq!((v["dimensions"].as_u64(), v["posture_m"][0].as_f64()), (Some(2), Some(0.35)), "{v}");
+    for key in ["mass_kg", "damping_ns_per_m", "stiffness_n_per_m"] {
+        assert!(v[key][1][1].as_f64().is_some_and(f64::is_finite), "{key}: {v}");
+    }
+    // Issue 13: within 5% of the virtual patient's true endpoint impedance.
+    for key in ["mass", "damping", "stiffness"] {
+        let e = v["truth"]["relative_error"][key].as_f64().expect("an error");
+        assert!(e < 0.05, "{key} off by {e}: {v}");
+    }
+    // The session holds it as an event; report shows it, as text and JSON.
+    let rep = json(&tonus(&["report", o, "--json"]));
+    let a = &rep["assessments"][0];
+    assert_eq!(a["posture_m"], v["posture_m"], "{rep}");
+    assert_eq!(a["stiffness_n_per_m"], v["stiffness_n_per_m"], "{rep}");
+    let text = tonus(&["report", o]);
+    assert!(
+        String::from_utf8_lossy(&text.stdout).contains("assessment at (350, 175) mm"),
+        "{}",
+        String::from_utf8_lossy(&text.stdout)
+    );
+    // An assessment is not a session to re-run.
+    let again = dir.join("again.session");
+    let r = tonus(&["rerun", o, "--out", again.to_str().expect("utf-8")]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(stderr(&r).contains("assessment"), "{}", stderr(&r));
+    assert!(!again.exists());
+}
+
+#[test]
+fn assess_on_a_device_refuses_what_it_cannot_do_before_writing() {
+    let dir = temp_dir("assess-sim-bad");
+    let out = dir.join("a.session");
+    let o = out.to_str().expect("utf-8");
+    for (args, needle) in [
+        (vec!["--device", "udp://127.0.0.1:9", "--posture", "0.35,0.175", "--out", o], "not built yet"),
+        (vec!["--device", "sim", "--posture", "0.35,9", "--out", o], "--posture"),
+        (vec!["--device", "sim", "--posture", "0.35", "--out", o], "--posture"),
+        (vec!["--device", "sim", "--out", o], "--posture"),
+        (vec!["--device", "sim", "--posture", "0.58,0.35", "--out", o], "0.58"),
+    ] {
+        let mut all = vec!["assess"];
+        all.extend(args.iter().copied());
+        let r = tonus(&all);
+        assert_eq!(r.status.code(), Some(2), "{all:?}: {}", stderr(&r));
+        assert!(stderr(&r).contains(needle), "{all:?}: {}", stderr(&r));
+        assert!(!out.exists(), "{all:?} wrote a file");
+    }
+}

@@ -139,7 +139,7 @@ fn configs_are_checked_for_range_and_consistency() {
             "`safety.velocity_limit_m_per_s` must be more than 0 and at most 10 m/s",
         ),
         // The pressure map cannot give the shoulder's top stiffness within the supply.
-        ("max_nm_per_rad: 14.2569", "max_nm_per_rad: 40.0", "cannot give the shoulder pair's stiffness range"),
+        ("max_nm_per_rad: 14.2597", "max_nm_per_rad: 40.0", "cannot give the shoulder pair's stiffness range"),
         ("lc1_m: 0.15", "lc1_m: 1.9", "`links.lc1_m` must lie on its link (at most its length, 0.3 m), got 1.9 m"),
         ("overrun_threshold_secs: 0.002", "overrun_threshold_secs: 0.5", "must be at most timing.overrun_bound_secs"),
     ] {

@@ -427,13 +427,11 @@ fn a_format_2_file_reads_with_every_command_and_holds_what_format_3_holds() {
     let c3d = dir.join("old.c3d");
     let o = tonus(&["export", old_s, "--c3d", c3d.to_str().expect("utf-8")]);
     assert!(o.status.success() && stdout(&o).contains("6000 frames"), "{}{}", stdout(&o), stderr(&o));
-    // rerun: the same session again, now in format 3 — the same samples as the old file.
-    let new = dir.join("new.session");
-    let o = tonus(&["rerun", old_s, "--out", new.to_str().expect("utf-8")]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v = json(&tonus(&["report", new.to_str().expect("utf-8"), "--json"]));
-    assert_eq!(v["format_version"].as_u64(), Some(3), "{v}");
-    let (a, b) = (csv_rows(&old_csv), csv_rows(&export_csv(&new, "new.csv")));
+    // The same session in format 3, as written the day format 3 came by the simulator of the
+    // day: the same samples as the old file.
+    let first3 = dir.join("first3.session");
+    std::fs::copy(format2_fixture().with_file_name("format3-P-014.session"), &first3).expect("copy the fixture");
+    let (a, b) = (csv_rows(&old_csv), csv_rows(&export_csv(&first3, "first3.csv")));
     assert_eq!(a.len(), b.len());
     for (ra, rb) in a.iter().zip(&b) {
         let t: Vec<f64> = [&ra[0], &rb[0]].iter().map(|t| t.parse().expect("t")).collect();
@@ -444,9 +442,31 @@ fn a_format_2_file_reads_with_every_command_and_holds_what_format_3_holds() {
         let numbers = |r: &[String]| r[3..].iter().map(|v| v.parse::<f64>().expect("a number")).collect::<Vec<_>>();
         assert_eq!(numbers(ra), numbers(rb), "at {}", t[0]);
     }
-    // The folder report lists both.
+    // rerun: the session again from the old file's manifest, now in format 3. The simulator
+    // has changed since (its force sensor reads the force of the present step, not the last
+    // one's), so the samples are no longer bit for bit the old ones: the same stages at the
+    // same ticks, and the hand within a millimetre of where it went.
+    let new = dir.join("new.session");
+    let o = tonus(&["rerun", old_s, "--out", new.to_str().expect("utf-8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&tonus(&["report", new.to_str().expect("utf-8"), "--json"]));
+    assert_eq!(v["format_version"].as_u64(), Some(3), "{v}");
+    let b = csv_rows(&export_csv(&new, "new.csv"));
+    assert_eq!(a.len(), b.len());
+    let header = std::fs::read_to_string(&old_csv).expect("csv");
+    let names: Vec<&str> = header.lines().next().expect("a header").split(',').collect();
+    let col = |name: &str| names.iter().position(|n| *n == name).unwrap_or_else(|| panic!("no {name} in {names:?}"));
+    let (tx, ty) = (col("tip_x_m"), col("tip_y_m"));
+    let mut worst = 0.0_f64;
+    for (ra, rb) in a.iter().zip(&b) {
+        assert_eq!(ra[1..3], rb[1..3], "at {}", ra[0]);
+        let at = |r: &[String], i: usize| r[i].parse::<f64>().expect("a number");
+        worst = worst.max(((at(ra, tx) - at(rb, tx)).powi(2) + (at(ra, ty) - at(rb, ty)).powi(2)).sqrt());
+    }
+    assert!(worst < 1e-3, "the rerun's hand strayed {worst} m from the old one's");
+    // The folder report lists all three.
     let v = json(&tonus(&["report", dir.to_str().expect("utf-8"), "--json"]));
-    assert_eq!(v["sessions"].as_array().map(Vec::len), Some(2), "{v}");
+    assert_eq!(v["sessions"].as_array().map(Vec::len), Some(3), "{v}");
     // Cut short, format 2 is recovered as before.
     let bytes = std::fs::read(&old).expect("read");
     let cut = dir.join("cut");

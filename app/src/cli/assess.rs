@@ -1,5 +1,6 @@
 //! `tonus assess`: a patient's endpoint impedance (seed 002, eq. 2) — from a perturbation
-//! recording in a CSV file (`--csv`).
+//! recording in a CSV file (`--csv`), or by perturbing the patient's arm at a held posture on
+//! the simulator (`--device sim --posture X,Y --out FILE`), recorded as a session.
 
 use super::{bounded, print_json};
 use crate::disk::files;
@@ -18,8 +19,31 @@ pub struct AssessArgs {
     /// A perturbation recording: a header line, then a row per sample, comma-separated, SI
     /// units: `t,x,f` (1-D) or `t,x,y,fx,fy` (2-D), in any order, other columns ignored. The
     /// force is the one the limb applies to the robot.
+    #[arg(long, required_unless_present = "device", conflicts_with_all = ["device", "posture", "out", "patient", "seed"])]
+    pub csv: Option<PathBuf>,
+    /// Assess on a device: `sim` (the built-in simulator and its virtual patient). The robot
+    /// holds `--posture` and perturbs the arm with pulses in eight directions; the session is
+    /// recorded to `--out` with the assessment as an event.
+    #[arg(long, requires_all = ["posture", "out"])]
+    pub device: Option<String>,
+    /// The posture to hold, `X,Y` in m (robot frame).
+    #[arg(long, value_parser = super::bounded_list::<2>("--posture"), allow_hyphen_values = true)]
+    pub posture: Option<[f64; 2]>,
+    /// The virtual patient (none, healthy, impaired, or a patient RON file). With `--device sim`.
+    #[arg(long, default_value = "healthy")]
+    pub patient: String,
+    /// Simulator seed.
+    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
+    pub seed: u64,
+    /// Where to write the assessment's session.
     #[arg(long)]
-    pub csv: PathBuf,
+    pub out: Option<PathBuf>,
+    /// Replace `--out` if it exists.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Robot config (RON). Default: the shipped simulator.
+    #[arg(long)]
+    pub robot: Option<PathBuf>,
     /// Cutoff of the zero-phase low-pass applied to position and force before the position is
     /// differentiated, Hz.
     #[arg(long, value_parser = bounded("--cutoff-hz"), default_value_t = EstimateOptions::default().cutoff_hz)]
@@ -158,7 +182,7 @@ pub fn parse_csv(text: &str) -> Result<Columns> {
 pub fn assess_csv(path: &Path, options: &EstimateOptions) -> Result<ImpedanceFit> {
     let text = files::option_text("--csv", path)?;
     let c = parse_csv(&text).map_err(|e| anyhow!("--csv {}: {e}", path.display()))?;
-    let record = Record { t_secs: &c.t, position_m: &c.position, force_n: &c.force };
+    let record = Record { t_secs: &c.t, position_m: &c.position, force_n: &c.force, fit_windows: None };
     estimate(&record, options).map_err(|e| anyhow!("--csv {}: {e}", path.display()))
 }
 
@@ -185,13 +209,109 @@ pub fn print_text(f: &ImpedanceFit) {
     println!("  fit        R² {:.4}, residual RMS {:.3} N", f.r_squared, f.residual_rms_n);
 }
 
+/// `assess --device … --json`: the estimate, where it was made, and on the simulator the
+/// virtual patient's true impedance and the estimate's worst error against it.
+#[derive(Debug, Serialize)]
+struct DeviceJson {
+    #[serde(flatten)]
+    estimate: AssessJson,
+    posture_m: [f64; 2],
+    out: String,
+    /// The virtual patient's true endpoint impedance (`null` for `none`).
+    truth: Option<TruthJson>,
+}
+
+#[derive(Debug, Serialize)]
+struct TruthJson {
+    mass_kg: [[f64; 2]; 2],
+    damping_ns_per_m: [[f64; 2]; 2],
+    stiffness_n_per_m: [[f64; 2]; 2],
+    /// Per matrix, the largest error of an entry against the true matrix's largest entry.
+    relative_error: RelativeError,
+}
+
+#[derive(Debug, Serialize)]
+struct RelativeError {
+    mass: f64,
+    damping: f64,
+    stiffness: f64,
+}
+
+/// The assessment on the simulator, recorded to `--out`.
+fn run_device(a: &AssessArgs) -> Result<ExitCode> {
+    use control_core::procedures::assess::{AssessSetup, assess_on_simulator, relative_error as relative, rows};
+    let (Some(device), Some([x, y]), Some(out)) = (a.device.as_deref(), a.posture, a.out.as_deref()) else {
+        bail!("--device needs --posture X,Y and --out FILE");
+    };
+    if device != "sim" {
+        bail!(
+            "--device {device}: the assessment runs on the simulator (`sim`) so far; over the device link \
+             (`udp://…`) it is not built yet"
+        );
+    }
+    crate::disk::output::check_paths(&[], &[("--out", Some(out))])?;
+    super::check_out("--out", out, a.overwrite)?;
+    let setup = AssessSetup {
+        robot: files::robot_config(a.robot.as_deref())?,
+        protocol: files::protocol(None)?,
+        patient: files::patient(&a.patient)?,
+        posture_m: control_core::Vec2::new(x, y),
+        plan: control_core::model::impedance::perturbation::PerturbationPlan::standard(),
+        seed: a.seed,
+        patient_pseudonym: "P-000".into(),
+    };
+    let assessment = assess_on_simulator(&setup).map_err(|e| anyhow!("--posture {x},{y}: {e}"))?;
+    let session = &assessment.session;
+    let mut file = files::SessionFile::create(out, &session.header)?;
+    for sample in &session.samples {
+        file.push(sample)?;
+    }
+    file.finish(&session.events, 0)?;
+    let fit = &assessment.fit;
+    if a.json {
+        let truth = assessment.truth.map(|t| TruthJson {
+            mass_kg: rows(t.mass_kg),
+            damping_ns_per_m: rows(t.damping_ns_per_m),
+            stiffness_n_per_m: rows(t.stiffness_n_per_m),
+            relative_error: RelativeError {
+                mass: relative(fit.mass_kg, t.mass_kg),
+                damping: relative(fit.damping_ns_per_m, t.damping_ns_per_m),
+                stiffness: relative(fit.stiffness_n_per_m, t.stiffness_n_per_m),
+            },
+        });
+        print_json(&DeviceJson {
+            estimate: AssessJson::of(fit, a.cutoff_hz),
+            posture_m: [x, y],
+            out: out.display().to_string(),
+            truth,
+        });
+    } else {
+        print_text(fit);
+        if let Some(t) = assessment.truth {
+            let k = t.stiffness_n_per_m;
+            println!(
+                "  true K     [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m (the virtual patient's; worst error {:.1}%)",
+                k[(0, 0)],
+                k[(0, 1)],
+                k[(1, 0)],
+                k[(1, 1)],
+                100.0 * relative(fit.stiffness_n_per_m, k)
+            );
+        }
+        println!("recorded to {}", out.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Runs `tonus assess`.
 ///
 /// # Errors
-/// See [`assess_csv`].
+/// See [`assess_csv`]; on a device, a posture out of reach, a trip, an output that cannot be
+/// written.
 pub fn run(a: &AssessArgs) -> Result<ExitCode> {
+    let Some(csv) = a.csv.as_deref() else { return run_device(a) };
     let options = EstimateOptions { cutoff_hz: a.cutoff_hz, ..EstimateOptions::default() };
-    let fit = assess_csv(&a.csv, &options)?;
+    let fit = assess_csv(csv, &options)?;
     if a.json {
         print_json(&AssessJson::of(&fit, a.cutoff_hz));
     } else {

@@ -40,6 +40,53 @@ struct ReportJson<'a> {
     trips: &'a [TripJson],
     /// Time ranges lost to damage in the file (empty when it read whole).
     gaps: Vec<GapJson>,
+    /// The impedance assessments recorded (seed 002), in time order.
+    assessments: Vec<AssessmentJson>,
+}
+
+/// `report --json`: an impedance assessment recorded in the session (matrices by rows).
+#[derive(Debug, Serialize)]
+struct AssessmentJson {
+    at_secs: f64,
+    posture_m: [f64; 2],
+    from_secs: f64,
+    to_secs: f64,
+    mass_kg: [[f64; 2]; 2],
+    damping_ns_per_m: [[f64; 2]; 2],
+    stiffness_n_per_m: [[f64; 2]; 2],
+    r_squared: f64,
+    residual_rms_n: f64,
+}
+
+/// The session's assessments.
+fn assessments(session: &Session) -> Vec<AssessmentJson> {
+    session
+        .events
+        .iter()
+        .filter_map(|e| match e.kind {
+            EventKind::Assessment {
+                posture_m,
+                from_secs,
+                to_secs,
+                mass_kg,
+                damping_ns_per_m,
+                stiffness_n_per_m,
+                r_squared,
+                residual_rms_n,
+            } => Some(AssessmentJson {
+                at_secs: e.t_secs,
+                posture_m,
+                from_secs,
+                to_secs,
+                mass_kg,
+                damping_ns_per_m,
+                stiffness_n_per_m,
+                r_squared,
+                residual_rms_n,
+            }),
+            _ => None,
+        })
+        .collect()
 }
 
 /// `report --json`: a time range lost to damage, s.
@@ -125,6 +172,7 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
             segments: segments.iter().map(SegmentJson::of).collect(),
             trips: &trips,
             gaps: recovered.gaps.iter().map(|&(from_secs, to_secs)| GapJson { from_secs, to_secs }).collect(),
+            assessments: assessments(&session),
         });
     } else {
         print_table(&a.file, &session, &segments, &trips);
@@ -179,6 +227,30 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
                 n(f.patient_force_rmse_n),
             );
         }
+    }
+    for a in assessments(session) {
+        let (m, b, k) = (a.mass_kg, a.damping_ns_per_m, a.stiffness_n_per_m);
+        println!(
+            "  impedance assessment at ({:.0}, {:.0}) mm, {:.1}–{:.1} s: K [[{:.0}, {:.0}], [{:.0}, {:.0}]] N/m, \
+             B [[{:.1}, {:.1}], [{:.1}, {:.1}]] N·s/m, M [[{:.2}, {:.2}], [{:.2}, {:.2}]] kg, R² {:.3}",
+            a.posture_m[0] * 1e3,
+            a.posture_m[1] * 1e3,
+            a.from_secs,
+            a.to_secs,
+            k[0][0],
+            k[0][1],
+            k[1][0],
+            k[1][1],
+            b[0][0],
+            b[0][1],
+            b[1][0],
+            b[1][1],
+            m[0][0],
+            m[0][1],
+            m[1][0],
+            m[1][1],
+            a.r_squared
+        );
     }
     println!();
     if trips.is_empty() {

@@ -97,6 +97,19 @@ fn replan(old: &Session, a: &RerunArgs) -> Result<(SessionSetup, Vec<(Stage, f64
     let Some(patient) = h.patient.clone() else {
         bail!("{}: recorded on {}, not on the simulator: there is nothing to re-run", a.file.display(), h.device);
     };
+    if let Some([x, y]) = old.events.iter().find_map(|e| match e.kind {
+        EventKind::Assessment { posture_m, .. } => Some(posture_m),
+        _ => None,
+    }) {
+        bail!(
+            "{}: an impedance assessment; its pulses are not in the recording's setup, so it cannot be re-run: \
+             run `tonus assess --device sim --posture {},{} --seed {}` again",
+            a.file.display(),
+            x,
+            y,
+            h.seed
+        );
+    }
     let mut protocol = h.protocol.clone();
     if let Some(k) = a.mech_stiffness {
         protocol.mech_stiffness_n_per_m = k;

@@ -10,6 +10,63 @@ use control_core::runtime::{LoopStats, RuntimeCommand};
 use std::time::Duration;
 
 impl TherapistApp {
+    /// Runs an impedance assessment (seed 002) at the chosen posture on the simulator: the
+    /// robot holds the posture, perturbs the virtual patient's arm in eight directions, and
+    /// the estimate is recorded as a session in the sessions folder. The simulator runs it at
+    /// once (25 s of simulated time); over the device link it is not built yet. Refused while a
+    /// session runs or a trip is latched.
+    pub fn assess(&mut self) {
+        use control_core::procedures::assess::{AssessSetup, assess_on_simulator};
+        if self.is_running() || self.is_latched() {
+            self.notice =
+                Some(Notice::Error("Assessment refused: stop the session (and reset any trip) first.".into()));
+            return;
+        }
+        if self.cfg.device != crate::live::DeviceChoice::Simulator {
+            self.notice = Some(Notice::Error(
+                "The impedance assessment runs on the simulator so far; over the device link it is not built yet."
+                    .into(),
+            ));
+            return;
+        }
+        let setup = match control_core::config::PatientConfig::builtin(&self.patient) {
+            Ok(patient) => AssessSetup {
+                robot: self.cfg.robot.clone(),
+                protocol: self.protocol.clone(),
+                patient,
+                posture_m: self.assess_posture_m,
+                plan: control_core::model::impedance::perturbation::PerturbationPlan::standard(),
+                seed: self.cfg.seed,
+                patient_pseudonym: self.cfg.pseudonym.clone(),
+            },
+            Err(e) => {
+                self.notice = Some(Notice::Error(format!("Assessment refused: {e}")));
+                return;
+            }
+        };
+        let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
+        let result = assess_on_simulator(&setup).map_err(anyhow::Error::from).and_then(|a| {
+            let mut file = crate::disk::files::SessionFile::create(&out, &a.session.header)?;
+            for sample in &a.session.samples {
+                file.push(sample)?;
+            }
+            file.finish(&a.session.events, 0)?;
+            Ok(a)
+        });
+        match result {
+            Ok(a) => {
+                self.notice = Some(Notice::Info(format!("Impedance assessment recorded to {}", out.display())));
+                self.assessment = Some(super::app::AssessmentResult {
+                    posture_m: setup.posture_m,
+                    fit: a.fit,
+                    truth: a.truth,
+                    file: out,
+                });
+            }
+            Err(e) => self.notice = Some(Notice::Error(format!("Assessment failed: {e:#}"))),
+        }
+    }
+
     /// Starts a session (refused while a trip is latched or one already runs).
     pub fn start(&mut self) {
         if self.is_running() {

@@ -112,6 +112,23 @@ pub struct TherapistApp {
     pub(super) note_text: String,
     /// The path typed into File → Open.
     pub(super) open_path: String,
+    /// The posture the next impedance assessment holds, m.
+    pub(super) assess_posture_m: Vec2,
+    /// The latest impedance assessment made here.
+    pub(super) assessment: Option<AssessmentResult>,
+}
+
+/// An impedance assessment made in the console (seed 002).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AssessmentResult {
+    /// The posture held, m.
+    pub posture_m: Vec2,
+    /// The estimate.
+    pub fit: control_core::model::impedance::estimate::ImpedanceFit,
+    /// The virtual patient's true impedance (simulator), to compare.
+    pub truth: Option<control_core::model::impedance::EndpointImpedance>,
+    /// The session it was recorded to.
+    pub file: std::path::PathBuf,
 }
 
 /// The patient window's settings.
@@ -156,6 +173,7 @@ impl TherapistApp {
     pub fn new(cfg: GuiConfig) -> Self {
         let protocol = cfg.protocol.clone();
         let dir = protocol.trajectory.movement_dir();
+        let protocol_centre = protocol.trajectory.centre_m;
         Self {
             stage: Stage::Passive,
             duration_secs: 100.0,
@@ -179,6 +197,8 @@ impl TherapistApp {
             rate: RateMeter::default(),
             note_text: String::new(),
             open_path: String::new(),
+            assess_posture_m: protocol_centre,
+            assessment: None,
             cfg,
         }
     }
@@ -195,6 +215,12 @@ impl TherapistApp {
             Mode::Live(live) => Some(live.as_ref()),
             Mode::Idle | Mode::Replay(_) => None,
         }
+    }
+
+    /// The latest impedance assessment made in this console.
+    #[must_use]
+    pub const fn assessment(&self) -> Option<&AssessmentResult> {
+        self.assessment.as_ref()
     }
 
     /// The replay, if one is open.

@@ -239,12 +239,28 @@ impl TherapistApp {
                 force_n: t.sample.force_n,
                 force_training: (t.sample.stage == control_core::Stage::ForceTraining)
                     .then_some((t.sample.desired_force_n, self.protocol.force_training.path)),
+                patient_stiffness: self.patient_stiffness(),
                 live: true,
             },
-            None => WorkspaceScene::default(),
+            None => WorkspaceScene { patient_stiffness: self.patient_stiffness(), ..WorkspaceScene::default() },
         };
         workspace_ui(ui, rect, &self.cfg.robot, &self.protocol.trajectory, &scene);
         ui.allocate_rect(rect, egui::Sense::hover());
+    }
+
+    /// The patient's stiffness to draw: in a replay the last assessment recorded up to the
+    /// playback time, else the latest one made in this console.
+    fn patient_stiffness(&self) -> Option<(control_core::Vec2, Mat2)> {
+        if let Some(r) = self.replay() {
+            return r.session.events.iter().filter(|e| e.t_secs <= r.t_secs + 1e-9).rev().find_map(|e| match e.kind {
+                control_core::session::EventKind::Assessment { posture_m, stiffness_n_per_m: k, .. } => Some((
+                    control_core::Vec2::new(posture_m[0], posture_m[1]),
+                    Mat2::new(k[0][0], k[0][1], k[1][0], k[1][1]),
+                )),
+                _ => None,
+            });
+        }
+        self.assessment.as_ref().map(|a| (a.posture_m, a.fit.stiffness_n_per_m))
     }
 
     fn reset_modal(&mut self, ctx: &egui::Context) {

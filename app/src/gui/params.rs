@@ -120,6 +120,9 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
         }
         force_law_ui(app, ui);
     });
+    egui::CollapsingHeader::new(RichText::new("Impedance assessment").heading()).default_open(false).show(ui, |ui| {
+        assessment_ui(app, ui, running);
+    });
     egui::CollapsingHeader::new(RichText::new("Patient window").heading()).default_open(false).show(ui, |ui| {
         patient_window_ui(app, ui);
     });
@@ -215,6 +218,48 @@ fn next_session_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
                 }
             },
         );
+    }
+}
+
+/// The impedance assessment (seed 002): the posture, the button, and the latest result — the
+/// patient's M, B, K at the hand and the stiffness ellipse's principal values (the ellipse is
+/// drawn in the workspace view).
+fn assessment_ui(app: &mut TherapistApp, ui: &mut egui::Ui, running: bool) {
+    egui::Grid::new("assessment").num_columns(2).show(ui, |ui| {
+        let p = &mut app.assess_posture_m;
+        param_row(ui, "Posture x", &mut p.x, 200.0..=500.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Posture y", &mut p.y, 0.0..=350.0, 5.0, "mm", 1000.0);
+    });
+    let simulator = app.cfg.device == crate::live::DeviceChoice::Simulator;
+    if ui.add_enabled(!running && simulator, egui::Button::new("Assess on the simulator")).clicked() {
+        app.assess();
+    }
+    ui.label(RichText::new("Holds the posture and pushes the arm a few mm in eight directions (25 s).").size(13.0));
+    let Some(a) = &app.assessment else { return };
+    let (k, b, m) = (a.fit.stiffness_n_per_m, a.fit.damping_ns_per_m, a.fit.mass_kg);
+    let e = control_core::model::stiffness::StiffnessEllipse::of(k);
+    let row = |name: &str, v: control_core::Mat2, unit: &str, digits: usize| {
+        format!(
+            "{name} [[{:.d$}, {:.d$}], [{:.d$}, {:.d$}]] {unit}",
+            v[(0, 0)],
+            v[(0, 1)],
+            v[(1, 0)],
+            v[(1, 1)],
+            d = digits
+        )
+    };
+    ui.label(row("K", k, "N/m", 0));
+    ui.label(format!(
+        "  principal {:.0} / {:.0} N/m, major axis {:.0}°",
+        e.major_n_per_m,
+        e.minor_n_per_m,
+        e.major_axis_angle_rad.to_degrees()
+    ));
+    ui.label(row("B", b, "N·s/m", 1));
+    ui.label(row("M", m, "kg", 2));
+    ui.label(format!("fit R² {:.3}, residual {:.2} N", a.fit.r_squared, a.fit.residual_rms_n));
+    if let Some(t) = &a.truth {
+        ui.label(RichText::new(row("true K", t.stiffness_n_per_m, "N/m", 0)).size(13.0));
     }
 }
 

@@ -52,6 +52,13 @@ impl Replay {
                     EventKind::Trip { cause, detail } => (format!("trip {cause}: {detail}"), true),
                     EventKind::Note { text } => (format!("note: {}", crate::text::printable(text)), false),
                     EventKind::ParameterEdit { name, value } => (format!("{name} = {value}"), false),
+                    EventKind::Assessment { stiffness_n_per_m: k, .. } => (
+                        format!(
+                            "assessment: K [[{:.0}, {:.0}], [{:.0}, {:.0}]] N/m",
+                            k[0][0], k[0][1], k[1][0], k[1][1]
+                        ),
+                        false,
+                    ),
                     EventKind::Started | EventKind::Ended { .. } => return None,
                 };
                 Some(Marker { t_secs: e.t_secs, text, trip })

@@ -23,6 +23,8 @@ pub const MECHANICAL: Color32 = Color32::from_rgb(0, 130, 110);
 pub const FORCE: Color32 = Color32::from_rgb(200, 30, 40);
 /// Force training's desired force: a dark green arrow beside the red measured one.
 pub const DESIRED_FORCE: Color32 = Color32::from_rgb(20, 120, 50);
+/// The patient's assessed stiffness ellipse: teal, dashed, beside the robot's purple one.
+pub const PATIENT_STIFFNESS: Color32 = Color32::from_rgb(0, 128, 128);
 /// The emergency stop.
 pub const STOP_RED: Color32 = Color32::from_rgb(196, 18, 28);
 /// Safe / OK state.

@@ -51,6 +51,9 @@ pub struct WorkspaceScene {
     /// Force training: the desired force `F_d` (drawn as a second arrow at the hand) and the
     /// circle the hand follows; `None` in the other stages.
     pub force_training: Option<(Vec2, control_core::model::trajectory::CirclePath)>,
+    /// The patient's assessed stiffness and the posture it was measured at (seed 002), drawn
+    /// as a second ellipse beside the robot's.
+    pub patient_stiffness: Option<(Vec2, Mat2)>,
     /// Whether there is an arm to draw yet.
     pub live: bool,
 }
@@ -117,6 +120,18 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
         None => path_ui(&painter, &view, path),
     }
     legend(&painter, rect, scene.force_training.is_some());
+    if let Some((posture, k)) = scene.patient_stiffness {
+        ellipse(&painter, &view, posture, k, ELLIPSE_M_PER_N_PER_M, Stroke::new(2.5, theme::PATIENT_STIFFNESS), true);
+        let at = view.to_screen(posture) + vec2(12.0, -12.0);
+        let font = egui::FontId::proportional(13.0);
+        painter.text(
+            at,
+            egui::Align2::LEFT_BOTTOM,
+            "patient (assessed), 100 N/m = 20 mm",
+            font,
+            theme::PATIENT_STIFFNESS,
+        );
+    }
     if !scene.live {
         return;
     }

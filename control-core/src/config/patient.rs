@@ -50,6 +50,86 @@ pub struct PatientConfig {
     /// written before the stage existed gets 1.
     #[serde(default = "one")]
     pub force_following: f64,
+    /// The arm's own impedance when the patient is told to hold a posture and not to react
+    /// (the impedance assessment, seed 002). A patient written before the assessment existed
+    /// gets [`HoldArm::typical`].
+    #[serde(default = "HoldArm::typical")]
+    pub hold: HoldArm,
+}
+
+/// A joint-space impedance of the human arm, symmetric: shoulder, elbow and their coupling.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointImpedance {
+    /// Shoulder.
+    pub shoulder: f64,
+    /// Elbow.
+    pub elbow: f64,
+    /// Shoulder–elbow coupling (the two-joint muscles).
+    pub coupling: f64,
+}
+
+impl JointImpedance {
+    /// `[[shoulder, coupling], [coupling, elbow]]`.
+    #[must_use]
+    pub fn matrix(&self) -> crate::model::math::Mat2 {
+        crate::model::math::Mat2::new(self.shoulder, self.coupling, self.coupling, self.elbow)
+    }
+}
+
+/// How a patient's arm holds a posture: a two-link arm from a shoulder in the robot's frame
+/// (the patient sits across the table from the robot, the right arm reaching towards it, the
+/// elbow to the patient's right), with joint stiffness and damping from co-contraction. Its
+/// endpoint impedance at a hand posture is `K = J⁻ᵀ K_q J⁻¹`, `B = J⁻ᵀ B_q J⁻¹` — an ellipse
+/// that turns and stretches with the posture, as measured human hands do (Mussa-Ivaldi, Hogan
+/// and Bizzi 1985, seed 002 ref. 3; Tsuji et al. 1995, ref. 5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HoldArm {
+    /// The shoulder, in the robot's frame, m.
+    #[serde(with = "crate::model::math::serde_vec2")]
+    pub shoulder_m: crate::model::math::Vec2,
+    /// Upper arm, m.
+    pub upper_arm_m: f64,
+    /// Forearm and hand to the handle, m.
+    pub forearm_m: f64,
+    /// Joint stiffness, N·m/rad.
+    pub joint_stiffness_nm_per_rad: JointImpedance,
+    /// Joint damping, N·m·s/rad.
+    pub joint_damping_nms_per_rad: JointImpedance,
+}
+
+impl HoldArm {
+    /// A typical adult arm holding a posture: 0.30 m and 0.33 m links (anthropometric means),
+    /// the shoulder 0.60 m across the table from the robot's base line; joint stiffness
+    /// 30/25/10 N·m/rad and damping 1.2/1.0/0.4 N·m·s/rad (shoulder/elbow/coupling), within
+    /// the ranges Mussa-Ivaldi et al. and Tsuji et al. report for maintained postures (hand
+    /// stiffness of a few hundred N/m, damping of 5–30 N·s/m).
+    #[must_use]
+    pub const fn typical() -> Self {
+        Self {
+            shoulder_m: crate::model::math::Vec2::new(0.35, 0.60),
+            upper_arm_m: 0.30,
+            forearm_m: 0.33,
+            joint_stiffness_nm_per_rad: JointImpedance { shoulder: 30.0, elbow: 25.0, coupling: 10.0 },
+            joint_damping_nms_per_rad: JointImpedance { shoulder: 1.2, elbow: 1.0, coupling: 0.4 },
+        }
+    }
+
+    /// The endpoint stiffness and damping with the hand at `hand_m` (robot frame); `None` when
+    /// the arm cannot reach it (or only stretched out, where `J` is singular).
+    #[must_use]
+    pub fn endpoint(
+        &self,
+        hand_m: crate::model::math::Vec2,
+    ) -> Option<(crate::model::math::Mat2, crate::model::math::Mat2)> {
+        let arm = crate::model::kinematics::ArmGeometry { l1_m: self.upper_arm_m, l2_m: self.forearm_m };
+        let q = arm.inverse(hand_m - self.shoulder_m, crate::model::kinematics::ElbowBranch::Positive, 0.02).ok()?;
+        let j_inv = arm.jacobian(q).try_inverse()?;
+        let k = j_inv.transpose() * self.joint_stiffness_nm_per_rad.matrix() * j_inv;
+        let b = j_inv.transpose() * self.joint_damping_nms_per_rad.matrix() * j_inv;
+        Some((k, b))
+    }
 }
 
 const fn one() -> f64 {
@@ -160,8 +240,32 @@ impl PatientConfig {
             ("spastic_damping_ns_per_m", self.spastic_damping_ns_per_m),
             ("spastic_threshold_m_per_s", self.spastic_threshold_m_per_s),
             ("force_following", self.force_following),
+            ("hold.upper_arm_m", self.hold.upper_arm_m),
+            ("hold.forearm_m", self.hold.forearm_m),
+            ("hold.shoulder_m", self.hold.shoulder_m.x),
+            ("hold.shoulder_m", self.hold.shoulder_m.y),
         ] {
             within(W, f, v)?;
+        }
+        for j in [self.hold.joint_stiffness_nm_per_rad, self.hold.joint_damping_nms_per_rad] {
+            let name = if j == self.hold.joint_stiffness_nm_per_rad {
+                "hold.joint_stiffness_nm_per_rad"
+            } else {
+                "hold.joint_damping_nms_per_rad"
+            };
+            for v in [j.shoulder, j.elbow, j.coupling] {
+                within(W, name, v)?;
+            }
+            check(
+                W,
+                name,
+                j.shoulder >= 0.0 && j.elbow >= 0.0 && j.shoulder * j.elbow >= j.coupling * j.coupling,
+                || {
+                    format!(
+                        "must be positive semi-definite (shoulder, elbow ≥ 0, coupling² ≤ shoulder·elbow), got {j:?}"
+                    )
+                },
+            )?;
         }
         within(W, "noise_bandwidth_hz", self.noise_bandwidth_hz)?;
         for st in crate::control::stage::Stage::ALL {

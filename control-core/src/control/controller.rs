@@ -11,6 +11,7 @@ use crate::control::filter::LowPass;
 use crate::control::hybrid::HybridTerms;
 use crate::control::pressure::{PressureCommand, PressureController};
 use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
+use crate::model::impedance::perturbation::PerturbationPlan;
 use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
 use crate::model::math::{Mat2, Mat2Ext, Vec2};
 use crate::model::trajectory::{TargetState, Trajectory};
@@ -115,6 +116,8 @@ pub struct Controller {
     force_training: ForceTraining,
     /// The supervisor's force limit: the desired force of force training stays under its cap.
     force_limit_n: f64,
+    /// The impedance assessment's pulses, added to the line target while set.
+    perturbation: Option<PerturbationPlan>,
     current: CommandGenerator,
     transition: Option<Transition>,
     last_tip_m: Option<Vec2>,
@@ -160,6 +163,7 @@ impl Controller {
             resistive: protocol.resistive,
             force_training: protocol.force_training,
             force_limit_n: robot.safety.force_limit_n,
+            perturbation: None,
             current: CommandGenerator::new(stage, start),
             transition: None,
             last_tip_m: None,
@@ -261,6 +265,13 @@ impl Controller {
         ft.check(self.force_limit_n)?;
         self.force_training = ft;
         Ok(())
+    }
+
+    /// Adds the impedance assessment's pulses to the target (`None`: none). Meant for a held
+    /// posture (a path of zero amplitude) in the passive stage, whose command is the target:
+    /// the robot then moves the hand out and back in eight directions with its stiffness.
+    pub const fn set_perturbation(&mut self, plan: Option<PerturbationPlan>) {
+        self.perturbation = plan;
     }
 
     /// The force-training settings in force.
@@ -382,7 +393,12 @@ impl Controller {
             self.paused_secs += dt_secs;
         }
         let path_t = input.t_secs - self.paused_secs;
-        let line_target = self.trajectory.at_along(path_t, u);
+        let mut line_target = self.trajectory.at_along(path_t, u);
+        if let Some(p) = &self.perturbation {
+            let (dx, dv) = p.offset(path_t);
+            line_target.position_m += dx;
+            line_target.velocity_m_per_s += dv;
+        }
         let params = self.command_params;
         let ft = self.force_training;
         let (desired, desired_force_n) = if self.hybrid_generator().is_some() {

@@ -214,6 +214,27 @@ pub enum EventKind {
         /// Its text.
         text: String,
     },
+    /// An impedance assessment (seed 002): the patient's endpoint impedance estimated from the
+    /// perturbation pulses between `from_secs` and `to_secs` at a held posture. Matrices by
+    /// rows, a row per force component.
+    Assessment {
+        /// The posture held, m.
+        posture_m: [f64; 2],
+        /// Start of the samples fitted, s.
+        from_secs: f64,
+        /// End of the samples fitted, s.
+        to_secs: f64,
+        /// `M_e`, kg.
+        mass_kg: [[f64; 2]; 2],
+        /// `B_e`, N·s/m.
+        damping_ns_per_m: [[f64; 2]; 2],
+        /// `K_e`, N/m.
+        stiffness_n_per_m: [[f64; 2]; 2],
+        /// Coefficient of determination of the fit.
+        r_squared: f64,
+        /// RMS of the force residual, N.
+        residual_rms_n: f64,
+    },
     /// Session ended.
     Ended {
         /// Why it ended.

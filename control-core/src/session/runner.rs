@@ -300,6 +300,12 @@ impl HeadlessRunner {
         self.tick
     }
 
+    /// The tick core (controller, simulator, supervisor), to set up a procedure before the
+    /// first tick (the impedance assessment's pulses and the patient's hold).
+    pub const fn core_mut(&mut self) -> &mut TickCore<SimDevice> {
+        &mut self.core
+    }
+
     /// The controller's output of the last tick.
     #[must_use]
     pub const fn last_output(&self) -> &ControlOutput {

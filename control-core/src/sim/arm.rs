@@ -86,9 +86,12 @@ impl ArmPlant {
         Mat2::symmetric(m11, m12, m22)
     }
 
-    /// Advances by `dt_secs` under muscle torque `tau_muscle_nm` and patient force `force_n`.
-    pub fn step(&mut self, tau_muscle_nm: Vec2, force_n: Vec2, dt_secs: f64) {
-        let ArmState { q, dq, .. } = self.state;
+    /// The joint and tip accelerations at the present state under the muscles' torque
+    /// `tau_muscle_nm` and the tip force `force_n` (what [`ArmPlant::step`] integrates; the
+    /// simulator's force sensor takes the limb's inertial force from it).
+    #[must_use]
+    pub fn acceleration(&self, tau_muscle_nm: Vec2, force_n: Vec2) -> (Vec2, Vec2) {
+        let dq = self.state.dq;
         let j = self.pose.jacobian;
         let jd = ArmGeometry::jacobian_dot_at(&self.pose, dq);
         // θ2 = θ3 − θ1: its sine and cosine from the pose's unit vectors, no more trigonometry.
@@ -106,6 +109,13 @@ impl ArmPlant {
         );
         let tau = tau_muscle_nm + friction + j.transpose() * force_n - coriolis - tip_bias;
         let ddq = m.regular_inverse().map_or(Vec2::zeros(), |mi| mi * tau);
+        (ddq, j * ddq + jd * dq)
+    }
+
+    /// Advances by `dt_secs` under muscle torque `tau_muscle_nm` and patient force `force_n`.
+    pub fn step(&mut self, tau_muscle_nm: Vec2, force_n: Vec2, dt_secs: f64) {
+        let ArmState { q, dq, .. } = self.state;
+        let (ddq, accel) = self.acceleration(tau_muscle_nm, force_n);
         let mut dq_new = dq + ddq * dt_secs;
         let mut q_new = JointAngles::new(q.theta1_rad + dq_new.x * dt_secs, q.theta2_rad + dq_new.y * dt_secs);
         // Mechanical stops: the joint stops dead at its limit.
@@ -118,7 +128,6 @@ impl ArmPlant {
             q_new.theta2_rad = q_new.theta2_rad.clamp(b0, b1);
             dq_new.y = 0.0;
         }
-        let accel = j * ddq + jd * dq;
         self.state = ArmState { q: q_new, dq: dq_new, tip_accel_m_per_s2: accel };
         self.pose = self.geometry.pose(q_new);
     }

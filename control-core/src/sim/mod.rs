@@ -55,6 +55,9 @@ pub struct Simulator {
     dt_secs: f64,
     tick: u64,
     last_patient: PatientForce,
+    /// The patient's force at the present state, once asked for this step (see
+    /// [`Simulator::present_patient`]).
+    pending_patient: Option<PatientForce>,
     encoder_step_rad: f64,
     movement_dir: Vec2,
     /// `(cos ωt, sin ωt)` of the target's phase at the present step.
@@ -109,6 +112,7 @@ impl Simulator {
             dt_secs,
             tick: 0,
             last_patient: PatientForce::default(),
+            pending_patient: None,
             encoder_step_rad: robot.sensors.tip_resolution_m / (robot.arm.l1_m + robot.arm.l2_m),
             movement_dir: trajectory.movement_dir(),
             phase: Vec2::new(1.0, 0.0),
@@ -169,6 +173,19 @@ impl Simulator {
         self.force_training = ft;
     }
 
+    /// Tells the virtual patient to hold `posture_m` (the impedance assessment) or, with
+    /// `None`, to exercise again (see [`Patient::hold`]).
+    ///
+    /// # Errors
+    /// When the patient's arm cannot reach the posture.
+    pub fn hold_patient(&mut self, posture_m: Option<Vec2>) -> Result<(), String> {
+        if self.patient.hold(posture_m) {
+            Ok(())
+        } else {
+            Err(format!("the virtual patient's arm cannot reach the posture {posture_m:?} m"))
+        }
+    }
+
     /// What the patient's screen shows in the force-training stage.
     #[must_use]
     pub const fn force_training(&self) -> &crate::config::ForceTraining {
@@ -201,7 +218,14 @@ impl Simulator {
             quantize(s.q.theta2_rad, self.encoder_step_rad),
         );
         let limb = self.patient.config().limb_mass_kg;
-        let true_force = self.last_patient.total_n - s.tip_accel_m_per_s2 * limb;
+        // The force acting now (the one the next step applies), less what the limb's mass
+        // takes to accelerate with the handle now (the acceleration that step integrates: the
+        // last step's would put a jerk term in the reading, which an impedance fit reads as
+        // damping `m·dt·ω²` too high).
+        let patient = self.present_patient().total_n;
+        let tau = self.muscles.joint_torque(s.q, s.dq);
+        let (_, accel) = self.arm.acceleration(tau, patient);
+        let true_force = patient - accel * limb;
         let sc = &self.robot.sensors;
         let mut axis = |f: f64| {
             let noisy = f + sc.force_noise_n * self.sensor_rng.noise();
@@ -243,31 +267,44 @@ impl Simulator {
         }
     }
 
-    /// Advances the physics by one period.
-    pub fn step(&mut self) {
+    /// The patient's (or the probe's) force on the handle at the present state, worked out
+    /// once per step on first need: by [`Simulator::read`], so that the force sensor reads
+    /// the force acting now, not the one of the step before (a one-period lag between the
+    /// measured force and the measured position reads as a damping `K·dt` off in an
+    /// impedance fit), or else by [`Simulator::step`], which applies it.
+    fn present_patient(&mut self) -> PatientForce {
+        if let Some(p) = self.pending_patient {
+            return p;
+        }
         let tip = self.arm.tip_m();
         let vel = self.arm.tip_velocity_m_per_s();
-        // The target's phase ωt advances by a fixed angle per step: turn a phasor instead of
-        // calling sin and cos (renormalised each step so it stays on the unit circle).
         let tr = &self.trajectory;
         let (s, c) = (self.phase.y, self.phase.x);
         let target = crate::model::trajectory::TargetState {
             position_m: tr.centre_m + self.movement_dir * (tr.amplitude_m * s),
             velocity_m_per_s: self.movement_dir * (tr.amplitude_m * tr.omega_rad_per_s * c),
         };
-        let (z, w) = (self.phase, self.phase_step);
-        if !self.target_paused {
-            let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
-            self.phase = turned * (1.5 - 0.5 * turned.dot(&turned));
-        }
-        self.last_patient = if let Some(p) = &self.probe {
+        let force = if let Some(p) = &self.probe {
             let f = p.force_n(self.t_secs(), tip, vel);
             PatientForce { total_n: f, voluntary_n: f }
         } else {
             let screen = self.screen(target);
             self.patient.step(screen, tip, vel, self.dt_secs)
         };
+        self.pending_patient = Some(force);
+        force
+    }
+
+    /// Advances the physics by one period.
+    pub fn step(&mut self) {
+        self.last_patient = self.present_patient();
+        self.pending_patient = None;
+        // The target's phase ωt advances by a fixed angle per step: turn a phasor instead of
+        // calling sin and cos (renormalised each step so it stays on the unit circle).
+        let (z, w) = (self.phase, self.phase_step);
         if !self.target_paused {
+            let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
+            self.phase = turned * (1.5 - 0.5 * turned.dot(&turned));
             self.path_ticks += 1;
         }
         let state = self.arm.state();

@@ -67,6 +67,15 @@ pub struct PatientForce {
     pub voluntary_n: Vec2,
 }
 
+/// A posture being held (see [`Patient::hold`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[expect(clippy::struct_field_names, reason = "every name carries its unit, and all three end in metres")]
+struct Hold {
+    at_m: Vec2,
+    stiffness_n_per_m: Mat2,
+    damping_ns_per_m: Mat2,
+}
+
 /// A virtual patient.
 #[derive(Clone, Debug)]
 pub struct Patient {
@@ -87,6 +96,7 @@ pub struct Patient {
     effort: Mat2,
     /// Per-tick decay of the motor-noise process, `exp(−dt/τ)`.
     noise_decay: f64,
+    hold: Option<Hold>,
 }
 
 /// Largest visual correction the patient builds up, m.
@@ -127,6 +137,7 @@ impl Patient {
             tremor_phasor: Vec2::from_angle(tremor_phase_rad),
             tremor_step: Vec2::from_angle(std::f64::consts::TAU * cfg_tremor_hz * dt_secs),
             effort: Mat2::identity(),
+            hold: None,
             noise_decay: (-dt_secs * std::f64::consts::TAU * cfg_noise_hz).exp(),
         }
     }
@@ -136,6 +147,37 @@ impl Patient {
     pub fn instruct(&mut self, stage: Stage, movement_angle_rad: f64) {
         let EffortSplit { movement, cross } = self.cfg.focus.get(stage);
         self.effort = Mat2::oriented(movement_angle_rad, movement, cross);
+    }
+
+    /// Tells the patient to hold `posture_m` and not to react (the impedance assessment), or,
+    /// with `None`, to go back to the exercise. While holding, the arm is its own impedance
+    /// around the posture (`PatientConfig::hold`, no delay: co-contraction, not a reaction),
+    /// with the limb's passive damping and spasticity and the base motor noise and tremor;
+    /// the voluntary tracking rests. Returns false (and holds nothing) when the arm cannot
+    /// reach the posture.
+    pub fn hold(&mut self, posture_m: Option<Vec2>) -> bool {
+        self.hold = posture_m.and_then(|p| {
+            let (stiffness_n_per_m, damping_ns_per_m) = self.cfg.hold.endpoint(p)?;
+            Some(Hold { at_m: p, stiffness_n_per_m, damping_ns_per_m })
+        });
+        posture_m.is_none() || self.hold.is_some()
+    }
+
+    /// The arm's true endpoint impedance while it holds a posture: the limb's mass (riding on
+    /// the handle, the same in every direction), its passive damping plus the hold's, and the
+    /// hold's stiffness (spasticity, which acts only above its threshold speed, left out).
+    #[must_use]
+    pub fn hold_impedance(&self) -> Option<crate::model::impedance::EndpointImpedance> {
+        let h = self.hold?;
+        let c = &self.cfg;
+        // A patient who does nothing (`none`) holds nothing: the limb's mass and damping only.
+        let (own_b, own_k) =
+            if c.voluntary { (h.damping_ns_per_m, h.stiffness_n_per_m) } else { (Mat2::zeros(), Mat2::zeros()) };
+        Some(crate::model::impedance::EndpointImpedance {
+            mass_kg: Mat2::identity() * c.limb_mass_kg,
+            damping_ns_per_m: own_b + Mat2::identity() * c.passive_damping_ns_per_m,
+            stiffness_n_per_m: own_k,
+        })
     }
 
     /// How the patient spreads their effort now (movement/cross split in the robot frame).
@@ -181,6 +223,11 @@ impl Patient {
         if !c.voluntary {
             return PatientForce { total_n: total, voluntary_n: Vec2::zeros() };
         }
+        if let Some(h) = self.hold {
+            let own = -(h.stiffness_n_per_m * (tip_m - h.at_m) + h.damping_ns_per_m * v);
+            total += own + self.motor_noise(c.noise_base_n) + self.tremor();
+            return PatientForce { total_n: total, voluntary_n: own };
+        }
         let seen = self.delayed(self.visual_delay_ticks);
         let felt = self.delayed(self.proprio_delay_ticks);
         let d = self.visual_delay_secs;
@@ -197,20 +244,28 @@ impl Patient {
                 + (seen.target.velocity_m_per_s - felt.tip_velocity_m_per_s) * c.arm_damping_ns_per_m)
             + shown * c.force_following)
             .clamp_norm(c.max_force_n);
-        // Band-limited, signal-dependent motor noise (Ornstein–Uhlenbeck per axis).
+        // Band-limited, signal-dependent motor noise.
         let sigma = c.noise_base_n + c.noise_signal_ratio * voluntary.norm();
-        // Exact discretisation of the Ornstein–Uhlenbeck process: stable for any bandwidth,
-        // stationary standard deviation `sigma`.
+        total += voluntary + self.motor_noise(sigma) + self.tremor();
+        PatientForce { total_n: total, voluntary_n: voluntary }
+    }
+
+    /// One step of the motor noise (Ornstein–Uhlenbeck per axis, discretised exactly: stable
+    /// for any bandwidth, stationary standard deviation `sigma`), N.
+    fn motor_noise(&mut self, sigma: f64) -> Vec2 {
         let decay = self.noise_decay;
         let kick = sigma * decay.mul_add(-decay, 1.0).sqrt();
         self.noise_n = self.noise_n * decay + Vec2::new(self.rng.noise(), self.rng.noise()) * kick;
-        // Turn the phasor by one tick (complex multiplication) and pull it back to unit length.
+        self.noise_n
+    }
+
+    /// One step of the tremor, N: the phasor turned by one tick (complex multiplication) and
+    /// pulled back to unit length.
+    fn tremor(&mut self) -> Vec2 {
         let (z, w) = (self.tremor_phasor, self.tremor_step);
         let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
         self.tremor_phasor = turned * (1.5 - 0.5 * turned.dot(&turned));
-        let tremor = self.tremor_dir * (c.tremor_amplitude_n * self.tremor_phasor.y);
-        total += voluntary + self.noise_n + tremor;
-        PatientForce { total_n: total, voluntary_n: voluntary }
+        self.tremor_dir * (self.cfg.tremor_amplitude_n * self.tremor_phasor.y)
     }
 }
 

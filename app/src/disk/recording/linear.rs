@@ -26,16 +26,18 @@ pub(super) const MAX_CHUNK_BYTES: u64 = 64 << 20;
 /// the process), with the reason for the latter.
 fn sane_prefix(bytes: &[u8], from: usize) -> (usize, Option<String>) {
     let u64_at = |at: usize| u64_at(bytes, at);
+    // No record runs into another MCAP file joined on (a record cut by the join would
+    // otherwise claim the other file's bytes, and the walk land in it).
+    let limit = joined_at(bytes, from).unwrap_or(bytes.len());
     let mut at = from;
-    while at < bytes.len() {
+    while at < limit {
         if bytes[at..].starts_with(mcap::MAGIC) {
             // The closing magic after the footer (anything after it is not this recording's).
             return ((at + mcap::MAGIC.len()).min(bytes.len()), None);
         }
         let Some(len) = u64_at(at + 1) else { return (at, None) };
         let body = at + 9;
-        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= bytes.len())
-        else {
+        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= limit) else {
             return (at, None);
         };
         if bytes[at] == mcap::records::op::CHUNK
@@ -46,7 +48,7 @@ fn sane_prefix(bytes: &[u8], from: usize) -> (usize, Option<String>) {
         }
         at = end;
     }
-    (bytes.len(), None)
+    (limit, None)
 }
 
 /// Where the next chunk at or after `from` seems to start: a chunk opcode, a record length that
@@ -189,8 +191,11 @@ impl Damage {
     fn at(why: String, whole: &[u8], resume_from: usize) -> Self {
         // Past the damage, the scan never goes on into another MCAP file (two files joined):
         // its chunks are another recording's.
-        let joined = joined_at(whole, resume_from);
-        let next = next_chunk(whole, resume_from).filter(|&c| joined.is_none_or(|j| c < j));
+        // A chunk of this file also ends before the other begins: a chunk header cut off by
+        // the join would otherwise claim the other file's bytes, and the scan, once past the
+        // join, would go on through the other file's chunks.
+        let joined = joined_at(whole, resume_from.saturating_sub(1));
+        let next = next_chunk(&whole[..joined.unwrap_or(whole.len())], resume_from);
         let why = match joined {
             Some(j) if next.is_none() => {
                 format!("{why}; another MCAP file begins at byte {j} (files joined?), not read")
@@ -235,6 +240,13 @@ fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Dam
     }
     if sane < whole.len() && !scan.closed {
         let why = format!("the record at byte {sane} claims a length past the end of the file (a damaged header)");
+        // Another file joined on after it: the walk stopped at the join.
+        if let Some(j) = joined_at(whole, sane) {
+            let why = format!(
+                "the recording is cut at byte {sane}; another MCAP file begins at byte {j} (files joined?), not read"
+            );
+            return Ok(Some(Damage { why, next_chunk: None }));
+        }
         let damage = Damage::at(why, whole, sane + 1);
         // No whole chunk after it: the file was cut there, not damaged.
         return Ok(damage.next_chunk.is_some().then_some(damage));

@@ -609,6 +609,55 @@ pub struct Patient {
     /// Absent from files written before the force-training stage (1 then).
     #[serde(default = "full_force_following")]
     pub force_following: f64,
+    /// Absent from files written before the impedance assessment (the typical arm then).
+    #[serde(default = "HoldArm::typical")]
+    pub hold: HoldArm,
+}
+
+mirror!(
+    /// A joint-space impedance of the arm.
+    JointImpedance = cfg::JointImpedance { shoulder: f64, elbow: f64, coupling: f64 }
+);
+
+/// How the patient's arm holds a posture.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct HoldArm {
+    pub shoulder_m: Xy,
+    pub upper_arm_m: f64,
+    pub forearm_m: f64,
+    pub joint_stiffness_nm_per_rad: JointImpedance,
+    pub joint_damping_nms_per_rad: JointImpedance,
+}
+
+impl HoldArm {
+    fn typical() -> Self {
+        Self::from(&cfg::HoldArm::typical())
+    }
+}
+
+impl From<&cfg::HoldArm> for HoldArm {
+    fn from(c: &cfg::HoldArm) -> Self {
+        Self {
+            shoulder_m: c.shoulder_m.into(),
+            upper_arm_m: c.upper_arm_m,
+            forearm_m: c.forearm_m,
+            joint_stiffness_nm_per_rad: JointImpedance::from(&c.joint_stiffness_nm_per_rad),
+            joint_damping_nms_per_rad: JointImpedance::from(&c.joint_damping_nms_per_rad),
+        }
+    }
+}
+
+impl From<HoldArm> for cfg::HoldArm {
+    fn from(m: HoldArm) -> Self {
+        Self {
+            shoulder_m: m.shoulder_m.into(),
+            upper_arm_m: m.upper_arm_m,
+            forearm_m: m.forearm_m,
+            joint_stiffness_nm_per_rad: m.joint_stiffness_nm_per_rad.into(),
+            joint_damping_nms_per_rad: m.joint_damping_nms_per_rad.into(),
+        }
+    }
 }
 
 /// The patient's effort along and across the path in each stage.
@@ -658,6 +707,7 @@ impl From<&cfg::PatientConfig> for Patient {
                 force_training: Effort::from(&f.force_training),
             },
             force_following: c.force_following,
+            hold: HoldArm::from(&c.hold),
         }
     }
 }
@@ -691,6 +741,7 @@ impl From<Patient> for cfg::PatientConfig {
                 force_training: f.force_training.into(),
             },
             force_following: m.force_following,
+            hold: m.hold.into(),
         }
     }
 }

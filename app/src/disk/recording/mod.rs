@@ -112,6 +112,15 @@ const EVENT_SCHEMA: &str = r#"{
         "Note": {
           "type": "object", "description": "A therapist note",
           "properties": { "text": { "type": "string" } } },
+        "Assessment": {
+          "type": "object", "description": "An impedance assessment at a held posture (matrices by rows; SI units)",
+          "properties": {
+            "posture_m": { "type": "array", "items": { "type": "number" } },
+            "from_secs": { "type": "number" }, "to_secs": { "type": "number" },
+            "mass_kg": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
+            "damping_ns_per_m": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
+            "stiffness_n_per_m": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
+            "r_squared": { "type": "number" }, "residual_rms_n": { "type": "number" } } },
         "Ended": {
           "type": "object", "description": "The session ended",
           "properties": { "reason": { "type": "string" } } }
@@ -652,7 +661,8 @@ mod tests {
         spliced.extend_from_slice(&handmade(700, |i| i + 1, |i| i + 2000, |i| encoded(i + 2000)));
         let r = read(&spliced).expect("readable");
         assert!(r.session.samples.iter().all(|s| s.t_secs < 1.0), "{:?}", r.warning);
-        assert!(r.warning.expect("a warning").contains("another MCAP file begins at byte"));
+        let w = r.warning.expect("a warning");
+        assert!(w.contains("another MCAP file begins"), "{w}");
     }
 
     #[test]

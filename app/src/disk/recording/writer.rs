@@ -258,6 +258,13 @@ fn log_line(e: &Event) -> foxglove::messages::Log {
         EventKind::Trip { cause, detail } => (Level::Error, format!("safety trip {cause}: {detail}")),
         EventKind::Note { text } => (Level::Info, format!("note: {text}")),
         EventKind::Ended { reason } => (Level::Info, format!("session ended: {reason}")),
+        EventKind::Assessment { posture_m, stiffness_n_per_m: k, r_squared, .. } => (
+            Level::Info,
+            format!(
+                "impedance assessment at ({:.3}, {:.3}) m: K [[{:.0}, {:.0}], [{:.0}, {:.0}]] N/m, R² {r_squared:.3}",
+                posture_m[0], posture_m[1], k[0][0], k[0][1], k[1][0], k[1][1]
+            ),
+        ),
     };
     foxglove::messages::Log {
         timestamp: Some(super::scene::timestamp(e.t_secs)),

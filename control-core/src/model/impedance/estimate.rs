@@ -128,6 +128,17 @@ pub struct Record<'a> {
     pub position_m: &'a [Vec<f64>],
     /// Force per axis (the force the limb applies to the robot), N.
     pub force_n: &'a [Vec<f64>],
+    /// Which samples to fit, in windows (`None`: all from the perturbation's start, with one
+    /// constant). The filter and the derivatives run over the whole record; only samples
+    /// numbered other than 0 enter the least squares, and each run of consecutive samples
+    /// with the same number is a window with a baseline of its own — a constant and a drift,
+    /// in the force and in every regressor, taken out before the least squares (by the
+    /// Frisch–Waugh–Lovell theorem the same as fitting them alongside M, B and K). An
+    /// assessment numbers each pulse and its settling (see `procedures::assess`): between
+    /// pulses the hand moves only with the patient's own slow force noise, which would
+    /// correlate the displacement with the force error, and within a pulse the baseline takes
+    /// up the slow part of that noise.
+    pub fit_windows: Option<&'a [u32]>,
 }
 
 const POSITION_NAMES: [&str; 2] = ["x", "y"];
@@ -210,6 +221,76 @@ fn spread_across(columns: &[Vec<f64>]) -> f64 {
     if hi > 0.0 { (lo.max(0.0) / hi).sqrt() } else { 0.0 }
 }
 
+/// Keeps the rows of the fit windows (`windows`, numbered per sample of the record; the
+/// regressor `columns` start at the record's sample `from`, the forces `rhs` at 0), drops the
+/// constant column and takes each window's baseline out of every column and force. Returns
+/// the rows kept.
+fn fit_windows(
+    t_secs: &[f64],
+    windows: &[u32],
+    from: usize,
+    rows: usize,
+    min_samples: usize,
+    columns: &mut Vec<Vec<f64>>,
+    rhs: &mut Vec<Vec<f64>>,
+) -> Result<usize, EstimateError> {
+    if windows.len() != t_secs.len() {
+        return Err(EstimateError::Shape(format!(
+            "the fit windows number {} samples of {}",
+            windows.len(),
+            t_secs.len()
+        )));
+    }
+    let keep: Vec<usize> = (0..rows).filter(|&r| windows[from + r] != 0).collect();
+    if keep.len() < min_samples {
+        return Err(EstimateError::TooShort { got: keep.len(), needed: min_samples });
+    }
+    let t: Vec<f64> = keep.iter().map(|&r| t_secs[from + r]).collect();
+    let id: Vec<u32> = keep.iter().map(|&r| windows[from + r]).collect();
+    *columns = columns.iter().map(|c| keep.iter().map(|&r| c[r]).collect()).collect();
+    *rhs = rhs.iter().map(|f| keep.iter().map(|&r| f[from + r]).collect()).collect();
+    columns.pop();
+    let rows = keep.len();
+    let mut start = 0;
+    while start < rows {
+        let end =
+            (start..rows).find(|&r| id[r] != id[start] || (r > start && keep[r] != keep[r - 1] + 1)).unwrap_or(rows);
+        for c in columns.iter_mut().chain(rhs.iter_mut()) {
+            remove_baseline(&t[start..end], &mut c[start..end]);
+        }
+        start = end;
+    }
+    Ok(rows)
+}
+
+/// The zero-phase filter at `cutoff_hz` for samples `dt` apart.
+fn low_pass(cutoff_hz: f64, dt: f64) -> Result<Butterworth2, EstimateError> {
+    Butterworth2::new(cutoff_hz, 1.0 / dt).ok_or_else(|| {
+        EstimateError::Shape(format!("a {cutoff_hz} Hz filter needs a sampling rate above {} Hz", 2.0 * cutoff_hz))
+    })
+}
+
+/// Takes the least-squares line through `(t, y)` out of `y` (a window too short for a line
+/// is zeroed: it then adds nothing to the fit).
+fn remove_baseline(t: &[f64], y: &mut [f64]) {
+    let n = t.len();
+    if n < 3 {
+        y.fill(0.0);
+        return;
+    }
+    let nf = n as f64;
+    let (tm, ym) = (t.iter().sum::<f64>() / nf, y.iter().sum::<f64>() / nf);
+    let (mut stt, mut sty) = (0.0, 0.0);
+    for (ti, yi) in t.iter().zip(y.iter()) {
+        stt += (ti - tm) * (ti - tm);
+        sty += (ti - tm) * (yi - ym);
+    }
+    let slope = if stt > 0.0 { sty / stt } else { 0.0 };
+    for (ti, yi) in t.iter().zip(y.iter_mut()) {
+        *yi -= slope.mul_add(ti - tm, ym);
+    }
+}
+
 /// The least-squares fit of eq. 2 to `record` (see the module's doc).
 ///
 /// # Errors
@@ -229,53 +310,62 @@ pub fn estimate(record: &Record<'_>, options: &EstimateOptions) -> Result<Impeda
     if n - i0 < options.min_samples {
         return Err(EstimateError::TooShort { got: n - i0, needed: options.min_samples });
     }
-    let filter = Butterworth2::new(options.cutoff_hz, 1.0 / dt).ok_or_else(|| {
-        EstimateError::Shape(format!(
-            "a {} Hz filter needs a sampling rate above {} Hz",
-            options.cutoff_hz,
-            2.0 * options.cutoff_hz
-        ))
-    })?;
+    let filter = low_pass(options.cutoff_hz, dt)?;
     // Padding: some ten time constants of the filter.
     let pad = ((10.0 / (options.cutoff_hz * dt)).ceil() as usize).max(10);
     // The fit starts a few filter time constants before the onset: the zero-phase filter
     // spreads the perturbation that far back in time.
     let lead = (3.0 / (options.cutoff_hz * dt)).ceil() as usize;
-    let from = i0.saturating_sub(lead);
-    let rows = n - from;
-    let mut kinematics = Vec::with_capacity(d);
+    let mut from = i0.saturating_sub(lead);
+    let mut rows = n - from;
     let mut rhs = Vec::with_capacity(d);
     for axis in 0..d {
-        let x = filter.filtfilt(&record.position_m[axis], pad);
-        let f = filter.filtfilt(&record.force_n[axis], pad);
-        let v = derivative(&x, dt);
-        let a = derivative(&v, dt);
-        kinematics.push((a, v, x));
-        rhs.push(f);
+        rhs.push(filter.filtfilt(&record.force_n[axis], pad));
     }
+    let force_origin: Vec<f64> = rhs.iter().map(|f| f[i0]).collect();
     // Regressors: dẍ, dẋ, dX per axis, and a constant. The constant takes up X(t0) and F(t0)
     // (eq. 2's deviations), so that no single sample's noise — nor a perturbation already
     // under way at the record's first sample — sets the origin of every other.
-    let mut columns: Vec<Vec<f64>> = Vec::with_capacity(3 * d + 1);
-    for which in 0..3 {
-        for (a, v, x) in &kinematics {
-            let (col, origin) = match which {
-                0 => (a, 0.0),
-                1 => (v, 0.0),
-                _ => (x, x[i0]),
-            };
-            columns.push(col[from..].iter().map(|c| c - origin).collect());
+    let regressors = |signal: &[Vec<f64>]| {
+        let mut columns: Vec<Vec<f64>> = Vec::with_capacity(3 * d + 1);
+        let kinematics: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)> = signal
+            .iter()
+            .map(|c| {
+                let x = filter.filtfilt(c, pad);
+                let v = derivative(&x, dt);
+                let a = derivative(&v, dt);
+                (a, v, x)
+            })
+            .collect();
+        for which in 0..3 {
+            for (a, v, x) in &kinematics {
+                let (col, origin) = match which {
+                    0 => (a, 0.0),
+                    1 => (v, 0.0),
+                    _ => (x, x[i0]),
+                };
+                columns.push(col[from..].iter().map(|c| c - origin).collect::<Vec<f64>>());
+            }
         }
-    }
+        columns.push(vec![1.0; rows]);
+        columns
+    };
+    let mut columns = regressors(record.position_m);
     if d == 2 && spread_across(&columns[2 * d..3 * d]) < MIN_SPREAD_ACROSS {
         return Err(EstimateError::NotExcited(
             "the perturbations do not span the plane (a 2-D estimate needs pushes in at least two directions)".into(),
         ));
     }
-    columns.push(vec![1.0; rows]);
+    let mut force_origin = force_origin;
+    if let Some(windows) = record.fit_windows {
+        // Each window's baseline stands in for the one constant (and for the origins).
+        rows = fit_windows(record.t_secs, windows, from, rows, options.min_samples, &mut columns, &mut rhs)?;
+        from = 0;
+        force_origin = vec![0.0; d];
+    }
     let p = columns.len();
-    let scale: Vec<f64> =
-        columns.iter().map(|c| c.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE)).collect();
+    let norm = |c: &Vec<f64>| c.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+    let scale: Vec<f64> = columns.iter().map(norm).collect();
     let a = DMatrix::from_fn(rows, p, |r, c| columns[c][r] / scale[c]);
     let svd = a.clone().svd(true, true);
     let (smax, smin) = (svd.singular_values.max(), svd.singular_values.min());
@@ -287,7 +377,7 @@ pub fn estimate(record: &Record<'_>, options: &EstimateOptions) -> Result<Impeda
     let mut matrices = [Mat2::zeros(); 3];
     let (mut ss_res, mut ss_tot, mut count) = (0.0, 0.0, 0usize);
     for (i, f) in rhs.iter().enumerate() {
-        let b = DVector::from_iterator(rows, f[from..].iter().map(|v| -(v - f[i0])));
+        let b = DVector::from_iterator(rows, f[from..].iter().map(|v| -(v - force_origin[i])));
         let sol = svd.solve(&b, 0.0).map_err(|e| EstimateError::NotExcited(format!("least squares failed: {e}")))?;
         let fitted = &a * &sol;
         let mean = b.mean();
@@ -471,7 +561,7 @@ mod tests {
                 seed += 1;
                 let (t, x, f) =
                     record(1, diag(m), diag(b), diag(k), &out_and_back(0.1, [1.0, 0.0]), 1.0, SENSORS, seed);
-                let r = Record { t_secs: &t, position_m: &x, force_n: &f };
+                let r = Record { t_secs: &t, position_m: &x, force_n: &f, fit_windows: None };
                 let fit = estimate(&r, &EstimateOptions::default()).expect("fit");
                 let (em, eb, ek) = (fit.mass_kg[(0, 0)], fit.damping_ns_per_m[(0, 0)], fit.stiffness_n_per_m[(0, 0)]);
                 assert!((ek - k).abs() <= (0.01 * k).max(8.0), "K {ek} vs {k} (m {m})");
@@ -519,8 +609,11 @@ mod tests {
             })
             .collect();
         let (t, x, f) = record(2, m, b, k, &pulses, 6.8, SENSORS, 7);
-        let fit =
-            estimate(&Record { t_secs: &t, position_m: &x, force_n: &f }, &EstimateOptions::default()).expect("fit");
+        let fit = estimate(
+            &Record { t_secs: &t, position_m: &x, force_n: &f, fit_windows: None },
+            &EstimateOptions::default(),
+        )
+        .expect("fit");
         assert_eq!(fit.dimensions, 2);
         for i in 0..2 {
             for j in 0..2 {
@@ -541,7 +634,7 @@ mod tests {
         let (t, x, f) = record(1, diag(2.0), diag(20.0), diag(1000.0), &out_and_back(0.1, [1.0, 0.0]), 1.0, SENSORS, 1);
         let opts = EstimateOptions::default();
         let fit = |t: &[f64], x: &[Vec<f64>], f: &[Vec<f64>]| {
-            estimate(&Record { t_secs: t, position_m: x, force_n: f }, &opts)
+            estimate(&Record { t_secs: t, position_m: x, force_n: f, fit_windows: None }, &opts)
         };
         let mut bad = x.clone();
         bad[0][500] = f64::NAN;
