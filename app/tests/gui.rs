@@ -43,6 +43,9 @@ fn step_until(h: &mut Harness<'_, TherapistApp>, what: &str, cond: impl Fn(&Ther
 }
 
 fn start(h: &mut Harness<'_, TherapistApp>) {
+    // The controls panel scrolls: a test that went down to a section first comes back up.
+    h.get_by_label("Start").scroll_to_me();
+    h.run_steps(5);
     h.get_by_label("Start").click();
     h.step();
     assert!(h.state().is_running(), "{:?}", h.state().notice());
@@ -58,6 +61,7 @@ fn each_stage_by_click_and_by_key() {
         ("3  Active", Stage::Active),
         ("4  Resistive", Stage::Resistive),
         ("5  Force training", Stage::ForceTraining),
+        ("6  Reach", Stage::Reach),
         ("1  Passive", Stage::Passive),
     ] {
         h.get_by_label(label).click();
@@ -69,6 +73,7 @@ fn each_stage_by_click_and_by_key() {
         (egui::Key::Num2, Stage::ActiveAssistive),
         (egui::Key::Num4, Stage::Resistive),
         (egui::Key::Num5, Stage::ForceTraining),
+        (egui::Key::Num6, Stage::Reach),
         (egui::Key::Num1, Stage::Passive),
     ] {
         h.key_press(key);
@@ -183,20 +188,20 @@ fn force_trainings_law_is_live_its_circle_waits_and_too_much_force_is_refused() 
     });
     // The collapsing header (the stiffness table has a row label of the same name).
     let header = || egui::accesskit::Role::DisclosureTriangle;
-    h.get_by_role_and_label(header(), "Force training").scroll_down();
+    h.get_by_role_and_label(header(), "Force training").scroll_to_me();
     h.run_steps(10);
     h.get_by_role_and_label(header(), "Force training").click();
     h.run_steps(10);
     // The circle applies to the next session: its steppers are disabled while one runs.
     let radius_before = h.state().protocol().force_training.path.radius_m;
-    h.get_by_label("increase Circle radius").scroll_down();
+    h.get_by_label("increase Circle radius").scroll_to_me();
     h.run_steps(10);
     h.get_by_label("increase Circle radius").click();
     h.step();
     assert!((h.state().protocol().force_training.path.radius_m - radius_before).abs() < 1e-12);
     // The desired force is live: 30 N → 40 N (the cap, 2/3 of the 60 N force limit) is taken
     // step by step, 41 N is refused with a notice.
-    h.get_by_label("increase Desired force").scroll_down();
+    h.get_by_label("increase Desired force").scroll_to_me();
     h.run_steps(10);
     for _ in 0..11 {
         h.get_by_label("increase Desired force").click();
@@ -235,11 +240,11 @@ fn an_impedance_assessment_from_the_console_is_recorded_and_drawn() {
     let mut h = console("assess");
     h.step();
     let header = egui::accesskit::Role::DisclosureTriangle;
-    h.get_by_role_and_label(header, "Impedance assessment").scroll_down();
+    h.get_by_role_and_label(header, "Impedance assessment").scroll_to_me();
     h.run_steps(10);
     h.get_by_role_and_label(header, "Impedance assessment").click();
     h.run_steps(10);
-    h.get_by_label("Assess on the simulator").scroll_down();
+    h.get_by_label("Assess on the simulator").scroll_to_me();
     h.run_steps(10);
     h.get_by_label("Assess on the simulator").click();
     h.run_steps(3);
@@ -256,6 +261,21 @@ fn an_impedance_assessment_from_the_console_is_recorded_and_drawn() {
     let session = tonus_app::disk::files::load_session(&a.file).expect("the assessment's session");
     assert!(session.events.iter().any(|e| matches!(e.kind, control_core::session::EventKind::Assessment { .. })));
     assert!(h.query_by_label_contains("principal").is_some(), "the principal stiffness is shown");
+    // The reach's robot damping is set for the assessed patient: its impedance along the path.
+    h.get_by_role_and_label(header, "Reach").scroll_to_me();
+    h.run_steps(10);
+    h.get_by_role_and_label(header, "Reach").click();
+    h.run_steps(10);
+    h.get_by_label("ζ 1.0").scroll_to_me();
+    h.run_steps(10);
+    h.get_by_label("ζ 1.0").click();
+    h.run_steps(3);
+    h.get_by_label("Patient impedance from the last assessment").click();
+    h.run_steps(3);
+    let reach = h.state().protocol().reach;
+    let u = h.state().protocol().trajectory.movement_dir();
+    assert_eq!(reach.damping, control_core::control::reach::DampingLaw::Fixed { zeta: 1.0 });
+    assert!((reach.human.stiffness_n_per_m - u.dot(&(k * u))).abs() < 1e-9, "{reach:?}");
     // Refused while a session runs.
     start(&mut h);
     h.state_mut().assess();

@@ -116,6 +116,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let nonce_seed = getrandom_seed()?;
     let mut sim = Simulator::new(&robot, patient, protocol.trajectory, a.seed).context("cannot start the simulator")?;
     sim.set_force_training(protocol.force_training);
+    sim.set_reach(protocol.reach);
     sim.set_force_ramp_secs(protocol.stage_ramp_secs);
     if probe {
         sim.attach_probe(control_core::sim::probe::ProbeConfig::around(robot.rest_tip_m));

@@ -1,5 +1,6 @@
 //! `tonus experiment seed000`: the tracking experiment of seed 000 on the simulator, over
-//! several seeds, with the check of its four findings.
+//! several seeds, with the check of its four findings; `tonus experiment seed002`: seed 002's
+//! reaches under its three damping cases, with the check of its finding.
 
 use super::print_json;
 use super::progress::Progress;
@@ -16,6 +17,8 @@ use std::process::ExitCode;
 pub enum Which {
     /// Seed 000: staged stiffness control, the 100 s tracking task (SPEC §3.6).
     Seed000,
+    /// Seed 002: reaches under ζ = 0.65, ζ = 1.0 and the graded ζ (SPEC §3.8).
+    Seed002,
 }
 
 /// Arguments of `tonus experiment`.
@@ -28,7 +31,7 @@ pub struct ExperimentArgs {
     /// Number of seeds (virtual subjects), 1..=N.
     #[arg(long, default_value_t = 5, value_parser = super::bounded_count::<u64>("--seeds"))]
     pub seeds: u64,
-    /// Length of each run, s.
+    /// Length of each run, s (seed000; seed002's runs are ten trials each).
     #[arg(long, default_value_t = 100.0, value_parser = super::bounded("--duration"))]
     pub duration: f64,
     /// Print JSON instead of a table.
@@ -101,9 +104,11 @@ struct FindingJson {
 /// # Errors
 /// When the seed count is zero or a run cannot start.
 pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
-    let Which::Seed000 = a.which;
     if a.seeds == 0 || a.seeds > 1000 {
         bail!("--seeds must be within 1..=1000, got {}", a.seeds);
+    }
+    if let Which::Seed002 = a.which {
+        return run_seed002(a);
     }
     let mut cfg = ExperimentConfig::shipped()?;
     cfg.duration_secs = a.duration;
@@ -180,4 +185,159 @@ fn print_table(a: &ExperimentArgs, results: &[SeedResult], holds: &[u64]) {
     for (i, (d, h)) in FINDINGS.iter().zip(holds).enumerate() {
         println!("finding {}: {} — holds for {h}/{} seeds", i + 1, d, a.seeds);
     }
+}
+
+/// `experiment seed002 --json`: one case over the seeds.
+#[derive(Debug, Serialize)]
+struct CaseJson {
+    case: String,
+    /// Means over the seeds of each seed's mean over its measured trials.
+    t_v_secs_mean: Option<f64>,
+    error_m_mean: Option<f64>,
+    /// Standard deviations of the seeds' means.
+    t_v_secs_sd_over_seeds: f64,
+    error_m_sd_over_seeds: f64,
+}
+
+/// `experiment seed002 --json`: the finding.
+#[derive(Debug, Serialize)]
+struct Seed002Findings {
+    /// The case with the shortest mean `t_v`, and the one with the smallest mean `E`.
+    fastest: Option<String>,
+    most_accurate: Option<String>,
+    /// The seed's finding, part by part: ζ = 0.65 fastest, the graded ζ most accurate.
+    fastest_is_zeta_0_65: bool,
+    most_accurate_is_graded: bool,
+    /// Seeds on which each part holds on its own.
+    seeds_fastest_is_zeta_0_65: u64,
+    seeds_most_accurate_is_graded: u64,
+    /// Both parts, on the means.
+    holds: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Seed002Json<'a> {
+    experiment: &'static str,
+    seeds: u64,
+    trials_per_case: u32,
+    trials_measured: u32,
+    cases: Vec<CaseJson>,
+    findings: Seed002Findings,
+    runs: &'a [control_core::procedures::reach_experiment::CaseRun],
+}
+
+/// Seed 002's experiment.
+fn run_seed002(a: &ExperimentArgs) -> Result<ExitCode> {
+    use control_core::procedures::reach_experiment::{
+        CASES, ReachExperiment, TRIALS, WARM_UP_TRIALS, case_means, smallest,
+    };
+    let e = ReachExperiment {
+        robot: control_core::config::RobotConfig::simulator_default(),
+        protocol: control_core::config::Protocol::seed000(),
+        patient: control_core::config::PatientConfig::builtin("healthy")?,
+    };
+    let progress = Progress::new(a.seeds, "running seeds", a.json);
+    let mut runs = Vec::new();
+    for seed in 1..=a.seeds {
+        for law in CASES {
+            runs.push(e.run_case(law, seed)?);
+        }
+        progress.set(seed);
+    }
+    progress.finish();
+    let cases: Vec<CaseJson> = CASES
+        .iter()
+        .map(|law| {
+            let name = law.name();
+            let means = case_means(&runs, &name);
+            let (tv, err) = (means.t_v_secs, means.error_m);
+            let per_seed = |f: fn(&control_core::session::metrics::ReachMetrics) -> Option<f64>| {
+                let v: Vec<f64> = runs.iter().filter(|r| r.case == name).filter_map(|r| f(&r.metrics)).collect();
+                if v.is_empty() { 0.0 } else { mean_sd(&v).1 }
+            };
+            let (tv_sd, err_sd) = (per_seed(|m| m.t_v_secs_mean), per_seed(|m| m.error_m_mean));
+            CaseJson {
+                case: name,
+                t_v_secs_mean: tv,
+                error_m_mean: err,
+                t_v_secs_sd_over_seeds: tv_sd,
+                error_m_sd_over_seeds: err_sd,
+            }
+        })
+        .collect();
+    let fastest = smallest(&runs, |m| m.t_v_secs);
+    let most_accurate = smallest(&runs, |m| m.error_m);
+    let per_seed = |pick: fn(&control_core::procedures::reach_experiment::CaseMeans) -> Option<f64>, want: &str| {
+        (1..=a.seeds)
+            .filter(|&seed| {
+                let mine: Vec<_> = runs.iter().filter(|r| r.seed == seed).cloned().collect();
+                smallest(&mine, pick).as_deref() == Some(want)
+            })
+            .count() as u64
+    };
+    let fast_ok = fastest.as_deref() == Some("zeta_0.65");
+    let accurate_ok = most_accurate.as_deref() == Some("graded");
+    let findings = Seed002Findings {
+        seeds_fastest_is_zeta_0_65: per_seed(|m| m.t_v_secs, "zeta_0.65"),
+        seeds_most_accurate_is_graded: per_seed(|m| m.error_m, "graded"),
+        fastest,
+        most_accurate,
+        fastest_is_zeta_0_65: fast_ok,
+        most_accurate_is_graded: accurate_ok,
+        holds: fast_ok && accurate_ok,
+    };
+    let holds = findings.holds;
+    if a.json {
+        print_json(&Seed002Json {
+            experiment: "seed002",
+            seeds: a.seeds,
+            trials_per_case: TRIALS,
+            trials_measured: TRIALS - WARM_UP_TRIALS,
+            cases,
+            findings,
+            runs: &runs,
+        });
+    } else {
+        print_seed002(a.seeds, &cases, &findings);
+    }
+    // As for seed 000: a finding that does not hold is a failed experiment (exit 1).
+    Ok(if holds { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
+/// Seed 002's experiment as a Markdown table and the finding.
+fn print_seed002(seeds: u64, cases: &[CaseJson], findings: &Seed002Findings) {
+    use control_core::procedures::reach_experiment::{TRIALS, WARM_UP_TRIALS};
+    println!(
+        "seed 002 reach experiment, healthy virtual patient, {} seeds × {TRIALS} trials per case (the last {} measured)\n",
+        seeds,
+        TRIALS - WARM_UP_TRIALS
+    );
+    println!("| case | t_v s | E mm |");
+    println!("|---|---|---|");
+    for c in cases {
+        let f = |v: Option<f64>, k: f64, sd: f64, d: usize| {
+            v.map_or_else(|| "-".to_owned(), |v| format!("{:.d$} ± {:.d$}", v * k, sd * k))
+        };
+        println!(
+            "| {} | {} | {} |",
+            c.case,
+            f(c.t_v_secs_mean, 1.0, c.t_v_secs_sd_over_seeds, 3),
+            f(c.error_m_mean, 1e3, c.error_m_sd_over_seeds, 2)
+        );
+    }
+    println!();
+    println!(
+        "fastest: {} (seed 002: zeta_0.65) — {}; per seed {}/{}",
+        findings.fastest.as_deref().unwrap_or("-"),
+        if findings.fastest_is_zeta_0_65 { "holds" } else { "does not hold" },
+        findings.seeds_fastest_is_zeta_0_65,
+        seeds
+    );
+    println!(
+        "most accurate: {} (seed 002: graded) — {}; per seed {}/{}",
+        findings.most_accurate.as_deref().unwrap_or("-"),
+        if findings.most_accurate_is_graded { "holds" } else { "does not hold" },
+        findings.seeds_most_accurate_is_graded,
+        seeds
+    );
 }

@@ -111,6 +111,9 @@ pub(super) struct SegmentJson {
     /// A force-training segment only (seed 001's figures; README "Force training").
     #[serde(skip_serializing_if = "Option::is_none")]
     force_training: Option<control_core::session::metrics::ForceTrainingMetrics>,
+    /// A reach segment only (seed 002's `t_v` and `E`; README "Human impedance").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reach: Option<control_core::session::metrics::ReachMetrics>,
 }
 
 impl SegmentJson {
@@ -126,6 +129,7 @@ impl SegmentJson {
             mean_abs_force_cross_n: m.mean_abs_force_cross_n,
             samples: m.samples,
             force_training: m.force_training,
+            reach: m.reach,
         }
     }
 }
@@ -225,6 +229,17 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
                 mm(f.position_rmse_m),
                 n(f.force_rmse_n),
                 n(f.patient_force_rmse_n),
+            );
+        }
+        if let Some(r) = m.reach {
+            let v = |v: Option<f64>, k: f64, d: usize| v.map_or_else(|| "-".to_owned(), |v| format!("{:.d$}", v * k));
+            println!(
+                "    reach: {} trials | t_v {} s (s.d. {}) | E {} mm (s.d. {})",
+                r.trials,
+                v(r.t_v_secs_mean, 1.0, 3),
+                v(r.t_v_secs_sd, 1.0, 3),
+                v(r.error_m_mean, 1e3, 2),
+                v(r.error_m_sd, 1e3, 2),
             );
         }
     }

@@ -11,6 +11,7 @@ pub const fn stage_title(s: Stage) -> &'static str {
         Stage::Active => "Active",
         Stage::Resistive => "Resistive",
         Stage::ForceTraining => "Force training",
+        Stage::Reach => "Reach",
     }
 }
 

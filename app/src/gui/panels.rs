@@ -51,7 +51,7 @@ impl TherapistApp {
     fn keys(&mut self, ctx: &egui::Context) {
         let typing = ctx.egui_wants_keyboard_input();
         let (escape, space, digits) = ctx.input(|i| {
-            let d = [Key::Num1, Key::Num2, Key::Num3, Key::Num4, Key::Num5].map(|k| i.key_pressed(k));
+            let d = [Key::Num1, Key::Num2, Key::Num3, Key::Num4, Key::Num5, Key::Num6].map(|k| i.key_pressed(k));
             (i.key_pressed(Key::Escape), i.key_pressed(Key::Space), d)
         });
         if escape || (space && !typing) {

@@ -123,12 +123,72 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     egui::CollapsingHeader::new(RichText::new("Impedance assessment").heading()).default_open(false).show(ui, |ui| {
         assessment_ui(app, ui, running);
     });
+    egui::CollapsingHeader::new(RichText::new("Reach").heading()).default_open(false).show(ui, |ui| {
+        ui.add_enabled_ui(!running, |ui| reach_ui(app, ui));
+        if running {
+            ui.label(RichText::new("The reach applies to the next session.").size(13.0));
+        }
+    });
     egui::CollapsingHeader::new(RichText::new("Patient window").heading()).default_open(false).show(ui, |ui| {
         patient_window_ui(app, ui);
     });
     egui::CollapsingHeader::new(RichText::new("Note").heading()).default_open(false).show(ui, |ui| {
         notes_ui(app, ui);
     });
+}
+
+/// The reach stage (seed 002), for the next session: the distance, the robot's impedance, the
+/// damping law, and the patient's impedance along the reach that `B_r` is set for — typed, or
+/// taken from the last assessment (its matrices along the path's direction).
+fn reach_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    use control_core::control::reach::DampingLaw;
+    let mut r = app.protocol.reach;
+    egui::Grid::new("reach").num_columns(2).show(ui, |ui| {
+        param_row(ui, "Distance X_d", &mut r.distance_m, 10.0..=200.0, 5.0, "mm", 1000.0);
+        param_row(ui, "Robot mass M_r", &mut r.robot_mass_kg, 0.5..=20.0, 0.5, "kg", 1.0);
+        param_row(ui, "Robot spring K_r", &mut r.robot_stiffness_n_per_m, 0.0..=1000.0, 10.0, "N/m", 1.0);
+        param_row(ui, "Patient mass M_e", &mut r.human.mass_kg, 0.1..=20.0, 0.1, "kg", 1.0);
+        param_row(ui, "Patient damping B_e", &mut r.human.damping_ns_per_m, 0.0..=500.0, 1.0, "N·s/m", 1.0);
+        param_row(ui, "Patient stiffness K_e", &mut r.human.stiffness_n_per_m, 0.0..=5000.0, 10.0, "N/m", 1.0);
+    });
+    ui.horizontal(|ui| {
+        ui.label("Damping ratio");
+        for (law, name) in [
+            (DampingLaw::Fixed { zeta: 0.65 }, "ζ 0.65"),
+            (DampingLaw::Fixed { zeta: 1.0 }, "ζ 1.0"),
+            (DampingLaw::Graded, "graded"),
+        ] {
+            if ui.selectable_label(r.damping == law, name).clicked() {
+                r.damping = law;
+            }
+        }
+    });
+    let assessed = app.assessment.as_ref().map(|a| a.fit);
+    if ui.add_enabled(assessed.is_some(), egui::Button::new("Patient impedance from the last assessment")).clicked()
+        && let Some(fit) = assessed
+    {
+        let u = app.protocol.trajectory.movement_dir();
+        let along = |m: control_core::Mat2| u.dot(&(m * u));
+        r.human = control_core::control::reach::HumanImpedance {
+            mass_kg: along(fit.mass_kg),
+            damping_ns_per_m: along(fit.damping_ns_per_m),
+            stiffness_n_per_m: along(fit.stiffness_n_per_m),
+        };
+    }
+    ui.label(
+        RichText::new(format!(
+            "B_r {:.1} N·s/m at ζ 0.65, {:.1} at ζ 1.0 (seed 002, eq. 4)",
+            r.robot_damping_ns_per_m(0.65),
+            r.robot_damping_ns_per_m(1.0)
+        ))
+        .size(13.0),
+    );
+    if r != app.protocol.reach {
+        match r.check_feasible() {
+            Ok(()) => app.protocol.reach = r,
+            Err(e) => app.notice = Some(Notice::Error(format!("Reach refused: {e}"))),
+        }
+    }
 }
 
 /// A mechanical stiffness the muscles cannot realise along the path is refused, not clamped.

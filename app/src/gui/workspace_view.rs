@@ -17,9 +17,12 @@ use egui::{Color32, Pos2, Rect, Shape, Stroke, pos2, vec2};
 
 /// Stiffness ellipse scale: this many metres of semi-axis per N/m.
 pub const ELLIPSE_M_PER_N_PER_M: f64 = 0.0002;
-/// Stiffness ellipse scale in force training, whose stiffness is 1000 N/m (at the other
-/// stages' scale a 200 mm circle over half the workspace): 100 N/m = 5 mm.
+/// Stiffness ellipse scale in force training and reach, whose stiffness is 1000 N/m (at the
+/// other stages' scale a 200 mm circle over half the workspace), and of any commanded
+/// stiffness above [`STIFF_COMMAND_N_PER_M`]: 100 N/m = 5 mm.
 pub const FORCE_TRAINING_ELLIPSE_M_PER_N_PER_M: f64 = 0.00005;
+/// A commanded stiffness above this (any entry), N/m, is drawn at the fine scale.
+pub const STIFF_COMMAND_N_PER_M: f64 = 500.0;
 /// Force arrow scale: metres of arrow per newton.
 pub const ARROW_M_PER_N: f64 = 0.02;
 
@@ -119,7 +122,9 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
         Some((_, circle)) => circle_ui(&painter, &view, circle),
         None => path_ui(&painter, &view, path),
     }
-    legend(&painter, rect, scene.force_training.is_some());
+    let stiff =
+        scene.force_training.is_some() || scene.commanded_n_per_m.iter().any(|k| k.abs() > STIFF_COMMAND_N_PER_M);
+    legend(&painter, rect, scene.force_training.is_some(), stiff);
     if let Some((posture, k)) = scene.patient_stiffness {
         ellipse(&painter, &view, posture, k, ELLIPSE_M_PER_N_PER_M, Stroke::new(2.5, theme::PATIENT_STIFFNESS), true);
         let at = view.to_screen(posture) + vec2(12.0, -12.0);
@@ -143,8 +148,7 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
     let trail: Vec<Pos2> = scene.trail_m.iter().map(|p| view.to_screen(*p)).collect();
     painter.add(Shape::line(trail, Stroke::new(2.0, theme::CURSOR.gamma_multiply(0.45))));
     let tip = view.to_screen(scene.tip_m);
-    let k_scale =
-        if scene.force_training.is_some() { FORCE_TRAINING_ELLIPSE_M_PER_N_PER_M } else { ELLIPSE_M_PER_N_PER_M };
+    let k_scale = if stiff { FORCE_TRAINING_ELLIPSE_M_PER_N_PER_M } else { ELLIPSE_M_PER_N_PER_M };
     let commanded = Stroke::new(2.5, theme::COMMANDED);
     ellipse(&painter, &view, scene.tip_m, scene.commanded_n_per_m, k_scale, commanded, false);
     let mech = Mat2::diag(scene.mech_n_per_m, scene.mech_n_per_m);
@@ -278,7 +282,7 @@ pub fn ellipse_points(centre: Vec2, k: Mat2, m_per_n_per_m: f64, n: usize) -> Ve
     StiffnessEllipse::of(k).outline(m_per_n_per_m, n).into_iter().map(|p| centre + p).collect()
 }
 
-fn legend(painter: &egui::Painter, rect: Rect, force_training: bool) {
+fn legend(painter: &egui::Painter, rect: Rect, force_training: bool, stiff: bool) {
     let font = egui::FontId::proportional(13.0);
     let height = if force_training { 106.0 } else { 90.0 };
     let box_rect = Rect::from_min_size(pos2(rect.right() - 330.0, rect.bottom() - height - 8.0), vec2(322.0, height));
@@ -290,7 +294,7 @@ fn legend(painter: &egui::Painter, rect: Rect, force_training: bool) {
         ("target (ring)", theme::TARGET, false),
         ("hand (disc), trail of 4 s", theme::CURSOR, false),
         (
-            if force_training {
+            if stiff {
                 "commanded stiffness (solid), 100 N/m = 5 mm"
             } else {
                 "commanded stiffness (solid), 100 N/m = 20 mm"

@@ -55,6 +55,11 @@ pub struct PatientConfig {
     /// gets [`HoldArm::typical`].
     #[serde(default = "HoldArm::typical")]
     pub hold: HoldArm,
+    /// The reach stage: how long the patient takes over a point-to-point reach, s (a
+    /// minimum-jerk movement of the arm's equilibrium; healthy adults take some 0.5–0.8 s
+    /// for a 5 cm reach). A patient written before the stage existed gets 0.6 s.
+    #[serde(default = "PatientConfig::default_reach_time_secs")]
+    pub reach_time_secs: f64,
 }
 
 /// A joint-space impedance of the human arm, symmetric: shoulder, elbow and their coupling.
@@ -164,6 +169,10 @@ pub struct PatientFocus {
     /// gets 1 each way.
     #[serde(default = "EffortSplit::full")]
     pub force_training: EffortSplit,
+    /// Reach: the patient moves to the target along the reach; the robot holds the line
+    /// across. A patient written before the stage existed gets 1 each way.
+    #[serde(default = "EffortSplit::full")]
+    pub reach: EffortSplit,
 }
 
 impl EffortSplit {
@@ -184,11 +193,18 @@ impl PatientFocus {
             crate::control::stage::Stage::Active => self.active,
             crate::control::stage::Stage::Resistive => self.resistive,
             crate::control::stage::Stage::ForceTraining => self.force_training,
+            crate::control::stage::Stage::Reach => self.reach,
         }
     }
 }
 
 impl PatientConfig {
+    /// The reach time of a patient file that gives none, s.
+    #[must_use]
+    pub const fn default_reach_time_secs() -> f64 {
+        0.6
+    }
+
     /// Parses and validates a patient.
     ///
     /// # Errors
@@ -268,6 +284,7 @@ impl PatientConfig {
             )?;
         }
         within(W, "noise_bandwidth_hz", self.noise_bandwidth_hz)?;
+        within(W, "reach_time_secs", self.reach_time_secs)?;
         for st in crate::control::stage::Stage::ALL {
             let f = self.focus.get(st);
             within(W, "focus.movement", f.movement)?;

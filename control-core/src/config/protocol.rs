@@ -3,6 +3,7 @@
 use super::{ConfigError, SEED000_PROTOCOL_RON, parse, within};
 use crate::control::command::CommandParams;
 use crate::control::hybrid::HybridParams;
+use crate::control::reach::Reach;
 use crate::control::stage::StageStiffnessTable;
 use crate::model::math::Vec2;
 use crate::model::trajectory::{CirclePath, Trajectory};
@@ -40,6 +41,10 @@ pub struct Protocol {
     /// written before the stage existed gets seed 001's.
     #[serde(default)]
     pub force_training: ForceTraining,
+    /// The reach stage: its distance, trial time, robot impedance and damping law (seed 002).
+    /// A protocol written before the stage existed gets [`Reach::standard`].
+    #[serde(default)]
+    pub reach: Reach,
 }
 
 /// The desired force of the force-training stage, `F_d(t)`.
@@ -255,6 +260,18 @@ impl Protocol {
         within(W, "stage_ramp_secs", self.stage_ramp_secs)?;
         within(W, "resistive.viscous_ns_per_m", self.resistive.viscous_ns_per_m)?;
         within(W, "resistive.elastic_n_per_m", self.resistive.elastic_n_per_m)?;
-        self.force_training.validate()
+        self.force_training.validate()?;
+        let r = &self.reach;
+        within(W, "reach.distance_m", r.distance_m)?;
+        within(W, "reach.trial_secs", r.trial_secs)?;
+        within(W, "reach.robot_mass_kg", r.robot_mass_kg)?;
+        within(W, "reach.robot_stiffness_n_per_m", r.robot_stiffness_n_per_m)?;
+        if let crate::control::reach::DampingLaw::Fixed { zeta } = r.damping {
+            within(W, "reach.damping.zeta", zeta)?;
+        }
+        within(W, "reach.human.mass_kg", r.human.mass_kg)?;
+        within(W, "reach.human.damping_ns_per_m", r.human.damping_ns_per_m)?;
+        within(W, "reach.human.stiffness_n_per_m", r.human.stiffness_n_per_m)?;
+        super::check(W, "reach.damping", r.check_feasible().is_ok(), || r.check_feasible().err().unwrap_or_default())
     }
 }

@@ -171,6 +171,7 @@ pub const RANGES: &[Range] = &[
     r(Pat, "focus.movement", 0.0, 10.0, ""),
     r(Pat, "focus.cross", 0.0, 10.0, ""),
     r(Pat, "force_following", 0.0, 2.0, ""),
+    above(Pat, "reach_time_secs", 0.0, 10.0, "s"),
     r(Pat, "hold.shoulder_m", -2.0, 2.0, "m"),
     above(Pat, "hold.upper_arm_m", 0.0, 1.0, "m"),
     above(Pat, "hold.forearm_m", 0.0, 1.0, "m"),
@@ -207,6 +208,14 @@ pub const RANGES: &[Range] = &[
     r(Pro, "force_training.hybrid.force_threshold_n", 0.0, 50.0, "N"),
     above(Pro, "force_training.hybrid.speed_limit_m_per_s", 0.0, 2.0, "m/s"),
     above(Pro, "force_training.converged_error_m", 0.0, 0.5, "m"),
+    above(Pro, "reach.distance_m", 0.0, 0.3, "m"),
+    above(Pro, "reach.trial_secs", 0.0, 60.0, "s"),
+    above(Pro, "reach.robot_mass_kg", 0.0, 50.0, "kg"),
+    r(Pro, "reach.robot_stiffness_n_per_m", 0.0, 2_000.0, "N/m"),
+    above(Pro, "reach.damping.zeta", 0.0, 5.0, ""),
+    above(Pro, "reach.human.mass_kg", 0.0, 50.0, "kg"),
+    r(Pro, "reach.human.damping_ns_per_m", 0.0, 1_000.0, "N·s/m"),
+    r(Pro, "reach.human.stiffness_n_per_m", 0.0, 10_000.0, "N/m"),
 ];
 
 /// The range of `field` given in `source`.

@@ -8,7 +8,9 @@
 //!   (so the only load along the path is the therapist-set resistance, see `controller`);
 //! - force training: `x_cmd = r`, the commanded position of seed 001's hybrid law integrated
 //!   as an admittance (`control::hybrid`), with α from the hand's error to the desired path and
-//!   `F_h′` the handle force of the previous tick.
+//!   `F_h′` the handle force of the previous tick;
+//! - reach: along the reach, seed 002's robot impedance integrated as an admittance
+//!   (`control::reach`); across it, the target's line.
 //!
 //! `v_cmd` comes from the patient's force at the handle. The seed's law (eq. 12) is
 //! `v_cmd = v_max F/|F|`, which jumps to `v_max` for any force however small; Tonus adds a dead
@@ -16,6 +18,7 @@
 //! `v_max`.
 
 use crate::control::hybrid::{self, HybridAdmittance, HybridInput, HybridParams, HybridTerms};
+use crate::control::reach::{Reach, ReachAdmittance};
 use crate::control::stage::{Stage, StageRamp};
 use crate::model::math::{Vec2, Vec2Ext};
 use crate::model::trajectory::TargetState;
@@ -103,6 +106,13 @@ pub struct CommandInputs {
     /// mechanical), N/m: the command is set off by the patient's force over it so that the
     /// hand, not the command, follows the law (see `hybrid_step`).
     pub follow_stiffness_n_per_m: f64,
+    /// Reach: the settings.
+    pub reach: Reach,
+    /// Reach: the centre the start and the goal lie either side of, m.
+    pub reach_centre_m: Vec2,
+    /// Reach: the stiffness with which the arm follows the command, N/m (as
+    /// `follow_stiffness_n_per_m`, for the reach's command).
+    pub reach_follow_stiffness_n_per_m: f64,
 }
 
 /// The state of command value creation for one stage: the integrator of eq. 11/13.
@@ -117,8 +127,14 @@ pub struct CommandGenerator {
     /// Force training: what the law computed in the last tick.
     terms: HybridTerms,
     /// Force training: time since the law started, s (the desired force grows in over the
-    /// stage ramp: at once it would be a 30 N step for the patient).
+    /// stage ramp: at once it would be a 30 N step for the patient). Reach: time since the
+    /// stage started (the trials' clock).
     engaged_secs: f64,
+    /// Reach: the robot's impedance along the reach (`None` until its first tick, which starts
+    /// it where the command is).
+    reach: Option<ReachAdmittance>,
+    /// Reach: the target of the last tick, m.
+    reach_target_m: Vec2,
 }
 
 impl CommandGenerator {
@@ -132,7 +148,15 @@ impl CommandGenerator {
             last_force_n: Vec2::zeros(),
             terms: HybridTerms::default(),
             engaged_secs: 0.0,
+            reach: None,
+            reach_target_m: start_m,
         }
+    }
+
+    /// Reach: the target of the last tick, and the robot's impedance along the reach.
+    #[must_use]
+    pub fn reach_state(&self) -> Option<(Vec2, ReachAdmittance)> {
+        self.reach.map(|r| (self.reach_target_m, r))
     }
 
     /// The command now belongs to this generator alone (a stage change finished at
@@ -193,7 +217,34 @@ impl CommandGenerator {
                 }
             }
             Stage::ForceTraining => self.hybrid_step(inputs, dt_secs),
+            Stage::Reach => self.reach_step(inputs, dt_secs),
         }
+    }
+
+    /// One tick of the reach: the trial's target, the robot's impedance along the reach
+    /// under the handle force, the command set off by the force over the follow stiffness.
+    fn reach_step(&mut self, inputs: &CommandInputs, dt_secs: f64) -> Command {
+        let r = &inputs.reach;
+        let u = inputs.movement_dir;
+        let n = u.perp_ccw();
+        let phase = r.phase(self.engaged_secs, inputs.reach_centre_m, u);
+        self.engaged_secs += dt_secs;
+        self.reach_target_m = phase.target_m;
+        let (start, _) = r.ends(inputs.reach_centre_m, u);
+        let admittance = self.reach.get_or_insert(ReachAdmittance {
+            along_m: (self.integrated_m - start).dot(&u),
+            ..ReachAdmittance::default()
+        });
+        // A non-finite force (a sensor fault the supervisor trips on) moves nothing.
+        let force = if inputs.force_n.all_finite() { inputs.force_n.dot(&u) } else { 0.0 };
+        let sense = if phase.outward { 1.0 } else { -1.0 };
+        let progress = (inputs.tip_m - phase.origin_m).dot(&u) * sense;
+        admittance.step(r, force, progress, dt_secs);
+        let k_f = inputs.reach_follow_stiffness_n_per_m;
+        let offset = if k_f > 0.0 { -force / k_f } else { 0.0 };
+        let along = start.dot(&u) + admittance.along_m + offset;
+        self.integrated_m = u * along + n * inputs.reach_centre_m.dot(&n);
+        Command { position_m: self.integrated_m, velocity_m_per_s: u * admittance.velocity_m_per_s }
     }
 
     /// One tick of seed 001's law: α from the hand's error to the desired path, `F_d′` from

@@ -118,6 +118,8 @@ pub struct Controller {
     force_limit_n: f64,
     /// The impedance assessment's pulses, added to the line target while set.
     perturbation: Option<PerturbationPlan>,
+    /// The reach stage's settings.
+    reach: crate::control::reach::Reach,
     current: CommandGenerator,
     transition: Option<Transition>,
     last_tip_m: Option<Vec2>,
@@ -164,6 +166,7 @@ impl Controller {
             force_training: protocol.force_training,
             force_limit_n: robot.safety.force_limit_n,
             perturbation: None,
+            reach: protocol.reach,
             current: CommandGenerator::new(stage, start),
             transition: None,
             last_tip_m: None,
@@ -406,8 +409,6 @@ impl Controller {
         } else {
             (TargetState::default(), Vec2::zeros())
         };
-        // The target shown and recorded is the path of the stage held or being moved to.
-        let target = if self.current.stage() == Stage::ForceTraining { desired } else { line_target };
 
         let force = self.filtered_force_n.update(input.force_n, dt_secs);
         let cmd_in = CommandInputs {
@@ -424,6 +425,9 @@ impl Controller {
                 let k = self.stage_stiffness.force_training;
                 0.5 * (k.movement_n_per_m + k.cross_n_per_m) + self.mech_stiffness_n_per_m
             },
+            reach: self.reach,
+            reach_centre_m: self.trajectory.centre_m,
+            reach_follow_stiffness_n_per_m: self.stage_stiffness.reach.movement_n_per_m + self.mech_stiffness_n_per_m,
         };
         let (command, terms, blend) = if self.held {
             // Paused: hold the command where it is; a stage ramp waits too.
@@ -434,6 +438,15 @@ impl Controller {
         };
         self.last_command = command;
         self.last_terms = terms;
+        // The target shown and recorded is the path of the stage held or being moved to.
+        let target = match self.current.stage() {
+            Stage::ForceTraining => desired,
+            Stage::Reach => self
+                .current
+                .reach_state()
+                .map_or(line_target, |(position_m, _)| TargetState { position_m, velocity_m_per_s: Vec2::zeros() }),
+            _ => line_target,
+        };
         let fb = self.feedback_terms(&terms, &command, tip, vel, dt_secs);
 
         // The equilibrium feed-forward centres the muscles' own spring on the command.

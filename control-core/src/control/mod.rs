@@ -8,4 +8,5 @@ pub mod controller;
 pub mod filter;
 pub mod hybrid;
 pub mod pressure;
+pub mod reach;
 pub mod stage;

@@ -32,12 +32,16 @@ pub enum Stage {
     /// Seed 001's hybrid position/force impedance: on the path within `E_max`, the patient
     /// works against a desired force.
     ForceTraining,
+    /// Seed 002's evaluation: point-to-point reaches to a target `X_d` away along the path's
+    /// direction, the robot an impedance `M_r`, `B_r`, `K_r` along it (its viscosity set for a
+    /// damping ratio from the patient's impedance), stiff across it.
+    Reach,
 }
 
 impl Stage {
-    /// All stages, in the order of the stage selector (keys 1–5).
-    pub const ALL: [Self; 5] =
-        [Self::Passive, Self::ActiveAssistive, Self::Active, Self::Resistive, Self::ForceTraining];
+    /// All stages, in the order of the stage selector (keys 1–6).
+    pub const ALL: [Self; 6] =
+        [Self::Passive, Self::ActiveAssistive, Self::Active, Self::Resistive, Self::ForceTraining, Self::Reach];
 
     /// The stage's name as used on the command line and in files (`active-assistive`).
     #[must_use]
@@ -48,6 +52,7 @@ impl Stage {
             Self::Active => "active",
             Self::Resistive => "resistive",
             Self::ForceTraining => "force-training",
+            Self::Reach => "reach",
         }
     }
 
@@ -60,6 +65,7 @@ impl Stage {
             Self::Active => 2,
             Self::Resistive => 3,
             Self::ForceTraining => 4,
+            Self::Reach => 5,
         }
     }
 
@@ -72,6 +78,7 @@ impl Stage {
             2 => Some(Self::Active),
             3 => Some(Self::Resistive),
             4 => Some(Self::ForceTraining),
+            5 => Some(Self::Reach),
             _ => None,
         }
     }
@@ -85,7 +92,7 @@ impl fmt::Display for Stage {
 
 /// A stage name that is not one of the known stages.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown stage '{0}' (expected one of: passive, active-assistive, active, resistive, force-training)")]
+#[error("unknown stage '{0}' (expected one of: passive, active-assistive, active, resistive, force-training, reach)")]
 pub struct UnknownStage(pub String);
 
 impl FromStr for Stage {
@@ -122,6 +129,11 @@ pub struct StageStiffnessTable {
     /// existed gets 1000 N/m each way.
     #[serde(default = "DirectionalStiffness::force_training_default")]
     pub force_training: DirectionalStiffness,
+    /// Reach: the stiffness with which the arm follows the reach's impedance command (the
+    /// impedance itself sets how the patient feels the reach). A table written before the
+    /// stage existed gets 1000 N/m each way.
+    #[serde(default = "DirectionalStiffness::force_training_default")]
+    pub reach: DirectionalStiffness,
 }
 
 impl DirectionalStiffness {
@@ -143,6 +155,7 @@ impl StageStiffnessTable {
             Stage::Active => self.active,
             Stage::Resistive => self.resistive,
             Stage::ForceTraining => self.force_training,
+            Stage::Reach => self.reach,
         }
     }
 
@@ -154,6 +167,7 @@ impl StageStiffnessTable {
             Stage::Active => &mut self.active,
             Stage::Resistive => &mut self.resistive,
             Stage::ForceTraining => &mut self.force_training,
+            Stage::Reach => &mut self.reach,
         }
     }
 }

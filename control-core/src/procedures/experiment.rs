@@ -177,6 +177,7 @@ mod tests {
             mean_abs_force_cross_n: 0.0,
             samples: 100_000,
             force_training: None,
+            reach: None,
         }
     }
 

@@ -4,3 +4,4 @@
 pub mod assess;
 pub mod experiment;
 pub mod identify;
+pub mod reach_experiment;

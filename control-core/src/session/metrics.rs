@@ -14,6 +14,16 @@
 //! eq. 13 right-hand side, what its Fig. 4c compares with `F_d′`) against `F_d′`, and the RMSE
 //! of the patient's force `F_h` against the desired force `F_d`. Computed one sample at a time:
 //! the sums after convergence restart whenever the error goes over the threshold.
+//!
+//! A reach segment carries [`ReachMetrics`] (seed 002): a trial begins when the target jumps
+//! forward along the movement direction (the way back, a jump backward, is no trial); the
+//! movement is the first run of samples moving toward the goal (velocity above zero) that goes
+//! faster than [`REACH_MOVING_M_PER_S`] — slower runs are the hand's small drift before it — and
+//! its onset the run's first sample; `t_v` is the time from the onset to the first sample after
+//! it whose velocity toward the goal is zero or less (seed 002: "the first time when the velocity
+//! becomes zero after starting the motion"), and `E = |X_d − X_e(t_v)|`, `X_e` the hand's
+//! distance from where the trial began along the way to the goal. A trial whose velocity does
+//! not return to zero before the target moves again is not counted.
 
 use crate::control::stage::Stage;
 use crate::model::math::{Vec2, Vec2Ext};
@@ -44,6 +54,114 @@ pub struct SegmentMetrics {
     /// Force training only: convergence, α and the force and position errors after it.
     #[serde(default)]
     pub force_training: Option<ForceTrainingMetrics>,
+    /// Reach only: the trials' `t_v` and `E`.
+    #[serde(default)]
+    pub reach: Option<ReachMetrics>,
+}
+
+/// The velocity toward the goal that tells a reach from the hand's drift before it, m/s (a
+/// healthy 50 mm reach peaks at some 170 mm/s; the drift stays within ±10 mm/s).
+pub const REACH_MOVING_M_PER_S: f64 = 0.05;
+
+/// What a reach segment adds (see the module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReachMetrics {
+    /// Trials counted.
+    pub trials: usize,
+    /// Mean `t_v`, s (`None` without a trial).
+    pub t_v_secs_mean: Option<f64>,
+    /// Mean `E`, m.
+    pub error_m_mean: Option<f64>,
+    /// Sample standard deviation of `t_v`, s (`None` with fewer than two trials).
+    pub t_v_secs_sd: Option<f64>,
+    /// Sample standard deviation of `E`, m.
+    pub error_m_sd: Option<f64>,
+}
+
+/// A reach trial under way.
+#[derive(Clone, Copy, Debug)]
+struct ReachTrial {
+    origin_m: Vec2,
+    /// Unit vector from the origin to the goal.
+    dir: Vec2,
+    distance_m: f64,
+    /// The first sample of the present run toward the goal.
+    run_from_secs: Option<f64>,
+    onset_secs: Option<f64>,
+    done: bool,
+}
+
+/// The running sums of a reach segment.
+#[derive(Clone, Copy, Debug, Default)]
+struct ReachAcc {
+    u: Vec2,
+    last_target_m: Option<Vec2>,
+    trial: Option<ReachTrial>,
+    n: usize,
+    tv: f64,
+    tv2: f64,
+    e: f64,
+    e2: f64,
+}
+
+impl ReachAcc {
+    fn new(u: Vec2) -> Self {
+        Self { u, ..Self::default() }
+    }
+
+    fn add(&mut self, s: &Sample) {
+        if let Some(last) = self.last_target_m
+            && (s.target_m - last).norm() > 1e-6
+        {
+            let jump = s.target_m - last;
+            let d = jump.norm();
+            self.trial = (jump.dot(&self.u) > 0.0).then(|| ReachTrial {
+                origin_m: last,
+                dir: jump * (1.0 / d),
+                distance_m: d,
+                run_from_secs: None,
+                onset_secs: None,
+                done: false,
+            });
+        }
+        self.last_target_m = Some(s.target_m);
+        let Some(trial) = self.trial.as_mut().filter(|t| !t.done) else { return };
+        let v = s.tip_velocity_m_per_s.dot(&trial.dir);
+        match trial.onset_secs {
+            None => {
+                trial.run_from_secs = if v > 0.0 { trial.run_from_secs.or(Some(s.t_secs)) } else { None };
+                if v > REACH_MOVING_M_PER_S {
+                    trial.onset_secs = trial.run_from_secs;
+                }
+            }
+            Some(onset) if v <= 0.0 => {
+                let tv = s.t_secs - onset;
+                let e = (trial.distance_m - (s.tip_m - trial.origin_m).dot(&trial.dir)).abs();
+                trial.done = true;
+                self.n += 1;
+                self.tv += tv;
+                self.tv2 += tv * tv;
+                self.e += e;
+                self.e2 += e * e;
+            }
+            _ => {}
+        }
+    }
+
+    fn finish(&self) -> ReachMetrics {
+        let n = self.n as f64;
+        let mean = |sum: f64| (self.n > 0).then(|| sum / n);
+        let sd = |sum: f64, sum2: f64| {
+            (self.n > 1).then(|| (sum2.mul_add(n, -(sum * sum)) / (n * (n - 1.0))).max(0.0).sqrt())
+        };
+        ReachMetrics {
+            trials: self.n,
+            t_v_secs_mean: mean(self.tv),
+            error_m_mean: mean(self.e),
+            t_v_secs_sd: sd(self.tv, self.tv2),
+            error_m_sd: sd(self.e, self.e2),
+        }
+    }
 }
 
 /// What a force-training segment adds (see the module doc).
@@ -142,12 +260,16 @@ struct Acc {
     fm: f64,
     fc: f64,
     hybrid: Option<HybridAcc>,
+    reach: Option<ReachAcc>,
 }
 
 impl Acc {
     fn add(&mut self, s: &Sample, u: Vec2, n: Vec2) {
         if let Some(h) = &mut self.hybrid {
             h.add(s);
+        }
+        if let Some(r) = &mut self.reach {
+            r.add(s);
         }
         let e = s.tip_m - s.target_m;
         self.n += 1;
@@ -171,6 +293,7 @@ impl Acc {
             mean_abs_force_cross_n: self.fc * k,
             samples: self.n,
             force_training: self.hybrid.map(|h| h.finish(start_secs)),
+            reach: self.reach.map(|r| r.finish()),
         }
     }
 }
@@ -240,7 +363,8 @@ impl SegmentTracker {
                 }
                 let hybrid =
                     (s.stage == Stage::ForceTraining).then(|| HybridAcc::new(self.converged_error_m, self.dt_secs));
-                let mut acc = Acc { hybrid, ..Acc::default() };
+                let reach = (s.stage == Stage::Reach).then(|| ReachAcc::new(self.u));
+                let mut acc = Acc { hybrid, reach, ..Acc::default() };
                 acc.add(s, self.u, self.u.perp_ccw());
                 self.current = Some((s.stage, s.t_secs, s.t_secs, acc));
             }
@@ -261,6 +385,45 @@ impl SegmentTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reach_trials_time_the_movement_and_measure_where_it_stopped() {
+        // Samples 10 ms apart along x; the start at 0, the goal 50 mm on. A trial from t0: the
+        // target jumps at t0 + 0.1, the hand moves at 0.1 m/s from t0 + 0.2 (the onset), and
+        // stops at t0 + 0.6 with its velocity −1 mm/s, 47 mm on: t_v = 0.4 s, E = 3 mm. Then
+        // the target jumps back (no trial), and a second trial the same from 2 s.
+        let (start, goal) = (Vec2::new(0.0, 0.0), Vec2::new(0.05, 0.0));
+        let sample = |i: u32| {
+            let t = f64::from(i) * 0.01;
+            let local = t % 2.0;
+            let target = if (0.1..1.0).contains(&local) { goal } else { start };
+            let (v, x) = match local {
+                l if l < 0.2 => (0.0, 0.0),
+                l if l < 0.6 - 1e-9 => (0.1, 0.1 * (l - 0.2)),
+                l if l < 1.0 => (-0.001, 0.047),
+                _ => (0.0, 0.0),
+            };
+            Sample {
+                t_secs: t,
+                stage: Stage::Reach,
+                target_m: target,
+                tip_m: Vec2::new(x, 0.0),
+                tip_velocity_m_per_s: Vec2::new(v, 0.0),
+                ..Sample::default()
+            }
+        };
+        let samples: Vec<Sample> = (0..400).map(sample).collect();
+        let m = segment_metrics(&samples, Vec2::new(1.0, 0.0), 0.01);
+        let r = m[0].reach.expect("a reach segment");
+        assert_eq!(r.trials, 2);
+        assert!((r.t_v_secs_mean.expect("t_v") - 0.4).abs() < 1e-9, "{r:?}");
+        assert!((r.error_m_mean.expect("E") - 0.003).abs() < 1e-9, "{r:?}");
+        assert!(r.t_v_secs_sd.expect("sd") < 1e-6);
+        // Another stage has none; a reach that never stops is not counted.
+        assert!(segment_metrics(&samples[..50], Vec2::new(1.0, 0.0), 0.01)[0].reach.expect("reach").trials == 0);
+        let passive: Vec<Sample> = samples.iter().map(|s| Sample { stage: Stage::Passive, ..*s }).collect();
+        assert!(segment_metrics(&passive, Vec2::new(1.0, 0.0), 0.01)[0].reach.is_none());
+    }
 
     #[test]
     fn tripped_samples_are_no_exercise() {

@@ -52,6 +52,7 @@ impl SessionSetup {
         check_force_training(robot, &self.protocol)?;
         let mut sim = Simulator::new(robot, self.patient.clone(), tr, self.seed)?;
         sim.set_force_training(self.protocol.force_training);
+        sim.set_reach(self.protocol.reach);
         sim.set_force_ramp_secs(self.protocol.stage_ramp_secs);
         let controller = Controller::new(robot, &self.protocol, self.stage);
         let frame = sim.read();

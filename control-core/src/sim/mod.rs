@@ -81,6 +81,10 @@ pub struct Simulator {
     force_ramp_secs: f64,
     /// The last stage change left force training (the arrow fades out).
     left_force_training: bool,
+    /// The reach stage's settings (its target on the patient's screen).
+    reach: crate::control::reach::Reach,
+    /// Steps since the patient was told the present stage.
+    stage_ticks: u64,
 }
 
 fn quantize(v: f64, step: f64) -> f64 {
@@ -125,6 +129,8 @@ impl Simulator {
             force_ticks: 0,
             force_ramp_secs: 1.0,
             left_force_training: false,
+            reach: crate::control::reach::Reach::standard(),
+            stage_ticks: 0,
         })
     }
 
@@ -161,10 +167,17 @@ impl Simulator {
     pub fn instruct_patient(&mut self, stage: crate::control::stage::Stage) {
         if stage != self.stage {
             self.force_ticks = 0;
+            self.stage_ticks = 0;
             self.left_force_training = self.stage == crate::control::stage::Stage::ForceTraining;
         }
         self.stage = stage;
         self.patient.instruct(stage, self.trajectory.direction_rad);
+    }
+
+    /// Sets the reach stage's settings (the protocol's; [`crate::control::reach::Reach::standard`]
+    /// until set): where its targets stand, and the robot's spring the patient reaches against.
+    pub const fn set_reach(&mut self, reach: crate::control::reach::Reach) {
+        self.reach = reach;
     }
 
     /// Sets what the patient's screen shows in the force-training stage (the protocol's
@@ -249,6 +262,18 @@ impl Simulator {
     /// training the circle and the desired force (growing in over the ramp, fading out on the
     /// way back).
     fn screen(&mut self, target: crate::model::trajectory::TargetState) -> Screen {
+        let in_stage_secs = self.stage_ticks as f64 * self.dt_secs;
+        self.stage_ticks += 1;
+        if self.stage == crate::control::stage::Stage::Reach {
+            let (centre, u) = (self.trajectory.centre_m, self.movement_dir);
+            let phase = self.reach.phase(in_stage_secs, centre, u);
+            let (start, _) = self.reach.ends(centre, u);
+            return Screen {
+                target: crate::model::trajectory::TargetState { position_m: phase.target_m, ..Default::default() },
+                reach_load: Some((start, self.reach.robot_stiffness_n_per_m)),
+                ..Screen::default()
+            };
+        }
         let leaving = self.left_force_training && (self.force_ticks as f64 * self.dt_secs) < self.force_ramp_secs;
         if self.stage != crate::control::stage::Stage::ForceTraining && !leaving {
             return Screen::target(target);
@@ -264,6 +289,7 @@ impl Simulator {
             target: if leaving { target } else { ft.path.at(t) },
             desired_force_n: ft.desired_force.at(t, w) * grown,
             desired_force_rate_n_per_s: ft.desired_force.rate_at(t, w) * grown,
+            reach_load: None,
         }
     }
 

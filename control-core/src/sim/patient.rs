@@ -48,6 +48,10 @@ pub struct Screen {
     /// How fast the arrow changes, N/s: the patient anticipates a smooth, predictable arrow
     /// as they do the target.
     pub desired_force_rate_n_per_s: Vec2,
+    /// The reach stage: where the robot's spring along the reach is at rest and its stiffness
+    /// (N/m), which the patient has learned from practice trials (`None` in the other
+    /// stages: the target is tracked, not reached for).
+    pub reach_load: Option<(Vec2, f64)>,
 }
 
 impl Screen {
@@ -97,6 +101,19 @@ pub struct Patient {
     /// Per-tick decay of the motor-noise process, `exp(−dt/τ)`.
     noise_decay: f64,
     hold: Option<Hold>,
+    /// The reach under way (the reach stage).
+    reach: Option<ReachPlan>,
+}
+
+/// A point-to-point reach (the reach stage): the arm's equilibrium moves from `from_m` to
+/// `to_m` along a minimum-jerk path (Flash & Hogan 1985) over the patient's reach time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ReachPlan {
+    /// The target seen when the reach was planned.
+    goal_m: Vec2,
+    from_m: Vec2,
+    to_m: Vec2,
+    elapsed_secs: f64,
 }
 
 /// Largest visual correction the patient builds up, m.
@@ -138,6 +155,7 @@ impl Patient {
             tremor_step: Vec2::from_angle(std::f64::consts::TAU * cfg_tremor_hz * dt_secs),
             effort: Mat2::identity(),
             hold: None,
+            reach: None,
             noise_decay: (-dt_secs * std::f64::consts::TAU * cfg_noise_hz).exp(),
         }
     }
@@ -207,7 +225,7 @@ impl Patient {
     /// One step: the patient sees the target, the desired force (zero outside force training)
     /// and their tip, and pushes.
     pub fn step(&mut self, screen: Screen, tip_m: Vec2, tip_velocity_m_per_s: Vec2, dt_secs: f64) -> PatientForce {
-        let Screen { target, desired_force_n, desired_force_rate_n_per_s } = screen;
+        let Screen { target, desired_force_n, desired_force_rate_n_per_s, reach_load } = screen;
         let len = self.history.len();
         self.head = (self.head + 1) % len;
         self.history[self.head] =
@@ -230,6 +248,14 @@ impl Patient {
         }
         let seen = self.delayed(self.visual_delay_ticks);
         let felt = self.delayed(self.proprio_delay_ticks);
+        if let Some(load) = reach_load {
+            let (base, ratio) = (c.noise_base_n, c.noise_signal_ratio);
+            let voluntary = self.reach_force(seen.target.position_m, load, &felt, dt_secs);
+            let sigma = base + ratio * voluntary.norm();
+            total += voluntary + self.motor_noise(sigma) + self.tremor();
+            return PatientForce { total_n: total, voluntary_n: voluntary };
+        }
+        self.reach = None;
         let d = self.visual_delay_secs;
         let predicted = seen.target.position_m + seen.target.velocity_m_per_s * d;
         let error = seen.target.position_m - seen.tip_m;
@@ -248,6 +274,34 @@ impl Patient {
         let sigma = c.noise_base_n + c.noise_signal_ratio * voluntary.norm();
         total += voluntary + self.motor_noise(sigma) + self.tremor();
         PatientForce { total_n: total, voluntary_n: voluntary }
+    }
+
+    /// The reach stage's voluntary force: when the target seen moves (the visual delay after it
+    /// jumped), a reach is planned from the hand felt there to the target — to beyond it by as
+    /// much as the robot's spring will hold the hand back, `(K_r/K_arm)(goal − rest)`, which
+    /// practice trials teach — and the arm's stiffness and damping act about its minimum-jerk
+    /// equilibrium path; no visual correction (a reach is over before it would act).
+    fn reach_force(&mut self, seen_target_m: Vec2, (rest_m, load_n_per_m): (Vec2, f64), felt: &Seen, dt: f64) -> Vec2 {
+        let c = &self.cfg;
+        if self.reach.is_none_or(|r| (r.goal_m - seen_target_m).norm() > 1e-4) {
+            let k_arm = c.arm_stiffness_n_per_m.max(1.0);
+            let to_m = seen_target_m + (seen_target_m - rest_m) * (load_n_per_m / k_arm);
+            self.reach = Some(ReachPlan { goal_m: seen_target_m, from_m: felt.tip_m, to_m, elapsed_secs: 0.0 });
+            self.correction_m = Vec2::zeros();
+        }
+        let Some(plan) = self.reach.as_mut() else { return Vec2::zeros() };
+        let t_move = c.reach_time_secs;
+        let tau = (plan.elapsed_secs / t_move).clamp(0.0, 1.0);
+        plan.elapsed_secs += dt;
+        let (tau2, tau3) = (tau * tau, tau * tau * tau);
+        let s = tau3 * 6.0f64.mul_add(tau2, 15.0f64.mul_add(-tau, 10.0));
+        let ds = 30.0 * tau2 * (tau2 - 2.0 * tau + 1.0) / t_move;
+        let span = plan.to_m - plan.from_m;
+        let (lambda, lambda_v) = (plan.from_m + span * s, span * ds);
+        (self.effort
+            * ((lambda - felt.tip_m) * c.arm_stiffness_n_per_m
+                + (lambda_v - felt.tip_velocity_m_per_s) * c.arm_damping_ns_per_m))
+            .clamp_norm(c.max_force_n)
     }
 
     /// One step of the motor noise (Ornstein–Uhlenbeck per axis, discretised exactly: stable

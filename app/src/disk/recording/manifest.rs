@@ -326,6 +326,74 @@ pub struct Protocol {
     /// Absent from files written before the force-training stage: seed 001's then.
     #[serde(default = "ForceTraining::seed001")]
     pub force_training: ForceTraining,
+    /// Absent from files written before the reach stage: the standard reach then.
+    #[serde(default = "Reach::standard")]
+    pub reach: Reach,
+}
+
+/// The reach stage's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct Reach {
+    pub distance_m: f64,
+    pub trial_secs: f64,
+    pub robot_mass_kg: f64,
+    pub robot_stiffness_n_per_m: f64,
+    pub damping: ReachDamping,
+    pub human: Human,
+}
+
+/// The reach's damping law.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub enum ReachDamping {
+    Fixed { zeta: f64 },
+    Graded,
+}
+
+mirror!(
+    /// The patient's impedance along the reach.
+    Human = control_core::control::reach::HumanImpedance { mass_kg: f64, damping_ns_per_m: f64, stiffness_n_per_m: f64 }
+);
+
+impl Reach {
+    fn standard() -> Self {
+        Self::from(&control_core::control::reach::Reach::standard())
+    }
+}
+
+impl From<&control_core::control::reach::Reach> for Reach {
+    fn from(c: &control_core::control::reach::Reach) -> Self {
+        use control_core::control::reach::DampingLaw as L;
+        Self {
+            distance_m: c.distance_m,
+            trial_secs: c.trial_secs,
+            robot_mass_kg: c.robot_mass_kg,
+            robot_stiffness_n_per_m: c.robot_stiffness_n_per_m,
+            damping: match c.damping {
+                L::Fixed { zeta } => ReachDamping::Fixed { zeta },
+                L::Graded => ReachDamping::Graded,
+            },
+            human: Human::from(&c.human),
+        }
+    }
+}
+
+impl From<Reach> for control_core::control::reach::Reach {
+    fn from(m: Reach) -> Self {
+        use control_core::control::reach::DampingLaw as L;
+        Self {
+            distance_m: m.distance_m,
+            trial_secs: m.trial_secs,
+            robot_mass_kg: m.robot_mass_kg,
+            robot_stiffness_n_per_m: m.robot_stiffness_n_per_m,
+            damping: match m.damping {
+                ReachDamping::Fixed { zeta } => L::Fixed { zeta },
+                ReachDamping::Graded => L::Graded,
+            },
+            human: m.human.into(),
+        }
+    }
 }
 
 impl From<&cfg::Protocol> for Protocol {
@@ -347,6 +415,7 @@ impl From<&cfg::Protocol> for Protocol {
                 active: Directional::from(&s.active),
                 resistive: Directional::from(&s.resistive),
                 force_training: Directional::from(&s.force_training),
+                reach: Directional::from(&s.reach),
             },
             command: Command {
                 v_max_m_per_s: c.command.v_max_m_per_s,
@@ -357,6 +426,7 @@ impl From<&cfg::Protocol> for Protocol {
             stage_ramp_secs: c.stage_ramp_secs,
             resistive: Resistive::from(&c.resistive),
             force_training: ForceTraining::from(&c.force_training),
+            reach: Reach::from(&c.reach),
         }
     }
 }
@@ -379,6 +449,7 @@ impl From<Protocol> for cfg::Protocol {
                 active: s.active.into(),
                 resistive: s.resistive.into(),
                 force_training: s.force_training.into(),
+                reach: s.reach.into(),
             },
             command: control_core::control::command::CommandParams {
                 v_max_m_per_s: m.command.v_max_m_per_s,
@@ -389,6 +460,7 @@ impl From<Protocol> for cfg::Protocol {
             stage_ramp_secs: m.stage_ramp_secs,
             resistive: m.resistive.into(),
             force_training: m.force_training.into(),
+            reach: m.reach.into(),
         }
     }
 }
@@ -536,6 +608,9 @@ pub struct StageStiffness {
     /// Absent from files written before the force-training stage.
     #[serde(default = "Directional::force_training_default")]
     pub force_training: Directional,
+    /// Absent from files written before the reach stage.
+    #[serde(default = "Directional::force_training_default")]
+    pub reach: Directional,
 }
 
 mirror!(
@@ -612,6 +687,9 @@ pub struct Patient {
     /// Absent from files written before the impedance assessment (the typical arm then).
     #[serde(default = "HoldArm::typical")]
     pub hold: HoldArm,
+    /// Absent from files written before the reach stage (0.6 s then).
+    #[serde(default = "cfg::PatientConfig::default_reach_time_secs")]
+    pub reach_time_secs: f64,
 }
 
 mirror!(
@@ -671,6 +749,9 @@ pub struct Focus {
     /// Absent from files written before the force-training stage (1 each way then).
     #[serde(default = "Effort::full")]
     pub force_training: Effort,
+    /// Absent from files written before the reach stage (1 each way then).
+    #[serde(default = "Effort::full")]
+    pub reach: Effort,
 }
 
 mirror!(
@@ -705,9 +786,11 @@ impl From<&cfg::PatientConfig> for Patient {
                 active: Effort::from(&f.active),
                 resistive: Effort::from(&f.resistive),
                 force_training: Effort::from(&f.force_training),
+                reach: Effort::from(&f.reach),
             },
             force_following: c.force_following,
             hold: HoldArm::from(&c.hold),
+            reach_time_secs: c.reach_time_secs,
         }
     }
 }
@@ -739,9 +822,11 @@ impl From<Patient> for cfg::PatientConfig {
                 active: f.active.into(),
                 resistive: f.resistive.into(),
                 force_training: f.force_training.into(),
+                reach: f.reach.into(),
             },
             force_following: m.force_following,
             hold: m.hold.into(),
+            reach_time_secs: m.reach_time_secs,
         }
     }
 }
@@ -782,6 +867,7 @@ pub enum Stage {
     Active,
     Resistive,
     ForceTraining,
+    Reach,
 }
 
 impl From<control_core::Stage> for Stage {
@@ -793,6 +879,7 @@ impl From<control_core::Stage> for Stage {
             S::Active => Self::Active,
             S::Resistive => Self::Resistive,
             S::ForceTraining => Self::ForceTraining,
+            S::Reach => Self::Reach,
         }
     }
 }
@@ -805,6 +892,7 @@ impl From<Stage> for control_core::Stage {
             Stage::Active => Self::Active,
             Stage::Resistive => Self::Resistive,
             Stage::ForceTraining => Self::ForceTraining,
+            Stage::Reach => Self::Reach,
         }
     }
 }

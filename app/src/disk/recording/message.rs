@@ -28,6 +28,7 @@ pub fn message(s: &Sample) -> SampleMessage {
         Stage::Active => generated::Stage::Active,
         Stage::Resistive => generated::Stage::Resistive,
         Stage::ForceTraining => generated::Stage::ForceTraining,
+        Stage::Reach => generated::Stage::Reach,
     };
     let safety = match s.safety {
         SafetyState::Ok => generated::SafetyState::Ok,
@@ -97,6 +98,7 @@ pub fn decode(bytes: &[u8], log_time_ns: u64) -> Result<Sample, String> {
         Ok(generated::Stage::Active) => Stage::Active,
         Ok(generated::Stage::Resistive) => Stage::Resistive,
         Ok(generated::Stage::ForceTraining) => Stage::ForceTraining,
+        Ok(generated::Stage::Reach) => Stage::Reach,
         Ok(generated::Stage::Unspecified) | Err(_) => return Err(format!("unknown stage {}", m.stage)),
     };
     let safety = match generated::SafetyState::try_from(m.safety) {
