@@ -434,3 +434,57 @@ fn a_session_file_of_format_2_replays_too() {
     h.step();
     assert_eq!(h.state().segments().len(), 3);
 }
+
+#[test]
+fn adaptive_damping_is_live_recorded_and_refused_when_infeasible() {
+    let mut h = console("adaptive");
+    start(&mut h);
+    h.key_press(egui::Key::Num4);
+    h.step();
+    step_until(&mut h, "the loop in resistive", |a| a.telemetry().is_some_and(|t| t.sample.stage == Stage::Resistive));
+    let header = egui::accesskit::Role::DisclosureTriangle;
+    h.get_by_role_and_label(header, "Adaptive damping").scroll_to_me();
+    h.run_steps(10);
+    h.get_by_role_and_label(header, "Adaptive damping").click();
+    h.run_steps(10);
+    h.get_by_label("ζ = 1.0").scroll_to_me();
+    h.run_steps(10);
+    h.get_by_label("ζ = 1.0").click();
+    h.run_steps(3);
+    assert_eq!(
+        h.state().protocol().adaptive_damping.law,
+        Some(control_core::control::reach::DampingLaw::Fixed { zeta: 1.0 })
+    );
+    // ζ = 0.65 with a patient whose own damping grows past 0.65 · 2√(3.5 kg · 300 N/m) =
+    // 42.1 N·s/m would need a negative robot damping: the step to 43 is refused, 42 kept.
+    h.get_by_label("ζ = 0.65").click();
+    h.run_steps(3);
+    h.get_by_label("increase Patient B_e").scroll_to_me();
+    h.run_steps(5);
+    for _ in 0..18 {
+        h.get_by_label("increase Patient B_e").click();
+        h.run_steps(2);
+    }
+    let a = h.state().protocol().adaptive_damping;
+    assert!((a.human.damping_ns_per_m - 42.0).abs() < 1e-9, "{a:?}");
+    assert!(matches!(h.state().notice(), Some(tonus_app::gui::Notice::Error(s)) if s.contains("infeasible")));
+    step_until(&mut h, "a second of resistive", |a| a.telemetry().is_some_and(|t| t.sample.t_secs > 1.5));
+    h.get_by_label("Stop").scroll_to_me();
+    h.run_steps(3);
+    h.get_by_label("Stop").click();
+    h.step();
+    let ended = h.state().ended().expect("ended").clone();
+    let session = tonus_app::disk::files::load_session(&ended.out).expect("recording");
+    assert!(
+        session.events.iter().any(|e| matches!(&e.kind,
+            control_core::session::EventKind::ParameterEdit { name, value } if name == "adaptive_damping.law.zeta" && (*value - 1.0).abs() < 1e-12)),
+        "{:?}",
+        session.events
+    );
+    assert!(
+        session.events.iter().any(|e| matches!(&e.kind,
+            control_core::session::EventKind::ParameterEdit { name, value } if name == "adaptive_damping.human.damping_ns_per_m" && (*value - 42.0).abs() < 1e-12)),
+        "{:?}",
+        session.events
+    );
+}

@@ -123,6 +123,9 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     egui::CollapsingHeader::new(RichText::new("Impedance assessment").heading()).default_open(false).show(ui, |ui| {
         assessment_ui(app, ui, running);
     });
+    egui::CollapsingHeader::new(RichText::new("Adaptive damping").heading()).default_open(false).show(ui, |ui| {
+        adaptive_ui(app, ui);
+    });
     egui::CollapsingHeader::new(RichText::new("Reach").heading()).default_open(false).show(ui, |ui| {
         ui.add_enabled_ui(!running, |ui| reach_ui(app, ui));
         if running {
@@ -187,6 +190,63 @@ fn reach_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
         match r.check_feasible() {
             Ok(()) => app.protocol.reach = r,
             Err(e) => app.notice = Some(Notice::Error(format!("Reach refused: {e}"))),
+        }
+    }
+}
+
+/// Adaptive damping in the active and resistive stages (seed 002's law on the tracking task):
+/// live, recorded; refused with the reason when infeasible for the patient's impedance.
+fn adaptive_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
+    use control_core::control::reach::DampingLaw;
+    let mut a = app.protocol.adaptive_damping;
+    ui.horizontal(|ui| {
+        for (law, name) in [
+            (None, "off"),
+            (Some(DampingLaw::Fixed { zeta: 0.65 }), "ζ = 0.65"),
+            (Some(DampingLaw::Fixed { zeta: 1.0 }), "ζ = 1.0"),
+            (Some(DampingLaw::Graded), "graded ζ"),
+        ] {
+            if ui.selectable_label(a.law == law, name).clicked() {
+                a.law = law;
+            }
+        }
+    });
+    egui::Grid::new("adaptive-damping").num_columns(2).show(ui, |ui| {
+        param_row(ui, "Robot M_r", &mut a.robot_mass_kg, 0.5..=20.0, 0.5, "kg", 1.0);
+        param_row(ui, "Patient M_e", &mut a.human.mass_kg, 0.1..=20.0, 0.1, "kg", 1.0);
+        param_row(ui, "Patient B_e", &mut a.human.damping_ns_per_m, 0.0..=500.0, 1.0, "N·s/m", 1.0);
+        param_row(ui, "Patient K_e", &mut a.human.stiffness_n_per_m, 0.0..=5000.0, 10.0, "N/m", 1.0);
+    });
+    let assessed = app.assessment.as_ref().map(|x| x.fit);
+    if ui.add_enabled(assessed.is_some(), egui::Button::new("Adaptive damping from the last assessment")).clicked()
+        && let Some(fit) = assessed
+    {
+        let u = app.protocol.trajectory.movement_dir();
+        let along = |m: control_core::Mat2| u.dot(&(m * u));
+        a.human = control_core::control::reach::HumanImpedance {
+            mass_kg: along(fit.mass_kg),
+            damping_ns_per_m: along(fit.damping_ns_per_m),
+            stiffness_n_per_m: along(fit.stiffness_n_per_m),
+        };
+    }
+    let elastic = app.protocol.resistive.elastic_n_per_m;
+    let text = match a.law {
+        None => "Off: the active stage's velocity law and the resistive load's viscosity as set.".to_owned(),
+        Some(law) => format!(
+            "B_r along the path at ζ {:.2}: active {:.1}, resistive {:.1} N·s/m (seed 002, eq. 4)",
+            law.zeta_min(),
+            a.robot_damping_ns_per_m(law.zeta_min(), 0.0),
+            a.robot_damping_ns_per_m(law.zeta_min(), elastic)
+        ),
+    };
+    ui.label(RichText::new(text).size(13.0));
+    if a != app.protocol.adaptive_damping {
+        match a.check_feasible(0.0) {
+            Ok(()) => {
+                app.protocol.adaptive_damping = a;
+                app.send(RuntimeCommand::SetAdaptiveDamping(a));
+            }
+            Err(e) => app.notice = Some(Notice::Error(format!("Adaptive damping refused: {e}"))),
         }
     }
 }

@@ -50,7 +50,11 @@ impl EventLog {
                 match param {
                     Param::MovementStiffness(s) => self.stiffness.get_mut(s).movement_n_per_m = value,
                     Param::CrossStiffness(s) => self.stiffness.get_mut(s).cross_n_per_m = value,
-                    Param::MechStiffness | Param::VMax | Param::DeadBand | Param::ForceLaw(_) => {}
+                    Param::MechStiffness
+                    | Param::VMax
+                    | Param::DeadBand
+                    | Param::ForceLaw(_)
+                    | Param::AdaptiveDamping(_) => {}
                 }
                 Event { t_secs: at_secs, kind: EventKind::ParameterEdit { name: param.name(), value } }
             }

@@ -3,7 +3,7 @@
 use super::{ConfigError, SEED000_PROTOCOL_RON, parse, within};
 use crate::control::command::CommandParams;
 use crate::control::hybrid::HybridParams;
-use crate::control::reach::Reach;
+use crate::control::reach::{AdaptiveDamping, Reach};
 use crate::control::stage::StageStiffnessTable;
 use crate::model::math::Vec2;
 use crate::model::trajectory::{CirclePath, Trajectory};
@@ -45,6 +45,10 @@ pub struct Protocol {
     /// A protocol written before the stage existed gets [`Reach::standard`].
     #[serde(default)]
     pub reach: Reach,
+    /// Adaptive damping in the active and resistive stages (seed 002's law on the tracking
+    /// task); off in a protocol that gives none.
+    #[serde(default)]
+    pub adaptive_damping: AdaptiveDamping,
 }
 
 /// The desired force of the force-training stage, `F_d(t)`.

@@ -216,6 +216,11 @@ pub const RANGES: &[Range] = &[
     above(Pro, "reach.human.mass_kg", 0.0, 50.0, "kg"),
     r(Pro, "reach.human.damping_ns_per_m", 0.0, 1_000.0, "N·s/m"),
     r(Pro, "reach.human.stiffness_n_per_m", 0.0, 10_000.0, "N/m"),
+    above(Pro, "adaptive_damping.law.zeta", 0.0, 5.0, ""),
+    above(Pro, "adaptive_damping.robot_mass_kg", 0.0, 50.0, "kg"),
+    above(Pro, "adaptive_damping.human.mass_kg", 0.0, 50.0, "kg"),
+    r(Pro, "adaptive_damping.human.damping_ns_per_m", 0.0, 1_000.0, "N·s/m"),
+    r(Pro, "adaptive_damping.human.stiffness_n_per_m", 0.0, 10_000.0, "N/m"),
 ];
 
 /// The range of `field` given in `source`.

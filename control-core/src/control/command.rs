@@ -113,6 +113,10 @@ pub struct CommandInputs {
     /// Reach: the stiffness with which the arm follows the command, N/m (as
     /// `follow_stiffness_n_per_m`, for the reach's command).
     pub reach_follow_stiffness_n_per_m: f64,
+    /// Active: adaptive damping's robot viscosity along the path, N·s/m (`None`: off). The
+    /// movement along the path then follows `v = (|F| − dead band)/B_r` in the force's
+    /// direction's component along it, capped at `v_max`.
+    pub active_damping_along_ns_per_m: Option<f64>,
 }
 
 /// The state of command value creation for one stage: the integrator of eq. 11/13.
@@ -203,7 +207,17 @@ impl CommandGenerator {
                 }
             }
             Stage::Active => {
-                let v = params.velocity(force_n);
+                let mut v = params.velocity(force_n);
+                if let Some(b) = inputs.active_damping_along_ns_per_m.filter(|b| *b > 0.0) {
+                    let f = force_n.norm();
+                    let along = if f.is_nan() || f <= params.dead_band_n {
+                        0.0
+                    } else {
+                        ((f - params.dead_band_n) / b * (force_n.dot(&u) / f))
+                            .clamp(-params.v_max_m_per_s, params.v_max_m_per_s)
+                    };
+                    v = u * along + n * v.dot(&n);
+                }
                 self.integrated_m += v * dt_secs;
                 Command { position_m: self.integrated_m, velocity_m_per_s: v }
             }
@@ -303,6 +317,29 @@ mod tests {
         // (1.5 − 0.5) N / 100 N·s/m = 0.01 m/s along x; a large force is capped at v_max.
         assert!((p.velocity(Vec2::new(1.5, 0.0)).x - 0.01).abs() < 1e-12);
         assert!((p.velocity(Vec2::new(50.0, 0.0)).x - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn adaptive_damping_is_the_active_stages_viscosity_along_the_path() {
+        // Along y, B_r = 40 N·s/m; a push of (6, 8) N (10 N, 0.5 N dead band): along the path
+        // (10 − 0.5)/40 · 0.8 = 0.19 m/s, capped at v_max 0.02; across it the unit-vector law's
+        // 0.02 · 0.6 = 0.012 m/s. With v_max 1: 0.19 m/s exactly.
+        let u = Vec2::new(0.0, 1.0);
+        let inputs = CommandInputs {
+            force_n: Vec2::new(6.0, 8.0),
+            movement_dir: u,
+            active_damping_along_ns_per_m: Some(40.0),
+            ..CommandInputs::default()
+        };
+        let mut g = CommandGenerator::new(Stage::Active, Vec2::zeros());
+        let c = g.update(&UNIT, &inputs, 0.001);
+        assert!((c.velocity_m_per_s.y - 0.02).abs() < 1e-12 && (c.velocity_m_per_s.x - 0.012).abs() < 1e-12);
+        let fast = CommandParams { v_max_m_per_s: 1.0, ..UNIT };
+        let c = g.update(&fast, &inputs, 0.001);
+        assert!((c.velocity_m_per_s.y - 0.19).abs() < 1e-12, "{c:?}");
+        // Inside the dead band: nothing along the path.
+        let small = CommandInputs { force_n: Vec2::new(0.0, 0.4), ..inputs };
+        assert!(g.update(&fast, &small, 0.001).velocity_m_per_s.norm() < 1e-15);
     }
 
     #[test]

@@ -120,6 +120,11 @@ pub struct Controller {
     perturbation: Option<PerturbationPlan>,
     /// The reach stage's settings.
     reach: crate::control::reach::Reach,
+    /// Adaptive damping in the active and resistive stages.
+    adaptive: crate::control::reach::AdaptiveDamping,
+    /// What it gives this tick: the robot viscosity along the path in the active stage and in
+    /// the resistive one, N·s/m.
+    adaptive_ns_per_m: Option<(f64, f64)>,
     current: CommandGenerator,
     transition: Option<Transition>,
     last_tip_m: Option<Vec2>,
@@ -167,6 +172,8 @@ impl Controller {
             force_limit_n: robot.safety.force_limit_n,
             perturbation: None,
             reach: protocol.reach,
+            adaptive: protocol.adaptive_damping,
+            adaptive_ns_per_m: None,
             current: CommandGenerator::new(stage, start),
             transition: None,
             last_tip_m: None,
@@ -275,6 +282,29 @@ impl Controller {
     /// the robot then moves the hand out and back in eight directions with its stiffness.
     pub const fn set_perturbation(&mut self, plan: Option<PerturbationPlan>) {
         self.perturbation = plan;
+    }
+
+    /// Sets adaptive damping (live: its viscosity follows from the next tick).
+    ///
+    /// # Errors
+    /// A law whose smallest ζ needs a negative robot damping (refused, the old one kept).
+    pub fn set_adaptive_damping(&mut self, a: crate::control::reach::AdaptiveDamping) -> Result<(), String> {
+        a.check_feasible(0.0)?;
+        self.adaptive = a;
+        Ok(())
+    }
+
+    /// Adaptive damping as set.
+    #[must_use]
+    pub const fn adaptive_damping(&self) -> &crate::control::reach::AdaptiveDamping {
+        &self.adaptive
+    }
+
+    /// Adaptive damping's robot viscosity along the path in the last tick, active and
+    /// resistive, N·s/m (`None`: off).
+    #[must_use]
+    pub const fn adaptive_damping_ns_per_m(&self) -> Option<(f64, f64)> {
+        self.adaptive_ns_per_m
     }
 
     /// The force-training settings in force.
@@ -410,6 +440,15 @@ impl Controller {
             (TargetState::default(), Vec2::zeros())
         };
 
+        // Adaptive damping: ζ (graded over the target's half-cycle under way), eq. 4's B_r.
+        self.adaptive_ns_per_m = self.adaptive.law.map(|law| {
+            let a = self.trajectory.amplitude_m;
+            let sense = if line_target.velocity_m_per_s.dot(&u) >= 0.0 { 1.0 } else { -1.0 };
+            let from = self.trajectory.centre_m - u * (sense * a);
+            let zeta = law.zeta((tip - from).dot(&u) * sense, 2.0 * a);
+            let ad = &self.adaptive;
+            (ad.robot_damping_ns_per_m(zeta, 0.0), ad.robot_damping_ns_per_m(zeta, self.resistive.elastic_n_per_m))
+        });
         let force = self.filtered_force_n.update(input.force_n, dt_secs);
         let cmd_in = CommandInputs {
             target: line_target,
@@ -428,6 +467,7 @@ impl Controller {
             reach: self.reach,
             reach_centre_m: self.trajectory.centre_m,
             reach_follow_stiffness_n_per_m: self.stage_stiffness.reach.movement_n_per_m + self.mech_stiffness_n_per_m,
+            active_damping_along_ns_per_m: self.adaptive_ns_per_m.map(|(active, _)| active),
         };
         let (command, terms, blend) = if self.held {
             // Paused: hold the command where it is; a stage ramp waits too.
@@ -525,9 +565,9 @@ impl Controller {
         // The viscous load acts on a smoothed velocity: the encoders' quantization would
         // otherwise turn into force noise.
         let load_velocity = self.load_velocity_m_per_s.update(vel, dt_secs);
-        let resistive_force = u
-            * (-terms.load
-                * (self.resistive.viscous_ns_per_m * load_velocity.dot(&u) + self.resistive.elastic_n_per_m * along));
+        let viscous = self.adaptive_ns_per_m.map_or(self.resistive.viscous_ns_per_m, |(_, resistive)| resistive);
+        let resistive_force =
+            u * (-terms.load * (viscous * load_velocity.dot(&u) + self.resistive.elastic_n_per_m * along));
         let feedback = k_ctrl * (command.position_m - tip) + d_ctrl * (command_velocity - vel) + resistive_force;
         FeedbackTerms {
             control_stiffness_n_per_m: k_ctrl,

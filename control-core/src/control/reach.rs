@@ -215,6 +215,63 @@ impl ReachAdmittance {
     }
 }
 
+/// Adaptive damping in the active and resistive stages (seed 002's law on the tracking task):
+/// the robot's viscosity along the movement direction is eq. 4's `B_r` for the damping ratio of
+/// the law, from the patient's impedance along the path. In the resistive stage it is the
+/// load's viscosity (`K_r` the load's elasticity); in the active stage the movement along the
+/// path follows `v = (F − dead band)/B_r` (capped at `v_max`, `K_r` = 0: the command follows the
+/// hand) whatever the velocity law, across it the law as set. The graded ratio takes the
+/// hand's progress over the target's half-cycle under way (`X_d` twice the amplitude).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveDamping {
+    /// The law, or `None`: off (the stages as set).
+    pub law: Option<DampingLaw>,
+    /// `M_r`, the robot's inertia the ratio counts, kg.
+    pub robot_mass_kg: f64,
+    /// The patient's impedance along the path.
+    pub human: HumanImpedance,
+}
+
+impl Default for AdaptiveDamping {
+    fn default() -> Self {
+        Self::off()
+    }
+}
+
+impl AdaptiveDamping {
+    /// Off, with seed 002's `M_r` and the healthy virtual arm ready for when it is turned on.
+    #[must_use]
+    pub const fn off() -> Self {
+        Self { law: None, robot_mass_kg: 2.0, human: HumanImpedance::healthy_arm() }
+    }
+
+    /// `B_r` at `zeta` with the robot stiffness `kr_n_per_m` along the path (at least 0), N·s/m.
+    #[must_use]
+    pub fn robot_damping_ns_per_m(&self, zeta: f64, kr_n_per_m: f64) -> f64 {
+        let h = self.human;
+        let critical = 2.0 * ((h.mass_kg + self.robot_mass_kg) * (h.stiffness_n_per_m + kr_n_per_m)).sqrt();
+        zeta.mul_add(critical, -h.damping_ns_per_m).max(0.0)
+    }
+
+    /// Checks that the law's smallest ζ is feasible with the robot stiffness `kr_n_per_m`.
+    ///
+    /// # Errors
+    /// The reason, from [`robot_damping_ns_per_m`].
+    pub fn check_feasible(&self, kr_n_per_m: f64) -> Result<(), String> {
+        let Some(law) = self.law else { return Ok(()) };
+        let h = self.human;
+        let inputs = DampingInputs {
+            me_kg: h.mass_kg,
+            be_ns_per_m: h.damping_ns_per_m,
+            ke_n_per_m: h.stiffness_n_per_m,
+            mr_kg: self.robot_mass_kg,
+            kr_n_per_m,
+        };
+        robot_damping_ns_per_m(law.zeta_min(), &inputs).map(|_| ()).map_err(|e| format!("adaptive damping: {e}"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -245,6 +302,20 @@ mod tests {
         assert!(r.check_feasible().is_ok());
         let weak = Reach { damping: DampingLaw::Fixed { zeta: 0.2 }, ..r };
         assert!(weak.check_feasible().expect_err("infeasible").contains("infeasible"));
+    }
+
+    #[test]
+    fn adaptive_damping_worked() {
+        // Healthy arm (1.5 kg, 25 N·s/m, 300 N/m), M_r 2.0 kg. K_r = 0 (active): critical
+        // 2√(3.5·300) = 64.807 N·s/m; ζ = 1 → 39.807. K_r = 100 (resistive): 2√1400 = 74.833 →
+        // ζ = 0.65: 23.642.
+        let a = AdaptiveDamping { law: Some(DampingLaw::Fixed { zeta: 1.0 }), ..AdaptiveDamping::off() };
+        assert!((a.robot_damping_ns_per_m(1.0, 0.0) - 39.807_406).abs() < 1e-5);
+        assert!((a.robot_damping_ns_per_m(0.65, 100.0) - 23.641_546).abs() < 1e-5);
+        assert!(a.check_feasible(0.0).is_ok() && AdaptiveDamping::off().check_feasible(0.0).is_ok());
+        // ζ = 0.3 with K_r = 0 needs 19.44 − 25 < 0: refused.
+        let weak = AdaptiveDamping { law: Some(DampingLaw::Fixed { zeta: 0.3 }), ..a };
+        assert!(weak.check_feasible(0.0).expect_err("infeasible").contains("infeasible"));
     }
 
     #[test]

@@ -52,6 +52,9 @@ pub enum RuntimeCommand {
         /// The hybrid law's parameters.
         hybrid: HybridParams,
     },
+    /// Set adaptive damping in the active and resistive stages (live). Refused — nothing
+    /// changes, no event — when its law is infeasible for the patient's impedance.
+    SetAdaptiveDamping(crate::control::reach::AdaptiveDamping),
     /// Pause the exercise: the target stops, the command holds still.
     Pause,
     /// Resume a paused exercise.
@@ -75,6 +78,44 @@ pub enum Param {
     DeadBand,
     /// One number of force training's desired force or hybrid law.
     ForceLaw(ForceLawParam),
+    /// One number of adaptive damping.
+    AdaptiveDamping(AdaptiveParam),
+}
+
+/// The numbers of adaptive damping, as recorded: the law is `law.zeta` (a fixed ζ), or
+/// `law.graded` (1: on) or `law.off` (0), and the robot's and the patient's impedance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AdaptiveParam {
+    /// A fixed ζ.
+    Zeta,
+    /// The graded ζ turned on (value 1).
+    Graded,
+    /// Adaptive damping turned off (value 0).
+    Off,
+    /// `M_r`, kg.
+    RobotMass,
+    /// `M_e`, kg.
+    HumanMass,
+    /// `B_e`, N·s/m.
+    HumanDamping,
+    /// `K_e`, N/m.
+    HumanStiffness,
+}
+
+impl AdaptiveParam {
+    /// The name after `adaptive_damping.` in the session, as in the protocol file.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Zeta => "law.zeta",
+            Self::Graded => "law.graded",
+            Self::Off => "law.off",
+            Self::RobotMass => "robot_mass_kg",
+            Self::HumanMass => "human.mass_kg",
+            Self::HumanDamping => "human.damping_ns_per_m",
+            Self::HumanStiffness => "human.stiffness_n_per_m",
+        }
+    }
 }
 
 /// The numbers of force training's desired force and hybrid law that can be edited live.
@@ -167,6 +208,7 @@ impl Param {
             Self::VMax => "v_max_m_per_s".into(),
             Self::DeadBand => "dead_band_n".into(),
             Self::ForceLaw(p) => format!("force_training.{}", p.name()),
+            Self::AdaptiveDamping(p) => format!("adaptive_damping.{}", p.name()),
         }
     }
 }
@@ -390,6 +432,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                 }
                 RuntimeCommand::SetCommandParams(p) => self.set_command_params(now, p),
                 RuntimeCommand::SetForceLaw { desired_force, hybrid } => self.set_force_law(now, desired_force, hybrid),
+                RuntimeCommand::SetAdaptiveDamping(a) => self.set_adaptive_damping(now, a),
                 RuntimeCommand::Pause => self.set_paused(now, true),
                 RuntimeCommand::Resume => self.set_paused(now, false),
                 RuntimeCommand::Stop => return false,
@@ -421,6 +464,33 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
         for ((param, a), (_, b)) in before.into_iter().zip(after) {
             if (a - b).abs() > 0.0 {
                 self.changed(now, Param::ForceLaw(param), b);
+            }
+        }
+    }
+
+    /// Applies adaptive damping the controller accepts, with an event per number that changed.
+    fn set_adaptive_damping(&mut self, now: f64, new: crate::control::reach::AdaptiveDamping) {
+        use crate::control::reach::DampingLaw;
+        let old = *self.core.controller().adaptive_damping();
+        if self.core.controller_mut().set_adaptive_damping(new).is_err() {
+            return;
+        }
+        if old.law != new.law {
+            let (param, value) = match new.law {
+                Some(DampingLaw::Fixed { zeta }) => (AdaptiveParam::Zeta, zeta),
+                Some(DampingLaw::Graded) => (AdaptiveParam::Graded, 1.0),
+                None => (AdaptiveParam::Off, 0.0),
+            };
+            self.changed(now, Param::AdaptiveDamping(param), value);
+        }
+        for (param, a, b) in [
+            (AdaptiveParam::RobotMass, old.robot_mass_kg, new.robot_mass_kg),
+            (AdaptiveParam::HumanMass, old.human.mass_kg, new.human.mass_kg),
+            (AdaptiveParam::HumanDamping, old.human.damping_ns_per_m, new.human.damping_ns_per_m),
+            (AdaptiveParam::HumanStiffness, old.human.stiffness_n_per_m, new.human.stiffness_n_per_m),
+        ] {
+            if (a - b).abs() > 0.0 {
+                self.changed(now, Param::AdaptiveDamping(param), b);
             }
         }
     }
@@ -831,6 +901,49 @@ mod tests {
             vec![
                 ("force_training.desired_force.amplitude_n".to_owned(), 20.0),
                 ("force_training.hybrid.alpha_min".to_owned(), 0.1)
+            ]
+        );
+    }
+
+    #[test]
+    fn live_adaptive_damping_is_applied_recorded_or_refused() {
+        use crate::control::reach::{AdaptiveDamping, DampingLaw};
+        let robot = RobotConfig::simulator_default();
+        let mut s = setup(robot.clone());
+        s.stage = Stage::Resistive;
+        let core = s.sim_core().expect("core");
+        let (l, ends) = make_loop(&robot, core, SimClock::default(), 10, OnTrip::EndRun);
+        let on = AdaptiveDamping { law: Some(DampingLaw::Fixed { zeta: 1.0 }), ..AdaptiveDamping::off() };
+        ends.commands.send(RuntimeCommand::SetAdaptiveDamping(on)).expect("send");
+        // ζ = 0.3 needs a negative robot damping for this patient: refused, nothing changes.
+        let weak = AdaptiveDamping { law: Some(DampingLaw::Fixed { zeta: 0.3 }), ..on };
+        ends.commands.send(RuntimeCommand::SetAdaptiveDamping(weak)).expect("send");
+        let graded = AdaptiveDamping { law: Some(DampingLaw::Graded), ..on };
+        let graded = AdaptiveDamping {
+            human: crate::control::reach::HumanImpedance { stiffness_n_per_m: 400.0, ..on.human },
+            ..graded
+        };
+        ends.commands.send(RuntimeCommand::SetAdaptiveDamping(graded)).expect("send");
+        let (_, core) = l.run();
+        assert_eq!(*core.controller().adaptive_damping(), graded);
+        // The resistive load's viscosity is eq. 4's: between ζ 0.65 and 1 for the patient
+        // (1.5 kg, 25 N·s/m, 400 N/m) and the load's 100 N/m: 2√(3.5·500) = 83.666 N·s/m.
+        let (_, resistive) = core.controller().adaptive_damping_ns_per_m().expect("on");
+        assert!((0.65 * 83.666 - 25.0 - 1e-3..=83.666 - 25.0 + 1e-3).contains(&resistive), "{resistive}");
+        let edits: Vec<(String, f64)> = ends
+            .events
+            .try_iter()
+            .filter_map(|e| match e {
+                LoopEvent::ParameterChanged { param, value, .. } => Some((param.name(), value)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            edits,
+            vec![
+                ("adaptive_damping.law.zeta".to_owned(), 1.0),
+                ("adaptive_damping.law.graded".to_owned(), 1.0),
+                ("adaptive_damping.human.stiffness_n_per_m".to_owned(), 400.0)
             ]
         );
     }

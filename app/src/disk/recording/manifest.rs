@@ -329,6 +329,55 @@ pub struct Protocol {
     /// Absent from files written before the reach stage: the standard reach then.
     #[serde(default = "Reach::standard")]
     pub reach: Reach,
+    /// Absent from files written before adaptive damping: off then.
+    #[serde(default = "AdaptiveDamping::off")]
+    pub adaptive_damping: AdaptiveDamping,
+}
+
+/// Adaptive damping in the active and resistive stages.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct AdaptiveDamping {
+    pub law: Option<ReachDamping>,
+    pub robot_mass_kg: f64,
+    pub human: Human,
+}
+
+impl AdaptiveDamping {
+    fn off() -> Self {
+        Self::from(&control_core::control::reach::AdaptiveDamping::off())
+    }
+}
+
+impl From<&control_core::control::reach::AdaptiveDamping> for AdaptiveDamping {
+    fn from(c: &control_core::control::reach::AdaptiveDamping) -> Self {
+        Self { law: c.law.map(ReachDamping::from), robot_mass_kg: c.robot_mass_kg, human: Human::from(&c.human) }
+    }
+}
+
+impl From<AdaptiveDamping> for control_core::control::reach::AdaptiveDamping {
+    fn from(m: AdaptiveDamping) -> Self {
+        Self { law: m.law.map(Into::into), robot_mass_kg: m.robot_mass_kg, human: m.human.into() }
+    }
+}
+
+impl From<control_core::control::reach::DampingLaw> for ReachDamping {
+    fn from(l: control_core::control::reach::DampingLaw) -> Self {
+        use control_core::control::reach::DampingLaw as L;
+        match l {
+            L::Fixed { zeta } => Self::Fixed { zeta },
+            L::Graded => Self::Graded,
+        }
+    }
+}
+
+impl From<ReachDamping> for control_core::control::reach::DampingLaw {
+    fn from(m: ReachDamping) -> Self {
+        match m {
+            ReachDamping::Fixed { zeta } => Self::Fixed { zeta },
+            ReachDamping::Graded => Self::Graded,
+        }
+    }
 }
 
 /// The reach stage's settings.
@@ -364,16 +413,12 @@ impl Reach {
 
 impl From<&control_core::control::reach::Reach> for Reach {
     fn from(c: &control_core::control::reach::Reach) -> Self {
-        use control_core::control::reach::DampingLaw as L;
         Self {
             distance_m: c.distance_m,
             trial_secs: c.trial_secs,
             robot_mass_kg: c.robot_mass_kg,
             robot_stiffness_n_per_m: c.robot_stiffness_n_per_m,
-            damping: match c.damping {
-                L::Fixed { zeta } => ReachDamping::Fixed { zeta },
-                L::Graded => ReachDamping::Graded,
-            },
+            damping: c.damping.into(),
             human: Human::from(&c.human),
         }
     }
@@ -381,16 +426,12 @@ impl From<&control_core::control::reach::Reach> for Reach {
 
 impl From<Reach> for control_core::control::reach::Reach {
     fn from(m: Reach) -> Self {
-        use control_core::control::reach::DampingLaw as L;
         Self {
             distance_m: m.distance_m,
             trial_secs: m.trial_secs,
             robot_mass_kg: m.robot_mass_kg,
             robot_stiffness_n_per_m: m.robot_stiffness_n_per_m,
-            damping: match m.damping {
-                ReachDamping::Fixed { zeta } => L::Fixed { zeta },
-                ReachDamping::Graded => L::Graded,
-            },
+            damping: m.damping.into(),
             human: m.human.into(),
         }
     }
@@ -427,6 +468,7 @@ impl From<&cfg::Protocol> for Protocol {
             resistive: Resistive::from(&c.resistive),
             force_training: ForceTraining::from(&c.force_training),
             reach: Reach::from(&c.reach),
+            adaptive_damping: AdaptiveDamping::from(&c.adaptive_damping),
         }
     }
 }
@@ -461,6 +503,7 @@ impl From<Protocol> for cfg::Protocol {
             resistive: m.resistive.into(),
             force_training: m.force_training.into(),
             reach: m.reach.into(),
+            adaptive_damping: m.adaptive_damping.into(),
         }
     }
 }
