@@ -383,6 +383,56 @@ fn a_session_over_the_device_link_against_the_emulator() {
 }
 
 #[test]
+fn an_assessment_on_the_robot_over_the_device_link() {
+    use std::io::{BufRead, BufReader};
+    let mut emu = std::process::Command::new(env!("CARGO_BIN_EXE_tonus"))
+        .args(["emulate", "--listen", "127.0.0.1:0", "--watchdog-ms", "500", "--hold", "0.35,0.16"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn the emulator");
+    let mut first = String::new();
+    BufReader::new(emu.stdout.take().expect("stdout")).read_line(&mut first).expect("listening line");
+    let v: serde_json::Value = serde_json::from_str(&first).expect("json");
+    let addr: std::net::SocketAddr = v["addr"].as_str().expect("addr").parse().expect("address");
+    let truth: Vec<f64> = v["hold_stiffness_n_per_m"]
+        .as_array()
+        .expect("the held stiffness")
+        .iter()
+        .flat_map(|r| r.as_array().expect("a row").iter().map(|x| x.as_f64().expect("a number")))
+        .collect();
+    let mut cfg = GuiConfig::simulator();
+    cfg.device = tonus_app::gui::DeviceChoice::Udp(addr);
+    cfg.sessions_dir = temp_sessions("assess-udp");
+    let mut h = Harness::builder()
+        .with_size(SIZE)
+        .with_context_setup(theme::apply)
+        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), TherapistApp::new(cfg));
+    h.step();
+    // Two rounds (some 11 s in real time) at the path's centre, the emulated patient's posture.
+    h.state_mut().set_assess_rounds(2);
+    h.state_mut().assess();
+    assert!(h.state().is_running(), "{:?}", h.state().notice());
+    let until = Instant::now() + Duration::from_secs(40);
+    while h.state().is_running() {
+        assert!(Instant::now() < until, "the assessment did not end");
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = emu.kill();
+    let _ = emu.wait();
+    let a = h.state().assessment().expect("an assessment").clone();
+    assert!(a.truth.is_none());
+    let k = a.fit.stiffness_n_per_m;
+    let scale = truth.iter().fold(0.0_f64, |m, t| m.max(t.abs()));
+    for (e, t) in [k[(0, 0)], k[(0, 1)], k[(1, 0)], k[(1, 1)]].iter().zip(&truth) {
+        assert!((e - t).abs() < 0.10 * scale, "K {k:?} against {truth:?}");
+    }
+    let session = tonus_app::disk::files::load_session(&a.file).expect("the assessment's session");
+    assert_eq!(session.header.device, format!("udp://{addr}"));
+    assert!(session.events.iter().any(|e| matches!(e.kind, control_core::session::EventKind::Assessment { .. })));
+}
+
+#[test]
 fn a_saved_session_replays_with_play_pause_speed_and_scrubbing() {
     let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../sessions/example-P-014.session");
     let mut h = console("replay");

@@ -145,6 +145,8 @@ pub struct Emulator {
     lines: Receiver<serde_json::Value>,
     /// The address it listens on.
     pub addr: String,
+    /// Its `listening` line.
+    pub listening: serde_json::Value,
 }
 
 impl Emulator {
@@ -176,7 +178,7 @@ impl Emulator {
         let first = lines.recv_timeout(Duration::from_secs(20)).expect("listening line");
         assert_eq!(first["event"], "listening");
         let addr = first["addr"].as_str().expect("addr").to_owned();
-        Self { child, lines, addr }
+        Self { child, lines, addr, listening: first }
     }
 
     /// The next line with `event` within `within`, skipping others.

@@ -5,7 +5,7 @@
 
 use std::f64::consts::PI;
 use std::fmt::Write as _;
-use tonus_tests::{json, stderr, temp_dir, tonus};
+use tonus_tests::{Emulator, json, stderr, temp_dir, tonus};
 
 /// `A sin⁴(π s / T)` along `dir` from `start`: position, velocity, acceleration.
 fn pulse(t: f64, start: f64, amplitude: f64) -> (f64, f64, f64) {
@@ -265,7 +265,8 @@ fn assess_on_a_device_refuses_what_it_cannot_do_before_writing() {
     let out = dir.join("a.session");
     let o = out.to_str().expect("utf-8");
     for (args, needle) in [
-        (vec!["--device", "udp://127.0.0.1:9", "--posture", "0.35,0.175", "--out", o], "not built yet"),
+        (vec!["--device", "udp://127.0.0.1:9", "--posture", "0.35,0.175", "--seed", "3", "--out", o], "--seed"),
+        (vec!["--device", "sim", "--posture", "0.35,0.175", "--pulse-rounds", "0", "--out", o], "--pulse-rounds"),
         (vec!["--device", "sim", "--posture", "0.35,9", "--out", o], "--posture"),
         (vec!["--device", "sim", "--posture", "0.35", "--out", o], "--posture"),
         (vec!["--device", "sim", "--out", o], "--posture"),
@@ -278,4 +279,40 @@ fn assess_on_a_device_refuses_what_it_cannot_do_before_writing() {
         assert!(stderr(&r).contains(needle), "{all:?}: {}", stderr(&r));
         assert!(!out.exists(), "{all:?} wrote a file");
     }
+}
+
+#[test]
+fn assess_over_the_device_link_against_the_emulator() {
+    // `tonus emulate` in its own process, its virtual patient holding the posture; two rounds
+    // of pulses (some 9 s in real time) over the UDP link.
+    let emu = Emulator::start(&["--patient", "healthy", "--hold", "0.35,0.175", "--watchdog-ms", "250"]);
+    let truth: Vec<f64> = emu.listening["hold_stiffness_n_per_m"]
+        .as_array()
+        .expect("the emulated patient's stiffness")
+        .iter()
+        .flat_map(|r| r.as_array().expect("a row").iter().map(|v| v.as_f64().expect("a number")))
+        .collect();
+    let dir = temp_dir("assess-udp");
+    let out = dir.join("udp.session");
+    let o = out.to_str().expect("utf-8");
+    let device = format!("udp://{}", emu.addr);
+    let r =
+        tonus(&["assess", "--device", &device, "--posture", "0.35,0.175", "--pulse-rounds", "2", "--out", o, "--json"]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let v = json(&r);
+    assert!(v["truth"].is_null(), "over the link the truth is the emulator's: {v}");
+    let k: Vec<f64> = v["stiffness_n_per_m"]
+        .as_array()
+        .expect("K")
+        .iter()
+        .flat_map(|r| r.as_array().expect("a row").iter().map(|v| v.as_f64().expect("a number")))
+        .collect();
+    let scale = truth.iter().fold(0.0_f64, |m, t| m.max(t.abs()));
+    for (e, t) in k.iter().zip(&truth) {
+        // Two rounds, not eight, and a loop that stalls: within 10% of the largest entry.
+        assert!((e - t).abs() < 0.10 * scale, "K {k:?} against {truth:?}");
+    }
+    let rep = json(&tonus(&["report", o, "--json"]));
+    assert_eq!(rep["assessments"][0]["stiffness_n_per_m"], v["stiffness_n_per_m"], "{rep}");
+    assert!(!dir.join(".udp.session.recording").exists(), "the raw recording is removed");
 }

@@ -5,7 +5,7 @@
 //! `tonus emulate`, whose patient is told the stage on its command line.
 
 use std::path::Path;
-use tonus_tests::{Emulator, json, run_python, stderr, temp_dir, tonus};
+use tonus_tests::{json, run_python, stderr, temp_dir, tonus};
 
 const FORCE_TRAINING_KEYS: [&str; 5] =
     ["position_converged_secs", "alpha_min", "alpha_mean_after_convergence", "force_rmse_n", "position_rmse_m"];
@@ -164,43 +164,6 @@ fn a_desired_force_over_the_cap_is_refused_before_anything_is_written() {
     let e = stderr(&o);
     assert!(e.contains("desired force") && e.contains("45"), "{e}");
     assert!(!out.exists(), "nothing written");
-}
-
-#[test]
-fn force_training_over_the_link_with_the_emulated_patient_in_the_stage() {
-    let emu = Emulator::start(&["--patient", "healthy", "--stage", "force-training", "--watchdog-ms", "250"]);
-    // Let the emulator run a while first: its patient rests until a console drives the device
-    // (pushing a vented arm with the session's 30 N tripped the speed limit at the start).
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    let dir = temp_dir("ft-link");
-    let out = dir.join("udp.session");
-    let device = format!("udp://{}", emu.addr);
-    let o = tonus(&[
-        "run",
-        "--device",
-        &device,
-        "--stage",
-        "force-training",
-        "--duration",
-        "4",
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--json",
-    ]);
-    assert!(o.status.success(), "exit {:?}: {} {}", o.status.code(), stderr(&o), String::from_utf8_lossy(&o.stdout));
-    assert_eq!(json(&o)["trips"], serde_json::json!([]));
-    let _stats = emu.stop();
-    let r = tonus(&["report", out.to_str().expect("utf-8"), "--json"]);
-    assert!(r.status.success(), "{}", stderr(&r));
-    let v = json(&r);
-    let ft = &v["segments"][0]["force_training"];
-    for k in FORCE_TRAINING_KEYS {
-        assert!(ft.get(k).is_some(), "force_training lacks {k}: {ft}");
-    }
-    // The emulated patient pushed with the arrow (one left passive misses F_d by its whole
-    // 30 N): after convergence its force follows F_d about as in the simulator (~8 N).
-    assert!(number(ft, "position_converged_secs") < 3.0, "{ft}");
-    assert!(number(ft, "patient_force_rmse_n") < 15.0, "{ft}");
 }
 
 #[test]

@@ -4,7 +4,7 @@
 
 use super::{bounded, print_json};
 use crate::disk::files;
-use anyhow::{Result, anyhow, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use control_core::model::impedance::estimate::{EstimateOptions, ImpedanceFit, Record, estimate};
 use control_core::model::math::Mat2;
@@ -30,11 +30,17 @@ pub struct AssessArgs {
     #[arg(long, value_parser = super::bounded_list::<2>("--posture"), allow_hyphen_values = true)]
     pub posture: Option<[f64; 2]>,
     /// The virtual patient (none, healthy, impaired, or a patient RON file). With `--device sim`.
-    #[arg(long, default_value = "healthy")]
-    pub patient: String,
+    #[arg(long)]
+    pub patient: Option<String>,
     /// Simulator seed.
-    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
-    pub seed: u64,
+    #[arg(long, value_parser = super::bounded_count::<u64>("--seed"))]
+    pub seed: Option<u64>,
+    /// Rounds of the eight pulses (8: 40 s; fewer for a quick look).
+    #[arg(long, default_value_t = 8, value_parser = super::bounded_count::<u32>("--pulse-rounds"))]
+    pub pulse_rounds: u32,
+    /// The device link's pairing key (`--device udp://…`), else the robot config's.
+    #[arg(long)]
+    pub pairing_key_file: Option<PathBuf>,
     /// Where to write the assessment's session.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -243,21 +249,25 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
     let (Some(device), Some([x, y]), Some(out)) = (a.device.as_deref(), a.posture, a.out.as_deref()) else {
         bail!("--device needs --posture X,Y and --out FILE");
     };
-    if device != "sim" {
-        bail!(
-            "--device {device}: the assessment runs on the simulator (`sim`) so far; over the device link \
-             (`udp://…`) it is not built yet"
-        );
+    let plan = control_core::model::impedance::perturbation::PerturbationPlan {
+        rounds: a.pulse_rounds,
+        ..control_core::model::impedance::perturbation::PerturbationPlan::standard()
+    };
+    if let Some(peer) = super::parse_device(device)? {
+        return run_udp(a, peer, control_core::Vec2::new(x, y), plan, out);
+    }
+    if a.pairing_key_file.is_some() {
+        bail!("--pairing-key-file is for --device udp://…: the simulator needs none");
     }
     crate::disk::output::check_paths(&[], &[("--out", Some(out))])?;
     super::check_out("--out", out, a.overwrite)?;
     let setup = AssessSetup {
         robot: files::robot_config(a.robot.as_deref())?,
         protocol: files::protocol(None)?,
-        patient: files::patient(&a.patient)?,
+        patient: files::patient(a.patient.as_deref().unwrap_or("healthy"))?,
         posture_m: control_core::Vec2::new(x, y),
-        plan: control_core::model::impedance::perturbation::PerturbationPlan::standard(),
-        seed: a.seed,
+        plan,
+        seed: a.seed.unwrap_or(1),
         patient_pseudonym: "P-000".into(),
     };
     let assessment = assess_on_simulator(&setup).map_err(|e| anyhow!("--posture {x},{y}: {e}"))?;
@@ -316,6 +326,109 @@ pub fn run(a: &AssessArgs) -> Result<ExitCode> {
         print_json(&AssessJson::of(&fit, a.cutoff_hz));
     } else {
         print_text(&fit);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The assessment over the device link: the same setup (the passive stage at the posture, the
+/// pulses sent to the control loop as it starts), run in real time by the control thread and
+/// recorded; then the recording is fitted and written again with the assessment event. A
+/// person (or `tonus emulate --hold X,Y`) holds the handle at the posture. What was recorded
+/// is kept whatever happens after: a trip or a recording the fit refuses leaves the recording
+/// at `--out` and exits with the reason.
+fn run_udp(
+    a: &AssessArgs,
+    peer: std::net::SocketAddr,
+    posture_m: control_core::Vec2,
+    plan: control_core::model::impedance::perturbation::PerturbationPlan,
+    out: &std::path::Path,
+) -> Result<ExitCode> {
+    use crate::live::{DeviceChoice, Driver, LiveSession, LiveStart, StopReason};
+    use control_core::procedures::assess::{AssessSetup, add_assessment, session_setup};
+    use control_core::runtime::RuntimeCommand;
+    use std::sync::atomic::Ordering;
+    if a.patient.is_some() || a.seed.is_some() {
+        bail!(
+            "--patient and --seed set the built-in simulator's virtual patient: on --device udp://{peer} a person \
+             holds the handle; leave them out"
+        );
+    }
+    let inputs = [("--robot", a.robot.as_deref()), ("--pairing-key-file", a.pairing_key_file.as_deref())];
+    crate::disk::output::check_paths(&inputs, &[("--out", Some(out))])?;
+    super::check_out("--out", out, a.overwrite)?;
+    let robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
+    let setup = session_setup(&AssessSetup {
+        robot,
+        protocol: files::protocol(None)?,
+        patient: files::patient("healthy")?,
+        posture_m,
+        plan,
+        seed: 1,
+        patient_pseudonym: "P-000".into(),
+    });
+    control_core::session::runner::check_path(
+        &setup.robot,
+        &setup.protocol.trajectory,
+        setup.protocol.mech_stiffness_n_per_m,
+    )
+    .map_err(|e| anyhow!("--posture {},{}: {e}", posture_m.x, posture_m.y))?;
+    // Recorded beside --out first; --out gets the recording with the assessment in it.
+    let name = out.file_name().map_or_else(|| "assessment".into(), |n| n.to_string_lossy().into_owned());
+    let raw = out.with_file_name(format!(".{name}.recording"));
+    let interrupted = super::interrupt_flag();
+    let device = DeviceChoice::Udp(peer);
+    let device_name = format!("udp://{peer}");
+    let start = LiveStart { device: &device, out: &raw, driver: Driver::Command, device_name: Some(&device_name) };
+    let mut session = LiveSession::start(&setup, &start)?;
+    session.send(RuntimeCommand::SetPerturbation(Some(plan)));
+    while !session.finished() {
+        if interrupted.load(Ordering::Relaxed) {
+            session.send(RuntimeCommand::Stop);
+        }
+        let _ = session.drain(std::time::Duration::ZERO, |_| {});
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let reason =
+        if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
+    let ended = session.stop(reason)?;
+    let keep = |why: String| -> Result<ExitCode> {
+        std::fs::rename(&raw, out).with_context(|| format!("keeping the recording at {}", out.display()))?;
+        bail!("{why}; the recording is kept at {}", out.display())
+    };
+    if let Some(e) = &ended.recording_error {
+        return keep(format!("the recording failed: {e}"));
+    }
+    if let Some(trip) = &ended.report.trip {
+        return keep(format!(
+            "the assessment was stopped by a safety trip: {}: {}",
+            trip.cause().name(),
+            trip.detail()
+        ));
+    }
+    if reason == StopReason::Interrupted {
+        return keep("the assessment was interrupted".into());
+    }
+    let mut recorded = files::load_session(&raw)?;
+    let fit = match add_assessment(&mut recorded, &plan, posture_m) {
+        Ok(f) => f,
+        Err(e) => return keep(format!("no estimate: {e}")),
+    };
+    let mut file = files::SessionFile::create(out, &recorded.header)?;
+    for sample in &recorded.samples {
+        file.push(sample)?;
+    }
+    file.finish(&recorded.events, 0)?;
+    std::fs::remove_file(&raw).with_context(|| format!("removing {}", raw.display()))?;
+    if a.json {
+        print_json(&DeviceJson {
+            estimate: AssessJson::of(&fit, a.cutoff_hz),
+            posture_m: [posture_m.x, posture_m.y],
+            out: out.display().to_string(),
+            truth: None,
+        });
+    } else {
+        print_text(&fit);
+        println!("recorded to {}", out.display());
     }
     Ok(ExitCode::SUCCESS)
 }

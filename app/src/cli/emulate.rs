@@ -48,6 +48,11 @@ pub struct EmulateArgs {
     /// console; it replaces the robot config's `pairing_key`.
     #[arg(long)]
     pub pairing_key_file: Option<PathBuf>,
+    /// The virtual patient holds this posture (m) with its own arm impedance and does not react
+    /// (for `tonus assess --device udp://…`); its true endpoint impedance there is printed in
+    /// the `listening` event.
+    #[arg(long, value_parser = super::bounded_list::<2>("--posture"), allow_hyphen_values = true)]
+    pub hold: Option<[f64; 2]>,
 }
 
 fn event(e: &EmulateEvent) {
@@ -121,9 +126,19 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     if probe {
         sim.attach_probe(control_core::sim::probe::ProbeConfig::around(robot.rest_tip_m));
     }
+    if let Some([x, y]) = a.hold {
+        sim.hold_patient(Some(control_core::Vec2::new(x, y))).map_err(|e| anyhow::anyhow!("--hold {x},{y}: {e}"))?;
+    }
     let paired = key.is_paired();
+    let hold_stiffness_n_per_m =
+        sim.patient().hold_impedance().map(|h| control_core::procedures::assess::rows(h.stiffness_n_per_m));
     let mut device = DeviceEndpoint::new(sim, robot.safety.safe_pressure_pa, a.watchdog_ms / 1000.0, key, nonce_seed);
-    event(&EmulateEvent::Listening { addr: local.to_string(), protocol_version: PROTOCOL_VERSION, paired });
+    event(&EmulateEvent::Listening {
+        addr: local.to_string(),
+        protocol_version: PROTOCOL_VERSION,
+        paired,
+        hold_stiffness_n_per_m,
+    });
 
     // Sleep only, no spinning: the emulator shares the machine with the PC side's loop.
     let mut pacer = Pacer::new(MonotonicClock::new(), device.dt_secs(), 0.0, f64::INFINITY);

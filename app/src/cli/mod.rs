@@ -266,7 +266,7 @@ fn check_out(option: &str, out: &std::path::Path, overwrite: bool) -> anyhow::Re
 ///
 /// # Errors
 /// Naming the value and the two forms it may take.
-fn parse_device(device: &str) -> anyhow::Result<Option<std::net::SocketAddr>> {
+pub(super) fn parse_device(device: &str) -> anyhow::Result<Option<std::net::SocketAddr>> {
     match device {
         "sim" => Ok(None),
         d => match d.strip_prefix("udp://") {

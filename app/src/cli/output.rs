@@ -162,6 +162,9 @@ pub enum EmulateEvent {
         protocol_version: u8,
         /// Datagrams must carry the pairing key's tag.
         paired: bool,
+        /// With `--hold`: the virtual patient's true endpoint stiffness there, N/m (by rows).
+        #[serde(skip_serializing_if = "Option::is_none")]
+        hold_stiffness_n_per_m: Option<[[f64; 2]; 2]>,
     },
     /// A new peer said hello.
     Peer {

@@ -22,11 +22,12 @@ impl TherapistApp {
                 Some(Notice::Error("Assessment refused: stop the session (and reset any trip) first.".into()));
             return;
         }
+        let plan = control_core::model::impedance::perturbation::PerturbationPlan {
+            rounds: self.assess_rounds,
+            ..control_core::model::impedance::perturbation::PerturbationPlan::standard()
+        };
         if self.cfg.device != crate::live::DeviceChoice::Simulator {
-            self.notice = Some(Notice::Error(
-                "The impedance assessment runs on the simulator so far; over the device link it is not built yet."
-                    .into(),
-            ));
+            self.assess_over_the_link(plan);
             return;
         }
         let setup = match control_core::config::PatientConfig::builtin(&self.patient) {
@@ -35,7 +36,7 @@ impl TherapistApp {
                 protocol: self.protocol.clone(),
                 patient,
                 posture_m: self.assess_posture_m,
-                plan: control_core::model::impedance::perturbation::PerturbationPlan::standard(),
+                plan,
                 seed: self.cfg.seed,
                 patient_pseudonym: self.cfg.pseudonym.clone(),
             },
@@ -68,6 +69,84 @@ impl TherapistApp {
     }
 
     /// Starts a session (refused while a trip is latched or one already runs).
+    /// The assessment on the robot over the device link: the passive stage at the posture as a
+    /// live session, the pulses sent to the loop as it starts; it ends by itself after the
+    /// pulses, and [`TherapistApp::finish`] fits it and writes the assessment into the file.
+    fn assess_over_the_link(&mut self, plan: control_core::model::impedance::perturbation::PerturbationPlan) {
+        use control_core::procedures::assess::{AssessSetup, session_setup};
+        let setup = session_setup(&AssessSetup {
+            robot: self.cfg.robot.clone(),
+            protocol: self.protocol.clone(),
+            patient: control_core::config::PatientConfig::builtin("healthy").unwrap_or_else(|_| unreachable!()),
+            posture_m: self.assess_posture_m,
+            plan,
+            seed: self.cfg.seed,
+            patient_pseudonym: self.cfg.pseudonym.clone(),
+        });
+        let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
+        let how = LiveStart { device: &self.cfg.device, out: &out, driver: Driver::Console, device_name: None };
+        let checked = control_core::session::runner::check_path(
+            &setup.robot,
+            &setup.protocol.trajectory,
+            setup.protocol.mech_stiffness_n_per_m,
+        )
+        .map_err(anyhow::Error::from)
+        .and_then(|()| LiveSession::start(&setup, &how));
+        match checked {
+            Ok(live) => {
+                live.send(RuntimeCommand::SetPerturbation(Some(plan)));
+                let dir = self.protocol.trajectory.movement_dir();
+                self.clear_views(dir, 1.0 / self.cfg.robot.rate_hz);
+                self.last = None;
+                self.ended = None;
+                self.pending_assessment = Some((plan, self.assess_posture_m));
+                self.notice = Some(Notice::Info(format!(
+                    "Assessing over the device link ({:.0} s): the patient holds still. Recording to {}",
+                    plan.end_secs(),
+                    out.display()
+                )));
+                self.mode = Mode::Live(Box::new(live));
+            }
+            Err(e) => self.notice = Some(Notice::Error(format!("Assessment refused: {e:#}"))),
+        }
+    }
+
+    /// Fits a finished assessment over the link and writes the assessment into its recording
+    /// (a copy written whole, then renamed over it); the recording is kept as it was when the
+    /// fit fails.
+    fn complete_assessment(
+        &mut self,
+        out: &std::path::Path,
+        (plan, posture_m): (control_core::model::impedance::perturbation::PerturbationPlan, control_core::Vec2),
+    ) {
+        let result = crate::disk::files::load_session(out).and_then(|mut recorded| {
+            let fit = control_core::procedures::assess::add_assessment(&mut recorded, &plan, posture_m)
+                .map_err(|e| anyhow::anyhow!("no estimate: {e}"))?;
+            let name = out.file_name().map_or_else(|| "assessment".into(), |n| n.to_string_lossy().into_owned());
+            let tmp = out.with_file_name(format!(".{name}.assessed"));
+            let mut file = crate::disk::files::SessionFile::create(&tmp, &recorded.header)?;
+            for sample in &recorded.samples {
+                file.push(sample)?;
+            }
+            file.finish(&recorded.events, 0)?;
+            std::fs::rename(&tmp, out)?;
+            Ok(fit)
+        });
+        match result {
+            Ok(fit) => {
+                self.notice = Some(Notice::Info(format!("Impedance assessment recorded to {}", out.display())));
+                self.assessment =
+                    Some(super::app::AssessmentResult { posture_m, fit, truth: None, file: out.to_path_buf() });
+            }
+            Err(e) => {
+                self.notice = Some(Notice::Error(format!(
+                    "Assessment failed: {e:#}; the recording is kept at {}",
+                    out.display()
+                )));
+            }
+        }
+    }
+
     pub fn start(&mut self) {
         if self.is_running() {
             return;
@@ -115,6 +194,10 @@ impl TherapistApp {
     /// Ends the running session (if any) and saves it; the console is idle after.
     pub(super) fn finish(&mut self, reason: StopReason) {
         let Some(mut live) = self.take_live() else { return };
+        if reason != StopReason::DurationReached && self.pending_assessment.take().is_some() {
+            // Stopped before the pulses ended: no assessment, the recording is kept.
+            self.notice = Some(Notice::Info("Assessment stopped early: no estimate; the recording is kept.".into()));
+        }
         // The last messages before the loop ended.
         let (traces, metrics) = (&mut self.traces, &mut self.metrics);
         let _ = live.drain(Duration::from_millis(50), |t| {
@@ -139,8 +222,12 @@ impl TherapistApp {
                     ended.samples,
                     reason
                 )));
+                let pending = self.pending_assessment.take();
                 if let Some(t) = ended.report.trip {
                     self.latched = Some(t);
+                } else if let Some(p) = pending.filter(|_| reason == StopReason::DurationReached) {
+                    let out = ended.out.clone();
+                    self.complete_assessment(&out, p);
                 }
                 self.ended = Some(ended);
             }

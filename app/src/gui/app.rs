@@ -116,6 +116,11 @@ pub struct TherapistApp {
     pub(super) assess_posture_m: Vec2,
     /// The latest impedance assessment made here.
     pub(super) assessment: Option<AssessmentResult>,
+    /// Rounds of the eight pulses of the next assessment.
+    pub(super) assess_rounds: u32,
+    /// An assessment running over the device link: its pulses and posture, fitted when the
+    /// session ends.
+    pub(super) pending_assessment: Option<(control_core::model::impedance::perturbation::PerturbationPlan, Vec2)>,
 }
 
 /// An impedance assessment made in the console (seed 002).
@@ -129,6 +134,13 @@ pub struct AssessmentResult {
     pub truth: Option<control_core::model::impedance::EndpointImpedance>,
     /// The session it was recorded to.
     pub file: std::path::PathBuf,
+}
+
+impl TherapistApp {
+    /// Sets the rounds of the eight pulses of the next assessment (1–50).
+    pub fn set_assess_rounds(&mut self, rounds: u32) {
+        self.assess_rounds = rounds.clamp(1, 50);
+    }
 }
 
 /// The patient window's settings.
@@ -199,6 +211,8 @@ impl TherapistApp {
             open_path: String::new(),
             assess_posture_m: protocol_centre,
             assessment: None,
+            assess_rounds: control_core::model::impedance::perturbation::PerturbationPlan::standard().rounds,
+            pending_assessment: None,
             cfg,
         }
     }

@@ -166,17 +166,11 @@ fn reach_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
             }
         }
     });
-    let assessed = app.assessment.as_ref().map(|a| a.fit);
+    let assessed = assessed_along_path(app);
     if ui.add_enabled(assessed.is_some(), egui::Button::new("Patient impedance from the last assessment")).clicked()
-        && let Some(fit) = assessed
+        && let Some(human) = assessed
     {
-        let u = app.protocol.trajectory.movement_dir();
-        let along = |m: control_core::Mat2| u.dot(&(m * u));
-        r.human = control_core::control::reach::HumanImpedance {
-            mass_kg: along(fit.mass_kg),
-            damping_ns_per_m: along(fit.damping_ns_per_m),
-            stiffness_n_per_m: along(fit.stiffness_n_per_m),
-        };
+        r.human = human;
     }
     ui.label(
         RichText::new(format!(
@@ -217,17 +211,11 @@ fn adaptive_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
         param_row(ui, "Patient B_e", &mut a.human.damping_ns_per_m, 0.0..=500.0, 1.0, "N·s/m", 1.0);
         param_row(ui, "Patient K_e", &mut a.human.stiffness_n_per_m, 0.0..=5000.0, 10.0, "N/m", 1.0);
     });
-    let assessed = app.assessment.as_ref().map(|x| x.fit);
+    let assessed = assessed_along_path(app);
     if ui.add_enabled(assessed.is_some(), egui::Button::new("Adaptive damping from the last assessment")).clicked()
-        && let Some(fit) = assessed
+        && let Some(human) = assessed
     {
-        let u = app.protocol.trajectory.movement_dir();
-        let along = |m: control_core::Mat2| u.dot(&(m * u));
-        a.human = control_core::control::reach::HumanImpedance {
-            mass_kg: along(fit.mass_kg),
-            damping_ns_per_m: along(fit.damping_ns_per_m),
-            stiffness_n_per_m: along(fit.stiffness_n_per_m),
-        };
+        a.human = human;
     }
     let elastic = app.protocol.resistive.elastic_n_per_m;
     let text = match a.law {
@@ -249,6 +237,18 @@ fn adaptive_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
             Err(e) => app.notice = Some(Notice::Error(format!("Adaptive damping refused: {e}"))),
         }
     }
+}
+
+/// The last assessment's impedance along the path's direction `u`: `uᵀ M u`, `uᵀ B u`, `uᵀ K u`.
+fn assessed_along_path(app: &TherapistApp) -> Option<control_core::control::reach::HumanImpedance> {
+    let fit = app.assessment.as_ref()?.fit;
+    let u = app.protocol.trajectory.movement_dir();
+    let along = |m: control_core::Mat2| u.dot(&(m * u));
+    Some(control_core::control::reach::HumanImpedance {
+        mass_kg: along(fit.mass_kg),
+        damping_ns_per_m: along(fit.damping_ns_per_m),
+        stiffness_n_per_m: along(fit.stiffness_n_per_m),
+    })
 }
 
 /// A mechanical stiffness the muscles cannot realise along the path is refused, not clamped.
@@ -351,10 +351,24 @@ fn assessment_ui(app: &mut TherapistApp, ui: &mut egui::Ui, running: bool) {
         param_row(ui, "Posture y", &mut p.y, 0.0..=350.0, 5.0, "mm", 1000.0);
     });
     let simulator = app.cfg.device == crate::live::DeviceChoice::Simulator;
-    if ui.add_enabled(!running && simulator, egui::Button::new("Assess on the simulator")).clicked() {
+    let mut rounds = f64::from(app.assess_rounds);
+    egui::Grid::new("assessment-rounds").num_columns(2).show(ui, |ui| {
+        param_row(ui, "Rounds", &mut rounds, 1.0..=20.0, 1.0, "× 8 pulses", 1.0);
+    });
+    app.set_assess_rounds(rounds.round() as u32);
+    let label = if simulator { "Assess on the simulator" } else { "Assess on the robot" };
+    if ui.add_enabled(!running, egui::Button::new(label)).clicked() {
         app.assess();
     }
-    ui.label(RichText::new("Holds the posture and pushes the arm a few mm in eight directions (25 s).").size(13.0));
+    let secs = control_core::model::impedance::perturbation::PerturbationPlan {
+        rounds: app.assess_rounds,
+        ..control_core::model::impedance::perturbation::PerturbationPlan::standard()
+    }
+    .end_secs();
+    ui.label(
+        RichText::new(format!("Holds the posture and pushes the arm some 15 mm in eight directions ({secs:.0} s)."))
+            .size(13.0),
+    );
     let Some(a) = &app.assessment else { return };
     let (k, b, m) = (a.fit.stiffness_n_per_m, a.fit.damping_ns_per_m, a.fit.mass_kg);
     let e = control_core::model::stiffness::StiffnessEllipse::of(k);

@@ -80,6 +80,7 @@ pub const RANGES: &[Range] = &[
     r(Cli, "--direction", -10.0, 10.0, "rad"),
     count(Cli, "--seeds", 1.0, 1_000.0),
     count(Cli, "--levels", 3.0, 50.0),
+    count(Cli, "--pulse-rounds", 1.0, 50.0),
     r(Cli, "--level-secs", 1.0, 60.0, "s"),
     r(Cli, "--max-extra-secs", 0.0, 600.0, "s"),
     above(Cli, "--minutes", 0.0, 1_440.0, "min"),

@@ -83,6 +83,30 @@ impl HumanImpedance {
     pub const fn healthy_arm() -> Self {
         Self { mass_kg: 1.5, damping_ns_per_m: 25.0, stiffness_n_per_m: 300.0 }
     }
+
+    /// Eq. 4's robot damping at `zeta` with the robot's `mr_kg` and `kr_n_per_m`, at least 0,
+    /// N·s/m (plain arithmetic: it runs in the tick).
+    #[must_use]
+    pub fn robot_damping_ns_per_m(&self, zeta: f64, mr_kg: f64, kr_n_per_m: f64) -> f64 {
+        let critical = 2.0 * ((self.mass_kg + mr_kg) * (self.stiffness_n_per_m + kr_n_per_m)).sqrt();
+        zeta.mul_add(critical, -self.damping_ns_per_m).max(0.0)
+    }
+
+    /// Checks that eq. 4 gives a robot damping for `zeta` with the robot's `mr_kg` and
+    /// `kr_n_per_m`.
+    ///
+    /// # Errors
+    /// The reason, from [`robot_damping_ns_per_m`].
+    pub fn check_feasible(&self, zeta: f64, mr_kg: f64, kr_n_per_m: f64) -> Result<(), String> {
+        let inputs = DampingInputs {
+            me_kg: self.mass_kg,
+            be_ns_per_m: self.damping_ns_per_m,
+            ke_n_per_m: self.stiffness_n_per_m,
+            mr_kg,
+            kr_n_per_m,
+        };
+        robot_damping_ns_per_m(zeta, &inputs).map(|_| ()).map_err(|e| e.to_string())
+    }
 }
 
 /// The reach stage's settings.
@@ -167,7 +191,7 @@ impl Reach {
     /// `B_r` at ζ (eq. 4, at least 0), N·s/m.
     #[must_use]
     pub fn robot_damping_ns_per_m(&self, zeta: f64) -> f64 {
-        zeta.mul_add(self.critical_damping_ns_per_m(), -self.human.damping_ns_per_m).max(0.0)
+        self.human.robot_damping_ns_per_m(zeta, self.robot_mass_kg, self.robot_stiffness_n_per_m)
     }
 
     /// Checks that eq. 4 gives a robot damping for the law's smallest ζ.
@@ -175,15 +199,7 @@ impl Reach {
     /// # Errors
     /// The reason, from [`robot_damping_ns_per_m`].
     pub fn check_feasible(&self) -> Result<(), String> {
-        let h = self.human;
-        let inputs = DampingInputs {
-            me_kg: h.mass_kg,
-            be_ns_per_m: h.damping_ns_per_m,
-            ke_n_per_m: h.stiffness_n_per_m,
-            mr_kg: self.robot_mass_kg,
-            kr_n_per_m: self.robot_stiffness_n_per_m,
-        };
-        robot_damping_ns_per_m(self.damping.zeta_min(), &inputs).map(|_| ()).map_err(|e| e.to_string())
+        self.human.check_feasible(self.damping.zeta_min(), self.robot_mass_kg, self.robot_stiffness_n_per_m)
     }
 }
 
@@ -249,9 +265,7 @@ impl AdaptiveDamping {
     /// `B_r` at `zeta` with the robot stiffness `kr_n_per_m` along the path (at least 0), N·s/m.
     #[must_use]
     pub fn robot_damping_ns_per_m(&self, zeta: f64, kr_n_per_m: f64) -> f64 {
-        let h = self.human;
-        let critical = 2.0 * ((h.mass_kg + self.robot_mass_kg) * (h.stiffness_n_per_m + kr_n_per_m)).sqrt();
-        zeta.mul_add(critical, -h.damping_ns_per_m).max(0.0)
+        self.human.robot_damping_ns_per_m(zeta, self.robot_mass_kg, kr_n_per_m)
     }
 
     /// Checks that the law's smallest ζ is feasible with the robot stiffness `kr_n_per_m`.
@@ -260,15 +274,9 @@ impl AdaptiveDamping {
     /// The reason, from [`robot_damping_ns_per_m`].
     pub fn check_feasible(&self, kr_n_per_m: f64) -> Result<(), String> {
         let Some(law) = self.law else { return Ok(()) };
-        let h = self.human;
-        let inputs = DampingInputs {
-            me_kg: h.mass_kg,
-            be_ns_per_m: h.damping_ns_per_m,
-            ke_n_per_m: h.stiffness_n_per_m,
-            mr_kg: self.robot_mass_kg,
-            kr_n_per_m,
-        };
-        robot_damping_ns_per_m(law.zeta_min(), &inputs).map(|_| ()).map_err(|e| format!("adaptive damping: {e}"))
+        self.human
+            .check_feasible(law.zeta_min(), self.robot_mass_kg, kr_n_per_m)
+            .map_err(|e| format!("adaptive damping: {e}"))
     }
 }
 

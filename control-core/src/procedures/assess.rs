@@ -71,6 +71,10 @@ pub enum AssessError {
     Estimate(#[from] EstimateError),
 }
 
+/// A gap between samples longer than this is a stall of the loop: the fit window it falls in
+/// is left out, s.
+pub const STALL_SECS: f64 = 0.005;
+
 /// Rows of a [`Mat2`].
 #[must_use]
 pub fn rows(m: Mat2) -> [[f64; 2]; 2] {
@@ -115,6 +119,11 @@ pub fn session_setup(a: &AssessSetup) -> SessionSetup {
 /// displacement with the force error and biases least squares (the stiffness low along the
 /// compliant directions); within a pulse the window's baseline takes up the noise's slow part.
 ///
+/// The samples are put on an even grid of the session's period first (a real-time loop over a
+/// device link misses periods now and then), interpolated linearly over a few missed periods;
+/// a window with a longer stall in it ([`STALL_SECS`]) is left out whole, so a stall of the
+/// loop never stretches a pulse (cut in two with a baseline each, a pulse's halves bias K).
+///
 /// # Errors
 /// See [`estimate`].
 pub fn estimate_from(
@@ -122,11 +131,43 @@ pub fn estimate_from(
     plan: &PerturbationPlan,
     from_secs: f64,
 ) -> Result<ImpedanceFit, EstimateError> {
+    use std::collections::BTreeSet;
     let s: Vec<_> = session.samples.iter().filter(|s| s.t_secs >= from_secs).collect();
-    let t: Vec<f64> = s.iter().map(|s| s.t_secs).collect();
-    let position = vec![s.iter().map(|s| s.tip_m.x).collect(), s.iter().map(|s| s.tip_m.y).collect()];
-    let force = vec![s.iter().map(|s| s.force_n.x).collect(), s.iter().map(|s| s.force_n.y).collect()];
-    let windows: Vec<u32> = t.iter().map(|&t| plan.window(t)).collect();
+    let dt = session.header.dt_secs;
+    let (Some(first), Some(last)) = (s.first(), s.last()) else {
+        return Err(EstimateError::TooShort { got: 0, needed: EstimateOptions::default().min_samples });
+    };
+    let n = ((last.t_secs - first.t_secs) / dt + 1e-6).floor() as usize + 1;
+    let (mut t, mut windows) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut position = vec![Vec::with_capacity(n), Vec::with_capacity(n)];
+    let mut force = vec![Vec::with_capacity(n), Vec::with_capacity(n)];
+    let mut j = 0;
+    let mut stalled = BTreeSet::new();
+    for i in 0..n {
+        let ti = (i as f64).mul_add(dt, first.t_secs);
+        while j + 2 < s.len() && s[j + 1].t_secs <= ti {
+            j += 1;
+        }
+        let (a, b) = (s[j], s[(j + 1).min(s.len() - 1)]);
+        let span = b.t_secs - a.t_secs;
+        let w = if span > 0.0 { ((ti - a.t_secs) / span).clamp(0.0, 1.0) } else { 0.0 };
+        let tip = a.tip_m + (b.tip_m - a.tip_m) * w;
+        let f = a.force_n + (b.force_n - a.force_n) * w;
+        t.push(ti);
+        position[0].push(tip.x);
+        position[1].push(tip.y);
+        force[0].push(f.x);
+        force[1].push(f.y);
+        windows.push(plan.window(ti));
+        if span > STALL_SECS {
+            stalled.insert(plan.window(ti));
+        }
+    }
+    for w in &mut windows {
+        if stalled.contains(w) {
+            *w = 0;
+        }
+    }
     let record = Record { t_secs: &t, position_m: &position, force_n: &force, fit_windows: Some(&windows) };
     estimate(&record, &EstimateOptions::default())
 }
@@ -168,14 +209,28 @@ pub fn assess_on_simulator(a: &AssessSetup) -> Result<Assessment, AssessError> {
     }) {
         return Err(AssessError::Tripped(trip));
     }
-    // From a little before the first pulse (the arm has settled at the posture by then).
-    let from = (a.plan.start_secs - 0.5).max(0.0);
-    let to = session.samples.last().map_or(0.0, |s| s.t_secs);
-    let fit = estimate_from(&session, &a.plan, from)?;
-    let ended = session.events.pop();
-    session.events.push(event(&fit, a.posture_m, from, to));
-    session.events.extend(ended);
+    let fit = add_assessment(&mut session, &a.plan, a.posture_m)?;
     Ok(Assessment { session, fit, truth })
+}
+
+/// Fits a recorded assessment session (from half a second before the first pulse: the arm has
+/// settled at the posture by then) and adds the assessment event before its end event, for the
+/// simulator's run and for one recorded live over the device link alike.
+///
+/// # Errors
+/// See [`estimate_from`].
+pub fn add_assessment(
+    session: &mut Session,
+    plan: &PerturbationPlan,
+    posture_m: Vec2,
+) -> Result<ImpedanceFit, EstimateError> {
+    let from = (plan.start_secs - 0.5).max(0.0);
+    let to = session.samples.last().map_or(0.0, |s| s.t_secs);
+    let fit = estimate_from(session, plan, from)?;
+    let ended = session.events.pop_if(|e| matches!(e.kind, EventKind::Ended { .. }));
+    session.events.push(event(&fit, posture_m, from, to));
+    session.events.extend(ended);
+    Ok(fit)
 }
 
 #[cfg(test)]
@@ -192,6 +247,30 @@ mod tests {
             seed,
             patient_pseudonym: "P-assess".into(),
         }
+    }
+
+    /// A real-time loop misses periods: samples gone in stalls of 60 ms in the middle of every
+    /// fifth pulse (and single ticks elsewhere) leave the estimate where it was, as the fit
+    /// leaves the stalled pulses out instead of stretching them over the gap.
+    #[test]
+    fn stalls_of_the_loop_do_not_bend_the_estimate() {
+        let a = assess_on_simulator(&setup("healthy", Vec2::new(0.35, 0.175), 1)).expect("assessment");
+        let plan = PerturbationPlan::standard();
+        let mut holed = a.session.clone();
+        let stalled = |t: f64| {
+            let k = ((t - plan.start_secs) / plan.period_secs).floor();
+            let s = t - plan.start_secs - k * plan.period_secs;
+            (k as i64 % 5 == 2 && (0.07..0.13).contains(&s)) || ((t * 1000.0).round() as i64 % 97 == 0)
+        };
+        holed.samples.retain(|s| !stalled(s.t_secs));
+        assert!(holed.samples.len() + 1000 < a.session.samples.len());
+        let truth = a.truth.expect("truth");
+        let fit = estimate_from(&holed, &plan, plan.start_secs - 0.5).expect("a fit");
+        let k = relative_error(fit.stiffness_n_per_m, truth.stiffness_n_per_m);
+        let b = relative_error(fit.damping_ns_per_m, truth.damping_ns_per_m);
+        assert!(k < 0.05 && b < 0.05, "K {k} B {b}");
+        // Stretching the gaps (the samples taken as if evenly spaced) would not be close.
+        assert!(relative_error(fit.stiffness_n_per_m, a.fit.stiffness_n_per_m) < 0.02);
     }
 
     /// On the simulator the estimate is checked against the virtual patient's true endpoint

@@ -55,6 +55,9 @@ pub enum RuntimeCommand {
     /// Set adaptive damping in the active and resistive stages (live). Refused — nothing
     /// changes, no event — when its law is infeasible for the patient's impedance.
     SetAdaptiveDamping(crate::control::reach::AdaptiveDamping),
+    /// Add the impedance assessment's pulses to the target, or stop them (`None`); see
+    /// `Controller::set_perturbation`.
+    SetPerturbation(Option<crate::model::impedance::perturbation::PerturbationPlan>),
     /// Pause the exercise: the target stops, the command holds still.
     Pause,
     /// Resume a paused exercise.
@@ -433,6 +436,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
                 RuntimeCommand::SetCommandParams(p) => self.set_command_params(now, p),
                 RuntimeCommand::SetForceLaw { desired_force, hybrid } => self.set_force_law(now, desired_force, hybrid),
                 RuntimeCommand::SetAdaptiveDamping(a) => self.set_adaptive_damping(now, a),
+                RuntimeCommand::SetPerturbation(p) => self.core.controller_mut().set_perturbation(p),
                 RuntimeCommand::Pause => self.set_paused(now, true),
                 RuntimeCommand::Resume => self.set_paused(now, false),
                 RuntimeCommand::Stop => return false,
