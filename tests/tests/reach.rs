@@ -77,3 +77,63 @@ fn experiment_seed002_prints_each_case_and_checks_the_finding() {
     let r = tonus(&["experiment", "seed002", "--seeds", "0"]);
     assert_eq!(r.status.code(), Some(2));
 }
+
+#[test]
+fn a_protocol_with_an_infeasible_damping_law_is_refused_by_name() {
+    let dir = temp_dir("reach-protocols");
+    let shipped =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/protocols/seed000_tracking.ron"))
+            .expect("the shipped protocol");
+    let body = shipped.trim_end().strip_suffix(')').expect("a RON struct");
+    let human = "human: (mass_kg: 1.5, damping_ns_per_m: 25.0, stiffness_n_per_m: 300.0)";
+    for (name, extra, needle) in [
+        (
+            "reach-zeta",
+            format!("reach: (distance_m: 0.05, trial_secs: 3.0, robot_mass_kg: 2.0, robot_stiffness_n_per_m: 100.0, damping: Fixed(zeta: 0.1), {human}),"),
+            Some("`reach.damping` infeasible"),
+        ),
+        (
+            "reach-distance",
+            format!("reach: (distance_m: -0.05, trial_secs: 3.0, robot_mass_kg: 2.0, robot_stiffness_n_per_m: 100.0, damping: Graded, {human}),"),
+            Some("`reach.distance_m` must be more than 0"),
+        ),
+        (
+            // ζ = 0.2 with K_r = 0 (the active stage): 0.2 · 2√(3.5 · 300) = 13 N·s/m < 25.
+            "adaptive-zeta",
+            format!("adaptive_damping: (law: Some(Fixed(zeta: 0.2)), robot_mass_kg: 2.0, {human}),"),
+            Some("`adaptive_damping.law` adaptive damping: infeasible"),
+        ),
+        (
+            "adaptive-nan",
+            "adaptive_damping: (law: Some(Graded), robot_mass_kg: NaN, human: (mass_kg: 1.5, damping_ns_per_m: 25.0, stiffness_n_per_m: 300.0)),".to_owned(),
+            Some("`adaptive_damping.robot_mass_kg`"),
+        ),
+        ("adaptive-graded", format!("adaptive_damping: (law: Some(Graded), robot_mass_kg: 2.0, {human}),"), None),
+    ] {
+        let protocol = dir.join(format!("{name}.ron"));
+        std::fs::write(&protocol, format!("{body}    {extra}\n)\n")).expect("write");
+        let out = dir.join(format!("{name}.session"));
+        let r = tonus(&[
+            "simulate",
+            "--stage",
+            "resistive",
+            "--patient",
+            "healthy",
+            "--duration",
+            "1",
+            "--fast",
+            "--protocol",
+            protocol.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ]);
+        match needle {
+            Some(n) => {
+                assert_eq!(r.status.code(), Some(2), "{name}: {}", stderr(&r));
+                assert!(stderr(&r).contains(n), "{name}: {}", stderr(&r));
+                assert!(!out.exists(), "{name} wrote a file");
+            }
+            None => assert!(r.status.success(), "{name}: {}", stderr(&r)),
+        }
+    }
+}

@@ -276,6 +276,18 @@ impl Protocol {
         within(W, "reach.human.mass_kg", r.human.mass_kg)?;
         within(W, "reach.human.damping_ns_per_m", r.human.damping_ns_per_m)?;
         within(W, "reach.human.stiffness_n_per_m", r.human.stiffness_n_per_m)?;
-        super::check(W, "reach.damping", r.check_feasible().is_ok(), || r.check_feasible().err().unwrap_or_default())
+        super::check(W, "reach.damping", r.check_feasible().is_ok(), || r.check_feasible().err().unwrap_or_default())?;
+        let a = &self.adaptive_damping;
+        if let Some(crate::control::reach::DampingLaw::Fixed { zeta }) = a.law {
+            within(W, "adaptive_damping.law.zeta", zeta)?;
+        }
+        within(W, "adaptive_damping.robot_mass_kg", a.robot_mass_kg)?;
+        within(W, "adaptive_damping.human.mass_kg", a.human.mass_kg)?;
+        within(W, "adaptive_damping.human.damping_ns_per_m", a.human.damping_ns_per_m)?;
+        within(W, "adaptive_damping.human.stiffness_n_per_m", a.human.stiffness_n_per_m)?;
+        // K_r = 0 (the active stage) is the stricter case.
+        super::check(W, "adaptive_damping.law", a.check_feasible(0.0).is_ok(), || {
+            a.check_feasible(0.0).err().unwrap_or_default()
+        })
     }
 }
