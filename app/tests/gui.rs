@@ -518,6 +518,18 @@ fn adaptive_damping_is_live_recorded_and_refused_when_infeasible() {
     let a = h.state().protocol().adaptive_damping;
     assert!((a.human.damping_ns_per_m - 42.0).abs() < 1e-9, "{a:?}");
     assert!(matches!(h.state().notice(), Some(tonus_app::gui::Notice::Error(s)) if s.contains("infeasible")));
+    // Seed 002's Table I: subject A, condition I, 85 cm, 20 N (the console's default query).
+    h.get_by_label("Adaptive damping from seed 002's Table I").scroll_to_me();
+    h.run_steps(5);
+    h.get_by_label("Adaptive damping from seed 002's Table I").click();
+    h.run_steps(3);
+    let a = h.state().protocol().adaptive_damping;
+    assert!(
+        (a.human.mass_kg - 4.47).abs() < 1e-9
+            && (a.human.damping_ns_per_m - 87.07).abs() < 1e-9
+            && (a.human.stiffness_n_per_m - 1799.9).abs() < 1e-9,
+        "{a:?}"
+    );
     step_until(&mut h, "a second of resistive", |a| a.telemetry().is_some_and(|t| t.sample.t_secs > 1.5));
     h.get_by_label("Stop").scroll_to_me();
     h.run_steps(3);

@@ -118,6 +118,9 @@ pub struct TherapistApp {
     pub(super) assessment: Option<AssessmentResult>,
     /// Rounds of the eight pulses of the next assessment.
     pub(super) assess_rounds: u32,
+    /// The query into seed 002's Table I that the damping settings can take a patient's
+    /// impedance from: subject, condition, distance (cm), force (N).
+    pub(super) table_query: (char, control_core::model::impedance::table::Condition, f64, f64),
     /// An assessment running over the device link: its pulses and posture, fitted when the
     /// session ends.
     pub(super) pending_assessment: Option<(control_core::model::impedance::perturbation::PerturbationPlan, Vec2)>,
@@ -212,6 +215,7 @@ impl TherapistApp {
             assess_posture_m: protocol_centre,
             assessment: None,
             assess_rounds: control_core::model::impedance::perturbation::PerturbationPlan::standard().rounds,
+            table_query: ('A', control_core::model::impedance::table::Condition::I, 85.0, 20.0),
             pending_assessment: None,
             cfg,
         }

@@ -172,13 +172,19 @@ fn reach_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     {
         r.human = human;
     }
-    ui.label(
-        RichText::new(format!(
-            "B_r {:.1} N·s/m at ζ 0.65, {:.1} at ζ 1.0 (seed 002, eq. 4)",
-            r.robot_damping_ns_per_m(0.65),
-            r.robot_damping_ns_per_m(1.0)
-        ))
-        .size(13.0),
+    if let Some(human) = from_table_ui(app, ui, "reach") {
+        r.human = human;
+    }
+    ui.add(
+        egui::Label::new(
+            RichText::new(format!(
+                "B_r {:.1} N·s/m at ζ 0.65, {:.1} at ζ 1.0 (seed 002, eq. 4)",
+                r.robot_damping_ns_per_m(0.65),
+                r.robot_damping_ns_per_m(1.0)
+            ))
+            .size(13.0),
+        )
+        .wrap(),
     );
     if r != app.protocol.reach {
         match r.check_feasible() {
@@ -217,6 +223,9 @@ fn adaptive_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     {
         a.human = human;
     }
+    if let Some(human) = from_table_ui(app, ui, "adaptive damping") {
+        a.human = human;
+    }
     let elastic = app.protocol.resistive.elastic_n_per_m;
     let text = match a.law {
         None => "Off: the active stage's velocity law and the resistive load's viscosity as set.".to_owned(),
@@ -227,7 +236,7 @@ fn adaptive_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
             a.robot_damping_ns_per_m(law.zeta_min(), elastic)
         ),
     };
-    ui.label(RichText::new(text).size(13.0));
+    ui.add(egui::Label::new(RichText::new(text).size(13.0)).wrap());
     if a != app.protocol.adaptive_damping {
         match a.check_feasible(0.0) {
             Ok(()) => {
@@ -237,6 +246,59 @@ fn adaptive_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
             Err(e) => app.notice = Some(Notice::Error(format!("Adaptive damping refused: {e}"))),
         }
     }
+}
+
+/// A query into seed 002's Table I (subject, condition, distance, force; the console's one
+/// query, shared by the sections that use it) and its button: the impedance it gives when
+/// clicked, or `None` (a refused query — outside the table, subject C in condition II — is
+/// shown with the reason). `what` names the section in the button's label.
+fn from_table_ui(
+    app: &mut TherapistApp,
+    ui: &mut egui::Ui,
+    what: &str,
+) -> Option<control_core::control::reach::HumanImpedance> {
+    use control_core::model::impedance::table::{Condition, HumanImpedanceTable};
+    let (mut subject, mut condition, mut distance_cm, mut force_n) = app.table_query;
+    ui.horizontal(|ui| {
+        ui.label("Table I");
+        for s in ['A', 'B', 'C'] {
+            if ui.selectable_label(subject == s, s.to_string()).clicked() {
+                subject = s;
+            }
+        }
+        for c in [Condition::I, Condition::II] {
+            if ui.selectable_label(condition == c, c.name()).clicked() {
+                condition = c;
+            }
+        }
+    });
+    egui::Grid::new(format!("table-{what}")).num_columns(2).show(ui, |ui| {
+        param_row(ui, "Distance l", &mut distance_cm, 80.0..=95.0, 1.0, "cm", 1.0);
+        param_row(ui, "Force F_d", &mut force_n, 0.0..=40.0, 5.0, "N", 1.0);
+    });
+    app.table_query = (subject, condition, distance_cm, force_n);
+    if !ui.button(format!("{} from seed 002's Table I", capitalised(what))).clicked() {
+        return None;
+    }
+    let looked_up =
+        HumanImpedanceTable::seed002().and_then(|t| t.lookup(&subject.to_string(), condition, distance_cm, force_n));
+    match looked_up {
+        Ok(l) => Some(control_core::control::reach::HumanImpedance {
+            mass_kg: l.mass_kg,
+            damping_ns_per_m: l.damping_ns_per_m,
+            stiffness_n_per_m: l.stiffness_n_per_m,
+        }),
+        Err(e) => {
+            app.notice = Some(Notice::Error(format!("Table I refused: {e}")));
+            None
+        }
+    }
+}
+
+/// `what` with its first letter upper-case.
+fn capitalised(what: &str) -> String {
+    let mut c = what.chars();
+    c.next().map_or_else(String::new, |f| f.to_uppercase().chain(c).collect())
 }
 
 /// The last assessment's impedance along the path's direction `u`: `uᵀ M u`, `uᵀ B u`, `uᵀ K u`.
