@@ -42,6 +42,16 @@ fn step_until(h: &mut Harness<'_, TherapistApp>, what: &str, cond: impl Fn(&Ther
     }
 }
 
+/// Opens a collapsing section of the controls panel: by its header (a stiffness row may carry
+/// the same label), scrolled into view first.
+fn open_section(h: &mut Harness<'_, TherapistApp>, name: &str) {
+    let header = egui::accesskit::Role::DisclosureTriangle;
+    h.get_by_role_and_label(header, name).scroll_to_me();
+    h.run_steps(10);
+    h.get_by_role_and_label(header, name).click();
+    h.run_steps(10);
+}
+
 fn start(h: &mut Harness<'_, TherapistApp>) {
     // The controls panel scrolls: a test that went down to a section first comes back up.
     h.get_by_label("Start").scroll_to_me();
@@ -186,12 +196,7 @@ fn force_trainings_law_is_live_its_circle_waits_and_too_much_force_is_refused() 
     step_until(&mut h, "the loop in force training", |a| {
         a.telemetry().is_some_and(|t| t.sample.stage == Stage::ForceTraining)
     });
-    // The collapsing header (the stiffness table has a row label of the same name).
-    let header = || egui::accesskit::Role::DisclosureTriangle;
-    h.get_by_role_and_label(header(), "Force training").scroll_to_me();
-    h.run_steps(10);
-    h.get_by_role_and_label(header(), "Force training").click();
-    h.run_steps(10);
+    open_section(&mut h, "Force training");
     // The circle applies to the next session: its steppers are disabled while one runs.
     let radius_before = h.state().protocol().force_training.path.radius_m;
     h.get_by_label("increase Circle radius").scroll_to_me();
@@ -239,11 +244,7 @@ fn force_trainings_law_is_live_its_circle_waits_and_too_much_force_is_refused() 
 fn an_impedance_assessment_from_the_console_is_recorded_and_drawn() {
     let mut h = console("assess");
     h.step();
-    let header = egui::accesskit::Role::DisclosureTriangle;
-    h.get_by_role_and_label(header, "Impedance assessment").scroll_to_me();
-    h.run_steps(10);
-    h.get_by_role_and_label(header, "Impedance assessment").click();
-    h.run_steps(10);
+    open_section(&mut h, "Impedance assessment");
     h.get_by_label("Assess on the simulator").scroll_to_me();
     h.run_steps(10);
     h.get_by_label("Assess on the simulator").click();
@@ -262,10 +263,7 @@ fn an_impedance_assessment_from_the_console_is_recorded_and_drawn() {
     assert!(session.events.iter().any(|e| matches!(e.kind, control_core::session::EventKind::Assessment { .. })));
     assert!(h.query_by_label_contains("principal").is_some(), "the principal stiffness is shown");
     // The reach's robot damping is set for the assessed patient: its impedance along the path.
-    h.get_by_role_and_label(header, "Reach").scroll_to_me();
-    h.run_steps(10);
-    h.get_by_role_and_label(header, "Reach").click();
-    h.run_steps(10);
+    open_section(&mut h, "Reach");
     h.get_by_label("ζ 1.0").scroll_to_me();
     h.run_steps(10);
     h.get_by_label("ζ 1.0").click();
@@ -492,11 +490,7 @@ fn adaptive_damping_is_live_recorded_and_refused_when_infeasible() {
     h.key_press(egui::Key::Num4);
     h.step();
     step_until(&mut h, "the loop in resistive", |a| a.telemetry().is_some_and(|t| t.sample.stage == Stage::Resistive));
-    let header = egui::accesskit::Role::DisclosureTriangle;
-    h.get_by_role_and_label(header, "Adaptive damping").scroll_to_me();
-    h.run_steps(10);
-    h.get_by_role_and_label(header, "Adaptive damping").click();
-    h.run_steps(10);
+    open_section(&mut h, "Adaptive damping");
     h.get_by_label("ζ = 1.0").scroll_to_me();
     h.run_steps(10);
     h.get_by_label("ζ = 1.0").click();

@@ -629,6 +629,17 @@ mod tests {
         events: Receiver<LoopEvent>,
     }
 
+    /// The parameter edits the loop reported, by recorded name, in order.
+    fn parameter_edits(ends: &Ends) -> Vec<(String, f64)> {
+        ends.events
+            .try_iter()
+            .filter_map(|e| match e {
+                LoopEvent::ParameterChanged { param, value, .. } => Some((param.name(), value)),
+                _ => None,
+            })
+            .collect()
+    }
+
     fn make_loop(
         robot: &RobotConfig,
         core: TickCore<SimDevice>,
@@ -892,14 +903,7 @@ mod tests {
         assert!((ft.hybrid.alpha_min - 0.1).abs() < 1e-15);
         assert_eq!(ft.path, s.protocol.force_training.path, "the circle stays");
         assert_eq!(core.device().simulator().force_training().desired_force, desired_force, "the patient sees it");
-        let edits: Vec<(String, f64)> = ends
-            .events
-            .try_iter()
-            .filter_map(|e| match e {
-                LoopEvent::ParameterChanged { param, value, .. } => Some((param.name(), value)),
-                _ => None,
-            })
-            .collect();
+        let edits = parameter_edits(&ends);
         assert_eq!(
             edits,
             vec![
@@ -934,14 +938,7 @@ mod tests {
         // (1.5 kg, 25 N·s/m, 400 N/m) and the load's 100 N/m: 2√(3.5·500) = 83.666 N·s/m.
         let (_, resistive) = core.controller().adaptive_damping_ns_per_m().expect("on");
         assert!((0.65 * 83.666 - 25.0 - 1e-3..=83.666 - 25.0 + 1e-3).contains(&resistive), "{resistive}");
-        let edits: Vec<(String, f64)> = ends
-            .events
-            .try_iter()
-            .filter_map(|e| match e {
-                LoopEvent::ParameterChanged { param, value, .. } => Some((param.name(), value)),
-                _ => None,
-            })
-            .collect();
+        let edits = parameter_edits(&ends);
         assert_eq!(
             edits,
             vec![
