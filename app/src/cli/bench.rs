@@ -33,6 +33,22 @@ pub enum BenchWhat {
     Gui(GuiBenchArgs),
     /// Session file size per tick and `report` time on a long simulated session.
     Record(RecordBenchArgs),
+    /// Opening the progress of a patient with many sessions from the registry's index.
+    Registry(RegistryBenchArgs),
+}
+
+/// Arguments of `tonus bench registry`.
+#[derive(Debug, Args)]
+pub struct RegistryBenchArgs {
+    /// Sessions of the patient.
+    #[arg(long, default_value_t = 500, value_parser = super::bounded_count::<usize>("--sessions"))]
+    pub sessions: usize,
+    /// Times the progress is opened.
+    #[arg(long, default_value_t = 20, value_parser = super::bounded_count::<usize>("--runs"))]
+    pub runs: usize,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `tonus bench record`.
@@ -59,6 +75,11 @@ struct RecordBenchJson {
     /// Reading the file back and computing its segment metrics.
     report_secs: f64,
     segments: usize,
+    /// Whole movements whose clinical metrics the report computed.
+    movements: usize,
+    /// The movements' metrics alone on one thread (in `report_secs` they run beside the
+    /// segments).
+    movement_secs: f64,
 }
 
 /// A scratch file: removed when dropped (an error or the end), and by a signal that ends the
@@ -108,13 +129,19 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     let bytes = std::fs::metadata(&path).map(|m| m.len()).context("the file")?;
     let start = Instant::now();
     let session = crate::disk::files::load_session(&path)?;
+    // As `report` does: the segments, and the clinical metrics of every whole movement on a
+    // second thread meanwhile (timed alone below).
+    let (segs, _) = super::report::metrics_of(&session)?;
+    let movements_from = Instant::now();
     let h = &session.header;
-    let segs = control_core::session::metrics::segment_metrics(
+    let movements = control_core::session::movement::movement_metrics(
         &session.samples,
         h.protocol.trajectory.movement_dir(),
         h.dt_secs,
-    );
-    let report_secs = start.elapsed().as_secs_f64();
+    )
+    .len();
+    let movement_secs = movements_from.elapsed().as_secs_f64();
+    let report_secs = start.elapsed().as_secs_f64() - movement_secs;
     drop(scratch);
     if a.json {
         super::print_json(&RecordBenchJson {
@@ -125,10 +152,12 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
             simulate_and_write_secs: write_secs,
             report_secs,
             segments: segs.len(),
+            movements,
+            movement_secs,
         });
     } else {
         println!(
-            "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 90, format 3: a protobuf message per tick); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s)",
+            "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 90, format 3: a protobuf message per tick); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s; the clinical metrics of its {movements} movements, on a second thread, take {movement_secs:.2} s alone)",
             a.minutes,
             ticks,
             bytes as f64 / 1e6,
@@ -182,6 +211,7 @@ pub fn run(a: &BenchArgs) -> Result<ExitCode> {
     match &a.what {
         BenchWhat::Loop(l) => bench_loop(l),
         BenchWhat::Record(r) => bench_record(r),
+        BenchWhat::Registry(r) => super::bench_registry::bench_registry(r.sessions, r.runs, r.json),
         BenchWhat::Gui(g) => {
             let v = super::bench_gui::bench_gui(g.live_secs, g.frames)?;
             if g.json {

@@ -4,15 +4,20 @@
 mod assess;
 mod bench;
 mod bench_gui;
+mod bench_registry;
 mod damping;
+pub mod data;
 mod ellipse;
 mod emulate;
 mod experiment;
 pub(crate) mod export;
 mod identify;
 mod output;
+mod patient;
+pub mod patient_progress;
 mod progress;
 mod progress_report;
+mod registry;
 mod report;
 mod rerun;
 mod run;
@@ -150,6 +155,12 @@ pub enum Command {
     Rerun(rerun::RerunArgs),
     /// Replay a saved session in the console.
     Replay(ReplayArgs),
+    /// The patients of a data folder: `add`, `list`.
+    Patient(patient::PatientArgs),
+    /// A patient's sessions in time order with their metrics, and the trend per stage.
+    Progress(patient_progress::ProgressArgs),
+    /// The data folder's index: `rebuild` from the files, `import` session files, `check`.
+    Registry(registry::RegistryArgs),
 }
 
 /// Parses `args` (the first is the program name), runs the command and returns the exit code.
@@ -231,6 +242,9 @@ fn run_command(cli: Cli) -> ExitCode {
         Some(Command::Export(a)) => export::run(&a),
         Some(Command::Rerun(a)) => rerun::run(&a),
         Some(Command::Replay(a)) => replay(&a),
+        Some(Command::Patient(a)) => patient::run(&a),
+        Some(Command::Progress(a)) => patient_progress::run(&a),
+        Some(Command::Registry(a)) => registry::run(&a),
     };
     match result {
         Ok(code) => code,

@@ -7,6 +7,7 @@ use crate::text::printable;
 use anyhow::Result;
 use clap::Args;
 use control_core::session::metrics::{SegmentMetrics, segment_metrics_within};
+use control_core::session::movement::{self, MovementMetrics, MovementSummary};
 use control_core::session::{EventKind, Session};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -114,9 +115,28 @@ pub(super) struct SegmentJson {
     /// A reach segment only (seed 002's `t_v` and `E`; README "Human impedance").
     #[serde(skip_serializing_if = "Option::is_none")]
     reach: Option<control_core::session::metrics::ReachMetrics>,
+    /// The clinical movement metrics' means over the segment's whole movements (README
+    /// "Clinical movement metrics"); left out where no movements were given (the experiment's
+    /// per-run metrics).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    movement: Option<MovementSummary>,
+    /// Each whole movement's metrics.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    movements: Option<Vec<MovementMetrics>>,
 }
 
 impl SegmentJson {
+    /// `m` with the movements of `all` that start in it.
+    fn with_movements(m: &SegmentMetrics, all: &[MovementMetrics]) -> Self {
+        let end = m.start_secs + m.duration_secs;
+        let mine: Vec<MovementMetrics> = all
+            .iter()
+            .filter(|v| v.stage == m.stage && v.start_secs >= m.start_secs && v.start_secs < end)
+            .copied()
+            .collect();
+        Self { movement: Some(movement::summary(&mine, m.stage)), movements: Some(mine), ..Self::of(m) }
+    }
+
     pub(super) fn of(m: &SegmentMetrics) -> Self {
         Self {
             stage: m.stage.name(),
@@ -130,8 +150,29 @@ impl SegmentJson {
             samples: m.samples,
             force_training: m.force_training,
             reach: m.reach,
+            movement: None,
+            movements: None,
         }
     }
+}
+
+/// The session's segment metrics and, on a second thread meanwhile, its movements' clinical
+/// metrics.
+///
+/// # Errors
+/// When the second thread cannot be started.
+pub(super) fn metrics_of(session: &Session) -> Result<(Vec<SegmentMetrics>, Vec<MovementMetrics>)> {
+    let h = &session.header;
+    let u = h.protocol.trajectory.movement_dir();
+    std::thread::scope(|scope| {
+        let movements = std::thread::Builder::new()
+            .name("movement-metrics".into())
+            .spawn_scoped(scope, || movement::movement_metrics(&session.samples, u, h.dt_secs))?;
+        let segments =
+            segment_metrics_within(&session.samples, u, h.dt_secs, h.protocol.force_training.converged_error_m);
+        let movements = movements.join().map_err(|_| anyhow::anyhow!("the movement metrics failed"))?;
+        Ok((segments, movements))
+    })
 }
 
 /// Runs `tonus report`.
@@ -145,12 +186,7 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
     let recovered = files::load_recovered(&a.file)?;
     let session = recovered.session;
     let h = &session.header;
-    let segments = segment_metrics_within(
-        &session.samples,
-        h.protocol.trajectory.movement_dir(),
-        h.dt_secs,
-        h.protocol.force_training.converged_error_m,
-    );
+    let (segments, movements) = metrics_of(&session)?;
     // The trips as the session recorded them (their cause and sentence are text in the file).
     let trips: Vec<TripJson> = session
         .events
@@ -173,19 +209,44 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
             seed: h.seed,
             mech_stiffness_n_per_m: h.protocol.mech_stiffness_n_per_m,
             samples: session.samples.len(),
-            segments: segments.iter().map(SegmentJson::of).collect(),
+            segments: segments.iter().map(|m| SegmentJson::with_movements(m, &movements)).collect(),
             trips: &trips,
             gaps: recovered.gaps.iter().map(|&(from_secs, to_secs)| GapJson { from_secs, to_secs }).collect(),
             assessments: assessments(&session),
         });
     } else {
-        print_table(&a.file, &session, &segments, &trips);
+        print_table(&a.file, &session, &segments, &movements, &trips);
     }
     Ok(ExitCode::SUCCESS)
 }
 
+/// The line of a segment's movements' clinical metrics (none without whole movements).
+fn print_movements(m: &SegmentMetrics, movements: &[MovementMetrics]) {
+    let mv = SegmentJson::with_movements(m, movements).movement.unwrap_or_default();
+    if mv.movements > 0 {
+        let v = |v: Option<f64>, k: f64, d: usize| v.map_or_else(|| "-".to_owned(), |v| format!("{:.d$}", v * k));
+        println!(
+            "    movements: {} | SPARC {} | LDLJ {} | path ratio {} | speed peaks {} | speed mean {} / peak {} mm/s | time {} s",
+            mv.movements,
+            v(mv.sparc_mean, 1.0, 2),
+            v(mv.ldlj_mean, 1.0, 2),
+            v(mv.path_length_ratio_mean, 1.0, 2),
+            v(mv.speed_peaks_mean, 1.0, 1),
+            v(mv.mean_speed_m_per_s, 1e3, 0),
+            v(mv.peak_speed_m_per_s, 1e3, 0),
+            v(mv.movement_time_secs_mean, 1.0, 2),
+        );
+    }
+}
+
 /// The report as text: the session's header line, a row per segment, the trips.
-fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trips: &[TripJson]) {
+fn print_table(
+    file: &Path,
+    session: &Session,
+    segments: &[SegmentMetrics],
+    movements: &[MovementMetrics],
+    trips: &[TripJson],
+) {
     let h = &session.header;
     println!("session {}", file.display());
     println!(
@@ -215,6 +276,7 @@ fn print_table(file: &Path, session: &Session, segments: &[SegmentMetrics], trip
             m.mean_abs_force_movement_n,
             m.mean_abs_force_cross_n
         );
+        print_movements(m, movements);
         if let Some(f) = m.force_training {
             let mm = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.1}", v * 1e3));
             let n = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));

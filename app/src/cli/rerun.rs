@@ -21,9 +21,13 @@ use std::process::ExitCode;
 pub struct RerunArgs {
     /// A session recorded on the simulator.
     pub file: PathBuf,
-    /// Where to write the new session.
+    /// Where to write the new session. Without it the re-run is recorded in the data folder
+    /// (`--data`, or the platform's) for the recorded patient and registered.
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
+    /// The data folder to record into and register the re-run in (not with `--out`).
+    #[command(flatten)]
+    pub data: super::data::DataArgs,
     /// Another mechanical stiffness, N/m.
     #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
@@ -43,6 +47,8 @@ pub struct RerunArgs {
 struct RerunJson {
     /// The new session.
     out: String,
+    /// The file's name in the data folder's index (null with `--out`).
+    registered: Option<String>,
     /// The session re-run.
     from: String,
     ticks: u64,
@@ -56,33 +62,42 @@ struct RerunJson {
 /// # Errors
 /// A file that is not a simulated session, or an output that cannot be written.
 pub fn run(a: &RerunArgs) -> Result<ExitCode> {
-    crate::disk::output::check_paths(&[("FILE", Some(&a.file))], &[("--out", Some(&a.out))])?;
-    super::check_out("--out", &a.out, a.overwrite)?;
+    crate::disk::output::check_paths(&[("FILE", Some(&a.file))], &[("--out", a.out.as_deref())])?;
+    if let Some(out) = &a.out {
+        super::check_out("--out", out, a.overwrite)?;
+    }
     let old = files::load_session(&a.file)?;
     let (setup, switches) = replan(&old, a)?;
+    let mut destination = super::data::Destination::choose(a.out.as_deref(), &a.data, &old.header.patient_pseudonym)?;
     let runner = HeadlessRunner::new(setup).context("cannot re-run the session")?;
     // The re-run keeps the recorded session's start time: it reproduces that session (without
     // changes, byte for byte); the new file's own time says when the re-run happened.
     let mut header = runner.header();
     header.started_unix_secs = old.header.started_unix_secs;
     // A re-run interrupted by a signal leaves nothing: it can be made again.
-    crate::signals::register_partial(&a.out);
-    let writer = files::SessionFile::create(&a.out, &header)?;
+    let out = destination.path()?;
+    crate::signals::register_partial(&out);
+    let writer = files::SessionFile::create(&out, &header)?;
     let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
     let never = std::sync::atomic::AtomicBool::new(false);
     let Recorded { ticks, trip, recording_error } =
         record(runner, switches, writer, true, &never, &progress, "the re-run");
-    crate::signals::unregister_partial(&a.out);
+    crate::signals::unregister_partial(&out);
+    let registered = destination.register()?;
     if a.json {
         super::print_json(&RerunJson {
-            out: a.out.display().to_string(),
+            out: out.display().to_string(),
+            registered: registered.clone(),
             from: a.file.display().to_string(),
             ticks,
             trips: TripJson::list(trip.as_ref()),
             recording_error: recording_error.clone(),
         });
     } else if recording_error.is_none() {
-        println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), a.out.display());
+        println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), out.display());
+        if let Some(file) = &registered {
+            println!("registered as {file}");
+        }
     }
     Ok(super::session_exit(recording_error.is_some(), trip.is_some()))
 }

@@ -32,9 +32,14 @@ pub struct RunArgs {
     /// Session length, seconds.
     #[arg(long, value_parser = super::bounded("--duration"))]
     pub duration: f64,
-    /// Session file to write (taken as given). An existing file needs `--overwrite`.
+    /// Session file to write (taken as given). An existing file needs `--overwrite`. Without
+    /// it the session is recorded in the data folder (`--data`, or the platform's) for the
+    /// patient `--pseudonym` and registered.
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
+    /// The data folder to record into and register the session in (not with `--out`).
+    #[command(flatten)]
+    pub data: super::data::DataArgs,
     /// Replace `--out` if it exists.
     #[arg(long)]
     pub overwrite: bool,
@@ -101,8 +106,11 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         ("--patient", Some(patient_file).filter(|p| p.is_file())),
         ("--pairing-key-file", a.pairing_key_file.as_deref()),
     ];
-    crate::disk::output::check_paths(&inputs, &[("--out", Some(&a.out))])?;
-    super::check_out("--out", &a.out, a.overwrite)?;
+    crate::disk::output::check_paths(&inputs, &[("--out", a.out.as_deref())])?;
+    if let Some(out) = &a.out {
+        super::check_out("--out", out, a.overwrite)?;
+    }
+    let mut destination = super::data::Destination::choose(a.out.as_deref(), &a.data, &a.pseudonym)?;
     let mut robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
     if let Some(ms) = a.watchdog_ms {
         robot.timing.link_timeout_secs = ms / 1000.0;
@@ -129,7 +137,8 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     .and_then(|()| control_core::session::runner::check_force_training(&robot, &setup.protocol))
     .context("cannot start the session")?;
     let device = udp_peer.map_or(DeviceChoice::Simulator, DeviceChoice::Udp);
-    let start = LiveStart { device: &device, out: &a.out, driver: Driver::Command, device_name: Some(&a.device) };
+    let out = destination.path()?;
+    let start = LiveStart { device: &device, out: &out, driver: Driver::Command, device_name: Some(&a.device) };
     let mut session = LiveSession::start(&setup, &start)?;
     // Until the loop ends by itself (duration, trip) or on Stop: a signal asks for it.
     while !session.finished() {
@@ -143,12 +152,16 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
     let ended = session.stop(reason)?;
     let report = &ended.report;
-    print_summary(a, &ended, reason == StopReason::Interrupted);
+    print_summary(a, &out, &ended, reason == StopReason::Interrupted);
+    if let Some(file) = destination.register()? {
+        // On stderr, so that `--json`'s standard output stays one object.
+        eprintln!("tonus: registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
+    }
     Ok(super::session_exit(ended.recording_error.is_some(), report.trip.is_some()))
 }
 
 /// Prints the run's summary (JSON with `--json`).
-fn print_summary(a: &RunArgs, ended: &crate::live::Ended, interrupted: bool) {
+fn print_summary(a: &RunArgs, out: &std::path::Path, ended: &crate::live::Ended, interrupted: bool) {
     let (report, priority) = (&ended.report, &ended.priority);
     let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
@@ -165,7 +178,7 @@ fn print_summary(a: &RunArgs, ended: &crate::live::Ended, interrupted: bool) {
         let json = RunJson {
             recording_error: ended.recording_error.clone(),
             interrupted,
-            ..RunJson::of(report, priority_text, a.out.display().to_string())
+            ..RunJson::of(report, priority_text, out.display().to_string())
         };
         print_json(&json);
     } else {
@@ -179,7 +192,7 @@ fn print_summary(a: &RunArgs, ended: &crate::live::Ended, interrupted: bool) {
             report.period_error_max_us,
             report.overruns,
             report.missed_periods,
-            a.out.display()
+            out.display()
         );
         if let Some(t) = report.trip {
             println!("safety trip {} at {:.3} s: {}", t.cause(), t.at_secs, t.detail());

@@ -39,9 +39,13 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub fast: bool,
     /// Session file to write (taken as given; no extension is added). An existing file is
-    /// not replaced unless `--overwrite` is given.
+    /// not replaced unless `--overwrite` is given. Without it the session is recorded in the
+    /// data folder (`--data`, or the platform's) for the patient `--pseudonym` and registered.
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
+    /// The data folder to record into and register the session in (not with `--out`).
+    #[command(flatten)]
+    pub data: super::data::DataArgs,
     /// Replace `--out` if it exists.
     #[arg(long)]
     pub overwrite: bool,
@@ -102,14 +106,16 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the session early; what ran so far is saved properly.
     let interrupted = super::interrupt_flag();
     super::check_pseudonym(&a.pseudonym)?;
-    let (setup, switches) = setup_from(a)?;
+    let mut destination = super::data::Destination::choose(a.out.as_deref(), &a.data, &a.pseudonym)?;
+    let (setup, switches) = setup_from(a, destination.given_file())?;
     let dt = 1.0 / setup.robot.rate_hz;
     let runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
     // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`;
     // `--started-unix-secs` sets it, for files that must come out the same).
     let mut header = runner.header();
     header.started_unix_secs = a.started_unix_secs.or_else(crate::disk::dates::unix_now);
-    let writer = files::SessionFile::create(&a.out, &header)?;
+    let out = destination.path()?;
+    let writer = files::SessionFile::create(&out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
     let started = Instant::now();
@@ -118,9 +124,13 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
     let exit = super::session_exit(recording_error.is_some(), trip.is_some());
+    // Registered once the file is closed; a file the recording could not finish is registered
+    // too (what it kept).
+    let registered = destination.register()?;
     if a.json {
         print_json(&SimulateJson {
-            out: a.out.display().to_string(),
+            out: out.display().to_string(),
+            registered: registered.clone(),
             ticks,
             duration_secs: sim_secs,
             stage: a.stage.name(),
@@ -137,9 +147,12 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
         println!(
             "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
             a.stage,
-            a.out.display(),
+            out.display(),
             sim_secs / wall.max(1e-9)
         );
+        if let Some(file) = &registered {
+            println!("registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
+        }
         if let Some(t) = trip {
             println!("safety trip {} at {:.3} s: {} — the session ended there", t.cause(), t.at_secs, t.detail());
         }
@@ -154,6 +167,8 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
 #[derive(Debug, serde::Serialize)]
 struct SimulateJson {
     out: String,
+    /// The file's name in the data folder's index (null with `--out`).
+    registered: Option<String>,
     ticks: u64,
     duration_secs: f64,
     stage: &'static str,
@@ -276,7 +291,7 @@ pub(super) fn drive(
 }
 
 /// The session setup and the sorted stage switches the arguments ask for.
-fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
+fn setup_from(a: &SimulateArgs, out: Option<&std::path::Path>) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
     let robot = files::robot_config(a.robot.as_deref())?;
     let mut protocol = files::protocol(a.protocol.as_deref())?;
     let patient = files::patient(&a.patient)?;
@@ -311,8 +326,10 @@ fn setup_from(a: &SimulateArgs) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
         ("--protocol", a.protocol.as_deref()),
         ("--patient", Some(patient_file).filter(|p| p.is_file())),
     ];
-    crate::disk::output::check_paths(&inputs, &[("--out", Some(&a.out))])?;
-    super::check_out("--out", &a.out, a.overwrite)?;
+    crate::disk::output::check_paths(&inputs, &[("--out", out)])?;
+    if let Some(out) = out {
+        super::check_out("--out", out, a.overwrite)?;
+    }
     let setup = SessionSetup {
         robot,
         protocol,

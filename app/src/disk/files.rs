@@ -193,7 +193,8 @@ pub fn load_recovered(path: &Path) -> Result<crate::disk::recording::Recovered> 
 }
 
 /// Whether another process holds the writer's lock on `path` (see `disk::output`).
-fn being_written(path: &Path) -> bool {
+#[must_use]
+pub fn being_written(path: &Path) -> bool {
     std::fs::File::open(path).is_ok_and(|f| matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)))
 }
 

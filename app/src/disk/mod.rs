@@ -7,3 +7,4 @@ pub mod dates;
 pub mod files;
 pub mod output;
 pub mod recording;
+pub mod registry;

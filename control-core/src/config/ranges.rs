@@ -87,6 +87,8 @@ pub const RANGES: &[Range] = &[
     above(Cli, "--live-secs", 0.0, 3_600.0, "s"),
     count(Cli, "--frames", 1.0, 1_000_000.0),
     count(Cli, "--rounds", 1.0, 100_000.0),
+    count(Cli, "--sessions", 2.0, 100_000.0),
+    count(Cli, "--runs", 1.0, 10_000.0),
     above(Cli, "--round-secs", 0.0, 60.0, "s"),
     count(Cli, "--started-unix-secs", 0.0, 253_402_300_799.0),
     above(Cli, "--l1", 0.0, 2.0, "m"),

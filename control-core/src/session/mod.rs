@@ -3,6 +3,7 @@
 //! app's `recording` module, at the binary's edge: this crate does no IO.
 
 pub mod metrics;
+pub mod movement;
 pub mod runner;
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};

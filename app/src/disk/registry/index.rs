@@ -1,0 +1,263 @@
+//! What the index keeps of a session file: who, when, how long, its content hash, its metrics
+//! per stage (with the movement-to-movement spread that tells progress from noise) and its
+//! impedance assessments.
+
+use anyhow::{Context, Result, bail};
+use control_core::control::stage::Stage;
+use control_core::model::math::Vec2;
+use control_core::session::metrics::{SegmentMetrics, segment_metrics};
+use control_core::session::movement::{self, MovementSummary};
+use control_core::session::{EventKind, Sample};
+use serde::{Deserialize, Serialize};
+use sha2::Digest;
+use std::path::{Path, PathBuf};
+
+/// One registered session.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SessionEntry {
+    /// The file, relative to the data folder (`sessions/…`), `/`-separated.
+    pub file: String,
+    /// SHA-256 of the file's bytes, hexadecimal.
+    pub content_hash: String,
+    /// The patient's pseudonym recorded in the file.
+    pub pseudonym: String,
+    /// When it started, seconds since 1970 (the file's modification time for files from before
+    /// the start was recorded).
+    pub started_unix_secs: u64,
+    /// Length, s.
+    pub duration_secs: f64,
+    /// Metrics per stage, in the order the stages were first seen.
+    pub stages: Vec<StageSummary>,
+    /// The impedance assessments recorded in it.
+    pub assessments: Vec<AssessmentEntry>,
+}
+
+/// A session's metrics over all its segments of one stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageSummary {
+    /// The stage's name.
+    pub stage: String,
+    /// Time in the stage, s (tripped samples left out).
+    pub duration_secs: f64,
+    /// Samples in the stage.
+    pub samples: usize,
+    /// Mean |tip − target|, m.
+    pub mean_distance_m: f64,
+    /// Mean |error along the movement|, m.
+    pub mean_abs_error_movement_m: f64,
+    /// Mean |error across the movement|, m.
+    pub mean_abs_error_cross_m: f64,
+    /// Mean |force along the movement|, N.
+    pub mean_abs_force_movement_n: f64,
+    /// The clinical movement metrics over the stage's whole movements (the target's
+    /// half-cycles, or its jumps in the reach stage), with the movement-to-movement spread of
+    /// the error that tells progress from noise.
+    pub movement: MovementSummary,
+    /// Reach stage: trials, mean `t_v` and `E`.
+    pub reach: Option<control_core::session::metrics::ReachMetrics>,
+}
+
+/// An impedance assessment recorded in a session.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AssessmentEntry {
+    /// When in the session, s.
+    pub t_secs: f64,
+    /// The posture held, m.
+    pub posture_m: [f64; 2],
+    /// `M_e`, kg.
+    pub mass_kg: [[f64; 2]; 2],
+    /// `B_e`, N·s/m.
+    pub damping_ns_per_m: [[f64; 2]; 2],
+    /// `K_e`, N/m.
+    pub stiffness_n_per_m: [[f64; 2]; 2],
+    /// The fit's R².
+    pub r_squared: f64,
+}
+
+/// The session files under `dir` (its subfolders too), sorted.
+///
+/// # Errors
+/// When a folder cannot be read.
+pub fn session_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        let entries = std::fs::read_dir(&d).with_context(|| format!("cannot read the folder {}", d.display()))?;
+        for e in entries {
+            let p = e.with_context(|| format!("cannot read the folder {}", d.display()))?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.is_file() && crate::disk::recording::looks_like_mcap(&p) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// The index entry of the session file `path`; `file` is `path` relative to `data_dir` when
+/// it lies inside it. A file still being recorded is refused (it is registered when it ends).
+///
+/// # Errors
+/// A file that cannot be read, is not a session, or is being recorded.
+pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
+    if crate::disk::files::being_written(path) {
+        bail!("{} is being recorded by another process; it is registered when it ends", path.display());
+    }
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let content_hash = hex(&sha2::Sha256::digest(&bytes));
+    let recovered = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
+    let session = recovered.session;
+    let h = &session.header;
+    let mtime = std::fs::metadata(path)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or(0, |d| d.as_secs());
+    let file = path.strip_prefix(data_dir).unwrap_or(path);
+    let file = file.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect::<Vec<_>>().join("/");
+    let u = h.protocol.trajectory.movement_dir();
+    let segments = segment_metrics(&session.samples, u, h.dt_secs);
+    let assessments = session
+        .events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            EventKind::Assessment { posture_m, mass_kg, damping_ns_per_m, stiffness_n_per_m, r_squared, .. } => {
+                Some(AssessmentEntry {
+                    t_secs: e.t_secs,
+                    posture_m: *posture_m,
+                    mass_kg: *mass_kg,
+                    damping_ns_per_m: *damping_ns_per_m,
+                    stiffness_n_per_m: *stiffness_n_per_m,
+                    r_squared: *r_squared,
+                })
+            }
+            _ => None,
+        })
+        .collect();
+    Ok(SessionEntry {
+        file,
+        content_hash,
+        pseudonym: h.patient_pseudonym.clone(),
+        started_unix_secs: h.started_unix_secs.unwrap_or(mtime),
+        duration_secs: session.samples.len() as f64 * h.dt_secs,
+        stages: stage_summaries(&segments, &session.samples, u, h.dt_secs),
+        assessments,
+    })
+}
+
+fn hex(bytes: &[u8]) -> String {
+    use std::fmt::Write;
+    bytes.iter().fold(String::with_capacity(bytes.len() * 2), |mut s, b| {
+        let _ = write!(s, "{b:02x}");
+        s
+    })
+}
+
+/// Per stage, in the order first seen: the segments' metrics weighted by their samples, and
+/// the movements of the samples in that stage.
+#[must_use]
+pub fn stage_summaries(segments: &[SegmentMetrics], samples: &[Sample], u: Vec2, dt_secs: f64) -> Vec<StageSummary> {
+    let mut order: Vec<Stage> = Vec::new();
+    for s in segments {
+        if !order.contains(&s.stage) {
+            order.push(s.stage);
+        }
+    }
+    let moves = movement::movement_metrics(samples, u, dt_secs);
+    order
+        .into_iter()
+        .map(|stage| {
+            let segs: Vec<&SegmentMetrics> = segments.iter().filter(|s| s.stage == stage).collect();
+            let n: usize = segs.iter().map(|s| s.samples).sum();
+            let w = n.max(1) as f64;
+            let mean = |f: fn(&SegmentMetrics) -> f64| segs.iter().map(|s| f(s) * s.samples as f64).sum::<f64>() / w;
+            StageSummary {
+                stage: stage.name().to_owned(),
+                duration_secs: segs.iter().map(|s| s.duration_secs).sum(),
+                samples: n,
+                mean_distance_m: mean(|s| s.mean_distance_m),
+                mean_abs_error_movement_m: mean(|s| s.mean_abs_error_movement_m),
+                mean_abs_error_cross_m: mean(|s| s.mean_abs_error_cross_m),
+                mean_abs_force_movement_n: mean(|s| s.mean_abs_force_movement_n),
+                movement: movement::summary(&moves, stage),
+                reach: combined_reach(&segs),
+            }
+        })
+        .collect()
+}
+
+/// The reach metrics of several segments of one stage, pooled by trials.
+fn combined_reach(segs: &[&SegmentMetrics]) -> Option<control_core::session::metrics::ReachMetrics> {
+    let parts: Vec<_> = segs.iter().filter_map(|s| s.reach).collect();
+    if parts.len() <= 1 {
+        return parts.first().copied();
+    }
+    let trials: usize = parts.iter().map(|r| r.trials).sum();
+    let pooled = |f: fn(&control_core::session::metrics::ReachMetrics) -> Option<f64>| {
+        let (sum, n) = parts
+            .iter()
+            .filter_map(|r| f(r).map(|v| (v * r.trials as f64, r.trials)))
+            .fold((0.0, 0usize), |(s, n), (v, t)| (s + v, n + t));
+        (n > 0).then(|| sum / n as f64)
+    };
+    Some(control_core::session::metrics::ReachMetrics {
+        trials,
+        t_v_secs_mean: pooled(|r| r.t_v_secs_mean),
+        error_m_mean: pooled(|r| r.error_m_mean),
+        // The spread of pooled trials is not the mean of spreads; left out.
+        t_v_secs_sd: None,
+        error_m_sd: None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A target moving `0.04 sin(ω t)` along y, 100 samples a second, the tip 2 mm behind along
+    /// the movement in the first half-cycles and 4 mm in the later ones.
+    fn tracking(secs: f64, omega: f64) -> Vec<Sample> {
+        let n = (secs * 100.0) as usize;
+        (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                let y = 0.04 * (omega * t).sin();
+                let lag = if t < 2.0 * std::f64::consts::PI / omega { 0.002 } else { 0.004 };
+                Sample {
+                    t_secs: t,
+                    stage: Stage::Active,
+                    target_m: Vec2::new(0.35, y),
+                    tip_m: Vec2::new(0.35, y - lag),
+                    ..Sample::default()
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_stage_summary_carries_the_movement_spread() {
+        let samples = tracking(5.0, std::f64::consts::PI);
+        let u = Vec2::new(0.0, 1.0);
+        let segs = segment_metrics(&samples, u, 0.01);
+        let s = stage_summaries(&segs, &samples, u, 0.01);
+        assert_eq!(s.len(), 1);
+        assert_eq!(s[0].stage, "active");
+        assert_eq!(s[0].movement.movements, 4);
+        // Movements of 2, ~3, 4, 4 mm: their sample s.d. (worked with 3.0 for the second:
+        // mean 3.25, squares 1.5625 + 0.0625 + 0.5625 + 0.5625 = 2.75, /3, √ = 0.957 mm).
+        let sd = s[0].movement.error_movement_m_sd.expect("sd");
+        assert!((sd - 0.000_957).abs() < 0.000_05, "{sd}");
+        assert!((s[0].duration_secs - 5.0).abs() < 0.02, "{}", s[0].duration_secs);
+    }
+
+    #[test]
+    fn hashes_are_hexadecimal_sha256() {
+        // SHA-256 of "abc" (FIPS 180-2, appendix B.1).
+        assert_eq!(
+            hex(&sha2::Sha256::digest(b"abc")),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+}

@@ -1,0 +1,371 @@
+//! The index in an embedded `SQLite` database (compiled in: `rusqlite`'s bundled library).
+//!
+//! - WAL journal (readers never wait for a writer), `synchronous = NORMAL` (safe with WAL: a
+//!   power cut loses at most the last commits, never the database's integrity), foreign keys
+//!   on, a 30 s busy timeout so that two consoles writing at once wait for each other instead
+//!   of failing.
+//! - Every write is one `BEGIN IMMEDIATE` transaction: the writer takes the write lock before it
+//!   reads, so two processes never interleave a read-modify-write.
+//! - Versioned migrations: `PRAGMA user_version` is the number of [`MIGRATIONS`] applied; an
+//!   index made by a newer Tonus (a larger version) is refused, not altered.
+//! - The metrics and assessments of a session are kept as JSON text beside the columns that are
+//!   queried (patient, start), so a new metric needs no migration.
+
+use super::{AffectedSide, Patient, Registry, SessionEntry};
+use anyhow::{Context, Result, bail};
+use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// The schema, one migration per version (version N = the first N applied).
+pub const MIGRATIONS: &[&str] = &[
+    // 1: patients, sessions, assessments.
+    "CREATE TABLE patients (
+        pseudonym TEXT PRIMARY KEY NOT NULL,
+        affected_side TEXT CHECK (affected_side IN ('left', 'right')),
+        notes TEXT NOT NULL DEFAULT '',
+        created_unix_secs INTEGER NOT NULL DEFAULT 0
+    );
+    CREATE TABLE sessions (
+        file TEXT PRIMARY KEY NOT NULL,
+        content_hash TEXT NOT NULL,
+        pseudonym TEXT NOT NULL REFERENCES patients (pseudonym),
+        started_unix_secs INTEGER NOT NULL,
+        duration_secs REAL NOT NULL,
+        stages_json TEXT NOT NULL
+    );
+    CREATE INDEX sessions_by_patient ON sessions (pseudonym, started_unix_secs, file);
+    CREATE INDEX sessions_by_hash ON sessions (content_hash);
+    CREATE TABLE assessments (
+        file TEXT NOT NULL REFERENCES sessions (file) ON DELETE CASCADE,
+        t_secs REAL NOT NULL,
+        posture_x_m REAL NOT NULL,
+        posture_y_m REAL NOT NULL,
+        assessment_json TEXT NOT NULL
+    );
+    CREATE INDEX assessments_by_file ON assessments (file, t_secs);",
+];
+
+/// The `SQLite` index.
+pub struct SqliteRegistry {
+    conn: Connection,
+    path: PathBuf,
+}
+
+impl SqliteRegistry {
+    /// Opens (creating, migrating) the index at `path`.
+    ///
+    /// # Errors
+    /// A file that is not a (sound) database, one made by a newer Tonus, or one that cannot be
+    /// opened; the message says how to rebuild it.
+    pub fn open(path: &Path) -> Result<Self> {
+        let rebuild =
+            || format!("the registry index {} (`tonus registry rebuild` makes it anew from the files)", path.display());
+        let conn = Connection::open(path).with_context(rebuild)?;
+        conn.busy_timeout(Duration::from_secs(30)).with_context(rebuild)?;
+        let mode: String = conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).with_context(rebuild)?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            bail!("{}: cannot use a WAL journal (got {mode})", rebuild());
+        }
+        conn.execute_batch("PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;").with_context(rebuild)?;
+        let mut me = Self { conn, path: path.to_owned() };
+        me.migrate().with_context(rebuild)?;
+        Ok(me)
+    }
+
+    fn migrate(&mut self) -> Result<()> {
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
+        let version: i64 = tx.query_row("PRAGMA user_version", [], |r| r.get(0))?;
+        let known = i64::try_from(MIGRATIONS.len()).unwrap_or(i64::MAX);
+        if version > known {
+            bail!("made by a newer Tonus (schema version {version}; this one knows up to {known})");
+        }
+        for (i, m) in MIGRATIONS.iter().enumerate().skip(usize::try_from(version).unwrap_or(0)) {
+            tx.execute_batch(m).with_context(|| format!("migration {}", i + 1))?;
+        }
+        tx.pragma_update(None, "user_version", known)?;
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// The schema version of the open index.
+    ///
+    /// # Errors
+    /// When it cannot be read.
+    pub fn version(&self) -> Result<i64> {
+        Ok(self.conn.query_row("PRAGMA user_version", [], |r| r.get(0))?)
+    }
+
+    /// `PRAGMA integrity_check`'s answer (`ok` when sound).
+    ///
+    /// # Errors
+    /// When it cannot be run.
+    pub fn integrity(&self) -> Result<String> {
+        Ok(self.conn.query_row("PRAGMA integrity_check", [], |r| r.get(0))?)
+    }
+
+    fn put_session_in(tx: &rusqlite::Transaction<'_>, s: &SessionEntry) -> Result<()> {
+        let known: Option<String> = tx
+            .query_row("SELECT pseudonym FROM patients WHERE pseudonym = ?1", [&s.pseudonym], |r| r.get(0))
+            .optional()?;
+        if known.is_none() {
+            bail!("the session {} is of the unknown patient \"{}\"", s.file, crate::text::printable(&s.pseudonym));
+        }
+        tx.execute("DELETE FROM sessions WHERE file = ?1", [&s.file])?;
+        tx.execute(
+            "INSERT INTO sessions (file, content_hash, pseudonym, started_unix_secs, duration_secs, stages_json)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            params![
+                s.file,
+                s.content_hash,
+                s.pseudonym,
+                i64::try_from(s.started_unix_secs).unwrap_or(i64::MAX),
+                s.duration_secs,
+                serde_json::to_string(&s.stages)?,
+            ],
+        )?;
+        for a in &s.assessments {
+            tx.execute(
+                "INSERT INTO assessments (file, t_secs, posture_x_m, posture_y_m, assessment_json) VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![s.file, a.t_secs, a.posture_m[0], a.posture_m[1], serde_json::to_string(a)?],
+            )?;
+        }
+        Ok(())
+    }
+
+    fn put_patient_in(tx: &rusqlite::Transaction<'_>, p: &Patient) -> Result<()> {
+        tx.execute(
+            "INSERT INTO patients (pseudonym, affected_side, notes, created_unix_secs) VALUES (?1, ?2, ?3, ?4)
+             ON CONFLICT (pseudonym) DO UPDATE SET affected_side = excluded.affected_side, notes = excluded.notes,
+                 created_unix_secs = excluded.created_unix_secs",
+            params![
+                p.pseudonym,
+                p.affected_side.map(AffectedSide::name),
+                p.notes,
+                i64::try_from(p.created_unix_secs).unwrap_or(i64::MAX)
+            ],
+        )?;
+        Ok(())
+    }
+
+    fn write<T>(&mut self, f: impl FnOnce(&rusqlite::Transaction<'_>) -> Result<T>) -> Result<T> {
+        let what = || format!("cannot write the registry index {}", self.path.display());
+        let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate).with_context(what)?;
+        let out = f(&tx)?;
+        tx.commit().with_context(what)?;
+        Ok(out)
+    }
+}
+
+fn patient_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<Patient> {
+    let side: Option<String> = r.get(1)?;
+    let created: i64 = r.get(3)?;
+    Ok(Patient {
+        pseudonym: r.get(0)?,
+        affected_side: side.as_deref().and_then(AffectedSide::parse),
+        notes: r.get(2)?,
+        created_unix_secs: u64::try_from(created).unwrap_or(0),
+    })
+}
+
+impl Registry for SqliteRegistry {
+    fn put_patient(&mut self, p: &Patient) -> Result<()> {
+        self.write(|tx| Self::put_patient_in(tx, p))
+    }
+
+    fn patients(&self) -> Result<Vec<Patient>> {
+        let mut st = self.conn.prepare_cached(
+            "SELECT pseudonym, affected_side, notes, created_unix_secs FROM patients ORDER BY pseudonym",
+        )?;
+        let rows = st.query_map([], patient_of)?;
+        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
+    }
+
+    fn patient(&self, pseudonym: &str) -> Result<Option<Patient>> {
+        let mut st = self.conn.prepare_cached(
+            "SELECT pseudonym, affected_side, notes, created_unix_secs FROM patients WHERE pseudonym = ?1",
+        )?;
+        Ok(st.query_row([pseudonym], patient_of).optional()?)
+    }
+
+    fn put_session(&mut self, s: &SessionEntry) -> Result<()> {
+        self.write(|tx| Self::put_session_in(tx, s))
+    }
+
+    fn session_with_hash(&self, content_hash: &str) -> Result<Option<String>> {
+        let mut st =
+            self.conn.prepare_cached("SELECT file FROM sessions WHERE content_hash = ?1 ORDER BY file LIMIT 1")?;
+        Ok(st.query_row([content_hash], |r| r.get(0)).optional()?)
+    }
+
+    fn sessions_of(&self, pseudonym: &str) -> Result<Vec<SessionEntry>> {
+        // One read transaction: the sessions and their assessments as of one moment.
+        let tx = self.conn.unchecked_transaction()?;
+        let mut st = tx.prepare_cached(
+            "SELECT file, content_hash, pseudonym, started_unix_secs, duration_secs, stages_json FROM sessions
+             WHERE pseudonym = ?1 ORDER BY started_unix_secs, file",
+        )?;
+        let rows = st.query_map([pseudonym], |r| {
+            let started: i64 = r.get(3)?;
+            Ok((
+                r.get::<_, String>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+                started,
+                r.get::<_, f64>(4)?,
+                r.get::<_, String>(5)?,
+            ))
+        })?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (file, content_hash, pseudonym, started, duration_secs, stages) = row?;
+            let stages =
+                serde_json::from_str(&stages).with_context(|| format!("the index's metrics of {file} are damaged"))?;
+            out.push(SessionEntry {
+                file,
+                content_hash,
+                pseudonym,
+                started_unix_secs: u64::try_from(started).unwrap_or(0),
+                duration_secs,
+                stages,
+                assessments: Vec::new(),
+            });
+        }
+        drop(st);
+        let mut st = tx.prepare_cached(
+            "SELECT a.file, a.assessment_json FROM assessments a JOIN sessions s ON s.file = a.file
+             WHERE s.pseudonym = ?1 ORDER BY a.file, a.t_secs",
+        )?;
+        let rows = st.query_map([pseudonym], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?)))?;
+        for row in rows {
+            let (file, json) = row?;
+            if let Some(s) = out.iter_mut().find(|s| s.file == file) {
+                s.assessments.push(
+                    serde_json::from_str(&json)
+                        .with_context(|| format!("the index's assessment of {file} is damaged"))?,
+                );
+            }
+        }
+        Ok(out)
+    }
+
+    fn replace_all(&mut self, patients: &[Patient], sessions: &[SessionEntry]) -> Result<()> {
+        self.write(|tx| {
+            tx.execute_batch("DELETE FROM assessments; DELETE FROM sessions; DELETE FROM patients;")?;
+            for p in patients {
+                Self::put_patient_in(tx, p)?;
+            }
+            for s in sessions {
+                Self::put_session_in(tx, s)?;
+            }
+            Ok(())
+        })
+    }
+}
+
+/// Moves a damaged index (and its WAL and shared-memory files) aside, `registry.sqlite.damaged-N`;
+/// the new name.
+///
+/// # Errors
+/// When it cannot be renamed.
+pub fn move_aside(path: &Path) -> Result<PathBuf> {
+    for n in 1..1000u32 {
+        let aside = PathBuf::from(format!("{}.damaged-{n}", path.display()));
+        if aside.exists() {
+            continue;
+        }
+        std::fs::rename(path, &aside)
+            .with_context(|| format!("cannot move the damaged index {} aside", path.display()))?;
+        for ext in ["-wal", "-shm"] {
+            let side = PathBuf::from(format!("{}{ext}", path.display()));
+            if side.exists() {
+                let _ = std::fs::rename(&side, format!("{}{ext}", aside.display()));
+            }
+        }
+        return Ok(aside);
+    }
+    bail!("too many damaged indexes beside {}", path.display())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("tonus-sqlite-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("dir");
+        d
+    }
+
+    #[test]
+    fn the_schema_is_migrated_once_and_a_newer_one_is_refused() {
+        let d = temp("migrate");
+        let path = d.join("registry.sqlite");
+        let r = SqliteRegistry::open(&path).expect("new");
+        assert_eq!(r.version().expect("version"), i64::try_from(MIGRATIONS.len()).expect("few"));
+        drop(r);
+        // Opened again: nothing re-applied (a second CREATE TABLE would fail).
+        let r = SqliteRegistry::open(&path).expect("again");
+        assert_eq!(r.integrity().expect("check"), "ok");
+        r.conn.pragma_update(None, "user_version", 99).expect("set");
+        drop(r);
+        let e = SqliteRegistry::open(&path).err().expect("newer refused");
+        assert!(format!("{e:#}").contains("newer Tonus (schema version 99"), "{e:#}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_database_is_refused_with_the_way_out() {
+        let d = temp("garbage");
+        let path = d.join("registry.sqlite");
+        std::fs::write(&path, vec![0x5a_u8; 8192]).expect("garbage");
+        let e = SqliteRegistry::open(&path).err().expect("refused");
+        assert!(format!("{e:#}").contains("tonus registry rebuild"), "{e:#}");
+        let aside = move_aside(&path).expect("aside");
+        assert!(aside.exists() && !path.exists());
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn sessions_of_a_patient_in_time_order_with_their_assessments() {
+        let d = temp("order");
+        let mut r = SqliteRegistry::open(&d.join("registry.sqlite")).expect("open");
+        let p = Patient {
+            pseudonym: "P-1".into(),
+            affected_side: Some(AffectedSide::Right),
+            notes: String::new(),
+            created_unix_secs: 1,
+        };
+        r.put_patient(&p).expect("patient");
+        let s = |file: &str, t: u64| SessionEntry {
+            file: file.into(),
+            content_hash: format!("h{file}"),
+            pseudonym: "P-1".into(),
+            started_unix_secs: t,
+            duration_secs: 10.0,
+            stages: Vec::new(),
+            assessments: Vec::new(),
+        };
+        r.put_session(&s("sessions/b", 200)).expect("b");
+        let mut a = s("sessions/a", 300);
+        a.assessments.push(super::super::index::AssessmentEntry {
+            t_secs: 4.0,
+            posture_m: [0.35, 0.175],
+            mass_kg: [[1.5, 0.0], [0.0, 1.5]],
+            damping_ns_per_m: [[20.0, 0.0], [0.0, 20.0]],
+            stiffness_n_per_m: [[300.0, 0.0], [0.0, 200.0]],
+            r_squared: 0.99,
+        });
+        r.put_session(&a).expect("a");
+        // Registered again: replaced, not doubled.
+        r.put_session(&a).expect("a again");
+        let got = r.sessions_of("P-1").expect("sessions");
+        assert_eq!(got, vec![s("sessions/b", 200), a.clone()]);
+        assert_eq!(r.session_with_hash("hsessions/a").expect("hash").as_deref(), Some("sessions/a"));
+        let e = r.put_session(&SessionEntry { pseudonym: "P-2".into(), ..s("sessions/c", 1) }).expect_err("unknown");
+        assert!(format!("{e:#}").contains("unknown patient \"P-2\""), "{e:#}");
+        assert_eq!(r.patients().expect("patients"), vec![p]);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}

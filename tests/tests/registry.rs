@@ -1,0 +1,327 @@
+//! The data folder end to end (issue 14): patients, sessions recorded into it and registered,
+//! `tonus progress`, the index rebuilt from the files (deleted or damaged), files imported, and
+//! two processes registering into one folder at once.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use tonus_tests::{json, stderr, stdout, temp_dir, tonus, tonus_bin};
+
+/// 2026-12-01 08:00 UTC (2026-12-13 is day 20 800 since 1970: 2026-12-01 is day 20 788).
+const DAY0: u64 = 20_788 * 86_400 + 8 * 3600;
+
+fn simulate_into(data: &Path, pseudonym: &str, seed: u32, day: u64, secs: &str) {
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "active",
+        "--patient",
+        "healthy",
+        "--duration",
+        secs,
+        "--seed",
+        &seed.to_string(),
+        "--fast",
+        "--switch",
+        "passive@30",
+        "--data",
+        data.to_str().expect("path"),
+        "--pseudonym",
+        pseudonym,
+        "--started-unix-secs",
+        &(DAY0 + day * 86_400).to_string(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    let registered = v["registered"].as_str().expect("registered");
+    assert!(registered.starts_with("sessions/"), "{v}");
+    assert!(data.join(registered).is_file(), "{v}");
+}
+
+fn progress_json(data: &Path, pseudonym: &str) -> serde_json::Value {
+    let o = tonus(&["progress", pseudonym, "--data", data.to_str().expect("path"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    json(&o)
+}
+
+#[test]
+fn a_course_is_registered_and_the_index_is_made_anew_from_the_files() {
+    let dir = temp_dir("registry-course");
+    let data = dir.join("data");
+    let d = data.to_str().expect("path");
+    let o = tonus(&["patient", "add", "P-101", "--affected-side", "left", "--notes", "stroke 2026-10", "--data", d]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("not checked for looking like real names"), "{}", stdout(&o));
+    // Recorded out of day order: progress is in time order whatever the order of recording.
+    for (seed, day) in [(1, 0), (3, 2), (2, 1)] {
+        simulate_into(&data, "P-101", seed, day, "130");
+    }
+    let before = progress_json(&data, "P-101");
+    assert_eq!(before["pseudonym"], "P-101");
+    assert_eq!(before["affected_side"], "left");
+    let sessions = before["sessions"].as_array().expect("sessions");
+    assert_eq!(sessions.len(), 3);
+    let starts: Vec<u64> = sessions.iter().map(|s| s["started_unix_secs"].as_u64().expect("start")).collect();
+    assert_eq!(starts, vec![DAY0, DAY0 + 86_400, DAY0 + 2 * 86_400]);
+    for s in sessions {
+        assert!(s["file"].as_str().expect("file").starts_with("sessions/"), "{s}");
+        assert!((s["duration_secs"].as_f64().expect("duration") - 130.0).abs() < 1e-6, "{s}");
+        let active = &s["stages"]["active"];
+        let passive = &s["stages"]["passive"];
+        assert!((active["duration_secs"].as_f64().expect("d") - 30.0).abs() < 0.01, "{s}");
+        assert!((passive["duration_secs"].as_f64().expect("d") - 100.0).abs() < 0.01, "{s}");
+        // The target (ω = 0.1 rad/s, sin phase) turns at 15.7, 47.1, 78.5 and 109.9 s: the
+        // passive stage from 30 s holds two whole half-cycles; the active one none (its only
+        // movement, from 15.7 s, is cut by the stage change at 30 s).
+        assert_eq!(passive["movement"]["movements"], 2, "{s}");
+        assert_eq!(active["movement"]["movements"], 0, "{s}");
+        assert!(passive["movement"]["error_movement_m_sd"].as_f64().is_some(), "{s}");
+        // The clinical metrics of a movement, as `report` gives them.
+        let sparc = passive["movement"]["sparc_mean"].as_f64().expect("sparc");
+        assert!(sparc < 0.0, "{s}");
+        assert!(passive["movement"]["path_length_ratio_mean"].as_f64().expect("ratio") >= 1.0, "{s}");
+        let e = active["mean_abs_error_movement_m"].as_f64().expect("error");
+        assert!(e > 0.0 && e < 0.02, "{s}");
+        assert_eq!(s["content_hash"].as_str().expect("hash").len(), 64);
+    }
+    let trend = &before["trend"]["active"];
+    assert_eq!(trend["sessions"], 3);
+    assert_eq!(trend["compared_sessions"], 1);
+    assert_eq!(trend["exceeds_noise"], serde_json::Value::Null, "no movement spread in 30 s: {trend}");
+    let passive = &before["trend"]["passive"];
+    assert!(passive["noise_sd_m"].as_f64().is_some_and(|s| s > 0.0), "{passive}");
+    assert!(passive["exceeds_noise"].is_boolean(), "{passive}");
+
+    // The index deleted: rebuilt from the files, the same progress.
+    std::fs::remove_file(data.join("registry.sqlite")).expect("rm");
+    let _ = std::fs::remove_file(data.join("registry.sqlite-wal"));
+    let _ = std::fs::remove_file(data.join("registry.sqlite-shm"));
+    let o = tonus(&["registry", "rebuild", "--data", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json(&o)["sessions"], 3);
+    assert_eq!(progress_json(&data, "P-101"), before);
+
+    // The index damaged: refused with the way out, then rebuilt (the damaged one kept aside).
+    std::fs::write(data.join("registry.sqlite"), vec![0x42_u8; 16_384]).expect("damage");
+    let o = tonus(&["progress", "P-101", "--data", d]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("tonus registry rebuild"), "{}", stderr(&o));
+    let o = tonus(&["registry", "rebuild", "--data", d]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(data.join("registry.sqlite.damaged-1").is_file());
+    assert_eq!(progress_json(&data, "P-101"), before);
+
+    // Patients listed; the text view of progress names the trend.
+    let o = tonus(&["patient", "list", "--data", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let list = json(&o);
+    assert_eq!(list["patients"][0]["pseudonym"], "P-101");
+    assert_eq!(list["patients"][0]["notes"], "stroke 2026-10");
+    let o = tonus(&["progress", "P-101", "--data", d]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("trend passive"), "{}", stdout(&o));
+    let o = tonus(&["registry", "check", "--data", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json(&o)["integrity"], "ok");
+}
+
+#[test]
+fn bad_input_is_refused_by_name() {
+    let dir = temp_dir("registry-bad");
+    let data = dir.join("data");
+    let d = data.to_str().expect("path");
+    assert!(tonus(&["patient", "add", "P-1", "--data", d]).status.success());
+    let cases: [(&[&str], &str); 6] = [
+        (&["patient", "add", "P-1", "--data", d], "a patient \"P-1\" is in the data folder already"),
+        (&["patient", "add", "P-2", "--affected-side", "both", "--data", d], "expected left or right"),
+        (&["patient", "add", "P\u{1b}[31m", "--data", d], "control characters"),
+        (&["progress", "P-9", "--data", d], "unknown patient \"P-9\""),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "active",
+                "--patient",
+                "healthy",
+                "--duration",
+                "1",
+                "--fast",
+                "--data",
+                d,
+                "--pseudonym",
+                "P-9",
+            ],
+            "unknown patient \"P-9\"",
+        ),
+        (
+            &[
+                "simulate",
+                "--stage",
+                "active",
+                "--patient",
+                "healthy",
+                "--duration",
+                "1",
+                "--fast",
+                "--data",
+                d,
+                "--out",
+                "x.session",
+            ],
+            "--out and --data",
+        ),
+    ];
+    for (args, says) in cases {
+        let o = tonus(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+    }
+    // Nothing was recorded by the refused sessions.
+    assert_eq!(std::fs::read_dir(data.join("sessions")).expect("sessions").count(), 0);
+}
+
+#[test]
+fn imported_files_are_copied_in_once_and_their_patients_added() {
+    let dir = temp_dir("registry-import");
+    let elsewhere = dir.join("elsewhere");
+    std::fs::create_dir_all(&elsewhere).expect("dir");
+    for seed in 1..=2 {
+        let out = elsewhere.join(format!("s{seed}.session"));
+        let o = tonus(&[
+            "simulate",
+            "--stage",
+            "passive",
+            "--patient",
+            "healthy",
+            "--duration",
+            "2",
+            "--fast",
+            "--seed",
+            &seed.to_string(),
+            "--pseudonym",
+            "P-77",
+            "--out",
+            out.to_str().expect("path"),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    std::fs::write(elsewhere.join("notes.txt"), "not a session").expect("notes");
+    let data = dir.join("data");
+    let d = data.to_str().expect("path");
+    let e = elsewhere.to_str().expect("path");
+    let o = tonus(&["registry", "import", e, "--data", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["sessions"], 2, "{v}");
+    assert_eq!(v["patients"], 1, "{v}");
+    assert_eq!(v["skipped"][0]["reason"], "not a session file", "{v}");
+    // Again: the same contents are registered already.
+    let v = json(&tonus(&["registry", "import", e, "--data", d, "--json"]));
+    assert_eq!(v["sessions"], 0, "{v}");
+    assert!(v["skipped"][1]["reason"].as_str().expect("reason").starts_with("already registered as sessions/"), "{v}");
+    // The copies are under DIR/sessions: a rebuild keeps them.
+    std::fs::remove_file(data.join("registry.sqlite")).expect("rm");
+    assert!(tonus(&["registry", "rebuild", "--data", d]).status.success());
+    assert_eq!(progress_json(&data, "P-77")["sessions"].as_array().expect("sessions").len(), 2);
+}
+
+/// A child `tonus` with stdout and stderr piped.
+fn spawn(args: &[String]) -> std::process::Child {
+    Command::new(tonus_bin()).args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn tonus")
+}
+
+#[test]
+fn two_processes_register_into_one_folder_at_once() {
+    let dir = temp_dir("registry-two");
+    let data = dir.join("data");
+    let d = data.to_str().expect("path").to_owned();
+    for p in ["P-A", "P-B"] {
+        assert!(tonus(&["patient", "add", p, "--data", &d]).status.success());
+    }
+    // Each process records eight short sessions one after the other, both at once, into one
+    // folder (the same second's file names included), and each also imports a folder of
+    // twelve files while the other writes.
+    let mut folders = Vec::new();
+    for (k, p) in ["P-A", "P-B"].iter().enumerate() {
+        let f = dir.join(format!("in{k}"));
+        std::fs::create_dir_all(&f).expect("dir");
+        for i in 0..12 {
+            let out = f.join(format!("f{i}.session"));
+            let o = tonus(&[
+                "simulate",
+                "--stage",
+                "passive",
+                "--patient",
+                "none",
+                "--duration",
+                "0.5",
+                "--fast",
+                "--seed",
+                &(1000 + 100 * k + i).to_string(),
+                "--pseudonym",
+                p,
+                "--out",
+                out.to_str().expect("path"),
+            ]);
+            assert!(o.status.success(), "{}", stderr(&o));
+        }
+        folders.push(f);
+    }
+    let mut children = Vec::new();
+    for (k, p) in ["P-A", "P-B"].iter().enumerate() {
+        let (data, pseudonym) = (d.clone(), (*p).to_owned());
+        let folder = folders[k].to_str().expect("path").to_owned();
+        let worker = move || {
+            let import =
+                spawn(&["registry".into(), "import".into(), folder, "--data".into(), data.clone(), "--json".into()]);
+            let mut outs = Vec::new();
+            for i in 0..8 {
+                let args: Vec<String> = [
+                    "simulate",
+                    "--stage",
+                    "passive",
+                    "--patient",
+                    "none",
+                    "--duration",
+                    "0.5",
+                    "--fast",
+                    "--seed",
+                    &(i + 1).to_string(),
+                    "--pseudonym",
+                    &pseudonym,
+                    "--data",
+                    &data,
+                    "--json",
+                ]
+                .iter()
+                .map(|s| (*s).to_owned())
+                .collect();
+                outs.push(spawn(&args).wait_with_output().expect("simulate"));
+            }
+            (import.wait_with_output().expect("import"), outs)
+        };
+        children.push(std::thread::Builder::new().name(format!("console-{k}")).spawn(worker).expect("thread"));
+    }
+    for c in children {
+        let (import, outs) = c.join().expect("thread");
+        assert!(import.status.success(), "{}", stderr(&import));
+        assert_eq!(json(&import)["sessions"], 12, "{}", stdout(&import));
+        for o in outs {
+            assert!(o.status.success(), "{}", stderr(&o));
+        }
+    }
+    for p in ["P-A", "P-B"] {
+        let v = progress_json(&data, p);
+        let files: Vec<&str> =
+            v["sessions"].as_array().expect("sessions").iter().map(|s| s["file"].as_str().expect("f")).collect();
+        assert_eq!(files.len(), 20, "{p}: {files:?}");
+        let mut unique = files.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), 20, "{p}: a file registered twice: {files:?}");
+    }
+    assert_eq!(std::fs::read_dir(data.join("sessions")).expect("dir").count(), 40);
+    let o = tonus(&["registry", "check", "--data", &d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json(&o)["integrity"], "ok");
+}
