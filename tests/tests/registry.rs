@@ -123,6 +123,24 @@ fn a_course_is_registered_and_the_index_is_made_anew_from_the_files() {
     let o = tonus(&["registry", "check", "--data", d, "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(json(&o)["integrity"], "ok");
+
+    // The printable report: one self-contained file naming the patient, a plot per stage.
+    let html = dir.join("P-101.html");
+    let h = html.to_str().expect("path");
+    let o = tonus(&["progress", "P-101", "--data", d, "--html", h]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&html).expect("html");
+    assert!(text.starts_with("<!DOCTYPE html>") && text.contains("Progress of P-101"), "{text}");
+    assert!(text.contains("2026-12-01 08:00 to 2026-12-03 08:00"), "the date range");
+    // The error of both stages; SPARC of the passive one only (the active stage has no whole
+    // movement).
+    assert_eq!(text.matches("<svg").count(), 3, "plots");
+    for external in ["<script", " src=", " href=", "url("] {
+        assert!(!text.contains(external), "{external}");
+    }
+    let o = tonus(&["progress", "P-101", "--data", d, "--html", h]);
+    assert_eq!(o.status.code(), Some(2), "an existing file is kept without --overwrite");
+    assert!(stderr(&o).contains("--overwrite"), "{}", stderr(&o));
 }
 
 #[test]

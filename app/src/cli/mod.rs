@@ -16,6 +16,7 @@ mod output;
 mod patient;
 pub mod patient_progress;
 mod progress;
+mod progress_html;
 mod progress_report;
 mod registry;
 mod report;

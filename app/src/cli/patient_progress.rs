@@ -34,6 +34,13 @@ pub struct ProgressArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Also write the progress as one self-contained, printable HTML file (inline SVG plots,
+    /// the table, no external assets).
+    #[arg(long, value_name = "OUT")]
+    pub html: Option<std::path::PathBuf>,
+    /// Replace `--html` if it exists.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// `progress --json`.
@@ -198,8 +205,18 @@ fn progress_from(
 /// # Errors
 /// An unknown patient, or a data folder that cannot be read.
 pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
+    if let Some(out) = &a.html {
+        super::check_out("--html", out, a.overwrite)?;
+    }
     let folder = a.data.open()?;
     let p = progress_of(&folder, &a.pseudonym)?;
+    if let Some(out) = &a.html {
+        let generated = dates::utc_minute(dates::unix_now().unwrap_or(0));
+        crate::disk::output::write_whole(out, a.overwrite, &super::progress_html::html(&p, &generated))?;
+        if !a.json {
+            println!("wrote {}", out.display());
+        }
+    }
     if a.json {
         print_json(&p);
         return Ok(ExitCode::SUCCESS);
