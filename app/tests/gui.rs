@@ -117,6 +117,34 @@ fn start_and_stop_record_a_session() {
 }
 
 #[test]
+fn a_console_on_a_data_folder_registers_its_sessions() {
+    use tonus_app::disk::registry::{DataFolder, Patient};
+    let dir = temp_sessions("data-folder");
+    let p = Patient { pseudonym: "P-000".into(), affected_side: None, notes: String::new(), created_unix_secs: 0 };
+    DataFolder::open(&dir).expect("data folder").add_patient(&p).expect("patient");
+    let mut cfg = GuiConfig::simulator();
+    cfg.sessions_dir = dir.join("sessions");
+    cfg.data_dir = Some(dir.clone());
+    let mut h = Harness::builder()
+        .with_size(SIZE)
+        .with_step_dt(1.0 / 60.0)
+        .with_context_setup(theme::apply)
+        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), TherapistApp::new(cfg));
+    start(&mut h);
+    step_until(&mut h, "half a second of samples", |a| a.telemetry().is_some_and(|t| t.sample.t_secs > 0.5));
+    h.get_by_label("Stop").click();
+    h.step();
+    // Registered on a thread of its own; the console says so when it is done.
+    step_until(&mut h, "the registration", |a| {
+        a.notice().is_some_and(|n| format!("{n:?}").contains("registered as sessions/"))
+    });
+    let folder = DataFolder::open(&dir).expect("open");
+    let sessions = folder.registry().sessions_of("P-000").expect("sessions");
+    assert_eq!(sessions.len(), 1, "{sessions:?}");
+    assert!(dir.join(&sessions[0].file).is_file());
+}
+
+#[test]
 fn the_emergency_stop_latches_and_start_is_refused_until_reset() {
     let mut h = console("estop");
     start(&mut h);

@@ -149,7 +149,10 @@ fn bad_input_is_refused_by_name() {
     let data = dir.join("data");
     let d = data.to_str().expect("path");
     assert!(tonus(&["patient", "add", "P-1", "--data", d]).status.success());
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 8] = [
+        // The console, before its window opens.
+        (&["--data", d, "--pseudonym", "P-9"], "unknown patient \"P-9\""),
+        (&["--data", d, "--pseudonym", "P-1", "--sessions", "elsewhere"], "--sessions and --data"),
         (&["patient", "add", "P-1", "--data", d], "a patient \"P-1\" is in the data folder already"),
         (&["patient", "add", "P-2", "--affected-side", "both", "--data", d], "expected left or right"),
         (&["patient", "add", "P\u{1b}[31m", "--data", d], "control characters"),
@@ -342,4 +345,120 @@ fn two_processes_register_into_one_folder_at_once() {
     let o = tonus(&["registry", "check", "--data", &d, "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(json(&o)["integrity"], "ok");
+}
+
+/// The shipped assist-as-needed plan.
+fn shipped_plan() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../assets/plans/assist_as_needed.ron")
+        .to_str()
+        .expect("path")
+        .to_owned()
+}
+
+#[test]
+fn a_plan_gives_an_able_patient_less_help_session_after_session() {
+    let dir = temp_dir("registry-plan");
+    let data = dir.join("data");
+    let d = data.to_str().expect("path");
+    let plan = shipped_plan();
+    assert!(tonus(&["patient", "add", "P-201", "--affected-side", "right", "--data", d]).status.success());
+    let mut ends: Vec<f64> = Vec::new();
+    let mut last_file: Option<String> = None;
+    for (i, seed) in [1u64, 2, 3].iter().enumerate() {
+        let o = tonus(&[
+            "simulate",
+            "--plan",
+            &plan,
+            "--patient",
+            "healthy",
+            "--omega",
+            "0.3",
+            "--fast",
+            "--seed",
+            &seed.to_string(),
+            "--data",
+            d,
+            "--pseudonym",
+            "P-201",
+            "--started-unix-secs",
+            &(DAY0 + i as u64 * 86_400).to_string(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v = json(&o);
+        let blocks = v["plan"]["blocks"].as_array().expect("blocks");
+        assert_eq!(blocks.len(), 3, "{v}");
+        assert_eq!(v["stage"], "passive", "the first block's stage");
+        assert!((v["duration_secs"].as_f64().expect("d") - 210.0).abs() < 1e-6, "{v}");
+        let aa = &blocks[1];
+        assert_eq!(aa["stage"], "active-assistive");
+        let (start, end) =
+            (aa["dead_band_start_n"].as_f64().expect("start"), aa["dead_band_end_n"].as_f64().expect("end"));
+        // Each session starts where the last one of the plan ended, and the able patient gets
+        // less help (a higher dead band) within it, up to the rule's bound.
+        match &last_file {
+            None => assert!((start - 3.0).abs() < 1e-9 && v["plan"]["resumed_from"].is_null(), "{v}"),
+            Some(f) => {
+                assert_eq!(v["plan"]["resumed_from"].as_str(), Some(f.as_str()), "{v}");
+                assert!((start - ends[ends.len() - 1]).abs() < 1e-9, "{v}");
+            }
+        }
+        assert!(end > start || (end - 10.0).abs() < 1e-9, "{v}");
+        assert!(end >= start, "{v}");
+        ends.push(end);
+        last_file = v["registered"].as_str().map(str::to_owned);
+    }
+    assert!(ends[0] > 3.0, "the first session already gave less help: {ends:?}");
+    // `progress` shows the assistance stepping down (the dead band up), session after session.
+    let p = progress_json(&data, "P-201");
+    let levels: Vec<f64> = p["sessions"]
+        .as_array()
+        .expect("sessions")
+        .iter()
+        .map(|s| s["stages"]["active-assistive"]["dead_band_end_n"].as_f64().expect("level"))
+        .collect();
+    assert_eq!(levels, ends, "{p}");
+    assert!(levels.windows(2).all(|w| w[1] >= w[0]), "{levels:?}");
+    let t = &p["trend"]["active-assistive"];
+    assert!(t["dead_band_last_n"].as_f64().expect("last") > t["dead_band_first_n"].as_f64().expect("first"), "{t}");
+    // A rebuilt index knows the same levels (they are read from the session files).
+    std::fs::remove_file(data.join("registry.sqlite")).expect("rm");
+    assert!(tonus(&["registry", "rebuild", "--data", d]).status.success());
+    assert_eq!(progress_json(&data, "P-201"), p);
+}
+
+#[test]
+fn a_bad_plan_is_refused_before_anything_is_recorded() {
+    let dir = temp_dir("registry-bad-plan");
+    let bad = dir.join("bad.ron");
+    let shipped = std::fs::read_to_string(shipped_plan()).expect("plan");
+    let text = shipped.replace("step_factor: 0.9", "step_factor: 1.2");
+    assert_ne!(text, shipped, "the shipped plan's step factor");
+    std::fs::write(&bad, text).expect("write");
+    let out = dir.join("x.session");
+    let (b, o) = (bad.to_str().expect("path"), out.to_str().expect("path"));
+    let refused = tonus(&["simulate", "--plan", b, "--patient", "healthy", "--fast", "--out", o]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(
+        stderr(&refused).contains("progression.step_factor") && stderr(&refused).contains("(block 2 of 3)"),
+        "{}",
+        stderr(&refused)
+    );
+    let both = tonus(&[
+        "simulate",
+        "--plan",
+        &shipped_plan(),
+        "--stage",
+        "active",
+        "--patient",
+        "healthy",
+        "--fast",
+        "--out",
+        o,
+    ]);
+    assert_eq!(both.status.code(), Some(2), "{}", stderr(&both));
+    let neither = tonus(&["simulate", "--patient", "healthy", "--fast", "--out", o]);
+    assert_eq!(neither.status.code(), Some(2), "{}", stderr(&neither));
+    assert!(!out.exists());
 }

@@ -97,6 +97,23 @@ impl Destination {
         }
     }
 
+    /// Where each block of `plan` starts: the levels the patient's last session of the plan
+    /// (in the data folder) left them at, and that session's file; nothing for `--out`.
+    #[must_use]
+    pub fn plan_levels(&self, plan: &control_core::config::Plan) -> (Vec<Option<f64>>, Option<String>) {
+        let Self::Data { folder, pseudonym, .. } = self else { return (Vec::new(), None) };
+        let Ok(sessions) = folder.registry().sessions_of(pseudonym) else { return (Vec::new(), None) };
+        // The newest fifty: a plan not run in them starts afresh.
+        for entry in sessions.iter().rev().take(50) {
+            let Ok(bytes) = std::fs::read(folder.dir().join(&entry.file)) else { continue };
+            let Ok(recovered) = crate::disk::recording::read(&bytes) else { continue };
+            if let Some(levels) = control_core::session::plan::levels_from(plan, &recovered.session.events) {
+                return (levels, Some(entry.file.clone()));
+            }
+        }
+        (Vec::new(), None)
+    }
+
     /// After the recording is closed: registers it in the data folder (nothing for `--out`).
     /// Returns the index's name of the file.
     ///

@@ -69,9 +69,13 @@ pub struct ConsoleArgs {
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
     pub robot: Option<std::path::PathBuf>,
-    /// Folder the sessions are saved to.
+    /// Folder the sessions are saved to (without `--data`).
     #[arg(long, default_value = "sessions")]
     pub sessions: std::path::PathBuf,
+    /// A data folder (see `tonus patient`): sessions are saved in its `sessions/` and
+    /// registered for `--pseudonym`, who must have been added (not with `--sessions`).
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<std::path::PathBuf>,
     /// File holding the device link's pairing key (64 hexadecimal digits), shared with the
     /// device; it replaces the robot config's `pairing_key`.
     #[arg(long)]
@@ -109,6 +113,20 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
         );
     }
     check_pseudonym(&a.pseudonym)?;
+    if a.data.is_some() && a.sessions != std::path::Path::new("sessions") {
+        anyhow::bail!(
+            "--sessions and --data: with --data the sessions are saved in the data folder; leave --sessions out"
+        );
+    }
+    // The patient is looked up before the window opens: an unknown one is refused here.
+    let sessions_dir = match &a.data {
+        Some(dir) => {
+            let folder = crate::disk::registry::DataFolder::open(dir)?;
+            folder.known_patient(&a.pseudonym)?;
+            folder.sessions_dir()
+        }
+        None => a.sessions.clone(),
+    };
     let patient = a.patient.clone().unwrap_or_else(|| "healthy".to_owned());
     control_core::config::PatientConfig::builtin(&patient).context("--patient")?;
     let cfg = crate::gui::GuiConfig {
@@ -118,7 +136,8 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
         patient,
         seed: a.seed.unwrap_or(1),
         pseudonym: a.pseudonym.clone(),
-        sessions_dir: a.sessions.clone(),
+        sessions_dir,
+        data_dir: a.data.clone(),
     };
     crate::gui::run(cfg)?;
     Ok(ExitCode::SUCCESS)

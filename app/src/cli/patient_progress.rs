@@ -103,6 +103,11 @@ pub struct Trend {
     pub noise_sd_m: Option<f64>,
     /// `|Δ| > 2 σ_Δ` (null when the noise is unknown or there are fewer than two sessions).
     pub exceeds_noise: Option<bool>,
+    /// The force dead band (the assistance: lower is more help) at the end of the stage in
+    /// the first session with it, N.
+    pub dead_band_first_n: Option<f64>,
+    /// In the last, N: where a plan's progression brought it.
+    pub dead_band_last_n: Option<f64>,
 }
 
 /// The metric the trend follows.
@@ -143,6 +148,8 @@ pub fn trend(values: &[f64], se: &[Option<f64>]) -> Option<Trend> {
         change_m: change,
         noise_sd_m: noise,
         exceeds_noise: noise.map(|s| change.abs() > 2.0 * s),
+        dead_band_first_n: None,
+        dead_band_last_n: None,
     })
 }
 
@@ -186,7 +193,14 @@ fn progress_from(
                 .iter()
                 .map(|s| s.movement.error_movement_m_sd.map(|sd| sd / (s.movement.movements.max(1) as f64).sqrt()))
                 .collect();
-            trend(&values, &se).map(|t| (name.clone(), t))
+            trend(&values, &se).map(|t| {
+                let t = Trend {
+                    dead_band_first_n: of.first().and_then(|s| s.dead_band_end_n),
+                    dead_band_last_n: of.last().and_then(|s| s.dead_band_end_n),
+                    ..t
+                };
+                (name.clone(), t)
+            })
         })
         .collect();
     ProgressJson {
@@ -237,9 +251,12 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
         let stages: Vec<String> = s
             .stages
             .values()
-            .map(|st| match st.movement.error_movement_m_sd {
-                Some(sd) => format!("{} {:.2} ± {:.2}", st.stage, st.mean_abs_error_movement_m * 1e3, sd * 1e3),
-                None => format!("{} {:.2}", st.stage, st.mean_abs_error_movement_m * 1e3),
+            .map(|st| {
+                let k = st.dead_band_end_n.map_or_else(String::new, |d| format!(" (dead band {d:.2} N)"));
+                match st.movement.error_movement_m_sd {
+                    Some(sd) => format!("{} {:.2} ± {:.2}{k}", st.stage, st.mean_abs_error_movement_m * 1e3, sd * 1e3),
+                    None => format!("{} {:.2}{k}", st.stage, st.mean_abs_error_movement_m * 1e3),
+                }
             })
             .collect();
         println!("  {:<16} {:>7.0}  {}", s.date, s.duration_secs, stages.join(", "));
@@ -250,8 +267,12 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
             Some(false) => "within the measurement noise",
             None => "noise unknown",
         };
+        let assistance = match (t.dead_band_first_n, t.dead_band_last_n) {
+            (Some(a), Some(b)) if (a - b).abs() > 1e-9 => format!("; dead band {a:.2} → {b:.2} N"),
+            _ => String::new(),
+        };
         println!(
-            "  trend {stage}: {:.2} → {:.2} mm over {} session(s) (first and last {}), change {:+.2} mm, {verdict}",
+            "  trend {stage}: {:.2} → {:.2} mm over {} session(s) (first and last {}), change {:+.2} mm, {verdict}{assistance}",
             t.first_m * 1e3,
             t.last_m * 1e3,
             t.sessions,

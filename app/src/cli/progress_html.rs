@@ -124,12 +124,16 @@ fn verdict(t: &Trend) -> &'static str {
 fn stage_section(h: &mut String, p: &ProgressJson, stage: &str, t: &Trend) {
     let mut err = Series { colour: "#1f5fa8", points: Vec::new() };
     let mut sparc = Series { colour: "#b5562b", points: Vec::new() };
+    let mut assistance = Series { colour: "#2f7d3a", points: Vec::new() };
     for (i, s) in p.sessions.iter().enumerate() {
         if let Some(st) = s.stages.get(stage) {
             let se = st.movement.error_movement_m_sd.map(|sd| sd / (st.movement.movements.max(1) as f64).sqrt() * 1e3);
             err.points.push((i + 1, st.mean_abs_error_movement_m * 1e3, se));
             if let Some(v) = st.movement.sparc_mean {
                 sparc.points.push((i + 1, v, None));
+            }
+            if let Some(d) = st.dead_band_end_n {
+                assistance.points.push((i + 1, d, None));
             }
         }
     }
@@ -153,6 +157,17 @@ fn stage_section(h: &mut String, p: &ProgressJson, stage: &str, t: &Trend) {
             "SPARC",
             p.sessions.len(),
             &[sparc],
+        ));
+    }
+    // The assistance, when it changed from session to session (a plan's progression).
+    let (lo, hi) =
+        assistance.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.1), h.max(p.1)));
+    if hi - lo > 1e-6 {
+        h.push_str(&plot(
+            &format!("{stage}: force dead band at the stage's end (assistance: lower is more help)"),
+            "N",
+            p.sessions.len(),
+            &[assistance],
         ));
     }
 }

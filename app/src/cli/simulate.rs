@@ -20,15 +20,21 @@ use std::time::Instant;
 #[derive(Debug, Args)]
 #[command(allow_negative_numbers = true)]
 pub struct SimulateArgs {
-    /// Stage: passive, active-assistive, active or resistive.
-    #[arg(long, value_parser = parse_stage)]
-    pub stage: Stage,
+    /// Stage: passive, active-assistive, active or resistive (not with `--plan`).
+    #[arg(long, value_parser = parse_stage, required_unless_present = "plan", conflicts_with = "plan")]
+    pub stage: Option<Stage>,
     /// Virtual patient: none, healthy, impaired (or a patient RON file).
     #[arg(long)]
     pub patient: String,
-    /// Session length, seconds.
-    #[arg(long, value_parser = super::bounded("--duration"))]
-    pub duration: f64,
+    /// Session length, seconds (not with `--plan`: the plan's blocks set it).
+    #[arg(long, value_parser = super::bounded("--duration"), required_unless_present = "plan", conflicts_with = "plan")]
+    pub duration: Option<f64>,
+    /// A therapy plan (RON): its blocks run one after the other, each with its stage and
+    /// stiffness, and a block's progression rule steps the assistance as the patient manages.
+    /// With a data folder, each block starts where the patient's last session of the plan
+    /// left it.
+    #[arg(long, value_name = "FILE", conflicts_with = "switches")]
+    pub plan: Option<PathBuf>,
     /// Mechanical (muscle co-contraction) stiffness, N/m. Default: the protocol's (83 N/m).
     #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
@@ -107,20 +113,43 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let interrupted = super::interrupt_flag();
     super::check_pseudonym(&a.pseudonym)?;
     let mut destination = super::data::Destination::choose(a.out.as_deref(), &a.data, &a.pseudonym)?;
-    let (setup, switches) = setup_from(a, destination.given_file())?;
+    let plan = a.plan.as_deref().map(files::plan).transpose()?;
+    let (setup, switches) = setup_from(a, plan.as_ref(), destination.given_file())?;
     let dt = 1.0 / setup.robot.rate_hz;
+    let u = setup.protocol.trajectory.movement_dir();
+    let mut driver = match plan {
+        Some(p) => {
+            let (levels, from) = destination.plan_levels(&p);
+            Some((control_core::session::plan::PlanDriver::new(p, u, &levels), from))
+        }
+        None => None,
+    };
     let runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
     // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`;
     // `--started-unix-secs` sets it, for files that must come out the same).
     let mut header = runner.header();
     header.started_unix_secs = a.started_unix_secs.or_else(crate::disk::dates::unix_now);
+    let first_stage = header.initial_stage;
     let out = destination.path()?;
     let writer = files::SessionFile::create(&out, &header)?;
     let total = runner.total_ticks();
     let progress = Progress::new(total, "simulating", a.json);
     let started = Instant::now();
-    let Recorded { ticks, trip, recording_error } =
-        record(runner, switches, writer, a.fast, interrupted, &progress, "the session");
+    let (Recorded { ticks, trip, recording_error }, blocks) = record_with(
+        runner,
+        switches,
+        driver.as_mut().map(|d| &mut d.0),
+        writer,
+        a.fast,
+        interrupted,
+        &progress,
+        "the session",
+    );
+    let plan_json = driver.as_ref().map(|(d, from)| PlanJson {
+        name: d.plan().name.clone(),
+        resumed_from: from.clone(),
+        blocks: blocks.clone(),
+    });
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
     let exit = super::session_exit(recording_error.is_some(), trip.is_some());
@@ -133,7 +162,8 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             registered: registered.clone(),
             ticks,
             duration_secs: sim_secs,
-            stage: a.stage.name(),
+            stage: first_stage.name(),
+            plan: plan_json,
             patient: header.patient.as_ref().map(|p| p.name.clone()),
             seed: a.seed,
             mech_stiffness_n_per_m: header.protocol.mech_stiffness_n_per_m,
@@ -146,7 +176,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     } else if recording_error.is_none() {
         println!(
             "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
-            a.stage,
+            first_stage,
             out.display(),
             sim_secs / wall.max(1e-9)
         );
@@ -167,6 +197,8 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
 #[derive(Debug, serde::Serialize)]
 struct SimulateJson {
     out: String,
+    /// The plan run (null without `--plan`).
+    plan: Option<PlanJson>,
     /// The file's name in the data folder's index (null with `--out`).
     registered: Option<String>,
     ticks: u64,
@@ -186,6 +218,15 @@ struct SimulateJson {
     recording_error: Option<String>,
 }
 
+/// `simulate --plan --json`: the plan and what each block did.
+#[derive(Debug, serde::Serialize)]
+struct PlanJson {
+    name: String,
+    /// The session the blocks' start levels came from (null: the plan's own).
+    resumed_from: Option<String>,
+    blocks: Vec<control_core::session::plan::BlockOutcome>,
+}
+
 /// How a recording made by [`record`] ended.
 pub(super) struct Recorded {
     /// Samples the file holds: all of them, or after a failed write those it keeps.
@@ -200,15 +241,31 @@ pub(super) struct Recorded {
 /// and is said on stderr (`what` stopped: "the session", "the re-run"), the caller's summary
 /// still to come.
 pub(super) fn record(
-    mut runner: HeadlessRunner,
+    runner: HeadlessRunner,
     switches: Vec<(Stage, f64)>,
-    mut writer: files::SessionFile,
+    writer: files::SessionFile,
     fast: bool,
     interrupted: &std::sync::atomic::AtomicBool,
     progress: &Progress,
     what: &str,
 ) -> Recorded {
-    let driven = drive(&mut runner, switches, &mut writer, fast, interrupted, progress);
+    record_with(runner, switches, None, writer, fast, interrupted, progress, what).0
+}
+
+/// [`record`] with a plan driving the runner; also what the plan's blocks did.
+#[allow(clippy::too_many_arguments)]
+fn record_with(
+    mut runner: HeadlessRunner,
+    switches: Vec<(Stage, f64)>,
+    mut plan: Option<&mut control_core::session::plan::PlanDriver>,
+    mut writer: files::SessionFile,
+    fast: bool,
+    interrupted: &std::sync::atomic::AtomicBool,
+    progress: &Progress,
+    what: &str,
+) -> (Recorded, Vec<control_core::session::plan::BlockOutcome>) {
+    let driven = drive(&mut runner, switches, plan.as_deref_mut(), &mut writer, fast, interrupted, progress);
+    let blocks = plan.map(|p| p.outcomes(&runner)).unwrap_or_default();
     progress.finish();
     let trip = runner.trip();
     let ticks = if driven.is_ok() { writer.samples() } else { writer.samples_kept() };
@@ -220,7 +277,7 @@ pub(super) fn record(
     if let Some(why) = &recording_error {
         eprintln!("tonus: error: the recording failed, so {what} was stopped at once: {why}");
     }
-    Recorded { ticks, trip, recording_error }
+    (Recorded { ticks, trip, recording_error }, blocks)
 }
 
 /// Steps `runner` to its end (or until `interrupted`), changing stage at the `switches`
@@ -234,6 +291,7 @@ pub(super) fn record(
 pub(super) fn drive(
     runner: &mut HeadlessRunner,
     switches: Vec<(Stage, f64)>,
+    mut plan: Option<&mut control_core::session::plan::PlanDriver>,
     writer: &mut files::SessionFile,
     fast: bool,
     interrupted: &std::sync::atomic::AtomicBool,
@@ -268,7 +326,13 @@ pub(super) fn drive(
                 runner.set_stage(stage);
                 next_switch.next();
             }
+            if let Some(p) = plan.as_deref_mut() {
+                p.before_tick(runner, t);
+            }
             let Some(sample) = runner.step() else { break };
+            if let Some(p) = plan.as_deref_mut() {
+                p.after_sample(runner, &sample);
+            }
             batch.push(sample);
             // A failed send means the recorder stopped on an error: it is reported below.
             if batch.len() == BATCH && tx.send(std::mem::replace(&mut batch, Vec::with_capacity(BATCH))).is_err() {
@@ -291,7 +355,22 @@ pub(super) fn drive(
 }
 
 /// The session setup and the sorted stage switches the arguments ask for.
-fn setup_from(a: &SimulateArgs, out: Option<&std::path::Path>) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
+fn setup_from(
+    a: &SimulateArgs,
+    plan: Option<&control_core::config::Plan>,
+    out: Option<&std::path::Path>,
+) -> Result<(SessionSetup, Vec<(Stage, f64)>)> {
+    let (stage, duration) = match (plan, a.stage, a.duration) {
+        (Some(p), _, _) => (p.blocks[0].stage, p.duration_secs()),
+        (None, Some(s), Some(d)) => (s, d),
+        _ => bail!("--stage and --duration are needed without --plan"),
+    };
+    if let Some(p) = plan {
+        // The plan's length is a session's: within the --duration range.
+        super::option_range("--duration")
+            .check(duration)
+            .map_err(|why| anyhow::anyhow!("--plan {}: the blocks' total {why}", p.name))?;
+    }
     let robot = files::robot_config(a.robot.as_deref())?;
     let mut protocol = files::protocol(a.protocol.as_deref())?;
     let patient = files::patient(&a.patient)?;
@@ -307,18 +386,14 @@ fn setup_from(a: &SimulateArgs, out: Option<&std::path::Path>) -> Result<(Sessio
     protocol.validate()?;
     let mut switches = a.switches.clone();
     switches.sort_by(|x, y| x.1.total_cmp(&y.1));
-    if let Some((_, at)) = switches.iter().find(|(_, at)| *at >= a.duration) {
-        bail!("--switch at {at} s is not before the end of the session ({} s)", a.duration);
+    if let Some((_, at)) = switches.iter().find(|(_, at)| *at >= duration) {
+        bail!("--switch at {at} s is not before the end of the session ({duration} s)");
     }
     if switches.iter().any(|(_, at)| *at <= 0.0) {
         bail!("--switch at 0 s: give the first stage with --stage");
     }
-    if let Some(f) = a.faults.iter().find(|f| f.at_secs >= a.duration) {
-        bail!(
-            "--fault at {} s is not before the end of the session ({} s): it would never happen",
-            f.at_secs,
-            a.duration
-        );
+    if let Some(f) = a.faults.iter().find(|f| f.at_secs >= duration) {
+        bail!("--fault at {} s is not before the end of the session ({duration} s): it would never happen", f.at_secs);
     }
     let patient_file = std::path::Path::new(&a.patient);
     let inputs = [
@@ -334,8 +409,8 @@ fn setup_from(a: &SimulateArgs, out: Option<&std::path::Path>) -> Result<(Sessio
         robot,
         protocol,
         patient,
-        stage: a.stage,
-        duration_secs: a.duration,
+        stage,
+        duration_secs: duration,
         seed: a.seed,
         patient_pseudonym: a.pseudonym.clone(),
         faults: a.faults.clone(),

@@ -80,6 +80,14 @@ pub fn protocol(path: Option<&Path>) -> Result<Protocol> {
     }
 }
 
+/// A therapy plan from `path` (`--plan`).
+///
+/// # Errors
+/// When the file cannot be read or is not a valid plan.
+pub fn plan(path: &Path) -> Result<control_core::config::Plan> {
+    option_file("--plan", path, control_core::config::Plan::from_ron)
+}
+
 /// A virtual patient: a shipped one by name, or a RON file when `name` is a path to one.
 ///
 /// # Errors

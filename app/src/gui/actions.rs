@@ -7,6 +7,7 @@ use crate::disk::dates::session_path;
 use crate::live::{Driver, LiveSession, LiveStart, StopReason};
 use control_core::control::stage::Stage;
 use control_core::runtime::{LoopStats, RuntimeCommand};
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 impl TherapistApp {
@@ -45,7 +46,13 @@ impl TherapistApp {
                 return;
             }
         };
-        let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
+        let out = match self.new_session_path() {
+            Ok(p) => p,
+            Err(e) => {
+                self.notice = Some(Notice::Error(format!("Cannot start: {e}")));
+                return;
+            }
+        };
         let result = assess_on_simulator(&setup).map_err(anyhow::Error::from).and_then(|a| {
             let mut file = crate::disk::files::SessionFile::create(&out, &a.session.header)?;
             for sample in &a.session.samples {
@@ -57,6 +64,7 @@ impl TherapistApp {
         match result {
             Ok(a) => {
                 self.notice = Some(Notice::Info(format!("Impedance assessment recorded to {}", out.display())));
+                self.register(&out);
                 self.assessment = Some(super::app::AssessmentResult {
                     posture_m: setup.posture_m,
                     fit: a.fit,
@@ -64,7 +72,62 @@ impl TherapistApp {
                     file: out,
                 });
             }
-            Err(e) => self.notice = Some(Notice::Error(format!("Assessment failed: {e:#}"))),
+            Err(e) => {
+                self.drop_unused(&out);
+                self.notice = Some(Notice::Error(format!("Assessment failed: {e:#}")));
+            }
+        }
+    }
+
+    /// A new session file: in the data folder, claimed so that no other console records into
+    /// the same name; else in the sessions folder, named by the time.
+    fn new_session_path(&self) -> Result<PathBuf, String> {
+        if self.cfg.data_dir.is_some() {
+            crate::disk::registry::claim_session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym)
+                .map_err(|e| format!("{e:#}"))
+        } else {
+            Ok(session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym))
+        }
+    }
+
+    /// Removes a claimed session file that nothing was recorded into (a start that failed).
+    fn drop_unused(&self, out: &Path) {
+        if self.cfg.data_dir.is_some() && std::fs::metadata(out).is_ok_and(|m| m.len() == 0) {
+            let _ = std::fs::remove_file(out);
+        }
+    }
+
+    /// Registers the closed session file `out` in the data folder (nothing without one), on a
+    /// thread of its own: the index may be waiting for another console's write, and the console
+    /// never waits. The outcome comes back to [`Self::poll_registrations`].
+    pub(super) fn register(&mut self, out: &Path) {
+        let Some(dir) = self.cfg.data_dir.clone() else { return };
+        let (tx, file) = (self.registered.0.clone(), out.to_path_buf());
+        let work = move || {
+            let r = crate::disk::registry::DataFolder::open(&dir)
+                .and_then(|mut f| f.register(&file))
+                .map(|e| e.file)
+                .map_err(|e| format!("{e:#}"));
+            let _ = tx.try_send((file, r));
+        };
+        if let Err(e) = std::thread::Builder::new().name("tonus-registry".into()).spawn(work) {
+            self.notice = Some(Notice::Error(format!(
+                "{} is saved but not registered ({e}); `tonus registry rebuild` registers it",
+                out.display()
+            )));
+        }
+    }
+
+    /// Says how the registrations started by [`Self::register`] went.
+    pub(super) fn poll_registrations(&mut self) {
+        while let Ok((file, r)) = self.registered.1.try_recv() {
+            self.notice = Some(match r {
+                Ok(name) => Notice::Info(format!("Saved and registered as {name}")),
+                Err(why) => Notice::Error(format!(
+                    "{} is saved but not registered: {why}; `tonus registry rebuild` registers it",
+                    file.display()
+                )),
+            });
         }
     }
 
@@ -83,7 +146,13 @@ impl TherapistApp {
             seed: self.cfg.seed,
             patient_pseudonym: self.cfg.pseudonym.clone(),
         });
-        let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
+        let out = match self.new_session_path() {
+            Ok(p) => p,
+            Err(e) => {
+                self.notice = Some(Notice::Error(format!("Cannot start: {e}")));
+                return;
+            }
+        };
         let how = LiveStart { device: &self.cfg.device, out: &out, driver: Driver::Console, device_name: None };
         let checked = control_core::session::runner::check_path(
             &setup.robot,
@@ -107,7 +176,10 @@ impl TherapistApp {
                 )));
                 self.mode = Mode::Live(Box::new(live));
             }
-            Err(e) => self.notice = Some(Notice::Error(format!("Assessment refused: {e:#}"))),
+            Err(e) => {
+                self.drop_unused(&out);
+                self.notice = Some(Notice::Error(format!("Assessment refused: {e:#}")));
+            }
         }
     }
 
@@ -158,7 +230,13 @@ impl TherapistApp {
             self.notice = Some(Notice::Error("Start refused: reset the safety trip first.".into()));
             return;
         }
-        let out = session_path(&self.cfg.sessions_dir, &self.cfg.pseudonym);
+        let out = match self.new_session_path() {
+            Ok(p) => p,
+            Err(e) => {
+                self.notice = Some(Notice::Error(format!("Cannot start: {e}")));
+                return;
+            }
+        };
         let how = LiveStart { device: &self.cfg.device, out: &out, driver: Driver::Console, device_name: None };
         match self.setup().and_then(|s| LiveSession::start(&s, &how)) {
             Ok(live) => {
@@ -171,7 +249,10 @@ impl TherapistApp {
                 self.notice = Some(Notice::Info(format!("Recording to {}", out.display())));
                 self.mode = Mode::Live(Box::new(live));
             }
-            Err(e) => self.notice = Some(Notice::Error(format!("Cannot start: {e:#}"))),
+            Err(e) => {
+                self.drop_unused(&out);
+                self.notice = Some(Notice::Error(format!("Cannot start: {e:#}")));
+            }
         }
     }
 
@@ -213,6 +294,8 @@ impl TherapistApp {
                 if let Some(t) = ended.report.trip {
                     self.latched = Some(t);
                 }
+                // What the file kept is registered too.
+                self.register(&ended.out.clone());
                 self.ended = Some(ended);
             }
             Ok(ended) => {
@@ -229,6 +312,8 @@ impl TherapistApp {
                     let out = ended.out.clone();
                     self.complete_assessment(&out, p);
                 }
+                // After the assessment is written into it: the file is closed for good.
+                self.register(&ended.out.clone());
                 self.ended = Some(ended);
             }
             Err(e) => self.notice = Some(Notice::Error(format!("Saving failed: {e:#}"))),

@@ -42,6 +42,9 @@ pub struct GuiConfig {
     pub pseudonym: String,
     /// Where sessions are saved.
     pub sessions_dir: PathBuf,
+    /// The data folder (`--data`): sessions are saved in its `sessions/` (then `sessions_dir`)
+    /// and registered in its index when their files are closed.
+    pub data_dir: Option<PathBuf>,
 }
 
 impl GuiConfig {
@@ -56,6 +59,7 @@ impl GuiConfig {
             seed: 1,
             pseudonym: "P-000".into(),
             sessions_dir: PathBuf::from("sessions"),
+            data_dir: None,
         }
     }
 }
@@ -124,7 +128,14 @@ pub struct TherapistApp {
     /// An assessment running over the device link: its pulses and posture, fitted when the
     /// session ends.
     pub(super) pending_assessment: Option<(control_core::model::impedance::perturbation::PerturbationPlan, Vec2)>,
+    /// Registrations in the data folder, done on their own thread: each sends the session's
+    /// file and the index's name for it (or why it failed) back here.
+    pub(super) registered: (crossbeam_channel::Sender<Registration>, crossbeam_channel::Receiver<Registration>),
 }
+
+/// How a session's registration in the data folder went: its file, and the index's name for
+/// it or why it failed.
+pub(super) type Registration = (PathBuf, Result<String, String>);
 
 /// An impedance assessment made in the console (seed 002).
 #[derive(Clone, Debug, PartialEq)]
@@ -217,6 +228,7 @@ impl TherapistApp {
             assess_rounds: control_core::model::impedance::perturbation::PerturbationPlan::standard().rounds,
             table_query: ('A', control_core::model::impedance::table::Condition::I, 85.0, 20.0),
             pending_assessment: None,
+            registered: crossbeam_channel::bounded(16),
             cfg,
         }
     }
@@ -345,6 +357,7 @@ impl TherapistApp {
     /// Per-frame work that does not draw: receive telemetry and events, send the heartbeat,
     /// notice a session that ended by itself. Called every frame (and by eframe while hidden).
     pub fn logic(&mut self) {
+        self.poll_registrations();
         let Mode::Live(live) = &mut self.mode else { return };
         // (A replay is fed from `ui`, which knows the frame time.)
         let mut newest = None;

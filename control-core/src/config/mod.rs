@@ -6,12 +6,14 @@
 
 mod pairing;
 mod patient;
+mod plan;
 mod protocol;
 pub mod ranges;
 mod robot;
 
 pub use pairing::{KeyError, PAIRING_KEY_BYTES, PairingKey};
 pub use patient::*;
+pub use plan::{Block, Plan, Progression};
 pub use protocol::*;
 pub use robot::*;
 
@@ -62,7 +64,7 @@ fn check(
 /// [`ranges`]).
 fn within(what: &'static str, field: &'static str, v: f64) -> Result<(), ConfigError> {
     // The document's name is its source's (`Source::name`): one spelling of each.
-    let sources = [ranges::Source::Robot, ranges::Source::Patient, ranges::Source::Protocol];
+    let sources = [ranges::Source::Robot, ranges::Source::Patient, ranges::Source::Protocol, ranges::Source::Plan];
     let Some(range) = sources.into_iter().find(|s| s.name() == what).and_then(|s| ranges::range(s, field)) else {
         return Err(ConfigError::Invalid { what, field, reason: "has no documented range (a bug in Tonus)".into() });
     };

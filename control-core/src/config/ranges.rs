@@ -15,6 +15,8 @@ pub enum Source {
     Patient,
     /// A field of a protocol.
     Protocol,
+    /// A field of a therapy plan.
+    Plan,
 }
 
 impl Source {
@@ -26,6 +28,7 @@ impl Source {
             Self::Robot => "robot config",
             Self::Patient => "patient",
             Self::Protocol => "protocol",
+            Self::Plan => "plan",
         }
     }
 }
@@ -62,7 +65,7 @@ const fn count(source: Source, field: &'static str, min: f64, max: f64) -> Range
     Range { source, field, min, min_excluded: false, max, unit: "", whole: true }
 }
 
-use Source::{CommandLine as Cli, Patient as Pat, Protocol as Pro, Robot as Rob};
+use Source::{CommandLine as Cli, Patient as Pat, Plan as Pln, Protocol as Pro, Robot as Rob};
 
 /// Every bounded number, by where it is given.
 pub const RANGES: &[Range] = &[
@@ -188,6 +191,16 @@ pub const RANGES: &[Range] = &[
     r(Pro, "mech_stiffness_n_per_m", 0.0, 5_000.0, "N/m"),
     r(Pro, "stage_stiffness.movement_n_per_m", 0.0, 5_000.0, "N/m"),
     r(Pro, "stage_stiffness.cross_n_per_m", 0.0, 5_000.0, "N/m"),
+    // A therapy plan.
+    above(Pln, "blocks.duration_secs", 0.0, 86_400.0, "s"),
+    r(Pln, "blocks.movement_stiffness_n_per_m", 0.0, 5_000.0, "N/m"),
+    r(Pln, "blocks.cross_stiffness_n_per_m", 0.0, 5_000.0, "N/m"),
+    above(Pln, "progression.target_error_m", 0.0, 0.5, "m"),
+    count(Pln, "progression.consecutive", 1.0, 1_000.0),
+    r(Pln, "progression.step_factor", 0.05, 0.99, ""),
+    r(Pln, "blocks.dead_band_n", 0.0, 50.0, "N"),
+    r(Pln, "progression.min_dead_band_n", 0.0, 50.0, "N"),
+    r(Pln, "progression.max_dead_band_n", 0.0, 50.0, "N"),
     above(Pro, "command.v_max_m_per_s", 0.0, 2.0, "m/s"),
     r(Pro, "command.dead_band_n", 0.0, 100.0, "N"),
     above(Pro, "command.force_filter_hz", 0.0, 500.0, "Hz"),

@@ -8,5 +8,6 @@ pub mod controller;
 pub mod filter;
 pub mod hybrid;
 pub mod pressure;
+pub mod progression;
 pub mod reach;
 pub mod stage;

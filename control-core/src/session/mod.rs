@@ -4,6 +4,7 @@
 
 pub mod metrics;
 pub mod movement;
+pub mod plan;
 pub mod runner;
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};

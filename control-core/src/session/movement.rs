@@ -55,19 +55,47 @@ const JUMP_M: f64 = 0.005;
 /// jump of the target starts one.
 #[must_use]
 pub fn spans(samples: &[Sample], u: Vec2) -> Vec<Span> {
-    /// The movement under way.
-    struct Open {
-        stage: Stage,
-        from: usize,
-        /// Which way the target moves along `u` (0 until it has moved).
-        dir: i8,
-        /// Begun at a turn (not at the session's start or a stage change), not tripped.
-        whole: bool,
+    let mut t = MovementTracker::new(u);
+    samples.iter().filter_map(|s| t.push(s)).map(|(span, _)| span).collect()
+}
+
+/// The movement under way.
+#[derive(Clone, Copy, Debug)]
+struct Open {
+    stage: Stage,
+    from: usize,
+    /// Which way the target moves along `u` (0 until it has moved).
+    dir: i8,
+    /// Begun at a turn (not at the session's start or a stage change), not tripped.
+    whole: bool,
+    /// Σ |error along `u`| over its samples, m.
+    error_sum_m: f64,
+}
+
+/// Movements found one sample at a time: what [`spans`] runs over a recording, and what a
+/// plan's progression watches live (see `session::plan`).
+#[derive(Clone, Copy, Debug)]
+pub struct MovementTracker {
+    u: Vec2,
+    cur: Option<Open>,
+    last_target_m: Option<Vec2>,
+    next: usize,
+}
+
+impl MovementTracker {
+    /// Movements along `u`.
+    #[must_use]
+    pub const fn new(u: Vec2) -> Self {
+        Self { u, cur: None, last_target_m: None, next: 0 }
     }
-    let mut out = Vec::new();
-    let mut cur: Option<Open> = None;
-    for (i, s) in samples.iter().enumerate() {
-        let step = if i == 0 { 0.0 } else { (s.target_m - samples[i - 1].target_m).dot(&u) };
+
+    /// The next sample; the whole movement that ended just before it, if one did, with its
+    /// mean |error along the movement|, m.
+    pub fn push(&mut self, s: &Sample) -> Option<(Span, f64)> {
+        let i = self.next;
+        self.next += 1;
+        let step = self.last_target_m.map_or(0.0, |p| (s.target_m - p).dot(&self.u));
+        self.last_target_m = Some(s.target_m);
         let dir: i8 = if step > 1e-12 {
             1
         } else if step < -1e-12 {
@@ -75,28 +103,31 @@ pub fn spans(samples: &[Sample], u: Vec2) -> Vec<Span> {
         } else {
             0
         };
-        let (ends, whole_next) = match &cur {
+        let (ends, whole_next) = match &self.cur {
             None => (true, false),
             Some(c) if c.stage != s.stage => (true, false),
             Some(c) => (step.abs() > JUMP_M || (dir != 0 && c.dir != 0 && dir != c.dir), true),
         };
+        let mut done = None;
         if ends {
             // A movement ended by a stage change is cut, not whole.
-            if let Some(c) = cur.take().filter(|c| c.whole && whole_next && i > c.from) {
-                out.push(Span { stage: c.stage, from: c.from, to: i });
+            if let Some(c) = self.cur.take().filter(|c| c.whole && whole_next && i > c.from) {
+                let n = (i - c.from) as f64;
+                done = Some((Span { stage: c.stage, from: c.from, to: i }, c.error_sum_m / n));
             }
-            cur = Some(Open { stage: s.stage, from: i, dir, whole: whole_next });
+            self.cur = Some(Open { stage: s.stage, from: i, dir, whole: whole_next, error_sum_m: 0.0 });
         }
-        if let Some(c) = cur.as_mut() {
+        if let Some(c) = self.cur.as_mut() {
             if c.dir == 0 && step.abs() <= JUMP_M {
                 c.dir = dir;
             }
             if s.safety != SafetyState::Ok {
                 c.whole = false;
             }
+            c.error_sum_m += (s.target_m - s.tip_m).dot(&self.u).abs();
         }
+        done
     }
-    out
 }
 
 /// One movement's metrics (see the module doc).

@@ -345,6 +345,49 @@ impl HeadlessRunner {
         });
     }
 
+    /// Sets a stage's control stiffness along and across the path (live, as the console's
+    /// edit does) and records both values as parameter edits.
+    pub fn set_stage_stiffness(&mut self, stage: Stage, s: crate::control::stage::DirectionalStiffness) {
+        use crate::runtime::Param;
+        self.core.controller_mut().set_stage_stiffness(stage, s);
+        let t_secs = self.now_secs();
+        for (param, value) in
+            [(Param::MovementStiffness(stage), s.movement_n_per_m), (Param::CrossStiffness(stage), s.cross_n_per_m)]
+        {
+            self.events.push(Event { t_secs, kind: EventKind::ParameterEdit { name: param.name(), value } });
+        }
+    }
+
+    /// Sets the force dead band of command creation (live, as the console's edit does) and
+    /// records it as a parameter edit.
+    pub fn set_dead_band(&mut self, dead_band_n: f64) {
+        let p = crate::control::command::CommandParams { dead_band_n, ..*self.core.controller().command_params() };
+        self.core.controller_mut().set_command_params(p);
+        let t_secs = self.now_secs();
+        self.events.push(Event {
+            t_secs,
+            kind: EventKind::ParameterEdit { name: crate::runtime::Param::DeadBand.name(), value: dead_band_n },
+        });
+    }
+
+    /// The force dead band in force, N.
+    #[must_use]
+    pub fn dead_band_n(&self) -> f64 {
+        self.core.controller().command_params().dead_band_n
+    }
+
+    /// The stiffness of `stage` in force.
+    #[must_use]
+    pub fn stage_stiffness(&self, stage: Stage) -> crate::control::stage::DirectionalStiffness {
+        self.core.controller().stage_stiffness().get(stage)
+    }
+
+    /// Records a note (a plan's block, a progression step and its reason).
+    pub fn note(&mut self, text: String) {
+        let t_secs = self.now_secs();
+        self.events.push(Event { t_secs, kind: EventKind::Note { text } });
+    }
+
     /// Runs one tick: read → safety check → control → write → physics. Returns `None` once
     /// the session is over (its duration reached, or a trip in the tick before).
     pub fn step(&mut self) -> Option<Sample> {

@@ -55,6 +55,11 @@ pub struct StageSummary {
     pub movement: MovementSummary,
     /// Reach stage: trials, mean `t_v` and `E`.
     pub reach: Option<control_core::session::metrics::ReachMetrics>,
+    /// The force dead band in force at the end of the stage's last segment (the assistance a
+    /// plan's progression reached, or the therapist set: lower is more help), N; active-assistive
+    /// and active only.
+    #[serde(default)]
+    pub dead_band_end_n: Option<f64>,
 }
 
 /// An impedance assessment recorded in a session.
@@ -74,7 +79,7 @@ pub struct AssessmentEntry {
     pub r_squared: f64,
 }
 
-/// The session files under `dir` (its subfolders too), sorted.
+/// The session files under `dir` (its subfolders too, hidden ones left out), sorted.
 ///
 /// # Errors
 /// When a folder cannot be read.
@@ -85,6 +90,11 @@ pub fn session_files(dir: &Path) -> Result<Vec<PathBuf>> {
         let entries = std::fs::read_dir(&d).with_context(|| format!("cannot read the folder {}", d.display()))?;
         for e in entries {
             let p = e.with_context(|| format!("cannot read the folder {}", d.display()))?.path();
+            // Hidden files are work in progress (a session being rewritten with its
+            // assessment, `.NAME.assessed`), never sessions of their own.
+            if p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')) {
+                continue;
+            }
             if p.is_dir() {
                 stack.push(p);
             } else if p.is_file() && crate::disk::recording::looks_like_mcap(&p) {
@@ -142,9 +152,43 @@ pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
         pseudonym: h.patient_pseudonym.clone(),
         started_unix_secs: h.started_unix_secs.unwrap_or(mtime),
         duration_secs: session.samples.len() as f64 * h.dt_secs,
-        stages: stage_summaries(&segments, &session.samples, u, h.dt_secs),
+        stages: stage_summaries(&segments, &session.samples, u, h.dt_secs)
+            .into_iter()
+            .map(|s| StageSummary {
+                dead_band_end_n: dead_band_at_end(&session.events, &h.protocol, &segments, &s.stage),
+                ..s
+            })
+            .collect(),
         assessments,
     })
+}
+
+/// The force dead band in force at the end of the last segment of the stage named `stage`
+/// (active-assistive and active only: elsewhere the patient's force drives nothing): the last
+/// edit of it before then, else the protocol's.
+fn dead_band_at_end(
+    events: &[control_core::session::Event],
+    protocol: &control_core::config::Protocol,
+    segments: &[SegmentMetrics],
+    stage: &str,
+) -> Option<f64> {
+    let st: Stage = stage.parse().ok()?;
+    // The dead band acts only where the patient's force drives the command.
+    if !matches!(st, Stage::ActiveAssistive | Stage::Active) {
+        return None;
+    }
+    let end = segments.iter().filter(|s| s.stage == st).map(|s| s.start_secs + s.duration_secs).fold(0.0, f64::max);
+    let name = control_core::runtime::Param::DeadBand.name();
+    events
+        .iter()
+        .rev()
+        // An edit at the stage's last instant is the next block's (its start).
+        .filter(|e| e.t_secs < end - 1e-6)
+        .find_map(|e| match &e.kind {
+            EventKind::ParameterEdit { name: n, value } if *n == name => Some(*value),
+            _ => None,
+        })
+        .or(Some(protocol.command.dead_band_n))
 }
 
 fn hex(bytes: &[u8]) -> String {
@@ -183,6 +227,7 @@ pub fn stage_summaries(segments: &[SegmentMetrics], samples: &[Sample], u: Vec2,
                 mean_abs_force_movement_n: mean(|s| s.mean_abs_force_movement_n),
                 movement: movement::summary(&moves, stage),
                 reach: combined_reach(&segs),
+                dead_band_end_n: None,
             }
         })
         .collect()

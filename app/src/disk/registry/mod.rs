@@ -224,21 +224,7 @@ impl DataFolder {
     /// # Errors
     /// When the folder cannot be written.
     pub fn claim_session_path(&self, pseudonym: &str) -> Result<PathBuf> {
-        let first = crate::disk::dates::session_path(&self.sessions_dir(), pseudonym);
-        let stem = first.with_extension("");
-        for n in 1..10_000u32 {
-            let path = if n == 1 { first.clone() } else { PathBuf::from(format!("{}-{n}.session", stem.display())) };
-            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(_) => return Ok(path),
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-                Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
-            }
-        }
-        bail!(
-            "no free session file name for {} in {}",
-            crate::text::printable(pseudonym),
-            self.sessions_dir().display()
-        )
+        claim_session_path(&self.sessions_dir(), pseudonym)
     }
 
     /// Registers the closed session file `path` (inside the data folder) for its patient, who
@@ -380,6 +366,27 @@ impl DataFolder {
         }
         bail!("no free file name for {name} in {}", dir.display())
     }
+}
+
+/// A new session file for `pseudonym` in `dir` (`YYYY-MM-DD_HHMMSS_PSEUDONYM.session`, then
+/// `…-2.session` and on when taken), claimed — created empty, exclusively — so that no other
+/// process records into the same name.
+///
+/// # Errors
+/// When the folder cannot be written.
+pub fn claim_session_path(dir: &Path, pseudonym: &str) -> Result<PathBuf> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create the folder {}", dir.display()))?;
+    let first = crate::disk::dates::session_path(dir, pseudonym);
+    let stem = first.with_extension("");
+    for n in 1..10_000u32 {
+        let path = if n == 1 { first.clone() } else { PathBuf::from(format!("{}-{n}.session", stem.display())) };
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+            Ok(_) => return Ok(path),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+            Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
+        }
+    }
+    bail!("no free session file name for {} in {}", crate::text::printable(pseudonym), dir.display())
 }
 
 /// The refusal of a pseudonym that is in the folder already.
