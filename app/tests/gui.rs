@@ -24,12 +24,15 @@ fn temp_sessions(name: &str) -> PathBuf {
 fn console(name: &str) -> Harness<'static, TherapistApp> {
     let mut cfg = GuiConfig::simulator();
     cfg.sessions_dir = temp_sessions(name);
-    let app = TherapistApp::new(cfg);
+    console_with(cfg)
+}
+
+fn console_with(cfg: GuiConfig) -> Harness<'static, TherapistApp> {
     Harness::builder()
         .with_size(SIZE)
         .with_step_dt(1.0 / 60.0)
         .with_context_setup(theme::apply)
-        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), app)
+        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), TherapistApp::new(cfg))
 }
 
 /// Steps the harness until `cond` holds, for at most 10 s of wall time.
@@ -125,11 +128,7 @@ fn a_console_on_a_data_folder_registers_its_sessions() {
     let mut cfg = GuiConfig::simulator();
     cfg.sessions_dir = dir.join("sessions");
     cfg.data_dir = Some(dir.clone());
-    let mut h = Harness::builder()
-        .with_size(SIZE)
-        .with_step_dt(1.0 / 60.0)
-        .with_context_setup(theme::apply)
-        .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), TherapistApp::new(cfg));
+    let mut h = console_with(cfg);
     start(&mut h);
     step_until(&mut h, "half a second of samples", |a| a.telemetry().is_some_and(|t| t.sample.t_secs > 0.5));
     h.get_by_label("Stop").click();

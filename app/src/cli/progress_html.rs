@@ -164,7 +164,7 @@ fn stage_section(h: &mut String, p: &ProgressJson, stage: &str, t: &Trend) {
         assistance.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| (l.min(p.1), h.max(p.1)));
     if hi - lo > 1e-6 {
         h.push_str(&plot(
-            &format!("{stage}: force dead band at the stage's end (assistance: lower is more help)"),
+            &format!("{stage}: force dead band (the assistance: lower is more help)"),
             "N",
             p.sessions.len(),
             &[assistance],

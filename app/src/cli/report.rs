@@ -220,11 +220,16 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `v × k` with `d` decimals, `-` when there is none.
+fn scaled(v: Option<f64>, k: f64, d: usize) -> String {
+    v.map_or_else(|| "-".to_owned(), |v| format!("{:.d$}", v * k))
+}
+
 /// The line of a segment's movements' clinical metrics (none without whole movements).
 fn print_movements(m: &SegmentMetrics, movements: &[MovementMetrics]) {
     let mv = SegmentJson::with_movements(m, movements).movement.unwrap_or_default();
     if mv.movements > 0 {
-        let v = |v: Option<f64>, k: f64, d: usize| v.map_or_else(|| "-".to_owned(), |v| format!("{:.d$}", v * k));
+        let v = scaled;
         println!(
             "    movements: {} | SPARC {} | LDLJ {} | path ratio {} | speed peaks {} | speed mean {} / peak {} mm/s | time {} s",
             mv.movements,
@@ -294,7 +299,7 @@ fn print_table(
             );
         }
         if let Some(r) = m.reach {
-            let v = |v: Option<f64>, k: f64, d: usize| v.map_or_else(|| "-".to_owned(), |v| format!("{:.d$}", v * k));
+            let v = scaled;
             println!(
                 "    reach: {} trials | t_v {} s (s.d. {}) | E {} mm (s.d. {})",
                 r.trials,

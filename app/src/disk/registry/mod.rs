@@ -326,7 +326,7 @@ impl DataFolder {
             return Ok(Some(format!("already registered as {file}")));
         }
         let name = path.file_name().map_or_else(|| "imported.session".into(), |n| n.to_string_lossy().into_owned());
-        let copy = self.claim_named(&name)?;
+        let copy = claim_in(&self.sessions_dir(), &name)?;
         std::fs::copy(path, &copy).with_context(|| format!("cannot copy {} to {}", path.display(), copy.display()))?;
         if self.registry.patient(&probe.pseudonym)?.is_none() {
             let p = Patient {
@@ -346,26 +346,6 @@ impl DataFolder {
         self.register(&copy)?;
         Ok(None)
     }
-
-    /// `name` in the sessions folder, or `name-2`, `name-3`…, claimed (created empty).
-    fn claim_named(&self, name: &str) -> Result<PathBuf> {
-        let dir = self.sessions_dir();
-        let (stem, ext) = name.rsplit_once('.').map_or((name, ""), |(s, e)| (s, e));
-        for n in 1..10_000u32 {
-            let file = match (n, ext) {
-                (1, _) => name.to_owned(),
-                (_, "") => format!("{stem}-{n}"),
-                _ => format!("{stem}-{n}.{ext}"),
-            };
-            let path = dir.join(file);
-            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-                Ok(_) => return Ok(path),
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-                Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
-            }
-        }
-        bail!("no free file name for {name} in {}", dir.display())
-    }
 }
 
 /// A new session file for `pseudonym` in `dir` (`YYYY-MM-DD_HHMMSS_PSEUDONYM.session`, then
@@ -377,16 +357,31 @@ impl DataFolder {
 pub fn claim_session_path(dir: &Path, pseudonym: &str) -> Result<PathBuf> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create the folder {}", dir.display()))?;
     let first = crate::disk::dates::session_path(dir, pseudonym);
-    let stem = first.with_extension("");
+    let name = first.file_name().map_or_else(|| "session.session".into(), |n| n.to_string_lossy().into_owned());
+    claim_in(dir, &name)
+}
+
+/// `name` in `dir`, or `name-2`, `name-3`… before its extension when taken, claimed (created
+/// empty, exclusively: of two processes claiming one name, one gets the next).
+///
+/// # Errors
+/// When the folder cannot be written.
+fn claim_in(dir: &Path, name: &str) -> Result<PathBuf> {
+    let (stem, ext) = name.rsplit_once('.').map_or((name, ""), |(s, e)| (s, e));
     for n in 1..10_000u32 {
-        let path = if n == 1 { first.clone() } else { PathBuf::from(format!("{}-{n}.session", stem.display())) };
+        let file = match (n, ext) {
+            (1, _) => name.to_owned(),
+            (_, "") => format!("{stem}-{n}"),
+            _ => format!("{stem}-{n}.{ext}"),
+        };
+        let path = dir.join(file);
         match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
             Ok(_) => return Ok(path),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
             Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
         }
     }
-    bail!("no free session file name for {} in {}", crate::text::printable(pseudonym), dir.display())
+    bail!("no free file name for {} in {}", crate::text::printable(name), dir.display())
 }
 
 /// The refusal of a pseudonym that is in the folder already.
