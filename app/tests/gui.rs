@@ -376,19 +376,27 @@ fn snapshot_of_the_patient_window() {
     h.snapshot("patient_window");
 }
 
-#[test]
-fn a_session_over_the_device_link_against_the_emulator() {
+/// `tonus emulate` on a free loopback port with a 500 ms watchdog and `extra` arguments: the
+/// process, its `listening` line and its address.
+fn emulator(extra: &[&str]) -> (std::process::Child, serde_json::Value, std::net::SocketAddr) {
     use std::io::{BufRead, BufReader};
-    // `tonus emulate` in its own process; a generous watchdog (this machine stalls).
     let mut emu = std::process::Command::new(env!("CARGO_BIN_EXE_tonus"))
         .args(["emulate", "--listen", "127.0.0.1:0", "--watchdog-ms", "500"])
+        .args(extra)
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("spawn the emulator");
     let mut first = String::new();
     BufReader::new(emu.stdout.take().expect("stdout")).read_line(&mut first).expect("listening line");
     let v: serde_json::Value = serde_json::from_str(&first).expect("json");
-    let addr: std::net::SocketAddr = v["addr"].as_str().expect("addr").parse().expect("address");
+    let addr = v["addr"].as_str().expect("addr").parse().expect("address");
+    (emu, v, addr)
+}
+
+#[test]
+fn a_session_over_the_device_link_against_the_emulator() {
+    // `tonus emulate` in its own process; a generous watchdog (this machine stalls).
+    let (mut emu, _, addr) = emulator(&[]);
     let mut cfg = GuiConfig::simulator();
     cfg.device = tonus_app::gui::DeviceChoice::Udp(addr);
     cfg.sessions_dir = temp_sessions("udp");
@@ -409,16 +417,7 @@ fn a_session_over_the_device_link_against_the_emulator() {
 
 #[test]
 fn an_assessment_on_the_robot_over_the_device_link() {
-    use std::io::{BufRead, BufReader};
-    let mut emu = std::process::Command::new(env!("CARGO_BIN_EXE_tonus"))
-        .args(["emulate", "--listen", "127.0.0.1:0", "--watchdog-ms", "500", "--hold", "0.35,0.16"])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn the emulator");
-    let mut first = String::new();
-    BufReader::new(emu.stdout.take().expect("stdout")).read_line(&mut first).expect("listening line");
-    let v: serde_json::Value = serde_json::from_str(&first).expect("json");
-    let addr: std::net::SocketAddr = v["addr"].as_str().expect("addr").parse().expect("address");
+    let (mut emu, v, addr) = emulator(&["--hold", "0.35,0.16"]);
     let truth: Vec<f64> = v["hold_stiffness_n_per_m"]
         .as_array()
         .expect("the held stiffness")
