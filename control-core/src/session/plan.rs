@@ -205,16 +205,20 @@ pub fn levels_from(plan: &Plan, events: &[Event]) -> Option<Vec<Option<f64>>> {
             .map(|(i, b)| {
                 b.progression?;
                 let (from, to) = (plan.block_start_secs(i), plan.block_start_secs(i + 1));
-                let name = Param::DeadBand.name();
-                events.iter().rev().filter(|e| e.t_secs >= from - 1e-9 && e.t_secs < to - 1e-9).find_map(|e| {
-                    match &e.kind {
-                        EventKind::ParameterEdit { name: n, value } if *n == name => Some(*value),
-                        _ => None,
-                    }
-                })
+                last_edit(events, &Param::DeadBand.name(), from - 1e-9, to - 1e-9)
             })
             .collect(),
     )
+}
+
+/// The value of the last edit of the parameter `name` among `events` in `[from_secs,
+/// to_secs)`, if any.
+#[must_use]
+pub fn last_edit(events: &[Event], name: &str, from_secs: f64, to_secs: f64) -> Option<f64> {
+    events.iter().rev().filter(|e| e.t_secs >= from_secs && e.t_secs < to_secs).find_map(|e| match &e.kind {
+        EventKind::ParameterEdit { name: n, value } if n == name => Some(*value),
+        _ => None,
+    })
 }
 
 #[cfg(test)]

@@ -116,7 +116,7 @@ pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
         bail!("{} is being recorded by another process; it is registered when it ends", path.display());
     }
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let content_hash = hex(&sha2::Sha256::digest(&bytes));
+    let content_hash = content_hash(&bytes);
     let recovered = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
     let session = recovered.session;
     let h = &session.header;
@@ -178,17 +178,16 @@ fn dead_band_at_end(
         return None;
     }
     let end = segments.iter().filter(|s| s.stage == st).map(|s| s.start_secs + s.duration_secs).fold(0.0, f64::max);
+    // An edit at the stage's last instant is the next block's (its start).
     let name = control_core::runtime::Param::DeadBand.name();
-    events
-        .iter()
-        .rev()
-        // An edit at the stage's last instant is the next block's (its start).
-        .filter(|e| e.t_secs < end - 1e-6)
-        .find_map(|e| match &e.kind {
-            EventKind::ParameterEdit { name: n, value } if *n == name => Some(*value),
-            _ => None,
-        })
+    control_core::session::plan::last_edit(events, &name, f64::NEG_INFINITY, end - 1e-6)
         .or(Some(protocol.command.dead_band_n))
+}
+
+/// The content hash the index keeps of a file's bytes: SHA-256, hexadecimal.
+#[must_use]
+pub fn content_hash(bytes: &[u8]) -> String {
+    hex(&sha2::Sha256::digest(bytes))
 }
 
 fn hex(bytes: &[u8]) -> String {

@@ -271,14 +271,7 @@ impl DataFolder {
         }
         for s in &sessions {
             if !patients.iter().any(|p| p.pseudonym == s.pseudonym) {
-                let p = Patient {
-                    pseudonym: s.pseudonym.clone(),
-                    affected_side: None,
-                    notes: String::new(),
-                    created_unix_secs: 0,
-                };
-                write_patient_file(&dir.join("patients"), &p)?;
-                patients.push(p);
+                patients.push(patient_of_a_session(dir, &s.pseudonym)?);
             }
         }
         folder.registry.replace_all(&patients, &sessions)?;
@@ -319,31 +312,23 @@ impl DataFolder {
         Ok(done)
     }
 
-    /// One file of [`Self::import`]: `Ok(Some(why))` when it is left out.
+    /// One file of [`Self::import`]: `Ok(Some(why))` when it is left out. The file is hashed
+    /// to find it among the registered ones, and read as a session once, as its copy.
     fn import_one(&mut self, path: &Path) -> Result<Option<String>> {
-        let probe = index::entry_of(&self.dir, path)?;
-        if let Some(file) = self.registry.session_with_hash(&probe.content_hash)? {
+        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        if let Some(file) = self.registry.session_with_hash(&index::content_hash(&bytes))? {
             return Ok(Some(format!("already registered as {file}")));
         }
         let name = path.file_name().map_or_else(|| "imported.session".into(), |n| n.to_string_lossy().into_owned());
         let copy = claim_in(&self.sessions_dir(), &name)?;
-        std::fs::copy(path, &copy).with_context(|| format!("cannot copy {} to {}", path.display(), copy.display()))?;
-        if self.registry.patient(&probe.pseudonym)?.is_none() {
-            let p = Patient {
-                pseudonym: probe.pseudonym.clone(),
-                affected_side: None,
-                notes: String::new(),
-                created_unix_secs: 0,
-            };
-            match write_patient_file(&self.dir.join("patients"), &p) {
-                Ok(()) => {}
-                // Another process added it meanwhile: the same patient.
-                Err(e) if e.downcast_ref::<DuplicatePatient>().is_some() => {}
-                Err(e) => return Err(e),
-            }
+        std::fs::write(&copy, &bytes)
+            .with_context(|| format!("cannot copy {} to {}", path.display(), copy.display()))?;
+        let entry = index::entry_of(&self.dir, &copy)?;
+        if self.registry.patient(&entry.pseudonym)?.is_none() {
+            let p = patient_of_a_session(&self.dir, &entry.pseudonym)?;
             self.registry.put_patient(&p)?;
         }
-        self.register(&copy)?;
+        self.registry.put_session(&entry)?;
         Ok(None)
     }
 }
@@ -382,6 +367,18 @@ fn claim_in(dir: &Path, name: &str) -> Result<PathBuf> {
         }
     }
     bail!("no free file name for {} in {}", crate::text::printable(name), dir.display())
+}
+
+/// The patient (pseudonym only) of a session whose pseudonym has no patient file in the data
+/// folder `dir` yet: its file written, or the one another process wrote meanwhile kept.
+fn patient_of_a_session(dir: &Path, pseudonym: &str) -> Result<Patient> {
+    let p =
+        Patient { pseudonym: pseudonym.to_owned(), affected_side: None, notes: String::new(), created_unix_secs: 0 };
+    match write_patient_file(&dir.join("patients"), &p) {
+        // Another process added it meanwhile: the same patient.
+        Err(e) if e.downcast_ref::<DuplicatePatient>().is_none() => Err(e),
+        _ => Ok(p),
+    }
 }
 
 /// The refusal of a pseudonym that is in the folder already.
