@@ -570,3 +570,275 @@ fn adaptive_damping_is_live_recorded_and_refused_when_infeasible() {
         session.events
     );
 }
+
+/// A data folder with the patients `pseudonyms` and the plans `plans` (file name, RON).
+fn data_folder(name: &str, pseudonyms: &[(&str, &str)], plans: &[(&str, &str)]) -> PathBuf {
+    use tonus_app::disk::registry::{DataFolder, Patient};
+    let dir = temp_sessions(name);
+    let mut folder = DataFolder::open(&dir).expect("data folder");
+    for (p, notes) in pseudonyms {
+        let p = Patient { pseudonym: (*p).into(), affected_side: None, notes: (*notes).into(), created_unix_secs: 0 };
+        folder.add_patient(&p).expect("patient");
+    }
+    for (file, text) in plans {
+        std::fs::write(dir.join("plans").join(file), text).expect("plan");
+    }
+    dir
+}
+
+fn console_on(dir: &std::path::Path, pseudonym: &str) -> Harness<'static, TherapistApp> {
+    let mut cfg = GuiConfig::simulator();
+    cfg.pseudonym = pseudonym.into();
+    cfg.sessions_dir = dir.join("sessions");
+    cfg.data_dir = Some(dir.to_owned());
+    console_with(cfg)
+}
+
+/// Replaces the text of the field labelled `label` with `text`.
+fn retype(h: &mut Harness<'_, TherapistApp>, label: &str, text: &str) {
+    h.get_by_label(label).focus();
+    h.run_steps(1);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.key_press(egui::Key::Backspace);
+    h.run_steps(1);
+    h.get_by_label(label).type_text(text);
+    h.run_steps(1);
+}
+
+#[test]
+fn the_patient_picker_searches_adds_and_chooses() {
+    let dir = data_folder("picker", &[("P-alpha", "left hemiparesis"), ("P-beta", "")], &[]);
+    let mut h = console_on(&dir, "");
+    h.run_steps(3);
+    h.get_by_label("Choose the patient");
+    // No session and no assessment before a patient is chosen.
+    h.state_mut().start();
+    assert!(!h.state().is_running());
+    assert!(format!("{:?}", h.state().notice()).contains("choose the patient first"), "{:?}", h.state().notice());
+    // Search by pseudonym or notes, any case.
+    retype(&mut h, "search", "BETA");
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("P-alpha").is_none());
+    h.get_by_label_contains("P-beta");
+    retype(&mut h, "search", "hemi");
+    h.run_steps(3);
+    h.get_by_label_contains("P-alpha");
+    assert!(h.query_by_label_contains("P-beta").is_none());
+    // Refused additions say why and choose nobody.
+    h.get_by_label("Add patient").click();
+    h.run_steps(3);
+    assert!(h.state().folder().and_then(|f| f.error()).is_some_and(|e| e.contains("must not be empty")));
+    retype(&mut h, "pseudonym", "P-beta");
+    h.get_by_label("Add patient").click();
+    h.run_steps(3);
+    let e = h.state().folder().and_then(|f| f.error()).unwrap_or_default().to_owned();
+    assert!(e.contains("P-beta") && e.contains("already"), "{e}");
+    assert_eq!(h.state().folder().and_then(|f| f.chosen()), None);
+    // A new patient is added to the folder and chosen.
+    retype(&mut h, "pseudonym", "P-gamma");
+    h.get_by_label("Add patient").click();
+    h.run_steps(3);
+    assert_eq!(h.state().folder().and_then(|f| f.chosen()), Some("P-gamma"));
+    assert!(h.query_by_label("Choose the patient").is_none(), "the picker closed");
+    let folder = tonus_app::disk::registry::DataFolder::open(&dir).expect("open");
+    assert!(folder.known_patient("P-gamma").is_ok());
+    // Changed by hand from the header, to a listed one.
+    h.get_by_label("Change patient…").click();
+    h.run_steps(3);
+    h.get_by_label_contains("P-alpha").click();
+    h.run_steps(3);
+    assert_eq!(h.state().folder().and_then(|f| f.chosen()), Some("P-alpha"));
+    start(&mut h);
+    h.get_by_label("Stop").click();
+    h.step();
+    let ended = h.state().ended().expect("ended").clone();
+    let session = tonus_app::disk::files::load_session(&ended.out).expect("recording");
+    assert_eq!(session.header.patient_pseudonym, "P-alpha");
+}
+
+/// A plan of four blocks: passive 1.5 s, active-assistive 3 s with a rule, active 600 s,
+/// passive 5 s.
+const SHORT_PLAN: &str = r#"(name: "short", blocks: [
+    (stage: Passive, duration_secs: 1.5),
+    (stage: ActiveAssistive, duration_secs: 3, dead_band_n: Some(2.5),
+     progression: Some((target_error_m: 0.002, consecutive: 2, step_factor: 0.8, min_dead_band_n: 0.2, max_dead_band_n: 12))),
+    (stage: Active, duration_secs: 600),
+    (stage: Passive, duration_secs: 5),
+])"#;
+
+fn notes(events: &[control_core::session::Event]) -> Vec<String> {
+    events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            control_core::session::EventKind::Note { text } => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_plan_runs_block_by_block_with_pause_skip_extend_and_take_over() {
+    use control_core::session::plan::PlanState;
+    let dir = data_folder("plan-run", &[("P-000", "")], &[("short.ron", SHORT_PLAN), ("broken.ron", "(name: ")]);
+    let mut h = console_on(&dir, "P-000");
+    h.run_steps(3);
+    let labels: Vec<String> = h.state().plans().iter().map(|c| c.label.clone()).collect();
+    assert_eq!(labels.len(), 3, "{labels:?}");
+    assert!(labels[0].starts_with("shipped: "));
+    let broken = labels.iter().position(|l| l == "broken.ron").expect("broken listed");
+    assert!(h.state().plans()[broken].plan.is_err());
+    // A plan that cannot be read is refused at start, naming it.
+    h.state_mut().choose_plan(Some(broken));
+    h.state_mut().start();
+    assert!(!h.state().is_running());
+    assert!(format!("{:?}", h.state().notice()).contains("broken.ron"), "{:?}", h.state().notice());
+    let short = labels.iter().position(|l| l == "short.ron").expect("short listed");
+    h.state_mut().choose_plan(Some(short));
+    h.run_steps(3);
+    h.get_by_label_contains("4 blocks");
+    start(&mut h);
+    assert_eq!(h.state().stage(), Stage::Passive);
+    step_until(&mut h, "block 1", |a| a.plan_position().is_some_and(|p| p.block == 1));
+    h.run_steps(2);
+    h.get_by_label_contains("block 1 of 4");
+    // Block 2 comes by itself, with its stage (bumpless) and its dead band.
+    step_until(&mut h, "block 2", |a| a.plan_position().is_some_and(|p| p.block == 2));
+    assert_eq!(h.state().stage(), Stage::ActiveAssistive);
+    assert!((h.state().protocol().command.dead_band_n - 2.5).abs() < 1e-9);
+    // Skip: block 3 at once.
+    h.get_by_label("Skip block").click();
+    h.run_steps(2);
+    let p = h.state().plan_position().expect("position");
+    assert_eq!((p.block, p.stage), (3, Stage::Active));
+    assert!(p.block_left_secs > 590.0, "{p:?}");
+    // Extend by a minute.
+    h.get_by_label("+1 min").click();
+    h.run_steps(2);
+    assert!(h.state().plan_position().expect("position").block_left_secs > 650.0);
+    h.get_by_label_contains("block 3 of 4, 1");
+    // Paused, the plan clock holds.
+    h.state_mut().toggle_pause();
+    step_until(&mut h, "paused telemetry", |a| a.telemetry().is_some_and(|t| t.paused));
+    h.run_steps(2);
+    let held = h.state().plan_position().expect("position").block_left_secs;
+    for _ in 0..20 {
+        h.step();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(h.state().telemetry().is_some_and(|t| t.paused));
+    assert!((h.state().plan_position().expect("position").block_left_secs - held).abs() < 1e-9);
+    h.state_mut().toggle_pause();
+    step_until(&mut h, "resumed telemetry", |a| a.telemetry().is_some_and(|t| !t.paused));
+    // Taken over: the plan stops acting; a stage by hand is the therapist's.
+    h.get_by_label("Take over").click();
+    h.run_steps(2);
+    assert_eq!(h.state().plan_state(), Some(PlanState::TakenOver));
+    h.get_by_label_contains("taken over");
+    h.state_mut().select_stage(Stage::Passive);
+    step_until(&mut h, "the passive stage", |a| a.telemetry().is_some_and(|t| t.sample.stage == Stage::Passive));
+    h.get_by_label("Stop").click();
+    h.step();
+    let ended = h.state().ended().expect("ended").clone();
+    let session = tonus_app::disk::files::load_session(&ended.out).expect("recording");
+    let n = notes(&session.events);
+    for part in [
+        "plan \"short\" block 1/4: passive",
+        "plan \"short\" block 2/4: active-assistive",
+        "plan \"short\" block 2/4 skipped by the therapist",
+        "plan \"short\" block 3/4: active",
+        "plan \"short\" block 3/4 extended by the therapist by 60 s",
+        "paused",
+        "resumed",
+        "plan \"short\" taken over by hand in block 3/4",
+    ] {
+        assert!(n.iter().any(|t| t.starts_with(part)), "{part}: {n:?}");
+    }
+    assert!(!n.iter().any(|t| t.contains("block 4/4")), "{n:?}");
+    let stages: Vec<Stage> = session
+        .events
+        .iter()
+        .filter_map(|e| match e.kind {
+            control_core::session::EventKind::StageChange { to, .. } => Some(to),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(stages, [Stage::ActiveAssistive, Stage::Active, Stage::Passive], "{:?}", session.events);
+    // The next session of the plan starts block 2 where this one left it.
+    let plan = control_core::config::Plan::from_ron(SHORT_PLAN).expect("plan");
+    let levels = control_core::session::plan::levels_from(&plan, &session.events).expect("the plan ran");
+    // (No movement of seed 000's slow target ends within the block's second: no step.)
+    assert!(levels[1].is_some_and(|l| (l - 2.5).abs() < 1e-9), "{levels:?}");
+    assert_eq!(levels[2], None, "a block without a rule has no level");
+}
+
+#[test]
+fn a_plan_that_runs_out_ends_and_saves_the_session() {
+    let plan =
+        r#"(name: "brief", blocks: [(stage: Passive, duration_secs: 0.8), (stage: Active, duration_secs: 0.8)])"#;
+    let dir = data_folder("plan-end", &[("P-000", "")], &[("brief.ron", plan)]);
+    let mut h = console_on(&dir, "P-000");
+    let i = h.state().plans().iter().position(|c| c.label == "brief.ron").expect("listed");
+    h.state_mut().choose_plan(Some(i));
+    start(&mut h);
+    step_until(&mut h, "the plan's end", |a| !a.is_running());
+    let ended = h.state().ended().expect("ended").clone();
+    let session = tonus_app::disk::files::load_session(&ended.out).expect("recording");
+    let last = session.events.last().expect("events");
+    assert!(
+        matches!(&last.kind, control_core::session::EventKind::Ended { reason } if reason == "plan finished"),
+        "{last:?}"
+    );
+    // Not before the plan's length: its clock is the samples' time, not the frames'.
+    let finished = session
+        .events
+        .iter()
+        .find(
+            |e| matches!(&e.kind, control_core::session::EventKind::Note { text } if text == "plan \"brief\" finished"),
+        )
+        .expect("the plan's end noted");
+    assert!(finished.t_secs >= 1.6 - 1e-9, "{finished:?}");
+}
+
+#[test]
+fn the_progress_view_shows_the_patients_sessions() {
+    let dir = data_folder("progress-view", &[("P-000", "")], &[]);
+    let d = dir.to_str().expect("path");
+    for seed in ["1", "2"] {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_tonus"))
+            .args([
+                "simulate",
+                "--stage",
+                "active-assistive",
+                "--duration",
+                "30",
+                "--omega",
+                "0.6",
+                "--fast",
+                "--seed",
+                seed,
+            ])
+            .args(["--patient", "healthy"])
+            .args(["--data", d, "--pseudonym", "P-000"])
+            .output()
+            .expect("tonus simulate");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let mut h = console_on(&dir, "P-000");
+    h.run_steps(3);
+    h.get_by_label("Progress").click();
+    h.run_steps(5);
+    h.get_by_label_contains("Progress — P-000");
+    h.get_by_label_contains("2 sessions");
+    let p = h.state().folder().and_then(|f| f.progress()).expect("progress");
+    assert_eq!(p.sessions.len(), 2);
+    assert!(p.trend.contains_key("active-assistive"));
+    h.get_by_label_contains("mean |error along the movement|");
+    // A session recorded here is added to the open view once it is registered.
+    start(&mut h);
+    step_until(&mut h, "half a second", |a| a.telemetry().is_some_and(|t| t.sample.t_secs > 0.5));
+    h.get_by_label("Stop").click();
+    h.step();
+    step_until(&mut h, "the registration", |a| {
+        a.folder().and_then(|f| f.progress()).is_some_and(|p| p.sessions.len() == 3)
+    });
+}

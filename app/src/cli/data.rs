@@ -102,16 +102,7 @@ impl Destination {
     #[must_use]
     pub fn plan_levels(&self, plan: &control_core::config::Plan) -> (Vec<Option<f64>>, Option<String>) {
         let Self::Data { folder, pseudonym, .. } = self else { return (Vec::new(), None) };
-        let Ok(sessions) = folder.registry().sessions_of(pseudonym) else { return (Vec::new(), None) };
-        // The newest fifty: a plan not run in them starts afresh.
-        for entry in sessions.iter().rev().take(50) {
-            let Ok(bytes) = std::fs::read(folder.dir().join(&entry.file)) else { continue };
-            let Ok(recovered) = crate::disk::recording::read(&bytes) else { continue };
-            if let Some(levels) = control_core::session::plan::levels_from(plan, &recovered.session.events) {
-                return (levels, Some(entry.file.clone()));
-            }
-        }
-        (Vec::new(), None)
+        folder.plan_levels(pseudonym, plan)
     }
 
     /// After the recording is closed: registers it in the data folder (nothing for `--out`).

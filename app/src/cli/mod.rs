@@ -63,9 +63,10 @@ pub struct ConsoleArgs {
     /// `--device sim`.
     #[arg(long)]
     pub patient: Option<String>,
-    /// Patient pseudonym for the recordings (no control characters).
-    #[arg(long, default_value = "P-000")]
-    pub pseudonym: String,
+    /// Patient pseudonym for the recordings (no control characters). Default `P-000`; with
+    /// `--data`, the console opens its patient picker instead.
+    #[arg(long)]
+    pub pseudonym: Option<String>,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
     pub robot: Option<std::path::PathBuf>,
@@ -73,7 +74,9 @@ pub struct ConsoleArgs {
     #[arg(long, default_value = "sessions")]
     pub sessions: std::path::PathBuf,
     /// A data folder (see `tonus patient`): sessions are saved in its `sessions/` and
-    /// registered for `--pseudonym`, who must have been added (not with `--sessions`).
+    /// registered for the patient chosen in the console's picker (or `--pseudonym`, who must
+    /// have been added); its `plans/*.ron` are offered in the plan chooser (not with
+    /// `--sessions`).
     #[arg(long, value_name = "DIR")]
     pub data: Option<std::path::PathBuf>,
     /// File holding the device link's pairing key (64 hexadecimal digits), shared with the
@@ -112,7 +115,9 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
             a.device
         );
     }
-    check_pseudonym(&a.pseudonym)?;
+    if let Some(p) = &a.pseudonym {
+        check_pseudonym(p)?;
+    }
     if a.data.is_some() && a.sessions != std::path::Path::new("sessions") {
         anyhow::bail!(
             "--sessions and --data: with --data the sessions are saved in the data folder; leave --sessions out"
@@ -122,7 +127,9 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
     let sessions_dir = match &a.data {
         Some(dir) => {
             let folder = crate::disk::registry::DataFolder::open(dir)?;
-            folder.known_patient(&a.pseudonym)?;
+            if let Some(p) = &a.pseudonym {
+                folder.known_patient(p)?;
+            }
             folder.sessions_dir()
         }
         None => a.sessions.clone(),
@@ -135,7 +142,8 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
         protocol: control_core::config::Protocol::seed000(),
         patient,
         seed: a.seed.unwrap_or(1),
-        pseudonym: a.pseudonym.clone(),
+        // On a data folder without `--pseudonym`, the picker chooses.
+        pseudonym: a.pseudonym.clone().unwrap_or_else(|| if a.data.is_some() { String::new() } else { "P-000".into() }),
         sessions_dir,
         data_dir: a.data.clone(),
     };

@@ -23,6 +23,10 @@ impl TherapistApp {
                 Some(Notice::Error("Assessment refused: stop the session (and reset any trip) first.".into()));
             return;
         }
+        if self.folder.as_ref().is_some_and(|f| f.chosen().is_none()) {
+            self.notice = Some(Notice::Error("Assessment refused: choose the patient first.".into()));
+            return;
+        }
         let plan = control_core::model::impedance::perturbation::PerturbationPlan {
             rounds: self.assess_rounds,
             ..control_core::model::impedance::perturbation::PerturbationPlan::standard()
@@ -122,7 +126,10 @@ impl TherapistApp {
     pub(super) fn poll_registrations(&mut self) {
         while let Ok((file, r)) = self.registered.1.try_recv() {
             self.notice = Some(match r {
-                Ok(name) => Notice::Info(format!("Saved and registered as {name}")),
+                Ok(name) => {
+                    self.progress_changed();
+                    Notice::Info(format!("Saved and registered as {name}"))
+                }
                 Err(why) => Notice::Error(format!(
                     "{} is saved but not registered: {why}; `tonus registry rebuild` registers it",
                     file.display()
@@ -230,6 +237,20 @@ impl TherapistApp {
             self.notice = Some(Notice::Error("Start refused: reset the safety trip first.".into()));
             return;
         }
+        if self.folder.as_ref().is_some_and(|f| f.chosen().is_none()) {
+            self.notice = Some(Notice::Error("Start refused: choose the patient first.".into()));
+            if let Some(f) = self.folder.as_mut() {
+                f.picking = true;
+            }
+            return;
+        }
+        let driver = match self.plan_for_start() {
+            Ok(d) => d,
+            Err(why) => {
+                self.notice = Some(Notice::Error(format!("Cannot start: {why}")));
+                return;
+            }
+        };
         let out = match self.new_session_path() {
             Ok(p) => p,
             Err(e) => {
@@ -238,8 +259,20 @@ impl TherapistApp {
             }
         };
         let how = LiveStart { device: &self.cfg.device, out: &out, driver: Driver::Console, device_name: None };
-        match self.setup().and_then(|s| LiveSession::start(&s, &how)) {
+        let setup = self.setup().map(|mut s| {
+            if let Some(d) = &driver {
+                // The session starts in the first block's stage; the plan ends it.
+                s.stage = d.plan().blocks[0].stage;
+                s.duration_secs = Self::plan_session_secs(d.plan());
+            }
+            s
+        });
+        match setup.and_then(|s| LiveSession::start(&s, &how)) {
             Ok(live) => {
+                if let Some(d) = &driver {
+                    self.stage = d.plan().blocks[0].stage;
+                }
+                self.plan_run = driver.map(super::plan_run::PlanRun::new);
                 let dir = self.protocol.trajectory.movement_dir();
                 self.clear_views(dir, 1.0 / self.cfg.robot.rate_hz);
                 self.last = None;
@@ -324,6 +357,10 @@ impl TherapistApp {
     pub fn select_stage(&mut self, stage: Stage) {
         if self.replay().is_some() {
             return; // a recording's stages are what they were
+        }
+        if self.plan_state() == Some(control_core::session::plan::PlanState::Running) && stage != self.stage {
+            // A stage chosen by hand takes the session over from the plan.
+            self.plan_take_over();
         }
         self.stage = stage;
         if let Some(live) = self.live() {

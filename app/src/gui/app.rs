@@ -131,6 +131,16 @@ pub struct TherapistApp {
     /// Registrations in the data folder, done on their own thread: each sends the session's
     /// file and the index's name for it (or why it failed) back here.
     pub(super) registered: (crossbeam_channel::Sender<Registration>, crossbeam_channel::Receiver<Registration>),
+    /// The plans offered (the shipped one, then the data folder's).
+    pub(super) plans: Vec<super::plan_run::PlanChoice>,
+    /// The plan chosen for the next session (`None`: stages by hand).
+    pub(super) plan_choice: Option<usize>,
+    /// The plan of the session running (or of the last one).
+    pub(super) plan_run: Option<super::plan_run::PlanRun>,
+    /// Telemetry of this frame for the plan (kept to reuse its room).
+    pub(super) plan_buf: Vec<Telemetry>,
+    /// The data folder's patients, the picker and the progress view (with `--data`).
+    pub(super) folder: Option<super::patients::FolderView>,
 }
 
 /// How a session's registration in the data folder went: its file, and the index's name for
@@ -229,6 +239,11 @@ impl TherapistApp {
             table_query: ('A', control_core::model::impedance::table::Condition::I, 85.0, 20.0),
             pending_assessment: None,
             registered: crossbeam_channel::bounded(16),
+            plans: super::plan_run::plan_choices(cfg.data_dir.as_deref()),
+            plan_choice: None,
+            plan_run: None,
+            plan_buf: Vec::new(),
+            folder: cfg.data_dir.as_deref().map(|d| super::patients::FolderView::open(d, &cfg.pseudonym)),
             cfg,
         }
     }
@@ -362,9 +377,13 @@ impl TherapistApp {
         // (A replay is fed from `ui`, which knows the frame time.)
         let mut newest = None;
         let mut n = 0_u64;
-        let (traces, trail, metrics, lateness) =
-            (&mut self.traces, &mut self.trail, &mut self.metrics, &mut self.lateness);
+        let plan_on = self.plan_run.is_some();
+        let (traces, trail, metrics, lateness, plan_buf) =
+            (&mut self.traces, &mut self.trail, &mut self.metrics, &mut self.lateness, &mut self.plan_buf);
         let events = live.drain(DRAIN_BUDGET, |t| {
+            if plan_on {
+                plan_buf.push(*t);
+            }
             traces.push(&t.sample);
             metrics.push(&t.sample);
             lateness.record(t.lateness_secs);
@@ -385,6 +404,12 @@ impl TherapistApp {
         live.send(RuntimeCommand::Heartbeat);
         for e in events {
             self.on_event(&e);
+        }
+        if plan_on {
+            let buf = std::mem::take(&mut self.plan_buf);
+            self.drive_plan(&buf);
+            self.plan_buf = buf;
+            self.plan_buf.clear();
         }
         if self.live().is_some_and(LiveSession::finished) {
             self.finish(StopReason::DurationReached);

@@ -14,7 +14,11 @@ impl TherapistApp {
             ui.heading(RichText::new("Tonus").strong());
             ui.separator();
             let pseudonym = self.replay().map_or(&self.cfg.pseudonym, |r| &r.session.header.patient_pseudonym);
-            ui.label(format!("patient {pseudonym}"));
+            let shown = if pseudonym.is_empty() { "not chosen".into() } else { crate::text::printable(pseudonym) };
+            ui.label(RichText::new(format!("patient {shown}")).strong());
+            if self.replay().is_none() {
+                self.patient_header_ui(ui);
+            }
             ui.separator();
             ui.label("protocol: tracking (seed 000)");
             ui.separator();

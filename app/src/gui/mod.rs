@@ -7,6 +7,8 @@
 //! - `panels`: the layout, with `header` (top and status bars), `plots`, `timeline` (the
 //!   replay's) and `params` (the parameter controls);
 //! - `workspace_view`, `patient_view`, `metrics_view`: the drawings;
+//! - `patients`: the data folder's patient picker (search, add) and the progress view (trend
+//!   plots); `plan_run`: the plan chooser and a plan run block by block (skip, extend, take over);
 //! - `traces`: ring buffers of the plotted series with min/max decimation;
 //! - `labels`: the names the therapist reads; `theme`: colours and type for a clinic.
 //!
@@ -22,6 +24,8 @@ pub mod metrics_view;
 pub mod panels;
 pub mod params;
 pub mod patient_view;
+pub mod patients;
+pub mod plan_run;
 mod playback;
 mod plots;
 pub mod replay;

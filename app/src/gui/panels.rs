@@ -38,6 +38,8 @@ impl TherapistApp {
             egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui));
         });
         egui::CentralPanel::default().show(ui, |ui| self.workspace_panel_ui(ui));
+        self.progress_ui(ui.ctx());
+        self.patient_picker_ui(ui.ctx());
         self.reset_modal(ui.ctx());
         if self.patient_window.open {
             self.patient_viewport(ui.ctx());
@@ -95,6 +97,8 @@ impl TherapistApp {
         ui.add(egui::ProgressBar::new(blend).desired_width(340.0).text(text));
         ui.add_space(8.0);
         self.session_buttons_ui(ui);
+        ui.add_space(8.0);
+        self.plan_ui(ui);
         ui.add_space(8.0);
         super::params::parameters_ui(self, ui);
         self.open_ui(ui);

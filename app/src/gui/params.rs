@@ -30,7 +30,13 @@ fn stepper(
         if minus.clicked() {
             shown -= step;
         }
-        let drag = egui::DragValue::new(&mut shown).range(range.clone()).speed(step / 4.0).max_decimals(2);
+        // A value set from elsewhere (a plan's step) may lie outside the control's range: it is
+        // shown as it is, and clamped only when the therapist changes it.
+        let drag = egui::DragValue::new(&mut shown)
+            .range(range.clone())
+            .clamp_existing_to_range(false)
+            .speed(step / 4.0)
+            .max_decimals(2);
         ui.add_sized([52.0, 22.0], drag).widget_info(|| WidgetInfo::labeled(Role::SpinButton, true, label));
         let plus = ui.small_button("+");
         plus.widget_info(|| WidgetInfo::labeled(Role::Button, true, format!("increase {label}")));
@@ -38,9 +44,8 @@ fn stepper(
             shown += step;
         }
     });
-    shown = shown.clamp(*range.start(), *range.end());
     if (shown - before).abs() > 1e-12 {
-        *value_si = shown / scale;
+        *value_si = shown.clamp(*range.start(), *range.end()) / scale;
         true
     } else {
         false
@@ -100,7 +105,7 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
     egui::Grid::new("assistance").num_columns(2).show(ui, |ui| {
         let mut c = app.protocol.command;
         let a = param_row(ui, "Speed limit v_max", &mut c.v_max_m_per_s, 1.0..=50.0, 1.0, "mm/s", 1000.0);
-        let b = param_row(ui, "Force dead band", &mut c.dead_band_n, 0.0..=10.0, 0.5, "N", 1.0);
+        let b = param_row(ui, "Force dead band", &mut c.dead_band_n, 0.0..=50.0, 0.5, "N", 1.0);
         if a || b {
             app.protocol.command = c;
             app.send(RuntimeCommand::SetCommandParams(c));

@@ -109,6 +109,8 @@ pub enum StopReason {
     Therapist,
     /// The console was closed.
     ConsoleClosed,
+    /// The therapy plan's last block ended (the console).
+    PlanFinished,
 }
 
 impl StopReason {
@@ -120,13 +122,14 @@ impl StopReason {
             Self::Interrupted => "interrupted",
             Self::Therapist => "stopped by the therapist",
             Self::ConsoleClosed => "console closed",
+            Self::PlanFinished => "plan finished",
         }
     }
 
     /// Whether a trip latched at the end names the end instead (`safety trip: force_limit`):
     /// it does unless a person chose to stop.
     const fn yields_to_trip(self) -> bool {
-        matches!(self, Self::DurationReached | Self::Interrupted)
+        matches!(self, Self::DurationReached | Self::Interrupted | Self::PlanFinished)
     }
 }
 

@@ -17,6 +17,7 @@
 //! on the control thread: commands register a session after its recording is closed.
 
 pub mod index;
+pub mod progress;
 pub mod sqlite;
 
 use anyhow::{Context, Result, bail};
@@ -155,7 +156,7 @@ impl DataFolder {
     }
 
     fn create_folders(dir: &Path) -> Result<()> {
-        for d in [dir.to_owned(), dir.join("sessions"), dir.join("patients")] {
+        for d in [dir.to_owned(), dir.join("sessions"), dir.join("patients"), dir.join("plans")] {
             std::fs::create_dir_all(&d).with_context(|| format!("cannot create the data folder {}", d.display()))?;
         }
         Ok(())
@@ -225,6 +226,44 @@ impl DataFolder {
     /// When the folder cannot be written.
     pub fn claim_session_path(&self, pseudonym: &str) -> Result<PathBuf> {
         claim_session_path(&self.sessions_dir(), pseudonym)
+    }
+
+    /// Where each block of `plan` starts for `pseudonym`: the levels the patient's last session
+    /// of the plan left them at (among the newest fifty), and that session's file; nothing
+    /// (the plan's own levels) when none of them ran it.
+    #[must_use]
+    pub fn plan_levels(
+        &self,
+        pseudonym: &str,
+        plan: &control_core::config::Plan,
+    ) -> (Vec<Option<f64>>, Option<String>) {
+        let Ok(sessions) = self.registry.sessions_of(pseudonym) else { return (Vec::new(), None) };
+        for entry in sessions.iter().rev().take(50) {
+            let Ok(bytes) = std::fs::read(self.dir.join(&entry.file)) else { continue };
+            let Ok(recovered) = crate::disk::recording::read(&bytes) else { continue };
+            if let Some(levels) = control_core::session::plan::levels_from(plan, &recovered.session.events) {
+                return (levels, Some(entry.file.clone()));
+            }
+        }
+        (Vec::new(), None)
+    }
+
+    /// The plans kept in the folder (`DIR/plans/*.ron`), by file name, each read and checked
+    /// (or why it cannot be used).
+    #[must_use]
+    pub fn plans(&self) -> Vec<(String, Result<control_core::config::Plan, String>)> {
+        let Ok(dir) = std::fs::read_dir(self.dir.join("plans")) else { return Vec::new() };
+        let mut plans: Vec<_> = dir
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "ron"))
+            .map(|p| {
+                let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                (name, crate::disk::files::plan(&p).map_err(|e| format!("{e:#}")))
+            })
+            .collect();
+        plans.sort_by(|a, b| a.0.cmp(&b.0));
+        plans
     }
 
     /// Registers the closed session file `path` (inside the data folder) for its patient, who
