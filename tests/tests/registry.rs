@@ -460,5 +460,15 @@ fn a_bad_plan_is_refused_before_anything_is_recorded() {
     assert_eq!(both.status.code(), Some(2), "{}", stderr(&both));
     let neither = tonus(&["simulate", "--patient", "healthy", "--fast", "--out", o]);
     assert_eq!(neither.status.code(), Some(2), "{}", stderr(&neither));
+    // A device, or a file far larger than a plan, is refused before it is read.
+    let endless = tonus(&["simulate", "--plan", "/dev/zero", "--patient", "healthy", "--fast", "--out", o]);
+    assert_eq!(endless.status.code(), Some(2), "{}", stderr(&endless));
+    assert!(stderr(&endless).contains("not a regular file"), "{}", stderr(&endless));
+    let huge = dir.join("huge.ron");
+    std::fs::write(&huge, " ".repeat(2 << 20)).expect("write");
+    let big =
+        tonus(&["simulate", "--plan", huge.to_str().expect("path"), "--patient", "healthy", "--fast", "--out", o]);
+    assert_eq!(big.status.code(), Some(2), "{}", stderr(&big));
+    assert!(stderr(&big).contains("more than a plan's 1 MiB"), "{}", stderr(&big));
     assert!(!out.exists());
 }

@@ -85,6 +85,17 @@ pub fn protocol(path: Option<&Path>) -> Result<Protocol> {
 /// # Errors
 /// When the file cannot be read or is not a valid plan.
 pub fn plan(path: &Path) -> Result<control_core::config::Plan> {
+    // A plan is a page of text: a device, a fifo or a huge file is refused before it is read
+    // (a plan folder's `/dev/zero` link would otherwise hang the console at its start).
+    const MAX_PLAN_BYTES: u64 = 1 << 20;
+    if let Ok(m) = std::fs::metadata(path) {
+        if !m.is_file() {
+            anyhow::bail!("--plan {}: not a regular file", path.display());
+        }
+        if m.len() > MAX_PLAN_BYTES {
+            anyhow::bail!("--plan {}: {} bytes, more than a plan's 1 MiB", path.display(), m.len());
+        }
+    }
     option_file("--plan", path, control_core::config::Plan::from_ron)
 }
 

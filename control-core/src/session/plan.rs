@@ -334,6 +334,8 @@ impl PlanDriver {
             return;
         }
         let met = error_m <= state.rule.target_error_m;
+        // A dead band the therapist set by hand meanwhile is where the rule goes on from.
+        state.dead_band_n = target.dead_band_n();
         let step = state.movement(error_m);
         let rule = state.rule;
         if let Some(o) = self.outcomes.last_mut() {
@@ -496,6 +498,52 @@ mod tests {
             assert!(weak.dead_band_end_n < weak.dead_band_start_n, "impaired seed {seed}: {weak:?}");
             assert!(weak.steps_more_help > 0, "{weak:?}");
         }
+    }
+
+    #[test]
+    fn the_rule_goes_on_from_a_dead_band_set_by_hand() {
+        let plan = Plan::from_ron(
+            r#"(name: "aan", blocks: [(stage: ActiveAssistive, duration_secs: 120, dead_band_n: Some(3),
+                progression: Some((target_error_m: 0.002, consecutive: 2, step_factor: 0.8, min_dead_band_n: 0.2, max_dead_band_n: 10)))])"#,
+        )
+        .expect("plan");
+        let mut protocol = Protocol::seed000();
+        protocol.trajectory.omega_rad_per_s = 0.3;
+        let setup = SessionSetup {
+            robot: RobotConfig::simulator_default(),
+            protocol,
+            patient: PatientConfig::builtin("healthy").expect("patient"),
+            stage: Stage::ActiveAssistive,
+            duration_secs: 120.0,
+            seed: 1,
+            patient_pseudonym: "P-plan".into(),
+            faults: Vec::new(),
+        };
+        let u = setup.protocol.trajectory.movement_dir();
+        let mut runner = HeadlessRunner::new(setup).expect("runner");
+        let mut driver = PlanDriver::new(plan, u, &[]);
+        let dt = runner.header().dt_secs;
+        let mut edited = false;
+        loop {
+            let t = runner.ticks_done() as f64 * dt;
+            if !edited && t >= 30.0 {
+                runner.set_dead_band(1.0);
+                edited = true;
+            }
+            driver.before_tick(&mut runner, t);
+            let Some(s) = runner.step() else { break };
+            driver.after_sample(&mut runner, &s);
+        }
+        let events = runner.finish();
+        let first_after = events
+            .iter()
+            .filter(|e| e.t_secs > 30.0)
+            .find_map(|e| match &e.kind {
+                EventKind::Note { text } if text.starts_with("progression") => Some(text.clone()),
+                _ => None,
+            })
+            .expect("a step after the edit");
+        assert!(first_after.contains("dead band 1.00 → 1.25 N"), "{first_after}");
     }
 
     #[test]
