@@ -427,11 +427,25 @@ fn an_assessment_on_the_robot_over_the_device_link() {
     let mut cfg = GuiConfig::simulator();
     cfg.device = tonus_app::gui::DeviceChoice::Udp(addr);
     cfg.sessions_dir = temp_sessions("assess-udp");
+    let brief =
+        r#"(name: "brief", blocks: [(stage: Passive, duration_secs: 0.8), (stage: Passive, duration_secs: 0.8)])"#;
+    cfg.plan = Some(("brief.ron".into(), control_core::config::Plan::from_ron(brief).expect("plan")));
     let mut h = Harness::builder()
         .with_size(SIZE)
         .with_context_setup(theme::apply)
         .build_ui_state(|ui, app: &mut TherapistApp| app.ui(ui), TherapistApp::new(cfg));
     h.step();
+    // A plan (`--plan`, chosen at start) runs over the device link too, and its end ends the
+    // session; the assessment after it is not ended by that finished plan.
+    assert_eq!(h.state().chosen_plan().map(|c| c.label.as_str()), Some("brief.ron"));
+    start(&mut h);
+    step_until(&mut h, "the plan's end", |a| !a.is_running());
+    let ended = h.state().ended().expect("ended").clone();
+    assert!(
+        matches!(&ended.events.last().expect("events").kind, control_core::session::EventKind::Ended { reason } if reason == "plan finished"),
+        "{:?}",
+        ended.events
+    );
     // Two rounds (some 11 s in real time) at the path's centre, the emulated patient's posture.
     h.state_mut().set_assess_rounds(2);
     h.state_mut().assess();
@@ -679,8 +693,22 @@ fn notes(events: &[control_core::session::Event]) -> Vec<String> {
 #[test]
 fn a_plan_runs_block_by_block_with_pause_skip_extend_and_take_over() {
     use control_core::session::plan::PlanState;
-    let dir = data_folder("plan-run", &[("P-000", "")], &[("short.ron", SHORT_PLAN), ("broken.ron", "(name: ")]);
-    let mut h = console_on(&dir, "P-000");
+    let dir = data_folder(
+        "plan-run",
+        &[("P-000", ""), ("P-001", "")],
+        &[("short.ron", SHORT_PLAN), ("broken.ron", "(name: ")],
+    );
+    // P-001's own plan is offered to P-001 only.
+    let own = dir.join("own.ron");
+    std::fs::write(&own, r#"(name: "own", blocks: [(stage: Active, duration_secs: 60)])"#).expect("write");
+    let mut folder = tonus_app::disk::registry::DataFolder::open(&dir).expect("open");
+    folder.add_plan(&own, Some("P-001")).expect("P-001's plan");
+    let mut h = console_on(&dir, "P-001");
+    h.run_steps(3);
+    assert!(h.state().plans().iter().any(|c| c.label == "P-001: own.ron"), "{:?}", h.state().plans());
+    h.get_by_label("Change patient…").click();
+    h.run_steps(3);
+    h.get_by_label_contains("P-000").click();
     h.run_steps(3);
     let labels: Vec<String> = h.state().plans().iter().map(|c| c.label.clone()).collect();
     assert_eq!(labels.len(), 3, "{labels:?}");

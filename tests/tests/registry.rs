@@ -472,3 +472,65 @@ fn a_bad_plan_is_refused_before_anything_is_recorded() {
     assert!(stderr(&big).contains("more than a plan's 1 MiB"), "{}", stderr(&big));
     assert!(!out.exists());
 }
+
+#[test]
+fn plans_are_kept_for_every_patient_or_one_and_survive_a_rebuild() {
+    let dir = temp_dir("registry-plans");
+    let data = dir.join("data");
+    let d = data.to_str().expect("path");
+    for p in ["P-301", "P-302"] {
+        assert!(tonus(&["patient", "add", p, "--data", d]).status.success());
+    }
+    let shipped = shipped_plan();
+    let o = tonus(&["plan", "add", &shipped, "--data", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["file"], "plans/assist_as_needed.ron", "{v}");
+    assert!(v["pseudonym"].is_null() && v["blocks"] == 3, "{v}");
+    // Never over a plan file of the same name.
+    let again = tonus(&["plan", "add", &shipped, "--data", d]);
+    assert_eq!(again.status.code(), Some(2), "{}", stderr(&again));
+    assert!(stderr(&again).contains("in the data folder already"), "{}", stderr(&again));
+    // One patient's own.
+    let own = dir.join("own plan.ron");
+    std::fs::write(&own, r#"(name: "own", blocks: [(stage: Active, duration_secs: 60)])"#).expect("write");
+    let own = own.to_str().expect("path");
+    let o = tonus(&["plan", "add", own, "--patient", "P-301", "--data", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["pseudonym"], "P-301", "{v}");
+    let file = v["file"].as_str().expect("file").to_owned();
+    assert!(file.starts_with("plans/P-301.") && file.ends_with("/own_plan.ron"), "{file}");
+    assert!(data.join(&file).is_file());
+    // Refused by name: an unknown patient, a bad plan.
+    let unknown = tonus(&["plan", "add", own, "--patient", "P-999", "--data", d]);
+    assert_eq!(unknown.status.code(), Some(2));
+    assert!(stderr(&unknown).contains("unknown patient \"P-999\""), "{}", stderr(&unknown));
+    let bad = dir.join("bad.ron");
+    std::fs::write(&bad, r#"(name: "bad", blocks: [(stage: Active, duration_secs: -5)])"#).expect("write");
+    let refused = tonus(&["plan", "add", bad.to_str().expect("path"), "--data", d]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(stderr(&refused).contains("blocks.duration_secs"), "{}", stderr(&refused));
+    assert!(!data.join("plans/bad.ron").exists());
+    let list = |patient: Option<&str>| {
+        let mut args = vec!["plan", "list", "--data", d, "--json"];
+        if let Some(p) = patient {
+            args.extend(["--patient", p]);
+        }
+        let o = tonus(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        json(&o)["plans"].clone()
+    };
+    let of_301 = list(Some("P-301"));
+    assert_eq!(of_301.as_array().map(Vec::len), Some(2), "{of_301}");
+    assert_eq!(list(Some("P-302")).as_array().map(Vec::len), Some(1));
+    assert_eq!(list(None).as_array().map(Vec::len), Some(1));
+    // The files are the truth: a rebuilt index lists the same plans.
+    std::fs::remove_file(data.join("registry.sqlite")).expect("rm");
+    std::fs::create_dir_all(data.join("plans/stray")).expect("mkdir");
+    let o = tonus(&["registry", "rebuild", "--data", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let skipped = json(&o)["skipped"].to_string();
+    assert!(skipped.contains("plans/stray") && skipped.contains("no patient"), "{skipped}");
+    assert_eq!(list(Some("P-301")), of_301);
+}

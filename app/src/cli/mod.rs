@@ -15,6 +15,7 @@ mod identify;
 mod output;
 mod patient;
 pub mod patient_progress;
+mod plan;
 mod progress;
 mod progress_html;
 mod progress_report;
@@ -83,6 +84,10 @@ pub struct ConsoleArgs {
     /// device; it replaces the robot config's `pairing_key`.
     #[arg(long)]
     pub pairing_key_file: Option<std::path::PathBuf>,
+    /// A therapy plan (RON) offered first in the console's plan chooser and chosen: Start runs
+    /// it block by block.
+    #[arg(long, value_name = "FILE")]
+    pub plan: Option<std::path::PathBuf>,
     /// Simulator seed (default 1). Only with `--device sim`.
     #[arg(long, value_parser = bounded_count::<u64>("--seed"))]
     pub seed: Option<u64>,
@@ -146,6 +151,15 @@ fn console(a: &ConsoleArgs) -> anyhow::Result<ExitCode> {
         pseudonym: a.pseudonym.clone().unwrap_or_else(|| if a.data.is_some() { String::new() } else { "P-000".into() }),
         sessions_dir,
         data_dir: a.data.clone(),
+        // Read (and refused, exit 2) before the window opens.
+        plan: a
+            .plan
+            .as_deref()
+            .map(|p| {
+                let label = p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+                crate::disk::files::plan(p).map(|plan| (label, plan))
+            })
+            .transpose()?,
     };
     crate::gui::run(cfg)?;
     Ok(ExitCode::SUCCESS)
@@ -185,6 +199,8 @@ pub enum Command {
     Replay(ReplayArgs),
     /// The patients of a data folder: `add`, `list`.
     Patient(patient::PatientArgs),
+    /// The therapy plans a data folder keeps, for every patient or for one: `add`, `list`.
+    Plan(plan::PlanArgs),
     /// A patient's sessions in time order with their metrics, and the trend per stage.
     Progress(patient_progress::ProgressArgs),
     /// The data folder's index: `rebuild` from the files, `import` session files, `check`.
@@ -271,6 +287,7 @@ fn run_command(cli: Cli) -> ExitCode {
         Some(Command::Rerun(a)) => rerun::run(&a),
         Some(Command::Replay(a)) => replay(&a),
         Some(Command::Patient(a)) => patient::run(&a),
+        Some(Command::Plan(a)) => plan::run(&a),
         Some(Command::Progress(a)) => patient_progress::run(&a),
         Some(Command::Registry(a)) => registry::run(&a),
     };

@@ -85,18 +85,26 @@ pub fn protocol(path: Option<&Path>) -> Result<Protocol> {
 /// # Errors
 /// When the file cannot be read or is not a valid plan.
 pub fn plan(path: &Path) -> Result<control_core::config::Plan> {
+    plan_as("--plan", path)
+}
+
+/// A therapy plan from `path`, an error naming it as `what` (`--plan`, `plan`).
+///
+/// # Errors
+/// When the file cannot be read or is not a valid plan.
+pub fn plan_as(what: &str, path: &Path) -> Result<control_core::config::Plan> {
     // A plan is a page of text: a device, a fifo or a huge file is refused before it is read
     // (a plan folder's `/dev/zero` link would otherwise hang the console at its start).
     const MAX_PLAN_BYTES: u64 = 1 << 20;
     if let Ok(m) = std::fs::metadata(path) {
         if !m.is_file() {
-            anyhow::bail!("--plan {}: not a regular file", path.display());
+            anyhow::bail!("{what} {}: not a regular file", path.display());
         }
         if m.len() > MAX_PLAN_BYTES {
-            anyhow::bail!("--plan {}: {} bytes, more than a plan's 1 MiB", path.display(), m.len());
+            anyhow::bail!("{what} {}: {} bytes, more than a plan's 1 MiB", path.display(), m.len());
         }
     }
-    option_file("--plan", path, control_core::config::Plan::from_ron)
+    option_file(what, path, control_core::config::Plan::from_ron)
 }
 
 /// A virtual patient: a shipped one by name, or a RON file when `name` is a path to one.

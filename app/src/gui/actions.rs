@@ -176,6 +176,8 @@ impl TherapistApp {
                 self.last = None;
                 self.ended = None;
                 self.pending_assessment = Some((plan, self.assess_posture_m));
+                // An assessment runs no therapy plan (the last session's is done with).
+                self.plan_run = None;
                 self.notice = Some(Notice::Info(format!(
                     "Assessing over the device link ({:.0} s): the patient holds still. Recording to {}",
                     plan.end_secs(),

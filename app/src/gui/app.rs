@@ -45,6 +45,8 @@ pub struct GuiConfig {
     /// The data folder (`--data`): sessions are saved in its `sessions/` (then `sessions_dir`)
     /// and registered in its index when their files are closed.
     pub data_dir: Option<PathBuf>,
+    /// A plan to offer first and choose (`--plan FILE`): its label and the plan.
+    pub plan: Option<(String, control_core::config::Plan)>,
 }
 
 impl GuiConfig {
@@ -60,6 +62,7 @@ impl GuiConfig {
             pseudonym: "P-000".into(),
             sessions_dir: PathBuf::from("sessions"),
             data_dir: None,
+            plan: None,
         }
     }
 }
@@ -239,8 +242,12 @@ impl TherapistApp {
             table_query: ('A', control_core::model::impedance::table::Condition::I, 85.0, 20.0),
             pending_assessment: None,
             registered: crossbeam_channel::bounded(16),
-            plans: super::plan_run::plan_choices(cfg.data_dir.as_deref()),
-            plan_choice: None,
+            plans: super::plan_run::plan_choices(
+                cfg.data_dir.as_deref(),
+                cfg.plan.clone(),
+                Some(cfg.pseudonym.as_str()).filter(|p| !p.is_empty()),
+            ),
+            plan_choice: cfg.plan.as_ref().map(|_| 0),
             plan_run: None,
             plan_buf: Vec::new(),
             folder: cfg.data_dir.as_deref().map(|d| super::patients::FolderView::open(d, &cfg.pseudonym)),

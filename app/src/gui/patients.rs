@@ -140,6 +140,7 @@ impl TherapistApp {
         if f.progress_open {
             f.refresh_progress();
         }
+        self.reload_plans();
         self.notice = Some(Notice::Info(format!("Patient {pseudonym}")));
     }
 

@@ -32,15 +32,21 @@ pub struct PlanChoice {
     pub plan: Result<Plan, String>,
 }
 
-/// The plans to offer: the shipped one, then the data folder's.
-pub(super) fn plan_choices(data_dir: Option<&std::path::Path>) -> Vec<PlanChoice> {
+/// The plans to offer: `given` (the console's `--plan`) first, then the shipped one, then the
+/// data folder's for every patient and `pseudonym`'s own.
+pub(super) fn plan_choices(
+    data_dir: Option<&std::path::Path>,
+    given: Option<(String, Plan)>,
+    pseudonym: Option<&str>,
+) -> Vec<PlanChoice> {
     let shipped = Plan::from_ron(SHIPPED_PLAN).map_err(|e| e.to_string());
-    let mut v = vec![PlanChoice {
+    let mut v: Vec<PlanChoice> = given.into_iter().map(|(label, plan)| PlanChoice { label, plan: Ok(plan) }).collect();
+    v.push(PlanChoice {
         label: format!("shipped: {}", shipped.as_ref().map_or("assist as needed", |p| p.name.as_str())),
         plan: shipped,
-    }];
+    });
     if let Some(folder) = data_dir.and_then(|dir| crate::disk::registry::DataFolder::open(dir).ok()) {
-        v.extend(folder.plans().into_iter().map(|(label, plan)| PlanChoice { label, plan }));
+        v.extend(folder.plans(pseudonym).into_iter().map(|(label, plan)| PlanChoice { label, plan }));
     }
     v
 }
@@ -97,10 +103,19 @@ impl PlanTarget for LiveTarget<'_> {
 }
 
 impl TherapistApp {
-    /// The plans offered (the shipped one first).
+    /// The plans offered (`--plan`'s, then the shipped one, then the data folder's).
     #[must_use]
     pub fn plans(&self) -> &[PlanChoice] {
         &self.plans
+    }
+
+    /// Reads the plans to offer again (another patient's own plans), keeping the choice when
+    /// the plan chosen is still offered.
+    pub(super) fn reload_plans(&mut self) {
+        let chosen = self.chosen_plan().map(|c| c.label.clone());
+        let pseudonym = self.folder.as_ref().and_then(|f| f.chosen()).map(str::to_owned);
+        self.plans = plan_choices(self.cfg.data_dir.as_deref(), self.cfg.plan.clone(), pseudonym.as_deref());
+        self.plan_choice = chosen.and_then(|l| self.plans.iter().position(|c| c.label == l));
     }
 
     /// Chooses plan `i` of [`Self::plans`] for the next session, or none (stages by hand).
@@ -160,6 +175,9 @@ impl TherapistApp {
     /// Runs the plan over the telemetry received this frame (`samples`, in order).
     pub(super) fn drive_plan(&mut self, samples: &[Telemetry]) {
         let (Some(run), super::app::Mode::Live(live)) = (self.plan_run.as_mut(), &mut self.mode) else { return };
+        if matches!(run.driver.state(), PlanState::Finished | PlanState::TakenOver) {
+            return;
+        }
         for t in samples {
             let holding = t.paused || t.trip.is_some();
             run.plan_secs = run.clock.advance(t.sample.t_secs, holding);
@@ -194,6 +212,9 @@ impl TherapistApp {
 
     /// Skips the block under way: the next one starts now (the last: the plan ends).
     pub fn plan_skip(&mut self) {
+        if self.plan_state() != Some(PlanState::Running) {
+            return;
+        }
         self.with_plan(|d, target, t| d.skip(target, t));
         if self.plan_state() == Some(PlanState::Finished) {
             self.finish(crate::live::StopReason::PlanFinished);
@@ -356,7 +377,7 @@ mod tests {
 
     #[test]
     fn the_shipped_plan_is_offered_first() {
-        let v = plan_choices(None);
+        let v = plan_choices(None, None, None);
         assert_eq!(v.len(), 1);
         assert!(v[0].plan.is_ok() && v[0].label.starts_with("shipped: "), "{:?}", v[0]);
     }

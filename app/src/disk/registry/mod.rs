@@ -6,6 +6,9 @@
 //! - `DIR/patients/*.ron`: one small RON file per patient (pseudonym, affected side, notes,
 //!   when added), created whole or not at all and never two for one pseudonym (an exclusive
 //!   hard link: two consoles adding the same pseudonym at once get one patient and one refusal);
+//! - `DIR/plans/*.ron`: therapy plans for every patient, and `DIR/plans/PATIENT/*.ron` (the
+//!   folder named as the patient's file) a patient's own (`tonus plan add`, created whole and
+//!   never over another);
 //! - `DIR/sessions/`: the session files (`simulate`, `run` and `rerun` given `--data` record
 //!   there; `registry import` copies files there);
 //! - `DIR/registry.sqlite`: the index ([`Registry`], kept by [`sqlite::SqliteRegistry`]), which
@@ -107,11 +110,50 @@ pub trait Registry: Send {
     /// # Errors
     /// When the index cannot be read.
     fn sessions_of(&self, pseudonym: &str) -> Result<Vec<SessionEntry>>;
-    /// Replaces the whole index with `patients` and `sessions`, at once for every reader.
+    /// Registers (or re-registers) a plan file; its patient, when it has one, must be known.
+    ///
+    /// # Errors
+    /// An unknown patient, or an index that cannot be written.
+    fn put_plan(&mut self, p: &PlanEntry) -> Result<()>;
+    /// The plans for every patient, and `pseudonym`'s own when given, by file.
+    ///
+    /// # Errors
+    /// When the index cannot be read.
+    fn plans(&self, pseudonym: Option<&str>) -> Result<Vec<PlanEntry>>;
+    /// Replaces the whole index with `patients`, `sessions` and `plans`, at once for every
+    /// reader.
     ///
     /// # Errors
     /// When the index cannot be written (it is then left as it was).
-    fn replace_all(&mut self, patients: &[Patient], sessions: &[SessionEntry]) -> Result<()>;
+    fn replace_all(&mut self, patients: &[Patient], sessions: &[SessionEntry], plans: &[PlanEntry]) -> Result<()>;
+}
+
+/// A therapy plan kept in the data folder.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PlanEntry {
+    /// The file, relative to the data folder: `plans/NAME.ron` (for every patient) or
+    /// `plans/PATIENT/NAME.ron` (one patient's).
+    pub file: String,
+    /// The plan's name.
+    pub name: String,
+    /// The patient it is kept for (null: every patient).
+    pub pseudonym: Option<String>,
+    /// Its blocks.
+    pub blocks: usize,
+    /// Its length, s.
+    pub duration_secs: f64,
+}
+
+impl PlanEntry {
+    fn of(file: String, plan: &control_core::config::Plan, pseudonym: Option<&str>) -> Self {
+        Self {
+            file,
+            name: plan.name.clone(),
+            pseudonym: pseudonym.map(str::to_owned),
+            blocks: plan.blocks.len(),
+            duration_secs: plan.duration_secs(),
+        }
+    }
 }
 
 /// The index file's name in a data folder.
@@ -248,22 +290,100 @@ impl DataFolder {
         (Vec::new(), None)
     }
 
-    /// The plans kept in the folder (`DIR/plans/*.ron`), by file name, each read and checked
+    /// The plans kept in the folder for every patient (`DIR/plans/*.ron`, labelled by file
+    /// name), then `pseudonym`'s own (`PSEUDONYM: file`), each read from its file and checked
     /// (or why it cannot be used).
     #[must_use]
-    pub fn plans(&self) -> Vec<(String, Result<control_core::config::Plan, String>)> {
-        let Ok(dir) = std::fs::read_dir(self.dir.join("plans")) else { return Vec::new() };
-        let mut plans: Vec<_> = dir
-            .filter_map(Result::ok)
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|x| x == "ron"))
-            .map(|p| {
-                let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-                (name, crate::disk::files::plan(&p).map_err(|e| format!("{e:#}")))
-            })
-            .collect();
-        plans.sort_by(|a, b| a.0.cmp(&b.0));
+    pub fn plans(&self, pseudonym: Option<&str>) -> Vec<(String, Result<control_core::config::Plan, String>)> {
+        let mut plans = plans_in(&self.dir.join("plans"), "");
+        if let Some(p) = pseudonym {
+            plans.extend(plans_in(&self.patient_plans_dir(p), &format!("{}: ", crate::text::printable(p))));
+        }
         plans
+    }
+
+    /// The folder of `pseudonym`'s own plans.
+    fn patient_plans_dir(&self, pseudonym: &str) -> PathBuf {
+        let file = patient_file_name(pseudonym, 1);
+        self.dir.join("plans").join(file.trim_end_matches(".ron"))
+    }
+
+    /// Keeps the plan in the file `from` in the folder: for every patient, or for `pseudonym`
+    /// (who must be known) only. It is checked first, and never replaces a plan file of the
+    /// same name.
+    ///
+    /// # Errors
+    /// A plan that cannot be read or is invalid, an unknown patient, a plan file of that name
+    /// there already, or a folder that cannot be written.
+    pub fn add_plan(&mut self, from: &Path, pseudonym: Option<&str>) -> Result<PlanEntry> {
+        let plan = crate::disk::files::plan_as("plan", from)?;
+        if let Some(p) = pseudonym {
+            self.known_patient(p)?;
+        }
+        let dir = match pseudonym {
+            Some(p) => self.patient_plans_dir(p),
+            None => self.dir.join("plans"),
+        };
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let stem = from.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let safe: String = stem
+            .chars()
+            .take(60)
+            .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+            .collect();
+        let name = format!("{}.ron", if safe.is_empty() { "plan".to_owned() } else { safe });
+        let path = dir.join(&name);
+        let text = crate::disk::files::read_text(from)?;
+        let tmp = dir.join(format!(".new-{}-{}.tmp", std::process::id(), crc32fast::hash(name.as_bytes())));
+        std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+        let linked = std::fs::hard_link(&tmp, &path);
+        let _ = std::fs::remove_file(&tmp);
+        match linked {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                bail!(
+                    "a plan file {} is in the data folder already: rename the plan's file to keep both",
+                    path.display()
+                )
+            }
+            Err(e) => return Err(e).with_context(|| format!("cannot write {}", path.display())),
+        }
+        let rel = path.strip_prefix(&self.dir).unwrap_or(&path).to_string_lossy().into_owned();
+        let entry = PlanEntry::of(rel, &plan, pseudonym);
+        self.registry.put_plan(&entry)?;
+        Ok(entry)
+    }
+
+    /// The plan files of the folder as index entries (for a rebuild): every patient's, then
+    /// each known patient's own; files that are not valid plans, and folders of no known
+    /// patient, are left out with why.
+    fn plan_files(&self, patients: &[Patient], skipped: &mut Vec<Skipped>) -> Vec<PlanEntry> {
+        let mut out = Vec::new();
+        let mut take = |dir: &Path, pseudonym: Option<&str>, skipped: &mut Vec<Skipped>| {
+            for (path, plan) in plan_paths(dir) {
+                let rel = path.strip_prefix(&self.dir).unwrap_or(&path).to_string_lossy().into_owned();
+                match plan {
+                    Ok(plan) => out.push(PlanEntry::of(rel, &plan, pseudonym)),
+                    Err(reason) => skipped.push(Skipped { file: rel, reason }),
+                }
+            }
+        };
+        take(&self.dir.join("plans"), None, skipped);
+        let own: Vec<(PathBuf, &str)> =
+            patients.iter().map(|p| (self.patient_plans_dir(&p.pseudonym), p.pseudonym.as_str())).collect();
+        let Ok(entries) = std::fs::read_dir(self.dir.join("plans")) else { return out };
+        let mut dirs: Vec<PathBuf> = entries.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_dir()).collect();
+        dirs.sort();
+        for d in dirs {
+            match own.iter().find(|(dir, _)| *dir == d) {
+                Some((_, p)) => take(&d, Some(p), skipped),
+                None => skipped.push(Skipped {
+                    file: d.strip_prefix(&self.dir).unwrap_or(&d).display().to_string(),
+                    reason: "a plan folder of no patient in the data folder".into(),
+                }),
+            }
+        }
+        out
     }
 
     /// Registers the closed session file `path` (inside the data folder) for its patient, who
@@ -313,7 +433,8 @@ impl DataFolder {
                 patients.push(patient_of_a_session(dir, &s.pseudonym)?);
             }
         }
-        folder.registry.replace_all(&patients, &sessions)?;
+        let plans = folder.plan_files(&patients, &mut done.skipped);
+        folder.registry.replace_all(&patients, &sessions, &plans)?;
         done.patients = patients.len();
         done.sessions = sessions.len();
         Ok(done)
@@ -432,6 +553,35 @@ fn patient_file_name(pseudonym: &str, n: u32) -> String {
         pseudonym.chars().take(40).map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
     let hash = crc32fast::hash(pseudonym.as_bytes());
     if n == 1 { format!("{safe}.{hash:08x}.ron") } else { format!("{safe}.{hash:08x}-{n}.ron") }
+}
+
+/// The `*.ron` files of `dir` (not its subfolders), by name, each read as a plan (or why not).
+fn plan_paths(dir: &Path) -> Vec<(PathBuf, Result<control_core::config::Plan, String>)> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "ron") && !p.is_dir())
+        .collect();
+    paths.sort();
+    paths
+        .into_iter()
+        .map(|p| {
+            let plan = crate::disk::files::plan_as("plan", &p).map_err(|e| format!("{e:#}"));
+            (p, plan)
+        })
+        .collect()
+}
+
+/// The plans of `dir`, labelled `prefix` and the file's name.
+fn plans_in(dir: &Path, prefix: &str) -> Vec<(String, Result<control_core::config::Plan, String>)> {
+    plan_paths(dir)
+        .into_iter()
+        .map(|(p, plan)| {
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            (format!("{prefix}{name}"), plan)
+        })
+        .collect()
 }
 
 /// Writes `p`'s file in `dir`, whole (a temporary file linked into place) and only when no file

@@ -11,7 +11,7 @@
 //! - The metrics and assessments of a session are kept as JSON text beside the columns that are
 //!   queried (patient, start), so a new metric needs no migration.
 
-use super::{AffectedSide, Patient, Registry, SessionEntry};
+use super::{AffectedSide, Patient, PlanEntry, Registry, SessionEntry};
 use anyhow::{Context, Result, bail};
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use std::path::{Path, PathBuf};
@@ -44,6 +44,15 @@ pub const MIGRATIONS: &[&str] = &[
         assessment_json TEXT NOT NULL
     );
     CREATE INDEX assessments_by_file ON assessments (file, t_secs);",
+    // 2: therapy plans, for every patient (no pseudonym) or for one.
+    "CREATE TABLE plans (
+        file TEXT PRIMARY KEY NOT NULL,
+        name TEXT NOT NULL,
+        pseudonym TEXT REFERENCES patients (pseudonym),
+        blocks INTEGER NOT NULL,
+        duration_secs REAL NOT NULL
+    );
+    CREATE INDEX plans_by_patient ON plans (pseudonym, file);",
 ];
 
 /// The `SQLite` index.
@@ -130,6 +139,16 @@ impl SqliteRegistry {
                 params![s.file, a.t_secs, a.posture_m[0], a.posture_m[1], serde_json::to_string(a)?],
             )?;
         }
+        Ok(())
+    }
+
+    fn put_plan_in(tx: &rusqlite::Transaction<'_>, p: &PlanEntry) -> Result<()> {
+        tx.execute(
+            "INSERT INTO plans (file, name, pseudonym, blocks, duration_secs) VALUES (?1, ?2, ?3, ?4, ?5)
+             ON CONFLICT (file) DO UPDATE SET name = excluded.name, pseudonym = excluded.pseudonym,
+                 blocks = excluded.blocks, duration_secs = excluded.duration_secs",
+            params![p.file, p.name, p.pseudonym, i64::try_from(p.blocks).unwrap_or(i64::MAX), p.duration_secs],
+        )?;
         Ok(())
     }
 
@@ -249,14 +268,41 @@ impl Registry for SqliteRegistry {
         Ok(out)
     }
 
-    fn replace_all(&mut self, patients: &[Patient], sessions: &[SessionEntry]) -> Result<()> {
+    fn put_plan(&mut self, p: &PlanEntry) -> Result<()> {
+        self.write(|tx| Self::put_plan_in(tx, p))
+    }
+
+    fn plans(&self, pseudonym: Option<&str>) -> Result<Vec<PlanEntry>> {
+        let mut st = self.conn.prepare_cached(
+            "SELECT file, name, pseudonym, blocks, duration_secs FROM plans
+             WHERE pseudonym IS NULL OR pseudonym = ?1 ORDER BY pseudonym IS NOT NULL, file",
+        )?;
+        let rows = st.query_map([pseudonym], |r| {
+            let blocks: i64 = r.get(3)?;
+            Ok(PlanEntry {
+                file: r.get(0)?,
+                name: r.get(1)?,
+                pseudonym: r.get(2)?,
+                blocks: usize::try_from(blocks).unwrap_or(0),
+                duration_secs: r.get(4)?,
+            })
+        })?;
+        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
+    }
+
+    fn replace_all(&mut self, patients: &[Patient], sessions: &[SessionEntry], plans: &[PlanEntry]) -> Result<()> {
         self.write(|tx| {
-            tx.execute_batch("DELETE FROM assessments; DELETE FROM sessions; DELETE FROM patients;")?;
+            tx.execute_batch(
+                "DELETE FROM plans; DELETE FROM assessments; DELETE FROM sessions; DELETE FROM patients;",
+            )?;
             for p in patients {
                 Self::put_patient_in(tx, p)?;
             }
             for s in sessions {
                 Self::put_session_in(tx, s)?;
+            }
+            for p in plans {
+                Self::put_plan_in(tx, p)?;
             }
             Ok(())
         })
