@@ -870,3 +870,37 @@ fn the_progress_view_shows_the_patients_sessions() {
         a.folder().and_then(|f| f.progress()).is_some_and(|p| p.sessions.len() == 3)
     });
 }
+
+#[test]
+fn the_metrics_panel_shows_the_movements_clinical_metrics() {
+    // 30 s of active-assistive with a target of 0.6 rad/s: whole half-cycles of 5.2 s.
+    let dir = temp_sessions("movements");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("m.session");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_tonus"))
+        .args(["simulate", "--stage", "active-assistive", "--duration", "30", "--omega", "0.6", "--fast"])
+        .args(["--patient", "healthy", "--out", file.to_str().expect("path")])
+        .output()
+        .expect("tonus simulate");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let session = tonus_app::disk::files::load_session(&file).expect("session");
+    let all = control_core::session::movement::movement_metrics(
+        &session.samples,
+        session.header.protocol.trajectory.movement_dir(),
+        session.header.dt_secs,
+    );
+    assert!(all.len() >= 4, "{all:?}");
+    let mut h = console("movements-console");
+    h.state_mut().open_replay(&file);
+    h.step();
+    h.state_mut().toggle_replay();
+    // Halfway: the movements that ended by then, scored as the recording scores them.
+    h.state_mut().seek(15.0);
+    h.run_steps(2);
+    let shown = h.state().movement_metrics();
+    assert!(!shown.is_empty() && shown.len() < all.len(), "{} of {}", shown.len(), all.len());
+    assert_eq!(shown, all[..shown.len()]);
+    h.get_by_label("Movements, per stage");
+    let sparc = control_core::session::movement::summary(&shown, Stage::ActiveAssistive).sparc_mean.expect("SPARC");
+    h.get_by_label(&format!("{sparc:.2}"));
+}

@@ -315,10 +315,11 @@ impl TherapistApp {
             self.notice = Some(Notice::Info("Assessment stopped early: no estimate; the recording is kept.".into()));
         }
         // The last messages before the loop ended.
-        let (traces, metrics) = (&mut self.traces, &mut self.metrics);
+        let (traces, metrics, movements) = (&mut self.traces, &mut self.metrics, &mut self.movements);
         let _ = live.drain(Duration::from_millis(50), |t| {
             traces.push(&t.sample);
             metrics.push(&t.sample);
+            movements.push(&t.sample);
         });
         match live.stop(reason) {
             Ok(ended) if ended.recording_error.is_some() => {

@@ -22,6 +22,9 @@ use std::time::{Duration, Instant};
 pub const TRACE_CAPACITY: usize = 60_000;
 /// Trail points, one every 10 ms: 4 s of the hand's path.
 const TRAIL_LEN: usize = 400;
+/// The longest movement the metrics panel scores live, samples (two minutes at 1 kHz; a
+/// seed-000 half-cycle is 31 s).
+const MOVEMENT_SAMPLES: usize = 120_000;
 /// Time the console spends per frame receiving telemetry, at most.
 const DRAIN_BUDGET: Duration = Duration::from_millis(3);
 
@@ -107,6 +110,8 @@ pub struct TherapistApp {
     pub(super) trail: VecDeque<Vec2>,
     pub(super) last: Option<Telemetry>,
     pub(super) metrics: SegmentTracker,
+    /// The clinical metrics of this session's whole movements, scored as each ends.
+    pub(super) movements: control_core::session::movement::LiveMovements,
     /// Telemetry lag from the control tick to the frame that drew it.
     pub(super) lag: LoopStats,
     /// Period error of the control loop, from the telemetry.
@@ -228,6 +233,11 @@ impl TherapistApp {
             trail: VecDeque::with_capacity(TRAIL_LEN),
             last: None,
             metrics: SegmentTracker::new(dir, 1.0 / cfg.robot.rate_hz),
+            movements: control_core::session::movement::LiveMovements::new(
+                dir,
+                1.0 / cfg.robot.rate_hz,
+                MOVEMENT_SAMPLES,
+            ),
             lag: LoopStats::default(),
             lateness: LoopStats::default(),
             frame_times: LoopStats::default(),
@@ -376,6 +386,18 @@ impl TherapistApp {
         self.metrics.segments()
     }
 
+    /// The clinical metrics of the whole movements so far: this session's, or in a replay the
+    /// recording's up to the playback position.
+    #[must_use]
+    pub fn movement_metrics(&self) -> Vec<control_core::session::movement::MovementMetrics> {
+        match self.replay() {
+            Some(r) => {
+                r.movements.iter().filter(|m| m.start_secs + m.movement_time_secs <= r.t_secs).copied().collect()
+            }
+            None => self.movements.metrics().to_vec(),
+        }
+    }
+
     /// Per-frame work that does not draw: receive telemetry and events, send the heartbeat,
     /// notice a session that ended by itself. Called every frame (and by eframe while hidden).
     pub fn logic(&mut self) {
@@ -385,14 +407,21 @@ impl TherapistApp {
         let mut newest = None;
         let mut n = 0_u64;
         let plan_on = self.plan_run.is_some();
-        let (traces, trail, metrics, lateness, plan_buf) =
-            (&mut self.traces, &mut self.trail, &mut self.metrics, &mut self.lateness, &mut self.plan_buf);
+        let (traces, trail, metrics, lateness, plan_buf, movements) = (
+            &mut self.traces,
+            &mut self.trail,
+            &mut self.metrics,
+            &mut self.lateness,
+            &mut self.plan_buf,
+            &mut self.movements,
+        );
         let events = live.drain(DRAIN_BUDGET, |t| {
             if plan_on {
                 plan_buf.push(*t);
             }
             traces.push(&t.sample);
             metrics.push(&t.sample);
+            movements.push(&t.sample);
             lateness.record(t.lateness_secs);
             if n.is_multiple_of(10) {
                 if trail.len() == TRAIL_LEN {
@@ -471,6 +500,7 @@ impl TherapistApp {
         self.traces.clear(movement_dir);
         self.trail.clear();
         self.metrics = SegmentTracker::new(movement_dir, dt_secs);
+        self.movements = control_core::session::movement::LiveMovements::new(movement_dir, dt_secs, MOVEMENT_SAMPLES);
     }
 
     pub(super) fn push_recorded(&mut self, s: &control_core::session::Sample, i: usize, to_metrics: bool) {

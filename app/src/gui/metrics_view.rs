@@ -66,3 +66,47 @@ pub fn metrics_ui(ui: &mut egui::Ui, segments: &[SegmentMetrics]) {
         });
     ui.label(RichText::new("left bar: error in mm; right bar: force in N; segments in the order run").size(13.0));
 }
+
+/// The clinical movement metrics per stage (the means over the whole movements, as
+/// `report` gives them): movements, SPARC, LDLJ, path-length ratio, speed peaks.
+pub fn movements_ui(
+    ui: &mut egui::Ui,
+    segments: &[SegmentMetrics],
+    movements: &[control_core::session::movement::MovementMetrics],
+) {
+    ui.heading("Movements, per stage");
+    if movements.is_empty() {
+        ui.label("No whole movement yet (a movement is a half-cycle of the target, or a reach).");
+        return;
+    }
+    // The stages in the order first run, those with a whole movement.
+    let mut stages: Vec<control_core::Stage> = Vec::new();
+    for st in segments.iter().map(|s| s.stage).chain(movements.iter().map(|m| m.stage)) {
+        if !stages.contains(&st) && movements.iter().any(|m| m.stage == st) {
+            stages.push(st);
+        }
+    }
+    let opt = |v: Option<f64>, digits: usize| v.map_or_else(|| "--".to_owned(), |v| format!("{v:.digits$}"));
+    egui::Grid::new("movements").striped(true).num_columns(6).show(ui, |ui| {
+        for h in ["stage", "n", "SPARC", "LDLJ", "path", "peaks"] {
+            ui.label(RichText::new(h).strong());
+        }
+        ui.end_row();
+        for st in stages {
+            let m = control_core::session::movement::summary(movements, st);
+            ui.label(short_title(st));
+            ui.label(m.movements.to_string());
+            ui.label(opt(m.sparc_mean, 2));
+            ui.label(opt(m.ldlj_mean, 1));
+            ui.label(opt(m.path_length_ratio_mean, 2));
+            ui.label(opt(m.speed_peaks_mean, 1));
+            ui.end_row();
+        }
+    });
+    ui.label(
+        RichText::new(
+            "means over the whole movements: SPARC and LDLJ closer to 0, path ratio and peaks nearer 1 are smoother",
+        )
+        .size(13.0),
+    );
+}

@@ -183,6 +183,8 @@ impl TherapistApp {
         self.live_numbers_ui(ui);
         ui.separator();
         super::metrics_view::metrics_ui(ui, &self.segments());
+        ui.separator();
+        super::metrics_view::movements_ui(ui, &self.segments(), &self.movement_metrics());
     }
 
     fn safety_ui(&mut self, ui: &mut egui::Ui) {

@@ -37,6 +37,8 @@ pub struct Replay {
     pub next: usize,
     /// Stage changes, trips and notes.
     pub markers: Vec<Marker>,
+    /// The clinical metrics of the recording's whole movements (scored once, at open).
+    pub movements: Vec<control_core::session::movement::MovementMetrics>,
 }
 
 impl Replay {
@@ -65,7 +67,12 @@ impl Replay {
             })
             .collect();
         let t0 = session.samples.first().map_or(0.0, |s| s.t_secs);
-        Self { file, session, t_secs: t0, playing: true, speed: 1.0, next: 0, markers }
+        let movements = control_core::session::movement::movement_metrics(
+            &session.samples,
+            session.header.protocol.trajectory.movement_dir(),
+            session.header.dt_secs,
+        );
+        Self { file, session, t_secs: t0, playing: true, speed: 1.0, next: 0, markers, movements }
     }
 
     /// Time of the first and last sample, s.

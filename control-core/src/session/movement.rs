@@ -130,6 +130,84 @@ impl MovementTracker {
     }
 }
 
+impl MovementTracker {
+    /// The sample the movement under way started at (the numbering of [`Self::push`]).
+    #[must_use]
+    pub fn current_start(&self) -> Option<usize> {
+        self.cur.map(|c| c.from)
+    }
+}
+
+/// The clinical metrics of each whole movement as the samples arrive, for a live view (the
+/// console's metrics panel): the samples of the movement under way are kept until it ends,
+/// then scored by [`metrics_of`], as [`movement_metrics`] scores a recording. It allocates, so
+/// it never runs in the control tick. A movement longer than `max_samples` is not scored.
+#[derive(Clone, Debug)]
+pub struct LiveMovements {
+    tracker: MovementTracker,
+    u: Vec2,
+    dt_secs: f64,
+    /// The samples from `base` on (the tracker's numbering).
+    kept: Vec<Sample>,
+    base: usize,
+    next: usize,
+    max_samples: usize,
+    metrics: Vec<MovementMetrics>,
+}
+
+impl LiveMovements {
+    /// Movements along `u`, sampled every `dt_secs`, of at most `max_samples` samples each.
+    #[must_use]
+    pub fn new(u: Vec2, dt_secs: f64, max_samples: usize) -> Self {
+        Self {
+            tracker: MovementTracker::new(u),
+            u,
+            dt_secs,
+            kept: Vec::new(),
+            base: 0,
+            next: 0,
+            max_samples: max_samples.max(1),
+            metrics: Vec::new(),
+        }
+    }
+
+    /// The next sample; the metrics of the movement it ended, if it ended one that could be
+    /// scored.
+    pub fn push(&mut self, s: &Sample) -> Option<MovementMetrics> {
+        let i = self.next;
+        self.next += 1;
+        let ended = self.tracker.push(s);
+        let mut scored = None;
+        if let Some((span, _)) = ended.filter(|(span, _)| span.from >= self.base && span.to <= i) {
+            let m =
+                metrics_of(&self.kept[span.from - self.base..span.to - self.base], span.stage, self.u, self.dt_secs);
+            self.metrics.push(m);
+            scored = Some(m);
+        }
+        // Keep only the movement under way (it may have started at this sample).
+        let start = self.tracker.current_start().unwrap_or(i);
+        if start > self.base {
+            let drop = (start - self.base).min(self.kept.len());
+            self.kept.drain(..drop);
+            self.base = start;
+        }
+        if self.kept.len() >= self.max_samples {
+            // Too long to score: forget it (its end will not be scored).
+            self.kept.clear();
+            self.base = i + 1;
+            return scored;
+        }
+        self.kept.push(*s);
+        scored
+    }
+
+    /// The movements scored so far.
+    #[must_use]
+    pub fn metrics(&self) -> &[MovementMetrics] {
+        &self.metrics
+    }
+}
+
 /// One movement's metrics (see the module doc).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MovementMetrics {
@@ -589,5 +667,43 @@ mod tests {
             .collect();
         let got: Vec<(usize, usize)> = spans(&jumps, Vec2::new(0.0, 1.0)).iter().map(|s| (s.from, s.to)).collect();
         assert_eq!(got, vec![(100, 200), (200, 300)]);
+    }
+
+    #[test]
+    fn live_movements_score_what_the_recording_scores() {
+        // The tracking target at 0.04 sin(π t) with a hand that lags and wobbles, a stage
+        // change at 2.0 s (a cut movement), 100 samples a second: the live scores, one sample
+        // at a time, are those of the whole recording.
+        let samples: Vec<Sample> = (0..500)
+            .map(|i| {
+                let t = f64::from(i) * 0.01;
+                let y = 0.04 * (std::f64::consts::PI * (t - 0.05)).sin() + 0.001 * (7.0 * t).sin();
+                Sample {
+                    t_secs: t,
+                    stage: if (2.0..3.0).contains(&t) { Stage::Passive } else { Stage::Active },
+                    target_m: Vec2::new(0.35, 0.04 * (std::f64::consts::PI * t).sin()),
+                    tip_m: Vec2::new(0.35, y),
+                    tip_velocity_m_per_s: Vec2::new(
+                        0.0,
+                        0.04 * std::f64::consts::PI * (std::f64::consts::PI * (t - 0.05)).cos(),
+                    ),
+                    ..Sample::default()
+                }
+            })
+            .collect();
+        let u = Vec2::new(0.0, 1.0);
+        let offline = movement_metrics(&samples, u, 0.01);
+        // Whole: 0.51–1.51 s and 3.51–4.51 s (the stage changes cut the two between).
+        assert_eq!(offline.len(), 2, "{offline:?}");
+        let mut live = LiveMovements::new(u, 0.01, 10_000);
+        let scored: Vec<MovementMetrics> = samples.iter().filter_map(|s| live.push(s)).collect();
+        assert_eq!(scored, offline);
+        assert_eq!(live.metrics(), offline.as_slice());
+        // Kept no more than the movement under way.
+        assert!(live.kept.len() <= 101, "{}", live.kept.len());
+        // A movement longer than the limit is not scored; the ones after it are.
+        let mut short = LiveMovements::new(u, 0.01, 50);
+        let n = samples.iter().filter_map(|s| short.push(s)).count();
+        assert_eq!(n, 0, "every half-cycle is 100 samples");
     }
 }
