@@ -448,6 +448,17 @@ mod tests {
     /// ×0.8, 0.2–10 N) from 3 N (or `start`), ω = 0.3 rad/s (movements of 10.5 s), run on
     /// `patient` with `seed`: the block's outcome, the session's events and the plan.
     fn run(patient: &str, seed: u64, start: Option<f64>, secs: f64) -> (BlockOutcome, Vec<Event>, Plan) {
+        run_with(patient, seed, start, secs, |_, _| {})
+    }
+
+    /// [`run`] with `act` called before each tick with the runner and the time.
+    fn run_with(
+        patient: &str,
+        seed: u64,
+        start: Option<f64>,
+        secs: f64,
+        mut act: impl FnMut(&mut HeadlessRunner, f64),
+    ) -> (BlockOutcome, Vec<Event>, Plan) {
         let plan = Plan::from_ron(&format!(
             r#"(name: "aan", blocks: [(stage: ActiveAssistive, duration_secs: {secs}, dead_band_n: Some(3),
                 progression: Some((target_error_m: 0.002, consecutive: 2, step_factor: 0.8, min_dead_band_n: 0.2, max_dead_band_n: 10)))])"#
@@ -471,6 +482,7 @@ mod tests {
         let dt = runner.header().dt_secs;
         loop {
             let t = runner.ticks_done() as f64 * dt;
+            act(&mut runner, t);
             driver.before_tick(&mut runner, t);
             let Some(s) = runner.step() else { break };
             driver.after_sample(&mut runner, &s);
@@ -502,39 +514,13 @@ mod tests {
 
     #[test]
     fn the_rule_goes_on_from_a_dead_band_set_by_hand() {
-        let plan = Plan::from_ron(
-            r#"(name: "aan", blocks: [(stage: ActiveAssistive, duration_secs: 120, dead_band_n: Some(3),
-                progression: Some((target_error_m: 0.002, consecutive: 2, step_factor: 0.8, min_dead_band_n: 0.2, max_dead_band_n: 10)))])"#,
-        )
-        .expect("plan");
-        let mut protocol = Protocol::seed000();
-        protocol.trajectory.omega_rad_per_s = 0.3;
-        let setup = SessionSetup {
-            robot: RobotConfig::simulator_default(),
-            protocol,
-            patient: PatientConfig::builtin("healthy").expect("patient"),
-            stage: Stage::ActiveAssistive,
-            duration_secs: 120.0,
-            seed: 1,
-            patient_pseudonym: "P-plan".into(),
-            faults: Vec::new(),
-        };
-        let u = setup.protocol.trajectory.movement_dir();
-        let mut runner = HeadlessRunner::new(setup).expect("runner");
-        let mut driver = PlanDriver::new(plan, u, &[]);
-        let dt = runner.header().dt_secs;
         let mut edited = false;
-        loop {
-            let t = runner.ticks_done() as f64 * dt;
+        let (_, events, _) = run_with("healthy", 1, None, 120.0, |runner, t| {
             if !edited && t >= 30.0 {
                 runner.set_dead_band(1.0);
                 edited = true;
             }
-            driver.before_tick(&mut runner, t);
-            let Some(s) = runner.step() else { break };
-            driver.after_sample(&mut runner, &s);
-        }
-        let events = runner.finish();
+        });
         let first_after = events
             .iter()
             .filter(|e| e.t_secs > 30.0)
