@@ -139,7 +139,8 @@ pub struct TherapistApp {
     /// Registrations in the data folder, done on their own thread: each sends the session's
     /// file and the index's name for it (or why it failed) back here.
     pub(super) registered: (crossbeam_channel::Sender<Registration>, crossbeam_channel::Receiver<Registration>),
-    /// The plans offered (the shipped one, then the data folder's).
+    /// The plans offered (`--plan`'s, the shipped one, then the data folder's and the chosen
+    /// patient's own).
     pub(super) plans: Vec<super::plan_run::PlanChoice>,
     /// The plan chosen for the next session (`None`: stages by hand).
     pub(super) plan_choice: Option<usize>,
