@@ -534,3 +534,44 @@ fn plans_are_kept_for_every_patient_or_one_and_survive_a_rebuild() {
     assert!(skipped.contains("plans/stray") && skipped.contains("no patient"), "{skipped}");
     assert_eq!(list(Some("P-301")), of_301);
 }
+
+#[test]
+fn run_on_a_data_folder_says_where_it_registered_the_session() {
+    let dir = temp_dir("registry-run");
+    let data = dir.join("data");
+    let d = data.to_str().expect("path");
+    assert!(tonus(&["patient", "add", "P-401", "--data", d]).status.success());
+    let o = tonus(&[
+        "run",
+        "--device",
+        "sim",
+        "--stage",
+        "passive",
+        "--duration",
+        "0.5",
+        "--data",
+        d,
+        "--pseudonym",
+        "P-401",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&o);
+    let file = v["registered"].as_str().unwrap_or_else(|| panic!("registered: {v}")).to_owned();
+    assert!(file.starts_with("sessions/") && data.join(&file).is_file(), "{file}");
+    let out = dir.join("x.session");
+    let o = tonus(&[
+        "run",
+        "--device",
+        "sim",
+        "--stage",
+        "passive",
+        "--duration",
+        "0.5",
+        "--out",
+        out.to_str().expect("path"),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(json(&o)["registered"].is_null());
+}

@@ -79,6 +79,9 @@ pub struct RunJson {
     pub recording_error: Option<String>,
     /// Ended early by SIGINT, SIGTERM or SIGHUP (what ran is saved).
     pub interrupted: bool,
+    /// The index's name of the session in the data folder (null with `--out`, or when it
+    /// could not be registered: the command then fails saying why).
+    pub registered: Option<String>,
 }
 
 /// `run --json`: `loop`.
@@ -146,6 +149,7 @@ impl RunJson {
             out,
             recording_error: None,
             interrupted: false,
+            registered: None,
         }
     }
 }

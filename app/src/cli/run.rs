@@ -152,8 +152,12 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
     let ended = session.stop(reason)?;
     let report = &ended.report;
-    print_summary(a, &out, &ended, reason == StopReason::Interrupted);
-    if let Some(file) = destination.register()? {
+    // Registered once the file is closed; the summary is printed either way, then a failed
+    // registration is the command's error.
+    let registered = destination.register();
+    let name = registered.as_ref().ok().cloned().flatten();
+    print_summary(a, &out, &ended, reason == StopReason::Interrupted, name.as_deref());
+    if let Some(file) = registered? {
         // On stderr, so that `--json`'s standard output stays one object.
         eprintln!("tonus: registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
     }
@@ -161,7 +165,13 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
 }
 
 /// Prints the run's summary (JSON with `--json`).
-fn print_summary(a: &RunArgs, out: &std::path::Path, ended: &crate::live::Ended, interrupted: bool) {
+fn print_summary(
+    a: &RunArgs,
+    out: &std::path::Path,
+    ended: &crate::live::Ended,
+    interrupted: bool,
+    registered: Option<&str>,
+) {
     let (report, priority) = (&ended.report, &ended.priority);
     let priority_text = match &priority {
         Priority::RealTime => "SCHED_FIFO".to_owned(),
@@ -178,6 +188,7 @@ fn print_summary(a: &RunArgs, out: &std::path::Path, ended: &crate::live::Ended,
         let json = RunJson {
             recording_error: ended.recording_error.clone(),
             interrupted,
+            registered: registered.map(str::to_owned),
             ..RunJson::of(report, priority_text, out.display().to_string())
         };
         print_json(&json);
