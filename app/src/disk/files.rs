@@ -93,6 +93,15 @@ pub fn plan(path: &Path) -> Result<control_core::config::Plan> {
 /// # Errors
 /// When the file cannot be read or is not a valid plan.
 pub fn plan_as(what: &str, path: &Path) -> Result<control_core::config::Plan> {
+    plan_text_as(what, path).map(|(_, plan)| plan)
+}
+
+/// A therapy plan from `path` and the text it was read from (what a copy keeps is what was
+/// checked), an error naming it as `what`.
+///
+/// # Errors
+/// When the file cannot be read or is not a valid plan.
+pub fn plan_text_as(what: &str, path: &Path) -> Result<(String, control_core::config::Plan)> {
     // A plan is a page of text: a device, a fifo or a huge file is refused before it is read
     // (a plan folder's `/dev/zero` link would otherwise hang the console at its start).
     const MAX_PLAN_BYTES: u64 = 1 << 20;
@@ -104,7 +113,9 @@ pub fn plan_as(what: &str, path: &Path) -> Result<control_core::config::Plan> {
             anyhow::bail!("{what} {}: {} bytes, more than a plan's 1 MiB", path.display(), m.len());
         }
     }
-    option_file(what, path, control_core::config::Plan::from_ron)
+    let text = option_text(what, path)?;
+    let plan = control_core::config::Plan::from_ron(&text).with_context(|| format!("{what} {}", path.display()))?;
+    Ok((text, plan))
 }
 
 /// A virtual patient: a shipped one by name, or a RON file when `name` is a path to one.

@@ -302,6 +302,11 @@ impl DataFolder {
         plans
     }
 
+    /// `path` relative to the folder, as the index names files.
+    fn relative(&self, path: &Path) -> String {
+        path.strip_prefix(&self.dir).unwrap_or(path).to_string_lossy().into_owned()
+    }
+
     /// The folder of `pseudonym`'s own plans.
     fn patient_plans_dir(&self, pseudonym: &str) -> PathBuf {
         let file = patient_file_name(pseudonym, 1);
@@ -316,7 +321,7 @@ impl DataFolder {
     /// A plan that cannot be read or is invalid, an unknown patient, a plan file of that name
     /// there already, or a folder that cannot be written.
     pub fn add_plan(&mut self, from: &Path, pseudonym: Option<&str>) -> Result<PlanEntry> {
-        let plan = crate::disk::files::plan_as("plan", from)?;
+        let (text, plan) = crate::disk::files::plan_text_as("plan", from)?;
         if let Some(p) = pseudonym {
             self.known_patient(p)?;
         }
@@ -333,23 +338,15 @@ impl DataFolder {
             .collect();
         let name = format!("{}.ron", if safe.is_empty() { "plan".to_owned() } else { safe });
         let path = dir.join(&name);
-        let text = crate::disk::files::read_text(from)?;
-        let tmp = dir.join(format!(".new-{}-{}.tmp", std::process::id(), crc32fast::hash(name.as_bytes())));
-        std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-        let linked = std::fs::hard_link(&tmp, &path);
-        let _ = std::fs::remove_file(&tmp);
-        match linked {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                bail!(
-                    "a plan file {} is in the data folder already: rename the plan's file to keep both",
-                    path.display()
-                )
-            }
-            Err(e) => return Err(e).with_context(|| format!("cannot write {}", path.display())),
-        }
-        let rel = path.strip_prefix(&self.dir).unwrap_or(&path).to_string_lossy().into_owned();
-        let entry = PlanEntry::of(rel, &plan, pseudonym);
+        with_temp_file(&dir, &name, &text, |tmp| match std::fs::hard_link(tmp, &path) {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => bail!(
+                "a plan file {} is in the data folder already: rename the plan's file to keep both",
+                path.display()
+            ),
+            Err(e) => Err(e).with_context(|| format!("cannot write {}", path.display())),
+        })?;
+        let entry = PlanEntry::of(self.relative(&path), &plan, pseudonym);
         self.registry.put_plan(&entry)?;
         Ok(entry)
     }
@@ -361,7 +358,7 @@ impl DataFolder {
         let mut out = Vec::new();
         let mut take = |dir: &Path, pseudonym: Option<&str>, skipped: &mut Vec<Skipped>| {
             for (path, plan) in plan_paths(dir) {
-                let rel = path.strip_prefix(&self.dir).unwrap_or(&path).to_string_lossy().into_owned();
+                let rel = self.relative(&path);
                 match plan {
                     Ok(plan) => out.push(PlanEntry::of(rel, &plan, pseudonym)),
                     Err(reason) => skipped.push(Skipped { file: rel, reason }),
@@ -378,7 +375,7 @@ impl DataFolder {
             match own.iter().find(|(dir, _)| *dir == d) {
                 Some((_, p)) => take(&d, Some(p), skipped),
                 None => skipped.push(Skipped {
-                    file: d.strip_prefix(&self.dir).unwrap_or(&d).display().to_string(),
+                    file: self.relative(&d),
                     reason: "a plan folder of no patient in the data folder".into(),
                 }),
             }
@@ -588,12 +585,10 @@ fn plans_in(dir: &Path, prefix: &str) -> Vec<(String, Result<control_core::confi
 /// holds its pseudonym yet.
 fn write_patient_file(dir: &Path, p: &Patient) -> Result<()> {
     let text = ron::ser::to_string_pretty(p, ron::ser::PrettyConfig::default()).context("cannot write a patient")?;
-    let tmp = dir.join(format!(".new-{}-{}.tmp", std::process::id(), crc32fast::hash(p.pseudonym.as_bytes())));
-    std::fs::write(&tmp, format!("{text}\n")).with_context(|| format!("cannot write {}", tmp.display()))?;
-    let result = (|| {
+    with_temp_file(dir, &p.pseudonym, &format!("{text}\n"), |tmp| {
         for n in 1..1000u32 {
             let path = dir.join(patient_file_name(&p.pseudonym, n));
-            match std::fs::hard_link(&tmp, &path) {
+            match std::fs::hard_link(tmp, &path) {
                 Ok(()) => return Ok(()),
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                     // The same pseudonym, or a name that collides on a case-blind disk.
@@ -605,7 +600,15 @@ fn write_patient_file(dir: &Path, p: &Patient) -> Result<()> {
             }
         }
         bail!("no free file name for the patient {}", crate::text::printable(&p.pseudonym))
-    })();
+    })
+}
+
+/// Writes `text` whole into a temporary file in `dir` (named by the process and `key`), hands
+/// it to `place` (which links it into place: created whole, or not at all), then removes it.
+fn with_temp_file<T>(dir: &Path, key: &str, text: &str, place: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
+    let tmp = dir.join(format!(".new-{}-{}.tmp", std::process::id(), crc32fast::hash(key.as_bytes())));
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    let result = place(&tmp);
     let _ = std::fs::remove_file(&tmp);
     result
 }
