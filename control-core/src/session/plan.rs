@@ -464,31 +464,49 @@ mod tests {
                 progression: Some((target_error_m: 0.002, consecutive: 2, step_factor: 0.8, min_dead_band_n: 0.2, max_dead_band_n: 10)))])"#
         ))
         .expect("plan");
+        let (events, outcomes, _) = drive(&plan, Some(0.3), patient, seed, &[start], secs, |_, r, t| act(r, t));
+        (outcomes[0], events, plan)
+    }
+
+    /// `plan` run on `patient` with `seed` for `secs` (the target at `omega` rad/s, else seed
+    /// 000's), its blocks starting at `start` levels, with `act` called before each tick with
+    /// the driver, the runner and the time: the events, the outcomes and the driver's state.
+    fn drive(
+        plan: &Plan,
+        omega: Option<f64>,
+        patient: &str,
+        seed: u64,
+        start: &[Option<f64>],
+        secs: f64,
+        mut act: impl FnMut(&mut PlanDriver, &mut HeadlessRunner, f64),
+    ) -> (Vec<Event>, Vec<BlockOutcome>, PlanState) {
         let mut protocol = Protocol::seed000();
-        protocol.trajectory.omega_rad_per_s = 0.3;
+        if let Some(w) = omega {
+            protocol.trajectory.omega_rad_per_s = w;
+        }
         let setup = SessionSetup {
             robot: RobotConfig::simulator_default(),
             protocol,
             patient: PatientConfig::builtin(patient).expect("patient"),
             stage: plan.blocks[0].stage,
-            duration_secs: plan.duration_secs(),
+            duration_secs: secs,
             seed,
             patient_pseudonym: "P-plan".into(),
             faults: Vec::new(),
         };
         let u = setup.protocol.trajectory.movement_dir();
         let mut runner = HeadlessRunner::new(setup).expect("runner");
-        let mut driver = PlanDriver::new(plan.clone(), u, &[start]);
+        let mut driver = PlanDriver::new(plan.clone(), u, start);
         let dt = runner.header().dt_secs;
         loop {
             let t = runner.ticks_done() as f64 * dt;
-            act(&mut runner, t);
+            act(&mut driver, &mut runner, t);
             driver.before_tick(&mut runner, t);
             let Some(s) = runner.step() else { break };
             driver.after_sample(&mut runner, &s);
         }
-        let outcome = driver.outcomes(&runner)[0];
-        (outcome, runner.finish(), plan)
+        let outcomes = driver.outcomes(&runner);
+        (runner.finish(), outcomes, driver.state())
     }
 
     #[test]
@@ -548,7 +566,7 @@ mod tests {
     /// on the healthy patient by `act` at each tick's plan time: the events, the outcomes, the
     /// driver's state at the end and the plan.
     fn drive_with(
-        mut act: impl FnMut(&mut PlanDriver, &mut HeadlessRunner, f64),
+        act: impl FnMut(&mut PlanDriver, &mut HeadlessRunner, f64),
         secs: f64,
     ) -> (Vec<Event>, Vec<BlockOutcome>, PlanState, Plan) {
         let plan = Plan::from_ron(
@@ -558,29 +576,8 @@ mod tests {
                 (stage: Active, duration_secs: 5)])"#,
         )
         .expect("plan");
-        let setup = SessionSetup {
-            robot: RobotConfig::simulator_default(),
-            protocol: Protocol::seed000(),
-            patient: PatientConfig::builtin("healthy").expect("patient"),
-            stage: Stage::Passive,
-            duration_secs: secs,
-            seed: 1,
-            patient_pseudonym: "P-plan".into(),
-            faults: Vec::new(),
-        };
-        let u = setup.protocol.trajectory.movement_dir();
-        let mut runner = HeadlessRunner::new(setup).expect("runner");
-        let mut driver = PlanDriver::new(plan.clone(), u, &[]);
-        let dt = runner.header().dt_secs;
-        loop {
-            let t = runner.ticks_done() as f64 * dt;
-            act(&mut driver, &mut runner, t);
-            driver.before_tick(&mut runner, t);
-            let Some(s) = runner.step() else { break };
-            driver.after_sample(&mut runner, &s);
-        }
-        let outcomes = driver.outcomes(&runner);
-        (runner.finish(), outcomes, driver.state(), plan)
+        let (events, outcomes, state) = drive(&plan, None, "healthy", 1, &[], secs, act);
+        (events, outcomes, state, plan)
     }
 
     fn stage_changes(events: &[Event]) -> Vec<(f64, Stage)> {
