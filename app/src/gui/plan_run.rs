@@ -174,26 +174,22 @@ impl TherapistApp {
 
     /// Runs the plan over the telemetry received this frame (`samples`, in order).
     pub(super) fn drive_plan(&mut self, samples: &[Telemetry]) {
-        let (Some(run), super::app::Mode::Live(live)) = (self.plan_run.as_mut(), &mut self.mode) else { return };
-        if matches!(run.driver.state(), PlanState::Finished | PlanState::TakenOver) {
+        if !matches!(self.plan_state(), Some(PlanState::Ready | PlanState::Running)) {
             return;
         }
         for t in samples {
             let holding = t.paused || t.trip.is_some();
+            let Some(run) = self.plan_run.as_mut() else { return };
             run.plan_secs = run.clock.advance(t.sample.t_secs, holding);
             run.session_secs = t.sample.t_secs;
-            let mut target = LiveTarget {
-                live: live.as_mut(),
-                protocol: &mut self.protocol,
-                stage: &mut self.stage,
-                t_secs: t.sample.t_secs,
-            };
-            if !holding {
-                run.driver.before_tick(&mut target, run.plan_secs);
-            }
-            run.driver.after_sample(&mut target, &t.sample);
+            self.with_plan(|d, target, plan_secs| {
+                if !holding {
+                    d.before_tick(target, plan_secs);
+                }
+                d.after_sample(target, &t.sample);
+            });
         }
-        if run.driver.state() == PlanState::Finished {
+        if self.plan_state() == Some(PlanState::Finished) {
             self.finish(crate::live::StopReason::PlanFinished);
         }
     }
