@@ -4,6 +4,16 @@
 //! Everything lives in this library so it can be driven from tests; `main.rs` only forwards
 //! the process arguments to [`cli::main_with_args`].
 
+/// `eprintln!` that never panics: with standard error a closed pipe the message is lost, not
+/// the process (std's `eprintln!` panics there, so an error path ended in exit 101).
+#[macro_export]
+macro_rules! errln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($t)*);
+    }};
+}
+
 pub mod cli;
 pub mod disk;
 pub mod gui;

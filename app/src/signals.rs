@@ -75,7 +75,7 @@ fn end_now(sig: i32) -> ! {
         _ => "SIGHUP",
     };
     let cleaned = if partials.is_empty() { "" } else { "; the outputs being written were removed" };
-    eprintln!("tonus: interrupted ({name}){cleaned}");
+    crate::errln!("tonus: interrupted ({name}){cleaned}");
     std::process::exit(128 + sig)
 }
 

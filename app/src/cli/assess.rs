@@ -259,7 +259,9 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
     if a.pairing_key_file.is_some() {
         bail!("--pairing-key-file is for --device udp://…: the simulator needs none");
     }
-    crate::disk::output::check_paths(&[], &[("--out", Some(out))])?;
+    let patient_file = a.patient.as_deref().map(std::path::Path::new).filter(|p| p.is_file());
+    let inputs = [("--robot", a.robot.as_deref()), ("--patient", patient_file)];
+    crate::disk::output::check_paths(&inputs, &[("--out", Some(out))])?;
     super::check_out("--out", out, a.overwrite)?;
     let setup = AssessSetup {
         robot: files::robot_config(a.robot.as_deref())?,
@@ -272,11 +274,8 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
     };
     let assessment = assess_on_simulator(&setup).map_err(|e| anyhow!("--posture {x},{y}: {e}"))?;
     let session = &assessment.session;
-    let mut file = files::SessionFile::create(out, &session.header)?;
-    for sample in &session.samples {
-        file.push(sample)?;
-    }
-    file.finish(&session.events, 0)?;
+    // Written whole beside `out` and renamed into place: an interrupted write leaves nothing.
+    files::write_session_whole(out, session).with_context(|| format!("--out {}", out.display()))?;
     let fit = &assessment.fit;
     if a.json {
         let truth = assessment.truth.map(|t| TruthJson {
@@ -373,8 +372,10 @@ fn run_udp(
     )
     .map_err(|e| anyhow!("--posture {},{}: {e}", posture_m.x, posture_m.y))?;
     // Recorded beside --out first; --out gets the recording with the assessment in it.
-    let name = out.file_name().map_or_else(|| "assessment".into(), |n| n.to_string_lossy().into_owned());
-    let raw = out.with_file_name(format!(".{name}.recording"));
+    // (A new file of an unpredictable name, made exclusively: nothing planted there is written
+    // through. It is what was recorded, so a signal does not remove it: it is kept at --out.)
+    let raw = crate::disk::output::partial_beside(out)?;
+    crate::signals::unregister_partial(&raw);
     let interrupted = super::interrupt_flag();
     let device = DeviceChoice::Udp(peer);
     let device_name = format!("udp://{peer}");
@@ -413,11 +414,9 @@ fn run_udp(
         Ok(f) => f,
         Err(e) => return keep(format!("no estimate: {e}")),
     };
-    let mut file = files::SessionFile::create(out, &recorded.header)?;
-    for sample in &recorded.samples {
-        file.push(sample)?;
+    if let Err(e) = files::write_session_whole(out, &recorded) {
+        return keep(format!("the assessment could not be written: {e:#}"));
     }
-    file.finish(&recorded.events, 0)?;
     std::fs::remove_file(&raw).with_context(|| format!("removing {}", raw.display()))?;
     if a.json {
         print_json(&DeviceJson {

@@ -113,7 +113,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
         if !local.ip().is_loopback() {
             bail!("--listen {}: {}", a.listen, control_core::device::link::NO_KEY_OFF_LOOPBACK);
         }
-        eprintln!(
+        crate::errln!(
             "warning: no pairing key: any process on this machine can talk to the device at {local} (allowed on the \
              loopback address only)"
         );

@@ -110,7 +110,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
         Some(addr) => {
             let mut device = crate::live::connect_device(&robot, addr)?;
             if !a.json {
-                eprintln!(
+                crate::errln!(
                     "identifying over udp://{addr}: about {:.0} s. Displace the handle by about 10 mm around the rest \
                      point ({:.0}, {:.0}) mm and hold each point still; the emulator does it with --patient probe.",
                     plan.duration_secs(),

@@ -214,7 +214,7 @@ where
     T: Into<OsString> + Clone,
 {
     if let Err(e) = signals::install() {
-        eprintln!("tonus: error: {e:#}");
+        crate::errln!("tonus: error: {e:#}");
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     let cli = match Cli::try_parse_from(args) {
@@ -239,7 +239,7 @@ where
         Err(payload) => match panic_text(payload.as_ref()).filter(|t| is_stdout_failure(t)) {
             Some(text) => {
                 let reason = text.rsplit(": ").next().unwrap_or(text);
-                eprintln!("tonus: error: cannot write to standard output: {reason}");
+                crate::errln!("tonus: error: cannot write to standard output: {reason}");
                 ExitCode::from(EXIT_BAD_INPUT)
             }
             None => std::panic::resume_unwind(payload),
@@ -294,7 +294,7 @@ fn run_command(cli: Cli) -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("tonus: error: {e:#}");
+            crate::errln!("tonus: error: {e:#}");
             ExitCode::from(EXIT_BAD_INPUT)
         }
     }
@@ -306,19 +306,14 @@ fn interrupt_flag() -> &'static std::sync::atomic::AtomicBool {
     signals::cooperate()
 }
 
-/// Refuses an output (given by `option`, e.g. `--csv`) that is a folder, or an existing file
-/// without `--overwrite`.
+/// Refuses an output (given by `option`, e.g. `--csv`) that is not a regular file (a folder, a
+/// device, a fifo, a link), a file of a data folder, or an existing file without `--overwrite`
+/// (see [`crate::disk::output::check_output`]).
 ///
 /// # Errors
 /// Naming the path and what to do.
 fn check_out(option: &str, out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
-    if out.is_dir() {
-        anyhow::bail!("{option} {} is a folder; give a file name", out.display());
-    }
-    if crate::disk::output::exists(out) && !overwrite {
-        anyhow::bail!("{} exists; pass --overwrite to replace it", out.display());
-    }
-    Ok(())
+    crate::disk::output::check_output(option, out, overwrite)
 }
 
 /// Parses `--device`: `sim` (`None`) or `udp://HOST:PORT`.

@@ -18,7 +18,7 @@ pub fn print_json(v: &impl Serialize) {
         Ok(v) => println!("{v}"),
         // Only a map with non-string keys (or a failing custom impl) cannot be written; no
         // output type has one, so this is a bug to report, not an input to handle.
-        Err(e) => eprintln!("tonus: error: {e:#}"),
+        Err(e) => crate::errln!("tonus: error: {e:#}"),
     }
 }
 

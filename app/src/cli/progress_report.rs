@@ -40,7 +40,7 @@ fn rows(dir: &Path) -> Result<Vec<Row>> {
         let session = match files::load_session(&path) {
             Ok(s) => s,
             Err(e) => {
-                eprintln!("tonus: warning: skipped {}: {e:#}", path.display());
+                crate::errln!("tonus: warning: skipped {}: {e:#}", path.display());
                 continue;
             }
         };
@@ -54,7 +54,12 @@ fn rows(dir: &Path) -> Result<Vec<Row>> {
     }
     if !others.is_empty() {
         others.sort();
-        eprintln!("tonus: note: {} file(s) in {} are not sessions: {}", others.len(), dir.display(), others.join(", "));
+        crate::errln!(
+            "tonus: note: {} file(s) in {} are not sessions: {}",
+            others.len(),
+            dir.display(),
+            others.join(", ")
+        );
     }
     out.sort_by(|a, b| a.started_unix_secs.cmp(&b.started_unix_secs).then_with(|| a.file.cmp(&b.file)));
     Ok(out)

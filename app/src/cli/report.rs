@@ -43,6 +43,11 @@ struct ReportJson<'a> {
     gaps: Vec<GapJson>,
     /// The impedance assessments recorded (seed 002), in time order.
     assessments: Vec<AssessmentJson>,
+    /// Samples the recorder was too slow to take (null: the file was not closed).
+    dropped_samples: Option<u64>,
+    /// Loop events (parameter changes, trips, pauses) the control loop dropped because their
+    /// consumer was behind (null: the file was not closed, or is older than the count).
+    dropped_events: Option<u64>,
 }
 
 /// `report --json`: an impedance assessment recorded in the session (matrices by rows).
@@ -213,11 +218,25 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
             trips: &trips,
             gaps: recovered.gaps.iter().map(|&(from_secs, to_secs)| GapJson { from_secs, to_secs }).collect(),
             assessments: assessments(&session),
+            dropped_samples: recovered.dropped_samples,
+            dropped_events: recovered.dropped_events,
         });
     } else {
         print_table(&a.file, &session, &segments, &movements, &trips);
+        print_drops(recovered.dropped_samples, recovered.dropped_events);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What the session lost on its way to the file, when it lost anything (a file not closed
+/// says nothing: its summary was never written).
+fn print_drops(samples: Option<u64>, events: Option<u64>) {
+    let (samples, events) = (samples.unwrap_or(0), events.unwrap_or(0));
+    if samples > 0 || events > 0 {
+        println!(
+            "  dropped: {samples} samples (the recorder was behind), {events} loop events (their consumer was behind)"
+        );
+    }
 }
 
 /// `v × k` with `d` decimals, `-` when there is none.

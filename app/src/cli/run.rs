@@ -159,7 +159,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     print_summary(a, &out, &ended, reason == StopReason::Interrupted, name.as_deref());
     if let Some(file) = registered? {
         // On stderr, so that `--json`'s standard output stays one object.
-        eprintln!("tonus: registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
+        crate::errln!("tonus: registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
     }
     Ok(super::session_exit(ended.recording_error.is_some(), report.trip.is_some()))
 }
@@ -179,10 +179,10 @@ fn print_summary(
     };
     // On stderr in both modes, so a JSON reader's stdout stays clean.
     if let Priority::Normal(why) = &priority {
-        eprintln!("tonus: warning: the control thread runs without real-time priority: {why}");
+        crate::errln!("tonus: warning: the control thread runs without real-time priority: {why}");
     }
     if let Some(why) = &ended.recording_error {
-        eprintln!("tonus: error: the recording failed, so the session was stopped at once (safe stop): {why}");
+        crate::errln!("tonus: error: the recording failed, so the session was stopped at once (safe stop): {why}");
     }
     if a.json {
         let json = RunJson {

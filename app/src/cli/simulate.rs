@@ -275,7 +275,7 @@ fn record_with(
     }
     .map(|e| format!("{e:#}"));
     if let Some(why) = &recording_error {
-        eprintln!("tonus: error: the recording failed, so {what} was stopped at once: {why}");
+        crate::errln!("tonus: error: the recording failed, so {what} was stopped at once: {why}");
     }
     (Recorded { ticks, trip, recording_error }, blocks)
 }
@@ -400,6 +400,7 @@ fn setup_from(
         ("--robot", a.robot.as_deref()),
         ("--protocol", a.protocol.as_deref()),
         ("--patient", Some(patient_file).filter(|p| p.is_file())),
+        ("--plan", a.plan.as_deref()),
     ];
     crate::disk::output::check_paths(&inputs, &[("--out", out)])?;
     if let Some(out) = out {

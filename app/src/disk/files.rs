@@ -188,9 +188,40 @@ impl SessionFile {
     /// # Errors
     /// When writing fails: the OS's reason, and what of the session is kept.
     pub fn finish(self, events: &[Event], dropped_samples: u64) -> Result<()> {
-        let path = self.path;
-        self.recorder.finish(events, dropped_samples).map_err(|e| write_failed(&path, &e))
+        self.finish_counted(events, dropped_samples, 0)
     }
+
+    /// [`SessionFile::finish`] with the count of loop events the control loop dropped.
+    ///
+    /// # Errors
+    /// When writing fails: the OS's reason, and what of the session is kept.
+    pub fn finish_counted(self, events: &[Event], dropped_samples: u64, dropped_events: u64) -> Result<()> {
+        let path = self.path;
+        self.recorder.finish_counted(events, dropped_samples, dropped_events).map_err(|e| write_failed(&path, &e))
+    }
+}
+
+/// Writes `session` to `out` whole: recorded into a partial file beside it (see
+/// [`crate::disk::output::partial_beside`]) and renamed over `out` only when it is closed, so
+/// a failed or interrupted write leaves nothing half-written.
+///
+/// # Errors
+/// When the file cannot be written (the partial file is removed).
+pub fn write_session_whole(out: &Path, session: &Session) -> Result<()> {
+    let partial = crate::disk::output::partial_beside(out)?;
+    let written = (|| {
+        let mut file = SessionFile::create(&partial, &session.header)?;
+        for sample in &session.samples {
+            file.push(sample)?;
+        }
+        file.finish(&session.events, 0)
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&partial);
+        crate::signals::unregister_partial(&partial);
+        return Err(e);
+    }
+    crate::disk::output::put_in_place(&partial, out)
 }
 
 /// A failed write of the session file at `path`: the OS's reason (the innermost error), and
@@ -225,7 +256,7 @@ pub fn load_recovered(path: &Path) -> Result<crate::disk::recording::Recovered> 
         r.warning = Some(format!("is being recorded by another process: read as far as it is now ({n} samples)"));
     }
     if let Some(w) = &r.warning {
-        eprintln!("tonus: warning: {}: {w}", path.display());
+        crate::errln!("tonus: warning: {}: {w}", path.display());
     }
     Ok(r)
 }

@@ -2,13 +2,21 @@
 //!
 //! - [`check_paths`] refuses an output that is one of the command's inputs (`export S --csv S`)
 //!   or that another output names too (`--csv X --c3d X`), however the two are spelled.
-//! - [`WholeFile`] writes a whole-file output (CSV, C3D, RON) beside its path, as
-//!   `.NAME.partial` in the same folder, locked while it is written, and renames it over the
-//!   path only when all of it is on disk: a reader sees the old file or the new one, never half
-//!   of one, and a failed or interrupted write leaves nothing behind. A second writer of the
-//!   same path finds the lock taken and is refused while the first runs.
+//! - [`check_output`] refuses an output that is a folder, a device, a fifo, a socket or a
+//!   symbolic link (an output is only ever written to a regular file: `--overwrite` onto
+//!   `/dev/full` must not replace the device), an existing file without `--overwrite`, and a
+//!   file of a data folder (a session, a patient file, a plan, the index): those are Tonus's own
+//!   record, written by it alone, and never an output.
+//! - [`WholeFile`] writes a whole-file output (CSV, C3D, RON, HTML) beside its path, as
+//!   `.NAME.RANDOM.partial` in the same folder — created exclusively (`O_EXCL`, so a link or a
+//!   file planted at the name is never written through) under an unpredictable name — locked
+//!   while it is written, and renames it over the path only when all of it is on disk: a reader
+//!   sees the old file or the new one, never half of one, and a failed or interrupted write
+//!   leaves nothing behind. A second writer of the same path finds the first one's partial file
+//!   locked and is refused while the first runs.
 //! - [`lock_session_file`] does the same for a session file, which grows in place (so a cut
-//!   keeps what was recorded): the file itself is locked for as long as it is written.
+//!   keeps what was recorded): the file itself is opened without following a link, must be a
+//!   regular file, and is locked for as long as it is written.
 //!
 //! The locks are the OS's advisory file locks (`flock`), released when the file is closed, also
 //! when the process dies.
@@ -120,6 +128,79 @@ fn absolute(p: &Path) -> PathBuf {
     }
 }
 
+/// Refuses the output `out` given with `option` (`--csv`) unless it can be written as a
+/// regular file: a folder, a device, a fifo, a socket or a symbolic link is refused (even with
+/// `overwrite`), so is a file of a data folder, and an existing file without `overwrite`.
+///
+/// # Errors
+/// Naming the option, the path and what is wrong.
+pub fn check_output(option: &str, out: &Path, overwrite: bool) -> Result<()> {
+    not_a_special_file(option, out)?;
+    if let Some(folder) = data_folder_of(out) {
+        bail!(
+            "{option} {} is in the data folder {}: its sessions, patients, plans and index are written by Tonus              alone; write the output elsewhere",
+            out.display(),
+            folder.display()
+        );
+    }
+    if exists(out) && !overwrite {
+        bail!("{} exists; pass --overwrite to replace it", out.display());
+    }
+    Ok(())
+}
+
+/// Refuses `out` when something other than a regular file is at it (a dangling link too).
+fn not_a_special_file(option: &str, out: &Path) -> Result<()> {
+    let Ok(m) = std::fs::symlink_metadata(out) else { return Ok(()) };
+    let kind = special_kind(m.file_type());
+    match kind {
+        None => Ok(()),
+        Some("a folder") => bail!("{option} {} is a folder; give a file name", out.display()),
+        Some(kind) => bail!(
+            "{option} {} is {kind}: Tonus writes an output only to a regular file, never over anything else              (not even with --overwrite)",
+            out.display()
+        ),
+    }
+}
+
+/// What a file type is when it is not a regular file (`None` for a regular file).
+fn special_kind(t: std::fs::FileType) -> Option<&'static str> {
+    use std::os::unix::fs::FileTypeExt;
+    if t.is_file() {
+        None
+    } else if t.is_symlink() {
+        Some("a symbolic link")
+    } else if t.is_dir() {
+        Some("a folder")
+    } else if t.is_block_device() || t.is_char_device() {
+        Some("a device")
+    } else if t.is_fifo() {
+        Some("a fifo")
+    } else if t.is_socket() {
+        Some("a socket")
+    } else {
+        Some("not a regular file")
+    }
+}
+
+/// The data folder `path` lies in, if any: an enclosing folder with the index
+/// (`registry.sqlite`) or with both `patients/` and `sessions/` (a data folder whose index was
+/// lost is one still). The path is resolved through its folder, so `..` and links to the
+/// folder do not hide it.
+#[must_use]
+pub fn data_folder_of(path: &Path) -> Option<PathBuf> {
+    let abs = absolute(path);
+    abs.parent()?.ancestors().find(|d| is_data_folder(d)).map(Path::to_owned)
+}
+
+/// Whether `dir` is a data folder (see [`data_folder_of`]).
+fn is_data_folder(dir: &Path) -> bool {
+    let is = |name: &str, dir_wanted: bool| {
+        std::fs::symlink_metadata(dir.join(name)).is_ok_and(|m| if dir_wanted { m.is_dir() } else { m.is_file() })
+    };
+    is(crate::disk::registry::INDEX_FILE, false) || (is("patients", true) && is("sessions", true))
+}
+
 /// A whole-file output being written beside its path; see the [module](self) doc.
 #[derive(Debug)]
 pub struct WholeFile {
@@ -139,11 +220,11 @@ impl WholeFile {
     pub fn create(path: &Path, overwrite: bool) -> Result<Self> {
         let Some(name) = path.file_name() else { bail!("{} is not a file name", path.display()) };
         let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let mut partial_name = std::ffi::OsString::from(".");
-        partial_name.push(name);
-        partial_name.push(".partial");
-        let partial = dir.join(partial_name);
-        let file = lock_new(&partial, path)?;
+        let (file, partial) = new_partial(dir, name, path)?;
+        if let Err(e) = not_a_special_file("the output", path) {
+            let _ = std::fs::remove_file(&partial);
+            return Err(e);
+        }
         if exists(path) && !overwrite {
             let _ = std::fs::remove_file(&partial);
             bail!("{} exists; pass --overwrite to replace it", path.display());
@@ -184,6 +265,8 @@ impl WholeFile {
         if !self.overwrite && exists(&self.path) {
             bail!("{} appeared while it was written; pass --overwrite to replace it", self.path.display());
         }
+        // Something put at the path meanwhile (a link, a device) is not replaced either.
+        not_a_special_file("the output", &self.path)?;
         std::fs::rename(&self.partial, &self.path).with_context(|| format!("cannot write {}", self.path.display()))?;
         // The lock goes with the file, after the rename: nobody else took the partial name.
         drop(file);
@@ -208,35 +291,107 @@ pub fn exists(path: &Path) -> bool {
     std::fs::symlink_metadata(path).is_ok()
 }
 
-/// Opens (or creates) `partial`, takes its lock and empties it. Refused when another process
-/// holds the lock, i.e. is writing `path`.
-fn lock_new(partial: &Path, path: &Path) -> Result<File> {
-    // The partial name is ours: a symbolic link put there would make us write where it points.
-    if std::fs::symlink_metadata(partial).is_ok_and(|m| m.file_type().is_symlink()) {
-        std::fs::remove_file(partial).with_context(|| format!("cannot remove the link {}", partial.display()))?;
+/// Creates the partial file of `path` (named `name`) in `dir`: `.NAME.RANDOM.partial`,
+/// created exclusively (a link or file planted at the name is never opened) and locked. Refused
+/// when another process holds the lock of a partial file of the same path, i.e. is writing it;
+/// one left by a process that died (unlocked, over a minute old) is removed.
+fn new_partial(dir: &Path, name: &std::ffi::OsStr, path: &Path) -> Result<(File, PathBuf)> {
+    let prefix = partial_prefix(name);
+    let others = || partials_of(dir, &prefix);
+    if others().iter().any(|p| held(p)) {
+        bail!("{} is being written by another process; try again when it ends", path.display());
     }
-    for _ in 0..3 {
-        let file = open_for_writing(partial)?;
-        locked(&file, path)?;
-        // The name may have been renamed to the output by the writer that held the lock before
-        // us: then this lock is on that output, not on a partial file. Open the name afresh.
-        if names_file(partial, &file) {
-            file.set_len(0).with_context(|| format!("cannot write {}", partial.display()))?;
-            return Ok(file);
-        }
+    let tmp = tempfile::Builder::new()
+        .prefix(&prefix)
+        .suffix(".partial")
+        .rand_bytes(12)
+        .tempfile_in(dir)
+        .with_context(|| format!("cannot create a partial file for {} in {}", path.display(), dir.display()))?;
+    let (file, partial) =
+        tmp.keep().map_err(|e| e.error).with_context(|| format!("cannot write {}", path.display()))?;
+    if let Err(e) = locked(&file, path) {
+        let _ = std::fs::remove_file(&partial);
+        return Err(e);
     }
-    bail!("{} is being written by another process; try again when it ends", path.display())
+    // Two writers that started together both see the other's partial file: both are refused,
+    // rather than both writing.
+    if others().iter().any(|p| p != &partial && held(p)) {
+        let _ = std::fs::remove_file(&partial);
+        bail!("{} is being written by another process; try again when it ends", path.display());
+    }
+    Ok((file, partial))
 }
+
+/// The start of the partial files' names of an output named `name`: `.NAME.`.
+fn partial_prefix(name: &std::ffi::OsStr) -> String {
+    format!(".{}.", name.to_string_lossy())
+}
+
+/// The partial files in `dir` of the output whose partial names start with `prefix` (stale ones
+/// removed on the way).
+fn partials_of(dir: &Path, prefix: &str) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+    let mut out = Vec::new();
+    for e in entries.flatten() {
+        let n = e.file_name();
+        let n = n.to_string_lossy();
+        let Some(rest) = n.strip_prefix(prefix).and_then(|r| r.strip_suffix(".partial")) else { continue };
+        // Only our own form: the random part and nothing else (another output whose name
+        // starts like this one, `a.csv.x`, has a dot in it).
+        if rest.len() != 12 || !rest.chars().all(|c| c.is_ascii_alphanumeric()) {
+            continue;
+        }
+        let p = e.path();
+        if !held(&p) && stale(&p) {
+            let _ = std::fs::remove_file(&p);
+            continue;
+        }
+        out.push(p);
+    }
+    out
+}
+
+/// Whether a writer holds the lock of the partial file `p` (opened without following a link).
+fn held(p: &Path) -> bool {
+    use std::os::unix::fs::OpenOptionsExt;
+    OpenOptions::new()
+        .read(true)
+        .custom_flags(O_NOFOLLOW | O_NONBLOCK)
+        .open(p)
+        .is_ok_and(|f| matches!(f.try_lock_shared(), Err(TryLockError::WouldBlock)))
+}
+
+/// Whether an unlocked partial file is old enough to be a dead writer's (a live one locks its
+/// file right after creating it).
+fn stale(p: &Path) -> bool {
+    std::fs::symlink_metadata(p)
+        .and_then(|m| m.modified())
+        .is_ok_and(|t| t.elapsed().is_ok_and(|age| age > std::time::Duration::from_mins(1)))
+}
+
+/// `open(2)` flags: do not follow a link at the last component; do not wait on a fifo.
+const O_NOFOLLOW: i32 = 0o400_000;
+const O_NONBLOCK: i32 = 0o4_000;
 
 /// Opens `path` to write, creating it, without emptying it: it is emptied once its lock is ours
 /// (emptying first would cut the file of a writer that holds the lock).
+/// The path is opened without following a link there and without waiting on a fifo, and must
+/// be a regular file: Tonus never writes into a device, a fifo or through a link.
 fn open_for_writing(path: &Path) -> Result<File> {
-    OpenOptions::new()
+    use std::os::unix::fs::OpenOptionsExt;
+    not_a_special_file("the output", path)?;
+    let file = OpenOptions::new()
         .write(true)
         .create(true)
         .truncate(false)
+        .custom_flags(O_NOFOLLOW | O_NONBLOCK)
         .open(path)
-        .with_context(|| format!("cannot create {}", path.display()))
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    let m = file.metadata().with_context(|| format!("cannot create {}", path.display()))?;
+    if let Some(kind) = special_kind(m.file_type()) {
+        bail!("{} is {kind}: Tonus writes an output only to a regular file", path.display());
+    }
+    Ok(file)
 }
 
 /// Takes `file`'s lock, or says who has it.
@@ -247,15 +402,6 @@ fn locked(file: &File, path: &Path) -> Result<()> {
             bail!("{} is being written by another process; try again when it ends", path.display())
         }
         Err(TryLockError::Error(e)) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
-    }
-}
-
-/// Whether `path` names the open `file` (not another file since put at that name).
-fn names_file(path: &Path, file: &File) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    match (std::fs::metadata(path), file.metadata()) {
-        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
-        _ => false,
     }
 }
 
@@ -273,6 +419,38 @@ pub fn lock_session_file(path: &Path) -> Result<File> {
     locked(&file, path)?;
     file.set_len(0).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(file)
+}
+
+/// A new, empty partial file beside `path` (`.NAME.RANDOM.partial`, created exclusively under
+/// an unpredictable name, see [`WholeFile`]) for a session file written whole before it is put
+/// at `path` with [`put_in_place`]; it is removed if a signal ends the process meanwhile.
+///
+/// # Errors
+/// When `path` has no file name, another process is writing it, or the file cannot be created.
+pub fn partial_beside(path: &Path) -> Result<PathBuf> {
+    let Some(name) = path.file_name() else { bail!("{} is not a file name", path.display()) };
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let (file, partial) = new_partial(dir, name, path)?;
+    crate::signals::register_partial(&partial);
+    // The session writer opens it again (and locks it) to record into it.
+    drop(file);
+    Ok(partial)
+}
+
+/// Renames the whole `partial` (from [`partial_beside`]) over `path`, refusing to replace
+/// anything but a regular file.
+///
+/// # Errors
+/// When something other than a regular file is at `path` or the rename fails (the partial file
+/// is removed then).
+pub fn put_in_place(partial: &Path, path: &Path) -> Result<()> {
+    let done = not_a_special_file("the output", path)
+        .and_then(|()| std::fs::rename(partial, path).with_context(|| format!("cannot write {}", path.display())));
+    if done.is_err() {
+        let _ = std::fs::remove_file(partial);
+    }
+    crate::signals::unregister_partial(partial);
+    done
 }
 
 /// Writes `text` to `path` whole or not at all (see [`WholeFile`]).
@@ -356,6 +534,94 @@ mod tests {
         assert!(e.to_string().contains("is being written by another process"), "{e}");
         drop(held);
         lock_session_file(&s).expect("free again");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn only_a_regular_file_or_nothing_is_an_output() {
+        let d = dir("special");
+        let file = d.join("f.csv");
+        std::fs::write(&file, b"x").expect("file");
+        let link = d.join("l.csv");
+        std::os::unix::fs::symlink(&file, &link).expect("link");
+        let dangling = d.join("dangling.csv");
+        std::os::unix::fs::symlink(d.join("nowhere"), &dangling).expect("link");
+        check_output("--csv", &d.join("new.csv"), false).expect("a new file");
+        check_output("--csv", &file, true).expect("a regular file with --overwrite");
+        let e = check_output("--csv", &file, false).expect_err("exists");
+        assert!(e.to_string().contains("exists; pass --overwrite"), "{e}");
+        for (p, kind) in [(&link, "a symbolic link"), (&dangling, "a symbolic link"), (&d, "a folder")] {
+            let e = check_output("--csv", p, true).expect_err("refused");
+            assert!(e.to_string().contains(&format!("is {kind}")), "{e}");
+        }
+        let e = check_output("--html", Path::new("/dev/null"), true).expect_err("a device");
+        assert!(
+            e.to_string()
+                == "--html /dev/null is a device: Tonus writes an output only to a regular file, never over anything else (not even with --overwrite)",
+            "{e}"
+        );
+        // The writers check again where they write: a link put at the path meanwhile is not
+        // replaced, and a session file is not opened through one.
+        let e = WholeFile::create(&link, true).expect_err("a link");
+        assert!(e.to_string().contains("is a symbolic link"), "{e}");
+        let e = lock_session_file(&link).expect_err("a link");
+        assert!(e.to_string().contains("is a symbolic link"), "{e}");
+        assert_eq!(std::fs::read(&file).expect("read"), b"x");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_file_of_a_data_folder_is_no_output() {
+        let d = dir("datafolder");
+        let data = d.join("data");
+        for sub in ["patients", "sessions"] {
+            std::fs::create_dir_all(data.join(sub)).expect("folder");
+        }
+        let inside = data.join("sessions").join("x.session");
+        assert_eq!(data_folder_of(&inside).as_deref(), Some(data.as_path()));
+        // However it is spelled.
+        let spelled = d.join("data").join("patients").join("..").join("sessions").join("x.session");
+        assert_eq!(data_folder_of(&spelled).as_deref(), Some(data.as_path()));
+        let e = check_output("--out", &inside, true).expect_err("in the data folder");
+        assert!(e.to_string().contains("is in the data folder"), "{e}");
+        // The index alone marks one too (its folders may be missing).
+        let other = d.join("other");
+        std::fs::create_dir_all(&other).expect("other");
+        assert_eq!(data_folder_of(&other.join("registry.sqlite")), None);
+        std::fs::write(other.join("registry.sqlite"), b"").expect("index");
+        assert_eq!(data_folder_of(&other.join("registry.sqlite")).as_deref(), Some(other.as_path()));
+        assert_eq!(data_folder_of(&d.join("free.csv")), None);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn partial_files_have_unpredictable_names_and_are_never_opened_through_a_link() {
+        let d = dir("partials");
+        let victim = d.join("victim");
+        std::fs::write(&victim, b"keep").expect("victim");
+        std::os::unix::fs::symlink(&victim, d.join(".out.csv.partial")).expect("plant");
+        let out = d.join("out.csv");
+        let mut a = WholeFile::create(&out, false).expect("create");
+        let mut b_out = WholeFile::create(&d.join("b.csv"), false).expect("another output");
+        assert_ne!(a.partial, d.join(".out.csv.partial"));
+        let name = a.partial.file_name().expect("name").to_string_lossy().into_owned();
+        assert!(
+            name.starts_with(".out.csv.") && name.ends_with(".partial") && name.len() == ".out.csv.".len() + 12 + 8
+        );
+        a.writer().write_all(b"new").expect("write");
+        b_out.writer().write_all(b"b").expect("write");
+        a.finish().expect("finish");
+        b_out.finish().expect("finish");
+        assert_eq!(std::fs::read(&out).expect("out"), b"new");
+        assert_eq!(std::fs::read(&victim).expect("victim"), b"keep");
+        let p = partial_beside(&d.join("s.session")).expect("partial");
+        assert!(p.file_name().expect("n").to_string_lossy().starts_with(".s.session."));
+        let held = lock_session_file(&p).expect("record into it");
+        let e = WholeFile::create(&d.join("s.session"), true).expect_err("being written");
+        assert!(e.to_string().contains("is being written by another process"), "{e}");
+        drop(held);
+        put_in_place(&p, &d.join("s.session")).expect("in place");
+        assert!(d.join("s.session").is_file() && !p.exists());
         let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -203,14 +203,7 @@ impl TherapistApp {
         let result = crate::disk::files::load_session(out).and_then(|mut recorded| {
             let fit = control_core::procedures::assess::add_assessment(&mut recorded, &plan, posture_m)
                 .map_err(|e| anyhow::anyhow!("no estimate: {e}"))?;
-            let name = out.file_name().map_or_else(|| "assessment".into(), |n| n.to_string_lossy().into_owned());
-            let tmp = out.with_file_name(format!(".{name}.assessed"));
-            let mut file = crate::disk::files::SessionFile::create(&tmp, &recorded.header)?;
-            for sample in &recorded.samples {
-                file.push(sample)?;
-            }
-            file.finish(&recorded.events, 0)?;
-            std::fs::rename(&tmp, out)?;
+            crate::disk::files::write_session_whole(out, &recorded)?;
             Ok(fit)
         });
         match result {

@@ -529,6 +529,8 @@ impl TherapistApp {
             trip: None,
             missed_periods: 0,
             overruns: 0,
+            dropped_events: 0,
+            dropped_samples: 0,
         });
     }
 

@@ -59,6 +59,16 @@ impl TherapistApp {
             ui.separator();
             let (overruns, missed) = self.last.map_or((0, 0), |t| (t.overruns, t.missed_periods));
             ui.label(format!("overruns {overruns} · missed {missed}"));
+            let (events, samples) = self.last.map_or((0, 0), |t| (t.dropped_events, t.dropped_samples));
+            // Nothing was lost: said quietly. Something was: said in the warning colour.
+            let dropped = format!("dropped {events} events · {samples} samples");
+            if events + samples > 0 {
+                ui.colored_label(ui.visuals().warn_fg_color, dropped).on_hover_text(
+                    "the control loop never waits: what its consumers were too slow to take is lost, counted",
+                );
+            } else {
+                ui.label(dropped);
+            }
             ui.separator();
             ui.label(format!("lag p99 {:.0} ms", self.lag.quantile_us(0.99) / 1000.0));
             ui.separator();

@@ -339,7 +339,12 @@ impl LiveSession {
                 let samples = file.samples();
                 let mut tail = std::mem::take(&mut self.unsent);
                 tail.extend(self.log.take_new());
-                (samples, file.finish(&tail, report.dropped_samples).err().map(|e| format!("{e:#}")))
+                (
+                    samples,
+                    file.finish_counted(&tail, report.dropped_samples, report.dropped_events)
+                        .err()
+                        .map(|e| format!("{e:#}")),
+                )
             }
             Err(failure) => (failure.samples, Some(format!("{:#}", failure.error))),
         };
@@ -373,7 +378,7 @@ pub fn connect_device(robot: &control_core::config::RobotConfig, peer: SocketAdd
     let key = control_core::device::link::LinkKey::from_config(robot.pairing_key.as_ref());
     // Warned only where a keyless link is allowed; elsewhere `connect` refuses it.
     if !key.is_paired() && peer.ip().is_loopback() {
-        eprintln!(
+        crate::errln!(
             "warning: the device link to udp://{peer} has no pairing key: any process on this machine can talk to \
              the device (allowed on the loopback address only)"
         );

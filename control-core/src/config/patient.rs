@@ -1,5 +1,6 @@
 //! The virtual patients of the simulator.
 
+use super::ranges::compact;
 use super::{ConfigError, PATIENT_HEALTHY_RON, PATIENT_IMPAIRED_RON, PATIENT_NONE_RON, check, parse, within};
 use serde::{Deserialize, Serialize};
 
@@ -278,7 +279,11 @@ impl PatientConfig {
                 j.shoulder >= 0.0 && j.elbow >= 0.0 && j.shoulder * j.elbow >= j.coupling * j.coupling,
                 || {
                     format!(
-                        "must be positive semi-definite (shoulder, elbow ≥ 0, coupling² ≤ shoulder·elbow), got {j:?}"
+                        "must be positive semi-definite (shoulder, elbow ≥ 0, coupling² ≤ shoulder·elbow), got shoulder \
+                         {}, elbow {}, coupling {}",
+                        compact(j.shoulder),
+                        compact(j.elbow),
+                        compact(j.coupling)
                     )
                 },
             )?;

@@ -278,6 +278,10 @@ pub struct Telemetry {
     pub missed_periods: u64,
     /// Overruns so far.
     pub overruns: u64,
+    /// Loop events dropped so far because their consumer was behind (a full channel).
+    pub dropped_events: u64,
+    /// Samples dropped so far because the recorder was behind.
+    pub dropped_samples: u64,
 }
 
 /// Summary of a run of the loop.
@@ -303,6 +307,9 @@ pub struct LoopReport {
     pub dropped_telemetry: u64,
     /// Samples dropped because the recorder was behind.
     pub dropped_samples: u64,
+    /// Loop events (parameter changes, trips, pauses, stage changes) dropped because their
+    /// consumer was behind: the loop never waits, so a full channel loses the event, counted.
+    pub dropped_events: u64,
     /// Link accounting of the device.
     #[serde(skip)]
     pub link: LinkStats,
@@ -375,6 +382,7 @@ pub struct ControlLoop<D: Device, C: Clock> {
     channels: LoopChannels,
     dropped_telemetry: u64,
     dropped_samples: u64,
+    dropped_events: u64,
 }
 
 impl<D: Device, C: Clock> ControlLoop<D, C> {
@@ -391,6 +399,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             channels,
             dropped_telemetry: 0,
             dropped_samples: 0,
+            dropped_events: 0,
         }
     }
 
@@ -506,12 +515,14 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
         }
     }
 
-    /// Sends an event; a full channel drops it (the loop never waits).
-    fn send(&self, event: LoopEvent) {
-        let _ = self.channels.events.try_send(event);
+    /// Sends an event; a full channel drops it, counted (the loop never waits).
+    fn send(&mut self, event: LoopEvent) {
+        if let Err(TrySendError::Full(_)) = self.channels.events.try_send(event) {
+            self.dropped_events += 1;
+        }
     }
 
-    fn changed(&self, at_secs: f64, param: Param, value: f64) {
+    fn changed(&mut self, at_secs: f64, param: Param, value: f64) {
         self.send(LoopEvent::ParameterChanged { at_secs, param, value });
     }
 
@@ -569,6 +580,8 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             trip: self.core.safety().tripped(),
             missed_periods: stats.missed_periods,
             overruns: stats.overruns,
+            dropped_events: self.dropped_events,
+            dropped_samples: self.dropped_samples,
         };
         match self.channels.telemetry.try_send(telemetry) {
             Ok(()) | Err(TrySendError::Disconnected(_)) => {}
@@ -590,6 +603,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             missed_periods: s.missed_periods,
             dropped_telemetry: self.dropped_telemetry,
             dropped_samples: self.dropped_samples,
+            dropped_events: self.dropped_events,
             link: self.core.device().link_stats(),
             trip: self.core.safety().tripped(),
         }
@@ -689,6 +703,29 @@ mod tests {
         // Telemetry nobody read: all but one dropped, and the loop did not care.
         assert_eq!(report.dropped_telemetry, 999);
         assert_eq!(ends.telemetry.len(), 1);
+    }
+
+    #[test]
+    fn events_a_full_channel_cannot_take_are_dropped_and_counted() {
+        // An event channel of 4 nobody reads; 16 pauses and resumes make 16 events.
+        let robot = RobotConfig::simulator_default();
+        let core = setup(robot.clone()).sim_core().expect("core");
+        let (ctx, crx) = bounded(16);
+        let (ttx, trx) = bounded(1);
+        let (etx, erx) = bounded(4);
+        let channels = LoopChannels { commands: crx, telemetry: ttx, samples: None, events: etx };
+        let settings =
+            LoopSettings { max_ticks: Some(100), on_trip: OnTrip::EndRun, ..LoopSettings::for_robot(&robot) };
+        let l = ControlLoop::new(core, SimClock::default(), settings, channels);
+        for _ in 0..8 {
+            ctx.send(RuntimeCommand::Pause).expect("send");
+            ctx.send(RuntimeCommand::Resume).expect("send");
+        }
+        let (report, _) = l.run();
+        assert_eq!(erx.len(), 4, "the channel holds the first four");
+        assert_eq!(report.dropped_events, 12);
+        let last = trx.try_recv().expect("the last telemetry");
+        assert_eq!(last.dropped_events, 12, "the telemetry carries the count, for the console");
     }
 
     #[test]

@@ -90,14 +90,20 @@ impl SessionSetup {
     }
 }
 
+impl From<IkError> for RunError {
+    fn from(e: IkError) -> Self {
+        Self::Unreachable(e)
+    }
+}
+
 /// A session that cannot start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunError {
     /// Part of the target path is out of reach or too near a singular posture.
-    #[error("the target path cannot be followed")]
-    Unreachable(#[from] IkError),
+    #[error("the target path cannot be followed: {0}")]
+    Unreachable(IkError),
     /// The duration is shorter than one control period or longer than a day.
-    #[error("duration must be between one control period and {MAX_SESSION_SECS} s, got {0} s")]
+    #[error("duration must be between one control period and {MAX_SESSION_SECS} s, got {} s", crate::config::ranges::compact(*.0))]
     BadDuration(f64),
     /// The path needs a posture beyond the joints' mechanical stops.
     #[error(
@@ -542,7 +548,11 @@ mod tests {
         s.protocol.trajectory.centre_m = crate::model::math::Vec2::new(0.7, 0.0);
         assert!(matches!(HeadlessRunner::new(s.clone()).map(|_| ()), Err(RunError::OutsideWorkspace { .. })));
         s.robot.safety.workspace.x_max_m = 1.0;
-        assert!(matches!(HeadlessRunner::new(s.clone()).map(|_| ()), Err(RunError::Unreachable(_))));
+        let e = HeadlessRunner::new(s.clone()).map(|_| ()).expect_err("unreachable");
+        assert!(matches!(e, RunError::Unreachable(_)), "{e}");
+        // The reason is said, with the point: not only "cannot be followed".
+        assert!(e.to_string().starts_with("the target path cannot be followed: target ("), "{e}");
+        assert!(e.to_string().contains("out of reach") || e.to_string().contains("singularity"), "{e}");
         s.protocol.trajectory.centre_m = crate::model::math::Vec2::new(0.35, 0.16);
         s.protocol.mech_stiffness_n_per_m = 500.0;
         assert!(matches!(HeadlessRunner::new(s).map(|_| ()), Err(RunError::InfeasibleMechStiffness { .. })));

@@ -195,7 +195,8 @@ impl Simulator {
         if self.patient.hold(posture_m) {
             Ok(())
         } else {
-            Err(format!("the virtual patient's arm cannot reach the posture {posture_m:?} m"))
+            let at = posture_m.map_or_else(|| "asked for".to_owned(), |p| format!("({:.4}, {:.4}) m", p.x, p.y));
+            Err(format!("the virtual patient's arm cannot reach the posture {at}"))
         }
     }
 

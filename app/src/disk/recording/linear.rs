@@ -7,7 +7,7 @@
 use super::codec::decode_block;
 use super::{
     EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
-    manifest, summary_of, u32_at, u64_at,
+    dropped_events_of, manifest, summary_of, u32_at, u64_at,
 };
 use control_core::session::metrics::SegmentMetrics;
 use control_core::session::{Event, Sample, Session, SessionHeader};
@@ -263,6 +263,7 @@ struct Scan {
     /// Channel id → topic.
     topics: BTreeMap<u16, String>,
     dropped: Option<u64>,
+    dropped_events: Option<u64>,
     metrics: Option<Vec<SegmentMetrics>>,
     /// The footer and the closing magic were read.
     closed: bool,
@@ -304,6 +305,7 @@ impl Scan {
             mcap::records::Record::Metadata(m) if m.name == MANIFEST => self.header = Some(manifest(&m.metadata)?),
             mcap::records::Record::Metadata(m) if m.name == SUMMARY => {
                 (self.dropped, self.metrics) = summary_of(&m.metadata);
+                self.dropped_events = dropped_events_of(&m.metadata);
             }
             mcap::records::Record::Channel(c) => {
                 self.topics.insert(c.id, c.topic);
@@ -483,6 +485,13 @@ impl Scan {
             None => warning,
         };
         let session = Session { header, samples: self.samples, events: self.events };
-        Ok(Recovered { session, warning, dropped_samples: self.dropped, metrics: self.metrics, gaps })
+        Ok(Recovered {
+            session,
+            warning,
+            dropped_samples: self.dropped,
+            dropped_events: self.dropped_events,
+            metrics: self.metrics,
+            gaps,
+        })
     }
 }

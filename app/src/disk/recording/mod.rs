@@ -27,7 +27,7 @@
 //!   whichever comes first, so a file cut anywhere keeps every whole chunk before the cut;
 //!   synced every [`SYNC_EVERY`]. Nothing is ever rewritten: the writer does not seek. Each
 //!   chunk is followed by its message indexes.
-//! - At the end: metadata `tonus.summary` (`samples`, `dropped_samples`, and `metrics_ron`: the
+//! - At the end: metadata `tonus.summary` (`samples`, `dropped_samples`, `dropped_events`, and `metrics_ron`: the
 //!   per-stage-segment metrics of SPEC §3.6 as a RON list of `SegmentMetrics` — stage, start,
 //!   duration, mean distance, mean absolute errors and forces along and across, samples; tripped
 //!   samples left out), then the MCAP summary section (schemas, channels, chunk and metadata
@@ -164,6 +164,9 @@ pub struct Recovered {
     pub warning: Option<String>,
     /// Samples the recorder dropped, from the summary (absent in a file not closed).
     pub dropped_samples: Option<u64>,
+    /// Loop events the control loop dropped, from the summary (absent in a file not closed,
+    /// and in files from before the count was kept).
+    pub dropped_events: Option<u64>,
     /// The metrics summary written at the close (absent in a file not closed).
     pub metrics: Option<Vec<SegmentMetrics>>,
     /// Time ranges lost to damage inside the file, s (from the last sample before the damage
@@ -184,6 +187,11 @@ fn u32_at(b: &[u8], at: usize) -> Option<u32> {
 /// The `samples`-independent parts of the `tonus.summary` record.
 fn summary_of(m: &BTreeMap<String, String>) -> (Option<u64>, Option<Vec<SegmentMetrics>>) {
     (m.get("dropped_samples").and_then(|v| v.parse().ok()), m.get("metrics_ron").and_then(|v| ron::from_str(v).ok()))
+}
+
+/// The loop events the control loop dropped, from the `tonus.summary` record.
+fn dropped_events_of(m: &BTreeMap<String, String>) -> Option<u64> {
+    m.get("dropped_events").and_then(|v| v.parse().ok())
 }
 
 /// The session header of a manifest record (format 2 or 3); its `format_version` says which.
@@ -370,7 +378,7 @@ mod tests {
         let bytes = cached();
         for at in 0..bytes.len() {
             for bit in 0..8 {
-                eprintln!("flip {at} {bit}");
+                crate::errln!("flip {at} {bit}");
                 let mut b = bytes.to_vec();
                 b[at] ^= 1 << bit;
                 let _ = read(&b);

@@ -4,8 +4,8 @@
 use super::codec::decode_block;
 use super::linear::read_linear;
 use super::{
-    EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY, manifest,
-    summary_of, u32_at, u64_at,
+    EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY, dropped_events_of,
+    manifest, summary_of, u32_at, u64_at,
 };
 use control_core::session::{Event, Sample, Session};
 use std::collections::BTreeMap;
@@ -215,13 +215,16 @@ pub(super) fn checksums(bytes: &[u8]) -> Checksums {
 pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
     let summary = mcap::read::Summary::read(bytes).ok()??;
     let mut header = None;
-    let (mut dropped, mut metrics) = (None, None);
+    let (mut dropped, mut metrics, mut dropped_events) = (None, None, None);
     for idx in &summary.metadata_indexes {
         let m = mcap::read::metadata(bytes, idx).ok()?;
         match m.name.as_str() {
             // A manifest that does not read: the scan says why (or reads its copy).
             MANIFEST => header = Some(manifest(&m.metadata).ok()?),
-            SUMMARY => (dropped, metrics) = summary_of(&m.metadata),
+            SUMMARY => {
+                (dropped, metrics) = summary_of(&m.metadata);
+                dropped_events = dropped_events_of(&m.metadata);
+            }
             _ => {}
         }
     }
@@ -285,6 +288,7 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
         session: Session { header, samples, events },
         warning: None,
         dropped_samples: dropped,
+        dropped_events,
         metrics,
         gaps: Vec::new(),
     })

@@ -224,7 +224,16 @@ impl<W: Write + Seek> Recorder<W> {
     ///
     /// # Errors
     /// When writing fails.
-    pub fn finish(mut self, events: &[Event], dropped_samples: u64) -> Result<()> {
+    pub fn finish(self, events: &[Event], dropped_samples: u64) -> Result<()> {
+        self.finish_counted(events, dropped_samples, 0)
+    }
+
+    /// [`Recorder::finish`] with the loop events the control loop dropped too (`dropped_events`
+    /// in the summary).
+    ///
+    /// # Errors
+    /// When writing fails.
+    pub fn finish_counted(mut self, events: &[Event], dropped_samples: u64, dropped_events: u64) -> Result<()> {
         self.flush()?;
         for e in events {
             self.event(e)?;
@@ -233,6 +242,7 @@ impl<W: Write + Seek> Recorder<W> {
         let metadata = BTreeMap::from([
             ("samples".to_owned(), self.samples.to_string()),
             ("dropped_samples".to_owned(), dropped_samples.to_string()),
+            ("dropped_events".to_owned(), dropped_events.to_string()),
             ("metrics_ron".to_owned(), metrics_ron),
         ]);
         self.mcap.write_metadata(&mcap::records::Metadata { name: SUMMARY.into(), metadata }).map_err(mcap_err)?;

@@ -408,7 +408,7 @@ impl DataFolder {
             Err(e) => {
                 // A damaged index is kept aside (never deleted) and a new one made.
                 let aside = sqlite::move_aside(&index)?;
-                eprintln!(
+                crate::errln!(
                     "tonus: note: the index could not be opened ({e:#}); kept as {} and made anew",
                     aside.display()
                 );
@@ -633,10 +633,10 @@ fn read_patient_files(dir: &Path) -> Result<Vec<Patient>> {
     for p in paths {
         match read_patient_file(&p) {
             Ok(patient) if out.iter().any(|q| q.pseudonym == patient.pseudonym) => {
-                eprintln!("tonus: warning: {} repeats the patient {}; left out", p.display(), patient.pseudonym);
+                crate::errln!("tonus: warning: {} repeats the patient {}; left out", p.display(), patient.pseudonym);
             }
             Ok(patient) => out.push(patient),
-            Err(e) => eprintln!("tonus: warning: skipped {e:#}"),
+            Err(e) => crate::errln!("tonus: warning: skipped {e:#}"),
         }
     }
     out.sort_by(|a, b| a.pseudonym.cmp(&b.pseudonym));

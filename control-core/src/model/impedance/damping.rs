@@ -23,6 +23,8 @@ pub const SEED002_ROBOT_MASS_KG: f64 = 2.0;
 /// Seed 002's robot stiffness, N/m.
 pub const SEED002_ROBOT_STIFFNESS_N_PER_M: f64 = 500.0;
 
+use crate::config::ranges::compact;
+
 /// Why no robot damping is given.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum DampingError {
@@ -31,8 +33,13 @@ pub enum DampingError {
     Input(String),
     /// ζ needs a negative robot damping.
     #[error(
-        "infeasible: ζ = {zeta} needs a robot damping of {needed_ns_per_m:.2} N·s/m, below zero: the patient's own \
-         damping B_e = {be_ns_per_m} N·s/m already gives ζ = {zeta_patient_only:.3}; choose ζ ≥ {zeta_patient_only:.3}"
+        "infeasible: ζ = {zeta_shown} needs a robot damping of {needed_shown} N·s/m, below zero: the patient's \
+         own damping B_e = {be_shown} N·s/m already gives ζ = {zpo_shown}; choose ζ ≥ {least_shown}",
+        zeta_shown = compact(*zeta),
+        needed_shown = compact((needed_ns_per_m * 100.0).round() / 100.0),
+        be_shown = compact(*be_ns_per_m),
+        zpo_shown = compact((zeta_patient_only * 1e4).round() / 1e4),
+        least_shown = least_feasible_shown(*zeta_patient_only)
     )]
     Infeasible {
         /// The ζ asked for.
@@ -44,6 +51,16 @@ pub enum DampingError {
         /// ζ with `B_r = 0`.
         zeta_patient_only: f64,
     },
+}
+
+/// The least feasible ζ as advised: rounded *up* at the third decimal, so the ζ advised is one
+/// that is accepted (rounded to nearest, 0.1349 was advised as 0.135 and 0.1354 as 0.135,
+/// which was then refused).
+fn least_feasible_shown(zeta_patient_only: f64) -> String {
+    let up = (zeta_patient_only * 1000.0).ceil() / 1000.0;
+    // The division may land a hair below the exact value: step once more if it does.
+    let up = if up < zeta_patient_only { up + 0.001 } else { up };
+    compact(up)
 }
 
 /// `B_r` for `zeta` (eq. 4), N·s/m.
@@ -61,18 +78,20 @@ pub fn robot_damping_ns_per_m(zeta: f64, i: &DampingInputs) -> Result<f64, Dampi
         ("--kr", i.kr_n_per_m),
     ];
     if let Some((name, v)) = named.iter().find(|(_, v)| !v.is_finite()) {
-        return Err(DampingError::Input(format!("{name} {v} is not a finite number")));
+        return Err(DampingError::Input(format!("{name} {} is not a finite number", compact(*v))));
     }
     if zeta <= 0.0 {
-        return Err(DampingError::Input(format!("--zeta {zeta}: the damping ratio must be positive")));
+        return Err(DampingError::Input(format!("--zeta {}: the damping ratio must be positive", compact(zeta))));
     }
     if let Some((name, v)) = named[1..].iter().find(|(_, v)| *v < 0.0) {
-        return Err(DampingError::Input(format!("{name} {v} is negative")));
+        return Err(DampingError::Input(format!("{name} {} is negative", compact(*v))));
     }
     let (m, k) = (i.me_kg + i.mr_kg, i.ke_n_per_m + i.kr_n_per_m);
     if m <= 0.0 || k <= 0.0 {
         return Err(DampingError::Input(format!(
-            "M_e + M_r = {m} kg and K_e + K_r = {k} N/m must both be positive: no oscillator, no damping ratio"
+            "M_e + M_r = {} kg and K_e + K_r = {} N/m must both be positive: no oscillator, no damping ratio",
+            compact(m),
+            compact(k)
         )));
     }
     let critical = 2.0 * (m * k).sqrt();
@@ -151,6 +170,46 @@ mod tests {
             other @ DampingError::Input(_) => panic!("{other:?}"),
         }
         assert!(e.to_string().contains("infeasible") && e.to_string().contains("0.357"), "{e}");
+    }
+
+    /// The ζ the refusal advises, read back from its words.
+    fn advised(e: &DampingError) -> f64 {
+        let text = e.to_string();
+        let (_, after) = text.rsplit_once("choose ζ ≥ ").expect("advice");
+        after.parse().expect("a number")
+    }
+
+    #[test]
+    fn the_advised_zeta_is_accepted() {
+        // Unit oscillator (M = 1, K = 1, critical damping 2): B_e = 0.27008 gives ζ = 0.13504
+        // with B_r = 0; rounded to nearest that was advised as 0.135, which needs B_r < 0.
+        let mut i = DampingInputs { me_kg: 0.0, be_ns_per_m: 0.270_08, ke_n_per_m: 0.0, mr_kg: 1.0, kr_n_per_m: 1.0 };
+        let e = robot_damping_ns_per_m(0.1, &i).expect_err("infeasible");
+        assert!((advised(&e) - 0.136).abs() < 1e-12, "{e}");
+        robot_damping_ns_per_m(advised(&e), &i).expect("the advised ζ is feasible");
+        // Exactly on a thousandth it is advised as it is.
+        i.be_ns_per_m = 0.27;
+        let e = robot_damping_ns_per_m(0.1, &i).expect_err("infeasible");
+        assert!((advised(&e) - 0.135).abs() < 1e-12, "{e}");
+        robot_damping_ns_per_m(advised(&e), &i).expect("the advised ζ is feasible");
+        // Over a sweep of patients' damping, every advice is accepted.
+        for n in 1..2000 {
+            i.be_ns_per_m = f64::from(n) * 0.000_997;
+            if let Err(e) = robot_damping_ns_per_m(0.000_1, &i) {
+                robot_damping_ns_per_m(advised(&e), &i).unwrap_or_else(|e2| panic!("{e} → {e2}"));
+            }
+        }
+    }
+
+    #[test]
+    fn huge_numbers_are_written_compactly() {
+        let i = DampingInputs { me_kg: 1e300, be_ns_per_m: 1e300, ke_n_per_m: 1.0, mr_kg: 1.0, kr_n_per_m: 1.0 };
+        let e = robot_damping_ns_per_m(0.5, &i).expect_err("infeasible");
+        assert!(e.to_string().len() < 400 && !e.to_string().contains("000000"), "{e}");
+        let mut i = subject_a_85cm_20n();
+        i.me_kg = -1e300;
+        let e = robot_damping_ns_per_m(0.65, &i).expect_err("negative");
+        assert!(e.to_string().contains("-1e300 is negative"), "{e}");
     }
 
     #[test]
