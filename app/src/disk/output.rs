@@ -138,7 +138,7 @@ pub fn check_output(option: &str, out: &Path, overwrite: bool) -> Result<()> {
     not_a_special_file(option, out)?;
     if let Some(folder) = data_folder_of(out) {
         bail!(
-            "{option} {} is in the data folder {}: its sessions, patients, plans and index are written by Tonus              alone; write the output elsewhere",
+            "{option} {} is in the data folder {}: its sessions, patients, plans and index are written by Tonus alone; write the output elsewhere",
             out.display(),
             folder.display()
         );
@@ -157,7 +157,7 @@ fn not_a_special_file(option: &str, out: &Path) -> Result<()> {
         None => Ok(()),
         Some("a folder") => bail!("{option} {} is a folder; give a file name", out.display()),
         Some(kind) => bail!(
-            "{option} {} is {kind}: Tonus writes an output only to a regular file, never over anything else              (not even with --overwrite)",
+            "{option} {} is {kind}: Tonus writes an output only to a regular file, never over anything else (not even with --overwrite)",
             out.display()
         ),
     }
