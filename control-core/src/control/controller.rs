@@ -181,7 +181,8 @@ impl Controller {
             last_command: Command { position_m: start, velocity_m_per_s: Vec2::zeros() },
             command_velocity_m_per_s: LowPass::new(COMMAND_VELOCITY_FILTER_HZ, Vec2::zeros()),
             load_velocity_m_per_s: LowPass::new(COMMAND_VELOCITY_FILTER_HZ, Vec2::zeros()),
-            output: ControlOutput::default(),
+            // The stage from the start: a tick before the first frame records it too.
+            output: ControlOutput { stage, stage_blend: 1.0, ..ControlOutput::default() },
             last_terms: StageTerms::default(),
             filtered_force_n: LowPass::new(protocol.command.force_filter_hz, Vec2::zeros()),
             movement_dir: protocol.trajectory.movement_dir(),

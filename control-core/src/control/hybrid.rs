@@ -114,6 +114,20 @@ pub fn modified_force_reference(desired_n: Vec2, patient_prev_n: Vec2, threshold
     (patient_prev_n - parallel) + across
 }
 
+/// The longest step the hybrid law is integrated over at once, s (two periods at 1 kHz).
+pub const MAX_SUBSTEP_SECS: f64 = 0.002;
+/// The most substeps of one tick (5 s of them; the control loop's ticks cover at most the link
+/// timeout).
+pub const MAX_SUBSTEPS: f64 = 2500.0;
+
+/// How a tick of `dt_secs` is integrated: `(n, h)`, `n` substeps of `h` each (one step of
+/// `dt_secs` when it is no longer than [`MAX_SUBSTEP_SECS`], or not a finite time).
+#[must_use]
+pub fn substeps(dt_secs: f64) -> (f64, f64) {
+    let n = (dt_secs / MAX_SUBSTEP_SECS).ceil().min(MAX_SUBSTEPS);
+    if dt_secs > MAX_SUBSTEP_SECS && n.is_finite() { (n, dt_secs / n) } else { (1.0, dt_secs) }
+}
+
 /// The commanded position and velocity the hybrid law integrates (an admittance).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct HybridAdmittance {
@@ -145,7 +159,28 @@ impl HybridAdmittance {
     /// One tick of `dt_secs` (semi-implicit Euler: the velocity first, then the position with
     /// the new velocity), the velocity relative to the path limited to `speed_limit_m_per_s`;
     /// returns the new commanded position.
+    ///
+    /// A tick longer than [`MAX_SUBSTEP_SECS`] (the first after a stall) is integrated in
+    /// equal substeps no longer than that, the path's point moving with its velocity to reach
+    /// `i.desired_m` at the end (at most [`MAX_SUBSTEPS`] of them). At `α_min` the law's
+    /// velocity relaxes at `D2 / (α M)` = 20 /s with the seed's numbers: one Euler step longer
+    /// than 50 ms overshoots, one longer than 100 ms diverges.
     pub fn step(&mut self, p: &HybridParams, i: &HybridInput, dt_secs: f64) -> Vec2 {
+        let (n, h) = substeps(dt_secs);
+        if n > 1.0 {
+            let mut k = n - 1.0;
+            while k >= 0.0 {
+                let sub = HybridInput { desired_m: i.desired_m - i.desired_m_per_s * (k * h), ..*i };
+                self.euler_step(p, &sub, h);
+                k -= 1.0;
+            }
+            return self.position_m;
+        }
+        self.euler_step(p, i, dt_secs)
+    }
+
+    /// One semi-implicit Euler step of `dt_secs`.
+    fn euler_step(&mut self, p: &HybridParams, i: &HybridInput, dt_secs: f64) -> Vec2 {
         let v = self.velocity_m_per_s + self.acceleration(p, i) * dt_secs;
         let relative = v - i.desired_m_per_s;
         let n = relative.norm();

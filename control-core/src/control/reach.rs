@@ -218,14 +218,21 @@ pub struct ReachAdmittance {
 
 impl ReachAdmittance {
     /// One step (semi-implicit Euler) under the handle force `force_along_n` along the reach,
-    /// with the hand `hand_progress_m` into the movement under way.
+    /// with the hand `hand_progress_m` into the movement under way; a step longer than
+    /// [`crate::control::hybrid::MAX_SUBSTEP_SECS`] (after a stall) in substeps no longer
+    /// than that, as the hybrid law's.
     pub fn step(&mut self, r: &Reach, force_along_n: f64, hand_progress_m: f64, dt_secs: f64) {
         let zeta = r.damping.zeta(hand_progress_m, r.distance_m);
         let b = r.robot_damping_ns_per_m(zeta);
-        let spring = r.robot_stiffness_n_per_m * self.along_m;
-        let accel = (force_along_n - b * self.velocity_m_per_s - spring) / r.robot_mass_kg;
-        self.velocity_m_per_s += accel * dt_secs;
-        self.along_m += self.velocity_m_per_s * dt_secs;
+        let (n, h) = crate::control::hybrid::substeps(dt_secs);
+        let mut k = 0.0;
+        while k < n {
+            let spring = r.robot_stiffness_n_per_m * self.along_m;
+            let accel = (force_along_n - b * self.velocity_m_per_s - spring) / r.robot_mass_kg;
+            self.velocity_m_per_s += accel * h;
+            self.along_m += self.velocity_m_per_s * h;
+            k += 1.0;
+        }
         self.damping_ns_per_m = b;
         self.zeta = zeta;
     }

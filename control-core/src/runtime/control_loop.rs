@@ -606,6 +606,7 @@ mod tests {
     use crate::runtime::pacer::run_bare;
     use crate::runtime::safety::{TripCause, TripKind};
     use crate::session::SafetyState;
+    use crate::session::metrics::ForceTrainingMetrics;
     use crate::session::runner::SessionSetup;
     use crossbeam_channel::bounded;
 
@@ -640,13 +641,13 @@ mod tests {
             .collect()
     }
 
-    fn make_loop(
+    fn make_loop<D: Device>(
         robot: &RobotConfig,
-        core: TickCore<SimDevice>,
+        core: TickCore<D>,
         clock: SimClock,
         max_ticks: u64,
         on_trip: OnTrip,
-    ) -> (ControlLoop<SimDevice, SimClock>, Ends) {
+    ) -> (ControlLoop<D, SimClock>, Ends) {
         let (ctx, crx) = bounded(16);
         let (ttx, trx) = bounded(1);
         let (stx, srx) = bounded(20_000);
@@ -947,5 +948,92 @@ mod tests {
                 ("adaptive_damping.human.stiffness_n_per_m".to_owned(), 400.0)
             ]
         );
+    }
+
+    /// The simulator as a device whose every `every`-th frame comes too late for its tick (0:
+    /// none), as a device's frames do when its clock and the loop's drift past each other:
+    /// that tick has no fresh frame, the next one has the newest, two periods on.
+    #[derive(Debug)]
+    struct LateFrames {
+        sim: SimDevice,
+        every: u64,
+        reads: u64,
+    }
+
+    impl Device for LateFrames {
+        fn name(&self) -> String {
+            self.sim.name()
+        }
+        fn state(&self) -> crate::device::LifecycleState {
+            self.sim.state()
+        }
+        fn enter(&mut self, transition: crate::device::Transition) {
+            self.sim.enter(transition);
+        }
+        fn read(&mut self, now_secs: f64) -> Result<Option<crate::device::DeviceFrame>, crate::device::DeviceError> {
+            self.reads += 1;
+            let frame = self.sim.read(now_secs)?;
+            Ok(frame.filter(|_| self.every == 0 || self.reads % self.every != 0))
+        }
+        fn write(&mut self, pressures_pa: &[f64; 6], now_secs: f64) -> Result<(), crate::device::DeviceError> {
+            self.sim.write(pressures_pa, now_secs)
+        }
+    }
+
+    /// Force training on the simulator (healthy patient, seed 2) through the control loop,
+    /// for `ticks` ticks of a loop that stalls as `stalls` say, every `late`-th frame late
+    /// (0: none): the segment's figures, the largest error |tip − target| after 1.5 s, m, and
+    /// the largest |tip velocity| the controller took after 1 s, m/s.
+    fn force_training_through(stalls: Vec<(f64, f64)>, late: u64, ticks: u64) -> (ForceTrainingMetrics, f64, f64) {
+        use crate::control::controller::{ControlInput, Controller};
+        use crate::runtime::safety::SafetySupervisor;
+        let robot = RobotConfig::simulator_default();
+        let s = SessionSetup { stage: Stage::ForceTraining, ..setup(robot.clone()) };
+        // As `SessionSetup::sim_core`, around the late frames.
+        let mut sim =
+            crate::sim::Simulator::new(&robot, s.patient.clone(), s.protocol.trajectory, s.seed).expect("sim");
+        sim.set_force_training(s.protocol.force_training);
+        sim.set_force_ramp_secs(s.protocol.stage_ramp_secs);
+        let controller = Controller::new(&robot, &s.protocol, s.stage);
+        let frame = sim.read();
+        let input = ControlInput { t_secs: 0.0, joints: frame.joints, force_n: frame.force_n };
+        sim.precharge(controller.clone().update(&input, sim.dt_secs()).pressure.pressures_pa);
+        sim.instruct_patient(s.stage);
+        let mut sim = SimDevice::new(sim, &robot, Vec::new());
+        sim.configure(&robot).and_then(|()| sim.activate()).expect("lifecycle");
+        let device = LateFrames { sim, every: late, reads: 0 };
+        let core = TickCore::new(device, controller, SafetySupervisor::new(&robot, 0.0), 0.001);
+        let (l, ends) = make_loop(&robot, core, SimClock::with_stalls(stalls), ticks, OnTrip::EndRun);
+        let (report, _) = l.run();
+        assert!(report.trip.is_none(), "{:?}", report.trip.map(|t| t.detail()));
+        let samples: Vec<Sample> = ends.samples.try_iter().collect();
+        let error = samples.iter().filter(|s| s.t_secs > 1.5).map(|s| (s.tip_m - s.target_m).norm());
+        let speed = samples.iter().filter(|s| s.t_secs > 1.0).map(|s| s.tip_velocity_m_per_s.norm());
+        let u = s.protocol.trajectory.movement_dir();
+        let m = crate::session::metrics::segment_metrics_within(&samples, u, 0.001, 0.03);
+        assert_eq!(m.len(), 1, "one segment: {m:?}");
+        (m[0].force_training.expect("force training"), error.fold(0.0, f64::max), speed.fold(0.0, f64::max))
+    }
+
+    #[test]
+    fn force_training_keeps_to_its_circle_through_stalls_and_late_frames() {
+        // The flaky link test's causes, without a wall clock. A 6 s session whose loop stalls
+        // 50 ms every half second (these VMs stall 10-90 ms, about twice a second under load):
+        // after a stall the frame is 50 ms further on. And one whose every fifth frame comes
+        // too late for its tick (over the link 11-36 % of the ticks had no fresh frame): the
+        // next frame is 2 ms on. A controller that steps one period per frame falls behind
+        // the circle (its admittance ran 20 % slow) and reads a stall's movement as a
+        // velocity 50 times too fast.
+        let stalls: Vec<(f64, f64)> = (0..12).map(|k| (0.25 + 0.5 * f64::from(k), 0.05)).collect();
+        let steady = force_training_through(Vec::new(), 0, 6000);
+        let stalled = force_training_through(stalls, 0, 6000 - 12 * 50);
+        let late = force_training_through(Vec::new(), 5, 6000);
+        eprintln!("steady {steady:?}\nstalled {stalled:?}\nlate {late:?}");
+        let converged = |m: &ForceTrainingMetrics| m.position_converged_secs.expect("converged");
+        for (what, run) in [("stalled", stalled), ("late frames", late)] {
+            assert!(converged(&run.0) < converged(&steady.0) + 0.5, "{what}: {run:?}; steady {steady:?}");
+            assert!(run.1 < steady.1 + 0.005, "{what}: the hand left the circle: {run:?}; steady {steady:?}");
+            assert!(run.2 < 1.5 * steady.2, "{what}: the tip velocity taken: {run:?}; steady {steady:?}");
+        }
     }
 }

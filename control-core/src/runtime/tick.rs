@@ -29,6 +29,8 @@ pub struct TickCore<D: Device> {
     dt_secs: f64,
     last_written_pa: Option<[f64; 6]>,
     last_frame: DeviceFrame,
+    /// The device time of the last fresh frame, s: the next one's step is the time between.
+    last_frame_secs: Option<f64>,
     /// The tip of the last sample and its time, for the velocity of ticks the controller skips.
     last_sample_tip: Option<(Vec2, f64)>,
     device_errors: u64,
@@ -48,6 +50,7 @@ impl<D: Device> TickCore<D> {
             dt_secs,
             last_written_pa: None,
             last_frame: DeviceFrame::default(),
+            last_frame_secs: None,
             last_sample_tip: None,
             device_errors: 0,
             patient: None,
@@ -153,6 +156,7 @@ impl<D: Device> TickCore<D> {
             .safety
             .check_timing(now_secs, lateness_secs)
             .and_then(|()| self.safety.check_frame(now_secs, checked, self.last_written_pa.as_ref(), motion));
+        let step_secs = frame.map_or(self.dt_secs, |f| self.frame_step_secs(f.t_secs));
         if let Some(f) = frame {
             self.last_frame = f;
         }
@@ -160,7 +164,7 @@ impl<D: Device> TickCore<D> {
         let pressures = match (check, frame, pose) {
             (Ok(()), Some(f), Some(pose)) => {
                 let input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
-                self.controller.step_with_pose(&input, &pose, self.dt_secs);
+                self.controller.step_with_pose(&input, &pose, step_secs);
                 self.controller.output().pressure.pressures_pa
             }
             // No fresh frame yet within the link timeout: hold the last command.
@@ -174,6 +178,30 @@ impl<D: Device> TickCore<D> {
         let tripped = self.safety.tripped();
         let sample = self.sample(now_secs, running, pose.map(|p| p.tip_m));
         TickOutcome { sample, new_trip: if was_tripped { None } else { tripped }, fresh: frame.is_some() }
+    }
+
+    /// The time a fresh frame stamped `t_secs` (device time) covers since the fresh frame
+    /// before it, s: the step the controller integrates, filters and differentiates over.
+    ///
+    /// On a steady link that is the period. After a stall — of this loop (the pacer skipped
+    /// periods), of the device, or of the link (ticks without a fresh frame) — the frame is
+    /// further on: the world moved for that long under the last command, and the controller
+    /// must take the whole time, or its admittances fall behind their paths (over the link
+    /// 11-36 % of the ticks had no fresh frame: force training's admittance ran that much slow
+    /// and its hand hung about 30 mm behind the circle) and it reads the stall's displacement
+    /// over one period as the hand's velocity (50 times too fast: a damping force step). The
+    /// period when the time is within a thousandth of it (the simulator's
+    /// frames, their rounding), when it is not a positive finite time (the first frame, a
+    /// device clock that went back), and at most the link timeout: a longer gap is a silence
+    /// the supervisor answers, or a device clock that jumped.
+    fn frame_step_secs(&mut self, t_secs: f64) -> f64 {
+        let gap = self.last_frame_secs.map_or(f64::NAN, |last| t_secs - last);
+        self.last_frame_secs = Some(t_secs);
+        if gap.is_finite() && gap > 0.0 && (gap - self.dt_secs).abs() > 1e-3 * self.dt_secs {
+            gap.min(self.safety.link_timeout_secs().max(self.dt_secs))
+        } else {
+            self.dt_secs
+        }
     }
 
     /// The sample of a tick at `now_secs`, in which the controller ran or not; `measured_tip_m`
@@ -221,5 +249,57 @@ impl<D: Device + VirtualPatientControl> TickCore<D> {
         let tell: fn(&mut D, PatientCue) = D::tell_patient;
         self.patient = Some(tell);
         self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{PatientConfig, Protocol, RobotConfig};
+    use crate::control::stage::Stage;
+    use crate::session::runner::SessionSetup;
+
+    /// A force-training core on the simulator, ticked every 1 ms for 2 s; then the loop stalls
+    /// `stall_secs` (the simulator catches up at the next write, as the world moves on) and
+    /// ticks on. What the controller took for the tip velocity on the tick of the frame after
+    /// the stall, and the tip's true mean velocity over the stall, m/s.
+    fn velocity_after_a_stall(stall_secs: f64) -> (f64, f64) {
+        let setup = SessionSetup {
+            robot: RobotConfig::simulator_default(),
+            protocol: Protocol::seed000(),
+            patient: PatientConfig::builtin("healthy").expect("patient"),
+            stage: Stage::ForceTraining,
+            duration_secs: 10.0,
+            seed: 3,
+            patient_pseudonym: "P-tick".into(),
+            faults: Vec::new(),
+        };
+        let mut core = setup.sim_core().expect("core");
+        let mut now = 0.0;
+        for k in 0..2000_u32 {
+            now = f64::from(k) * 0.001;
+            core.tick(now, 0.0);
+        }
+        // The frame read in the stalled tick is the one the last write stepped to (1 ms on);
+        // its write steps the world through the stall, and the next tick reads that: its frame
+        // is `stall_secs` after the one before.
+        let stalled = now + 0.001 + stall_secs;
+        let before = core.tick(stalled, stall_secs).sample.tip_m;
+        let after = core.tick(stalled + 0.001, 0.0).sample;
+        let true_mean = (after.tip_m - before).norm() / stall_secs;
+        (after.tip_velocity_m_per_s.norm(), true_mean)
+    }
+
+    #[test]
+    fn the_frame_after_a_stall_is_one_step_over_the_whole_stall() {
+        // Steady: one period per frame, the velocity the controller takes is the tip's.
+        let (steady, truth) = velocity_after_a_stall(0.001);
+        assert!((steady - truth).abs() < 0.1 * truth, "{steady} vs {truth} m/s");
+        // After 50 ms the frame has moved 50 ms on: over one 1 ms step (as before) the
+        // controller took 9 times the tip's true mean velocity, 2.20 m/s against 0.24, and
+        // its damping pushed against that; over the stall's own length the 30 Hz filter
+        // passes the true one through (α = 1 − e^(−2π·30·0.05) = 0.9999).
+        let (v, truth) = velocity_after_a_stall(0.05);
+        assert!(truth > 0.05, "the hand moves on the circle: {truth} m/s");
+        assert!((v - truth).abs() < 0.05 * truth, "{v} m/s taken, {truth} m/s true");
     }
 }

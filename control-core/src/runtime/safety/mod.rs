@@ -97,6 +97,12 @@ impl SafetySupervisor {
         self.tripped
     }
 
+    /// The longest silence of the device the supervisor allows, s.
+    #[must_use]
+    pub const fn link_timeout_secs(&self) -> f64 {
+        self.timing.link_timeout_secs
+    }
+
     /// The safe state's pressure for every muscle, Pa.
     #[must_use]
     pub const fn safe_pressures_pa(&self) -> [f64; 6] {
