@@ -300,4 +300,38 @@ mod tests {
         }
         assert!(s.position_m.norm() < 0.02, "{}", s.position_m);
     }
+
+    #[test]
+    fn a_long_tick_is_integrated_in_substeps_along_the_moving_path() {
+        // The seed's SI numbers at α_min: the velocity relaxes at D2/(α M) = 20 /s. A 150 ms
+        // tick (a stall) as one Euler step: the relative velocity is multiplied by
+        // 1 − 20·0.15 = −2 (it diverges; the speed limit alone holds it). In substeps it is
+        // within 0.1 mm of the ticks of 1 ms that the loop would have run meanwhile, the path
+        // moving at 0.157 m/s.
+        let p = HybridParams::seed001();
+        let (dt, vd) = (0.15, Vec2::new(0.0, 0.157));
+        let start = HybridAdmittance { position_m: Vec2::new(0.01, 0.0), velocity_m_per_s: Vec2::new(0.05, 0.1) };
+        let input_at = |t: f64| HybridInput {
+            alpha: Vec2::new(0.05, 0.05),
+            desired_m: vd * t,
+            desired_m_per_s: vd,
+            patient_prev_n: Vec2::new(2.0, -1.0),
+            reference_n: Vec2::new(4.0, 3.0),
+        };
+        let mut fine = start;
+        let n = 150_u32;
+        for k in 1..=n {
+            fine.step(&p, &input_at(dt * f64::from(k) / f64::from(n)), dt / f64::from(n));
+        }
+        let mut long = start;
+        long.step(&p, &input_at(dt), dt);
+        assert!(near(long.position_m, fine.position_m, 1e-4), "{} vs {}", long.position_m, fine.position_m);
+        assert!(near(long.velocity_m_per_s, fine.velocity_m_per_s, 2e-3), "{}", long.velocity_m_per_s);
+        // One Euler step over the whole tick is far off (what a stall's tick did before).
+        let mut one = start;
+        one.euler_step(&p, &input_at(dt), dt);
+        assert!(!near(one.velocity_m_per_s, fine.velocity_m_per_s, 0.05), "{}", one.velocity_m_per_s);
+        assert_eq!(substeps(0.001), (1.0, 0.001), "a steady tick is one step");
+        assert_eq!(substeps(f64::NAN).0, 1.0);
+    }
 }

@@ -256,6 +256,7 @@ impl<D: Device + VirtualPatientControl> TickCore<D> {
 mod tests {
     use crate::config::{PatientConfig, Protocol, RobotConfig};
     use crate::control::stage::Stage;
+    use crate::device::{Fault, FaultKind};
     use crate::session::runner::SessionSetup;
 
     /// A force-training core on the simulator, ticked every 1 ms for 2 s; then the loop stalls
@@ -301,5 +302,26 @@ mod tests {
         let (v, truth) = velocity_after_a_stall(0.05);
         assert!(truth > 0.05, "the hand moves on the circle: {truth} m/s");
         assert!((v - truth).abs() < 0.05 * truth, "{v} m/s taken, {truth} m/s true");
+    }
+
+    #[test]
+    fn a_tick_before_the_first_frame_records_the_session_stage() {
+        // No frame at all (the link drops from the start): the controller has not run, and
+        // the sample still names the stage (it read passive, the default: a segment list
+        // without force training first).
+        let setup = SessionSetup {
+            robot: RobotConfig::simulator_default(),
+            protocol: Protocol::seed000(),
+            patient: PatientConfig::builtin("healthy").expect("patient"),
+            stage: Stage::ForceTraining,
+            duration_secs: 1.0,
+            seed: 1,
+            patient_pseudonym: "P-tick".into(),
+            faults: vec![Fault { kind: FaultKind::LinkDrop, at_secs: 0.0 }],
+        };
+        let mut core = setup.sim_core().expect("core");
+        let out = core.tick(0.0, 0.0);
+        assert!(!out.fresh);
+        assert_eq!(out.sample.stage, Stage::ForceTraining);
     }
 }
