@@ -332,6 +332,6 @@ mod tests {
         one.euler_step(&p, &input_at(dt), dt);
         assert!(!near(one.velocity_m_per_s, fine.velocity_m_per_s, 0.05), "{}", one.velocity_m_per_s);
         assert_eq!(substeps(0.001), (1.0, 0.001), "a steady tick is one step");
-        assert_eq!(substeps(f64::NAN).0, 1.0);
+        assert!(substeps(f64::NAN).0.total_cmp(&1.0).is_eq(), "a time that is not a number: one step");
     }
 }

@@ -973,7 +973,7 @@ mod tests {
         fn read(&mut self, now_secs: f64) -> Result<Option<crate::device::DeviceFrame>, crate::device::DeviceError> {
             self.reads += 1;
             let frame = self.sim.read(now_secs)?;
-            Ok(frame.filter(|_| self.every == 0 || self.reads % self.every != 0))
+            Ok(frame.filter(|_| self.every == 0 || !self.reads.is_multiple_of(self.every)))
         }
         fn write(&mut self, pressures_pa: &[f64; 6], now_secs: f64) -> Result<(), crate::device::DeviceError> {
             self.sim.write(pressures_pa, now_secs)
