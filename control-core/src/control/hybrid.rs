@@ -114,6 +114,20 @@ pub fn modified_force_reference(desired_n: Vec2, patient_prev_n: Vec2, threshold
     (patient_prev_n - parallel) + across
 }
 
+/// The longest step the hybrid law is integrated over at once, s (two periods at 1 kHz).
+pub const MAX_SUBSTEP_SECS: f64 = 0.002;
+/// The most substeps of one tick (5 s of them; the control loop's ticks cover at most the link
+/// timeout).
+pub const MAX_SUBSTEPS: f64 = 2500.0;
+
+/// How a tick of `dt_secs` is integrated: `(n, h)`, `n` substeps of `h` each (one step of
+/// `dt_secs` when it is no longer than [`MAX_SUBSTEP_SECS`], or not a finite time).
+#[must_use]
+pub fn substeps(dt_secs: f64) -> (f64, f64) {
+    let n = (dt_secs / MAX_SUBSTEP_SECS).ceil().min(MAX_SUBSTEPS);
+    if dt_secs > MAX_SUBSTEP_SECS && n.is_finite() { (n, dt_secs / n) } else { (1.0, dt_secs) }
+}
+
 /// The commanded position and velocity the hybrid law integrates (an admittance).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct HybridAdmittance {
@@ -145,7 +159,28 @@ impl HybridAdmittance {
     /// One tick of `dt_secs` (semi-implicit Euler: the velocity first, then the position with
     /// the new velocity), the velocity relative to the path limited to `speed_limit_m_per_s`;
     /// returns the new commanded position.
+    ///
+    /// A tick longer than [`MAX_SUBSTEP_SECS`] (the first after a stall) is integrated in
+    /// equal substeps no longer than that, the path's point moving with its velocity to reach
+    /// `i.desired_m` at the end (at most [`MAX_SUBSTEPS`] of them). At `α_min` the law's
+    /// velocity relaxes at `D2 / (α M)` = 20 /s with the seed's numbers: one Euler step longer
+    /// than 50 ms overshoots, one longer than 100 ms diverges.
     pub fn step(&mut self, p: &HybridParams, i: &HybridInput, dt_secs: f64) -> Vec2 {
+        let (n, h) = substeps(dt_secs);
+        if n > 1.0 {
+            let mut k = n - 1.0;
+            while k >= 0.0 {
+                let sub = HybridInput { desired_m: i.desired_m - i.desired_m_per_s * (k * h), ..*i };
+                self.euler_step(p, &sub, h);
+                k -= 1.0;
+            }
+            return self.position_m;
+        }
+        self.euler_step(p, i, dt_secs)
+    }
+
+    /// One semi-implicit Euler step of `dt_secs`.
+    fn euler_step(&mut self, p: &HybridParams, i: &HybridInput, dt_secs: f64) -> Vec2 {
         let v = self.velocity_m_per_s + self.acceleration(p, i) * dt_secs;
         let relative = v - i.desired_m_per_s;
         let n = relative.norm();
@@ -264,5 +299,39 @@ mod tests {
             s.step(&P, &i, 1e-3);
         }
         assert!(s.position_m.norm() < 0.02, "{}", s.position_m);
+    }
+
+    #[test]
+    fn a_long_tick_is_integrated_in_substeps_along_the_moving_path() {
+        // The seed's SI numbers at α_min: the velocity relaxes at D2/(α M) = 20 /s. A 150 ms
+        // tick (a stall) as one Euler step: the relative velocity is multiplied by
+        // 1 − 20·0.15 = −2 (it diverges; the speed limit alone holds it). In substeps it is
+        // within 0.1 mm of the ticks of 1 ms that the loop would have run meanwhile, the path
+        // moving at 0.157 m/s.
+        let p = HybridParams::seed001();
+        let (dt, vd) = (0.15, Vec2::new(0.0, 0.157));
+        let start = HybridAdmittance { position_m: Vec2::new(0.01, 0.0), velocity_m_per_s: Vec2::new(0.05, 0.1) };
+        let input_at = |t: f64| HybridInput {
+            alpha: Vec2::new(0.05, 0.05),
+            desired_m: vd * t,
+            desired_m_per_s: vd,
+            patient_prev_n: Vec2::new(2.0, -1.0),
+            reference_n: Vec2::new(4.0, 3.0),
+        };
+        let mut fine = start;
+        let n = 150_u32;
+        for k in 1..=n {
+            fine.step(&p, &input_at(dt * f64::from(k) / f64::from(n)), dt / f64::from(n));
+        }
+        let mut long = start;
+        long.step(&p, &input_at(dt), dt);
+        assert!(near(long.position_m, fine.position_m, 1e-4), "{} vs {}", long.position_m, fine.position_m);
+        assert!(near(long.velocity_m_per_s, fine.velocity_m_per_s, 2e-3), "{}", long.velocity_m_per_s);
+        // One Euler step over the whole tick is far off (what a stall's tick did before).
+        let mut one = start;
+        one.euler_step(&p, &input_at(dt), dt);
+        assert!(!near(one.velocity_m_per_s, fine.velocity_m_per_s, 0.05), "{}", one.velocity_m_per_s);
+        assert_eq!(substeps(0.001), (1.0, 0.001), "a steady tick is one step");
+        assert!(substeps(f64::NAN).0.total_cmp(&1.0).is_eq(), "a time that is not a number: one step");
     }
 }
