@@ -132,12 +132,19 @@ fn links_at_an_output_or_its_partial_name_are_not_followed_and_identify_keeps_it
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(&victim).expect("victim"), "keep me");
     assert!(!std::fs::symlink_metadata(&y).expect("y").file_type().is_symlink(), "y.csv is a file of its own");
-    // A dangling link at the output is something there: replaced only with --overwrite.
+    // A dangling link at the output is something there, and not a regular file: refused even
+    // with --overwrite (issue 23: an output never replaces a link), and it stays.
     let dangling = dir.join("dangling.csv");
     std::os::unix::fs::symlink(dir.join("nowhere.csv"), &dangling).expect("link");
-    let o = tonus(&["export", s, "--csv", dangling.to_str().expect("p")]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("exists; pass --overwrite"), "{}", stderr(&o));
+    for extra in [&[][..], &["--overwrite"][..]] {
+        let mut args = vec!["export", s, "--csv", dangling.to_str().expect("p")];
+        args.extend_from_slice(extra);
+        let o = tonus(&args);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("is a symbolic link"), "{}", stderr(&o));
+    }
+    assert!(std::fs::symlink_metadata(&dangling).expect("link").file_type().is_symlink());
+    assert!(!dir.join("nowhere.csv").exists(), "nothing was created through it");
     // identify does not write over its base config.
     let base = dir.join("robot.ron");
     std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/robot/simulator.ron"), &base).expect("copy");
