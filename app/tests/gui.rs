@@ -325,6 +325,49 @@ fn the_patient_window_opens_and_closes() {
     assert!(h.query_by_label("patient view").is_none());
 }
 
+#[test]
+fn the_console_shows_the_approach_and_its_target_waits() {
+    // Passive → force training: the circle is 150 mm away, so the robot first brings the hand
+    // there (5.6 s at 50 mm/s); meanwhile the stage bar says so and fills, and the target
+    // stands still.
+    let mut h = console("approach");
+    start(&mut h);
+    h.key_press(egui::Key::Num5);
+    h.step();
+    step_until(&mut h, "the approach under way", |a| {
+        a.telemetry().is_some_and(|t| t.approach.is_some_and(|a| a.elapsed_secs > 0.5))
+    });
+    let first = *h.state().telemetry().expect("telemetry");
+    let a = first.approach.expect("approach");
+    assert_eq!(a.stage, Stage::ForceTraining);
+    assert!((a.distance_m() - 0.15).abs() < 0.01, "{a:?}");
+    h.run_steps(2);
+    let bar = h.get_by_label_contains("approaching the Force training path: 150 mm");
+    drop(bar);
+    step_until(&mut h, "the approach further on", |a| {
+        a.telemetry().is_some_and(|t| t.approach.is_some_and(|b| b.elapsed_secs > a_elapsed(&first) + 0.5))
+    });
+    let later = *h.state().telemetry().expect("telemetry");
+    assert_eq!(later.sample.target_m, first.sample.target_m, "the target waits");
+    assert!(later.approach.expect("approach").progress() > a.progress());
+    step_until(&mut h, "the approach's end", |a| a.telemetry().is_some_and(|t| t.approach.is_none()));
+    h.state_mut().stop();
+    let ended = h.state().ended().expect("ended");
+    let kinds: Vec<&control_core::session::EventKind> = ended.events.iter().map(|e| &e.kind).collect();
+    assert!(
+        kinds.iter().any(|k| matches!(k, control_core::session::EventKind::ApproachStarted { stage: Stage::ForceTraining, .. })),
+        "{kinds:?}"
+    );
+    assert!(
+        kinds.iter().any(|k| matches!(k, control_core::session::EventKind::ApproachEnded { completed: true, .. })),
+        "{kinds:?}"
+    );
+}
+
+fn a_elapsed(t: &control_core::runtime::Telemetry) -> f64 {
+    t.approach.map_or(0.0, |a| a.elapsed_secs)
+}
+
 /// A deterministic console: 20 s of a simulated session shown as recorded.
 fn snapshot_console() -> Harness<'static, TherapistApp> {
     let cfg = GuiConfig::simulator();

@@ -1,5 +1,5 @@
-//! Force training (seed 001) end to end through the command line: the README's plain command
-//! reproduces the seed's result and `report --json` carries the contract's keys; the CSV and
+//! Force training (seed 001) end to end through the command line: the README's command with
+//! `--no-approach` (seed 001's start far off the circle) reproduces the seed's result and `report --json` carries the contract's keys; the CSV and
 //! C3D exports carry α, `F_d′` and `F_d`; a re-run reproduces the file; a desired force over
 //! the cap is refused before anything is written; and the stage runs over the UDP link against
 //! `tonus emulate`, whose patient is told the stage on its command line.
@@ -10,9 +10,13 @@ use tonus_tests::{json, run_python, stderr, temp_dir, tonus};
 const FORCE_TRAINING_KEYS: [&str; 5] =
     ["position_converged_secs", "alpha_min", "alpha_mean_after_convergence", "force_rmse_n", "position_rmse_m"];
 
+/// Seed 001's simulation: the arm at rest 150 mm off the circle, the law left to bring it there
+/// (`--no-approach`: without it the robot first brings the hand to the circle at the approach
+/// speed, and the law starts on it; see `tests/tests/approach.rs`).
 fn simulate_force_training(out: &Path, seed: &str) {
     let o = tonus(&[
         "simulate",
+        "--no-approach",
         "--stage",
         "force-training",
         "--patient",

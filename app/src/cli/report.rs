@@ -43,6 +43,71 @@ struct ReportJson<'a> {
     gaps: Vec<GapJson>,
     /// The impedance assessments recorded (seed 002), in time order.
     assessments: Vec<AssessmentJson>,
+    /// The approaches to a stage's path, in time order (README "The approach").
+    approaches: Vec<ApproachJson>,
+}
+
+/// `report --json`: an approach to a stage's path — the robot bringing the hand there before
+/// the stage's own course starts — with the hand's peak speed and the handle's peak force
+/// while it ran.
+#[derive(Debug, Serialize)]
+pub(super) struct ApproachJson {
+    pub stage: &'static str,
+    pub start_secs: f64,
+    /// When it ended (null: the session ended first).
+    pub end_secs: Option<f64>,
+    pub from_m: [f64; 2],
+    pub to_m: [f64; 2],
+    pub distance_m: f64,
+    /// How long it was planned to take (pauses not counted), s.
+    pub duration_secs: f64,
+    /// It reached the path (false: a change or a trip cut it short, or the session ended).
+    pub completed: bool,
+    /// The hand's peak speed while it ran, m/s.
+    pub peak_speed_m_per_s: f64,
+    /// The handle force's peak while it ran, N.
+    pub peak_force_n: f64,
+}
+
+/// The session's approaches, each with the peaks of its samples.
+pub(super) fn approaches(session: &Session) -> Vec<ApproachJson> {
+    let mut out: Vec<ApproachJson> = Vec::new();
+    for e in &session.events {
+        match e.kind {
+            EventKind::ApproachStarted { stage, from_m, to_m, duration_secs } => out.push(ApproachJson {
+                stage: stage.name(),
+                start_secs: e.t_secs,
+                end_secs: None,
+                from_m,
+                to_m,
+                distance_m: (to_m[0] - from_m[0]).hypot(to_m[1] - from_m[1]),
+                duration_secs,
+                completed: false,
+                peak_speed_m_per_s: 0.0,
+                peak_force_n: 0.0,
+            }),
+            EventKind::ApproachEnded { completed, .. } => {
+                if let Some(a) = out.last_mut().filter(|a| a.end_secs.is_none()) {
+                    a.end_secs = Some(e.t_secs);
+                    a.completed = completed;
+                }
+            }
+            _ => {}
+        }
+    }
+    for a in &mut out {
+        let end = a.end_secs.unwrap_or(f64::INFINITY);
+        for s in session.samples.iter().filter(|s| s.t_secs >= a.start_secs && s.t_secs <= end) {
+            let (v, f) = (s.tip_velocity_m_per_s.norm(), s.force_n.norm());
+            if v.is_finite() {
+                a.peak_speed_m_per_s = a.peak_speed_m_per_s.max(v);
+            }
+            if f.is_finite() {
+                a.peak_force_n = a.peak_force_n.max(f);
+            }
+        }
+    }
+    out
 }
 
 /// `report --json`: an impedance assessment recorded in the session (matrices by rows).
@@ -213,6 +278,7 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
             trips: &trips,
             gaps: recovered.gaps.iter().map(|&(from_secs, to_secs)| GapJson { from_secs, to_secs }).collect(),
             assessments: assessments(&session),
+            approaches: approaches(&session),
         });
     } else {
         print_table(&a.file, &session, &segments, &movements, &trips);
@@ -332,6 +398,26 @@ fn print_table(
             m[1][0],
             m[1][1],
             a.r_squared
+        );
+    }
+    for a in approaches(session) {
+        println!(
+            "  approach to the {} path at {:.1} s: {:.0} mm from ({:.0}, {:.0}) to ({:.0}, {:.0}) mm in {:.1} s{} | hand speed peak {:.0} mm/s | handle force peak {:.1} N",
+            a.stage,
+            a.start_secs,
+            a.distance_m * 1e3,
+            a.from_m[0] * 1e3,
+            a.from_m[1] * 1e3,
+            a.to_m[0] * 1e3,
+            a.to_m[1] * 1e3,
+            a.duration_secs,
+            match (a.completed, a.end_secs) {
+                (true, _) => String::new(),
+                (false, Some(t)) => format!(", cut short at {t:.1} s"),
+                (false, None) => ", not ended when the session did".to_owned(),
+            },
+            a.peak_speed_m_per_s * 1e3,
+            a.peak_force_n,
         );
     }
     println!();

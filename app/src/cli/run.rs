@@ -69,6 +69,10 @@ pub struct RunArgs {
     /// Patient pseudonym stored in the session (no control characters).
     #[arg(long, default_value = "P-000")]
     pub pseudonym: String,
+    /// No approach (seed 001's start far off the circle): only with `--device sim`. On a
+    /// device the robot always brings the patient's hand to the stage's path first.
+    #[arg(long)]
+    pub no_approach: bool,
     /// Print a JSON summary.
     #[arg(long)]
     pub json: bool,
@@ -91,6 +95,9 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             f.at_secs,
             a.duration
         );
+    }
+    if udp_peer.is_some() && a.no_approach {
+        bail!("{}", crate::live::NO_APPROACH_ON_A_DEVICE);
     }
     if udp_peer.is_some() && (a.patient.is_some() || a.seed.is_some()) {
         bail!(
@@ -119,6 +126,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     if let Some(k) = a.mech_stiffness {
         protocol.mech_stiffness_n_per_m = k;
     }
+    protocol.no_approach = a.no_approach;
     let setup = SessionSetup {
         robot: robot.clone(),
         protocol,

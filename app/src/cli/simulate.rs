@@ -90,6 +90,12 @@ pub struct SimulateArgs {
     /// sensor-nan, encoder-stuck, valve-stuck, link-drop. A trip ends the session (exit 3).
     #[arg(long = "fault")]
     pub faults: Vec<Fault>,
+    /// No approach: a change of stage puts the target away from the hand at once, and a
+    /// session starts where its stage's path is, however far from the hand (seed 001's start
+    /// 150 mm off the circle, its Fig. 4). Without it the robot first brings the hand there at
+    /// the protocol's approach speed. The simulator only: `tonus run` refuses it on a device.
+    #[arg(long)]
+    pub no_approach: bool,
     /// Print a JSON summary instead of text.
     #[arg(long)]
     pub json: bool,
@@ -383,6 +389,7 @@ fn setup_from(
     tr.amplitude_m = a.amplitude.unwrap_or(tr.amplitude_m);
     tr.omega_rad_per_s = a.omega.unwrap_or(tr.omega_rad_per_s);
     tr.direction_rad = a.direction.unwrap_or(tr.direction_rad);
+    protocol.no_approach |= a.no_approach;
     protocol.validate()?;
     let mut switches = a.switches.clone();
     switches.sort_by(|x, y| x.1.total_cmp(&y.1));

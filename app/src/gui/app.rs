@@ -463,7 +463,8 @@ impl TherapistApp {
             LoopEvent::StageChanged { .. }
             | LoopEvent::ParameterChanged { .. }
             | LoopEvent::Paused { .. }
-            | LoopEvent::Resumed { .. } => {}
+            | LoopEvent::Resumed { .. }
+            | LoopEvent::Approach(_) => {}
         }
     }
 
@@ -525,6 +526,7 @@ impl TherapistApp {
             control_stiffness_n_per_m: k,
             mech_stiffness_n_per_m: mech,
             stage_blend: 1.0,
+            approach: None,
             paused: false,
             trip: None,
             missed_periods: 0,

@@ -9,6 +9,7 @@ use super::patient_view::{PatientScene, PatientState, patient_ui};
 use super::theme;
 use super::workspace_view::{WorkspaceScene, workspace_ui};
 use control_core::control::stage::Stage;
+use control_core::runtime::Telemetry;
 use control_core::model::math::{Mat2, Vec2Ext};
 use egui::{Color32, Key, RichText};
 use std::time::Instant;
@@ -90,6 +91,16 @@ impl TherapistApp {
         }
         // Always there, so nothing below jumps when a change starts or ends.
         let (blend, text) = match self.last {
+            // The robot brings the hand to the stage's path; its target waits meanwhile.
+            Some(Telemetry { approach: Some(a), .. }) => (
+                a.progress() as f32,
+                format!(
+                    "approaching the {} path: {:.0} mm, {:.1} s left (target waits)",
+                    stage_title(a.stage),
+                    a.distance_m() * 1e3,
+                    (a.duration_secs - a.elapsed_secs).max(0.0)
+                ),
+            ),
             Some(t) if t.stage_blend < 1.0 => (t.stage_blend as f32, format!("ramping to {}", stage_title(self.stage))),
             Some(_) => (1.0, format!("in {}", stage_title(shown))),
             None => (0.0, "no session".to_owned()),

@@ -61,7 +61,10 @@ impl Replay {
                         ),
                         false,
                     ),
-                    EventKind::Started | EventKind::Ended { .. } => return None,
+                    EventKind::ApproachStarted { stage, duration_secs, .. } => {
+                        (format!("approach to the {stage} path ({duration_secs:.1} s)"), false)
+                    }
+                    EventKind::Started | EventKind::Ended { .. } | EventKind::ApproachEnded { .. } => return None,
                 };
                 Some(Marker { t_secs: e.t_secs, text, trip })
             })

@@ -46,6 +46,7 @@ impl EventLog {
             LoopEvent::Reset { at_secs } => note(at_secs, "trip reset"),
             LoopEvent::Paused { at_secs } => note(at_secs, "paused"),
             LoopEvent::Resumed { at_secs } => note(at_secs, "resumed"),
+            LoopEvent::Approach(change) => Event::of_approach(change),
             LoopEvent::ParameterChanged { at_secs, param, value } => {
                 match param {
                     Param::MovementStiffness(s) => self.stiffness.get_mut(s).movement_n_per_m = value,

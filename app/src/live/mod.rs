@@ -158,6 +158,11 @@ pub struct Ended {
     pub recording_error: Option<String>,
 }
 
+/// Why a session without the approach is refused on a device link.
+pub const NO_APPROACH_ON_A_DEVICE: &str = "--no-approach (a protocol's no_approach) is for the simulator only: on a \
+     device the robot always brings the patient's hand to the stage's path first, at the protocol's approach speed, \
+     instead of jumping the target up to 150 mm away (use --device sim to reproduce seed 001's start)";
+
 /// A running session.
 pub struct LiveSession {
     commands: Sender<RuntimeCommand>,
@@ -200,6 +205,9 @@ impl LiveSession {
                 (file, spawn_control(control_loop(core, clock, setup, how.driver, channels))?)
             }
             DeviceChoice::Udp(peer) => {
+                if setup.protocol.no_approach {
+                    anyhow::bail!("{NO_APPROACH_ON_A_DEVICE}");
+                }
                 let core = udp_core(setup, *peer)?;
                 header.device = how.device_name.map_or_else(|| how.device.label(), str::to_owned);
                 header.patient = None;

@@ -49,6 +49,25 @@ pub struct Protocol {
     /// task); off in a protocol that gives none.
     #[serde(default)]
     pub adaptive_damping: AdaptiveDamping,
+    /// The approach's speed limit: when a change of stage, plan block or path puts the target
+    /// away from the hand, the robot brings the hand there on a minimum-jerk path no faster
+    /// than this, m/s. A protocol written before the approach existed gets
+    /// [`DEFAULT_APPROACH_SPEED_M_PER_S`].
+    #[serde(default = "default_approach_speed")]
+    pub approach_speed_m_per_s: f64,
+    /// No approach: a change puts the target away from the hand at once (seed 001's start far
+    /// off the circle, its Fig. 4). The simulator only: refused on a device link.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub no_approach: bool,
+}
+
+/// The approach speed of a protocol that gives none, m/s: 50 mm/s, the speed at which
+/// rehabilitation robots move a patient's arm passively into a start position (slow enough
+/// for a spastic arm, whose stretch reflex grows with speed, to follow without resisting).
+pub const DEFAULT_APPROACH_SPEED_M_PER_S: f64 = 0.05;
+
+const fn default_approach_speed() -> f64 {
+    DEFAULT_APPROACH_SPEED_M_PER_S
 }
 
 /// The desired force of the force-training stage, `F_d(t)`.
@@ -262,6 +281,7 @@ impl Protocol {
             within(W, "command.law.virtual_damping_ns_per_m", virtual_damping_ns_per_m)?;
         }
         within(W, "stage_ramp_secs", self.stage_ramp_secs)?;
+        within(W, "approach_speed_m_per_s", self.approach_speed_m_per_s)?;
         within(W, "resistive.viscous_ns_per_m", self.resistive.viscous_ns_per_m)?;
         within(W, "resistive.elastic_n_per_m", self.resistive.elastic_n_per_m)?;
         self.force_training.validate()?;

@@ -6,6 +6,7 @@
 //! force), so the GUI can plot them and tests can check them. It allocates nothing.
 
 use crate::config::{FeedbackConfig, ForceTraining, Protocol, ResistiveLoad, RobotConfig};
+use crate::control::approach::{Approach, ApproachChange};
 use crate::control::command::{Command, CommandGenerator, CommandInputs, CommandParams};
 use crate::control::filter::LowPass;
 use crate::control::hybrid::HybridTerms;
@@ -13,7 +14,7 @@ use crate::control::pressure::{PressureCommand, PressureController};
 use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
 use crate::model::impedance::perturbation::PerturbationPlan;
 use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
-use crate::model::math::{Mat2, Mat2Ext, Vec2};
+use crate::model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};
 use crate::model::trajectory::{TargetState, Trajectory};
 
 /// Measurements handed to the controller each tick.
@@ -57,6 +58,9 @@ pub struct ControlOutput {
     /// Force training: α per axis, `F_d′` and `F_d` of the hybrid law (zeros in the other
     /// stages; during a change into or out of force training, the law still running).
     pub hybrid: HybridTerms,
+    /// The approach under way, if one is: the command moves to the stage's path while the
+    /// stage's clock holds.
+    pub approach: Option<Approach>,
 }
 
 /// Cut-off of the smoothing of the command velocity before the damping, Hz.
@@ -148,6 +152,25 @@ pub struct Controller {
     held: bool,
     /// Time spent paused, s: the target runs on `t − paused_secs`.
     paused_secs: f64,
+    /// Whether a change puts the target away from the command: an approach brings it there
+    /// (`Protocol::no_approach`: off, the simulator only).
+    approach_enabled: bool,
+    /// The approach's speed limit, m/s.
+    approach_speed_m_per_s: f64,
+    /// The approach under way.
+    approach: Option<Approach>,
+    /// The next tick checks whether the stage's target is away from the command (set by a
+    /// change of stage or path, a restart and the session's start).
+    approach_check: bool,
+    /// No tick has run yet: the first one starts from where the hand is.
+    first_tick: bool,
+    /// Approaches started and ended since the caller last took them (an end and a new start at
+    /// most between two takes).
+    approach_changes: [Option<ApproachChange>; 2],
+    /// Time of the last step, s.
+    last_t_secs: f64,
+    /// The stage terms an approach blends from, and its ramp.
+    approach_terms: (StageTerms, StageRamp),
 }
 
 impl Controller {
@@ -189,6 +212,14 @@ impl Controller {
             path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
             held: false,
             paused_secs: 0.0,
+            approach_enabled: !protocol.no_approach,
+            approach_speed_m_per_s: protocol.approach_speed_m_per_s,
+            approach: None,
+            approach_check: true,
+            first_tick: true,
+            approach_changes: [None; 2],
+            last_t_secs: 0.0,
+            approach_terms: (StageTerms::default(), StageRamp::finished()),
         };
         c.last_terms = c.stage_terms(stage);
         c
@@ -217,6 +248,7 @@ impl Controller {
             from_terms: self.last_terms,
             ramp: StageRamp::start(self.ramp_secs),
         });
+        self.approach_check = true;
     }
 
     /// Restarts the control after a safety trip, bumplessly from the arm's present tip
@@ -247,6 +279,16 @@ impl Controller {
             Vec2::zeros()
         });
         self.last_q_cmd = None;
+        // The trip cut any approach short; from the arm's tip, the stage's path is approached
+        // anew (the stiffness ramps in from zero over it).
+        if let Some(a) = self.approach.take() {
+            self.push_approach_change(ApproachChange::Ended {
+                t_secs: self.last_t_secs,
+                approach: a,
+                completed: false,
+            });
+        }
+        self.approach_check = true;
     }
 
     /// Sets the mechanical stiffness (open-loop co-contraction), N/m.
@@ -274,6 +316,10 @@ impl Controller {
     pub fn set_force_training(&mut self, ft: ForceTraining) -> Result<(), String> {
         ft.check(self.force_limit_n)?;
         self.force_training = ft;
+        // A moved circle is approached like a change of stage.
+        if self.current.stage() == Stage::ForceTraining {
+            self.approach_check = true;
+        }
         Ok(())
     }
 
@@ -422,9 +468,11 @@ impl Controller {
         let tip = pose.tip_m;
         let vel = self.tip_velocity(tip, dt_secs);
         let u = self.movement_dir;
-        if self.held {
+        // Paused, or on an approach: the stage's clock holds.
+        if self.held || self.approach.is_some() {
             self.paused_secs += dt_secs;
         }
+        self.last_t_secs = input.t_secs;
         let path_t = input.t_secs - self.paused_secs;
         let mut line_target = self.trajectory.at_along(path_t, u);
         if let Some(p) = &self.perturbation {
@@ -469,10 +517,17 @@ impl Controller {
             reach_follow_stiffness_n_per_m: self.stage_stiffness.reach.movement_n_per_m + self.mech_stiffness_n_per_m,
             active_damping_along_ns_per_m: self.adaptive_ns_per_m.map(|(active, _)| active),
         };
+        if self.approach_check && !self.held {
+            self.approach_check = false;
+            self.check_approach(input.t_secs, tip, &line_target, &desired);
+        }
+        self.first_tick = false;
         let (command, terms, blend) = if self.held {
-            // Paused: hold the command where it is; a stage ramp waits too.
+            // Paused: hold the command where it is; a stage ramp (and an approach) waits too.
             let hold = Command { position_m: self.last_command.position_m, velocity_m_per_s: Vec2::zeros() };
             (hold, self.last_terms, self.output.stage_blend)
+        } else if let Some(a) = self.approach {
+            self.approach_step(input.t_secs, a, dt_secs)
         } else {
             self.next_command(&params, &cmd_in, dt_secs)
         };
@@ -481,10 +536,17 @@ impl Controller {
         // The target shown and recorded is the path of the stage held or being moved to.
         let target = match self.current.stage() {
             Stage::ForceTraining => desired,
-            Stage::Reach => self
-                .current
-                .reach_state()
-                .map_or(line_target, |(position_m, _)| TargetState { position_m, velocity_m_per_s: Vec2::zeros() }),
+            // The reach's start, waiting while the approach brings the hand there (and in the
+            // tick it ends, before the reach's first).
+            Stage::Reach => match self.current.reach_state() {
+                Some((position_m, _)) if self.approach.is_none() => {
+                    TargetState { position_m, velocity_m_per_s: Vec2::zeros() }
+                }
+                _ if self.approach_enabled => {
+                    TargetState { position_m: self.reach_start_m(), velocity_m_per_s: Vec2::zeros() }
+                }
+                _ => line_target,
+            },
             _ => line_target,
         };
         let fb = self.feedback_terms(&terms, &command, tip, vel, dt_secs);
@@ -516,7 +578,101 @@ impl Controller {
             pressure,
             command_reachable,
             hybrid,
+            approach: self.approach,
         };
+    }
+
+    /// Where the stage's own course starts from the command `command_m`: its target in
+    /// passive and force training, the target's line across the path (the command's own place
+    /// along it) in active-assistive and resistive, the command itself in active, the reach's
+    /// start in reach.
+    fn entry_point(&self, stage: Stage, command_m: Vec2, line_target: &TargetState, desired: &TargetState) -> Vec2 {
+        let u = self.movement_dir;
+        let n = u.perp_ccw();
+        match stage {
+            Stage::Passive => line_target.position_m,
+            Stage::ActiveAssistive | Stage::Resistive => u * command_m.dot(&u) + n * line_target.position_m.dot(&n),
+            Stage::Active => command_m,
+            Stage::ForceTraining => desired.position_m,
+            Stage::Reach => self.reach_start_m(),
+        }
+    }
+
+    /// The reach's start.
+    fn reach_start_m(&self) -> Vec2 {
+        self.reach.ends(self.trajectory.centre_m, self.movement_dir).0
+    }
+
+    /// After a change: when the stage's course starts away from the command (or, on the first
+    /// tick, from the hand), an approach takes the command there; one under way is replaced by
+    /// one from where it is now.
+    fn check_approach(&mut self, t_secs: f64, tip_m: Vec2, line_target: &TargetState, desired: &TargetState) {
+        if !self.approach_enabled {
+            return;
+        }
+        let stage = self.current.stage();
+        let from_m = if self.first_tick { tip_m } else { self.last_command.position_m };
+        let to_m = self.entry_point(stage, from_m, line_target, desired);
+        let under_way = self.approach.take();
+        if let Some(a) = under_way {
+            self.push_approach_change(ApproachChange::Ended { t_secs, approach: a, completed: false });
+        }
+        if under_way.is_none() && (to_m - from_m).norm() <= crate::control::approach::APPROACH_MIN_DISTANCE_M {
+            return;
+        }
+        if self.first_tick {
+            // The session starts here: the command starts at the hand, with the stage's
+            // stiffness (there is no stage to blend from).
+            self.last_command = Command { position_m: from_m, velocity_m_per_s: Vec2::zeros() };
+            self.last_terms = self.stage_terms(stage);
+            self.command_velocity_m_per_s.reset(Vec2::zeros());
+        }
+        let approach = Approach::plan(stage, from_m, to_m, self.approach_speed_m_per_s, self.ramp_secs);
+        self.approach_terms = (self.last_terms, StageRamp::start(self.ramp_secs));
+        // The approach owns the command now: the stage left no longer blends in.
+        self.transition = None;
+        self.approach = Some(approach);
+        self.push_approach_change(ApproachChange::Started { t_secs, approach });
+    }
+
+    /// One tick of the approach: the command on its minimum-jerk path, the stage terms
+    /// blending in over the ramp; at its end the stage's own course starts there.
+    fn approach_step(&mut self, t_secs: f64, mut a: Approach, dt_secs: f64) -> (Command, StageTerms, f64) {
+        a.advance(dt_secs);
+        let (position_m, velocity_m_per_s) = a.state();
+        let (from_terms, mut ramp) = self.approach_terms;
+        let w = ramp.advance(dt_secs);
+        self.approach_terms.1 = ramp;
+        let terms = from_terms.lerp(self.stage_terms(self.current.stage()), w);
+        if a.is_done() {
+            self.approach = None;
+            self.current = CommandGenerator::new(self.current.stage(), a.to_m);
+            self.push_approach_change(ApproachChange::Ended { t_secs, approach: a, completed: true });
+        } else {
+            self.approach = Some(a);
+        }
+        (Command { position_m, velocity_m_per_s }, terms, w)
+    }
+
+    fn push_approach_change(&mut self, change: ApproachChange) {
+        // Two slots: an end and a start between two takes. Should a caller never take them,
+        // the oldest is overwritten.
+        if let Some(slot) = self.approach_changes.iter_mut().find(|c| c.is_none()) {
+            *slot = Some(change);
+        } else {
+            self.approach_changes = [self.approach_changes[1], Some(change)];
+        }
+    }
+
+    /// The approaches started and ended since the last call, oldest first.
+    pub fn take_approach_changes(&mut self) -> [Option<ApproachChange>; 2] {
+        std::mem::take(&mut self.approach_changes)
+    }
+
+    /// The approach under way.
+    #[must_use]
+    pub const fn approach(&self) -> Option<&Approach> {
+        self.approach.as_ref()
     }
 
     /// The generator running the hybrid law, if one is: force training held or being moved

@@ -3,6 +3,7 @@
 //! low-pass filter they all use, and seed 001's hybrid position/force law (`hybrid`, not yet a
 //! stage).
 
+pub mod approach;
 pub mod command;
 pub mod controller;
 pub mod filter;

@@ -148,6 +148,10 @@ pub enum PatientCue {
     Paused(bool),
     /// The force-training path or desired force changed (what the patient's screen shows).
     ForceTraining(crate::config::ForceTraining),
+    /// The robot brings the hand to the stage's path (`Some`: the point it is on now, which
+    /// the patient is asked to let the robot guide them to and so follows), or has done so
+    /// (`None`): the stage's own course starts now.
+    Approach(Option<crate::model::trajectory::TargetState>),
 }
 
 /// A device with a virtual patient behind it, who is told what a therapist would tell a real
@@ -163,6 +167,7 @@ impl VirtualPatientControl for SimDevice {
             PatientCue::Stage(stage) => self.sim.instruct_patient(stage),
             PatientCue::Paused(paused) => self.sim.set_target_paused(paused),
             PatientCue::ForceTraining(ft) => self.sim.set_force_training(ft),
+            PatientCue::Approach(at) => self.sim.set_approach(at),
         }
     }
 }

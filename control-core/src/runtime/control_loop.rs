@@ -252,6 +252,8 @@ pub enum LoopEvent {
         /// Loop time, s.
         at_secs: f64,
     },
+    /// An approach to the stage's path started or ended.
+    Approach(crate::control::approach::ApproachChange),
 }
 
 /// A telemetry message (one per tick, dropped when the consumer is behind).
@@ -270,6 +272,8 @@ pub struct Telemetry {
     pub mech_stiffness_n_per_m: f64,
     /// Blend of a stage change in progress (1 when none).
     pub stage_blend: f64,
+    /// The approach under way, if one is (the stage's target waits meanwhile).
+    pub approach: Option<crate::control::approach::Approach>,
     /// Whether the exercise is paused.
     pub paused: bool,
     /// The latched trip, if any.
@@ -550,6 +554,9 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
         if let Some(trip) = outcome.new_trip {
             self.send(LoopEvent::Tripped(trip));
         }
+        for change in self.core.controller_mut().take_approach_changes().into_iter().flatten() {
+            self.send(LoopEvent::Approach(change.at(outcome.sample.t_secs)));
+        }
         if let Some(tx) = &self.channels.samples
             && tx.try_send(outcome.sample).is_err()
         {
@@ -565,6 +572,7 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
             control_stiffness_n_per_m: out.control_stiffness_n_per_m,
             mech_stiffness_n_per_m: controller.mech_stiffness_n_per_m(),
             stage_blend: out.stage_blend,
+            approach: out.approach,
             paused: controller.paused(),
             trip: self.core.safety().tripped(),
             missed_periods: stats.missed_periods,

@@ -35,6 +35,8 @@ pub struct TickCore<D: Device> {
     /// How stage changes and pauses reach a virtual patient behind the device (the
     /// simulator's), if there is one: a hook beside the device, not part of [`Device`].
     patient: Option<fn(&mut D, PatientCue)>,
+    /// The virtual patient was last told an approach is under way.
+    patient_approaching: bool,
 }
 
 impl<D: Device> TickCore<D> {
@@ -51,6 +53,7 @@ impl<D: Device> TickCore<D> {
             last_sample_tip: None,
             device_errors: 0,
             patient: None,
+            patient_approaching: false,
         }
     }
 
@@ -132,6 +135,19 @@ impl<D: Device> TickCore<D> {
         self.tell_patient(PatientCue::Stage(stage));
     }
 
+    /// Shows a virtual patient the point an approach is at, each tick of it, and its end.
+    fn tell_patient_approach(&mut self) {
+        let out = self.controller.output();
+        let at = out.approach.map(|_| crate::model::trajectory::TargetState {
+            position_m: out.command.position_m,
+            velocity_m_per_s: out.command.velocity_m_per_s,
+        });
+        if at.is_some() || self.patient_approaching {
+            self.patient_approaching = at.is_some();
+            self.tell_patient(PatientCue::Approach(at));
+        }
+    }
+
     fn tell_patient(&mut self, cue: PatientCue) {
         if let Some(tell) = self.patient {
             tell(&mut self.device, cue);
@@ -161,6 +177,7 @@ impl<D: Device> TickCore<D> {
             (Ok(()), Some(f), Some(pose)) => {
                 let input = ControlInput { t_secs: f.t_secs, joints: f.joints, force_n: f.force_n };
                 self.controller.step_with_pose(&input, &pose, self.dt_secs);
+                self.tell_patient_approach();
                 self.controller.output().pressure.pressures_pa
             }
             // No fresh frame yet within the link timeout: hold the last command.

@@ -237,6 +237,32 @@ pub enum EventKind {
         /// RMS of the force residual, N.
         residual_rms_n: f64,
     },
+    /// The robot began bringing the hand to the stage's path (a change of stage, plan block
+    /// or path put it away from the hand, or the session started away from it): a
+    /// minimum-jerk path no faster than the protocol's approach speed, the stage's clock
+    /// holding until it ends.
+    ApproachStarted {
+        /// The stage whose path is approached.
+        stage: Stage,
+        /// Where the command was, m.
+        from_m: [f64; 2],
+        /// The stage's path, m.
+        to_m: [f64; 2],
+        /// How long it takes (pauses not counted), s.
+        duration_secs: f64,
+    },
+    /// The approach ended: the stage's own course starts (`completed`), or a change or a trip
+    /// cut it short.
+    ApproachEnded {
+        /// The stage whose path was approached.
+        stage: Stage,
+        /// Where the command was at its end, m.
+        at_m: [f64; 2],
+        /// How long it ran (pauses not counted), s.
+        elapsed_secs: f64,
+        /// Whether it reached the path.
+        completed: bool,
+    },
     /// Session ended.
     Ended {
         /// Why it ended.
@@ -262,6 +288,37 @@ pub struct Session {
     pub samples: Vec<Sample>,
     /// Events in time order.
     pub events: Vec<Event>,
+}
+
+impl Event {
+    /// The event of an approach starting or ending.
+    #[must_use]
+    pub fn of_approach(change: crate::control::approach::ApproachChange) -> Self {
+        use crate::control::approach::ApproachChange as C;
+        match change {
+            C::Started { t_secs, approach: a } => Self {
+                t_secs,
+                kind: EventKind::ApproachStarted {
+                    stage: a.stage,
+                    from_m: [a.from_m.x, a.from_m.y],
+                    to_m: [a.to_m.x, a.to_m.y],
+                    duration_secs: a.duration_secs,
+                },
+            },
+            C::Ended { t_secs, approach: a, completed } => {
+                let (at, _) = a.state();
+                Self {
+                    t_secs,
+                    kind: EventKind::ApproachEnded {
+                        stage: a.stage,
+                        at_m: [at.x, at.y],
+                        elapsed_secs: a.elapsed_secs,
+                        completed,
+                    },
+                }
+            }
+        }
+    }
 }
 
 impl SessionHeader {

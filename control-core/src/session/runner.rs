@@ -397,6 +397,9 @@ impl HeadlessRunner {
         let now = self.now_secs();
         let outcome = self.core.tick(now, 0.0);
         self.tick += 1;
+        for change in self.core.controller_mut().take_approach_changes().into_iter().flatten() {
+            self.events.push(Event::of_approach(change.at(now)));
+        }
         if let Some(trip) = outcome.new_trip {
             self.trip = Some(trip);
             self.events.push(Event {

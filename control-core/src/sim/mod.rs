@@ -85,6 +85,9 @@ pub struct Simulator {
     reach: crate::control::reach::Reach,
     /// Steps since the patient was told the present stage.
     stage_ticks: u64,
+    /// The approach under way: the point the robot guides the hand along, which the patient's
+    /// screen shows instead of the stage's (whose clocks hold meanwhile).
+    approach: Option<crate::model::trajectory::TargetState>,
 }
 
 fn quantize(v: f64, step: f64) -> f64 {
@@ -131,6 +134,7 @@ impl Simulator {
             left_force_training: false,
             reach: crate::control::reach::Reach::standard(),
             stage_ticks: 0,
+            approach: None,
         })
     }
 
@@ -161,6 +165,15 @@ impl Simulator {
     /// Stops (`true`) or restarts the target the virtual patient follows (a paused exercise).
     pub const fn set_target_paused(&mut self, paused: bool) {
         self.target_paused = paused;
+    }
+
+    /// Tells the virtual patient that the robot guides the hand to the stage's path, now at
+    /// `at` (`Some`), or that the stage's own course starts (`None`): while it does, the
+    /// patient follows the point the robot moves along, and the stage's clocks (the target's
+    /// phase, the force-training circle and arrow, the reach's trials) hold, as the
+    /// controller's do.
+    pub const fn set_approach(&mut self, at: Option<crate::model::trajectory::TargetState>) {
+        self.approach = at;
     }
 
     /// Tells the virtual patient the stage (what the therapist says to the patient).
@@ -262,6 +275,9 @@ impl Simulator {
     /// training the circle and the desired force (growing in over the ramp, fading out on the
     /// way back).
     fn screen(&mut self, target: crate::model::trajectory::TargetState) -> Screen {
+        if let Some(at) = self.approach {
+            return Screen::target(at);
+        }
         let in_stage_secs = self.stage_ticks as f64 * self.dt_secs;
         self.stage_ticks += 1;
         if self.stage == crate::control::stage::Stage::Reach {
@@ -328,7 +344,7 @@ impl Simulator {
         // The target's phase ωt advances by a fixed angle per step: turn a phasor instead of
         // calling sin and cos (renormalised each step so it stays on the unit circle).
         let (z, w) = (self.phase, self.phase_step);
-        if !self.target_paused {
+        if !self.target_paused && self.approach.is_none() {
             let turned = Vec2::new(z.x * w.x - z.y * w.y, z.x * w.y + z.y * w.x);
             self.phase = turned * (1.5 - 0.5 * turned.dot(&turned));
             self.path_ticks += 1;

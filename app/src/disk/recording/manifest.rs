@@ -332,6 +332,14 @@ pub struct Protocol {
     /// Absent from files written before adaptive damping: off then.
     #[serde(default = "AdaptiveDamping::off")]
     pub adaptive_damping: AdaptiveDamping,
+    /// Absent from files written before the approach: the default speed then (unused, as
+    /// those files ran without one: see `no_approach`).
+    #[serde(default)]
+    pub approach_speed_m_per_s: Option<f64>,
+    /// Absent from files written before the approach, which ran without one: true then, so a
+    /// rerun gives what they recorded.
+    #[serde(default)]
+    pub no_approach: Option<bool>,
 }
 
 /// Adaptive damping in the active and resistive stages.
@@ -469,6 +477,8 @@ impl From<&cfg::Protocol> for Protocol {
             force_training: ForceTraining::from(&c.force_training),
             reach: Reach::from(&c.reach),
             adaptive_damping: AdaptiveDamping::from(&c.adaptive_damping),
+            approach_speed_m_per_s: Some(c.approach_speed_m_per_s),
+            no_approach: Some(c.no_approach),
         }
     }
 }
@@ -504,6 +514,10 @@ impl From<Protocol> for cfg::Protocol {
             force_training: m.force_training.into(),
             reach: m.reach.into(),
             adaptive_damping: m.adaptive_damping.into(),
+            approach_speed_m_per_s: m
+                .approach_speed_m_per_s
+                .unwrap_or(control_core::config::DEFAULT_APPROACH_SPEED_M_PER_S),
+            no_approach: m.no_approach.unwrap_or(true),
         }
     }
 }

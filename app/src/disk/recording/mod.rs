@@ -121,6 +121,19 @@ const EVENT_SCHEMA: &str = r#"{
             "damping_ns_per_m": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
             "stiffness_n_per_m": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
             "r_squared": { "type": "number" }, "residual_rms_n": { "type": "number" } } },
+        "ApproachStarted": {
+          "type": "object", "description": "The robot began bringing the hand to the stage's path (minimum jerk, at most the approach speed; the stage's clock holds)",
+          "properties": {
+            "stage": { "type": "string" },
+            "from_m": { "type": "array", "items": { "type": "number" } },
+            "to_m": { "type": "array", "items": { "type": "number" } },
+            "duration_secs": { "type": "number" } } },
+        "ApproachEnded": {
+          "type": "object", "description": "The approach ended (completed: on the path; else cut short)",
+          "properties": {
+            "stage": { "type": "string" },
+            "at_m": { "type": "array", "items": { "type": "number" } },
+            "elapsed_secs": { "type": "number" }, "completed": { "type": "boolean" } } },
         "Ended": {
           "type": "object", "description": "The session ended",
           "properties": { "reason": { "type": "string" } } }

@@ -258,6 +258,22 @@ fn log_line(e: &Event) -> foxglove::messages::Log {
         EventKind::Trip { cause, detail } => (Level::Error, format!("safety trip {cause}: {detail}")),
         EventKind::Note { text } => (Level::Info, format!("note: {text}")),
         EventKind::Ended { reason } => (Level::Info, format!("session ended: {reason}")),
+        EventKind::ApproachStarted { stage, from_m, to_m, duration_secs } => (
+            Level::Info,
+            format!(
+                "approach to the {stage} path: ({:.3}, {:.3}) → ({:.3}, {:.3}) m in {duration_secs:.2} s",
+                from_m[0], from_m[1], to_m[0], to_m[1]
+            ),
+        ),
+        EventKind::ApproachEnded { stage, at_m, elapsed_secs, completed } => (
+            Level::Info,
+            format!(
+                "approach to the {stage} path {} at ({:.3}, {:.3}) m after {elapsed_secs:.2} s",
+                if *completed { "ended" } else { "cut short" },
+                at_m[0],
+                at_m[1]
+            ),
+        ),
         EventKind::Assessment { posture_m, stiffness_n_per_m: k, r_squared, .. } => (
             Level::Info,
             format!(
