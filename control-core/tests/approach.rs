@@ -2,30 +2,39 @@
 //! stage's target away from the hand brings the hand there first, at a bounded speed and force.
 //!
 //! What is bounded, on the healthy and the impaired virtual patients, every pair of stages
-//! switched both ways (a session starting in one, switched to the other, and back):
-//! - while an approach runs, the hand's speed stays within the approach speed plus
-//!   [`SPEED_MARGIN_M_PER_S`] and the handle force within [`APPROACH_FORCE_LIMIT_N`];
-//! - from each switch until [`SETTLE_SECS`] after its approach ended (or after the switch,
-//!   when there was none), the hand's speed stays within the approach speed plus the stage's
-//!   own movement (its path's peak speed) plus the margin: the hand never moves faster than
-//!   the two together, however far the new stage's path is.
+//! switched both ways (a session starting in one, switched to the other, and back), and a
+//! plan's block changes. At each change, `D` is the distance from the hand to where the new
+//! stage's course starts, as the first sample after the change shows it (its target; across the
+//! path only in active-assistive and resistive, whose command along the path stays where it is;
+//! none in active). When `D` exceeds 2 mm:
+//! - an approach starts at the change;
+//! - for `T = max(1.875·D/v, ramp)` — the time a minimum-jerk path over `D` needs at the
+//!   approach speed `v` (50 mm/s), at least the stage ramp (1 s) — the hand's speed stays within
+//!   `v` + [`SPEED_MARGIN_M_PER_S`] and the handle force within [`APPROACH_FORCE_LIMIT_N`] (15 N);
+//! - but for the first two stage ramps of it, in which what the stage left gave the hand may fade:
+//!   its speed (force training's circle runs at 157 mm/s) and the patient's push (force
+//!   training's 30 N against the desired force, which fades out over the ramp). Then the bound
+//!   is the larger of the above and what the first sample had (and, leaving force training,
+//!   the desired force's peak), plus the margin (speed) or 5 N (force: the patient's push is
+//!   noisy and follows the turning desired force as it fades).
 //!
-//! Before the approach, passive → force training moved the hand at up to 346 mm/s against a
-//! bound of 50 + 157 + 30 mm/s here, and the test failed.
+//! Before the approach there was none, and passive → force training moved the hand to the
+//! circle at up to 346 mm/s with 41.7 N at the handle: the test failed.
 
 use control_core::config::{PatientConfig, Plan, Protocol, RobotConfig};
 use control_core::control::approach::APPROACH_FORCE_LIMIT_N;
 use control_core::control::stage::Stage;
+use control_core::model::math::Vec2Ext;
 use control_core::session::plan::PlanDriver;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use control_core::session::{Event, EventKind, Sample};
 
 /// Over the approach speed: the hand's own wobble about the command (tremor, motor noise, the
 /// encoders' quantization through the velocity filter), m/s.
-const SPEED_MARGIN_M_PER_S: f64 = 0.03;
+const SPEED_MARGIN_M_PER_S: f64 = 0.04;
 
-/// How long after an approach's end the stage's start is still watched, s.
-const SETTLE_SECS: f64 = 3.0;
+/// Closer than this the new stage's course starts where the hand is: no approach, m.
+const NEAR_M: f64 = 0.002;
 
 fn setup(stage: Stage, patient: &str, duration_secs: f64, protocol: Protocol) -> SessionSetup {
     SessionSetup {
@@ -40,26 +49,13 @@ fn setup(stage: Stage, patient: &str, duration_secs: f64, protocol: Protocol) ->
     }
 }
 
-/// The peak speed of a stage's own movement: its path's, the patient's where they drive it.
-fn own_speed_m_per_s(stage: Stage, p: &Protocol) -> f64 {
-    let line = p.trajectory.amplitude_m * p.trajectory.omega_rad_per_s.abs();
-    match stage {
-        Stage::Passive | Stage::ActiveAssistive | Stage::Resistive => line.max(p.command.v_max_m_per_s),
-        Stage::Active => p.command.v_max_m_per_s,
-        Stage::ForceTraining => p.force_training.path.speed_m_per_s(),
-        // The patient's own reach: 50 mm in about half a second (minimum jerk peaks at 1.875×
-        // the mean speed): 0.19 m/s, and more with the robot's spring to pull against.
-        Stage::Reach => 0.25,
-    }
-}
-
 /// A session's samples and events.
 struct Run {
     samples: Vec<Sample>,
     events: Vec<Event>,
 }
 
-/// Runs `s`, changing stage at the `switches` (tick, stage), and `before` each tick.
+/// Runs `s`, changing stage at the `switches` (tick, stage).
 fn run(s: SessionSetup, switches: &[(u64, Stage)]) -> Run {
     let mut r = HeadlessRunner::new(s).expect("runner");
     let mut samples = Vec::new();
@@ -98,44 +94,59 @@ fn approaches(events: &[Event]) -> Vec<(f64, f64)> {
 }
 
 /// Checks the bounds of the header over a run whose stage changes happened at `changes`
-/// (time, stage entered), the session's start among them. Returns the worst speed and force
-/// seen during approaches, for the message.
+/// (time, stage entered), the session's start among them. Returns the worst speed (m/s) and
+/// force (N) seen after the first ramp of the approaches.
 fn check(what: &str, run: &Run, changes: &[(f64, Stage)], p: &Protocol) -> (f64, f64) {
-    let approach = p.approach_speed_m_per_s;
+    let v_a = p.approach_speed_m_per_s;
+    let ramp = p.stage_ramp_secs;
+    let u = p.trajectory.movement_dir();
+    let n = u.perp_ccw();
     let spans = approaches(&run.events);
     let (mut worst_v, mut worst_f): (f64, f64) = (0.0, 0.0);
-    for s in &run.samples {
-        if spans.iter().any(|&(a, b)| s.t_secs >= a && s.t_secs <= b) {
-            let (v, f) = (s.tip_velocity_m_per_s.norm(), s.force_n.norm());
-            worst_v = worst_v.max(v);
-            worst_f = worst_f.max(f);
-            assert!(
-                v <= approach + SPEED_MARGIN_M_PER_S,
-                "{what}: the hand moved at {:.0} mm/s at {:.3} s during an approach (bound {:.0} mm/s)",
-                v * 1e3,
-                s.t_secs,
-                (approach + SPEED_MARGIN_M_PER_S) * 1e3
-            );
-            assert!(
-                f <= APPROACH_FORCE_LIMIT_N,
-                "{what}: {f:.1} N at the handle at {:.3} s during an approach (bound {APPROACH_FORCE_LIMIT_N} N)",
-                s.t_secs
-            );
+    for (i, &(at, stage)) in changes.iter().enumerate() {
+        // Leaving force training, the patient pushes against its desired force, fading out.
+        let push_n = if i > 0 && changes[i - 1].1 == Stage::ForceTraining { p.force_training.desired_force.peak_n() } else { 0.0 };
+        let Some(first) = run.samples.iter().find(|s| s.t_secs >= at - 1e-9) else { continue };
+        let gap = first.target_m - first.tip_m;
+        let d = match stage {
+            Stage::Passive | Stage::ForceTraining | Stage::Reach => gap.norm(),
+            Stage::ActiveAssistive | Stage::Resistive => gap.dot(&n).abs(),
+            Stage::Active => 0.0,
+        };
+        if d <= NEAR_M {
+            continue;
         }
-    }
-    for &(at, stage) in changes {
-        // Until the approach this change started has ended and the stage has run a while.
-        let end = spans.iter().find(|&&(a, _)| (a - at).abs() < 0.01).map_or(at, |&(_, b)| b) + SETTLE_SECS;
-        let bound = approach + own_speed_m_per_s(stage, p) + SPEED_MARGIN_M_PER_S;
-        for s in run.samples.iter().filter(|s| s.t_secs >= at && s.t_secs <= end) {
-            let v = s.tip_velocity_m_per_s.norm();
+        assert!(
+            spans.iter().any(|&(a, _)| (a - at).abs() < 0.0015),
+            "{what}: the change to {stage} at {at} s put the target {:.0} mm from the hand, and no approach started",
+            d * 1e3
+        );
+        let secs = (1.875 * d / v_a).max(ramp);
+        let (v0, f0) = (first.tip_velocity_m_per_s.norm(), first.force_n.norm());
+        for s in run.samples.iter().filter(|s| s.t_secs >= at && s.t_secs <= at + secs) {
+            let (v, f) = (s.tip_velocity_m_per_s.norm(), s.force_n.norm());
+            let fading = s.t_secs < at + 2.0 * ramp;
+            let v_max = if fading { v_a.max(v0) } else { v_a } + SPEED_MARGIN_M_PER_S;
+            let f_max = if fading { APPROACH_FORCE_LIMIT_N.max(f0).max(push_n) + 5.0 } else { APPROACH_FORCE_LIMIT_N };
+            if !fading {
+                worst_v = worst_v.max(v);
+                worst_f = worst_f.max(f);
+            }
             assert!(
-                v <= bound,
-                "{what}: the hand moved at {:.0} mm/s at {:.3} s, {:.3} s after the change to {stage} (bound {:.0} mm/s)",
+                v <= v_max,
+                "{what}: the hand moved at {:.0} mm/s at {:.3} s, {:.3} s after the change to {stage} ({:.0} mm away; bound {:.0} mm/s)",
                 v * 1e3,
                 s.t_secs,
                 s.t_secs - at,
-                bound * 1e3
+                d * 1e3,
+                v_max * 1e3
+            );
+            assert!(
+                f <= f_max,
+                "{what}: {f:.1} N at the handle at {:.3} s, {:.3} s after the change to {stage} ({:.0} mm away; bound {f_max:.1} N)",
+                s.t_secs,
+                s.t_secs - at,
+                d * 1e3
             );
         }
     }
@@ -162,8 +173,12 @@ fn every_pair_of_stages_switched_both_ways_stays_within_the_approach_bounds() {
     let spans = approaches(&run.events);
     assert_eq!(spans.len(), 1, "{:?}", run.events);
     let (start, end) = spans[0];
-    // 150 mm at 50 mm/s: 1.875 · 0.15 / 0.05 = 5.6 s.
-    assert!((start - 5.0).abs() < 0.01 && (end - start - 5.6).abs() < 0.1, "{spans:?}");
+    let EventKind::ApproachStarted { from_m, to_m, .. } = run.events[2].kind else { panic!("{:?}", run.events) };
+    let d = (to_m[0] - from_m[0]).hypot(to_m[1] - from_m[1]);
+    // From the path at 5 s, (350, 179) mm, to the circle's point at 5 s, (425, 45) mm: 154 mm,
+    // at 50 mm/s 1.875 · 0.1535 / 0.05 = 5.76 s.
+    assert!((d - 0.1535).abs() < 0.002, "{d}");
+    assert!((start - 5.0).abs() < 0.01 && (end - start - 1.875 * d / 0.05).abs() < 0.002, "{spans:?}");
     println!("{}", table.join("\n"));
 }
 

@@ -171,6 +171,9 @@ pub struct Controller {
     last_t_secs: f64,
     /// The stage terms an approach blends from, and its ramp.
     approach_terms: (StageTerms, StageRamp),
+    /// Where the command was from the hand when the approach began, along and across the
+    /// path, m: the force this gap made fades out over the ramp (see `approach_step`).
+    approach_gap_m: Vec2,
 }
 
 impl Controller {
@@ -220,6 +223,7 @@ impl Controller {
             approach_changes: [None; 2],
             last_t_secs: 0.0,
             approach_terms: (StageTerms::default(), StageRamp::finished()),
+            approach_gap_m: Vec2::zeros(),
         };
         c.last_terms = c.stage_terms(stage);
         c
@@ -611,7 +615,10 @@ impl Controller {
             return;
         }
         let stage = self.current.stage();
-        let from_m = if self.first_tick { tip_m } else { self.last_command.position_m };
+        // From the hand: where the command was (a stage's own law may hold it well away from
+        // the hand: the patient's push in force training, a low stiffness along the path) is
+        // kept as a force that fades out over the ramp.
+        let from_m = tip_m;
         let to_m = self.entry_point(stage, from_m, line_target, desired);
         let under_way = self.approach.take();
         if let Some(a) = under_way {
@@ -629,6 +636,9 @@ impl Controller {
         }
         let approach = Approach::plan(stage, from_m, to_m, self.approach_speed_m_per_s, self.ramp_secs);
         self.approach_terms = (self.last_terms, StageRamp::start(self.ramp_secs));
+        let gap = self.last_command.position_m - tip_m;
+        let u = self.movement_dir;
+        self.approach_gap_m = Vec2::new(gap.dot(&u), gap.dot(&u.perp_ccw()));
         // The approach owns the command now: the stage left no longer blends in.
         self.transition = None;
         self.approach = Some(approach);
@@ -644,6 +654,20 @@ impl Controller {
         let w = ramp.advance(dt_secs);
         self.approach_terms.1 = ramp;
         let terms = from_terms.lerp(self.stage_terms(self.current.stage()), w);
+        // The force the command's gap from the hand made when the approach began,
+        // (k_old + k_mech)·gap along and across the path, fades out with the ramp: the command
+        // is set off from the approach's path by that force over the stiffness of the moment.
+        let k_mech = self.mech_stiffness_n_per_m;
+        let along = |k_old: f64, k_now: f64, gap: f64| {
+            let (old, now) = (k_old + k_mech, k_now + k_mech);
+            if now > 1e-9 { gap * (old / now) * (1.0 - w) } else { gap * (1.0 - w) }
+        };
+        let gap = self.approach_gap_m;
+        let off_move = along(from_terms.movement_n_per_m, terms.movement_n_per_m, gap.x);
+        let off_cross = along(from_terms.cross_n_per_m, terms.cross_n_per_m, gap.y);
+        let u = self.movement_dir;
+        let offset = u * off_move + u.perp_ccw() * off_cross;
+        let position_m = position_m + offset;
         if a.is_done() {
             self.approach = None;
             self.current = CommandGenerator::new(self.current.stage(), a.to_m);

@@ -138,9 +138,11 @@ impl<D: Device> TickCore<D> {
     /// Shows a virtual patient the point an approach is at, each tick of it, and its end.
     fn tell_patient_approach(&mut self) {
         let out = self.controller.output();
-        let at = out.approach.map(|_| crate::model::trajectory::TargetState {
-            position_m: out.command.position_m,
-            velocity_m_per_s: out.command.velocity_m_per_s,
+        // The approach's own path: not the command, which also carries the fading hold of
+        // where the command was (see `Controller`'s approach).
+        let at = out.approach.map(|a| {
+            let (position_m, velocity_m_per_s) = a.state();
+            crate::model::trajectory::TargetState { position_m, velocity_m_per_s }
         });
         if at.is_some() || self.patient_approaching {
             self.patient_approaching = at.is_some();

@@ -276,7 +276,27 @@ impl Simulator {
     /// way back).
     fn screen(&mut self, target: crate::model::trajectory::TargetState) -> Screen {
         if let Some(at) = self.approach {
-            return Screen::target(at);
+            // Leaving force training, the arrow still fades out over the ramp (the controller's
+            // hold on the patient's push fades with it); the circle's clock holds.
+            let fading = self.left_force_training && (self.force_ticks as f64 * self.dt_secs) < self.force_ramp_secs;
+            if !fading {
+                return Screen::target(at);
+            }
+            let ft = &self.force_training;
+            let t = self.path_ticks as f64 * self.dt_secs;
+            let w = ft.path.omega_rad_per_s;
+            let left = 1.0
+                - crate::control::stage::StageRamp::weight_at(
+                    self.force_ticks as f64 * self.dt_secs,
+                    self.force_ramp_secs,
+                );
+            self.force_ticks += 1;
+            return Screen {
+                target: at,
+                desired_force_n: ft.desired_force.at(t, w) * left,
+                desired_force_rate_n_per_s: ft.desired_force.rate_at(t, w) * left,
+                reach_load: None,
+            };
         }
         let in_stage_secs = self.stage_ticks as f64 * self.dt_secs;
         self.stage_ticks += 1;
