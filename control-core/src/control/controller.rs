@@ -531,7 +531,7 @@ impl Controller {
             let hold = Command { position_m: self.last_command.position_m, velocity_m_per_s: Vec2::zeros() };
             (hold, self.last_terms, self.output.stage_blend)
         } else if let Some(a) = self.approach {
-            self.approach_step(input.t_secs, a, dt_secs)
+            self.approach_step(input.t_secs, a, (tip, vel), dt_secs)
         } else {
             self.next_command(&params, &cmd_in, dt_secs)
         };
@@ -647,9 +647,23 @@ impl Controller {
 
     /// One tick of the approach: the command on its minimum-jerk path, the stage terms
     /// blending in over the ramp; at its end the stage's own course starts there.
-    fn approach_step(&mut self, t_secs: f64, mut a: Approach, dt_secs: f64) -> (Command, StageTerms, f64) {
+    fn approach_step(
+        &mut self,
+        t_secs: f64,
+        mut a: Approach,
+        (tip_m, tip_velocity_m_per_s): (Vec2, Vec2),
+        dt_secs: f64,
+    ) -> (Command, StageTerms, f64) {
         a.advance(dt_secs);
-        let (position_m, velocity_m_per_s) = a.state();
+        let (mut position_m, mut velocity_m_per_s) = a.state();
+        let u = self.movement_dir;
+        let n = u.perp_ccw();
+        if self.current.stage() == Stage::Resistive {
+            // Resistive's law: the command follows the hand along the path (the load is the
+            // therapist's resistance alone); only across it is the path approached.
+            position_m = u * tip_m.dot(&u) + n * position_m.dot(&n);
+            velocity_m_per_s = u * tip_velocity_m_per_s.dot(&u) + n * velocity_m_per_s.dot(&n);
+        }
         let (from_terms, mut ramp) = self.approach_terms;
         let w = ramp.advance(dt_secs);
         self.approach_terms.1 = ramp;
@@ -665,8 +679,7 @@ impl Controller {
         let gap = self.approach_gap_m;
         let off_move = along(from_terms.movement_n_per_m, terms.movement_n_per_m, gap.x);
         let off_cross = along(from_terms.cross_n_per_m, terms.cross_n_per_m, gap.y);
-        let u = self.movement_dir;
-        let offset = u * off_move + u.perp_ccw() * off_cross;
+        let offset = u * off_move + n * off_cross;
         let position_m = position_m + offset;
         if a.is_done() {
             self.approach = None;
@@ -773,7 +786,8 @@ mod tests {
 
     fn setup(stage: Stage) -> (RobotConfig, Controller, JointAngles) {
         let robot = RobotConfig::simulator_default();
-        let protocol = Protocol::seed000();
+        // The feedback law alone: a hand placed off the target is not approached first.
+        let protocol = Protocol { no_approach: true, ..Protocol::seed000() };
         let c = Controller::new(&robot, &protocol, stage);
         let q = robot.arm.inverse(protocol.trajectory.at(0.0).position_m, robot.elbow, 0.1).expect("reachable");
         (robot, c, q)

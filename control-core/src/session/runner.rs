@@ -477,10 +477,13 @@ mod tests {
         // target and the stiffness rises from 50 to 400 N/m. Ramped over 1 s, the feedback
         // force changes by less than 0.1 N per tick (measured ≈ 0.05 N, mostly the relay of
         // eq. 12 before the change); switched at once, it steps by more than 2 N.
-        let max_step = |ramp_secs: f64| -> f64 {
+        // The ramp's part, without the approach (which would bring the command to the target
+        // at the approach speed, and so make even a change without a ramp bumpless).
+        let max_step = |ramp_secs: f64, no_approach: bool| -> f64 {
             let mut s = setup(Stage::Active, 3, "healthy");
             s.duration_secs = 8.0;
             s.protocol.stage_ramp_secs = ramp_secs;
+            s.protocol.no_approach = no_approach;
             let mut r = HeadlessRunner::new(s).expect("runner");
             let mut last: Option<crate::model::math::Vec2> = None;
             let mut worst: f64 = 0.0;
@@ -498,9 +501,11 @@ mod tests {
             }
             worst
         };
-        let ramped = max_step(1.0);
-        let instant = max_step(0.0);
+        let ramped = max_step(1.0, true);
+        let instant = max_step(0.0, true);
         assert!(ramped < 0.1, "ramped stage change stepped the force by {ramped} N in one tick");
+        let approached = max_step(1.0, false);
+        assert!(approached < 0.1, "an approached stage change stepped the force by {approached} N in one tick");
         assert!(
             instant > 10.0 * ramped,
             "an instant change ({instant} N) should step much more than a ramp ({ramped} N)"
@@ -580,6 +585,8 @@ mod tests {
         for seed in [1, 2] {
             let mut s = setup(Stage::ForceTraining, seed, "healthy");
             s.duration_secs = 10.0;
+            // Seed 001's start far off the circle: the law, not an approach, brings the arm there.
+            s.protocol.no_approach = true;
             let session = HeadlessRunner::new(s).expect("runner").run(|_, _| {});
             assert_eq!(session.samples.len(), 10_000, "seed {seed}: a trip cut the session short");
             let m = crate::session::metrics::segment_metrics_within(&session.samples, Vec2::new(0.0, 1.0), 0.001, 0.03);
@@ -604,10 +611,13 @@ mod tests {
         // less than 1 N per tick around both changes (the force-training law moves its command
         // fast, 0.2 m/s relative to the circle at most, but continuously), and nothing trips;
         // switched at once it steps by more and trips on the speed limit.
+        // Without the approach (with it, see control-core/tests/approach.rs: the change moves
+        // the hand to the circle at the approach speed first).
         let worst = |ramp_secs: f64| -> f64 {
             let mut s = setup(Stage::Passive, 3, "healthy");
             s.duration_secs = 9.0;
             s.protocol.stage_ramp_secs = ramp_secs;
+            s.protocol.no_approach = true;
             let mut r = HeadlessRunner::new(s).expect("runner");
             let mut last: Option<Vec2> = None;
             let mut worst: f64 = 0.0;
