@@ -355,7 +355,10 @@ fn the_console_shows_the_approach_and_its_target_waits() {
     let ended = h.state().ended().expect("ended");
     let kinds: Vec<&control_core::session::EventKind> = ended.events.iter().map(|e| &e.kind).collect();
     assert!(
-        kinds.iter().any(|k| matches!(k, control_core::session::EventKind::ApproachStarted { stage: Stage::ForceTraining, .. })),
+        kinds.iter().any(|k| matches!(
+            k,
+            control_core::session::EventKind::ApproachStarted { stage: Stage::ForceTraining, .. }
+        )),
         "{kinds:?}"
     );
     assert!(

@@ -105,7 +105,11 @@ fn check(what: &str, run: &Run, changes: &[(f64, Stage)], p: &Protocol) -> (f64,
     let (mut worst_v, mut worst_f): (f64, f64) = (0.0, 0.0);
     for (i, &(at, stage)) in changes.iter().enumerate() {
         // Leaving force training, the patient pushes against its desired force, fading out.
-        let push_n = if i > 0 && changes[i - 1].1 == Stage::ForceTraining { p.force_training.desired_force.peak_n() } else { 0.0 };
+        let push_n = if i > 0 && changes[i - 1].1 == Stage::ForceTraining {
+            p.force_training.desired_force.peak_n()
+        } else {
+            0.0
+        };
         let Some(first) = run.samples.iter().find(|s| s.t_secs >= at - 1e-9) else { continue };
         let gap = first.target_m - first.tip_m;
         let d = match stage {
@@ -259,7 +263,12 @@ fn a_plans_block_changes_stay_within_the_approach_bounds() {
             assert!(r.trip().is_none(), "{}: tripped {:?}", plan.name, r.trip());
             let run = Run { samples, events: r.finish() };
             assert_eq!(changes.len(), plan.blocks.len(), "{changes:?}");
-            check(&format!("{patient}, plan {:?}", plan.blocks.iter().map(|b| b.stage).collect::<Vec<_>>()), &run, &changes, &p);
+            check(
+                &format!("{patient}, plan {:?}", plan.blocks.iter().map(|b| b.stage).collect::<Vec<_>>()),
+                &run,
+                &changes,
+                &p,
+            );
         }
     }
 }

@@ -9,8 +9,8 @@ use super::patient_view::{PatientScene, PatientState, patient_ui};
 use super::theme;
 use super::workspace_view::{WorkspaceScene, workspace_ui};
 use control_core::control::stage::Stage;
-use control_core::runtime::Telemetry;
 use control_core::model::math::{Mat2, Vec2Ext};
+use control_core::runtime::Telemetry;
 use egui::{Color32, Key, RichText};
 use std::time::Instant;
 

@@ -61,9 +61,10 @@ pub struct Protocol {
     pub no_approach: bool,
 }
 
-/// The approach speed of a protocol that gives none, m/s: 50 mm/s, the speed at which
-/// rehabilitation robots move a patient's arm passively into a start position (slow enough
-/// for a spastic arm, whose stretch reflex grows with speed, to follow without resisting).
+/// The approach speed of a protocol that gives none, m/s: 50 mm/s, a slow guided movement (a
+/// tenth of the safety velocity limit; the impaired virtual patient's spastic resistance, which
+/// grows with speed above 10 mm/s, stays under 3 N there), 150 mm — force training's circle from
+/// the tracking path — in under 6 s.
 pub const DEFAULT_APPROACH_SPEED_M_PER_S: f64 = 0.05;
 
 const fn default_approach_speed() -> f64 {

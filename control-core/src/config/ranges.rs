@@ -206,8 +206,8 @@ pub const RANGES: &[Range] = &[
     above(Pro, "command.force_filter_hz", 0.0, 500.0, "Hz"),
     above(Pro, "command.law.virtual_damping_ns_per_m", 0.0, 10_000.0, "N·s/m"),
     r(Pro, "stage_ramp_secs", 0.0, 60.0, "s"),
-    // The approach (control::approach): from 10 mm/s (a 150 mm approach in 28 s) to 100 mm/s,
-    // the top of the speeds at which robots guide a patient's arm passively; the default 50.
+    // The approach (control::approach): from 10 mm/s (a 150 mm approach in 28 s) to 100 mm/s
+    // (a fifth of the velocity limit); the default 50.
     r(Pro, "approach_speed_m_per_s", 0.01, 0.1, "m/s"),
     r(Pro, "resistive.viscous_ns_per_m", 0.0, 1_000.0, "N·s/m"),
     r(Pro, "resistive.elastic_n_per_m", 0.0, 5_000.0, "N/m"),

@@ -12,7 +12,14 @@
 //! The handle force this asks of the arm: the hand lags the command by about `v·2ζ/ω` (the
 //! damping's share at speed `v`) plus `m·a/k` (the inertia's): for the seed-000 robot at
 //! 400–1000 N/m, 50 mm/s and the 2.5 kg of the arm and limb, some millimetres, a few newtons of
-//! control force. The bound the tests hold every approach to is [`APPROACH_FORCE_LIMIT_N`].
+//! control force (measured on the virtual patients: at most 4.8 N once the stage left has
+//! faded out, see `control-core/tests/approach.rs`). The bound the tests hold every approach
+//! to is [`APPROACH_FORCE_LIMIT_N`].
+//!
+//! The approach starts at the hand, not at the command: a stage's own law may hold the command
+//! well away from the hand (force training's offset against the patient's push, the
+//! active-assistive command along the path at 20 N/m), and a rising stiffness on that gap would
+//! pull the hand across it. The force the gap made fades out over the stage ramp instead.
 
 use crate::control::stage::Stage;
 use crate::model::math::Vec2;
@@ -22,10 +29,11 @@ use crate::model::math::Vec2;
 pub const APPROACH_MIN_DISTANCE_M: f64 = 0.002;
 
 /// The largest handle force an approach may take, N: what the tests hold every approach to, on
-/// the healthy and the impaired virtual patients. 15 N is the upper end of the hand forces of
-/// robot-guided passive movement of a stroke patient's arm (MIT-Manus and ARMin studies report
-/// 5–15 N for passive guidance at 50–100 mm/s), a quarter of the safety force limit of 60 N,
-/// and half of the 30 N force training itself asks the patient to push with.
+/// the healthy and the impaired virtual patients, once what the stage left (a patient's push
+/// against force training's desired force) has faded out over the ramp. 15 N is a quarter of
+/// the safety force limit of 60 N and half the 30 N force training itself asks the patient to
+/// push with: a firm guiding hand, well clear of anything that trips, and three times what the
+/// approach was measured to take (4.8 N at most, the impaired patient).
 pub const APPROACH_FORCE_LIMIT_N: f64 = 15.0;
 
 /// An approach under way: from where the command was to where the stage's path is.

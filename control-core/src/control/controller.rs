@@ -104,6 +104,9 @@ struct Transition {
 }
 
 /// The controller.
+// Four flags: pause, and the approach's three (on, a check due, the first tick); each is read
+// on its own, none is a state another implies.
+#[allow(clippy::struct_excessive_bools)]
 #[derive(Clone, Debug)]
 pub struct Controller {
     arm: ArmGeometry,
@@ -537,22 +540,7 @@ impl Controller {
         };
         self.last_command = command;
         self.last_terms = terms;
-        // The target shown and recorded is the path of the stage held or being moved to.
-        let target = match self.current.stage() {
-            Stage::ForceTraining => desired,
-            // The reach's start, waiting while the approach brings the hand there (and in the
-            // tick it ends, before the reach's first).
-            Stage::Reach => match self.current.reach_state() {
-                Some((position_m, _)) if self.approach.is_none() => {
-                    TargetState { position_m, velocity_m_per_s: Vec2::zeros() }
-                }
-                _ if self.approach_enabled => {
-                    TargetState { position_m: self.reach_start_m(), velocity_m_per_s: Vec2::zeros() }
-                }
-                _ => line_target,
-            },
-            _ => line_target,
-        };
+        let target = self.shown_target(line_target, desired);
         let fb = self.feedback_terms(&terms, &command, tip, vel, dt_secs);
 
         // The equilibrium feed-forward centres the muscles' own spring on the command.
@@ -584,6 +572,25 @@ impl Controller {
             hybrid,
             approach: self.approach,
         };
+    }
+
+    /// The target shown and recorded: the path of the stage held or being moved to.
+    fn shown_target(&self, line_target: TargetState, desired: TargetState) -> TargetState {
+        match self.current.stage() {
+            Stage::ForceTraining => desired,
+            // The reach's start, waiting while the approach brings the hand there (and in the
+            // tick it ends, before the reach's first).
+            Stage::Reach => match self.current.reach_state() {
+                Some((position_m, _)) if self.approach.is_none() => {
+                    TargetState { position_m, velocity_m_per_s: Vec2::zeros() }
+                }
+                _ if self.approach_enabled => {
+                    TargetState { position_m: self.reach_start_m(), velocity_m_per_s: Vec2::zeros() }
+                }
+                _ => line_target,
+            },
+            _ => line_target,
+        }
     }
 
     /// Where the stage's own course starts from the command `command_m`: its target in
