@@ -342,8 +342,8 @@ fn the_console_shows_the_approach_and_its_target_waits() {
     assert_eq!(a.stage, Stage::ForceTraining);
     assert!((a.distance_m() - 0.15).abs() < 0.01, "{a:?}");
     h.run_steps(2);
-    let bar = h.get_by_label_contains("approaching the Force training path: 150 mm");
-    drop(bar);
+    // The stage bar says what happens (`get_by_label_contains` panics when nothing matches).
+    let _bar = h.get_by_label_contains("approaching the Force training path: 150 mm");
     step_until(&mut h, "the approach further on", |a| {
         a.telemetry().is_some_and(|t| t.approach.is_some_and(|b| b.elapsed_secs > a_elapsed(&first) + 0.5))
     });

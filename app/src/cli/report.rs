@@ -400,6 +400,19 @@ fn print_table(
             a.r_squared
         );
     }
+    print_approaches(session);
+    println!();
+    if trips.is_empty() {
+        println!("  no safety trips");
+    } else {
+        for t in trips {
+            println!("  trip {} at {:.3} s: {}", printable(&t.cause), t.at_secs, printable(&t.detail));
+        }
+    }
+}
+
+/// The report's line per approach.
+fn print_approaches(session: &Session) {
     for a in approaches(session) {
         println!(
             "  approach to the {} path at {:.1} s: {:.0} mm from ({:.0}, {:.0}) to ({:.0}, {:.0}) mm in {:.1} s{} | hand speed peak {:.0} mm/s | handle force peak {:.1} N",
@@ -419,13 +432,5 @@ fn print_table(
             a.peak_speed_m_per_s * 1e3,
             a.peak_force_n,
         );
-    }
-    println!();
-    if trips.is_empty() {
-        println!("  no safety trips");
-    } else {
-        for t in trips {
-            println!("  trip {} at {:.3} s: {}", printable(&t.cause), t.at_secs, printable(&t.detail));
-        }
     }
 }

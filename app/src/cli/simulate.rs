@@ -17,6 +17,8 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 /// Arguments of `tonus simulate`.
+// Command-line flags, each its own switch.
+#[allow(clippy::struct_excessive_bools)]
 #[derive(Debug, Args)]
 #[command(allow_negative_numbers = true)]
 pub struct SimulateArgs {
