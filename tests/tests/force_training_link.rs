@@ -28,7 +28,8 @@ fn force_training_over_the_link_with_the_emulated_patient_in_the_stage() {
         "--stage",
         "force-training",
         "--duration",
-        "6",
+        // 6 s of force training after the approach to the circle (150 mm at 50 mm/s: 5.6 s).
+        "12",
         "--out",
         out.to_str().expect("utf-8"),
         "--json",
@@ -56,6 +57,14 @@ fn force_training_over_the_link_with_the_emulated_patient_in_the_stage() {
     // that it converges, with room: 4.5 s of a 6 s session. (`position_converged_secs` is the
     // end of the *last* excursion over 30 mm: a longer session gives a late excursion more
     // chances — a 10 s run failed at 9.1 s — so it stays 6 s.)
-    assert!(number(ft, "position_converged_secs") < 4.5, "{ft}; segments: {segments:?}");
+    // The segment starts with the approach to the circle (issue 23): its time is taken off.
+    let approach_secs = v["approaches"]
+        .as_array()
+        .and_then(|a| a.first())
+        .map_or(0.0, |a| number(a, "end_secs") - number(a, "start_secs"));
+    assert!(
+        number(ft, "position_converged_secs") - approach_secs < 4.5,
+        "{ft}; approach {approach_secs} s; segments: {segments:?}"
+    );
     assert!(number(ft, "patient_force_rmse_n") < 15.0, "{ft}");
 }
