@@ -6,6 +6,7 @@
 //! force), so the GUI can plot them and tests can check them. It allocates nothing.
 
 use crate::config::{FeedbackConfig, ForceTraining, Protocol, ResistiveLoad, RobotConfig};
+use crate::control::approach::{Approach, ApproachChange};
 use crate::control::command::{Command, CommandGenerator, CommandInputs, CommandParams};
 use crate::control::filter::LowPass;
 use crate::control::hybrid::HybridTerms;
@@ -13,7 +14,7 @@ use crate::control::pressure::{PressureCommand, PressureController};
 use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
 use crate::model::impedance::perturbation::PerturbationPlan;
 use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
-use crate::model::math::{Mat2, Mat2Ext, Vec2};
+use crate::model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};
 use crate::model::trajectory::{TargetState, Trajectory};
 
 /// Measurements handed to the controller each tick.
@@ -57,6 +58,9 @@ pub struct ControlOutput {
     /// Force training: α per axis, `F_d′` and `F_d` of the hybrid law (zeros in the other
     /// stages; during a change into or out of force training, the law still running).
     pub hybrid: HybridTerms,
+    /// The approach under way, if one is: the command moves to the stage's path while the
+    /// stage's clock holds.
+    pub approach: Option<Approach>,
 }
 
 /// Cut-off of the smoothing of the command velocity before the damping, Hz.
@@ -100,6 +104,9 @@ struct Transition {
 }
 
 /// The controller.
+// Four flags: pause, and the approach's three (on, a check due, the first tick); each is read
+// on its own, none is a state another implies.
+#[allow(clippy::struct_excessive_bools)]
 #[derive(Clone, Debug)]
 pub struct Controller {
     arm: ArmGeometry,
@@ -148,6 +155,28 @@ pub struct Controller {
     held: bool,
     /// Time spent paused, s: the target runs on `t − paused_secs`.
     paused_secs: f64,
+    /// Whether a change puts the target away from the command: an approach brings it there
+    /// (`Protocol::no_approach`: off, the simulator only).
+    approach_enabled: bool,
+    /// The approach's speed limit, m/s.
+    approach_speed_m_per_s: f64,
+    /// The approach under way.
+    approach: Option<Approach>,
+    /// The next tick checks whether the stage's target is away from the command (set by a
+    /// change of stage or path, a restart and the session's start).
+    approach_check: bool,
+    /// No tick has run yet: the first one starts from where the hand is.
+    first_tick: bool,
+    /// Approaches started and ended since the caller last took them (an end and a new start at
+    /// most between two takes).
+    approach_changes: [Option<ApproachChange>; 2],
+    /// Time of the last step, s.
+    last_t_secs: f64,
+    /// The stage terms an approach blends from, and its ramp.
+    approach_terms: (StageTerms, StageRamp),
+    /// Where the command was from the hand when the approach began, along and across the
+    /// path, m: the force this gap made fades out over the ramp (see `approach_step`).
+    approach_gap_m: Vec2,
 }
 
 impl Controller {
@@ -190,6 +219,15 @@ impl Controller {
             path_frame: Mat2::rotation(protocol.trajectory.direction_rad),
             held: false,
             paused_secs: 0.0,
+            approach_enabled: !protocol.no_approach,
+            approach_speed_m_per_s: protocol.approach_speed_m_per_s,
+            approach: None,
+            approach_check: true,
+            first_tick: true,
+            approach_changes: [None; 2],
+            last_t_secs: 0.0,
+            approach_terms: (StageTerms::default(), StageRamp::finished()),
+            approach_gap_m: Vec2::zeros(),
         };
         c.last_terms = c.stage_terms(stage);
         c
@@ -218,6 +256,7 @@ impl Controller {
             from_terms: self.last_terms,
             ramp: StageRamp::start(self.ramp_secs),
         });
+        self.approach_check = true;
     }
 
     /// Restarts the control after a safety trip, bumplessly from the arm's present tip
@@ -248,6 +287,16 @@ impl Controller {
             Vec2::zeros()
         });
         self.last_q_cmd = None;
+        // The trip cut any approach short; from the arm's tip, the stage's path is approached
+        // anew (the stiffness ramps in from zero over it).
+        if let Some(a) = self.approach.take() {
+            self.push_approach_change(ApproachChange::Ended {
+                t_secs: self.last_t_secs,
+                approach: a,
+                completed: false,
+            });
+        }
+        self.approach_check = true;
     }
 
     /// Sets the mechanical stiffness (open-loop co-contraction), N/m.
@@ -275,6 +324,10 @@ impl Controller {
     pub fn set_force_training(&mut self, ft: ForceTraining) -> Result<(), String> {
         ft.check(self.force_limit_n)?;
         self.force_training = ft;
+        // A moved circle is approached like a change of stage.
+        if self.current.stage() == Stage::ForceTraining {
+            self.approach_check = true;
+        }
         Ok(())
     }
 
@@ -423,9 +476,11 @@ impl Controller {
         let tip = pose.tip_m;
         let vel = self.tip_velocity(tip, dt_secs);
         let u = self.movement_dir;
-        if self.held {
+        // Paused, or on an approach: the stage's clock holds.
+        if self.held || self.approach.is_some() {
             self.paused_secs += dt_secs;
         }
+        self.last_t_secs = input.t_secs;
         let path_t = input.t_secs - self.paused_secs;
         let mut line_target = self.trajectory.at_along(path_t, u);
         if let Some(p) = &self.perturbation {
@@ -470,24 +525,23 @@ impl Controller {
             reach_follow_stiffness_n_per_m: self.stage_stiffness.reach.movement_n_per_m + self.mech_stiffness_n_per_m,
             active_damping_along_ns_per_m: self.adaptive_ns_per_m.map(|(active, _)| active),
         };
+        if self.approach_check && !self.held {
+            self.approach_check = false;
+            self.check_approach(input.t_secs, tip, &line_target, &desired);
+        }
+        self.first_tick = false;
         let (command, terms, blend) = if self.held {
-            // Paused: hold the command where it is; a stage ramp waits too.
+            // Paused: hold the command where it is; a stage ramp (and an approach) waits too.
             let hold = Command { position_m: self.last_command.position_m, velocity_m_per_s: Vec2::zeros() };
             (hold, self.last_terms, self.output.stage_blend)
+        } else if let Some(a) = self.approach {
+            self.approach_step(input.t_secs, a, (tip, vel), dt_secs)
         } else {
             self.next_command(&params, &cmd_in, dt_secs)
         };
         self.last_command = command;
         self.last_terms = terms;
-        // The target shown and recorded is the path of the stage held or being moved to.
-        let target = match self.current.stage() {
-            Stage::ForceTraining => desired,
-            Stage::Reach => self
-                .current
-                .reach_state()
-                .map_or(line_target, |(position_m, _)| TargetState { position_m, velocity_m_per_s: Vec2::zeros() }),
-            _ => line_target,
-        };
+        let target = self.shown_target(line_target, desired);
         let fb = self.feedback_terms(&terms, &command, tip, vel, dt_secs);
 
         // The equilibrium feed-forward centres the muscles' own spring on the command.
@@ -517,7 +571,153 @@ impl Controller {
             pressure,
             command_reachable,
             hybrid,
+            approach: self.approach,
         };
+    }
+
+    /// The target shown and recorded: the path of the stage held or being moved to.
+    fn shown_target(&self, line_target: TargetState, desired: TargetState) -> TargetState {
+        match self.current.stage() {
+            Stage::ForceTraining => desired,
+            // The reach's start, waiting while the approach brings the hand there (and in the
+            // tick it ends, before the reach's first).
+            Stage::Reach => match self.current.reach_state() {
+                Some((position_m, _)) if self.approach.is_none() => {
+                    TargetState { position_m, velocity_m_per_s: Vec2::zeros() }
+                }
+                _ if self.approach_enabled => {
+                    TargetState { position_m: self.reach_start_m(), velocity_m_per_s: Vec2::zeros() }
+                }
+                _ => line_target,
+            },
+            _ => line_target,
+        }
+    }
+
+    /// Where the stage's own course starts from the command `command_m`: its target in
+    /// passive and force training, the target's line across the path (the command's own place
+    /// along it) in active-assistive and resistive, the command itself in active, the reach's
+    /// start in reach.
+    fn entry_point(&self, stage: Stage, command_m: Vec2, line_target: &TargetState, desired: &TargetState) -> Vec2 {
+        let u = self.movement_dir;
+        let n = u.perp_ccw();
+        match stage {
+            Stage::Passive => line_target.position_m,
+            Stage::ActiveAssistive | Stage::Resistive => u * command_m.dot(&u) + n * line_target.position_m.dot(&n),
+            Stage::Active => command_m,
+            Stage::ForceTraining => desired.position_m,
+            Stage::Reach => self.reach_start_m(),
+        }
+    }
+
+    /// The reach's start.
+    fn reach_start_m(&self) -> Vec2 {
+        self.reach.ends(self.trajectory.centre_m, self.movement_dir).0
+    }
+
+    /// After a change: when the stage's course starts away from the command (or, on the first
+    /// tick, from the hand), an approach takes the command there; one under way is replaced by
+    /// one from where it is now.
+    fn check_approach(&mut self, t_secs: f64, tip_m: Vec2, line_target: &TargetState, desired: &TargetState) {
+        if !self.approach_enabled {
+            return;
+        }
+        let stage = self.current.stage();
+        // From the hand: where the command was (a stage's own law may hold it well away from
+        // the hand: the patient's push in force training, a low stiffness along the path) is
+        // kept as a force that fades out over the ramp.
+        let from_m = tip_m;
+        let to_m = self.entry_point(stage, from_m, line_target, desired);
+        let under_way = self.approach.take();
+        if let Some(a) = under_way {
+            self.push_approach_change(ApproachChange::Ended { t_secs, approach: a, completed: false });
+        }
+        if under_way.is_none() && (to_m - from_m).norm() <= crate::control::approach::APPROACH_MIN_DISTANCE_M {
+            return;
+        }
+        if self.first_tick {
+            // The session starts here: the command starts at the hand, with the stage's
+            // stiffness (there is no stage to blend from).
+            self.last_command = Command { position_m: from_m, velocity_m_per_s: Vec2::zeros() };
+            self.last_terms = self.stage_terms(stage);
+            self.command_velocity_m_per_s.reset(Vec2::zeros());
+        }
+        let approach = Approach::plan(stage, from_m, to_m, self.approach_speed_m_per_s, self.ramp_secs);
+        self.approach_terms = (self.last_terms, StageRamp::start(self.ramp_secs));
+        let gap = self.last_command.position_m - tip_m;
+        let u = self.movement_dir;
+        self.approach_gap_m = Vec2::new(gap.dot(&u), gap.dot(&u.perp_ccw()));
+        // The approach owns the command now: the stage left no longer blends in.
+        self.transition = None;
+        self.approach = Some(approach);
+        self.push_approach_change(ApproachChange::Started { t_secs, approach });
+    }
+
+    /// One tick of the approach: the command on its minimum-jerk path, the stage terms
+    /// blending in over the ramp; at its end the stage's own course starts there.
+    fn approach_step(
+        &mut self,
+        t_secs: f64,
+        mut a: Approach,
+        (tip_m, tip_velocity_m_per_s): (Vec2, Vec2),
+        dt_secs: f64,
+    ) -> (Command, StageTerms, f64) {
+        a.advance(dt_secs);
+        let (mut position_m, mut velocity_m_per_s) = a.state();
+        let u = self.movement_dir;
+        let n = u.perp_ccw();
+        if self.current.stage() == Stage::Resistive {
+            // Resistive's law: the command follows the hand along the path (the load is the
+            // therapist's resistance alone); only across it is the path approached.
+            position_m = u * tip_m.dot(&u) + n * position_m.dot(&n);
+            velocity_m_per_s = u * tip_velocity_m_per_s.dot(&u) + n * velocity_m_per_s.dot(&n);
+        }
+        let (from_terms, mut ramp) = self.approach_terms;
+        let w = ramp.advance(dt_secs);
+        self.approach_terms.1 = ramp;
+        let terms = from_terms.lerp(self.stage_terms(self.current.stage()), w);
+        // The force the command's gap from the hand made when the approach began,
+        // (k_old + k_mech)·gap along and across the path, fades out with the ramp: the command
+        // is set off from the approach's path by that force over the stiffness of the moment.
+        let k_mech = self.mech_stiffness_n_per_m;
+        let along = |k_old: f64, k_now: f64, gap: f64| {
+            let (old, now) = (k_old + k_mech, k_now + k_mech);
+            if now > 1e-9 { gap * (old / now) * (1.0 - w) } else { gap * (1.0 - w) }
+        };
+        let gap = self.approach_gap_m;
+        let off_move = along(from_terms.movement_n_per_m, terms.movement_n_per_m, gap.x);
+        let off_cross = along(from_terms.cross_n_per_m, terms.cross_n_per_m, gap.y);
+        let offset = u * off_move + n * off_cross;
+        let position_m = position_m + offset;
+        if a.is_done() {
+            self.approach = None;
+            self.current = CommandGenerator::new(self.current.stage(), a.to_m);
+            self.push_approach_change(ApproachChange::Ended { t_secs, approach: a, completed: true });
+        } else {
+            self.approach = Some(a);
+        }
+        (Command { position_m, velocity_m_per_s }, terms, w)
+    }
+
+    fn push_approach_change(&mut self, change: ApproachChange) {
+        // Two slots: an end and a start between two takes. Should a caller never take them,
+        // the oldest is overwritten.
+        if let Some(slot) = self.approach_changes.iter_mut().find(|c| c.is_none()) {
+            *slot = Some(change);
+        } else {
+            self.approach_changes = [self.approach_changes[1], Some(change)];
+        }
+    }
+
+    /// The approaches started and ended since the last call, oldest first.
+    pub fn take_approach_changes(&mut self) -> [Option<ApproachChange>; 2] {
+        std::mem::take(&mut self.approach_changes)
+    }
+
+    /// The approach under way.
+    #[must_use]
+    pub const fn approach(&self) -> Option<&Approach> {
+        self.approach.as_ref()
     }
 
     /// The generator running the hybrid law, if one is: force training held or being moved
@@ -594,7 +794,8 @@ mod tests {
 
     fn setup(stage: Stage) -> (RobotConfig, Controller, JointAngles) {
         let robot = RobotConfig::simulator_default();
-        let protocol = Protocol::seed000();
+        // The feedback law alone: a hand placed off the target is not approached first.
+        let protocol = Protocol { no_approach: true, ..Protocol::seed000() };
         let c = Controller::new(&robot, &protocol, stage);
         let q = robot.arm.inverse(protocol.trajectory.at(0.0).position_m, robot.elbow, 0.1).expect("reachable");
         (robot, c, q)
