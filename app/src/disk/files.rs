@@ -217,8 +217,18 @@ pub fn load_session(path: &Path) -> Result<Session> {
 /// # Errors
 /// As [`load_session`].
 pub fn load_recovered(path: &Path) -> Result<crate::disk::recording::Recovered> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut r = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
+    // Read as far as its structure reaches (a sparse file of gigabytes of nothing is not read
+    // whole), and never from a device or a fifo.
+    let loaded =
+        crate::disk::recording::source::load(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let unread = loaded.unread_note();
+    let mut r = crate::disk::recording::read(&loaded.bytes).with_context(|| match &unread {
+        Some(note) => format!("{} ({note})", path.display()),
+        None => format!("{}", path.display()),
+    })?;
+    if let Some(note) = unread {
+        r.warning = Some(r.warning.map_or_else(|| note.clone(), |w| format!("{w}; {note}")));
+    }
     // A recording still locked by its writer is not one that ended early: it goes on.
     if r.warning.as_deref().is_some_and(|w| w.starts_with("the recording was not closed")) && being_written(path) {
         let n = r.session.samples.len();

@@ -283,9 +283,13 @@ impl SessionHeader {
             && self.duration_secs.is_finite()
             && (0.0..=crate::session::runner::MAX_SESSION_SECS).contains(&self.duration_secs))
         {
+            // Compact: a crafted 1e300 would otherwise print as 301 digits.
+            let c = crate::config::ranges::compact;
             return Err(format!(
                 "bad timing (dt {} s, duration {} s; the robot runs at {} Hz)",
-                self.dt_secs, self.duration_secs, self.robot.rate_hz
+                c(self.dt_secs),
+                c(self.duration_secs),
+                c(self.robot.rate_hz)
             ));
         }
         Ok(())

@@ -4,6 +4,7 @@
 //! CRC holding) and goes on from there: every intact chunk is kept, before and after the
 //! damage, and the time ranges lost are reported as gaps.
 
+use super::chunk::{Compression, Lz4Whole, MAX_CHUNK_BYTES, check_claim};
 use super::codec::decode_block;
 use super::{
     EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
@@ -17,50 +18,86 @@ use std::collections::BTreeMap;
 /// the manifest (which is the first record and takes a few kB), not as a foreign file.
 const MANIFEST_CUT_BYTES: usize = 64 * 1024;
 
-/// The largest uncompressed chunk believed: ours hold 100 ticks (about 10 kB) or a few events.
-pub(super) const MAX_CHUNK_BYTES: u64 = 64 << 20;
+/// The work the scan may do, in bytes touched (fed to the MCAP reader, walked over, searched),
+/// per byte of file: a whole file costs about 1, a damaged one a little more per damaged part.
+/// Past it the scan stops and says so, so no file can make it do more (chunks nested in chunks,
+/// each tried in turn, would otherwise cost the square of the file's size). Decompression is
+/// bounded apart: at most [`super::chunk::MAX_RATIO`] bytes out per byte fed.
+const WORK_PER_BYTE: u64 = 8;
+/// Work any file may cost, whatever its size.
+const WORK_FLOOR: u64 = 64 << 20;
 
-/// How much of `bytes`, from the record boundary `from`, the MCAP reader may be given: up to the first record that runs past the
-/// end of the file (a cut: the reader then ends cleanly before it), or the first chunk claiming
-/// an absurd uncompressed size (a damaged header: the reader would try to allocate it and abort
-/// the process), with the reason for the latter.
-fn sane_prefix(bytes: &[u8], from: usize) -> (usize, Option<String>) {
+/// Why the MCAP reader is not given a record: a damaged chunk header, or a chunk compressed
+/// with what this reader does not decode.
+struct Refused {
+    why: String,
+    /// The compression is one this Tonus does not read (not damage: a file of another writer).
+    unsupported: bool,
+}
+
+/// How much of `bytes`, from the record boundary `from`, the MCAP reader may be given: up to
+/// the first record that runs past `limit` (the end of the file, or where another file is
+/// joined on: a cut; the reader then ends cleanly before it), or the first chunk whose header
+/// is not believed (an absurd size or ratio — the reader would allocate and decompress what it
+/// claims — or an unknown compression), with the reason for the latter; and the record headers
+/// walked over.
+fn sane_prefix(bytes: &[u8], from: usize, limit: usize) -> (usize, Option<Refused>, u64) {
     let u64_at = |at: usize| u64_at(bytes, at);
-    // No record runs into another MCAP file joined on (a record cut by the join would
-    // otherwise claim the other file's bytes, and the walk land in it).
-    let limit = joined_at(bytes, from).unwrap_or(bytes.len());
     let mut at = from;
+    let mut walked = 0;
     while at < limit {
+        walked += 1;
         if bytes[at..].starts_with(mcap::MAGIC) {
             // The closing magic after the footer (anything after it is not this recording's).
-            return ((at + mcap::MAGIC.len()).min(bytes.len()), None);
+            return ((at + mcap::MAGIC.len()).min(bytes.len()), None, walked);
         }
-        let Some(len) = u64_at(at + 1) else { return (at, None) };
+        let Some(len) = u64_at(at + 1) else { return (at, None, walked) };
         let body = at + 9;
         let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)).filter(|&e| e <= limit) else {
-            return (at, None);
+            return (at, None, walked);
         };
         if bytes[at] == mcap::records::op::CHUNK
-            && let Some(size) = u64_at(body + 16)
-            && size > MAX_CHUNK_BYTES
+            && let Err(refused) = chunk_header_believed(&bytes[body..end])
         {
-            return (at, Some(format!("the chunk at byte {at} claims {size} bytes uncompressed (a damaged header)")));
+            let why = format!("the chunk at byte {at} {}", refused.why);
+            return (at, Some(Refused { why, ..refused }), walked);
         }
         at = end;
     }
-    (limit, None)
+    (limit, None, walked)
+}
+
+/// Whether a chunk record's body (`record`) holds a header whose claims may be believed.
+fn chunk_header_believed(record: &[u8]) -> Result<(), Refused> {
+    let damaged = |why: String| Refused { why, unsupported: false };
+    // start, end time | uncompressed size | CRC | compression (u32 length, name) | compressed size
+    let (Some(size), Some(name_len)) = (u64_at(record, 16), u32_at(record, 28)) else {
+        return Err(damaged("is shorter than a chunk header".into()));
+    };
+    let name_end = usize::try_from(name_len).ok().and_then(|l| l.checked_add(32)).filter(|&e| e <= record.len());
+    let Some(name_end) = name_end else { return Err(damaged(format!("names a compression of {name_len} bytes"))) };
+    let compression =
+        Compression::of(&record[32..name_end]).map_err(|e| Refused { why: format!("is {e}"), unsupported: true })?;
+    let compressed = u64_at(record, name_end).ok_or_else(|| damaged("is shorter than a chunk header".into()))?;
+    // What the record holds, whatever the header says it does.
+    let held = (record.len() - name_end).saturating_sub(8) as u64;
+    check_claim(compression, size, compressed.min(held)).map_err(damaged)
 }
 
 /// Where the next chunk at or after `from` seems to start: a chunk opcode, a record length that
-/// ends within the file, and the compression our writer uses (`zstd`) where a chunk header
-/// names it. The reader's CRC check then tells a real chunk from bytes that only look like one.
+/// ends within the file, and a compression this reader decodes (`zstd`, ours, or `lz4`) where
+/// a chunk header names it. The reader's CRC check then tells a real chunk from bytes that only
+/// look like one.
 fn next_chunk(bytes: &[u8], from: usize) -> Option<usize> {
     let u64_at = |at: usize| u64_at(bytes, at);
     let u32_at = |at: usize| u32_at(bytes, at);
     (from..bytes.len().saturating_sub(45)).find(|&p| {
         bytes[p] == mcap::records::op::CHUNK
-            && u32_at(p + 37) == Some(4)
-            && &bytes[p + 41..p + 45] == b"zstd"
+            && match u32_at(p + 37) {
+                Some(4) => &bytes[p + 41..p + 45] == b"zstd",
+                Some(3) => &bytes[p + 41..p + 44] == b"lz4",
+                _ => false,
+            }
             && u64_at(p + 1)
                 .and_then(|l| usize::try_from(l).ok())
                 .and_then(|l| (p + 9).checked_add(l))
@@ -82,27 +119,34 @@ fn joined_at(whole: &[u8], from: usize) -> Option<usize> {
 /// magic needed (a cut file), each chunk's CRC checked before its records are parsed (a bit
 /// flip that still decompresses yields no garbage records), and no record or chunk longer than
 /// [`MAX_CHUNK_BYTES`] (a damaged length must not make it allocate exabytes and abort).
-struct GuardedRecords<'a> {
+struct GuardedRecords<'a, 'w> {
     buf: &'a [u8],
     reader: mcap::sans_io::LinearReader,
     /// Bytes handed to the reader so far: after a record, where it ends.
     fed: usize,
+    /// The scan's work, which the bytes handed to the reader add to.
+    work: &'w mut u64,
 }
 
-impl<'a> GuardedRecords<'a> {
-    /// From the start of a file (`at_file_start`, its magic first) or from a record boundary.
-    fn new(buf: &'a [u8], at_file_start: bool) -> Self {
+impl<'a, 'w> GuardedRecords<'a, 'w> {
+    /// From the start of a file (`at_file_start`, its magic first) or from a record boundary;
+    /// the bytes fed are added to `work`.
+    fn new(buf: &'a [u8], at_file_start: bool, work: &'w mut u64) -> Self {
         let options = mcap::sans_io::LinearReaderOptions::default()
             .with_skip_start_magic(!at_file_start)
             .with_skip_end_magic(true)
             .with_validate_chunk_crcs(true)
             .with_prevalidate_chunk_crcs(true)
             .with_record_length_limit(usize::try_from(MAX_CHUNK_BYTES).unwrap_or(usize::MAX));
-        Self { buf, reader: mcap::sans_io::LinearReader::new_with_options(options), fed: 0 }
+        let mut reader = mcap::sans_io::LinearReader::new_with_options(options);
+        // The only failure is an empty name, which "lz4" is not.
+        let lz4 = reader.add_decompressor(Lz4Whole::default());
+        debug_assert!(lz4.is_ok());
+        Self { buf, reader, fed: 0, work }
     }
 }
 
-impl<'a> Iterator for GuardedRecords<'a> {
+impl<'a> Iterator for GuardedRecords<'a, '_> {
     type Item = Result<mcap::records::Record<'a>, mcap::McapError>;
 
     fn next(&mut self) -> Option<Self::Item> {
@@ -114,6 +158,7 @@ impl<'a> Iterator for GuardedRecords<'a> {
                     self.reader.notify_read(len);
                     self.buf = &self.buf[len..];
                     self.fed += len;
+                    *self.work += len as u64;
                 }
                 Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
                     return Some(mcap::parse_record(opcode, data).map(mcap::records::Record::into_owned));
@@ -128,12 +173,16 @@ impl<'a> Iterator for GuardedRecords<'a> {
 /// The linear scan, record by record; past a damaged record, on from the next whole chunk.
 /// When the manifest itself is damaged, the scan starts again after its copy.
 pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
-    match scan_from(whole, Scan::default(), 0) {
+    // Where another file is joined on, looked for once (the scan never goes past it).
+    let join = joined_at(whole, 0);
+    let work = whole.len() as u64;
+    match scan_from(whole, Scan { join, work, ..Scan::default() }, 0) {
         Err(
             e @ (RecordingError::BadManifest(_) | RecordingError::NotTonus(_) | RecordingError::CutBeforeManifest(_)),
         ) => {
             let Some((header, end)) = manifest_copy(whole) else { return Err(e) };
-            let scan = Scan { header: Some(header), manifest_damaged: Some(e.to_string()), ..Scan::default() };
+            let scan =
+                Scan { header: Some(header), manifest_damaged: Some(e.to_string()), join, work, ..Scan::default() };
             scan_from(whole, scan, end)
         }
         read => read,
@@ -166,9 +215,17 @@ fn scan_from(whole: &[u8], mut scan: Scan, mut from: usize) -> Result<Recovered,
     // 85 bytes a tick on disk in format 3 (33 in format 2, which then grows once or twice):
     // room for most samples up front, never much more than the file could hold.
     scan.samples.reserve(whole.len() / 96);
+    let budget = (whole.len() as u64).saturating_mul(WORK_PER_BYTE).saturating_add(WORK_FLOOR);
     let stop = loop {
         let Some(damage) = read_segment(whole, from, &mut scan)? else { break None };
         match damage.next_chunk {
+            Some(at) if scan.work > budget => {
+                break Some(format!(
+                    "{}; the scan stopped at byte {at}: going on would cost more than {WORK_PER_BYTE} times the \
+                     file's size (damage everywhere, or a file made to exhaust the reader)",
+                    damage.why
+                ));
+            }
             Some(at) => {
                 scan.gap_from_here(damage.why);
                 from = at;
@@ -187,15 +244,17 @@ struct Damage {
 }
 
 impl Damage {
-    /// Damage for `why`, the next chunk looked for from `resume_from` in `whole`.
-    fn at(why: String, whole: &[u8], resume_from: usize) -> Self {
+    /// Damage for `why`, the next chunk looked for from `resume_from` in `whole` (the search
+    /// added to `scan`'s work).
+    fn at(why: String, whole: &[u8], resume_from: usize, scan: &mut Scan) -> Self {
         // Past the damage, the scan never goes on into another MCAP file (two files joined):
         // its chunks are another recording's.
         // A chunk of this file also ends before the other begins: a chunk header cut off by
         // the join would otherwise claim the other file's bytes, and the scan, once past the
         // join, would go on through the other file's chunks.
-        let joined = joined_at(whole, resume_from.saturating_sub(1));
+        let joined = scan.joined_at(whole, resume_from.saturating_sub(1));
         let next = next_chunk(&whole[..joined.unwrap_or(whole.len())], resume_from);
+        scan.work += (next.unwrap_or(whole.len()).saturating_sub(resume_from)) as u64;
         let why = match joined {
             Some(j) if next.is_none() => {
                 format!("{why}; another MCAP file begins at byte {j} (files joined?), not read")
@@ -209,9 +268,24 @@ impl Damage {
 /// Scans `whole` from `from` (0: the file's start, else a chunk's) until the end or the first
 /// damage.
 fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Damage>, RecordingError> {
-    let (sane, damaged) = sane_prefix(whole, if from == 0 { mcap::MAGIC.len() } else { from });
+    let start = if from == 0 { mcap::MAGIC.len() } else { from };
+    // No record runs into another MCAP file joined on (a record cut by the join would
+    // otherwise claim the other file's bytes, and the walk land in it).
+    let limit = scan.joined_at(whole, start).unwrap_or(whole.len());
+    let (sane, damaged, walked) = sane_prefix(whole, start, limit);
+    // A record header is 9 bytes.
+    scan.work += walked * 9;
+    if let Some(Refused { why, unsupported }) = &damaged {
+        scan.refused += 1;
+        scan.first_refused.get_or_insert_with(|| why.clone());
+        if *unsupported {
+            scan.unsupported.get_or_insert_with(|| why.clone());
+        }
+    }
+    let damaged = damaged.map(|r| r.why);
     let bytes = &whole[..sane];
-    let mut records = GuardedRecords::new(&bytes[from..], from == 0);
+    let mut work = 0;
+    let mut records = GuardedRecords::new(&bytes[from..], from == 0, &mut work);
     // The end of the last record read whole: the failing record starts there.
     let mut last_good = from;
     while let Some(r) = records.next() {
@@ -223,31 +297,40 @@ fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Dam
                 return Err(RecordingError::CutBeforeManifest(e.to_string()));
             }
             Err(e) if scan.header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
-            Err(e) => return Ok(Some(Damage::at(e.to_string(), whole, last_good + 1))),
+            Err(e) => {
+                drop(records);
+                scan.work += work;
+                return Ok(Some(Damage::at(e.to_string(), whole, last_good + 1, scan)));
+            }
         };
         if let Some(why) = scan.take(record, bytes)? {
-            return Ok(Some(Damage::at(why, whole, from + records.fed)));
+            let resume = from + records.fed;
+            drop(records);
+            scan.work += work;
+            return Ok(Some(Damage::at(why, whole, resume, scan)));
         }
         last_good = from + records.fed;
     }
+    drop(records);
+    scan.work += work;
     // A damaged chunk header ended the segment early; so did a record running past the end —
     // a cut, or, when a whole chunk follows, a damaged record length.
     if let Some(why) = damaged {
-        return Ok(Some(Damage::at(why, whole, sane + 1)));
+        return Ok(Some(Damage::at(why, whole, sane + 1, scan)));
     }
     if sane < whole.len() && scan.closed {
-        scan.trailing = Some((sane, joined_at(whole, sane) == Some(sane)));
+        scan.trailing = Some((sane, scan.joined_at(whole, sane) == Some(sane)));
     }
     if sane < whole.len() && !scan.closed {
         let why = format!("the record at byte {sane} claims a length past the end of the file (a damaged header)");
         // Another file joined on after it: the walk stopped at the join.
-        if let Some(j) = joined_at(whole, sane) {
+        if let Some(j) = scan.joined_at(whole, sane) {
             let why = format!(
                 "the recording is cut at byte {sane}; another MCAP file begins at byte {j} (files joined?), not read"
             );
             return Ok(Some(Damage { why, next_chunk: None }));
         }
-        let damage = Damage::at(why, whole, sane + 1);
+        let damage = Damage::at(why, whole, sane + 1, scan);
         // No whole chunk after it: the file was cut there, not damaged.
         return Ok(damage.next_chunk.is_some().then_some(damage));
     }
@@ -286,9 +369,32 @@ struct Scan {
     first_undecodable: Option<String>,
     /// Where bytes follow a closed recording, and whether another MCAP file begins there.
     trailing: Option<(usize, bool)>,
+    /// Where the first MCAP file joined on begins (looked for once).
+    join: Option<usize>,
+    /// The work done so far, in bytes touched (see [`WORK_PER_BYTE`]).
+    work: u64,
+    /// The first chunk met whose compression this Tonus does not read: why.
+    unsupported: Option<String>,
+    /// Chunks not read for what their headers claim (a size or ratio not believed, an unknown
+    /// compression), and the first's reason.
+    refused: usize,
+    first_refused: Option<String>,
 }
 
 impl Scan {
+    /// Where another MCAP file begins in `whole` at or after `from` (the one found first, when
+    /// it is there; looked for again only past it).
+    fn joined_at(&mut self, whole: &[u8], from: usize) -> Option<usize> {
+        match self.join {
+            Some(j) if j >= from.max(mcap::MAGIC.len()) => Some(j),
+            Some(_) => {
+                self.work += whole.len().saturating_sub(from) as u64;
+                joined_at(whole, from)
+            }
+            None => None,
+        }
+    }
+
     /// The scan skips damage here: a gap begins after the last sample read.
     fn gap_from_here(&mut self, why: String) {
         self.first_damage.get_or_insert(why);
@@ -410,6 +516,13 @@ impl Scan {
         })?;
         let span = self.samples.last().map_or(0.0, |s| s.t_secs);
         let n = self.samples.len();
+        // Chunks this Tonus cannot decompress are not "no samples": the file says nothing of
+        // them, and must not read as an empty session.
+        if n == 0
+            && let Some(why) = self.unsupported
+        {
+            return Err(RecordingError::Unsupported(why));
+        }
         let mut gaps = self.gaps;
         if let Some(from) = self.open_gap {
             // Nothing recorded came after the last damage: lost to the end of the session.
@@ -461,6 +574,16 @@ impl Scan {
                 "{} message(s) could not be decoded and were skipped (the first: {})",
                 self.undecodable,
                 self.first_undecodable.unwrap_or_default()
+            );
+            Some(warning.map_or_else(|| format!("kept {n} samples ({span:.2} s); {note}"), |w| format!("{w}; {note}")))
+        } else {
+            warning
+        };
+        let warning = if self.refused > 0 {
+            let note = format!(
+                "{} chunk(s) not read for what their headers claim (the first: {})",
+                self.refused,
+                self.first_refused.unwrap_or_default()
             );
             Some(warning.map_or_else(|| format!("kept {n} samples ({span:.2} s); {note}"), |w| format!("{w}; {note}")))
         } else {

@@ -1040,6 +1040,14 @@ mod tests {
     }
 
     #[test]
+    fn a_huge_number_in_a_manifest_is_named_in_few_characters() {
+        // Issue 23: messages printed 300-digit numbers.
+        let text = to_ron(&header()).expect("ron").replacen("duration_secs: 3.0", "duration_secs: 1e300", 1);
+        let e = from_ron(&text).expect_err("a duration of 1e300 s");
+        assert!(e.contains("duration 1e300 s") && e.len() < 120, "{e}");
+    }
+
+    #[test]
     fn the_pairing_key_is_never_written() {
         let mut h = header();
         h.robot.pairing_key = Some(cfg::PairingKey::from_hex(&"ab".repeat(32)).expect("key"));

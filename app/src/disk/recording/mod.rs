@@ -42,12 +42,14 @@
 //! `manifest` the manifest's types, `codec` decodes format 2's blocks, `reader` reads a whole
 //! file through its index and `linear` recovers a cut or damaged one.
 
+mod chunk;
 mod codec;
 mod linear;
 pub mod manifest;
 pub mod message;
 mod reader;
 pub mod scene;
+pub mod source;
 mod writer;
 
 pub use reader::{looks_like_mcap, read};
@@ -153,6 +155,9 @@ pub enum RecordingError {
     /// The manifest does not parse.
     #[error("the manifest is damaged: {0}")]
     BadManifest(String),
+    /// A session whose samples are in chunks this Tonus does not decompress.
+    #[error("no sample can be read: {0}")]
+    Unsupported(String),
 }
 
 /// A session read back, with what had to be left out.
@@ -244,7 +249,7 @@ mod tests {
     }
 
     /// A closed recording of `n` samples and one event, in memory.
-    fn closed(n: u32) -> Vec<u8> {
+    pub(super) fn closed(n: u32) -> Vec<u8> {
         let mut buf = std::io::Cursor::new(Vec::new());
         let mut r = Recorder::new(&mut buf, &header()).expect("recorder");
         for i in 0..n {
@@ -693,6 +698,163 @@ mod tests {
         }
         let started = serde_json::to_value(&Event { t_secs: 0.0, kind: EventKind::Started }).expect("json");
         assert_eq!(started["kind"], "Started", "as the schema's description says");
+    }
+
+    /// A chunk record: `compression`, the uncompressed size and CRC it claims, and its data.
+    pub(super) fn chunk_record(compression: &str, uncompressed_size: u64, crc: u32, data: &[u8]) -> Vec<u8> {
+        let mut body = Vec::new();
+        body.extend_from_slice(&0_u64.to_le_bytes());
+        body.extend_from_slice(&0_u64.to_le_bytes());
+        body.extend_from_slice(&uncompressed_size.to_le_bytes());
+        body.extend_from_slice(&crc.to_le_bytes());
+        body.extend_from_slice(&(compression.len() as u32).to_le_bytes());
+        body.extend_from_slice(compression.as_bytes());
+        body.extend_from_slice(&(data.len() as u64).to_le_bytes());
+        body.extend_from_slice(data);
+        let mut r = vec![mcap::records::op::CHUNK];
+        r.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        r.extend_from_slice(&body);
+        r
+    }
+
+    /// `bytes` (a closed file of ours) with every chunk's records recompressed by `recompress`
+    /// (its name and data), the data section closed by a data end and a footer without CRCs or
+    /// summary (the offsets of the index would no longer hold).
+    pub(super) fn rechunked(bytes: &[u8], recompress: impl Fn(&[u8]) -> (&'static str, Vec<u8>)) -> Vec<u8> {
+        let mut out = mcap::MAGIC.to_vec();
+        let mut at = mcap::MAGIC.len();
+        loop {
+            let op = bytes[at];
+            let len = usize::try_from(u64_at(bytes, at + 1).expect("length")).expect("length");
+            let body = &bytes[at + 9..at + 9 + len];
+            match op {
+                mcap::records::op::CHUNK => {
+                    let size = u64_at(body, 16).expect("size");
+                    let crc = u32_at(body, 24).expect("crc");
+                    let name_len = u32_at(body, 28).expect("name") as usize;
+                    assert_eq!(&body[32..32 + name_len], b"zstd");
+                    let records = zstd::bulk::decompress(&body[32 + name_len + 8..], size as usize).expect("zstd");
+                    let (name, data) = recompress(&records);
+                    out.extend(chunk_record(name, size, crc, &data));
+                }
+                mcap::records::op::DATA_END => break,
+                _ => out.extend_from_slice(&bytes[at..at + 9 + len]),
+            }
+            at += 9 + len;
+        }
+        out.push(mcap::records::op::DATA_END);
+        out.extend_from_slice(&4_u64.to_le_bytes());
+        out.extend_from_slice(&0_u32.to_le_bytes());
+        out.push(mcap::records::op::FOOTER);
+        out.extend_from_slice(&20_u64.to_le_bytes());
+        out.extend_from_slice(&[0; 20]);
+        out.extend_from_slice(mcap::MAGIC);
+        out
+    }
+
+    /// Where the chunk records of a whole file start, walked record by record.
+    pub(super) fn chunk_offsets(bytes: &[u8]) -> Vec<usize> {
+        let (mut at, mut chunks) = (mcap::MAGIC.len(), Vec::new());
+        while let Some(len) = u64_at(bytes, at + 1) {
+            if bytes[at] == mcap::records::op::CHUNK {
+                chunks.push(at);
+            }
+            at += 9 + usize::try_from(len).expect("length");
+        }
+        chunks
+    }
+
+    fn lz4_frame(records: &[u8]) -> Vec<u8> {
+        let mut e = lz4_flex::frame::FrameEncoder::new(Vec::new());
+        std::io::Write::write_all(&mut e, records).expect("lz4");
+        e.finish().expect("lz4")
+    }
+
+    #[test]
+    fn lz4_chunks_read_as_the_zstd_ones_and_unknown_ones_are_an_error_naming_them() {
+        // Issue 23: an MCAP file with LZ4 chunks (other writers' default) read as "0 samples,
+        // damaged", exit 0.
+        let bytes = cached();
+        let want = read(bytes).expect("ours");
+        let lz4 = rechunked(bytes, |r| ("lz4", lz4_frame(r)));
+        let got = read(&lz4).expect("lz4 chunks");
+        assert_eq!(got.session, want.session);
+        assert_eq!((got.warning, got.metrics.is_some()), (None, true));
+        // Uncompressed chunks, which MCAP allows too.
+        let plain = rechunked(bytes, |r| ("", r.to_vec()));
+        assert_eq!(read(&plain).expect("uncompressed").session, want.session);
+        // A compression this Tonus does not read: an error that names it, not an empty session.
+        let bz2 = rechunked(bytes, |r| ("bz2", r.to_vec()));
+        let e = read(&bz2).expect_err("no sample readable");
+        assert!(matches!(e, RecordingError::Unsupported(_)), "{e}");
+        assert!(e.to_string().contains("compressed with \"bz2\", which this Tonus does not read"), "{e}");
+        // An LZ4 chunk damaged in the middle: the chunks before and after it are still found.
+        let mut damaged = lz4.clone();
+        let chunk = chunk_offsets(&lz4)[5];
+        damaged[chunk + 200] ^= 0x55;
+        let r = read(&damaged).expect("readable");
+        assert!(r.session.samples.len() >= 800 && r.session.samples.len() < 1000, "{:?}", r.warning);
+        assert_eq!(r.gaps.len(), 1, "{:?}", r.warning);
+    }
+
+    /// The largest ratio of uncompressed to compressed bytes among the chunks of `bytes`.
+    fn worst_ratio(bytes: &[u8]) -> f64 {
+        chunk_offsets(bytes)
+            .into_iter()
+            .map(|at| {
+                let body = &bytes[at + 9..];
+                let name_len = u32_at(body, 28).expect("name") as usize;
+                let size = u64_at(body, 16).expect("size") as f64;
+                size / u64_at(body, 32 + name_len).expect("compressed") as f64
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn our_writer_stays_far_below_the_ratio_limit() {
+        // The figures of chunk.rs's doc: a real session (the first format-3 file, a simulated
+        // session of 6 s), and the most repetitive one our writer can make: every tick the
+        // same but its time and number.
+        let real = worst_ratio(include_bytes!("../../../../tests/fixtures/format3-P-014.session"));
+        let mut buf = std::io::Cursor::new(Vec::new());
+        let mut r = Recorder::new(&mut buf, &header()).expect("recorder");
+        for i in 0..3000 {
+            r.push(&Sample { t_secs: sample(i).t_secs, ..sample(0) }).expect("push");
+        }
+        r.finish(&[], 0).expect("finish");
+        let still = worst_ratio(&buf.into_inner());
+        eprintln!("worst chunk ratio: a real session {real:.2}, a still one {still:.2}");
+        assert!(real > 1.0 && still > real, "{real} {still}");
+        assert!(still * 16.0 < chunk::MAX_RATIO as f64, "{still}: the limit must leave other writers a margin");
+    }
+
+    #[test]
+    fn zstd_bombs_are_refused_by_their_claims_before_any_is_decompressed() {
+        // Issue 23: 0.5 MB of zstd chunks that each decompress to 64 MiB kept `report` busy for
+        // 50 s. Chunks as a crafted file would hold them (their CRCs right), before our own.
+        let zeros = vec![0_u8; 64 << 20];
+        let crc = crc32fast::hash(&zeros);
+        let bomb = zstd::bulk::compress(&zeros, 19).expect("zstd");
+        assert!(bomb.len() < 64 << 10, "{} bytes", bomb.len());
+        drop(zeros);
+        let bytes = cached();
+        let first = mcap::read::Summary::read(bytes).expect("summary").expect("indexed").chunk_indexes[0]
+            .chunk_start_offset as usize;
+        let mut crafted = bytes[..first].to_vec();
+        for _ in 0..8 {
+            crafted.extend(chunk_record("zstd", 64 << 20, crc, &bomb));
+        }
+        crafted.extend_from_slice(&bytes[first..]);
+        let r = read(&crafted).expect("readable");
+        assert_eq!(r.session.samples.len(), 1000, "every sample kept: {:?}", r.warning);
+        let w = r.warning.expect("a warning");
+        assert!(w.contains("8 chunk(s) not read") && w.contains("more than 256 times as many"), "{w}");
+        // Size claims past what the file's bytes could hold are refused the same way, through
+        // the index too (a claim of exabytes once aborted the process).
+        let mut huge = bytes[..first].to_vec();
+        huge.extend(chunk_record("zstd", u64::MAX, 0, &bomb));
+        huge.extend_from_slice(&bytes[first..]);
+        assert_eq!(read(&huge).expect("readable").session.samples.len(), 1000);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Reading a session: through the file's index when its checksums say it is as written, by the
 //! recovery scan (`linear`) otherwise.
 
+use super::chunk::{Compression, check_claim, decompress};
 use super::codec::decode_block;
 use super::linear::read_linear;
 use super::{
@@ -23,9 +24,11 @@ pub fn read(bytes: &[u8]) -> Result<Recovered, RecordingError> {
         return Err(RecordingError::Empty);
     }
     if !bytes.starts_with(mcap::MAGIC) {
+        // The bytes in hexadecimal, not Rust's debug text of a slice.
+        let start: Vec<String> = bytes[..bytes.len().min(8)].iter().map(|b| format!("{b:02x}")).collect();
         return Err(RecordingError::NotMcap(format!(
-            "it does not start with the MCAP magic bytes (it starts {:02x?})",
-            &bytes[..bytes.len().min(8)]
+            "it does not start with the MCAP magic bytes (it starts {})",
+            start.join(" ")
         )));
     }
     let sums = checksums(bytes);
@@ -138,25 +141,16 @@ fn chunk_records<'b>(
         return None;
     }
     let size = u64_at(record, 9 + 16)?;
-    if size > super::linear::MAX_CHUNK_BYTES {
-        return None;
-    }
     let name_len = usize::try_from(u32_at(record, 37)?).ok()?;
-    let name = record.get(41..41 + name_len)?;
+    let name = record.get(41..41_usize.checked_add(name_len)?)?;
     let at = 41 + name_len;
     let len = usize::try_from(u64_at(record, at)?).ok()?;
     let compressed = record.get(at + 8..(at + 8).checked_add(len)?)?;
-    let size = usize::try_from(size).ok()?;
-    buf.clear();
-    match name {
-        b"zstd" => {
-            buf.reserve(size);
-            dctx.decompress_to_buffer(compressed, buf).ok()?;
-        }
-        b"" => buf.extend_from_slice(compressed),
-        _ => return None,
-    }
-    (buf.len() == size).then_some(buf.as_slice())
+    // An unknown compression, or a claim not believed: the scan says which.
+    let compression = Compression::of(name).ok()?;
+    check_claim(compression, size, len as u64).ok()?;
+    decompress(compression, compressed, usize::try_from(size).ok()?, dctx, buf).ok()?;
+    Some(buf.as_slice())
 }
 
 /// Whether the file at `path` starts like an MCAP file (and so may be a session): a file's kind
@@ -228,6 +222,11 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
     let header = header?;
     let mut chunks = summary.chunk_indexes.clone();
     chunks.sort_by_key(|c| c.chunk_start_offset);
+    // Each chunk once, none inside another: an index naming one chunk many times would have it
+    // decompressed as often.
+    if chunks.windows(2).any(|w| w[0].chunk_start_offset.saturating_add(w[0].chunk_length) > w[1].chunk_start_offset) {
+        return None;
+    }
     // What each channel holds, by its id.
     let kinds: BTreeMap<u16, Topic> = summary
         .channels
