@@ -254,7 +254,7 @@ impl Damage {
         // join, would go on through the other file's chunks.
         let joined = scan.joined_at(whole, resume_from.saturating_sub(1));
         let next = next_chunk(&whole[..joined.unwrap_or(whole.len())], resume_from);
-        scan.work += (next.unwrap_or(whole.len()).saturating_sub(resume_from)) as u64;
+        scan.work += next.unwrap_or(whole.len()).saturating_sub(resume_from) as u64;
         let why = match joined {
             Some(j) if next.is_none() => {
                 format!("{why}; another MCAP file begins at byte {j} (files joined?), not read")
