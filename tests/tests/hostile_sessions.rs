@@ -97,7 +97,7 @@ print(n)
     // The same file with its chunks' compression renamed to one no reader knows: an error that
     // names it, never an empty session with exit 0.
     let unknown = dir.join("unknown.session");
-    let rename = r#"
+    let rename = r"
 import sys, struct
 b = bytearray(open(sys.argv[1], 'rb').read())
 at, n = 8, 0
@@ -113,7 +113,7 @@ while at + 9 <= len(b):
     at += 9 + length
 open(sys.argv[2], 'wb').write(b)
 print(n)
-"#;
+";
     let renamed: u32 = run_python(rename, &[&lz4, &unknown]).trim().parse().expect("a count");
     assert!(renamed >= 1);
     let o = tonus(&["report", path(&unknown)]);
@@ -131,7 +131,7 @@ fn zstd_chunks_claiming_far_more_than_their_bytes_are_refused_unread() {
     let ours = dir.join("ours.session");
     simulate(&ours, "1");
     let bombs = dir.join("bombs.session");
-    let script = r#"
+    let script = r"
 import sys, struct, zlib, zstandard
 b = open(sys.argv[1], 'rb').read()
 zeros = bytes(64 << 20)
@@ -146,7 +146,7 @@ while b[at] != 0x06:
 out = b[:at] + bomb * 200 + b[at:]
 open(sys.argv[2], 'wb').write(out)
 print(len(bomb) * 200)
-"#;
+";
     let added: u64 = run_python(script, &[&ours, &bombs]).trim().parse().expect("bytes");
     assert!(added < 1 << 20, "{added} bytes of bombs");
     let o = tonus(&["report", path(&bombs), "--json"]);
@@ -193,7 +193,7 @@ fn a_device_or_a_fifo_is_refused_by_name_before_it_is_read() {
         .spawn()
         .expect("spawn");
     // Only a guard against hanging the suite on the old code: a refusal is immediate.
-    let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let until = std::time::Instant::now() + std::time::Duration::from_mins(1);
     let status = loop {
         if let Some(s) = child.try_wait().expect("wait") {
             break Some(s);
