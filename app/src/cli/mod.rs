@@ -408,9 +408,10 @@ fn bounded_list<const N: usize>(
 /// A pseudonym as given, refused when it holds a control character (a newline or an escape
 /// would forge lines or colours wherever it is printed) or is empty.
 fn pseudonym(s: &str) -> Result<String, String> {
-    match crate::text::refusal(s, crate::text::MAX_PSEUDONYM_CHARS) {
+    // One check for every way a pseudonym comes in (`patient add`, `--pseudonym`, import).
+    match crate::disk::registry::pseudonym::refusal(s) {
         Some(why) => Err(format!("{why} (in \"{}\")", crate::text::printable(s))),
-        None => Ok(s.to_owned()),
+        None => Ok(crate::disk::registry::pseudonym::normalized(s)),
     }
 }
 

@@ -95,7 +95,8 @@ fn list(a: &ListArgs) -> Result<ExitCode> {
     if let Some(p) = &a.patient {
         folder.known_patient(p)?;
     }
-    let plans = folder.registry().plans(a.patient.as_deref())?;
+    // The files are the truth: listed from them, whatever the index holds.
+    let plans = folder.plan_entries(a.patient.as_deref())?;
     if a.json {
         print_json(&ListJson { data: folder.dir().display().to_string(), plans: &plans });
         return Ok(ExitCode::SUCCESS);

@@ -3,7 +3,8 @@
 
 use super::data::DataArgs;
 use super::print_json;
-use crate::disk::registry::{DataFolder, INDEX_FILE, Indexed, sqlite::SqliteRegistry};
+use crate::disk::registry::{DataFolder, Indexed};
+use crate::text::printable;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
@@ -26,7 +27,9 @@ pub enum RegistryAction {
     /// Copy the session files of FOLDER into DIR/sessions and register them (files already
     /// registered, by content, are left out; their patients are added when new).
     Import(ImportArgs),
-    /// The index's schema version and `PRAGMA integrity_check`.
+    /// The index's schema version and `PRAGMA integrity_check`, and the index against the
+    /// files (every patient, session and plan file registered, nothing registered that is
+    /// gone or changed), and the patients whose pseudonyms look alike. Exit 1 on any finding.
     Check(RebuildArgs),
 }
 
@@ -54,14 +57,6 @@ pub struct ImportArgs {
     pub json: bool,
 }
 
-/// `registry check --json`.
-#[derive(Debug, serde::Serialize)]
-struct CheckJson {
-    index: String,
-    schema_version: i64,
-    integrity: String,
-}
-
 /// Runs `tonus registry`.
 ///
 /// # Errors
@@ -86,26 +81,36 @@ pub fn run(a: &RegistryArgs) -> Result<ExitCode> {
         }
         RegistryAction::Check(r) => {
             let dir = r.data.dir()?;
-            let index = dir.join(INDEX_FILE);
-            if !index.is_file() {
-                anyhow::bail!(
-                    "no index in {} (`tonus registry rebuild --data {}` makes one)",
-                    dir.display(),
-                    dir.display()
-                );
-            }
-            let reg = SqliteRegistry::open(&index)?;
-            let out = CheckJson {
-                index: index.display().to_string(),
-                schema_version: reg.version()?,
-                integrity: reg.integrity()?,
-            };
+            let out = crate::disk::registry::check::check(&dir)?;
             if r.json {
                 print_json(&out);
             } else {
-                println!("{}: schema version {}, integrity {}", out.index, out.schema_version, out.integrity);
+                let agree = if out.integrity != "ok" {
+                    String::new()
+                } else if out.drift.is_empty() {
+                    format!(
+                        ", index and files agree ({} patient(s), {} session file(s), {} plan(s))",
+                        out.patients, out.sessions, out.plans
+                    )
+                } else {
+                    format!(
+                        ", index and files disagree in {} place(s) (`tonus registry rebuild` mends it)",
+                        out.drift.len()
+                    )
+                };
+                println!("{}: schema version {}, integrity {}{agree}", out.index, out.schema_version, out.integrity);
+                for d in &out.drift {
+                    println!("  {}: {}", printable(&d.file), d.problem);
+                }
+                for group in &out.look_alikes {
+                    let names: Vec<String> = group.iter().map(|p| format!("\"{}\"", printable(p))).collect();
+                    println!("  look-alike patients (one person?): {}", names.join(", "));
+                }
+                for n in &out.notes {
+                    println!("  note: {} is not registered: {}", printable(&n.file), n.reason);
+                }
             }
-            Ok(if out.integrity == "ok" { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if out.ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
     }
 }

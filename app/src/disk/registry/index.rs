@@ -79,31 +79,88 @@ pub struct AssessmentEntry {
     pub r_squared: f64,
 }
 
-/// The session files under `dir` (its subfolders too, hidden ones left out), sorted.
+/// Most entries a walk of the sessions folder visits: a folder of this many is not a clinic's
+/// (a bind mount of the whole disk, a generated maze) and the walk stops there, saying so.
+pub const MAX_WALK_ENTRIES: usize = 200_000;
+/// Deepest folder a walk of the sessions folder enters (`sessions/` is depth 0).
+pub const MAX_WALK_DEPTH: usize = 16;
+
+/// The session files under `dir` (its subfolders too, hidden ones left out), sorted, and what
+/// the walk left out with why: symbolic links (never followed: a `loop -> .` would count every
+/// session again, and `/proc/self` walks the whole file system), folders deeper than
+/// [`MAX_WALK_DEPTH`], a folder seen twice (a bind mount onto itself), and everything after
+/// [`MAX_WALK_ENTRIES`] entries.
 ///
 /// # Errors
-/// When a folder cannot be read.
-pub fn session_files(dir: &Path) -> Result<Vec<PathBuf>> {
+/// When `dir` itself cannot be read (a subfolder that cannot be read is left out, with why).
+pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> {
+    use std::os::unix::fs::MetadataExt;
     let mut out = Vec::new();
-    let mut stack = vec![dir.to_owned()];
-    while let Some(d) = stack.pop() {
-        let entries = std::fs::read_dir(&d).with_context(|| format!("cannot read the folder {}", d.display()))?;
+    let mut skipped = Vec::new();
+    let mut seen: Vec<(u64, u64)> = Vec::new();
+    let mut visited = 0usize;
+    let top = std::fs::symlink_metadata(dir).with_context(|| format!("cannot read the folder {}", dir.display()))?;
+    if !top.is_dir() {
+        bail!("{} is not a folder (a symbolic link is not followed)", dir.display());
+    }
+    let mut stack = vec![(dir.to_owned(), 0usize)];
+    while let Some((d, depth)) = stack.pop() {
+        let Ok(meta) = std::fs::symlink_metadata(&d) else { continue };
+        if seen.contains(&(meta.dev(), meta.ino())) {
+            skipped.push(super::Skipped {
+                file: d.display().to_string(),
+                reason: "a folder seen already in this walk".into(),
+            });
+            continue;
+        }
+        seen.push((meta.dev(), meta.ino()));
+        let entries = match std::fs::read_dir(&d) {
+            Ok(e) => e,
+            Err(e) if depth == 0 => return Err(e).with_context(|| format!("cannot read the folder {}", d.display())),
+            Err(e) => {
+                skipped.push(super::Skipped { file: d.display().to_string(), reason: format!("cannot be read: {e}") });
+                continue;
+            }
+        };
         for e in entries {
-            let p = e.with_context(|| format!("cannot read the folder {}", d.display()))?.path();
+            let Ok(e) = e else { continue };
+            visited += 1;
+            if visited > MAX_WALK_ENTRIES {
+                skipped.push(super::Skipped {
+                    file: d.display().to_string(),
+                    reason: format!("the walk stopped after {MAX_WALK_ENTRIES} entries; the rest is left out"),
+                });
+                out.sort();
+                return Ok((out, skipped));
+            }
+            let p = e.path();
             // Hidden files are work in progress (a session being rewritten with its
-            // assessment, `.NAME.assessed`), never sessions of their own.
+            // assessment, `.NAME.assessed`; an import's copy), never sessions of their own.
             if p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')) {
                 continue;
             }
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.is_file() && crate::disk::recording::looks_like_mcap(&p) {
+            let Ok(kind) = e.file_type() else { continue };
+            if kind.is_symlink() {
+                skipped.push(super::Skipped {
+                    file: p.display().to_string(),
+                    reason: "a symbolic link: not followed (copy the file in, or `tonus registry import` it)".into(),
+                });
+            } else if kind.is_dir() {
+                if depth + 1 > MAX_WALK_DEPTH {
+                    skipped.push(super::Skipped {
+                        file: p.display().to_string(),
+                        reason: format!("deeper than {MAX_WALK_DEPTH} folders: not walked"),
+                    });
+                } else {
+                    stack.push((p, depth + 1));
+                }
+            } else if kind.is_file() && crate::disk::recording::looks_like_mcap(&p) {
                 out.push(p);
             }
         }
     }
     out.sort();
-    Ok(out)
+    Ok((out, skipped))
 }
 
 /// The index entry of the session file `path`; `file` is `path` relative to `data_dir` when
@@ -116,10 +173,6 @@ pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
         bail!("{} is being recorded by another process; it is registered when it ends", path.display());
     }
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let content_hash = content_hash(&bytes);
-    let recovered = crate::disk::recording::read(&bytes).with_context(|| format!("{}", path.display()))?;
-    let session = recovered.session;
-    let h = &session.header;
     let mtime = std::fs::metadata(path)
         .and_then(|m| m.modified())
         .ok()
@@ -127,6 +180,21 @@ pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
         .map_or(0, |d| d.as_secs());
     let file = path.strip_prefix(data_dir).unwrap_or(path);
     let file = file.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect::<Vec<_>>().join("/");
+    entry_of_bytes(file, &bytes, mtime).with_context(|| format!("{}", path.display()))
+}
+
+/// The index entry of a session file's `bytes`, named `file`, modified at `mtime_unix_secs`
+/// (its start when the file does not record one). A stage whose metrics are not finite numbers
+/// (samples holding NaN or ∞) is left out of the entry, with a warning on stderr: the session
+/// and the patient's other sessions stay readable.
+///
+/// # Errors
+/// Bytes that are not a session.
+pub fn entry_of_bytes(file: String, bytes: &[u8], mtime_unix_secs: u64) -> Result<SessionEntry> {
+    let content_hash = content_hash(bytes);
+    let recovered = crate::disk::recording::read(bytes)?;
+    let session = recovered.session;
+    let h = &session.header;
     let u = h.protocol.trajectory.movement_dir();
     let segments = segment_metrics(&session.samples, u, h.dt_secs);
     let assessments = session
@@ -145,22 +213,38 @@ pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
             }
             _ => None,
         })
+        .filter(|a: &AssessmentEntry| finite_json(a))
         .collect();
+    let stages = stage_summaries(&segments, &session.samples, u, h.dt_secs)
+        .into_iter()
+        .map(|s| StageSummary { dead_band_end_n: dead_band_at_end(&session.events, &h.protocol, &segments, &s.stage), ..s })
+        .filter(|s| {
+            let ok = finite_json(s);
+            if !ok {
+                eprintln!(
+                    "tonus: warning: {file}: the {} stage's metrics are not finite numbers (its samples hold NaN or ∞); left out of the index",
+                    s.stage
+                );
+            }
+            ok
+        })
+        .collect();
+    let duration_secs = session.samples.len() as f64 * h.dt_secs;
     Ok(SessionEntry {
         file,
         content_hash,
         pseudonym: h.patient_pseudonym.clone(),
-        started_unix_secs: h.started_unix_secs.unwrap_or(mtime),
-        duration_secs: session.samples.len() as f64 * h.dt_secs,
-        stages: stage_summaries(&segments, &session.samples, u, h.dt_secs)
-            .into_iter()
-            .map(|s| StageSummary {
-                dead_band_end_n: dead_band_at_end(&session.events, &h.protocol, &segments, &s.stage),
-                ..s
-            })
-            .collect(),
+        started_unix_secs: h.started_unix_secs.unwrap_or(mtime_unix_secs),
+        duration_secs: if duration_secs.is_finite() { duration_secs } else { 0.0 },
+        stages,
         assessments,
     })
+}
+
+/// Whether `v` reads back from its JSON: a number that is not finite is written as `null`,
+/// which a plain `f64` field cannot read (an `Option<f64>` reads it as "none").
+fn finite_json<T: Serialize + serde::de::DeserializeOwned>(v: &T) -> bool {
+    serde_json::to_string(v).is_ok_and(|j| serde_json::from_str::<T>(&j).is_ok())
 }
 
 /// The force dead band in force at the end of the last segment of the stage named `stage`

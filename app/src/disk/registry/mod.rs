@@ -19,8 +19,10 @@
 //! can be put behind it later without touching the commands or the console. Nothing here runs
 //! on the control thread: commands register a session after its recording is closed.
 
+pub mod check;
 pub mod index;
 pub mod progress;
+pub mod pseudonym;
 pub mod sqlite;
 
 use anyhow::{Context, Result, bail};
@@ -163,6 +165,34 @@ pub const INDEX_FILE: &str = "registry.sqlite";
 pub struct DataFolder {
     dir: PathBuf,
     registry: Box<dyn Registry>,
+    /// The folder cannot be written: it is read (from its index, or from its files when the
+    /// index is missing or damaged), and every write is refused by name.
+    read_only: bool,
+}
+
+/// The data folder locked against the other writers of the index: held by whoever writes the
+/// folder's files and index together (adding a patient or a plan, registering, importing,
+/// rebuilding), so that a rebuild never drops what another process adds while it runs and
+/// two imports never copy one file twice. An advisory `flock` on the folder itself: no lock
+/// file to plant a link at, and the kernel lets go when the process ends, however it ends.
+struct FolderLock {
+    _held: std::fs::File,
+}
+
+impl FolderLock {
+    fn exclusive(dir: &Path) -> Result<Self> {
+        let f = std::fs::File::open(dir).with_context(|| format!("cannot open the data folder {}", dir.display()))?;
+        f.lock().with_context(|| format!("cannot lock the data folder {}", dir.display()))?;
+        Ok(Self { _held: f })
+    }
+}
+
+/// Whether files can be made in `dir` (an unnamed temporary file is made and dropped).
+fn writable(dir: &Path) -> bool {
+    match tempfile::tempfile_in(dir) {
+        Ok(_) => true,
+        Err(e) => !matches!(e.kind(), std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem),
+    }
 }
 
 /// What [`DataFolder::rebuild`] and [`DataFolder::import`] did.
@@ -192,9 +222,85 @@ impl DataFolder {
     /// # Errors
     /// When the folder cannot be made or the index cannot be opened.
     pub fn open(dir: &Path) -> Result<Self> {
+        if dir.is_dir() && !writable(dir) {
+            return Self::open_read_only(dir);
+        }
         Self::create_folders(dir)?;
-        let registry = sqlite::SqliteRegistry::open(&dir.join(INDEX_FILE))?;
-        Ok(Self { dir: dir.to_owned(), registry: Box::new(registry) })
+        let index = dir.join(INDEX_FILE);
+        let mut registry = sqlite::SqliteRegistry::open(&index)?;
+        if !registry.complete()? {
+            // A new index (the old one deleted, or never made) holds nothing of the files yet:
+            // made from them now, under the folder's lock (another process opening it
+            // meanwhile waits, then finds it complete).
+            drop(registry);
+            let lock = FolderLock::exclusive(dir)?;
+            registry = sqlite::SqliteRegistry::open(&index)?;
+            if !registry.complete()? {
+                let mut folder = Self { dir: dir.to_owned(), registry: Box::new(registry), read_only: false };
+                if folder.has_files() {
+                    eprintln!(
+                        "tonus: note: the index {} was missing; made anew from the folder's files",
+                        index.display()
+                    );
+                }
+                let done = folder.rebuild_locked()?;
+                for s in &done.skipped {
+                    eprintln!("tonus: note: left out of the index {}: {}", s.file, s.reason);
+                }
+                drop(lock);
+                return Ok(folder);
+            }
+            drop(lock);
+        }
+        Ok(Self { dir: dir.to_owned(), registry: Box::new(registry), read_only: false })
+    }
+
+    /// A data folder that cannot be written: its index opened read-only when it is there and
+    /// complete, else an index made in memory from its files (nothing written).
+    fn open_read_only(dir: &Path) -> Result<Self> {
+        let index = dir.join(INDEX_FILE);
+        // Commits still in the write-ahead log are not read by a read-only open (nothing may
+        // be written to replay them): the files are read instead.
+        let wal = std::fs::metadata(dir.join(format!("{INDEX_FILE}-wal"))).is_ok_and(|m| m.len() > 0);
+        let usable = if index.is_file() && !wal {
+            match sqlite::SqliteRegistry::open_read_only(&index) {
+                Ok(r) if r.complete().unwrap_or(false) => Some(r),
+                Ok(_) => None,
+                Err(e) => {
+                    eprintln!("tonus: note: {e:#}; the folder's files are read instead");
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        if let Some(r) = usable {
+            return Ok(Self { dir: dir.to_owned(), registry: Box::new(r), read_only: true });
+        }
+        let mut folder =
+            Self { dir: dir.to_owned(), registry: Box::new(sqlite::SqliteRegistry::in_memory()?), read_only: true };
+        folder.rebuild_locked()?;
+        Ok(folder)
+    }
+
+    /// Whether the folder holds patient or session files.
+    fn has_files(&self) -> bool {
+        let any = |d: PathBuf| std::fs::read_dir(d).is_ok_and(|mut e| e.next().is_some());
+        any(self.dir.join("patients")) || any(self.sessions_dir())
+    }
+
+    /// Whether the folder cannot be written (it is read only).
+    #[must_use]
+    pub const fn read_only(&self) -> bool {
+        self.read_only
+    }
+
+    /// Refuses `what` in a read-only folder, naming it.
+    fn writes(&self, what: &str) -> Result<()> {
+        if self.read_only {
+            bail!("the data folder {} is read only: cannot {what}", self.dir.display());
+        }
+        Ok(())
     }
 
     fn create_folders(dir: &Path) -> Result<()> {
@@ -235,8 +341,14 @@ impl DataFolder {
     /// # Errors
     /// A pseudonym already in the folder, or files that cannot be written.
     pub fn add_patient(&mut self, p: &Patient) -> Result<()> {
-        write_patient_file(&self.dir.join("patients"), p)?;
-        self.registry.put_patient(p)
+        self.writes(&format!("add the patient \"{}\"", crate::text::printable(&p.pseudonym)))?;
+        if let Some(why) = pseudonym::refusal(&p.pseudonym) {
+            bail!("the pseudonym \"{}\" {why}", crate::text::printable(&p.pseudonym));
+        }
+        let p = Patient { pseudonym: pseudonym::normalized(&p.pseudonym), ..p.clone() };
+        let _lock = FolderLock::exclusive(&self.dir)?;
+        write_patient_file(&self.dir.join("patients"), &p)?;
+        self.registry.put_patient(&p)
     }
 
     /// The patient with `pseudonym`, or an error naming it and the patients there are.
@@ -247,12 +359,15 @@ impl DataFolder {
         if let Some(p) = self.registry.patient(pseudonym)? {
             return Ok(p);
         }
-        let known: Vec<String> = self
-            .registry
-            .patients()?
-            .into_iter()
-            .map(|p| format!("\"{}\"", crate::text::printable(&p.pseudonym)))
-            .collect();
+        let all = self.registry.patients()?;
+        // A look-alike (another case, another normal form) is the same patient.
+        let k = pseudonym::key(pseudonym);
+        let mut alike = all.iter().filter(|p| pseudonym::key(&p.pseudonym) == k);
+        if let (Some(p), None) = (alike.next(), alike.next()) {
+            return Ok(p.clone());
+        }
+        let known: Vec<String> =
+            all.into_iter().map(|p| format!("\"{}\"", crate::text::printable(&p.pseudonym))).collect();
         let list = if known.is_empty() { "none yet".to_owned() } else { known.join(", ") };
         bail!(
             "unknown patient \"{}\" in the data folder {} (patients: {list}); add it with `tonus patient add`",
@@ -267,6 +382,7 @@ impl DataFolder {
     /// # Errors
     /// When the folder cannot be written.
     pub fn claim_session_path(&self, pseudonym: &str) -> Result<PathBuf> {
+        self.writes("record a session")?;
         claim_session_path(&self.sessions_dir(), pseudonym)
     }
 
@@ -321,10 +437,14 @@ impl DataFolder {
     /// A plan that cannot be read or is invalid, an unknown patient, a plan file of that name
     /// there already, or a folder that cannot be written.
     pub fn add_plan(&mut self, from: &Path, pseudonym: Option<&str>) -> Result<PlanEntry> {
+        self.writes("keep a plan")?;
         let (text, plan) = crate::disk::files::plan_text_as("plan", from)?;
-        if let Some(p) = pseudonym {
-            self.known_patient(p)?;
-        }
+        let known = match pseudonym {
+            Some(p) => Some(self.known_patient(p)?.pseudonym),
+            None => None,
+        };
+        let pseudonym = known.as_deref();
+        let _lock = FolderLock::exclusive(&self.dir)?;
         let dir = match pseudonym {
             Some(p) => self.patient_plans_dir(p),
             None => self.dir.join("plans"),
@@ -338,7 +458,7 @@ impl DataFolder {
             .collect();
         let name = format!("{}.ron", if safe.is_empty() { "plan".to_owned() } else { safe });
         let path = dir.join(&name);
-        with_temp_file(&dir, &name, &text, |tmp| match std::fs::hard_link(tmp, &path) {
+        with_temp_file(&dir, &text, |tmp| match std::fs::hard_link(tmp, &path) {
             Ok(()) => Ok(()),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => bail!(
                 "a plan file {} is in the data folder already: rename the plan's file to keep both",
@@ -354,6 +474,28 @@ impl DataFolder {
     /// The plan files of the folder as index entries (for a rebuild): every patient's, then
     /// each known patient's own; files that are not valid plans, and folders of no known
     /// patient, are left out with why.
+    /// The plans of the folder as its files hold them (the files win over the index): for
+    /// every patient, and `pseudonym`'s own when given; files that are not valid plans are
+    /// left out.
+    ///
+    /// # Errors
+    /// When the patients cannot be read.
+    pub fn plan_entries(&self, pseudonym: Option<&str>) -> Result<Vec<PlanEntry>> {
+        let patients: Vec<Patient> = match pseudonym {
+            Some(p) => vec![self.known_patient(p)?],
+            None => Vec::new(),
+        };
+        let mut skipped = Vec::new();
+        Ok(self.plan_files(&patients, &mut skipped))
+    }
+
+    /// The plan files of the folder, with what was left out (for `registry check`).
+    fn all_plan_files(&self, patients: &[Patient]) -> (Vec<PlanEntry>, Vec<Skipped>) {
+        let mut skipped = Vec::new();
+        let plans = self.plan_files(patients, &mut skipped);
+        (plans, skipped)
+    }
+
     fn plan_files(&self, patients: &[Patient], skipped: &mut Vec<Skipped>) -> Vec<PlanEntry> {
         let mut out = Vec::new();
         let mut take = |dir: &Path, pseudonym: Option<&str>, skipped: &mut Vec<Skipped>| {
@@ -369,11 +511,19 @@ impl DataFolder {
         let own: Vec<(PathBuf, &str)> =
             patients.iter().map(|p| (self.patient_plans_dir(&p.pseudonym), p.pseudonym.as_str())).collect();
         let Ok(entries) = std::fs::read_dir(self.dir.join("plans")) else { return out };
-        let mut dirs: Vec<PathBuf> = entries.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.is_dir()).collect();
+        // Folders only, never a symbolic link to one.
+        let mut dirs: Vec<PathBuf> = entries
+            .filter_map(Result::ok)
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_dir()))
+            .map(|e| e.path())
+            .collect();
         dirs.sort();
         for d in dirs {
             match own.iter().find(|(dir, _)| *dir == d) {
                 Some((_, p)) => take(&d, Some(p), skipped),
+                // Asked for one patient's plans: the others' folders are not left out, only
+                // not asked for.
+                None if patients.len() == 1 => {}
                 None => skipped.push(Skipped {
                     file: self.relative(&d),
                     reason: "a plan folder of no patient in the data folder".into(),
@@ -389,49 +539,93 @@ impl DataFolder {
     /// # Errors
     /// A file that cannot be read, or an unknown patient.
     pub fn register(&mut self, path: &Path) -> Result<SessionEntry> {
-        let entry = index::entry_of(&self.dir, path)?;
-        self.known_patient(&entry.pseudonym)?;
+        self.writes("register a session")?;
+        let mut entry = index::entry_of(&self.dir, path)?;
+        let _lock = FolderLock::exclusive(&self.dir)?;
+        entry.pseudonym = self.known_patient(&entry.pseudonym)?.pseudonym;
         self.registry.put_session(&entry)?;
         Ok(entry)
     }
 
     /// Recreates the index from the patient files and every session file under
-    /// `DIR/sessions` (a patient without a file, met in a session, gets one).
+    /// `DIR/sessions` (a patient without a file, met in a session, gets one). The folder is
+    /// locked meanwhile: what other processes add waits for the rebuild, and is kept. A damaged
+    /// index — one that cannot be opened, or whose pages fail `PRAGMA integrity_check` — is kept
+    /// aside (`registry.sqlite.damaged-N`, never deleted) and a new one made.
     ///
     /// # Errors
     /// When the folders cannot be read or the index cannot be written.
     pub fn rebuild(dir: &Path) -> Result<Indexed> {
+        if dir.is_dir() && !writable(dir) {
+            bail!("the data folder {} is read only: cannot rebuild its index", dir.display());
+        }
         Self::create_folders(dir)?;
+        let _lock = FolderLock::exclusive(dir)?;
         let index = dir.join(INDEX_FILE);
-        let registry = match sqlite::SqliteRegistry::open(&index) {
-            Ok(r) => r,
-            Err(e) => {
-                // A damaged index is kept aside (never deleted) and a new one made.
-                let aside = sqlite::move_aside(&index)?;
-                eprintln!(
-                    "tonus: note: the index could not be opened ({e:#}); kept as {} and made anew",
-                    aside.display()
-                );
-                sqlite::SqliteRegistry::open(&index)?
-            }
+        let registry = Self::sound_index(&index)?;
+        let mut folder = Self { dir: dir.to_owned(), registry: Box::new(registry), read_only: false };
+        folder.rebuild_locked()
+    }
+
+    /// The index at `index`, opened and found sound, or (when it is not) moved aside and made
+    /// anew.
+    fn sound_index(index: &Path) -> Result<sqlite::SqliteRegistry> {
+        let why = match sqlite::SqliteRegistry::open(index) {
+            Ok(r) => match r.integrity() {
+                Ok(answer) if answer == "ok" => return Ok(r),
+                Ok(answer) => format!("PRAGMA integrity_check: {answer}"),
+                Err(e) => format!("{e:#}"),
+            },
+            Err(e) => format!("{e:#}"),
         };
-        let mut folder = Self { dir: dir.to_owned(), registry: Box::new(registry) };
+        // A damaged index is kept aside (never deleted) and a new one made.
+        let aside = sqlite::move_aside(index)?;
+        eprintln!("tonus: note: the index is damaged ({why}); kept as {} and made anew", aside.display());
+        sqlite::SqliteRegistry::open(index)
+    }
+
+    /// [`Self::rebuild`] with the folder locked (or read only: then no patient file is
+    /// written, the patients met in sessions are only in the index made in memory).
+    fn rebuild_locked(&mut self) -> Result<Indexed> {
+        let dir = self.dir.clone();
         let mut patients = read_patient_files(&dir.join("patients"))?;
         let mut done = Indexed::default();
         let mut sessions: Vec<SessionEntry> = Vec::new();
-        for path in index::session_files(&folder.sessions_dir())? {
-            match index::entry_of(dir, &path) {
-                Ok(e) => sessions.push(e),
-                Err(e) => done.skipped.push(Skipped { file: path.display().to_string(), reason: format!("{e:#}") }),
+        let (files, walk_skipped) = index::session_files(&self.sessions_dir())?;
+        done.skipped.extend(walk_skipped);
+        for path in files {
+            let skip = |reason: String| Skipped { file: path.display().to_string(), reason };
+            let mut e = match index::entry_of(&dir, &path) {
+                Ok(e) => e,
+                Err(e) => {
+                    done.skipped.push(skip(format!("{e:#}")));
+                    continue;
+                }
+            };
+            // The patient by pseudonym, else by a look-alike (one only), else a new one.
+            if let Some(p) = patients.iter().find(|p| p.pseudonym == e.pseudonym) {
+                e.pseudonym.clone_from(&p.pseudonym);
+            } else if let Some(p) = one_alike(&patients, &e.pseudonym) {
+                e.pseudonym = p;
+            } else if let Some(why) = pseudonym::refusal(&e.pseudonym) {
+                done.skipped.push(skip(format!(
+                    "its pseudonym \"{}\" {why}; add the patient with `tonus patient add` to register it",
+                    crate::text::printable(&e.pseudonym)
+                )));
+                continue;
+            } else {
+                let p =
+                    if self.read_only { bare_patient(&e.pseudonym) } else { patient_of_a_session(&dir, &e.pseudonym)? };
+                e.pseudonym.clone_from(&p.pseudonym);
+                if !patients.iter().any(|q| q.pseudonym == p.pseudonym) {
+                    patients.push(p);
+                }
             }
+            sessions.push(e);
         }
-        for s in &sessions {
-            if !patients.iter().any(|p| p.pseudonym == s.pseudonym) {
-                patients.push(patient_of_a_session(dir, &s.pseudonym)?);
-            }
-        }
-        let plans = folder.plan_files(&patients, &mut done.skipped);
-        folder.registry.replace_all(&patients, &sessions, &plans)?;
+        patients.sort_by(|a, b| a.pseudonym.cmp(&b.pseudonym));
+        let plans = self.plan_files(&patients, &mut done.skipped);
+        self.registry.replace_all(&patients, &sessions, &plans)?;
         done.patients = patients.len();
         done.sessions = sessions.len();
         Ok(done)
@@ -441,25 +635,53 @@ impl DataFolder {
     /// registers them; a file whose content is registered already is left out, and a patient
     /// not yet in the folder is added (pseudonym only).
     ///
+    /// The folder is locked for the whole import (two imports of one file register it once).
+    /// Each file is read and checked before anything is copied: a file still being recorded
+    /// (its writer's lock held), one that is not a readable session, or one whose pseudonym
+    /// `tonus patient add` would refuse is left out with why. A copy is written under a hidden
+    /// temporary name and linked into place only whole; an error or a signal leaves no copy
+    /// that is not registered.
+    ///
     /// # Errors
     /// When `from` cannot be read or the data folder cannot be written.
     pub fn import(&mut self, from: &Path) -> Result<Indexed> {
+        self.writes("import sessions")?;
         let mut done = Indexed::default();
         let entries = std::fs::read_dir(from).with_context(|| format!("cannot read the folder {}", from.display()))?;
         let mut files: Vec<PathBuf> = Vec::new();
         for e in entries {
-            let p = e.with_context(|| format!("cannot read the folder {}", from.display()))?.path();
+            let e = e.with_context(|| format!("cannot read the folder {}", from.display()))?;
+            let p = e.path();
+            let link = e.file_type().is_ok_and(|t| t.is_symlink());
+            // A link to a file is read (its content is copied); a link to a folder never
+            // followed; devices, fifos and sockets never read.
             if p.is_file() {
                 files.push(p);
+            } else if link && p.is_dir() {
+                done.skipped.push(Skipped {
+                    file: p.display().to_string(),
+                    reason: "a symbolic link to a folder: not followed".into(),
+                });
+            } else if !p.is_dir() {
+                done.skipped.push(Skipped { file: p.display().to_string(), reason: "not a regular file".into() });
             }
         }
         files.sort();
-        for path in files {
-            if !crate::disk::recording::looks_like_mcap(&path) {
+        let stop = crate::signals::cooperate();
+        let _lock = FolderLock::exclusive(&self.dir)?;
+        for path in &files {
+            if stop.load(std::sync::atomic::Ordering::SeqCst) {
+                bail!(
+                    "interrupted: {} of {} file(s) imported and registered, the rest not copied",
+                    done.sessions,
+                    files.len()
+                );
+            }
+            if !crate::disk::recording::looks_like_mcap(path) {
                 done.skipped.push(Skipped { file: path.display().to_string(), reason: "not a session file".into() });
                 continue;
             }
-            match self.import_one(&path) {
+            match self.import_one(path) {
                 Ok(None) => done.sessions += 1,
                 Ok(Some(why)) => done.skipped.push(Skipped { file: path.display().to_string(), reason: why }),
                 Err(e) => done.skipped.push(Skipped { file: path.display().to_string(), reason: format!("{e:#}") }),
@@ -469,25 +691,110 @@ impl DataFolder {
         Ok(done)
     }
 
-    /// One file of [`Self::import`]: `Ok(Some(why))` when it is left out. The file is hashed
-    /// to find it among the registered ones, and read as a session once, as its copy.
+    /// One file of [`Self::import`] (the folder locked): `Ok(Some(why))` when it is left out.
+    /// The file is read once: hashed to find it among the registered ones, read as a session,
+    /// and those very bytes copied.
     fn import_one(&mut self, path: &Path) -> Result<Option<String>> {
+        if crate::disk::files::being_written(path) {
+            return Ok(Some("is being recorded by another process; import it when the recording ends".into()));
+        }
         let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
         if let Some(file) = self.registry.session_with_hash(&index::content_hash(&bytes))? {
             return Ok(Some(format!("already registered as {file}")));
         }
-        let name = path.file_name().map_or_else(|| "imported.session".into(), |n| n.to_string_lossy().into_owned());
-        let copy = claim_in(&self.sessions_dir(), &name)?;
-        std::fs::write(&copy, &bytes)
-            .with_context(|| format!("cannot copy {} to {}", path.display(), copy.display()))?;
-        let entry = index::entry_of(&self.dir, &copy)?;
-        if self.registry.patient(&entry.pseudonym)?.is_none() {
-            let p = patient_of_a_session(&self.dir, &entry.pseudonym)?;
-            self.registry.put_patient(&p)?;
+        let modified = std::fs::metadata(path).and_then(|m| m.modified()).ok();
+        let mtime = modified.and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_secs());
+        // Read before anything is copied: a file that is not a session leaves nothing behind.
+        let mut entry = index::entry_of_bytes(String::new(), &bytes, mtime)?;
+        let patients = self.registry.patients()?;
+        let patient = if let Some(p) = patients.iter().find(|p| p.pseudonym == entry.pseudonym) {
+            Some(p.pseudonym.clone())
+        } else {
+            one_alike(&patients, &entry.pseudonym)
+        };
+        if patient.is_none()
+            && let Some(why) = pseudonym::refusal(&entry.pseudonym)
+        {
+            return Ok(Some(format!(
+                "its pseudonym \"{}\" {why} (as `tonus patient add` refuses it)",
+                crate::text::printable(&entry.pseudonym)
+            )));
         }
-        self.registry.put_session(&entry)?;
+        let name = path.file_name().map_or_else(|| "imported.session".into(), |n| n.to_string_lossy().into_owned());
+        let sessions = self.sessions_dir();
+        let copy = write_new_file(&sessions, &name, &bytes, modified)?;
+        // From here on the copy is removed unless it is registered.
+        crate::signals::register_partial(&copy);
+        let registered = (|| -> Result<()> {
+            entry.file = self.relative(&copy).replace(std::path::MAIN_SEPARATOR, "/");
+            entry.pseudonym = match patient {
+                Some(p) => p,
+                None => {
+                    let p = patient_of_a_session(&self.dir, &entry.pseudonym)?;
+                    self.registry.put_patient(&p)?;
+                    p.pseudonym
+                }
+            };
+            self.registry.put_session(&entry)
+        })();
+        crate::signals::unregister_partial(&copy);
+        if let Err(e) = registered {
+            let _ = std::fs::remove_file(&copy);
+            return Err(e.context(format!("{} was not imported (no copy is left)", path.display())));
+        }
         Ok(None)
     }
+}
+
+/// The one patient of `patients` whose pseudonym looks like `pseudonym` (the same key), if
+/// exactly one does.
+fn one_alike(patients: &[Patient], pseudonym: &str) -> Option<String> {
+    let k = pseudonym::key(pseudonym);
+    let mut alike = patients.iter().filter(|p| pseudonym::key(&p.pseudonym) == k);
+    match (alike.next(), alike.next()) {
+        (Some(p), None) => Some(p.pseudonym.clone()),
+        _ => None,
+    }
+}
+
+/// `bytes` as a new file `name` in `dir` (or `name-2`… when taken), created whole: written and
+/// synced under an unpredictable hidden temporary name made exclusively (never through a link
+/// planted there), then hard-linked into place, which never replaces a file. Its modification
+/// time is set to `modified` when given. The temporary file is removed on every path, a
+/// signal's too.
+fn write_new_file(dir: &Path, name: &str, bytes: &[u8], modified: Option<std::time::SystemTime>) -> Result<PathBuf> {
+    use std::io::Write;
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".new-")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
+    crate::signals::register_partial(tmp.path());
+    let written = (|| -> Result<PathBuf> {
+        tmp.write_all(bytes)
+            .and_then(|()| tmp.as_file().sync_all())
+            .with_context(|| format!("cannot write {}", tmp.path().display()))?;
+        if let Some(t) = modified {
+            let _ = tmp.as_file().set_modified(t);
+        }
+        let (stem, ext) = name.rsplit_once('.').map_or((name, ""), |(s, e)| (s, e));
+        for n in 1..10_000u32 {
+            let file = match (n, ext) {
+                (1, _) => name.to_owned(),
+                (_, "") => format!("{stem}-{n}"),
+                _ => format!("{stem}-{n}.{ext}"),
+            };
+            let path = dir.join(file);
+            match std::fs::hard_link(tmp.path(), &path) {
+                Ok(()) => return Ok(path),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+                Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
+            }
+        }
+        bail!("no free file name for {} in {}", crate::text::printable(name), dir.display())
+    })();
+    crate::signals::unregister_partial(tmp.path());
+    written
 }
 
 /// A new session file for `pseudonym` in `dir` (`YYYY-MM-DD_HHMMSS_PSEUDONYM.session`, then
@@ -529,13 +836,24 @@ fn claim_in(dir: &Path, name: &str) -> Result<PathBuf> {
 /// The patient (pseudonym only) of a session whose pseudonym has no patient file in the data
 /// folder `dir` yet: its file written, or the one another process wrote meanwhile kept.
 fn patient_of_a_session(dir: &Path, pseudonym: &str) -> Result<Patient> {
-    let p =
-        Patient { pseudonym: pseudonym.to_owned(), affected_side: None, notes: String::new(), created_unix_secs: 0 };
+    let p = bare_patient(pseudonym);
     match write_patient_file(&dir.join("patients"), &p) {
-        // Another process added it meanwhile: the same patient.
-        Err(e) if e.downcast_ref::<DuplicatePatient>().is_none() => Err(e),
-        _ => Ok(p),
+        Ok(()) => Ok(p),
+        // Another process added it (or a look-alike) meanwhile: that patient, as its file
+        // holds it.
+        Err(e) => match e.downcast_ref::<DuplicatePatient>() {
+            Some(DuplicatePatient(known)) => Ok(read_patient_files_quietly(&dir.join("patients"))?
+                .into_iter()
+                .find(|q| q.pseudonym == *known)
+                .unwrap_or_else(|| bare_patient(known))),
+            None => Err(e),
+        },
     }
+}
+
+/// A patient known by a pseudonym only.
+fn bare_patient(pseudonym: &str) -> Patient {
+    Patient { pseudonym: pseudonym.to_owned(), affected_side: None, notes: String::new(), created_unix_secs: 0 }
 }
 
 /// The refusal of a pseudonym that is in the folder already.
@@ -543,8 +861,16 @@ fn patient_of_a_session(dir: &Path, pseudonym: &str) -> Result<Patient> {
 #[error("a patient \"{0}\" is in the data folder already")]
 pub struct DuplicatePatient(pub String);
 
-/// A patient file's name: the pseudonym's letters, digits and `-` (others `_`), and a hash of
-/// the whole pseudonym, so that `P 1` and `P_1` get files of their own.
+/// A patient file's name: the letters, digits and `-` (others `_`) of the pseudonym's
+/// [`pseudonym::key`], and a hash of the whole key, so that `P 1` and `P_1` get files of their
+/// own and look-alikes (`P-1`, `p-1`) one name: of two processes adding them at once, one gets
+/// the patient and the other a refusal.
+fn patient_file_name_by_key(pseudonym: &str, n: u32) -> String {
+    patient_file_name(&pseudonym::key(pseudonym), n)
+}
+
+/// The file name of `text` (a pseudonym, as older Tonus named patient files and still names a
+/// patient's plan folder; or a key): its letters, digits and `-` (others `_`), and its hash.
 fn patient_file_name(pseudonym: &str, n: u32) -> String {
     let safe: String =
         pseudonym.chars().take(40).map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
@@ -585,15 +911,25 @@ fn plans_in(dir: &Path, prefix: &str) -> Vec<(String, Result<control_core::confi
 /// holds its pseudonym yet.
 fn write_patient_file(dir: &Path, p: &Patient) -> Result<()> {
     let text = ron::ser::to_string_pretty(p, ron::ser::PrettyConfig::default()).context("cannot write a patient")?;
-    with_temp_file(dir, &p.pseudonym, &format!("{text}\n"), |tmp| {
+    let key = pseudonym::key(&p.pseudonym);
+    // Files named by an older Tonus (by the pseudonym, not its key) are found by reading them.
+    if let Ok(existing) = read_patient_files_quietly(dir)
+        && let Some(q) = existing.iter().find(|q| pseudonym::key(&q.pseudonym) == key)
+    {
+        return Err(DuplicatePatient(q.pseudonym.clone()).into());
+    }
+    with_temp_file(dir, &format!("{text}\n"), |tmp| {
         for n in 1..1000u32 {
-            let path = dir.join(patient_file_name(&p.pseudonym, n));
+            let path = dir.join(patient_file_name_by_key(&p.pseudonym, n));
             match std::fs::hard_link(tmp, &path) {
                 Ok(()) => return Ok(()),
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    // The same pseudonym, or a name that collides on a case-blind disk.
-                    if read_patient_file(&path).is_ok_and(|q| q.pseudonym == p.pseudonym) {
-                        return Err(DuplicatePatient(p.pseudonym.clone()).into());
+                    // The same pseudonym or a look-alike, or a name that collides on a
+                    // case-blind disk.
+                    if let Ok(q) = read_patient_file(&path)
+                        && pseudonym::key(&q.pseudonym) == key
+                    {
+                        return Err(DuplicatePatient(q.pseudonym).into());
                     }
                 }
                 Err(e) => return Err(e).with_context(|| format!("cannot write {}", path.display())),
@@ -603,13 +939,24 @@ fn write_patient_file(dir: &Path, p: &Patient) -> Result<()> {
     })
 }
 
-/// Writes `text` whole into a temporary file in `dir` (named by the process and `key`), hands
-/// it to `place` (which links it into place: created whole, or not at all), then removes it.
-fn with_temp_file<T>(dir: &Path, key: &str, text: &str, place: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
-    let tmp = dir.join(format!(".new-{}-{}.tmp", std::process::id(), crc32fast::hash(key.as_bytes())));
-    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    let result = place(&tmp);
-    let _ = std::fs::remove_file(&tmp);
+/// Writes `text` whole into a temporary file in `dir`, hands it to `place` (which links it
+/// into place: created whole, or not at all), then removes it. The temporary file has an
+/// unpredictable name and is created exclusively (`O_EXCL`, `tempfile`'s safe creation): a
+/// link planted at any name never gets written through. A signal removes it too.
+fn with_temp_file<T>(dir: &Path, text: &str, place: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
+    use std::io::Write;
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".new-")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
+    crate::signals::register_partial(tmp.path());
+    let result = tmp
+        .write_all(text.as_bytes())
+        .and_then(|()| tmp.as_file().sync_all())
+        .with_context(|| format!("cannot write {}", tmp.path().display()))
+        .and_then(|()| place(tmp.path()));
+    crate::signals::unregister_partial(tmp.path());
     result
 }
 
@@ -620,12 +967,22 @@ fn read_patient_file(path: &Path) -> Result<Patient> {
 
 /// Every patient file in `dir` (a damaged one is named on stderr and left out).
 fn read_patient_files(dir: &Path) -> Result<Vec<Patient>> {
+    read_patient_files_with(dir, true)
+}
+
+/// [`read_patient_files`] without the warnings (a check before adding one).
+fn read_patient_files_quietly(dir: &Path) -> Result<Vec<Patient>> {
+    read_patient_files_with(dir, false)
+}
+
+fn read_patient_files_with(dir: &Path, warn: bool) -> Result<Vec<Patient>> {
     let mut out: Vec<Patient> = Vec::new();
     let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read the folder {}", dir.display()))?;
     let mut paths: Vec<PathBuf> = Vec::new();
     for e in entries {
         let p = e.with_context(|| format!("cannot read the folder {}", dir.display()))?.path();
-        if p.extension().is_some_and(|x| x == "ron") && p.is_file() {
+        // Regular files only: a link planted in the patients folder is not read.
+        if p.extension().is_some_and(|x| x == "ron") && std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
             paths.push(p);
         }
     }
@@ -633,10 +990,17 @@ fn read_patient_files(dir: &Path) -> Result<Vec<Patient>> {
     for p in paths {
         match read_patient_file(&p) {
             Ok(patient) if out.iter().any(|q| q.pseudonym == patient.pseudonym) => {
-                eprintln!("tonus: warning: {} repeats the patient {}; left out", p.display(), patient.pseudonym);
+                if warn {
+                    eprintln!(
+                        "tonus: warning: {} repeats the patient {}; left out",
+                        p.display(),
+                        crate::text::printable(&patient.pseudonym)
+                    );
+                }
             }
             Ok(patient) => out.push(patient),
-            Err(e) => eprintln!("tonus: warning: skipped {e:#}"),
+            Err(e) if warn => eprintln!("tonus: warning: skipped {e:#}"),
+            Err(_) => {}
         }
     }
     out.sort_by(|a, b| a.pseudonym.cmp(&b.pseudonym));

@@ -135,7 +135,7 @@ pub fn trend(values: &[f64], se: &[Option<f64>]) -> Option<Trend> {
 /// An unknown patient, or an index that cannot be read.
 pub fn progress_of(folder: &DataFolder, pseudonym: &str) -> Result<ProgressJson> {
     let p = folder.known_patient(pseudonym)?;
-    let entries = folder.registry().sessions_of(pseudonym)?;
+    let entries = folder.registry().sessions_of(&p.pseudonym)?;
     Ok(progress_from(p.pseudonym, p.affected_side, p.notes, &entries))
 }
 

@@ -53,6 +53,10 @@ pub const MIGRATIONS: &[&str] = &[
         duration_secs REAL NOT NULL
     );
     CREATE INDEX plans_by_patient ON plans (pseudonym, file);",
+    // 3: whether the index holds everything the files do. An index made by an older Tonus
+    // did; a new one does not until it has been made from the files (see `DataFolder::open`).
+    "CREATE TABLE meta (key TEXT PRIMARY KEY NOT NULL, value TEXT NOT NULL);
+    INSERT INTO meta (key, value) VALUES ('complete', '1');",
 ];
 
 /// The `SQLite` index.
@@ -70,7 +74,12 @@ impl SqliteRegistry {
     pub fn open(path: &Path) -> Result<Self> {
         let rebuild =
             || format!("the registry index {} (`tonus registry rebuild` makes it anew from the files)", path.display());
-        let conn = Connection::open(path).with_context(rebuild)?;
+        // A symbolic link planted at the index's name is refused, never written through.
+        let flags = rusqlite::OpenFlags::SQLITE_OPEN_READ_WRITE
+            | rusqlite::OpenFlags::SQLITE_OPEN_CREATE
+            | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX
+            | rusqlite::OpenFlags::SQLITE_OPEN_NOFOLLOW;
+        let conn = Connection::open_with_flags(path, flags).with_context(rebuild)?;
         conn.busy_timeout(Duration::from_secs(30)).with_context(rebuild)?;
         let mode: String = conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).with_context(rebuild)?;
         if !mode.eq_ignore_ascii_case("wal") {
@@ -82,6 +91,57 @@ impl SqliteRegistry {
         Ok(me)
     }
 
+    /// Opens the index at `path` for reading only, in a data folder that cannot be written
+    /// (`immutable`: no journal or shared-memory file is made beside it).
+    ///
+    /// # Errors
+    /// A file that is not a (sound) database, one made by a newer Tonus, or one that cannot be
+    /// opened.
+    pub fn open_read_only(path: &Path) -> Result<Self> {
+        let what = || format!("the registry index {} (read only)", path.display());
+        let mut uri = String::from("file:");
+        for b in path.to_string_lossy().bytes() {
+            match b {
+                b'%' | b'?' | b'#' => uri.push_str(&format!("%{b:02X}")),
+                _ => uri.push(char::from(b)),
+            }
+        }
+        uri.push_str("?immutable=1");
+        let flags = rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY
+            | rusqlite::OpenFlags::SQLITE_OPEN_URI
+            | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX
+            | rusqlite::OpenFlags::SQLITE_OPEN_NOFOLLOW;
+        // A path that is not UTF-8 cannot be written as a URI losslessly: opened plainly.
+        let conn = if path.to_str().is_some() {
+            Connection::open_with_flags(&uri, flags)
+        } else {
+            Connection::open_with_flags(path, flags - rusqlite::OpenFlags::SQLITE_OPEN_URI)
+        }
+        .with_context(what)?;
+        let me = Self { conn, path: path.to_owned() };
+        let version = me.version().with_context(what)?;
+        let known = i64::try_from(MIGRATIONS.len()).unwrap_or(i64::MAX);
+        if version != known {
+            bail!("{}: schema version {version}, this Tonus reads {known} only when it can write the folder", what());
+        }
+        Ok(me)
+    }
+
+    /// A new index in memory (a read-only data folder without a usable index is read into
+    /// one from its files).
+    ///
+    /// # Errors
+    /// When `SQLite` cannot make one.
+    pub fn in_memory() -> Result<Self> {
+        let conn = Connection::open_in_memory().context("cannot make an index in memory")?;
+        conn.execute_batch("PRAGMA foreign_keys = ON;")?;
+        let mut me = Self { conn, path: PathBuf::from(":memory:") };
+        me.migrate()?;
+        Ok(me)
+    }
+
+    /// Migrates the schema. A new index (version 0) is marked incomplete: it holds nothing of
+    /// the files until it has been made from them ([`Self::set_complete`]).
     fn migrate(&mut self) -> Result<()> {
         let tx = self.conn.transaction_with_behavior(TransactionBehavior::Immediate)?;
         let version: i64 = tx.query_row("PRAGMA user_version", [], |r| r.get(0))?;
@@ -92,9 +152,57 @@ impl SqliteRegistry {
         for (i, m) in MIGRATIONS.iter().enumerate().skip(usize::try_from(version).unwrap_or(0)) {
             tx.execute_batch(m).with_context(|| format!("migration {}", i + 1))?;
         }
+        if version == 0 {
+            tx.execute("UPDATE meta SET value = '0' WHERE key = 'complete'", [])?;
+        }
         tx.pragma_update(None, "user_version", known)?;
         tx.commit()?;
         Ok(())
+    }
+
+    /// Whether the index has been made from the folder's files (an index just created has
+    /// not: it must not be read as "no patients").
+    ///
+    /// # Errors
+    /// When it cannot be read.
+    pub fn complete(&self) -> Result<bool> {
+        let v: Option<String> =
+            self.conn.query_row("SELECT value FROM meta WHERE key = 'complete'", [], |r| r.get(0)).optional()?;
+        Ok(v.as_deref() == Some("1"))
+    }
+
+    /// Marks the index as made from the folder's files.
+    ///
+    /// # Errors
+    /// When it cannot be written.
+    pub fn set_complete(&mut self) -> Result<()> {
+        self.write(|tx| {
+            tx.execute(
+                "INSERT INTO meta (key, value) VALUES ('complete', '1') ON CONFLICT (key) DO UPDATE SET value = '1'",
+                [],
+            )?;
+            Ok(())
+        })
+    }
+
+    /// Every registered session's file and content hash, by file.
+    ///
+    /// # Errors
+    /// When the index cannot be read.
+    pub fn session_files(&self) -> Result<Vec<(String, String, String)>> {
+        let mut st = self.conn.prepare_cached("SELECT file, content_hash, pseudonym FROM sessions ORDER BY file")?;
+        let rows = st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?;
+        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
+    }
+
+    /// Every registered plan, by file.
+    ///
+    /// # Errors
+    /// When the index cannot be read.
+    pub fn all_plans(&self) -> Result<Vec<String>> {
+        let mut st = self.conn.prepare_cached("SELECT file FROM plans ORDER BY file")?;
+        let rows = st.query_map([], |r| r.get(0))?;
+        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
     }
 
     /// The schema version of the open index.
@@ -238,8 +346,14 @@ impl Registry for SqliteRegistry {
         let mut out = Vec::new();
         for row in rows {
             let (file, content_hash, pseudonym, started, duration_secs, stages) = row?;
-            let stages =
-                serde_json::from_str(&stages).with_context(|| format!("the index's metrics of {file} are damaged"))?;
+            // Metrics that cannot be read (an older Tonus kept NaN as null) leave that session
+            // without metrics, not the patient's whole progress unreadable.
+            let stages = serde_json::from_str(&stages).unwrap_or_else(|e| {
+                eprintln!(
+                    "tonus: warning: the index's metrics of {file} cannot be read ({e}); shown without them (`tonus registry rebuild` reads them again)"
+                );
+                Vec::new()
+            });
             out.push(SessionEntry {
                 file,
                 content_hash,
@@ -259,10 +373,12 @@ impl Registry for SqliteRegistry {
         for row in rows {
             let (file, json) = row?;
             if let Some(s) = out.iter_mut().find(|s| s.file == file) {
-                s.assessments.push(
-                    serde_json::from_str(&json)
-                        .with_context(|| format!("the index's assessment of {file} is damaged"))?,
-                );
+                match serde_json::from_str(&json) {
+                    Ok(a) => s.assessments.push(a),
+                    Err(e) => {
+                        eprintln!("tonus: warning: an assessment of {file} in the index cannot be read ({e}); left out")
+                    }
+                }
             }
         }
         Ok(out)
@@ -293,7 +409,8 @@ impl Registry for SqliteRegistry {
     fn replace_all(&mut self, patients: &[Patient], sessions: &[SessionEntry], plans: &[PlanEntry]) -> Result<()> {
         self.write(|tx| {
             tx.execute_batch(
-                "DELETE FROM plans; DELETE FROM assessments; DELETE FROM sessions; DELETE FROM patients;",
+                "DELETE FROM plans; DELETE FROM assessments; DELETE FROM sessions; DELETE FROM patients;
+                 INSERT INTO meta (key, value) VALUES ('complete', '1') ON CONFLICT (key) DO UPDATE SET value = '1';",
             )?;
             for p in patients {
                 Self::put_patient_in(tx, p)?;

@@ -1,0 +1,164 @@
+//! `tonus registry check`: the index's soundness (`PRAGMA integrity_check`), and the index
+//! against the files, which are the truth: every patient file, session file and plan file
+//! registered, every registered one there, and with the content it was registered with; and
+//! the patients whose pseudonyms look alike (two files an older Tonus let in).
+
+use super::{DataFolder, INDEX_FILE, Patient, pseudonym, sqlite::SqliteRegistry};
+use anyhow::{Result, bail};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// `registry check --json`.
+#[derive(Debug, Serialize)]
+pub struct CheckJson {
+    /// The index file.
+    pub index: String,
+    /// Its schema version.
+    pub schema_version: i64,
+    /// `PRAGMA integrity_check`'s answer (`ok` when sound).
+    pub integrity: String,
+    /// Patient files in the folder.
+    pub patients: usize,
+    /// Session files in the folder (readable or not).
+    pub sessions: usize,
+    /// Plan files in the folder.
+    pub plans: usize,
+    /// Where the index and the files disagree (empty: they agree).
+    pub drift: Vec<Drift>,
+    /// Groups of patients whose pseudonyms look alike (the same NFKC case-folded key).
+    pub look_alikes: Vec<Vec<String>>,
+    /// Files the index rightly leaves out (unreadable sessions, a recording going on), with why.
+    pub notes: Vec<super::Skipped>,
+    /// Sound, no drift, no look-alikes.
+    pub ok: bool,
+}
+
+/// A disagreement of the index with the files.
+#[derive(Debug, Serialize, PartialEq, Eq)]
+pub struct Drift {
+    /// The file (relative to the data folder) or patient.
+    pub file: String,
+    /// What is wrong.
+    pub problem: String,
+}
+
+/// Checks the data folder `dir`: its index (which must be there) and the index against the
+/// files. Nothing is written.
+///
+/// # Errors
+/// No index, or one that cannot be opened or read.
+pub fn check(dir: &Path) -> Result<CheckJson> {
+    let index = dir.join(INDEX_FILE);
+    if !std::fs::symlink_metadata(&index).is_ok_and(|m| m.is_file()) {
+        bail!("no index in {} (`tonus registry rebuild --data {}` makes one)", dir.display(), dir.display());
+    }
+    let reg =
+        if super::writable(dir) { SqliteRegistry::open(&index)? } else { SqliteRegistry::open_read_only(&index)? };
+    let schema_version = reg.version()?;
+    let integrity = reg.integrity()?;
+    let mut out = CheckJson {
+        index: index.display().to_string(),
+        schema_version,
+        integrity,
+        patients: 0,
+        sessions: 0,
+        plans: 0,
+        drift: Vec::new(),
+        look_alikes: Vec::new(),
+        notes: Vec::new(),
+        ok: false,
+    };
+    if out.integrity != "ok" {
+        return Ok(out);
+    }
+    let indexed_sessions = reg.session_files()?;
+    let indexed_plans = reg.all_plans()?;
+    let complete = reg.complete()?;
+    let folder = DataFolder { dir: dir.to_owned(), registry: Box::new(reg), read_only: true };
+    let drift = &mut out.drift;
+    if !complete {
+        drift.push(Drift { file: INDEX_FILE.into(), problem: "the index was never made from the files".into() });
+    }
+
+    // Patients.
+    let files = super::read_patient_files_quietly(&dir.join("patients"))?;
+    let indexed = folder.registry.patients()?;
+    out.patients = files.len();
+    for p in &files {
+        match indexed.iter().find(|q| q.pseudonym == p.pseudonym) {
+            None => drift.push(Drift {
+                file: format!("patient \"{}\"", crate::text::printable(&p.pseudonym)),
+                problem: "has a patient file but is not in the index".into(),
+            }),
+            Some(q) if q != p => drift.push(Drift {
+                file: format!("patient \"{}\"", crate::text::printable(&p.pseudonym)),
+                problem: "the index holds other details than the patient file".into(),
+            }),
+            Some(_) => {}
+        }
+    }
+    for q in &indexed {
+        if !files.iter().any(|p| p.pseudonym == q.pseudonym) {
+            drift.push(Drift {
+                file: format!("patient \"{}\"", crate::text::printable(&q.pseudonym)),
+                problem: "is in the index but has no patient file".into(),
+            });
+        }
+    }
+    let mut by_key: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for p in &files {
+        by_key.entry(pseudonym::key(&p.pseudonym)).or_default().push(p.pseudonym.clone());
+    }
+    out.look_alikes = by_key.into_values().filter(|v| v.len() > 1).collect();
+
+    // Sessions.
+    let (paths, walk_notes) = super::index::session_files(&folder.sessions_dir())?;
+    out.notes.extend(walk_notes);
+    out.sessions = paths.len();
+    let mut on_disk: Vec<String> = Vec::new();
+    for path in &paths {
+        let rel = folder.relative(path).replace(std::path::MAIN_SEPARATOR, "/");
+        on_disk.push(rel.clone());
+        match indexed_sessions.iter().find(|(f, _, _)| *f == rel) {
+            Some((_, hash, _)) => match std::fs::read(path) {
+                Ok(bytes) if super::index::content_hash(&bytes) == *hash => {}
+                Ok(_) if crate::disk::files::being_written(path) => {}
+                Ok(_) => drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() }),
+                Err(e) => drift.push(Drift { file: rel, problem: format!("is registered but cannot be read: {e}") }),
+            },
+            None => match super::index::entry_of(dir, path) {
+                Ok(_) => {
+                    drift.push(Drift { file: rel, problem: "a readable session file that is not in the index".into() })
+                }
+                Err(e) => out.notes.push(super::Skipped { file: rel, reason: format!("{e:#}") }),
+            },
+        }
+    }
+    for (file, _, _) in &indexed_sessions {
+        if !on_disk.contains(file) {
+            drift.push(Drift { file: file.clone(), problem: "is registered but its file is gone".into() });
+        }
+    }
+
+    // Plans.
+    let owners: Vec<Patient> = files.clone();
+    let (plans, plan_notes) = folder.all_plan_files(&owners);
+    out.notes.extend(plan_notes);
+    out.plans = plans.len();
+    for p in &plans {
+        if !indexed_plans.contains(&p.file) {
+            drift.push(Drift { file: p.file.clone(), problem: "a plan file that is not in the index".into() });
+        }
+    }
+    for f in &indexed_plans {
+        if !plans.iter().any(|p| p.file == *f) {
+            drift.push(Drift {
+                file: f.clone(),
+                problem: "is in the index but its plan file is gone or invalid".into(),
+            });
+        }
+    }
+    out.ok = out.drift.is_empty() && out.look_alikes.is_empty();
+    Ok(out)
+}
