@@ -32,8 +32,8 @@ fn record(out: &Path, pseudonym: &str, seed: u32) {
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
-fn ok(o: &Output) -> &Output {
-    assert!(o.status.success(), "stdout: {}\nstderr: {}", stdout(o), stderr(o));
+fn ok(o: Output) -> Output {
+    assert!(o.status.success(), "stdout: {}\nstderr: {}", stdout(&o), stderr(&o));
     o
 }
 
@@ -77,23 +77,23 @@ fn planted_links_at_temporary_names_are_never_written_through() {
     let data = dir.join("data");
     let victim = dir.join("victim.txt");
     std::fs::write(&victim, "precious").expect("victim");
-    ok(&tonus(&["patient", "add", "P-0", "--data", s(&data)]));
+    ok(tonus(&["patient", "add", "P-0", "--data", s(&data)]));
     plant(&data.join("patients"), "P-LINK", &victim);
     plant(&data.join("plans"), "assist_as_needed.ron", &victim);
     plant(&data.join("patients"), "P-REB", &victim);
-    ok(&tonus(&["patient", "add", "P-LINK", "--data", s(&data)]));
-    ok(&tonus(&["plan", "add", s(&shipped_plan()), "--data", s(&data)]));
+    ok(tonus(&["patient", "add", "P-LINK", "--data", s(&data)]));
+    ok(tonus(&["plan", "add", s(&shipped_plan()), "--data", s(&data)]));
     // A session of a patient with no file yet: the rebuild writes its patient file.
     record(&data.join("sessions/reb.session"), "P-REB", 1);
-    ok(&tonus(&["registry", "rebuild", "--data", s(&data)]));
+    ok(tonus(&["registry", "rebuild", "--data", s(&data)]));
     // An import writes its copies the same way.
     let elsewhere = dir.join("elsewhere");
     std::fs::create_dir_all(&elsewhere).expect("dir");
     record(&elsewhere.join("imp.session"), "P-LINK", 2);
     plant(&data.join("sessions"), "imp.session", &victim);
-    ok(&tonus(&["registry", "import", s(&elsewhere), "--data", s(&data)]));
+    ok(tonus(&["registry", "import", s(&elsewhere), "--data", s(&data)]));
     assert_eq!(std::fs::read_to_string(&victim).expect("victim"), "precious", "written through a planted link");
-    let v = json(ok(&tonus(&["patient", "list", "--data", s(&data), "--json"])));
+    let v = json(&ok(tonus(&["patient", "list", "--data", s(&data), "--json"])));
     let names: Vec<&str> =
         v["patients"].as_array().expect("patients").iter().filter_map(|p| p["pseudonym"].as_str()).collect();
     assert_eq!(names, ["P-0", "P-LINK", "P-REB"], "{v}");
@@ -124,12 +124,12 @@ fn a_damaged_or_missing_index_is_made_anew_from_the_files_and_check_compares_the
     let data = dir.join("data");
     let d = s(&data);
     for p in ["P-1", "P-2"] {
-        ok(&tonus(&["patient", "add", p, "--notes", &"n".repeat(900), "--data", d]));
+        ok(tonus(&["patient", "add", p, "--notes", &"n".repeat(900), "--data", d]));
     }
     for i in 0..3 {
         record(&data.join(format!("sessions/s{i}.session")), "P-1", i);
     }
-    ok(&tonus(&["registry", "rebuild", "--data", d]));
+    ok(tonus(&["registry", "rebuild", "--data", d]));
     // Sessions files written whole by hand are not in the index: `check` says so.
     let v = json(&tonus(&["registry", "check", "--data", d, "--json"]));
     assert_eq!(v["integrity"], "ok", "{v}");
@@ -142,8 +142,8 @@ fn a_damaged_or_missing_index_is_made_anew_from_the_files_and_check_compares_the
         "{}",
         stdout(&o)
     );
-    ok(&tonus(&["registry", "rebuild", "--data", d]));
-    ok(&tonus(&["registry", "check", "--data", d]));
+    ok(tonus(&["registry", "rebuild", "--data", d]));
+    ok(tonus(&["registry", "check", "--data", d]));
 
     // Intact header, damaged pages: the rebuild moves it aside like any other damage.
     let index = data.join("registry.sqlite");
@@ -160,12 +160,12 @@ fn a_damaged_or_missing_index_is_made_anew_from_the_files_and_check_compares_the
     for f in ["registry.sqlite", "registry.sqlite-wal", "registry.sqlite-shm"] {
         let _ = std::fs::remove_file(data.join(f));
     }
-    let o = ok(&tonus(&["patient", "list", "--data", d, "--json"]));
-    assert_eq!(json(o)["patients"].as_array().map(Vec::len), Some(2), "{}", stdout(o));
-    assert!(stderr(o).contains("was missing; made anew"), "{}", stderr(o));
-    let v = json(ok(&tonus(&["progress", "P-1", "--data", d, "--json"])));
+    let o = ok(tonus(&["patient", "list", "--data", d, "--json"]));
+    assert_eq!(json(&o)["patients"].as_array().map(Vec::len), Some(2), "{}", stdout(&o));
+    assert!(stderr(&o).contains("was missing; made anew"), "{}", stderr(&o));
+    let v = json(&ok(tonus(&["progress", "P-1", "--data", d, "--json"])));
     assert_eq!(v["sessions"].as_array().map(Vec::len), Some(3), "{v}");
-    let v = json(ok(&tonus(&["registry", "check", "--data", d, "--json"])));
+    let v = json(&ok(tonus(&["registry", "check", "--data", d, "--json"])));
     assert_eq!(
         (v["patients"].as_u64(), v["sessions"].as_u64(), v["ok"].as_bool()),
         (Some(2), Some(4), Some(true)),
@@ -197,7 +197,7 @@ fn concurrent_imports_and_rebuilds_lose_and_double_nothing() {
         imported += json(&o)["sessions"].as_u64().expect("sessions");
     }
     assert_eq!(imported, 3);
-    let v = json(ok(&tonus(&["progress", "P-C", "--data", d, "--json"])));
+    let v = json(&ok(tonus(&["progress", "P-C", "--data", d, "--json"])));
     assert_eq!(v["sessions"].as_array().map(Vec::len), Some(3), "{v}");
     assert_eq!(std::fs::read_dir(data.join("sessions")).expect("dir").count(), 3, "no copy left behind");
 
@@ -205,16 +205,16 @@ fn concurrent_imports_and_rebuilds_lose_and_double_nothing() {
     for i in 0..12 {
         record(&data.join(format!("sessions/r{i}.session")), "P-C", 100 + i);
     }
-    ok(&tonus(&["registry", "rebuild", "--data", d]));
+    ok(tonus(&["registry", "rebuild", "--data", d]));
     let rebuilds: Vec<_> = (0..3).map(|_| spawn(&["registry", "rebuild", "--data", d])).collect();
     let adds: Vec<_> = (0..8).map(|i| spawn(&["patient", "add", &format!("P-N{i}"), "--data", d])).collect();
     for c in adds.into_iter().chain(rebuilds) {
         let o = c.wait_with_output().expect("child");
         assert!(o.status.success(), "{}", stderr(&o));
     }
-    let v = json(ok(&tonus(&["patient", "list", "--data", d, "--json"])));
+    let v = json(&ok(tonus(&["patient", "list", "--data", d, "--json"])));
     assert_eq!(v["patients"].as_array().map(Vec::len), Some(9), "{v}");
-    ok(&tonus(&["registry", "check", "--data", d]));
+    ok(tonus(&["registry", "check", "--data", d]));
 }
 
 #[test]
@@ -234,14 +234,14 @@ fn an_import_never_leaves_a_partial_or_unregistered_copy() {
     bad.truncate(64);
     bad.extend(std::iter::repeat_n(0x5a_u8, 4096));
     std::fs::write(elsewhere.join("bad.session"), bad).expect("bad");
-    let o = ok(&tonus(&["registry", "import", s(&elsewhere), "--data", d, "--json"]));
-    let v = json(o);
+    let o = ok(tonus(&["registry", "import", s(&elsewhere), "--data", d, "--json"]));
+    let v = json(&o);
     assert_eq!(v["sessions"], 0, "{v}");
     let reasons = v["skipped"].to_string();
     assert!(reasons.contains("is being recorded by another process"), "{reasons}");
     assert_eq!(std::fs::read_dir(data.join("sessions")).expect("dir").count(), 0, "{v}");
     drop(held);
-    let v = json(ok(&tonus(&["registry", "import", s(&elsewhere), "--data", d, "--json"])));
+    let v = json(&ok(tonus(&["registry", "import", s(&elsewhere), "--data", d, "--json"])));
     assert_eq!(v["sessions"], 1, "{v}");
 
     // Interrupted part way: whatever was copied is registered, nothing else is left.
@@ -276,8 +276,8 @@ fn the_walk_follows_no_symlinked_folder() {
     }
     std::os::unix::fs::symlink(".", data.join("sessions/loop")).expect("loop");
     std::os::unix::fs::symlink("/proc/self", data.join("sessions/proc")).expect("proc");
-    let o = ok(&tonus(&["registry", "rebuild", "--data", d, "--json"]));
-    let v = json(o);
+    let o = ok(tonus(&["registry", "rebuild", "--data", d, "--json"]));
+    let v = json(&o);
     assert_eq!(v["sessions"], 3, "{v}");
     let skipped = v["skipped"].to_string();
     assert!(skipped.contains("sessions/loop") && skipped.contains("symbolic link"), "{skipped}");
@@ -286,7 +286,7 @@ fn the_walk_follows_no_symlinked_folder() {
     let from = dir.join("from");
     std::fs::create_dir_all(&from).expect("dir");
     std::os::unix::fs::symlink(data.join("sessions"), from.join("linked")).expect("link");
-    let v = json(ok(&tonus(&["registry", "import", s(&from), "--data", d, "--json"])));
+    let v = json(&ok(tonus(&["registry", "import", s(&from), "--data", d, "--json"])));
     assert_eq!(v["sessions"], 0, "{v}");
     assert!(v["skipped"].to_string().contains("a symbolic link to a folder"), "{v}");
 }
@@ -296,8 +296,8 @@ fn look_alike_pseudonyms_are_one_patient() {
     let dir = temp_dir("hostile-alike");
     let data = dir.join("data");
     let d = s(&data);
-    ok(&tonus(&["patient", "add", "P-014", "--data", d]));
-    ok(&tonus(&["patient", "add", "Rene\u{301}", "--data", d]));
+    ok(tonus(&["patient", "add", "P-014", "--data", d]));
+    ok(tonus(&["patient", "add", "Rene\u{301}", "--data", d]));
     for (alike, says) in [
         ("p-014", "a patient \"P-014\" is in the data folder already"),
         ("Ren\u{e9}", "is in the data folder already"),
@@ -309,19 +309,19 @@ fn look_alike_pseudonyms_are_one_patient() {
         assert_eq!(o.status.code(), Some(2), "{alike}: {}", stdout(&o));
         assert!(stderr(&o).contains(says), "{alike}: {}", stderr(&o));
     }
-    let v = json(ok(&tonus(&["patient", "list", "--data", d, "--json"])));
+    let v = json(&ok(tonus(&["patient", "list", "--data", d, "--json"])));
     assert_eq!(v["patients"].as_array().map(Vec::len), Some(2), "{v}");
     // A case variant finds the patient.
-    ok(&tonus(&["progress", "p-014", "--data", d]));
+    ok(tonus(&["progress", "p-014", "--data", d]));
     // Two look-alikes an older Tonus let in: both still open, and `check` reports them.
     std::fs::write(
         data.join("patients/old.ron"),
         "(pseudonym: \"p-014\", affected_side: None, notes: \"\", created_unix_secs: 0)\n",
     )
     .expect("old file");
-    ok(&tonus(&["registry", "rebuild", "--data", d]));
-    ok(&tonus(&["progress", "p-014", "--data", d]));
-    ok(&tonus(&["progress", "P-014", "--data", d]));
+    ok(tonus(&["registry", "rebuild", "--data", d]));
+    ok(tonus(&["progress", "p-014", "--data", d]));
+    ok(tonus(&["progress", "P-014", "--data", d]));
     let o = tonus(&["registry", "check", "--data", d, "--json"]);
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
     assert_eq!(json(&o)["look_alikes"], serde_json::json!([["P-014", "p-014"]]));
@@ -332,14 +332,14 @@ fn plan_list_trusts_the_files() {
     let dir = temp_dir("hostile-plans");
     let data = dir.join("data");
     let d = s(&data);
-    ok(&tonus(&["plan", "add", s(&shipped_plan()), "--data", d]));
+    ok(tonus(&["plan", "add", s(&shipped_plan()), "--data", d]));
     std::fs::remove_file(data.join("plans/assist_as_needed.ron")).expect("rm");
     std::fs::write(
         data.join("plans/by_hand.ron"),
         r#"(name: "by hand", blocks: [(stage: Active, duration_secs: 60)])"#,
     )
     .expect("write");
-    let v = json(ok(&tonus(&["plan", "list", "--data", d, "--json"])));
+    let v = json(&ok(tonus(&["plan", "list", "--data", d, "--json"])));
     let files: Vec<&str> = v["plans"].as_array().expect("plans").iter().filter_map(|p| p["file"].as_str()).collect();
     assert_eq!(files, ["plans/by_hand.ron"], "{v}");
     let o = tonus(&["registry", "check", "--data", d]);
@@ -376,11 +376,11 @@ fn a_read_only_data_folder_can_still_be_read() {
     let dir = temp_dir("hostile-readonly");
     let data = dir.join("data");
     let d = s(&data);
-    ok(&tonus(&["patient", "add", "P-R", "--data", d]));
+    ok(tonus(&["patient", "add", "P-R", "--data", d]));
     for i in 0..2 {
         record(&data.join(format!("sessions/ro{i}.session")), "P-R", i);
     }
-    ok(&tonus(&["registry", "rebuild", "--data", d]));
+    ok(tonus(&["registry", "rebuild", "--data", d]));
     // The folder and its parents readable by everyone, writable by the owner only.
     let _ = Command::new("chmod").args(["-R", "a+rX", s(&dir)]).status();
     let _ = Command::new("chmod").args(["a+x", s(dir.parent().expect("parent"))]).status();
