@@ -85,27 +85,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
     let files = super::read_patient_files_quietly(&dir.join("patients"))?;
     let indexed = folder.registry.patients()?;
     out.patients = files.len();
-    for p in &files {
-        match indexed.iter().find(|q| q.pseudonym == p.pseudonym) {
-            None => drift.push(Drift {
-                file: format!("patient \"{}\"", crate::text::printable(&p.pseudonym)),
-                problem: "has a patient file but is not in the index".into(),
-            }),
-            Some(q) if q != p => drift.push(Drift {
-                file: format!("patient \"{}\"", crate::text::printable(&p.pseudonym)),
-                problem: "the index holds other details than the patient file".into(),
-            }),
-            Some(_) => {}
-        }
-    }
-    for q in &indexed {
-        if !files.iter().any(|p| p.pseudonym == q.pseudonym) {
-            drift.push(Drift {
-                file: format!("patient \"{}\"", crate::text::printable(&q.pseudonym)),
-                problem: "is in the index but has no patient file".into(),
-            });
-        }
-    }
+    compare_patients(&files, &indexed, drift);
     let mut by_key: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for p in &files {
         by_key.entry(pseudonym::key(&p.pseudonym)).or_default().push(p.pseudonym.clone());
@@ -161,4 +141,29 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
     }
     out.ok = out.drift.is_empty() && out.look_alikes.is_empty();
     Ok(out)
+}
+
+/// The patient files against the index's patients.
+fn compare_patients(files: &[Patient], indexed: &[Patient], drift: &mut Vec<Drift>) {
+    for p in &files {
+        match indexed.iter().find(|q| q.pseudonym == p.pseudonym) {
+            None => drift.push(Drift {
+                file: format!("patient \"{}\"", crate::text::printable(&p.pseudonym)),
+                problem: "has a patient file but is not in the index".into(),
+            }),
+            Some(q) if q != p => drift.push(Drift {
+                file: format!("patient \"{}\"", crate::text::printable(&p.pseudonym)),
+                problem: "the index holds other details than the patient file".into(),
+            }),
+            Some(_) => {}
+        }
+    }
+    for q in &indexed {
+        if !files.iter().any(|p| p.pseudonym == q.pseudonym) {
+            drift.push(Drift {
+                file: format!("patient \"{}\"", crate::text::printable(&q.pseudonym)),
+                problem: "is in the index but has no patient file".into(),
+            });
+        }
+    }
 }

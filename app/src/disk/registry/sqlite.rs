@@ -100,10 +100,12 @@ impl SqliteRegistry {
     pub fn open_read_only(path: &Path) -> Result<Self> {
         let what = || format!("the registry index {} (read only)", path.display());
         let mut uri = String::from("file:");
-        for b in path.to_string_lossy().bytes() {
-            match b {
-                b'%' | b'?' | b'#' => uri.push_str(&format!("%{b:02X}")),
-                _ => uri.push(char::from(b)),
+        for c in path.to_string_lossy().chars() {
+            match c {
+                '%' => uri.push_str("%25"),
+                '?' => uri.push_str("%3F"),
+                '#' => uri.push_str("%23"),
+                _ => uri.push(c),
             }
         }
         uri.push_str("?immutable=1");
