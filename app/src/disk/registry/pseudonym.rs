@@ -90,7 +90,7 @@ pub fn refusal(s: &str) -> Option<String> {
         if let Some(plain) = plain_for(c) {
             return Some(format!("must not hold '{c}' ({code}), a look-alike of '{plain}': type '{plain}'"));
         }
-        let compat: String = c.nfkc().collect();
+        let compat: String = std::iter::once(c).nfkc().collect();
         if compat != c.to_string() {
             return Some(format!(
                 "must not hold '{c}' ({code}), a compatibility form of \"{}\": type \"{}\"",
