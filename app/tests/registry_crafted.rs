@@ -44,7 +44,7 @@ fn crafted(out: &Path, pseudonym: &str, recorded_as: &str, alter: impl Fn(usize,
     header.patient_pseudonym = recorded_as.to_owned();
     let mut rec = tonus_app::disk::recording::create(out, &header).expect("create");
     for (i, s) in session.samples.iter().enumerate() {
-        let mut s = s.clone();
+        let mut s = *s;
         alter(i, &mut s);
         rec.push(&s).expect("push");
     }
