@@ -145,7 +145,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
 
 /// The patient files against the index's patients.
 fn compare_patients(files: &[Patient], indexed: &[Patient], drift: &mut Vec<Drift>) {
-    for p in &files {
+    for p in files {
         match indexed.iter().find(|q| q.pseudonym == p.pseudonym) {
             None => drift.push(Drift {
                 file: format!("patient \"{}\"", crate::text::printable(&p.pseudonym)),
@@ -158,7 +158,7 @@ fn compare_patients(files: &[Patient], indexed: &[Patient], drift: &mut Vec<Drif
             Some(_) => {}
         }
     }
-    for q in &indexed {
+    for q in indexed {
         if !files.iter().any(|p| p.pseudonym == q.pseudonym) {
             drift.push(Drift {
                 file: format!("patient \"{}\"", crate::text::printable(&q.pseudonym)),
