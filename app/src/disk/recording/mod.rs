@@ -844,7 +844,7 @@ mod tests {
         }
         r.finish(&[], 0).expect("finish");
         let still = worst_ratio(&buf.into_inner());
-        eprintln!("worst chunk ratio: a real session {real:.2}, a still one {still:.2}");
+        crate::errln!("worst chunk ratio: a real session {real:.2}, a still one {still:.2}");
         assert!(real > 1.0 && still > real, "{real} {still}");
         assert!(still * 16.0 < chunk::MAX_RATIO as f64, "{still}: the limit must leave other writers a margin");
     }
