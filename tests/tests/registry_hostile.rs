@@ -12,7 +12,14 @@ fn s(p: &Path) -> &str {
 }
 
 /// A short session of `pseudonym` recorded to `out`.
+/// Records a session for `pseudonym` at `out`. A file of a data folder is never an output
+/// (issue 23, kind 1), so one meant to lie in a data folder is recorded beside it first and
+/// moved in, as a file put there by hand.
 fn record(out: &Path, pseudonym: &str, seed: u32) {
+    let in_data = out.ancestors().skip(1).any(|d| d.join("patients").is_dir() || d.join("registry.sqlite").exists());
+    let name = out.file_name().expect("name").to_string_lossy().into_owned();
+    let outside = std::env::temp_dir().join(format!("tonus-test-{}-rec-{seed}-{name}", std::process::id()));
+    let target = if in_data { outside.as_path() } else { out };
     let o = tonus(&[
         "simulate",
         "--stage",
@@ -27,9 +34,15 @@ fn record(out: &Path, pseudonym: &str, seed: u32) {
         "--pseudonym",
         pseudonym,
         "--out",
-        s(out),
+        s(target),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    if in_data {
+        if let Some(dir) = out.parent() {
+            std::fs::create_dir_all(dir).expect("folder");
+        }
+        std::fs::rename(&outside, out).expect("move the session into the data folder");
+    }
 }
 
 fn ok(o: Output) -> Output {

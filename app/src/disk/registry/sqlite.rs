@@ -378,7 +378,9 @@ impl Registry for SqliteRegistry {
                 match serde_json::from_str(&json) {
                     Ok(a) => s.assessments.push(a),
                     Err(e) => {
-                        crate::errln!("tonus: warning: an assessment of {file} in the index cannot be read ({e}); left out")
+                        crate::errln!(
+                            "tonus: warning: an assessment of {file} in the index cannot be read ({e}); left out"
+                        )
                     }
                 }
             }
