@@ -41,7 +41,7 @@ fn crafted(out: &Path, pseudonym: &str, recorded_as: &str, alter: impl Fn(usize,
     assert!(o.status.success(), "{}", text(&o.stderr));
     let session = tonus_app::disk::files::load_session(&plain).expect("read");
     let mut header = session.header.clone();
-    header.patient_pseudonym = recorded_as.to_owned();
+    recorded_as.clone_into(&mut header.patient_pseudonym);
     let mut rec = tonus_app::disk::recording::create(out, &header).expect("create");
     for (i, s) in session.samples.iter().enumerate() {
         let mut s = *s;

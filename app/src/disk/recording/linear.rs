@@ -508,6 +508,7 @@ impl Scan {
 
     /// The session read, with the warning that says how and why the scan stopped (`stop`) in a
     /// file of `file_len` bytes.
+    #[allow(clippy::too_many_lines)] // one pass over what the scan found, in the order it is said
     fn finish(self, stop: Option<String>, file_len: usize) -> Result<Recovered, RecordingError> {
         let header = self.header.ok_or_else(|| {
             if file_len < MANIFEST_CUT_BYTES {

@@ -109,7 +109,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
             },
             None => match super::index::entry_of(dir, path) {
                 Ok(_) => {
-                    drift.push(Drift { file: rel, problem: "a readable session file that is not in the index".into() })
+                    drift.push(Drift { file: rel, problem: "a readable session file that is not in the index".into() });
                 }
                 Err(e) => out.notes.push(super::Skipped { file: rel, reason: format!("{e:#}") }),
             },

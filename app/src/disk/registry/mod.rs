@@ -727,13 +727,12 @@ impl DataFolder {
         crate::signals::register_partial(&copy);
         let registered = (|| -> Result<()> {
             entry.file = self.relative(&copy).replace(std::path::MAIN_SEPARATOR, "/");
-            entry.pseudonym = match patient {
-                Some(p) => p,
-                None => {
-                    let p = patient_of_a_session(&self.dir, &entry.pseudonym)?;
-                    self.registry.put_patient(&p)?;
-                    p.pseudonym
-                }
+            entry.pseudonym = if let Some(p) = patient {
+                p
+            } else {
+                let p = patient_of_a_session(&self.dir, &entry.pseudonym)?;
+                self.registry.put_patient(&p)?;
+                p.pseudonym
             };
             self.registry.put_session(&entry)
         })();

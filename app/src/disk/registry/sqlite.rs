@@ -380,7 +380,7 @@ impl Registry for SqliteRegistry {
                     Err(e) => {
                         crate::errln!(
                             "tonus: warning: an assessment of {file} in the index cannot be read ({e}); left out"
-                        )
+                        );
                     }
                 }
             }
