@@ -343,12 +343,14 @@ fn the_console_shows_the_approach_and_its_target_waits() {
     assert!((a.distance_m() - 0.15).abs() < 0.01, "{a:?}");
     h.run_steps(2);
     // The stage bar says what happens (`get_by_label_contains` panics when nothing matches).
-    let _bar = h.get_by_label_contains("approaching the Force training path: 150 mm");
+    let _bar = h.get_by_label_contains("approaching the Force training path: 15");
     step_until(&mut h, "the approach further on", |a| {
         a.telemetry().is_some_and(|t| t.approach.is_some_and(|b| b.elapsed_secs > a_elapsed(&first) + 0.5))
     });
     let later = *h.state().telemetry().expect("telemetry");
-    assert_eq!(later.sample.target_m, first.sample.target_m, "the target waits");
+    // (To the last bits of a double: the held clock is the time less the time held.)
+    let crept = (later.sample.target_m - first.sample.target_m).norm();
+    assert!(crept < 1e-9, "the target waits: it moved {crept} m");
     assert!(later.approach.expect("approach").progress() > a.progress());
     step_until(&mut h, "the approach's end", |a| a.telemetry().is_some_and(|t| t.approach.is_none()));
     h.state_mut().stop();

@@ -81,9 +81,11 @@ fn rerun_keeps_its_summary_and_bench_record_its_scratch_file_gone() {
     assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
     let v = json(&o);
     assert!(v["recording_error"].as_str().expect("recording_error").contains("No space left on device"), "{v}");
-    // The ticks said are the ones the file keeps.
+    // The ticks said are kept, at least: the file may keep one chunk more, whole on disk but
+    // counted lost by the writer because the full disk cut what followed it (its index).
     let kept = reads_back_partly(out.to_str().expect("p"));
-    assert_eq!(v["ticks"], kept["samples"], "{v} {kept}");
+    let (said, read) = (v["ticks"].as_u64().expect("ticks"), kept["samples"].as_u64().expect("samples"));
+    assert!(read >= said && read <= said + 100, "{v} {kept}");
     let o = tonus_on_a_full_disk(100_000, &["bench", "record", "--minutes", "1"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let e = stderr(&o);

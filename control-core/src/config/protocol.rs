@@ -57,7 +57,9 @@ pub struct Protocol {
     pub approach_speed_m_per_s: f64,
     /// No approach: a change puts the target away from the hand at once (seed 001's start far
     /// off the circle, its Fig. 4). The simulator only: refused on a device link.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    // Always written: a header written without it reads as a file from before the approach
+    // (which ran without one: `true`).
+    #[serde(default)]
     pub no_approach: bool,
 }
 

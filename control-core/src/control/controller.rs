@@ -478,7 +478,11 @@ impl Controller {
         let u = self.movement_dir;
         // Paused, or on an approach: the stage's clock holds.
         if self.held || self.approach.is_some() {
-            self.paused_secs += dt_secs;
+            // The clock holds exactly: the time since the last step, which over a link is not
+            // always the step the controller takes (a gap within 0.1 % of the period is
+            // stepped as the period; the target crept by the difference).
+            let since = input.t_secs - self.last_t_secs;
+            self.paused_secs += if !self.first_tick && since.is_finite() && since > 0.0 { since } else { dt_secs };
         }
         self.last_t_secs = input.t_secs;
         let path_t = input.t_secs - self.paused_secs;

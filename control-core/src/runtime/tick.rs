@@ -285,7 +285,8 @@ mod tests {
     fn velocity_after_a_stall(stall_secs: f64) -> (f64, f64) {
         let setup = SessionSetup {
             robot: RobotConfig::simulator_default(),
-            protocol: Protocol::seed000(),
+            // On the circle from the start (no approach): the hand moves with it at 2 s.
+            protocol: Protocol { no_approach: true, ..Protocol::seed000() },
             patient: PatientConfig::builtin("healthy").expect("patient"),
             stage: Stage::ForceTraining,
             duration_secs: 10.0,

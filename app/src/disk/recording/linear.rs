@@ -4,7 +4,7 @@
 //! CRC holding) and goes on from there: every intact chunk is kept, before and after the
 //! damage, and the time ranges lost are reported as gaps.
 
-use super::chunk::{Compression, Lz4Whole, MAX_CHUNK_BYTES, check_claim};
+use super::chunk::{Compression, Lz4Whole, MAX_CHUNK_BYTES, MAX_RATIO, RATIO_FLOOR_BYTES, check_claim};
 use super::codec::decode_block;
 use super::{
     EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
@@ -128,6 +128,12 @@ struct GuardedRecords<'a, 'w> {
     work: &'w mut u64,
 }
 
+/// The longest record (or chunk content) believed in `len` bytes of file: what they could hold
+/// at the ratio limit, and never over the chunk limit.
+fn record_limit(len: usize) -> u64 {
+    (len as u64).saturating_mul(MAX_RATIO).saturating_add(RATIO_FLOOR_BYTES).min(MAX_CHUNK_BYTES)
+}
+
 impl<'a, 'w> GuardedRecords<'a, 'w> {
     /// From the start of a file (`at_file_start`, its magic first) or from a record boundary;
     /// the bytes fed are added to `work`.
@@ -137,7 +143,10 @@ impl<'a, 'w> GuardedRecords<'a, 'w> {
             .with_skip_end_magic(true)
             .with_validate_chunk_crcs(true)
             .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(usize::try_from(MAX_CHUNK_BYTES).unwrap_or(usize::MAX));
+            // No record, and no chunk's content, is believed longer than what is left of
+            // the file could hold at the ratio limit: a claim past it had the reader set aside
+            // room for it (a 173-byte file claiming 64 MiB held 64 MiB).
+            .with_record_length_limit(usize::try_from(record_limit(buf.len())).unwrap_or(usize::MAX));
         let mut reader = mcap::sans_io::LinearReader::new_with_options(options);
         // The only failure is an empty name, which "lz4" is not.
         let lz4 = reader.add_decompressor(Lz4Whole::default());

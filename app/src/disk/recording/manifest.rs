@@ -334,12 +334,24 @@ pub struct Protocol {
     pub adaptive_damping: AdaptiveDamping,
     /// Absent from files written before the approach: the default speed then (unused, as
     /// those files ran without one: see `no_approach`).
-    #[serde(default)]
-    pub approach_speed_m_per_s: Option<f64>,
+    /// (Plain values with serde defaults, not `Option`s: a manifest written from the internal
+    /// header, as format 2 wrote it, has them as values.)
+    #[serde(default = "default_approach_speed")]
+    pub approach_speed_m_per_s: f64,
     /// Absent from files written before the approach, which ran without one: true then, so a
     /// rerun gives what they recorded.
-    #[serde(default)]
-    pub no_approach: Option<bool>,
+    #[serde(default = "ran_without_an_approach")]
+    pub no_approach: bool,
+}
+
+/// A file written before the approach: the default speed (unused: it ran without one).
+const fn default_approach_speed() -> f64 {
+    control_core::config::DEFAULT_APPROACH_SPEED_M_PER_S
+}
+
+/// A file written before the approach ran without one.
+const fn ran_without_an_approach() -> bool {
+    true
 }
 
 /// Adaptive damping in the active and resistive stages.
@@ -477,8 +489,8 @@ impl From<&cfg::Protocol> for Protocol {
             force_training: ForceTraining::from(&c.force_training),
             reach: Reach::from(&c.reach),
             adaptive_damping: AdaptiveDamping::from(&c.adaptive_damping),
-            approach_speed_m_per_s: Some(c.approach_speed_m_per_s),
-            no_approach: Some(c.no_approach),
+            approach_speed_m_per_s: c.approach_speed_m_per_s,
+            no_approach: c.no_approach,
         }
     }
 }
@@ -514,10 +526,8 @@ impl From<Protocol> for cfg::Protocol {
             force_training: m.force_training.into(),
             reach: m.reach.into(),
             adaptive_damping: m.adaptive_damping.into(),
-            approach_speed_m_per_s: m
-                .approach_speed_m_per_s
-                .unwrap_or(control_core::config::DEFAULT_APPROACH_SPEED_M_PER_S),
-            no_approach: m.no_approach.unwrap_or(true),
+            approach_speed_m_per_s: m.approach_speed_m_per_s,
+            no_approach: m.no_approach,
         }
     }
 }
