@@ -54,9 +54,10 @@ fn force_training_over_the_link_with_the_emulated_patient_in_the_stage() {
     // 30 N): after convergence its force follows F_d about as in the simulator (~8 N). The
     // seed's ~3 s convergence is checked headless (force_training.rs); over a real-time link
     // on this stalling VM it came at 3.95 s once in some fifteen runs, so the bound here is
-    // that it converges, with room: 4.5 s of a 6 s session. (`position_converged_secs` is the
-    // end of the *last* excursion over 30 mm: a longer session gives a late excursion more
-    // chances — a 10 s run failed at 9.1 s — so it stays 6 s.)
+    // that it converges, with room: 4.5 s after the approach. (`position_converged_secs` is the
+    // end of the *last* excursion over 30 mm. The late excursions this test used to meet were
+    // the controller stepping 1 ms per fresh frame whatever device time the frame covered:
+    // fixed in `TickCore`, issue 23 kind 8.)
     // The segment starts with the approach to the circle (issue 23): its time is taken off.
     let approach_secs = v["approaches"]
         .as_array()

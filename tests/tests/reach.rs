@@ -14,8 +14,9 @@ fn a_reach_session_reports_its_trials() {
     let seg = &v["segments"][0];
     assert_eq!(seg["stage"].as_str(), Some("reach"), "{v}");
     let reach = &seg["reach"];
-    // Five targets in 30 s (3 s each way); the first is reached from the centre, no trial.
-    assert_eq!(reach["trials"].as_u64(), Some(4), "{v}");
+    // Five targets in 30 s (3 s each way). The session starts with the approach to the
+    // reach's start (issue 23), so the first target is reached from the start too: a trial.
+    assert_eq!(reach["trials"].as_u64(), Some(5), "{v}");
     let tv = reach["t_v_secs_mean"].as_f64().expect("t_v");
     let e = reach["error_m_mean"].as_f64().expect("E");
     // A healthy reach of 50 mm: some half a second, within a few millimetres.
