@@ -177,6 +177,83 @@ impl mcap::sans_io::decompressor::Decompressor for Lz4Whole {
     }
 }
 
+/// The largest zstd window a chunk may ask for, log₂ bytes: 8 MiB. A zstd frame header names
+/// its window and the decoder sets that much aside whatever the input's length (a 113-byte
+/// file held 32 MiB); our chunks need some 16 kB, a 1 MiB chunk of another writer 1 MiB.
+pub(super) const ZSTD_WINDOW_LOG_MAX: u32 = 23;
+
+/// A zstd context that refuses frames asking for a window over [`ZSTD_WINDOW_LOG_MAX`].
+///
+/// # Errors
+/// When zstd cannot make a context.
+pub(super) fn zstd_context() -> std::io::Result<zstd::bulk::Decompressor<'static>> {
+    let mut d = zstd::bulk::Decompressor::new()?;
+    d.set_parameter(zstd::zstd_safe::DParameter::WindowLogMax(ZSTD_WINDOW_LOG_MAX))?;
+    Ok(d)
+}
+
+/// The `zstd` decoder for the mcap crate's linear reader, in place of its own: whole chunks at
+/// once into a buffer no larger than [`MAX_RATIO`] times their size, with the window bounded
+/// (see [`ZSTD_WINDOW_LOG_MAX`]).
+pub(super) struct ZstdWhole {
+    dctx: Option<zstd::bulk::Decompressor<'static>>,
+    out: Vec<u8>,
+    handed: usize,
+    decoded: bool,
+}
+
+impl Default for ZstdWhole {
+    fn default() -> Self {
+        Self { dctx: zstd_context().ok(), out: Vec::new(), handed: 0, decoded: false }
+    }
+}
+
+impl mcap::sans_io::decompressor::Decompressor for ZstdWhole {
+    fn next_read_size(&self) -> usize {
+        if self.decoded { 0 } else { usize::MAX }
+    }
+
+    fn decompress(
+        &mut self,
+        src: &[u8],
+        dst: &mut [u8],
+    ) -> mcap::McapResult<mcap::sans_io::decompressor::DecompressResult> {
+        let mut consumed = 0;
+        if !self.decoded {
+            let cap = u64::try_from(src.len())
+                .unwrap_or(u64::MAX)
+                .saturating_mul(MAX_RATIO)
+                .saturating_add(RATIO_FLOOR_BYTES)
+                .min(MAX_CHUNK_BYTES);
+            let cap = usize::try_from(cap).unwrap_or(usize::MAX);
+            let Some(dctx) = self.dctx.as_mut() else {
+                return Err(mcap::McapError::DecompressionError("zstd: no decompression context".into()));
+            };
+            self.out.clear();
+            self.out.resize(cap, 0);
+            let n = dctx
+                .decompress_to_buffer(src, self.out.as_mut_slice())
+                .map_err(|e| mcap::McapError::DecompressionError(format!("zstd: {e}")))?;
+            self.out.truncate(n);
+            (self.decoded, consumed) = (true, src.len());
+        }
+        let n = dst.len().min(self.out.len() - self.handed);
+        dst[..n].copy_from_slice(&self.out[self.handed..self.handed + n]);
+        self.handed += n;
+        Ok(mcap::sans_io::decompressor::DecompressResult { consumed, wrote: n })
+    }
+
+    fn reset(&mut self) -> mcap::McapResult<()> {
+        self.out.clear();
+        (self.handed, self.decoded) = (0, false);
+        Ok(())
+    }
+
+    fn name(&self) -> &'static str {
+        "zstd"
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,7 +280,7 @@ mod tests {
     #[test]
     fn a_stream_longer_or_shorter_than_its_claim_is_refused() {
         let data: Vec<u8> = (0..10_000_u32).map(|i| (i % 251) as u8).collect();
-        let mut dctx = zstd::bulk::Decompressor::new().expect("zstd");
+        let mut dctx = zstd_context().expect("zstd");
         let mut out = Vec::new();
         let z = zstd::bulk::compress(&data, 3).expect("zstd");
         let mut lz = lz4_flex::frame::FrameEncoder::new(Vec::new());

@@ -4,7 +4,7 @@
 //! CRC holding) and goes on from there: every intact chunk is kept, before and after the
 //! damage, and the time ranges lost are reported as gaps.
 
-use super::chunk::{Compression, Lz4Whole, MAX_CHUNK_BYTES, MAX_RATIO, RATIO_FLOOR_BYTES, check_claim};
+use super::chunk::{Compression, Lz4Whole, MAX_CHUNK_BYTES, MAX_RATIO, RATIO_FLOOR_BYTES, ZstdWhole, check_claim};
 use super::codec::decode_block;
 use super::{
     EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
@@ -151,6 +151,9 @@ impl<'a, 'w> GuardedRecords<'a, 'w> {
         // The only failure is an empty name, which "lz4" is not.
         let lz4 = reader.add_decompressor(Lz4Whole::default());
         debug_assert!(lz4.is_ok());
+        // In place of the crate's own zstd decoder, whose window a frame header sizes.
+        let zstd = reader.add_decompressor(ZstdWhole::default());
+        debug_assert!(zstd.is_ok());
         Self { buf, reader, fed: 0, work }
     }
 }

@@ -86,7 +86,7 @@ fn read_chunks(
     kinds: &BTreeMap<u16, Topic>,
     capacity: usize,
 ) -> Option<Chunks> {
-    let mut dctx = zstd::bulk::Decompressor::new().ok()?;
+    let mut dctx = super::chunk::zstd_context().ok()?;
     let (mut samples, mut events) = (Vec::<Sample>::with_capacity(capacity), Vec::new());
     let (mut first_seq, mut last_seq) = (None, None::<u32>);
     let mut buf = Vec::new();
