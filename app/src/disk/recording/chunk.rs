@@ -56,6 +56,12 @@ pub(super) fn unsupported(name: &[u8]) -> String {
     format!("a chunk compressed with \"{shown}\", which this Tonus does not read (it reads zstd, lz4 and none)")
 }
 
+/// The most that `compressed` bytes may decompress to at the ratio limit (before the
+/// [`MAX_CHUNK_BYTES`] cap): [`MAX_RATIO`] times them plus [`RATIO_FLOOR_BYTES`].
+pub(super) const fn most_from(compressed: u64) -> u64 {
+    compressed.saturating_mul(MAX_RATIO).saturating_add(RATIO_FLOOR_BYTES)
+}
+
 /// Whether a chunk of `compressed` bytes may claim `uncompressed` bytes; why not, if not.
 pub(super) fn check_claim(compression: Compression, uncompressed: u64, compressed: u64) -> Result<(), String> {
     if uncompressed > MAX_CHUNK_BYTES {
@@ -66,7 +72,7 @@ pub(super) fn check_claim(compression: Compression, uncompressed: u64, compresse
     }
     let allowed = match compression {
         Compression::None => compressed,
-        Compression::Zstd | Compression::Lz4 => compressed.saturating_mul(MAX_RATIO).saturating_add(RATIO_FLOOR_BYTES),
+        Compression::Zstd | Compression::Lz4 => most_from(compressed),
     };
     if uncompressed > allowed {
         return Err(match compression {
@@ -122,61 +128,6 @@ fn lz4_into(compressed: &[u8], size: usize, out: &mut Vec<u8>) -> Result<(), Str
         .map_err(|e| format!("lz4: {e}"))
 }
 
-/// The `lz4` decoder for the mcap crate's linear reader (its own needs the C library). It asks
-/// for the chunk's compressed bytes whole (the reader caps them at its record length limit),
-/// decodes them at once into a buffer no larger than [`MAX_RATIO`] times their size (what
-/// [`check_claim`] let through) and hands the output out as the reader asks for it.
-#[derive(Default)]
-pub(super) struct Lz4Whole {
-    out: Vec<u8>,
-    handed: usize,
-    decoded: bool,
-}
-
-impl mcap::sans_io::decompressor::Decompressor for Lz4Whole {
-    fn next_read_size(&self) -> usize {
-        if self.decoded { 0 } else { usize::MAX }
-    }
-
-    fn decompress(
-        &mut self,
-        src: &[u8],
-        dst: &mut [u8],
-    ) -> mcap::McapResult<mcap::sans_io::decompressor::DecompressResult> {
-        let mut consumed = 0;
-        if !self.decoded {
-            let cap = u64::try_from(src.len())
-                .unwrap_or(u64::MAX)
-                .saturating_mul(MAX_RATIO)
-                .saturating_add(RATIO_FLOOR_BYTES)
-                .min(MAX_CHUNK_BYTES);
-            let cap = usize::try_from(cap).unwrap_or(usize::MAX);
-            lz4_into(src, cap, &mut self.out).map_err(mcap::McapError::DecompressionError)?;
-            if self.out.len() > cap {
-                return Err(mcap::McapError::DecompressionError(format!(
-                    "lz4: more than {MAX_RATIO} times its {} compressed bytes",
-                    src.len()
-                )));
-            }
-            (self.decoded, consumed) = (true, src.len());
-        }
-        let n = dst.len().min(self.out.len() - self.handed);
-        dst[..n].copy_from_slice(&self.out[self.handed..self.handed + n]);
-        self.handed += n;
-        Ok(mcap::sans_io::decompressor::DecompressResult { consumed, wrote: n })
-    }
-
-    fn reset(&mut self) -> mcap::McapResult<()> {
-        self.out.clear();
-        (self.handed, self.decoded) = (0, false);
-        Ok(())
-    }
-
-    fn name(&self) -> &'static str {
-        "lz4"
-    }
-}
-
 /// The largest zstd window a chunk may ask for, log₂ bytes: 8 MiB. A zstd frame header names
 /// its window and the decoder sets that much aside whatever the input's length (a 113-byte
 /// file held 32 MiB); our chunks need some 16 kB, a 1 MiB chunk of another writer 1 MiB.
@@ -192,23 +143,60 @@ pub(super) fn zstd_context() -> std::io::Result<zstd::bulk::Decompressor<'static
     Ok(d)
 }
 
-/// The `zstd` decoder for the mcap crate's linear reader, in place of its own: whole chunks at
-/// once into a buffer no larger than [`MAX_RATIO`] times their size, with the window bounded
-/// (see [`ZSTD_WINDOW_LOG_MAX`]).
-pub(super) struct ZstdWhole {
-    dctx: Option<zstd::bulk::Decompressor<'static>>,
+/// How one [`Whole`] decodes.
+enum WholeCodec {
+    /// LZ4 frames (the mcap crate's own decoder needs the C library).
+    Lz4,
+    /// zstd with the window bounded (the crate's own sizes it by the frame header); `None` when
+    /// no context could be made, said at the first chunk.
+    Zstd(Option<zstd::bulk::Decompressor<'static>>),
+}
+
+/// A decoder for the mcap crate's linear reader, in place of its own for `lz4` and `zstd`. It
+/// asks for the chunk's compressed bytes whole (the reader caps them at its record length
+/// limit), decodes them at once into a buffer no larger than [`most_from`] its size (what
+/// [`check_claim`] lets through, and never over [`MAX_CHUNK_BYTES`]) and hands the output out
+/// as the reader asks for it.
+pub(super) struct Whole {
+    codec: WholeCodec,
     out: Vec<u8>,
     handed: usize,
     decoded: bool,
 }
 
-impl Default for ZstdWhole {
-    fn default() -> Self {
-        Self { dctx: zstd_context().ok(), out: Vec::new(), handed: 0, decoded: false }
+impl Whole {
+    /// The `lz4` decoder.
+    pub(super) const fn lz4() -> Self {
+        Self { codec: WholeCodec::Lz4, out: Vec::new(), handed: 0, decoded: false }
+    }
+
+    /// The `zstd` decoder, its window at most [`ZSTD_WINDOW_LOG_MAX`].
+    pub(super) fn zstd() -> Self {
+        Self { codec: WholeCodec::Zstd(zstd_context().ok()), out: Vec::new(), handed: 0, decoded: false }
+    }
+
+    /// Decodes `src` whole into `self.out`, at most `cap` bytes.
+    fn decode(&mut self, src: &[u8], cap: usize) -> Result<(), String> {
+        match &mut self.codec {
+            WholeCodec::Lz4 => {
+                lz4_into(src, cap, &mut self.out)?;
+                if self.out.len() > cap {
+                    return Err(format!("lz4: more than {MAX_RATIO} times its {} compressed bytes", src.len()));
+                }
+            }
+            WholeCodec::Zstd(dctx) => {
+                let Some(dctx) = dctx.as_mut() else { return Err("zstd: no decompression context".into()) };
+                self.out.clear();
+                self.out.resize(cap, 0);
+                let n = dctx.decompress_to_buffer(src, self.out.as_mut_slice()).map_err(|e| format!("zstd: {e}"))?;
+                self.out.truncate(n);
+            }
+        }
+        Ok(())
     }
 }
 
-impl mcap::sans_io::decompressor::Decompressor for ZstdWhole {
+impl mcap::sans_io::decompressor::Decompressor for Whole {
     fn next_read_size(&self) -> usize {
         if self.decoded { 0 } else { usize::MAX }
     }
@@ -220,21 +208,9 @@ impl mcap::sans_io::decompressor::Decompressor for ZstdWhole {
     ) -> mcap::McapResult<mcap::sans_io::decompressor::DecompressResult> {
         let mut consumed = 0;
         if !self.decoded {
-            let cap = u64::try_from(src.len())
-                .unwrap_or(u64::MAX)
-                .saturating_mul(MAX_RATIO)
-                .saturating_add(RATIO_FLOOR_BYTES)
-                .min(MAX_CHUNK_BYTES);
-            let cap = usize::try_from(cap).unwrap_or(usize::MAX);
-            let Some(dctx) = self.dctx.as_mut() else {
-                return Err(mcap::McapError::DecompressionError("zstd: no decompression context".into()));
-            };
-            self.out.clear();
-            self.out.resize(cap, 0);
-            let n = dctx
-                .decompress_to_buffer(src, self.out.as_mut_slice())
-                .map_err(|e| mcap::McapError::DecompressionError(format!("zstd: {e}")))?;
-            self.out.truncate(n);
+            let cap = most_from(u64::try_from(src.len()).unwrap_or(u64::MAX)).min(MAX_CHUNK_BYTES);
+            self.decode(src, usize::try_from(cap).unwrap_or(usize::MAX))
+                .map_err(mcap::McapError::DecompressionError)?;
             (self.decoded, consumed) = (true, src.len());
         }
         let n = dst.len().min(self.out.len() - self.handed);
@@ -250,7 +226,10 @@ impl mcap::sans_io::decompressor::Decompressor for ZstdWhole {
     }
 
     fn name(&self) -> &'static str {
-        "zstd"
+        match self.codec {
+            WholeCodec::Lz4 => "lz4",
+            WholeCodec::Zstd(_) => "zstd",
+        }
     }
 }
 

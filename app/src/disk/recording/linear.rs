@@ -4,7 +4,7 @@
 //! CRC holding) and goes on from there: every intact chunk is kept, before and after the
 //! damage, and the time ranges lost are reported as gaps.
 
-use super::chunk::{Compression, Lz4Whole, MAX_CHUNK_BYTES, MAX_RATIO, RATIO_FLOOR_BYTES, ZstdWhole, check_claim};
+use super::chunk::{Compression, MAX_CHUNK_BYTES, Whole, check_claim, most_from};
 use super::codec::decode_block;
 use super::{
     EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
@@ -131,7 +131,7 @@ struct GuardedRecords<'a, 'w> {
 /// The longest record (or chunk content) believed in `len` bytes of file: what they could hold
 /// at the ratio limit, and never over the chunk limit.
 fn record_limit(len: usize) -> u64 {
-    (len as u64).saturating_mul(MAX_RATIO).saturating_add(RATIO_FLOOR_BYTES).min(MAX_CHUNK_BYTES)
+    most_from(len as u64).min(MAX_CHUNK_BYTES)
 }
 
 impl<'a, 'w> GuardedRecords<'a, 'w> {
@@ -148,12 +148,12 @@ impl<'a, 'w> GuardedRecords<'a, 'w> {
             // room for it (a 173-byte file claiming 64 MiB held 64 MiB).
             .with_record_length_limit(usize::try_from(record_limit(buf.len())).unwrap_or(usize::MAX));
         let mut reader = mcap::sans_io::LinearReader::new_with_options(options);
-        // The only failure is an empty name, which "lz4" is not.
-        let lz4 = reader.add_decompressor(Lz4Whole::default());
-        debug_assert!(lz4.is_ok());
-        // In place of the crate's own zstd decoder, whose window a frame header sizes.
-        let zstd = reader.add_decompressor(ZstdWhole::default());
-        debug_assert!(zstd.is_ok());
+        // In place of the crate's own decoders (lz4: the C library; zstd: a window the frame
+        // header sizes). The only failure is an empty name, which neither has.
+        for whole in [Whole::lz4(), Whole::zstd()] {
+            let added = reader.add_decompressor(whole);
+            debug_assert!(added.is_ok());
+        }
         Self { buf, reader, fed: 0, work }
     }
 }
