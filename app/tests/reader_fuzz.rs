@@ -296,15 +296,33 @@ fn check(input: &[u8], m: &mut Measured) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// Inputs the fuzzing found, kept: each failed a bound once.
+fn found() -> Vec<(&'static str, Vec<u8>)> {
+    // The magic, then a header record of 24 bytes: profile "tonus", then a library name whose
+    // length prefix claims 0x3506000b bytes. The `mcap` crate's string parser reserved the
+    // claim before reading: 90 bytes held 889 MB.
+    let mut header = Vec::new();
+    header.extend_from_slice(&5_u32.to_le_bytes());
+    header.extend_from_slice(b"tonus");
+    header.extend_from_slice(&0x3506_000b_u32.to_le_bytes());
+    header.extend_from_slice(&[0; 11]);
+    let mut claimed_string = mcap::MAGIC.to_vec();
+    claimed_string.extend(record(mcap::records::op::HEADER, &header));
+    claimed_string.extend(chunk(b"zstd", 9, 0x1234_5678, &[0x28, 0xb5, 0x2f, 0xfd, 0x20, 0, 1, 0, 0]));
+    vec![("a header whose string claims 889 MB", claimed_string)]
+}
+
 #[test]
-#[ignore = "open defect (issue 23): crafted files still reach past 3 × 256 bytes held per byte of \
-            file (a 10 kB file held 51 MB: decompressed tiny messages decode to larger samples); \
-            run with --ignored"]
 fn hostile_session_files_read_or_are_refused_within_bounds_of_their_size() {
     let cases: u32 = std::env::var("TONUS_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(300);
     let report = std::env::var_os("TONUS_FUZZ_CASES").is_some();
     let started = Instant::now();
     let mut m = Measured::default();
+    for (name, input) in found() {
+        if let Err(e) = check(&input, &mut m) {
+            panic!("{name}: {e}");
+        }
+    }
     for (name, strategy) in [("crafted records", crafted().boxed()), ("a real session mutated", mutated().boxed())] {
         let mut runner = TestRunner::new(Config { cases, failure_persistence: None, ..Config::default() });
         let measured = std::cell::RefCell::new(Measured::default());

@@ -22,8 +22,16 @@ fn simulate(out: &Path, extra: &[&str]) {
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
+/// The stage ramp (the shipped protocol's), s.
+const RAMP_SECS: f64 = 1.0;
+
 /// The hand's speed per tick from the CSV export: (t, |v|).
 fn speeds(session: &Path) -> Vec<(f64, f64)> {
+    ticks(session).into_iter().map(|(t, v, _)| (t, v)).collect()
+}
+
+/// The hand's speed and the handle force per tick from the CSV export: (t, |v|, |F|).
+fn ticks(session: &Path) -> Vec<(f64, f64, f64)> {
     let csv = session.with_extension("csv");
     let o = tonus(&["export", session.to_str().expect("utf-8"), "--csv", csv.to_str().expect("utf-8")]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -32,12 +40,40 @@ fn speeds(session: &Path) -> Vec<(f64, f64)> {
     let header: Vec<&str> = lines.next().expect("header").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no {name}: {header:?}"));
     let (t, vx, vy) = (col("t_s"), col("tip_vx_m_per_s"), col("tip_vy_m_per_s"));
+    let (fx, fy) = (col("force_x_n"), col("force_y_n"));
     lines
         .map(|l| {
             let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
-            (v[t], v[vx].hypot(v[vy]))
+            (v[t], v[vx].hypot(v[vy]), v[fx].hypot(v[fy]))
         })
         .collect()
+}
+
+/// Holds the approach `a` of `session` (its ticks `ticks`) to the bounds: over its first two
+/// stage ramps, in which what the stage left fades (force training's circle runs at 157 mm/s
+/// against a 30 N push), the hand goes no faster, and the handle takes no more force, than in
+/// the ramp before the change (or the approach's own bounds, when those are larger; 5 N over
+/// for the push's noise, as in control-core/tests/approach.rs); after them, within the
+/// approach's bounds. The report's settled peaks say the same. Returns how many ticks were
+/// held to the approach's own bounds.
+fn hold_to_bounds(what: &str, a: &serde_json::Value, ticks: &[(f64, f64, f64)]) -> usize {
+    let (start, end) = (number(a, "start_secs"), number(a, "end_secs"));
+    let before = ticks.iter().filter(|(t, _, _)| *t >= start - RAMP_SECS && *t < start);
+    let (v_before, f_before) = before.fold((0.0_f64, 0.0_f64), |(v, f), &(_, tv, tf)| (v.max(tv), f.max(tf)));
+    let mut settled = 0;
+    for &(t, v, f) in ticks.iter().filter(|(t, _, _)| *t >= start && *t <= end) {
+        let fading = t < start + 2.0 * RAMP_SECS;
+        let v_max = if fading { APPROACH_M_PER_S.max(v_before) } else { APPROACH_M_PER_S } + MARGIN_M_PER_S;
+        let f_max = if fading { FORCE_LIMIT_N.max(f_before) + 5.0 } else { FORCE_LIMIT_N };
+        assert!(v <= v_max, "{what}: {:.0} mm/s at {t:.3} s (bound {:.0} mm/s): {a}", v * 1e3, v_max * 1e3);
+        assert!(f <= f_max, "{what}: {f:.1} N at {t:.3} s (bound {f_max:.1} N): {a}");
+        settled += usize::from(!fading);
+    }
+    if settled > 0 {
+        assert!(number(a, "settled_peak_speed_m_per_s") <= APPROACH_M_PER_S + MARGIN_M_PER_S, "{what}: {a}");
+        assert!(number(a, "settled_peak_force_n") <= FORCE_LIMIT_N, "{what}: {a}");
+    }
+    settled
 }
 
 fn number(v: &serde_json::Value, key: &str) -> f64 {
@@ -147,15 +183,17 @@ fn a_plans_block_changes_approach_within_the_bounds() {
         for stage in ["force-training", "active-assistive", "reach"] {
             assert!(stages.contains(&stage), "{patient}: {stages:?}");
         }
-        // Leaving force training the patient's own push (30 N, fading over the ramp) moves the
-        // hand as the robot softens: that approach is not held to the bounds (a known limit,
-        // issue 23's note); every other one is.
-        let mut checked = 0;
-        for a in approaches.iter().filter(|a| a["stage"] != "active-assistive") {
-            assert!(number(a, "peak_speed_m_per_s") <= APPROACH_M_PER_S + MARGIN_M_PER_S, "{patient}: {a}");
-            assert!(number(a, "peak_force_n") <= FORCE_LIMIT_N, "{patient}: {a}");
-            checked += 1;
+        // Every approach, leaving force training too: there the hand enters moving with the
+        // circle and the patient pushing 30 N, which the approach brakes and fades out.
+        let ticks = ticks(&s);
+        for a in approaches {
+            hold_to_bounds(patient, a, &ticks);
         }
-        assert!(checked >= 2, "{patient}: {approaches:?}");
+        let left_force_training = approaches.iter().find(|a| a["stage"] == "active-assistive").expect("left");
+        assert!(hold_to_bounds(patient, left_force_training, &ticks) > 1000, "{patient}: {left_force_training}");
+        // The case is real: the healthy patient pushes 30 N at the change.
+        if patient == "healthy" {
+            assert!(number(left_force_training, "entry_force_n") > FORCE_LIMIT_N, "{left_force_training}");
+        }
     }
 }

@@ -330,3 +330,98 @@ fn report_counts_what_the_loop_and_the_recorder_dropped() {
     assert!(v["dropped_events"].is_u64(), "{v}");
     assert!(v["dropped_samples"].is_u64(), "{v}");
 }
+
+#[test]
+fn an_output_given_by_a_relative_path_is_written_readable_as_a_plain_file() {
+    // Every whole-file output by a relative path was refused as "being written by another
+    // process" (its own partial file, spelled another way), and written 0600.
+    let dir = temp_dir("hostile-relative");
+    let s = dir.join("s.session");
+    simulate_fast(&s);
+    std::fs::create_dir_all(dir.join("sub")).expect("sub");
+    for out in ["plain.csv", "./dot.csv", "sub/in.csv"] {
+        let o = Command::new(tonus_bin())
+            .current_dir(&dir)
+            .args(["export", "s.session", "--csv", out])
+            .output()
+            .expect("tonus");
+        assert!(o.status.success(), "{out}: {}", stderr(&o));
+        let m = std::fs::metadata(dir.join(out)).expect("written");
+        // The umask of the test run decides the rest; the group and others may read as they
+        // would a file written directly (tempfile's own mode is 0600).
+        let umask_allows_read = {
+            let probe = dir.join(format!(".probe-{}", out.replace('/', "_")));
+            std::fs::write(&probe, b"x").expect("probe");
+            let mode =
+                std::os::unix::fs::PermissionsExt::mode(&std::fs::metadata(&probe).expect("probe").permissions());
+            std::fs::remove_file(&probe).expect("probe");
+            mode & 0o777
+        };
+        assert_eq!(std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o777, umask_allows_read, "{out}");
+    }
+    assert_eq!(names(&dir), ["dot.csv", "plain.csv", "s.session", "sub"]);
+}
+
+#[test]
+fn a_hard_link_or_a_linked_path_into_a_data_folder_cannot_be_recorded_into() {
+    let dir = temp_dir("hostile-hardlink");
+    let data = dir.join("data");
+    assert!(tonus(&["patient", "add", "P-001", "--data", p(&data)]).status.success());
+    let o = tonus(&[
+        "simulate",
+        "--stage",
+        "passive",
+        "--patient",
+        "healthy",
+        "--duration",
+        "1",
+        "--fast",
+        "--data",
+        p(&data),
+        "--pseudonym",
+        "P-001",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let session = std::fs::read_dir(data.join("sessions")).expect("sessions").next().expect("one").expect("e").path();
+    let before = std::fs::read(&session).expect("session");
+    let record = |out: &Path, overwrite: bool| {
+        let mut args = vec![
+            "simulate",
+            "--stage",
+            "passive",
+            "--patient",
+            "healthy",
+            "--duration",
+            "0.2",
+            "--fast",
+            "--out",
+            p(out),
+        ];
+        if overwrite {
+            args.push("--overwrite");
+        }
+        tonus(&args)
+    };
+    // A hard link to the registered session: recording grows a file in place, so it went
+    // through the link and rewrote the session.
+    let hard = dir.join("hard.session");
+    std::fs::hard_link(&session, &hard).expect("hard link");
+    let o = record(&hard, true);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("has 2 names (hard links)"), "{}", stderr(&o));
+    // A link to a data subfolder, then a folder still to be made and `..` back: lexically no
+    // ancestor is the data folder; the kernel resolves it to the session, without --overwrite.
+    std::os::unix::fs::symlink(data.join("plans"), dir.join("plink")).expect("link");
+    let name = session.file_name().expect("name").to_str().expect("utf-8");
+    let sneaky = dir.join(format!("plink/fresh/../../sessions/{name}"));
+    let o = record(&sneaky, false);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is in the data folder"), "{}", stderr(&o));
+    let planted = dir.join("plink/new/../../sessions/planted.session");
+    let o = record(&planted, false);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(!data.join("sessions/planted.session").exists());
+    assert_eq!(std::fs::read(&session).expect("session"), before, "the registered session is untouched");
+    let o = tonus(&["registry", "check", "--data", p(&data)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

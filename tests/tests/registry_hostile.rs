@@ -415,3 +415,107 @@ fn a_read_only_data_folder_can_still_be_read() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("is read only: cannot add the patient \"P-S\""), "{}", stderr(&o));
 }
+
+#[test]
+fn look_alikes_of_other_scripts_invisible_letters_and_stray_spaces_are_one_patient_or_refused() {
+    let dir = temp_dir("hostile-lookalike-2");
+    let data = dir.join("data");
+    let d = s(&data);
+    ok(tonus(&["patient", "add", "P-014", "--data", d]));
+    // Cyrillic Р, Greek Ρ, Cherokee Ꮲ, Coptic Ⲣ, Lisu ꓑ; a Hangul filler; spaces at the ends.
+    for alike in [
+        "\u{420}-014",
+        "\u{3a1}-014",
+        "\u{13e2}-014",
+        "\u{2ca2}-014",
+        "\u{a4d1}-014",
+        "P-014\u{115f}",
+        "P-014 ",
+        " P-014",
+    ] {
+        let o = tonus(&["patient", "add", alike, "--data", d]);
+        assert_eq!(o.status.code(), Some(2), "{alike:?} was added: {}", stderr(&o));
+    }
+    let v = json(&ok(tonus(&["patient", "list", "--data", d, "--json"])));
+    assert_eq!(v["patients"].as_array().expect("patients").len(), 1, "{v}");
+    let o = ok(tonus(&["registry", "check", "--data", d]));
+    assert!(stdout(&o).contains("agree") || o.status.success(), "{}", stdout(&o));
+}
+
+#[test]
+fn a_data_folder_behind_a_linked_path_works_and_its_index_is_never_moved_aside_for_it() {
+    let dir = temp_dir("hostile-linked-folder");
+    let real = dir.join("real");
+    ok(tonus(&["patient", "add", "P-1", "--data", s(&real)]));
+    let link = dir.join("link");
+    std::os::unix::fs::symlink(&real, &link).expect("link");
+    ok(tonus(&["patient", "add", "P-2", "--data", s(&link)]));
+    let v = json(&ok(tonus(&["patient", "list", "--data", s(&link), "--json"])));
+    assert_eq!(v["patients"].as_array().expect("patients").len(), 2, "{v}");
+    ok(tonus(&["registry", "rebuild", "--data", s(&link)]));
+    let aside: Vec<String> = std::fs::read_dir(&real)
+        .expect("ls")
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .filter(|n| n.contains("damaged"))
+        .collect();
+    assert!(aside.is_empty(), "{aside:?}");
+}
+
+#[test]
+fn reading_commands_make_no_data_folder_where_none_is_and_writers_refuse_linked_subfolders() {
+    let dir = temp_dir("hostile-no-folder");
+    let missing = dir.join("typo");
+    for args in [vec!["patient", "list"], vec!["plan", "list"], vec!["progress", "P-1"]] {
+        let mut a = args.clone();
+        a.extend(["--data", s(&missing)]);
+        let o = tonus(&a);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stdout(&o));
+        assert!(stderr(&o).contains("no data folder at"), "{}", stderr(&o));
+    }
+    assert!(!missing.exists(), "a folder was made");
+    let stuff = dir.join("stuff");
+    std::fs::create_dir_all(&stuff).expect("dir");
+    let o = tonus(&["patient", "list", "--data", s(&stuff)]);
+    assert!(stderr(&o).contains("is not a data folder"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_dir(&stuff).expect("ls").count(), 0);
+    // A data folder whose sessions/ is a link elsewhere is not written through.
+    let data = dir.join("data");
+    ok(tonus(&["patient", "add", "P-1", "--data", s(&data)]));
+    let outside = dir.join("outside");
+    std::fs::create_dir_all(&outside).expect("dir");
+    std::fs::remove_dir(data.join("sessions")).expect("rmdir");
+    std::os::unix::fs::symlink(&outside, data.join("sessions")).expect("link");
+    let o = tonus(&["patient", "add", "P-2", "--data", s(&data)]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not a folder of the data folder"), "{}", stderr(&o));
+}
+
+#[test]
+fn what_a_killed_writer_left_is_reported_then_removed_and_unreadable_files_are_not_gone() {
+    let dir = temp_dir("hostile-strays");
+    let data = dir.join("data");
+    let d = s(&data);
+    ok(tonus(&["patient", "add", "P-1", "--data", d]));
+    record(&data.join("sessions/a.session"), "P-1", 1);
+    ok(tonus(&["registry", "rebuild", "--data", d]));
+    // A SIGKILLed import's temporary copy.
+    std::fs::write(data.join("sessions/.new-AbC123.tmp"), b"half a copy").expect("stray");
+    let o = tonus(&["registry", "check", "--data", d, "--json"]);
+    let v = json(&o);
+    let notes = v["notes"].to_string();
+    assert!(notes.contains(".new-AbC123.tmp") && notes.contains("killed writer"), "{v}");
+    ok(tonus(&["registry", "rebuild", "--data", d]));
+    assert!(!data.join("sessions/.new-AbC123.tmp").exists(), "the stray is removed");
+    // A planted second patient file for P-1 does not replace the patient's own.
+    std::fs::write(
+        data.join("patients/dup.ron"),
+        "(\n    pseudonym: \"P-1\",\n    affected_side: None,\n    notes: \"planted\",\n)",
+    )
+    .expect("dup");
+    let o = tonus(&["registry", "check", "--data", d, "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    let v = json(&o);
+    assert!(v["drift"].to_string().contains("patients/dup.ron") && v["drift"].to_string().contains("repeats"), "{v}");
+    let list = json(&ok(tonus(&["patient", "list", "--data", d, "--json"])));
+    assert!(!list.to_string().contains("planted"), "{list}");
+}

@@ -189,7 +189,22 @@ pub fn assess_csv(path: &Path, options: &EstimateOptions) -> Result<ImpedanceFit
     let text = files::option_text("--csv", path)?;
     let c = parse_csv(&text).map_err(|e| anyhow!("--csv {}: {e}", path.display()))?;
     let record = Record { t_secs: &c.t, position_m: &c.position, force_n: &c.force, fit_windows: None };
-    estimate(&record, options).map_err(|e| anyhow!("--csv {}: {e}", path.display()))
+    let fit = estimate(&record, options).map_err(|e| anyhow!("--csv {}: {e}", path.display()))?;
+    // A fit whose numbers overflowed (forces of 1e300 N, say) is no measurement.
+    let numbers = [fit.mass_kg, fit.damping_ns_per_m, fit.stiffness_n_per_m];
+    let finite = numbers.iter().all(|m| m.iter().all(|x| x.is_finite()))
+        && fit.r_squared.is_finite()
+        && fit.residual_rms_n.is_finite();
+    if !finite {
+        anyhow::bail!(
+            "--csv {}: the fit is not a finite number (R² {}, residual RMS {} N): the forces or positions are \
+             out of any physical range",
+            path.display(),
+            control_core::config::ranges::compact(fit.r_squared),
+            control_core::config::ranges::compact(fit.residual_rms_n)
+        );
+    }
+    Ok(fit)
 }
 
 /// Prints a fit as text.

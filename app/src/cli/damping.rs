@@ -98,9 +98,11 @@ pub fn run(a: &DampingArgs) -> Result<ExitCode> {
     if a.json {
         print_json(&DampingJson { robot_damping_ns_per_m: b, me, be, ke, mr: a.mr, kr: a.kr, zeta: a.zeta, source });
     } else {
-        println!("robot damping B_r = {b:.2} N·s/m for ζ = {}", a.zeta);
-        println!("  patient M_e {me} kg, B_e {be} N·s/m, K_e {ke} N/m ({source})");
-        println!("  robot   M_r {} kg, K_r {} N/m", a.mr, a.kr);
+        // Numbers in few characters (`1e-300`, not 300 zeros).
+        let c = control_core::config::ranges::compact;
+        println!("robot damping B_r = {b:.2} N·s/m for ζ = {}", c(a.zeta));
+        println!("  patient M_e {} kg, B_e {} N·s/m, K_e {} N/m ({source})", c(me), c(be), c(ke));
+        println!("  robot   M_r {} kg, K_r {} N/m", c(a.mr), c(a.kr));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -31,6 +31,30 @@ impl DataArgs {
     pub fn open(&self) -> Result<DataFolder> {
         DataFolder::open(&self.dir()?)
     }
+
+    /// The data folder, opened to read: a `--data` folder must be one already (a mistyped
+    /// path is an error, not an empty folder made there); the platform's is made when missing.
+    ///
+    /// # Errors
+    /// A `--data` that is not a data folder, or as [`DataFolder::open`].
+    pub fn open_existing(&self) -> Result<DataFolder> {
+        if let Some(dir) = &self.data {
+            match std::fs::metadata(dir) {
+                Err(_) => bail!(
+                    "no data folder at {} (`tonus patient add PSEUDONYM --data {}` makes one)",
+                    dir.display(),
+                    dir.display()
+                ),
+                Ok(m) if !m.is_dir() => bail!("the data folder {} is not a folder", dir.display()),
+                Ok(_) if !crate::disk::output::is_data_folder(dir) => bail!(
+                    "{} is not a data folder: it holds no registry.sqlite, nor patients/ and sessions/",
+                    dir.display()
+                ),
+                Ok(_) => {}
+            }
+        }
+        self.open()
+    }
 }
 
 /// Where a session command records.

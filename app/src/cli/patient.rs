@@ -105,7 +105,7 @@ fn add(a: &AddArgs) -> Result<ExitCode> {
 }
 
 fn list(a: &ListArgs) -> Result<ExitCode> {
-    let folder = a.data.open()?;
+    let folder = a.data.open_existing()?;
     let patients = folder.registry().patients()?;
     if a.json {
         print_json(&ListJson { data: folder.dir().display().to_string(), patients: &patients });

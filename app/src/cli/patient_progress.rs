@@ -39,7 +39,7 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
     if let Some(out) = &a.html {
         super::check_out("--html", out, a.overwrite)?;
     }
-    let folder = a.data.open()?;
+    let folder = a.data.open_existing()?;
     let p = progress_of(&folder, &a.pseudonym)?;
     if let Some(out) = &a.html {
         let generated = dates::utc_minute(dates::unix_now().unwrap_or(0));

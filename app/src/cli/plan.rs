@@ -91,7 +91,7 @@ fn add(a: &AddArgs) -> Result<ExitCode> {
 }
 
 fn list(a: &ListArgs) -> Result<ExitCode> {
-    let folder = a.data.open()?;
+    let folder = a.data.open_existing()?;
     if let Some(p) = &a.patient {
         folder.known_patient(p)?;
     }

@@ -72,6 +72,15 @@ pub(super) struct ApproachJson {
     pub peak_speed_m_per_s: f64,
     /// The handle force's peak while it ran, N.
     pub peak_force_n: f64,
+    /// The hand's speed and the handle force when it began (its first sample): what the stage
+    /// left gave the hand (force training's circle runs at 157 mm/s against a 30 N push), which
+    /// the approach brakes and fades out.
+    pub entry_speed_m_per_s: f64,
+    pub entry_force_n: f64,
+    /// The peaks once what the stage left has faded: after two stage ramps from its start (null
+    /// when it ended sooner). These are what the approach bounds hold to (README "The approach").
+    pub settled_peak_speed_m_per_s: Option<f64>,
+    pub settled_peak_force_n: Option<f64>,
 }
 
 /// The session's approaches, each with the peaks of its samples.
@@ -90,6 +99,10 @@ pub(super) fn approaches(session: &Session) -> Vec<ApproachJson> {
                 completed: false,
                 peak_speed_m_per_s: 0.0,
                 peak_force_n: 0.0,
+                entry_speed_m_per_s: 0.0,
+                entry_force_n: 0.0,
+                settled_peak_speed_m_per_s: None,
+                settled_peak_force_n: None,
             }),
             EventKind::ApproachEnded { completed, .. } => {
                 if let Some(a) = out.last_mut().filter(|a| a.end_secs.is_none()) {
@@ -100,15 +113,22 @@ pub(super) fn approaches(session: &Session) -> Vec<ApproachJson> {
             _ => {}
         }
     }
+    let settles_after_secs = 2.0 * session.header.protocol.stage_ramp_secs;
+    let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
     for a in &mut out {
         let end = a.end_secs.unwrap_or(f64::INFINITY);
+        let settled_from = a.start_secs + settles_after_secs;
+        let mut first = true;
         for s in session.samples.iter().filter(|s| s.t_secs >= a.start_secs && s.t_secs <= end) {
-            let (v, f) = (s.tip_velocity_m_per_s.norm(), s.force_n.norm());
-            if v.is_finite() {
-                a.peak_speed_m_per_s = a.peak_speed_m_per_s.max(v);
+            let (v, f) = (finite(s.tip_velocity_m_per_s.norm()), finite(s.force_n.norm()));
+            if first {
+                (a.entry_speed_m_per_s, a.entry_force_n, first) = (v, f, false);
             }
-            if f.is_finite() {
-                a.peak_force_n = a.peak_force_n.max(f);
+            a.peak_speed_m_per_s = a.peak_speed_m_per_s.max(v);
+            a.peak_force_n = a.peak_force_n.max(f);
+            if s.t_secs >= settled_from {
+                a.settled_peak_speed_m_per_s = Some(a.settled_peak_speed_m_per_s.unwrap_or(0.0).max(v));
+                a.settled_peak_force_n = Some(a.settled_peak_force_n.unwrap_or(0.0).max(f));
             }
         }
     }
@@ -434,7 +454,7 @@ fn print_table(
 fn print_approaches(session: &Session) {
     for a in approaches(session) {
         println!(
-            "  approach to the {} path at {:.1} s: {:.0} mm from ({:.0}, {:.0}) to ({:.0}, {:.0}) mm in {:.1} s{} | hand speed peak {:.0} mm/s | handle force peak {:.1} N",
+            "  approach to the {} path at {:.1} s: {:.0} mm from ({:.0}, {:.0}) to ({:.0}, {:.0}) mm in {:.1} s{} | hand speed peak {:.0} mm/s | handle force peak {:.1} N | at its start {:.0} mm/s, {:.1} N{}",
             a.stage,
             a.start_secs,
             a.distance_m * 1e3,
@@ -450,6 +470,12 @@ fn print_approaches(session: &Session) {
             },
             a.peak_speed_m_per_s * 1e3,
             a.peak_force_n,
+            a.entry_speed_m_per_s * 1e3,
+            a.entry_force_n,
+            match (a.settled_peak_speed_m_per_s, a.settled_peak_force_n) {
+                (Some(v), Some(f)) => format!(" | once that faded {:.0} mm/s, {f:.1} N", v * 1e3),
+                _ => String::new(),
+            },
         );
     }
 }

@@ -12,7 +12,36 @@ use std::path::Path;
 /// # Errors
 /// When the file cannot be read or is not UTF-8.
 pub fn read_text(path: &Path) -> Result<String> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    read_text_up_to(path, MAX_TEXT_BYTES)
+}
+
+/// The most a text input may hold (a config, a key, a patient file: a few kB; a perturbation
+/// recording's CSV of minutes at 1 kHz: a few MB), bytes.
+pub const MAX_TEXT_BYTES: u64 = 64 << 20;
+
+/// The text of the file `path`, of at most `max` bytes: a device, a fifo or a folder is refused
+/// without waiting on it (`/dev/zero` would otherwise be read until memory runs out), and so is
+/// a longer file, before it is read.
+///
+/// # Errors
+/// When the file cannot be read, is not a regular file, is longer than `max` or is not UTF-8.
+pub fn read_text_up_to(path: &Path, max: u64) -> Result<String> {
+    use std::io::Read as _;
+    let file = open_regular(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let len = file.metadata().with_context(|| format!("cannot read {}", path.display()))?.len();
+    if len > max {
+        anyhow::bail!(
+            "cannot read {}: {len} bytes, more than the {} MiB an input of text may hold",
+            path.display(),
+            max >> 20
+        );
+    }
+    let mut text = String::with_capacity(usize::try_from(len).unwrap_or(0));
+    // Never more than the cap, should the file grow meanwhile.
+    file.take(max + 1).read_to_string(&mut text).with_context(|| format!("cannot read {}", path.display()))?;
+    if text.len() as u64 > max {
+        anyhow::bail!("cannot read {}: it grew past {} MiB while it was read", path.display(), max >> 20);
+    }
     // A byte-order mark (some Windows editors write one) is not part of the document.
     Ok(match text.strip_prefix('\u{feff}') {
         Some(rest) => rest.to_owned(),
@@ -274,12 +303,49 @@ pub fn load_recovered(path: &Path) -> Result<crate::disk::recording::Recovered> 
 /// Whether another process holds the writer's lock on `path` (see `disk::output`).
 #[must_use]
 pub fn being_written(path: &Path) -> bool {
-    std::fs::File::open(path).is_ok_and(|f| matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)))
+    open_regular(path).is_ok_and(|f| matches!(f.try_lock_shared(), Err(std::fs::TryLockError::WouldBlock)))
+}
+
+/// Opens `path` to read, never waiting (`O_NONBLOCK`: a fifo put at the path since it was
+/// looked at does not hold the open until a writer comes), and only when what it opened is a
+/// regular file (checked on the open file, not the path).
+///
+/// # Errors
+/// When it cannot be opened, or is not a regular file.
+pub fn open_regular(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let file = std::fs::OpenOptions::new().read(true).custom_flags(0o4000).open(path)?;
+    if !file.metadata()?.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a device, a fifo or a folder?)",
+        ));
+    }
+    Ok(file)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn inputs_of_text_refuse_devices_fifos_and_huge_files_without_waiting() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let fifo = dir.path().join("key.fifo");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+        assert!(made.success());
+        // Returns at once (no writer ever comes): the open does not wait on the fifo.
+        for p in [Path::new("/dev/zero"), fifo.as_path(), dir.path()] {
+            let e = format!("{:#}", read_text(p).expect_err("refused"));
+            assert!(e.contains("not a regular file") || e.contains("Is a directory"), "{}: {e}", p.display());
+        }
+        let big = dir.path().join("big.ron");
+        let f = std::fs::File::create(&big).expect("big");
+        f.set_len(MAX_TEXT_BYTES + 1).expect("sparse");
+        let e = format!("{:#}", read_text(&big).expect_err("refused"));
+        assert!(e.contains("more than the 64 MiB"), "{e}");
+        assert!(being_written(&fifo).eq(&false));
+    }
 
     #[test]
     fn a_byte_order_mark_is_not_part_of_the_document() {

@@ -119,13 +119,32 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// `p` absolute, with its folder resolved through the file system where it exists.
+/// `p` absolute, its folders resolved as the kernel will resolve them once the missing ones
+/// are made: component by component, each one that exists through its links, `..` from where
+/// that led. So `link/new/../../sessions/S`, `link` a link into a data folder and `new` a
+/// folder still to be made, is the data folder's `sessions/S` (looked at lexically, none of
+/// its ancestors is the data folder). The last component, the file itself, is not followed.
 fn absolute(p: &Path) -> PathBuf {
+    use std::path::Component;
     let p = std::path::absolute(p).unwrap_or_else(|_| p.to_owned());
-    match (p.parent().and_then(|d| d.canonicalize().ok()), p.file_name()) {
-        (Some(dir), Some(name)) => dir.join(name),
-        _ => p,
+    let Some(name) = p.file_name() else { return p };
+    let mut at = PathBuf::new();
+    for c in p.parent().map(Path::components).into_iter().flatten() {
+        match c {
+            Component::ParentDir => {
+                at.pop();
+            }
+            Component::CurDir => {}
+            c => {
+                at.push(c);
+                // Where it exists, the folder as the file system has it (links followed).
+                if let Ok(real) = at.canonicalize() {
+                    at = real;
+                }
+            }
+        }
     }
+    at.join(name)
 }
 
 /// Refuses the output `out` given with `option` (`--csv`) unless it can be written as a
@@ -143,7 +162,8 @@ pub fn check_output(option: &str, out: &Path, overwrite: bool) -> Result<()> {
             folder.display()
         );
     }
-    if exists(out) && !overwrite {
+    // As the path will resolve once its missing folders are made, too.
+    if (exists(out) || exists(&absolute(out))) && !overwrite {
         bail!("{} exists; pass --overwrite to replace it", out.display());
     }
     Ok(())
@@ -194,7 +214,8 @@ pub fn data_folder_of(path: &Path) -> Option<PathBuf> {
 }
 
 /// Whether `dir` is a data folder (see [`data_folder_of`]).
-fn is_data_folder(dir: &Path) -> bool {
+#[must_use]
+pub fn is_data_folder(dir: &Path) -> bool {
     let is = |name: &str, dir_wanted: bool| {
         std::fs::symlink_metadata(dir.join(name)).is_ok_and(|m| if dir_wanted { m.is_dir() } else { m.is_file() })
     };
@@ -305,6 +326,7 @@ fn new_partial(dir: &Path, name: &std::ffi::OsStr, path: &Path) -> Result<(File,
         .prefix(&prefix)
         .suffix(".partial")
         .rand_bytes(12)
+        .permissions(as_created())
         .tempfile_in(dir)
         .with_context(|| format!("cannot create a partial file for {} in {}", path.display(), dir.display()))?;
     let (file, partial) =
@@ -315,11 +337,22 @@ fn new_partial(dir: &Path, name: &std::ffi::OsStr, path: &Path) -> Result<(File,
     }
     // Two writers that started together both see the other's partial file: both are refused,
     // rather than both writing.
-    if others().iter().any(|p| p != &partial && held(p)) {
+    // Told apart by name: `tempfile` gives the path absolute, the folder's listing as `dir`
+    // is (a relative `--csv out.csv` found its own partial file "held by another process").
+    if others().iter().any(|p| p.file_name() != partial.file_name() && held(p)) {
         let _ = std::fs::remove_file(&partial);
         bail!("{} is being written by another process; try again when it ends", path.display());
     }
     Ok((file, partial))
+}
+
+/// The permissions a temporary file is created with: those of a file created plainly
+/// (`0o666` less the umask), not `tempfile`'s private `0o600`, so an output renamed into place
+/// can be read by whoever could read one written directly.
+#[must_use]
+pub fn as_created() -> std::fs::Permissions {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::Permissions::from_mode(0o666)
 }
 
 /// The start of the partial files' names of an output named `name`: `.NAME.`.
@@ -390,6 +423,16 @@ fn open_for_writing(path: &Path) -> Result<File> {
     let m = file.metadata().with_context(|| format!("cannot create {}", path.display()))?;
     if let Some(kind) = special_kind(m.file_type()) {
         bail!("{} is {kind}: Tonus writes an output only to a regular file", path.display());
+    }
+    // A session grows in place: through a hard link it would rewrite the file's other names
+    // too (a session of a data folder, say), which a path check cannot see.
+    if std::os::unix::fs::MetadataExt::nlink(&m) > 1 {
+        bail!(
+            "{} has {} names (hard links): recording into it would change the file under its other names too; \
+             give a new file name",
+            path.display(),
+            std::os::unix::fs::MetadataExt::nlink(&m)
+        );
     }
     Ok(file)
 }

@@ -81,13 +81,16 @@ impl FolderView {
         self.chosen.as_deref()
     }
 
-    /// The patients whose pseudonym or notes hold `search` (any case), in order.
+    /// The patients whose pseudonym or notes hold `search`, in order: compared by their
+    /// look-alike keys (`registry::pseudonym::key`: any case, any normal form, `P‐014` with
+    /// U+2010 or Cyrillic `Р` as `P-014`), so a search finds every row that looks like it.
     #[must_use]
     pub fn matching(&self) -> Vec<&Patient> {
-        let q = self.search.trim().to_lowercase();
+        use crate::disk::registry::pseudonym::key;
+        let q = key(&self.search);
         self.patients
             .iter()
-            .filter(|p| q.is_empty() || p.pseudonym.to_lowercase().contains(&q) || p.notes.to_lowercase().contains(&q))
+            .filter(|p| q.is_empty() || key(&p.pseudonym).contains(&q) || key(&p.notes).contains(&q))
             .collect()
     }
 

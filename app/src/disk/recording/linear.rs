@@ -24,6 +24,9 @@ const MANIFEST_CUT_BYTES: usize = 64 * 1024;
 /// each tried in turn, would otherwise cost the square of the file's size). Decompression is
 /// bounded apart: at most [`super::chunk::MAX_RATIO`] bytes out per byte fed.
 const WORK_PER_BYTE: u64 = 8;
+/// The damaged parts a warning names one by one; the rest are counted.
+const SHOWN_GAPS: usize = 10;
+
 /// Work any file may cost, whatever its size.
 const WORK_FLOOR: u64 = 64 << 20;
 
@@ -159,7 +162,7 @@ impl<'a, 'w> GuardedRecords<'a, 'w> {
 }
 
 impl<'a> Iterator for GuardedRecords<'a, '_> {
-    type Item = Result<mcap::records::Record<'a>, mcap::McapError>;
+    type Item = Result<mcap::records::Record<'a>, String>;
 
     fn next(&mut self) -> Option<Self::Item> {
         while let Some(event) = self.reader.next_event() {
@@ -173,9 +176,9 @@ impl<'a> Iterator for GuardedRecords<'a, '_> {
                     *self.work += len as u64;
                 }
                 Ok(mcap::sans_io::LinearReadEvent::Record { data, opcode }) => {
-                    return Some(mcap::parse_record(opcode, data).map(mcap::records::Record::into_owned));
+                    return Some(super::guard::parse_record(opcode, data).map(mcap::records::Record::into_owned));
                 }
-                Err(e) => return Some(Err(e)),
+                Err(e) => return Some(Err(e.to_string())),
             }
         }
         None
@@ -216,7 +219,7 @@ fn manifest_copy(whole: &[u8]) -> Option<(SessionHeader, usize)> {
     }
     let len = usize::try_from(u64_at(start + 1)?).ok()?;
     let end = (start + 9).checked_add(len).filter(|&e| e <= whole.len())?;
-    match mcap::parse_record(mcap::records::op::METADATA, &whole[start + 9..end]).ok()? {
+    match super::guard::parse_record(mcap::records::op::METADATA, &whole[start + 9..end]).ok()? {
         mcap::records::Record::Metadata(m) => manifest(&m.metadata).ok().map(|h| (h, end)),
         _ => None,
     }
@@ -559,19 +562,27 @@ impl Scan {
             }
             (Some(_), _, true) | (None, false, true) | (None, true, _) => None,
         };
-        let warning =
-            if gaps.is_empty() {
-                warning
-            } else {
-                let parts = gaps.iter().map(|(a, b)| format!("{a:.3}–{b:.3} s")).collect::<Vec<_>>().join(", ");
-                let what = if gaps.len() == 1 { "a damaged part" } else { "damaged parts" };
-                let why = self.first_damage.unwrap_or_default();
-                let skipped = format!("{what} skipped, the chunks after kept; lost: {parts} ({why})");
-                Some(warning.map_or_else(
+        let warning = if gaps.is_empty() {
+            warning
+        } else {
+            // The first few by name, the rest counted: a file of many damaged parts does not
+            // make a warning of megabytes.
+            let mut parts = gaps.iter().take(SHOWN_GAPS).map(|(a, b)| format!("{a:.3}–{b:.3} s")).collect::<Vec<_>>();
+            if gaps.len() > SHOWN_GAPS {
+                let lost: f64 = gaps.iter().map(|(a, b)| b - a).sum();
+                parts.push(format!("and {} more ({} in all, {lost:.3} s)", gaps.len() - SHOWN_GAPS, gaps.len()));
+            }
+            let parts = parts.join(", ");
+            let what = if gaps.len() == 1 { "a damaged part" } else { "damaged parts" };
+            let why = self.first_damage.unwrap_or_default();
+            let skipped = format!("{what} skipped, the chunks after kept; lost: {parts} ({why})");
+            Some(
+                warning.map_or_else(
                     || format!("kept {n} samples ({span:.2} s); {skipped}"),
                     |w| format!("{w}; {skipped}"),
-                ))
-            };
+                ),
+            )
+        };
         let warning = if self.out_of_order > 0 {
             let dropped =
                 format!("{} samples out of time order dropped (a chunk repeated or out of place)", self.out_of_order);

@@ -44,6 +44,7 @@
 
 mod chunk;
 mod codec;
+mod guard;
 mod linear;
 pub mod manifest;
 pub mod message;

@@ -10,7 +10,6 @@ use super::{
 };
 use control_core::session::{Event, Sample, Session};
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::path::Path;
 
 /// Reads a session: through its index (the summary section) when the file is whole; a
@@ -159,7 +158,7 @@ fn chunk_records<'b>(
 pub fn looks_like_mcap(path: &Path) -> bool {
     use std::io::Read as _;
     let mut head = [0_u8; 8];
-    File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == mcap::MAGIC
+    crate::disk::files::open_regular(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == mcap::MAGIC
 }
 
 /// What a closed file's own checksums say: `Some(true)` intact, `Some(false)` changed after it
@@ -207,10 +206,17 @@ pub(super) fn checksums(bytes: &[u8]) -> Checksums {
 /// chunk by chunk from the chunk index. `None` when the file has no usable index or any part
 /// of it fails (the linear scan then says what is wrong and keeps what it can).
 pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
+    // The crate's summary reader parses the records unguarded: their lengths are checked first.
+    if !super::guard::summary_fits(bytes) {
+        return None;
+    }
     let summary = mcap::read::Summary::read(bytes).ok()??;
     let mut header = None;
     let (mut dropped, mut metrics, mut dropped_events) = (None, None, None);
     for idx in &summary.metadata_indexes {
+        if !super::guard::record_fits(bytes, idx.offset, idx.length) {
+            return None;
+        }
         let m = mcap::read::metadata(bytes, idx).ok()?;
         match m.name.as_str() {
             // A manifest that does not read: the scan says why (or reads its copy).

@@ -88,12 +88,21 @@ const fn is_opcode(op: u8) -> bool {
     matches!(op, 0x01..=0x0f | 0x80..=0xff)
 }
 
+/// Whether the reader has a use for a record with opcode `op`: all of MCAP's own but the
+/// attachments and their index; no private record (0x80 and over).
+const fn is_used(op: u8) -> bool {
+    matches!(op, 0x01..=0x08 | 0x0b..=0x0f)
+}
+
 /// How much of the file (`file_len` bytes) is worth reading: its end, or where a stretch of
-/// over [`JUNK_BYTES`] holds no record that makes sense.
+/// over [`JUNK_BYTES`] holds no record that makes sense, or where the records the reader has
+/// no use for (attachments, private records) have come to over [`JUNK_BYTES`] in all: a file
+/// of gigabytes of such records (holes in a sparse file, say) is not read whole.
 fn readable_len(file: &File, file_len: u64) -> std::io::Result<u64> {
     let mut r = BufReader::with_capacity(1 << 16, file);
     let mut head = [0_u8; 9];
     let (mut at, mut pos) = (0_u64, 0_u64);
+    let mut unused = 0_u64;
     while at < file_len {
         // Relative: within the buffer, no system call (most records are small).
         let delta = i64::try_from(i128::from(at) - i128::from(pos))
@@ -112,6 +121,13 @@ fn readable_len(file: &File, file_len: u64) -> std::io::Result<u64> {
         let len = u64::from_le_bytes([head[1], head[2], head[3], head[4], head[5], head[6], head[7], head[8]]);
         let end = (at + 9).checked_add(len).filter(|&e| e <= file_len && len <= MAX_CHUNK_BYTES);
         match end {
+            Some(end) if is_opcode(head[0]) && !is_used(head[0]) => {
+                unused += len;
+                if unused > JUNK_BYTES {
+                    return Ok(at);
+                }
+                at = end;
+            }
             Some(end) if is_opcode(head[0]) => at = end,
             _ => match next_chunk_within(&mut r, at + 1, file_len)? {
                 Some(p) => (at, pos) = (p, r.stream_position()?),
@@ -197,6 +213,30 @@ mod tests {
         assert_eq!(loaded.unread_from, Some(8 + JUNK_BYTES));
         let note = loaded.unread_note().expect("a note");
         assert!(note.contains("3221225472 bytes") && note.contains("not read"), "{note}");
+    }
+
+    #[test]
+    fn records_the_reader_has_no_use_for_are_not_read_past_the_junk_limit() {
+        // The magic, then private records (opcode 0x80) of 40 MiB each, every header sound,
+        // their bodies holes: without the limit the whole 3 GB file was read.
+        let dir = tempfile::tempdir().expect("temp dir");
+        let p = dir.path().join("private.session");
+        let f = File::create(&p).expect("create");
+        let body = 40_u64 << 20;
+        let mut at = mcap::MAGIC.len() as u64;
+        std::io::Write::write_all(&mut &f, mcap::MAGIC).expect("magic");
+        while at + 9 + body <= 3 << 30 {
+            let mut head = vec![0x80_u8];
+            head.extend_from_slice(&body.to_le_bytes());
+            std::os::unix::fs::FileExt::write_all_at(&f, &head, at).expect("head");
+            at += 9 + body;
+        }
+        f.set_len(3 << 30).expect("sparse");
+        drop(f);
+        let loaded = load(&p).expect("loads");
+        // The second record's 40 MiB takes the unused bytes past the 65 MiB limit: read up to it.
+        assert_eq!(loaded.unread_from, Some(8 + (9 + body)));
+        assert!(loaded.bytes.len() < 64 << 20, "{}", loaded.bytes.len());
     }
 
     #[test]

@@ -82,15 +82,29 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
     }
 
     // Patients.
-    let files = super::read_patient_files_quietly(&dir.join("patients"))?;
+    let (files, problems) = super::patient_files(&dir.join("patients"))?;
     let indexed = folder.registry.patients()?;
     out.patients = files.len();
-    compare_patients(&files, &indexed, drift);
+    // A patient file that does not read, or repeats another's patient, is a finding: the
+    // index can only hold one of them, and a rebuild would leave it out.
+    for (p, why) in &problems {
+        let file = folder.relative(p).replace(std::path::MAIN_SEPARATOR, "/");
+        drift.push(Drift { file, problem: format!("a patient file the index leaves out: {why}") });
+    }
+    compare_patients(&files, &indexed, !problems.is_empty(), drift);
     let mut by_key: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for p in &files {
         by_key.entry(pseudonym::key(&p.pseudonym)).or_default().push(p.pseudonym.clone());
     }
     out.look_alikes = by_key.into_values().filter(|v| v.len() > 1).collect();
+
+    // What a killed writer left (removed by the next import or rebuild).
+    for p in super::stray_temporaries(dir) {
+        out.notes.push(super::Skipped {
+            file: folder.relative(&p).replace(std::path::MAIN_SEPARATOR, "/"),
+            reason: "a temporary file a killed writer left (the next `registry import` or `rebuild` removes it)".into(),
+        });
+    }
 
     // Sessions.
     let (paths, walk_notes) = super::index::session_files(&folder.sessions_dir())?;
@@ -101,11 +115,17 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
         let rel = folder.relative(path).replace(std::path::MAIN_SEPARATOR, "/");
         on_disk.push(rel.clone());
         match indexed_sessions.iter().find(|(f, _, _)| *f == rel) {
-            Some((_, hash, _)) => match std::fs::read(path) {
-                Ok(bytes) if super::index::content_hash(&bytes) == *hash => {}
-                Ok(_) if crate::disk::files::being_written(path) => {}
-                Ok(_) => drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() }),
-                Err(e) => drift.push(Drift { file: rel, problem: format!("is registered but cannot be read: {e}") }),
+            // Hashed in pieces: a registered file grown to gigabytes is not read into memory.
+            Some((_, hash, _)) => match super::index::file_hash(path) {
+                Some(h) if h == *hash => {}
+                Some(_) if crate::disk::files::being_written(path) => {}
+                Some(_) => {
+                    drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() })
+                }
+                None => drift.push(Drift {
+                    file: rel,
+                    problem: "is registered but cannot be read (or is no longer a regular file)".into(),
+                }),
             },
             None => match super::index::entry_of(dir, path) {
                 Ok(_) => {
@@ -117,7 +137,14 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
     }
     for (file, _, _) in &indexed_sessions {
         if !on_disk.contains(file) {
-            drift.push(Drift { file: file.clone(), problem: "is registered but its file is gone".into() });
+            // There but not readable (another user's file, say) is not gone.
+            let path = dir.join(file);
+            let problem = match (std::fs::symlink_metadata(&path), std::fs::File::open(&path)) {
+                (Err(_), _) => "is registered but its file is gone".to_owned(),
+                (Ok(_), Err(e)) => format!("is registered but cannot be read: {e}"),
+                (Ok(_), Ok(_)) => "is registered but is no longer a session file".to_owned(),
+            };
+            drift.push(Drift { file: file.clone(), problem });
         }
     }
 
@@ -144,7 +171,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
 }
 
 /// The patient files against the index's patients.
-fn compare_patients(files: &[Patient], indexed: &[Patient], drift: &mut Vec<Drift>) {
+fn compare_patients(files: &[Patient], indexed: &[Patient], some_unread: bool, drift: &mut Vec<Drift>) {
     for p in files {
         match indexed.iter().find(|q| q.pseudonym == p.pseudonym) {
             None => drift.push(Drift {
@@ -160,9 +187,14 @@ fn compare_patients(files: &[Patient], indexed: &[Patient], drift: &mut Vec<Drif
     }
     for q in indexed {
         if !files.iter().any(|p| p.pseudonym == q.pseudonym) {
+            let problem = if some_unread {
+                "is in the index but has no patient file that reads (see the patient files above)"
+            } else {
+                "is in the index but has no patient file"
+            };
             drift.push(Drift {
                 file: format!("patient \"{}\"", crate::text::printable(&q.pseudonym)),
-                problem: "is in the index but has no patient file".into(),
+                problem: problem.into(),
             });
         }
     }

@@ -97,7 +97,7 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> 
     use std::os::unix::fs::MetadataExt;
     let mut out = Vec::new();
     let mut skipped = Vec::new();
-    let mut seen: Vec<(u64, u64)> = Vec::new();
+    let mut seen: std::collections::HashSet<(u64, u64)> = std::collections::HashSet::new();
     let mut visited = 0usize;
     let top = std::fs::symlink_metadata(dir).with_context(|| format!("cannot read the folder {}", dir.display()))?;
     if !top.is_dir() {
@@ -106,14 +106,13 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> 
     let mut stack = vec![(dir.to_owned(), 0usize)];
     while let Some((d, depth)) = stack.pop() {
         let Ok(meta) = std::fs::symlink_metadata(&d) else { continue };
-        if seen.contains(&(meta.dev(), meta.ino())) {
+        if !seen.insert((meta.dev(), meta.ino())) {
             skipped.push(super::Skipped {
                 file: d.display().to_string(),
                 reason: "a folder seen already in this walk".into(),
             });
             continue;
         }
-        seen.push((meta.dev(), meta.ino()));
         let entries = match std::fs::read_dir(&d) {
             Ok(e) => e,
             Err(e) if depth == 0 => return Err(e).with_context(|| format!("cannot read the folder {}", d.display())),
@@ -156,6 +155,12 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> 
                 }
             } else if kind.is_file() && crate::disk::recording::looks_like_mcap(&p) {
                 out.push(p);
+            } else if kind.is_file()
+                && let Err(e) = std::fs::File::open(&p)
+            {
+                // A file that cannot be opened may be a session all the same: named, not
+                // taken for gone (a rebuild by someone who can read it keeps it).
+                skipped.push(super::Skipped { file: p.display().to_string(), reason: format!("cannot be read: {e}") });
             }
         }
     }
@@ -172,7 +177,7 @@ pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
     if crate::disk::files::being_written(path) {
         bail!("{} is being recorded by another process; it is registered when it ends", path.display());
     }
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = read_session_file(path)?;
     let mtime = std::fs::metadata(path)
         .and_then(|m| m.modified())
         .ok()
@@ -272,6 +277,44 @@ fn dead_band_at_end(
 #[must_use]
 pub fn content_hash(bytes: &[u8]) -> String {
     hex(&sha2::Sha256::digest(bytes))
+}
+
+/// The bytes of the session file at `path`, read as the session reader takes a file from disk
+/// ([`crate::disk::recording::source::load`]: a device or fifo refused unopened, a file of a
+/// few real records and gigabytes of holes not read whole). The registry takes a file whole or
+/// not at all: one with bytes past its records that are not read is refused, naming them.
+///
+/// # Errors
+/// When the file cannot be read, is not a regular file, or holds what is not read.
+pub fn read_session_file(path: &Path) -> Result<Vec<u8>> {
+    let loaded =
+        crate::disk::recording::source::load(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if let Some(note) = loaded.unread_note() {
+        bail!("{}: {note}; not registered", path.display());
+    }
+    Ok(loaded.bytes)
+}
+
+/// The [`content_hash`] of the whole file at `path`, read in pieces (whatever its size, a few
+/// kilobytes are held), opened without waiting on a fifo; `None` for what is not a regular
+/// file or cannot be read.
+#[must_use]
+pub fn file_hash(path: &Path) -> Option<String> {
+    use std::io::Read as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let file = std::fs::OpenOptions::new().read(true).custom_flags(0o4000).open(path).ok()?;
+    if !file.metadata().ok()?.is_file() {
+        return None;
+    }
+    let (mut hasher, mut file, mut buf) = (sha2::Sha256::new(), file, vec![0_u8; 64 << 10]);
+    loop {
+        match file.read(&mut buf) {
+            Ok(0) => return Some(hex(&hasher.finalize())),
+            Ok(n) => hasher.update(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(_) => return None,
+        }
+    }
 }
 
 fn hex(bytes: &[u8]) -> String {

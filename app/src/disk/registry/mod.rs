@@ -304,8 +304,19 @@ impl DataFolder {
     }
 
     fn create_folders(dir: &Path) -> Result<()> {
+        if std::fs::metadata(dir).is_ok_and(|m| !m.is_dir()) {
+            bail!("the data folder {} is not a folder", dir.display());
+        }
         for d in [dir.to_owned(), dir.join("sessions"), dir.join("patients"), dir.join("plans")] {
             std::fs::create_dir_all(&d).with_context(|| format!("cannot create the data folder {}", d.display()))?;
+            // Its subfolders are its own: a link there would have sessions and patients
+            // written elsewhere (and the walks, which follow no link, refuse the folder).
+            if d != dir && std::fs::symlink_metadata(&d).is_ok_and(|m| !m.is_dir()) {
+                bail!(
+                    "{} is not a folder of the data folder (a symbolic link?): Tonus writes there only into a folder of its own",
+                    d.display()
+                );
+            }
         }
         Ok(())
     }
@@ -397,7 +408,7 @@ impl DataFolder {
     ) -> (Vec<Option<f64>>, Option<String>) {
         let Ok(sessions) = self.registry.sessions_of(pseudonym) else { return (Vec::new(), None) };
         for entry in sessions.iter().rev().take(50) {
-            let Ok(bytes) = std::fs::read(self.dir.join(&entry.file)) else { continue };
+            let Ok(bytes) = index::read_session_file(&self.dir.join(&entry.file)) else { continue };
             let Ok(recovered) = crate::disk::recording::read(&bytes) else { continue };
             if let Some(levels) = control_core::session::plan::levels_from(plan, &recovered.session.events) {
                 return (levels, Some(entry.file.clone()));
@@ -561,6 +572,7 @@ impl DataFolder {
         }
         Self::create_folders(dir)?;
         let _lock = FolderLock::exclusive(dir)?;
+        remove_stray_temporaries(dir);
         let index = dir.join(INDEX_FILE);
         let registry = Self::sound_index(&index)?;
         let mut folder = Self { dir: dir.to_owned(), registry: Box::new(registry), read_only: false };
@@ -576,6 +588,9 @@ impl DataFolder {
                 Ok(answer) => format!("PRAGMA integrity_check: {answer}"),
                 Err(e) => format!("{e:#}"),
             },
+            // An index that cannot be opened (a link, no permission, locked) is not damaged:
+            // it stays where it is, and the error says why.
+            Err(e) if not_damage(&e) => return Err(e),
             Err(e) => format!("{e:#}"),
         };
         // A damaged index is kept aside (never deleted) and a new one made.
@@ -669,6 +684,7 @@ impl DataFolder {
         files.sort();
         let stop = crate::signals::cooperate();
         let _lock = FolderLock::exclusive(&self.dir)?;
+        remove_stray_temporaries(&self.dir);
         for path in &files {
             if stop.load(std::sync::atomic::Ordering::SeqCst) {
                 bail!(
@@ -698,7 +714,7 @@ impl DataFolder {
         if crate::disk::files::being_written(path) {
             return Ok(Some("is being recorded by another process; import it when the recording ends".into()));
         }
-        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let bytes = index::read_session_file(path)?;
         if let Some(file) = self.registry.session_with_hash(&index::content_hash(&bytes))? {
             return Ok(Some(format!("already registered as {file}")));
         }
@@ -756,6 +772,46 @@ fn one_alike(patients: &[Patient], pseudonym: &str) -> Option<String> {
     }
 }
 
+/// Whether the error opening an index says it could not be opened rather than that it is
+/// damaged: SQLite's "cannot open" (a link where the index should be), permissions, a read-only
+/// file system, a lock.
+fn not_damage(e: &anyhow::Error) -> bool {
+    use rusqlite::ErrorCode::{CannotOpen, DatabaseBusy, DatabaseLocked, PermissionDenied, ReadOnly};
+    e.chain().filter_map(|c| c.downcast_ref::<rusqlite::Error>()).any(|r| {
+        matches!(r.sqlite_error_code(), Some(CannotOpen | PermissionDenied | ReadOnly | DatabaseBusy | DatabaseLocked))
+    })
+}
+
+/// The temporary files (`.new-*.tmp`) a writer of the data folder `dir` left in its
+/// `sessions/`, `patients/` and `plans/` when it was killed (SIGKILL, a power cut: the other
+/// signals remove them): the writers make them only while they hold the folder's lock.
+#[must_use]
+pub fn stray_temporaries(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for sub in ["sessions", "patients", "plans"] {
+        let Ok(entries) = std::fs::read_dir(dir.join(sub)) else { continue };
+        for e in entries.flatten() {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            if name.starts_with(".new-") && name.ends_with(".tmp") && e.file_type().is_ok_and(|t| t.is_file()) {
+                out.push(e.path());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Removes the [`stray_temporaries`] of `dir`. Only with the folder's lock held: then no
+/// writer is making one.
+fn remove_stray_temporaries(dir: &Path) {
+    for p in stray_temporaries(dir) {
+        if std::fs::remove_file(&p).is_ok() {
+            crate::errln!("tonus: removed {}, left by a writer that was killed", p.display());
+        }
+    }
+}
+
 /// `bytes` as a new file `name` in `dir` (or `name-2`… when taken), created whole: written and
 /// synced under an unpredictable hidden temporary name made exclusively (never through a link
 /// planted there), then hard-linked into place, which never replaces a file. Its modification
@@ -766,6 +822,7 @@ fn write_new_file(dir: &Path, name: &str, bytes: &[u8], modified: Option<std::ti
     let mut tmp = tempfile::Builder::new()
         .prefix(".new-")
         .suffix(".tmp")
+        .permissions(crate::disk::output::as_created())
         .tempfile_in(dir)
         .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
     crate::signals::register_partial(tmp.path());
@@ -947,6 +1004,7 @@ fn with_temp_file<T>(dir: &Path, text: &str, place: impl FnOnce(&Path) -> Result
     let mut tmp = tempfile::Builder::new()
         .prefix(".new-")
         .suffix(".tmp")
+        .permissions(crate::disk::output::as_created())
         .tempfile_in(dir)
         .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
     crate::signals::register_partial(tmp.path());
@@ -975,7 +1033,20 @@ fn read_patient_files_quietly(dir: &Path) -> Result<Vec<Patient>> {
 }
 
 fn read_patient_files_with(dir: &Path, warn: bool) -> Result<Vec<Patient>> {
-    let mut out: Vec<Patient> = Vec::new();
+    let (out, problems) = patient_files(dir)?;
+    if warn {
+        for (p, why) in problems {
+            crate::errln!("tonus: warning: {}: {why}", p.display());
+        }
+    }
+    Ok(out)
+}
+
+/// The patients of the patient files in `dir`, by pseudonym, and the files left out with why:
+/// one that cannot be read or is not a patient file, or one that repeats a patient of another
+/// (the file named for the pseudonym wins, else the first by name: a file planted beside it
+/// does not replace the patient's own).
+pub(super) fn patient_files(dir: &Path) -> Result<(Vec<Patient>, Vec<(PathBuf, String)>)> {
     let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read the folder {}", dir.display()))?;
     let mut paths: Vec<PathBuf> = Vec::new();
     for e in entries {
@@ -986,24 +1057,33 @@ fn read_patient_files_with(dir: &Path, warn: bool) -> Result<Vec<Patient>> {
         }
     }
     paths.sort();
+    let mut read: Vec<(PathBuf, Patient)> = Vec::new();
+    let mut problems: Vec<(PathBuf, String)> = Vec::new();
     for p in paths {
         match read_patient_file(&p) {
-            Ok(patient) if out.iter().any(|q| q.pseudonym == patient.pseudonym) => {
-                if warn {
-                    crate::errln!(
-                        "tonus: warning: {} repeats the patient {}; left out",
-                        p.display(),
-                        crate::text::printable(&patient.pseudonym)
-                    );
-                }
-            }
-            Ok(patient) => out.push(patient),
-            Err(e) if warn => crate::errln!("tonus: warning: skipped {e:#}"),
-            Err(_) => {}
+            Ok(patient) => read.push((p, patient)),
+            Err(e) => problems.push((p, format!("skipped: {e:#}"))),
+        }
+    }
+    // The patient's own file first: named by its key (or, by an older Tonus, its pseudonym).
+    let own = |p: &Path, patient: &Patient| {
+        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let stem = |full: String| full.trim_end_matches(".ron").to_owned();
+        name.starts_with(&stem(patient_file_name_by_key(&patient.pseudonym, 1)))
+            || name.starts_with(&stem(patient_file_name(&patient.pseudonym, 1)))
+    };
+    read.sort_by_key(|(p, patient)| !own(p, patient));
+    let mut out: Vec<Patient> = Vec::new();
+    for (p, patient) in read {
+        if out.iter().any(|q| q.pseudonym == patient.pseudonym) {
+            problems.push((p, format!("repeats the patient {}; left out", crate::text::printable(&patient.pseudonym))));
+        } else {
+            out.push(patient);
         }
     }
     out.sort_by(|a, b| a.pseudonym.cmp(&b.pseudonym));
-    Ok(out)
+    problems.sort();
+    Ok((out, problems))
 }
 
 /// The data folder when `--data` is not given: the platform's data folder for Tonus

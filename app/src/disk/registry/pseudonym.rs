@@ -2,16 +2,22 @@
 //!
 //! - A pseudonym is kept in NFC ([`normalized`]): `é` typed as `e` + U+0301 and as U+00E9 is
 //!   one text.
-//! - Two pseudonyms are the same patient when their [`key`]s are equal: NFKC, then lower case,
-//!   then NFKC again, and the look-alike dashes, spaces, dots and low lines as their plain
-//!   forms (`P-014`, `p-014`, the fullwidth `Ｐ-014` and `P‐014` with U+2010 share one key).
-//! - A new pseudonym ([`refusal`]) holds letters, digits, spaces and `-`, `_`, `.` only; no
-//!   compatibility form (fullwidth letters, superscripts, mathematical letters: each has a plain
-//!   letter it looks like); and its letters come from at most one of the Latin, Greek and
-//!   Cyrillic scripts (whose look-alikes — Latin `P`, Greek `Ρ`, Cyrillic `Р` — are the classic
-//!   confusables). So `P‐014` with U+2010 HYPHEN is refused, naming the character and the `-` to
-//!   type instead. Other scripts (Han, kana, Hangul, Arabic…) are allowed, alone or beside
-//!   Latin.
+//! - Two pseudonyms are the same patient when their [`key`]s are equal: NFKC; the look-alike
+//!   dashes, spaces, dots and low lines as their plain forms; every character outside ASCII as
+//!   its confusable prototype (the skeleton of Unicode Technical Standard #39: Cyrillic `Р`,
+//!   Greek `Ρ`, Cherokee `Ꮲ`, Lisu `ꓑ` are all `P`), before and after lower case; invisible
+//!   characters (default-ignorable: the Hangul fillers) dropped; spaces trimmed and runs of
+//!   them as one. So `P-014`, `p-014`, the fullwidth `Ｐ-014`, `P‐014` with U+2010 and `Р-014`
+//!   with Cyrillic `Р` share one key. ASCII is left as typed (`O` and `0`, `l` and `1` stay
+//!   apart: a therapist types those on purpose).
+//! - A new pseudonym ([`refusal`]) holds letters, digits, spaces and `-`, `_`, `.` only, at
+//!   least one letter or digit, no space at either end nor two in a row; no compatibility form
+//!   (fullwidth letters, superscripts, mathematical letters: each has a plain letter it looks
+//!   like); no invisible character; no character UTS #39 restricts from identifiers (scripts of
+//!   limited use such as Cherokee, Coptic and Lisu, whose letters copy Latin ones); and its
+//!   letters come from at most one of the Latin, Greek and Cyrillic scripts. So `P‐014` with
+//!   U+2010 HYPHEN is refused, naming the character and the `-` to type instead. Other
+//!   recommended scripts (Han, kana, Hangul, Arabic…) are allowed, alone or beside Latin.
 //!
 //! Pseudonyms already on disk are read as they are: a folder that holds two look-alikes from an
 //! older Tonus keeps both (`tonus registry check` reports them).
@@ -24,12 +30,36 @@ pub fn normalized(s: &str) -> String {
     s.nfc().collect()
 }
 
-/// The key under which pseudonyms are unique: NFKC, lower case, NFKC, look-alike punctuation
-/// as its plain form.
+/// The key under which pseudonyms are unique (see the [module](self) doc): NFKC, look-alike
+/// punctuation as its plain form, characters outside ASCII as their confusable prototypes,
+/// lower case, prototypes again, spaces trimmed and single.
 #[must_use]
 pub fn key(s: &str) -> String {
-    let folded: String = s.nfkc().collect::<String>().to_lowercase();
-    folded.nfkc().map(|c| plain_for(c).unwrap_or(c)).collect()
+    let plain: String = s.nfkc().map(|c| plain_for(c).unwrap_or(c)).collect();
+    let lower = prototypes(&plain).to_lowercase();
+    let key = prototypes(&lower.nfkc().collect::<String>());
+    key.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// `s` with each character outside ASCII as its UTS #39 prototype (invisible ones dropped).
+fn prototypes(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if c.is_ascii() {
+            out.push(c);
+        } else {
+            let mut one = [0_u8; 4];
+            out.extend(unicode_security::skeleton(c.encode_utf8(&mut one)));
+        }
+    }
+    out
+}
+
+/// Whether `c` is invisible: a default-ignorable code point (UTS #39 drops it from a
+/// skeleton), such as the Hangul fillers U+115F, U+1160, U+3164 and U+FFA0.
+fn invisible(c: char) -> bool {
+    let mut one = [0_u8; 4];
+    unicode_security::skeleton(c.encode_utf8(&mut one)).next().is_none()
 }
 
 /// The scripts whose letters are confused with each other.
@@ -84,11 +114,23 @@ pub fn refusal(s: &str) -> Option<String> {
         return Some(why);
     }
     let s = normalized(s);
+    if s.starts_with(char::is_whitespace) || s.ends_with(char::is_whitespace) {
+        return Some("must not begin or end with a space".into());
+    }
+    if s.contains("  ") {
+        return Some("must not hold two spaces in a row".into());
+    }
+    if !s.chars().any(char::is_alphanumeric) {
+        return Some("must hold a letter or a digit".into());
+    }
     let mut scripts: Vec<(Script, char)> = Vec::new();
     for c in s.chars() {
         let code = format!("U+{:04X}", u32::from(c));
         if let Some(plain) = plain_for(c) {
             return Some(format!("must not hold '{c}' ({code}), a look-alike of '{plain}': type '{plain}'"));
+        }
+        if invisible(c) {
+            return Some(format!("must not hold {code}, an invisible character"));
         }
         let compat: String = std::iter::once(c).nfkc().collect();
         if compat != c.to_string() {
@@ -102,6 +144,12 @@ pub fn refusal(s: &str) -> Option<String> {
             return Some(format!(
                 "must not hold '{}' ({code}): a pseudonym holds letters, digits, spaces and - _ . only",
                 crate::text::printable(&c.to_string())
+            ));
+        }
+        if !(c.is_ascii() || c == ' ' || unicode_security::GeneralSecurityProfile::identifier_allowed(c)) {
+            return Some(format!(
+                "must not hold '{c}' ({code}), a character Unicode restricts from identifiers (a script of \
+                 limited use, or one whose letters copy others)"
             ));
         }
         if let Some(script) = Script::of(c)
@@ -136,9 +184,21 @@ mod tests {
         assert_eq!(key("\u{FF30}-014"), "p-014");
         assert_eq!(key("P\u{2010}014"), "p-014");
         assert_eq!(key("P\u{2212}014"), "p-014");
-        // German ß lower-cases to itself; NFKC keeps it: a key of its own, not "ss".
-        assert_eq!(key("Stra\u{df}e"), "stra\u{df}e");
+        // German ß lower-cases to itself: a key of its own, not "ss".
+        assert_ne!(key("Stra\u{df}e"), key("Strasse"));
         assert_ne!(key("P-014"), key("P-015"));
+        // Letters of other scripts that copy Latin ones: Cyrillic Р (U+0420), Greek Ρ (U+03A1),
+        // Cherokee Ꮲ (U+13E2), Coptic Ⲣ (U+2CA2), Lisu ꓑ (U+A4D1).
+        for alike in ["\u{420}-014", "\u{3a1}-014", "\u{13e2}-014", "\u{2ca2}-014", "\u{a4d1}-014"] {
+            assert_eq!(key(alike), "p-014", "{alike}");
+        }
+        // Invisible fillers and spaces at the ends or doubled.
+        assert_eq!(key("P-014\u{115f}"), "p-014");
+        assert_eq!(key("P-014\u{1160}"), "p-014");
+        assert_eq!(key(" P-014 "), "p-014");
+        assert_eq!(key("P  014"), key("P 014"));
+        // ASCII stays as typed.
+        assert_ne!(key("P-O14"), key("P-014"));
     }
 
     #[test]
@@ -156,5 +216,16 @@ mod tests {
         assert!(refusal("P/1").expect("slash").contains("letters, digits, spaces and - _ . only"));
         assert!(refusal("P\u{200b}1").expect("zero width").contains("control characters"));
         assert!(refusal("").is_some());
+        assert!(refusal("P-014\u{115f}").expect("filler").contains("U+115F, an invisible character"));
+        assert!(refusal("\u{13e2}-014").expect("Cherokee").contains("U+13E2"));
+        assert!(refusal("\u{a4d1}-014").expect("Lisu").contains("U+A4D1"));
+        // The small capital ᴘ (U+1D18) has no prototype but is restricted.
+        assert!(refusal("\u{1d18}-014").expect("small capital").contains("U+1D18"));
+        assert!(refusal(" P-014").expect("leading").contains("begin or end with a space"));
+        assert!(refusal("P-014 ").expect("trailing").contains("begin or end with a space"));
+        assert!(refusal("P  014").expect("double").contains("two spaces"));
+        for dots in [".", "..", "-", "_._"] {
+            assert!(refusal(dots).expect("no letter").contains("a letter or a digit"), "{dots}");
+        }
     }
 }

@@ -72,6 +72,7 @@ impl SqliteRegistry {
     /// A file that is not a (sound) database, one made by a newer Tonus, or one that cannot be
     /// opened; the message says how to rebuild it.
     pub fn open(path: &Path) -> Result<Self> {
+        let path = &real_folder(path);
         let rebuild =
             || format!("the registry index {} (`tonus registry rebuild` makes it anew from the files)", path.display());
         // A symbolic link planted at the index's name is refused, never written through.
@@ -98,6 +99,7 @@ impl SqliteRegistry {
     /// A file that is not a (sound) database, one made by a newer Tonus, or one that cannot be
     /// opened.
     pub fn open_read_only(path: &Path) -> Result<Self> {
+        let path = &real_folder(path);
         let what = || format!("the registry index {} (read only)", path.display());
         let mut uri = String::from("file:");
         for c in path.to_string_lossy().chars() {
@@ -452,6 +454,16 @@ pub fn move_aside(path: &Path) -> Result<PathBuf> {
         return Ok(aside);
     }
     bail!("too many damaged indexes beside {}", path.display())
+}
+
+/// `path` with its folder resolved through any links (a data folder under a linked home or
+/// mount): `SQLITE_OPEN_NOFOLLOW` refuses a link in any component of the path, and only the
+/// index's own name is to be refused as a link. Unchanged when the folder cannot be resolved.
+fn real_folder(path: &Path) -> std::path::PathBuf {
+    match (path.parent().and_then(|d| d.canonicalize().ok()), path.file_name()) {
+        (Some(dir), Some(name)) => dir.join(name),
+        _ => path.to_owned(),
+    }
 }
 
 #[cfg(test)]
