@@ -10,7 +10,9 @@
 macro_rules! errln {
     ($($t:tt)*) => {{
         use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($t)*);
+        // Whatever a message holds (a file name with an escape sequence), the terminal shows it.
+        let line = format!($($t)*);
+        let _ = writeln!(std::io::stderr(), "{}", $crate::text::terminal_safe(&line));
     }};
 }
 

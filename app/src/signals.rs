@@ -18,6 +18,8 @@ use std::time::Duration;
 pub const BACKSTOP: Duration = Duration::from_secs(1);
 
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// The first signal that came (0: none).
+static SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
 static COOPERATIVE: AtomicBool = AtomicBool::new(false);
 static PARTIALS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 type Waker = Box<dyn Fn() + Send + Sync>;
@@ -51,6 +53,7 @@ pub fn install() -> anyhow::Result<()> {
 }
 
 fn on_signal(sig: i32) {
+    let _ = SIGNAL.compare_exchange(0, sig, Ordering::SeqCst, Ordering::SeqCst);
     if INTERRUPTED.swap(true, Ordering::SeqCst) || !COOPERATIVE.load(Ordering::SeqCst) {
         end_now(sig);
     }
@@ -84,6 +87,12 @@ fn end_now(sig: i32) -> ! {
 pub fn cooperate() -> &'static AtomicBool {
     COOPERATIVE.store(true, Ordering::SeqCst);
     &INTERRUPTED
+}
+
+/// The first signal that came, if one did.
+#[must_use]
+pub fn signal_received() -> Option<i32> {
+    Some(SIGNAL.load(Ordering::SeqCst)).filter(|&s| s != 0)
 }
 
 /// Whether a signal came.

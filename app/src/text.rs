@@ -48,6 +48,24 @@ pub fn printable(s: &str) -> Cow<'_, str> {
     Cow::Owned(s.chars().map(|c| if hidden(c) { c.escape_unicode().to_string() } else { c.to_string() }).collect())
 }
 
+/// `s` as it may go to a terminal: each character [`control_char`] finds, but for line breaks
+/// and tabs, written as its escape — a file name holding an escape sequence (`ESC ] 0 ;`, a
+/// terminal's title or clipboard) is shown, never obeyed.
+#[must_use]
+pub fn terminal_safe(s: &str) -> Cow<'_, str> {
+    let unsafe_char = |c: char| hidden(c) && c != '\n' && c != '\t';
+    if !s.chars().any(unsafe_char) {
+        return Cow::Borrowed(s);
+    }
+    Cow::Owned(s.chars().map(|c| if unsafe_char(c) { c.escape_unicode().to_string() } else { c.to_string() }).collect())
+}
+
+/// A path as it is shown (see [`printable`]).
+#[must_use]
+pub fn shown(p: &std::path::Path) -> String {
+    printable(&p.display().to_string()).into_owned()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -64,5 +82,8 @@ mod tests {
         assert_eq!(refusal(" ", 64), Some("must not be empty".into()));
         assert_eq!(refusal(&"x".repeat(65), 64), Some("must be at most 64 characters, got 65".into()));
         assert_eq!(refusal("a\tb", 64), Some("must not hold control characters, got '\\t'".into()));
+        // A file name with an escape sequence: shown, not obeyed; line breaks kept.
+        assert_eq!(terminal_safe("x\u{1b}]0;PWN\u{7}\nnext"), "x\\u{1b}]0;PWN\\u{7}\nnext");
+        assert_eq!(shown(std::path::Path::new("a\u{1b}[2Jz.mcap")), "a\\u{1b}[2Jz.mcap");
     }
 }

@@ -267,7 +267,18 @@ fn an_import_never_leaves_a_partial_or_unregistered_copy() {
         let child = spawn(&["registry", "import", s(&many), "--data", d]);
         std::thread::sleep(std::time::Duration::from_millis(wait_ms));
         let _ = Command::new("kill").args([sig, &child.id().to_string()]).status();
-        let _ = child.wait_with_output().expect("import");
+        let o = child.wait_with_output().expect("import");
+        // Ended as the signal ends a command, however far it was (it exited 2 when it noticed
+        // the signal itself, 130 when not).
+        // (Killed by the signal itself when it came before the handler was installed.)
+        let want = if sig == "-INT" { 2 } else { 15 };
+        let by_signal = std::os::unix::process::ExitStatusExt::signal(&o.status) == Some(want);
+        assert!(
+            o.status.success() || o.status.code() == Some(128 + want) || by_signal,
+            "{sig}: {:?} {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        );
         let v = json(&tonus(&["registry", "check", "--data", d, "--json"]));
         assert_eq!(v["drift"].as_array().map(Vec::len), Some(0), "{v}");
         let hidden: Vec<_> = std::fs::read_dir(data.join("sessions"))

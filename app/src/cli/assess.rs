@@ -322,7 +322,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
                 100.0 * relative(fit.stiffness_n_per_m, k)
             );
         }
-        println!("recorded to {}", out.display());
+        println!("recorded to {}", crate::text::shown(&out));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -442,7 +442,7 @@ fn run_udp(
         });
     } else {
         print_text(&fit);
-        println!("recorded to {}", out.display());
+        println!("recorded to {}", crate::text::shown(&out));
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -218,7 +218,7 @@ fn print_summary(id: &Identification, out: &Path) {
             id.fit_rms_pa[j] / 1000.0
         );
     }
-    println!("wrote {}", out.display());
+    println!("wrote {}", crate::text::shown(&out));
 }
 
 /// The marker comment `identify` puts above `pressure_map`.

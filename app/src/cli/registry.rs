@@ -75,7 +75,17 @@ pub fn run(a: &RegistryArgs) -> Result<ExitCode> {
                 anyhow::bail!("FOLDER {} is not a folder", i.folder.display());
             }
             let mut folder = i.data.open()?;
-            let done = folder.import(&i.folder)?;
+            let done = match folder.import(&i.folder) {
+                Ok(done) => done,
+                // Stopped by a signal: it ends as the signal would have ended it (130 for
+                // SIGINT), as it does when the signal comes while it is not looking.
+                Err(e) if crate::signals::signal_received().is_some() => {
+                    crate::errln!("tonus: {e:#}");
+                    let sig = crate::signals::signal_received().unwrap_or(2);
+                    return Ok(ExitCode::from(u8::try_from(128 + sig).unwrap_or(2)));
+                }
+                Err(e) => return Err(e),
+            };
             say(&done, i.json, &format!("imported {} into {}", i.folder.display(), folder.dir().display()));
             Ok(ExitCode::SUCCESS)
         }
@@ -100,14 +110,14 @@ pub fn run(a: &RegistryArgs) -> Result<ExitCode> {
                 };
                 println!("{}: schema version {}, integrity {}{agree}", out.index, out.schema_version, out.integrity);
                 for d in &out.drift {
-                    println!("  {}: {}", printable(&d.file), d.problem);
+                    println!("  {}: {}", printable(&d.file), printable(&d.problem));
                 }
                 for group in &out.look_alikes {
                     let names: Vec<String> = group.iter().map(|p| format!("\"{}\"", printable(p))).collect();
                     println!("  look-alike patients (one person?): {}", names.join(", "));
                 }
                 for n in &out.notes {
-                    println!("  note: {} is not registered: {}", printable(&n.file), n.reason);
+                    println!("  note: {} is not registered: {}", printable(&n.file), printable(&n.reason));
                 }
             }
             Ok(if out.ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
@@ -122,6 +132,6 @@ fn say(done: &Indexed, json: bool, what: &str) {
     }
     println!("{what}: {} patient(s), {} session(s) registered", done.patients, done.sessions);
     for s in &done.skipped {
-        println!("  left out {}: {}", s.file, s.reason);
+        println!("  left out {}: {}", printable(&s.file), printable(&s.reason));
     }
 }

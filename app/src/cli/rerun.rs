@@ -94,7 +94,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
             recording_error: recording_error.clone(),
         });
     } else if recording_error.is_none() {
-        println!("re-ran {} into {} ({ticks} ticks)", a.file.display(), out.display());
+        println!("re-ran {} into {} ({ticks} ticks)", crate::text::shown(&a.file), crate::text::shown(&out));
         if let Some(file) = &registered {
             println!("registered as {file}");
         }

@@ -31,16 +31,15 @@ pub fn read_text_up_to(path: &Path, max: u64) -> Result<String> {
     let len = file.metadata().with_context(|| format!("cannot read {}", path.display()))?.len();
     if len > max {
         anyhow::bail!(
-            "cannot read {}: {len} bytes, more than the {} MiB an input of text may hold",
-            path.display(),
-            max >> 20
+            "cannot read {}: {len} bytes, more than the {max} bytes an input of this kind may hold",
+            path.display()
         );
     }
     let mut text = String::with_capacity(usize::try_from(len).unwrap_or(0));
     // Never more than the cap, should the file grow meanwhile.
     file.take(max + 1).read_to_string(&mut text).with_context(|| format!("cannot read {}", path.display()))?;
     if text.len() as u64 > max {
-        anyhow::bail!("cannot read {}: it grew past {} MiB while it was read", path.display(), max >> 20);
+        anyhow::bail!("cannot read {}: it grew past {max} bytes while it was read", path.display());
     }
     // A byte-order mark (some Windows editors write one) is not part of the document.
     Ok(match text.strip_prefix('\u{feff}') {
@@ -343,7 +342,7 @@ mod tests {
         let f = std::fs::File::create(&big).expect("big");
         f.set_len(MAX_TEXT_BYTES + 1).expect("sparse");
         let e = format!("{:#}", read_text(&big).expect_err("refused"));
-        assert!(e.contains("more than the 64 MiB"), "{e}");
+        assert!(e.contains("more than the 67108864 bytes an input"), "{e}");
         assert!(being_written(&fifo).eq(&false));
     }
 

@@ -88,6 +88,56 @@ pub(super) fn check_claim(compression: Compression, uncompressed: u64, compresse
     Ok(())
 }
 
+/// The decompressed bytes a whole file may cost, per byte of it: our writer's sessions come to
+/// 1.7 times their size (15 at most), so 32 leaves other writers a margin while a file of
+/// chunks each at the ratio limit (LZ4 or zstd of zeros, 256 : 1 apiece) costs an eighth of
+/// what it claims, and then is refused.
+pub(super) const DECOMPRESSED_PER_BYTE: u64 = 32;
+/// What any file may decompress to, whatever its size: one chunk of the largest size.
+pub(super) const DECOMPRESSED_FLOOR: u64 = MAX_CHUNK_BYTES;
+
+/// What is left of a file's decompression budget ([`DECOMPRESSED_PER_BYTE`]), shared by the
+/// threads reading its chunks.
+#[derive(Clone, Debug)]
+pub(super) struct Budget(std::sync::Arc<std::sync::atomic::AtomicU64>);
+
+impl Default for Budget {
+    /// The budget of an empty file: the floor.
+    fn default() -> Self {
+        Self::for_file(0)
+    }
+}
+
+impl Budget {
+    /// The budget of a file of `len` bytes.
+    pub(super) fn for_file(len: usize) -> Self {
+        let total = (len as u64).saturating_mul(DECOMPRESSED_PER_BYTE).saturating_add(DECOMPRESSED_FLOOR);
+        Self(std::sync::Arc::new(std::sync::atomic::AtomicU64::new(total)))
+    }
+
+    /// Whether any is left.
+    pub(super) fn left(&self) -> Result<(), String> {
+        if self.0.load(std::sync::atomic::Ordering::Relaxed) > 0 { Ok(()) } else { Err(self.spent()) }
+    }
+
+    /// Takes `n` bytes (all that is left, when less is).
+    ///
+    /// # Errors
+    /// When less than `n` was left.
+    pub(super) fn take(&self, n: u64) -> Result<(), String> {
+        use std::sync::atomic::Ordering::Relaxed;
+        let before = self.0.fetch_update(Relaxed, Relaxed, |left| Some(left.saturating_sub(n))).unwrap_or(0);
+        if before >= n { Ok(()) } else { Err(self.spent()) }
+    }
+
+    fn spent(&self) -> String {
+        format!(
+            "its chunks decompress to more than {DECOMPRESSED_PER_BYTE} times the file's size (a file made to exhaust \
+             the reader): not decompressed"
+        )
+    }
+}
+
 /// Decompresses `compressed` into `out` (cleared first), which must come to exactly `size`
 /// bytes (a claim already checked with [`check_claim`]); `dctx` is the zstd context reused
 /// across chunks.
@@ -162,21 +212,30 @@ pub(super) struct Whole {
     out: Vec<u8>,
     handed: usize,
     decoded: bool,
+    budget: Budget,
 }
 
 impl Whole {
-    /// The `lz4` decoder.
-    pub(super) const fn lz4() -> Self {
-        Self { codec: WholeCodec::Lz4, out: Vec::new(), handed: 0, decoded: false }
+    /// The `lz4` decoder, its output taken from `budget`.
+    pub(super) const fn lz4(budget: Budget) -> Self {
+        Self { codec: WholeCodec::Lz4, out: Vec::new(), handed: 0, decoded: false, budget }
     }
 
-    /// The `zstd` decoder, its window at most [`ZSTD_WINDOW_LOG_MAX`].
-    pub(super) fn zstd() -> Self {
-        Self { codec: WholeCodec::Zstd(zstd_context().ok()), out: Vec::new(), handed: 0, decoded: false }
+    /// The `zstd` decoder, its window at most [`ZSTD_WINDOW_LOG_MAX`], its output taken from
+    /// `budget`.
+    pub(super) fn zstd(budget: Budget) -> Self {
+        Self { codec: WholeCodec::Zstd(zstd_context().ok()), out: Vec::new(), handed: 0, decoded: false, budget }
     }
 
-    /// Decodes `src` whole into `self.out`, at most `cap` bytes.
+    /// Decodes `src` whole into `self.out`, at most `cap` bytes, and takes them from the budget
+    /// (none is decoded once it is spent).
     fn decode(&mut self, src: &[u8], cap: usize) -> Result<(), String> {
+        self.budget.left()?;
+        self.decode_unbudgeted(src, cap)?;
+        self.budget.take(self.out.len() as u64)
+    }
+
+    fn decode_unbudgeted(&mut self, src: &[u8], cap: usize) -> Result<(), String> {
         match &mut self.codec {
             WholeCodec::Lz4 => {
                 lz4_into(src, cap, &mut self.out)?;

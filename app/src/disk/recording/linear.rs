@@ -4,7 +4,7 @@
 //! CRC holding) and goes on from there: every intact chunk is kept, before and after the
 //! damage, and the time ranges lost are reported as gaps.
 
-use super::chunk::{Compression, MAX_CHUNK_BYTES, Whole, check_claim, most_from};
+use super::chunk::{Budget, Compression, MAX_CHUNK_BYTES, Whole, check_claim, most_from};
 use super::codec::decode_block;
 use super::{
     EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
@@ -140,7 +140,7 @@ fn record_limit(len: usize) -> u64 {
 impl<'a, 'w> GuardedRecords<'a, 'w> {
     /// From the start of a file (`at_file_start`, its magic first) or from a record boundary;
     /// the bytes fed are added to `work`.
-    fn new(buf: &'a [u8], at_file_start: bool, work: &'w mut u64) -> Self {
+    fn new(buf: &'a [u8], at_file_start: bool, work: &'w mut u64, budget: &Budget) -> Self {
         let options = mcap::sans_io::LinearReaderOptions::default()
             .with_skip_start_magic(!at_file_start)
             .with_skip_end_magic(true)
@@ -153,7 +153,7 @@ impl<'a, 'w> GuardedRecords<'a, 'w> {
         let mut reader = mcap::sans_io::LinearReader::new_with_options(options);
         // In place of the crate's own decoders (lz4: the C library; zstd: a window the frame
         // header sizes). The only failure is an empty name, which neither has.
-        for whole in [Whole::lz4(), Whole::zstd()] {
+        for whole in [Whole::lz4(budget.clone()), Whole::zstd(budget.clone())] {
             let added = reader.add_decompressor(whole);
             debug_assert!(added.is_ok());
         }
@@ -191,13 +191,20 @@ pub(super) fn read_linear(whole: &[u8]) -> Result<Recovered, RecordingError> {
     // Where another file is joined on, looked for once (the scan never goes past it).
     let join = joined_at(whole, 0);
     let work = whole.len() as u64;
-    match scan_from(whole, Scan { join, work, ..Scan::default() }, 0) {
+    let budget = Budget::for_file(whole.len());
+    match scan_from(whole, Scan { join, work, budget: budget.clone(), ..Scan::default() }, 0) {
         Err(
             e @ (RecordingError::BadManifest(_) | RecordingError::NotTonus(_) | RecordingError::CutBeforeManifest(_)),
         ) => {
             let Some((header, end)) = manifest_copy(whole) else { return Err(e) };
-            let scan =
-                Scan { header: Some(header), manifest_damaged: Some(e.to_string()), join, work, ..Scan::default() };
+            let scan = Scan {
+                header: Some(header),
+                manifest_damaged: Some(e.to_string()),
+                join,
+                work,
+                budget,
+                ..Scan::default()
+            };
             scan_from(whole, scan, end)
         }
         read => read,
@@ -300,7 +307,7 @@ fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Dam
     let damaged = damaged.map(|r| r.why);
     let bytes = &whole[..sane];
     let mut work = 0;
-    let mut records = GuardedRecords::new(&bytes[from..], from == 0, &mut work);
+    let mut records = GuardedRecords::new(&bytes[from..], from == 0, &mut work, &scan.budget);
     // The end of the last record read whole: the failing record starts there.
     let mut last_good = from;
     while let Some(r) = records.next() {
@@ -395,6 +402,8 @@ struct Scan {
     /// compression), and the first's reason.
     refused: usize,
     first_refused: Option<String>,
+    /// What the file may still decompress to ([`super::chunk::DECOMPRESSED_PER_BYTE`]).
+    budget: Budget,
 }
 
 impl Scan {

@@ -819,6 +819,26 @@ mod tests {
         assert_eq!(r.gaps.len(), 1, "{:?}", r.warning);
     }
 
+    #[test]
+    fn a_file_of_chunks_each_at_the_ratio_limit_decompresses_to_a_bounded_multiple_of_its_size() {
+        // The adversarial pass: LZ4 chunks of 60 MiB of zeros, 243 : 1 each (within the ratio
+        // limit, their claims exact), kept `report` busy 35 s for a 10 MB file. The file's
+        // chunks together may decompress to 32 times its size (and one chunk's 64 MiB).
+        let bytes = cached();
+        let first = chunk_offsets(bytes)[0];
+        let zeros = vec![0_u8; 60 << 20];
+        let bomb = chunk_record("lz4", zeros.len() as u64, 0, &lz4_frame(&zeros));
+        let mut file = bytes[..first].to_vec();
+        for _ in 0..8 {
+            file.extend_from_slice(&bomb);
+        }
+        let budget = file.len() as u64 * chunk::DECOMPRESSED_PER_BYTE + chunk::DECOMPRESSED_FLOOR;
+        assert!(budget < 3 * (60 << 20), "two chunks at most: {budget}");
+        let r = read(&file).expect("the manifest reads");
+        let w = r.warning.expect("a warning");
+        assert!(w.contains("decompress to more than 32 times the file's size"), "{w}");
+    }
+
     /// The largest ratio of uncompressed to compressed bytes among the chunks of `bytes`.
     fn worst_ratio(bytes: &[u8]) -> f64 {
         chunk_offsets(bytes)

@@ -1,7 +1,7 @@
 //! Reading a session: through the file's index when its checksums say it is as written, by the
 //! recovery scan (`linear`) otherwise.
 
-use super::chunk::{Compression, check_claim, decompress};
+use super::chunk::{Budget, Compression, check_claim, decompress};
 use super::codec::decode_block;
 use super::linear::read_linear;
 use super::{
@@ -84,13 +84,14 @@ fn read_chunks(
     chunks: &[mcap::records::ChunkIndex],
     kinds: &BTreeMap<u16, Topic>,
     capacity: usize,
+    budget: &Budget,
 ) -> Option<Chunks> {
     let mut dctx = super::chunk::zstd_context().ok()?;
     let (mut samples, mut events) = (Vec::<Sample>::with_capacity(capacity), Vec::new());
     let (mut first_seq, mut last_seq) = (None, None::<u32>);
     let mut buf = Vec::new();
     for c in chunks {
-        let records = chunk_records(bytes, c, &mut dctx, &mut buf)?;
+        let records = chunk_records(bytes, c, &mut dctx, &mut buf, budget)?;
         let mut at = 0;
         while at < records.len() {
             let op = records[at];
@@ -132,6 +133,7 @@ fn chunk_records<'b>(
     c: &mcap::records::ChunkIndex,
     dctx: &mut zstd::bulk::Decompressor,
     buf: &'b mut Vec<u8>,
+    budget: &Budget,
 ) -> Option<&'b [u8]> {
     // opcode | record length | start, end time | uncompressed size, CRC | compression | records
     let start = usize::try_from(c.chunk_start_offset).ok()?;
@@ -148,6 +150,8 @@ fn chunk_records<'b>(
     // An unknown compression, or a claim not believed: the scan says which.
     let compression = Compression::of(name).ok()?;
     check_claim(compression, size, len as u64).ok()?;
+    // The file's chunks together: the scan then says why it stopped.
+    budget.take(size).ok()?;
     decompress(compression, compressed, usize::try_from(size).ok()?, dctx, buf).ok()?;
     Some(buf.as_slice())
 }
@@ -268,9 +272,10 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
     // Two halves of the chunks on two threads (a 30-minute session: 18 000 chunks to
     // decompress and 1.8 million messages to decode), joined in order.
     let (first, second) = chunks.split_at(chunks.len() / 2);
+    let budget = Budget::for_file(bytes.len());
     let halves = std::thread::scope(|scope| {
-        let later = scope.spawn(|| read_chunks(bytes, second, &kinds, capacity / 2 + 1));
-        let earlier = read_chunks(bytes, first, &kinds, capacity / 2 + 1);
+        let later = scope.spawn(|| read_chunks(bytes, second, &kinds, capacity / 2 + 1, &budget));
+        let earlier = read_chunks(bytes, first, &kinds, capacity / 2 + 1, &budget);
         (earlier, later.join().ok().flatten())
     });
     let (Some(earlier), Some(later)) = halves else { return None };

@@ -737,6 +737,10 @@ impl DataFolder {
             )));
         }
         let name = path.file_name().map_or_else(|| "imported.session".into(), |n| n.to_string_lossy().into_owned());
+        // The copy's name holds no control character (an escape sequence in a file name from
+        // a USB stick), as `plan add` names its copies.
+        let name: String =
+            name.chars().map(|c| if crate::text::control_char(&c.to_string()).is_some() { '_' } else { c }).collect();
         let sessions = self.sessions_dir();
         let copy = write_new_file(&sessions, &name, &bytes, modified)?;
         // From here on the copy is removed unless it is registered.
@@ -1018,7 +1022,10 @@ fn with_temp_file<T>(dir: &Path, text: &str, place: impl FnOnce(&Path) -> Result
 }
 
 fn read_patient_file(path: &Path) -> Result<Patient> {
-    let text = crate::disk::files::read_text(path)?;
+    // A patient file is a few lines (notes of at most 2000 characters): one planted with
+    // megabytes of notes is refused before it is read, not copied into the index.
+    const MAX_PATIENT_FILE_BYTES: u64 = 64 << 10;
+    let text = crate::disk::files::read_text_up_to(path, MAX_PATIENT_FILE_BYTES)?;
     ron::from_str(&text).with_context(|| format!("{} is not a patient file", path.display()))
 }
 
