@@ -163,6 +163,14 @@ fn a_damaged_or_missing_index_is_made_anew_from_the_files_and_check_compares_the
     let _ = std::fs::remove_file(data.join("registry.sqlite-wal"));
     let _ = std::fs::remove_file(data.join("registry.sqlite-shm"));
     damage_pages(&index);
+    // A writer does not go ahead on a damaged index: it names the index and the way out.
+    let o = tonus(&["patient", "add", "P-NEW", "--data", d]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("registry.sqlite is damaged") && stderr(&o).contains("registry rebuild"),
+        "{}",
+        stderr(&o)
+    );
     let o = tonus(&["registry", "rebuild", "--data", d, "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(data.join("registry.sqlite.damaged-1").is_file());

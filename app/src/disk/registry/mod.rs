@@ -82,6 +82,14 @@ pub struct Patient {
 /// The index's one interface. Implementations keep it consistent under several processes at
 /// once (two consoles on one data folder).
 pub trait Registry: Send {
+    /// Why the index may not be written, if it may not: a damaged page (`PRAGMA quick_check`).
+    /// A write to a damaged index would go ahead on what it misreads.
+    ///
+    /// # Errors
+    /// When the index cannot be read.
+    fn damage(&self) -> Result<Option<String>> {
+        Ok(None)
+    }
     /// Adds `p` (or refreshes it, when the pseudonym is known: the patient files are the truth).
     ///
     /// # Errors
@@ -228,7 +236,18 @@ impl DataFolder {
         Self::create_folders(dir)?;
         let index = dir.join(INDEX_FILE);
         let mut registry = sqlite::SqliteRegistry::open(&index)?;
-        if !registry.complete()? {
+        // A damaged page shows at the first query: named, with the way out.
+        let damaged = || {
+            format!(
+                "the index {} is damaged (`tonus registry rebuild --data {}` makes it anew from the files)",
+                index.display(),
+                dir.display()
+            )
+        };
+        if let Some(why) = registry.damage().with_context(damaged)? {
+            return Err(anyhow::anyhow!("{why}")).with_context(damaged);
+        }
+        if !registry.complete().with_context(damaged)? {
             // A new index (the old one deleted, or never made) holds nothing of the files yet:
             // made from them now, under the folder's lock (another process opening it
             // meanwhile waits, then finds it complete).
@@ -299,6 +318,18 @@ impl DataFolder {
     fn writes(&self, what: &str) -> Result<()> {
         if self.read_only {
             bail!("the data folder {} is read only: cannot {what}", self.dir.display());
+        }
+        let damage = match self.registry.damage() {
+            Ok(d) => d,
+            Err(e) => Some(format!("{e:#}")),
+        };
+        if let Some(why) = damage {
+            bail!(
+                "the index {} is damaged ({why}): cannot {what}; `tonus registry rebuild --data {}` makes it anew from \
+                 the files",
+                self.dir.join(INDEX_FILE).display(),
+                self.dir.display()
+            );
         }
         Ok(())
     }

@@ -300,6 +300,11 @@ fn patient_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<Patient> {
 }
 
 impl Registry for SqliteRegistry {
+    fn damage(&self) -> Result<Option<String>> {
+        let answer: String = self.conn.query_row("PRAGMA quick_check", [], |r| r.get(0))?;
+        Ok((answer != "ok").then(|| format!("PRAGMA quick_check: {answer}")))
+    }
+
     fn put_patient(&mut self, p: &Patient) -> Result<()> {
         self.write(|tx| Self::put_patient_in(tx, p))
     }
