@@ -425,3 +425,18 @@ fn a_hard_link_or_a_linked_path_into_a_data_folder_cannot_be_recorded_into() {
     let o = tonus(&["registry", "check", "--data", p(&data)]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+#[test]
+fn an_output_with_a_name_of_nearly_255_bytes_is_written() {
+    // The partial file's name adds 22 bytes to the output's: a valid name of 234–255 bytes
+    // could not be written ("File name too long").
+    let dir = temp_dir("hostile-long-name");
+    let s = dir.join("s.session");
+    simulate_fast(&s);
+    let name = format!("{}.csv", "a".repeat(250));
+    let out = dir.join(&name);
+    let o = tonus(&["export", p(&s), "--csv", p(&out)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.is_file());
+    assert_eq!(names(&dir), [name, "s.session".to_owned()]);
+}

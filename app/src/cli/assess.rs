@@ -51,9 +51,10 @@ pub struct AssessArgs {
     #[arg(long)]
     pub robot: Option<PathBuf>,
     /// Cutoff of the zero-phase low-pass applied to position and force before the position is
-    /// differentiated, Hz.
-    #[arg(long, value_parser = bounded("--cutoff-hz"), default_value_t = EstimateOptions::default().cutoff_hz)]
-    pub cutoff_hz: f64,
+    /// differentiated, Hz (default 10). With `--csv` only: an assessment on a device filters
+    /// at the default.
+    #[arg(long, value_parser = bounded("--cutoff-hz"))]
+    pub cutoff_hz: Option<f64>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -264,6 +265,12 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
     let (Some(device), Some([x, y]), Some(out)) = (a.device.as_deref(), a.posture, a.out.as_deref()) else {
         bail!("--device needs --posture X,Y and --out FILE");
     };
+    if a.cutoff_hz.is_some() {
+        bail!(
+            "--cutoff-hz is for --csv: an assessment on a device filters at the default {} Hz",
+            EstimateOptions::default().cutoff_hz
+        );
+    }
     let plan = control_core::model::impedance::perturbation::PerturbationPlan {
         rounds: a.pulse_rounds,
         ..control_core::model::impedance::perturbation::PerturbationPlan::standard()
@@ -304,7 +311,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
             },
         });
         print_json(&DeviceJson {
-            estimate: AssessJson::of(fit, a.cutoff_hz),
+            estimate: AssessJson::of(fit, EstimateOptions::default().cutoff_hz),
             posture_m: [x, y],
             out: out.display().to_string(),
             truth,
@@ -322,7 +329,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
                 100.0 * relative(fit.stiffness_n_per_m, k)
             );
         }
-        println!("recorded to {}", crate::text::shown(&out));
+        println!("recorded to {}", crate::text::shown(out));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -334,10 +341,11 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
 /// written.
 pub fn run(a: &AssessArgs) -> Result<ExitCode> {
     let Some(csv) = a.csv.as_deref() else { return run_device(a) };
-    let options = EstimateOptions { cutoff_hz: a.cutoff_hz, ..EstimateOptions::default() };
+    let cutoff_hz = a.cutoff_hz.unwrap_or(EstimateOptions::default().cutoff_hz);
+    let options = EstimateOptions { cutoff_hz, ..EstimateOptions::default() };
     let fit = assess_csv(csv, &options)?;
     if a.json {
-        print_json(&AssessJson::of(&fit, a.cutoff_hz));
+        print_json(&AssessJson::of(&fit, cutoff_hz));
     } else {
         print_text(&fit);
     }
@@ -435,14 +443,14 @@ fn run_udp(
     std::fs::remove_file(&raw).with_context(|| format!("removing {}", raw.display()))?;
     if a.json {
         print_json(&DeviceJson {
-            estimate: AssessJson::of(&fit, a.cutoff_hz),
+            estimate: AssessJson::of(&fit, EstimateOptions::default().cutoff_hz),
             posture_m: [posture_m.x, posture_m.y],
             out: out.display().to_string(),
             truth: None,
         });
     } else {
         print_text(&fit);
-        println!("recorded to {}", crate::text::shown(&out));
+        println!("recorded to {}", crate::text::shown(out));
     }
     Ok(ExitCode::SUCCESS)
 }

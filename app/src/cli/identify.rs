@@ -218,7 +218,7 @@ fn print_summary(id: &Identification, out: &Path) {
             id.fit_rms_pa[j] / 1000.0
         );
     }
-    println!("wrote {}", crate::text::shown(&out));
+    println!("wrote {}", crate::text::shown(out));
 }
 
 /// The marker comment `identify` puts above `pressure_map`.

@@ -237,6 +237,9 @@ where
     match std::panic::catch_unwind(run) {
         Ok(code) => code,
         Err(payload) => match panic_text(payload.as_ref()).filter(|t| is_stdout_failure(t)) {
+            // The reader went away (`tonus report … | head -1`): the output it wanted was
+            // had; ended quietly as SIGPIPE ends a command (141), not as an error.
+            Some(text) if text.contains("Broken pipe") => ExitCode::from(128 + 13),
             Some(text) => {
                 let reason = text.rsplit(": ").next().unwrap_or(text);
                 crate::errln!("tonus: error: cannot write to standard output: {reason}");

@@ -111,7 +111,7 @@ fn list(a: &ListArgs) -> Result<ExitCode> {
         print_json(&ListJson { data: folder.dir().display().to_string(), patients: &patients });
         return Ok(ExitCode::SUCCESS);
     }
-    println!("{} patient(s) in {}", patients.len(), crate::text::shown(&folder.dir()));
+    println!("{} patient(s) in {}", patients.len(), crate::text::shown(folder.dir()));
     for p in &patients {
         let sessions = folder.registry().sessions_of(&p.pseudonym)?.len();
         println!(

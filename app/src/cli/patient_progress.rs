@@ -45,7 +45,7 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
         let generated = dates::utc_minute(dates::unix_now().unwrap_or(0));
         crate::disk::output::write_whole(out, a.overwrite, &super::progress_html::html(&p, &generated))?;
         if !a.json {
-            println!("wrote {}", crate::text::shown(&out));
+            println!("wrote {}", crate::text::shown(out));
         }
     }
     if a.json {

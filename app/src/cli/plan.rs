@@ -101,7 +101,7 @@ fn list(a: &ListArgs) -> Result<ExitCode> {
         print_json(&ListJson { data: folder.dir().display().to_string(), plans: &plans });
         return Ok(ExitCode::SUCCESS);
     }
-    println!("{} plan(s) in {}", plans.len(), crate::text::shown(&folder.dir()));
+    println!("{} plan(s) in {}", plans.len(), crate::text::shown(folder.dir()));
     for p in &plans {
         println!(
             "  {:<40} {:<28} {:>3} block(s) {:>6.0} s  {}",

@@ -131,7 +131,7 @@ pub fn run(dir: &Path, json: bool) -> Result<ExitCode> {
         print_json(&ProgressJson { folder: dir.display().to_string(), sessions: &out });
         return Ok(ExitCode::SUCCESS);
     }
-    println!("progress in {} ({} sessions)", crate::text::shown(&dir), out.len());
+    println!("progress in {} ({} sessions)", crate::text::shown(dir), out.len());
     println!(
         "  {:<16} {:<8} {:>7} {:>9} {:>10} {:>10} {:>9} {:>5}  stages",
         "date", "patient", "secs", "dist mm", "err mov mm", "err crs mm", "|F| mov N", "trips"

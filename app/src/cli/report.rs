@@ -358,7 +358,7 @@ fn print_table(
     trips: &[TripJson],
 ) {
     let h = &session.header;
-    println!("session {}", crate::text::shown(&file));
+    println!("session {}", crate::text::shown(file));
     println!(
         "  patient {} | device {}{}{} | mechanical stiffness {} N/m | {} samples",
         printable(&h.patient_pseudonym),

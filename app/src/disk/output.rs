@@ -357,7 +357,14 @@ pub fn as_created() -> std::fs::Permissions {
 
 /// The start of the partial files' names of an output named `name`: `.NAME.`.
 fn partial_prefix(name: &std::ffi::OsStr) -> String {
-    format!(".{}.", name.to_string_lossy())
+    // A file name may have 255 bytes, and the partial's adds 22 (`.`, `.`, 12 random, and
+    // `.partial`): of a long name, the partial keeps the first 200 bytes.
+    let name = name.to_string_lossy();
+    let mut end = name.len().min(200);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!(".{}.", &name[..end])
 }
 
 /// The partial files in `dir` of the output whose partial names start with `prefix` (stale ones

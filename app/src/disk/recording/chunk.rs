@@ -117,7 +117,7 @@ impl Budget {
 
     /// Whether any is left.
     pub(super) fn left(&self) -> Result<(), String> {
-        if self.0.load(std::sync::atomic::Ordering::Relaxed) > 0 { Ok(()) } else { Err(self.spent()) }
+        if self.0.load(std::sync::atomic::Ordering::Relaxed) > 0 { Ok(()) } else { Err(Self::spent()) }
     }
 
     /// Takes `n` bytes (all that is left, when less is).
@@ -127,10 +127,10 @@ impl Budget {
     pub(super) fn take(&self, n: u64) -> Result<(), String> {
         use std::sync::atomic::Ordering::Relaxed;
         let before = self.0.fetch_update(Relaxed, Relaxed, |left| Some(left.saturating_sub(n))).unwrap_or(0);
-        if before >= n { Ok(()) } else { Err(self.spent()) }
+        if before >= n { Ok(()) } else { Err(Self::spent()) }
     }
 
-    fn spent(&self) -> String {
+    fn spent() -> String {
         format!(
             "its chunks decompress to more than {DECOMPRESSED_PER_BYTE} times the file's size (a file made to exhaust \
              the reader): not decompressed"

@@ -316,13 +316,13 @@ fn read_segment(whole: &[u8], from: usize, scan: &mut Scan) -> Result<Option<Dam
             // Short of the first kilobytes the manifest (the first record, a few kB of RON) may
             // simply have been cut: say so rather than call the file foreign.
             Err(e) if scan.header.is_none() && whole.len() < MANIFEST_CUT_BYTES => {
-                return Err(RecordingError::CutBeforeManifest(e.to_string()));
+                return Err(RecordingError::CutBeforeManifest(e));
             }
-            Err(e) if scan.header.is_none() => return Err(RecordingError::NotTonus(e.to_string())),
+            Err(e) if scan.header.is_none() => return Err(RecordingError::NotTonus(e)),
             Err(e) => {
                 drop(records);
                 scan.work += work;
-                return Ok(Some(Damage::at(e.to_string(), whole, last_good + 1, scan)));
+                return Ok(Some(Damage::at(e, whole, last_good + 1, scan)));
             }
         };
         if let Some(why) = scan.take(record, bytes)? {

@@ -76,27 +76,13 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
     let indexed_plans = reg.all_plans()?;
     let complete = reg.complete()?;
     let folder = DataFolder { dir: dir.to_owned(), registry: Box::new(reg), read_only: true };
-    let drift = &mut out.drift;
     if !complete {
-        drift.push(Drift { file: INDEX_FILE.into(), problem: "the index was never made from the files".into() });
+        out.drift.push(Drift { file: INDEX_FILE.into(), problem: "the index was never made from the files".into() });
     }
 
     // Patients.
-    let (files, problems) = super::patient_files(&dir.join("patients"))?;
-    let indexed = folder.registry.patients()?;
-    out.patients = files.len();
-    // A patient file that does not read, or repeats another's patient, is a finding: the
-    // index can only hold one of them, and a rebuild would leave it out.
-    for (p, why) in &problems {
-        let file = folder.relative(p).replace(std::path::MAIN_SEPARATOR, "/");
-        drift.push(Drift { file, problem: format!("a patient file the index leaves out: {why}") });
-    }
-    compare_patients(&files, &indexed, !problems.is_empty(), drift);
-    let mut by_key: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    for p in &files {
-        by_key.entry(pseudonym::key(&p.pseudonym)).or_default().push(p.pseudonym.clone());
-    }
-    out.look_alikes = by_key.into_values().filter(|v| v.len() > 1).collect();
+    let files = check_patients(&folder, &mut out)?;
+    let drift = &mut out.drift;
 
     // What a killed writer left (removed by the next import or rebuild).
     for p in super::stray_temporaries(dir) {
@@ -120,7 +106,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
                 Some(h) if h == *hash => {}
                 Some(_) if crate::disk::files::being_written(path) => {}
                 Some(_) => {
-                    drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() })
+                    drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() });
                 }
                 None => drift.push(Drift {
                     file: rel,
@@ -168,6 +154,27 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
     }
     out.ok = out.drift.is_empty() && out.look_alikes.is_empty();
     Ok(out)
+}
+
+/// The patient files against the index (into `out`): files left out, drift, look-alikes. The
+/// patients of the files, for the plans.
+fn check_patients(folder: &DataFolder, out: &mut CheckJson) -> Result<Vec<Patient>> {
+    let (files, problems) = super::patient_files(&folder.dir.join("patients"))?;
+    let indexed = folder.registry.patients()?;
+    out.patients = files.len();
+    // A patient file that does not read, or repeats another's patient, is a finding: the
+    // index can only hold one of them, and a rebuild would leave it out.
+    for (p, why) in &problems {
+        let file = folder.relative(p).replace(std::path::MAIN_SEPARATOR, "/");
+        out.drift.push(Drift { file, problem: format!("a patient file the index leaves out: {why}") });
+    }
+    compare_patients(&files, &indexed, !problems.is_empty(), &mut out.drift);
+    let mut by_key: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for p in &files {
+        by_key.entry(pseudonym::key(&p.pseudonym)).or_default().push(p.pseudonym.clone());
+    }
+    out.look_alikes = by_key.into_values().filter(|v| v.len() > 1).collect();
+    Ok(files)
 }
 
 /// The patient files against the index's patients.

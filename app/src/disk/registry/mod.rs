@@ -808,7 +808,7 @@ fn one_alike(patients: &[Patient], pseudonym: &str) -> Option<String> {
 }
 
 /// Whether the error opening an index says it could not be opened rather than that it is
-/// damaged: SQLite's "cannot open" (a link where the index should be), permissions, a read-only
+/// damaged: `SQLite`'s "cannot open" (a link where the index should be), permissions, a read-only
 /// file system, a lock.
 fn not_damage(e: &anyhow::Error) -> bool {
     use rusqlite::ErrorCode::{CannotOpen, DatabaseBusy, DatabaseLocked, PermissionDenied, ReadOnly};
@@ -1080,11 +1080,14 @@ fn read_patient_files_with(dir: &Path, warn: bool) -> Result<Vec<Patient>> {
     Ok(out)
 }
 
+/// A file left out, and why.
+pub(super) type LeftOut = (PathBuf, String);
+
 /// The patients of the patient files in `dir`, by pseudonym, and the files left out with why:
 /// one that cannot be read or is not a patient file, or one that repeats a patient of another
 /// (the file named for the pseudonym wins, else the first by name: a file planted beside it
 /// does not replace the patient's own).
-pub(super) fn patient_files(dir: &Path) -> Result<(Vec<Patient>, Vec<(PathBuf, String)>)> {
+pub(super) fn patient_files(dir: &Path) -> Result<(Vec<Patient>, Vec<LeftOut>)> {
     let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read the folder {}", dir.display()))?;
     let mut paths: Vec<PathBuf> = Vec::new();
     for e in entries {
@@ -1096,7 +1099,7 @@ pub(super) fn patient_files(dir: &Path) -> Result<(Vec<Patient>, Vec<(PathBuf, S
     }
     paths.sort();
     let mut read: Vec<(PathBuf, Patient)> = Vec::new();
-    let mut problems: Vec<(PathBuf, String)> = Vec::new();
+    let mut problems: Vec<LeftOut> = Vec::new();
     for p in paths {
         match read_patient_file(&p) {
             Ok(patient) => read.push((p, patient)),
