@@ -41,6 +41,51 @@ const FORBIDDEN: [(&str, &str); 21] = [
     ("LoopChannels", "channels between threads"),
 ];
 
+/// What a pure layer's production code (its tests left out) must not name either: output to
+/// the terminal (a library says what it found through its return values, the binary prints)
+/// and randomness from the OS (the simulator's noise is seeded, so a run repeats).
+const FORBIDDEN_IN_PRODUCTION: [(&str, &str); 9] = [
+    ("println!", "printing"),
+    ("eprintln!", "printing"),
+    ("print!", "printing"),
+    ("eprint!", "printing"),
+    ("dbg!", "printing"),
+    ("getrandom", "randomness from the OS"),
+    ("rand::", "randomness from the OS"),
+    ("thread_rng", "randomness from the OS"),
+    ("OsRng", "randomness from the OS"),
+];
+
+/// `code` (as [`code_only`] gives it) without the items marked `#[cfg(test)]`: from the
+/// attribute to the end of the braces that follow it.
+fn production_only(code: &str) -> String {
+    let mut out = String::with_capacity(code.len());
+    let mut rest = code;
+    while let Some(at) = rest.find("#[cfg(test)]") {
+        out.push_str(&rest[..at]);
+        let after = &rest[at..];
+        let Some(open) = after.find('{') else { return out };
+        let mut depth = 0usize;
+        let mut end = after.len();
+        for (i, c) in after[open..].char_indices() {
+            match c {
+                '{' => depth += 1,
+                '}' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        end = open + i + 1;
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        rest = &after[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The file's code with comments and the contents of string and char literals blanked out, so
 /// a doc comment that mentions `std::time` is no violation.
 fn code_only(text: &str) -> String {
@@ -121,9 +166,14 @@ fn is_ident(c: char) -> bool {
 
 /// The forbidden names a source text uses: `(name, what it is)` per hit, in order.
 fn violations(text: &str) -> Vec<(&'static str, &'static str)> {
-    let code = expand_groups(&code_only(text));
+    let code = code_only(text);
+    let production = production_only(&code);
+    let code = expand_groups(&code);
     let mut found = Vec::new();
-    for (name, what) in FORBIDDEN {
+    let checks =
+        FORBIDDEN.iter().map(|&(n, w)| (n, w, false)).chain(FORBIDDEN_IN_PRODUCTION.iter().map(|&(n, w)| (n, w, true)));
+    for (name, what, production_only) in checks {
+        let code = if production_only { production.as_str() } else { code.as_str() };
         let mut from = 0;
         while let Some(at) = code[from..].find(name) {
             let start = from + at;
@@ -227,4 +277,21 @@ fn the_check_sees_through_groups_and_spacing_but_not_comments() {
     // Reaching the edge through the crate is caught too.
     assert_eq!(violations("let c = crate::runtime::MonotonicClock::new();").len(), 1);
     assert_eq!(violations("use crate::device::link::UdpDevice;").len(), 2);
+    // Printing and the OS's randomness, in production code only (tests may print).
+    assert_eq!(violations("fn f() { println!(\"x\"); }"), [("println!", "printing")]);
+    assert_eq!(violations("fn f() { dbg!(1); }").len(), 1);
+    assert_eq!(violations("fn n() -> u64 { getrandom::u64().unwrap_or(0) }").len(), 1);
+    assert!(violations("fn f() {}\n#[cfg(test)]\nmod tests { fn g() { eprintln!(\"{}\", 1); } }").is_empty());
+    assert_eq!(violations("#[cfg(test)]\nmod tests { fn g() {} }\nfn f() { eprint!(\"late\"); }").len(), 1);
+}
+
+#[test]
+fn the_check_fails_when_a_simulator_file_prints() {
+    // The real patient.rs with a debugging line left in, as a careless change would leave it.
+    let patient = std::fs::read_to_string(src().join("sim/patient.rs")).expect("patient.rs");
+    assert!(violations(&patient).is_empty());
+    let tainted =
+        patient.replacen("pub fn step(", "pub fn step_traced() { eprintln!(\"stepped\"); }\n    pub fn step(", 1);
+    assert_ne!(tainted, patient, "the planted line went in");
+    assert_eq!(violations(&tainted), [("eprintln!", "printing")]);
 }

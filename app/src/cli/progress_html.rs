@@ -4,7 +4,7 @@
 //! the trend with its noise verdict, and the table of sessions. No script, no external asset: a
 //! clinic can file it or print it to PDF.
 
-use super::patient_progress::{ProgressJson, Trend};
+use crate::disk::registry::progress::{ProgressJson, Trend};
 use std::fmt::Write as _;
 
 /// `text` safe inside HTML text and attribute values.
