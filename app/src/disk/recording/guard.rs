@@ -14,15 +14,19 @@ enum Field {
     Fixed(usize),
     /// A string: `u32` length, bytes.
     Str,
-    /// A byte array or map of fixed-size entries: `u32` byte length, bytes.
+    /// A byte array: `u32` byte length, bytes.
     Bytes32,
+    /// A map or array of entries of so many bytes: `u32` byte length, a whole number of
+    /// entries (the parser reads whole entries while it is short of the length, so a length
+    /// between two entries would have it read past where this walk goes on).
+    Entries32(usize),
     /// A byte array: `u64` byte length, bytes.
     Bytes64,
     /// A map of strings to strings: `u32` byte length, then key and value strings.
     StrMap,
 }
 
-use Field::{Bytes32, Bytes64, Fixed, Str, StrMap};
+use Field::{Bytes32, Bytes64, Entries32, Fixed, Str, StrMap};
 
 /// The fields of a record with `opcode`, in order, up to the last that holds a length (what
 /// follows is read from what is left, or is fixed); `None` for a record without a length
@@ -37,16 +41,16 @@ fn layout(opcode: u8) -> Option<&'static [Field]> {
         // start, end time | uncompressed size | CRC | compression | records
         op::CHUNK => &[Fixed(8 + 8 + 8 + 4), Str, Bytes64],
         // channel | (time, offset) entries
-        op::MESSAGE_INDEX => &[Fixed(2), Bytes32],
+        op::MESSAGE_INDEX => &[Fixed(2), Entries32(16)],
         // start, end time | chunk offset, length | message index offsets | index length |
         // compression | compressed, uncompressed size
-        op::CHUNK_INDEX => &[Fixed(8 * 4), Bytes32, Fixed(8), Str, Fixed(16)],
+        op::CHUNK_INDEX => &[Fixed(8 * 4), Entries32(2 + 8), Fixed(8), Str, Fixed(16)],
         // log, create time | name | media type | data | CRC
         op::ATTACHMENT => &[Fixed(16), Str, Str, Bytes64, Fixed(4)],
         // offset, length, log time, create time, data size | name | media type
         op::ATTACHMENT_INDEX => &[Fixed(40), Str, Str],
         // counts, start and end time | message counts per channel
-        op::STATISTICS => &[Fixed(8 + 2 + 4 * 4 + 16), Bytes32],
+        op::STATISTICS => &[Fixed(8 + 2 + 4 * 4 + 16), Entries32(2 + 8)],
         op::METADATA => &[Str, StrMap],
         op::METADATA_INDEX => &[Fixed(16), Str],
         _ => return None,
@@ -79,6 +83,14 @@ pub fn lengths_fit(opcode: u8, body: &[u8]) -> Result<(), String> {
         at = match field {
             Fixed(n) => at.checked_add(n).filter(|&e| e <= body.len()).ok_or_else(|| "is cut short".to_owned())?,
             Str | Bytes32 => claimed(at, 4)?,
+            Entries32(size) => {
+                let end = claimed(at, 4)?;
+                let len = end - (at + 4);
+                if len % size != 0 {
+                    return Err(format!("holds {len} bytes of {size}-byte entries at byte {at}"));
+                }
+                end
+            }
             Bytes64 => claimed(at, 8)?,
             StrMap => {
                 let end = claimed(at, 4)?;
@@ -184,6 +196,30 @@ mod tests {
         metadata.extend_from_slice(b"vv");
         let why = lengths_fit(op::METADATA, &metadata).expect_err("refused");
         assert!(why.contains("claims 4294967295 bytes"), "{why}");
+    }
+
+    #[test]
+    fn a_map_whose_length_falls_between_entries_is_refused() {
+        // The second pass: a chunk index whose map claims 1 byte. The parser reads a whole
+        // 10-byte entry, so its compression string lay 9 bytes past where the walk took it,
+        // on a length of 0xfffffff0: 4 GiB reserved from 217 kB.
+        let mut body = vec![0_u8; 32];
+        body.extend_from_slice(&1_u32.to_le_bytes());
+        body.extend_from_slice(&[0; 9]);
+        body.extend_from_slice(&0xffff_fff0_u32.to_le_bytes());
+        body.extend_from_slice(&[0; 40]);
+        let why = lengths_fit(op::CHUNK_INDEX, &body).expect_err("refused");
+        assert!(why.contains("holds 1 bytes of 10-byte entries"), "{why}");
+        // Whole entries are fine: one entry (channel 1, offset 7), then the rest.
+        let mut ok = vec![0_u8; 32];
+        ok.extend_from_slice(&10_u32.to_le_bytes());
+        ok.extend_from_slice(&1_u16.to_le_bytes());
+        ok.extend_from_slice(&7_u64.to_le_bytes());
+        ok.extend_from_slice(&[0; 8]);
+        ok.extend(string(b"zstd"));
+        ok.extend_from_slice(&[0; 16]);
+        assert!(lengths_fit(op::CHUNK_INDEX, &ok).is_ok());
+        assert!(matches!(parse_record(op::CHUNK_INDEX, &ok), Ok(mcap::records::Record::ChunkIndex(_))));
     }
 
     #[test]

@@ -217,7 +217,14 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
     let summary = mcap::read::Summary::read(bytes).ok()??;
     let mut header = None;
     let (mut dropped, mut metrics, mut dropped_events) = (None, None, None);
+    // The first index of each name read is read, no other: an index naming one record many
+    // times (or thousands of records nobody reads) would have it parsed as often.
+    let mut seen: Vec<&str> = Vec::new();
     for idx in &summary.metadata_indexes {
+        if !matches!(idx.name.as_str(), MANIFEST | SUMMARY) || seen.contains(&idx.name.as_str()) {
+            continue;
+        }
+        seen.push(idx.name.as_str());
         if !super::guard::record_fits(bytes, idx.offset, idx.length) {
             return None;
         }

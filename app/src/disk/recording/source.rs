@@ -63,7 +63,9 @@ pub fn load(path: &Path) -> std::io::Result<Loaded> {
         return Err(not_regular());
     }
     let file_len = meta.len();
-    let readable = readable_len(&file, file_len)?;
+    let holes = holes_limit(&file, file_len);
+    (&file).seek(SeekFrom::Start(0))?;
+    let readable = readable_len(&file, file_len)?.min(holes);
     let mut bytes = Vec::with_capacity(usize::try_from(readable).unwrap_or(0));
     (&file).seek(SeekFrom::Start(0))?;
     (&file).take(readable).read_to_end(&mut bytes)?;
@@ -94,10 +96,34 @@ const fn is_used(op: u8) -> bool {
     matches!(op, 0x01..=0x08 | 0x0b..=0x0f)
 }
 
+/// Where the holes of `file` (`file_len` bytes: ranges never written, which read as zeros and
+/// take no disk) have come to over [`JUNK_BYTES`] in all; `file_len` when they never do (or the
+/// file system cannot say). A session is written from start to end and has none; a sparse file
+/// of gigabytes of holes between sound record headers would otherwise be read whole, whatever
+/// its records claim to be.
+fn holes_limit(file: &File, file_len: u64) -> u64 {
+    use rustix::fs::{SeekFrom as Seek, seek};
+    let (mut at, mut holes) = (0_u64, 0_u64);
+    while at < file_len {
+        let Ok(hole) = seek(file, Seek::Hole(at)) else { return file_len };
+        if hole >= file_len {
+            break;
+        }
+        // No data after the hole: it runs to the end.
+        let data = seek(file, Seek::Data(hole)).unwrap_or(file_len).min(file_len);
+        let left = JUNK_BYTES - holes;
+        if data - hole > left {
+            return hole + left;
+        }
+        holes += data - hole;
+        at = data;
+    }
+    file_len
+}
+
 /// How much of the file (`file_len` bytes) is worth reading: its end, or where a stretch of
 /// over [`JUNK_BYTES`] holds no record that makes sense, or where the records the reader has
-/// no use for (attachments, private records) have come to over [`JUNK_BYTES`] in all: a file
-/// of gigabytes of such records (holes in a sparse file, say) is not read whole.
+/// no use for (attachments, private records) have come to over [`JUNK_BYTES`] in all.
 fn readable_len(file: &File, file_len: u64) -> std::io::Result<u64> {
     let mut r = BufReader::with_capacity(1 << 16, file);
     let mut head = [0_u8; 9];
@@ -216,27 +242,37 @@ mod tests {
     }
 
     #[test]
-    fn records_the_reader_has_no_use_for_are_not_read_past_the_junk_limit() {
-        // The magic, then private records (opcode 0x80) of 40 MiB each, every header sound,
-        // their bodies holes: without the limit the whole 3 GB file was read.
-        let dir = tempfile::tempdir().expect("temp dir");
-        let p = dir.path().join("private.session");
-        let f = File::create(&p).expect("create");
-        let body = 40_u64 << 20;
-        let mut at = mcap::MAGIC.len() as u64;
-        std::io::Write::write_all(&mut &f, mcap::MAGIC).expect("magic");
-        while at + 9 + body <= 3 << 30 {
-            let mut head = vec![0x80_u8];
-            head.extend_from_slice(&body.to_le_bytes());
-            std::os::unix::fs::FileExt::write_all_at(&f, &head, at).expect("head");
-            at += 9 + body;
+    fn records_of_holes_are_not_read_past_the_junk_limit() {
+        // The magic, then records of 40 MiB each, every header sound, their bodies holes:
+        // private records (0x80), message indexes (0x07), metadata (0x0c), chunks, messages.
+        // Without the limits the whole 3 GB file was read.
+        for op in [0x80_u8, 0x07, 0x0c, 0x06, 0x05] {
+            let dir = tempfile::tempdir().expect("temp dir");
+            let p = dir.path().join("holes.session");
+            let f = File::create(&p).expect("create");
+            let body = 40_u64 << 20;
+            let mut at = mcap::MAGIC.len() as u64;
+            std::io::Write::write_all(&mut &f, mcap::MAGIC).expect("magic");
+            while at + 9 + body <= 3 << 30 {
+                let mut head = vec![op];
+                head.extend_from_slice(&body.to_le_bytes());
+                std::os::unix::fs::FileExt::write_all_at(&f, &head, at).expect("head");
+                at += 9 + body;
+            }
+            f.set_len(3 << 30).expect("sparse");
+            drop(f);
+            let loaded = load(&p).expect("loads");
+            // Private records: the second one's 40 MiB takes the bytes the reader has no use
+            // for past the 65 MiB limit, read up to it. Any other: the holes pass the limit
+            // 65 MiB in (where the file system tells holes; it reads them whole otherwise).
+            let unread = loaded.unread_from.expect("not read whole");
+            if op == 0x80 {
+                assert_eq!(unread, 8 + (9 + body));
+            } else {
+                assert!(unread <= JUNK_BYTES + (64 << 10), "opcode {op:#04x}: {unread}");
+            }
+            assert!(loaded.bytes.len() as u64 <= JUNK_BYTES + (64 << 10), "{}", loaded.bytes.len());
         }
-        f.set_len(3 << 30).expect("sparse");
-        drop(f);
-        let loaded = load(&p).expect("loads");
-        // The second record's 40 MiB takes the unused bytes past the 65 MiB limit: read up to it.
-        assert_eq!(loaded.unread_from, Some(8 + (9 + body)));
-        assert!(loaded.bytes.len() < 64 << 20, "{}", loaded.bytes.len());
     }
 
     #[test]

@@ -125,7 +125,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
         if !on_disk.contains(file) {
             // There but not readable (another user's file, say) is not gone.
             let path = dir.join(file);
-            let problem = match (std::fs::symlink_metadata(&path), std::fs::File::open(&path)) {
+            let problem = match (std::fs::symlink_metadata(&path), crate::disk::files::open_regular(&path)) {
                 (Err(_), _) => "is registered but its file is gone".to_owned(),
                 (Ok(_), Err(e)) => format!("is registered but cannot be read: {e}"),
                 (Ok(_), Ok(_)) => "is registered but is no longer a session file".to_owned(),
@@ -169,11 +169,20 @@ fn check_patients(folder: &DataFolder, out: &mut CheckJson) -> Result<Vec<Patien
         out.drift.push(Drift { file, problem: format!("a patient file the index leaves out: {why}") });
     }
     compare_patients(&files, &indexed, !problems.is_empty(), &mut out.drift);
-    let mut by_key: BTreeMap<String, Vec<String>> = BTreeMap::new();
-    for p in &files {
-        by_key.entry(pseudonym::key(&p.pseudonym)).or_default().push(p.pseudonym.clone());
+    // Grouped by either key (see `pseudonym::alike`), each group once.
+    let mut groups: Vec<Vec<String>> = Vec::new();
+    for key in [pseudonym::key, pseudonym::capital_key] {
+        let mut by_key: BTreeMap<String, Vec<String>> = BTreeMap::new();
+        for p in &files {
+            by_key.entry(key(&p.pseudonym)).or_default().push(p.pseudonym.clone());
+        }
+        for g in by_key.into_values().filter(|v| v.len() > 1) {
+            if !groups.contains(&g) {
+                groups.push(g);
+            }
+        }
     }
-    out.look_alikes = by_key.into_values().filter(|v| v.len() > 1).collect();
+    out.look_alikes = groups;
     Ok(files)
 }
 

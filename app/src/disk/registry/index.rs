@@ -156,7 +156,7 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> 
             } else if kind.is_file() && crate::disk::recording::looks_like_mcap(&p) {
                 out.push(p);
             } else if kind.is_file()
-                && let Err(e) = std::fs::File::open(&p)
+                && let Err(e) = crate::disk::files::open_regular(&p)
             {
                 // A file that cannot be opened may be a session all the same: named, not
                 // taken for gone (a rebuild by someone who can read it keeps it).

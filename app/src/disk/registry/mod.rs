@@ -403,8 +403,7 @@ impl DataFolder {
         }
         let all = self.registry.patients()?;
         // A look-alike (another case, another normal form) is the same patient.
-        let k = pseudonym::key(pseudonym);
-        let mut alike = all.iter().filter(|p| pseudonym::key(&p.pseudonym) == k);
+        let mut alike = all.iter().filter(|p| pseudonym::alike(&p.pseudonym, pseudonym));
         if let (Some(p), None) = (alike.next(), alike.next()) {
             return Ok(p.clone());
         }
@@ -799,8 +798,7 @@ impl DataFolder {
 /// The one patient of `patients` whose pseudonym looks like `pseudonym` (the same key), if
 /// exactly one does.
 fn one_alike(patients: &[Patient], pseudonym: &str) -> Option<String> {
-    let k = pseudonym::key(pseudonym);
-    let mut alike = patients.iter().filter(|p| pseudonym::key(&p.pseudonym) == k);
+    let mut alike = patients.iter().filter(|p| pseudonym::alike(&p.pseudonym, pseudonym));
     match (alike.next(), alike.next()) {
         (Some(p), None) => Some(p.pseudonym.clone()),
         _ => None,
@@ -1002,10 +1000,9 @@ fn plans_in(dir: &Path, prefix: &str) -> Vec<(String, Result<control_core::confi
 /// holds its pseudonym yet.
 fn write_patient_file(dir: &Path, p: &Patient) -> Result<()> {
     let text = ron::ser::to_string_pretty(p, ron::ser::PrettyConfig::default()).context("cannot write a patient")?;
-    let key = pseudonym::key(&p.pseudonym);
     // Files named by an older Tonus (by the pseudonym, not its key) are found by reading them.
     if let Ok(existing) = read_patient_files_quietly(dir)
-        && let Some(q) = existing.iter().find(|q| pseudonym::key(&q.pseudonym) == key)
+        && let Some(q) = existing.iter().find(|q| pseudonym::alike(&q.pseudonym, &p.pseudonym))
     {
         return Err(DuplicatePatient(q.pseudonym.clone()).into());
     }
@@ -1018,7 +1015,7 @@ fn write_patient_file(dir: &Path, p: &Patient) -> Result<()> {
                     // The same pseudonym or a look-alike, or a name that collides on a
                     // case-blind disk.
                     if let Ok(q) = read_patient_file(&path)
-                        && pseudonym::key(&q.pseudonym) == key
+                        && pseudonym::alike(&q.pseudonym, &p.pseudonym)
                     {
                         return Err(DuplicatePatient(q.pseudonym).into());
                     }

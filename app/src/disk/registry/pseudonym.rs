@@ -35,10 +35,34 @@ pub fn normalized(s: &str) -> String {
 /// lower case, prototypes again, spaces trimmed and single.
 #[must_use]
 pub fn key(s: &str) -> String {
+    // Lower case first: UTS #39 gives a capital and its small letter prototypes of their own
+    // (Cyrillic `Н` is `H`, `н` stays), so the case must be gone before the prototypes are
+    // taken, or `НАТАЛЬЯ` and `Наталья` would be two patients.
+    let lower: String = s.nfkc().collect::<String>().to_lowercase();
+    folded(&lower)
+}
+
+/// The key of `s` as its capitals look: prototypes taken before lower case, so `Н-014`
+/// (Cyrillic `Н`) meets `H-014`, whose small letters do not look alike.
+#[must_use]
+pub fn capital_key(s: &str) -> String {
     let plain: String = s.nfkc().map(|c| plain_for(c).unwrap_or(c)).collect();
-    let lower = prototypes(&plain).to_lowercase();
-    let key = prototypes(&lower.nfkc().collect::<String>());
+    folded(&prototypes(&plain).to_lowercase())
+}
+
+/// `s` (lower case, NFKC) with look-alike punctuation plain, prototypes outside ASCII, NFKC and
+/// lower case again (a prototype may be a capital), spaces trimmed and single.
+fn folded(s: &str) -> String {
+    let plain: String = s.chars().map(|c| plain_for(c).unwrap_or(c)).collect();
+    let key: String = prototypes(&plain).nfkc().collect::<String>().to_lowercase();
     key.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// Whether two pseudonyms are the same patient: their [`key`]s or their [`capital_key`]s
+/// are equal.
+#[must_use]
+pub fn alike(a: &str, b: &str) -> bool {
+    key(a) == key(b) || capital_key(a) == capital_key(b)
 }
 
 /// `s` with each character outside ASCII as its UTS #39 prototype (invisible ones dropped).
@@ -189,8 +213,8 @@ mod tests {
         assert_ne!(key("P-014"), key("P-015"));
         // Letters of other scripts that copy Latin ones: Cyrillic Р (U+0420), Greek Ρ (U+03A1),
         // Cherokee Ꮲ (U+13E2), Coptic Ⲣ (U+2CA2), Lisu ꓑ (U+A4D1).
-        for alike in ["\u{420}-014", "\u{3a1}-014", "\u{13e2}-014", "\u{2ca2}-014", "\u{a4d1}-014"] {
-            assert_eq!(key(alike), "p-014", "{alike}");
+        for twin in ["\u{420}-014", "\u{3a1}-014", "\u{13e2}-014", "\u{2ca2}-014", "\u{a4d1}-014"] {
+            assert!(alike(twin, "P-014"), "{twin}");
         }
         // Invisible fillers and spaces at the ends or doubled.
         assert_eq!(key("P-014\u{115f}"), "p-014");
@@ -199,6 +223,26 @@ mod tests {
         assert_eq!(key("P  014"), key("P 014"));
         // ASCII stays as typed.
         assert_ne!(key("P-O14"), key("P-014"));
+        // One name in capitals, capitalised and in small letters, in each bicameral script.
+        for [a, b, c] in [
+            [
+                "\u{41d}\u{410}\u{422}\u{410}\u{41b}\u{42c}\u{42f}",
+                "\u{41d}\u{430}\u{442}\u{430}\u{43b}\u{44c}\u{44f}",
+                "\u{43d}\u{430}\u{442}\u{430}\u{43b}\u{44c}\u{44f}",
+            ],
+            [
+                "\u{3a3}\u{39f}\u{3a6}\u{38a}\u{391}",
+                "\u{3a3}\u{3bf}\u{3c6}\u{3af}\u{3b1}",
+                "\u{3c3}\u{3bf}\u{3c6}\u{3af}\u{3b1}",
+            ],
+            ["\u{531}\u{550}\u{531}\u{544}", "\u{531}\u{580}\u{561}\u{574}", "\u{561}\u{580}\u{561}\u{574}"],
+            ["ZO\u{cb}", "Zo\u{eb}", "zo\u{eb}"],
+        ] {
+            assert!(alike(a, b) && alike(b, c) && alike(a, c), "{a} {b} {c}");
+        }
+        // Capitals that look like Latin ones whose small letters do not: Cyrillic Н and H.
+        assert!(alike("\u{41d}-014", "H-014"));
+        assert!(!alike("P-014", "P-015"));
     }
 
     #[test]
