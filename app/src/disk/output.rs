@@ -171,7 +171,12 @@ pub fn check_output(option: &str, out: &Path, overwrite: bool) -> Result<()> {
 
 /// Refuses `out` when something other than a regular file is at it (a dangling link too).
 fn not_a_special_file(option: &str, out: &Path) -> Result<()> {
-    let Ok(m) = std::fs::symlink_metadata(out) else { return Ok(()) };
+    not_a_special_file_at(option, out, out)
+}
+
+/// [`not_a_special_file`] of what is at `at`, named `out` in the message.
+fn not_a_special_file_at(option: &str, at: &Path, out: &Path) -> Result<()> {
+    let Ok(m) = std::fs::symlink_metadata(at) else { return Ok(()) };
     let kind = special_kind(m.file_type());
     match kind {
         None => Ok(()),
@@ -222,13 +227,58 @@ pub fn is_data_folder(dir: &Path) -> bool {
     is(crate::disk::registry::INDEX_FILE, false) || (is("patients", true) && is("sessions", true))
 }
 
+/// The folder of an output, opened once: what was checked is what is written. Every later
+/// step (the partial file, the rename, the session file) goes through `/proc/self/fd/N`, the
+/// open folder, so a component of the path swapped for a link after the check (into a data
+/// folder, say) changes nothing. Where `/proc` is missing the path is used as it is.
+#[derive(Debug)]
+struct Pinned {
+    /// The open folder (kept open while its `/proc/self/fd` path is used).
+    _dir: Option<File>,
+    /// The folder to write in: `/proc/self/fd/N`, or the folder's path.
+    via: PathBuf,
+}
+
+impl Pinned {
+    /// The folder `dir` of the output `out`, opened and checked: not in a data folder, as the
+    /// file system has it now that it is open.
+    fn open(dir: &Path, option: &str, out: &Path) -> Result<Self> {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::OpenOptionsExt;
+        const O_DIRECTORY: i32 = 0o200_000;
+        let file = OpenOptions::new()
+            .read(true)
+            .custom_flags(O_DIRECTORY)
+            .open(dir)
+            .with_context(|| format!("cannot open the folder {}", dir.display()))?;
+        let via = PathBuf::from(format!("/proc/self/fd/{}", file.as_raw_fd()));
+        let Ok(real) = std::fs::read_link(&via) else { return Ok(Self { _dir: None, via: dir.to_owned() }) };
+        if let Some(folder) = real.ancestors().find(|d| is_data_folder(d)) {
+            bail!(
+                "{option} {} is in the data folder {}: its sessions, patients, plans and index are written by Tonus alone; write the output elsewhere",
+                out.display(),
+                folder.display()
+            );
+        }
+        Ok(Self { _dir: Some(file), via })
+    }
+}
+
+/// The folder of `path` (`.` for a bare name).
+fn folder_of(path: &Path) -> &Path {
+    path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
 /// A whole-file output being written beside its path; see the [module](self) doc.
 #[derive(Debug)]
 pub struct WholeFile {
     path: PathBuf,
+    /// The partial file and the output, through the pinned folder.
     partial: PathBuf,
+    target: PathBuf,
     overwrite: bool,
     out: Option<BufWriter<DiskFile>>,
+    _folder: Pinned,
 }
 
 impl WholeFile {
@@ -240,19 +290,27 @@ impl WholeFile {
     /// cannot be created.
     pub fn create(path: &Path, overwrite: bool) -> Result<Self> {
         let Some(name) = path.file_name() else { bail!("{} is not a file name", path.display()) };
-        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        let (file, partial) = new_partial(dir, name, path)?;
-        if let Err(e) = not_a_special_file("the output", path) {
+        let folder = Pinned::open(folder_of(path), "the output", path)?;
+        let target = folder.via.join(name);
+        let (file, partial) = new_partial(&folder.via, name, path)?;
+        if let Err(e) = not_a_special_file_at("the output", &target, path) {
             let _ = std::fs::remove_file(&partial);
             return Err(e);
         }
-        if exists(path) && !overwrite {
+        if exists(&target) && !overwrite {
             let _ = std::fs::remove_file(&partial);
             bail!("{} exists; pass --overwrite to replace it", path.display());
         }
         // Removed if a signal ends the process before it is whole.
         crate::signals::register_partial(&partial);
-        Ok(Self { path: path.to_owned(), partial, overwrite, out: Some(BufWriter::new(DiskFile::new(file))) })
+        Ok(Self {
+            path: path.to_owned(),
+            partial,
+            target,
+            overwrite,
+            out: Some(BufWriter::new(DiskFile::new(file))),
+            _folder: folder,
+        })
     }
 
     /// Where the bytes go.
@@ -283,12 +341,13 @@ impl WholeFile {
         let file = out.into_inner().map_err(std::io::IntoInnerError::into_error).map(|f| f.0);
         let synced = file.and_then(|f| f.sync_all().map(|()| f));
         let file = synced.with_context(|| format!("cannot write {}", self.path.display()))?;
-        if !self.overwrite && exists(&self.path) {
+        if !self.overwrite && exists(&self.target) {
             bail!("{} appeared while it was written; pass --overwrite to replace it", self.path.display());
         }
         // Something put at the path meanwhile (a link, a device) is not replaced either.
-        not_a_special_file("the output", &self.path)?;
-        std::fs::rename(&self.partial, &self.path).with_context(|| format!("cannot write {}", self.path.display()))?;
+        not_a_special_file_at("the output", &self.target, &self.path)?;
+        std::fs::rename(&self.partial, &self.target)
+            .with_context(|| format!("cannot write {}", self.path.display()))?;
         // The lock goes with the file, after the rename: nobody else took the partial name.
         drop(file);
         Ok(())
@@ -417,19 +476,19 @@ const O_NONBLOCK: i32 = 0o4_000;
 /// (emptying first would cut the file of a writer that holds the lock).
 /// The path is opened without following a link there and without waiting on a fifo, and must
 /// be a regular file: Tonus never writes into a device, a fifo or through a link.
-fn open_for_writing(path: &Path) -> Result<File> {
+fn open_for_writing(path: &Path, shown: &Path) -> Result<File> {
     use std::os::unix::fs::OpenOptionsExt;
-    not_a_special_file("the output", path)?;
+    not_a_special_file_at("the output", path, shown)?;
     let file = OpenOptions::new()
         .write(true)
         .create(true)
         .truncate(false)
         .custom_flags(O_NOFOLLOW | O_NONBLOCK)
         .open(path)
-        .with_context(|| format!("cannot create {}", path.display()))?;
-    let m = file.metadata().with_context(|| format!("cannot create {}", path.display()))?;
+        .with_context(|| format!("cannot create {}", shown.display()))?;
+    let m = file.metadata().with_context(|| format!("cannot create {}", shown.display()))?;
     if let Some(kind) = special_kind(m.file_type()) {
-        bail!("{} is {kind}: Tonus writes an output only to a regular file", path.display());
+        bail!("{} is {kind}: Tonus writes an output only to a regular file", shown.display());
     }
     // A session grows in place: through a hard link it would rewrite the file's other names
     // too (a session of a data folder, say), which a path check cannot see.
@@ -437,7 +496,7 @@ fn open_for_writing(path: &Path) -> Result<File> {
         bail!(
             "{} has {} names (hard links): recording into it would change the file under its other names too; \
              give a new file name",
-            path.display(),
+            shown.display(),
             std::os::unix::fs::MetadataExt::nlink(&m)
         );
     }
@@ -465,7 +524,25 @@ pub fn lock_session_file(path: &Path) -> Result<File> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create folder {}", dir.display()))?;
     }
-    let file = open_for_writing(path)?;
+    // Opened through the folder as it was checked (a session of a data folder is recorded by
+    // Tonus itself: its folder is the one data folder allowed, checked by the caller).
+    let file = if let Some(data) = data_folder_of(path) {
+        // Into a data folder Tonus records only a file it claimed (created empty) for the
+        // session: never over one recorded before, whatever path leads there.
+        let file = open_for_writing(path, path)?;
+        if file.metadata().is_ok_and(|m| m.len() > 0) {
+            bail!(
+                "{} holds a recording of the data folder {} already: a session is recorded only into a new file",
+                path.display(),
+                data.display()
+            );
+        }
+        file
+    } else {
+        let Some(name) = path.file_name() else { bail!("{} is not a file name", path.display()) };
+        let folder = Pinned::open(folder_of(path), "--out", path)?;
+        open_for_writing(&folder.via.join(name), path)?
+    };
     locked(&file, path)?;
     file.set_len(0).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(file)
@@ -672,6 +749,37 @@ mod tests {
         drop(held);
         put_in_place(&p, &d.join("s.session")).expect("in place");
         assert!(d.join("s.session").is_file() && !p.exists());
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_folder_swapped_for_a_link_after_the_check_changes_nothing() {
+        // The second adversarial pass: a link `r` flipped between a folder of the user's and a
+        // data folder's `sessions/` while an output was written won the race within 20 runs.
+        // The output's folder is opened once; the swap comes after that here, deterministically.
+        let d = dir("swap");
+        let real = d.join("real");
+        let data = d.join("data");
+        std::fs::create_dir_all(&real).expect("real");
+        std::fs::create_dir_all(data.join("sessions")).expect("sessions");
+        std::fs::create_dir_all(data.join("patients")).expect("patients");
+        let registered = data.join("sessions/s.session");
+        std::fs::write(&registered, b"registered").expect("session");
+        let r = d.join("r");
+        std::os::unix::fs::symlink(&real, &r).expect("link");
+        let out = r.join("s.session");
+        let mut w = WholeFile::create(&out, true).expect("create");
+        w.writer().write_all(b"an export").expect("write");
+        std::fs::remove_file(&r).expect("unlink");
+        std::os::unix::fs::symlink(data.join("sessions"), &r).expect("swap");
+        w.finish().expect("finish");
+        assert_eq!(std::fs::read(&registered).expect("session"), b"registered", "the data folder is untouched");
+        assert_eq!(std::fs::read(real.join("s.session")).expect("export"), b"an export");
+        // A session file opened through the link while it points into the data folder: the
+        // recording there is never written over.
+        let e = lock_session_file(&out).expect_err("in the data folder");
+        assert!(e.to_string().contains("holds a recording of the data folder"), "{e}");
+        assert_eq!(std::fs::read(&registered).expect("session"), b"registered");
         let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -86,7 +86,7 @@ pub fn lengths_fit(opcode: u8, body: &[u8]) -> Result<(), String> {
             Entries32(size) => {
                 let end = claimed(at, 4)?;
                 let len = end - (at + 4);
-                if len % size != 0 {
+                if !len.is_multiple_of(size) {
                     return Err(format!("holds {len} bytes of {size}-byte entries at byte {at}"));
                 }
                 end
