@@ -538,3 +538,38 @@ fn what_a_killed_writer_left_is_reported_then_removed_and_unreadable_files_are_n
     let list = json(&ok(tonus(&["patient", "list", "--data", d, "--json"])));
     assert!(!list.to_string().contains("planted"), "{list}");
 }
+
+#[test]
+fn a_rebuild_by_a_user_who_cannot_read_every_file_changes_nothing() {
+    // A second user is had through `runuser`, which needs root (as CI runs): as anyone else
+    // the test has no other user to be, and says so.
+    let root = Command::new("id").arg("-u").output().is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    let nobody =
+        root && Command::new("runuser").args(["-u", "nobody", "--", "true"]).status().is_ok_and(|s| s.success());
+    if !nobody {
+        eprintln!("not run: needs root and the user nobody");
+        return;
+    }
+    let dir = temp_dir("hostile-unreadable");
+    let data = dir.join("data");
+    let d = s(&data);
+    ok(tonus(&["patient", "add", "P-1", "--data", d]));
+    record(&data.join("sessions/a.session"), "P-1", 1);
+    ok(tonus(&["registry", "rebuild", "--data", d]));
+    // As nobody, with the folder open to them but one session not readable.
+    let _ = Command::new("chmod").args(["-R", "a+rwX", s(&dir)]).status();
+    std::fs::set_permissions(data.join("sessions/a.session"), std::os::unix::fs::PermissionsExt::from_mode(0o600))
+        .expect("chmod");
+    let o = Command::new("runuser")
+        .args(["-u", "nobody", "--", tonus_bin().to_str().expect("utf-8"), "registry", "rebuild", "--data", d])
+        .output()
+        .expect("runuser");
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot be read") && stderr(&o).contains("a rebuild would leave them"),
+        "{}",
+        stderr(&o)
+    );
+    let v = json(&ok(tonus(&["progress", "P-1", "--data", d, "--json"])));
+    assert_eq!(v["sessions"].as_array().map(Vec::len), Some(1), "the session is still registered: {v}");
+}

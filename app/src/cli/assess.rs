@@ -211,16 +211,19 @@ pub fn assess_csv(path: &Path, options: &EstimateOptions) -> Result<ImpedanceFit
 /// Prints a fit as text.
 pub fn print_text(f: &ImpedanceFit) {
     let d = f.dimensions;
+    // Three decimals, or a power of ten past what a column of them can show (`1.234e100`,
+    // not a hundred digits).
+    let n = |x: f64| if x != 0.0 && !(1e-3..1e7).contains(&x.abs()) { format!("{x:.3e}") } else { format!("{x:.3}") };
     let show = |name: &str, unit: &str, m: Mat2| {
         if d == 1 {
-            println!("  {name:<10} {:>10.3} {unit}", m[(0, 0)]);
+            println!("  {name:<10} {:>10} {unit}", n(m[(0, 0)]));
         } else {
             println!(
-                "  {name:<10} [[{:.3}, {:.3}], [{:.3}, {:.3}]] {unit}",
-                m[(0, 0)],
-                m[(0, 1)],
-                m[(1, 0)],
-                m[(1, 1)]
+                "  {name:<10} [[{}, {}], [{}, {}]] {unit}",
+                n(m[(0, 0)]),
+                n(m[(0, 1)]),
+                n(m[(1, 0)]),
+                n(m[(1, 1)])
             );
         }
     };
@@ -228,7 +231,7 @@ pub fn print_text(f: &ImpedanceFit) {
     show("mass", "kg", f.mass_kg);
     show("damping", "N·s/m", f.damping_ns_per_m);
     show("stiffness", "N/m", f.stiffness_n_per_m);
-    println!("  fit        R² {:.4}, residual RMS {:.3} N", f.r_squared, f.residual_rms_n);
+    println!("  fit        R² {:.4}, residual RMS {} N", f.r_squared, n(f.residual_rms_n));
 }
 
 /// `assess --device … --json`: the estimate, where it was made, and on the simulator the

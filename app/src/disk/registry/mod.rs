@@ -491,6 +491,14 @@ impl DataFolder {
             None => self.dir.join("plans"),
         };
         std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        // A patient's plan folder is the folder's own: a link there would have the plan kept
+        // elsewhere (and the readers, which follow no link, would not find it).
+        if std::fs::symlink_metadata(&dir).is_ok_and(|m| !m.is_dir()) {
+            bail!(
+                "{} is not a folder of the data folder (a symbolic link?): the plan is not kept there",
+                dir.display()
+            );
+        }
         let stem = from.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let safe: String = stem
             .chars()
@@ -670,6 +678,30 @@ impl DataFolder {
         }
         patients.sort_by(|a, b| a.pseudonym.cmp(&b.pseudonym));
         let plans = self.plan_files(&patients, &mut done.skipped);
+        // Files that are there but cannot be read (another user's, say) would drop out of the
+        // index: a rebuild by someone who cannot read them changes nothing.
+        let (_, unread_patients) = patient_files(&dir.join("patients"))?;
+        let unreadable: Vec<String> = done
+            .skipped
+            .iter()
+            .filter(|s| s.reason.contains("Permission denied"))
+            .map(|s| s.file.clone())
+            .chain(
+                unread_patients
+                    .iter()
+                    .filter(|(_, why)| why.contains("Permission denied"))
+                    .map(|(p, _)| p.display().to_string()),
+            )
+            .collect();
+        if let Some(first) = unreadable.first().filter(|_| !self.read_only) {
+            bail!(
+                "cannot rebuild the index of {}: {} file(s) in it cannot be read ({}, …), and a rebuild would leave them \
+                 out; run it as a user who can read every file of the folder",
+                dir.display(),
+                unreadable.len(),
+                crate::text::printable(first)
+            );
+        }
         self.registry.replace_all(&patients, &sessions, &plans)?;
         done.patients = patients.len();
         done.sessions = sessions.len();

@@ -144,6 +144,9 @@ pub fn refusal(s: &str) -> Option<String> {
     if s.contains("  ") {
         return Some("must not hold two spaces in a row".into());
     }
+    if s.chars().next().is_some_and(unicode_normalization::char::is_combining_mark) {
+        return Some("must not begin with a combining mark (an accent with no letter under it)".into());
+    }
     if !s.chars().any(char::is_alphanumeric) {
         return Some("must hold a letter or a digit".into());
     }
@@ -157,20 +160,27 @@ pub fn refusal(s: &str) -> Option<String> {
             return Some(format!("must not hold {code}, an invisible character"));
         }
         let compat: String = std::iter::once(c).nfkc().collect();
-        if compat != c.to_string() {
+        // A compatibility form of what is typed in ASCII (fullwidth, superscript, mathematical,
+        // enclosed letters and digits, ligatures); another (Thai ำ, whose form is ํ + า) is the
+        // script's own letter.
+        let allowed = |k: char| unicode_security::GeneralSecurityProfile::identifier_allowed(k);
+        if compat != c.to_string() && (compat.chars().any(|k| k.is_ascii()) || !compat.chars().all(allowed)) {
             return Some(format!(
                 "must not hold '{c}' ({code}), a compatibility form of \"{}\": type \"{}\"",
                 crate::text::printable(&compat),
                 crate::text::printable(&compat)
             ));
         }
-        if !(c.is_alphanumeric() || matches!(c, ' ' | '-' | '_' | '.')) {
+        // A combining mark after a letter (a virama, a vowel sign, a tone mark: कृष्ण, น้ำ) is
+        // part of the letter, where Unicode allows it in identifiers.
+        let mark = unicode_normalization::char::is_combining_mark(c) && allowed(c);
+        if !(c.is_alphanumeric() || mark || matches!(c, ' ' | '-' | '_' | '.')) {
             return Some(format!(
                 "must not hold '{}' ({code}): a pseudonym holds letters, digits, spaces and - _ . only",
                 crate::text::printable(&c.to_string())
             ));
         }
-        if !(c.is_ascii() || c == ' ' || unicode_security::GeneralSecurityProfile::identifier_allowed(c)) {
+        if !(c.is_ascii() || c == ' ' || compat.chars().all(allowed)) {
             return Some(format!(
                 "must not hold '{c}' ({code}), a character Unicode restricts from identifiers (a script of \
                  limited use, or one whose letters copy others)"
@@ -247,6 +257,15 @@ mod tests {
 
     #[test]
     fn confusable_characters_are_refused_by_name() {
+        // Names with a virama (Devanagari, Gurmukhi, Tamil) or Thai vowel and tone marks.
+        for ok in [
+            "\u{915}\u{943}\u{937}\u{94d}\u{923}",
+            "\u{a39}\u{a30}\u{a2a}\u{a4d}\u{a30}\u{a40}\u{a24}",
+            "\u{bae}\u{bc1}\u{bb0}\u{bc1}\u{b95}\u{ba9}\u{bcd}",
+            "\u{e19}\u{e49}\u{e33}",
+        ] {
+            assert_eq!(refusal(ok), None, "{ok}");
+        }
         for ok in ["P-014", "P-014 \u{fc}", "Rene\u{301}", "\u{4e2d}-1", "\u{3a1}-014", "anna_b.2"] {
             assert_eq!(refusal(ok), None, "{ok}");
         }
