@@ -105,6 +105,15 @@ pub fn tonus(args: &[&str]) -> Output {
     Command::new(tonus_bin()).args(args).stdin(std::process::Stdio::null()).output().expect("run tonus")
 }
 
+/// `tonus simulate --patient healthy --fast` with `args` (stage, duration, where to record):
+/// the short simulated session most tests start from. Its output, for the test to check.
+#[must_use]
+pub fn simulate_healthy(args: &[&str]) -> Output {
+    let mut all = vec!["simulate", "--patient", "healthy", "--fast"];
+    all.extend_from_slice(args);
+    tonus(&all)
+}
+
 /// Standard output as text.
 #[must_use]
 pub fn stdout(o: &Output) -> String {

@@ -7,15 +7,14 @@ use std::os::unix::fs::FileTypeExt;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
-use tonus_tests::{json, stderr, temp_dir, tonus, tonus_bin};
+use tonus_tests::{json, simulate_healthy, stderr, temp_dir, tonus, tonus_bin};
 
 fn p(path: &Path) -> &str {
     path.to_str().expect("utf-8 path")
 }
 
 fn simulate_fast(out: &Path) {
-    let o =
-        tonus(&["simulate", "--stage", "active", "--patient", "healthy", "--duration", "1", "--fast", "--out", p(out)]);
+    let o = simulate_healthy(&["--stage", "active", "--duration", "1", "--out", p(out)]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
 
@@ -367,40 +366,16 @@ fn a_hard_link_or_a_linked_path_into_a_data_folder_cannot_be_recorded_into() {
     let dir = temp_dir("hostile-hardlink");
     let data = dir.join("data");
     assert!(tonus(&["patient", "add", "P-001", "--data", p(&data)]).status.success());
-    let o = tonus(&[
-        "simulate",
-        "--stage",
-        "passive",
-        "--patient",
-        "healthy",
-        "--duration",
-        "1",
-        "--fast",
-        "--data",
-        p(&data),
-        "--pseudonym",
-        "P-001",
-    ]);
+    let o = simulate_healthy(&["--stage", "passive", "--duration", "1", "--data", p(&data), "--pseudonym", "P-001"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let session = std::fs::read_dir(data.join("sessions")).expect("sessions").next().expect("one").expect("e").path();
     let before = std::fs::read(&session).expect("session");
     let record = |out: &Path, overwrite: bool| {
-        let mut args = vec![
-            "simulate",
-            "--stage",
-            "passive",
-            "--patient",
-            "healthy",
-            "--duration",
-            "0.2",
-            "--fast",
-            "--out",
-            p(out),
-        ];
+        let mut args = vec!["--stage", "passive", "--duration", "0.2", "--out", p(out)];
         if overwrite {
             args.push("--overwrite");
         }
-        tonus(&args)
+        simulate_healthy(&args)
     };
     // A hard link to the registered session: recording grows a file in place, so it went
     // through the link and rewrote the session.
