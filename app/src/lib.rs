@@ -16,6 +16,21 @@ macro_rules! errln {
     }};
 }
 
+/// `println!` for what the commands print: the line with its control characters escaped (a
+/// file or folder name holding an escape sequence is shown, never obeyed by the terminal),
+/// line breaks kept. A closed or full standard output panics as `println!` does (the command's
+/// edge says so as an error).
+#[macro_export]
+macro_rules! outln {
+    () => {
+        println!()
+    };
+    ($($t:tt)*) => {{
+        let line = format!($($t)*);
+        println!("{}", $crate::text::terminal_safe(&line));
+    }};
+}
+
 pub mod cli;
 pub mod disk;
 pub mod gui;

@@ -216,9 +216,9 @@ pub fn print_text(f: &ImpedanceFit) {
     let n = |x: f64| if x != 0.0 && !(1e-3..1e7).contains(&x.abs()) { format!("{x:.3e}") } else { format!("{x:.3}") };
     let show = |name: &str, unit: &str, m: Mat2| {
         if d == 1 {
-            println!("  {name:<10} {:>10} {unit}", n(m[(0, 0)]));
+            crate::outln!("  {name:<10} {:>10} {unit}", n(m[(0, 0)]));
         } else {
-            println!(
+            crate::outln!(
                 "  {name:<10} [[{}, {}], [{}, {}]] {unit}",
                 n(m[(0, 0)]),
                 n(m[(0, 1)]),
@@ -227,11 +227,11 @@ pub fn print_text(f: &ImpedanceFit) {
             );
         }
     };
-    println!("{d}-D impedance, perturbation from t0 = {:.3} s, {} samples fitted:", f.t0_secs, f.samples);
+    crate::outln!("{d}-D impedance, perturbation from t0 = {:.3} s, {} samples fitted:", f.t0_secs, f.samples);
     show("mass", "kg", f.mass_kg);
     show("damping", "N·s/m", f.damping_ns_per_m);
     show("stiffness", "N/m", f.stiffness_n_per_m);
-    println!("  fit        R² {:.4}, residual RMS {} N", f.r_squared, n(f.residual_rms_n));
+    crate::outln!("  fit        R² {:.4}, residual RMS {} N", f.r_squared, n(f.residual_rms_n));
 }
 
 /// `assess --device … --json`: the estimate, where it was made, and on the simulator the
@@ -300,7 +300,8 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
     let assessment = assess_on_simulator(&setup).map_err(|e| anyhow!("--posture {x},{y}: {e}"))?;
     let session = &assessment.session;
     // Written whole beside `out` and renamed into place: an interrupted write leaves nothing.
-    files::write_session_whole(out, session).with_context(|| format!("--out {}", out.display()))?;
+    files::write_session_whole(out, session, crate::disk::output::Place::Output)
+        .with_context(|| format!("--out {}", out.display()))?;
     let fit = &assessment.fit;
     if a.json {
         let truth = assessment.truth.map(|t| TruthJson {
@@ -323,7 +324,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
         print_text(fit);
         if let Some(t) = assessment.truth {
             let k = t.stiffness_n_per_m;
-            println!(
+            crate::outln!(
                 "  true K     [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m (the virtual patient's; worst error {:.1}%)",
                 k[(0, 0)],
                 k[(0, 1)],
@@ -332,7 +333,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
                 100.0 * relative(fit.stiffness_n_per_m, k)
             );
         }
-        println!("recorded to {}", crate::text::shown(out));
+        crate::outln!("recorded to {}", crate::text::shown(out));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -400,7 +401,7 @@ fn run_udp(
     // Recorded beside --out first; --out gets the recording with the assessment in it.
     // (A new file of an unpredictable name, made exclusively: nothing planted there is written
     // through. It is what was recorded, so a signal does not remove it: it is kept at --out.)
-    let raw = crate::disk::output::partial_beside(out)?;
+    let raw = crate::disk::output::partial_beside(out, crate::disk::output::Place::Output)?;
     crate::signals::unregister_partial(&raw);
     let interrupted = super::interrupt_flag();
     let device = DeviceChoice::Udp(peer);
@@ -419,7 +420,8 @@ fn run_udp(
         if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
     let ended = session.stop(reason)?;
     let keep = |why: String| -> Result<ExitCode> {
-        std::fs::rename(&raw, out).with_context(|| format!("keeping the recording at {}", out.display()))?;
+        crate::disk::output::put_in_place(&raw, out)
+            .with_context(|| format!("keeping the recording at {}", out.display()))?;
         bail!("{why}; the recording is kept at {}", out.display())
     };
     if let Some(e) = &ended.recording_error {
@@ -440,10 +442,10 @@ fn run_udp(
         Ok(f) => f,
         Err(e) => return keep(format!("no estimate: {e}")),
     };
-    if let Err(e) = files::write_session_whole(out, &recorded) {
+    if let Err(e) = files::write_session_whole(out, &recorded, crate::disk::output::Place::Output) {
         return keep(format!("the assessment could not be written: {e:#}"));
     }
-    std::fs::remove_file(&raw).with_context(|| format!("removing {}", raw.display()))?;
+    crate::disk::output::discard_partial(&raw);
     if a.json {
         print_json(&DeviceJson {
             estimate: AssessJson::of(&fit, EstimateOptions::default().cutoff_hz),
@@ -453,7 +455,7 @@ fn run_udp(
         });
     } else {
         print_text(&fit);
-        println!("recorded to {}", crate::text::shown(out));
+        crate::outln!("recorded to {}", crate::text::shown(out));
     }
     Ok(ExitCode::SUCCESS)
 }

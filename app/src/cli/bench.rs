@@ -156,7 +156,7 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
             movement_secs,
         });
     } else {
-        println!(
+        crate::outln!(
             "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 90, format 3: a protobuf message per tick); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s; the clinical metrics of its {movements} movements, on a second thread, take {movement_secs:.2} s alone)",
             a.minutes,
             ticks,
@@ -218,13 +218,19 @@ pub fn run(a: &BenchArgs) -> Result<ExitCode> {
                 super::print_json(&v);
             } else {
                 let (s, l, lag) = (&v.static_60s_traces, &v.live, &v.telemetry_lag);
-                println!(
+                crate::outln!(
                     "frame CPU time, 60 s of 1 kHz traces on screen: p50 {:.2} ms, p95 {:.2} ms, max {:.2} ms (target p95 ≤ 4 ms)",
-                    s.p50_ms, s.p95_ms, s.max_ms
+                    s.p50_ms,
+                    s.p95_ms,
+                    s.max_ms
                 );
-                println!(
+                crate::outln!(
                     "live session at 60 fps: frame p50 {:.2} ms, p95 {:.2} ms; telemetry lag p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms (target p99 ≤ 20 ms)",
-                    l.p50_ms, l.p95_ms, lag.p50_ms, lag.p99_ms, lag.max_ms
+                    l.p50_ms,
+                    l.p95_ms,
+                    lag.p50_ms,
+                    lag.p99_ms,
+                    lag.max_ms
                 );
             }
             Ok(ExitCode::SUCCESS)
@@ -353,9 +359,11 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
             loaded: PhaseJson::of(&loaded),
         });
     } else {
-        println!(
+        crate::outln!(
             "loop jitter at {:.0} Hz, {} alternating rounds of {:.1} s each, {cpus} CPUs, priority {priority_text}",
-            robot.rate_hz, a.rounds, a.round_secs
+            robot.rate_hz,
+            a.rounds,
+            a.round_secs
         );
         print_loop_table(&[alone, loaded]);
     }
@@ -405,10 +413,10 @@ fn measure(
 
 /// The phases as a table: a row per loop, then the control/bare ratios.
 fn print_loop_table(phases: &[Phase; 2]) {
-    println!("phase    loop        ticks   p50 µs   p99 µs   p99.99 µs    max µs   missed");
+    crate::outln!("phase    loop        ticks   p50 µs   p99 µs   p99.99 µs    max µs   missed");
     for (name, p) in ["alone", "loaded"].iter().zip(phases) {
         for (kind, s) in [("bare", &p.bare), ("control", &p.control), ("+record", &p.recording)] {
-            println!(
+            crate::outln!(
                 "{name:<8} {kind:<8} {:>8} {:>8.0} {:>8.0} {:>11.0} {:>9.0} {:>8}",
                 s.ticks,
                 s.quantile_us(0.5),
@@ -418,10 +426,12 @@ fn print_loop_table(phases: &[Phase; 2]) {
                 s.missed_periods
             );
         }
-        println!("{name:<8} control/bare: p50 {:.2}×, p99 {:.2}× (target ≤ 1.2×)", ratio(p, 0.5), ratio(p, 0.99));
-        println!(
+        crate::outln!("{name:<8} control/bare: p50 {:.2}×, p99 {:.2}× (target ≤ 1.2×)", ratio(p, 0.5), ratio(p, 0.99));
+        crate::outln!(
             "{name:<8} recording: {} samples dropped; missed periods {} against the control loop's {}",
-            p.dropped_samples, p.recording.missed_periods, p.control.missed_periods
+            p.dropped_samples,
+            p.recording.missed_periods,
+            p.control.missed_periods
         );
     }
 }

@@ -42,9 +42,14 @@ pub fn bench_registry(sessions: usize, runs: usize, json: bool) -> Result<ExitCo
     if json {
         super::print_json(&v);
     } else {
-        println!(
+        crate::outln!(
             "progress of a patient with {} sessions: p50 {:.1} ms, max {:.1} ms over {} runs (target ≤ {:.0} ms); registering them took {:.2} s",
-            v.sessions, v.p50_ms, v.max_ms, v.runs, v.target_ms, v.register_secs
+            v.sessions,
+            v.p50_ms,
+            v.max_ms,
+            v.runs,
+            v.target_ms,
+            v.register_secs
         );
     }
     Ok(ExitCode::SUCCESS)

@@ -100,9 +100,9 @@ pub fn run(a: &DampingArgs) -> Result<ExitCode> {
     } else {
         // Numbers in few characters (`1e-300`, not 300 zeros).
         let c = control_core::config::ranges::compact;
-        println!("robot damping B_r = {b:.2} N·s/m for ζ = {}", c(a.zeta));
-        println!("  patient M_e {} kg, B_e {} N·s/m, K_e {} N/m ({source})", c(me), c(be), c(ke));
-        println!("  robot   M_r {} kg, K_r {} N/m", c(a.mr), c(a.kr));
+        crate::outln!("robot damping B_r = {b:.2} N·s/m for ζ = {}", c(a.zeta));
+        crate::outln!("  patient M_e {} kg, B_e {} N·s/m, K_e {} N/m ({source})", c(me), c(be), c(ke));
+        crate::outln!("  robot   M_r {} kg, K_r {} N/m", c(a.mr), c(a.kr));
     }
     Ok(ExitCode::SUCCESS)
 }

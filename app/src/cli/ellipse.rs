@@ -163,9 +163,9 @@ fn endpoint_to_muscle(
         return Ok(ExitCode::SUCCESS);
     }
     let req = f.required.to_array();
-    println!("muscle stiffness (eq. 8): k1 = {:.4}, k2 = {:.4}, k3 = {:.4} N·m/rad", req[0], req[1], req[2]);
+    crate::outln!("muscle stiffness (eq. 8): k1 = {:.4}, k2 = {:.4}, k3 = {:.4} N·m/rad", req[0], req[1], req[2]);
     for (i, name) in ["shoulder", "elbow", "bi-articular"].iter().enumerate() {
-        println!(
+        crate::outln!(
             "  {name:<13} {:>9.4}  range {:.3}..{:.3}  {}",
             req[i],
             ranges[i].min_nm_per_rad,
@@ -174,17 +174,22 @@ fn endpoint_to_muscle(
         );
     }
     match f.nearest {
-        None => println!("feasible"),
+        None => crate::outln!("feasible"),
         Some(n) => {
             let e = StiffnessEllipse::of(n.endpoint_n_per_m);
-            println!("infeasible; nearest feasible ellipse (least Frobenius distance, {:.3} N/m):", n.distance_n_per_m);
+            crate::outln!(
+                "infeasible; nearest feasible ellipse (least Frobenius distance, {:.3} N/m):",
+                n.distance_n_per_m
+            );
             let [m1, m2, m3] = n.muscle.to_array();
-            println!("  muscles {m1:.4}, {m2:.4}, {m3:.4} N·m/rad");
+            crate::outln!("  muscles {m1:.4}, {m2:.4}, {m3:.4} N·m/rad");
             let k = n.endpoint_n_per_m;
-            println!("  endpoint [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m", k.m11, k.m12, k.m21, k.m22);
-            println!(
+            crate::outln!("  endpoint [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m", k.m11, k.m12, k.m21, k.m22);
+            crate::outln!(
                 "  principal {:.3} / {:.3} N/m at {:.4} rad",
-                e.major_n_per_m, e.minor_n_per_m, e.major_axis_angle_rad
+                e.major_n_per_m,
+                e.minor_n_per_m,
+                e.major_axis_angle_rad
             );
         }
     }
@@ -210,10 +215,10 @@ fn muscle_to_endpoint(a: &EllipseArgs, arm: &ArmGeometry, q: JointAngles, [k1, k
         });
     } else {
         let e = StiffnessEllipse::of(k);
-        println!("endpoint stiffness K = J⁻ᵀ Kj J⁻¹ (N/m):");
-        println!("  [{:10.3} {:10.3}]", k.m11, k.m12);
-        println!("  [{:10.3} {:10.3}]", k.m21, k.m22);
-        println!(
+        crate::outln!("endpoint stiffness K = J⁻ᵀ Kj J⁻¹ (N/m):");
+        crate::outln!("  [{:10.3} {:10.3}]", k.m11, k.m12);
+        crate::outln!("  [{:10.3} {:10.3}]", k.m21, k.m22);
+        crate::outln!(
             "principal stiffness {:.3} / {:.3} N/m, major axis at {:.4} rad ({:.1}°)",
             e.major_n_per_m,
             e.minor_n_per_m,
@@ -221,10 +226,10 @@ fn muscle_to_endpoint(a: &EllipseArgs, arm: &ArmGeometry, q: JointAngles, [k1, k
             e.major_axis_angle_rad.to_degrees()
         );
         if !muscles_physical {
-            println!("note: a negative muscle stiffness is not physical (muscles only add stiffness)");
+            crate::outln!("note: a negative muscle stiffness is not physical (muscles only add stiffness)");
         }
         if !positive_definite {
-            println!("note: K is not positive definite, so it has no stiffness ellipse");
+            crate::outln!("note: K is not positive definite, so it has no stiffness ellipse");
         }
     }
     Ok(ExitCode::SUCCESS)

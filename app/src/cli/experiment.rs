@@ -148,11 +148,15 @@ pub fn run(a: &ExperimentArgs) -> Result<ExitCode> {
 
 /// The results as a Markdown table, mean ± s.d. over the seeds per cell, then the findings.
 fn print_table(a: &ExperimentArgs, results: &[SeedResult], holds: &[u64]) {
-    println!("seed 000 tracking experiment, {} seeds × {} s, mean ± s.d. over seeds (mm, N)\n", a.seeds, a.duration);
-    println!(
+    crate::outln!(
+        "seed 000 tracking experiment, {} seeds × {} s, mean ± s.d. over seeds (mm, N)\n",
+        a.seeds,
+        a.duration
+    );
+    crate::outln!(
         "| patient | stage | mech N/m | distance mm | error movement mm | error cross mm | force movement N | force cross N |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    crate::outln!("|---|---|---|---|---|---|---|---|");
     let mut cells: Vec<(&str, &str, f64)> = Vec::new();
     for patient in ["none", "healthy"] {
         for stage in ["passive", "active-assistive", "active"] {
@@ -172,7 +176,7 @@ fn print_table(a: &ExperimentArgs, results: &[SeedResult], holds: &[u64]) {
             let (m, s) = mean_sd(&v);
             format!("{m:.2} ± {s:.2}")
         };
-        println!(
+        crate::outln!(
             "| {patient} | {stage} | {k} | {} | {} | {} | {} | {} |",
             col(&|g| g.metrics.mean_distance_m * 1e3),
             col(&|g| g.metrics.mean_abs_error_movement_m * 1e3),
@@ -181,9 +185,9 @@ fn print_table(a: &ExperimentArgs, results: &[SeedResult], holds: &[u64]) {
             col(&|g| g.metrics.mean_abs_force_cross_n),
         );
     }
-    println!();
+    crate::outln!();
     for (i, (d, h)) in FINDINGS.iter().zip(holds).enumerate() {
-        println!("finding {}: {} — holds for {h}/{} seeds", i + 1, d, a.seeds);
+        crate::outln!("finding {}: {} — holds for {h}/{} seeds", i + 1, d, a.seeds);
     }
 }
 
@@ -307,33 +311,33 @@ fn run_seed002(a: &ExperimentArgs) -> Result<ExitCode> {
 /// Seed 002's experiment as a Markdown table and the finding.
 fn print_seed002(seeds: u64, cases: &[CaseJson], findings: &Seed002Findings) {
     use control_core::procedures::reach_experiment::{TRIALS, WARM_UP_TRIALS};
-    println!(
+    crate::outln!(
         "seed 002 reach experiment, healthy virtual patient, {} seeds × {TRIALS} trials per case (the last {} measured)\n",
         seeds,
         TRIALS - WARM_UP_TRIALS
     );
-    println!("| case | t_v s | E mm |");
-    println!("|---|---|---|");
+    crate::outln!("| case | t_v s | E mm |");
+    crate::outln!("|---|---|---|");
     for c in cases {
         let f = |v: Option<f64>, k: f64, sd: f64, d: usize| {
             v.map_or_else(|| "-".to_owned(), |v| format!("{:.d$} ± {:.d$}", v * k, sd * k))
         };
-        println!(
+        crate::outln!(
             "| {} | {} | {} |",
             c.case,
             f(c.t_v_secs_mean, 1.0, c.t_v_secs_sd_over_seeds, 3),
             f(c.error_m_mean, 1e3, c.error_m_sd_over_seeds, 2)
         );
     }
-    println!();
-    println!(
+    crate::outln!();
+    crate::outln!(
         "fastest: {} (seed 002: zeta_0.65) — {}; per seed {}/{}",
         findings.fastest.as_deref().unwrap_or("-"),
         if findings.fastest_is_zeta_0_65 { "holds" } else { "does not hold" },
         findings.seeds_fastest_is_zeta_0_65,
         seeds
     );
-    println!(
+    crate::outln!(
         "most accurate: {} (seed 002: graded) — {}; per seed {}/{}",
         findings.most_accurate.as_deref().unwrap_or("-"),
         if findings.most_accurate_is_graded { "holds" } else { "does not hold" },

@@ -63,13 +63,13 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
         let missing = frames.iter().filter(|f| f.is_none()).count();
         let filled =
             if missing == 0 { String::new() } else { format!(" ({missing} lost to damage, written as invalid)") };
-        println!("wrote {} frames{filled} to {}", frames.len(), crate::text::shown(out));
+        crate::outln!("wrote {} frames{filled} to {}", frames.len(), crate::text::shown(out));
     }
     let Some(out) = &a.csv else { return Ok(ExitCode::SUCCESS) };
     let mut file = WholeFile::create(out, a.overwrite).with_context(|| format!("--csv {}", out.display()))?;
     write_csv(file.writer(), &session.samples).with_context(|| format!("cannot write {}", out.display()))?;
     file.finish()?;
-    println!("wrote {} rows to {}", session.samples.len(), crate::text::shown(out));
+    crate::outln!("wrote {} rows to {}", session.samples.len(), crate::text::shown(out));
     Ok(ExitCode::SUCCESS)
 }
 

@@ -204,10 +204,10 @@ fn to_json(id: &Identification, out: &Path) -> IdentifyJson {
 }
 
 fn print_summary(id: &Identification, out: &Path) {
-    println!("pair   a (Pa/(N·m/rad)²)   b (Pa/(N·m/rad))   c (Pa)   range (N·m/rad)   fit RMS (kPa)");
+    crate::outln!("pair   a (Pa/(N·m/rad)²)   b (Pa/(N·m/rad))   c (Pa)   range (N·m/rad)   fit RMS (kPa)");
     for j in 0..3 {
         let (c, r) = (id.pressure_map[j], id.stiffness_range[j]);
-        println!(
+        crate::outln!(
             "{:>4}   {:>18.3}   {:>16.1}   {:>6.0}   {:>6.3}..{:<7.3}   {:>12.2}",
             j + 1,
             c.a,
@@ -218,7 +218,7 @@ fn print_summary(id: &Identification, out: &Path) {
             id.fit_rms_pa[j] / 1000.0
         );
     }
-    println!("wrote {}", crate::text::shown(out));
+    crate::outln!("wrote {}", crate::text::shown(out));
 }
 
 /// The marker comment `identify` puts above `pressure_map`.

@@ -15,7 +15,7 @@ use serde::{Serialize, Serializer};
 /// Prints `v` as one line of JSON on stdout (keys sorted at every level: see the module doc).
 pub fn print_json(v: &impl Serialize) {
     match to_json(v) {
-        Ok(v) => println!("{v}"),
+        Ok(v) => crate::outln!("{v}"),
         // Only a map with non-string keys (or a failing custom impl) cannot be written; no
         // output type has one, so this is a bug to report, not an input to handle.
         Err(e) => crate::errln!("tonus: error: {e:#}"),

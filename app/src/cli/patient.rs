@@ -95,7 +95,7 @@ fn add(a: &AddArgs) -> Result<ExitCode> {
     if a.json {
         print_json(&p);
     } else {
-        println!(
+        crate::outln!(
             "added patient \"{}\" to {} (pseudonyms are not checked for looking like real names)",
             printable(&p.pseudonym),
             folder.dir().display()
@@ -111,10 +111,10 @@ fn list(a: &ListArgs) -> Result<ExitCode> {
         print_json(&ListJson { data: folder.dir().display().to_string(), patients: &patients });
         return Ok(ExitCode::SUCCESS);
     }
-    println!("{} patient(s) in {}", patients.len(), crate::text::shown(folder.dir()));
+    crate::outln!("{} patient(s) in {}", patients.len(), crate::text::shown(folder.dir()));
     for p in &patients {
         let sessions = folder.registry().sessions_of(&p.pseudonym)?.len();
-        println!(
+        crate::outln!(
             "  {:<16} {:<6} {:>4} session(s)  {}",
             printable(&p.pseudonym),
             p.affected_side.map_or("-", AffectedSide::name),

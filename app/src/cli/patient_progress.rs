@@ -45,14 +45,14 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
         let generated = dates::utc_minute(dates::unix_now().unwrap_or(0));
         crate::disk::output::write_whole(out, a.overwrite, &super::progress_html::html(&p, &generated))?;
         if !a.json {
-            println!("wrote {}", crate::text::shown(out));
+            crate::outln!("wrote {}", crate::text::shown(out));
         }
     }
     if a.json {
         print_json(&p);
         return Ok(ExitCode::SUCCESS);
     }
-    println!(
+    crate::outln!(
         "progress of \"{}\" ({} side) in {}: {} session(s){}",
         printable(&p.pseudonym),
         p.affected_side.unwrap_or("unknown"),
@@ -63,7 +63,11 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
             _ => String::new(),
         }
     );
-    println!("  {:<16} {:>7}  error along the movement per stage, mm (± movement-to-movement s.d.)", "date", "secs");
+    crate::outln!(
+        "  {:<16} {:>7}  error along the movement per stage, mm (± movement-to-movement s.d.)",
+        "date",
+        "secs"
+    );
     for s in &p.sessions {
         let stages: Vec<String> = s
             .stages
@@ -76,7 +80,7 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
                 }
             })
             .collect();
-        println!("  {:<16} {:>7.0}  {}", s.date, s.duration_secs, stages.join(", "));
+        crate::outln!("  {:<16} {:>7.0}  {}", s.date, s.duration_secs, stages.join(", "));
     }
     for (stage, t) in &p.trend {
         let verdict = match t.exceeds_noise {
@@ -88,7 +92,7 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
             (Some(a), Some(b)) if (a - b).abs() > 1e-9 => format!("; dead band {a:.2} → {b:.2} N"),
             _ => String::new(),
         };
-        println!(
+        crate::outln!(
             "  trend {stage}: {:.2} → {:.2} mm over {} session(s) (first and last {}), change {:+.2} mm, {verdict}{assistance}",
             t.first_m * 1e3,
             t.last_m * 1e3,

@@ -85,7 +85,7 @@ fn add(a: &AddArgs) -> Result<ExitCode> {
     } else {
         let whose =
             entry.pseudonym.as_deref().map_or_else(|| "every patient".to_owned(), |p| format!("\"{}\"", printable(p)));
-        println!("kept the plan \"{}\" for {whose} as {}", printable(&entry.name), entry.file);
+        crate::outln!("kept the plan \"{}\" for {whose} as {}", printable(&entry.name), entry.file);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -101,9 +101,9 @@ fn list(a: &ListArgs) -> Result<ExitCode> {
         print_json(&ListJson { data: folder.dir().display().to_string(), plans: &plans });
         return Ok(ExitCode::SUCCESS);
     }
-    println!("{} plan(s) in {}", plans.len(), crate::text::shown(folder.dir()));
+    crate::outln!("{} plan(s) in {}", plans.len(), crate::text::shown(folder.dir()));
     for p in &plans {
-        println!(
+        crate::outln!(
             "  {:<40} {:<28} {:>3} block(s) {:>6.0} s  {}",
             printable(&p.file),
             printable(&p.name),

@@ -131,14 +131,21 @@ pub fn run(dir: &Path, json: bool) -> Result<ExitCode> {
         print_json(&ProgressJson { folder: dir.display().to_string(), sessions: &out });
         return Ok(ExitCode::SUCCESS);
     }
-    println!("progress in {} ({} sessions)", crate::text::shown(dir), out.len());
-    println!(
+    crate::outln!("progress in {} ({} sessions)", crate::text::shown(dir), out.len());
+    crate::outln!(
         "  {:<16} {:<8} {:>7} {:>9} {:>10} {:>10} {:>9} {:>5}  stages",
-        "date", "patient", "secs", "dist mm", "err mov mm", "err crs mm", "|F| mov N", "trips"
+        "date",
+        "patient",
+        "secs",
+        "dist mm",
+        "err mov mm",
+        "err crs mm",
+        "|F| mov N",
+        "trips"
     );
     for v in &out {
         // The trip count unpadded, as the table has always printed it.
-        println!(
+        crate::outln!(
             "  {:<16} {:<8} {:>7.0} {:>9.2} {:>10.2} {:>10.2} {:>9.2} {}  {}",
             v.date,
             printable(v.patient_pseudonym),

@@ -108,16 +108,21 @@ pub fn run(a: &RegistryArgs) -> Result<ExitCode> {
                         out.drift.len()
                     )
                 };
-                println!("{}: schema version {}, integrity {}{agree}", out.index, out.schema_version, out.integrity);
+                crate::outln!(
+                    "{}: schema version {}, integrity {}{agree}",
+                    out.index,
+                    out.schema_version,
+                    out.integrity
+                );
                 for d in &out.drift {
-                    println!("  {}: {}", printable(&d.file), printable(&d.problem));
+                    crate::outln!("  {}: {}", printable(&d.file), printable(&d.problem));
                 }
                 for group in &out.look_alikes {
                     let names: Vec<String> = group.iter().map(|p| format!("\"{}\"", printable(p))).collect();
-                    println!("  look-alike patients (one person?): {}", names.join(", "));
+                    crate::outln!("  look-alike patients (one person?): {}", names.join(", "));
                 }
                 for n in &out.notes {
-                    println!("  note: {} is not registered: {}", printable(&n.file), printable(&n.reason));
+                    crate::outln!("  note: {} is not registered: {}", printable(&n.file), printable(&n.reason));
                 }
             }
             Ok(if out.ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
@@ -130,8 +135,8 @@ fn say(done: &Indexed, json: bool, what: &str) {
         print_json(done);
         return;
     }
-    println!("{what}: {} patient(s), {} session(s) registered", done.patients, done.sessions);
+    crate::outln!("{what}: {} patient(s), {} session(s) registered", done.patients, done.sessions);
     for s in &done.skipped {
-        println!("  left out {}: {}", printable(&s.file), printable(&s.reason));
+        crate::outln!("  left out {}: {}", printable(&s.file), printable(&s.reason));
     }
 }

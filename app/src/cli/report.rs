@@ -319,7 +319,7 @@ pub fn run(a: &ReportArgs) -> Result<ExitCode> {
 fn print_drops(samples: Option<u64>, events: Option<u64>) {
     let (samples, events) = (samples.unwrap_or(0), events.unwrap_or(0));
     if samples > 0 || events > 0 {
-        println!(
+        crate::outln!(
             "  dropped: {samples} samples (the recorder was behind), {events} loop events (their consumer was behind)"
         );
     }
@@ -335,7 +335,7 @@ fn print_movements(m: &SegmentMetrics, movements: &[MovementMetrics]) {
     let mv = SegmentJson::with_movements(m, movements).movement.unwrap_or_default();
     if mv.movements > 0 {
         let v = scaled;
-        println!(
+        crate::outln!(
             "    movements: {} | SPARC {} | LDLJ {} | path ratio {} | speed peaks {} | speed mean {} / peak {} mm/s | time {} s",
             mv.movements,
             v(mv.sparc_mean, 1.0, 2),
@@ -358,8 +358,8 @@ fn print_table(
     trips: &[TripJson],
 ) {
     let h = &session.header;
-    println!("session {}", crate::text::shown(file));
-    println!(
+    crate::outln!("session {}", crate::text::shown(file));
+    crate::outln!(
         "  patient {} | device {}{}{} | mechanical stiffness {} N/m | {} samples",
         printable(&h.patient_pseudonym),
         printable(&h.device),
@@ -369,13 +369,20 @@ fn print_table(
         h.protocol.mech_stiffness_n_per_m,
         session.samples.len()
     );
-    println!();
-    println!(
+    crate::outln!();
+    crate::outln!(
         "  {:<17} {:>8} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10}",
-        "stage", "start s", "length s", "dist mm", "err mov mm", "err crs mm", "|F| mov N", "|F| crs N"
+        "stage",
+        "start s",
+        "length s",
+        "dist mm",
+        "err mov mm",
+        "err crs mm",
+        "|F| mov N",
+        "|F| crs N"
     );
     for m in segments {
-        println!(
+        crate::outln!(
             "  {:<17} {:>8.1} {:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
             m.stage.name(),
             m.start_secs,
@@ -394,7 +401,7 @@ fn print_table(
                 || format!("never on the path (< {:.0} mm)", f.converged_error_m * 1e3),
                 |t| format!("on the path (< {:.0} mm) after {t:.2} s", f.converged_error_m * 1e3),
             );
-            println!(
+            crate::outln!(
                 "    force training: {on_path} | α min {:.3}, mean after {} | position RMSE {} mm | F_r−F_d′ RMSE {} N | F_h−F_d RMSE {} N",
                 f.alpha_min,
                 n(f.alpha_mean_after_convergence),
@@ -405,7 +412,7 @@ fn print_table(
         }
         if let Some(r) = m.reach {
             let v = scaled;
-            println!(
+            crate::outln!(
                 "    reach: {} trials | t_v {} s (s.d. {}) | E {} mm (s.d. {})",
                 r.trials,
                 v(r.t_v_secs_mean, 1.0, 3),
@@ -417,7 +424,7 @@ fn print_table(
     }
     for a in assessments(session) {
         let (m, b, k) = (a.mass_kg, a.damping_ns_per_m, a.stiffness_n_per_m);
-        println!(
+        crate::outln!(
             "  impedance assessment at ({:.0}, {:.0}) mm, {:.1}–{:.1} s: K [[{:.0}, {:.0}], [{:.0}, {:.0}]] N/m, \
              B [[{:.1}, {:.1}], [{:.1}, {:.1}]] N·s/m, M [[{:.2}, {:.2}], [{:.2}, {:.2}]] kg, R² {:.3}",
             a.posture_m[0] * 1e3,
@@ -440,12 +447,12 @@ fn print_table(
         );
     }
     print_approaches(session);
-    println!();
+    crate::outln!();
     if trips.is_empty() {
-        println!("  no safety trips");
+        crate::outln!("  no safety trips");
     } else {
         for t in trips {
-            println!("  trip {} at {:.3} s: {}", printable(&t.cause), t.at_secs, printable(&t.detail));
+            crate::outln!("  trip {} at {:.3} s: {}", printable(&t.cause), t.at_secs, printable(&t.detail));
         }
     }
 }
@@ -453,7 +460,7 @@ fn print_table(
 /// The report's line per approach.
 fn print_approaches(session: &Session) {
     for a in approaches(session) {
-        println!(
+        crate::outln!(
             "  approach to the {} path at {:.1} s: {:.0} mm from ({:.0}, {:.0}) to ({:.0}, {:.0}) mm in {:.1} s{} | hand speed peak {:.0} mm/s | handle force peak {:.1} N | at its start {:.0} mm/s, {:.1} N{}",
             a.stage,
             a.start_secs,

@@ -94,9 +94,9 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
             recording_error: recording_error.clone(),
         });
     } else if recording_error.is_none() {
-        println!("re-ran {} into {} ({ticks} ticks)", crate::text::shown(&a.file), crate::text::shown(&out));
+        crate::outln!("re-ran {} into {} ({ticks} ticks)", crate::text::shown(&a.file), crate::text::shown(&out));
         if let Some(file) = &registered {
-            println!("registered as {file}");
+            crate::outln!("registered as {file}");
         }
     }
     Ok(super::session_exit(recording_error.is_some(), trip.is_some()))

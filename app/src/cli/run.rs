@@ -201,7 +201,7 @@ fn print_summary(
         };
         print_json(&json);
     } else {
-        println!(
+        crate::outln!(
             "ran {} ticks at {} Hz on {}; period error p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} overruns, {} missed periods; saved to {}",
             report.ticks,
             report.rate_hz,
@@ -214,10 +214,10 @@ fn print_summary(
             out.display()
         );
         if let Some(t) = report.trip {
-            println!("safety trip {} at {:.3} s: {}", t.cause(), t.at_secs, t.detail());
+            crate::outln!("safety trip {} at {:.3} s: {}", t.cause(), t.at_secs, t.detail());
         }
         if interrupted {
-            println!("interrupted: the session was saved up to {:.3} s", report.ticks as f64 / report.rate_hz);
+            crate::outln!("interrupted: the session was saved up to {:.3} s", report.ticks as f64 / report.rate_hz);
         }
     }
 }

@@ -182,20 +182,20 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
             recording_error,
         });
     } else if recording_error.is_none() {
-        println!(
+        crate::outln!(
             "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
             first_stage,
             out.display(),
             sim_secs / wall.max(1e-9)
         );
         if let Some(file) = &registered {
-            println!("registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
+            crate::outln!("registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
         }
         if let Some(t) = trip {
-            println!("safety trip {} at {:.3} s: {} — the session ended there", t.cause(), t.at_secs, t.detail());
+            crate::outln!("safety trip {} at {:.3} s: {} — the session ended there", t.cause(), t.at_secs, t.detail());
         }
         if interrupted.load(Ordering::Relaxed) {
-            println!("interrupted: the session was saved up to {sim_secs:.3} s");
+            crate::outln!("interrupted: the session was saved up to {sim_secs:.3} s");
         }
     }
     Ok(exit)

@@ -235,8 +235,8 @@ impl SessionFile {
 ///
 /// # Errors
 /// When the file cannot be written (the partial file is removed).
-pub fn write_session_whole(out: &Path, session: &Session) -> Result<()> {
-    let partial = crate::disk::output::partial_beside(out)?;
+pub fn write_session_whole(out: &Path, session: &Session, place: crate::disk::output::Place) -> Result<()> {
+    let partial = crate::disk::output::partial_beside(out, place)?;
     let written = (|| {
         let mut file = SessionFile::create(&partial, &session.header)?;
         for sample in &session.samples {
@@ -245,8 +245,7 @@ pub fn write_session_whole(out: &Path, session: &Session) -> Result<()> {
         file.finish(&session.events, 0)
     })();
     if let Err(e) = written {
-        let _ = std::fs::remove_file(&partial);
-        crate::signals::unregister_partial(&partial);
+        crate::disk::output::discard_partial(&partial);
         return Err(e);
     }
     crate::disk::output::put_in_place(&partial, out)

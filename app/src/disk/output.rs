@@ -252,7 +252,16 @@ impl Pinned {
             .open(dir)
             .with_context(|| format!("cannot open the folder {}", dir.display()))?;
         let via = PathBuf::from(format!("/proc/self/fd/{}", file.as_raw_fd()));
-        let Ok(real) = std::fs::read_link(&via) else { return Ok(Self { _dir: None, via: dir.to_owned() }) };
+        let real = match std::fs::read_link(&via) {
+            Ok(real) => real,
+            // No /proc (another OS, a sandbox): the path as it is.
+            Err(_) if !Path::new("/proc/self/fd").is_dir() => return Ok(Self { _dir: None, via: dir.to_owned() }),
+            // A folder whose real path cannot be told (over 4 KiB, say) cannot be checked.
+            Err(e) => bail!(
+                "{option} {}: cannot tell where its folder really is ({e}); write the output elsewhere",
+                out.display()
+            ),
+        };
         if let Some(folder) = real.ancestors().find(|d| is_data_folder(d)) {
             bail!(
                 "{option} {} is in the data folder {}: its sessions, patients, plans and index are written by Tonus alone; write the output elsewhere",
@@ -476,12 +485,12 @@ const O_NONBLOCK: i32 = 0o4_000;
 /// (emptying first would cut the file of a writer that holds the lock).
 /// The path is opened without following a link there and without waiting on a fifo, and must
 /// be a regular file: Tonus never writes into a device, a fifo or through a link.
-fn open_for_writing(path: &Path, shown: &Path) -> Result<File> {
+fn open_for_writing(path: &Path, shown: &Path, make: Make) -> Result<File> {
     use std::os::unix::fs::OpenOptionsExt;
     not_a_special_file_at("the output", path, shown)?;
     let file = OpenOptions::new()
         .write(true)
-        .create(true)
+        .create(make == Make::New)
         .truncate(false)
         .custom_flags(O_NOFOLLOW | O_NONBLOCK)
         .open(path)
@@ -514,6 +523,24 @@ fn locked(file: &File, path: &Path) -> Result<()> {
     }
 }
 
+/// Whether a file to write may be made, or must be there already (claimed).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Make {
+    New,
+    Claimed,
+}
+
+/// Where a file written beside its output goes: an output of the user's (never into a data
+/// folder, however the path leads there), or a data folder's own session (the console
+/// rewriting a session it recorded there with its assessment).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum Place {
+    /// An output: its folder is opened once and checked.
+    Output,
+    /// A file of a data folder, by its path.
+    DataFolder,
+}
+
 /// Opens a session file to record into (creating its folder), locked for as long as the file
 /// is open, and empties it. A session file grows at its path, so a cut keeps what was recorded;
 /// the lock keeps a second writer out meanwhile.
@@ -528,8 +555,15 @@ pub fn lock_session_file(path: &Path) -> Result<File> {
     // Tonus itself: its folder is the one data folder allowed, checked by the caller).
     let file = if let Some(data) = data_folder_of(path) {
         // Into a data folder Tonus records only a file it claimed (created empty) for the
-        // session: never over one recorded before, whatever path leads there.
-        let file = open_for_writing(path, path)?;
+        // session: never over one recorded before, and never into one it would make here,
+        // whatever path leads there.
+        let file = open_for_writing(path, path, Make::Claimed).map_err(|e| {
+            e.context(format!(
+                "{} is in the data folder {} but was not claimed for a session",
+                path.display(),
+                data.display()
+            ))
+        })?;
         if file.metadata().is_ok_and(|m| m.len() > 0) {
             bail!(
                 "{} holds a recording of the data folder {} already: a session is recorded only into a new file",
@@ -541,7 +575,7 @@ pub fn lock_session_file(path: &Path) -> Result<File> {
     } else {
         let Some(name) = path.file_name() else { bail!("{} is not a file name", path.display()) };
         let folder = Pinned::open(folder_of(path), "--out", path)?;
-        open_for_writing(&folder.via.join(name), path)?
+        open_for_writing(&folder.via.join(name), path, Make::New)?
     };
     locked(&file, path)?;
     file.set_len(0).with_context(|| format!("cannot write {}", path.display()))?;
@@ -554,14 +588,51 @@ pub fn lock_session_file(path: &Path) -> Result<File> {
 ///
 /// # Errors
 /// When `path` has no file name, another process is writing it, or the file cannot be created.
-pub fn partial_beside(path: &Path) -> Result<PathBuf> {
+pub fn partial_beside(path: &Path, place: Place) -> Result<PathBuf> {
     let Some(name) = path.file_name() else { bail!("{} is not a file name", path.display()) };
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let (file, partial) = new_partial(dir, name, path)?;
+    if place == Place::DataFolder {
+        let (file, partial) = new_partial(folder_of(path), name, path)?;
+        crate::signals::register_partial(&partial);
+        drop(file);
+        return Ok(partial);
+    }
+    let folder = Pinned::open(folder_of(path), "--out", path)?;
+    let (file, partial) = new_partial(&folder.via, name, path)?;
     crate::signals::register_partial(&partial);
-    // The session writer opens it again (and locks it) to record into it.
+    // The session writer opens it again (and locks it) to record into it; the folder stays
+    // open until the partial file is put in place or discarded.
     drop(file);
+    let target = folder.via.join(name);
+    if let Ok(mut held) = BESIDE.lock() {
+        held.push(Beside { partial: partial.clone(), target, _folder: folder });
+    }
     Ok(partial)
+}
+
+/// A partial file of [`partial_beside`], its folder held open.
+struct Beside {
+    partial: PathBuf,
+    /// The output, through the open folder.
+    target: PathBuf,
+    _folder: Pinned,
+}
+
+/// The partial files made beside their outputs and not yet put in place or discarded.
+static BESIDE: std::sync::Mutex<Vec<Beside>> = std::sync::Mutex::new(Vec::new());
+
+/// The output `partial` (from [`partial_beside`]) is to be renamed over, through its open
+/// folder; its entry is taken out (the folder closes when it is dropped).
+fn take_beside(partial: &Path) -> Option<Beside> {
+    let mut held = BESIDE.lock().ok()?;
+    let at = held.iter().position(|b| b.partial == partial)?;
+    Some(held.remove(at))
+}
+
+/// Removes the partial file `partial` (from [`partial_beside`]) and lets its folder go.
+pub fn discard_partial(partial: &Path) {
+    let _ = std::fs::remove_file(partial);
+    crate::signals::unregister_partial(partial);
+    drop(take_beside(partial));
 }
 
 /// Renames the whole `partial` (from [`partial_beside`]) over `path`, refusing to replace
@@ -571,12 +642,16 @@ pub fn partial_beside(path: &Path) -> Result<PathBuf> {
 /// When something other than a regular file is at `path` or the rename fails (the partial file
 /// is removed then).
 pub fn put_in_place(partial: &Path, path: &Path) -> Result<()> {
-    let done = not_a_special_file("the output", path)
-        .and_then(|()| std::fs::rename(partial, path).with_context(|| format!("cannot write {}", path.display())));
+    // Through the folder as it was opened and checked (a partial of another kind: by path).
+    let beside = take_beside(partial);
+    let target = beside.as_ref().map_or(path, |b| b.target.as_path());
+    let done = not_a_special_file_at("the output", target, path)
+        .and_then(|()| std::fs::rename(partial, target).with_context(|| format!("cannot write {}", path.display())));
     if done.is_err() {
         let _ = std::fs::remove_file(partial);
     }
     crate::signals::unregister_partial(partial);
+    drop(beside);
     done
 }
 
@@ -741,7 +816,7 @@ mod tests {
         b_out.finish().expect("finish");
         assert_eq!(std::fs::read(&out).expect("out"), b"new");
         assert_eq!(std::fs::read(&victim).expect("victim"), b"keep");
-        let p = partial_beside(&d.join("s.session")).expect("partial");
+        let p = partial_beside(&d.join("s.session"), Place::Output).expect("partial");
         assert!(p.file_name().expect("n").to_string_lossy().starts_with(".s.session."));
         let held = lock_session_file(&p).expect("record into it");
         let e = WholeFile::create(&d.join("s.session"), true).expect_err("being written");

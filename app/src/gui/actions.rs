@@ -203,7 +203,13 @@ impl TherapistApp {
         let result = crate::disk::files::load_session(out).and_then(|mut recorded| {
             let fit = control_core::procedures::assess::add_assessment(&mut recorded, &plan, posture_m)
                 .map_err(|e| anyhow::anyhow!("no estimate: {e}"))?;
-            crate::disk::files::write_session_whole(out, &recorded)?;
+            // The console's own recording: in its data folder, or an output of the user's.
+            let place = if crate::disk::output::data_folder_of(out).is_some() {
+                crate::disk::output::Place::DataFolder
+            } else {
+                crate::disk::output::Place::Output
+            };
+            crate::disk::files::write_session_whole(out, &recorded, place)?;
             Ok(fit)
         });
         match result {

@@ -637,6 +637,33 @@ impl DataFolder {
         sqlite::SqliteRegistry::open(index)
     }
 
+    /// Refuses a rebuild, before it writes anything, when files of the folder are there but
+    /// cannot be read (another user's, say): it would leave them out of the index, and make a
+    /// bare patient file for a patient whose own file it could not read. Told by the error the
+    /// file gives when opened, not by any text.
+    fn refuse_unreadable(&self, walk_skipped: &[Skipped]) -> Result<()> {
+        let denied = |p: &Path| {
+            crate::disk::files::open_regular(p).is_err_and(|e| e.kind() == std::io::ErrorKind::PermissionDenied)
+        };
+        let (_, patient_problems) = patient_files(&self.dir.join("patients"))?;
+        let unreadable: Vec<PathBuf> = walk_skipped
+            .iter()
+            .map(|s| PathBuf::from(&s.file))
+            .chain(patient_problems.into_iter().map(|(p, _)| p))
+            .filter(|p| denied(p))
+            .collect();
+        if let Some(first) = unreadable.first() {
+            bail!(
+                "cannot rebuild the index of {}: {} file(s) in it cannot be read ({}, …), and a rebuild would leave them \
+                 out; run it as a user who can read every file of the folder",
+                self.dir.display(),
+                unreadable.len(),
+                crate::text::shown(first)
+            );
+        }
+        Ok(())
+    }
+
     /// [`Self::rebuild`] with the folder locked (or read only: then no patient file is
     /// written, the patients met in sessions are only in the index made in memory).
     fn rebuild_locked(&mut self) -> Result<Indexed> {
@@ -645,6 +672,9 @@ impl DataFolder {
         let mut done = Indexed::default();
         let mut sessions: Vec<SessionEntry> = Vec::new();
         let (files, walk_skipped) = index::session_files(&self.sessions_dir())?;
+        if !self.read_only {
+            self.refuse_unreadable(&walk_skipped)?;
+        }
         done.skipped.extend(walk_skipped);
         for path in files {
             let skip = |reason: String| Skipped { file: path.display().to_string(), reason };
@@ -678,30 +708,6 @@ impl DataFolder {
         }
         patients.sort_by(|a, b| a.pseudonym.cmp(&b.pseudonym));
         let plans = self.plan_files(&patients, &mut done.skipped);
-        // Files that are there but cannot be read (another user's, say) would drop out of the
-        // index: a rebuild by someone who cannot read them changes nothing.
-        let (_, unread_patients) = patient_files(&dir.join("patients"))?;
-        let unreadable: Vec<String> = done
-            .skipped
-            .iter()
-            .filter(|s| s.reason.contains("Permission denied"))
-            .map(|s| s.file.clone())
-            .chain(
-                unread_patients
-                    .iter()
-                    .filter(|(_, why)| why.contains("Permission denied"))
-                    .map(|(p, _)| p.display().to_string()),
-            )
-            .collect();
-        if let Some(first) = unreadable.first().filter(|_| !self.read_only) {
-            bail!(
-                "cannot rebuild the index of {}: {} file(s) in it cannot be read ({}, …), and a rebuild would leave them \
-                 out; run it as a user who can read every file of the folder",
-                dir.display(),
-                unreadable.len(),
-                crate::text::printable(first)
-            );
-        }
         self.registry.replace_all(&patients, &sessions, &plans)?;
         done.patients = patients.len();
         done.sessions = sessions.len();

@@ -53,6 +53,8 @@ pub fn capital_key(s: &str) -> String {
 /// `s` (lower case, NFKC) with look-alike punctuation plain, prototypes outside ASCII, NFKC and
 /// lower case again (a prototype may be a capital), spaces trimmed and single.
 fn folded(s: &str) -> String {
+    // Turkish `İ` lower-cases to `i` and a combining dot above, which `i` has already.
+    let s = s.replace("i\u{307}", "i");
     let plain: String = s.chars().map(|c| plain_for(c).unwrap_or(c)).collect();
     let key: String = prototypes(&plain).nfkc().collect::<String>().to_lowercase();
     key.split_whitespace().collect::<Vec<_>>().join(" ")
@@ -150,6 +152,9 @@ pub fn refusal(s: &str) -> Option<String> {
     if !s.chars().any(char::is_alphanumeric) {
         return Some("must hold a letter or a digit".into());
     }
+    if let Some(why) = mark_refusal(&s) {
+        return Some(why);
+    }
     let mut scripts: Vec<(Script, char)> = Vec::new();
     for c in s.chars() {
         let code = format!("U+{:04X}", u32::from(c));
@@ -204,6 +209,39 @@ pub fn refusal(s: &str) -> Option<String> {
     None
 }
 
+/// Why a combining mark of `s` (NFC) makes a look-alike, if one does (UTS #39 §5.4): a mark
+/// left on a Latin, Greek or Cyrillic letter after NFC (those scripts write their accented
+/// letters whole; what is left stacks into another letter: `ı` + U+0307 shows as `i`), a mark
+/// of another script than its letter's, or one mark twice in a row.
+fn mark_refusal(s: &str) -> Option<String> {
+    use unicode_script::{Script as S, UnicodeScript};
+    let mut base: Option<char> = None;
+    let mut last_mark: Option<char> = None;
+    for c in s.chars() {
+        if !unicode_normalization::char::is_combining_mark(c) {
+            (base, last_mark) = (Some(c), None);
+            continue;
+        }
+        let code = format!("U+{:04X}", u32::from(c));
+        if last_mark == Some(c) {
+            return Some(format!("must not hold the mark {code} twice in a row"));
+        }
+        last_mark = Some(c);
+        let Some(b) = base else { continue };
+        if Script::of(b).is_some() {
+            return Some(format!(
+                "must not hold the mark {code} on '{b}': type the accented letter itself (a mark left on a Latin, \
+                 Greek or Cyrillic letter makes another letter's look-alike)"
+            ));
+        }
+        let (mark_script, base_script) = (c.script(), b.script());
+        if !matches!(mark_script, S::Inherited | S::Common) && mark_script != base_script {
+            return Some(format!("must not hold the mark {code} of another script than its letter '{b}'"));
+        }
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -250,6 +288,8 @@ mod tests {
         ] {
             assert!(alike(a, b) && alike(b, c) && alike(a, c), "{a} {b} {c}");
         }
+        // Turkish dotted capital I: İsmail, İSMAİL and ismail are one.
+        assert!(alike("\u{130}smail", "\u{130}SMA\u{130}L") && alike("ismail", "\u{130}SMA\u{130}L"));
         // Capitals that look like Latin ones whose small letters do not: Cyrillic Н and H.
         assert!(alike("\u{41d}-014", "H-014"));
         assert!(!alike("P-014", "P-015"));
@@ -284,6 +324,12 @@ mod tests {
         assert!(refusal("\u{a4d1}-014").expect("Lisu").contains("U+A4D1"));
         // The small capital ᴘ (U+1D18) has no prototype but is restricted.
         assert!(refusal("\u{1d18}-014").expect("small capital").contains("U+1D18"));
+        // Marks that stack into look-alikes: ı + U+0307 (shows as i), doubled marks, a mark of
+        // another script on a letter.
+        assert!(refusal("Al\u{131}\u{307}").expect("dotless i and a dot").contains("U+0307 on"));
+        assert!(refusal("\u{e19}\u{e49}\u{e49}").expect("doubled").contains("twice in a row"));
+        assert!(refusal("Ana\u{93c}").expect("nukta on Latin").contains("U+093C"));
+        assert!(refusal("\u{915}\u{e49}").expect("Thai mark on Devanagari").contains("another script"));
         assert!(refusal(" P-014").expect("leading").contains("begin or end with a space"));
         assert!(refusal("P-014 ").expect("trailing").contains("begin or end with a space"));
         assert!(refusal("P  014").expect("double").contains("two spaces"));
