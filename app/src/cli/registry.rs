@@ -102,6 +102,13 @@ pub fn run(a: &RegistryArgs) -> Result<ExitCode> {
                         ", index and files agree ({} patient(s), {} session file(s), {} plan(s))",
                         out.patients, out.sessions, out.plans
                     )
+                } else if out.drift.iter().any(|d| d.problem.contains("cannot be read")) {
+                    // A rebuild by this user would be refused (it would drop what it cannot read).
+                    format!(
+                        ", index and files disagree in {} place(s); some files cannot be read by this user: check, \
+                         and rebuild, as a user who can read every file",
+                        out.drift.len()
+                    )
                 } else {
                     format!(
                         ", index and files disagree in {} place(s) (`tonus registry rebuild` mends it)",

@@ -550,6 +550,13 @@ impl Scan {
         {
             return Err(RecordingError::Unsupported(why));
         }
+        // Nor are chunks refused for what decompressing them would cost: a file made to
+        // exhaust the reader is an error, not an empty session.
+        if n == 0
+            && let Err(why) = self.budget.left()
+        {
+            return Err(RecordingError::Unsupported(why));
+        }
         let mut gaps = self.gaps;
         if let Some(from) = self.open_gap {
             // Nothing recorded came after the last damage: lost to the end of the session.

@@ -834,7 +834,16 @@ mod tests {
         }
         let budget = file.len() as u64 * chunk::DECOMPRESSED_PER_BYTE + chunk::DECOMPRESSED_FLOOR;
         assert!(budget < 3 * (60 << 20), "two chunks at most: {budget}");
-        let r = read(&file).expect("the manifest reads");
+        // No sample reads: an error naming why, not an empty session.
+        let e = read(&file).expect_err("nothing decoded").to_string();
+        assert!(e.contains("no sample can be read") && e.contains("more than 32 times the file's size"), "{e}");
+        // With samples before the bombs, they are kept and the rest is named.
+        let mut kept = bytes[..chunk_offsets(bytes)[3]].to_vec();
+        for _ in 0..8 {
+            kept.extend_from_slice(&bomb);
+        }
+        let r = read(&kept).expect("the samples before read");
+        assert!(!r.session.samples.is_empty());
         let w = r.warning.expect("a warning");
         assert!(w.contains("decompress to more than 32 times the file's size"), "{w}");
     }
