@@ -15,11 +15,35 @@ use serde::{Serialize, Serializer};
 /// Prints `v` as one line of JSON on stdout (keys sorted at every level: see the module doc).
 pub fn print_json(v: &impl Serialize) {
     match to_json(v) {
-        Ok(v) => crate::outln!("{v}"),
+        // JSON escapes the characters below U+0020 itself; the others a terminal would obey or
+        // hide (DEL, C1, the bidirectional and zero-width ones) are escaped here as `\uXXXX`,
+        // which keeps the JSON valid and its strings the same.
+        Ok(v) => println!("{}", json_safe(&v.to_string())),
         // Only a map with non-string keys (or a failing custom impl) cannot be written; no
         // output type has one, so this is a bug to report, not an input to handle.
         Err(e) => crate::errln!("tonus: error: {e:#}"),
     }
+}
+
+/// `json` (serialized) with each character [`crate::text::control_char`] finds written as a
+/// JSON escape: they only ever stand inside strings (JSON's own syntax is ASCII), where
+/// `\uXXXX` means the same character.
+fn json_safe(json: &str) -> std::borrow::Cow<'_, str> {
+    if crate::text::control_char(json).is_none() {
+        return std::borrow::Cow::Borrowed(json);
+    }
+    let mut out = String::with_capacity(json.len() + 16);
+    for c in json.chars() {
+        if crate::text::control_char(c.encode_utf8(&mut [0; 4])).is_some() {
+            let mut units = [0_u16; 2];
+            for u in c.encode_utf16(&mut units) {
+                let _ = std::fmt::Write::write_fmt(&mut out, format_args!("\\u{u:04x}"));
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    std::borrow::Cow::Owned(out)
 }
 
 /// `v` as a JSON value, the form every output is printed from.
@@ -243,5 +267,13 @@ mod tests {
         assert_eq!(line(&e), r#"{"at_secs":1.5,"event":"watchdog_safe_state","silent_ms":null}"#);
         let t = TripJson { cause: "force_limit".into(), at_secs: 2.0, detail: "d".into() };
         assert_eq!(line(&t), r#"{"at_secs":2.0,"cause":"force_limit","detail":"d"}"#);
+    }
+
+    #[test]
+    fn json_stays_valid_with_characters_a_terminal_would_obey() {
+        let v = serde_json::json!({ "file": "a\u{202e}b\u{7f}c\u{feff}", "n": 1 });
+        let safe = json_safe(&v.to_string()).into_owned();
+        assert!(crate::text::control_char(&safe).is_none(), "{safe}");
+        assert_eq!(serde_json::from_str::<serde_json::Value>(&safe).expect("valid JSON"), v);
     }
 }

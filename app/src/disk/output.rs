@@ -523,6 +523,9 @@ fn locked(file: &File, path: &Path) -> Result<()> {
     }
 }
 
+/// How soon after it was claimed a data folder's session file is recorded into.
+const CLAIM_FRESH: std::time::Duration = std::time::Duration::from_mins(1);
+
 /// Whether a file to write may be made, or must be there already (claimed).
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Make {
@@ -564,9 +567,21 @@ pub fn lock_session_file(path: &Path) -> Result<File> {
                 data.display()
             ))
         })?;
-        if file.metadata().is_ok_and(|m| m.len() > 0) {
+        let meta = file.metadata().with_context(|| format!("cannot write {}", path.display()))?;
+        if meta.len() > 0 {
             bail!(
                 "{} holds a recording of the data folder {} already: a session is recorded only into a new file",
+                path.display(),
+                data.display()
+            );
+        }
+        // A claim is recorded into at once: an empty file older than that is an interrupted
+        // recording's, not this one's.
+        let fresh = meta.modified().ok().and_then(|t| t.elapsed().ok()).is_some_and(|age| age < CLAIM_FRESH);
+        if !fresh {
+            bail!(
+                "{} is an empty session of the data folder {} left by a recording that did not start: a session is \
+                 recorded only into the file claimed for it",
                 path.display(),
                 data.display()
             );

@@ -387,6 +387,11 @@ impl DataFolder {
         if let Some(why) = pseudonym::refusal(&p.pseudonym) {
             bail!("the pseudonym \"{}\" {why}", crate::text::printable(&p.pseudonym));
         }
+        // Within what a patient file may hold when it is read back (64 KiB).
+        let n = p.notes.chars().count();
+        if n > crate::text::MAX_NOTE_CHARS {
+            bail!("the notes must be at most {} characters, got {n}", crate::text::MAX_NOTE_CHARS);
+        }
         let p = Patient { pseudonym: pseudonym::normalized(&p.pseudonym), ..p.clone() };
         let _lock = FolderLock::exclusive(&self.dir)?;
         write_patient_file(&self.dir.join("patients"), &p)?;

@@ -42,12 +42,19 @@ pub fn key(s: &str) -> String {
     folded(&lower)
 }
 
-/// The key of `s` as its capitals look: prototypes taken before lower case, so `Н-014`
-/// (Cyrillic `Н`) meets `H-014`, whose small letters do not look alike.
+/// The key of `s` as it looks on screen: the prototypes of every character, ASCII too, taken
+/// before lower case, so `Н-014` (Cyrillic `Н`) meets `H-014`, whose small letters do not look
+/// alike, and digits meet the letters and digits they look like (`P-O14` with the letter O,
+/// `P-০14` with a Bengali zero, `ABC-١` with an Arabic-Indic one: each is `P-014` or `ABC-1`).
+/// [`key`] keeps ASCII as typed, so such a pair gets files of its own; [`alike`] makes it one
+/// patient all the same.
 #[must_use]
 pub fn capital_key(s: &str) -> String {
     let plain: String = s.nfkc().map(|c| plain_for(c).unwrap_or(c)).collect();
-    folded(&prototypes(&plain).to_lowercase())
+    let seen: String = unicode_security::skeleton(&plain).collect();
+    let lower = seen.to_lowercase();
+    let key: String = unicode_security::skeleton(&lower).collect::<String>().to_lowercase();
+    key.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 /// `s` (lower case, NFKC) with look-alike punctuation plain, prototypes outside ASCII, NFKC and
@@ -288,6 +295,12 @@ mod tests {
         ] {
             assert!(alike(a, b) && alike(b, c) && alike(a, c), "{a} {b} {c}");
         }
+        // Digits and the letters or digits of other numbering systems that look like them.
+        assert!(alike("P-O14", "P-014"));
+        assert!(alike("P-\u{9e6}14", "P-014"), "a Bengali zero");
+        assert!(alike("ABC-\u{661}", "ABC-1"), "an Arabic-Indic one");
+        assert!(alike("\u{420}-\u{41e}14", "P-014"), "Cyrillic Р and О");
+        assert!(!alike("P-014", "P-041") && !alike("Anna", "Hanna"));
         // Turkish dotted capital I: İsmail, İSMAİL and ismail are one.
         assert!(alike("\u{130}smail", "\u{130}SMA\u{130}L") && alike("ismail", "\u{130}SMA\u{130}L"));
         // Capitals that look like Latin ones whose small letters do not: Cyrillic Н and H.

@@ -72,6 +72,20 @@ impl SqliteRegistry {
     /// A file that is not a (sound) database, one made by a newer Tonus, or one that cannot be
     /// opened; the message says how to rebuild it.
     pub fn open(path: &Path) -> Result<Self> {
+        // Another process's checkpoint or recovery can answer "busy" at once, past the busy
+        // timeout: the open is tried again for as long as the timeout would have waited.
+        let until = std::time::Instant::now() + Duration::from_secs(30);
+        loop {
+            match Self::open_once(path) {
+                Err(e) if busy(&e) && std::time::Instant::now() < until => {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                done => return done,
+            }
+        }
+    }
+
+    fn open_once(path: &Path) -> Result<Self> {
         let path = &real_folder(path);
         let rebuild =
             || format!("the registry index {} (`tonus registry rebuild` makes it anew from the files)", path.display());
@@ -82,7 +96,13 @@ impl SqliteRegistry {
             | rusqlite::OpenFlags::SQLITE_OPEN_NOFOLLOW;
         let conn = Connection::open_with_flags(path, flags).with_context(rebuild)?;
         conn.busy_timeout(Duration::from_secs(30)).with_context(rebuild)?;
-        let mode: String = conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).with_context(rebuild)?;
+        // Set only when it is not WAL already (setting it takes a lock another process may hold).
+        let mode: String = conn.query_row("PRAGMA journal_mode", [], |r| r.get(0)).with_context(rebuild)?;
+        let mode = if mode.eq_ignore_ascii_case("wal") {
+            mode
+        } else {
+            conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).with_context(rebuild)?
+        };
         if !mode.eq_ignore_ascii_case("wal") {
             bail!("{}: cannot use a WAL journal (got {mode})", rebuild());
         }
@@ -459,6 +479,14 @@ pub fn move_aside(path: &Path) -> Result<PathBuf> {
         return Ok(aside);
     }
     bail!("too many damaged indexes beside {}", path.display())
+}
+
+/// Whether `e` is `SQLite`'s "busy" or "locked".
+fn busy(e: &anyhow::Error) -> bool {
+    use rusqlite::ErrorCode::{DatabaseBusy, DatabaseLocked};
+    e.chain()
+        .filter_map(|c| c.downcast_ref::<rusqlite::Error>())
+        .any(|r| matches!(r.sqlite_error_code(), Some(DatabaseBusy | DatabaseLocked)))
 }
 
 /// `path` with its folder resolved through any links (a data folder under a linked home or
