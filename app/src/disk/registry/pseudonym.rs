@@ -222,19 +222,28 @@ pub fn refusal(s: &str) -> Option<String> {
 /// of another script than its letter's, or one mark twice in a row.
 fn mark_refusal(s: &str) -> Option<String> {
     use unicode_script::{Script as S, UnicodeScript};
+    // UTS #39 §5.4: no mark twice on one letter, no more than four marks on one letter.
+    const MAX_MARKS: usize = 4;
     let mut base: Option<char> = None;
-    let mut last_mark: Option<char> = None;
+    let mut marks: Vec<char> = Vec::new();
     for c in s.chars() {
         if !unicode_normalization::char::is_combining_mark(c) {
-            (base, last_mark) = (Some(c), None);
+            base = Some(c);
+            marks.clear();
             continue;
         }
         let code = format!("U+{:04X}", u32::from(c));
-        if last_mark == Some(c) {
-            return Some(format!("must not hold the mark {code} twice in a row"));
+        if marks.contains(&c) {
+            return Some(format!("must not hold the mark {code} twice on one letter"));
         }
-        last_mark = Some(c);
+        marks.push(c);
+        if marks.len() > MAX_MARKS {
+            return Some(format!("must not hold more than {MAX_MARKS} marks on one letter"));
+        }
         let Some(b) = base else { continue };
+        if !b.is_alphabetic() {
+            return Some(format!("must not hold the mark {code} on '{b}', which is no letter"));
+        }
         if Script::of(b).is_some() {
             return Some(format!(
                 "must not hold the mark {code} on '{b}': type the accented letter itself (a mark left on a Latin, \
@@ -340,7 +349,12 @@ mod tests {
         // Marks that stack into look-alikes: ı + U+0307 (shows as i), doubled marks, a mark of
         // another script on a letter.
         assert!(refusal("Al\u{131}\u{307}").expect("dotless i and a dot").contains("U+0307 on"));
-        assert!(refusal("\u{e19}\u{e49}\u{e49}").expect("doubled").contains("twice in a row"));
+        assert!(refusal("\u{e19}\u{e49}\u{e49}").expect("doubled").contains("twice on one letter"));
+        assert!(refusal("\u{915}\u{943}\u{902}\u{943}").expect("repeated apart").contains("twice on one letter"));
+        assert!(refusal("P-014\u{300}").expect("on a digit").contains("which is no letter"));
+        assert!(refusal("P-\u{301}014").expect("on a hyphen").contains("which is no letter"));
+        let five = "\u{628}\u{64e}\u{64f}\u{650}\u{651}\u{652}";
+        assert!(refusal(five).expect("five marks").contains("more than 4 marks"));
         assert!(refusal("Ana\u{93c}").expect("nukta on Latin").contains("U+093C"));
         assert!(refusal("\u{915}\u{e49}").expect("Thai mark on Devanagari").contains("another script"));
         assert!(refusal(" P-014").expect("leading").contains("begin or end with a space"));
