@@ -30,11 +30,12 @@ pub fn refusal(text: &str, max: usize) -> Option<String> {
 /// U+2060 … U+2064) and the byte-order mark.
 #[must_use]
 pub fn control_char(s: &str) -> Option<char> {
-    s.chars().find(|&c| hidden(c))
+    s.chars().find(|&c| is_hidden(c))
 }
 
 /// Whether `c` is one of the characters [`control_char`] finds.
-fn hidden(c: char) -> bool {
+#[must_use]
+pub fn is_hidden(c: char) -> bool {
     c.is_control()
         || matches!(c, '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{2069}' | '\u{FEFF}')
 }
@@ -42,10 +43,15 @@ fn hidden(c: char) -> bool {
 /// `s` with each character [`control_char`] finds written as its escape (`\u{a}`, `\u{1b}`).
 #[must_use]
 pub fn printable(s: &str) -> Cow<'_, str> {
-    if control_char(s).is_none() {
+    escaped(s, is_hidden)
+}
+
+/// `s` with each character `escape` picks written as its escape (`\u{1b}`).
+fn escaped(s: &str, escape: impl Fn(char) -> bool) -> Cow<'_, str> {
+    if !s.chars().any(&escape) {
         return Cow::Borrowed(s);
     }
-    Cow::Owned(s.chars().map(|c| if hidden(c) { c.escape_unicode().to_string() } else { c.to_string() }).collect())
+    Cow::Owned(s.chars().map(|c| if escape(c) { c.escape_unicode().to_string() } else { c.to_string() }).collect())
 }
 
 /// `s` as it may go to a terminal: each character [`control_char`] finds, but for line breaks
@@ -53,11 +59,7 @@ pub fn printable(s: &str) -> Cow<'_, str> {
 /// terminal's title or clipboard) is shown, never obeyed.
 #[must_use]
 pub fn terminal_safe(s: &str) -> Cow<'_, str> {
-    let unsafe_char = |c: char| hidden(c) && c != '\n' && c != '\t';
-    if !s.chars().any(unsafe_char) {
-        return Cow::Borrowed(s);
-    }
-    Cow::Owned(s.chars().map(|c| if unsafe_char(c) { c.escape_unicode().to_string() } else { c.to_string() }).collect())
+    escaped(s, |c| is_hidden(c) && c != '\n' && c != '\t')
 }
 
 /// A path as it is shown (see [`printable`]).

@@ -34,7 +34,7 @@ fn json_safe(json: &str) -> std::borrow::Cow<'_, str> {
     }
     let mut out = String::with_capacity(json.len() + 16);
     for c in json.chars() {
-        if crate::text::control_char(c.encode_utf8(&mut [0; 4])).is_some() {
+        if crate::text::is_hidden(c) {
             let mut units = [0_u16; 2];
             for u in c.encode_utf16(&mut units) {
                 let _ = std::fmt::Write::write_fmt(&mut out, format_args!("\\u{u:04x}"));

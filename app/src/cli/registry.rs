@@ -75,16 +75,15 @@ pub fn run(a: &RegistryArgs) -> Result<ExitCode> {
                 anyhow::bail!("FOLDER {} is not a folder", i.folder.display());
             }
             let mut folder = i.data.open()?;
-            let done = match folder.import(&i.folder) {
-                Ok(done) => done,
+            let done = match (folder.import(&i.folder), crate::signals::signal_received()) {
+                (Ok(done), _) => done,
                 // Stopped by a signal: it ends as the signal would have ended it (130 for
                 // SIGINT), as it does when the signal comes while it is not looking.
-                Err(e) if crate::signals::signal_received().is_some() => {
+                (Err(e), Some(sig)) => {
                     crate::errln!("tonus: {e:#}");
-                    let sig = crate::signals::signal_received().unwrap_or(2);
                     return Ok(ExitCode::from(u8::try_from(128 + sig).unwrap_or(2)));
                 }
-                Err(e) => return Err(e),
+                (Err(e), None) => return Err(e),
             };
             say(&done, i.json, &format!("imported {} into {}", i.folder.display(), folder.dir().display()));
             Ok(ExitCode::SUCCESS)

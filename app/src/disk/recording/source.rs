@@ -57,12 +57,9 @@ pub fn load(path: &Path) -> std::io::Result<Loaded> {
     if !std::fs::metadata(path)?.is_file() {
         return Err(not_regular());
     }
-    let file = open(path)?;
-    let meta = file.metadata()?;
-    if !meta.is_file() {
-        return Err(not_regular());
-    }
-    let file_len = meta.len();
+    // Checked again on the open file: it may have become a fifo since it was looked at.
+    let file = crate::disk::files::open_regular(path)?;
+    let file_len = file.metadata()?.len();
     let holes = holes_limit(&file, file_len);
     (&file).seek(SeekFrom::Start(0))?;
     let readable = readable_len(&file, file_len)?.min(holes);
@@ -70,19 +67,6 @@ pub fn load(path: &Path) -> std::io::Result<Loaded> {
     (&file).seek(SeekFrom::Start(0))?;
     (&file).take(readable).read_to_end(&mut bytes)?;
     Ok(Loaded { bytes, file_len, unread_from: (readable < file_len).then_some(readable) })
-}
-
-/// Opens `path` for reading, without waiting should it have become a fifo since it was looked at.
-fn open(path: &Path) -> std::io::Result<File> {
-    let mut options = std::fs::OpenOptions::new();
-    options.read(true);
-    #[cfg(target_os = "linux")]
-    {
-        use std::os::unix::fs::OpenOptionsExt as _;
-        // O_NONBLOCK: no effect on a regular file.
-        options.custom_flags(0o4000);
-    }
-    options.open(path)
 }
 
 /// Whether `op` is a record opcode: MCAP's own (1 to 15) or one reserved for private records.

@@ -301,11 +301,7 @@ pub fn read_session_file(path: &Path) -> Result<Vec<u8>> {
 #[must_use]
 pub fn file_hash(path: &Path) -> Option<String> {
     use std::io::Read as _;
-    use std::os::unix::fs::OpenOptionsExt as _;
-    let file = std::fs::OpenOptions::new().read(true).custom_flags(0o4000).open(path).ok()?;
-    if !file.metadata().ok()?.is_file() {
-        return None;
-    }
+    let file = crate::disk::files::open_regular(path).ok()?;
     let (mut hasher, mut file, mut buf) = (sha2::Sha256::new(), file, vec![0_u8; 64 << 10]);
     loop {
         match file.read(&mut buf) {

@@ -319,18 +319,8 @@ impl DataFolder {
         if self.read_only {
             bail!("the data folder {} is read only: cannot {what}", self.dir.display());
         }
-        let damage = match self.registry.damage() {
-            Ok(d) => d,
-            Err(e) => Some(format!("{e:#}")),
-        };
-        if let Some(why) = damage {
-            bail!(
-                "the index {} is damaged ({why}): cannot {what}; `tonus registry rebuild --data {}` makes it anew from \
-                 the files",
-                self.dir.join(INDEX_FILE).display(),
-                self.dir.display()
-            );
-        }
+        // A damaged index was refused when the folder was opened (`open` runs `quick_check`;
+        // `rebuild` an integrity check): every writable folder came through one of them.
         Ok(())
     }
 
@@ -646,15 +636,14 @@ impl DataFolder {
     /// cannot be read (another user's, say): it would leave them out of the index, and make a
     /// bare patient file for a patient whose own file it could not read. Told by the error the
     /// file gives when opened, not by any text.
-    fn refuse_unreadable(&self, walk_skipped: &[Skipped]) -> Result<()> {
+    fn refuse_unreadable(&self, walk_skipped: &[Skipped], patient_problems: &[LeftOut]) -> Result<()> {
         let denied = |p: &Path| {
             crate::disk::files::open_regular(p).is_err_and(|e| e.kind() == std::io::ErrorKind::PermissionDenied)
         };
-        let (_, patient_problems) = patient_files(&self.dir.join("patients"))?;
         let unreadable: Vec<PathBuf> = walk_skipped
             .iter()
             .map(|s| PathBuf::from(&s.file))
-            .chain(patient_problems.into_iter().map(|(p, _)| p))
+            .chain(patient_problems.iter().map(|(p, _)| p.clone()))
             .filter(|p| denied(p))
             .collect();
         if let Some(first) = unreadable.first() {
@@ -673,12 +662,15 @@ impl DataFolder {
     /// written, the patients met in sessions are only in the index made in memory).
     fn rebuild_locked(&mut self) -> Result<Indexed> {
         let dir = self.dir.clone();
-        let mut patients = read_patient_files(&dir.join("patients"))?;
+        let (mut patients, patient_problems) = patient_files(&dir.join("patients"))?;
         let mut done = Indexed::default();
         let mut sessions: Vec<SessionEntry> = Vec::new();
         let (files, walk_skipped) = index::session_files(&self.sessions_dir())?;
         if !self.read_only {
-            self.refuse_unreadable(&walk_skipped)?;
+            self.refuse_unreadable(&walk_skipped, &patient_problems)?;
+        }
+        for (p, why) in &patient_problems {
+            crate::errln!("tonus: warning: {}: {why}", p.display());
         }
         done.skipped.extend(walk_skipped);
         for path in files {
@@ -909,21 +901,7 @@ fn write_new_file(dir: &Path, name: &str, bytes: &[u8], modified: Option<std::ti
         if let Some(t) = modified {
             let _ = tmp.as_file().set_modified(t);
         }
-        let (stem, ext) = name.rsplit_once('.').map_or((name, ""), |(s, e)| (s, e));
-        for n in 1..10_000u32 {
-            let file = match (n, ext) {
-                (1, _) => name.to_owned(),
-                (_, "") => format!("{stem}-{n}"),
-                _ => format!("{stem}-{n}.{ext}"),
-            };
-            let path = dir.join(file);
-            match std::fs::hard_link(tmp.path(), &path) {
-                Ok(()) => return Ok(path),
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
-                Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
-            }
-        }
-        bail!("no free file name for {} in {}", crate::text::printable(name), dir.display())
+        first_free(dir, name, |path| std::fs::hard_link(tmp.path(), path))
     })();
     crate::signals::unregister_partial(tmp.path());
     written
@@ -948,6 +926,15 @@ pub fn claim_session_path(dir: &Path, pseudonym: &str) -> Result<PathBuf> {
 /// # Errors
 /// When the folder cannot be written.
 fn claim_in(dir: &Path, name: &str) -> Result<PathBuf> {
+    first_free(dir, name, |path| std::fs::OpenOptions::new().write(true).create_new(true).open(path).map(drop))
+}
+
+/// The first of `name`, `name-2`, `name-3`… (before the extension) in `dir` that `make` can
+/// create there (it fails with `AlreadyExists` for a name taken); its path.
+///
+/// # Errors
+/// When `make` fails otherwise, or no name up to 9 999 is free.
+fn first_free(dir: &Path, name: &str, make: impl Fn(&Path) -> std::io::Result<()>) -> Result<PathBuf> {
     let (stem, ext) = name.rsplit_once('.').map_or((name, ""), |(s, e)| (s, e));
     for n in 1..10_000u32 {
         let file = match (n, ext) {
@@ -956,8 +943,8 @@ fn claim_in(dir: &Path, name: &str) -> Result<PathBuf> {
             _ => format!("{stem}-{n}.{ext}"),
         };
         let path = dir.join(file);
-        match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
-            Ok(_) => return Ok(path),
+        match make(&path) {
+            Ok(()) => return Ok(path),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
             Err(e) => return Err(e).with_context(|| format!("cannot create {}", path.display())),
         }
@@ -1100,24 +1087,10 @@ fn read_patient_file(path: &Path) -> Result<Patient> {
     ron::from_str(&text).with_context(|| format!("{} is not a patient file", path.display()))
 }
 
-/// Every patient file in `dir` (a damaged one is named on stderr and left out).
-fn read_patient_files(dir: &Path) -> Result<Vec<Patient>> {
-    read_patient_files_with(dir, true)
-}
-
-/// [`read_patient_files`] without the warnings (a check before adding one).
+/// The patients of the patient files in `dir`, those left out unsaid (a check before adding
+/// one; see [`patient_files`] for what is left out and why).
 fn read_patient_files_quietly(dir: &Path) -> Result<Vec<Patient>> {
-    read_patient_files_with(dir, false)
-}
-
-fn read_patient_files_with(dir: &Path, warn: bool) -> Result<Vec<Patient>> {
-    let (out, problems) = patient_files(dir)?;
-    if warn {
-        for (p, why) in problems {
-            crate::errln!("tonus: warning: {}: {why}", p.display());
-        }
-    }
-    Ok(out)
+    patient_files(dir).map(|(patients, _)| patients)
 }
 
 /// A file left out, and why.
@@ -1197,7 +1170,7 @@ mod tests {
         write_patient_file(&dir, &p("P_1")).expect("a pseudonym with the same safe name");
         let e = write_patient_file(&dir, &p("P 1")).expect_err("a duplicate");
         assert!(e.downcast_ref::<DuplicatePatient>().is_some(), "{e:#}");
-        let all = read_patient_files(&dir).expect("read");
+        let all = read_patient_files_quietly(&dir).expect("read");
         assert_eq!(all, vec![p("P 1"), p("P_1")]);
         // No temporary file is left behind.
         assert_eq!(std::fs::read_dir(&dir).expect("dir").count(), 2);
