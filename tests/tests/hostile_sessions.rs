@@ -6,18 +6,14 @@
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use tonus_tests::{json, run_python, stderr, temp_dir, tonus, tonus_bin};
+use tonus_tests::{json, run_python, simulate_healthy, stderr, temp_dir, tonus, tonus_bin};
 
 fn simulate(out: &Path, secs: &str) {
-    let o = tonus(&[
-        "simulate",
+    let o = simulate_healthy(&[
         "--stage",
         "active-assistive",
-        "--patient",
-        "healthy",
         "--duration",
         secs,
-        "--fast",
         "--seed",
         "5",
         "--out",
