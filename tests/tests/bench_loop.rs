@@ -1,6 +1,7 @@
 //! `tonus bench loop` runs the bare loop, the control loop and the control loop recording
 //! every tick, in both phases, and reports the contract keys. Timing is
-//! not asserted here (a shared machine stalls); the figures are quoted in the README.
+//! not asserted here (a shared machine stalls); the figures are quoted in the user guide
+//! (`docs/guide/src/engineer/loop-jitter.md`).
 
 use tonus_tests::{json, stderr, tonus};
 

@@ -1,4 +1,5 @@
-//! Force training (seed 001) end to end through the command line: the README's command with
+//! Force training (seed 001) end to end through the command line: the user guide's command
+//! (`docs/guide/src/researcher/force-training.md`) with
 //! `--no-approach` (seed 001's start far off the circle) reproduces the seed's result and `report --json` carries the contract's keys; the CSV and
 //! C3D exports carry α, `F_d′` and `F_d`; a re-run reproduces the file; a desired force over
 //! the cap is refused before anything is written; and the stage runs over the UDP link against

@@ -1,5 +1,6 @@
 //! Every number the user gives has a documented range, refused outside it with the same words
-//! in every command: the README's table is the code's table, every bounded option of the
+//! in every command: the user guide's table (`docs/guide/src/reference/input-ranges.md`) is
+//! the code's table, every bounded option of the
 //! command line is in it, and sample refusals read the same across commands.
 
 use std::path::Path;
@@ -10,10 +11,11 @@ fn root() -> &'static Path {
 }
 
 #[test]
-fn the_readme_shows_the_table_of_input_ranges_the_code_enforces() {
-    let readme = std::fs::read_to_string(root().join("README.md")).expect("README");
+fn the_guide_shows_the_table_of_input_ranges_the_code_enforces() {
+    let chapter = "docs/guide/src/reference/input-ranges.md";
+    let guide = std::fs::read_to_string(root().join(chapter)).expect(chapter);
     let table = control_core::config::ranges::markdown_table();
-    assert!(readme.contains(&table), "README.md must hold this table verbatim:\n{table}");
+    assert!(guide.contains(&table), "{chapter} must hold this table verbatim:\n{table}");
 }
 
 #[test]

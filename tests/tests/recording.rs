@@ -366,12 +366,14 @@ print(n, len(rows), len(fields), bad[:5])
     assert_eq!(out.trim(), "10000 10000 24 []", "{out}");
 }
 
-/// The README's Python example (the first `python` block after "Open a session in Python").
+/// The user guide's Python example (the first `python` block after "Open a session in Python"
+/// in `docs/guide/src/researcher/sessions.md`).
 fn readme_python_example() -> String {
-    let readme = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"))
-        .expect("README.md");
-    let from = readme.find("Open a session in Python").expect("the README's Python section");
-    let block = &readme[from..];
+    let chapter = "../docs/guide/src/researcher/sessions.md";
+    let guide = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(chapter))
+        .expect("the guide's sessions chapter");
+    let from = guide.find("Open a session in Python").expect("the guide's Python section");
+    let block = &guide[from..];
     let start = block.find("```python\n").expect("a python block") + "```python\n".len();
     let end = start + block[start..].find("```").expect("its end");
     block[start..end].to_owned()
