@@ -3,7 +3,7 @@
 //! snapshots of the therapist and patient windows (rendered with wgpu; lavapipe in CI).
 
 use control_core::config::{PatientConfig, Protocol};
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::runtime::safety::TripCause;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use egui_kittest::Harness;
@@ -299,7 +299,7 @@ fn an_impedance_assessment_from_the_console_is_recorded_and_drawn() {
     h.run_steps(3);
     let reach = h.state().protocol().reach;
     let u = h.state().protocol().trajectory.movement_dir();
-    assert_eq!(reach.damping, control_core::control::reach::DampingLaw::Fixed { zeta: 1.0 });
+    assert_eq!(reach.damping, control_core::config::DampingLaw::Fixed { zeta: 1.0 });
     assert!((reach.human.stiffness_n_per_m - u.dot(&(k * u))).abs() < 1e-9, "{reach:?}");
     // Refused while a session runs.
     start(&mut h);
@@ -583,10 +583,7 @@ fn adaptive_damping_is_live_recorded_and_refused_when_infeasible() {
     h.run_steps(10);
     h.get_by_label("ζ = 1.0").click();
     h.run_steps(3);
-    assert_eq!(
-        h.state().protocol().adaptive_damping.law,
-        Some(control_core::control::reach::DampingLaw::Fixed { zeta: 1.0 })
-    );
+    assert_eq!(h.state().protocol().adaptive_damping.law, Some(control_core::config::DampingLaw::Fixed { zeta: 1.0 }));
     // ζ = 0.65 with a patient whose own damping grows past 0.65 · 2√(3.5 kg · 300 N/m) =
     // 42.1 N·s/m would need a negative robot damping: the step to 43 is refused, 42 kept.
     h.get_by_label("ζ = 0.65").click();

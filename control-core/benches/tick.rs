@@ -7,7 +7,7 @@
 
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
 use control_core::control::controller::{ControlInput, Controller};
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use control_core::sim::Simulator;
 use criterion::{Criterion, criterion_group, criterion_main};

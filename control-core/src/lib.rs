@@ -19,5 +19,5 @@ pub mod runtime;
 pub mod session;
 pub mod sim;
 
-pub use control::stage::Stage;
 pub use model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};
+pub use model::stage::Stage;

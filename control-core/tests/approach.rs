@@ -23,8 +23,8 @@
 
 use control_core::config::{PatientConfig, Plan, Protocol, RobotConfig};
 use control_core::control::approach::APPROACH_FORCE_LIMIT_N;
-use control_core::control::stage::Stage;
 use control_core::model::math::Vec2Ext;
+use control_core::model::stage::Stage;
 use control_core::session::plan::PlanDriver;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use control_core::session::{Event, EventKind, Sample};

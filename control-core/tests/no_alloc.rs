@@ -8,8 +8,8 @@
 
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
 use control_core::control::controller::Controller;
-use control_core::control::stage::Stage;
 use control_core::device::{Device, Fault, FaultKind, SimDevice};
+use control_core::model::stage::Stage;
 use control_core::runtime::safety::SafetySupervisor;
 use control_core::runtime::tick::TickCore;
 use control_core::sim::Simulator;

@@ -1,6 +1,9 @@
 //! Helpers for the workspace integration tests: find and run the `tonus` binary, and the
 //! Python of the tests' own virtual environment (the independent readers of Tonus's files).
 
+pub mod layers;
+pub mod source;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

@@ -201,8 +201,8 @@ pub fn assess_csv(path: &Path, options: &EstimateOptions) -> Result<ImpedanceFit
             "--csv {}: the fit is not a finite number (R² {}, residual RMS {} N): the forces or positions are \
              out of any physical range",
             path.display(),
-            control_core::config::ranges::compact(fit.r_squared),
-            control_core::config::ranges::compact(fit.residual_rms_n)
+            control_core::model::math::compact(fit.r_squared),
+            control_core::model::math::compact(fit.residual_rms_n)
         );
     }
     Ok(fit)

@@ -7,7 +7,7 @@
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use control_core::config::{PatientConfig, Protocol};
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::runtime::{LoopChannels, LoopStats, MonotonicClock, Priority, request_realtime_priority, run_bare};
 use control_core::session::runner::SessionSetup;
 use crossbeam_channel::bounded;

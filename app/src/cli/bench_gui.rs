@@ -4,7 +4,7 @@
 
 use crate::gui::{GuiConfig, TherapistApp, theme};
 use anyhow::{Context, Result};
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::runtime::{LoopStats, MonotonicClock, Pacer};
 use control_core::session::Sample;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};

@@ -64,7 +64,7 @@ fn measure(dir: &std::path::Path, sessions: usize, runs: usize) -> Result<Regist
         robot: control_core::config::RobotConfig::simulator_default(),
         protocol: control_core::config::Protocol::seed000(),
         patient: control_core::config::PatientConfig::builtin("healthy").context("healthy")?,
-        stage: control_core::control::stage::Stage::Active,
+        stage: control_core::model::stage::Stage::Active,
         duration_secs: 130.0,
         seed: 1,
         patient_pseudonym: p.pseudonym.clone(),

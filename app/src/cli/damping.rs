@@ -99,7 +99,7 @@ pub fn run(a: &DampingArgs) -> Result<ExitCode> {
         print_json(&DampingJson { robot_damping_ns_per_m: b, me, be, ke, mr: a.mr, kr: a.kr, zeta: a.zeta, source });
     } else {
         // Numbers in few characters (`1e-300`, not 300 zeros).
-        let c = control_core::config::ranges::compact;
+        let c = control_core::model::math::compact;
         crate::outln!("robot damping B_r = {b:.2} N·s/m for ζ = {}", c(a.zeta));
         crate::outln!("  patient M_e {} kg, B_e {} N·s/m, K_e {} N/m ({source})", c(me), c(be), c(ke));
         crate::outln!("  robot   M_r {} kg, K_r {} N/m", c(a.mr), c(a.kr));

@@ -9,7 +9,7 @@ use super::simulate::{Recorded, parse_stage, record};
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::session::runner::{HeadlessRunner, SessionSetup};
 use control_core::session::{EventKind, SafetyState, Session};
 use std::path::PathBuf;

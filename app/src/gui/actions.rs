@@ -5,7 +5,7 @@
 use super::app::{Mode, Notice, TherapistApp};
 use crate::disk::dates::session_path;
 use crate::live::{Driver, LiveSession, LiveStart, StopReason};
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::runtime::{LoopStats, RuntimeCommand};
 use std::path::{Path, PathBuf};
 use std::time::Duration;

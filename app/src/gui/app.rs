@@ -9,7 +9,7 @@ use crate::live::{DeviceChoice, Ended, LiveSession, StopReason};
 use anyhow::Result;
 use control_core::Vec2;
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::runtime::safety::Trip;
 use control_core::runtime::{LoopEvent, LoopStats, RuntimeCommand, Telemetry};
 use control_core::session::metrics::{SegmentMetrics, SegmentTracker};

@@ -1,6 +1,6 @@
 //! Names the therapist reads, shared by the panels, the parameter controls and the metrics.
 
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 
 /// The stage's name as the therapist reads it.
 #[must_use]

@@ -5,7 +5,7 @@
 
 use super::app::{Notice, TherapistApp};
 use super::labels::stage_title;
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::runtime::RuntimeCommand;
 use egui::{RichText, Role, WidgetInfo};
 use std::ops::RangeInclusive;
@@ -149,7 +149,7 @@ pub fn parameters_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
 /// damping law, and the patient's impedance along the reach that `B_r` is set for — typed, or
 /// taken from the last assessment (its matrices along the path's direction).
 fn reach_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
-    use control_core::control::reach::DampingLaw;
+    use control_core::config::DampingLaw;
     let mut r = app.protocol.reach;
     egui::Grid::new("reach").num_columns(2).show(ui, |ui| {
         param_row(ui, "Distance X_d", &mut r.distance_m, 10.0..=200.0, 5.0, "mm", 1000.0);
@@ -202,7 +202,7 @@ fn reach_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
 /// Adaptive damping in the active and resistive stages (seed 002's law on the tracking task):
 /// live, recorded; refused with the reason when infeasible for the patient's impedance.
 fn adaptive_ui(app: &mut TherapistApp, ui: &mut egui::Ui) {
-    use control_core::control::reach::DampingLaw;
+    use control_core::config::DampingLaw;
     let mut a = app.protocol.adaptive_damping;
     ui.horizontal(|ui| {
         for (law, name) in [
@@ -261,7 +261,7 @@ fn from_table_ui(
     app: &mut TherapistApp,
     ui: &mut egui::Ui,
     what: &str,
-) -> Option<control_core::control::reach::HumanImpedance> {
+) -> Option<control_core::config::HumanImpedance> {
     use control_core::model::impedance::table::{Condition, HumanImpedanceTable};
     let (mut subject, mut condition, mut distance_cm, mut force_n) = app.table_query;
     ui.horizontal(|ui| {
@@ -288,7 +288,7 @@ fn from_table_ui(
     let looked_up =
         HumanImpedanceTable::seed002().and_then(|t| t.lookup(&subject.to_string(), condition, distance_cm, force_n));
     match looked_up {
-        Ok(l) => Some(control_core::control::reach::HumanImpedance {
+        Ok(l) => Some(control_core::config::HumanImpedance {
             mass_kg: l.mass_kg,
             damping_ns_per_m: l.damping_ns_per_m,
             stiffness_n_per_m: l.stiffness_n_per_m,
@@ -307,11 +307,11 @@ fn capitalised(what: &str) -> String {
 }
 
 /// The last assessment's impedance along the path's direction `u`: `uᵀ M u`, `uᵀ B u`, `uᵀ K u`.
-fn assessed_along_path(app: &TherapistApp) -> Option<control_core::control::reach::HumanImpedance> {
+fn assessed_along_path(app: &TherapistApp) -> Option<control_core::config::HumanImpedance> {
     let fit = app.assessment.as_ref()?.fit;
     let u = app.protocol.trajectory.movement_dir();
     let along = |m: control_core::Mat2| u.dot(&(m * u));
-    Some(control_core::control::reach::HumanImpedance {
+    Some(control_core::config::HumanImpedance {
         mass_kg: along(fit.mass_kg),
         damping_ns_per_m: along(fit.damping_ns_per_m),
         stiffness_n_per_m: along(fit.stiffness_n_per_m),

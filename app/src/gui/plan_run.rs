@@ -11,7 +11,7 @@ use super::labels::stage_title;
 use super::theme;
 use crate::live::LiveSession;
 use control_core::config::{Plan, Protocol};
-use control_core::control::stage::{DirectionalStiffness, Stage};
+use control_core::model::stage::{DirectionalStiffness, Stage};
 use control_core::runtime::{RuntimeCommand, Telemetry};
 use control_core::session::plan::{PlanClock, PlanDriver, PlanPosition, PlanState, PlanTarget};
 use egui::RichText;
@@ -149,7 +149,7 @@ impl TherapistApp {
     pub(super) fn plan_for_start(&self) -> Result<Option<PlanDriver>, String> {
         let Some(choice) = self.chosen_plan() else { return Ok(None) };
         let plan = choice.plan.clone().map_err(|why| format!("the plan {} cannot be used: {why}", choice.label))?;
-        let most = control_core::session::runner::MAX_SESSION_SECS;
+        let most = control_core::session::MAX_SESSION_SECS;
         if plan.duration_secs() > most {
             return Err(format!(
                 "the plan {} lasts {:.0} s, longer than a session can ({most:.0} s)",
@@ -169,7 +169,7 @@ impl TherapistApp {
 
     /// The session length for a plan: its blocks and the allowance for what the therapist adds.
     pub(super) fn plan_session_secs(plan: &Plan) -> f64 {
-        (plan.duration_secs() + OVERRUN_ALLOWANCE_SECS).min(control_core::session::runner::MAX_SESSION_SECS)
+        (plan.duration_secs() + OVERRUN_ALLOWANCE_SECS).min(control_core::session::MAX_SESSION_SECS)
     }
 
     /// Runs the plan over the telemetry received this frame (`samples`, in order).

@@ -3,7 +3,7 @@
 //! markers, notes), play/pause, speed 0.25×–8× and scrubbing.
 
 use control_core::Mat2;
-use control_core::control::stage::stage_stiffness_matrix;
+use control_core::model::stage::stage_stiffness_matrix;
 use control_core::session::{EventKind, Session};
 use std::path::PathBuf;
 

@@ -2,7 +2,7 @@
 //! changes with the stiffness in force, parameter edits, pauses, trips and resets. Shared by
 //! `tonus run` and the GUI; the text is made here, outside the control tick.
 
-use control_core::control::stage::{Stage, StageStiffnessTable};
+use control_core::model::stage::{Stage, StageStiffnessTable};
 use control_core::runtime::{LoopEvent, Param};
 use control_core::session::{Event, EventKind};
 

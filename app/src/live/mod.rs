@@ -502,7 +502,7 @@ mod tests {
             robot: control_core::config::RobotConfig::simulator_default(),
             protocol: control_core::config::Protocol::seed000(),
             patient: control_core::config::PatientConfig::builtin("healthy").expect("patient"),
-            stage: control_core::control::stage::Stage::Passive,
+            stage: control_core::model::stage::Stage::Passive,
             duration_secs: 30.0,
             seed: 1,
             patient_pseudonym: "P-test".into(),

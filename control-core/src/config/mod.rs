@@ -4,6 +4,8 @@
 //! defaults from `assets/` are compiled in (`RobotConfig::simulator_default` and friends) so the
 //! library and the binary work from any directory.
 
+mod command;
+mod laws;
 mod pairing;
 mod patient;
 mod plan;
@@ -11,6 +13,8 @@ mod protocol;
 pub mod ranges;
 mod robot;
 
+pub use command::{CommandParams, VelocityLaw};
+pub use laws::{AdaptiveDamping, DampingLaw, HumanImpedance, HybridParams, Reach, ReachPhase};
 pub use pairing::{KeyError, PAIRING_KEY_BYTES, PairingKey};
 pub use patient::*;
 pub use plan::{Block, Plan, Progression};

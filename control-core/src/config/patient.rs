@@ -1,7 +1,7 @@
 //! The virtual patients of the simulator.
 
-use super::ranges::compact;
 use super::{ConfigError, PATIENT_HEALTHY_RON, PATIENT_IMPAIRED_RON, PATIENT_NONE_RON, check, parse, within};
+use crate::model::math::compact;
 use serde::{Deserialize, Serialize};
 
 /// A virtual patient: limb impedance, voluntary tracking, noise and pathology.
@@ -187,14 +187,14 @@ impl EffortSplit {
 impl PatientFocus {
     /// The split for one stage.
     #[must_use]
-    pub const fn get(&self, stage: crate::control::stage::Stage) -> EffortSplit {
+    pub const fn get(&self, stage: crate::model::stage::Stage) -> EffortSplit {
         match stage {
-            crate::control::stage::Stage::Passive => self.passive,
-            crate::control::stage::Stage::ActiveAssistive => self.active_assistive,
-            crate::control::stage::Stage::Active => self.active,
-            crate::control::stage::Stage::Resistive => self.resistive,
-            crate::control::stage::Stage::ForceTraining => self.force_training,
-            crate::control::stage::Stage::Reach => self.reach,
+            crate::model::stage::Stage::Passive => self.passive,
+            crate::model::stage::Stage::ActiveAssistive => self.active_assistive,
+            crate::model::stage::Stage::Active => self.active,
+            crate::model::stage::Stage::Resistive => self.resistive,
+            crate::model::stage::Stage::ForceTraining => self.force_training,
+            crate::model::stage::Stage::Reach => self.reach,
         }
     }
 }
@@ -290,7 +290,7 @@ impl PatientConfig {
         }
         within(W, "noise_bandwidth_hz", self.noise_bandwidth_hz)?;
         within(W, "reach_time_secs", self.reach_time_secs)?;
-        for st in crate::control::stage::Stage::ALL {
+        for st in crate::model::stage::Stage::ALL {
             let f = self.focus.get(st);
             within(W, "focus.movement", f.movement)?;
             within(W, "focus.cross", f.cross)?;

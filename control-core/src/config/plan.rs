@@ -25,7 +25,7 @@
 //! ```
 
 use super::{ConfigError, check, within};
-use crate::control::stage::Stage;
+use crate::model::stage::Stage;
 use serde::{Deserialize, Serialize};
 
 /// A therapy plan.

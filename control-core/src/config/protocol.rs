@@ -1,11 +1,9 @@
 //! The therapy protocol: the path, the stages' stiffness and the command parameters.
 
 use super::{ConfigError, SEED000_PROTOCOL_RON, parse, within};
-use crate::control::command::CommandParams;
-use crate::control::hybrid::HybridParams;
-use crate::control::reach::{AdaptiveDamping, Reach};
-use crate::control::stage::StageStiffnessTable;
+use crate::config::{AdaptiveDamping, CommandParams, HybridParams, Reach};
 use crate::model::math::Vec2;
+use crate::model::stage::StageStiffnessTable;
 use crate::model::trajectory::{CirclePath, Trajectory};
 use serde::{Deserialize, Serialize};
 
@@ -272,7 +270,7 @@ impl Protocol {
         within(W, "trajectory.omega_rad_per_s", t.omega_rad_per_s)?;
         within(W, "trajectory.direction_rad", t.direction_rad)?;
         within(W, "mech_stiffness_n_per_m", self.mech_stiffness_n_per_m)?;
-        for st in crate::control::stage::Stage::ALL {
+        for st in crate::model::stage::Stage::ALL {
             let s = self.stage_stiffness.get(st);
             within(W, "stage_stiffness.movement_n_per_m", s.movement_n_per_m)?;
             within(W, "stage_stiffness.cross_n_per_m", s.cross_n_per_m)?;
@@ -280,7 +278,7 @@ impl Protocol {
         within(W, "command.v_max_m_per_s", self.command.v_max_m_per_s)?;
         within(W, "command.dead_band_n", self.command.dead_band_n)?;
         within(W, "command.force_filter_hz", self.command.force_filter_hz)?;
-        if let crate::control::command::VelocityLaw::Proportional { virtual_damping_ns_per_m } = self.command.law {
+        if let crate::config::VelocityLaw::Proportional { virtual_damping_ns_per_m } = self.command.law {
             within(W, "command.law.virtual_damping_ns_per_m", virtual_damping_ns_per_m)?;
         }
         within(W, "stage_ramp_secs", self.stage_ramp_secs)?;
@@ -293,7 +291,7 @@ impl Protocol {
         within(W, "reach.trial_secs", r.trial_secs)?;
         within(W, "reach.robot_mass_kg", r.robot_mass_kg)?;
         within(W, "reach.robot_stiffness_n_per_m", r.robot_stiffness_n_per_m)?;
-        if let crate::control::reach::DampingLaw::Fixed { zeta } = r.damping {
+        if let crate::config::DampingLaw::Fixed { zeta } = r.damping {
             within(W, "reach.damping.zeta", zeta)?;
         }
         within(W, "reach.human.mass_kg", r.human.mass_kg)?;
@@ -301,7 +299,7 @@ impl Protocol {
         within(W, "reach.human.stiffness_n_per_m", r.human.stiffness_n_per_m)?;
         super::check(W, "reach.damping", r.check_feasible().is_ok(), || r.check_feasible().err().unwrap_or_default())?;
         let a = &self.adaptive_damping;
-        if let Some(crate::control::reach::DampingLaw::Fixed { zeta }) = a.law {
+        if let Some(crate::config::DampingLaw::Fixed { zeta }) = a.law {
             within(W, "adaptive_damping.law.zeta", zeta)?;
         }
         within(W, "adaptive_damping.robot_mass_kg", a.robot_mass_kg)?;

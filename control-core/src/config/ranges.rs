@@ -65,6 +65,7 @@ const fn count(source: Source, field: &'static str, min: f64, max: f64) -> Range
     Range { source, field, min, min_excluded: false, max, unit: "", whole: true }
 }
 
+use crate::model::math::compact;
 use Source::{CommandLine as Cli, Patient as Pat, Plan as Pln, Protocol as Pro, Robot as Rob};
 
 /// Every bounded number, by where it is given.
@@ -246,13 +247,6 @@ pub const RANGES: &[Range] = &[
 #[must_use]
 pub fn range(source: Source, field: &str) -> Option<&'static Range> {
     RANGES.iter().find(|r| r.source == source && r.field == field)
-}
-
-/// A number in few characters: `1e308`, `0.25`, `86400`, `1.5e-7`.
-#[must_use]
-pub fn compact(v: f64) -> String {
-    let a = v.abs();
-    if v.is_finite() && a != 0.0 && !(1e-4..1e7).contains(&a) { format!("{v:e}") } else { format!("{v}") }
 }
 
 impl Range {

@@ -349,9 +349,9 @@ impl RobotConfig {
                         "cannot give the {} pair's stiffness range: at {} N·m/rad the mean pressure would be {} Pa, \
                          outside the supply 0..{} Pa",
                         PAIRS[i],
-                        super::ranges::compact(k),
-                        super::ranges::compact(p.round()),
-                        super::ranges::compact(p_max)
+                        crate::model::math::compact(k),
+                        crate::model::math::compact(p.round()),
+                        crate::model::math::compact(p_max)
                     )
                 })?;
             }

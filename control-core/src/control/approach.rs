@@ -21,8 +21,8 @@
 //! active-assistive command along the path at 20 N/m), and a rising stiffness on that gap would
 //! pull the hand across it. The force the gap made fades out over the stage ramp instead.
 
-use crate::control::stage::Stage;
 use crate::model::math::Vec2;
+use crate::model::stage::Stage;
 
 /// Closer than this, the stage's target counts as where the command is: no approach, m. The
 /// seed-000 tracking error of a healthy arm is some millimetres; the encoders resolve 0.1 mm.

@@ -5,16 +5,17 @@
 //! pressures together with every intermediate term (target, command, stiffness, feedback
 //! force), so the GUI can plot them and tests can check them. It allocates nothing.
 
+use crate::config::CommandParams;
 use crate::config::{FeedbackConfig, ForceTraining, Protocol, ResistiveLoad, RobotConfig};
 use crate::control::approach::{Approach, ApproachChange};
-use crate::control::command::{Command, CommandGenerator, CommandInputs, CommandParams};
+use crate::control::command::{Command, CommandGenerator, CommandInputs};
 use crate::control::filter::LowPass;
 use crate::control::hybrid::HybridTerms;
 use crate::control::pressure::{PressureCommand, PressureController};
-use crate::control::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
 use crate::model::impedance::perturbation::PerturbationPlan;
 use crate::model::kinematics::{ArmGeometry, ArmPose, ElbowBranch, JointAngles};
 use crate::model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};
+use crate::model::stage::{DirectionalStiffness, Stage, StageRamp, StageStiffnessTable};
 use crate::model::trajectory::{TargetState, Trajectory};
 
 /// Measurements handed to the controller each tick.
@@ -126,9 +127,9 @@ pub struct Controller {
     /// The impedance assessment's pulses, added to the line target while set.
     perturbation: Option<PerturbationPlan>,
     /// The reach stage's settings.
-    reach: crate::control::reach::Reach,
+    reach: crate::config::Reach,
     /// Adaptive damping in the active and resistive stages.
-    adaptive: crate::control::reach::AdaptiveDamping,
+    adaptive: crate::config::AdaptiveDamping,
     /// What it gives this tick: the robot viscosity along the path in the active stage and in
     /// the resistive one, N·s/m.
     adaptive_ns_per_m: Option<(f64, f64)>,
@@ -342,7 +343,7 @@ impl Controller {
     ///
     /// # Errors
     /// A law whose smallest ζ needs a negative robot damping (refused, the old one kept).
-    pub fn set_adaptive_damping(&mut self, a: crate::control::reach::AdaptiveDamping) -> Result<(), String> {
+    pub fn set_adaptive_damping(&mut self, a: crate::config::AdaptiveDamping) -> Result<(), String> {
         a.check_feasible(0.0)?;
         self.adaptive = a;
         Ok(())
@@ -350,7 +351,7 @@ impl Controller {
 
     /// Adaptive damping as set.
     #[must_use]
-    pub const fn adaptive_damping(&self) -> &crate::control::reach::AdaptiveDamping {
+    pub const fn adaptive_damping(&self) -> &crate::config::AdaptiveDamping {
         &self.adaptive
     }
 

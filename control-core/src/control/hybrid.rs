@@ -21,66 +21,8 @@
 //! ms), but it follows a position command with the stiffness it is given. Dividing eq. 7 by
 //! `α_i M` is why `α_min > 0`.
 
+use crate::config::HybridParams;
 use crate::model::math::Vec2;
-use serde::{Deserialize, Serialize};
-
-/// The hybrid law's virtual impedance and its weighting, per axis where it says so.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct HybridParams {
-    /// Virtual mass M, kg.
-    pub mass_kg: f64,
-    /// Position-mode damping D1, N·s/m.
-    pub d1_ns_per_m: f64,
-    /// Force-mode damping D2, N·s/m.
-    pub d2_ns_per_m: f64,
-    /// Position-mode stiffness K, N/m.
-    pub k_n_per_m: f64,
-    /// The allowed position error per axis, `E_max`, m.
-    #[serde(with = "crate::model::math::serde_vec2")]
-    pub e_max_m: Vec2,
-    /// Lower limit of α (`0 < α_min < α_max`).
-    pub alpha_min: f64,
-    /// Upper limit of α (`α_max < 1`).
-    pub alpha_max: f64,
-    /// Below this patient force, N, it has no direction: `F_d∥` is zero.
-    pub force_threshold_n: f64,
-    /// The largest speed of the command relative to the path's point, `|ṙ − ṙ_d|`, m/s: the
-    /// seed's D2 = 10 N·s/m turns a 30 N force error into 3 m/s, which no arm beside a patient
-    /// may do; the supervisor's speed limit stays out of reach.
-    pub speed_limit_m_per_s: f64,
-}
-
-impl HybridParams {
-    /// Seed 001's simulation: M = D1 = D2 = 10, K = 100 on every axis **in the seed's units**,
-    /// which measure r in cm (its simulation starts at r = (10, 0, −80) cm; its links are given
-    /// in cm): 10 N·s²/cm, 10 N·s/cm, 100 N/cm, i.e. M = 1000 kg, D1 = D2 = 1000 N·s/m,
-    /// K = 10 000 N/m in SI. The same numbers read as SI (a 10 N·s/m force damper) turn the
-    /// 30 N desired force into 3 m/s: on the simulator the arm reaches the supervisor's speed
-    /// limit 46 ms into the stage. The time behaviour is the seed's either way (√(K/M) = 3.2
-    /// rad/s, M/D2 = 1 s). `E_max` 100 mm, α in [0.05, 0.95], 0.5 N force threshold, 0.2 m/s
-    /// speed limit: the seed gives no values for these four.
-    #[must_use]
-    pub const fn seed001() -> Self {
-        Self {
-            mass_kg: 1000.0,
-            d1_ns_per_m: 1000.0,
-            d2_ns_per_m: 1000.0,
-            k_n_per_m: 10_000.0,
-            e_max_m: Vec2::new(0.1, 0.1),
-            alpha_min: 0.05,
-            alpha_max: 0.95,
-            force_threshold_n: 0.5,
-            speed_limit_m_per_s: 0.2,
-        }
-    }
-}
-
-impl Default for HybridParams {
-    fn default() -> Self {
-        Self::seed001()
-    }
-}
 
 /// What the hybrid law computed in one tick, for the display and the recording.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

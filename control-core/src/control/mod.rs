@@ -11,4 +11,3 @@ pub mod hybrid;
 pub mod pressure;
 pub mod progression;
 pub mod reach;
-pub mod stage;

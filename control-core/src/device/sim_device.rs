@@ -1,10 +1,10 @@
 //! The simulator as a device, with fault injection (SPEC §5, issue 3).
 
 use crate::config::RobotConfig;
-use crate::control::stage::Stage;
 use crate::device::{Device, DeviceError, DeviceFrame, LifecycleState, Transition};
 use crate::model::kinematics::JointAngles;
 use crate::model::math::Vec2;
+use crate::model::stage::Stage;
 use crate::sim::Simulator;
 use serde::{Deserialize, Serialize};
 use std::fmt;

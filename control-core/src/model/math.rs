@@ -192,6 +192,13 @@ pub mod serde_vec2 {
     }
 }
 
+/// A number in few characters: `1e308`, `0.25`, `86400`, `1.5e-7`.
+#[must_use]
+pub fn compact(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-4..1e7).contains(&a) { format!("{v:e}") } else { format!("{v}") }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

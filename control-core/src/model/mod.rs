@@ -4,5 +4,6 @@
 pub mod impedance;
 pub mod kinematics;
 pub mod math;
+pub mod stage;
 pub mod stiffness;
 pub mod trajectory;

@@ -9,11 +9,11 @@
 //! be checked against it.
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};
-use crate::control::stage::{DirectionalStiffness, Stage};
 use crate::model::impedance::EndpointImpedance;
 use crate::model::impedance::estimate::{EstimateError, EstimateOptions, ImpedanceFit, Record, estimate};
 use crate::model::impedance::perturbation::PerturbationPlan;
 use crate::model::math::{Mat2, Vec2};
+use crate::model::stage::{DirectionalStiffness, Stage};
 use crate::model::trajectory::Trajectory;
 use crate::session::runner::{HeadlessRunner, RunError, SessionSetup};
 use crate::session::{Event, EventKind, Session};

@@ -13,7 +13,7 @@
 //! difference). Every check is made per seed, not on averages.
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};
-use crate::control::stage::Stage;
+use crate::model::stage::Stage;
 use crate::session::metrics::{SegmentMetrics, segment_metrics};
 use crate::session::runner::{HeadlessRunner, RunError, SessionSetup};
 use serde::Serialize;

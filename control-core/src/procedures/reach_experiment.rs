@@ -7,9 +7,9 @@
 //! seed analyses "the last five trials" of ten, the metrics are taken over the trials after the
 //! first [`WARM_UP_TRIALS`]. The finding is checked on the means over the seeds, and per seed.
 
+use crate::config::{DampingLaw, Reach};
 use crate::config::{PatientConfig, Protocol, RobotConfig};
-use crate::control::reach::{DampingLaw, Reach};
-use crate::control::stage::Stage;
+use crate::model::stage::Stage;
 use crate::session::metrics::{ReachMetrics, segment_metrics};
 use crate::session::runner::{HeadlessRunner, RunError, SessionSetup};
 use serde::Serialize;

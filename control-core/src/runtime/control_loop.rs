@@ -8,19 +8,19 @@
 //! Time comes from a [`Clock`]: [`MonotonicClock`](crate::runtime::MonotonicClock) for real
 //! runs, [`SimClock`](crate::runtime::SimClock) for tests, with stalls injected on purpose.
 
+use crate::config::CommandParams;
+use crate::config::HybridParams;
 use crate::config::{ForceProfile, ForceTraining, RobotConfig};
-use crate::control::command::CommandParams;
-use crate::control::hybrid::HybridParams;
-use crate::control::stage::DirectionalStiffness;
-use crate::control::stage::Stage;
 use crate::device::{Device, LinkStats};
 use crate::model::math::Mat2;
+use crate::model::stage::DirectionalStiffness;
+use crate::model::stage::Stage;
 use crate::runtime::clock::Clock;
 use crate::runtime::pacer::Pacer;
 use crate::runtime::safety::Trip;
+use crate::runtime::sample::Sample;
 use crate::runtime::stats::LoopStats;
 use crate::runtime::tick::{TickCore, TickOutcome};
-use crate::session::Sample;
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use serde::Serialize;
 
@@ -54,7 +54,7 @@ pub enum RuntimeCommand {
     },
     /// Set adaptive damping in the active and resistive stages (live). Refused — nothing
     /// changes, no event — when its law is infeasible for the patient's impedance.
-    SetAdaptiveDamping(crate::control::reach::AdaptiveDamping),
+    SetAdaptiveDamping(crate::config::AdaptiveDamping),
     /// Add the impedance assessment's pulses to the target, or stop them (`None`); see
     /// `Controller::set_perturbation`.
     SetPerturbation(Option<crate::model::impedance::perturbation::PerturbationPlan>),
@@ -486,8 +486,8 @@ impl<D: Device, C: Clock> ControlLoop<D, C> {
     }
 
     /// Applies adaptive damping the controller accepts, with an event per number that changed.
-    fn set_adaptive_damping(&mut self, now: f64, new: crate::control::reach::AdaptiveDamping) {
-        use crate::control::reach::DampingLaw;
+    fn set_adaptive_damping(&mut self, now: f64, new: crate::config::AdaptiveDamping) {
+        use crate::config::DampingLaw;
         let old = *self.core.controller().adaptive_damping();
         if self.core.controller_mut().set_adaptive_damping(new).is_err() {
             return;
@@ -961,7 +961,7 @@ mod tests {
 
     #[test]
     fn live_adaptive_damping_is_applied_recorded_or_refused() {
-        use crate::control::reach::{AdaptiveDamping, DampingLaw};
+        use crate::config::{AdaptiveDamping, DampingLaw};
         let robot = RobotConfig::simulator_default();
         let mut s = setup(robot.clone());
         s.stage = Stage::Resistive;
@@ -973,10 +973,8 @@ mod tests {
         let weak = AdaptiveDamping { law: Some(DampingLaw::Fixed { zeta: 0.3 }), ..on };
         ends.commands.send(RuntimeCommand::SetAdaptiveDamping(weak)).expect("send");
         let graded = AdaptiveDamping { law: Some(DampingLaw::Graded), ..on };
-        let graded = AdaptiveDamping {
-            human: crate::control::reach::HumanImpedance { stiffness_n_per_m: 400.0, ..on.human },
-            ..graded
-        };
+        let graded =
+            AdaptiveDamping { human: crate::config::HumanImpedance { stiffness_n_per_m: 400.0, ..on.human }, ..graded };
         ends.commands.send(RuntimeCommand::SetAdaptiveDamping(graded)).expect("send");
         let (_, core) = l.run();
         assert_eq!(*core.controller().adaptive_damping(), graded);

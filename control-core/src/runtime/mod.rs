@@ -9,6 +9,7 @@ pub mod control_loop;
 pub mod pacer;
 pub mod priority;
 pub mod safety;
+pub mod sample;
 pub mod stats;
 pub mod tick;
 

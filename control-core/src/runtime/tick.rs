@@ -3,11 +3,11 @@
 //! it. Nothing here allocates, locks or logs.
 
 use crate::control::controller::{ControlInput, ControlOutput, Controller};
-use crate::control::stage::Stage;
 use crate::device::{Device, DeviceFrame, PatientCue, VirtualPatientControl};
 use crate::model::math::Vec2;
+use crate::model::stage::Stage;
 use crate::runtime::safety::{Motion, SafetySupervisor, Trip};
-use crate::session::{SafetyState, Sample};
+use crate::runtime::sample::{SafetyState, Sample};
 
 /// What one tick did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -274,8 +274,8 @@ impl<D: Device + VirtualPatientControl> TickCore<D> {
 #[cfg(test)]
 mod tests {
     use crate::config::{PatientConfig, Protocol, RobotConfig};
-    use crate::control::stage::Stage;
     use crate::device::{Fault, FaultKind};
+    use crate::model::stage::Stage;
     use crate::session::runner::SessionSetup;
 
     /// A force-training core on the simulator, ticked every 1 ms for 2 s; then the loop stalls

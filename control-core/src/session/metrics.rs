@@ -25,8 +25,8 @@
 //! distance from where the trial began along the way to the goal. A trial whose velocity does
 //! not return to zero before the target moves again is not counted.
 
-use crate::control::stage::Stage;
 use crate::model::math::{Vec2, Vec2Ext};
+use crate::model::stage::Stage;
 use crate::session::{SafetyState, Sample};
 use serde::{Deserialize, Serialize};
 

@@ -30,9 +30,9 @@
 //! moves: from the first to the last sample whose low-passed speed is at least 10 % of the
 //! movement's peak speed (the hold before and after a reach is not movement).
 
-use crate::control::stage::Stage;
 use crate::model::impedance::filter::Butterworth2;
 use crate::model::math::Vec2;
+use crate::model::stage::Stage;
 use crate::session::{SafetyState, Sample};
 use serde::{Deserialize, Serialize};
 

@@ -11,8 +11,8 @@
 
 use crate::config::Plan;
 use crate::control::progression::ProgressionState;
-use crate::control::stage::{DirectionalStiffness, Stage};
 use crate::model::math::Vec2;
+use crate::model::stage::{DirectionalStiffness, Stage};
 use crate::runtime::Param;
 use crate::session::movement::MovementTracker;
 use crate::session::runner::HeadlessRunner;

@@ -4,13 +4,13 @@
 
 use crate::config::{PatientConfig, Protocol, RobotConfig};
 use crate::control::controller::{ControlInput, ControlOutput, Controller};
-use crate::control::stage::Stage;
 use crate::device::{Device, Fault, SimDevice};
 use crate::model::kinematics::IkError;
 use crate::model::math::{Mat2, Mat2Ext};
+use crate::model::stage::Stage;
 use crate::runtime::safety::{SafetySupervisor, Trip};
 use crate::runtime::tick::TickCore;
-use crate::session::{Event, EventKind, FORMAT_VERSION, Sample, Session, SessionHeader};
+use crate::session::{Event, EventKind, FORMAT_VERSION, MAX_SESSION_SECS, Sample, Session, SessionHeader};
 use crate::sim::Simulator;
 
 /// Everything needed to run a simulated session.
@@ -103,7 +103,7 @@ pub enum RunError {
     #[error("the target path cannot be followed: {0}")]
     Unreachable(IkError),
     /// The duration is shorter than one control period or longer than a day.
-    #[error("duration must be between one control period and {MAX_SESSION_SECS} s, got {} s", crate::config::ranges::compact(*.0))]
+    #[error("duration must be between one control period and {MAX_SESSION_SECS} s, got {} s", crate::model::math::compact(*.0))]
     BadDuration(f64),
     /// The path needs a posture beyond the joints' mechanical stops.
     #[error(
@@ -189,8 +189,6 @@ pub struct HeadlessRunner {
 
 /// Points along the path checked for reachability before a session starts.
 const PATH_CHECK_POINTS: u32 = 64;
-/// Longest session, s (a day).
-pub const MAX_SESSION_SECS: f64 = 86_400.0;
 
 /// Checks that the target moves no faster than the robot's tip may, that every point of the
 /// path lies in the workspace, can be reached within the joint limits away from the
@@ -353,7 +351,7 @@ impl HeadlessRunner {
 
     /// Sets a stage's control stiffness along and across the path (live, as the console's
     /// edit does) and records both values as parameter edits.
-    pub fn set_stage_stiffness(&mut self, stage: Stage, s: crate::control::stage::DirectionalStiffness) {
+    pub fn set_stage_stiffness(&mut self, stage: Stage, s: crate::model::stage::DirectionalStiffness) {
         use crate::runtime::Param;
         self.core.controller_mut().set_stage_stiffness(stage, s);
         let t_secs = self.now_secs();
@@ -367,7 +365,7 @@ impl HeadlessRunner {
     /// Sets the force dead band of command creation (live, as the console's edit does) and
     /// records it as a parameter edit.
     pub fn set_dead_band(&mut self, dead_band_n: f64) {
-        let p = crate::control::command::CommandParams { dead_band_n, ..*self.core.controller().command_params() };
+        let p = crate::config::CommandParams { dead_band_n, ..*self.core.controller().command_params() };
         self.core.controller_mut().set_command_params(p);
         let t_secs = self.now_secs();
         self.events.push(Event {
@@ -384,7 +382,7 @@ impl HeadlessRunner {
 
     /// The stiffness of `stage` in force.
     #[must_use]
-    pub fn stage_stiffness(&self, stage: Stage) -> crate::control::stage::DirectionalStiffness {
+    pub fn stage_stiffness(&self, stage: Stage) -> crate::model::stage::DirectionalStiffness {
         self.core.controller().stage_stiffness().get(stage)
     }
 

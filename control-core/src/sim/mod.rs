@@ -72,7 +72,7 @@ pub struct Simulator {
     /// that stage.
     force_training: crate::config::ForceTraining,
     /// The stage the patient was told.
-    stage: crate::control::stage::Stage,
+    stage: crate::model::stage::Stage,
     /// Steps run while not paused: the path time of the force-training circle.
     path_ticks: u64,
     /// Steps since the patient was told force training: the arrow grows in over the ramp.
@@ -82,7 +82,7 @@ pub struct Simulator {
     /// The last stage change left force training (the arrow fades out).
     left_force_training: bool,
     /// The reach stage's settings (its target on the patient's screen).
-    reach: crate::control::reach::Reach,
+    reach: crate::config::Reach,
     /// Steps since the patient was told the present stage.
     stage_ticks: u64,
     /// The approach under way: the point the robot guides the hand along, which the patient's
@@ -127,12 +127,12 @@ impl Simulator {
             probe: None,
             target_paused: false,
             force_training: crate::config::ForceTraining::seed001(),
-            stage: crate::control::stage::Stage::Passive,
+            stage: crate::model::stage::Stage::Passive,
             path_ticks: 0,
             force_ticks: 0,
             force_ramp_secs: 1.0,
             left_force_training: false,
-            reach: crate::control::reach::Reach::standard(),
+            reach: crate::config::Reach::standard(),
             stage_ticks: 0,
             approach: None,
         })
@@ -177,19 +177,19 @@ impl Simulator {
     }
 
     /// Tells the virtual patient the stage (what the therapist says to the patient).
-    pub fn instruct_patient(&mut self, stage: crate::control::stage::Stage) {
+    pub fn instruct_patient(&mut self, stage: crate::model::stage::Stage) {
         if stage != self.stage {
             self.force_ticks = 0;
             self.stage_ticks = 0;
-            self.left_force_training = self.stage == crate::control::stage::Stage::ForceTraining;
+            self.left_force_training = self.stage == crate::model::stage::Stage::ForceTraining;
         }
         self.stage = stage;
         self.patient.instruct(stage, self.trajectory.direction_rad);
     }
 
-    /// Sets the reach stage's settings (the protocol's; [`crate::control::reach::Reach::standard`]
+    /// Sets the reach stage's settings (the protocol's; [`crate::config::Reach::standard`]
     /// until set): where its targets stand, and the robot's spring the patient reaches against.
-    pub const fn set_reach(&mut self, reach: crate::control::reach::Reach) {
+    pub const fn set_reach(&mut self, reach: crate::config::Reach) {
         self.reach = reach;
     }
 
@@ -287,7 +287,7 @@ impl Simulator {
             let t = self.path_ticks as f64 * self.dt_secs;
             let w = ft.path.omega_rad_per_s;
             let left = 1.0
-                - crate::control::stage::StageRamp::weight_at(
+                - crate::model::stage::StageRamp::weight_at(
                     self.force_ticks as f64 * self.dt_secs,
                     self.force_ramp_secs,
                 );
@@ -301,7 +301,7 @@ impl Simulator {
         }
         let in_stage_secs = self.stage_ticks as f64 * self.dt_secs;
         self.stage_ticks += 1;
-        if self.stage == crate::control::stage::Stage::Reach {
+        if self.stage == crate::model::stage::Stage::Reach {
             let (centre, u) = (self.trajectory.centre_m, self.movement_dir);
             let phase = self.reach.phase(in_stage_secs, centre, u);
             let (start, _) = self.reach.ends(centre, u);
@@ -312,14 +312,14 @@ impl Simulator {
             };
         }
         let leaving = self.left_force_training && (self.force_ticks as f64 * self.dt_secs) < self.force_ramp_secs;
-        if self.stage != crate::control::stage::Stage::ForceTraining && !leaving {
+        if self.stage != crate::model::stage::Stage::ForceTraining && !leaving {
             return Screen::target(target);
         }
         let ft = &self.force_training;
         let t = self.path_ticks as f64 * self.dt_secs;
         let w = ft.path.omega_rad_per_s;
         let ramp =
-            crate::control::stage::StageRamp::weight_at(self.force_ticks as f64 * self.dt_secs, self.force_ramp_secs);
+            crate::model::stage::StageRamp::weight_at(self.force_ticks as f64 * self.dt_secs, self.force_ramp_secs);
         let grown = if leaving { 1.0 - ramp } else { ramp };
         self.force_ticks += 1;
         Screen {

@@ -24,8 +24,8 @@
 //!   a weak one falls short, and the hybrid law gives the path priority.
 
 use crate::config::{EffortSplit, PatientConfig};
-use crate::control::stage::Stage;
 use crate::model::math::{Mat2, Mat2Ext, Vec2, Vec2Ext};
+use crate::model::stage::Stage;
 use crate::model::trajectory::TargetState;
 use crate::sim::rng::Rng;
 

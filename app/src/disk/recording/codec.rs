@@ -11,7 +11,7 @@
 
 /// The f32 columns of a block.
 const F32_COLUMNS: usize = 19;
-use control_core::control::stage::Stage;
+use control_core::model::stage::Stage;
 use control_core::session::{SafetyState, Sample};
 
 #[cfg(test)]

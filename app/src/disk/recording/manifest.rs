@@ -365,25 +365,25 @@ pub struct AdaptiveDamping {
 
 impl AdaptiveDamping {
     fn off() -> Self {
-        Self::from(&control_core::control::reach::AdaptiveDamping::off())
+        Self::from(&control_core::config::AdaptiveDamping::off())
     }
 }
 
-impl From<&control_core::control::reach::AdaptiveDamping> for AdaptiveDamping {
-    fn from(c: &control_core::control::reach::AdaptiveDamping) -> Self {
+impl From<&control_core::config::AdaptiveDamping> for AdaptiveDamping {
+    fn from(c: &control_core::config::AdaptiveDamping) -> Self {
         Self { law: c.law.map(ReachDamping::from), robot_mass_kg: c.robot_mass_kg, human: Human::from(&c.human) }
     }
 }
 
-impl From<AdaptiveDamping> for control_core::control::reach::AdaptiveDamping {
+impl From<AdaptiveDamping> for control_core::config::AdaptiveDamping {
     fn from(m: AdaptiveDamping) -> Self {
         Self { law: m.law.map(Into::into), robot_mass_kg: m.robot_mass_kg, human: m.human.into() }
     }
 }
 
-impl From<control_core::control::reach::DampingLaw> for ReachDamping {
-    fn from(l: control_core::control::reach::DampingLaw) -> Self {
-        use control_core::control::reach::DampingLaw as L;
+impl From<control_core::config::DampingLaw> for ReachDamping {
+    fn from(l: control_core::config::DampingLaw) -> Self {
+        use control_core::config::DampingLaw as L;
         match l {
             L::Fixed { zeta } => Self::Fixed { zeta },
             L::Graded => Self::Graded,
@@ -391,7 +391,7 @@ impl From<control_core::control::reach::DampingLaw> for ReachDamping {
     }
 }
 
-impl From<ReachDamping> for control_core::control::reach::DampingLaw {
+impl From<ReachDamping> for control_core::config::DampingLaw {
     fn from(m: ReachDamping) -> Self {
         match m {
             ReachDamping::Fixed { zeta } => Self::Fixed { zeta },
@@ -422,17 +422,17 @@ pub enum ReachDamping {
 
 mirror!(
     /// The patient's impedance along the reach.
-    Human = control_core::control::reach::HumanImpedance { mass_kg: f64, damping_ns_per_m: f64, stiffness_n_per_m: f64 }
+    Human = control_core::config::HumanImpedance { mass_kg: f64, damping_ns_per_m: f64, stiffness_n_per_m: f64 }
 );
 
 impl Reach {
     fn standard() -> Self {
-        Self::from(&control_core::control::reach::Reach::standard())
+        Self::from(&control_core::config::Reach::standard())
     }
 }
 
-impl From<&control_core::control::reach::Reach> for Reach {
-    fn from(c: &control_core::control::reach::Reach) -> Self {
+impl From<&control_core::config::Reach> for Reach {
+    fn from(c: &control_core::config::Reach) -> Self {
         Self {
             distance_m: c.distance_m,
             trial_secs: c.trial_secs,
@@ -444,7 +444,7 @@ impl From<&control_core::control::reach::Reach> for Reach {
     }
 }
 
-impl From<Reach> for control_core::control::reach::Reach {
+impl From<Reach> for control_core::config::Reach {
     fn from(m: Reach) -> Self {
         Self {
             distance_m: m.distance_m,
@@ -507,7 +507,7 @@ impl From<Protocol> for cfg::Protocol {
                 direction_rad: t.direction_rad,
             },
             mech_stiffness_n_per_m: m.mech_stiffness_n_per_m,
-            stage_stiffness: control_core::control::stage::StageStiffnessTable {
+            stage_stiffness: control_core::model::stage::StageStiffnessTable {
                 passive: s.passive.into(),
                 active_assistive: s.active_assistive.into(),
                 active: s.active.into(),
@@ -515,7 +515,7 @@ impl From<Protocol> for cfg::Protocol {
                 force_training: s.force_training.into(),
                 reach: s.reach.into(),
             },
-            command: control_core::control::command::CommandParams {
+            command: control_core::config::CommandParams {
                 v_max_m_per_s: m.command.v_max_m_per_s,
                 dead_band_n: m.command.dead_band_n,
                 law: m.command.law.into(),
@@ -584,7 +584,7 @@ impl ForceTraining {
 impl Directional {
     /// The force-training row of a file written before the stage.
     fn force_training_default() -> Self {
-        Self::from(&control_core::control::stage::DirectionalStiffness::force_training_default())
+        Self::from(&control_core::model::stage::DirectionalStiffness::force_training_default())
     }
 }
 
@@ -638,7 +638,7 @@ impl From<ForceTraining> for cfg::ForceTraining {
                 ForceProfile::Rotating { amplitude_n } => cfg::ForceProfile::Rotating { amplitude_n },
                 ForceProfile::Constant { x_n, y_n } => cfg::ForceProfile::Constant { x_n, y_n },
             },
-            hybrid: control_core::control::hybrid::HybridParams {
+            hybrid: control_core::config::HybridParams {
                 mass_kg: h.mass_kg,
                 d1_ns_per_m: h.d1_ns_per_m,
                 d2_ns_per_m: h.d2_ns_per_m,
@@ -682,7 +682,7 @@ pub struct StageStiffness {
 
 mirror!(
     /// Stiffness along and across the path.
-    Directional = control_core::control::stage::DirectionalStiffness { movement_n_per_m: f64, cross_n_per_m: f64 }
+    Directional = control_core::model::stage::DirectionalStiffness { movement_n_per_m: f64, cross_n_per_m: f64 }
 );
 mirror!(
     /// The resistive stage's load.
@@ -707,9 +707,9 @@ pub enum VelocityLaw {
     Proportional { virtual_damping_ns_per_m: f64 },
 }
 
-impl From<control_core::control::command::VelocityLaw> for VelocityLaw {
-    fn from(l: control_core::control::command::VelocityLaw) -> Self {
-        use control_core::control::command::VelocityLaw as L;
+impl From<control_core::config::VelocityLaw> for VelocityLaw {
+    fn from(l: control_core::config::VelocityLaw) -> Self {
+        use control_core::config::VelocityLaw as L;
         match l {
             L::UnitVector => Self::UnitVector,
             L::Proportional { virtual_damping_ns_per_m } => Self::Proportional { virtual_damping_ns_per_m },
@@ -717,7 +717,7 @@ impl From<control_core::control::command::VelocityLaw> for VelocityLaw {
     }
 }
 
-impl From<VelocityLaw> for control_core::control::command::VelocityLaw {
+impl From<VelocityLaw> for control_core::config::VelocityLaw {
     fn from(l: VelocityLaw) -> Self {
         match l {
             VelocityLaw::UnitVector => Self::UnitVector,

@@ -230,9 +230,9 @@ mod tests {
     use super::linear::read_linear;
     use super::reader::{Checksums, checksums, read_indexed};
     use super::*;
-    use control_core::control::stage::Stage;
     use control_core::model::kinematics::JointAngles;
     use control_core::model::math::Vec2;
+    use control_core::model::stage::Stage;
     use control_core::session::{Event, EventKind, SafetyState, Sample};
 
     /// Sample `i` of a made-up session: every field varies, stages and trips included.

@@ -11,8 +11,8 @@
 
 use control_core::Mat2;
 use control_core::config::Protocol;
-use control_core::control::stage::stage_stiffness_matrix;
 use control_core::model::kinematics::ArmGeometry;
+use control_core::model::stage::stage_stiffness_matrix;
 use control_core::model::stiffness::StiffnessEllipse;
 use control_core::session::{SafetyState, Sample, SessionHeader};
 use control_core::{Stage, Vec2};

@@ -3,8 +3,8 @@
 //! impedance assessments.
 
 use anyhow::{Context, Result, bail};
-use control_core::control::stage::Stage;
 use control_core::model::math::Vec2;
+use control_core::model::stage::Stage;
 use control_core::session::metrics::{SegmentMetrics, segment_metrics};
 use control_core::session::movement::{self, MovementSummary};
 use control_core::session::{EventKind, Sample};

@@ -23,7 +23,7 @@ pub const SEED002_ROBOT_MASS_KG: f64 = 2.0;
 /// Seed 002's robot stiffness, N/m.
 pub const SEED002_ROBOT_STIFFNESS_N_PER_M: f64 = 500.0;
 
-use crate::config::ranges::compact;
+use crate::model::math::compact;
 
 /// Why no robot damping is given.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

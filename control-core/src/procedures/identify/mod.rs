@@ -16,250 +16,19 @@
 //! [`SafetySupervisor`](crate::runtime::safety::SafetySupervisor) as a session; a trip ends it
 //! with the device deactivated. The sweep itself is in `sweep`.
 
+mod levels;
+mod plan;
 mod sweep;
+
+pub use plan::{Identification, IdentifyError, IdentifyPlan, LevelResult};
 
 use crate::config::{PressureMapCoeffs, RobotConfig};
 use crate::control::pressure::mean_pressure;
-use crate::device::{Device, DeviceError};
-use crate::model::math::{Mat2, Mat2Ext, Vec2, solve3};
+use crate::device::Device;
+use crate::model::math::solve3;
 use crate::model::stiffness::StiffnessRange;
 use crate::runtime::Clock;
-use crate::runtime::safety::Trip;
-use nalgebra::{Matrix3, Matrix3x2, Vector3};
-
-/// What an identification run does.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct IdentifyPlan {
-    /// Mean-pressure levels per pair (at least 3).
-    pub levels: usize,
-    /// Lowest mean pressure, Pa: keeps the muscles in tension.
-    pub min_mean_pa: f64,
-    /// Highest mean pressure, Pa: leaves room for the feedback pressure difference.
-    pub max_mean_pa: f64,
-    /// Mean pressure of the pairs not being swept, Pa.
-    pub base_mean_pa: f64,
-    /// Time at each level, s.
-    pub level_secs: f64,
-    /// Extra time a level may run when, after `level_secs`, the handle has not yet been held
-    /// still at enough points (a slow hand, or a loaded machine missing ticks), s.
-    pub max_extra_secs: f64,
-    /// Time after a pressure change before samples count, s.
-    pub settle_secs: f64,
-    /// A sample counts when the tip moves slower than this, m/s.
-    pub still_speed_m_per_s: f64,
-    /// Smallest spread of the still tip positions in any direction (standard deviation), m.
-    pub min_excitation_m: f64,
-}
-
-impl IdentifyPlan {
-    /// The default plan for `robot`: 6 levels from 30 kPa to `P_max − 60 kPa`, others at
-    /// 100 kPa, 2.5 s a level (the simulator's probe visits its 8 points in 2 s).
-    #[must_use]
-    pub fn for_robot(robot: &RobotConfig) -> Self {
-        Self {
-            levels: 6,
-            min_mean_pa: 30_000.0,
-            max_mean_pa: robot.muscles.max_pressure_pa - 60_000.0,
-            base_mean_pa: 100_000.0,
-            level_secs: 2.5,
-            max_extra_secs: 10.0,
-            settle_secs: 0.3,
-            still_speed_m_per_s: 0.0005,
-            min_excitation_m: 0.002,
-        }
-    }
-
-    /// Total run time when every level is excited in time, s.
-    #[must_use]
-    pub fn duration_secs(&self) -> f64 {
-        3.0 * self.levels as f64 * self.level_secs
-    }
-
-    /// The mean pressure of level `l`, Pa.
-    #[must_use]
-    pub fn level_pa(&self, l: usize) -> f64 {
-        let span = self.levels.saturating_sub(1).max(1) as f64;
-        self.min_mean_pa + (self.max_mean_pa - self.min_mean_pa) * l as f64 / span
-    }
-
-    /// Checks the plan against the robot.
-    ///
-    /// # Errors
-    /// [`IdentifyError::Plan`] naming the bad value.
-    pub fn validate(&self, robot: &RobotConfig) -> Result<(), IdentifyError> {
-        let bad = |what: &str| Err(IdentifyError::Plan(what.to_string()));
-        let p_max = robot.muscles.max_pressure_pa;
-        if self.levels < 3 {
-            return bad("at least 3 pressure levels are needed to fit a, b and c");
-        }
-        if !(self.min_mean_pa > 0.0 && self.min_mean_pa < self.max_mean_pa && self.max_mean_pa <= p_max) {
-            return bad("the mean-pressure range must satisfy 0 < min < max ≤ the muscles' maximum pressure");
-        }
-        if !(self.base_mean_pa > 0.0 && self.base_mean_pa <= p_max) {
-            return bad("the base mean pressure must lie in (0, maximum pressure]");
-        }
-        if !(self.settle_secs >= 0.0 && self.level_secs > self.settle_secs && self.level_secs.is_finite()) {
-            return bad("the time per level must be finite and longer than the settling time");
-        }
-        if !(self.max_extra_secs >= 0.0 && self.max_extra_secs.is_finite()) {
-            return bad("the extra time per level must be finite and not negative");
-        }
-        if !(self.still_speed_m_per_s > 0.0 && self.min_excitation_m > 0.0) {
-            return bad("the stillness and excitation thresholds must be positive");
-        }
-        Ok(())
-    }
-}
-
-/// The measurement at one level.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LevelResult {
-    /// The pair being swept (0, 1, 2 for pairs 1, 2, 3).
-    pub pair: usize,
-    /// Measured mean pressure of each pair over the still samples, Pa.
-    pub mean_pa: [f64; 3],
-    /// Fitted joint stiffness (symmetrised), N·m/rad.
-    pub joint_stiffness: Mat2,
-    /// Pair stiffnesses `k1, k2, k3` from it, N·m/rad.
-    pub pair_stiffness: [f64; 3],
-    /// Still samples used.
-    pub samples: usize,
-    /// Spread of the still tip positions along their weakest direction, m.
-    pub excitation_m: f64,
-    /// Relative asymmetry of the raw fit, `|K12 − K21| / ‖K‖`: a large one means the handle
-    /// force was not balanced by the muscles alone (friction, motion).
-    pub asymmetry: f64,
-}
-
-/// The result of an identification.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Identification {
-    /// Every level's measurement, in run order.
-    pub levels: Vec<LevelResult>,
-    /// Eq. 9 per pair.
-    pub pressure_map: [PressureMapCoeffs; 3],
-    /// The pair stiffness range over the mean-pressure range.
-    pub stiffness_range: [StiffnessRange; 3],
-    /// RMS of each pair's eq. 9 fit, Pa.
-    pub fit_rms_pa: [f64; 3],
-}
-
-/// What ended an identification early.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum IdentifyError {
-    /// The plan is not usable.
-    #[error("identification plan: {0}")]
-    Plan(String),
-    /// The device failed.
-    #[error(transparent)]
-    Device(#[from] DeviceError),
-    /// The safety supervisor tripped.
-    #[error("safety trip during identification: {}", .0.detail())]
-    Trip(Trip),
-    /// The handle was not displaced enough at a level.
-    #[error(
-        "pair {pair} at {mean_kpa:.0} kPa: the handle was held still at too few or too close points \
-         ({samples} still samples, spread {spread_mm:.2} mm; need {need_mm:.1} mm in every direction). \
-         Displace the handle by about 10 mm around the rest point and hold each point still \
-         (the emulator does it with --patient probe)"
-    )]
-    NotExcited {
-        /// Pair (1-based).
-        pair: usize,
-        /// Level mean pressure, kPa.
-        mean_kpa: f64,
-        /// Still samples seen.
-        samples: usize,
-        /// Their spread, mm.
-        spread_mm: f64,
-        /// Spread needed, mm.
-        need_mm: f64,
-    },
-    /// A fit failed.
-    #[error("pair {pair}: {reason}")]
-    Fit {
-        /// Pair (1-based).
-        pair: usize,
-        /// Why.
-        reason: String,
-    },
-    /// The caller asked to stop.
-    #[error("identification interrupted")]
-    Interrupted,
-}
-
-/// Running sums of one level.
-#[derive(Clone, Copy, Debug, Default)]
-struct LevelSums {
-    n: usize,
-    /// Σ z zᵀ with z = (Δq1, Δq2, 1).
-    zz: Matrix3<f64>,
-    /// Σ z τᵀ: column 0 is Σ z τ1, column 1 is Σ z τ2.
-    zt: Matrix3x2<f64>,
-    /// Σ x, Σ x xᵀ of the tip (relative to rest), for the excitation.
-    x: Vec2,
-    xx: Mat2,
-    mean_pa: [f64; 3],
-}
-
-impl LevelSums {
-    fn add(&mut self, dq: Vec2, tau: Vec2, dx: Vec2, pressures_pa: &[f64; 6]) {
-        let z = Vector3::new(dq.x, dq.y, 1.0);
-        self.zz += z * z.transpose();
-        self.zt += z * tau.transpose();
-        self.x += dx;
-        self.xx += dx * dx.transpose();
-        for p in 0..3 {
-            self.mean_pa[p] += 0.5 * (pressures_pa[2 * p] + pressures_pa[2 * p + 1]);
-        }
-        self.n += 1;
-    }
-
-    /// Smallest standard deviation of the tip positions over all directions, m.
-    fn excitation_m(&self) -> f64 {
-        if self.n < 2 {
-            return 0.0;
-        }
-        let n = self.n as f64;
-        let m = self.x * (1.0 / n);
-        let cov = self.xx / n - m * m.transpose();
-        cov.symmetric_eigenvalues().min().max(0.0).sqrt()
-    }
-
-    /// Whether the still samples so far determine the stiffness.
-    fn excited(&self, plan: &IdentifyPlan) -> bool {
-        self.n >= MIN_STILL_SAMPLES && self.excitation_m() >= plan.min_excitation_m
-    }
-
-    fn finish(&self, pair: usize, level_pa: f64, plan: &IdentifyPlan) -> Result<LevelResult, IdentifyError> {
-        let excitation_m = self.excitation_m();
-        if !self.excited(plan) {
-            return Err(IdentifyError::NotExcited {
-                pair: pair + 1,
-                mean_kpa: level_pa / 1000.0,
-                samples: self.n,
-                spread_mm: excitation_m * 1000.0,
-                need_mm: plan.min_excitation_m * 1000.0,
-            });
-        }
-        let fit_err = || IdentifyError::Fit { pair: pair + 1, reason: "the stiffness fit is singular".into() };
-        // Column j of the solution is (Kj1, Kj2, offset) of τj: the first two rows, transposed.
-        let raw = solve3(self.zz, self.zt).ok_or_else(fit_err)?.fixed_rows::<2>(0).transpose();
-        let off = 0.5 * (raw.m12 + raw.m21);
-        let k = Mat2::symmetric(raw.m11, off, raw.m22);
-        let norm = raw.norm();
-        let n = self.n as f64;
-        Ok(LevelResult {
-            pair,
-            mean_pa: self.mean_pa.map(|p| p / n),
-            joint_stiffness: k,
-            pair_stiffness: [k.m11 - off, k.m22 - off, off],
-            samples: self.n,
-            excitation_m,
-            asymmetry: if norm > 0.0 { (raw.m12 - raw.m21).abs() / norm } else { 0.0 },
-        })
-    }
-}
+use nalgebra::{Matrix3, Vector3};
 
 /// Fits `P = a k² + b k + c` to `(k, P)` points; returns the coefficients and the RMS, Pa.
 ///
@@ -305,9 +74,6 @@ pub fn stiffness_at(c: &PressureMapCoeffs, p_pa: f64) -> f64 {
     let (r1, r2) = (q / c.a, (c.c - p_pa) / q);
     if 2.0 * c.a * r1 + c.b > 0.0 { r1 } else { r2 }
 }
-
-/// Fewest still samples a level needs.
-const MIN_STILL_SAMPLES: usize = 50;
 
 /// Runs an identification on `device` (configured and activated here, deactivated at the end)
 /// paced at the robot's rate by the control loop's [`Pacer`](crate::runtime::Pacer) on

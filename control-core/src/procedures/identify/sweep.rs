@@ -1,7 +1,8 @@
 //! The sweep of an identification: each pair's mean pressure stepped over the plan's levels,
 //! one tick at a time at the control loop's pacing, the still samples of each level summed.
 
-use super::{IdentifyError, IdentifyPlan, LevelResult, LevelSums};
+use super::levels::LevelSums;
+use super::plan::{IdentifyError, IdentifyPlan, LevelResult};
 use crate::config::RobotConfig;
 use crate::control::filter::LowPass;
 use crate::device::{Device, DeviceFrame};

@@ -7,7 +7,13 @@
 //! control thread, real-time priority) — may, and say so in ARCHITECTURE.md. Every layer in
 //! `lib.rs` must be in one of the two lists, so a new layer is classified when it is added.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+
+use tonus_tests::source::{code_only, production_only, rust_files};
+
+fn src() -> PathBuf {
+    tonus_tests::source::crate_src("control-core")
+}
 
 /// Layers that must stay pure.
 const PURE: [&str; 6] = ["model", "control", "config", "sim", "session", "procedures"];
@@ -55,91 +61,6 @@ const FORBIDDEN_IN_PRODUCTION: [(&str, &str); 9] = [
     ("thread_rng", "randomness from the OS"),
     ("OsRng", "randomness from the OS"),
 ];
-
-/// `code` (as [`code_only`] gives it) without the items marked `#[cfg(test)]`: from the
-/// attribute to the end of the braces that follow it.
-fn production_only(code: &str) -> String {
-    let mut out = String::with_capacity(code.len());
-    let mut rest = code;
-    while let Some(at) = rest.find("#[cfg(test)]") {
-        out.push_str(&rest[..at]);
-        let after = &rest[at..];
-        let Some(open) = after.find('{') else { return out };
-        let mut depth = 0usize;
-        let mut end = after.len();
-        for (i, c) in after[open..].char_indices() {
-            match c {
-                '{' => depth += 1,
-                '}' => {
-                    depth -= 1;
-                    if depth == 0 {
-                        end = open + i + 1;
-                        break;
-                    }
-                }
-                _ => {}
-            }
-        }
-        rest = &after[end..];
-    }
-    out.push_str(rest);
-    out
-}
-
-/// The file's code with comments and the contents of string and char literals blanked out, so
-/// a doc comment that mentions `std::time` is no violation.
-fn code_only(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    let mut chars = text.chars().peekable();
-    let mut block_depth = 0usize;
-    while let Some(c) = chars.next() {
-        if block_depth > 0 {
-            if c == '*' && chars.peek() == Some(&'/') {
-                chars.next();
-                block_depth -= 1;
-            } else if c == '/' && chars.peek() == Some(&'*') {
-                chars.next();
-                block_depth += 1;
-            } else if c == '\n' {
-                out.push('\n');
-            }
-            continue;
-        }
-        match c {
-            '/' if chars.peek() == Some(&'/') => {
-                for d in chars.by_ref() {
-                    if d == '\n' {
-                        out.push('\n');
-                        break;
-                    }
-                }
-            }
-            '/' if chars.peek() == Some(&'*') => {
-                chars.next();
-                block_depth = 1;
-            }
-            '"' => {
-                out.push('"');
-                let mut escaped = false;
-                for d in chars.by_ref() {
-                    if d == '\n' {
-                        out.push('\n');
-                    }
-                    if escaped {
-                        escaped = false;
-                    } else if d == '\\' {
-                        escaped = true;
-                    } else if d == '"' {
-                        break;
-                    }
-                }
-                out.push('"');
-            }
-            _ => out.push(c),
-        }
-    }
-    out
-}
 
 /// Splits `use std::{time::Instant, fmt}`-style groups so `std::time` is found in them too:
 /// every path inside a `std::{…}` group is written out as `std::…`.
@@ -193,22 +114,6 @@ fn violations(text: &str) -> Vec<(&'static str, &'static str)> {
     found
 }
 
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    let entries = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()));
-    for entry in entries {
-        let path = entry.expect("directory entry").path();
-        if path.is_dir() {
-            rust_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "rs") {
-            out.push(path);
-        }
-    }
-}
-
-fn src() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("src")
-}
-
 #[test]
 fn the_pure_layers_name_no_clock_file_socket_thread_or_os_call() {
     let mut report = Vec::new();
@@ -216,9 +121,7 @@ fn the_pure_layers_name_no_clock_file_socket_thread_or_os_call() {
     for layer in PURE {
         let dir = src().join(layer);
         assert!(dir.is_dir(), "pure layer {layer} is not a folder under control-core/src");
-        let mut files = Vec::new();
-        rust_files(&dir, &mut files);
-        for file in files {
+        for file in rust_files(&dir) {
             let text = std::fs::read_to_string(&file).expect("source file");
             for (name, what) in violations(&text) {
                 report.push(format!("{} names {name} ({what})", file.display()));
@@ -239,7 +142,7 @@ fn every_layer_is_classified_as_pure_or_edge() {
     for layer in &layers {
         assert!(
             PURE.contains(layer) || EDGE.contains(layer),
-            "layer `{layer}` is neither pure nor edge: add it to PURE or EDGE in tests/purity.rs"
+            "layer `{layer}` is neither pure nor edge: add it to PURE or EDGE in tests/tests/purity.rs"
         );
     }
     for layer in PURE.iter().chain(EDGE.iter()) {
