@@ -6,6 +6,7 @@
 
 pub mod clock;
 pub mod control_loop;
+pub mod messages;
 pub mod pacer;
 pub mod priority;
 pub mod safety;
@@ -14,10 +15,8 @@ pub mod stats;
 pub mod tick;
 
 pub use clock::{Clock, MonotonicClock, SimClock};
-pub use control_loop::{
-    ControlLoop, ForceLawParam, LoopChannels, LoopEvent, LoopReport, LoopSettings, OnTrip, Param, RuntimeCommand,
-    Telemetry,
-};
+pub use control_loop::{ControlLoop, LoopChannels, LoopSettings, OnTrip};
+pub use messages::{ForceLawParam, LoopEvent, LoopReport, Param, RuntimeCommand, Telemetry};
 pub use pacer::{Pacer, run_bare};
 pub use priority::{Priority, request_realtime_priority};
 pub use stats::LoopStats;

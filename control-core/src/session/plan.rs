@@ -471,6 +471,7 @@ mod tests {
     /// `plan` run on `patient` with `seed` for `secs` (the target at `omega` rad/s, else seed
     /// 000's), its blocks starting at `start` levels, with `act` called before each tick with
     /// the driver, the runner and the time: the events, the outcomes and the driver's state.
+    #[expect(clippy::too_many_arguments, reason = "a test's driver: each argument is one knob of the scenario")]
     fn drive(
         plan: &Plan,
         omega: Option<f64>,

@@ -306,6 +306,18 @@ fn payload_len(kind: u8) -> Option<usize> {
 /// # Errors
 /// [`DecodeError`] for anything malformed or not authenticated.
 pub fn decode(b: &[u8], key: &LinkKey, nonces: Nonces) -> Result<Datagram, DecodeError> {
+    let (kind, body) = checked_frame(b)?;
+    let message = payload(kind, b);
+    if key.is_paired() {
+        check_tag(b, body, key, message.nonces(nonces))?;
+    }
+    Ok(Datagram { seq: u32_at(b, 8), timestamp_us: u64_at(b, 12), message })
+}
+
+/// The datagram's kind and where its CRC starts, once its length, magic, version, kind and
+/// CRC are right.
+#[inline]
+fn checked_frame(b: &[u8]) -> Result<(u8, usize), DecodeError> {
     if b.len() < HEADER_BYTES + TRAILER_BYTES || b.len() > MAX_DATAGRAM {
         return Err(DecodeError::Length);
     }
@@ -321,57 +333,77 @@ pub fn decode(b: &[u8], key: &LinkKey, nonces: Nonces) -> Result<Datagram, Decod
         return Err(DecodeError::Length);
     }
     let body = b.len() - CRC_BYTES;
-    let crc = u32::from_le_bytes([b[body], b[body + 1], b[body + 2], b[body + 3]]);
-    if crc32fast::hash(&b[..body]) != crc {
+    if crc32fast::hash(&b[..body]) != u32_at(b, body) {
         return Err(DecodeError::Crc);
     }
-    let u32_at = |o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
-    let f32_at = |o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
-    let u64_at = |o: usize| {
-        let mut a = [0u8; 8];
-        a.copy_from_slice(&b[o..o + 8]);
-        u64::from_le_bytes(a)
-    };
-    let f64_at = |o: usize| f64::from_bits(u64_at(o));
+    Ok((kind, body))
+}
+
+#[inline]
+fn u32_at(b: &[u8], o: usize) -> u32 {
+    u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]])
+}
+
+#[inline]
+fn f32_at(b: &[u8], o: usize) -> f32 {
+    f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]])
+}
+
+#[inline]
+fn u64_at(b: &[u8], o: usize) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[o..o + 8]);
+    u64::from_le_bytes(a)
+}
+
+#[inline]
+fn f64_at(b: &[u8], o: usize) -> f64 {
+    f64::from_bits(u64_at(b, o))
+}
+
+/// The message of a datagram whose frame [`checked_frame`] passed (its length fits `kind`).
+#[inline]
+fn payload(kind: u8, b: &[u8]) -> Message {
     let p = HEADER_BYTES;
-    let message = match kind {
-        1 => Message::Hello { version: u16::from_le_bytes([b[p], b[p + 1]]), console_nonce: u64_at(p + 2) },
+    match kind {
+        1 => Message::Hello { version: u16::from_le_bytes([b[p], b[p + 1]]), console_nonce: u64_at(b, p + 2) },
         2 => Message::HelloAck {
             version: u16::from_le_bytes([b[p], b[p + 1]]),
-            console_nonce: u64_at(p + 2),
-            device_nonce: u64_at(p + 10),
+            console_nonce: u64_at(b, p + 2),
+            device_nonce: u64_at(b, p + 10),
         },
-        3 => {
-            Message::Command { pressures_pa: [0, 1, 2, 3, 4, 5].map(|i| f32_at(p + 4 * i)), active: b[p + 24] & 1 == 1 }
-        }
+        3 => Message::Command {
+            pressures_pa: [0, 1, 2, 3, 4, 5].map(|i| f32_at(b, p + 4 * i)),
+            active: b[p + 24] & 1 == 1,
+        },
         4 => Message::Frame {
-            command_seq: u32_at(p),
-            t_secs: f64_at(p + 4),
-            joints: JointAngles::new(f64_at(p + 12), f64_at(p + 20)),
-            force_n: Vec2::new(f64_at(p + 28), f64_at(p + 36)),
-            pressures_pa: [0, 1, 2, 3, 4, 5].map(|i| f32_at(p + 44 + 4 * i)),
+            command_seq: u32_at(b, p),
+            t_secs: f64_at(b, p + 4),
+            joints: JointAngles::new(f64_at(b, p + 12), f64_at(b, p + 20)),
+            force_n: Vec2::new(f64_at(b, p + 28), f64_at(b, p + 36)),
+            pressures_pa: [0, 1, 2, 3, 4, 5].map(|i| f32_at(b, p + 44 + 4 * i)),
             safe_state: b[p + 68] & 1 == 1,
         },
         5 => Message::Refused {
             reason: if b[p] == 2 { RefusalReason::KeyRequired } else { RefusalReason::Busy },
-            console_nonce: u64_at(p + 1),
+            console_nonce: u64_at(b, p + 1),
         },
         6 => Message::Bye,
         _ => Message::Confirm,
-    };
-    if key.is_paired() {
-        if b[6] & FLAG_TAGGED == 0 {
-            return Err(DecodeError::Untagged);
-        }
-        let at = body - TAG_BYTES;
-        let expected = key.tag(message.nonces(nonces), &b[..at]).unwrap_or([0; TAG_BYTES]);
-        // Compared in constant time: the time taken says nothing of where a forged tag fails.
-        let differs = expected.iter().zip(&b[at..body]).fold(0_u8, |acc, (x, y)| acc | (x ^ y));
-        if differs != 0 {
-            return Err(DecodeError::BadTag);
-        }
     }
-    Ok(Datagram { seq: u32_at(8), timestamp_us: u64_at(12), message })
+}
+
+/// Checks the pairing tag before the CRC at `body` against `key` and the message's nonces.
+#[inline]
+fn check_tag(b: &[u8], body: usize, key: &LinkKey, nonces: Nonces) -> Result<(), DecodeError> {
+    if b[6] & FLAG_TAGGED == 0 {
+        return Err(DecodeError::Untagged);
+    }
+    let at = body - TAG_BYTES;
+    let expected = key.tag(nonces, &b[..at]).unwrap_or([0; TAG_BYTES]);
+    // Compared in constant time: the time taken says nothing of where a forged tag fails.
+    let differs = expected.iter().zip(&b[at..body]).fold(0_u8, |acc, (x, y)| acc | (x ^ y));
+    if differs == 0 { Ok(()) } else { Err(DecodeError::BadTag) }
 }
 
 #[cfg(test)]

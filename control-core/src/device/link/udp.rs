@@ -50,6 +50,16 @@ fn random_nonce() -> Result<u64, DeviceError> {
     getrandom::u64().map_err(|e| DeviceError::Connect(format!("no random number for the session's nonce: {e}")))
 }
 
+/// Where a handshake stands after a datagram.
+enum Handshake {
+    /// The device acked this hello and was sent the confirmation.
+    Confirmed,
+    /// The device's first frame of the session came: connected.
+    Connected,
+    /// Nothing of this handshake.
+    Waiting,
+}
+
 impl UdpDevice {
     /// Connects to the device at `peer`, authenticated with `key`, and shakes hands (waiting
     /// up to `timeout`): hello, ack, confirm, and connected when the device's first frame of the
@@ -62,12 +72,18 @@ impl UdpDevice {
         if !key.is_paired() && !peer.ip().is_loopback() {
             return Err(DeviceError::Connect(format!("udp://{peer}: {NO_KEY_OFF_LOOPBACK}")));
         }
+        Self::open(peer, key)?.handshake(timeout)
+    }
+
+    /// The socket to `peer`, not yet spoken to.
+    fn open(peer: SocketAddr, key: LinkKey) -> Result<Self, DeviceError> {
         let io = |e: std::io::Error| DeviceError::Connect(format!("udp {peer}: {e}"));
         let console_nonce = random_nonce()?;
         let bind: SocketAddr = if peer.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
         let socket = UdpSocket::bind(bind).map_err(io)?;
         socket.connect(peer).map_err(io)?;
-        let mut d = Self {
+        socket.set_read_timeout(Some(Duration::from_millis(20))).map_err(io)?;
+        Ok(Self {
             socket,
             peer,
             key,
@@ -82,81 +98,101 @@ impl UdpDevice {
             last_ack: None,
             buf: [0; MAX_DATAGRAM],
             recv: [0; 512],
-        };
-        d.socket.set_read_timeout(Some(Duration::from_millis(20))).map_err(io)?;
-        let refused = |why: &str| Err(DeviceError::Connect(format!("the device at udp://{peer} refused: {why}")));
+        })
+    }
+
+    /// Hello, ack, confirm, and connected when the device's first frame of the session comes,
+    /// within `timeout`.
+    fn handshake(mut self, timeout: Duration) -> Result<Self, DeviceError> {
+        let peer = self.peer;
+        let io = |e: std::io::Error| DeviceError::Connect(format!("udp {peer}: {e}"));
         let deadline = Instant::now() + timeout;
         // Sent the confirmation at: connected when a frame of the session follows.
         let mut confirmed: Option<Instant> = None;
         let mut last_hello: Option<Instant> = None;
         while Instant::now() < deadline {
             if confirmed.is_none() && last_hello.is_none_or(|t| t.elapsed() >= HELLO_EVERY) {
-                d.send(Message::Hello { version: u16::from(PROTOCOL_VERSION), console_nonce: d.nonces.console })
+                self.send(Message::Hello { version: u16::from(PROTOCOL_VERSION), console_nonce: self.nonces.console })
                     .map_err(io)?;
                 last_hello = Some(Instant::now());
             }
             if confirmed.is_some_and(|t| t.elapsed() >= FIRST_FRAME_WITHIN) {
                 // No frame: the device dropped this handshake (others crowded it out, or the
                 // confirmation was lost). Again, as a new session.
-                d.nonces = Nonces { console: random_nonce()?, device: 0 };
+                self.nonces = Nonces { console: random_nonce()?, device: 0 };
                 (confirmed, last_hello) = (None, None);
                 continue;
             }
-            let Ok(n) = d.socket.recv(&mut d.recv) else { continue };
-            let console_nonce = d.nonces.console;
-            match decode(&d.recv[..n], &d.key, d.nonces) {
-                Ok(Datagram { message: Message::HelloAck { console_nonce: echo, device_nonce, .. }, .. })
-                    if echo == console_nonce && confirmed.is_none() =>
-                {
-                    d.nonces.device = device_nonce;
-                    // The third step: proves this console heard this ack (no replayed hello).
-                    d.send(Message::Confirm).map_err(io)?;
-                    confirmed = Some(Instant::now());
+            let Ok(n) = self.socket.recv(&mut self.recv) else { continue };
+            match self.handshake_reply(n, confirmed.is_some())? {
+                Handshake::Confirmed => confirmed = Some(Instant::now()),
+                Handshake::Connected => {
+                    self.socket.set_nonblocking(true).map_err(io)?;
+                    return Ok(self);
                 }
-                Ok(Datagram { message: Message::Frame { .. }, .. }) if confirmed.is_some() => {
-                    // The device took this console: its frames come.
-                    d.socket.set_nonblocking(true).map_err(io)?;
-                    return Ok(d);
-                }
-                Ok(Datagram { message: Message::Refused { reason, console_nonce: echo }, .. })
-                    if echo == console_nonce =>
-                {
-                    return match reason {
-                        RefusalReason::Busy => refused(
-                            "another console drives it; it takes a new one when that one leaves or its watchdog fires",
-                        ),
-                        RefusalReason::KeyRequired => refused(
-                            "it needs the pairing key; give it with --pairing-key-file or the robot config's pairing_key",
-                        ),
-                    };
-                }
-                Ok(_) => {}
-                Err(DecodeError::Version(v)) => {
-                    return Err(DeviceError::Connect(format!(
-                        "the device at udp://{peer} speaks protocol version {v}, this Tonus {PROTOCOL_VERSION}"
-                    )));
-                }
-                Err(DecodeError::Untagged) => {
-                    d.stats.unauthenticated += 1;
-                    if let Ok(Datagram { message: Message::HelloAck { console_nonce: echo, .. }, .. }) =
-                        decode(&d.recv[..n], &LinkKey::none(), Nonces::default())
-                        && echo == console_nonce
-                    {
-                        return Err(DeviceError::Connect(format!(
-                            "the device at udp://{peer} answered without a pairing tag: it has no pairing key, and \
-                             this console has one"
-                        )));
-                    }
-                }
-                Err(e) if e.is_unauthenticated() => d.stats.unauthenticated += 1,
-                Err(_) => d.stats.bad_packets += 1,
+                Handshake::Waiting => {}
             }
         }
-        let hint = if d.key.is_paired() { " (a device with another pairing key does not answer)" } else { "" };
+        let hint = if self.key.is_paired() { " (a device with another pairing key does not answer)" } else { "" };
         Err(DeviceError::Connect(format!(
             "no answer from the device at udp://{peer} within {} ms{hint}",
             timeout.as_millis()
         )))
+    }
+
+    /// What the `n` bytes received during the handshake say: the device's ack (answered with
+    /// the confirmation), its first frame, nothing of this handshake, or why it cannot go on.
+    fn handshake_reply(&mut self, n: usize, confirmed: bool) -> Result<Handshake, DeviceError> {
+        let peer = self.peer;
+        let refused = |why: &str| Err(DeviceError::Connect(format!("the device at udp://{peer} refused: {why}")));
+        let console_nonce = self.nonces.console;
+        match decode(&self.recv[..n], &self.key, self.nonces) {
+            Ok(Datagram { message: Message::HelloAck { console_nonce: echo, device_nonce, .. }, .. })
+                if echo == console_nonce && !confirmed =>
+            {
+                self.nonces.device = device_nonce;
+                // The third step: proves this console heard this ack (no replayed hello).
+                self.send(Message::Confirm).map_err(|e| DeviceError::Connect(format!("udp {peer}: {e}")))?;
+                Ok(Handshake::Confirmed)
+            }
+            // The device took this console: its frames come.
+            Ok(Datagram { message: Message::Frame { .. }, .. }) if confirmed => Ok(Handshake::Connected),
+            Ok(Datagram { message: Message::Refused { reason, console_nonce: echo }, .. }) if echo == console_nonce => {
+                match reason {
+                    RefusalReason::Busy => refused(
+                        "another console drives it; it takes a new one when that one leaves or its watchdog fires",
+                    ),
+                    RefusalReason::KeyRequired => refused(
+                        "it needs the pairing key; give it with --pairing-key-file or the robot config's pairing_key",
+                    ),
+                }
+            }
+            Ok(_) => Ok(Handshake::Waiting),
+            Err(DecodeError::Version(v)) => Err(DeviceError::Connect(format!(
+                "the device at udp://{peer} speaks protocol version {v}, this Tonus {PROTOCOL_VERSION}"
+            ))),
+            Err(DecodeError::Untagged) => {
+                self.stats.unauthenticated += 1;
+                if let Ok(Datagram { message: Message::HelloAck { console_nonce: echo, .. }, .. }) =
+                    decode(&self.recv[..n], &LinkKey::none(), Nonces::default())
+                    && echo == console_nonce
+                {
+                    return Err(DeviceError::Connect(format!(
+                        "the device at udp://{peer} answered without a pairing tag: it has no pairing key, and \
+                         this console has one"
+                    )));
+                }
+                Ok(Handshake::Waiting)
+            }
+            Err(e) if e.is_unauthenticated() => {
+                self.stats.unauthenticated += 1;
+                Ok(Handshake::Waiting)
+            }
+            Err(_) => {
+                self.stats.bad_packets += 1;
+                Ok(Handshake::Waiting)
+            }
+        }
     }
 
     /// Whether the link is authenticated with a pairing key.

@@ -231,9 +231,9 @@ fn fit_windows(
     from: usize,
     rows: usize,
     min_samples: usize,
-    columns: &mut Vec<Vec<f64>>,
-    rhs: &mut Vec<Vec<f64>>,
+    system: &mut System,
 ) -> Result<usize, EstimateError> {
+    let System { columns, rhs } = system;
     if windows.len() != t_secs.len() {
         return Err(EstimateError::Shape(format!(
             "the fit windows number {} samples of {}",
@@ -299,6 +299,64 @@ fn remove_baseline(t: &[f64], y: &mut [f64]) {
 pub fn estimate(record: &Record<'_>, options: &EstimateOptions) -> Result<ImpedanceFit, EstimateError> {
     let d = record.dimensions()?;
     let dt = record.check(d)?;
+    let (i0, largest) = checked_onset(record, options, dt)?;
+    let filtering = Filtering {
+        filter: low_pass(options.cutoff_hz, dt)?,
+        // Padding: some ten time constants of the filter.
+        pad: ((10.0 / (options.cutoff_hz * dt)).ceil() as usize).max(10),
+        dt,
+    };
+    // The fit starts a few filter time constants before the onset: the zero-phase filter
+    // spreads the perturbation that far back in time.
+    let lead = (3.0 / (options.cutoff_hz * dt)).ceil() as usize;
+    let mut from = i0.saturating_sub(lead);
+    let mut rows = record.t_secs.len() - from;
+    let rhs: Vec<Vec<f64>> =
+        record.force_n.iter().take(d).map(|f| filtering.filter.filtfilt(f, filtering.pad)).collect();
+    let mut force_origin: Vec<f64> = rhs.iter().map(|f| f[i0]).collect();
+    let mut system = System { columns: regressors(&filtering, record.position_m, i0, from), rhs };
+    if d == 2 && spread_across(&system.columns[2 * d..3 * d]) < MIN_SPREAD_ACROSS {
+        return Err(EstimateError::NotExcited(
+            "the perturbations do not span the plane (a 2-D estimate needs pushes in at least two directions)".into(),
+        ));
+    }
+    if let Some(windows) = record.fit_windows {
+        // Each window's baseline stands in for the one constant (and for the origins).
+        rows = fit_windows(record.t_secs, windows, from, rows, options.min_samples, &mut system)?;
+        from = 0;
+        force_origin = vec![0.0; d];
+    }
+    let solved = solve(&system, rows, from, &force_origin, d)?;
+    let [mass_kg, damping_ns_per_m, stiffness_n_per_m] = solved.matrices;
+    Ok(ImpedanceFit {
+        dimensions: d,
+        mass_kg,
+        damping_ns_per_m,
+        stiffness_n_per_m,
+        r_squared: if solved.ss_tot > 0.0 { 1.0 - solved.ss_res / solved.ss_tot } else { 0.0 },
+        residual_rms_n: (solved.ss_res / solved.count as f64).sqrt(),
+        t0_secs: record.t_secs[i0],
+        samples: rows,
+        largest_displacement_m: largest,
+    })
+}
+
+/// The regression the fit solves: the regressor columns and the forces (one per axis).
+struct System {
+    columns: Vec<Vec<f64>>,
+    rhs: Vec<Vec<f64>>,
+}
+
+/// The zero-phase filter with its padding, for samples `dt` apart.
+struct Filtering {
+    filter: Butterworth2,
+    pad: usize,
+    dt: f64,
+}
+
+/// The perturbation's onset sample and largest displacement, m, once the record is long
+/// enough before and after it and the perturbation is large enough.
+fn checked_onset(record: &Record<'_>, options: &EstimateOptions, dt: f64) -> Result<(usize, f64), EstimateError> {
     let n = record.t_secs.len();
     if n < options.min_samples {
         return Err(EstimateError::TooShort { got: n, needed: options.min_samples });
@@ -310,59 +368,52 @@ pub fn estimate(record: &Record<'_>, options: &EstimateOptions) -> Result<Impeda
     if n - i0 < options.min_samples {
         return Err(EstimateError::TooShort { got: n - i0, needed: options.min_samples });
     }
-    let filter = low_pass(options.cutoff_hz, dt)?;
-    // Padding: some ten time constants of the filter.
-    let pad = ((10.0 / (options.cutoff_hz * dt)).ceil() as usize).max(10);
-    // The fit starts a few filter time constants before the onset: the zero-phase filter
-    // spreads the perturbation that far back in time.
-    let lead = (3.0 / (options.cutoff_hz * dt)).ceil() as usize;
-    let mut from = i0.saturating_sub(lead);
-    let mut rows = n - from;
-    let mut rhs = Vec::with_capacity(d);
-    for axis in 0..d {
-        rhs.push(filter.filtfilt(&record.force_n[axis], pad));
-    }
-    let force_origin: Vec<f64> = rhs.iter().map(|f| f[i0]).collect();
-    // Regressors: dẍ, dẋ, dX per axis, and a constant. The constant takes up X(t0) and F(t0)
-    // (eq. 2's deviations), so that no single sample's noise — nor a perturbation already
-    // under way at the record's first sample — sets the origin of every other.
-    let regressors = |signal: &[Vec<f64>]| {
-        let mut columns: Vec<Vec<f64>> = Vec::with_capacity(3 * d + 1);
-        let kinematics: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)> = signal
-            .iter()
-            .map(|c| {
-                let x = filter.filtfilt(c, pad);
-                let v = derivative(&x, dt);
-                let a = derivative(&v, dt);
-                (a, v, x)
-            })
-            .collect();
-        for which in 0..3 {
-            for (a, v, x) in &kinematics {
-                let (col, origin) = match which {
-                    0 => (a, 0.0),
-                    1 => (v, 0.0),
-                    _ => (x, x[i0]),
-                };
-                columns.push(col[from..].iter().map(|c| c - origin).collect::<Vec<f64>>());
-            }
+    Ok((i0, largest))
+}
+
+/// Regressors from sample `from` on: dẍ, dẋ, dX per axis, and a constant. The constant takes
+/// up X(t0) and F(t0) (eq. 2's deviations), so that no single sample's noise — nor a
+/// perturbation already under way at the record's first sample — sets the origin of every
+/// other.
+fn regressors(filtering: &Filtering, signal: &[Vec<f64>], i0: usize, from: usize) -> Vec<Vec<f64>> {
+    let d = signal.len();
+    let rows = signal.first().map_or(0, |c| c.len() - from);
+    let mut columns: Vec<Vec<f64>> = Vec::with_capacity(3 * d + 1);
+    let kinematics: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)> = signal
+        .iter()
+        .map(|c| {
+            let x = filtering.filter.filtfilt(c, filtering.pad);
+            let v = derivative(&x, filtering.dt);
+            let a = derivative(&v, filtering.dt);
+            (a, v, x)
+        })
+        .collect();
+    for which in 0..3 {
+        for (a, v, x) in &kinematics {
+            let (col, origin) = match which {
+                0 => (a, 0.0),
+                1 => (v, 0.0),
+                _ => (x, x[i0]),
+            };
+            columns.push(col[from..].iter().map(|c| c - origin).collect::<Vec<f64>>());
         }
-        columns.push(vec![1.0; rows]);
-        columns
-    };
-    let mut columns = regressors(record.position_m);
-    if d == 2 && spread_across(&columns[2 * d..3 * d]) < MIN_SPREAD_ACROSS {
-        return Err(EstimateError::NotExcited(
-            "the perturbations do not span the plane (a 2-D estimate needs pushes in at least two directions)".into(),
-        ));
     }
-    let mut force_origin = force_origin;
-    if let Some(windows) = record.fit_windows {
-        // Each window's baseline stands in for the one constant (and for the origins).
-        rows = fit_windows(record.t_secs, windows, from, rows, options.min_samples, &mut columns, &mut rhs)?;
-        from = 0;
-        force_origin = vec![0.0; d];
-    }
+    columns.push(vec![1.0; rows]);
+    columns
+}
+
+/// What the least-squares solution gave: M, B, K and the sums for R² and the residual.
+struct Solved {
+    matrices: [Mat2; 3],
+    ss_res: f64,
+    ss_tot: f64,
+    count: usize,
+}
+
+/// Solves the system per axis (columns scaled to unit norm, by SVD) for the `rows` rows from
+/// `from`, the forces taken from `force_origin`.
+fn solve(system: &System, rows: usize, from: usize, force_origin: &[f64], d: usize) -> Result<Solved, EstimateError> {
+    let columns = &system.columns;
     let p = columns.len();
     let norm = |c: &Vec<f64>| c.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
     let scale: Vec<f64> = columns.iter().map(norm).collect();
@@ -374,34 +425,22 @@ pub fn estimate(record: &Record<'_>, options: &EstimateOptions) -> Result<Impeda
             "the perturbation does not excite acceleration, velocity and displacement apart".into(),
         ));
     }
-    let mut matrices = [Mat2::zeros(); 3];
-    let (mut ss_res, mut ss_tot, mut count) = (0.0, 0.0, 0usize);
-    for (i, f) in rhs.iter().enumerate() {
+    let mut solved = Solved { matrices: [Mat2::zeros(); 3], ss_res: 0.0, ss_tot: 0.0, count: 0 };
+    for (i, f) in system.rhs.iter().enumerate() {
         let b = DVector::from_iterator(rows, f[from..].iter().map(|v| -(v - force_origin[i])));
         let sol = svd.solve(&b, 0.0).map_err(|e| EstimateError::NotExcited(format!("least squares failed: {e}")))?;
         let fitted = &a * &sol;
         let mean = b.mean();
-        ss_res += (&b - &fitted).norm_squared();
-        ss_tot += b.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
-        count += rows;
-        for (m, matrix) in matrices.iter_mut().enumerate() {
+        solved.ss_res += (&b - &fitted).norm_squared();
+        solved.ss_tot += b.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+        solved.count += rows;
+        for (m, matrix) in solved.matrices.iter_mut().enumerate() {
             for j in 0..d {
                 matrix[(i, j)] = sol[m * d + j] / scale[m * d + j];
             }
         }
     }
-    let [mass_kg, damping_ns_per_m, stiffness_n_per_m] = matrices;
-    Ok(ImpedanceFit {
-        dimensions: d,
-        mass_kg,
-        damping_ns_per_m,
-        stiffness_n_per_m,
-        r_squared: if ss_tot > 0.0 { 1.0 - ss_res / ss_tot } else { 0.0 },
-        residual_rms_n: (ss_res / count as f64).sqrt(),
-        t0_secs: record.t_secs[i0],
-        samples: rows,
-        largest_displacement_m: largest,
-    })
+    Ok(solved)
 }
 
 #[cfg(test)]

@@ -345,6 +345,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[expect(clippy::too_many_lines, reason = "one case per kind of trip, read top to bottom")]
     fn every_kind_says_what_happened_with_its_numbers() {
         let at = |kind| Trip::new(2.5, kind).detail();
         assert_eq!(at(TripKind::EmergencyStop), "pressed at 2.500 s; the muscles were vented to the safe pressure");
