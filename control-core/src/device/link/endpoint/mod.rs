@@ -32,6 +32,15 @@ pub use events::{EndpointEvent, EndpointStats, Outgoing, Received, TickOut};
 /// Before its first command, a peer that is silent this long no longer holds the device, s.
 pub const HANDSHAKE_LEASE_SECS: f64 = 1.0;
 
+/// Whether a datagram the device sends carries its key's tag.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Tag {
+    /// Tagged with the key (when the device has one).
+    Keyed,
+    /// Not tagged: a refusal to a console without the key.
+    Untagged,
+}
+
 /// Handshakes answered but not yet confirmed, kept at once (a new one replaces the oldest; one
 /// older than [`HANDSHAKE_LEASE_SECS`] is gone).
 const PENDING: usize = 16;
@@ -271,7 +280,7 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
             device_nonce: nonces.device,
         };
         self.seq = self.seq.wrapping_add(1);
-        let n = self.encode(self.seq, ack, nonces, true, now_secs);
+        let n = self.encode(self.seq, ack, nonces, Tag::Keyed, now_secs);
         Received { reply: Some(Outgoing { to, bytes: &self.out[..n] }), event: None, then: None }
     }
 
@@ -321,9 +330,10 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         self.stats.refused_hellos += 1;
         let message = Message::Refused { reason, console_nonce };
         // Told without a tag when the hello had none: that console has no key to check it.
-        let tagged = reason != RefusalReason::KeyRequired;
+        // A console without the key gets its refusal untagged.
+        let tag = if reason == RefusalReason::KeyRequired { Tag::Untagged } else { Tag::Keyed };
         self.seq = self.seq.wrapping_add(1);
-        let n = self.encode(self.seq, message, Nonces::default(), tagged, now_secs);
+        let n = self.encode(self.seq, message, Nonces::default(), tag, now_secs);
         Received {
             reply: Some(Outgoing { to, bytes: &self.out[..n] }),
             event: Some(EndpointEvent::HelloRefused { addr: to, reason, at_secs: now_secs }),
@@ -352,7 +362,7 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
         };
         // Frames are numbered on their own: what the device answers others leaves no gap in them.
         self.frame_seq = self.frame_seq.wrapping_add(1);
-        let n = self.encode(self.frame_seq, frame, peer.nonces, true, now_secs);
+        let n = self.encode(self.frame_seq, frame, peer.nonces, Tag::Keyed, now_secs);
         TickOut { event, frame: Some(Outgoing { to: peer.addr, bytes: &self.out[..n] }) }
     }
 
@@ -411,12 +421,11 @@ impl<A: Copy + PartialEq> DeviceEndpoint<A> {
     }
 
     /// Encodes `message` with sequence number `seq` into the send buffer, under `nonces`, with
-    /// the key's tag when `tagged` (a console without the key gets its refusal untagged);
-    /// returns its length.
-    fn encode(&mut self, seq: u32, message: Message, nonces: Nonces, tagged: bool, now_secs: f64) -> usize {
+    /// the key's tag as `tag` says; returns its length.
+    fn encode(&mut self, seq: u32, message: Message, nonces: Nonces, tag: Tag, now_secs: f64) -> usize {
         let d = Datagram { seq, timestamp_us: (now_secs * 1e6) as u64, message };
         let none = LinkKey::none();
-        encode(&d, if tagged { &self.key } else { &none }, nonces, &mut self.out)
+        encode(&d, if tag == Tag::Keyed { &self.key } else { &none }, nonces, &mut self.out)
     }
 }
 
