@@ -1,6 +1,7 @@
 //! `egui_kittest` tests that drive the real console (`TherapistApp::ui`), with live sessions on
 //! the simulator in real time (generous timeouts; behaviour is asserted, not timing), and image
 //! snapshots of the therapist and patient windows (rendered with wgpu; lavapipe in CI).
+#![allow(clippy::too_many_lines, reason = "a test walks one clinical scenario from start to end, click by click")]
 
 use control_core::config::{PatientConfig, Protocol};
 use control_core::model::stage::Stage;

@@ -1,344 +1,285 @@
-//! The therapist console's state: the mode it is in (idle, a live session, a replay), the
-//! parameters, the data it keeps for its views, and the per-frame logic that feeds them. The
-//! actions are in `actions` (live) and `playback` (replay), the drawing in `panels`, `header`,
-//! `plots` and `timeline`; all of them work on [`TherapistApp`].
+//! The console: its views, each owning its state and drawing itself, and the session they
+//! act on. Each frame the views draw from the session and return what the therapist asked for
+//! as [`Action`]s; [`TherapistApp::apply`] is the one place that applies them to the session.
 
+use super::action::{Action, Edit, PatientAction, PlanAction, ReplayAction};
+use super::assess_view::AssessmentView;
+use super::config::GuiConfig;
+use super::controls::SessionControls;
+use super::notice::{Notice, Outcome};
+use super::params::ParamsView;
+use super::patient_window::PatientWindow;
+use super::patients::PatientPicker;
+use super::plots::PlotsView;
 use super::replay::Replay;
-use super::traces::Traces;
-use crate::live::{DeviceChoice, Ended, LiveSession, StopReason};
-use anyhow::Result;
-use control_core::Vec2;
-use control_core::config::{PatientConfig, Protocol, RobotConfig};
+use super::session::{AssessmentResult, FolderView, PlanChoice, Session};
+use super::timeline::ReplayView;
+use super::{header, live_view, metrics_view, plan_run, progress, stage_view, timeline};
+use crate::live::{Ended, StopReason};
+use control_core::config::Protocol;
 use control_core::model::stage::Stage;
-use control_core::runtime::safety::Trip;
-use control_core::runtime::{LoopEvent, LoopStats, RuntimeCommand, Telemetry};
-use control_core::session::metrics::{SegmentMetrics, SegmentTracker};
-use control_core::session::runner::SessionSetup;
-use std::collections::VecDeque;
-use std::path::PathBuf;
-use std::time::{Duration, Instant};
-
-/// Samples the traces keep: 60 s at 1 kHz.
-pub const TRACE_CAPACITY: usize = 60_000;
-/// Trail points, one every 10 ms: 4 s of the hand's path.
-const TRAIL_LEN: usize = 400;
-/// The longest movement the metrics panel scores live, samples (two minutes at 1 kHz; a
-/// seed-000 half-cycle is 31 s).
-const MOVEMENT_SAMPLES: usize = 120_000;
-/// Time the console spends per frame receiving telemetry, at most.
-const DRAIN_BUDGET: Duration = Duration::from_millis(3);
-
-/// How the console starts.
-#[derive(Clone, Debug)]
-pub struct GuiConfig {
-    /// The robot.
-    pub device: DeviceChoice,
-    /// Its config.
-    pub robot: RobotConfig,
-    /// The protocol to start from.
-    pub protocol: Protocol,
-    /// Virtual patient (simulator only): `none`, `healthy`, `impaired`.
-    pub patient: String,
-    /// Simulator seed.
-    pub seed: u64,
-    /// Patient pseudonym.
-    pub pseudonym: String,
-    /// Where sessions are saved.
-    pub sessions_dir: PathBuf,
-    /// The data folder (`--data`): sessions are saved in its `sessions/` (then `sessions_dir`)
-    /// and registered in its index when their files are closed.
-    pub data_dir: Option<PathBuf>,
-    /// A plan to offer first and choose (`--plan FILE`): its label and the plan.
-    pub plan: Option<(String, control_core::config::Plan)>,
-}
-
-impl GuiConfig {
-    /// The simulator with a healthy virtual patient, the seed-000 protocol, saving to `sessions/`.
-    #[must_use]
-    pub fn simulator() -> Self {
-        Self {
-            device: DeviceChoice::Simulator,
-            robot: RobotConfig::simulator_default(),
-            protocol: Protocol::seed000(),
-            patient: "healthy".into(),
-            seed: 1,
-            pseudonym: "P-000".into(),
-            sessions_dir: PathBuf::from("sessions"),
-            data_dir: None,
-            plan: None,
-        }
-    }
-}
-
-/// A message for the therapist.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Notice {
-    /// Information.
-    Info(String),
-    /// Something went wrong or was refused.
-    Error(String),
-}
-
-/// What the console is doing: at most one session, live or replayed.
-pub(super) enum Mode {
-    /// Neither: ready to start a session or open a recording.
-    Idle,
-    /// A live session runs (boxed, like the replay: the idle console stays small).
-    Live(Box<LiveSession>),
-    /// A saved session is replayed.
-    Replay(Box<Replay>),
-}
+use control_core::runtime::{LoopStats, Telemetry};
+use control_core::session::metrics::SegmentMetrics;
+use control_core::session::movement::MovementMetrics;
+use control_core::session::plan::{PlanPosition, PlanState};
+use egui::RichText;
+use std::time::Instant;
 
 /// The console.
 pub struct TherapistApp {
-    pub(super) cfg: GuiConfig,
-    /// The protocol as edited (applied to the next session, and live edits to this one).
-    pub(super) protocol: Protocol,
-    pub(super) stage: Stage,
-    pub(super) duration_secs: f64,
-    pub(super) patient: String,
-    /// Idle, live or replaying.
-    pub(super) mode: Mode,
-    pub(super) ended: Option<Ended>,
-    pub(super) notice: Option<Notice>,
-    /// A trip (or an emergency stop) waiting for a reset; start is refused until then.
-    pub(super) latched: Option<Trip>,
-    /// An emergency stop pressed with no session running (latched the same way).
-    pub(super) estop_idle: bool,
-    pub(super) confirm_reset: bool,
-    pub(super) traces: Traces,
-    pub(super) trail: VecDeque<Vec2>,
-    pub(super) last: Option<Telemetry>,
-    pub(super) metrics: SegmentTracker,
-    /// The clinical metrics of this session's whole movements, scored as each ends.
-    pub(super) movements: control_core::session::movement::LiveMovements,
-    /// Telemetry lag from the control tick to the frame that drew it.
-    pub(super) lag: LoopStats,
-    /// Period error of the control loop, from the telemetry.
-    pub(super) lateness: LoopStats,
+    /// What the views show and the actions change.
+    session: Session,
+    /// Start, pause, stop, the emergency stop and its reset, notes.
+    controls: SessionControls,
+    /// The stage and parameter controls.
+    params: ParamsView,
+    /// The next impedance assessment and the latest result.
+    assessment: AssessmentView,
+    /// The data folder's patient picker.
+    picker: PatientPicker,
+    /// File → Open.
+    replay: ReplayView,
+    /// The plots under the workspace.
+    plots: PlotsView,
+    /// The patient window and its settings.
+    patient_window: PatientWindow,
     /// CPU time of each frame.
-    pub(super) frame_times: LoopStats,
-    pub(super) window_secs: f64,
-    pub(super) patient_window: PatientWindow,
-    pub(super) rate: RateMeter,
-    pub(super) note_text: String,
-    /// The path typed into File → Open.
-    pub(super) open_path: String,
-    /// The posture the next impedance assessment holds, m.
-    pub(super) assess_posture_m: Vec2,
-    /// The latest impedance assessment made here.
-    pub(super) assessment: Option<AssessmentResult>,
-    /// Rounds of the eight pulses of the next assessment.
-    pub(super) assess_rounds: u32,
-    /// The query into seed 002's Table I that the damping settings can take a patient's
-    /// impedance from: subject, condition, distance (cm), force (N).
-    pub(super) table_query: (char, control_core::model::impedance::table::Condition, f64, f64),
-    /// An assessment running over the device link: its pulses and posture, fitted when the
-    /// session ends.
-    pub(super) pending_assessment: Option<(control_core::model::impedance::perturbation::PerturbationPlan, Vec2)>,
-    /// Registrations in the data folder, done on their own thread: each sends the session's
-    /// file and the index's name for it (or why it failed) back here.
-    pub(super) registered: (crossbeam_channel::Sender<Registration>, crossbeam_channel::Receiver<Registration>),
-    /// The plans offered (`--plan`'s, the shipped one, then the data folder's and the chosen
-    /// patient's own).
-    pub(super) plans: Vec<super::plan_run::PlanChoice>,
-    /// The plan chosen for the next session (`None`: stages by hand).
-    pub(super) plan_choice: Option<usize>,
-    /// The plan of the session running (or of the last one).
-    pub(super) plan_run: Option<super::plan_run::PlanRun>,
-    /// Telemetry of this frame for the plan (kept to reuse its room).
-    pub(super) plan_buf: Vec<Telemetry>,
-    /// The data folder's patients, the picker and the progress view (with `--data`).
-    pub(super) folder: Option<super::patients::FolderView>,
-}
-
-/// How a session's registration in the data folder went: its file, and the index's name for
-/// it or why it failed.
-pub(super) type Registration = (PathBuf, Result<String, String>);
-
-/// An impedance assessment made in the console (seed 002).
-#[derive(Clone, Debug, PartialEq)]
-pub struct AssessmentResult {
-    /// The posture held, m.
-    pub posture_m: Vec2,
-    /// The estimate.
-    pub fit: control_core::model::impedance::estimate::ImpedanceFit,
-    /// The virtual patient's true impedance (simulator), to compare.
-    pub truth: Option<control_core::model::impedance::EndpointImpedance>,
-    /// The session it was recorded to.
-    pub file: std::path::PathBuf,
-}
-
-impl TherapistApp {
-    /// Sets the rounds of the eight pulses of the next assessment (1–50).
-    pub fn set_assess_rounds(&mut self, rounds: u32) {
-        self.assess_rounds = rounds.clamp(1, 50);
-    }
-}
-
-/// The patient window's settings.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct PatientWindow {
-    /// Shown.
-    pub open: bool,
-    /// With the force feedback circle.
-    pub force_feedback: bool,
-    /// Full screen on monitor `monitor`.
-    pub fullscreen: bool,
-    /// Monitor index for full screen.
-    pub monitor: usize,
-}
-
-/// Ticks per second from the telemetry.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct RateMeter {
-    window_start: Option<Instant>,
-    count: u64,
-    /// The last measured rate, Hz.
-    pub hz: f64,
-}
-
-impl RateMeter {
-    fn add(&mut self, n: u64) {
-        let now = Instant::now();
-        let start = *self.window_start.get_or_insert(now);
-        self.count += n;
-        let dt = now.duration_since(start).as_secs_f64();
-        if dt >= 1.0 {
-            self.hz = self.count as f64 / dt;
-            self.count = 0;
-            self.window_start = Some(now);
-        }
-    }
+    frame_times: LoopStats,
+    /// The actions of the view drawn last, applied after it (kept to reuse its room).
+    actions: Vec<Action>,
 }
 
 impl TherapistApp {
     /// A console, idle, with `cfg`.
     #[must_use]
     pub fn new(cfg: GuiConfig) -> Self {
-        let protocol = cfg.protocol.clone();
-        let dir = protocol.trajectory.movement_dir();
-        let protocol_centre = protocol.trajectory.centre_m;
+        let centre_m = cfg.protocol.trajectory.centre_m;
+        let session = Session::new(cfg);
         Self {
-            stage: Stage::Passive,
-            duration_secs: 100.0,
-            patient: cfg.patient.clone(),
-            protocol,
-            mode: Mode::Idle,
-            ended: None,
-            notice: None,
-            latched: None,
-            estop_idle: false,
-            confirm_reset: false,
-            traces: Traces::new(TRACE_CAPACITY, dir),
-            trail: VecDeque::with_capacity(TRAIL_LEN),
-            last: None,
-            metrics: SegmentTracker::new(dir, 1.0 / cfg.robot.rate_hz),
-            movements: control_core::session::movement::LiveMovements::new(
-                dir,
-                1.0 / cfg.robot.rate_hz,
-                MOVEMENT_SAMPLES,
-            ),
-            lag: LoopStats::default(),
-            lateness: LoopStats::default(),
-            frame_times: LoopStats::default(),
-            window_secs: 10.0,
+            controls: SessionControls::default(),
+            params: ParamsView::default(),
+            assessment: AssessmentView::new(centre_m),
+            picker: PatientPicker::new(session.folder()),
+            replay: ReplayView::default(),
+            plots: PlotsView::default(),
             patient_window: PatientWindow::default(),
-            rate: RateMeter::default(),
-            note_text: String::new(),
-            open_path: String::new(),
-            assess_posture_m: protocol_centre,
-            assessment: None,
-            assess_rounds: control_core::model::impedance::perturbation::PerturbationPlan::standard().rounds,
-            table_query: ('A', control_core::model::impedance::table::Condition::I, 85.0, 20.0),
-            pending_assessment: None,
-            registered: crossbeam_channel::bounded(16),
-            plans: super::plan_run::plan_choices(
-                cfg.data_dir.as_deref(),
-                cfg.plan.clone(),
-                Some(cfg.pseudonym.as_str()).filter(|p| !p.is_empty()),
-            ),
-            plan_choice: cfg.plan.as_ref().map(|_| 0),
-            plan_run: None,
-            plan_buf: Vec::new(),
-            folder: cfg.data_dir.as_deref().map(|d| super::patients::FolderView::open(d, &cfg.pseudonym)),
-            cfg,
+            frame_times: LoopStats::default(),
+            actions: Vec::new(),
+            session,
         }
     }
 
+    /// Applies what the therapist asked for: the one place actions reach the session. A
+    /// refusal is shown as an error notice.
+    pub fn apply(&mut self, action: Action) {
+        let s = &mut self.session;
+        let outcome = match action {
+            Action::Start => {
+                let r = s.start();
+                if r.is_err() && s.needs_patient() {
+                    self.picker.open();
+                }
+                r
+            }
+            Action::TogglePause => {
+                s.toggle_pause();
+                Ok(())
+            }
+            Action::Stop => {
+                s.finish(StopReason::Therapist);
+                Ok(())
+            }
+            Action::SelectStage(stage) => {
+                s.select_stage(stage);
+                Ok(())
+            }
+            Action::EmergencyStop => {
+                s.emergency_stop();
+                Ok(())
+            }
+            Action::ConfirmReset => {
+                self.controls.reset_done();
+                s.confirm_reset();
+                Ok(())
+            }
+            Action::AddNote(text) => s.add_note(&text),
+            Action::ShowPatientWindow(open) => {
+                self.patient_window.open = open;
+                Ok(())
+            }
+            Action::Assess(req) => s.assess(req),
+            Action::Replay(a) => s.replay_action(a),
+            Action::Plan(a) => s.plan_action(a),
+            Action::Patient(a) => self.patient_action(a),
+            Action::Edit(e) => s.edit(e),
+            Action::Refused(r) => Err(r),
+        };
+        if let Err(r) = outcome {
+            self.session.report(r);
+        }
+    }
+
+    /// A data folder's action; the picker closes when a patient is chosen.
+    fn patient_action(&mut self, a: PatientAction) -> Outcome {
+        match a {
+            PatientAction::Change => {
+                self.session.reload_patients();
+                self.picker.open();
+            }
+            PatientAction::Choose(p) => {
+                if self.session.choose_patient(&p)? {
+                    self.picker.close();
+                }
+            }
+            PatientAction::Add(new) => {
+                if let Some(p) = self.session.add_patient(&new) {
+                    self.picker.clear_new();
+                    if self.session.choose_patient(&p)? {
+                        self.picker.close();
+                    }
+                }
+            }
+            PatientAction::ShowProgress(open) => self.session.set_progress_open(open),
+        }
+        Ok(())
+    }
+
+    /// Applies the actions the views returned.
+    fn flush(&mut self) {
+        let mut actions = std::mem::take(&mut self.actions);
+        for a in actions.drain(..) {
+            self.apply(a);
+        }
+        self.actions = actions;
+    }
+
+    /// Draws the whole console (and runs [`TherapistApp::logic`] first): the header, the
+    /// status bar, the plots (and a replay's timeline), the controls on the left, the safety and
+    /// metrics on the right, the workspace in the middle, then the windows over them.
+    pub fn ui(&mut self, ui: &mut egui::Ui) {
+        let frame_start = Instant::now();
+        self.logic();
+        let (dt, dropped) = ui.ctx().input(|i| (f64::from(i.stable_dt.min(0.1)), i.raw.dropped_files.clone()));
+        if let Some(path) = dropped.iter().map(|f| f.path().to_path_buf()).find(|p| !p.as_os_str().is_empty()) {
+            self.apply(Action::Replay(ReplayAction::Open(path)));
+        }
+        self.session.replay_logic(dt);
+        stage_view::keys(ui.ctx(), &mut self.actions);
+        self.flush();
+        let (s, out, open) = (&self.session, &mut self.actions, self.patient_window.open);
+        egui::Panel::top("header").show(ui, |ui| header::header_ui(ui, s, open, out));
+        egui::Panel::bottom("status").show(ui, |ui| header::status_ui(ui, s));
+        self.flush();
+        let (s, plots) = (&self.session, &mut self.plots);
+        egui::Panel::bottom("plots").resizable(false).exact_size(250.0).show(ui, |ui| plots.ui(ui, s));
+        if self.session.replay().is_some() {
+            let (s, out) = (&self.session, &mut self.actions);
+            egui::Panel::bottom("timeline").show(ui, |ui| timeline::timeline_ui(ui, s, out));
+            self.flush();
+        }
+        egui::Panel::left("controls").resizable(false).exact_size(390.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.controls_ui(ui));
+        });
+        self.flush();
+        let (s, out, controls) = (&self.session, &mut self.actions, &mut self.controls);
+        egui::Panel::right("side").resizable(false).exact_size(340.0).show(ui, |ui| {
+            ui.set_max_width(318.0);
+            egui::ScrollArea::vertical().show(ui, |ui| side_ui(ui, s, controls, out));
+        });
+        self.flush();
+        egui::CentralPanel::default().show(ui, |ui| live_view::workspace_panel_ui(ui, &self.session));
+        self.windows_ui(ui.ctx());
+        if self.is_running() || self.replay().is_some_and(|r| r.playing) {
+            ui.ctx().request_repaint();
+        }
+        self.frame_times.record(frame_start.elapsed().as_secs_f64());
+    }
+
+    /// The left panel: stage, session, plan, parameters, assessment, patient window, notes, and
+    /// File → Open.
+    fn controls_ui(&mut self, ui: &mut egui::Ui) {
+        let (s, out) = (&self.session, &mut self.actions);
+        stage_view::stage_ui(ui, s, out);
+        ui.add_space(8.0);
+        SessionControls::ui(ui, s, out);
+        ui.add_space(8.0);
+        plan_run::plan_ui(ui, s, out);
+        ui.add_space(8.0);
+        ParamsView::ui(ui, s, out);
+        let section = |title: &str| egui::CollapsingHeader::new(RichText::new(title).heading()).default_open(false);
+        section("Impedance assessment").show(ui, |ui| self.assessment.ui(ui, s, out));
+        self.params.damping_ui(ui, s, out);
+        section("Patient window").show(ui, |ui| self.patient_window.settings_ui(ui));
+        section("Note").show(ui, |ui| self.controls.notes_ui(ui, s, out));
+        self.replay.open_ui(ui, s, out);
+    }
+
+    /// The windows over the panels: progress, the patient picker, the reset's confirmation, the
+    /// patient window.
+    fn windows_ui(&mut self, ctx: &egui::Context) {
+        let (s, out) = (&self.session, &mut self.actions);
+        progress::progress_ui(ctx, s, out);
+        self.picker.ui(ctx, s, out);
+        self.controls.reset_modal(ctx, out);
+        self.patient_window.viewport(ctx, s, out);
+        self.flush();
+    }
+
+    /// Per-frame work that does not draw: receive telemetry and events, send the heartbeat,
+    /// notice a session that ended by itself. Called every frame (and by eframe while hidden).
+    pub fn logic(&mut self) {
+        self.session.logic();
+    }
+}
+
+/// The right panel: the emergency stop and safety, the live numbers, the metrics.
+fn side_ui(ui: &mut egui::Ui, s: &Session, controls: &mut SessionControls, out: &mut Vec<Action>) {
+    controls.safety_ui(ui, s, out);
+    ui.separator();
+    live_view::live_numbers_ui(ui, s);
+    ui.separator();
+    metrics_view::metrics_ui(ui, &s.segments());
+    ui.separator();
+    metrics_view::movements_ui(ui, &s.segments(), &s.movement_metrics());
+}
+
+/// What the tests, the benchmark and the window call: reads of the session, and thin forwards
+/// that build an action and apply it.
+impl TherapistApp {
     /// True while a session runs.
     #[must_use]
     pub const fn is_running(&self) -> bool {
-        matches!(self.mode, Mode::Live(_))
-    }
-
-    /// The live session, if one runs.
-    pub(super) fn live(&self) -> Option<&LiveSession> {
-        match &self.mode {
-            Mode::Live(live) => Some(live.as_ref()),
-            Mode::Idle | Mode::Replay(_) => None,
-        }
+        self.session.is_running()
     }
 
     /// The latest impedance assessment made in this console.
     #[must_use]
     pub const fn assessment(&self) -> Option<&AssessmentResult> {
-        self.assessment.as_ref()
+        self.session.assessment()
     }
 
     /// The replay, if one is open.
     #[must_use]
     pub fn replay(&self) -> Option<&Replay> {
-        match &self.mode {
-            Mode::Replay(r) => Some(r.as_ref()),
-            Mode::Idle | Mode::Live(_) => None,
-        }
-    }
-
-    /// Takes the live session out (the console is idle after).
-    pub(super) fn take_live(&mut self) -> Option<LiveSession> {
-        match std::mem::replace(&mut self.mode, Mode::Idle) {
-            Mode::Live(live) => Some(*live),
-            other => {
-                self.mode = other;
-                None
-            }
-        }
-    }
-
-    /// Takes the replay out (the console is idle until it is put back).
-    pub(super) fn take_replay(&mut self) -> Option<Box<Replay>> {
-        match std::mem::replace(&mut self.mode, Mode::Idle) {
-            Mode::Replay(r) => Some(r),
-            other => {
-                self.mode = other;
-                None
-            }
-        }
+        self.session.replay()
     }
 
     /// The stage selected (the one in force, or the one the next session starts in).
     #[must_use]
     pub const fn stage(&self) -> Stage {
-        self.stage
+        self.session.stage()
     }
 
     /// The newest telemetry from the control thread.
     #[must_use]
     pub const fn telemetry(&self) -> Option<&Telemetry> {
-        self.last.as_ref()
-    }
-
-    /// The trip or emergency stop waiting for a reset.
-    #[must_use]
-    pub const fn latched(&self) -> Option<Trip> {
-        self.latched
+        self.session.telemetry()
     }
 
     /// True while an emergency stop or trip is latched (start refused).
     #[must_use]
     pub const fn is_latched(&self) -> bool {
-        self.latched.is_some() || self.estop_idle
+        self.session.is_latched()
     }
 
     /// Whether the patient window is open.
@@ -350,190 +291,25 @@ impl TherapistApp {
     /// The last message shown to the therapist.
     #[must_use]
     pub const fn notice(&self) -> Option<&Notice> {
-        self.notice.as_ref()
+        self.session.notice()
     }
 
     /// How the last session ended.
     #[must_use]
     pub const fn ended(&self) -> Option<&Ended> {
-        self.ended.as_ref()
+        self.session.ended()
     }
 
     /// The protocol as edited.
     #[must_use]
     pub const fn protocol(&self) -> &Protocol {
-        &self.protocol
-    }
-
-    /// Sets the rolling window of the plots, s.
-    pub const fn set_window_secs(&mut self, secs: f64) {
-        self.window_secs = secs;
-    }
-
-    /// Sets the session duration, s (for the next session).
-    pub const fn set_duration_secs(&mut self, secs: f64) {
-        self.duration_secs = secs;
+        self.session.protocol()
     }
 
     /// Telemetry lag statistics (control tick → frame).
     #[must_use]
     pub const fn lag_stats(&self) -> &LoopStats {
-        &self.lag
-    }
-
-    /// Per-stage metrics of this session so far.
-    #[must_use]
-    pub fn segments(&self) -> Vec<SegmentMetrics> {
-        self.metrics.segments()
-    }
-
-    /// The clinical metrics of the whole movements so far: this session's, or in a replay the
-    /// recording's up to the playback position.
-    #[must_use]
-    pub fn movement_metrics(&self) -> Vec<control_core::session::movement::MovementMetrics> {
-        match self.replay() {
-            Some(r) => {
-                r.movements.iter().filter(|m| m.start_secs + m.movement_time_secs <= r.t_secs).copied().collect()
-            }
-            None => self.movements.metrics().to_vec(),
-        }
-    }
-
-    /// Per-frame work that does not draw: receive telemetry and events, send the heartbeat,
-    /// notice a session that ended by itself. Called every frame (and by eframe while hidden).
-    pub fn logic(&mut self) {
-        self.poll_registrations();
-        let Mode::Live(live) = &mut self.mode else { return };
-        // (A replay is fed from `ui`, which knows the frame time.)
-        let mut newest = None;
-        let mut n = 0_u64;
-        let plan_on = self.plan_run.is_some();
-        let (traces, trail, metrics, lateness, plan_buf, movements) = (
-            &mut self.traces,
-            &mut self.trail,
-            &mut self.metrics,
-            &mut self.lateness,
-            &mut self.plan_buf,
-            &mut self.movements,
-        );
-        let events = live.drain(DRAIN_BUDGET, |t| {
-            if plan_on {
-                plan_buf.push(*t);
-            }
-            traces.push(&t.sample);
-            metrics.push(&t.sample);
-            movements.push(&t.sample);
-            lateness.record(t.lateness_secs);
-            if n.is_multiple_of(10) {
-                if trail.len() == TRAIL_LEN {
-                    trail.pop_front();
-                }
-                trail.push_back(t.sample.tip_m);
-            }
-            n += 1;
-            newest = Some(*t);
-        });
-        self.rate.add(n);
-        if let Some(t) = newest {
-            self.lag.record(live.clock_secs() - t.clock_secs);
-            self.last = Some(t);
-        }
-        live.send(RuntimeCommand::Heartbeat);
-        for e in events {
-            self.on_event(&e);
-        }
-        if plan_on {
-            let buf = std::mem::take(&mut self.plan_buf);
-            self.drive_plan(&buf);
-            self.plan_buf = buf;
-            self.plan_buf.clear();
-        }
-        if self.live().is_some_and(LiveSession::finished) {
-            self.finish(StopReason::DurationReached);
-        }
-    }
-
-    fn on_event(&mut self, e: &LoopEvent) {
-        match *e {
-            LoopEvent::Tripped(t) => {
-                self.latched = Some(t);
-                self.notice = Some(Notice::Error(format!("{}: {}", t.cause().plain_words(), t.detail())));
-            }
-            LoopEvent::Reset { .. } => self.latched = None,
-            LoopEvent::StageChanged { .. }
-            | LoopEvent::ParameterChanged { .. }
-            | LoopEvent::Paused { .. }
-            | LoopEvent::Resumed { .. }
-            | LoopEvent::Approach(_) => {}
-        }
-    }
-
-    /// The session setup the console would start now.
-    ///
-    /// # Errors
-    /// An unknown virtual patient.
-    pub fn setup(&self) -> Result<SessionSetup> {
-        Ok(SessionSetup {
-            robot: self.cfg.robot.clone(),
-            protocol: self.protocol.clone(),
-            patient: PatientConfig::builtin(&self.patient)?,
-            stage: self.stage,
-            duration_secs: self.duration_secs,
-            seed: self.cfg.seed,
-            patient_pseudonym: self.cfg.pseudonym.clone(),
-            faults: Vec::new(),
-        })
-    }
-
-    /// Shows recorded samples as if they had just arrived (a benchmark, a snapshot, a replay):
-    /// traces, trail, metrics and the latest state, with the given stiffness.
-    pub fn show_samples(&mut self, samples: &[control_core::session::Sample], control_stiffness: control_core::Mat2) {
-        for (i, s) in samples.iter().enumerate() {
-            self.push_recorded(s, i, true);
-        }
-        if let Some(s) = samples.last() {
-            self.set_last_recorded(s, control_stiffness, self.protocol.mech_stiffness_n_per_m);
-        }
-    }
-
-    /// Empties the traces, the trail and the metrics for data along `movement_dir` sampled
-    /// every `dt_secs` (a new session, a replay, a seek backwards).
-    pub(super) fn clear_views(&mut self, movement_dir: control_core::Vec2, dt_secs: f64) {
-        self.traces.clear(movement_dir);
-        self.trail.clear();
-        self.metrics = SegmentTracker::new(movement_dir, dt_secs);
-        self.movements = control_core::session::movement::LiveMovements::new(movement_dir, dt_secs, MOVEMENT_SAMPLES);
-    }
-
-    pub(super) fn push_recorded(&mut self, s: &control_core::session::Sample, i: usize, to_metrics: bool) {
-        self.traces.push(s);
-        if to_metrics {
-            self.metrics.push(s);
-        }
-        if i.is_multiple_of(10) {
-            if self.trail.len() == TRAIL_LEN {
-                self.trail.pop_front();
-            }
-            self.trail.push_back(s.tip_m);
-        }
-    }
-
-    pub(super) fn set_last_recorded(&mut self, s: &control_core::session::Sample, k: control_core::Mat2, mech: f64) {
-        self.last = Some(Telemetry {
-            sample: *s,
-            lateness_secs: 0.0,
-            clock_secs: 0.0,
-            control_stiffness_n_per_m: k,
-            mech_stiffness_n_per_m: mech,
-            stage_blend: 1.0,
-            approach: None,
-            paused: false,
-            trip: None,
-            missed_periods: 0,
-            overruns: 0,
-            dropped_events: 0,
-            dropped_samples: 0,
-        });
+        self.session.lag_stats()
     }
 
     /// CPU time per frame so far.
@@ -542,15 +318,147 @@ impl TherapistApp {
         &self.frame_times
     }
 
+    /// Per-stage metrics of this session so far.
+    #[must_use]
+    pub fn segments(&self) -> Vec<SegmentMetrics> {
+        self.session.segments()
+    }
+
+    /// The clinical metrics of the whole movements so far (in a replay, up to its position).
+    #[must_use]
+    pub fn movement_metrics(&self) -> Vec<MovementMetrics> {
+        self.session.movement_metrics()
+    }
+
+    /// The data folder's view (with `--data`).
+    #[must_use]
+    pub const fn folder(&self) -> Option<&FolderView> {
+        self.session.folder()
+    }
+
+    /// The plans offered (`--plan`'s, then the shipped one, then the data folder's).
+    #[must_use]
+    pub fn plans(&self) -> &[PlanChoice] {
+        self.session.plans()
+    }
+
+    /// The plan chosen for the next session.
+    #[must_use]
+    pub fn chosen_plan(&self) -> Option<&PlanChoice> {
+        self.session.chosen_plan()
+    }
+
+    /// Where the running plan stands.
+    #[must_use]
+    pub fn plan_position(&self) -> Option<PlanPosition> {
+        self.session.plan_position()
+    }
+
+    /// Whether the plan of this session still drives it (`None`: no plan).
+    #[must_use]
+    pub fn plan_state(&self) -> Option<PlanState> {
+        self.session.plan_state()
+    }
+
+    /// Sets the rolling window of the plots, s.
+    pub const fn set_window_secs(&mut self, secs: f64) {
+        self.plots.set_window_secs(secs);
+    }
+
+    /// Sets the session duration, s (for the next session).
+    pub fn set_duration_secs(&mut self, secs: f64) {
+        self.apply(Action::Edit(Edit::DurationSecs(secs)));
+    }
+
+    /// Sets the rounds of the eight pulses of the next assessment (1–50).
+    pub fn set_assess_rounds(&mut self, rounds: u32) {
+        self.assessment.set_rounds(rounds);
+    }
+
+    /// Shows recorded samples as if they had just arrived (a benchmark, a snapshot, a replay).
+    pub fn show_samples(&mut self, samples: &[control_core::session::Sample], control_stiffness: control_core::Mat2) {
+        self.session.show_samples(samples, control_stiffness);
+    }
+
+    /// Runs an impedance assessment with the settings of the assessment section.
+    pub fn assess(&mut self) {
+        self.apply(Action::Assess(self.assessment.request()));
+    }
+
+    /// Starts a session.
+    pub fn start(&mut self) {
+        self.apply(Action::Start);
+    }
+
+    /// Pauses or resumes the running session.
+    pub fn toggle_pause(&mut self) {
+        self.apply(Action::TogglePause);
+    }
+
+    /// Stops the running session and saves it.
+    pub fn stop(&mut self) {
+        self.apply(Action::Stop);
+    }
+
+    /// Selects a stage: at once (bumpless) in a running session, or for the next one.
+    pub fn select_stage(&mut self, stage: Stage) {
+        self.apply(Action::SelectStage(stage));
+    }
+
+    /// Opens a saved session for replay (refused while a live session runs).
+    pub fn open_replay(&mut self, path: &std::path::Path) {
+        self.apply(Action::Replay(ReplayAction::Open(path.to_owned())));
+    }
+
+    /// Plays or pauses the replay.
+    pub fn toggle_replay(&mut self) {
+        self.apply(Action::Replay(ReplayAction::TogglePlay));
+    }
+
+    /// Sets the replay speed (0.25–8).
+    pub fn set_replay_speed(&mut self, speed: f64) {
+        self.apply(Action::Replay(ReplayAction::Speed(speed)));
+    }
+
+    /// Moves the replay to `t_secs`; the views show the data up to there.
+    pub fn seek(&mut self, t_secs: f64) {
+        self.apply(Action::Replay(ReplayAction::Seek(t_secs)));
+    }
+
+    /// Chooses plan `i` of [`Self::plans`] for the next session, or none (stages by hand).
+    pub fn choose_plan(&mut self, i: Option<usize>) {
+        self.apply(Action::Plan(PlanAction::Choose(i)));
+    }
+
     /// Stops any running session (window closing).
     pub fn shutdown(&mut self) {
-        self.finish(StopReason::ConsoleClosed);
+        self.session.shutdown(StopReason::ConsoleClosed);
     }
 }
 
-impl Drop for TherapistApp {
-    fn drop(&mut self) {
-        // Never lose a recording: a console that goes away saves its session.
+impl eframe::App for TherapistApp {
+    fn logic(&mut self, ctx: &egui::Context, _frame: &mut eframe::Frame) {
+        // SIGINT, SIGTERM or SIGHUP: the session ends and is saved as for a stop, then the
+        // window closes.
+        if crate::signals::interrupted() {
+            self.session.shutdown(StopReason::Interrupted);
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            return;
+        }
+        Self::logic(self);
+        // Keep draining telemetry and sending heartbeats while the window is hidden or
+        // minimised (eframe then calls only this): a session must not trip `heartbeat_lost`
+        // because the therapist switched windows.
+        if self.is_running() {
+            ctx.request_repaint_after(std::time::Duration::from_millis(20));
+        }
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        Self::ui(self, ui);
+    }
+
+    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
         self.shutdown();
     }
 }

@@ -1,41 +1,58 @@
 //! The therapist console (egui/eframe): a library, driven by tests through the real
 //! [`TherapistApp`]; `tonus` with no subcommand opens it.
 //!
-//! - `app`: the state (idle, live or replay: one `Mode`) and the per-frame logic;
-//! - `actions`: start, pause, stop, stage, emergency stop and reset, edits and notes;
-//!   `playback`: open, play, seek and close a replay (`replay`: the recording being replayed);
-//! - `panels`: the layout, with `header` (top and status bars), `plots`, `timeline` (the
-//!   replay's) and `params` (the parameter controls);
-//! - `workspace_view`, `patient_view`, `metrics_view`: the drawings;
-//! - `patients`: the data folder's patient picker (search, add) and the progress view (trend
-//!   plots); `plan_run`: the plan chooser and a plan run block by block (skip, extend, take over);
-//! - `traces`: ring buffers of the plotted series with min/max decimation;
-//! - `labels`: the names the therapist reads; `theme`: colours and type for a clinic.
+//! The console is made of views, each owning its state and drawing itself, and the session
+//! they act on:
 //!
-//! Imports go one way: `app` knows only the session (`live`), `replay` and `traces`; the modules
-//! that act or draw read `app`, the names in `labels` and the drawings below them, and nothing
-//! imports `panels`, so there is no cycle.
+//! - `session`: the mode (idle, live or replay), the protocol as edited, the data the views
+//!   read, the plans and the data folder, and the actions on them (`live`, `assess`,
+//!   `playback`, `plan`, `patients`, `edit`), each returning an [`notice::Outcome`];
+//! - `action`: what the therapist asks for, as values; `notice`: what the console tells back;
+//! - the views: `controls` (session controls, safety, notes), `stage_view`, `params` (with
+//!   `widgets`), `assess_view`, `plan_run`, `patients` (the picker), `progress`, `timeline`
+//!   (File → Open and the replay's timeline), `live_view` (workspace, live numbers), `plots`,
+//!   `metrics_view`, `patient_window`, `header` (top and status bars);
+//! - `app`: [`TherapistApp`], the views and the session, the layout, and the one handler
+//!   ([`TherapistApp::apply`]) that applies the views' actions to the session;
+//! - the drawings below the views: `workspace_view`, `patient_view`; `replay` (the recording
+//!   being replayed), `traces` (ring buffers with min/max decimation), `labels`, `theme`,
+//!   `config` ([`GuiConfig`]).
+//!
+//! Imports go one way: the drawings and the session know no view, the views know the session,
+//! the actions and the drawings but not each other's fields, and only this file imports `app`.
 
-mod actions;
-pub mod app;
+pub mod action;
+mod app;
+mod assess_view;
+pub mod config;
+mod controls;
 mod header;
 pub mod labels;
+mod live_view;
 pub mod metrics_view;
-pub mod panels;
-pub mod params;
+pub mod notice;
+mod params;
 pub mod patient_view;
-pub mod patients;
-pub mod plan_run;
-mod playback;
+mod patient_window;
+mod patients;
+mod plan_run;
 mod plots;
+mod progress;
 pub mod replay;
+mod session;
+mod stage_view;
 pub mod theme;
 mod timeline;
 pub mod traces;
+mod widgets;
 pub mod workspace_view;
 
 pub use crate::live::DeviceChoice;
-pub use app::{GuiConfig, Notice, TherapistApp};
+pub use action::Action;
+pub use app::TherapistApp;
+pub use config::GuiConfig;
+pub use notice::Notice;
+pub use session::{AssessmentResult, FolderView, PlanChoice, clock_text};
 
 /// Opens the therapist window and runs until it is closed.
 ///

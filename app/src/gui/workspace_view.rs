@@ -126,7 +126,8 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
         scene.force_training.is_some() || scene.commanded_n_per_m.iter().any(|k| k.abs() > STIFF_COMMAND_N_PER_M);
     legend(&painter, rect, scene.force_training.is_some(), stiff);
     if let Some((posture, k)) = scene.patient_stiffness {
-        ellipse(&painter, &view, posture, k, ELLIPSE_M_PER_N_PER_M, Stroke::new(2.5, theme::PATIENT_STIFFNESS), true);
+        let pen = Pen(Stroke::new(2.5, theme::PATIENT_STIFFNESS), Line::Dashed);
+        ellipse(&painter, &view, posture, k, ELLIPSE_M_PER_N_PER_M, pen);
         let at = view.to_screen(posture) + vec2(12.0, -12.0);
         let font = egui::FontId::proportional(13.0);
         painter.text(
@@ -149,10 +150,10 @@ pub fn workspace_ui(ui: &mut egui::Ui, rect: Rect, robot: &RobotConfig, path: &T
     painter.add(Shape::line(trail, Stroke::new(2.0, theme::CURSOR.gamma_multiply(0.45))));
     let tip = view.to_screen(scene.tip_m);
     let k_scale = if stiff { FORCE_TRAINING_ELLIPSE_M_PER_N_PER_M } else { ELLIPSE_M_PER_N_PER_M };
-    let commanded = Stroke::new(2.5, theme::COMMANDED);
-    ellipse(&painter, &view, scene.tip_m, scene.commanded_n_per_m, k_scale, commanded, false);
+    let commanded = Pen(Stroke::new(2.5, theme::COMMANDED), Line::Solid);
+    ellipse(&painter, &view, scene.tip_m, scene.commanded_n_per_m, k_scale, commanded);
     let mech = Mat2::diag(scene.mech_n_per_m, scene.mech_n_per_m);
-    ellipse(&painter, &view, scene.tip_m, mech, k_scale, Stroke::new(2.0, theme::MECHANICAL), true);
+    ellipse(&painter, &view, scene.tip_m, mech, k_scale, Pen(Stroke::new(2.0, theme::MECHANICAL), Line::Dashed));
     painter.circle_filled(tip, 8.0, theme::CURSOR);
     painter.circle_stroke(tip, 8.0, Stroke::new(2.0, Color32::WHITE));
     let scale = if scene.force_training.is_some() { FORCE_TRAINING_ARROW_M_PER_N } else { ARROW_M_PER_N };
@@ -254,22 +255,27 @@ fn arm(painter: &egui::Painter, view: &View, robot: &RobotConfig, q: JointAngles
     }
 }
 
+/// How a line is drawn: colour never carries meaning alone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Line {
+    /// A solid line (the commanded stiffness).
+    Solid,
+    /// A dashed line (the mechanical and the patient's stiffness).
+    Dashed,
+}
+
+/// A stroke and how it is drawn.
+#[derive(Clone, Copy, Debug)]
+struct Pen(Stroke, Line);
+
 /// The stiffness ellipse of `k` at `centre`: semi-axes along the eigenvectors, proportional to
 /// the eigenvalues (`m_per_n_per_m`).
-fn ellipse(
-    painter: &egui::Painter,
-    view: &View,
-    centre: Vec2,
-    k: Mat2,
-    m_per_n_per_m: f64,
-    stroke: Stroke,
-    dashed: bool,
-) {
+fn ellipse(painter: &egui::Painter, view: &View, centre: Vec2, k: Mat2, m_per_n_per_m: f64, Pen(stroke, line): Pen) {
     let pts = ellipse_points(centre, k, m_per_n_per_m, 64).into_iter().map(|p| view.to_screen(p)).collect::<Vec<_>>();
     if pts.is_empty() {
         return;
     }
-    if dashed {
+    if line == Line::Dashed {
         painter.extend(Shape::dashed_line(&pts, stroke, 5.0, 4.0));
     } else {
         painter.add(Shape::closed_line(pts, stroke));
@@ -290,9 +296,9 @@ fn legend(painter: &egui::Painter, rect: Rect, force_training: bool, stiff: bool
     painter.rect_stroke(box_rect, 4.0, Stroke::new(1.0, theme::GRID_MAJOR), egui::StrokeKind::Inside);
     let mut y = box_rect.top() + 12.0;
     let x = box_rect.left() + 10.0;
-    let rows: [(&str, Color32, bool); 4] = [
-        ("target (ring)", theme::TARGET, false),
-        ("hand (disc), trail of 4 s", theme::CURSOR, false),
+    let rows: [(&str, Color32, Line); 4] = [
+        ("target (ring)", theme::TARGET, Line::Solid),
+        ("hand (disc), trail of 4 s", theme::CURSOR, Line::Solid),
         (
             if stiff {
                 "commanded stiffness (solid), 100 N/m = 5 mm"
@@ -300,14 +306,14 @@ fn legend(painter: &egui::Painter, rect: Rect, force_training: bool, stiff: bool
                 "commanded stiffness (solid), 100 N/m = 20 mm"
             },
             theme::COMMANDED,
-            false,
+            Line::Solid,
         ),
-        ("mechanical stiffness (dashed)", theme::MECHANICAL, true),
+        ("mechanical stiffness (dashed)", theme::MECHANICAL, Line::Dashed),
     ];
-    for (text, color, dashed) in rows {
+    for (text, color, line) in rows {
         let a = pos2(x, y);
         let b = pos2(x + 24.0, y);
-        if dashed {
+        if line == Line::Dashed {
             painter.extend(Shape::dashed_line(&[a, b], Stroke::new(2.0, color), 5.0, 3.0));
         } else {
             painter.line_segment([a, b], Stroke::new(2.5, color));
