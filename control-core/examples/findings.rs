@@ -8,6 +8,7 @@
 use control_core::config::{PatientConfig, Protocol, RobotConfig};
 use control_core::procedures::experiment::ExperimentConfig;
 
+#[expect(clippy::too_many_lines, reason = "an example reads top to bottom")]
 fn main() {
     let mut args = std::env::args().skip(1);
     let seeds: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(3);

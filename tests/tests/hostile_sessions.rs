@@ -47,6 +47,7 @@ fn csv(session: &Path, out: &Path) -> String {
 }
 
 #[test]
+#[expect(clippy::too_many_lines, reason = "a scenario reads top to bottom, step by step")]
 fn lz4_chunks_of_the_python_mcap_writer_read_as_the_original_and_unknown_ones_are_an_error() {
     let dir = temp_dir("lz4-chunks");
     let ours = dir.join("ours.session");

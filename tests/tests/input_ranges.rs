@@ -46,6 +46,7 @@ fn every_bounded_option_of_the_command_line_has_a_documented_range() {
 }
 
 #[test]
+#[expect(clippy::too_many_lines, reason = "a scenario reads top to bottom, step by step")]
 fn the_same_bad_value_gets_the_same_words_in_every_command() {
     let session = root().join("sessions/example-P-014.session");
     let s = session.to_str().expect("p");
@@ -119,6 +120,7 @@ fn the_same_bad_value_gets_the_same_words_in_every_command() {
 }
 
 #[test]
+#[expect(clippy::too_many_lines, reason = "a scenario reads top to bottom, step by step")]
 fn configs_are_checked_for_range_and_consistency() {
     let dir = tonus_tests::temp_dir("ranges-config");
     let base = std::fs::read_to_string(root().join("assets/robot/simulator.ron")).expect("robot");

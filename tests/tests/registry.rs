@@ -45,6 +45,7 @@ fn progress_json(data: &Path, pseudonym: &str) -> serde_json::Value {
 }
 
 #[test]
+#[expect(clippy::too_many_lines, reason = "a scenario reads top to bottom, step by step")]
 fn a_course_is_registered_and_the_index_is_made_anew_from_the_files() {
     let dir = temp_dir("registry-course");
     let data = dir.join("data");
@@ -252,6 +253,7 @@ fn spawn(args: &[String]) -> std::process::Child {
 }
 
 #[test]
+#[expect(clippy::too_many_lines, reason = "a scenario reads top to bottom, step by step")]
 fn two_processes_register_into_one_folder_at_once() {
     let dir = temp_dir("registry-two");
     let data = dir.join("data");
@@ -357,6 +359,7 @@ fn shipped_plan() -> String {
 }
 
 #[test]
+#[expect(clippy::too_many_lines, reason = "a scenario reads top to bottom, step by step")]
 fn a_plan_gives_an_able_patient_less_help_session_after_session() {
     let dir = temp_dir("registry-plan");
     let data = dir.join("data");

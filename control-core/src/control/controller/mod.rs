@@ -291,10 +291,7 @@ impl Controller {
             desired_force_n,
             hybrid: ft.hybrid,
             force_ramp_secs: self.ramp_secs,
-            follow_stiffness_n_per_m: {
-                let k = self.stage_stiffness.force_training;
-                0.5 * (k.movement_n_per_m + k.cross_n_per_m) + self.mech_stiffness_n_per_m
-            },
+            follow_stiffness_n_per_m: self.force_training_follow_stiffness_n_per_m(),
             reach: self.reach,
             reach_centre_m: self.trajectory.centre_m,
             reach_follow_stiffness_n_per_m: self.stage_stiffness.reach.movement_n_per_m + self.mech_stiffness_n_per_m,
@@ -328,6 +325,14 @@ impl Controller {
             hybrid,
             approach: self.approach,
         };
+    }
+
+    /// The stiffness the arm follows force training's command with: the stage's mean and the
+    /// muscles' own, N/m.
+    #[inline]
+    fn force_training_follow_stiffness_n_per_m(&self) -> f64 {
+        let k = self.stage_stiffness.force_training;
+        0.5 * (k.movement_n_per_m + k.cross_n_per_m) + self.mech_stiffness_n_per_m
     }
 
     /// Paused, or on an approach: the stage's clock holds, by exactly the time since the last
