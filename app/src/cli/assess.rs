@@ -2,7 +2,8 @@
 //! recording in a CSV file (`--csv`), or by perturbing the patient's arm at a held posture on
 //! the simulator (`--device sim --posture X,Y --out FILE`), recorded as a session.
 
-use super::{bounded, print_json};
+use super::args::bounded;
+use super::output::print_json;
 use crate::disk::files;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
@@ -27,16 +28,16 @@ pub struct AssessArgs {
     #[arg(long, requires_all = ["posture", "out"])]
     pub device: Option<String>,
     /// The posture to hold, `X,Y` in m (robot frame).
-    #[arg(long, value_parser = super::bounded_list::<2>("--posture"), allow_hyphen_values = true)]
+    #[arg(long, value_parser = super::args::bounded_list::<2>("--posture"), allow_hyphen_values = true)]
     pub posture: Option<[f64; 2]>,
     /// The virtual patient (none, healthy, impaired, or a patient RON file). With `--device sim`.
     #[arg(long)]
     pub patient: Option<String>,
     /// Simulator seed.
-    #[arg(long, value_parser = super::bounded_count::<u64>("--seed"))]
+    #[arg(long, value_parser = super::args::bounded_count::<u64>("--seed"))]
     pub seed: Option<u64>,
     /// Rounds of the eight pulses (8: 40 s; fewer for a quick look).
-    #[arg(long, default_value_t = 8, value_parser = super::bounded_count::<u32>("--pulse-rounds"))]
+    #[arg(long, default_value_t = 8, value_parser = super::args::bounded_count::<u32>("--pulse-rounds"))]
     pub pulse_rounds: u32,
     /// The device link's pairing key (`--device udp://…`), else the robot config's.
     #[arg(long)]
@@ -278,7 +279,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
         rounds: a.pulse_rounds,
         ..control_core::model::impedance::perturbation::PerturbationPlan::standard()
     };
-    if let Some(peer) = super::parse_device(device)? {
+    if let Some(peer) = super::args::parse_device(device)? {
         return run_udp(a, peer, control_core::Vec2::new(x, y), plan, out);
     }
     if a.pairing_key_file.is_some() {
@@ -287,7 +288,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
     let patient_file = a.patient.as_deref().map(std::path::Path::new).filter(|p| p.is_file());
     let inputs = [("--robot", a.robot.as_deref()), ("--patient", patient_file)];
     crate::disk::output::check_paths(&inputs, &[("--out", Some(out))])?;
-    super::check_out("--out", out, a.overwrite)?;
+    super::output::check_out("--out", out, a.overwrite)?;
     let setup = AssessSetup {
         robot: files::robot_config(a.robot.as_deref())?,
         protocol: files::protocol(None)?,
@@ -381,7 +382,7 @@ fn run_udp(
     }
     let inputs = [("--robot", a.robot.as_deref()), ("--pairing-key-file", a.pairing_key_file.as_deref())];
     crate::disk::output::check_paths(&inputs, &[("--out", Some(out))])?;
-    super::check_out("--out", out, a.overwrite)?;
+    super::output::check_out("--out", out, a.overwrite)?;
     let robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
     let setup = session_setup(&AssessSetup {
         robot,
@@ -403,7 +404,7 @@ fn run_udp(
     // through. It is what was recorded, so a signal does not remove it: it is kept at --out.)
     let raw = crate::disk::output::partial_beside(out, crate::disk::output::Place::Output)?;
     crate::signals::unregister_partial(&raw);
-    let interrupted = super::interrupt_flag();
+    let interrupted = super::exit::interrupt_flag();
     let device = DeviceChoice::Udp(peer);
     let device_name = format!("udp://{peer}");
     let start = LiveStart { device: &device, out: &raw, driver: Driver::Command, device_name: Some(&device_name) };

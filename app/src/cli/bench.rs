@@ -41,10 +41,10 @@ pub enum BenchWhat {
 #[derive(Debug, Args)]
 pub struct RegistryBenchArgs {
     /// Sessions of the patient.
-    #[arg(long, default_value_t = 500, value_parser = super::bounded_count::<usize>("--sessions"))]
+    #[arg(long, default_value_t = 500, value_parser = super::args::bounded_count::<usize>("--sessions"))]
     pub sessions: usize,
     /// Times the progress is opened.
-    #[arg(long, default_value_t = 20, value_parser = super::bounded_count::<usize>("--runs"))]
+    #[arg(long, default_value_t = 20, value_parser = super::args::bounded_count::<usize>("--runs"))]
     pub runs: usize,
     /// Print the result as JSON.
     #[arg(long)]
@@ -56,7 +56,7 @@ pub struct RegistryBenchArgs {
 #[command(allow_negative_numbers = true)]
 pub struct RecordBenchArgs {
     /// Length of the simulated session, minutes.
-    #[arg(long, default_value_t = 30.0, value_parser = super::bounded("--minutes"))]
+    #[arg(long, default_value_t = 30.0, value_parser = super::args::bounded("--minutes"))]
     pub minutes: f64,
     /// Print the result as JSON.
     #[arg(long)]
@@ -144,7 +144,7 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     let report_secs = start.elapsed().as_secs_f64() - movement_secs;
     drop(scratch);
     if a.json {
-        super::print_json(&RecordBenchJson {
+        super::output::print_json(&RecordBenchJson {
             minutes: a.minutes,
             ticks,
             bytes,
@@ -174,10 +174,10 @@ fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
 #[command(allow_negative_numbers = true)]
 pub struct GuiBenchArgs {
     /// Seconds of the live simulated session.
-    #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--live-secs"))]
+    #[arg(long, default_value_t = 10.0, value_parser = super::args::bounded("--live-secs"))]
     pub live_secs: f64,
     /// Frames drawn with the recorded minute on screen (at least 1).
-    #[arg(long, default_value_t = 300, value_parser = super::bounded_count::<u32>("--frames"))]
+    #[arg(long, default_value_t = 300, value_parser = super::args::bounded_count::<u32>("--frames"))]
     pub frames: u32,
     /// Print the result as JSON.
     #[arg(long)]
@@ -190,10 +190,10 @@ pub struct GuiBenchArgs {
 pub struct LoopBenchArgs {
     /// Rounds of each loop per phase (they alternate: bare, control, bare, control, …).
     /// Short rounds, many of them: both loops see the same stalls of a shared machine.
-    #[arg(long, default_value_t = 20, value_parser = super::bounded_count::<u32>("--rounds"))]
+    #[arg(long, default_value_t = 20, value_parser = super::args::bounded_count::<u32>("--rounds"))]
     pub rounds: u32,
     /// Seconds per round.
-    #[arg(long, default_value_t = 0.5, value_parser = super::bounded("--round-secs"))]
+    #[arg(long, default_value_t = 0.5, value_parser = super::args::bounded("--round-secs"))]
     pub round_secs: f64,
     /// Robot config (RON) for the rate and spin time. Default: the shipped simulator.
     #[arg(long)]
@@ -215,7 +215,7 @@ pub fn run(a: &BenchArgs) -> Result<ExitCode> {
         BenchWhat::Gui(g) => {
             let v = super::bench_gui::bench_gui(g.live_secs, g.frames)?;
             if g.json {
-                super::print_json(&v);
+                super::output::print_json(&v);
             } else {
                 let (s, l, lag) = (&v.static_60s_traces, &v.live, &v.telemetry_lag);
                 crate::outln!(
@@ -349,7 +349,7 @@ fn bench_loop(a: &LoopBenchArgs) -> Result<ExitCode> {
         Priority::Normal(why) => format!("normal ({why})"),
     };
     if a.json {
-        super::print_json(&LoopBenchJson {
+        super::output::print_json(&LoopBenchJson {
             rate_hz: robot.rate_hz,
             rounds: a.rounds,
             round_secs: a.round_secs,

@@ -40,7 +40,7 @@ pub fn bench_registry(sessions: usize, runs: usize, json: bool) -> Result<ExitCo
     let _ = std::fs::remove_dir_all(&dir);
     let v = result?;
     if json {
-        super::print_json(&v);
+        super::output::print_json(&v);
     } else {
         crate::outln!(
             "progress of a patient with {} sessions: p50 {:.1} ms, max {:.1} ms over {} runs (target ≤ {:.0} ms); registering them took {:.2} s",

@@ -1,7 +1,8 @@
 //! `tonus damping`: the robot viscosity that gives patient and robot together a chosen damping
 //! ratio (seed 002, eq. 4), from a patient's impedance given or looked up in seed 002's table.
 
-use super::{bounded, print_json};
+use super::args::bounded;
+use super::output::print_json;
 use anyhow::{Result, anyhow, bail};
 use clap::{ArgGroup, Args};
 use control_core::model::impedance::damping::{

@@ -1,6 +1,7 @@
 //! `tonus ellipse`: the stiffness maps of seed 000 (eq. 1, 2, 8) at one posture.
 
-use super::{bounded, bounded_list, print_json};
+use super::args::{bounded, bounded_list};
+use super::output::print_json;
 use crate::disk::files;
 use anyhow::{Result, bail};
 use clap::{ArgGroup, Args};

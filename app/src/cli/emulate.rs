@@ -36,10 +36,10 @@ pub struct EmulateArgs {
     #[arg(long, default_value = "passive", value_parser = super::simulate::parse_stage)]
     pub stage: Stage,
     /// Random seed.
-    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
+    #[arg(long, default_value_t = 1, value_parser = super::args::bounded_count::<u64>("--seed"))]
     pub seed: u64,
     /// No valid command for this long → safe state, ms.
-    #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--watchdog-ms"))]
+    #[arg(long, default_value_t = 10.0, value_parser = super::args::bounded("--watchdog-ms"))]
     pub watchdog_ms: f64,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
@@ -51,7 +51,7 @@ pub struct EmulateArgs {
     /// The virtual patient holds this posture (m) with its own arm impedance and does not react
     /// (for `tonus assess --device udp://…`); its true endpoint impedance there is printed in
     /// the `listening` event.
-    #[arg(long, value_parser = super::bounded_list::<2>("--posture"), allow_hyphen_values = true)]
+    #[arg(long, value_parser = super::args::bounded_list::<2>("--posture"), allow_hyphen_values = true)]
     pub hold: Option<[f64; 2]>,
 }
 
@@ -100,7 +100,7 @@ fn instruct(sim: &mut Simulator, e: &EndpointEvent<SocketAddr>, stage: Stage) {
 /// # Errors
 /// A bad address, config or patient.
 pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
-    let stop = super::interrupt_flag();
+    let stop = super::exit::interrupt_flag();
     let robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
     let key = LinkKey::from_config(robot.pairing_key.as_ref());
     let protocol = files::protocol(None)?;

@@ -2,7 +2,7 @@
 //! several seeds, with the check of its four findings; `tonus experiment seed002`: seed 002's
 //! reaches under its three damping cases, with the check of its finding.
 
-use super::print_json;
+use super::output::print_json;
 use super::progress::Progress;
 use anyhow::{Result, bail};
 use clap::{Args, ValueEnum};
@@ -29,10 +29,10 @@ pub struct ExperimentArgs {
     #[arg(value_enum)]
     pub which: Which,
     /// Number of seeds (virtual subjects), 1..=N.
-    #[arg(long, default_value_t = 5, value_parser = super::bounded_count::<u64>("--seeds"))]
+    #[arg(long, default_value_t = 5, value_parser = super::args::bounded_count::<u64>("--seeds"))]
     pub seeds: u64,
     /// Length of each run, s (seed000; seed002's runs are ten trials each).
-    #[arg(long, default_value_t = 100.0, value_parser = super::bounded("--duration"))]
+    #[arg(long, default_value_t = 100.0, value_parser = super::args::bounded("--duration"))]
     pub duration: f64,
     /// Print JSON instead of a table.
     #[arg(long)]

@@ -50,7 +50,7 @@ pub fn run(a: &ExportArgs) -> Result<ExitCode> {
     crate::disk::output::check_paths(&[("FILE", Some(&a.file))], &outputs)?;
     for (option, out) in outputs {
         if let Some(out) = out {
-            super::check_out(option, out, a.overwrite)?;
+            super::output::check_out(option, out, a.overwrite)?;
         }
     }
     let session = files::load_session(&a.file)?;

@@ -37,17 +37,17 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub robot: Option<PathBuf>,
     /// Mean-pressure levels per pair (at least 3).
-    #[arg(long, default_value_t = 6, value_parser = super::bounded_count::<usize>("--levels"))]
+    #[arg(long, default_value_t = 6, value_parser = super::args::bounded_count::<usize>("--levels"))]
     pub levels: usize,
     /// Seconds at each level.
-    #[arg(long, default_value_t = 2.5, value_parser = super::bounded("--level-secs"))]
+    #[arg(long, default_value_t = 2.5, value_parser = super::args::bounded("--level-secs"))]
     pub level_secs: f64,
     /// Extra seconds a level may run on when the handle has not yet been held still at enough
     /// points around the rest point (a slow hand, or a loaded PC missing ticks).
-    #[arg(long, default_value_t = 10.0, value_parser = super::bounded("--max-extra-secs"))]
+    #[arg(long, default_value_t = 10.0, value_parser = super::args::bounded("--max-extra-secs"))]
     pub max_extra_secs: f64,
     /// Simulator seed (sensor noise; default 1). Only with `--device sim`.
-    #[arg(long, value_parser = super::bounded_count::<u64>("--seed"))]
+    #[arg(long, value_parser = super::args::bounded_count::<u64>("--seed"))]
     pub seed: Option<u64>,
     /// Replace `--out` if it exists.
     #[arg(long)]
@@ -66,8 +66,8 @@ pub struct IdentifyArgs {
 /// # Errors
 /// Bad input, an unreachable device, a failed identification, or a file that cannot be written.
 pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
-    let stop = super::interrupt_flag();
-    let peer = super::parse_device(&a.device)?;
+    let stop = super::exit::interrupt_flag();
+    let peer = super::args::parse_device(&a.device)?;
     if peer.is_some() && a.seed.is_some() {
         bail!("--seed sets the built-in simulator's noise: on --device {} leave it out", a.device);
     }
@@ -76,7 +76,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
         &[("--robot", a.robot.as_deref()), ("--pairing-key-file", a.pairing_key_file.as_deref())],
         &[("--out", Some(&a.out))],
     )?;
-    super::check_out("--out", &a.out, a.overwrite)?;
+    super::output::check_out("--out", &a.out, a.overwrite)?;
     let (base_text, base_name) = match &a.robot {
         Some(p) => (files::option_text("--robot", p)?, format!("--robot {}", p.display())),
         None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),
@@ -132,7 +132,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     RobotConfig::from_ron(&text).context("the identified config does not validate")?;
     crate::disk::output::write_whole(&a.out, a.overwrite, &text)?;
     if a.json {
-        super::print_json(&to_json(&id, &a.out));
+        super::output::print_json(&to_json(&id, &a.out));
     } else {
         print_summary(&id, &a.out);
     }

@@ -251,6 +251,16 @@ pub enum EmulateEvent {
     },
 }
 
+/// Refuses an output (given by `option`, e.g. `--csv`) that is not a regular file (a folder, a
+/// device, a fifo, a link), a file of a data folder, or an existing file without `--overwrite`
+/// (see [`crate::disk::output::check_output`]).
+///
+/// # Errors
+/// Naming the path and what to do.
+pub(super) fn check_out(option: &str, out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
+    crate::disk::output::check_output(option, out, overwrite)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

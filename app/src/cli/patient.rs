@@ -2,7 +2,7 @@
 //! `tonus patient list [--json]`: the patients of a data folder.
 
 use super::data::DataArgs;
-use super::print_json;
+use super::output::print_json;
 use crate::disk::registry::{AffectedSide, Patient};
 use crate::text::printable;
 use anyhow::Result;
@@ -31,7 +31,7 @@ pub enum PatientAction {
 #[derive(Debug, Args)]
 pub struct AddArgs {
     /// The pseudonym (unique in the data folder; no control characters; never a name).
-    #[arg(value_parser = super::pseudonym)]
+    #[arg(value_parser = super::args::pseudonym)]
     pub pseudonym: String,
     /// The affected side: left or right.
     #[arg(long, value_parser = parse_side)]

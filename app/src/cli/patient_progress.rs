@@ -3,7 +3,7 @@
 //! [`crate::disk::registry::progress`]).
 
 use super::data::DataArgs;
-use super::print_json;
+use super::output::print_json;
 use crate::disk::dates;
 pub use crate::disk::registry::progress::{ProgressJson, SessionJson, TREND_METRIC, Trend, progress_of, trend};
 use crate::text::printable;
@@ -37,7 +37,7 @@ pub struct ProgressArgs {
 /// An unknown patient, or a data folder that cannot be read.
 pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
     if let Some(out) = &a.html {
-        super::check_out("--html", out, a.overwrite)?;
+        super::output::check_out("--html", out, a.overwrite)?;
     }
     let folder = a.data.open_existing()?;
     let p = progress_of(&folder, &a.pseudonym)?;

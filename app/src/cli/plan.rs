@@ -3,7 +3,7 @@
 //! offers them).
 
 use super::data::DataArgs;
-use super::print_json;
+use super::output::print_json;
 use crate::disk::registry::PlanEntry;
 use crate::text::printable;
 use anyhow::Result;
@@ -34,7 +34,7 @@ pub struct AddArgs {
     /// The plan file (RON).
     pub file: std::path::PathBuf,
     /// Keep it for this patient only (who must have been added).
-    #[arg(long, value_parser = super::pseudonym)]
+    #[arg(long, value_parser = super::args::pseudonym)]
     pub patient: Option<String>,
     /// The data folder.
     #[command(flatten)]
@@ -48,7 +48,7 @@ pub struct AddArgs {
 #[derive(Debug, Args)]
 pub struct ListArgs {
     /// Also this patient's own plans.
-    #[arg(long, value_parser = super::pseudonym)]
+    #[arg(long, value_parser = super::args::pseudonym)]
     pub patient: Option<String>,
     /// The data folder.
     #[command(flatten)]

@@ -3,7 +3,7 @@
 //! file's modification time only for files from before `simulate` recorded it), with its
 //! stages and key metrics over the whole session.
 
-use super::print_json;
+use super::output::print_json;
 use crate::disk::{dates, files};
 use crate::text::printable;
 use anyhow::{Context, Result};

@@ -2,7 +2,7 @@
 //! fed with session files from elsewhere, checked.
 
 use super::data::DataArgs;
-use super::print_json;
+use super::output::print_json;
 use crate::disk::registry::{DataFolder, Indexed};
 use crate::text::printable;
 use anyhow::Result;

@@ -1,7 +1,7 @@
 //! `tonus report`: metrics per stage segment of a saved session.
 
 use super::output::TripJson;
-use super::print_json;
+use super::output::print_json;
 use crate::disk::files;
 use crate::text::printable;
 use anyhow::Result;

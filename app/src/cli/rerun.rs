@@ -29,7 +29,7 @@ pub struct RerunArgs {
     #[command(flatten)]
     pub data: super::data::DataArgs,
     /// Another mechanical stiffness, N/m.
-    #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
+    #[arg(long, value_parser = super::args::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
     /// Run the whole session in this stage (the recorded stage changes are dropped).
     #[arg(long, value_parser = parse_stage)]
@@ -64,7 +64,7 @@ struct RerunJson {
 pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     crate::disk::output::check_paths(&[("FILE", Some(&a.file))], &[("--out", a.out.as_deref())])?;
     if let Some(out) = &a.out {
-        super::check_out("--out", out, a.overwrite)?;
+        super::output::check_out("--out", out, a.overwrite)?;
     }
     let old = files::load_session(&a.file)?;
     let (setup, switches) = replan(&old, a)?;
@@ -85,7 +85,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     crate::signals::unregister_partial(&out);
     let registered = destination.register()?;
     if a.json {
-        super::print_json(&RerunJson {
+        super::output::print_json(&RerunJson {
             out: out.display().to_string(),
             registered: registered.clone(),
             from: a.file.display().to_string(),
@@ -99,7 +99,7 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
             crate::outln!("registered as {file}");
         }
     }
-    Ok(super::session_exit(recording_error.is_some(), trip.is_some()))
+    Ok(super::exit::session_exit(recording_error.is_some(), trip.is_some()))
 }
 
 /// The recorded session's setup with the changes `a` asks for, and its stage changes (none

@@ -2,7 +2,7 @@
 //! recorder on its own thread, the session saved at the end (also after a trip or Ctrl-C).
 
 use super::output::RunJson;
-use super::print_json;
+use super::output::print_json;
 use crate::disk::files;
 use crate::live::{DeviceChoice, Driver, LiveSession, LiveStart, StopReason};
 use anyhow::{Context, Result, bail};
@@ -30,7 +30,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = super::simulate::parse_stage)]
     pub stage: Stage,
     /// Session length, seconds.
-    #[arg(long, value_parser = super::bounded("--duration"))]
+    #[arg(long, value_parser = super::args::bounded("--duration"))]
     pub duration: f64,
     /// Session file to write (taken as given). An existing file needs `--overwrite`. Without
     /// it the session is recorded in the data folder (`--data`, or the platform's) for the
@@ -44,17 +44,17 @@ pub struct RunArgs {
     #[arg(long)]
     pub overwrite: bool,
     /// Device-link timeout, ms (default: the robot config's).
-    #[arg(long, value_parser = super::bounded("--watchdog-ms"))]
+    #[arg(long, value_parser = super::args::bounded("--watchdog-ms"))]
     pub watchdog_ms: Option<f64>,
     /// Virtual patient of the simulator: none, healthy (the default), impaired, or a patient
     /// RON file. Only with `--device sim`: on a robot a person holds the handle.
     #[arg(long)]
     pub patient: Option<String>,
     /// Random seed of the simulator (default 1). Only with `--device sim`.
-    #[arg(long, value_parser = super::bounded_count::<u64>("--seed"))]
+    #[arg(long, value_parser = super::args::bounded_count::<u64>("--seed"))]
     pub seed: Option<u64>,
     /// Mechanical stiffness, N/m (default: the protocol's).
-    #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
+    #[arg(long, value_parser = super::args::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
     /// Robot config (RON). Default: the shipped simulator.
     #[arg(long)]
@@ -83,9 +83,9 @@ pub struct RunArgs {
 /// # Errors
 /// Bad input, a device that cannot be used, or a file that cannot be written.
 pub fn run(a: &RunArgs) -> Result<ExitCode> {
-    let interrupted = super::interrupt_flag();
-    super::check_pseudonym(&a.pseudonym)?;
-    let udp_peer = super::parse_device(&a.device)?;
+    let interrupted = super::exit::interrupt_flag();
+    super::args::check_pseudonym(&a.pseudonym)?;
+    let udp_peer = super::args::parse_device(&a.device)?;
     if udp_peer.is_some() && !a.faults.is_empty() {
         bail!("--fault injects faults into the built-in simulator: use it with --device sim");
     }
@@ -115,7 +115,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     ];
     crate::disk::output::check_paths(&inputs, &[("--out", a.out.as_deref())])?;
     if let Some(out) = &a.out {
-        super::check_out("--out", out, a.overwrite)?;
+        super::output::check_out("--out", out, a.overwrite)?;
     }
     let mut destination = super::data::Destination::choose(a.out.as_deref(), &a.data, &a.pseudonym)?;
     let mut robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
@@ -169,7 +169,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         // On stderr, so that `--json`'s standard output stays one object.
         crate::errln!("tonus: registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
     }
-    Ok(super::session_exit(ended.recording_error.is_some(), report.trip.is_some()))
+    Ok(super::exit::session_exit(ended.recording_error.is_some(), report.trip.is_some()))
 }
 
 /// Prints the run's summary (JSON with `--json`).

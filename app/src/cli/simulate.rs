@@ -1,7 +1,7 @@
 //! `tonus simulate`: a session on the simulator, saved to a file.
 
 use super::output::TripJson;
-use super::print_json;
+use super::output::print_json;
 use super::progress::Progress;
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
@@ -29,7 +29,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub patient: String,
     /// Session length, seconds (not with `--plan`: the plan's blocks set it).
-    #[arg(long, value_parser = super::bounded("--duration"), required_unless_present = "plan", conflicts_with = "plan")]
+    #[arg(long, value_parser = super::args::bounded("--duration"), required_unless_present = "plan", conflicts_with = "plan")]
     pub duration: Option<f64>,
     /// A therapy plan (RON): its blocks run one after the other, each with its stage and
     /// stiffness, and a block's progression rule steps the assistance as the patient manages.
@@ -38,10 +38,10 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "FILE", conflicts_with = "switches")]
     pub plan: Option<PathBuf>,
     /// Mechanical (muscle co-contraction) stiffness, N/m. Default: the protocol's (83 N/m).
-    #[arg(long, value_parser = super::bounded("--mech-stiffness"))]
+    #[arg(long, value_parser = super::args::bounded("--mech-stiffness"))]
     pub mech_stiffness: Option<f64>,
     /// Random seed of the virtual patient and the sensors.
-    #[arg(long, default_value_t = 1, value_parser = super::bounded_count::<u64>("--seed"))]
+    #[arg(long, default_value_t = 1, value_parser = super::args::bounded_count::<u64>("--seed"))]
     pub seed: u64,
     /// Run as fast as possible instead of in real time.
     #[arg(long)]
@@ -64,19 +64,19 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub protocol: Option<PathBuf>,
     /// Centre of the target path, x, m (default 0.350).
-    #[arg(long, value_parser = super::bounded("--target-x"))]
+    #[arg(long, value_parser = super::args::bounded("--target-x"))]
     pub target_x: Option<f64>,
     /// Centre of the target path, y, m (default 0.160).
-    #[arg(long, value_parser = super::bounded("--target-y"))]
+    #[arg(long, value_parser = super::args::bounded("--target-y"))]
     pub target_y: Option<f64>,
     /// Amplitude of the target motion, m (default 0.040).
-    #[arg(long, value_parser = super::bounded("--amplitude"))]
+    #[arg(long, value_parser = super::args::bounded("--amplitude"))]
     pub amplitude: Option<f64>,
     /// Angular frequency of the target motion, rad/s (default 0.1).
-    #[arg(long, value_parser = super::bounded("--omega"))]
+    #[arg(long, value_parser = super::args::bounded("--omega"))]
     pub omega: Option<f64>,
     /// Direction of the target motion from the x axis, rad (default π/2: along y).
-    #[arg(long, value_parser = super::bounded("--direction"))]
+    #[arg(long, value_parser = super::args::bounded("--direction"))]
     pub direction: Option<f64>,
     /// Change stage during the session, e.g. `--switch active@50` (repeatable).
     #[arg(long = "switch", value_parser = parse_switch)]
@@ -86,7 +86,7 @@ pub struct SimulateArgs {
     pub pseudonym: String,
     /// The start time the session records, whole seconds since 1970 (default: now). Two runs
     /// with the same value and seed write the same file, byte for byte.
-    #[arg(long, value_name = "SECS", value_parser = super::bounded_count::<u64>("--started-unix-secs"))]
+    #[arg(long, value_name = "SECS", value_parser = super::args::bounded_count::<u64>("--started-unix-secs"))]
     pub started_unix_secs: Option<u64>,
     /// Inject a fault, e.g. `--fault sensor-nan@2.5` (repeatable). Kinds: force-spike,
     /// sensor-nan, encoder-stuck, valve-stuck, link-drop. A trip ends the session (exit 3).
@@ -109,7 +109,7 @@ pub(super) fn parse_stage(s: &str) -> Result<Stage, String> {
 
 fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
     let (stage, at) = s.split_once('@').ok_or_else(|| format!("expected STAGE@SECONDS, got '{s}'"))?;
-    Ok((parse_stage(stage)?, super::bounded("--switch")(at)?))
+    Ok((parse_stage(stage)?, super::args::bounded("--switch")(at)?))
 }
 
 /// Runs `tonus simulate`.
@@ -118,8 +118,8 @@ fn parse_switch(s: &str) -> Result<(Stage, f64), String> {
 /// Bad configuration files, an unreachable target, or a file that cannot be written.
 pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // Ctrl-C or SIGTERM ends the session early; what ran so far is saved properly.
-    let interrupted = super::interrupt_flag();
-    super::check_pseudonym(&a.pseudonym)?;
+    let interrupted = super::exit::interrupt_flag();
+    super::args::check_pseudonym(&a.pseudonym)?;
     let mut destination = super::data::Destination::choose(a.out.as_deref(), &a.data, &a.pseudonym)?;
     let plan = a.plan.as_deref().map(files::plan).transpose()?;
     let (setup, switches) = setup_from(a, plan.as_ref(), destination.given_file())?;
@@ -160,7 +160,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     });
     let wall = started.elapsed().as_secs_f64();
     let sim_secs = ticks as f64 * dt;
-    let exit = super::session_exit(recording_error.is_some(), trip.is_some());
+    let exit = super::exit::session_exit(recording_error.is_some(), trip.is_some());
     // Registered once the file is closed; a file the recording could not finish is registered
     // too (what it kept).
     let registered = destination.register()?;
@@ -375,7 +375,7 @@ fn setup_from(
     };
     if let Some(p) = plan {
         // The plan's length is a session's: within the --duration range.
-        super::option_range("--duration")
+        super::args::option_range("--duration")
             .check(duration)
             .map_err(|why| anyhow::anyhow!("--plan {}: the blocks' total {why}", p.name))?;
     }
@@ -413,7 +413,7 @@ fn setup_from(
     ];
     crate::disk::output::check_paths(&inputs, &[("--out", out)])?;
     if let Some(out) = out {
-        super::check_out("--out", out, a.overwrite)?;
+        super::output::check_out("--out", out, a.overwrite)?;
     }
     let setup = SessionSetup {
         robot,
