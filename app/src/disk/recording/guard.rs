@@ -125,13 +125,15 @@ pub fn summary_fits(bytes: &[u8]) -> bool {
     // footer record (opcode, length 20, summary start, summary offset start, CRC) | magic
     const FOOTER: usize = 1 + 8 + 20;
     let Some(footer) = bytes.len().checked_sub(mcap::MAGIC.len() + FOOTER) else { return false };
-    let Some(start) = super::u64_at(bytes, footer + 9).and_then(|s| usize::try_from(s).ok()) else { return false };
+    let Some(start) = super::bytes::u64_at(bytes, footer + 9).and_then(|s| usize::try_from(s).ok()) else {
+        return false;
+    };
     if start == 0 {
         return true;
     }
     let mut at = start;
     while at < footer {
-        let Some(len) = super::u64_at(bytes, at + 1).and_then(|l| usize::try_from(l).ok()) else { return false };
+        let Some(len) = super::bytes::u64_at(bytes, at + 1).and_then(|l| usize::try_from(l).ok()) else { return false };
         let Some(end) = (at + 9).checked_add(len).filter(|&e| e <= footer) else { return false };
         if lengths_fit(bytes[at], &bytes[at + 9..end]).is_err() {
             return false;
@@ -147,7 +149,7 @@ pub fn summary_fits(bytes: &[u8]) -> bool {
 pub fn record_fits(bytes: &[u8], offset: u64, length: u64) -> bool {
     let (Ok(offset), Ok(length)) = (usize::try_from(offset), usize::try_from(length)) else { return false };
     let Some(record) = offset.checked_add(length).and_then(|end| bytes.get(offset..end)) else { return false };
-    let Some(len) = super::u64_at(record, 1).and_then(|l| usize::try_from(l).ok()) else { return false };
+    let Some(len) = super::bytes::u64_at(record, 1).and_then(|l| usize::try_from(l).ok()) else { return false };
     9_usize.checked_add(len) == Some(record.len()) && lengths_fit(record[0], &record[9..]).is_ok()
 }
 

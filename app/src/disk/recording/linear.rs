@@ -4,12 +4,11 @@
 //! CRC holding) and goes on from there: every intact chunk is kept, before and after the
 //! damage, and the time ranges lost are reported as gaps.
 
+use super::bytes::{u32_at, u64_at};
 use super::chunk::{Budget, Compression, MAX_CHUNK_BYTES, Whole, check_claim, most_from};
 use super::codec::decode_block;
-use super::{
-    EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY,
-    dropped_events_of, manifest, summary_of, u32_at, u64_at,
-};
+use super::layout::{EVENTS_TOPIC, MANIFEST, MANIFEST_COPY, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY};
+use super::recovered::{RecordingError, Recovered, dropped_events_of, manifest, summary_of};
 use control_core::session::metrics::SegmentMetrics;
 use control_core::session::{Event, Sample, Session, SessionHeader};
 use std::collections::BTreeMap;

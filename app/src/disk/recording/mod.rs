@@ -42,198 +42,39 @@
 //! `manifest` the manifest's types, `codec` decodes format 2's blocks, `reader` reads a whole
 //! file through its index and `linear` recovers a cut or damaged one.
 
+mod bytes;
 mod chunk;
 mod codec;
 mod guard;
+mod layout;
 mod linear;
 pub mod manifest;
 pub mod message;
 mod reader;
+mod recovered;
 pub mod scene;
 pub mod source;
 mod writer;
 
+pub use layout::{CHUNK_SAMPLES, FLUSH_EVERY, FORMAT_VERSION, READS, SYNC_EVERY};
 pub use reader::{looks_like_mcap, read};
+pub use recovered::{RecordingError, Recovered};
 pub use writer::{Recorder, SyncingFile, create};
-
-use control_core::session::metrics::SegmentMetrics;
-use control_core::session::{Session, SessionHeader};
-use std::collections::BTreeMap;
-use std::time::Duration;
-
-/// The format version written.
-pub const FORMAT_VERSION: u32 = control_core::session::FORMAT_VERSION;
-/// The format versions read.
-pub const READS: [u32; 2] = [2, 3];
-/// Ticks per chunk at most.
-pub const CHUNK_SAMPLES: usize = 100;
-/// A chunk is closed at least this often (wall time), however few samples it holds.
-pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
-/// The file is synced to disk at least this often.
-pub const SYNC_EVERY: Duration = Duration::from_secs(1);
-
-/// Format 3's sample topic.
-const SAMPLE_TOPIC: &str = "/tonus/sample";
-/// Format 2's sample-block topic.
-const SAMPLE_BLOCKS_TOPIC: &str = "/tonus/samples";
-const EVENTS_TOPIC: &str = "/tonus/events";
-const LOG_TOPIC: &str = "/tonus/log";
-const SCENE_TOPIC: &str = "/tonus/scene";
-const MANIFEST: &str = "tonus.manifest";
-/// The manifest's copy, written right after it (files since 2026-12-15; older ones have none).
-const MANIFEST_COPY: &str = "tonus.manifest.copy";
-const SUMMARY: &str = "tonus.summary";
-
-/// The JSON Schema of the events' messages (`serde_json` of `control_core::session::Event`).
-/// Written for Foxglove's schema reader, which takes objects, arrays and plain types (and
-/// `oneOf` only for numeric enums): `kind` is an object with one key, the kind, except the
-/// start, which is the string `"Started"`.
-const EVENT_SCHEMA: &str = r#"{
-  "$schema": "https://json-schema.org/draft/2020-12/schema",
-  "title": "tonus.Event",
-  "description": "Something that happened during a Tonus session besides the samples.",
-  "type": "object",
-  "required": ["t_secs", "kind"],
-  "properties": {
-    "t_secs": { "type": "number", "description": "Time since the session started, s" },
-    "kind": {
-      "type": "object",
-      "description": "What happened: an object with one key, the kind (the start is the string \"Started\")",
-      "properties": {
-        "StageChange": {
-          "type": "object", "description": "A stage change, with the new stage's parameters",
-          "properties": {
-            "from": { "type": "string" }, "to": { "type": "string" },
-            "movement_n_per_m": { "type": "number" }, "cross_n_per_m": { "type": "number" },
-            "ramp_secs": { "type": "number" } } },
-        "ParameterEdit": {
-          "type": "object", "description": "A parameter edited (SI units)",
-          "properties": { "name": { "type": "string" }, "value": { "type": "number" } } },
-        "Trip": {
-          "type": "object", "description": "A safety trip",
-          "properties": { "cause": { "type": "string" }, "detail": { "type": "string" } } },
-        "Note": {
-          "type": "object", "description": "A therapist note",
-          "properties": { "text": { "type": "string" } } },
-        "Assessment": {
-          "type": "object", "description": "An impedance assessment at a held posture (matrices by rows; SI units)",
-          "properties": {
-            "posture_m": { "type": "array", "items": { "type": "number" } },
-            "from_secs": { "type": "number" }, "to_secs": { "type": "number" },
-            "mass_kg": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
-            "damping_ns_per_m": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
-            "stiffness_n_per_m": { "type": "array", "items": { "type": "array", "items": { "type": "number" } } },
-            "r_squared": { "type": "number" }, "residual_rms_n": { "type": "number" } } },
-        "ApproachStarted": {
-          "type": "object", "description": "The robot began bringing the hand to the stage's path (minimum jerk, at most the approach speed; the stage's clock holds)",
-          "properties": {
-            "stage": { "type": "string" },
-            "from_m": { "type": "array", "items": { "type": "number" } },
-            "to_m": { "type": "array", "items": { "type": "number" } },
-            "duration_secs": { "type": "number" } } },
-        "ApproachEnded": {
-          "type": "object", "description": "The approach ended (completed: on the path; else cut short)",
-          "properties": {
-            "stage": { "type": "string" },
-            "at_m": { "type": "array", "items": { "type": "number" } },
-            "elapsed_secs": { "type": "number" }, "completed": { "type": "boolean" } } },
-        "Ended": {
-          "type": "object", "description": "The session ended",
-          "properties": { "reason": { "type": "string" } } }
-      }
-    }
-  }
-}"#;
-
-/// What is wrong with a file that is not a readable session.
-#[derive(Debug, thiserror::Error)]
-pub enum RecordingError {
-    /// No bytes at all.
-    #[error("the file is empty")]
-    Empty,
-    /// Not an MCAP file.
-    #[error("not a Tonus session (not an MCAP file: {0})")]
-    NotMcap(String),
-    /// An MCAP file without a Tonus manifest.
-    #[error("an MCAP file, but not a Tonus session (no tonus.manifest before: {0})")]
-    NotTonus(String),
-    /// A Tonus-looking file that ends, or is damaged, before its manifest is whole.
-    #[error("the file is cut off or damaged before its manifest ended ({0}): nothing of the session can be read")]
-    CutBeforeManifest(String),
-    /// Another format version.
-    #[error("session format version {found}; this Tonus reads versions 2 and 3")]
-    WrongVersion {
-        /// The version in the file.
-        found: String,
-    },
-    /// The manifest does not parse.
-    #[error("the manifest is damaged: {0}")]
-    BadManifest(String),
-    /// A session whose samples are in chunks this Tonus does not decompress.
-    #[error("no sample can be read: {0}")]
-    Unsupported(String),
-}
-
-/// A session read back, with what had to be left out.
-#[derive(Debug)]
-pub struct Recovered {
-    /// What could be read.
-    pub session: Session,
-    /// Set when the file was cut short or damaged: how much was kept and why it stopped.
-    pub warning: Option<String>,
-    /// Samples the recorder dropped, from the summary (absent in a file not closed).
-    pub dropped_samples: Option<u64>,
-    /// Loop events the control loop dropped, from the summary (absent in a file not closed,
-    /// and in files from before the count was kept).
-    pub dropped_events: Option<u64>,
-    /// The metrics summary written at the close (absent in a file not closed).
-    pub metrics: Option<Vec<SegmentMetrics>>,
-    /// Time ranges lost to damage inside the file, s (from the last sample before the damage
-    /// to the first after it; to the session's end when nothing came after).
-    pub gaps: Vec<(f64, f64)>,
-}
-
-/// The little-endian `u64` at `at` in `b` (none past its end): MCAP's lengths, sizes and times.
-fn u64_at(b: &[u8], at: usize) -> Option<u64> {
-    b.get(at..at.checked_add(8)?).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes)
-}
-
-/// The little-endian `u32` at `at` in `b` (none past its end).
-fn u32_at(b: &[u8], at: usize) -> Option<u32> {
-    b.get(at..at.checked_add(4)?).and_then(|b| b.try_into().ok()).map(u32::from_le_bytes)
-}
-
-/// The `samples`-independent parts of the `tonus.summary` record.
-fn summary_of(m: &BTreeMap<String, String>) -> (Option<u64>, Option<Vec<SegmentMetrics>>) {
-    (m.get("dropped_samples").and_then(|v| v.parse().ok()), m.get("metrics_ron").and_then(|v| ron::from_str(v).ok()))
-}
-
-/// The loop events the control loop dropped, from the `tonus.summary` record.
-fn dropped_events_of(m: &BTreeMap<String, String>) -> Option<u64> {
-    m.get("dropped_events").and_then(|v| v.parse().ok())
-}
-
-/// The session header of a manifest record (format 2 or 3); its `format_version` says which.
-fn manifest(m: &BTreeMap<String, String>) -> Result<SessionHeader, RecordingError> {
-    let found = m.get("format_version").cloned().unwrap_or_default();
-    let Some(version) = found.parse::<u32>().ok().filter(|v| READS.contains(v)) else {
-        return Err(RecordingError::WrongVersion { found });
-    };
-    let text = m.get("manifest_ron").ok_or_else(|| RecordingError::BadManifest("no manifest_ron".into()))?;
-    let mut h = manifest::from_ron(text).map_err(RecordingError::BadManifest)?;
-    h.format_version = version;
-    Ok(h)
-}
 
 #[cfg(test)]
 mod tests {
+    use super::bytes::{u32_at, u64_at};
+    use super::layout::{EVENT_SCHEMA, MANIFEST, MANIFEST_COPY, SAMPLE_TOPIC};
     use super::linear::read_linear;
     use super::reader::{Checksums, checksums, read_indexed};
     use super::*;
     use control_core::model::kinematics::JointAngles;
     use control_core::model::math::Vec2;
     use control_core::model::stage::Stage;
+    use control_core::session::SessionHeader;
+    use control_core::session::metrics::SegmentMetrics;
     use control_core::session::{Event, EventKind, SafetyState, Sample};
+    use std::collections::BTreeMap;
 
     /// Sample `i` of a made-up session: every field varies, stages and trips included.
     pub(super) fn sample(i: u32) -> Sample {

@@ -1,13 +1,12 @@
 //! Reading a session: through the file's index when its checksums say it is as written, by the
 //! recovery scan (`linear`) otherwise.
 
+use super::bytes::{u32_at, u64_at};
 use super::chunk::{Budget, Compression, check_claim, decompress};
 use super::codec::decode_block;
+use super::layout::{EVENTS_TOPIC, MANIFEST, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY};
 use super::linear::read_linear;
-use super::{
-    EVENTS_TOPIC, MANIFEST, RecordingError, Recovered, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY, dropped_events_of,
-    manifest, summary_of, u32_at, u64_at,
-};
+use super::recovered::{RecordingError, Recovered, dropped_events_of, manifest, summary_of};
 use control_core::session::{Event, Sample, Session};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -162,7 +161,7 @@ fn chunk_records<'b>(
 pub fn looks_like_mcap(path: &Path) -> bool {
     use std::io::Read as _;
     let mut head = [0_u8; 8];
-    crate::disk::files::open_regular(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == mcap::MAGIC
+    crate::disk::regular::open_regular(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == mcap::MAGIC
 }
 
 /// What a closed file's own checksums say: `Some(true)` intact, `Some(false)` changed after it

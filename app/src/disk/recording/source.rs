@@ -10,8 +10,8 @@
 //! of holes (a sparse file of the MCAP magic and nothing else) costs at most [`JUNK_BYTES`].
 //! A device, a fifo or a folder is refused before it is opened.
 
+use super::bytes::{u32_at, u64_at};
 use super::chunk::MAX_CHUNK_BYTES;
-use super::{u32_at, u64_at};
 use std::fs::File;
 use std::io::{BufReader, Read as _, Seek as _, SeekFrom};
 use std::path::Path;
@@ -58,7 +58,7 @@ pub fn load(path: &Path) -> std::io::Result<Loaded> {
         return Err(not_regular());
     }
     // Checked again on the open file: it may have become a fifo since it was looked at.
-    let file = crate::disk::files::open_regular(path)?;
+    let file = crate::disk::regular::open_regular(path)?;
     let file_len = file.metadata()?.len();
     let holes = holes_limit(&file, file_len);
     (&file).seek(SeekFrom::Start(0))?;

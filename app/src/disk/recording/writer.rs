@@ -2,12 +2,12 @@
 //! 100 ms), so that a cut file keeps everything before the cut; synced to disk at least once a
 //! second. Nothing is rewritten: the writer never seeks.
 
-use super::message::{DESCRIPTOR_SET, SCHEMA_NAME, encode};
-use super::scene::SceneMaker;
-use super::{
+use super::layout::{
     CHUNK_SAMPLES, EVENT_SCHEMA, EVENTS_TOPIC, FLUSH_EVERY, FORMAT_VERSION, LOG_TOPIC, MANIFEST, MANIFEST_COPY,
     SAMPLE_TOPIC, SCENE_TOPIC, SUMMARY, SYNC_EVERY,
 };
+use super::message::{DESCRIPTOR_SET, SCHEMA_NAME, encode};
+use super::scene::SceneMaker;
 use crate::disk::output::DiskFile;
 use anyhow::{Context, Result};
 use control_core::session::metrics::SegmentTracker;

@@ -53,8 +53,11 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
     if !std::fs::symlink_metadata(&index).is_ok_and(|m| m.is_file()) {
         bail!("no index in {} (`tonus registry rebuild --data {}` makes one)", dir.display(), dir.display());
     }
-    let reg =
-        if super::writable(dir) { SqliteRegistry::open(&index)? } else { SqliteRegistry::open_read_only(&index)? };
+    let reg = if super::folder::writable(dir) {
+        SqliteRegistry::open(&index)?
+    } else {
+        SqliteRegistry::open_read_only(&index)?
+    };
     let schema_version = reg.version()?;
     let integrity = reg.integrity()?;
     let mut out = CheckJson {
@@ -104,7 +107,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
             // Hashed in pieces: a registered file grown to gigabytes is not read into memory.
             Some((_, hash, _)) => match super::index::file_hash(path) {
                 Some(h) if h == *hash => {}
-                Some(_) if crate::disk::files::being_written(path) => {}
+                Some(_) if crate::disk::regular::being_written(path) => {}
                 Some(_) => {
                     drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() });
                 }
@@ -125,7 +128,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
         if !on_disk.contains(file) {
             // There but not readable (another user's file, say) is not gone.
             let path = dir.join(file);
-            let problem = match (std::fs::symlink_metadata(&path), crate::disk::files::open_regular(&path)) {
+            let problem = match (std::fs::symlink_metadata(&path), crate::disk::regular::open_regular(&path)) {
                 (Err(_), _) => "is registered but its file is gone".to_owned(),
                 (Ok(_), Err(e)) => format!("is registered but cannot be read: {e}"),
                 (Ok(_), Ok(_)) => "is registered but is no longer a session file".to_owned(),
@@ -159,7 +162,7 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
 /// The patient files against the index (into `out`): files left out, drift, look-alikes. The
 /// patients of the files, for the plans.
 fn check_patients(folder: &DataFolder, out: &mut CheckJson) -> Result<Vec<Patient>> {
-    let (files, problems) = super::patient_files(&folder.dir.join("patients"))?;
+    let (files, problems) = super::patients::patient_files(&folder.dir.join("patients"))?;
     let indexed = folder.registry.patients()?;
     out.patients = files.len();
     // A patient file that does not read, or repeats another's patient, is a finding: the

@@ -156,7 +156,7 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> 
             } else if kind.is_file() && crate::disk::recording::looks_like_mcap(&p) {
                 out.push(p);
             } else if kind.is_file()
-                && let Err(e) = crate::disk::files::open_regular(&p)
+                && let Err(e) = crate::disk::regular::open_regular(&p)
             {
                 // A file that cannot be opened may be a session all the same: named, not
                 // taken for gone (a rebuild by someone who can read it keeps it).
@@ -174,7 +174,7 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> 
 /// # Errors
 /// A file that cannot be read, is not a session, or is being recorded.
 pub fn entry_of(data_dir: &Path, path: &Path) -> Result<SessionEntry> {
-    if crate::disk::files::being_written(path) {
+    if crate::disk::regular::being_written(path) {
         bail!("{} is being recorded by another process; it is registered when it ends", path.display());
     }
     let bytes = read_session_file(path)?;
@@ -301,7 +301,7 @@ pub fn read_session_file(path: &Path) -> Result<Vec<u8>> {
 #[must_use]
 pub fn file_hash(path: &Path) -> Option<String> {
     use std::io::Read as _;
-    let file = crate::disk::files::open_regular(path).ok()?;
+    let file = crate::disk::regular::open_regular(path).ok()?;
     let (mut hasher, mut file, mut buf) = (sha2::Sha256::new(), file, vec![0_u8; 64 << 10]);
     loop {
         match file.read(&mut buf) {
