@@ -2,7 +2,8 @@
 //! hybrid law, and seed 002's reach and adaptive damping with the patient's impedance they
 //! start from. The laws themselves are in `control::hybrid` and `control::reach`.
 
-use crate::model::impedance::damping::{DampingInputs, graded_zeta, robot_damping_ns_per_m};
+use super::ConfigError;
+use crate::model::impedance::damping::{DampingError, DampingInputs, graded_zeta, robot_damping_ns_per_m};
 use crate::model::math::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -138,8 +139,8 @@ impl HumanImpedance {
     /// `kr_n_per_m`.
     ///
     /// # Errors
-    /// The reason, from [`robot_damping_ns_per_m`].
-    pub fn check_feasible(&self, zeta: f64, mr_kg: f64, kr_n_per_m: f64) -> Result<(), String> {
+    /// Why not, from [`robot_damping_ns_per_m`].
+    pub fn check_feasible(&self, zeta: f64, mr_kg: f64, kr_n_per_m: f64) -> Result<(), DampingError> {
         let inputs = DampingInputs {
             me_kg: self.mass_kg,
             be_ns_per_m: self.damping_ns_per_m,
@@ -147,7 +148,7 @@ impl HumanImpedance {
             mr_kg,
             kr_n_per_m,
         };
-        robot_damping_ns_per_m(zeta, &inputs).map(|_| ()).map_err(|e| e.to_string())
+        robot_damping_ns_per_m(zeta, &inputs).map(|_| ())
     }
 }
 
@@ -239,8 +240,8 @@ impl Reach {
     /// Checks that eq. 4 gives a robot damping for the law's smallest ζ.
     ///
     /// # Errors
-    /// The reason, from [`robot_damping_ns_per_m`].
-    pub fn check_feasible(&self) -> Result<(), String> {
+    /// Why not, from [`robot_damping_ns_per_m`].
+    pub fn check_feasible(&self) -> Result<(), DampingError> {
         self.human.check_feasible(self.damping.zeta_min(), self.robot_mass_kg, self.robot_stiffness_n_per_m)
     }
 }
@@ -285,11 +286,33 @@ impl AdaptiveDamping {
     /// Checks that the law's smallest ζ is feasible with the robot stiffness `kr_n_per_m`.
     ///
     /// # Errors
-    /// The reason, from [`robot_damping_ns_per_m`].
-    pub fn check_feasible(&self, kr_n_per_m: f64) -> Result<(), String> {
+    /// [`LawError::AdaptiveDamping`], from [`robot_damping_ns_per_m`].
+    pub fn check_feasible(&self, kr_n_per_m: f64) -> Result<(), LawError> {
         let Some(law) = self.law else { return Ok(()) };
-        self.human
-            .check_feasible(law.zeta_min(), self.robot_mass_kg, kr_n_per_m)
-            .map_err(|e| format!("adaptive damping: {e}"))
+        self.human.check_feasible(law.zeta_min(), self.robot_mass_kg, kr_n_per_m).map_err(LawError::AdaptiveDamping)
     }
+}
+
+/// Why a control law's settings cannot be applied.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum LawError {
+    /// Adaptive damping asks for a ratio eq. 4 cannot give.
+    #[error("adaptive damping: {0}")]
+    AdaptiveDamping(DampingError),
+    /// A force-training value out of its range.
+    #[error(transparent)]
+    Invalid(#[from] ConfigError),
+    /// Force training's desired force above its cap.
+    #[error(
+        "the desired force reaches {peak_n:.1} N, above the force-training cap of {cap_n:.1} N (2/3 of the safety \
+         force limit of {force_limit_n} N)"
+    )]
+    ForceCap {
+        /// The desired force's peak, N.
+        peak_n: f64,
+        /// The cap, N.
+        cap_n: f64,
+        /// The safety force limit, N.
+        force_limit_n: f64,
+    },
 }

@@ -14,7 +14,7 @@ pub mod ranges;
 mod robot;
 
 pub use command::{CommandParams, VelocityLaw};
-pub use laws::{AdaptiveDamping, DampingLaw, HumanImpedance, HybridParams, Reach, ReachPhase};
+pub use laws::{AdaptiveDamping, DampingLaw, HumanImpedance, HybridParams, LawError, Reach, ReachPhase};
 pub use pairing::{KeyError, PAIRING_KEY_BYTES, PairingKey};
 pub use patient::*;
 pub use plan::{Block, Plan, Progression};

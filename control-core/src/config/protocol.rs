@@ -1,7 +1,7 @@
 //! The therapy protocol: the path, the stages' stiffness and the command parameters.
 
 use super::{ConfigError, SEED000_PROTOCOL_RON, parse, within};
-use crate::config::{AdaptiveDamping, CommandParams, HybridParams, Reach};
+use crate::config::{AdaptiveDamping, CommandParams, HybridParams, LawError, Reach};
 use crate::model::math::Vec2;
 use crate::model::stage::StageStiffnessTable;
 use crate::model::trajectory::{CirclePath, Trajectory};
@@ -167,17 +167,11 @@ impl ForceTraining {
     /// refused, not clamped: the therapist asked for something the robot will not do.
     ///
     /// # Errors
-    /// The reason, with both numbers.
-    pub fn check_force_cap(&self, force_limit_n: f64) -> Result<(), String> {
-        let cap = DESIRED_FORCE_SHARE_OF_LIMIT * force_limit_n;
-        let peak = self.desired_force.peak_n();
-        if peak <= cap {
-            Ok(())
-        } else {
-            Err(format!(
-                "the desired force reaches {peak:.1} N, above the force-training cap of {cap:.1} N (2/3 of the safety force limit of {force_limit_n} N)"
-            ))
-        }
+    /// [`LawError::ForceCap`], with both numbers.
+    pub fn check_force_cap(&self, force_limit_n: f64) -> Result<(), LawError> {
+        let cap_n = DESIRED_FORCE_SHARE_OF_LIMIT * force_limit_n;
+        let peak_n = self.desired_force.peak_n();
+        if peak_n <= cap_n { Ok(()) } else { Err(LawError::ForceCap { peak_n, cap_n, force_limit_n }) }
     }
 
     /// Both checks of a change made while Tonus runs (the console, the controller): every
@@ -186,8 +180,8 @@ impl ForceTraining {
     ///
     /// # Errors
     /// The first reason it is refused.
-    pub fn check(&self, force_limit_n: f64) -> Result<(), String> {
-        self.validate().map_err(|e| e.to_string())?;
+    pub fn check(&self, force_limit_n: f64) -> Result<(), LawError> {
+        self.validate()?;
         self.check_force_cap(force_limit_n)
     }
 
@@ -297,7 +291,7 @@ impl Protocol {
         within(W, "reach.human.mass_kg", r.human.mass_kg)?;
         within(W, "reach.human.damping_ns_per_m", r.human.damping_ns_per_m)?;
         within(W, "reach.human.stiffness_n_per_m", r.human.stiffness_n_per_m)?;
-        super::check(W, "reach.damping", r.check_feasible().is_ok(), || r.check_feasible().err().unwrap_or_default())?;
+        super::check(W, "reach.damping", r.check_feasible().is_ok(), || r.check_feasible().err().map(|e| e.to_string()).unwrap_or_default())?;
         let a = &self.adaptive_damping;
         if let Some(crate::config::DampingLaw::Fixed { zeta }) = a.law {
             within(W, "adaptive_damping.law.zeta", zeta)?;
@@ -308,7 +302,7 @@ impl Protocol {
         within(W, "adaptive_damping.human.stiffness_n_per_m", a.human.stiffness_n_per_m)?;
         // K_r = 0 (the active stage) is the stricter case.
         super::check(W, "adaptive_damping.law", a.check_feasible(0.0).is_ok(), || {
-            a.check_feasible(0.0).err().unwrap_or_default()
+            a.check_feasible(0.0).err().map(|e| e.to_string()).unwrap_or_default()
         })
     }
 }

@@ -33,6 +33,22 @@ impl Source {
     }
 }
 
+/// A number refused by its range.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RangeError {
+    /// The text is not a number.
+    #[error("not a number: `{0}`")]
+    NotANumber(String),
+    /// The number lies outside the range.
+    #[error("{}", .range.refusal(*.value))]
+    Outside {
+        /// The range.
+        range: Range,
+        /// The number given.
+        value: f64,
+    },
+}
+
 /// The range of one number.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Range {
@@ -285,17 +301,17 @@ impl Range {
     /// `v` when it lies in the range; else why not.
     ///
     /// # Errors
-    /// The [`Range::refusal`].
-    pub fn check(&self, v: f64) -> Result<f64, String> {
-        if self.contains(v) { Ok(v) } else { Err(self.refusal(v)) }
+    /// [`RangeError::Outside`], which reads as the [`Range::refusal`].
+    pub fn check(&self, v: f64) -> Result<f64, RangeError> {
+        if self.contains(v) { Ok(v) } else { Err(RangeError::Outside { range: *self, value: v }) }
     }
 
     /// The text of a command-line value checked: a number in the range.
     ///
     /// # Errors
     /// Not a number, or out of range.
-    pub fn parse(&self, text: &str) -> Result<f64, String> {
-        let v: f64 = text.trim().parse().map_err(|_| format!("not a number: `{text}`"))?;
+    pub fn parse(&self, text: &str) -> Result<f64, RangeError> {
+        let v: f64 = text.trim().parse().map_err(|_| RangeError::NotANumber(text.to_owned()))?;
         // `-0` is zero.
         self.check(v + 0.0)
     }
@@ -325,13 +341,13 @@ mod tests {
         assert_eq!(compact(-100_000_000.0), "-1e8");
         assert_eq!(compact(f64::NAN), "NaN");
         let d = range(Source::CommandLine, "--duration").expect("duration");
-        assert_eq!(d.parse("1e308"), Err("must be more than 0 and at most 86400 s, got 1e308 s".into()));
-        assert_eq!(d.parse("0"), Err("must be more than 0 and at most 86400 s, got 0 s".into()));
-        assert_eq!(d.parse("inf"), Err("must be more than 0 and at most 86400 s, got inf s".into()));
-        assert_eq!(d.parse("ten"), Err("not a number: `ten`".into()));
+        assert_eq!(d.parse("1e308").map_err(|e| e.to_string()), Err("must be more than 0 and at most 86400 s, got 1e308 s".to_owned()));
+        assert_eq!(d.parse("0").map_err(|e| e.to_string()), Err("must be more than 0 and at most 86400 s, got 0 s".to_owned()));
+        assert_eq!(d.parse("inf").map_err(|e| e.to_string()), Err("must be more than 0 and at most 86400 s, got inf s".to_owned()));
+        assert_eq!(d.parse("ten").map_err(|e| e.to_string()), Err("not a number: `ten`".to_owned()));
         assert_eq!(d.parse("86400"), Ok(86_400.0));
         let n = range(Source::CommandLine, "--seeds").expect("seeds");
-        assert_eq!(n.parse("2.5"), Err("must be from 1 to 1000, a whole number, got 2.5".into()));
+        assert_eq!(n.parse("2.5").map_err(|e| e.to_string()), Err("must be from 1 to 1000, a whole number, got 2.5".to_owned()));
         assert_eq!(n.parse("3"), Ok(3.0));
     }
 

@@ -86,7 +86,7 @@ mod tests {
         assert!(r.robot_damping_ns_per_m(0.2).abs() < f64::MIN_POSITIVE);
         assert!(r.check_feasible().is_ok());
         let weak = Reach { damping: DampingLaw::Fixed { zeta: 0.2 }, ..r };
-        assert!(weak.check_feasible().expect_err("infeasible").contains("infeasible"));
+        assert!(weak.check_feasible().expect_err("infeasible").to_string().contains("infeasible"));
     }
 
     #[test]
@@ -100,7 +100,7 @@ mod tests {
         assert!(a.check_feasible(0.0).is_ok() && AdaptiveDamping::off().check_feasible(0.0).is_ok());
         // ζ = 0.3 with K_r = 0 needs 19.44 − 25 < 0: refused.
         let weak = AdaptiveDamping { law: Some(DampingLaw::Fixed { zeta: 0.3 }), ..a };
-        assert!(weak.check_feasible(0.0).expect_err("infeasible").contains("infeasible"));
+        assert!(weak.check_feasible(0.0).expect_err("infeasible").to_string().contains("infeasible"));
     }
 
     #[test]

@@ -61,8 +61,8 @@ pub enum AssessError {
     #[error(transparent)]
     Run(#[from] RunError),
     /// The virtual patient's arm cannot reach the posture.
-    #[error("{0}")]
-    Patient(String),
+    #[error(transparent)]
+    Patient(#[from] crate::sim::Unreachable),
     /// A safety trip stopped the pulses.
     #[error("the assessment was stopped by a safety trip: {0}")]
     Tripped(String),

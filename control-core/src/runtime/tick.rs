@@ -126,7 +126,7 @@ impl<D: Device> TickCore<D> {
     ///
     /// # Errors
     /// The controller's refusal: a desired force over the cap, a value out of its range.
-    pub fn set_force_training(&mut self, ft: crate::config::ForceTraining) -> Result<(), String> {
+    pub fn set_force_training(&mut self, ft: crate::config::ForceTraining) -> Result<(), crate::config::LawError> {
         self.controller.set_force_training(ft)?;
         self.tell_patient(PatientCue::ForceTraining(ft));
         Ok(())

@@ -7,7 +7,8 @@ pub mod movement;
 pub mod plan;
 pub mod runner;
 
-use crate::config::{PatientConfig, Protocol, RobotConfig};
+use crate::config::{ConfigError, PatientConfig, Protocol, RobotConfig};
+use crate::model::math::compact;
 use crate::model::stage::Stage;
 use serde::{Deserialize, Serialize};
 
@@ -195,16 +196,46 @@ impl Event {
     }
 }
 
+/// What is wrong with the configs or the timing a session file carries.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum HeaderError {
+    /// The robot config.
+    #[error("robot config: {0}")]
+    Robot(ConfigError),
+    /// The protocol.
+    #[error("protocol: {0}")]
+    Protocol(ConfigError),
+    /// The patient.
+    #[error("patient: {0}")]
+    Patient(ConfigError),
+    /// The period is not the robot's, or the duration is out of range. Shown compact: a
+    /// crafted 1e300 would otherwise print as 301 digits.
+    #[error(
+        "bad timing (dt {} s, duration {} s; the robot runs at {} Hz)",
+        compact(*dt_secs),
+        compact(*duration_secs),
+        compact(*rate_hz)
+    )]
+    Timing {
+        /// The period, s.
+        dt_secs: f64,
+        /// The duration, s.
+        duration_secs: f64,
+        /// The robot's rate, Hz.
+        rate_hz: f64,
+    },
+}
+
 impl SessionHeader {
     /// Checks the configs and the timing a session file carries.
     ///
     /// # Errors
     /// A description of the first bad value.
-    pub fn validate(&self) -> Result<(), String> {
-        self.robot.validate().map_err(|e| format!("robot config: {e}"))?;
-        self.protocol.validate().map_err(|e| format!("protocol: {e}"))?;
+    pub fn validate(&self) -> Result<(), HeaderError> {
+        self.robot.validate().map_err(HeaderError::Robot)?;
+        self.protocol.validate().map_err(HeaderError::Protocol)?;
         if let Some(p) = &self.patient {
-            p.validate().map_err(|e| format!("patient: {e}"))?;
+            p.validate().map_err(HeaderError::Patient)?;
         }
         // The period is the robot's: one tick per 1/rate_hz (a made-up 1e-12 s would make a
         // reader plan 10^12 frames a second).
@@ -214,14 +245,11 @@ impl SessionHeader {
             && self.duration_secs.is_finite()
             && (0.0..=MAX_SESSION_SECS).contains(&self.duration_secs))
         {
-            // Compact: a crafted 1e300 would otherwise print as 301 digits.
-            let c = crate::model::math::compact;
-            return Err(format!(
-                "bad timing (dt {} s, duration {} s; the robot runs at {} Hz)",
-                c(self.dt_secs),
-                c(self.duration_secs),
-                c(self.robot.rate_hz)
-            ));
+            return Err(HeaderError::Timing {
+                dt_secs: self.dt_secs,
+                duration_secs: self.duration_secs,
+                rate_hz: self.robot.rate_hz,
+            });
         }
         Ok(())
     }

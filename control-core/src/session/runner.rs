@@ -169,7 +169,7 @@ pub enum RunError {
     },
     /// The force-training stage asks for a desired force above its cap.
     #[error("force training: {0}")]
-    DesiredForceTooHigh(String),
+    DesiredForceTooHigh(crate::config::LawError),
     /// The safety supervisor stopped a run that had to complete (experiments).
     #[error("the run was stopped by a safety trip: {0}")]
     Tripped(String),
@@ -664,7 +664,7 @@ mod tests {
         s.protocol.force_training.desired_force = crate::config::ForceProfile::Rotating { amplitude_n: 45.0 };
         let err = HeadlessRunner::new(s.clone()).map(|_| ()).expect_err("45 N is above the cap");
         assert!(
-            matches!(&err, RunError::DesiredForceTooHigh(m) if m.contains("45.0 N") && m.contains("40.0 N")),
+            matches!(&err, RunError::DesiredForceTooHigh(m) if m.to_string().contains("45.0 N") && m.to_string().contains("40.0 N")),
             "{err}"
         );
         // The same check on a running controller: refused, the settings in force unchanged.

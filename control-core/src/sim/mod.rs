@@ -94,6 +94,18 @@ fn quantize(v: f64, step: f64) -> f64 {
     if step > 0.0 { (v / step).round() * step } else { v }
 }
 
+/// A posture the virtual patient's arm cannot reach.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("the virtual patient's arm cannot reach the posture {}", shown(*posture_m))]
+pub struct Unreachable {
+    /// The posture asked for, m.
+    pub posture_m: Option<Vec2>,
+}
+
+fn shown(posture_m: Option<Vec2>) -> String {
+    posture_m.map_or_else(|| "asked for".to_owned(), |p| format!("({:.4}, {:.4}) m", p.x, p.y))
+}
+
 impl Simulator {
     /// A simulator with the arm at rest on the start of `trajectory`, muscles empty.
     ///
@@ -204,13 +216,8 @@ impl Simulator {
     ///
     /// # Errors
     /// When the patient's arm cannot reach the posture.
-    pub fn hold_patient(&mut self, posture_m: Option<Vec2>) -> Result<(), String> {
-        if self.patient.hold(posture_m) {
-            Ok(())
-        } else {
-            let at = posture_m.map_or_else(|| "asked for".to_owned(), |p| format!("({:.4}, {:.4}) m", p.x, p.y));
-            Err(format!("the virtual patient's arm cannot reach the posture {at}"))
-        }
+    pub fn hold_patient(&mut self, posture_m: Option<Vec2>) -> Result<(), Unreachable> {
+        if self.patient.hold(posture_m) { Ok(()) } else { Err(Unreachable { posture_m }) }
     }
 
     /// What the patient's screen shows in the force-training stage.

@@ -2,7 +2,7 @@
 //! reports of them.
 
 use super::Controller;
-use crate::config::{CommandParams, ForceTraining};
+use crate::config::{CommandParams, ForceTraining, LawError};
 use crate::model::impedance::perturbation::PerturbationPlan;
 use crate::model::stage::{DirectionalStiffness, Stage, StageStiffnessTable};
 use crate::model::trajectory::Trajectory;
@@ -30,7 +30,7 @@ impl Controller {
     ///
     /// # Errors
     /// Why it was refused.
-    pub fn set_force_training(&mut self, ft: ForceTraining) -> Result<(), String> {
+    pub fn set_force_training(&mut self, ft: ForceTraining) -> Result<(), LawError> {
         ft.check(self.force_limit_n)?;
         self.force_training = ft;
         // A moved circle is approached like a change of stage.
@@ -51,7 +51,7 @@ impl Controller {
     ///
     /// # Errors
     /// A law whose smallest ζ needs a negative robot damping (refused, the old one kept).
-    pub fn set_adaptive_damping(&mut self, a: crate::config::AdaptiveDamping) -> Result<(), String> {
+    pub fn set_adaptive_damping(&mut self, a: crate::config::AdaptiveDamping) -> Result<(), LawError> {
         a.check_feasible(0.0)?;
         self.adaptive = a;
         Ok(())
