@@ -104,7 +104,7 @@ impl TherapistApp {
             }
             Action::AddNote(text) => s.add_note(&text),
             Action::ShowPatientWindow(open) => {
-                self.patient_window.open = open;
+                self.patient_window.set_open(open);
                 Ok(())
             }
             Action::Assess(req) => s.assess(req),
@@ -166,7 +166,7 @@ impl TherapistApp {
         self.session.replay_logic(dt);
         stage_view::keys(ui.ctx(), &mut self.actions);
         self.flush();
-        let (s, out, open) = (&self.session, &mut self.actions, self.patient_window.open);
+        let (s, out, open) = (&self.session, &mut self.actions, self.patient_window.is_open());
         egui::Panel::top("header").show(ui, |ui| header::header_ui(ui, s, open, out));
         egui::Panel::bottom("status").show(ui, |ui| header::status_ui(ui, s));
         self.flush();
@@ -285,7 +285,7 @@ impl TherapistApp {
     /// Whether the patient window is open.
     #[must_use]
     pub const fn patient_window_open(&self) -> bool {
-        self.patient_window.open
+        self.patient_window.is_open()
     }
 
     /// The last message shown to the therapist.

@@ -6,7 +6,7 @@
 //!
 //! - `session`: the mode (idle, live or replay), the protocol as edited, the data the views
 //!   read, the plans and the data folder, and the actions on them (`live`, `assess`,
-//!   `playback`, `plan`, `patients`, `edit`), each returning an [`notice::Outcome`];
+//!   `playback`, `plan`, `patients`, `edit`), each returning a [`notice::Outcome`];
 //! - `action`: what the therapist asks for, as values; `notice`: what the console tells back;
 //! - the views: `controls` (session controls, safety, notes), `stage_view`, `params` (with
 //!   `widgets`), `assess_view`, `plan_run`, `patients` (the picker), `progress`, `timeline`

@@ -10,16 +10,27 @@ use egui::{Color32, Key, RichText};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PatientWindow {
     /// Shown.
-    pub open: bool,
+    open: bool,
     /// With the force feedback circle.
-    pub force_feedback: bool,
+    force_feedback: bool,
     /// Full screen on monitor `monitor`.
-    pub fullscreen: bool,
+    fullscreen: bool,
     /// Monitor index for full screen.
-    pub monitor: usize,
+    monitor: usize,
 }
 
 impl PatientWindow {
+    /// Whether the window is shown.
+    #[must_use]
+    pub const fn is_open(&self) -> bool {
+        self.open
+    }
+
+    /// Shows or hides the window.
+    pub const fn set_open(&mut self, open: bool) {
+        self.open = open;
+    }
+
     /// The settings section of the controls.
     pub fn settings_ui(&mut self, ui: &mut egui::Ui) {
         ui.checkbox(&mut self.force_feedback, "Force feedback circle");
