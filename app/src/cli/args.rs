@@ -57,7 +57,7 @@ const UNDOCUMENTED: Range = Range {
 /// The parser of a number option: refused outside its documented range, with the same words
 /// in every command.
 pub(super) fn bounded(option: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
-    move |s| option_range(option).parse(s)
+    move |s| option_range(option).parse(s).map_err(|e| e.to_string())
 }
 
 /// The parser of a count option (a whole number in its documented range).
@@ -65,7 +65,7 @@ pub(super) fn bounded_count<T: TryFrom<u64>>(
     option: &'static str,
 ) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static {
     move |s| {
-        let v = option_range(option).parse(s)?;
+        let v = option_range(option).parse(s).map_err(|e| e.to_string())?;
         T::try_from(v as u64).map_err(|_| option_range(option).refusal(v))
     }
 }
@@ -81,7 +81,7 @@ pub(super) fn bounded_list<const N: usize>(
         }
         let mut out = [0.0; N];
         for (o, p) in out.iter_mut().zip(&parts) {
-            *o = option_range(option).parse(p)?;
+            *o = option_range(option).parse(p).map_err(|e| e.to_string())?;
         }
         Ok(out)
     }

@@ -5,6 +5,7 @@ mod args;
 mod assess;
 mod bench;
 mod bench_gui;
+mod bench_record;
 mod bench_registry;
 mod damping;
 pub mod data;
@@ -25,6 +26,7 @@ mod registry;
 mod report;
 mod rerun;
 mod run;
+mod scratch;
 mod simulate;
 
 use crate::signals;

@@ -153,7 +153,7 @@ pub fn to_ron(header: &SessionHeader) -> Result<String, ron::Error> {
 pub fn from_ron(text: &str) -> Result<SessionHeader, String> {
     let m: Manifest = ron::from_str(text).map_err(|e| e.to_string())?;
     let h = SessionHeader::from(m);
-    h.validate()?;
+    h.validate().map_err(|e| e.to_string())?;
     Ok(h)
 }
 

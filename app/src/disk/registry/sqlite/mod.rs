@@ -11,11 +11,17 @@
 //! - The metrics and assessments of a session are kept as JSON text beside the columns that are
 //!   queried (patient, start), so a new metric needs no migration.
 
-use super::{AffectedSide, Patient, PlanEntry, Registry, SessionEntry};
+mod index_file;
+mod queries;
+
+use super::{AffectedSide, Patient, PlanEntry, SessionEntry};
 use anyhow::{Context, Result, bail};
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior, params};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+pub use index_file::move_aside;
+use index_file::{busy, real_folder};
 
 /// The schema, one migration per version (version N = the first N applied).
 pub const MIGRATIONS: &[&str] = &[
@@ -308,200 +314,10 @@ impl SqliteRegistry {
     }
 }
 
-fn patient_of(r: &rusqlite::Row<'_>) -> rusqlite::Result<Patient> {
-    let side: Option<String> = r.get(1)?;
-    let created: i64 = r.get(3)?;
-    Ok(Patient {
-        pseudonym: r.get(0)?,
-        affected_side: side.as_deref().and_then(AffectedSide::parse),
-        notes: r.get(2)?,
-        created_unix_secs: u64::try_from(created).unwrap_or(0),
-    })
-}
-
-impl Registry for SqliteRegistry {
-    fn damage(&self) -> Result<Option<String>> {
-        let answer: String = self.conn.query_row("PRAGMA quick_check", [], |r| r.get(0))?;
-        Ok((answer != "ok").then(|| format!("PRAGMA quick_check: {answer}")))
-    }
-
-    fn put_patient(&mut self, p: &Patient) -> Result<()> {
-        self.write(|tx| Self::put_patient_in(tx, p))
-    }
-
-    fn patients(&self) -> Result<Vec<Patient>> {
-        let mut st = self.conn.prepare_cached(
-            "SELECT pseudonym, affected_side, notes, created_unix_secs FROM patients ORDER BY pseudonym",
-        )?;
-        let rows = st.query_map([], patient_of)?;
-        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
-    }
-
-    fn patient(&self, pseudonym: &str) -> Result<Option<Patient>> {
-        let mut st = self.conn.prepare_cached(
-            "SELECT pseudonym, affected_side, notes, created_unix_secs FROM patients WHERE pseudonym = ?1",
-        )?;
-        Ok(st.query_row([pseudonym], patient_of).optional()?)
-    }
-
-    fn put_session(&mut self, s: &SessionEntry) -> Result<()> {
-        self.write(|tx| Self::put_session_in(tx, s))
-    }
-
-    fn session_with_hash(&self, content_hash: &str) -> Result<Option<String>> {
-        let mut st =
-            self.conn.prepare_cached("SELECT file FROM sessions WHERE content_hash = ?1 ORDER BY file LIMIT 1")?;
-        Ok(st.query_row([content_hash], |r| r.get(0)).optional()?)
-    }
-
-    fn sessions_of(&self, pseudonym: &str) -> Result<Vec<SessionEntry>> {
-        // One read transaction: the sessions and their assessments as of one moment.
-        let tx = self.conn.unchecked_transaction()?;
-        let mut st = tx.prepare_cached(
-            "SELECT file, content_hash, pseudonym, started_unix_secs, duration_secs, stages_json FROM sessions
-             WHERE pseudonym = ?1 ORDER BY started_unix_secs, file",
-        )?;
-        let rows = st.query_map([pseudonym], |r| {
-            let started: i64 = r.get(3)?;
-            Ok((
-                r.get::<_, String>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, String>(2)?,
-                started,
-                r.get::<_, f64>(4)?,
-                r.get::<_, String>(5)?,
-            ))
-        })?;
-        let mut out = Vec::new();
-        for row in rows {
-            let (file, content_hash, pseudonym, started, duration_secs, stages) = row?;
-            // Metrics that cannot be read (an older Tonus kept NaN as null) leave that session
-            // without metrics, not the patient's whole progress unreadable.
-            let stages = serde_json::from_str(&stages).unwrap_or_else(|e| {
-                crate::errln!(
-                    "tonus: warning: the index's metrics of {file} cannot be read ({e}); shown without them (`tonus registry rebuild` reads them again)"
-                );
-                Vec::new()
-            });
-            out.push(SessionEntry {
-                file,
-                content_hash,
-                pseudonym,
-                started_unix_secs: u64::try_from(started).unwrap_or(0),
-                duration_secs,
-                stages,
-                assessments: Vec::new(),
-            });
-        }
-        drop(st);
-        let mut st = tx.prepare_cached(
-            "SELECT a.file, a.assessment_json FROM assessments a JOIN sessions s ON s.file = a.file
-             WHERE s.pseudonym = ?1 ORDER BY a.file, a.t_secs",
-        )?;
-        let rows = st.query_map([pseudonym], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?)))?;
-        for row in rows {
-            let (file, json) = row?;
-            if let Some(s) = out.iter_mut().find(|s| s.file == file) {
-                match serde_json::from_str(&json) {
-                    Ok(a) => s.assessments.push(a),
-                    Err(e) => {
-                        crate::errln!(
-                            "tonus: warning: an assessment of {file} in the index cannot be read ({e}); left out"
-                        );
-                    }
-                }
-            }
-        }
-        Ok(out)
-    }
-
-    fn put_plan(&mut self, p: &PlanEntry) -> Result<()> {
-        self.write(|tx| Self::put_plan_in(tx, p))
-    }
-
-    fn plans(&self, pseudonym: Option<&str>) -> Result<Vec<PlanEntry>> {
-        let mut st = self.conn.prepare_cached(
-            "SELECT file, name, pseudonym, blocks, duration_secs FROM plans
-             WHERE pseudonym IS NULL OR pseudonym = ?1 ORDER BY pseudonym IS NOT NULL, file",
-        )?;
-        let rows = st.query_map([pseudonym], |r| {
-            let blocks: i64 = r.get(3)?;
-            Ok(PlanEntry {
-                file: r.get(0)?,
-                name: r.get(1)?,
-                pseudonym: r.get(2)?,
-                blocks: usize::try_from(blocks).unwrap_or(0),
-                duration_secs: r.get(4)?,
-            })
-        })?;
-        Ok(rows.collect::<rusqlite::Result<Vec<_>>>()?)
-    }
-
-    fn replace_all(&mut self, patients: &[Patient], sessions: &[SessionEntry], plans: &[PlanEntry]) -> Result<()> {
-        self.write(|tx| {
-            tx.execute_batch(
-                "DELETE FROM plans; DELETE FROM assessments; DELETE FROM sessions; DELETE FROM patients;
-                 INSERT INTO meta (key, value) VALUES ('complete', '1') ON CONFLICT (key) DO UPDATE SET value = '1';",
-            )?;
-            for p in patients {
-                Self::put_patient_in(tx, p)?;
-            }
-            for s in sessions {
-                Self::put_session_in(tx, s)?;
-            }
-            for p in plans {
-                Self::put_plan_in(tx, p)?;
-            }
-            Ok(())
-        })
-    }
-}
-
-/// Moves a damaged index (and its WAL and shared-memory files) aside, `registry.sqlite.damaged-N`;
-/// the new name.
-///
-/// # Errors
-/// When it cannot be renamed.
-pub fn move_aside(path: &Path) -> Result<PathBuf> {
-    for n in 1..1000u32 {
-        let aside = PathBuf::from(format!("{}.damaged-{n}", path.display()));
-        if aside.exists() {
-            continue;
-        }
-        std::fs::rename(path, &aside)
-            .with_context(|| format!("cannot move the damaged index {} aside", path.display()))?;
-        for ext in ["-wal", "-shm"] {
-            let side = PathBuf::from(format!("{}{ext}", path.display()));
-            if side.exists() {
-                let _ = std::fs::rename(&side, format!("{}{ext}", aside.display()));
-            }
-        }
-        return Ok(aside);
-    }
-    bail!("too many damaged indexes beside {}", path.display())
-}
-
-/// Whether `e` is `SQLite`'s "busy" or "locked".
-fn busy(e: &anyhow::Error) -> bool {
-    use rusqlite::ErrorCode::{DatabaseBusy, DatabaseLocked};
-    e.chain()
-        .filter_map(|c| c.downcast_ref::<rusqlite::Error>())
-        .any(|r| matches!(r.sqlite_error_code(), Some(DatabaseBusy | DatabaseLocked)))
-}
-
-/// `path` with its folder resolved through any links (a data folder under a linked home or
-/// mount): `SQLITE_OPEN_NOFOLLOW` refuses a link in any component of the path, and only the
-/// index's own name is to be refused as a link. Unchanged when the folder cannot be resolved.
-fn real_folder(path: &Path) -> std::path::PathBuf {
-    match (path.parent().and_then(|d| d.canonicalize().ok()), path.file_name()) {
-        (Some(dir), Some(name)) => dir.join(name),
-        _ => path.to_owned(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::disk::registry::Registry;
 
     fn temp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("tonus-sqlite-{name}-{}", std::process::id()));
