@@ -106,18 +106,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
     let protocol = files::protocol(None)?;
     let probe = a.patient == "probe";
     let patient = files::patient(if probe { "none" } else { &a.patient })?;
-    let socket = UdpSocket::bind(&a.listen).with_context(|| format!("--listen {}: cannot bind", a.listen))?;
-    socket.set_nonblocking(true).context("non-blocking socket")?;
-    let local = socket.local_addr().context("local address")?;
-    if !key.is_paired() {
-        if !local.ip().is_loopback() {
-            bail!("--listen {}: {}", a.listen, control_core::device::link::NO_KEY_OFF_LOOPBACK);
-        }
-        crate::errln!(
-            "warning: no pairing key: any process on this machine can talk to the device at {local} (allowed on the \
-             loopback address only)"
-        );
-    }
+    let (socket, local) = bind(a, &key)?;
     let nonce_seed = getrandom_seed()?;
     let mut sim = Simulator::new(&robot, patient, protocol.trajectory, a.seed).context("cannot start the simulator")?;
     sim.set_force_training(protocol.force_training);
@@ -140,6 +129,51 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
         hold_stiffness_n_per_m,
     });
 
+    let (frames_sent, at_secs) = serve(&mut device, &socket, stop, a.stage);
+    let stats = device.stats();
+    event(&EmulateEvent::Stats {
+        bad_packets: stats.bad_packets,
+        unauthenticated: stats.unauthenticated,
+        replayed: stats.replayed,
+        refused_hellos: stats.refused_hellos,
+        commands: stats.commands,
+        frames_sent,
+        watchdog_trips: stats.watchdog_trips,
+        at_secs,
+    });
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The emulator's socket at `--listen`, non-blocking, and its address; without a pairing `key`
+/// only on the loopback address (and said).
+///
+/// # Errors
+/// An address that cannot be bound, or one off the loopback without a key.
+fn bind(a: &EmulateArgs, key: &LinkKey) -> Result<(UdpSocket, SocketAddr)> {
+    let socket = UdpSocket::bind(&a.listen).with_context(|| format!("--listen {}: cannot bind", a.listen))?;
+    socket.set_nonblocking(true).context("non-blocking socket")?;
+    let local = socket.local_addr().context("local address")?;
+    if !key.is_paired() {
+        if !local.ip().is_loopback() {
+            bail!("--listen {}: {}", a.listen, control_core::device::link::NO_KEY_OFF_LOOPBACK);
+        }
+        crate::errln!(
+            "warning: no pairing key: any process on this machine can talk to the device at {local} (allowed on the \
+             loopback address only)"
+        );
+    }
+    Ok((socket, local))
+}
+
+/// Serves the link until `stop`: every packet received answered, and a tick (a frame to the
+/// peer) per period, paced by sleeping; `stage` is what a new session starts in. The frames
+/// sent, and the emulator's time at the end, s.
+fn serve(
+    device: &mut DeviceEndpoint<SocketAddr>,
+    socket: &UdpSocket,
+    stop: &std::sync::atomic::AtomicBool,
+    stage: Stage,
+) -> (u64, f64) {
     // Sleep only, no spinning: the emulator shares the machine with the PC side's loop.
     let mut pacer = Pacer::new(MonotonicClock::new(), device.dt_secs(), 0.0, f64::INFINITY);
     let mut frames_sent = 0_u64;
@@ -152,7 +186,7 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
                 let _ = socket.send_to(reply.bytes, reply.to);
             }
             for e in [r.event, r.then].into_iter().flatten() {
-                instruct(device.simulator_mut(), &e, a.stage);
+                instruct(device.simulator_mut(), &e, stage);
                 report(e);
             }
         }
@@ -164,22 +198,11 @@ pub fn run(a: &EmulateArgs) -> Result<ExitCode> {
             frames_sent += 1;
         }
         if let Some(e) = event {
-            instruct(device.simulator_mut(), &e, a.stage);
+            instruct(device.simulator_mut(), &e, stage);
             report(e);
         }
     }
-    let stats = device.stats();
-    event(&EmulateEvent::Stats {
-        bad_packets: stats.bad_packets,
-        unauthenticated: stats.unauthenticated,
-        replayed: stats.replayed,
-        refused_hellos: stats.refused_hellos,
-        commands: stats.commands,
-        frames_sent,
-        watchdog_trips: stats.watchdog_trips,
-        at_secs: pacer.clock_secs(),
-    });
-    Ok(ExitCode::SUCCESS)
+    (frames_sent, pacer.clock_secs())
 }
 
 /// A random seed for the device's session nonces.

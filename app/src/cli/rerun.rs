@@ -5,7 +5,7 @@
 
 use super::output::TripJson;
 use super::progress::Progress;
-use super::simulate::{Recorded, parse_stage, record};
+use super::simulate::{Driving, Pace, Recorded, parse_stage, record};
 use crate::disk::files;
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -80,8 +80,8 @@ pub fn run(a: &RerunArgs) -> Result<ExitCode> {
     let writer = files::SessionFile::create(&out, &header)?;
     let progress = Progress::new(runner.total_ticks(), "re-running", a.json);
     let never = std::sync::atomic::AtomicBool::new(false);
-    let Recorded { ticks, trip, recording_error } =
-        record(runner, switches, writer, true, &never, &progress, "the re-run");
+    let driving = Driving { pace: Pace::Fast, interrupted: &never, progress: &progress };
+    let Recorded { ticks, trip, recording_error } = record(runner, switches, writer, &driving, "the re-run");
     crate::signals::unregister_partial(&out);
     let registered = destination.register()?;
     if a.json {

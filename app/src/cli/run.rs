@@ -86,26 +86,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let interrupted = super::exit::interrupt_flag();
     super::args::check_pseudonym(&a.pseudonym)?;
     let udp_peer = super::args::parse_device(&a.device)?;
-    if udp_peer.is_some() && !a.faults.is_empty() {
-        bail!("--fault injects faults into the built-in simulator: use it with --device sim");
-    }
-    if let Some(f) = a.faults.iter().find(|f| f.at_secs >= a.duration) {
-        bail!(
-            "--fault at {} s is not before the end of the session ({} s): it would never happen",
-            f.at_secs,
-            a.duration
-        );
-    }
-    if udp_peer.is_some() && a.no_approach {
-        bail!("{}", crate::live::NO_APPROACH_ON_A_DEVICE);
-    }
-    if udp_peer.is_some() && (a.patient.is_some() || a.seed.is_some()) {
-        bail!(
-            "--patient and --seed set the built-in simulator's virtual patient: on --device {} a person holds the \
-             handle; leave them out",
-            a.device
-        );
-    }
+    refuse_what_a_device_cannot_do(a, udp_peer.is_some())?;
     let patient_name = a.patient.as_deref().unwrap_or("healthy");
     let patient_file = std::path::Path::new(patient_name);
     let inputs = [
@@ -118,6 +99,62 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         super::output::check_out("--out", out, a.overwrite)?;
     }
     let mut destination = super::data::Destination::choose(a.out.as_deref(), &a.data, &a.pseudonym)?;
+    let setup = session_setup(a, patient_name)?;
+    let device = udp_peer.map_or(DeviceChoice::Simulator, DeviceChoice::Udp);
+    let out = destination.path()?;
+    let start = LiveStart { device: &device, out: &out, driver: Driver::Command, device_name: Some(&a.device) };
+    let mut session = LiveSession::start(&setup, &start)?;
+    let reason = run_to_its_end(&mut session, interrupted);
+    let ended = session.stop(reason)?;
+    let report = &ended.report;
+    // Registered once the file is closed; the summary is printed either way, then a failed
+    // registration is the command's error.
+    let registered = destination.register();
+    let name = registered.as_ref().ok().cloned().flatten();
+    print_summary(a, &out, &ended, reason == StopReason::Interrupted, name.as_deref());
+    if let Some(file) = registered? {
+        // On stderr, so that `--json`'s standard output stays one object.
+        crate::errln!("tonus: registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
+    }
+    Ok(super::exit::session_exit(ended.recording_error.is_some(), report.trip.is_some()))
+}
+
+/// Refuses the options that the device (`on_a_device`: not the built-in simulator) or the
+/// session's length cannot honour.
+///
+/// # Errors
+/// Naming the option and why.
+fn refuse_what_a_device_cannot_do(a: &RunArgs, on_a_device: bool) -> Result<()> {
+    if on_a_device && !a.faults.is_empty() {
+        bail!("--fault injects faults into the built-in simulator: use it with --device sim");
+    }
+    if let Some(f) = a.faults.iter().find(|f| f.at_secs >= a.duration) {
+        bail!(
+            "--fault at {} s is not before the end of the session ({} s): it would never happen",
+            f.at_secs,
+            a.duration
+        );
+    }
+    if on_a_device && a.no_approach {
+        bail!("{}", crate::live::NO_APPROACH_ON_A_DEVICE);
+    }
+    if on_a_device && (a.patient.is_some() || a.seed.is_some()) {
+        bail!(
+            "--patient and --seed set the built-in simulator's virtual patient: on --device {} a person holds the \
+             handle; leave them out",
+            a.device
+        );
+    }
+    Ok(())
+}
+
+/// The session's setup from the options: the robot (its pairing key, `--watchdog-ms`), the
+/// protocol (`--mech-stiffness`, `--no-approach`), the patient `patient_name`; its path and
+/// force training checked against the robot.
+///
+/// # Errors
+/// A config that cannot be read, or a session the robot cannot run.
+fn session_setup(a: &RunArgs, patient_name: &str) -> Result<SessionSetup> {
     let mut robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
     if let Some(ms) = a.watchdog_ms {
         robot.timing.link_timeout_secs = ms / 1000.0;
@@ -144,10 +181,12 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     )
     .and_then(|()| control_core::session::runner::check_force_training(&robot, &setup.protocol))
     .context("cannot start the session")?;
-    let device = udp_peer.map_or(DeviceChoice::Simulator, DeviceChoice::Udp);
-    let out = destination.path()?;
-    let start = LiveStart { device: &device, out: &out, driver: Driver::Command, device_name: Some(&a.device) };
-    let mut session = LiveSession::start(&setup, &start)?;
+    Ok(setup)
+}
+
+/// Waits for the live `session` to end by itself (duration, trip), or asks it to stop when a
+/// signal sets `interrupted`; why it ended.
+fn run_to_its_end(session: &mut LiveSession, interrupted: &std::sync::atomic::AtomicBool) -> StopReason {
     // Until the loop ends by itself (duration, trip) or on Stop: a signal asks for it.
     while !session.finished() {
         if interrupted.load(Ordering::Relaxed) {
@@ -156,20 +195,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         let _ = session.drain(Duration::ZERO, |_| {});
         std::thread::sleep(POLL);
     }
-    let reason =
-        if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
-    let ended = session.stop(reason)?;
-    let report = &ended.report;
-    // Registered once the file is closed; the summary is printed either way, then a failed
-    // registration is the command's error.
-    let registered = destination.register();
-    let name = registered.as_ref().ok().cloned().flatten();
-    print_summary(a, &out, &ended, reason == StopReason::Interrupted, name.as_deref());
-    if let Some(file) = registered? {
-        // On stderr, so that `--json`'s standard output stays one object.
-        crate::errln!("tonus: registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
-    }
-    Ok(super::exit::session_exit(ended.recording_error.is_some(), report.trip.is_some()))
+    if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached }
 }
 
 /// Prints the run's summary (JSON with `--json`).

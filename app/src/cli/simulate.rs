@@ -125,13 +125,10 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     let (setup, switches) = setup_from(a, plan.as_ref(), destination.given_file())?;
     let dt = 1.0 / setup.robot.rate_hz;
     let u = setup.protocol.trajectory.movement_dir();
-    let mut driver = match plan {
-        Some(p) => {
-            let (levels, from) = destination.plan_levels(&p);
-            Some((control_core::session::plan::PlanDriver::new(p, u, &levels), from))
-        }
-        None => None,
-    };
+    let mut driver = plan.map(|p| {
+        let (levels, from) = destination.plan_levels(&p);
+        (control_core::session::plan::PlanDriver::new(p, u, &levels), from)
+    });
     let runner = HeadlessRunner::new(setup).context("cannot start the simulation")?;
     // When it ran, for the progress table's order (a re-run keeps this time: see `rerun`;
     // `--started-unix-secs` sets it, for files that must come out the same).
@@ -148,9 +145,7 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
         switches,
         driver.as_mut().map(|d| &mut d.0),
         writer,
-        a.fast,
-        interrupted,
-        &progress,
+        &Driving { pace: Pace::fast_if(a.fast), interrupted, progress: &progress },
         "the session",
     );
     let plan_json = driver.as_ref().map(|(d, from)| PlanJson {
@@ -164,41 +159,53 @@ pub fn run(a: &SimulateArgs) -> Result<ExitCode> {
     // Registered once the file is closed; a file the recording could not finish is registered
     // too (what it kept).
     let registered = destination.register()?;
+    let summary = SimulateJson {
+        out: out.display().to_string(),
+        registered,
+        ticks,
+        duration_secs: sim_secs,
+        stage: first_stage.name(),
+        plan: plan_json,
+        patient: header.patient.as_ref().map(|p| p.name.clone()),
+        seed: a.seed,
+        mech_stiffness_n_per_m: header.protocol.mech_stiffness_n_per_m,
+        wall_secs: wall,
+        real_time_factor: sim_secs / wall.max(1e-9),
+        interrupted: interrupted.load(Ordering::Relaxed),
+        trips: TripJson::list(trip.as_ref()),
+        recording_error,
+    };
     if a.json {
-        print_json(&SimulateJson {
-            out: out.display().to_string(),
-            registered: registered.clone(),
-            ticks,
-            duration_secs: sim_secs,
-            stage: first_stage.name(),
-            plan: plan_json,
-            patient: header.patient.as_ref().map(|p| p.name.clone()),
-            seed: a.seed,
-            mech_stiffness_n_per_m: header.protocol.mech_stiffness_n_per_m,
-            wall_secs: wall,
-            real_time_factor: sim_secs / wall.max(1e-9),
-            interrupted: interrupted.load(Ordering::Relaxed),
-            trips: TripJson::list(trip.as_ref()),
-            recording_error,
-        });
-    } else if recording_error.is_none() {
-        crate::outln!(
-            "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
-            first_stage,
-            out.display(),
-            sim_secs / wall.max(1e-9)
-        );
-        if let Some(file) = &registered {
-            crate::outln!("registered as {file} for \"{}\"", crate::text::printable(&a.pseudonym));
-        }
-        if let Some(t) = trip {
-            crate::outln!("safety trip {} at {:.3} s: {} — the session ended there", t.cause(), t.at_secs, t.detail());
-        }
-        if interrupted.load(Ordering::Relaxed) {
-            crate::outln!("interrupted: the session was saved up to {sim_secs:.3} s");
-        }
+        print_json(&summary);
+    } else if summary.recording_error.is_none() {
+        say_saved(&summary, first_stage, trip.as_ref(), &a.pseudonym);
     }
     Ok(exit)
+}
+
+/// What `simulate` without `--json` says of a session saved: where, how fast, and how it ended.
+fn say_saved(
+    s: &SimulateJson,
+    first_stage: Stage,
+    trip: Option<&control_core::runtime::safety::Trip>,
+    pseudonym: &str,
+) {
+    let (ticks, sim_secs, wall) = (s.ticks, s.duration_secs, s.wall_secs);
+    crate::outln!(
+        "saved {ticks} ticks ({sim_secs:.1} s, {}) to {} in {wall:.2} s ({:.0}x real time)",
+        first_stage,
+        s.out,
+        sim_secs / wall.max(1e-9)
+    );
+    if let Some(file) = &s.registered {
+        crate::outln!("registered as {file} for \"{}\"", crate::text::printable(pseudonym));
+    }
+    if let Some(t) = trip {
+        crate::outln!("safety trip {} at {:.3} s: {} — the session ended there", t.cause(), t.at_secs, t.detail());
+    }
+    if s.interrupted {
+        crate::outln!("interrupted: the session was saved up to {sim_secs:.3} s");
+    }
 }
 
 /// `simulate --json`.
@@ -245,6 +252,32 @@ pub(super) struct Recorded {
     pub recording_error: Option<String>,
 }
 
+/// How a simulated run goes: its pace, the flag that ends it early, and the progress shown.
+pub(super) struct Driving<'a> {
+    /// In real time, or as fast as the machine goes.
+    pub pace: Pace,
+    /// Set (by a signal) to end the run early.
+    pub interrupted: &'a std::sync::atomic::AtomicBool,
+    /// The progress shown meanwhile.
+    pub progress: &'a Progress,
+}
+
+/// The pace of a simulated run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Pace {
+    /// One simulated second per second (the control loop's pacer).
+    RealTime,
+    /// As fast as the machine goes (`--fast`, re-runs).
+    Fast,
+}
+
+impl Pace {
+    /// `--fast` given or not.
+    pub(super) const fn fast_if(fast: bool) -> Self {
+        if fast { Self::Fast } else { Self::RealTime }
+    }
+}
+
 /// [`drive`], then the file finished; a recorder that fails (a full disk) ends the run at once
 /// and is said on stderr (`what` stopped: "the session", "the re-run"), the caller's summary
 /// still to come.
@@ -252,29 +285,24 @@ pub(super) fn record(
     runner: HeadlessRunner,
     switches: Vec<(Stage, f64)>,
     writer: files::SessionFile,
-    fast: bool,
-    interrupted: &std::sync::atomic::AtomicBool,
-    progress: &Progress,
+    driving: &Driving<'_>,
     what: &str,
 ) -> Recorded {
-    record_with(runner, switches, None, writer, fast, interrupted, progress, what).0
+    record_with(runner, switches, None, writer, driving, what).0
 }
 
 /// [`record`] with a plan driving the runner; also what the plan's blocks did.
-#[allow(clippy::too_many_arguments)]
 fn record_with(
     mut runner: HeadlessRunner,
     switches: Vec<(Stage, f64)>,
     mut plan: Option<&mut control_core::session::plan::PlanDriver>,
     mut writer: files::SessionFile,
-    fast: bool,
-    interrupted: &std::sync::atomic::AtomicBool,
-    progress: &Progress,
+    driving: &Driving<'_>,
     what: &str,
 ) -> (Recorded, Vec<control_core::session::plan::BlockOutcome>) {
-    let driven = drive(&mut runner, switches, plan.as_deref_mut(), &mut writer, fast, interrupted, progress);
+    let driven = drive(&mut runner, switches, plan.as_deref_mut(), &mut writer, driving);
     let blocks = plan.map(|p| p.outcomes(&runner)).unwrap_or_default();
-    progress.finish();
+    driving.progress.finish();
     let trip = runner.trip();
     let ticks = if driven.is_ok() { writer.samples() } else { writer.samples_kept() };
     let recording_error = match driven {
@@ -289,7 +317,7 @@ fn record_with(
 }
 
 /// Steps `runner` to its end (or until `interrupted`), changing stage at the `switches`
-/// (sorted by time) and recording every sample; in real time unless `fast`. The samples are
+/// (sorted by time) and recording every sample, at its `pace`. The samples are
 /// encoded, compressed and written on a second thread (`tonus-recorder`), fed in blocks of 100
 /// through a bounded channel, so the file costs the simulation no time on a second core (the
 /// bytes are the same as from one thread: one writer, samples in order).
@@ -301,12 +329,11 @@ pub(super) fn drive(
     switches: Vec<(Stage, f64)>,
     mut plan: Option<&mut control_core::session::plan::PlanDriver>,
     writer: &mut files::SessionFile,
-    fast: bool,
-    interrupted: &std::sync::atomic::AtomicBool,
-    progress: &Progress,
+    driving: &Driving<'_>,
 ) -> Result<()> {
     const BATCH: usize = crate::disk::recording::CHUNK_SAMPLES;
     const PACED_TICKS: u64 = 10;
+    let Driving { pace, interrupted, progress } = *driving;
     let (tx, rx) = crossbeam_channel::bounded::<Vec<Sample>>(32);
     std::thread::scope(|scope| {
         let recorder = std::thread::Builder::new()
@@ -322,7 +349,8 @@ pub(super) fn drive(
             .context("cannot start the recorder thread")?;
         let dt = runner.header().dt_secs;
         // Real time: the control loop's pacer, one deadline per ten ticks (the first at once).
-        let mut pacer = (!fast).then(|| Pacer::new(MonotonicClock::new(), PACED_TICKS as f64 * dt, 0.0, f64::INFINITY));
+        let mut pacer = (pace == Pace::RealTime)
+            .then(|| Pacer::new(MonotonicClock::new(), PACED_TICKS as f64 * dt, 0.0, f64::INFINITY));
         if let Some(p) = pacer.as_mut() {
             p.wait();
         }

@@ -139,33 +139,57 @@ pub fn session_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<super::Skipped>)> 
                 continue;
             }
             let Ok(kind) = e.file_type() else { continue };
-            if kind.is_symlink() {
-                skipped.push(super::Skipped {
-                    file: p.display().to_string(),
-                    reason: "a symbolic link: not followed (copy the file in, or `tonus registry import` it)".into(),
-                });
-            } else if kind.is_dir() {
-                if depth + 1 > MAX_WALK_DEPTH {
-                    skipped.push(super::Skipped {
-                        file: p.display().to_string(),
-                        reason: format!("deeper than {MAX_WALK_DEPTH} folders: not walked"),
-                    });
-                } else {
-                    stack.push((p, depth + 1));
-                }
-            } else if kind.is_file() && crate::disk::recording::looks_like_mcap(&p) {
-                out.push(p);
-            } else if kind.is_file()
-                && let Err(e) = crate::disk::regular::open_regular(&p)
-            {
-                // A file that cannot be opened may be a session all the same: named, not
-                // taken for gone (a rebuild by someone who can read it keeps it).
-                skipped.push(super::Skipped { file: p.display().to_string(), reason: format!("cannot be read: {e}") });
+            match met(p, kind, depth) {
+                Met::Session(p) => out.push(p),
+                Met::Folder(p) => stack.push((p, depth + 1)),
+                Met::LeftOut(s) => skipped.push(s),
+                Met::Nothing => {}
             }
         }
     }
     out.sort();
     Ok((out, skipped))
+}
+
+/// What the walk of [`session_files`] makes of an entry.
+enum Met {
+    /// A session file.
+    Session(PathBuf),
+    /// A folder to walk.
+    Folder(PathBuf),
+    /// Left out, with why.
+    LeftOut(super::Skipped),
+    /// Not a session (and not one that could not be read).
+    Nothing,
+}
+
+/// What the walk makes of the entry `p` of kind `kind` in a folder at `depth`.
+fn met(p: PathBuf, kind: std::fs::FileType, depth: usize) -> Met {
+    if kind.is_symlink() {
+        Met::LeftOut(super::Skipped {
+            file: p.display().to_string(),
+            reason: "a symbolic link: not followed (copy the file in, or `tonus registry import` it)".into(),
+        })
+    } else if kind.is_dir() {
+        if depth + 1 > MAX_WALK_DEPTH {
+            Met::LeftOut(super::Skipped {
+                file: p.display().to_string(),
+                reason: format!("deeper than {MAX_WALK_DEPTH} folders: not walked"),
+            })
+        } else {
+            Met::Folder(p)
+        }
+    } else if kind.is_file() && crate::disk::recording::looks_like_mcap(&p) {
+        Met::Session(p)
+    } else if kind.is_file()
+        && let Err(e) = crate::disk::regular::open_regular(&p)
+    {
+        // A file that cannot be opened may be a session all the same: named, not
+        // taken for gone (a rebuild by someone who can read it keeps it).
+        Met::LeftOut(super::Skipped { file: p.display().to_string(), reason: format!("cannot be read: {e}") })
+    } else {
+        Met::Nothing
+    }
 }
 
 /// The index entry of the session file `path`; `file` is `path` relative to `data_dir` when

@@ -147,56 +147,13 @@ pub fn refusal(s: &str) -> Option<String> {
         return Some(why);
     }
     let s = normalized(s);
-    if s.starts_with(char::is_whitespace) || s.ends_with(char::is_whitespace) {
-        return Some("must not begin or end with a space".into());
-    }
-    if s.contains("  ") {
-        return Some("must not hold two spaces in a row".into());
-    }
-    if s.chars().next().is_some_and(unicode_normalization::char::is_combining_mark) {
-        return Some("must not begin with a combining mark (an accent with no letter under it)".into());
-    }
-    if !s.chars().any(char::is_alphanumeric) {
-        return Some("must hold a letter or a digit".into());
-    }
-    if let Some(why) = mark_refusal(&s) {
+    if let Some(why) = shape_refusal(&s) {
         return Some(why);
     }
     let mut scripts: Vec<(Script, char)> = Vec::new();
     for c in s.chars() {
-        let code = format!("U+{:04X}", u32::from(c));
-        if let Some(plain) = plain_for(c) {
-            return Some(format!("must not hold '{c}' ({code}), a look-alike of '{plain}': type '{plain}'"));
-        }
-        if invisible(c) {
-            return Some(format!("must not hold {code}, an invisible character"));
-        }
-        let compat: String = std::iter::once(c).nfkc().collect();
-        // A compatibility form of what is typed in ASCII (fullwidth, superscript, mathematical,
-        // enclosed letters and digits, ligatures); another (Thai ำ, whose form is ํ + า) is the
-        // script's own letter.
-        let allowed = |k: char| unicode_security::GeneralSecurityProfile::identifier_allowed(k);
-        if compat != c.to_string() && (compat.chars().any(|k| k.is_ascii()) || !compat.chars().all(allowed)) {
-            return Some(format!(
-                "must not hold '{c}' ({code}), a compatibility form of \"{}\": type \"{}\"",
-                crate::text::printable(&compat),
-                crate::text::printable(&compat)
-            ));
-        }
-        // A combining mark after a letter (a virama, a vowel sign, a tone mark: कृष्ण, น้ำ) is
-        // part of the letter, where Unicode allows it in identifiers.
-        let mark = unicode_normalization::char::is_combining_mark(c) && allowed(c);
-        if !(c.is_alphanumeric() || mark || matches!(c, ' ' | '-' | '_' | '.')) {
-            return Some(format!(
-                "must not hold '{}' ({code}): a pseudonym holds letters, digits, spaces and - _ . only",
-                crate::text::printable(&c.to_string())
-            ));
-        }
-        if !(c.is_ascii() || c == ' ' || compat.chars().all(allowed)) {
-            return Some(format!(
-                "must not hold '{c}' ({code}), a character Unicode restricts from identifiers (a script of \
-                 limited use, or one whose letters copy others)"
-            ));
+        if let Some(why) = character_refusal(c) {
+            return Some(why);
         }
         if let Some(script) = Script::of(c)
             && !scripts.iter().any(|(s, _)| *s == script)
@@ -211,6 +168,64 @@ pub fn refusal(s: &str) -> Option<String> {
             b.name(),
             u32::from(*ca),
             u32::from(*cb)
+        ));
+    }
+    None
+}
+
+/// Why the pseudonym `s` (in NFC) cannot be one for its shape: a space at an end or two in a
+/// row, a combining mark first, no letter or digit at all, or marks placed wrong.
+fn shape_refusal(s: &str) -> Option<String> {
+    if s.starts_with(char::is_whitespace) || s.ends_with(char::is_whitespace) {
+        return Some("must not begin or end with a space".into());
+    }
+    if s.contains("  ") {
+        return Some("must not hold two spaces in a row".into());
+    }
+    if s.chars().next().is_some_and(unicode_normalization::char::is_combining_mark) {
+        return Some("must not begin with a combining mark (an accent with no letter under it)".into());
+    }
+    if !s.chars().any(char::is_alphanumeric) {
+        return Some("must hold a letter or a digit".into());
+    }
+    mark_refusal(s)
+}
+
+/// Why the character `c` cannot be in a pseudonym, if it cannot: a look-alike of a plain one,
+/// invisible, a compatibility form, outside the allowed set, or restricted from identifiers.
+fn character_refusal(c: char) -> Option<String> {
+    let code = format!("U+{:04X}", u32::from(c));
+    if let Some(plain) = plain_for(c) {
+        return Some(format!("must not hold '{c}' ({code}), a look-alike of '{plain}': type '{plain}'"));
+    }
+    if invisible(c) {
+        return Some(format!("must not hold {code}, an invisible character"));
+    }
+    let compat: String = std::iter::once(c).nfkc().collect();
+    // A compatibility form of what is typed in ASCII (fullwidth, superscript, mathematical,
+    // enclosed letters and digits, ligatures); another (Thai ำ, whose form is ํ + า) is the
+    // script's own letter.
+    let allowed = |k: char| unicode_security::GeneralSecurityProfile::identifier_allowed(k);
+    if compat != c.to_string() && (compat.chars().any(|k| k.is_ascii()) || !compat.chars().all(allowed)) {
+        return Some(format!(
+            "must not hold '{c}' ({code}), a compatibility form of \"{}\": type \"{}\"",
+            crate::text::printable(&compat),
+            crate::text::printable(&compat)
+        ));
+    }
+    // A combining mark after a letter (a virama, a vowel sign, a tone mark: कृष्ण, น้ำ) is
+    // part of the letter, where Unicode allows it in identifiers.
+    let mark = unicode_normalization::char::is_combining_mark(c) && allowed(c);
+    if !(c.is_alphanumeric() || mark || matches!(c, ' ' | '-' | '_' | '.')) {
+        return Some(format!(
+            "must not hold '{}' ({code}): a pseudonym holds letters, digits, spaces and - _ . only",
+            crate::text::printable(&c.to_string())
+        ));
+    }
+    if !(c.is_ascii() || c == ' ' || compat.chars().all(allowed)) {
+        return Some(format!(
+            "must not hold '{c}' ({code}), a character Unicode restricts from identifiers (a script of \
+             limited use, or one whose letters copy others)"
         ));
     }
     None

@@ -4,6 +4,7 @@ use super::records::joined_at;
 use crate::disk::recording::chunk::Budget;
 use crate::disk::recording::codec::decode_block;
 use crate::disk::recording::layout::{EVENTS_TOPIC, MANIFEST, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY};
+use crate::disk::recording::message;
 use crate::disk::recording::recovered::{RecordingError, Recovered, dropped_events_of, manifest, summary_of};
 use control_core::session::metrics::SegmentMetrics;
 use control_core::session::{Event, Sample, Session, SessionHeader};
@@ -135,11 +136,9 @@ impl Scan {
         match topic {
             // The chunk's CRC held: a message that does not decode is one this Tonus does not
             // know, not damage — it alone is skipped.
-            Some(SAMPLE_TOPIC) => match crate::disk::recording::message::decode(data, h.log_time) {
+            Some(SAMPLE_TOPIC) => match message::decode(data, h.log_time) {
                 Ok(sample) => self.take_block(std::slice::from_ref(&sample), Some(h.sequence)),
-                Err(e) => {
-                    self.skip(format!("a sample at {:.3} s: {e}", crate::disk::recording::message::secs(h.log_time)))
-                }
+                Err(e) => self.skip(format!("a sample at {:.3} s: {e}", message::secs(h.log_time))),
             },
             Some(SAMPLE_BLOCKS_TOPIC) => match decode_block(data) {
                 Ok(block) => self.take_block(&block, None),
@@ -260,12 +259,13 @@ impl Scan {
         let kept = format!("kept {n} samples ({span:.2} s)");
         let mut warning = self.ending(stop, !gaps.is_empty() || self.out_of_order > 0);
         if !gaps.is_empty() {
-            warning = noted(warning, &kept, &skipped_parts(gaps, self.first_damage.as_deref().unwrap_or_default()));
+            warning =
+                Some(noted(warning, &kept, &skipped_parts(gaps, self.first_damage.as_deref().unwrap_or_default())));
         }
         if self.out_of_order > 0 {
             let dropped =
                 format!("{} samples out of time order dropped (a chunk repeated or out of place)", self.out_of_order);
-            warning = noted(warning, &kept, &dropped);
+            warning = Some(noted(warning, &kept, &dropped));
         }
         if self.undecodable > 0 {
             let note = format!(
@@ -273,7 +273,7 @@ impl Scan {
                 self.undecodable,
                 self.first_undecodable.as_deref().unwrap_or_default()
             );
-            warning = noted(warning, &kept, &note);
+            warning = Some(noted(warning, &kept, &note));
         }
         if self.refused > 0 {
             let note = format!(
@@ -281,12 +281,12 @@ impl Scan {
                 self.refused,
                 self.first_refused.as_deref().unwrap_or_default()
             );
-            warning = noted(warning, &kept, &note);
+            warning = Some(noted(warning, &kept, &note));
         }
         if let Some((at, mcap_follows)) = self.trailing {
             let what = if mcap_follows { "another MCAP file (files joined?)" } else { "bytes that are not part of it" };
             let note = format!("the recording ends at byte {at}; {what} follows, not read");
-            warning = noted(warning, &format!("all {n} samples kept"), &note);
+            warning = Some(noted(warning, &format!("all {n} samples kept"), &note));
         }
         match &self.manifest_damaged {
             Some(why) => {
@@ -318,8 +318,8 @@ impl Scan {
 }
 
 /// `warning` with `note` added, or `alone` and `note` when there was no warning yet.
-fn noted(warning: Option<String>, alone: &str, note: &str) -> Option<String> {
-    Some(warning.map_or_else(|| format!("{alone}; {note}"), |w| format!("{w}; {note}")))
+fn noted(warning: Option<String>, alone: &str, note: &str) -> String {
+    warning.map_or_else(|| format!("{alone}; {note}"), |w| format!("{w}; {note}"))
 }
 
 /// What the damaged parts `gaps` lost, the first few by name and the rest counted (a file of
