@@ -263,9 +263,60 @@ struct RelativeError {
     stiffness: f64,
 }
 
+impl TruthJson {
+    /// The virtual patient's impedance `t`, and how far the estimate `fit` is from it.
+    fn of(fit: &ImpedanceFit, t: &control_core::model::impedance::EndpointImpedance) -> Self {
+        use control_core::procedures::assess::{relative_error as relative, rows};
+        Self {
+            mass_kg: rows(t.mass_kg),
+            damping_ns_per_m: rows(t.damping_ns_per_m),
+            stiffness_n_per_m: rows(t.stiffness_n_per_m),
+            relative_error: RelativeError {
+                mass: relative(fit.mass_kg, t.mass_kg),
+                damping: relative(fit.damping_ns_per_m, t.damping_ns_per_m),
+                stiffness: relative(fit.stiffness_n_per_m, t.stiffness_n_per_m),
+            },
+        }
+    }
+}
+
+/// What an assessment on a device prints: the estimate `fit` at `posture_m` recorded to `out`,
+/// and the virtual patient's `truth` when there is one (JSON with `json`).
+fn say_assessed(
+    json: bool,
+    fit: &ImpedanceFit,
+    posture_m: [f64; 2],
+    out: &std::path::Path,
+    truth: Option<&control_core::model::impedance::EndpointImpedance>,
+) {
+    use control_core::procedures::assess::relative_error as relative;
+    if json {
+        print_json(&DeviceJson {
+            estimate: AssessJson::of(fit, EstimateOptions::default().cutoff_hz),
+            posture_m,
+            out: out.display().to_string(),
+            truth: truth.map(|t| TruthJson::of(fit, t)),
+        });
+    } else {
+        print_text(fit);
+        if let Some(t) = truth {
+            let k = t.stiffness_n_per_m;
+            crate::outln!(
+                "  true K     [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m (the virtual patient's; worst error {:.1}%)",
+                k[(0, 0)],
+                k[(0, 1)],
+                k[(1, 0)],
+                k[(1, 1)],
+                100.0 * relative(fit.stiffness_n_per_m, k)
+            );
+        }
+        crate::outln!("recorded to {}", crate::text::shown(out));
+    }
+}
+
 /// The assessment on the simulator, recorded to `--out`.
 fn run_device(a: &AssessArgs) -> Result<ExitCode> {
-    use control_core::procedures::assess::{AssessSetup, assess_on_simulator, relative_error as relative, rows};
+    use control_core::procedures::assess::{AssessSetup, assess_on_simulator};
     let (Some(device), Some([x, y]), Some(out)) = (a.device.as_deref(), a.posture, a.out.as_deref()) else {
         bail!("--device needs --posture X,Y and --out FILE");
     };
@@ -303,39 +354,7 @@ fn run_device(a: &AssessArgs) -> Result<ExitCode> {
     // Written whole beside `out` and renamed into place: an interrupted write leaves nothing.
     files::write_session_whole(out, session, crate::disk::output::Place::Output)
         .with_context(|| format!("--out {}", out.display()))?;
-    let fit = &assessment.fit;
-    if a.json {
-        let truth = assessment.truth.map(|t| TruthJson {
-            mass_kg: rows(t.mass_kg),
-            damping_ns_per_m: rows(t.damping_ns_per_m),
-            stiffness_n_per_m: rows(t.stiffness_n_per_m),
-            relative_error: RelativeError {
-                mass: relative(fit.mass_kg, t.mass_kg),
-                damping: relative(fit.damping_ns_per_m, t.damping_ns_per_m),
-                stiffness: relative(fit.stiffness_n_per_m, t.stiffness_n_per_m),
-            },
-        });
-        print_json(&DeviceJson {
-            estimate: AssessJson::of(fit, EstimateOptions::default().cutoff_hz),
-            posture_m: [x, y],
-            out: out.display().to_string(),
-            truth,
-        });
-    } else {
-        print_text(fit);
-        if let Some(t) = assessment.truth {
-            let k = t.stiffness_n_per_m;
-            crate::outln!(
-                "  true K     [[{:.3}, {:.3}], [{:.3}, {:.3}]] N/m (the virtual patient's; worst error {:.1}%)",
-                k[(0, 0)],
-                k[(0, 1)],
-                k[(1, 0)],
-                k[(1, 1)],
-                100.0 * relative(fit.stiffness_n_per_m, k)
-            );
-        }
-        crate::outln!("recorded to {}", crate::text::shown(out));
-    }
+    say_assessed(a.json, &assessment.fit, [x, y], out, assessment.truth.as_ref());
     Ok(ExitCode::SUCCESS)
 }
 
@@ -357,32 +376,18 @@ pub fn run(a: &AssessArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The assessment over the device link: the same setup (the passive stage at the posture, the
-/// pulses sent to the control loop as it starts), run in real time by the control thread and
-/// recorded; then the recording is fitted and written again with the assessment event. A
-/// person (or `tonus emulate --hold X,Y`) holds the handle at the posture. What was recorded
-/// is kept whatever happens after: a trip or a recording the fit refuses leaves the recording
-/// at `--out` and exits with the reason.
-fn run_udp(
+/// The session of an assessment over the device link at `posture_m`: the robot (with
+/// `--pairing-key-file`'s key), the passive stage there and the pulses of `plan`; its path
+/// checked against the robot.
+///
+/// # Errors
+/// A config that cannot be read, or a posture the robot cannot reach.
+fn udp_setup(
     a: &AssessArgs,
-    peer: std::net::SocketAddr,
     posture_m: control_core::Vec2,
     plan: control_core::model::impedance::perturbation::PerturbationPlan,
-    out: &std::path::Path,
-) -> Result<ExitCode> {
-    use crate::live::{DeviceChoice, Driver, LiveSession, LiveStart, StopReason};
-    use control_core::procedures::assess::{AssessSetup, add_assessment, session_setup};
-    use control_core::runtime::RuntimeCommand;
-    use std::sync::atomic::Ordering;
-    if a.patient.is_some() || a.seed.is_some() {
-        bail!(
-            "--patient and --seed set the built-in simulator's virtual patient: on --device udp://{peer} a person \
-             holds the handle; leave them out"
-        );
-    }
-    let inputs = [("--robot", a.robot.as_deref()), ("--pairing-key-file", a.pairing_key_file.as_deref())];
-    crate::disk::output::check_paths(&inputs, &[("--out", Some(out))])?;
-    super::output::check_out("--out", out, a.overwrite)?;
+) -> Result<control_core::session::runner::SessionSetup> {
+    use control_core::procedures::assess::{AssessSetup, session_setup};
     let robot = files::robot_config_with_key(a.robot.as_deref(), a.pairing_key_file.as_deref())?;
     let setup = session_setup(&AssessSetup {
         robot,
@@ -399,6 +404,54 @@ fn run_udp(
         setup.protocol.mech_stiffness_n_per_m,
     )
     .map_err(|e| anyhow!("--posture {},{}: {e}", posture_m.x, posture_m.y))?;
+    Ok(setup)
+}
+
+/// Waits for the live assessment `session` to end by itself, or asks it to stop when a signal
+/// sets `interrupted`; why it ended.
+fn assess_to_its_end(
+    session: &mut crate::live::LiveSession,
+    interrupted: &std::sync::atomic::AtomicBool,
+) -> crate::live::StopReason {
+    use crate::live::StopReason;
+    use control_core::runtime::RuntimeCommand;
+    use std::sync::atomic::Ordering;
+    while !session.finished() {
+        if interrupted.load(Ordering::Relaxed) {
+            session.send(RuntimeCommand::Stop);
+        }
+        let _ = session.drain(std::time::Duration::ZERO, |_| {});
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached }
+}
+
+/// The assessment over the device link: the same setup (the passive stage at the posture, the
+/// pulses sent to the control loop as it starts), run in real time by the control thread and
+/// recorded; then the recording is fitted and written again with the assessment event. A
+/// person (or `tonus emulate --hold X,Y`) holds the handle at the posture. What was recorded
+/// is kept whatever happens after: a trip or a recording the fit refuses leaves the recording
+/// at `--out` and exits with the reason.
+fn run_udp(
+    a: &AssessArgs,
+    peer: std::net::SocketAddr,
+    posture_m: control_core::Vec2,
+    plan: control_core::model::impedance::perturbation::PerturbationPlan,
+    out: &std::path::Path,
+) -> Result<ExitCode> {
+    use crate::live::{DeviceChoice, Driver, LiveSession, LiveStart, StopReason};
+    use control_core::procedures::assess::add_assessment;
+    use control_core::runtime::RuntimeCommand;
+    if a.patient.is_some() || a.seed.is_some() {
+        bail!(
+            "--patient and --seed set the built-in simulator's virtual patient: on --device udp://{peer} a person \
+             holds the handle; leave them out"
+        );
+    }
+    let inputs = [("--robot", a.robot.as_deref()), ("--pairing-key-file", a.pairing_key_file.as_deref())];
+    crate::disk::output::check_paths(&inputs, &[("--out", Some(out))])?;
+    super::output::check_out("--out", out, a.overwrite)?;
+    let setup = udp_setup(a, posture_m, plan)?;
     // Recorded beside --out first; --out gets the recording with the assessment in it.
     // (A new file of an unpredictable name, made exclusively: nothing planted there is written
     // through. It is what was recorded, so a signal does not remove it: it is kept at --out.)
@@ -410,15 +463,7 @@ fn run_udp(
     let start = LiveStart { device: &device, out: &raw, driver: Driver::Command, device_name: Some(&device_name) };
     let mut session = LiveSession::start(&setup, &start)?;
     session.send(RuntimeCommand::SetPerturbation(Some(plan)));
-    while !session.finished() {
-        if interrupted.load(Ordering::Relaxed) {
-            session.send(RuntimeCommand::Stop);
-        }
-        let _ = session.drain(std::time::Duration::ZERO, |_| {});
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    let reason =
-        if interrupted.load(Ordering::Relaxed) { StopReason::Interrupted } else { StopReason::DurationReached };
+    let reason = assess_to_its_end(&mut session, interrupted);
     let ended = session.stop(reason)?;
     let keep = |why: String| -> Result<ExitCode> {
         crate::disk::output::put_in_place(&raw, out)
@@ -447,17 +492,7 @@ fn run_udp(
         return keep(format!("the assessment could not be written: {e:#}"));
     }
     crate::disk::output::discard_partial(&raw);
-    if a.json {
-        print_json(&DeviceJson {
-            estimate: AssessJson::of(&fit, EstimateOptions::default().cutoff_hz),
-            posture_m: [posture_m.x, posture_m.y],
-            out: out.display().to_string(),
-            truth: None,
-        });
-    } else {
-        print_text(&fit);
-        crate::outln!("recorded to {}", crate::text::shown(out));
-    }
+    say_assessed(a.json, &fit, [posture_m.x, posture_m.y], out, None);
     Ok(ExitCode::SUCCESS)
 }
 

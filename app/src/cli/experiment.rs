@@ -232,9 +232,7 @@ struct Seed002Json<'a> {
 
 /// Seed 002's experiment.
 fn run_seed002(a: &ExperimentArgs) -> Result<ExitCode> {
-    use control_core::procedures::reach_experiment::{
-        CASES, ReachExperiment, TRIALS, WARM_UP_TRIALS, case_means, smallest,
-    };
+    use control_core::procedures::reach_experiment::{CASES, ReachExperiment, TRIALS, WARM_UP_TRIALS};
     let e = ReachExperiment {
         robot: control_core::config::RobotConfig::simulator_default(),
         protocol: control_core::config::Protocol::seed000(),
@@ -249,47 +247,8 @@ fn run_seed002(a: &ExperimentArgs) -> Result<ExitCode> {
         progress.set(seed);
     }
     progress.finish();
-    let cases: Vec<CaseJson> = CASES
-        .iter()
-        .map(|law| {
-            let name = law.name();
-            let means = case_means(&runs, &name);
-            let (tv, err) = (means.t_v_secs, means.error_m);
-            let per_seed = |f: fn(&control_core::session::metrics::ReachMetrics) -> Option<f64>| {
-                let v: Vec<f64> = runs.iter().filter(|r| r.case == name).filter_map(|r| f(&r.metrics)).collect();
-                if v.is_empty() { 0.0 } else { mean_sd(&v).1 }
-            };
-            let (tv_sd, err_sd) = (per_seed(|m| m.t_v_secs_mean), per_seed(|m| m.error_m_mean));
-            CaseJson {
-                case: name,
-                t_v_secs_mean: tv,
-                error_m_mean: err,
-                t_v_secs_sd_over_seeds: tv_sd,
-                error_m_sd_over_seeds: err_sd,
-            }
-        })
-        .collect();
-    let fastest = smallest(&runs, |m| m.t_v_secs);
-    let most_accurate = smallest(&runs, |m| m.error_m);
-    let per_seed = |pick: fn(&control_core::procedures::reach_experiment::CaseMeans) -> Option<f64>, want: &str| {
-        (1..=a.seeds)
-            .filter(|&seed| {
-                let mine: Vec<_> = runs.iter().filter(|r| r.seed == seed).cloned().collect();
-                smallest(&mine, pick).as_deref() == Some(want)
-            })
-            .count() as u64
-    };
-    let fast_ok = fastest.as_deref() == Some("zeta_0.65");
-    let accurate_ok = most_accurate.as_deref() == Some("graded");
-    let findings = Seed002Findings {
-        seeds_fastest_is_zeta_0_65: per_seed(|m| m.t_v_secs, "zeta_0.65"),
-        seeds_most_accurate_is_graded: per_seed(|m| m.error_m, "graded"),
-        fastest,
-        most_accurate,
-        fastest_is_zeta_0_65: fast_ok,
-        most_accurate_is_graded: accurate_ok,
-        holds: fast_ok && accurate_ok,
-    };
+    let cases = case_summaries(&runs);
+    let findings = findings_of(&runs, a.seeds);
     let holds = findings.holds;
     if a.json {
         print_json(&Seed002Json {
@@ -306,6 +265,58 @@ fn run_seed002(a: &ExperimentArgs) -> Result<ExitCode> {
     }
     // As for seed 000: a finding that does not hold is a failed experiment (exit 1).
     Ok(if holds { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
+/// Each case's means over all `runs`, and their spread over the seeds.
+fn case_summaries(runs: &[control_core::procedures::reach_experiment::CaseRun]) -> Vec<CaseJson> {
+    use control_core::procedures::reach_experiment::{CASES, case_means};
+    CASES
+        .iter()
+        .map(|law| {
+            let name = law.name();
+            let means = case_means(runs, &name);
+            let (tv, err) = (means.t_v_secs, means.error_m);
+            let per_seed = |f: fn(&control_core::session::metrics::ReachMetrics) -> Option<f64>| {
+                let v: Vec<f64> = runs.iter().filter(|r| r.case == name).filter_map(|r| f(&r.metrics)).collect();
+                if v.is_empty() { 0.0 } else { mean_sd(&v).1 }
+            };
+            let (tv_sd, err_sd) = (per_seed(|m| m.t_v_secs_mean), per_seed(|m| m.error_m_mean));
+            CaseJson {
+                case: name,
+                t_v_secs_mean: tv,
+                error_m_mean: err,
+                t_v_secs_sd_over_seeds: tv_sd,
+                error_m_sd_over_seeds: err_sd,
+            }
+        })
+        .collect()
+}
+
+/// Seed 002's findings of `runs` over `seeds` seeds: the fastest case and the most accurate,
+/// overall and seed by seed.
+fn findings_of(runs: &[control_core::procedures::reach_experiment::CaseRun], seeds: u64) -> Seed002Findings {
+    use control_core::procedures::reach_experiment::smallest;
+    let fastest = smallest(runs, |m| m.t_v_secs);
+    let most_accurate = smallest(runs, |m| m.error_m);
+    let per_seed = |pick: fn(&control_core::procedures::reach_experiment::CaseMeans) -> Option<f64>, want: &str| {
+        (1..=seeds)
+            .filter(|&seed| {
+                let mine: Vec<_> = runs.iter().filter(|r| r.seed == seed).cloned().collect();
+                smallest(&mine, pick).as_deref() == Some(want)
+            })
+            .count() as u64
+    };
+    let fast_ok = fastest.as_deref() == Some("zeta_0.65");
+    let accurate_ok = most_accurate.as_deref() == Some("graded");
+    Seed002Findings {
+        seeds_fastest_is_zeta_0_65: per_seed(|m| m.t_v_secs, "zeta_0.65"),
+        seeds_most_accurate_is_graded: per_seed(|m| m.error_m, "graded"),
+        fastest,
+        most_accurate,
+        fastest_is_zeta_0_65: fast_ok,
+        most_accurate_is_graded: accurate_ok,
+        holds: fast_ok && accurate_ok,
+    }
 }
 
 /// Seed 002's experiment as a Markdown table and the finding.

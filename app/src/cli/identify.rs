@@ -77,14 +77,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
         &[("--out", Some(&a.out))],
     )?;
     super::output::check_out("--out", &a.out, a.overwrite)?;
-    let (base_text, base_name) = match &a.robot {
-        Some(p) => (files::option_text("--robot", p)?, format!("--robot {}", p.display())),
-        None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),
-    };
-    let mut robot = RobotConfig::from_ron(&base_text).with_context(|| base_name.clone())?;
-    if let Some(file) = &a.pairing_key_file {
-        robot.pairing_key = Some(files::pairing_key(file)?);
-    }
+    let (base_text, robot) = base_config(a)?;
     let plan = IdentifyPlan {
         levels: a.levels,
         level_secs: a.level_secs,
@@ -99,12 +92,7 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
     };
     let result = match peer {
         None => {
-            let patient = control_core::config::PatientConfig::builtin("none")?;
-            let trajectory = files::protocol(None)?.trajectory;
-            let mut sim = Simulator::new(&robot, patient, trajectory, a.seed.unwrap_or(1))
-                .context("cannot start the simulator")?;
-            sim.attach_probe(ProbeConfig::around(robot.rest_tip_m));
-            let mut device = SimDevice::new(sim, &robot, Vec::new());
+            let mut device = probed_simulator(&robot, a.seed.unwrap_or(1))?;
             identify(&mut device, &mut SimClock::default(), &robot, &plan, progress)
         }
         Some(addr) => {
@@ -137,6 +125,36 @@ pub fn run(a: &IdentifyArgs) -> Result<ExitCode> {
         print_summary(&id, &a.out);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The robot config identified from: `--robot`'s text (or the shipped simulator's) and the
+/// config read from it, with `--pairing-key-file`'s key.
+///
+/// # Errors
+/// A file that cannot be read or is not a robot config.
+fn base_config(a: &IdentifyArgs) -> Result<(String, RobotConfig)> {
+    let (base_text, base_name) = match &a.robot {
+        Some(p) => (files::option_text("--robot", p)?, format!("--robot {}", p.display())),
+        None => (control_core::config::SIMULATOR_ROBOT_RON.to_owned(), "the shipped simulator config".to_owned()),
+    };
+    let mut robot = RobotConfig::from_ron(&base_text).with_context(|| base_name.clone())?;
+    if let Some(file) = &a.pairing_key_file {
+        robot.pairing_key = Some(files::pairing_key(file)?);
+    }
+    Ok((base_text, robot))
+}
+
+/// The built-in simulator of `robot` with no patient and the probe on its handle (it displaces
+/// the handle as a person would), seeded with `seed`.
+///
+/// # Errors
+/// When the simulator cannot start.
+fn probed_simulator(robot: &RobotConfig, seed: u64) -> Result<SimDevice> {
+    let patient = control_core::config::PatientConfig::builtin("none")?;
+    let trajectory = files::protocol(None)?.trajectory;
+    let mut sim = Simulator::new(robot, patient, trajectory, seed).context("cannot start the simulator")?;
+    sim.attach_probe(ProbeConfig::around(robot.rest_tip_m));
+    Ok(SimDevice::new(sim, robot, Vec::new()))
 }
 
 /// `identify --json`.

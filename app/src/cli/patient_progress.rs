@@ -52,11 +52,18 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
         print_json(&p);
         return Ok(ExitCode::SUCCESS);
     }
+    say_progress(&p, folder.dir());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What `progress` without `--json` says: the patient, each session's error along the
+/// movement per stage, and the trend per stage; of the data folder `dir`.
+fn say_progress(p: &ProgressJson, dir: &std::path::Path) {
     crate::outln!(
         "progress of \"{}\" ({} side) in {}: {} session(s){}",
         printable(&p.pseudonym),
         p.affected_side.unwrap_or("unknown"),
-        folder.dir().display(),
+        dir.display(),
         p.sessions.len(),
         match (&p.first_session, &p.last_session) {
             (Some(a), Some(b)) => format!(", {a} to {b}"),
@@ -101,7 +108,6 @@ pub fn run(a: &ProgressArgs) -> Result<ExitCode> {
             t.change_m * 1e3
         );
     }
-    Ok(ExitCode::SUCCESS)
 }
 
 #[cfg(test)]

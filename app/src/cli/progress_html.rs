@@ -39,17 +39,7 @@ fn plot(title: &str, unit: &str, sessions: usize, series: &[Series<'_>]) -> Stri
     const R: f64 = 12.0;
     const T: f64 = 26.0;
     const B: f64 = 34.0;
-    let values =
-        series.iter().flat_map(|s| s.points.iter().flat_map(|&(_, v, e)| [v - e.unwrap_or(0.0), v + e.unwrap_or(0.0)]));
-    let (mut lo, mut hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
-    if !lo.is_finite() || !hi.is_finite() {
-        (lo, hi) = (0.0, 1.0);
-    }
-    if hi - lo < 1e-9 {
-        (lo, hi) = (lo - 0.5, hi + 0.5);
-    }
-    let pad = (hi - lo) * 0.08;
-    let (lo, hi) = (lo - pad, hi + pad);
+    let (lo, hi) = value_range(series);
     let x = |i: usize| {
         if sessions <= 1 { L + (W - L - R) / 2.0 } else { L + (W - L - R) * (i - 1) as f64 / (sessions - 1) as f64 }
     };
@@ -84,31 +74,52 @@ fn plot(title: &str, unit: &str, sessions: usize, series: &[Series<'_>]) -> Stri
         escape(unit)
     );
     for s in series {
-        let pts: Vec<String> = s.points.iter().map(|&(i, v, _)| format!("{:.1},{:.1}", x(i), y(v))).collect();
-        if pts.len() > 1 {
-            let _ = write!(
-                svg,
-                r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="1.6"/>"#,
-                pts.join(" "),
-                s.colour
-            );
-        }
-        for &(i, v, e) in &s.points {
-            if let Some(e) = e.filter(|e| *e > 0.0) {
-                let _ = write!(
-                    svg,
-                    r#"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="{}" stroke-width="1"/>"#,
-                    y(v - e),
-                    y(v + e),
-                    s.colour,
-                    x = x(i)
-                );
-            }
-            let _ = write!(svg, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{}"/>"#, x(i), y(v), s.colour);
-        }
+        draw_series(&mut svg, s, &x, &y);
     }
     svg.push_str("</svg>");
     svg
+}
+
+/// The values' range of a plot of `series` (their ± bars in it), padded by 8 % each way; a
+/// plot of one value or none gets a range around it.
+fn value_range(series: &[Series<'_>]) -> (f64, f64) {
+    let values =
+        series.iter().flat_map(|s| s.points.iter().flat_map(|&(_, v, e)| [v - e.unwrap_or(0.0), v + e.unwrap_or(0.0)]));
+    let (mut lo, mut hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if !lo.is_finite() || !hi.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    if hi - lo < 1e-9 {
+        (lo, hi) = (lo - 0.5, hi + 0.5);
+    }
+    let pad = (hi - lo) * 0.08;
+    (lo - pad, hi + pad)
+}
+
+/// One series drawn into `svg`: its line, its ± bars and its points, at `x(session)`, `y(value)`.
+fn draw_series(svg: &mut String, s: &Series<'_>, x: &impl Fn(usize) -> f64, y: &impl Fn(f64) -> f64) {
+    let pts: Vec<String> = s.points.iter().map(|&(i, v, _)| format!("{:.1},{:.1}", x(i), y(v))).collect();
+    if pts.len() > 1 {
+        let _ = write!(
+            svg,
+            r#"<polyline points="{}" fill="none" stroke="{}" stroke-width="1.6"/>"#,
+            pts.join(" "),
+            s.colour
+        );
+    }
+    for &(i, v, e) in &s.points {
+        if let Some(e) = e.filter(|e| *e > 0.0) {
+            let _ = write!(
+                svg,
+                r#"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="{}" stroke-width="1"/>"#,
+                y(v - e),
+                y(v + e),
+                s.colour,
+                x = x(i)
+            );
+        }
+        let _ = write!(svg, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{}"/>"#, x(i), y(v), s.colour);
+    }
 }
 
 fn verdict(t: &Trend) -> &'static str {

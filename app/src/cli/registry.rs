@@ -94,45 +94,43 @@ pub fn run(a: &RegistryArgs) -> Result<ExitCode> {
             if r.json {
                 print_json(&out);
             } else {
-                let agree = if out.integrity != "ok" {
-                    String::new()
-                } else if out.drift.is_empty() {
-                    format!(
-                        ", index and files agree ({} patient(s), {} session file(s), {} plan(s))",
-                        out.patients, out.sessions, out.plans
-                    )
-                } else if out.drift.iter().any(|d| d.problem.contains("cannot be read")) {
-                    // A rebuild by this user would be refused (it would drop what it cannot read).
-                    format!(
-                        ", index and files disagree in {} place(s); some files cannot be read by this user: check, \
-                         and rebuild, as a user who can read every file",
-                        out.drift.len()
-                    )
-                } else {
-                    format!(
-                        ", index and files disagree in {} place(s) (`tonus registry rebuild` mends it)",
-                        out.drift.len()
-                    )
-                };
-                crate::outln!(
-                    "{}: schema version {}, integrity {}{agree}",
-                    out.index,
-                    out.schema_version,
-                    out.integrity
-                );
-                for d in &out.drift {
-                    crate::outln!("  {}: {}", printable(&d.file), printable(&d.problem));
-                }
-                for group in &out.look_alikes {
-                    let names: Vec<String> = group.iter().map(|p| format!("\"{}\"", printable(p))).collect();
-                    crate::outln!("  look-alike patients (one person?): {}", names.join(", "));
-                }
-                for n in &out.notes {
-                    crate::outln!("  note: {} is not registered: {}", printable(&n.file), printable(&n.reason));
-                }
+                say_checked(&out);
             }
             Ok(if out.ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
+    }
+}
+
+/// What `registry check` without `--json` says: the index's soundness, whether it and the
+/// files agree, and each place they do not.
+fn say_checked(out: &crate::disk::registry::check::CheckJson) {
+    let agree = if out.integrity != "ok" {
+        String::new()
+    } else if out.drift.is_empty() {
+        format!(
+            ", index and files agree ({} patient(s), {} session file(s), {} plan(s))",
+            out.patients, out.sessions, out.plans
+        )
+    } else if out.drift.iter().any(|d| d.problem.contains("cannot be read")) {
+        // A rebuild by this user would be refused (it would drop what it cannot read).
+        format!(
+            ", index and files disagree in {} place(s); some files cannot be read by this user: check, \
+             and rebuild, as a user who can read every file",
+            out.drift.len()
+        )
+    } else {
+        format!(", index and files disagree in {} place(s) (`tonus registry rebuild` mends it)", out.drift.len())
+    };
+    crate::outln!("{}: schema version {}, integrity {}{agree}", out.index, out.schema_version, out.integrity);
+    for d in &out.drift {
+        crate::outln!("  {}: {}", printable(&d.file), printable(&d.problem));
+    }
+    for group in &out.look_alikes {
+        let names: Vec<String> = group.iter().map(|p| format!("\"{}\"", printable(p))).collect();
+        crate::outln!("  look-alike patients (one person?): {}", names.join(", "));
+    }
+    for n in &out.notes {
+        crate::outln!("  note: {} is not registered: {}", printable(&n.file), printable(&n.reason));
     }
 }
 

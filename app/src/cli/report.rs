@@ -349,6 +349,77 @@ fn print_movements(m: &SegmentMetrics, movements: &[MovementMetrics]) {
     }
 }
 
+/// A segment's row of the report, its movements, and its force training and reach lines.
+fn print_segment(m: &SegmentMetrics, movements: &[MovementMetrics]) {
+    crate::outln!(
+        "  {:<17} {:>8.1} {:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
+        m.stage.name(),
+        m.start_secs,
+        m.duration_secs,
+        m.mean_distance_m * 1e3,
+        m.mean_abs_error_movement_m * 1e3,
+        m.mean_abs_error_cross_m * 1e3,
+        m.mean_abs_force_movement_n,
+        m.mean_abs_force_cross_n
+    );
+    print_movements(m, movements);
+    if let Some(f) = m.force_training {
+        let mm = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.1}", v * 1e3));
+        let n = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+        let on_path = f.position_converged_secs.map_or_else(
+            || format!("never on the path (< {:.0} mm)", f.converged_error_m * 1e3),
+            |t| format!("on the path (< {:.0} mm) after {t:.2} s", f.converged_error_m * 1e3),
+        );
+        crate::outln!(
+            "    force training: {on_path} | α min {:.3}, mean after {} | position RMSE {} mm | F_r−F_d′ RMSE {} N | F_h−F_d RMSE {} N",
+            f.alpha_min,
+            n(f.alpha_mean_after_convergence),
+            mm(f.position_rmse_m),
+            n(f.force_rmse_n),
+            n(f.patient_force_rmse_n),
+        );
+    }
+    if let Some(r) = m.reach {
+        let v = scaled;
+        crate::outln!(
+            "    reach: {} trials | t_v {} s (s.d. {}) | E {} mm (s.d. {})",
+            r.trials,
+            v(r.t_v_secs_mean, 1.0, 3),
+            v(r.t_v_secs_sd, 1.0, 3),
+            v(r.error_m_mean, 1e3, 2),
+            v(r.error_m_sd, 1e3, 2),
+        );
+    }
+}
+
+/// A line per impedance assessment recorded in `session`.
+fn print_assessments(session: &Session) {
+    for a in assessments(session) {
+        let (m, b, k) = (a.mass_kg, a.damping_ns_per_m, a.stiffness_n_per_m);
+        crate::outln!(
+            "  impedance assessment at ({:.0}, {:.0}) mm, {:.1}–{:.1} s: K [[{:.0}, {:.0}], [{:.0}, {:.0}]] N/m, \
+             B [[{:.1}, {:.1}], [{:.1}, {:.1}]] N·s/m, M [[{:.2}, {:.2}], [{:.2}, {:.2}]] kg, R² {:.3}",
+            a.posture_m[0] * 1e3,
+            a.posture_m[1] * 1e3,
+            a.from_secs,
+            a.to_secs,
+            k[0][0],
+            k[0][1],
+            k[1][0],
+            k[1][1],
+            b[0][0],
+            b[0][1],
+            b[1][0],
+            b[1][1],
+            m[0][0],
+            m[0][1],
+            m[1][0],
+            m[1][1],
+            a.r_squared
+        );
+    }
+}
+
 /// The report as text: the session's header line, a row per segment, the trips.
 fn print_table(
     file: &Path,
@@ -382,70 +453,9 @@ fn print_table(
         "|F| crs N"
     );
     for m in segments {
-        crate::outln!(
-            "  {:<17} {:>8.1} {:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
-            m.stage.name(),
-            m.start_secs,
-            m.duration_secs,
-            m.mean_distance_m * 1e3,
-            m.mean_abs_error_movement_m * 1e3,
-            m.mean_abs_error_cross_m * 1e3,
-            m.mean_abs_force_movement_n,
-            m.mean_abs_force_cross_n
-        );
-        print_movements(m, movements);
-        if let Some(f) = m.force_training {
-            let mm = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.1}", v * 1e3));
-            let n = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
-            let on_path = f.position_converged_secs.map_or_else(
-                || format!("never on the path (< {:.0} mm)", f.converged_error_m * 1e3),
-                |t| format!("on the path (< {:.0} mm) after {t:.2} s", f.converged_error_m * 1e3),
-            );
-            crate::outln!(
-                "    force training: {on_path} | α min {:.3}, mean after {} | position RMSE {} mm | F_r−F_d′ RMSE {} N | F_h−F_d RMSE {} N",
-                f.alpha_min,
-                n(f.alpha_mean_after_convergence),
-                mm(f.position_rmse_m),
-                n(f.force_rmse_n),
-                n(f.patient_force_rmse_n),
-            );
-        }
-        if let Some(r) = m.reach {
-            let v = scaled;
-            crate::outln!(
-                "    reach: {} trials | t_v {} s (s.d. {}) | E {} mm (s.d. {})",
-                r.trials,
-                v(r.t_v_secs_mean, 1.0, 3),
-                v(r.t_v_secs_sd, 1.0, 3),
-                v(r.error_m_mean, 1e3, 2),
-                v(r.error_m_sd, 1e3, 2),
-            );
-        }
+        print_segment(m, movements);
     }
-    for a in assessments(session) {
-        let (m, b, k) = (a.mass_kg, a.damping_ns_per_m, a.stiffness_n_per_m);
-        crate::outln!(
-            "  impedance assessment at ({:.0}, {:.0}) mm, {:.1}–{:.1} s: K [[{:.0}, {:.0}], [{:.0}, {:.0}]] N/m, \
-             B [[{:.1}, {:.1}], [{:.1}, {:.1}]] N·s/m, M [[{:.2}, {:.2}], [{:.2}, {:.2}]] kg, R² {:.3}",
-            a.posture_m[0] * 1e3,
-            a.posture_m[1] * 1e3,
-            a.from_secs,
-            a.to_secs,
-            k[0][0],
-            k[0][1],
-            k[1][0],
-            k[1][1],
-            b[0][0],
-            b[0][1],
-            b[1][0],
-            b[1][1],
-            m[0][0],
-            m[0][1],
-            m[1][0],
-            m[1][1],
-            a.r_squared
-        );
-    }
+    print_assessments(session);
     print_approaches(session);
     crate::outln!();
     if trips.is_empty() {

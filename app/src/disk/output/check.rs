@@ -140,10 +140,23 @@ pub fn data_folder_of(path: &Path) -> Option<PathBuf> {
 /// Whether `dir` is a data folder (see [`data_folder_of`]).
 #[must_use]
 pub fn is_data_folder(dir: &Path) -> bool {
-    let is = |name: &str, dir_wanted: bool| {
-        std::fs::symlink_metadata(dir.join(name)).is_ok_and(|m| if dir_wanted { m.is_dir() } else { m.is_file() })
+    let is = |name: &str, kind: Entry| {
+        std::fs::symlink_metadata(dir.join(name)).is_ok_and(|m| match kind {
+            Entry::Folder => m.is_dir(),
+            Entry::File => m.is_file(),
+        })
     };
-    is(crate::disk::registry::INDEX_FILE, false) || (is("patients", true) && is("sessions", true))
+    is(crate::disk::registry::INDEX_FILE, Entry::File)
+        || (is("patients", Entry::Folder) && is("sessions", Entry::Folder))
+}
+
+/// What an entry of a data folder is (never a link to one).
+#[derive(Clone, Copy)]
+enum Entry {
+    /// A regular file (the index).
+    File,
+    /// A folder (`patients/`, `sessions/`).
+    Folder,
 }
 
 /// Whether something is at `path`: a file, a folder, or a symbolic link, dangling or not (a

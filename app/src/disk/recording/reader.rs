@@ -7,7 +7,8 @@ use super::codec::decode_block;
 use super::layout::{EVENTS_TOPIC, MANIFEST, SAMPLE_BLOCKS_TOPIC, SAMPLE_TOPIC, SUMMARY};
 use super::linear::read_linear;
 use super::recovered::{RecordingError, Recovered, dropped_events_of, manifest, summary_of};
-use control_core::session::{Event, Sample, Session};
+use control_core::session::metrics::SegmentMetrics;
+use control_core::session::{Event, Sample, Session, SessionHeader};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -214,31 +215,7 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
         return None;
     }
     let summary = mcap::read::Summary::read(bytes).ok()??;
-    let mut header = None;
-    let (mut dropped, mut metrics, mut dropped_events) = (None, None, None);
-    // The first index of each name read is read, no other: an index naming one record many
-    // times (or thousands of records nobody reads) would have it parsed as often.
-    let mut seen: Vec<&str> = Vec::new();
-    for idx in &summary.metadata_indexes {
-        if !matches!(idx.name.as_str(), MANIFEST | SUMMARY) || seen.contains(&idx.name.as_str()) {
-            continue;
-        }
-        seen.push(idx.name.as_str());
-        if !super::guard::record_fits(bytes, idx.offset, idx.length) {
-            return None;
-        }
-        let m = mcap::read::metadata(bytes, idx).ok()?;
-        match m.name.as_str() {
-            // A manifest that does not read: the scan says why (or reads its copy).
-            MANIFEST => header = Some(manifest(&m.metadata).ok()?),
-            SUMMARY => {
-                (dropped, metrics) = summary_of(&m.metadata);
-                dropped_events = dropped_events_of(&m.metadata);
-            }
-            _ => {}
-        }
-    }
-    let header = header?;
+    let Described { header, dropped, metrics, dropped_events } = manifest_and_summary(bytes, &summary)?;
     let mut chunks = summary.chunk_indexes.clone();
     chunks.sort_by_key(|c| c.chunk_start_offset);
     // Each chunk once, none inside another: an index naming one chunk many times would have it
@@ -246,20 +223,7 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
     if chunks.windows(2).any(|w| w[0].chunk_start_offset.saturating_add(w[0].chunk_length) > w[1].chunk_start_offset) {
         return None;
     }
-    // What each channel holds, by its id.
-    let kinds: BTreeMap<u16, Topic> = summary
-        .channels
-        .values()
-        .map(|c| {
-            let kind = match c.topic.as_str() {
-                SAMPLE_TOPIC => Topic::Sample,
-                SAMPLE_BLOCKS_TOPIC => Topic::Blocks,
-                EVENTS_TOPIC => Topic::Event,
-                _ => Topic::Other,
-            };
-            (c.id, kind)
-        })
-        .collect();
+    let kinds = channel_kinds(&summary);
     // Format 3 counts its samples in the statistics (a sample a message): room for each half.
     let counted = summary.stats.as_ref().and_then(|st| {
         let id = summary.channels.values().find(|c| c.topic == SAMPLE_TOPIC)?.id;
@@ -308,4 +272,61 @@ pub(super) fn read_indexed(bytes: &[u8]) -> Option<Recovered> {
         metrics,
         gaps: Vec::new(),
     })
+}
+
+/// What a file's metadata index leads to: the manifest's session header, and the closing
+/// summary's parts (absent in a file not closed).
+struct Described {
+    header: SessionHeader,
+    dropped: Option<u64>,
+    metrics: Option<Vec<SegmentMetrics>>,
+    dropped_events: Option<u64>,
+}
+
+/// The manifest's session header and the closing summary's counts and metrics (dropped
+/// samples, segment metrics, dropped events), read through the metadata index of `summary`;
+/// `None` when a record the index names does not fit the file or the manifest does not read.
+fn manifest_and_summary(bytes: &[u8], summary: &mcap::read::Summary) -> Option<Described> {
+    let mut header = None;
+    let (mut dropped, mut metrics, mut dropped_events) = (None, None, None);
+    // The first index of each name read is read, no other: an index naming one record many
+    // times (or thousands of records nobody reads) would have it parsed as often.
+    let mut seen: Vec<&str> = Vec::new();
+    for idx in &summary.metadata_indexes {
+        if !matches!(idx.name.as_str(), MANIFEST | SUMMARY) || seen.contains(&idx.name.as_str()) {
+            continue;
+        }
+        seen.push(idx.name.as_str());
+        if !super::guard::record_fits(bytes, idx.offset, idx.length) {
+            return None;
+        }
+        let m = mcap::read::metadata(bytes, idx).ok()?;
+        match m.name.as_str() {
+            // A manifest that does not read: the scan says why (or reads its copy).
+            MANIFEST => header = Some(manifest(&m.metadata).ok()?),
+            SUMMARY => {
+                (dropped, metrics) = summary_of(&m.metadata);
+                dropped_events = dropped_events_of(&m.metadata);
+            }
+            _ => {}
+        }
+    }
+    Some(Described { header: header?, dropped, metrics, dropped_events })
+}
+
+/// What each channel of `summary` holds, by its id.
+fn channel_kinds(summary: &mcap::read::Summary) -> BTreeMap<u16, Topic> {
+    summary
+        .channels
+        .values()
+        .map(|c| {
+            let kind = match c.topic.as_str() {
+                SAMPLE_TOPIC => Topic::Sample,
+                SAMPLE_BLOCKS_TOPIC => Topic::Blocks,
+                EVENTS_TOPIC => Topic::Event,
+                _ => Topic::Other,
+            };
+            (c.id, kind)
+        })
+        .collect()
 }

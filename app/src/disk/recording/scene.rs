@@ -98,9 +98,9 @@ impl SceneMaker {
         points
     }
 
-    /// The scene at sample `s`.
-    pub fn scene(&mut self, s: &Sample) -> SceneUpdate {
-        let timestamp = Some(timestamp(s.t_secs));
+    /// The lines of the scene at sample `s`: the arm's links, the path, and (unless tripped)
+    /// the commanded stiffness ellipse at the tip.
+    fn lines(&mut self, s: &Sample) -> Vec<LinePrimitive> {
         let elbow = self.arm.elbow(s.joints);
         let links = LinePrimitive {
             r#type: line_primitive::Type::LineStrip.into(),
@@ -135,6 +135,13 @@ impl SceneMaker {
                 });
             }
         }
+        lines
+    }
+
+    /// The scene at sample `s`.
+    pub fn scene(&mut self, s: &Sample) -> SceneUpdate {
+        let timestamp = Some(timestamp(s.t_secs));
+        let lines = self.lines(s);
         let sphere = |centre: Vec2, size: f64, c: Option<Color>| SpherePrimitive {
             pose: Some(at(centre)),
             size: Some(Vector3 { x: size, y: size, z: size }),
@@ -144,23 +151,7 @@ impl SceneMaker {
             sphere(s.target_m, 0.018, Some(color(1.0, 0.5625, 0.125))),
             sphere(s.tip_m, 0.025, Some(color(0.125, 0.4375, 0.875))),
         ];
-        let force = s.force_n.norm();
-        let arrows = if force.is_finite() && force > 0.05 {
-            let shaft = (force * ARROW_M_PER_N).min(ARROW_MAX_M);
-            vec![ArrowPrimitive {
-                pose: Some(Pose {
-                    position: at(s.tip_m).position,
-                    orientation: Some(turn(s.force_n.y.atan2(s.force_n.x))),
-                }),
-                shaft_length: r(shaft),
-                shaft_diameter: 0.006,
-                head_length: 0.015,
-                head_diameter: 0.014,
-                color: Some(color(0.8125, 0.125, 0.125)),
-            }]
-        } else {
-            Vec::new()
-        };
+        let arrows = force_arrow(s);
         SceneUpdate {
             deletions: Vec::new(),
             entities: vec![SceneEntity {
@@ -173,6 +164,27 @@ impl SceneMaker {
                 ..SceneEntity::default()
             }],
         }
+    }
+}
+
+/// The arrow of the handle's force at sample `s`, when there is one to draw.
+fn force_arrow(s: &Sample) -> Vec<ArrowPrimitive> {
+    let force = s.force_n.norm();
+    if force.is_finite() && force > 0.05 {
+        let shaft = (force * ARROW_M_PER_N).min(ARROW_MAX_M);
+        vec![ArrowPrimitive {
+            pose: Some(Pose {
+                position: at(s.tip_m).position,
+                orientation: Some(turn(s.force_n.y.atan2(s.force_n.x))),
+            }),
+            shaft_length: r(shaft),
+            shaft_diameter: 0.006,
+            head_length: 0.015,
+            head_diameter: 0.014,
+            color: Some(color(0.8125, 0.125, 0.125)),
+        }]
+    } else {
+        Vec::new()
     }
 }
 

@@ -85,7 +85,6 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
 
     // Patients.
     let files = check_patients(&folder, &mut out)?;
-    let drift = &mut out.drift;
 
     // What a killed writer left (removed by the next import or rebuild).
     for p in super::stray_temporaries(dir) {
@@ -95,7 +94,23 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
         });
     }
 
-    // Sessions.
+    check_sessions(&folder, &indexed_sessions, &mut out)?;
+    check_plans(&folder, &files, &indexed_plans, &mut out);
+    out.ok = out.drift.is_empty() && out.look_alikes.is_empty();
+    Ok(out)
+}
+
+/// The session files of `folder` against the index's (`indexed_sessions`: each registered file
+/// with its content hash): each one there and unchanged, each registered one still there and
+/// readable; into `out`.
+///
+/// # Errors
+/// When the sessions folder cannot be read.
+fn check_sessions(
+    folder: &DataFolder,
+    indexed_sessions: &[(String, String, String)],
+    out: &mut CheckJson,
+) -> Result<()> {
     let (paths, walk_notes) = super::index::session_files(&folder.sessions_dir())?;
     out.notes.extend(walk_notes);
     out.sessions = paths.len();
@@ -109,54 +124,56 @@ pub fn check(dir: &Path) -> Result<CheckJson> {
                 Some(h) if h == *hash => {}
                 Some(_) if crate::disk::regular::being_written(path) => {}
                 Some(_) => {
-                    drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() });
+                    out.drift.push(Drift { file: rel, problem: "its content changed since it was registered".into() });
                 }
-                None => drift.push(Drift {
+                None => out.drift.push(Drift {
                     file: rel,
                     problem: "is registered but cannot be read (or is no longer a regular file)".into(),
                 }),
             },
-            None => match super::index::entry_of(dir, path) {
+            None => match super::index::entry_of(&folder.dir, path) {
                 Ok(_) => {
-                    drift.push(Drift { file: rel, problem: "a readable session file that is not in the index".into() });
+                    out.drift
+                        .push(Drift { file: rel, problem: "a readable session file that is not in the index".into() });
                 }
                 Err(e) => out.notes.push(super::Skipped { file: rel, reason: format!("{e:#}") }),
             },
         }
     }
-    for (file, _, _) in &indexed_sessions {
+    for (file, _, _) in indexed_sessions {
         if !on_disk.contains(file) {
             // There but not readable (another user's file, say) is not gone.
-            let path = dir.join(file);
+            let path = folder.dir.join(file);
             let problem = match (std::fs::symlink_metadata(&path), crate::disk::regular::open_regular(&path)) {
                 (Err(_), _) => "is registered but its file is gone".to_owned(),
                 (Ok(_), Err(e)) => format!("is registered but cannot be read: {e}"),
                 (Ok(_), Ok(_)) => "is registered but is no longer a session file".to_owned(),
             };
-            drift.push(Drift { file: file.clone(), problem });
+            out.drift.push(Drift { file: file.clone(), problem });
         }
     }
+    Ok(())
+}
 
-    // Plans.
-    let owners: Vec<Patient> = files.clone();
-    let (plans, plan_notes) = folder.all_plan_files(&owners);
+/// The plan files of `folder` (every patient's, and each of the `patients`' own) against the
+/// index's (`indexed_plans`); into `out`.
+fn check_plans(folder: &DataFolder, patients: &[Patient], indexed_plans: &[String], out: &mut CheckJson) {
+    let (plans, plan_notes) = folder.all_plan_files(patients);
     out.notes.extend(plan_notes);
     out.plans = plans.len();
     for p in &plans {
         if !indexed_plans.contains(&p.file) {
-            drift.push(Drift { file: p.file.clone(), problem: "a plan file that is not in the index".into() });
+            out.drift.push(Drift { file: p.file.clone(), problem: "a plan file that is not in the index".into() });
         }
     }
-    for f in &indexed_plans {
+    for f in indexed_plans {
         if !plans.iter().any(|p| p.file == *f) {
-            drift.push(Drift {
+            out.drift.push(Drift {
                 file: f.clone(),
                 problem: "is in the index but its plan file is gone or invalid".into(),
             });
         }
     }
-    out.ok = out.drift.is_empty() && out.look_alikes.is_empty();
-    Ok(out)
 }
 
 /// The patient files against the index (into `out`): files left out, drift, look-alikes. The
