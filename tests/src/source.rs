@@ -4,60 +4,126 @@
 
 use std::path::{Path, PathBuf};
 
-/// The file's code with comments and the contents of string literals blanked out, so a doc
-/// comment that mentions `std::time` or `crate::gui` names nothing. Line breaks are kept.
+/// The file's code with comments and the contents of string and char literals blanked out
+/// (raw strings `r#"…"#` too), so a doc comment that mentions `std::time` or `crate::gui`
+/// names nothing. Line breaks are kept.
 #[must_use]
 pub fn code_only(text: &str) -> String {
+    let chars: Vec<char> = text.chars().collect();
     let mut out = String::with_capacity(text.len());
-    let mut chars = text.chars().peekable();
-    let mut block_depth = 0usize;
-    while let Some(c) = chars.next() {
-        if block_depth > 0 {
-            if c == '*' && chars.peek() == Some(&'/') {
-                chars.next();
-                block_depth -= 1;
-            } else if c == '/' && chars.peek() == Some(&'*') {
-                chars.next();
-                block_depth += 1;
-            } else if c == '\n' {
-                out.push('\n');
+    let mut i = 0;
+    while i < chars.len() {
+        let c = chars[i];
+        let next = chars.get(i + 1).copied();
+        let after_ident = i > 0 && (chars[i - 1].is_alphanumeric() || chars[i - 1] == '_');
+        if c == '/' && next == Some('/') {
+            while i < chars.len() && chars[i] != '\n' {
+                i += 1;
             }
-            continue;
-        }
-        match c {
-            '/' if chars.peek() == Some(&'/') => {
-                for d in chars.by_ref() {
-                    if d == '\n' {
-                        out.push('\n');
-                        break;
-                    }
-                }
-            }
-            '/' if chars.peek() == Some(&'*') => {
-                chars.next();
-                block_depth = 1;
-            }
-            '"' => {
-                out.push('"');
-                let mut escaped = false;
-                for d in chars.by_ref() {
-                    if d == '\n' {
-                        out.push('\n');
-                    }
-                    if escaped {
-                        escaped = false;
-                    } else if d == '\\' {
-                        escaped = true;
-                    } else if d == '"' {
-                        break;
-                    }
-                }
-                out.push('"');
-            }
-            _ => out.push(c),
+        } else if c == '/' && next == Some('*') {
+            i = block_comment_end(&chars, i, &mut out);
+        } else if let Some(end) = raw_string_end(&chars, i).filter(|_| !after_ident) {
+            out.push_str("\"\"");
+            out.extend(chars[i..end].iter().filter(|&&d| d == '\n'));
+            i = end;
+        } else if c == '"' {
+            i = string_end(&chars, i, &mut out);
+        } else if let Some(end) = char_literal_end(&chars, i).filter(|_| !after_ident) {
+            out.push_str("' '");
+            i = end;
+        } else {
+            out.push(c);
+            i += 1;
         }
     }
     out
+}
+
+/// After the block comment (nested ones included) that starts at `i`, its line breaks kept.
+fn block_comment_end(chars: &[char], mut i: usize, out: &mut String) -> usize {
+    let mut depth = 0usize;
+    while i < chars.len() {
+        match (chars[i], chars.get(i + 1).copied()) {
+            ('/', Some('*')) => {
+                depth += 1;
+                i += 2;
+            }
+            ('*', Some('/')) => {
+                depth -= 1;
+                i += 2;
+                if depth == 0 {
+                    return i;
+                }
+            }
+            ('\n', _) => {
+                out.push('\n');
+                i += 1;
+            }
+            _ => i += 1,
+        }
+    }
+    i
+}
+
+/// After the string literal that starts at `i` (a `"`), written as `""`, line breaks kept.
+fn string_end(chars: &[char], mut i: usize, out: &mut String) -> usize {
+    out.push('"');
+    i += 1;
+    let mut escaped = false;
+    while i < chars.len() {
+        let d = chars[i];
+        i += 1;
+        if d == '\n' {
+            out.push('\n');
+        }
+        if escaped {
+            escaped = false;
+        } else if d == '\\' {
+            escaped = true;
+        } else if d == '"' {
+            break;
+        }
+    }
+    out.push('"');
+    i
+}
+
+/// Where the raw string (`r"…"`, `r#"…"#`, `br"…"`) that starts at `i` ends, if one does.
+fn raw_string_end(chars: &[char], i: usize) -> Option<usize> {
+    let mut j = i;
+    if chars.get(j) == Some(&'b') {
+        j += 1;
+    }
+    if chars.get(j) != Some(&'r') {
+        return None;
+    }
+    j += 1;
+    let hashes = chars[j..].iter().take_while(|&&c| c == '#').count();
+    j += hashes;
+    if chars.get(j) != Some(&'"') {
+        return None;
+    }
+    j += 1;
+    while j < chars.len() {
+        if chars[j] == '"' && chars[j + 1..].iter().take(hashes).filter(|&&c| c == '#').count() == hashes {
+            return Some(j + 1 + hashes);
+        }
+        j += 1;
+    }
+    Some(chars.len())
+}
+
+/// Where the char literal (`'x'`, `'\''`, `'"'`) that starts at `i` ends, if one does (a
+/// lifetime `'a` is none).
+fn char_literal_end(chars: &[char], i: usize) -> Option<usize> {
+    if chars.get(i) != Some(&'\'') {
+        return None;
+    }
+    match chars.get(i + 1) {
+        Some('\\') => chars[i + 2..].iter().take(12).position(|&c| c == '\'').map(|p| i + 3 + p),
+        Some(_) if chars.get(i + 2) == Some(&'\'') => Some(i + 3),
+        _ => None,
+    }
 }
 
 /// `code` (as [`code_only`] gives it) without the items marked `#[cfg(test)]`: from the
@@ -145,6 +211,14 @@ mod tests {
         let kept = production_only(code);
         assert!(kept.contains("fn a()") && kept.contains("fn b()") && kept.contains("fn d()"), "{kept}");
         assert!(!kept.contains("x::y") && !kept.contains("fn c"), "{kept}");
+    }
+
+    #[test]
+    fn raw_strings_and_char_literals_hide_what_they_hold() {
+        let code = code_only("let s = r#\"see https://x \"crate::gui\"\"#; let q = '\"'; f(); // g\nh('\\'');");
+        assert!(!code.contains("crate::") && !code.contains("https"), "{code}");
+        assert!(code.contains("f();") && code.contains("h("), "{code}");
+        assert!(code_only("fn a<'a>(x: &'a str) {}").contains("&'a str"));
     }
 
     #[test]
