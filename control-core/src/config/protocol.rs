@@ -291,7 +291,9 @@ impl Protocol {
         within(W, "reach.human.mass_kg", r.human.mass_kg)?;
         within(W, "reach.human.damping_ns_per_m", r.human.damping_ns_per_m)?;
         within(W, "reach.human.stiffness_n_per_m", r.human.stiffness_n_per_m)?;
-        super::check(W, "reach.damping", r.check_feasible().is_ok(), || r.check_feasible().err().map(|e| e.to_string()).unwrap_or_default())?;
+        super::check(W, "reach.damping", r.check_feasible().is_ok(), || {
+            r.check_feasible().err().map(|e| e.to_string()).unwrap_or_default()
+        })?;
         let a = &self.adaptive_damping;
         if let Some(crate::config::DampingLaw::Fixed { zeta }) = a.law {
             within(W, "adaptive_damping.law.zeta", zeta)?;

@@ -341,13 +341,25 @@ mod tests {
         assert_eq!(compact(-100_000_000.0), "-1e8");
         assert_eq!(compact(f64::NAN), "NaN");
         let d = range(Source::CommandLine, "--duration").expect("duration");
-        assert_eq!(d.parse("1e308").map_err(|e| e.to_string()), Err("must be more than 0 and at most 86400 s, got 1e308 s".to_owned()));
-        assert_eq!(d.parse("0").map_err(|e| e.to_string()), Err("must be more than 0 and at most 86400 s, got 0 s".to_owned()));
-        assert_eq!(d.parse("inf").map_err(|e| e.to_string()), Err("must be more than 0 and at most 86400 s, got inf s".to_owned()));
+        assert_eq!(
+            d.parse("1e308").map_err(|e| e.to_string()),
+            Err("must be more than 0 and at most 86400 s, got 1e308 s".to_owned())
+        );
+        assert_eq!(
+            d.parse("0").map_err(|e| e.to_string()),
+            Err("must be more than 0 and at most 86400 s, got 0 s".to_owned())
+        );
+        assert_eq!(
+            d.parse("inf").map_err(|e| e.to_string()),
+            Err("must be more than 0 and at most 86400 s, got inf s".to_owned())
+        );
         assert_eq!(d.parse("ten").map_err(|e| e.to_string()), Err("not a number: `ten`".to_owned()));
         assert_eq!(d.parse("86400"), Ok(86_400.0));
         let n = range(Source::CommandLine, "--seeds").expect("seeds");
-        assert_eq!(n.parse("2.5").map_err(|e| e.to_string()), Err("must be from 1 to 1000, a whole number, got 2.5".to_owned()));
+        assert_eq!(
+            n.parse("2.5").map_err(|e| e.to_string()),
+            Err("must be from 1 to 1000, a whole number, got 2.5".to_owned())
+        );
         assert_eq!(n.parse("3"), Ok(3.0));
     }
 
