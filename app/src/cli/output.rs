@@ -1,11 +1,12 @@
 //! What `--json` prints: the output types shared by several commands (a safety trip), the ones
 //! of commands whose code is shared with others (`run`, the emulator's event lines), and the
-//! printer every command uses. The README's "JSON keys" section is the contract; each command's
-//! own output type sits beside it.
+//! printer every command uses. The guide's JSON keys chapter
+//! (`docs/guide/src/reference/json-keys.md`) is the contract; each command's own output type
+//! sits beside it.
 //!
 //! Key order: `serde_json`'s map (without its `preserve_order` feature) keeps keys sorted, and
 //! every output goes through it ([`print_json`]), so at every level the keys come out in
-//! alphabetical order — as they always have. A type names its fields in the README's order.
+//! alphabetical order — as they always have. A type names its fields in the guide's order.
 
 use anyhow::{Context, Result};
 use control_core::runtime::LoopReport;

@@ -48,7 +48,7 @@ struct ReportJson<'a> {
     /// Loop events (parameter changes, trips, pauses) the control loop dropped because their
     /// consumer was behind (null: the file was not closed, or is older than the count).
     dropped_events: Option<u64>,
-    /// The approaches to a stage's path, in time order (README "The approach").
+    /// The approaches to a stage's path, in time order (the guide's runtime chapter, "The approach").
     approaches: Vec<ApproachJson>,
 }
 
@@ -78,7 +78,7 @@ pub(super) struct ApproachJson {
     pub entry_speed_m_per_s: f64,
     pub entry_force_n: f64,
     /// The peaks once what the stage left has faded: after two stage ramps from its start (null
-    /// when it ended sooner). These are what the approach bounds hold to (README "The approach").
+    /// when it ended sooner). These are what the approach bounds hold to (the guide's runtime chapter).
     pub settled_peak_speed_m_per_s: Option<f64>,
     pub settled_peak_force_n: Option<f64>,
 }
@@ -199,13 +199,13 @@ pub(super) struct SegmentJson {
     mean_abs_force_movement_n: f64,
     mean_abs_force_cross_n: f64,
     samples: usize,
-    /// A force-training segment only (seed 001's figures; README "Force training").
+    /// A force-training segment only (seed 001's figures; the guide's force-training chapter).
     #[serde(skip_serializing_if = "Option::is_none")]
     force_training: Option<control_core::session::metrics::ForceTrainingMetrics>,
-    /// A reach segment only (seed 002's `t_v` and `E`; README "Human impedance").
+    /// A reach segment only (seed 002's `t_v` and `E`; the guide's impedance chapter).
     #[serde(skip_serializing_if = "Option::is_none")]
     reach: Option<control_core::session::metrics::ReachMetrics>,
-    /// The clinical movement metrics' means over the segment's whole movements (README
+    /// The clinical movement metrics' means over the segment's whole movements (the guide's
     /// "Clinical movement metrics"); left out where no movements were given (the experiment's
     /// per-run metrics).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -148,7 +148,7 @@ impl ForceTraining {
     /// Seed 001's simulation in the simulator's workspace: a circle of 150 mm at ω = π/3 rad/s
     /// round the middle of the safety workspace (x 0.15–0.55 m, y −0.05–0.40 m), 30 N turning,
     /// the seed's M, D1, D2, K ([`HybridParams::seed001`]), on the path within 30 mm (the
-    /// simulated patient's hand wanders 10–25 mm about the circle, see the README).
+    /// simulated patient's hand wanders 10–25 mm about the circle, see the guide's force-training chapter).
     #[must_use]
     pub const fn seed001() -> Self {
         Self {

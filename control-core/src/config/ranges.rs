@@ -1,6 +1,6 @@
 //! The documented range of every number a user gives Tonus — on the command line and in the
 //! RON files — in one table, [`RANGES`]. The command line's parsers and the configs' checks
-//! both look their bounds up here, and the README's table of input ranges is this table
+//! both look their bounds up here, and the guide's table of input ranges is this table
 //! ([`markdown_table`]; a test keeps the two the same). A value outside its range is refused
 //! with the range and the value in compact numbers (`1e308`, not 309 digits).
 
@@ -317,7 +317,7 @@ impl Range {
     }
 }
 
-/// The table of every range, in Markdown, as the README shows it.
+/// The table of every range, in Markdown, as the guide shows it.
 #[must_use]
 pub fn markdown_table() -> String {
     use std::fmt::Write;

@@ -313,7 +313,7 @@ mod tests {
 mod accuracy {
     use super::*;
 
-    /// The measurement behind the README's accuracy table (not a check: run it with
+    /// The measurement behind the guide's accuracy table (not a check: run it with
     /// `cargo test -p control-core assessment_accuracy -- --ignored --nocapture`; edit the plan
     /// here to try another): both virtual patients, three postures, twelve seeds;
     /// the worst and mean error of each matrix against its largest true entry.

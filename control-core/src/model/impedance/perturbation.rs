@@ -33,7 +33,7 @@ impl PerturbationPlan {
     /// pulses 600 ms apart, eight rounds (64 pulses, 40 s), from 1 s. Against the healthy
     /// virtual patient's 0.3 N of slow motor noise, which the hand's displacement picks up
     /// and least squares then partly reads as stiffness, 8 mm in five rounds leaves the
-    /// stiffness up to 8.6% off over 36 runs, 10 mm in eight 5.6%, this 3.7% (README).
+    /// stiffness up to 8.6% off over 36 runs, 10 mm in eight 5.6%, this 3.7% (the guide's impedance chapter).
     #[must_use]
     pub const fn standard() -> Self {
         Self { start_secs: 1.0, amplitude_m: 0.014, pulse_secs: 0.2, period_secs: 0.6, rounds: 8 }

@@ -322,7 +322,7 @@ mod tests {
         );
     }
 
-    /// Table II against Table I (README "Human impedance"): recomputed from Table I's means
+    /// Table II against Table I (the guide's impedance chapter): recomputed from Table I's means
     /// as the seed says (√(K/M) per cell, mean and sample s.d. over the twelve cells), only
     /// subject A in condition I agrees; every other row of Table II is 4–11% higher, with a
     /// larger spread, than Table I's means give.
