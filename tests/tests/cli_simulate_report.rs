@@ -400,3 +400,17 @@ fn options_before_the_subcommand_are_refused_and_a_full_stdout_is_an_error() {
     assert!(stderr(&o).contains("cannot write to standard output: No space left on device"), "{}", stderr(&o));
     assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
 }
+
+#[test]
+fn bench_record_says_the_file_size_and_the_report_s_peak_memory() {
+    let o = tonus(&["bench", "record", "--minutes", "0.5", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j = json(&o);
+    assert_eq!(j["ticks"], 30_000);
+    let per_tick = j["bytes_per_tick"].as_f64().expect("bytes_per_tick");
+    assert!(per_tick > 0.0 && per_tick <= 90.0, "{per_tick} bytes per tick");
+    // The report holds at least the samples it decoded (176 bytes a tick today) and a process
+    // far less than a gigabyte for half a minute; the peak is the report's, not the run's.
+    let peak = j["report_peak_rss_bytes"].as_u64().expect("a peak on Linux");
+    assert!(peak > 30_000 * 100 && peak < 1_000_000_000, "{peak} bytes");
+}

@@ -40,6 +40,9 @@ struct RecordBenchJson {
     /// The movements' metrics alone on one thread (in `report_secs` they run beside the
     /// segments).
     movement_secs: f64,
+    /// The most memory the process held while it read the file back and reported it, bytes
+    /// (`null` where the system cannot say: no `/proc/self/clear_refs`).
+    report_peak_rss_bytes: Option<u64>,
 }
 
 /// Runs `tonus bench record`: a simulated session of `--minutes` written to a scratch file, its
@@ -58,7 +61,10 @@ pub(super) fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
     let path = std::env::temp_dir().join(format!("tonus-bench-record-{}.session", std::process::id()));
     let (scratch, ticks, write_secs) = write_session(setup, &path)?;
     let bytes = std::fs::metadata(&path).map(|m| m.len()).context("the file")?;
+    // The peak from here on is the report's, not the simulation's.
+    let peak_reset = reset_peak_rss();
     let (segments, movements, movement_secs, report_secs) = time_report(&path)?;
+    let report_peak_rss_bytes = peak_reset.then(peak_rss_bytes).flatten();
     drop(scratch);
     let result = RecordBenchJson {
         minutes: a.minutes,
@@ -70,6 +76,7 @@ pub(super) fn bench_record(a: &RecordBenchArgs) -> Result<ExitCode> {
         segments,
         movements,
         movement_secs,
+        report_peak_rss_bytes,
     };
     if a.json {
         super::output::print_json(&result);
@@ -119,12 +126,28 @@ fn time_report(path: &std::path::Path) -> Result<(usize, usize, f64, f64)> {
     Ok((segs.len(), movements, movement_secs, report_secs))
 }
 
+/// Starts the process's peak resident memory over from what it holds now (Linux: `5` written
+/// to `/proc/self/clear_refs`); whether it could.
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+/// The process's peak resident memory since it started or since [`reset_peak_rss`], bytes
+/// (`VmHWM` of `/proc/self/status`), if the system says.
+fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find_map(|l| l.strip_prefix("VmHWM:"))?;
+    let kib: u64 = line.trim().strip_suffix("kB")?.trim().parse().ok()?;
+    Some(kib * 1024)
+}
+
 /// The result of `bench record` as a line of text.
 fn print_record(r: &RecordBenchJson) {
     let movements = r.movements;
     let movement_secs = r.movement_secs;
+    let peak = r.report_peak_rss_bytes.map_or_else(|| "not known".to_owned(), |b| format!("{:.0} MB", b as f64 / 1e6));
     crate::outln!(
-        "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 90, format 3: a protobuf message per tick); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s; the clinical metrics of its {movements} movements, on a second thread, take {movement_secs:.2} s alone)",
+        "{:.0} min at 1 kHz: {} ticks, {:.1} MB, {:.1} bytes per tick (target ≤ 90, format 3: a protobuf message per tick); simulate+write {:.2} s; read + report {:.2} s (target ≤ 1 s; the clinical metrics of its {movements} movements, on a second thread, take {movement_secs:.2} s alone), peak memory while reporting {peak}",
         r.minutes,
         r.ticks,
         r.bytes as f64 / 1e6,
