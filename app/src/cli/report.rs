@@ -364,8 +364,8 @@ fn print_segment(m: &SegmentMetrics, movements: &[MovementMetrics]) {
     );
     print_movements(m, movements);
     if let Some(f) = m.force_training {
-        let mm = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.1}", v * 1e3));
-        let n = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+        let mm = |v: Option<f64>| scaled(v, 1e3, 1);
+        let n = |v: Option<f64>| scaled(v, 1.0, 2);
         let on_path = f.position_converged_secs.map_or_else(
             || format!("never on the path (< {:.0} mm)", f.converged_error_m * 1e3),
             |t| format!("on the path (< {:.0} mm) after {t:.2} s", f.converged_error_m * 1e3),

@@ -101,13 +101,8 @@ impl ParamsView {
                 }
             }
         });
-        let assessed = assessed_along_path(s);
-        if ui.add_enabled(assessed.is_some(), egui::Button::new("Patient impedance from the last assessment")).clicked()
-            && let Some(human) = assessed
+        if let Some(human) = self.impedance_taken_ui(ui, s, "Patient impedance from the last assessment", "reach", out)
         {
-            r.human = human;
-        }
-        if let Some(human) = self.table_ui(ui, "reach", out) {
             r.human = human;
         }
         let text = format!(
@@ -142,13 +137,9 @@ impl ParamsView {
             param_row(ui, "Robot M_r", &mut a.robot_mass_kg, &Knob::new(0.5..=20.0, 0.5, "kg"));
             human_rows(ui, &mut a.human, ["Patient M_e", "Patient B_e", "Patient K_e"]);
         });
-        let assessed = assessed_along_path(s);
-        if ui.add_enabled(assessed.is_some(), egui::Button::new("Adaptive damping from the last assessment")).clicked()
-            && let Some(human) = assessed
+        if let Some(human) =
+            self.impedance_taken_ui(ui, s, "Adaptive damping from the last assessment", "adaptive damping", out)
         {
-            a.human = human;
-        }
-        if let Some(human) = self.table_ui(ui, "adaptive damping", out) {
             a.human = human;
         }
         let elastic = s.protocol().resistive.elastic_n_per_m;
@@ -171,6 +162,21 @@ impl ParamsView {
     /// sections that use it) and its button: the impedance it gives when clicked, or `None` (a
     /// refused query — outside the table, subject C in condition II — is returned as a
     /// refusal). `what` names the section in the button's label.
+    /// The patient's impedance the therapist took for `what`, if any this frame: from the last
+    /// assessment (the button `from_assessment`) or from seed 002's table (the table wins).
+    fn impedance_taken_ui(
+        &mut self,
+        ui: &mut egui::Ui,
+        s: &Session,
+        from_assessment: &str,
+        what: &str,
+        out: &mut Vec<Action>,
+    ) -> Option<HumanImpedance> {
+        let assessed = assessed_along_path(s);
+        let taken = ui.add_enabled(assessed.is_some(), egui::Button::new(from_assessment)).clicked();
+        self.table_ui(ui, what, out).or(if taken { assessed } else { None })
+    }
+
     fn table_ui(&mut self, ui: &mut egui::Ui, what: &str, out: &mut Vec<Action>) -> Option<HumanImpedance> {
         use control_core::model::impedance::table::HumanImpedanceTable;
         let (mut subject, mut condition, mut distance_cm, mut force_n) = self.table_query;

@@ -170,12 +170,7 @@ pub fn exists(path: &Path) -> bool {
 mod tests {
     use super::*;
 
-    fn dir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("tonus-output-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).expect("dir");
-        d
-    }
+    use super::super::tests::dir;
 
     #[test]
     fn an_output_on_an_input_or_on_another_output_is_refused() {

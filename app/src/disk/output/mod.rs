@@ -44,7 +44,8 @@ mod tests {
     use std::io::Write;
     use std::path::{Path, PathBuf};
 
-    fn dir(name: &str) -> PathBuf {
+    /// A new empty folder for test `name`.
+    pub(super) fn dir(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("tonus-output-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).expect("dir");

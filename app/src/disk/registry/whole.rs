@@ -45,25 +45,7 @@ pub(super) fn write_new_file(
     bytes: &[u8],
     modified: Option<std::time::SystemTime>,
 ) -> Result<PathBuf> {
-    use std::io::Write;
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".new-")
-        .suffix(".tmp")
-        .permissions(crate::disk::output::as_created())
-        .tempfile_in(dir)
-        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
-    crate::signals::register_partial(tmp.path());
-    let written = (|| -> Result<PathBuf> {
-        tmp.write_all(bytes)
-            .and_then(|()| tmp.as_file().sync_all())
-            .with_context(|| format!("cannot write {}", tmp.path().display()))?;
-        if let Some(t) = modified {
-            let _ = tmp.as_file().set_modified(t);
-        }
-        first_free(dir, name, |path| std::fs::hard_link(tmp.path(), path))
-    })();
-    crate::signals::unregister_partial(tmp.path());
-    written
+    in_temp_file(dir, bytes, modified, |tmp| first_free(dir, name, |path| std::fs::hard_link(tmp, path)))
 }
 
 /// A new session file for `pseudonym` in `dir` (`YYYY-MM-DD_HHMMSS_PSEUDONYM.session`, then
@@ -116,6 +98,17 @@ fn first_free(dir: &Path, name: &str, make: impl Fn(&Path) -> std::io::Result<()
 /// unpredictable name and is created exclusively (`O_EXCL`, `tempfile`'s safe creation): a
 /// link planted at any name never gets written through. A signal removes it too.
 pub(super) fn with_temp_file<T>(dir: &Path, text: &str, place: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
+    in_temp_file(dir, text.as_bytes(), None, place)
+}
+
+/// Writes `bytes` whole and synced into a new temporary file in `dir` (its modification time
+/// `modified` when given), hands it to `place`, then removes it, on every path and on a signal.
+fn in_temp_file<T>(
+    dir: &Path,
+    bytes: &[u8],
+    modified: Option<std::time::SystemTime>,
+    place: impl FnOnce(&Path) -> Result<T>,
+) -> Result<T> {
     use std::io::Write;
     let mut tmp = tempfile::Builder::new()
         .prefix(".new-")
@@ -125,10 +118,15 @@ pub(super) fn with_temp_file<T>(dir: &Path, text: &str, place: impl FnOnce(&Path
         .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
     crate::signals::register_partial(tmp.path());
     let result = tmp
-        .write_all(text.as_bytes())
+        .write_all(bytes)
         .and_then(|()| tmp.as_file().sync_all())
         .with_context(|| format!("cannot write {}", tmp.path().display()))
-        .and_then(|()| place(tmp.path()));
+        .and_then(|()| {
+            if let Some(t) = modified {
+                let _ = tmp.as_file().set_modified(t);
+            }
+            place(tmp.path())
+        });
     crate::signals::unregister_partial(tmp.path());
     result
 }
