@@ -50,6 +50,11 @@ fn random_nonce() -> Result<u64, DeviceError> {
     getrandom::u64().map_err(|e| DeviceError::Connect(format!("no random number for the session's nonce: {e}")))
 }
 
+/// An IO failure on the socket to `peer`, as the connection's error.
+fn link_io(peer: SocketAddr) -> impl Fn(std::io::Error) -> DeviceError + Copy {
+    move |e| DeviceError::Connect(format!("udp {peer}: {e}"))
+}
+
 /// Where a handshake stands after a datagram.
 enum Handshake {
     /// The device acked this hello and was sent the confirmation.
@@ -77,7 +82,7 @@ impl UdpDevice {
 
     /// The socket to `peer`, not yet spoken to.
     fn open(peer: SocketAddr, key: LinkKey) -> Result<Self, DeviceError> {
-        let io = |e: std::io::Error| DeviceError::Connect(format!("udp {peer}: {e}"));
+        let io = link_io(peer);
         let console_nonce = random_nonce()?;
         let bind: SocketAddr = if peer.is_ipv4() { ([0, 0, 0, 0], 0).into() } else { ([0u16; 8], 0).into() };
         let socket = UdpSocket::bind(bind).map_err(io)?;
@@ -105,7 +110,7 @@ impl UdpDevice {
     /// within `timeout`.
     fn handshake(mut self, timeout: Duration) -> Result<Self, DeviceError> {
         let peer = self.peer;
-        let io = |e: std::io::Error| DeviceError::Connect(format!("udp {peer}: {e}"));
+        let io = link_io(peer);
         let deadline = Instant::now() + timeout;
         // Sent the confirmation at: connected when a frame of the session follows.
         let mut confirmed: Option<Instant> = None;
@@ -152,7 +157,7 @@ impl UdpDevice {
             {
                 self.nonces.device = device_nonce;
                 // The third step: proves this console heard this ack (no replayed hello).
-                self.send(Message::Confirm).map_err(|e| DeviceError::Connect(format!("udp {peer}: {e}")))?;
+                self.send(Message::Confirm).map_err(link_io(peer))?;
                 Ok(Handshake::Confirmed)
             }
             // The device took this console: its frames come.
