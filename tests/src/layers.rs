@@ -8,7 +8,7 @@
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
-use crate::source::production_code;
+use crate::source::{is_ident_char, production_code, sources_of};
 
 /// One leaf of a `use` tree.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -50,10 +50,6 @@ pub struct Graph {
     by_module: HashMap<Vec<String>, usize>,
     /// `#[macro_export]` macros live at the crate's root, wherever they are written.
     macros: HashMap<String, usize>,
-}
-
-fn is_ident_char(c: char) -> bool {
-    c.is_alphanumeric() || c == '_'
 }
 
 /// `session/runner.rs` → `["session", "runner"]`; `lib.rs`, `main.rs` → `[]`.
@@ -280,15 +276,7 @@ impl Graph {
     /// When a file cannot be read.
     #[must_use]
     pub fn of_folder(src: &std::path::Path) -> Self {
-        let sources: Vec<(String, String)> = crate::source::rust_files(src)
-            .into_iter()
-            .map(|file| {
-                let rel = file.strip_prefix(src).expect("under src").to_string_lossy().replace('\\', "/");
-                let text = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
-                (rel, text)
-            })
-            .collect();
-        Self::from_sources(&sources)
+        Self::from_sources(&sources_of(src))
     }
 
     /// How many files the graph holds.

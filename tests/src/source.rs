@@ -15,7 +15,7 @@ pub fn code_only(text: &str) -> String {
     while i < chars.len() {
         let c = chars[i];
         let next = chars.get(i + 1).copied();
-        let after_ident = i > 0 && (chars[i - 1].is_alphanumeric() || chars[i - 1] == '_');
+        let after_ident = i > 0 && is_ident_char(chars[i - 1]);
         if c == '/' && next == Some('/') {
             while i < chars.len() && chars[i] != '\n' {
                 i += 1;
@@ -192,6 +192,28 @@ fn collect(dir: &Path, out: &mut Vec<PathBuf>) {
             out.push(path);
         }
     }
+}
+
+/// Whether `c` can be part of an identifier.
+#[must_use]
+pub fn is_ident_char(c: char) -> bool {
+    c.is_alphanumeric() || c == '_'
+}
+
+/// Every source file under `src`: its path under `src/` (with `/`) and its text.
+///
+/// # Panics
+/// When a file cannot be read.
+#[must_use]
+pub fn sources_of(src: &Path) -> Vec<(String, String)> {
+    rust_files(src)
+        .into_iter()
+        .map(|file| {
+            let rel = file.strip_prefix(src).expect("under src").to_string_lossy().replace('\\', "/");
+            let text = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+            (rel, text)
+        })
+        .collect()
 }
 
 /// The `src` folder of one of the workspace's crates (`"control-core"`, `"app"`).

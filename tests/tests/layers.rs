@@ -3,7 +3,7 @@
 //! other round a loop. The graph is read from the sources by `tonus_tests::layers`.
 
 use tonus_tests::layers::{Edge, Graph, against_order, cycles};
-use tonus_tests::source::crate_src;
+use tonus_tests::source::{crate_src, sources_of};
 
 /// control-core, lowest first: the papers' models, the configuration files' types, the
 /// controllers, the simulator, the device and its link (an edge), the real-time runtime (an
@@ -58,18 +58,12 @@ fn no_console_view_imports_the_console() {
 
 /// The real tree with one file changed as a careless change would change it.
 fn planted(name: &str, file: &str, line: &str) -> Graph {
-    let src = crate_src(name);
-    let sources: Vec<(String, String)> = tonus_tests::source::rust_files(&src)
-        .into_iter()
-        .map(|path| {
-            let rel = path.strip_prefix(&src).expect("under src").to_string_lossy().replace('\\', "/");
-            let mut text = std::fs::read_to_string(&path).expect("source");
-            if rel == file {
-                text = format!("{line}\n{text}");
-            }
-            (rel, text)
-        })
-        .collect();
+    let mut sources = sources_of(&crate_src(name));
+    for (rel, text) in &mut sources {
+        if rel == file {
+            *text = format!("{line}\n{text}");
+        }
+    }
     assert!(sources.iter().any(|(p, _)| p == file), "{file} is not in {name}");
     Graph::from_sources(&sources)
 }

@@ -9,7 +9,7 @@
 
 use std::path::PathBuf;
 
-use tonus_tests::source::{code_only, production_only, rust_files};
+use tonus_tests::source::{code_only, is_ident_char, production_only, rust_files};
 
 fn src() -> PathBuf {
     tonus_tests::source::crate_src("control-core")
@@ -81,10 +81,6 @@ fn expand_groups(code: &str) -> String {
     out
 }
 
-fn is_ident(c: char) -> bool {
-    c.is_alphanumeric() || c == '_'
-}
-
 /// The forbidden names a source text uses: `(name, what it is)` per hit, in order.
 fn violations(text: &str) -> Vec<(&'static str, &'static str)> {
     let code = code_only(text);
@@ -101,7 +97,7 @@ fn violations(text: &str) -> Vec<(&'static str, &'static str)> {
             let end = start + name.len();
             let before = code[..start].chars().next_back();
             let after = code[end..].chars().next();
-            if !before.is_some_and(is_ident) && !after.is_some_and(is_ident) {
+            if !before.is_some_and(is_ident_char) && !after.is_some_and(is_ident_char) {
                 found.push((name, what));
                 break;
             }

@@ -3,14 +3,14 @@
 //! do not count; its comments do, as they are read with the code. Functions over 60 lines and
 //! over 6 arguments are clippy's (`clippy.toml`), checked in CI as errors.
 
-use tonus_tests::source::{code_only, crate_src, production_only, rust_files};
+use tonus_tests::source::{crate_src, production_code, rust_files};
 
 /// Most production lines a file may have.
 const MOST_LINES: usize = 500;
 
 /// The production lines of a source text: all of it but its `#[cfg(test)]` items.
 fn production_lines(text: &str) -> usize {
-    production_only(&code_only(text)).trim_end().lines().count()
+    production_code(text).trim_end().lines().count()
 }
 
 #[test]
